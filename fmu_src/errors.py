@@ -1,0 +1,65 @@
+"""Errors raised by the numerical core.
+
+Both carry the facts a user needs to fix the problem (the name, the value, the allowed range
+or the time), so the FMI shells and the orchestrator can log them without a traceback.
+"""
+
+
+class ParameterError(ValueError):
+    """A parameter value outside its allowed range.
+
+    Parameters
+    ----------
+    name : str
+        Parameter name, as it appears in the model description (e.g. ``"b1l"``).
+    value : object
+        The rejected value.
+    allowed : str
+        The allowed range, written as a condition (e.g. ``"b1l < 0"``).
+    """
+
+    def __init__(self, name, value, allowed):
+        self.name = name
+        self.value = value
+        self.allowed = allowed
+        super().__init__(f"parameter {name!r} = {value!r} is out of range: allowed {allowed}")
+
+
+class NonFiniteStateError(ArithmeticError):
+    """A state or output became NaN or infinite during a step.
+
+    Parameters
+    ----------
+    time : float
+        Simulation time at which it was detected, in s.
+    variable : str
+        Name of the offending variable.
+    value : float
+        The non-finite value (or the last finite one, when ``detail`` says why it overflowed).
+    detail : str, optional
+        What failed, e.g. the arithmetic error raised while integrating.
+    """
+
+    def __init__(self, time, variable, value, detail=""):
+        self.time = time
+        self.variable = variable
+        self.value = value
+        self.detail = detail
+        message = f"non-finite {variable} = {value!r} at t = {time:.9g} s"
+        super().__init__(f"{message} ({detail})" if detail else message)
+
+
+def require(condition, name, value, allowed):
+    """Raise :class:`ParameterError` unless ``condition`` holds."""
+    if not condition:
+        raise ParameterError(name, value, allowed)
+
+
+def require_finite(name, value):
+    """Raise :class:`ParameterError` unless ``value`` is a finite real number."""
+    try:
+        ok = value == value and abs(value) != float("inf")
+    except TypeError:
+        ok = False
+    if not ok or isinstance(value, bool):
+        raise ParameterError(name, value, "a finite real number")
