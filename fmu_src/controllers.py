@@ -387,6 +387,7 @@ class NeuralLaw(SampledDataLaw):
         self.W = [[0.0] * n, [0.0] * n]
         self.V = [initial_input_weights(p.seed1, n), initial_input_weights(p.seed2, n)]
         self.psi = [0.0, 0.0]
+        self._cache = None
 
     def _joint_signals(self, x, i):
         """``(e, s, z, a, S, S')`` of joint ``i`` (0 or 1)."""
@@ -396,16 +397,29 @@ class NeuralLaw(SampledDataLaw):
         s = ed + lam * e
         nu = -x[8 + i] + lam * ed
         z = (x[0], x[1], x[2], x[3], nu, 1.0)
-        V = self.V[i]
-        n = len(V[0])
-        a = [sum(z[j] * V[j][k] for j in range(N_NET_INPUTS)) for k in range(n)]
+        z0, z1, z2, z3, z4, z5 = z
+        a = [z0 * v0 + z1 * v1 + z2 * v2 + z3 * v3 + z4 * v4 + z5 * v5
+             for v0, v1, v2, v3, v4, v5 in zip(*self.V[i])]
         S = [sigmoid(ak) for ak in a]
         dS = [sk * (1.0 - sk) for sk in S]
         return e, s, z, a, S, dS
 
-    def _joint_output(self, x, i):
+    def _signals(self, x):
+        """Both joints' signals for inputs ``x``, computed once per communication point.
+
+        :meth:`output` and :meth:`update` of the same point see the same inputs and states;
+        the cache is keyed on both and dropped when the states change.
+        """
+        cache = self._cache
+        if cache is not None and cache[0] == x:
+            return cache[1]
+        signals = (self._joint_signals(x, 0), self._joint_signals(x, 1))
+        self._cache = (x, signals)
+        return signals
+
+    def _joint_output(self, signals, i):
         c = self._joints[i]
-        e, s, z, a, S, dS = self._joint_signals(x, i)
+        e, s, z, a, S, dS = signals[i]
         if abs(s) < c["c_s"]:
             return e, s, c["k1"] * s
         W = self.W[i]
@@ -417,8 +431,9 @@ class NeuralLaw(SampledDataLaw):
         return e, s, alpha
 
     def output(self, x):
-        e1, s1, alpha1 = self._joint_output(x, 0)
-        e2, s2, alpha2 = self._joint_output(x, 1)
+        signals = self._signals(x)
+        e1, s1, alpha1 = self._joint_output(signals, 0)
+        e2, s2, alpha2 = self._joint_output(signals, 1)
         w1 = math.sqrt(sum(w * w for w in self.W[0]))
         w2 = math.sqrt(sum(w * w for w in self.W[1]))
         return -alpha1, -alpha2, e1, e2, s1, s2, w1, w2, self.psi[0], self.psi[1]
@@ -426,16 +441,19 @@ class NeuralLaw(SampledDataLaw):
     def update(self, x, step):
         p = self.params
         gw, gv, sw, sv = p.Gamma_w, p.Gamma_v, p.sigma_w, p.sigma_v
+        signals = self._signals(x)
+        self._cache = None
         for i in (0, 1):
             c = self._joints[i]
-            e, s, z, a, S, dS = self._joint_signals(x, i)
+            e, s, z, a, S, dS = signals[i]
             if abs(s) < c["c_s"]:
                 continue
             W, V, psi = self.W[i], self.V[i], self.psi[i]
             self.W[i] = [wk + step * gw * ((sk - dk * ak) * s - sw * wk)
                          for wk, sk, dk, ak in zip(W, S, dS, a)]
-            self.V[i] = [[vjk + step * gv * (z[j] * W[k] * dS[k] * s - sv * vjk) for k, vjk in enumerate(V[j])]
-                         for j in range(N_NET_INPUTS)]
+            ws = [wk * dk * s for wk, dk in zip(W, dS)]
+            self.V[i] = [[vjk + step * gv * (zj * wsk - sv * vjk) for vjk, wsk in zip(row, ws)]
+                         for zj, row in zip(z, V)]
             self.psi[i] = psi + step * c["gamma0"] * (s * math.tanh(s / c["eta"]) - c["sigma"] * psi)
         self.steps += 1
 
@@ -444,6 +462,7 @@ class NeuralLaw(SampledDataLaw):
                 "V": [[list(row) for row in v] for v in self.V], "psi": list(self.psi)}
 
     def set_state(self, state):
+        self._cache = None
         self.steps = state["steps"]
         self.W = [[float(w) for w in ws] for ws in state["W"]]
         self.V = [[[float(v) for v in row] for row in vs] for vs in state["V"]]
