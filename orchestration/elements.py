@@ -1,0 +1,367 @@
+"""Connection elements: functions applied to a signal on its way from an output to an input.
+
+Each connection of a scenario carries a chain of elements (possibly empty); the master
+calls them in order at every communication point, ``value = element(t, value)``. The
+contract every element implements (see :class:`ConnectionElement`):
+
+- ``__call__(t, value) -> value``: called exactly once per communication point
+  ``t = start + k*H`` [s], with consecutive ``k``; ``value`` is a float in the unit of
+  the signal. Stateful elements record ``value`` as part of their history.
+- ``reset()``: back to the state before the first call.
+- ``get_state()`` / ``set_state(state)``: a copy of the full internal state (saved and
+  restored together with the FMUs' states by the master).
+- ``stateful``: class flag, ``True`` when the output depends on past inputs.
+
+Elements are created by name through a registry (:func:`make_element`), which also
+accepts a class; :func:`register_element` adds new types.
+"""
+
+from __future__ import annotations
+
+import inspect
+import math
+from typing import Any, Callable, ClassVar, Mapping
+
+from .errors import ElementError
+
+__all__ = [
+    "ConnectionElement",
+    "TransportDelay",
+    "DeadZoneElement",
+    "Gain",
+    "Saturation",
+    "ELEMENTS",
+    "register_element",
+    "element_class",
+    "element_parameters",
+    "make_element",
+]
+
+ELEMENTS: dict[str, type] = {}
+"""Registry: element type name (as written in scenario files) -> class."""
+
+_GRID_ARGUMENTS = ("start", "step")
+
+
+def register_element(name: str) -> Callable[[type], type]:
+    """Class decorator: register a connection element under ``name``."""
+
+    def decorate(cls: type) -> type:
+        ELEMENTS[name] = cls
+        cls.type_name = name
+        return cls
+
+    return decorate
+
+
+def element_class(kind) -> type:
+    """Resolve an element type given by registry name or as a class.
+
+    Raises
+    ------
+    KeyError
+        If ``kind`` is a string not in the registry (the message lists the names).
+    """
+    if isinstance(kind, type):
+        return kind
+    try:
+        return ELEMENTS[kind]
+    except (KeyError, TypeError):
+        raise KeyError(
+            f"unknown element type {kind!r}; allowed: {', '.join(sorted(ELEMENTS))}"
+        ) from None
+
+
+def element_parameters(kind) -> tuple[dict[str, Any], tuple[str, ...]]:
+    """The parameters an element type accepts in a scenario file.
+
+    Returns
+    -------
+    (dict, tuple)
+        Optional parameters with their defaults, and the names of the required ones.
+        The communication grid (``start``, ``step``) is supplied by the master, not
+        by the user.
+    """
+    signature = inspect.signature(element_class(kind).__init__)
+    optional: dict[str, Any] = {}
+    required = []
+    for name, p in list(signature.parameters.items())[1:]:
+        if name in _GRID_ARGUMENTS or p.kind in (p.VAR_KEYWORD, p.VAR_POSITIONAL):
+            continue
+        if p.default is p.empty:
+            required.append(name)
+        else:
+            optional[name] = p.default
+    return optional, tuple(required)
+
+
+def make_element(kind, parameters: Mapping[str, Any] | None = None, *,
+                 start: float = 0.0, step: float | None = None, label: str = ""):
+    """Create a connection element.
+
+    Parameters
+    ----------
+    kind : str or type
+        Registry name (``"delay"``, ``"deadzone"``, ``"gain"``, ``"saturation"``) or
+        an element class.
+    parameters : mapping, optional
+        The element's parameters (as in the scenario file).
+    start, step : float
+        Communication grid [s]: start time and step ``H``, for elements that need it.
+    label : str, optional
+        Where the element sits (e.g. ``"plant.q1 -> plant.q1_del"``), used in its
+        error messages.
+
+    Raises
+    ------
+    KeyError
+        Unknown element type or parameter (the message lists what is allowed).
+    TypeError, ValueError
+        Missing parameter or invalid value.
+    """
+    cls = element_class(kind)
+    parameters = dict(parameters or {})
+    optional, required = element_parameters(cls)
+    unknown = sorted(set(parameters) - set(optional) - set(required))
+    if unknown:
+        allowed = ", ".join(list(required) + list(optional)) or "none"
+        raise KeyError(f"element {cls.type_name!r} has no parameter {unknown[0]!r}; "
+                       f"allowed: {allowed}")
+    missing = [name for name in required if name not in parameters]
+    if missing:
+        raise TypeError(f"element {cls.type_name!r} needs parameter {missing[0]!r}")
+    names = inspect.signature(cls.__init__).parameters
+    grid = {"start": start, "step": step}
+    parameters.update({k: v for k, v in grid.items() if k in names})
+    element = cls(**parameters)
+    element.label = label
+    return element
+
+
+def _number(name: str, value, *, positive: bool = False, nonnegative: bool = False) -> float:
+    if isinstance(value, bool) or not isinstance(value, (int, float)):
+        raise TypeError(f"{name} must be a number, got {value!r}")
+    value = float(value)
+    if not math.isfinite(value):
+        raise ValueError(f"{name} must be finite, got {value!r}")
+    if positive and not value > 0.0:
+        raise ValueError(f"{name} must be > 0, got {value!r}")
+    if nonnegative and not value >= 0.0:
+        raise ValueError(f"{name} must be >= 0, got {value!r}")
+    return value
+
+
+class ConnectionElement:
+    """Base class and contract of connection elements.
+
+    Subclasses implement ``__call__(t, value)``; stateful ones set ``stateful = True``
+    and override :meth:`reset`, :meth:`get_state` and :meth:`set_state`. Constructor
+    keyword arguments are the element's scenario parameters; the arguments ``start``
+    and ``step`` (if present) receive the communication grid [s].
+    """
+
+    stateful: ClassVar[bool] = False
+    type_name: ClassVar[str] = "element"
+    label: str = ""
+
+    def __call__(self, t: float, value: float) -> float:  # pragma: no cover - abstract
+        raise NotImplementedError
+
+    def reset(self) -> None:
+        """Return to the state before the first call (no-op for stateless elements)."""
+
+    def get_state(self) -> Any:
+        """A copy of the internal state (``None`` for stateless elements)."""
+        return None
+
+    def set_state(self, state: Any) -> None:
+        """Restore a state from :meth:`get_state`."""
+
+    def __repr__(self) -> str:
+        return f"<{type(self).__name__} {self.label}>"
+
+
+@register_element("delay")
+class TransportDelay(ConnectionElement):
+    """Transport delay ``y(t) = x(t - tau(t))`` on the communication grid.
+
+    The history holds the values delivered at the communication points
+    ``t_j = start + j*H``; the delayed value is interpolated linearly between the two
+    samples around ``t - tau(t)``, found by index arithmetic (O(1), no search). Before
+    the first sample the initial function is constant: ``initial`` if given, else the
+    first value delivered. Memory is a ring buffer of ``ceil(max_delay/H) + 2`` floats.
+
+    Parameters
+    ----------
+    tau : float or str
+        Delay [s]: a constant, or an expression of ``t`` [s] (safe arithmetic, see
+        :func:`fmu_src.expressions.compile_expression`), e.g. ``"0.2*(1.1 + sin(t))"``.
+    max_delay : float
+        Upper bound of ``tau`` [s]; sizes the history. ``tau(t)`` outside
+        ``[0, max_delay]`` raises :class:`~orchestration.errors.ElementError`.
+    initial : float, optional
+        Value of the constant initial function (default: the first value delivered).
+    start, step : float
+        Communication grid [s], supplied by the master.
+
+    Notes
+    -----
+    A delay sampled at the communication points and held over the step differs from
+    the plant's internal delay (interpolated at every RK4 stage) by O(H): that is the
+    coupling error the ``paper-external-delay`` scenario measures.
+    """
+
+    stateful = True
+
+    def __init__(self, tau, max_delay, initial=None, *, start=0.0, step=None):
+        self.max_delay = _number("max_delay", max_delay, nonnegative=True)
+        self.step = _number("step", step, positive=True)
+        self.start = _number("start", start)
+        self.initial = None if initial is None else _number("initial", initial)
+        if isinstance(tau, str):
+            from fmu_src.expressions import compile_expression
+
+            self.tau_text = tau
+            self._tau = compile_expression(tau, ("t",))
+            self._constant = None
+        else:
+            value = _number("tau", tau)
+            self.tau_text = repr(value)
+            self._tau = lambda t, value=value: value
+            self._constant = value
+            self._check_tau(self.start, value)
+        self.capacity = int(math.ceil(self.max_delay / self.step - 1e-9)) + 2
+        self.reset()
+
+    def tau(self, t: float) -> float:
+        """The delay at time ``t`` [s], in s."""
+        return float(self._tau(t))
+
+    def _check_tau(self, t: float, tau: float) -> None:
+        if not 0.0 <= tau <= self.max_delay * (1.0 + 1e-12):
+            where = f" on {self.label}" if self.label else ""
+            raise ElementError(
+                f"delay{where}: tau(t) = {tau!r} s at t = {t:.9g} s is outside "
+                f"[0, max_delay = {self.max_delay!r} s]"
+            )
+
+    def reset(self) -> None:
+        self._buffer = [0.0] * self.capacity
+        self._first = -1  # grid index of the first sample; -1 before any call
+        self._last = -1
+        self._phi = self.initial
+
+    def __call__(self, t: float, value: float) -> float:
+        step = self.step
+        k = int((t - self.start) / step + 0.5)
+        buffer = self._buffer
+        cap = self.capacity
+        last = self._last
+        if last < 0:
+            self._first = k
+            if self._phi is None:
+                self._phi = value
+        elif k != last + 1 and k != last:
+            raise ElementError(f"delay on {self.label}: called at grid index {k} after "
+                               f"{last}; communication points must be consecutive")
+        buffer[k % cap] = value
+        self._last = k
+        tau = self._constant
+        if tau is None:
+            tau = self._tau(t)
+            if not 0.0 <= tau <= self.max_delay:
+                self._check_tau(t, tau)
+        s = k - tau / step
+        j = math.floor(s)
+        first = self._first
+        if j < first:
+            return self._phi
+        x0 = buffer[j % cap]
+        frac = s - j
+        if frac == 0.0:
+            return x0
+        return x0 + frac * (buffer[(j + 1) % cap] - x0)
+
+    def get_state(self) -> dict:
+        return {"buffer": list(self._buffer), "first": self._first, "last": self._last,
+                "phi": self._phi}
+
+    def set_state(self, state: dict) -> None:
+        self._buffer = list(state["buffer"])
+        self._first = state["first"]
+        self._last = state["last"]
+        self._phi = state["phi"]
+
+
+@register_element("deadzone")
+class DeadZoneElement(ConnectionElement):
+    """Dead-zone nonlinearity of one channel (MODEL.md section 2).
+
+    ``u = g_r(v)`` (default ``k_r*(v - b_r)``) for ``v >= b_r``, ``0`` inside
+    ``(b_l, b_r)``, ``g_l(v)`` (default ``k_l*(v - b_l)``) for ``v <= b_l``.
+
+    Parameters
+    ----------
+    b_l, b_r : float
+        Break points [N.m], ``b_l < 0 < b_r``.
+    k_l, k_r : float
+        Slopes of the linear branches [-], ``> 0``.
+    g_l, g_r : str, optional
+        Nonlinear branches as expressions of ``v`` (empty: linear), checked for
+        ``g(b) = 0`` by the core.
+    """
+
+    def __init__(self, b_l, b_r, k_l, k_r, g_l="", g_r=""):
+        from fmu_src.deadzone import DeadZoneChannel
+
+        self.channel = DeadZoneChannel(
+            _number("b_l", b_l), _number("b_r", b_r), _number("k_l", k_l),
+            _number("k_r", k_r), g_l, g_r,
+        )
+        self.channel.validate("")
+        self._channel = self.channel
+
+    def __call__(self, t: float, value: float) -> float:
+        return self._channel(value)
+
+
+@register_element("gain")
+class Gain(ConnectionElement):
+    """Multiply by a constant: ``y = k * x``.
+
+    Parameters
+    ----------
+    k : float
+        The gain (unit: output unit per input unit).
+    """
+
+    def __init__(self, k):
+        self.k = _number("k", k)
+
+    def __call__(self, t: float, value: float) -> float:
+        return self.k * value
+
+
+@register_element("saturation")
+class Saturation(ConnectionElement):
+    """Clip to ``[lower, upper]`` (same unit as the signal).
+
+    Parameters
+    ----------
+    lower, upper : float
+        Bounds, ``lower < upper``; either may be ``-inf`` / ``inf`` in code (not in
+        TOML, which the scenario validator keeps finite).
+    """
+
+    def __init__(self, lower, upper):
+        self.lower = float(lower)
+        self.upper = float(upper)
+        if isinstance(lower, bool) or isinstance(upper, bool) or not self.lower < self.upper:
+            raise ValueError(f"saturation needs lower < upper, got {lower!r}, {upper!r}")
+
+    def __call__(self, t: float, value: float) -> float:
+        lower = self.lower
+        if value < lower:
+            return lower
+        upper = self.upper
+        return upper if value > upper else value

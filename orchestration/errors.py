@@ -1,0 +1,85 @@
+"""Exceptions raised by the orchestrator.
+
+Two kinds of failure reach the user: a scenario that cannot be accepted
+(:class:`ScenarioError`, raised at load time, before any FMU is instantiated) and a
+simulation that fails while running (:class:`SimulationError`, raised by the one
+choke point that calls FMUs, or by a connection element).
+"""
+
+from __future__ import annotations
+
+__all__ = ["ScenarioError", "SimulationError", "ElementError", "AlgebraicLoopError"]
+
+
+class ScenarioError(ValueError):
+    """A scenario file (or an override) is invalid.
+
+    Parameters
+    ----------
+    source : str
+        File (or ``"--set"`` / ``"<scenario>"``) the offending value came from.
+    key : str
+        Dotted key path of the offending value, e.g. ``"connection[2].to"``.
+    problem : str
+        What is wrong and what is allowed.
+    """
+
+    def __init__(self, source: str, key: str, problem: str):
+        self.source = str(source)
+        self.key = key
+        self.problem = problem
+        where = f"{self.source}: [{key}]" if key else f"{self.source}:"
+        super().__init__(f"{where} {problem}")
+
+
+class SimulationError(RuntimeError):
+    """A co-simulation failed while running.
+
+    Parameters
+    ----------
+    instance : str
+        Name of the component instance (or connection) that failed.
+    function : str
+        FMI function (e.g. ``"fmi2DoStep"``) or operation that failed.
+    time : float or None
+        Communication time of the failure [s]; ``None`` before initialization.
+    detail : str, optional
+        Further explanation, e.g. the last log message of the FMU.
+    """
+
+    def __init__(self, instance: str, function: str, time: float | None, detail: str = ""):
+        self.instance = instance
+        self.function = function
+        self.time = time
+        self.detail = detail
+        when = "before initialization" if time is None else f"at t = {time:.9g} s"
+        message = f"{instance}: {function} failed {when}"
+        if detail:
+            message += f": {detail}"
+        super().__init__(message)
+
+
+class ElementError(ValueError):
+    """A connection element received or produced a value it cannot handle.
+
+    Raised by elements inside the master loop (e.g. a delay ``tau(t)`` outside
+    ``[0, max_delay]``); the master re-raises it as a :class:`SimulationError`
+    naming the connection.
+    """
+
+
+class AlgebraicLoopError(ValueError):
+    """The connection graph contains a cycle of direct feed-through.
+
+    Parameters
+    ----------
+    loop : sequence of str
+        The variables on the cycle, ``"instance.variable"``, in signal order, the
+        first repeated at the end.
+    """
+
+    def __init__(self, loop):
+        self.loop = tuple(loop)
+        super().__init__(
+            "algebraic loop (cycle of direct feed-through): " + " -> ".join(self.loop)
+        )

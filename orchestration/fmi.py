@@ -1,0 +1,475 @@
+"""The one place that calls FMUs: :class:`FmuSlave`, an FMI 2.0 co-simulation instance.
+
+Every FMI function of every FMU in a co-simulation is called from this module and its
+status is checked here, nowhere else: a status of Discard, Error or Fatal raises
+:class:`~orchestration.errors.SimulationError` naming the instance, the FMI function, the
+communication time and the last messages the FMU logged. Warnings are kept in the
+instance's log.
+
+The hot path (reading outputs, setting inputs, ``fmi2DoStep``) calls the raw ctypes
+functions of the shared library with preallocated ctypes arrays of value references and
+values, one pair per *connection group* bound once before the run
+(:meth:`FmuSlave.bind_outputs`, :meth:`FmuSlave.bind_inputs`); fmpy's convenience wrappers
+(which build new ctypes arrays on every call) are not used in the loop.
+
+The slave interface the master relies on (any object providing it works, see
+:mod:`orchestration.master`): ``name``, ``inputs``, ``outputs``, ``feedthrough``,
+``initialize(start, stop)``, ``bind_outputs(names, buffer)``, ``bind_inputs(names,
+buffer)``, ``do_step(t, h)``, ``get_state()``, ``set_state(state)``,
+``free_state(state)``, ``terminate()``, ``close()``.
+"""
+
+from __future__ import annotations
+
+import collections
+import ctypes
+import math
+import shutil
+from ctypes import byref, c_char_p, c_double, c_int, c_size_t, c_uint, c_void_p
+from pathlib import Path
+from typing import Any, Callable, Mapping
+
+from fmpy import calloc, extract, free, read_model_description
+from fmpy.fmi2 import (
+    FMU2Slave,
+    fmi2CallbackFreeMemoryTYPE,
+    fmi2CallbackAllocateMemoryTYPE,
+    fmi2CallbackFunctions,
+    fmi2CallbackLoggerTYPE,
+    fmi2CoSimulation,
+)
+
+from .errors import SimulationError
+
+__all__ = [
+    "FmuSlave",
+    "SimulationError",
+    "coerce_start_value",
+    "feedthrough_of",
+    "model_description",
+]
+
+_STATUS = ("OK", "Warning", "Discard", "Error", "Fatal", "Pending")
+_LOG_LENGTH = 50
+
+_model_descriptions: dict[Path, Any] = {}
+
+
+def model_description(path) -> Any:
+    """Read (and cache) the model description of an FMU.
+
+    Parameters
+    ----------
+    path : str or pathlib.Path
+        The ``.fmu`` file.
+
+    Returns
+    -------
+    fmpy.model_description.ModelDescription
+    """
+    key = Path(path).resolve()
+    md = _model_descriptions.get(key)
+    if md is None:
+        md = read_model_description(str(key), validate=False)
+        _model_descriptions[key] = md
+    return md
+
+
+def feedthrough_of(md) -> dict[str, tuple[str, ...]]:
+    """Direct feed-through of every output, from ``ModelStructure/Outputs``.
+
+    Parameters
+    ----------
+    md : fmpy.model_description.ModelDescription
+
+    Returns
+    -------
+    dict of str to tuple of str
+        Output name -> names of the inputs it depends on directly. An output whose
+        ``dependencies`` attribute is absent depends on every input (FMI 2.0, 5.2.4);
+        an empty attribute means no direct feed-through.
+    """
+    inputs = tuple(v.name for v in md.modelVariables if v.causality == "input")
+    result = {v.name: inputs for v in md.modelVariables if v.causality == "output"}
+    for unknown in md.outputs:
+        deps = unknown.dependencies
+        if deps is not None:
+            result[unknown.variable.name] = tuple(
+                d.name for d in deps if d.causality == "input"
+            )
+    return result
+
+
+def coerce_start_value(variable, value):
+    """Check a parameter value against its declared FMI type and convert it.
+
+    Parameters
+    ----------
+    variable : fmpy.model_description.ModelVariable
+        The variable (its ``type`` is Real, Integer, Boolean, String or Enumeration).
+    value : float, int, bool or str
+        The value from a scenario file or an override.
+
+    Returns
+    -------
+    float, int, bool or str
+        The value converted to the Python type of the FMI type.
+
+    Raises
+    ------
+    TypeError
+        If the value does not fit the type (e.g. a string for a Real, a non-finite
+        number, a float for an Integer).
+    """
+    kind = variable.type
+    if kind == "Real":
+        if isinstance(value, bool) or not isinstance(value, (int, float)):
+            raise TypeError(f"expects a Real (a number), got {value!r}")
+        value = float(value)
+        if not math.isfinite(value):
+            raise TypeError(f"expects a finite Real, got {value!r}")
+        return value
+    if kind in ("Integer", "Enumeration"):
+        if isinstance(value, float) and value.is_integer():
+            value = int(value)
+        if isinstance(value, bool) or not isinstance(value, int):
+            raise TypeError(f"expects an {kind} (a whole number), got {value!r}")
+        return value
+    if kind == "Boolean":
+        if not isinstance(value, bool):
+            raise TypeError(f"expects a Boolean (true or false), got {value!r}")
+        return value
+    if kind == "String":
+        if not isinstance(value, str):
+            raise TypeError(f"expects a String, got {value!r}")
+        return value
+    raise TypeError(f"has type {kind}, which cannot be set")
+
+
+class FmuSlave:
+    """One instance of an FMI 2.0 co-simulation FMU, loaded through fmpy.
+
+    Parameters
+    ----------
+    path : str or pathlib.Path
+        The ``.fmu`` file.
+    name : str
+        Instance name (used in every error message).
+    parameters : mapping of str to value, optional
+        Start values set after instantiation, before initialization. Checked here
+        against the model description (unknown names and type mismatches raise
+        ``KeyError`` / ``TypeError``).
+    logging_on : bool, optional
+        Passed to ``fmi2Instantiate``; the messages are kept in :attr:`log`.
+
+    Notes
+    -----
+    Lifecycle, in order: construction (reads the model description, no FMU code runs),
+    :meth:`initialize` (extract, load, instantiate, set parameters, initialize),
+    :meth:`bind_outputs` / :meth:`bind_inputs`, then any number of :meth:`do_step`,
+    then :meth:`terminate` and :meth:`close` (always; also after an error).
+    """
+
+    def __init__(self, path, name: str, parameters: Mapping[str, Any] | None = None,
+                 *, logging_on: bool = False):
+        self.path = Path(path)
+        self.name = name
+        self.model_description = md = model_description(self.path)
+        if md.coSimulation is None:
+            raise TypeError(f"{self.path} does not support FMI 2.0 co-simulation")
+        self.model_identifier = md.coSimulation.modelIdentifier
+        self.variables = {v.name: v for v in md.modelVariables}
+        self.inputs = tuple(v.name for v in md.modelVariables if v.causality == "input")
+        self.outputs = tuple(v.name for v in md.modelVariables if v.causality == "output")
+        self.feedthrough = feedthrough_of(md)
+        self.parameters = {}
+        for key, value in (parameters or {}).items():
+            self.parameters[key] = self._check_parameter(key, value)
+        self.log: collections.deque = collections.deque(maxlen=_LOG_LENGTH)
+        self._logging_on = logging_on
+        self._unzipdir: str | None = None
+        self._fmu: FMU2Slave | None = None
+        self._component: c_void_p | None = None
+        self._initialized = False
+        self._states: list[c_void_p] = []
+
+    # -- parameters ---------------------------------------------------------------------
+
+    def _check_parameter(self, key: str, value):
+        variable = self.variables.get(key)
+        if variable is None or variable.causality != "parameter":
+            allowed = ", ".join(
+                v.name for v in self.model_description.modelVariables
+                if v.causality == "parameter"
+            )
+            raise KeyError(
+                f"{self.model_identifier} has no parameter {key!r}; parameters are: {allowed}"
+            )
+        try:
+            return coerce_start_value(variable, value)
+        except TypeError as exc:
+            raise TypeError(f"parameter {key!r} of {self.model_identifier} {exc}") from None
+
+    # -- the choke point ----------------------------------------------------------------
+
+    def _status(self, function: str, time: float | None, status: int) -> None:
+        """Handle a non-OK status: keep warnings, raise for anything worse."""
+        if status == 1:
+            self.log.append(("Warning", f"{function} returned Warning"))
+            return
+        label = _STATUS[status] if 0 <= status < len(_STATUS) else f"illegal status {status}"
+        errors = [m for s, m in self.log if s in ("Error", "Fatal", "Discard", "Warning")]
+        detail = f"status {label}"
+        if errors:
+            detail += "; FMU log: " + " | ".join(errors[-3:])
+        raise SimulationError(self.name, function, time, detail)
+
+    def _call(self, function: str, time: float | None, *args) -> None:
+        """Call one FMI function (lifecycle, not the hot path) and check its status."""
+        status = self._fmu._functions[function](*args)
+        if status:
+            self._status(function, time, status)
+
+    def _logger(self, env, instance_name, status, category, message) -> None:
+        text = message.decode("utf-8", "replace") if message else ""
+        label = _STATUS[status] if 0 <= status < len(_STATUS) else str(status)
+        self.log.append((label, text))
+
+    # -- lifecycle ----------------------------------------------------------------------
+
+    def initialize(self, start: float, stop: float | None = None) -> None:
+        """Instantiate the FMU, set its parameters and run its initialization.
+
+        Parameters
+        ----------
+        start : float
+            Start time of the experiment [s].
+        stop : float, optional
+            Stop time of the experiment [s] (declared to the FMU).
+        """
+        md = self.model_description
+        self._unzipdir = extract(str(self.path))
+        try:
+            self._fmu = FMU2Slave(
+                guid=md.guid,
+                unzipDirectory=self._unzipdir,
+                modelIdentifier=self.model_identifier,
+                instanceName=self.name,
+            )
+        except Exception as exc:
+            raise SimulationError(self.name, "load shared library", None, str(exc)) from exc
+        callbacks = fmi2CallbackFunctions()
+        callbacks.logger = fmi2CallbackLoggerTYPE(self._logger)
+        from fmpy.logging import addLoggerProxy  # loads a native helper: import late
+
+        callbacks.allocateMemory = fmi2CallbackAllocateMemoryTYPE(calloc)
+        callbacks.freeMemory = fmi2CallbackFreeMemoryTYPE(free)
+        addLoggerProxy(byref(callbacks))
+        self._callbacks = callbacks
+        resources = Path(self._unzipdir, "resources").as_uri()
+        ptr = self._fmu._functions["fmi2Instantiate"](
+            self.name.encode(), fmi2CoSimulation, md.guid.encode(), resources.encode(),
+            byref(callbacks), 0, 1 if self._logging_on else 0,
+        )
+        if not ptr:
+            raise SimulationError(self.name, "fmi2Instantiate", None,
+                                  "returned NULL" + self._log_tail())
+        self._component = c = c_void_p(ptr)
+        self._fmu.component = c
+        self._set_start_values(start)
+        self._call("fmi2SetupExperiment", start, c, 0, 0.0, start,
+                   0 if stop is None else 1, 0.0 if stop is None else float(stop))
+        self._call("fmi2EnterInitializationMode", start, c)
+        self._call("fmi2ExitInitializationMode", start, c)
+        self._initialized = True
+        self._bind_do_step()
+
+    def _log_tail(self) -> str:
+        return ("; FMU log: " + " | ".join(m for _, m in list(self.log)[-3:])) if self.log else ""
+
+    def _set_start_values(self, time: float) -> None:
+        c = self._component
+        for key, value in self.parameters.items():
+            variable = self.variables[key]
+            vr = (c_uint * 1)(variable.valueReference)
+            kind = variable.type
+            if kind == "Real":
+                self._call("fmi2SetReal", time, c, vr, 1, (c_double * 1)(value))
+            elif kind in ("Integer", "Enumeration"):
+                self._call("fmi2SetInteger", time, c, vr, 1, (c_int * 1)(value))
+            elif kind == "Boolean":
+                self._call("fmi2SetBoolean", time, c, vr, 1, (c_int * 1)(1 if value else 0))
+            else:
+                self._call("fmi2SetString", time, c, vr, 1, (c_char_p * 1)(value.encode()))
+
+    def _bind_do_step(self) -> None:
+        raw = self._fmu._functions["fmi2DoStep"]
+        c = self._component
+        status_of = self._status
+
+        def do_step(t: float, h: float) -> None:
+            status = raw(c, t, h, 1)
+            if status:
+                status_of("fmi2DoStep", t, status)
+
+        self.do_step = do_step
+
+    def do_step(self, t: float, h: float) -> None:  # replaced per instance by _bind_do_step
+        """Advance the FMU from ``t`` to ``t + h`` [s] (``fmi2DoStep``)."""
+        raise SimulationError(self.name, "fmi2DoStep", t, "instance not initialized")
+
+    def terminate(self) -> None:
+        """Call ``fmi2Terminate`` (once, if initialized)."""
+        if self._initialized:
+            self._initialized = False
+            self._call("fmi2Terminate", None, self._component)
+
+    def close(self) -> None:
+        """Free the instance and its states, unload the library, delete the extraction."""
+        fmu = self._fmu
+        if fmu is not None:
+            self._fmu = None
+            try:
+                if self._component is not None:
+                    for state in self._states:
+                        fmu._functions["fmi2FreeFMUstate"](self._component, byref(state))
+                    self._states.clear()
+                    fmu._functions["fmi2FreeInstance"](self._component)
+                    self._component = None
+                fmu.freeLibrary()
+            except Exception:  # pragma: no cover - best effort clean-up
+                pass
+        if self._unzipdir is not None:
+            shutil.rmtree(self._unzipdir, ignore_errors=True)
+            self._unzipdir = None
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc) -> None:
+        try:
+            if exc[0] is None:
+                self.terminate()
+        finally:
+            self.close()
+
+    # -- connection groups (hot path) ---------------------------------------------------
+
+    def _value_references(self, names, causalities) -> ctypes.Array:
+        refs = []
+        for name in names:
+            variable = self.variables.get(name)
+            if variable is None or variable.causality not in causalities:
+                raise KeyError(f"{self.name} ({self.model_identifier}) has no "
+                               f"{'/'.join(causalities)} {name!r}")
+            if variable.type != "Real":
+                raise TypeError(f"{self.name}.{name} is {variable.type}; only Real "
+                                "variables can be connected")
+            refs.append(variable.valueReference)
+        return (c_uint * len(refs))(*refs)
+
+    def bind_outputs(self, names, buffer) -> Callable[[float], None]:
+        """Bind a group of Real variables to read into ``buffer`` in one call.
+
+        Parameters
+        ----------
+        names : sequence of str
+            Output (or other readable Real) variable names.
+        buffer : ctypes array of c_double
+            Preallocated, ``len(names)`` long; filled in place by each call.
+
+        Returns
+        -------
+        callable
+            ``read(t)``: one ``fmi2GetReal`` at communication time ``t`` [s] (used only
+            in error messages).
+        """
+        n = len(names)
+        vrs = self._value_references(names, ("output", "local", "parameter",
+                                             "calculatedParameter", "input"))
+        raw = self._fmu._functions["fmi2GetReal"]
+        c = self._component
+        status_of = self._status
+
+        def read(t: float) -> None:
+            status = raw(c, vrs, n, buffer)
+            if status:
+                status_of("fmi2GetReal", t, status)
+
+        return read
+
+    def bind_inputs(self, names, buffer) -> Callable[[float], None]:
+        """Bind a group of Real inputs to be set from ``buffer`` in one call.
+
+        Parameters
+        ----------
+        names : sequence of str
+            Input variable names.
+        buffer : ctypes array of c_double
+            Preallocated, ``len(names)`` long; the master fills it before each call.
+
+        Returns
+        -------
+        callable
+            ``write(t)``: one ``fmi2SetReal`` at communication time ``t`` [s].
+        """
+        n = len(names)
+        vrs = self._value_references(names, ("input",))
+        raw = self._fmu._functions["fmi2SetReal"]
+        c = self._component
+        status_of = self._status
+
+        def write(t: float) -> None:
+            status = raw(c, vrs, n, buffer)
+            if status:
+                status_of("fmi2SetReal", t, status)
+
+        return write
+
+    def get_real(self, names, time: float | None = None) -> list[float]:
+        """Read Real variables (slow path: diagnostics and tests)."""
+        buffer = (c_double * len(names))()
+        self.bind_outputs(names, buffer)(time)
+        return list(buffer)
+
+    # -- FMU state ----------------------------------------------------------------------
+
+    def get_state(self) -> c_void_p:
+        """Save the FMU state (``fmi2GetFMUstate``); free it with :meth:`free_state`."""
+        state = c_void_p()
+        self._call("fmi2GetFMUstate", None, self._component, byref(state))
+        self._states.append(state)
+        return state
+
+    def set_state(self, state: c_void_p) -> None:
+        """Restore a state saved by :meth:`get_state` (``fmi2SetFMUstate``)."""
+        self._call("fmi2SetFMUstate", None, self._component, state)
+
+    def free_state(self, state: c_void_p) -> None:
+        """Release a state saved by :meth:`get_state` (``fmi2FreeFMUstate``)."""
+        for i, held in enumerate(self._states):
+            if held is state:
+                del self._states[i]
+                self._call("fmi2FreeFMUstate", None, self._component, byref(state))
+                return
+
+    def serialize_state(self, state: c_void_p) -> bytes:
+        """Serialize a saved state to bytes (``fmi2SerializeFMUstate``)."""
+        size = c_size_t()
+        c = self._component
+        self._call("fmi2SerializedFMUstateSize", None, c, state, byref(size))
+        data = ctypes.create_string_buffer(size.value)
+        self._call("fmi2SerializeFMUstate", None, c, state, data, size)
+        return data.raw
+
+    def deserialize_state(self, data: bytes) -> c_void_p:
+        """Turn bytes from :meth:`serialize_state` into a state for :meth:`set_state`."""
+        state = c_void_p()
+        buffer = ctypes.create_string_buffer(data, len(data))
+        self._call("fmi2DeSerializeFMUstate", None, self._component, buffer, len(data),
+                   byref(state))
+        self._states.append(state)
+        return state
+
+    def __repr__(self) -> str:
+        return f"FmuSlave({self.name!r}, {self.model_identifier}, {str(self.path)!r})"

@@ -1,0 +1,480 @@
+"""The co-simulation master: one loop, two coupling algorithms.
+
+Roles (after libcosim): a *slave* is one model instance (an :class:`~orchestration.fmi.FmuSlave`
+or any object with the same interface, e.g. a mock built from plain Python in the tests);
+a *connection* carries an output to an input through a chain of connection elements
+(:mod:`orchestration.elements`); an *algorithm* decides the order in which inputs are set
+and outputs are read at a communication point; the :class:`CoSimulation` owns them all,
+runs the one master loop and records into preallocated numpy arrays.
+
+Semantics at the communication point ``t_k = start + k*H`` (``k`` an integer counter;
+MODEL.md section 7), for both algorithms:
+
+1. the schedule of the algorithm runs: it reads outputs and sets inputs (elements applied
+   on the way, once per connection per point);
+2. every value read or delivered at ``t_k`` is recorded (row ``k``);
+3. every slave does ``doStep(t_k, H)`` (skipped at the final point ``t_N = stop``).
+
+Gauss-Seidel first reads every output without direct feed-through (states at ``t_k``),
+then, for each slave in the topological order of the feed-through graph, sets its
+inputs and reads its outputs that depend on them. A controller thus sees
+``q(t_k)`` and the plant receives ``u(t_k) = dz(law(q(t_k), ...))``: no artificial delay.
+Jacobi reads every output first (a controller's output is then computed from the inputs
+it received at ``t_{k-1}``), then sets every input: the one-step-delayed variant.
+
+Slave interface (what the master calls, in this order): ``name``, ``inputs``,
+``outputs``, ``feedthrough`` (output -> inputs it depends on), ``initialize(start,
+stop)``, ``bind_outputs(names, buffer) -> read(t)``, ``bind_inputs(names, buffer) ->
+write(t)`` (``buffer`` a ctypes ``c_double`` array the master owns), ``do_step(t, h)``,
+``get_state()``, ``set_state(state)``, ``free_state(state)``, ``terminate()``,
+``close()``.
+"""
+
+from __future__ import annotations
+
+import ctypes
+import time as _time
+from dataclasses import dataclass, field
+from typing import Any, Callable, ClassVar, Iterable, Sequence
+
+import numpy as np
+
+from .errors import ElementError, SimulationError
+from .graph import gauss_seidel_order
+from .results import SimulationResult
+
+__all__ = [
+    "Connection",
+    "CoSimulation",
+    "CoSimulationState",
+    "GaussSeidel",
+    "Jacobi",
+    "ALGORITHMS",
+    "algorithm_class",
+]
+
+Progress = Callable[[int, int], None]
+
+
+@dataclass(frozen=True)
+class Connection:
+    """A signal from an output to an input, through a chain of elements.
+
+    Parameters
+    ----------
+    source : str
+        ``"instance.output"``.
+    target : str
+        ``"instance.input"``.
+    elements : tuple
+        Connection elements applied in order (see :mod:`orchestration.elements`).
+    """
+
+    source: str
+    target: str
+    elements: tuple = ()
+
+    @property
+    def edge(self) -> tuple[str, str, str, str]:
+        src, out = self.source.split(".", 1)
+        dst, inp = self.target.split(".", 1)
+        return src, out, dst, inp
+
+    def __str__(self) -> str:
+        return f"{self.source} -> {self.target}"
+
+
+class Algorithm:
+    """Base class of coupling algorithms.
+
+    An algorithm turns the connection graph into a *schedule*: a list of operations
+    ``("read", instance, outputs)`` and ``("set", instance)`` executed in order at every
+    communication point. Implementers override :meth:`schedule`.
+    """
+
+    name: ClassVar[str] = "algorithm"
+
+    def schedule(self, slaves: Sequence[Any], connections: Sequence[Connection],
+                 needed: dict[str, list[str]]) -> list[tuple]:  # pragma: no cover
+        """Operations for one communication point.
+
+        Parameters
+        ----------
+        slaves : sequence
+            The slaves, in declaration order.
+        connections : sequence of Connection
+        needed : dict
+            Instance -> outputs that must be read (connected or recorded), in order.
+        """
+        raise NotImplementedError
+
+
+class GaussSeidel(Algorithm):
+    """Sequential coupling in the topological order of direct feed-through."""
+
+    name = "gauss-seidel"
+
+    def order(self, slaves, connections) -> list[str]:
+        """Instance names upstream first (raises ``AlgebraicLoopError`` on a loop)."""
+        return gauss_seidel_order([s.name for s in slaves],
+                                  {s.name: s.feedthrough for s in slaves},
+                                  [c.edge for c in connections])
+
+    def schedule(self, slaves, connections, needed):
+        by_name = {s.name: s for s in slaves}
+        ops: list[tuple] = []
+        for s in slaves:
+            free = [o for o in needed[s.name] if not s.feedthrough.get(o)]
+            if free:
+                ops.append(("read", s.name, free))
+        for name in self.order(slaves, connections):
+            s = by_name[name]
+            ops.append(("set", name))
+            direct = [o for o in needed[name] if s.feedthrough.get(o)]
+            if direct:
+                ops.append(("read", name, direct))
+        return ops
+
+
+class Jacobi(Algorithm):
+    """Parallel coupling: all outputs of ``t_k`` are read, then all inputs are set."""
+
+    name = "jacobi"
+
+    def schedule(self, slaves, connections, needed):
+        ops: list[tuple] = [("read", s.name, list(needed[s.name]))
+                            for s in slaves if needed[s.name]]
+        ops += [("set", s.name) for s in slaves]
+        return ops
+
+
+ALGORITHMS: dict[str, type] = {"gauss-seidel": GaussSeidel, "jacobi": Jacobi}
+"""Registry: master name (as in ``[simulation] master``) -> algorithm class."""
+
+
+def algorithm_class(kind) -> type:
+    """Resolve a coupling algorithm by name or class."""
+    if isinstance(kind, type):
+        return kind
+    try:
+        return ALGORITHMS[kind]
+    except (KeyError, TypeError):
+        raise KeyError(f"unknown master {kind!r}; allowed: {', '.join(ALGORITHMS)}") from None
+
+
+@dataclass
+class CoSimulationState:
+    """A saved state of the whole co-simulation (slaves, elements, counter, values)."""
+
+    k: int
+    slave_states: dict[str, Any]
+    element_states: list[Any]
+    frame: np.ndarray
+    owner: "CoSimulation" = field(repr=False)
+
+    def free(self) -> None:
+        """Release the slaves' saved states (FMU memory)."""
+        for name, state in self.slave_states.items():
+            self.owner.slave(name).free_state(state)
+        self.slave_states = {}
+
+
+class CoSimulation:
+    """Slaves, connections, an algorithm and the one master loop.
+
+    Parameters
+    ----------
+    slaves : sequence
+        Objects with the slave interface (module docstring), distinct ``name``.
+    connections : sequence of Connection
+        Each input is the target of at most one connection.
+    start, stop, step : float
+        Communication grid [s]: ``t_k = start + k*step`` for ``k = 0 .. N``, with
+        ``N = round((stop - start) / step)``.
+    algorithm : str, type or Algorithm, optional
+        ``"gauss-seidel"`` (default) or ``"jacobi"``, or an instance / class.
+    record : sequence of str, optional
+        Columns to record, ``"instance.variable"``: outputs, or connected inputs (the
+        value delivered by the connection). Default: every output of every slave and
+        every connected input.
+
+    Notes
+    -----
+    Lifecycle guarantee: :meth:`initialize` (slaves initialized in declaration order,
+    elements reset, buffers bound), then :meth:`advance` / :meth:`run`, then
+    :meth:`close` (always; :meth:`run` called on a fresh object does all three).
+    """
+
+    def __init__(self, slaves: Sequence[Any], connections: Sequence[Connection], *,
+                 start: float, stop: float, step: float, algorithm="gauss-seidel",
+                 record: Sequence[str] | None = None, metadata: dict | None = None):
+        self.slaves = list(slaves)
+        self._by_name = {s.name: s for s in self.slaves}
+        if len(self._by_name) != len(self.slaves):
+            raise ValueError("slave names must be distinct")
+        self.connections = list(connections)
+        self.start, self.stop, self.step = float(start), float(stop), float(step)
+        if not self.step > 0 or not self.stop >= self.start:
+            raise ValueError("need step > 0 and stop >= start")
+        self.n_steps = int(round((self.stop - self.start) / self.step))
+        if abs(self.start + self.n_steps * self.step - self.stop) > 1e-9 * max(1.0, abs(self.stop)):
+            raise ValueError(f"(stop - start) = {self.stop - self.start!r} s is not a "
+                             f"whole number of steps H = {self.step!r} s")
+        if isinstance(algorithm, Algorithm):
+            self.algorithm = algorithm
+        else:
+            self.algorithm = algorithm_class(algorithm)()
+        self.metadata = dict(metadata or {})
+        self._check_connections()
+        connected = [c.target for c in self.connections]
+        if record is None:
+            record = [f"{s.name}.{o}" for s in self.slaves for o in s.outputs] + connected
+        self.record = list(dict.fromkeys(record))
+        for name in self.record:
+            inst, _, var = name.partition(".")
+            s = self._by_name.get(inst)
+            if s is None or (var not in s.outputs and name not in connected):
+                raise ValueError(f"cannot record {name!r}: not an output nor a connected input")
+        self.k = 0
+        self._initialized = False
+        self._closed = False
+
+    def slave(self, name: str):
+        """The slave called ``name``."""
+        return self._by_name[name]
+
+    def _check_connections(self) -> None:
+        targets = set()
+        for c in self.connections:
+            src, out, dst, inp = c.edge
+            if src not in self._by_name or out not in self._by_name[src].outputs:
+                raise ValueError(f"connection {c}: no output {c.source!r}")
+            if dst not in self._by_name or inp not in self._by_name[dst].inputs:
+                raise ValueError(f"connection {c}: no input {c.target!r}")
+            if c.target in targets:
+                raise ValueError(f"input {c.target!r} is connected twice")
+            targets.add(c.target)
+
+    # -- set-up --------------------------------------------------------------------------
+
+    def initialize(self) -> None:
+        """Initialize the slaves, reset the elements, lay out buffers and the schedule."""
+        if self._initialized:
+            return
+        for s in self.slaves:
+            s.initialize(self.start, self.stop)
+        self._initialized = True
+        for c in self.connections:
+            for element in c.elements:
+                element.reset()
+        self._build()
+
+    def _build(self) -> None:
+        recorded = set(self.record)
+        needed: dict[str, list[str]] = {}
+        for s in self.slaves:
+            wanted = {c.edge[1] for c in self.connections if c.edge[0] == s.name}
+            needed[s.name] = [o for o in s.outputs
+                              if o in wanted or f"{s.name}.{o}" in recorded]
+        ops = self.algorithm.schedule(self.slaves, self.connections, needed)
+        self.schedule = ops
+
+        # Frame layout: one contiguous block per read group and per input group.
+        columns: list[str] = []
+        groups: list[tuple] = []
+        for op in ops:
+            if op[0] == "read":
+                groups.append(("read", op[1], list(op[2]), len(columns)))
+                columns += [f"{op[1]}.{o}" for o in op[2]]
+        inputs_of: dict[str, list[Connection]] = {s.name: [] for s in self.slaves}
+        for c in self.connections:
+            inputs_of[c.edge[2]].append(c)
+        input_offset: dict[str, int] = {}
+        for s in self.slaves:
+            input_offset[s.name] = len(columns)
+            columns += [c.target for c in inputs_of[s.name]]
+        self.columns = columns
+        index = {name: j for j, name in enumerate(columns)}
+        self._frame = frame = np.zeros(max(1, len(columns)))
+        view = (ctypes.c_double * len(frame)).from_buffer(frame)
+        self._view = view
+
+        def block(offset: int, n: int):
+            return (ctypes.c_double * n).from_buffer(frame, offset * 8)
+
+        readers = {}
+        for _, name, outs, offset in groups:
+            readers[(name, tuple(outs))] = self._by_name[name].bind_outputs(
+                outs, block(offset, len(outs)))
+        actions: list[Callable[[float], None]] = []
+        for op in ops:
+            if op[0] == "read":
+                actions.append(readers[(op[1], tuple(op[2]))])
+                continue
+            conns = inputs_of[op[1]]
+            if not conns:
+                continue
+            write = self._by_name[op[1]].bind_inputs(
+                [c.edge[3] for c in conns], block(input_offset[op[1]], len(conns)))
+            plain = [(index[c.source], index[c.target]) for c in conns if not c.elements]
+            shaped = [(index[c.source], index[c.target], tuple(c.elements))
+                      for c in conns if c.elements]
+            actions.append(_make_setter(view, plain, shaped, write))
+        self._actions = actions
+        self._steppers = [s.do_step for s in self.slaves]
+        self._elements = [e for c in self.connections for e in c.elements]
+        self._record_index = np.array([index[name] for name in self.record], dtype=np.intp)
+        self._data = np.zeros((self.n_steps + 1, len(frame)))
+
+    # -- the master loop -----------------------------------------------------------------
+
+    def advance(self, k_end: int | None = None, progress: Progress | None = None) -> None:
+        """Run communication points ``k .. k_end - 1`` (schedule, record, doStep).
+
+        Parameters
+        ----------
+        k_end : int, optional
+            Stop before this step index (default ``N``: up to ``stop``).
+        progress : callable, optional
+            ``progress(k, N)``, called about a hundred times per run.
+        """
+        self.initialize()
+        n = self.n_steps
+        k_end = n if k_end is None else min(int(k_end), n)
+        start, h = self.start, self.step
+        actions, steppers = self._actions, self._steppers
+        data, frame = self._data, self._frame
+        every = max(1, n // 100)
+        next_report = (self.k // every + 1) * every if progress else k_end + 1
+        k = self.k
+        t = start + k * h
+        try:
+            while k < k_end:
+                t = start + k * h
+                for act in actions:
+                    act(t)
+                data[k] = frame
+                for do_step in steppers:
+                    do_step(t, h)
+                k += 1
+                if k >= next_report:
+                    progress(k, n)
+                    next_report += every
+        except ElementError as exc:
+            raise SimulationError("connection element", "__call__", t, str(exc)) from exc
+        finally:
+            self.k = k
+
+    def finish(self) -> None:
+        """Evaluate and record the final communication point ``t_N = stop`` (no doStep)."""
+        if self.k != self.n_steps:
+            raise RuntimeError(f"finish() at step {self.k} of {self.n_steps}")
+        t = self.start + self.n_steps * self.step
+        try:
+            for act in self._actions:
+                act(t)
+        except ElementError as exc:
+            raise SimulationError("connection element", "__call__", t, str(exc)) from exc
+        self._data[self.n_steps] = self._frame
+
+    def result(self, rows: int | None = None, wall_time: float = 0.0) -> SimulationResult:
+        """The recorded columns so far (``rows`` first rows, default all reached)."""
+        rows = (self.k + 1 if self.k == self.n_steps else self.k) if rows is None else rows
+        time = self.start + np.arange(rows) * self.step
+        values = self._data[:rows][:, self._record_index]
+        return SimulationResult(time, tuple(self.record), np.ascontiguousarray(values),
+                                wall_time, dict(self.metadata))
+
+    def run(self, progress: Progress | None = None) -> SimulationResult:
+        """Initialize, simulate ``start .. stop``, terminate and close; return the result."""
+        tic = _time.perf_counter()
+        try:
+            self.initialize()
+            self.advance(progress=progress)
+            self.finish()
+            self.terminate()
+        finally:
+            self.close()
+        wall = _time.perf_counter() - tic
+        return self.result(wall_time=wall)
+
+    # -- state ---------------------------------------------------------------------------
+
+    def save_state(self) -> CoSimulationState:
+        """Save every slave's and element's state and the step counter."""
+        self.initialize()
+        return CoSimulationState(
+            k=self.k,
+            slave_states={s.name: s.get_state() for s in self.slaves},
+            element_states=[e.get_state() for e in self._elements],
+            frame=self._frame.copy(),
+            owner=self,
+        )
+
+    def restore_state(self, state: CoSimulationState) -> None:
+        """Return to a state from :meth:`save_state` (later recorded rows are rerun)."""
+        for s in self.slaves:
+            s.set_state(state.slave_states[s.name])
+        for e, es in zip(self._elements, state.element_states):
+            e.set_state(es)
+        self._frame[:] = state.frame
+        self.k = state.k
+
+    # -- tear-down -----------------------------------------------------------------------
+
+    def terminate(self) -> None:
+        """Terminate every slave (``fmi2Terminate``)."""
+        for s in self.slaves:
+            s.terminate()
+
+    def close(self) -> None:
+        """Free every slave (always safe to call, also after an error)."""
+        if self._closed:
+            return
+        self._closed = True
+        errors = []
+        for s in self.slaves:
+            try:
+                s.close()
+            except Exception as exc:  # pragma: no cover - best effort clean-up
+                errors.append(exc)
+        if errors:
+            raise errors[0]
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.close()
+
+
+def _make_setter(view, plain: list[tuple[int, int]], shaped: list[tuple], write):
+    """One 'set inputs' action: transfer values (elements applied) then one write."""
+    if not shaped:
+        if len(plain) == 1:
+            (i, j), = plain
+
+            def set_plain_one(t: float) -> None:
+                view[j] = view[i]
+                write(t)
+
+            return set_plain_one
+
+        def set_plain(t: float) -> None:
+            for i, j in plain:
+                view[j] = view[i]
+            write(t)
+
+        return set_plain
+
+    def set_inputs(t: float) -> None:
+        for i, j in plain:
+            view[j] = view[i]
+        for i, j, chain in shaped:
+            value = view[i]
+            for element in chain:
+                value = element(t, value)
+            view[j] = value
+        write(t)
+
+    return set_inputs

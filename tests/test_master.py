@@ -1,0 +1,120 @@
+"""The master loop and its coupling algorithms, on mock slaves (no FMUs)."""
+
+import numpy as np
+import pytest
+
+from mock_slaves import MockSlave, counter, integrator, passthrough
+from orchestration.elements import Gain, make_element
+from orchestration.errors import AlgebraicLoopError, SimulationError
+from orchestration.master import Connection, CoSimulation, GaussSeidel
+
+
+def chain(log=None, algorithm="gauss-seidel", stop=1.0, step=0.1, elements=()):
+    # Declared downstream first, so that the order must come from the graph.
+    slaves = [integrator(log=log), passthrough(log=log), counter(log=log)]
+    conns = [Connection("src.y", "mid.u"), Connection("mid.y", "sink.u", tuple(elements))]
+    return CoSimulation(slaves, conns, start=0.0, stop=stop, step=step, algorithm=algorithm)
+
+
+def test_gauss_seidel_order_follows_feedthrough():
+    sim = chain()
+    order = GaussSeidel().order(sim.slaves, sim.connections)
+    assert order.index("src") < order.index("mid") < order.index("sink")
+
+
+def test_gauss_seidel_sets_inputs_before_reading_feedthrough_outputs():
+    log = []
+    sim = chain(log=log, stop=0.2)
+    sim.run()
+    first = [e for e in log if e[2] == 0.0]
+    assert first.index(("set", "mid", 0.0)) < first.index(("get", "mid", 0.0))
+    assert first.index(("get", "src", 0.0)) < first.index(("set", "mid", 0.0))
+    # every doStep at t_k after every exchange at t_k
+    last_exchange = max(i for i, e in enumerate(first) if e[0] != "step")
+    assert all(e[0] == "step" for e in first[last_exchange + 1:])
+
+
+def test_gauss_seidel_has_no_artificial_delay():
+    res = chain().run()
+    np.testing.assert_array_equal(res["mid.y"], res["src.y"])
+    np.testing.assert_array_equal(res["src.y"], np.arange(11.0))
+    np.testing.assert_array_equal(res["sink.u"], res["mid.y"])
+
+
+def test_jacobi_delays_feedthrough_by_one_step():
+    res = chain(algorithm="jacobi").run()
+    # mid.y(t_k) is computed from the input it received at t_{k-1} (0 at k = 0)
+    np.testing.assert_array_equal(res["mid.y"][1:], res["src.y"][:-1])
+    assert res["mid.y"][0] == 0.0
+
+
+def test_time_from_integer_counter():
+    res = chain(stop=1.0, step=0.1).run()
+    np.testing.assert_array_equal(res.time, np.arange(11) * 0.1)
+    assert res.time[-1] == 1.0
+
+
+def test_elements_applied_on_connection_and_delivered_value_recorded():
+    res = chain(elements=(Gain(3.0),)).run()
+    np.testing.assert_array_equal(res["sink.u"], 3.0 * res["mid.y"])
+    # sink integrates 3*k*h by explicit Euler
+    k = np.arange(11)
+    np.testing.assert_allclose(res["sink.x"], 0.1 * 3.0 * k * (k - 1) / 2, rtol=1e-12)
+
+
+def test_algebraic_loop_refused_and_named():
+    a = passthrough("a")
+    b = passthrough("b")
+    sim = CoSimulation([a, b], [Connection("a.y", "b.u"), Connection("b.y", "a.u")],
+                       start=0, stop=1, step=0.5)
+    with pytest.raises(AlgebraicLoopError) as info:
+        sim.run()
+    assert "a.y -> b.u -> b.y -> a.u -> a.y" in str(info.value)
+    assert a.closed and b.closed
+
+
+def test_loop_through_state_is_not_algebraic():
+    # integrator has no feed-through: the loop sink -> mid -> sink is fine
+    sim = CoSimulation([integrator(), passthrough(gain=-1.0)],
+                       [Connection("sink.x", "mid.u"), Connection("mid.y", "sink.u")],
+                       start=0, stop=1, step=0.5)
+    sim.run()
+
+
+def test_input_connected_twice_refused():
+    with pytest.raises(ValueError, match="connected twice"):
+        CoSimulation([counter("a"), counter("b"), integrator()],
+                     [Connection("a.y", "sink.u"), Connection("b.y", "sink.u")],
+                     start=0, stop=1, step=0.5)
+
+
+def test_save_and_restore_state_reproduces_the_run():
+    delay = make_element("delay", {"tau": 0.25, "max_delay": 0.3}, start=0.0, step=0.1)
+    sim = chain(stop=2.0, elements=(delay,))
+    sim.initialize()
+    sim.advance(7)
+    state = sim.save_state()
+    sim.advance()
+    sim.finish()
+    first = sim.result()
+    sim.restore_state(state)
+    assert sim.k == 7
+    sim.advance()
+    sim.finish()
+    second = sim.result()
+    np.testing.assert_array_equal(first.values, second.values)
+    sim.close()
+
+
+def test_element_error_becomes_simulation_error_with_time():
+    delay = make_element("delay", {"tau": "t", "max_delay": 0.5}, start=0.0, step=0.1,
+                         label="mid.y -> sink.u")
+    with pytest.raises(SimulationError, match=r"t = 0\.6 s.*mid\.y -> sink\.u"):
+        chain(elements=(delay,)).run()
+
+
+def test_progress_callback():
+    calls = []
+    chain(stop=10.0, step=0.01).run(progress=lambda k, n: calls.append((k, n)))
+    assert calls[-1] == (1000, 1000)
+    assert 90 <= len(calls) <= 101
