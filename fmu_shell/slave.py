@@ -386,6 +386,7 @@ class AdcosimSlave(Fmi2Slave):
             "t_base": self._t_base,
             "h": self._h,
             "n": self._n,
+            "built": self._built_parameters is not None,
             "core": _copy_json(self._core_state()) if self._built_parameters is not None else None,
         }
 
@@ -401,8 +402,9 @@ class AdcosimSlave(Fmi2Slave):
             raise ValueError(f"FMU state holds {len(values)} values, {self.modelName} has {len(self._store)}")
         self._store[:] = values
         self._t_base, self._h, self._n = state["t_base"], state["h"], state["n"]
-        if state["core"] is not None:
+        if state["built"]:
             self._ensure_built()
+        if state["core"] is not None:
             try:
                 self._set_core_state(_copy_json(state["core"]))
             except Exception as exc:
