@@ -296,7 +296,9 @@ class AdcosimSlave(Fmi2Slave):
         try:
             self._step(t, step_size)
         except NonFiniteStateError as exc:
-            self.log(f"t={exc.time!r}, variable {exc.variable}, value {exc.value!r}", Fmi2Status.error)
+            detail = getattr(exc, "detail", "")
+            self.log(f"t={exc.time!r}, variable {exc.variable}, value {exc.value!r}"
+                     + (f" ({detail})" if detail else ""), Fmi2Status.error)
             self._dirty = True
             return False
         except Exception as exc:
