@@ -1,0 +1,81 @@
+"""Benchmark: co-simulation of ``paper`` (20 s, H = 1 ms) against the monolithic reference.
+
+Both run in the same process, alternately, ``--repeat`` times; the best wall time of each
+is reported, with their ratio (target <= 1.5) and the largest difference between the two
+results (the Gauss-Seidel co-simulation should equal the reference to round-off).
+
+Usage::
+
+    python benchmarks/bench_cosim.py [--fmu-dir build/fmus] [--stop 20] [--repeat 3]
+                                     [--scenario paper] [--profile]
+
+Builds the FMUs into a temporary directory when ``--fmu-dir`` holds none.
+"""
+
+from __future__ import annotations
+
+import argparse
+import cProfile
+import json
+import pstats
+import sys
+import tempfile
+import time
+
+from orchestration.execution import build_cosimulation
+from orchestration.monolithic import run_monolithic
+from orchestration.scenario import DEFAULT_FMU_DIR, find_fmus, load_scenario
+
+
+def main(argv=None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--fmu-dir", default=str(DEFAULT_FMU_DIR))
+    parser.add_argument("--scenario", default="paper")
+    parser.add_argument("--stop", type=float, default=20.0, help="stop time [s]")
+    parser.add_argument("--step", type=float, default=1e-3, help="communication step [s]")
+    parser.add_argument("--repeat", type=int, default=3)
+    parser.add_argument("--profile", action="store_true", help="cProfile one co-simulation")
+    args = parser.parse_args(argv)
+
+    fmus = find_fmus(args.fmu_dir)
+    if len(fmus) < 6:
+        from orchestration.build import build_fmus
+
+        fmus = build_fmus(tempfile.mkdtemp(prefix="adcosim-bench-"))
+    overrides = [f"simulation.stop={args.stop!r}", f"simulation.step={args.step!r}"]
+    scenario = load_scenario(args.scenario, overrides, fmus=fmus)
+
+    cosim_times, mono_times = [], []
+    cosim = mono = None
+    for _ in range(args.repeat):
+        tic = time.perf_counter()
+        cosim = build_cosimulation(scenario).run()
+        cosim_times.append(time.perf_counter() - tic)
+        tic = time.perf_counter()
+        mono = run_monolithic(scenario)
+        mono_times.append(time.perf_counter() - tic)
+    diff = max(cosim.max_abs_difference(mono).values())
+    report = {
+        "scenario": scenario.name,
+        "stop_s": args.stop,
+        "step_s": args.step,
+        "cosim_wall_s": min(cosim_times),
+        "monolithic_wall_s": min(mono_times),
+        "ratio": min(cosim_times) / min(mono_times),
+        "max_abs_difference": diff,
+        "targets": {"ratio<=1.5": min(cosim_times) / min(mono_times) <= 1.5,
+                    "cosim_wall<2s": min(cosim_times) < 2.0},
+    }
+    print(json.dumps(report, indent=2))
+    if args.profile:
+        sim = build_cosimulation(scenario)
+        sim.initialize()
+        profiler = cProfile.Profile()
+        profiler.runcall(sim.advance)
+        sim.close()
+        pstats.Stats(profiler, stream=sys.stderr).sort_stats("tottime").print_stats(20)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
