@@ -314,8 +314,14 @@ class AdcosimSlave(Fmi2Slave):
     def _refresh_outputs(self):
         if not self._initialized:
             self._ensure_built()
+        try:
+            values = self._outputs(self.time)
+        except Exception as exc:
+            self.log(f"t={self.time!r}: cannot evaluate the outputs: {exc!r}", Fmi2Status.error)
+            _keep_alive_through_runtime_cleanup(self)
+            raise
         store = self._store
-        for vr, value in zip(self._output_vr_list, self._outputs(self.time)):
+        for vr, value in zip(self._output_vr_list, values):
             store[vr] = value
         self._dirty = False
 
