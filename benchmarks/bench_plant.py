@@ -21,7 +21,6 @@ Without ``--fmu`` the Manipulator FMU is built into a temporary directory.
 """
 
 import argparse
-import ctypes
 import sys
 import tempfile
 import time

@@ -41,7 +41,6 @@ What the shell does, and the pythonfmu 0.7 behaviour it is built around:
 
 import ctypes
 import json
-import math
 from xml.etree.ElementTree import SubElement
 
 from pythonfmu import Fmi2Causality, Fmi2Slave, Fmi2Variability, Integer, Real, String
@@ -412,6 +411,8 @@ class AdcosimSlave(Fmi2Slave):
         self._t_base, self._h, self._n = state["t_base"], state["h"], state["n"]
         if state["built"]:
             self._ensure_built()
+        else:
+            self._built_parameters = None  # a state from before initialization: rebuild then
         if state["core"] is not None:
             try:
                 self._set_core_state(_copy_json(state["core"]))
@@ -462,10 +463,3 @@ class AdcosimSlave(Fmi2Slave):
 
 def _sub(parent, tag, **attrib):
     return SubElement(parent, tag, attrib)
-
-
-def check_finite(t, names, values):
-    """Raise :class:`NonFiniteStateError` for the first non-finite value (helper for slaves)."""
-    for name, value in zip(names, values):
-        if not math.isfinite(value):
-            raise NonFiniteStateError(t, name, value)

@@ -188,6 +188,17 @@ def test_state_round_trip_reproduces_the_continuation_bit_for_bit(cls):
     assert run(fresh, 400, 200) == reference
 
 
+def test_state_from_before_initialization_restarts_the_model():
+    slave = AdaptiveController(instance_name="x")
+    slave.setup_experiment(0.0)
+    early = slave._get_fmu_state()
+    slave.exit_initialization_mode()
+    first = run(slave, 0, 100)
+    slave._set_fmu_state(early)
+    slave.exit_initialization_mode()
+    assert run(slave, 0, 100) == first
+
+
 def test_state_restores_parameters_too():
     a = make(PDController, Kp1=1.0)
     state = json.loads(PDController._fmu_state_to_bytes(a._get_fmu_state()))
