@@ -17,7 +17,7 @@ import sys
 import tempfile
 from pathlib import Path
 
-__all__ = ["FMU_SCRIPTS", "BuildError", "build_fmu", "build_fmus", "main_build"]
+__all__ = ["FMU_SCRIPTS", "FMU_OPTIONS", "BuildError", "build_fmu", "build_fmus", "main_build"]
 
 _ROOT = Path(__file__).resolve().parent.parent
 
@@ -35,7 +35,11 @@ PROJECT_PACKAGES = (_ROOT / "fmu_src", _ROOT / "fmu_shell")
 """Packages copied into every FMU's ``resources/``."""
 
 BUILD_OPTIONS = {"canGetAndSetFMUstate": True, "canSerializeFMUstate": True}
-"""pythonfmu model options (the ``handle-state`` and ``serialize-state`` switches)."""
+"""pythonfmu model options of every FMU (the ``handle-state`` and ``serialize-state`` switches)."""
+
+FMU_OPTIONS = {"Manipulator": {"canHandleVariableCommunicationStepSize": False}}
+"""Per-FMU options: the plant fixes its internal RK4 grid at the first step, so later steps
+must be multiples of it (it refuses others); the other FMUs take any step."""
 
 
 class BuildError(RuntimeError):
@@ -92,7 +96,8 @@ def build_fmu(name: str, out_dir="build/fmus") -> Path:
     saved_module = sys.modules.get(script.stem)
     try:
         try:
-            FmuBuilder.build_FMU(script, dest=tmp, project_files=PROJECT_PACKAGES, **BUILD_OPTIONS)
+            options = {**BUILD_OPTIONS, **FMU_OPTIONS.get(name, {})}
+            FmuBuilder.build_FMU(script, dest=tmp, project_files=PROJECT_PACKAGES, **options)
         except Exception as exc:
             raise BuildError(name, [f"pythonfmu: {exc!r}"]) from exc
         finally:
