@@ -302,13 +302,26 @@ class FmuSlave:
             else:
                 self._call("fmi2SetString", time, c, vr, 1, (c_char_p * 1)(value.encode()))
 
+    def _raw(self, function: str):
+        """A fresh ctypes pointer to ``function`` without argument conversion.
+
+        fmpy's function objects carry ``argtypes``, whose per-call conversion of arrays
+        costs about 0.6 us; the hot path passes ready ctypes objects instead.
+        """
+        raw = self._fmu.dll[function]
+        raw.argtypes = None
+        raw.restype = c_int
+        return raw
+
     def _bind_do_step(self) -> None:
-        raw = self._fmu._functions["fmi2DoStep"]
+        raw = self._raw("fmi2DoStep")
         c = self._component
         status_of = self._status
+        real = c_double
+        no_set_prior = c_int(1)
 
         def do_step(t: float, h: float) -> None:
-            status = raw(c, t, h, 1)
+            status = raw(c, real(t), real(h), no_set_prior)
             if status:
                 status_of("fmi2DoStep", t, status)
 
@@ -384,10 +397,10 @@ class FmuSlave:
             ``read(t)``: one ``fmi2GetReal`` at communication time ``t`` [s] (used only
             in error messages).
         """
-        n = len(names)
+        n = c_size_t(len(names))
         vrs = self._value_references(names, ("output", "local", "parameter",
                                              "calculatedParameter", "input"))
-        raw = self._fmu._functions["fmi2GetReal"]
+        raw = self._raw("fmi2GetReal")
         c = self._component
         status_of = self._status
 
@@ -413,9 +426,9 @@ class FmuSlave:
         callable
             ``write(t)``: one ``fmi2SetReal`` at communication time ``t`` [s].
         """
-        n = len(names)
+        n = c_size_t(len(names))
         vrs = self._value_references(names, ("input",))
-        raw = self._fmu._functions["fmi2SetReal"]
+        raw = self._raw("fmi2SetReal")
         c = self._component
         status_of = self._status
 

@@ -121,18 +121,27 @@ class GaussSeidel(Algorithm):
                                   [c.edge for c in connections])
 
     def schedule(self, slaves, connections, needed):
-        by_name = {s.name: s for s in slaves}
-        ops: list[tuple] = []
+        order = self.order(slaves, connections)
+        position = {name: i for i, name in enumerate(order)}
+        consumers: dict[tuple[str, str], set[str]] = {}
+        for c in connections:
+            src, out, dst, _ = c.edge
+            consumers.setdefault((src, out), set()).add(dst)
+        early: dict[str, list[str]] = {}
+        late: dict[str, list[str]] = {}
         for s in slaves:
-            free = [o for o in needed[s.name] if not s.feedthrough.get(o)]
-            if free:
-                ops.append(("read", s.name, free))
-        for name in self.order(slaves, connections):
-            s = by_name[name]
+            for o in needed[s.name]:
+                # An output without feed-through is read before any input is set only if
+                # a slave at or before this one in the order consumes it; otherwise it is
+                # read with the slave's other outputs, in one call (one evaluation).
+                first = not s.feedthrough.get(o) and any(
+                    position[d] <= position[s.name] for d in consumers.get((s.name, o), ()))
+                (early if first else late).setdefault(s.name, []).append(o)
+        ops: list[tuple] = [("read", s.name, early[s.name]) for s in slaves if s.name in early]
+        for name in order:
             ops.append(("set", name))
-            direct = [o for o in needed[name] if s.feedthrough.get(o)]
-            if direct:
-                ops.append(("read", name, direct))
+            if name in late:
+                ops.append(("read", name, late[name]))
         return ops
 
 
@@ -319,7 +328,7 @@ class CoSimulation:
             plain = [(index[c.source], index[c.target]) for c in conns if not c.elements]
             shaped = [(index[c.source], index[c.target], tuple(c.elements))
                       for c in conns if c.elements]
-            actions.append(_make_setter(view, plain, shaped, write))
+            actions.append(_make_setter(frame, view, plain, shaped, write))
         self._actions = actions
         self._steppers = [s.do_step for s in self.slaves]
         self._elements = [e for c in self.connections for e in c.elements]
@@ -343,7 +352,10 @@ class CoSimulation:
         k_end = n if k_end is None else min(int(k_end), n)
         start, h = self.start, self.step
         actions, steppers = self._actions, self._steppers
-        data, frame = self._data, self._frame
+        memmove = ctypes.memmove
+        row_bytes = self._frame.nbytes
+        row0 = self._data.ctypes.data
+        frame_address = self._frame.ctypes.data
         every = max(1, n // 100)
         next_report = (self.k // every + 1) * every if progress else k_end + 1
         k = self.k
@@ -353,7 +365,7 @@ class CoSimulation:
                 t = start + k * h
                 for act in actions:
                     act(t)
-                data[k] = frame
+                memmove(row0 + k * row_bytes, frame_address, row_bytes)  # data[k] = frame
                 for do_step in steppers:
                     do_step(t, h)
                 k += 1
@@ -448,28 +460,37 @@ class CoSimulation:
         self.close()
 
 
-def _make_setter(view, plain: list[tuple[int, int]], shaped: list[tuple], write):
-    """One 'set inputs' action: transfer values (elements applied) then one write."""
+def _make_setter(frame: np.ndarray, view, plain: list[tuple[int, int]], shaped: list[tuple],
+                 write):
+    """One 'set inputs' action: transfer values (elements applied) then one write.
+
+    Plain connections (no elements) are copied by one numpy fancy-index assignment;
+    connections with elements go value by value through their chain.
+    """
+    src = np.array([i for i, _ in plain], dtype=np.intp)
+    dst = np.array([j for _, j in plain], dtype=np.intp)
     if not shaped:
-        if len(plain) == 1:
-            (i, j), = plain
-
-            def set_plain_one(t: float) -> None:
-                view[j] = view[i]
-                write(t)
-
-            return set_plain_one
 
         def set_plain(t: float) -> None:
-            for i, j in plain:
-                view[j] = view[i]
+            frame[dst] = frame[src]
             write(t)
 
         return set_plain
 
+    if not plain:
+
+        def set_shaped(t: float) -> None:
+            for i, j, chain in shaped:
+                value = view[i]
+                for element in chain:
+                    value = element(t, value)
+                view[j] = value
+            write(t)
+
+        return set_shaped
+
     def set_inputs(t: float) -> None:
-        for i, j in plain:
-            view[j] = view[i]
+        frame[dst] = frame[src]
         for i, j, chain in shaped:
             value = view[i]
             for element in chain:
