@@ -242,6 +242,9 @@ class ManipulatorPlant:
         h = self.h
         accel = self._accel
         u = (float(u[0]), float(u[1]))
+        for name, value in zip(("u1", "u2"), u):
+            if not math.isfinite(value):
+                raise NonFiniteStateError(self.time, name, value, "input torque")
         x = self.state
         k0 = self.steps
         t0 = self.t0
@@ -275,7 +278,8 @@ class ManipulatorPlant:
             except (ValueError, OverflowError, ZeroDivisionError) as exc:
                 name = max(zip(x, STATE_NAMES), key=lambda pair: abs(pair[0]))[1]
                 raise NonFiniteStateError(t, name, x[STATE_NAMES.index(name)],
-                                          f"{exc} while integrating the step from this time") from None
+                                          f"the state diverged ({exc}) in the step from this time;"
+                                          " the largest component is named") from None
             _check_finite(x, t + h)
             if push is not None:
                 push(x)

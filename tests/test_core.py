@@ -249,7 +249,7 @@ def test_plant_non_finite_state_is_reported():
     plant = ManipulatorPlant()
     with pytest.raises(NonFiniteStateError) as info:
         plant.do_step(1e-3, (float("nan"), 0.0))
-    assert info.value.variable in ("q1", "q2", "qd1", "qd2") and info.value.time == pytest.approx(1e-3)
+    assert info.value.variable == "u1" and info.value.time == 0.0
 
 
 @pytest.mark.parametrize("kwargs, name", [
