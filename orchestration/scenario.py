@@ -309,7 +309,8 @@ def _check_finite_tree(ctx: _Context, key: str, value) -> None:
             _check_finite_tree(ctx, f"{key}.{k}" if key else k, v)
     elif isinstance(value, list):
         for i, v in enumerate(value, start=1):
-            _check_finite_tree(ctx, f"{key}[{i}]", v)
+            label = v.get("name") if key == "component" and isinstance(v, dict) else None
+            _check_finite_tree(ctx, f"{key}[{label if isinstance(label, str) else i}]", v)
 
 
 def load_scenario(name_or_path, overrides: Sequence[str] = (), controller: str | None = None,
@@ -537,10 +538,11 @@ def _validate(ctx: _Context, path: Path, raw: dict, fmus: Mapping[str, Path]) ->
         for j, ref in enumerate(names, start=1):
             okey = f"output.variables[{j}]"
             ref = _text(ctx, okey, ref)
-            if ref in default:
+            if swapped and ref.startswith(f"{swapped}."):
+                # --controller: record every output of the swapped-in controller instead
+                recorded += [f"{swapped}.{o}" for o in outputs_of[swapped]]
+            elif ref in default:
                 recorded.append(ref)
-            elif swapped and ref.startswith(f"{swapped}."):
-                continue  # the swapped-in controller lacks this diagnostic
             else:
                 raise ctx.error(okey, f"cannot record {ref!r}: allowed are the outputs of "
                                 "the components and the connected inputs")
