@@ -17,7 +17,8 @@ import sys
 import tempfile
 from pathlib import Path
 
-__all__ = ["FMU_SCRIPTS", "FMU_OPTIONS", "BuildError", "build_fmu", "build_fmus", "main_build"]
+__all__ = ["FMU_SCRIPTS", "FMU_OPTIONS", "BuildError", "build_fmu", "build_fmus", "ensure_fmus",
+           "source_fingerprint", "main_build"]
 
 _ROOT = Path(__file__).resolve().parent.parent
 
@@ -143,7 +144,48 @@ def build_fmus(out_dir="build/fmus", names=None) -> dict[str, Path]:
     unknown = [n for n in names if n not in FMU_SCRIPTS]
     if unknown:
         raise KeyError(f"unknown FMU(s) {unknown}; known: {sorted(FMU_SCRIPTS)}")
-    return {name: build_fmu(name, out_dir) for name in names}
+    built = {name: build_fmu(name, out_dir) for name in names}
+    if set(names) == set(FMU_SCRIPTS):
+        (Path(out_dir) / FINGERPRINT_FILE).write_text(source_fingerprint() + "\n")
+    return built
+
+
+FINGERPRINT_FILE = ".adcosim-source"
+"""File in the FMU directory holding the :func:`source_fingerprint` the FMUs were built from."""
+
+
+def source_fingerprint() -> str:
+    """SHA-256 over the sources an FMU carries (core, shell, slave scripts) and pythonfmu's version.
+
+    FMUs built from other sources are stale: :func:`ensure_fmus` rebuilds them.
+    """
+    import hashlib
+
+    import pythonfmu
+
+    digest = hashlib.sha256(f"pythonfmu {pythonfmu.__version__}\n".encode())
+    files = sorted(FMU_SCRIPTS.values()) + sorted(p for pkg in PROJECT_PACKAGES for p in pkg.glob("*.py"))
+    for path in files:
+        digest.update(path.name.encode() + b"\0" + path.read_bytes() + b"\0")
+    return digest.hexdigest()
+
+
+def ensure_fmus(out_dir="build/fmus") -> dict[str, Path]:
+    """The six FMUs in ``out_dir``, built first if any is missing or was built from other sources.
+
+    Returns
+    -------
+    dict
+        Model identifier -> path.
+    """
+    out_dir = Path(out_dir)
+    stamp = out_dir / FINGERPRINT_FILE
+    fingerprint = source_fingerprint()
+    paths = {name: out_dir / f"{name}.fmu" for name in FMU_SCRIPTS}
+    current = stamp.is_file() and stamp.read_text().strip() == fingerprint
+    if current and all(p.is_file() for p in paths.values()):
+        return paths
+    return build_fmus(out_dir)
 
 
 def main_build(out_dir="build/fmus", names=None) -> int:

@@ -18,7 +18,12 @@ _COLUMNS = (
 
 
 def metrics_table(metrics: dict[str, dict]) -> str:
-    """A markdown table, one row per run and joint, from ``SimulationResult.metrics()`` dicts."""
+    """A markdown table, one row per run and joint, from ``SimulationResult.metrics()`` dicts.
+
+    Empty when there are no metrics.
+    """
+    if not metrics:
+        return ""
     head = "| run | joint | " + " | ".join(title for _, title, _ in _COLUMNS) + " | wall time [s] |"
     rule = "|" + "---|" * (len(_COLUMNS) + 3)
     rows = [head, rule]

@@ -1,0 +1,339 @@
+"""The studies behind the CLI: one run, a controller comparison, a parameter sweep, the paper.
+
+Each function is a plain library call that the CLI wraps (:mod:`orchestration.cli`); they
+load and validate scenarios (:mod:`orchestration.scenario`), co-simulate them
+(:mod:`orchestration.execution`), export results (:mod:`orchestration.results`) and draw the
+figures (:mod:`orchestration.plots`). Nothing is written for a run that fails: files are
+written only after a simulation completed, each one atomically.
+"""
+
+from __future__ import annotations
+
+import itertools
+import json
+import math
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Callable, Sequence
+
+from fmu_src.errors import ParameterError
+
+from . import plots
+from .build import ensure_fmus
+from .errors import ScenarioError
+from .execution import run as cosimulate
+from .report import write_report
+from .results import SimulationResult, atomic_write_text
+from .scenario import Scenario, load_scenario
+
+__all__ = [
+    "CONTROLLER_LABELS", "PAPER_LAMBDAS", "RunOutput", "check_parameters", "run_one",
+    "compare", "parse_sweep", "sweep", "delay_crosscheck", "reproduce",
+]
+
+CONTROLLER_LABELS = {
+    "adaptive": "direct adaptive (A)",
+    "pd": "PD (B)",
+    "neural": "adaptive neural (C)",
+}
+"""Legend labels of the three controllers."""
+
+PAPER_LAMBDAS = ((10.0, 5.0), (5.0, 2.5), (2.5, 1.25))
+"""The λ cases of the paper's parameter study (MODEL.md §4)."""
+
+Progress = Callable[[str], Callable[[int, int], None] | None]
+"""Factory: label -> progress callback ``(k, n)`` for that run (or None)."""
+
+
+@dataclass
+class RunOutput:
+    """A finished run: its label, result, and the files written for it."""
+
+    label: str
+    result: SimulationResult
+    files: list[Path]
+
+
+def check_parameters(scenario: Scenario) -> None:
+    """Validate the parameters of the adcosim components with the core's own checks.
+
+    The FMUs refuse bad values too (at ``exitInitializationMode``), but checking at load
+    time gives a usage error (exit code 2) naming the scenario file and key before anything
+    runs.
+
+    Raises
+    ------
+    ScenarioError
+        Naming ``component[<name>].parameters.<param>``, the value and the allowed range.
+    """
+    from . import monolithic
+
+    builders = {
+        "Reference": lambda p: monolithic._build_reference(p),
+        "Manipulator": lambda p: monolithic._build_plant(p, scenario.simulation.start),
+        "AdaptiveController": lambda p: monolithic._build_law("AdaptiveController", p),
+        "PDController": lambda p: monolithic._build_law("PDController", p),
+        "NeuralController": lambda p: monolithic._build_law("NeuralController", p),
+        "DeadZone": _build_deadzone,
+    }
+    for component in scenario.components:
+        build = builders.get(component.model_identifier)
+        if build is None:
+            continue
+        try:
+            build(monolithic.core_parameters(component))
+        except ParameterError as exc:
+            raise ScenarioError(scenario.source, f"component[{component.name}].parameters.{exc.name}",
+                                f"{exc.value!r} is out of range: allowed {exc.allowed}") from None
+
+
+def _build_deadzone(p):
+    from fmu_src.deadzone import DeadZone, DeadZoneChannel
+
+    return DeadZone(tuple(
+        DeadZoneChannel(p[f"b{i}l"], p[f"b{i}r"], p[f"k{i}l"], p[f"k{i}r"], p[f"g{i}l"], p[f"g{i}r"])
+        for i in (1, 2))).validate()
+
+
+def load(name_or_path, *, controller=None, overrides: Sequence[str] = (), fmu_dir="build/fmus") -> Scenario:
+    """Build the FMUs if needed, then load, modify and validate a scenario."""
+    fmus = ensure_fmus(fmu_dir)
+    scenario = load_scenario(name_or_path, overrides=list(overrides), controller=controller, fmus=fmus)
+    check_parameters(scenario)
+    return scenario
+
+
+def _export(result: SimulationResult, out_dir: Path, label: str, plot: bool) -> list[Path]:
+    files = list(result.export(out_dir).values())
+    if plot:
+        files += plots.plot_run(result, out_dir, label=label)
+    return files
+
+
+def run_one(name_or_path="paper", *, controller=None, overrides: Sequence[str] = (), out_dir=None,
+            fmu_dir="build/fmus", plot=True, progress: Progress | None = None) -> RunOutput:
+    """Co-simulate one scenario and export ``results.csv``, ``metrics.json`` and figures.
+
+    Parameters
+    ----------
+    name_or_path : str or Path
+        Built-in scenario name or TOML file.
+    controller : {"adaptive", "pd", "neural"}, optional
+        Swap the scenario's controller.
+    overrides : sequence of str
+        ``instance.param=value`` (including ``simulation.stop=...``).
+    out_dir : path-like, optional
+        Where to write; nothing is written when None.
+    fmu_dir : path-like
+        Directory of the built FMUs (built there if missing or stale).
+    plot : bool
+        Also write the PNG figures.
+    progress : callable, optional
+        Progress factory, see :data:`Progress`.
+    """
+    scenario = load(name_or_path, controller=controller, overrides=overrides, fmu_dir=fmu_dir)
+    label = scenario.name if controller is None else f"{scenario.name} / {CONTROLLER_LABELS[controller]}"
+    result = cosimulate(scenario, progress=progress(label) if progress else None)
+    files = _export(result, Path(out_dir), label, plot) if out_dir is not None else []
+    return RunOutput(label, result, files)
+
+
+def _overlays(results: dict[str, SimulationResult], out_dir: Path, prefix: str, title: str) -> list[tuple[str, Path]]:
+    figures = []
+    captions = {"tracking_error": "Tracking errors", "control": "Controller outputs", "weights": "Adaptive weights"}
+    for figure, caption in captions.items():
+        path = plots.plot_overlay(results, figure, out_dir / f"{prefix}_{figure}.png", title=f"{title}: {caption.lower()}")
+        if path is not None:
+            figures.append((f"{title}: {caption.lower()}", path))
+    return figures
+
+
+def _write_metrics(metrics: dict, path: Path) -> Path:
+    def safe(value):
+        if isinstance(value, float) and not math.isfinite(value):
+            return None
+        if isinstance(value, dict):
+            return {k: safe(v) for k, v in value.items()}
+        if isinstance(value, (list, tuple)):
+            return [safe(v) for v in value]
+        return value
+
+    return atomic_write_text(path, json.dumps(safe(metrics), indent=2) + "\n")
+
+
+def compare(name_or_path="paper", *, out_dir, controllers=tuple(CONTROLLER_LABELS), overrides: Sequence[str] = (),
+            fmu_dir="build/fmus", plot=True, progress: Progress | None = None):
+    """Run the scenario with each controller and overlay the results.
+
+    Writes ``<out_dir>/<controller>/`` per run, ``comparison_*.png`` overlays and a combined
+    ``metrics.json``. All scenarios are validated before the first run starts.
+
+    Returns
+    -------
+    (dict of label -> RunOutput, list of (caption, figure path))
+    """
+    out_dir = Path(out_dir)
+    scenarios = {c: load(name_or_path, controller=c, overrides=overrides, fmu_dir=fmu_dir) for c in controllers}
+    runs = {}
+    for c, scenario in scenarios.items():
+        label = CONTROLLER_LABELS[c]
+        result = cosimulate(scenario, progress=progress(label) if progress else None)
+        runs[label] = RunOutput(label, result, [])
+    for c, label in ((c, CONTROLLER_LABELS[c]) for c in controllers):
+        runs[label].files = _export(runs[label].result, out_dir / c, label, plot)
+    results = {label: run.result for label, run in runs.items()}
+    figures = _overlays(results, out_dir, "comparison", "Controller comparison") if plot else []
+    _write_metrics({label: r.metrics() for label, r in results.items()}, out_dir / "metrics.json")
+    return runs, figures
+
+
+def parse_sweep(settings: Sequence[str], grid: bool = False) -> list[list[str]]:
+    """Expand ``--set`` values with commas into the list of override sets of a sweep.
+
+    ``controller.lambda1=10,5,2.5`` is a sweep axis, ``simulation.stop=5`` a fixed override;
+    a quoted value is never split. Axes are zipped (equal lengths required) unless ``grid``,
+    which takes their Cartesian product.
+
+    Raises
+    ------
+    ScenarioError
+        No axis, or axes of different lengths without ``grid``.
+    """
+    fixed, axes = [], []
+    for text in settings:
+        key, sep, value = text.partition("=")
+        stripped = value.strip()
+        if not sep or "," not in stripped or stripped[:1] in ("'", '"'):
+            fixed.append(text)
+            continue
+        values = [v.strip() for v in stripped.split(",")]
+        if any(not v for v in values):
+            raise ScenarioError("--set", text, "empty value in the list (expected e.g. controller.lambda1=10,5,2.5)")
+        axes.append([f"{key.strip()}={v}" for v in values])
+    if not axes:
+        raise ScenarioError("--set", "", "a sweep needs at least one --set key=v1,v2,... with several values")
+    if grid:
+        combos = itertools.product(*axes)
+    else:
+        lengths = {len(a) for a in axes}
+        if len(lengths) != 1:
+            raise ScenarioError("--set", "", f"sweep axes have different lengths {sorted(lengths)}; "
+                                "give equal lengths or use --grid")
+        combos = zip(*axes)
+    return [fixed + list(combo) for combo in combos]
+
+
+def _sweep_label(overrides: Sequence[str], fixed: Sequence[str]) -> str:
+    return ", ".join(o for o in overrides if o not in fixed)
+
+
+def sweep(name_or_path="paper", *, settings: Sequence[str], out_dir, controller=None, grid=False,
+          fmu_dir="build/fmus", plot=True, progress: Progress | None = None):
+    """Run the scenario once per combination of the swept values and overlay the results.
+
+    Writes ``<out_dir>/run<k>/`` per run, ``sweep_*.png`` overlays and a combined
+    ``metrics.json`` keyed by the swept values. All combinations are validated first.
+
+    Returns
+    -------
+    (dict of label -> RunOutput, list of (caption, figure path))
+    """
+    out_dir = Path(out_dir)
+    sets = parse_sweep(settings, grid)
+    fixed = [s for s in settings if all(s in combo for combo in sets)]
+    scenarios = [(_sweep_label(o, fixed), load(name_or_path, controller=controller, overrides=o, fmu_dir=fmu_dir))
+                 for o in sets]
+    runs = {}
+    for k, (label, scenario) in enumerate(scenarios):
+        result = cosimulate(scenario, progress=progress(label) if progress else None)
+        runs[label] = RunOutput(label, result, _export(result, out_dir / f"run{k}", label, plot))
+    results = {label: run.result for label, run in runs.items()}
+    figures = _overlays(results, out_dir, "sweep", "Parameter sweep") if plot else []
+    _write_metrics({label: r.metrics() for label, r in results.items()}, out_dir / "metrics.json")
+    return runs, figures
+
+
+def delay_crosscheck(*, steps=(1e-3, 5e-4), overrides: Sequence[str] = (), fmu_dir="build/fmus",
+                     progress: Progress | None = None) -> dict[float, float]:
+    """Max ``|q_internal − q_external|`` over the run, per communication step.
+
+    Runs ``paper`` (delays inside the plant) and ``paper-external-delay`` (delays as
+    transport-delay elements on the plant's own feedback connections) at each step H; the
+    difference is the coupling error of the interface delay and must shrink with H.
+
+    Returns
+    -------
+    dict
+        H (s) -> max over the run and both joints of ``|Δq|`` (rad).
+    """
+    out = {}
+    for h in steps:
+        sets = list(overrides) + [f"simulation.step={h!r}"]
+        internal = cosimulate(load("paper", overrides=sets, fmu_dir=fmu_dir),
+                              progress=progress(f"internal delay, H = {h:g} s") if progress else None)
+        external = cosimulate(load("paper-external-delay", overrides=sets, fmu_dir=fmu_dir),
+                              progress=progress(f"external delay, H = {h:g} s") if progress else None)
+        diff = internal.max_abs_difference(external, ["plant.q1", "plant.q2"])
+        out[h] = max(diff.values())
+    return out
+
+
+def reproduce(out_dir="results/paper", *, stop=None, fmu_dir="build/fmus", crosscheck=True,
+              progress: Progress | None = None) -> Path:
+    """The paper's study: controller comparison, λ study, delay cross-check and ``report.md``.
+
+    Parameters
+    ----------
+    out_dir : path-like
+        Output folder (``comparison/``, ``lambda/``, ``report.md``).
+    stop : float, optional
+        Shorter stop time (s) for a quick look; the paper's is 20 s.
+    crosscheck : bool
+        Also run the internal-vs-interface delay cross-check at H = 1 ms and 0.5 ms.
+
+    Returns
+    -------
+    Path
+        The report.
+    """
+    out_dir = Path(out_dir)
+    base = [f"simulation.stop={stop!r}"] if stop is not None else []
+    comparison, comparison_figures = compare("paper", out_dir=out_dir / "comparison", overrides=base,
+                                             fmu_dir=fmu_dir, progress=progress)
+    lam_settings = base + [
+        "controller.lambda1=" + ",".join(f"{a:g}" for a, _ in PAPER_LAMBDAS),
+        "controller.lambda2=" + ",".join(f"{b:g}" for _, b in PAPER_LAMBDAS),
+    ]
+    lam_runs, lam_figures = sweep("paper", settings=lam_settings, out_dir=out_dir / "lambda",
+                                  fmu_dir=fmu_dir, progress=progress)
+    sections = [
+        ("Controller comparison (paper's section 4)",
+         "The paper's closed loop (Gauss-Seidel, H = 1 ms, internal time-varying delays, dead-zones on the "
+         "controller-to-plant connections) under the three controllers. Expected (MODEL.md §7): the direct "
+         "adaptive controller tracks with |e1| of a few hundredths of a rad after the transient, PD does not "
+         "converge, the neural baseline lies in between, with bursts. The neural baseline is our "
+         "reconstruction of Zhang & Ge (2007) [gap].",
+         {label: run.result.metrics() for label, run in comparison.items()}, comparison_figures),
+        ("Parameter study: the sliding-surface slope λ",
+         "Controller A with λ = (10, 5), (5, 2.5), (2.5, 1.25).",
+         {label: run.result.metrics() for label, run in lam_runs.items()}, lam_figures),
+    ]
+    intro = ("Generated by `adcosim reproduce`. Li, Chen, Fu, Sun: *Direct Adaptive Controller for Uncertain "
+             "MIMO Dynamic Systems with Time-varying Delay and Dead-zone Inputs*. Every run's `results.csv` "
+             "and `metrics.json` are in the sub-folders.")
+    if stop is not None:
+        intro += f"\n\nShortened run: stop = {stop:g} s (the paper's is 20 s)."
+    if crosscheck:
+        diffs = delay_crosscheck(overrides=base, fmu_dir=fmu_dir, progress=progress)
+        rows = "\n".join(f"| {h * 1e3:g} ms | {d:.3e} |" for h, d in diffs.items())
+        hs = sorted(diffs, reverse=True)
+        ratio = diffs[hs[0]] / diffs[hs[-1]] if diffs[hs[-1]] > 0 else float("inf")
+        text = ("The plant's delayed state computed inside the plant (`paper`) against the same delays applied by "
+                "transport-delay elements on the plant's own feedback connections (`paper-external-delay`). "
+                "The difference is the coupling error of the interface delay (delayed values held over a step) "
+                f"and shrinks with H (ratio {ratio:.2f} for a halved step).\n\n"
+                "| H | max abs Δq over the run [rad] |\n|---|---|\n" + rows + "\n")
+        _write_metrics({f"{h:g}": d for h, d in diffs.items()}, out_dir / "delay_crosscheck.json")
+        sections.append(("Cross-check: internal delay against interface delay", text, {}, []))
+    report = write_report(out_dir, sections, intro=intro)
+    return report
