@@ -54,6 +54,23 @@ _LOG_LENGTH = 50
 
 _model_descriptions: dict[Path, Any] = {}
 
+_logs: dict[str, collections.deque] = {}
+"""Instance name -> its log. fmpy's native logger proxy (which formats the variadic
+messages) keeps one Python callback for the whole process, so a single callback
+dispatches every message by instance name."""
+
+
+def _dispatch_log(env, instance_name, status, category, message) -> None:
+    name = instance_name.decode("utf-8", "replace") if instance_name else ""
+    text = message.decode("utf-8", "replace") if message else ""
+    label = _STATUS[status] if 0 <= status < len(_STATUS) else str(status)
+    log = _logs.get(name)
+    if log is not None:
+        log.append((label, text))
+
+
+_LOGGER = fmi2CallbackLoggerTYPE(_dispatch_log)
+
 
 def model_description(path) -> Any:
     """Read (and cache) the model description of an FMU.
@@ -171,7 +188,7 @@ class FmuSlave:
     """
 
     def __init__(self, path, name: str, parameters: Mapping[str, Any] | None = None,
-                 *, logging_on: bool = False):
+                 *, logging_on: bool = True):
         self.path = Path(path)
         self.name = name
         self.model_description = md = model_description(self.path)
@@ -230,11 +247,6 @@ class FmuSlave:
         if status:
             self._status(function, time, status)
 
-    def _logger(self, env, instance_name, status, category, message) -> None:
-        text = message.decode("utf-8", "replace") if message else ""
-        label = _STATUS[status] if 0 <= status < len(_STATUS) else str(status)
-        self.log.append((label, text))
-
     # -- lifecycle ----------------------------------------------------------------------
 
     def initialize(self, start: float, stop: float | None = None) -> None:
@@ -259,7 +271,8 @@ class FmuSlave:
         except Exception as exc:
             raise SimulationError(self.name, "load shared library", None, str(exc)) from exc
         callbacks = fmi2CallbackFunctions()
-        callbacks.logger = fmi2CallbackLoggerTYPE(self._logger)
+        callbacks.logger = _LOGGER
+        _logs[self.name] = self.log
         from fmpy.logging import addLoggerProxy  # loads a native helper: import late
 
         callbacks.allocateMemory = fmi2CallbackAllocateMemoryTYPE(calloc)
@@ -352,6 +365,8 @@ class FmuSlave:
                 fmu.freeLibrary()
             except Exception:  # pragma: no cover - best effort clean-up
                 pass
+        if _logs.get(self.name) is self.log:
+            del _logs[self.name]
         if self._unzipdir is not None:
             shutil.rmtree(self._unzipdir, ignore_errors=True)
             self._unzipdir = None
