@@ -376,6 +376,8 @@ class CoSimulation:
             raise SimulationError("connection element", "__call__", t, str(exc)) from exc
         finally:
             self.k = k
+        if progress is not None and k == n and next_report - every < n:
+            progress(n, n)
 
     def finish(self) -> None:
         """Evaluate and record the final communication point ``t_N = stop`` (no doStep)."""

@@ -15,7 +15,7 @@ import os
 import tempfile
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, Mapping
+from typing import Any
 
 import numpy as np
 
@@ -223,10 +223,3 @@ class SimulationResult:
             np.zeros((len(time), 0))
         return SimulationResult(np.asarray(time, float), self.names, values, self.wall_time,
                                 dict(self.metadata))
-
-    @staticmethod
-    def merge_metadata(*items: Mapping[str, Any]) -> dict[str, Any]:
-        merged: dict[str, Any] = {}
-        for item in items:
-            merged.update(item)
-        return merged

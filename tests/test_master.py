@@ -118,3 +118,10 @@ def test_progress_callback():
     chain(stop=10.0, step=0.01).run(progress=lambda k, n: calls.append((k, n)))
     assert calls[-1] == (1000, 1000)
     assert 90 <= len(calls) <= 101
+
+
+def test_progress_reaches_the_end_when_steps_do_not_divide():
+    calls = []
+    chain(stop=1.999, step=0.001).run(progress=lambda k, n: calls.append((k, n)))
+    assert calls[-1] == (1999, 1999)
+    assert len(calls) == len(set(calls))
