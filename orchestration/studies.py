@@ -54,7 +54,7 @@ class RunOutput:
     files: list[Path]
 
 
-def check_parameters(scenario: Scenario) -> None:
+def check_parameters(scenario: Scenario, overrides: Sequence[str] = ()) -> None:
     """Validate the parameters of the adcosim components with the core's own checks.
 
     The FMUs refuse bad values too (at ``exitInitializationMode``), but checking at load
@@ -83,7 +83,10 @@ def check_parameters(scenario: Scenario) -> None:
         try:
             build(monolithic.core_parameters(component))
         except ParameterError as exc:
-            raise ScenarioError(scenario.source, f"component[{component.name}].parameters.{exc.name}",
+            key = f"{component.name}.{exc.name}"
+            given = [o for o in overrides if o.partition("=")[0].strip() == key]
+            source = f"--set {given[-1]}" if given else scenario.source
+            raise ScenarioError(source, f"component[{component.name}].parameters.{exc.name}",
                                 f"{exc.value!r} is out of range: allowed {exc.allowed}") from None
 
 
@@ -99,7 +102,7 @@ def load(name_or_path, *, controller=None, overrides: Sequence[str] = (), fmu_di
     """Build the FMUs if needed, then load, modify and validate a scenario."""
     fmus = ensure_fmus(fmu_dir)
     scenario = load_scenario(name_or_path, overrides=list(overrides), controller=controller, fmus=fmus)
-    check_parameters(scenario)
+    check_parameters(scenario, overrides)
     return scenario
 
 
