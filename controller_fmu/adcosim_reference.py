@@ -6,11 +6,8 @@ the communication time from the step counter. The numerics are
 :class:`fmu_src.reference.Reference`.
 """
 
-import math
-
 from fmu_shell import AdcosimSlave
 from fmu_src.reference import Reference as ReferenceModel
-from fmu_src.reference import SineReference
 
 
 class Reference(AdcosimSlave):
@@ -26,19 +23,17 @@ class Reference(AdcosimSlave):
             self.real_output(f"yd{i}_dot", "rad/s", f"reference rate of joint {i}")
         for i in (1, 2):
             self.real_output(f"yd{i}_ddot", "rad/s2", f"reference acceleration of joint {i}")
-        for i, phase in ((1, 0.0), (2, math.pi / 2)):
-            self.real_parameter(f"A{i}", 1.0, "rad", f"amplitude of the joint {i} reference")
-            self.real_parameter(f"omega{i}", 1.0, "rad/s", f"angular frequency of the joint {i} reference")
-            self.real_parameter(f"phi{i}", phase, "rad",
+        d = ReferenceModel().flat()
+        for i in (1, 2):
+            self.real_parameter(f"A{i}", d[f"A{i}"], "rad", f"amplitude of the joint {i} reference")
+            self.real_parameter(f"omega{i}", d[f"omega{i}"], "rad/s", f"angular frequency of the joint {i} reference")
+            self.real_parameter(f"phi{i}", d[f"phi{i}"], "rad",
                                 f"phase of the joint {i} reference" + (" (pi/2: yd2 = cos t)" if i == 2 else ""))
-            self.real_parameter(f"offset{i}", 0.0, "rad", f"constant offset of the joint {i} reference")
+            self.real_parameter(f"offset{i}", d[f"offset{i}"], "rad", f"constant offset of the joint {i} reference")
         self.reference = None
 
     def _build(self, p):
-        self.reference = ReferenceModel(
-            SineReference(p["A1"], p["omega1"], p["phi1"], p["offset1"]),
-            SineReference(p["A2"], p["omega2"], p["phi2"], p["offset2"]),
-        ).validate()
+        self.reference = ReferenceModel.from_flat(p).validate()
 
     def _outputs(self, t):
         return self.reference.outputs(t)

@@ -32,6 +32,23 @@ def sat(s1, s2, eps):
     return s1 / norm, s2 / norm
 
 
+class FlatParams:
+    """Mixin of the law parameter dataclasses: their fields already carry the FMU names."""
+
+    @classmethod
+    def from_flat(cls, values):
+        """Build from FMU parameter names; missing names keep the defaults."""
+        known = {f.name for f in fields(cls)}
+        unknown = set(values) - known
+        if unknown:
+            raise KeyError(f"unknown {cls.__name__} parameter(s) {sorted(unknown)}; known: {', '.join(sorted(known))}")
+        return cls(**values)
+
+    def flat(self):
+        """The parameters under their FMU names."""
+        return asdict(self)
+
+
 def _require_all_finite(params):
     for f in fields(params):
         value = getattr(params, f.name)
@@ -81,7 +98,7 @@ class SampledDataLaw:
 
 
 @dataclass(frozen=True)
-class AdaptiveParams:
+class AdaptiveParams(FlatParams):
     """Parameters of the direct adaptive controller; defaults are the paper's.
 
     Parameters
@@ -229,7 +246,7 @@ class AdaptiveLaw(SampledDataLaw):
 
 
 @dataclass(frozen=True)
-class PDParams:
+class PDParams(FlatParams):
     """PD gains; defaults are the paper's.
 
     Parameters
@@ -271,7 +288,7 @@ class PDLaw(SampledDataLaw):
 
 
 @dataclass(frozen=True)
-class NeuralParams:
+class NeuralParams(FlatParams):
     """Parameters of the neural baseline; defaults are the seed paper's values.
 
     [gap] The law is our reconstruction of Zhang & Ge (Automatica 2007), whose text we do not

@@ -132,6 +132,27 @@ class DeadZone:
 
     channels: tuple = PAPER_CHANNELS
 
+    @classmethod
+    def from_flat(cls, values):
+        """Build from FMU parameter names (``b1l, b1r, k1l, k1r, g1l, g1r, b2l, ...``);
+        missing names keep the paper's values."""
+        d = cls().flat()
+        unknown = set(values) - set(d)
+        if unknown:
+            raise KeyError(f"unknown dead-zone parameter(s) {sorted(unknown)}; known: {', '.join(d)}")
+        d.update(values)
+        return cls(tuple(DeadZoneChannel(d[f"b{i}l"], d[f"b{i}r"], d[f"k{i}l"], d[f"k{i}r"], d[f"g{i}l"], d[f"g{i}r"])
+                         for i in (1, 2)))
+
+    def flat(self):
+        """The parameters under their FMU names."""
+        d = {}
+        for i, c in enumerate(self.channels, start=1):
+            d.update({f"b{i}l": c.b_l, f"b{i}r": c.b_r, f"k{i}l": c.k_l, f"k{i}r": c.k_r})
+        for i, c in enumerate(self.channels, start=1):
+            d.update({f"g{i}l": c.g_l, f"g{i}r": c.g_r})
+        return d
+
     def validate(self):
         """Validate each channel, reported with the FMU names ``b1l``, ``b2r``..."""
         for i, channel in enumerate(self.channels, start=1):

@@ -85,6 +85,27 @@ class ManipulatorParams:
                 "one of " + ", ".join(DELAY_SOURCES))
         return self
 
+    @classmethod
+    def from_flat(cls, values):
+        """Build from FMU parameter names (``m1``, ``tau1_a``...); missing names keep defaults."""
+        d = cls().flat()
+        unknown = set(values) - set(d)
+        if unknown:
+            raise KeyError(f"unknown plant parameter(s) {sorted(unknown)}; known: {', '.join(d)}")
+        d.update(values)
+        taus = {k: DelayProfile(d.pop(f"{k}_a"), d.pop(f"{k}_b"), d.pop(f"{k}_omega"), d.pop(f"{k}_phi"))
+                for k in ("tau1", "tau2")}
+        return cls(**d, **taus)
+
+    def flat(self):
+        """The parameters under their FMU names, in model-description order."""
+        d = {name: getattr(self, name) for name in
+             ("m1", "m2", "l1", "l2", "g", "q1_0", "q2_0", "qd1_0", "qd2_0")}
+        for k, tau in (("tau1", self.tau1), ("tau2", self.tau2)):
+            d.update({f"{k}_a": tau.a, f"{k}_b": tau.b, f"{k}_omega": tau.omega, f"{k}_phi": tau.phi})
+        d.update(max_step=self.max_step, dynamics_form=self.dynamics_form, delay_source=self.delay_source)
+        return d
+
     @property
     def initial_state(self):
         """``(q1, q2, qd1, qd2)`` at the start time."""

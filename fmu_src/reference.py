@@ -53,6 +53,24 @@ class Reference:
 
     OUTPUTS = ("yd1", "yd2", "yd1_dot", "yd2_dot", "yd1_ddot", "yd2_ddot")
 
+    @classmethod
+    def from_flat(cls, values):
+        """Build from FMU parameter names (``A1, omega1, phi1, offset1, A2, ...``);
+        missing names keep the paper's values."""
+        d = cls().flat()
+        unknown = set(values) - set(d)
+        if unknown:
+            raise KeyError(f"unknown reference parameter(s) {sorted(unknown)}; known: {', '.join(d)}")
+        d.update(values)
+        return cls(*(SineReference(d[f"A{i}"], d[f"omega{i}"], d[f"phi{i}"], d[f"offset{i}"]) for i in (1, 2)))
+
+    def flat(self):
+        """The parameters under their FMU names."""
+        d = {}
+        for i, j in ((1, self.joint1), (2, self.joint2)):
+            d.update({f"A{i}": j.amplitude, f"omega{i}": j.omega, f"phi{i}": j.phase, f"offset{i}": j.offset})
+        return d
+
     def validate(self):
         self.joint1.validate("1")
         self.joint2.validate("2")

@@ -23,6 +23,10 @@ from typing import Callable
 
 import numpy as np
 
+from fmu_src.controllers import AdaptiveLaw, NeuralLaw, PDLaw
+from fmu_src.models import parameters_of
+from fmu_src.plant import ManipulatorPlant
+
 from .elements import make_element
 from .errors import ScenarioError
 from .fmi import model_description
@@ -31,11 +35,7 @@ from .scenario import Scenario
 
 __all__ = ["run_monolithic", "core_parameters"]
 
-_LAWS = {
-    "AdaptiveController": ("AdaptiveParams", "AdaptiveLaw"),
-    "PDController": ("PDParams", "PDLaw"),
-    "NeuralController": ("NeuralParams", "NeuralLaw"),
-}
+_LAWS = {"AdaptiveController": AdaptiveLaw, "PDController": PDLaw, "NeuralController": NeuralLaw}
 _STATES = ("q1", "q2", "qd1", "qd2")
 _REFERENCE = ("yd1", "yd2", "yd1_dot", "yd2_dot", "yd1_ddot", "yd2_ddot")
 _DELAYED = ("q1_del", "q2_del", "qd1_del", "qd2_del")
@@ -70,33 +70,8 @@ def core_parameters(component) -> dict:
     return values
 
 
-def _build_reference(p):
-    from fmu_src.reference import Reference, SineReference
-
-    return Reference(SineReference(p["A1"], p["omega1"], p["phi1"], p["offset1"]),
-                     SineReference(p["A2"], p["omega2"], p["phi2"], p["offset2"])).validate()
-
-
 def _build_law(model_identifier, p):
-    from fmu_src import controllers
-
-    params_name, law_name = _LAWS[model_identifier]
-    return getattr(controllers, law_name)(getattr(controllers, params_name)(**p))
-
-
-def _build_plant(p, t0):
-    from fmu_src.delay import DelayProfile
-    from fmu_src.plant import ManipulatorParams, ManipulatorPlant
-
-    params = ManipulatorParams(
-        m1=p["m1"], m2=p["m2"], l1=p["l1"], l2=p["l2"], g=p["g"],
-        q1_0=p["q1_0"], q2_0=p["q2_0"], qd1_0=p["qd1_0"], qd2_0=p["qd2_0"],
-        tau1=DelayProfile(p["tau1_a"], p["tau1_b"], p["tau1_omega"], p["tau1_phi"]),
-        tau2=DelayProfile(p["tau2_a"], p["tau2_b"], p["tau2_omega"], p["tau2_phi"]),
-        max_step=p["max_step"], dynamics_form=p["dynamics_form"],
-        delay_source=p["delay_source"],
-    )
-    return ManipulatorPlant(params, t0=t0)
+    return _LAWS[model_identifier](parameters_of(model_identifier, p))
 
 
 def _refuse(scenario: Scenario, problem: str) -> ScenarioError:
@@ -140,11 +115,11 @@ def run_monolithic(scenario: Scenario, progress: Callable[[int, int], None] | No
     sim = scenario.simulation
     start, h, n = sim.start, sim.step, sim.n_steps
 
-    reference = _build_reference(core_parameters(ref_c))
+    reference = parameters_of("Reference", core_parameters(ref_c))
     law = _build_law(law_c.model_identifier, core_parameters(law_c))
-    plant_params = core_parameters(plant_c)
-    plant = _build_plant(plant_params, start)
-    external = plant_params["delay_source"] == "external"
+    plant_params = parameters_of("Manipulator", core_parameters(plant_c))
+    plant = ManipulatorPlant(plant_params, t0=start)
+    external = plant_params.delay_source == "external"
 
     conns = {c.target: c for c in scenario.connections}
     R, C, P = ref_c.name, law_c.name, plant_c.name

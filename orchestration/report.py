@@ -39,7 +39,7 @@ def _figure_lines(figures, out_dir: Path):
     lines = []
     for caption, path in figures:
         rel = os.path.relpath(path, out_dir)
-        lines.append(f"![{caption}]({rel})\n\n*{caption}*\n")
+        lines.append(f"![{caption}]({rel})\n\n*{caption}*\n\n")
     return lines
 
 
@@ -56,7 +56,7 @@ def write_report(out_dir, sections: list[tuple[str, str, dict[str, dict], list]]
         Markdown placed under the title.
     """
     out_dir = Path(out_dir)
-    parts = ["# adcosim: reproduction of the paper's simulation study\n", intro.strip() + "\n" if intro else ""]
+    parts = ["# adcosim: reproduction of the paper's simulation study\n\n", intro.strip() + "\n" if intro else ""]
     for title, text, metrics, figures in sections:
         parts.append(f"\n## {title}\n\n{text.strip()}\n\n" if text else f"\n## {title}\n\n")
         parts.append(metrics_table(metrics))

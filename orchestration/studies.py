@@ -66,36 +66,21 @@ def check_parameters(scenario: Scenario, overrides: Sequence[str] = ()) -> None:
     ScenarioError
         Naming ``component[<name>].parameters.<param>``, the value and the allowed range.
     """
-    from . import monolithic
+    from fmu_src.models import PARAMETERS, parameters_of
 
-    builders = {
-        "Reference": lambda p: monolithic._build_reference(p),
-        "Manipulator": lambda p: monolithic._build_plant(p, scenario.simulation.start),
-        "AdaptiveController": lambda p: monolithic._build_law("AdaptiveController", p),
-        "PDController": lambda p: monolithic._build_law("PDController", p),
-        "NeuralController": lambda p: monolithic._build_law("NeuralController", p),
-        "DeadZone": _build_deadzone,
-    }
+    from .monolithic import core_parameters
+
     for component in scenario.components:
-        build = builders.get(component.model_identifier)
-        if build is None:
+        if component.model_identifier not in PARAMETERS:
             continue
         try:
-            build(monolithic.core_parameters(component))
+            parameters_of(component.model_identifier, core_parameters(component))
         except ParameterError as exc:
             key = f"{component.name}.{exc.name}"
             given = [o for o in overrides if o.partition("=")[0].strip() == key]
             source = f"--set {given[-1]}" if given else scenario.source
             raise ScenarioError(source, f"component[{component.name}].parameters.{exc.name}",
                                 f"{exc.value!r} is out of range: allowed {exc.allowed}") from None
-
-
-def _build_deadzone(p):
-    from fmu_src.deadzone import DeadZone, DeadZoneChannel
-
-    return DeadZone(tuple(
-        DeadZoneChannel(p[f"b{i}l"], p[f"b{i}r"], p[f"k{i}l"], p[f"k{i}r"], p[f"g{i}l"], p[f"g{i}r"])
-        for i in (1, 2))).validate()
 
 
 def load(name_or_path, *, controller=None, overrides: Sequence[str] = (), fmu_dir="build/fmus") -> Scenario:
@@ -227,7 +212,12 @@ def parse_sweep(settings: Sequence[str], grid: bool = False) -> list[list[str]]:
 
 
 def _sweep_label(overrides: Sequence[str], fixed: Sequence[str]) -> str:
-    return ", ".join(o for o in overrides if o not in fixed)
+    """``lambda1=10, lambda2=5`` from the swept overrides (instance prefix kept if they differ)."""
+    swept = [o for o in overrides if o not in fixed]
+    instances = {o.partition(".")[0] for o in swept}
+    if len(instances) == 1:
+        swept = [o.partition(".")[2] for o in swept]
+    return ", ".join(swept)
 
 
 def sweep(name_or_path="paper", *, settings: Sequence[str], out_dir, controller=None, grid=False,

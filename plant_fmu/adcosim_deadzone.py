@@ -7,9 +7,6 @@ dead-zone on the connection). Inputs ``v1 v2``, outputs ``u1 u2`` with direct fe
 
 from fmu_shell import AdcosimSlave
 from fmu_src.deadzone import DeadZone as DeadZoneModel
-from fmu_src.deadzone import DeadZoneChannel
-
-_PAPER = {1: (-0.5, 0.5, 0.5, 1.5), 2: (-2.5, 2.0, 1.5, 2.5)}
 
 
 class DeadZone(AdcosimSlave):
@@ -23,27 +20,23 @@ class DeadZone(AdcosimSlave):
         self.real_input("v2", 0.0, "N.m", "commanded torque of joint 2 (controller output)")
         self.real_output("u1", "N.m", "torque delivered to joint 1", depends_on=("v1",))
         self.real_output("u2", "N.m", "torque delivered to joint 2", depends_on=("v2",))
-        for i, (bl, br, kl, kr) in _PAPER.items():
-            self.real_parameter(f"b{i}l", bl, "N.m", f"left break point of channel {i}, < 0")
-            self.real_parameter(f"b{i}r", br, "N.m", f"right break point of channel {i}, > 0")
-            self.real_parameter(f"k{i}l", kl, "1", f"slope of the linear left branch of channel {i}, > 0")
-            self.real_parameter(f"k{i}r", kr, "1", f"slope of the linear right branch of channel {i}, > 0")
-        for i in _PAPER:
+        d = DeadZoneModel().flat()
+        for i in (1, 2):
+            self.real_parameter(f"b{i}l", d[f"b{i}l"], "N.m", f"left break point of channel {i}, < 0")
+            self.real_parameter(f"b{i}r", d[f"b{i}r"], "N.m", f"right break point of channel {i}, > 0")
+            self.real_parameter(f"k{i}l", d[f"k{i}l"], "1", f"slope of the linear left branch of channel {i}, > 0")
+            self.real_parameter(f"k{i}r", d[f"k{i}r"], "1", f"slope of the linear right branch of channel {i}, > 0")
+        for i in (1, 2):
             for side, name in (("l", "left"), ("r", "right")):
                 self.string_parameter(
-                    f"g{i}{side}", "",
+                    f"g{i}{side}", d[f"g{i}{side}"],
                     f"nonlinear {name} branch of channel {i} as an expression of v with "
                     f"g{i}{side}(b{i}{side}) = 0; empty = linear [gap: expression form and check]")
         self._v = self.block(("v1", "v2"))
         self.deadzone = None
 
     def _build(self, p):
-        channels = tuple(
-            DeadZoneChannel(b_l=p[f"b{i}l"], b_r=p[f"b{i}r"], k_l=p[f"k{i}l"], k_r=p[f"k{i}r"],
-                            g_l=p[f"g{i}l"], g_r=p[f"g{i}r"])
-            for i in _PAPER
-        )
-        self.deadzone = DeadZoneModel(channels).validate()
+        self.deadzone = DeadZoneModel.from_flat(p).validate()
 
     def _outputs(self, t):
         v1, v2 = self._store[self._v]

@@ -6,10 +6,7 @@ Outputs ``q1 q2 qd1 qd2``, with no direct feed-through. The numerics are
 :class:`fmu_src.plant.ManipulatorPlant`; this slave only registers variables and delegates.
 """
 
-import math
-
 from fmu_shell import AdcosimSlave
-from fmu_src.delay import DelayProfile
 from fmu_src.plant import ManipulatorParams, ManipulatorPlant
 
 _TAU = {
@@ -36,28 +33,27 @@ class Manipulator(AdcosimSlave):
         self.real_output("q2", "rad", "joint 2 angle")
         self.real_output("qd1", "rad/s", "joint 1 rate")
         self.real_output("qd2", "rad/s", "joint 2 rate")
-        self.real_parameter("m1", 6.0, "kg", "mass of link 1, > 0")
-        self.real_parameter("m2", 3.0, "kg", "mass of link 2, > 0")
-        self.real_parameter("l1", 0.8, "m", "length of link 1, > 0")
-        self.real_parameter("l2", 0.4, "m", "length of link 2, > 0")
-        self.real_parameter("g", 9.81, "m/s2", "gravitational acceleration, >= 0")
-        self.real_parameter("q1_0", 0.3, "rad", "initial joint 1 angle; also the history before the start [gap]")
-        self.real_parameter("q2_0", 0.5, "rad", "initial joint 2 angle; also the history before the start [gap]")
-        self.real_parameter("qd1_0", 0.0, "rad/s", "initial joint 1 rate; also the history before the start [gap]")
-        self.real_parameter("qd2_0", 0.0, "rad/s", "initial joint 2 rate; also the history before the start [gap]")
-        defaults = {1: (0.22, 0.2, 1.0, 0.0), 2: (1.0, 0.5, 1.0, -math.pi / 2)}
-        for k, (a, b, omega, phi) in defaults.items():
-            what = _TAU[k]
-            self.real_parameter(f"tau{k}_a", a, "s", f"mean of the {what} [gap: parametrization]")
-            self.real_parameter(f"tau{k}_b", b, "s", f"amplitude of the {what}; |b| <= a [gap]")
-            self.real_parameter(f"tau{k}_omega", omega, "rad/s",
+        d = ManipulatorParams().flat()
+        self.real_parameter("m1", d["m1"], "kg", "mass of link 1, > 0")
+        self.real_parameter("m2", d["m2"], "kg", "mass of link 2, > 0")
+        self.real_parameter("l1", d["l1"], "m", "length of link 1, > 0")
+        self.real_parameter("l2", d["l2"], "m", "length of link 2, > 0")
+        self.real_parameter("g", d["g"], "m/s2", "gravitational acceleration, >= 0")
+        self.real_parameter("q1_0", d["q1_0"], "rad", "initial joint 1 angle; also the history before the start [gap]")
+        self.real_parameter("q2_0", d["q2_0"], "rad", "initial joint 2 angle; also the history before the start [gap]")
+        self.real_parameter("qd1_0", d["qd1_0"], "rad/s", "initial joint 1 rate; also the history before the start [gap]")
+        self.real_parameter("qd2_0", d["qd2_0"], "rad/s", "initial joint 2 rate; also the history before the start [gap]")
+        for k, what in _TAU.items():
+            self.real_parameter(f"tau{k}_a", d[f"tau{k}_a"], "s", f"mean of the {what} [gap: parametrization]")
+            self.real_parameter(f"tau{k}_b", d[f"tau{k}_b"], "s", f"amplitude of the {what}; |b| <= a [gap]")
+            self.real_parameter(f"tau{k}_omega", d[f"tau{k}_omega"], "rad/s",
                                 f"angular frequency of the {what}; |b*omega| < 1 [gap]")
-            self.real_parameter(f"tau{k}_phi", phi, "rad", f"phase of the {what} [gap]")
-        self.real_parameter("max_step", 1e-3, "s",
+            self.real_parameter(f"tau{k}_phi", d[f"tau{k}_phi"], "rad", f"phase of the {what} [gap]")
+        self.real_parameter("max_step", d["max_step"], "s",
                             "upper bound of the internal RK4 step, > 0 [gap: integration scheme]")
-        self.string_parameter("dynamics_form", "paper",
+        self.string_parameter("dynamics_form", d["dynamics_form"],
                               "paper: qdd = B^-1 F + Bd^-1 (D + u); physical: qdd = B^-1 (F + D + u) [gap]")
-        self.string_parameter("delay_source", "internal",
+        self.string_parameter("delay_source", d["delay_source"],
                               "internal: delayed states from the plant's own history; external: from "
                               "the inputs q1_del..qd2_del [gap]")
         self._u = self.block(("u1", "u2"))
@@ -65,13 +61,7 @@ class Manipulator(AdcosimSlave):
         self.plant = None
 
     def _build(self, p):
-        params = ManipulatorParams(
-            m1=p["m1"], m2=p["m2"], l1=p["l1"], l2=p["l2"], g=p["g"],
-            q1_0=p["q1_0"], q2_0=p["q2_0"], qd1_0=p["qd1_0"], qd2_0=p["qd2_0"],
-            tau1=DelayProfile(p["tau1_a"], p["tau1_b"], p["tau1_omega"], p["tau1_phi"]),
-            tau2=DelayProfile(p["tau2_a"], p["tau2_b"], p["tau2_omega"], p["tau2_phi"]),
-            max_step=p["max_step"], dynamics_form=p["dynamics_form"], delay_source=p["delay_source"],
-        )
+        params = ManipulatorParams.from_flat(p)
         self.plant = ManipulatorPlant(params, t0=self.time)
         self._external = params.delay_source == "external"
 

@@ -372,3 +372,19 @@ def test_law_state_round_trip():
         law.set_state(saved)
         law.update(X0, 1e-3)
         assert law.output(X0) == after
+
+
+# ---------------------------------------------------------------- flat parameter views
+
+def test_flat_parameters_round_trip_and_unknown_names():
+    from fmu_src.models import PARAMETERS, parameters_of
+
+    for name, cls in PARAMETERS.items():
+        default = cls()
+        assert cls.from_flat(default.flat()) == default, name
+        with pytest.raises(KeyError):
+            cls.from_flat({"no_such_parameter": 1.0})
+    plant = parameters_of("Manipulator", {"tau2_b": 0.25, "m1": 7.0})
+    assert plant.tau2 == DelayProfile(1.0, 0.25, 1.0, -math.pi / 2) and plant.m1 == 7.0
+    with pytest.raises(ParameterError, match="b2r"):
+        parameters_of("DeadZone", {"b2r": -1.0})
