@@ -68,6 +68,7 @@ def bench_slave(steps):
 def bench_fmu(steps, fmu_path):
     from fmpy import extract, read_model_description
     from fmpy.fmi2 import FMU2Slave, fmi2Real, fmi2ValueReference
+    from orchestration.fmi import release_pythonfmu_runtime
 
     md = read_model_description(str(fmu_path))
     vr = {v.name: v.valueReference for v in md.modelVariables}
@@ -96,6 +97,7 @@ def bench_fmu(steps, fmu_path):
     elapsed = (time.perf_counter() - t0) / steps
     fmu.terminate()
     fmu.freeInstance()
+    release_pythonfmu_runtime(fmu.dll)
     if status:
         raise RuntimeError(f"an FMI call returned status bits {status}")
     return elapsed

@@ -47,6 +47,7 @@ __all__ = [
     "coerce_start_value",
     "feedthrough_of",
     "model_description",
+    "release_pythonfmu_runtime",
 ]
 
 _STATUS = ("OK", "Warning", "Discard", "Error", "Fatal", "Pending")
@@ -70,6 +71,39 @@ def _dispatch_log(env, instance_name, status, category, message) -> None:
 
 
 _LOGGER = fmi2CallbackLoggerTYPE(_dispatch_log)
+
+
+def release_pythonfmu_runtime(dll) -> bool:
+    """Drop the process-wide Python state a pythonfmu runtime library keeps, if it is one.
+
+    pythonfmu 0.7's runtime holds a global ``std::shared_ptr`` to its interpreter state and
+    resets it from a library destructor (``finalizePythonInterpreter``). Its libraries cannot
+    be unloaded (they carry unique C++ symbols), so that destructor runs only at process exit,
+    after the C++ static destructors have already freed the state: a use after free that
+    corrupts the heap at exit now and then ("corrupted double-linked list", seen under
+    valgrind as an invalid read in ``finalizePythonInterpreter``). Calling the exported
+    function ourselves once the instances of a library are freed leaves the pointer empty, so
+    both exit paths do nothing. Instances still alive keep their own reference to the state,
+    and a later ``fmi2Instantiate`` creates a new one, so this is safe at any time.
+
+    Parameters
+    ----------
+    dll : ctypes.CDLL
+        The FMU's loaded library (``FMU2Slave.dll``).
+
+    Returns
+    -------
+    bool
+        True if the library is a pythonfmu runtime and its state was released.
+    """
+    try:
+        release = dll.finalizePythonInterpreter
+    except AttributeError:
+        return False
+    release.argtypes = ()
+    release.restype = None
+    release()
+    return True
 
 
 def model_description(path) -> Any:
@@ -362,6 +396,7 @@ class FmuSlave:
                     self._states.clear()
                     fmu._functions["fmi2FreeInstance"](self._component)
                     self._component = None
+                release_pythonfmu_runtime(fmu.dll)
                 fmu.freeLibrary()
             except Exception:  # pragma: no cover - best effort clean-up
                 pass

@@ -26,6 +26,7 @@ from fmpy import calloc, free
 from fmpy.validation import validate_fmu
 
 from orchestration.build import FMU_SCRIPTS, build_fmus
+from orchestration.fmi import release_pythonfmu_runtime
 from plant_fmu.adcosim_manipulator import Manipulator
 
 pytestmark = pytest.mark.fmu
@@ -87,9 +88,13 @@ class Loaded:
         trace.append(self.read())
         return trace
 
+    def free(self):
+        self.fmu.freeInstance()
+        release_pythonfmu_runtime(self.fmu.dll)
+
     def close(self):
         self.fmu.terminate()
-        self.fmu.freeInstance()
+        self.free()
 
 
 def live_slaves(instance_name):
@@ -212,7 +217,7 @@ def test_bad_parameter_gives_an_error_status_and_a_logged_message(built_fmus, na
     # the runtime dropped its references on the exception; the shell compensated, so the
     # instance is still alive now and freed exactly once below (no crash, no leak)
     assert len(live_slaves("bad")) == 1
-    bad.fmu.freeInstance()
+    bad.free()
     assert live_slaves("bad") == []
 
 
@@ -234,7 +239,7 @@ def test_error_while_reading_outputs_is_fatal_with_a_message_and_frees_cleanly(b
         dz.fmu.getReal([dz.vr["u1"]])
     assert info.value.status == 4
     assert any("ZeroDivisionError" in m for s, m in dz.messages if s == 3)
-    dz.fmu.freeInstance()
+    dz.free()
     assert live_slaves("dz") == []
 
 
@@ -246,4 +251,4 @@ def test_messages_need_logging_on(built_fmus):
     with pytest.raises(FMICallException):
         quiet.fmu.exitInitializationMode()
     assert quiet.messages == []
-    quiet.fmu.freeInstance()
+    quiet.free()
