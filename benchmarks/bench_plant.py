@@ -96,8 +96,8 @@ def bench_fmu(steps, fmu_path):
         status |= get_real(c, y_vrs, 4, y_val)
     elapsed = (time.perf_counter() - t0) / steps
     fmu.terminate()
-    fmu.freeInstance()
     release_pythonfmu_runtime(fmu.dll)
+    fmu.freeInstance()
     if status:
         raise RuntimeError(f"an FMI call returned status bits {status}")
     return elapsed

@@ -89,7 +89,8 @@ def release_pythonfmu_runtime(dll) -> bool:
     Parameters
     ----------
     dll : ctypes.CDLL
-        The FMU's loaded library (``FMU2Slave.dll``).
+        The FMU's library, still loaded (fmpy's ``FMU2Slave.freeInstance`` also unloads it:
+        call this first).
 
     Returns
     -------
@@ -98,7 +99,7 @@ def release_pythonfmu_runtime(dll) -> bool:
     """
     try:
         release = dll.finalizePythonInterpreter
-    except AttributeError:
+    except (AttributeError, ValueError):  # not pythonfmu, or (garbled dlerror) not loaded
         return False
     release.argtypes = ()
     release.restype = None

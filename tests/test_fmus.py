@@ -89,8 +89,8 @@ class Loaded:
         return trace
 
     def free(self):
+        release_pythonfmu_runtime(self.fmu.dll)  # while loaded: fmpy's freeInstance unloads
         self.fmu.freeInstance()
-        release_pythonfmu_runtime(self.fmu.dll)
 
     def close(self):
         self.fmu.terminate()
