@@ -21,6 +21,7 @@ buffer)``, ``do_step(t, h)``, ``get_state()``, ``set_state(state)``,
 
 from __future__ import annotations
 
+import atexit
 import collections
 import ctypes
 import math
@@ -47,6 +48,7 @@ __all__ = [
     "coerce_start_value",
     "feedthrough_of",
     "model_description",
+    "release_all_pythonfmu_runtimes",
     "release_pythonfmu_runtime",
 ]
 
@@ -105,6 +107,38 @@ def release_pythonfmu_runtime(dll) -> bool:
     release.restype = None
     release()
     return True
+
+
+def release_all_pythonfmu_runtimes() -> int:
+    """:func:`release_pythonfmu_runtime` for every pythonfmu library mapped in this process.
+
+    Covers FMUs loaded by other hosts in the same process (libcosim, plain fmpy), whose
+    libraries we never see. Registered with :mod:`atexit`, so it runs before the C exit
+    handlers that would otherwise touch the freed state. Linux only (reads
+    ``/proc/self/maps``); elsewhere it does nothing.
+
+    Returns
+    -------
+    int
+        Number of pythonfmu libraries released.
+    """
+    try:
+        with open("/proc/self/maps", encoding="utf-8", errors="replace") as maps:
+            fields = [line.split(None, 5) for line in maps]
+        paths = {f[5].strip() for f in fields if len(f) == 6}
+    except OSError:
+        return 0
+    released = 0
+    for path in sorted(p for p in paths if p.endswith(".so") and "/binaries/linux64/" in p):
+        try:
+            dll = ctypes.CDLL(path)  # the loaded copy: dlopen of the same file adds a reference
+        except OSError:
+            continue
+        released += release_pythonfmu_runtime(dll)
+    return released
+
+
+atexit.register(release_all_pythonfmu_runtimes)
 
 
 def model_description(path) -> Any:

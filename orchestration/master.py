@@ -39,7 +39,7 @@ from typing import Any, Callable, ClassVar, Iterable, Sequence
 
 import numpy as np
 
-from .errors import ElementError, SimulationError
+from .errors import AlgebraicLoopError, ElementError, SimulationError
 from .graph import gauss_seidel_order
 from .results import SimulationResult
 
@@ -108,6 +108,15 @@ class Algorithm:
         """
         raise NotImplementedError
 
+    def start_schedule(self, slaves: Sequence[Any], connections: Sequence[Connection],
+                       needed: dict[str, list[str]]) -> list[tuple] | None:
+        """Operations run once at the start time, after initialization (default: none).
+
+        For propagating consistent initial values through the connections before the
+        first :meth:`schedule`, as established masters do at initialization.
+        """
+        return None
+
 
 class GaussSeidel(Algorithm):
     """Sequential coupling in the topological order of direct feed-through."""
@@ -155,6 +164,20 @@ class Jacobi(Algorithm):
                             for s in slaves if needed[s.name]]
         ops += [("set", s.name) for s in slaves]
         return ops
+
+    def start_schedule(self, slaves, connections, needed):
+        """One Gauss-Seidel pass at the start time: consistent initial inputs.
+
+        Without it a controller's first output would come from the start values of its
+        inputs (zeros) instead of the plant's initial state. With it the first point
+        equals Gauss-Seidel, the one-step delay acts from the second point on, and the
+        result matches libcosim's fixed-step algorithm (which propagates values during
+        initialization). Skipped when direct feed-through forms a loop.
+        """
+        try:
+            return GaussSeidel().schedule(slaves, connections, needed)
+        except AlgebraicLoopError:
+            return None
 
 
 ALGORITHMS: dict[str, type] = {"gauss-seidel": GaussSeidel, "jacobi": Jacobi}
@@ -277,6 +300,11 @@ class CoSimulation:
             for element in c.elements:
                 element.reset()
         self._build()
+        try:
+            for act in self._start_actions:
+                act(self.start)
+        except ElementError as exc:
+            raise SimulationError("connection element", "__call__", self.start, str(exc)) from exc
 
     def _build(self) -> None:
         recorded = set(self.record)
@@ -315,20 +343,40 @@ class CoSimulation:
         for _, name, outs, offset in groups:
             readers[(name, tuple(outs))] = self._by_name[name].bind_outputs(
                 outs, block(offset, len(outs)))
-        actions: list[Callable[[float], None]] = []
-        for op in ops:
-            if op[0] == "read":
-                actions.append(readers[(op[1], tuple(op[2]))])
-                continue
-            conns = inputs_of[op[1]]
+        setters = {}
+        for s in self.slaves:
+            conns = inputs_of[s.name]
             if not conns:
                 continue
-            write = self._by_name[op[1]].bind_inputs(
-                [c.edge[3] for c in conns], block(input_offset[op[1]], len(conns)))
+            write = s.bind_inputs(
+                [c.edge[3] for c in conns], block(input_offset[s.name], len(conns)))
             plain = [(index[c.source], index[c.target]) for c in conns if not c.elements]
             shaped = [(index[c.source], index[c.target], tuple(c.elements))
                       for c in conns if c.elements]
-            actions.append(_make_setter(frame, view, plain, shaped, write))
+            setters[s.name] = _make_setter(frame, view, plain, shaped, write)
+
+        def action(op, reader_of):
+            return reader_of(op[1], op[2]) if op[0] == "read" else setters.get(op[1])
+
+        def scattered_reader(name, outs):
+            # a read group of another layout: read into its own buffer, copy into the frame
+            outs = tuple(outs)
+            if (name, outs) in readers:
+                return readers[(name, outs)]
+            values = np.zeros(len(outs))
+            read = self._by_name[name].bind_outputs(
+                outs, (ctypes.c_double * len(outs)).from_buffer(values))
+            columns = np.array([index[f"{name}.{o}"] for o in outs], dtype=np.intp)
+
+            def read_into_frame(t: float) -> None:
+                read(t)
+                frame[columns] = values
+
+            return read_into_frame
+
+        actions = [a for a in (action(op, lambda n, o: readers[(n, tuple(o))]) for op in ops) if a]
+        start_ops = self.algorithm.start_schedule(self.slaves, self.connections, needed)
+        self._start_actions = [a for a in (action(op, scattered_reader) for op in start_ops or ()) if a]
         self._actions = actions
         self._steppers = [s.do_step for s in self.slaves]
         self._elements = [e for c in self.connections for e in c.elements]

@@ -51,8 +51,11 @@ def test_jacobi_differs_by_a_vanishing_coupling_error(built_fmus):
         gs = run(scenario(built_fmus, "paper", f"simulation.step={h}", stop=1.0))
         ja = run(scenario(built_fmus, "paper", f"simulation.step={h}",
                           "simulation.master=jacobi", stop=1.0))
-        # one-step delay of the controller's inputs: v(t_k) sees q(t_{k-1})
-        assert ja["controller.e1"][0] == 0.0  # the start values of its inputs (all 0)
+        # consistent initial values: the first point equals Gauss-Seidel ...
+        np.testing.assert_array_equal(ja.values[0], gs.values[0])
+        # ... then the one-step delay: at t_1 the controller still sees the inputs of t_0
+        assert ja["controller.e1"][1] == gs["plant.q1"][0] - gs["reference.yd1"][0]
+        assert ja["controller.e1"][1] != gs["controller.e1"][1]
         diffs.append(max_diff(ja, gs, Q))
     assert diffs[0] > 1e-6           # far above round-off: a real coupling error
     assert diffs[1] < diffs[0] / 1.5  # shrinks at least like O(H)

@@ -43,9 +43,10 @@ def test_gauss_seidel_has_no_artificial_delay():
 
 def test_jacobi_delays_feedthrough_by_one_step():
     res = chain(algorithm="jacobi").run()
-    # mid.y(t_k) is computed from the input it received at t_{k-1} (0 at k = 0)
+    # mid.y(t_k) is computed from the input it received at t_{k-1} ...
     np.testing.assert_array_equal(res["mid.y"][1:], res["src.y"][:-1])
-    assert res["mid.y"][0] == 0.0
+    # ... and at t_0 from the consistent initial value (one Gauss-Seidel pass at the start)
+    assert res["mid.y"][0] == res["src.y"][0]
 
 
 def test_time_from_integer_counter():
