@@ -1,0 +1,41 @@
+"""Our master against an established one: the same FMUs co-simulated by libcosim.
+
+libcosim (through libcosimpy) loads the FMUs with its own FMI library and couples them
+with its fixed-step (Jacobi) algorithm. adcosim's Jacobi master must agree with it to
+round-off; the Gauss-Seidel master must agree with the dead-zone as a connection element.
+"""
+
+import numpy as np
+import pytest
+
+from orchestration.execution import run
+from orchestration.scenario import load_scenario
+
+pytestmark = [pytest.mark.fmu, pytest.mark.external]
+
+pytest.importorskip("libcosimpy", reason="install the test extra: pip install '.[test]'")
+
+
+def test_deadzone_fmu_equals_deadzone_element_under_gauss_seidel(built_fmus):
+    sets = ["simulation.stop=1.0"]
+    element = run(load_scenario("paper", sets, fmus=built_fmus))
+    fmu = run(load_scenario("paper-deadzone-fmu", sets, fmus=built_fmus))
+    for name in ("plant.q1", "plant.q2", "controller.v1", "controller.W_hat1", "plant.u1"):
+        np.testing.assert_array_equal(fmu[name], element[name])
+
+
+def test_libcosim_agrees_with_our_jacobi_master(built_fmus):
+    from orchestration.libcosim_host import run_libcosim
+
+    sc = load_scenario("paper-deadzone-fmu", ["simulation.stop=2.0", "simulation.step=0.0005",
+                                              "simulation.master=jacobi"], fmus=built_fmus)
+    theirs = run_libcosim(sc)
+    ours = run(sc)
+    assert len(theirs.time) == len(ours.time) - 1 and "plant.q1" in theirs.names
+    for name in theirs.names:
+        scale = max(1.0, float(np.max(np.abs(ours[name]))))
+        diff = np.max(np.abs(theirs[name] - ours[name][:-1]))
+        # libcosim counts time in ns: t differs from start + k*H in the last bit
+        assert diff <= 1e-12 * scale, (name, diff)
+    # and the loop really ran: it tracks after the transient
+    assert np.max(np.abs(theirs["controller.e1"][theirs.time > 1.5])) < 0.05
