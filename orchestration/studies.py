@@ -11,7 +11,6 @@ from __future__ import annotations
 
 import itertools
 import json
-import math
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Callable, Sequence
@@ -23,7 +22,7 @@ from .build import ensure_fmus
 from .errors import ScenarioError
 from .execution import run as cosimulate
 from .report import write_report
-from .results import SimulationResult, atomic_write_text
+from .results import SimulationResult, atomic_write_text, json_safe
 from .scenario import Scenario, load_scenario
 
 __all__ = [
@@ -137,16 +136,7 @@ def _overlays(results: dict[str, SimulationResult], out_dir: Path, prefix: str, 
 
 
 def _write_metrics(metrics: dict, path: Path) -> Path:
-    def safe(value):
-        if isinstance(value, float) and not math.isfinite(value):
-            return None
-        if isinstance(value, dict):
-            return {k: safe(v) for k, v in value.items()}
-        if isinstance(value, (list, tuple)):
-            return [safe(v) for v in value]
-        return value
-
-    return atomic_write_text(path, json.dumps(safe(metrics), indent=2) + "\n")
+    return atomic_write_text(path, json.dumps(json_safe(metrics), indent=2) + "\n")
 
 
 def compare(name_or_path="paper", *, out_dir, controllers=tuple(CONTROLLER_LABELS), overrides: Sequence[str] = (),
@@ -271,6 +261,34 @@ def delay_crosscheck(*, steps=(1e-3, 5e-4), overrides: Sequence[str] = (), fmu_d
     return out
 
 
+def libcosim_crosscheck(*, step=5e-4, overrides: Sequence[str] = (), fmu_dir="build/fmus",
+                        progress: Progress | None = None) -> dict | None:
+    """Our Jacobi master against libcosim's fixed-step master on ``paper-deadzone-fmu``.
+
+    Returns
+    -------
+    dict or None
+        ``{"step": H, "max_abs_difference": {column: value}, "libcosim_wall_s", "adcosim_wall_s"}``,
+        or None when ``libcosimpy`` is not installed.
+    """
+    try:
+        from .libcosim_host import run_libcosim
+    except ImportError:  # pragma: no cover - optional dependency
+        return None
+    try:
+        import libcosimpy  # noqa: F401
+    except ImportError:
+        return None
+    sets = list(overrides) + [f"simulation.step={step!r}", "simulation.master=jacobi"]
+    scenario = load("paper-deadzone-fmu", overrides=sets, fmu_dir=fmu_dir)
+    ours = cosimulate(scenario, progress=progress(f"adcosim Jacobi, H = {step:g} s") if progress else None)
+    theirs = run_libcosim(scenario)
+    names = [n for n in theirs.names if n.startswith(("plant.", "controller."))]
+    diff = {n: float(abs(theirs[n] - ours[n][:-1]).max()) for n in names}
+    return {"step": step, "max_abs_difference": diff, "libcosim_wall_s": theirs.wall_time,
+            "adcosim_wall_s": ours.wall_time}
+
+
 def reproduce(out_dir="results/paper", *, stop=None, fmu_dir="build/fmus", crosscheck=True,
               progress: Progress | None = None) -> Path:
     """The paper's study: controller comparison, λ study, delay cross-check and ``report.md``.
@@ -328,5 +346,21 @@ def reproduce(out_dir="results/paper", *, stop=None, fmu_dir="build/fmus", cross
                 "| H | max abs Δq over the run [rad] |\n|---|---|\n" + rows + "\n")
         _write_metrics({f"{h:g}": d for h, d in diffs.items()}, out_dir / "delay_crosscheck.json")
         sections.append(("Cross-check: internal delay against interface delay", text, {}, []))
+        host = libcosim_crosscheck(overrides=base, fmu_dir=fmu_dir, progress=progress)
+        if host is None:
+            text = ("libcosimpy is not installed (`pip install '.[hosts]'`): the cross-check of our master "
+                    "against libcosim was not run.")
+        else:
+            rows = "\n".join(f"| `{n}` | {d:.2e} |" for n, d in host["max_abs_difference"].items())
+            text = ("The same FMUs (`paper-deadzone-fmu`: reference → controller → DeadZone FMU → plant, "
+                    f"H = {host['step'] * 1e3:g} ms) co-simulated by libcosim's fixed-step algorithm and by "
+                    "adcosim's Jacobi master, which propagates initial values the same way. Largest "
+                    "differences over the run (libcosim counts time in ns, so they are round-off):\n\n"
+                    "| column | max abs difference |\n|---|---|\n" + rows + "\n\n"
+                    f"Wall time: libcosim {host['libcosim_wall_s']:.2f} s, adcosim {host['adcosim_wall_s']:.2f} s. "
+                    "With the dead-zone as a separate FMU a Jacobi master delays the torque by two steps; at "
+                    "H = 1 ms that destabilizes the paper's high-gain loop, hence H = 0.5 ms here.\n")
+            _write_metrics(host, out_dir / "libcosim_crosscheck.json")
+        sections.append(("Cross-check: adcosim's master against libcosim", text, {}, []))
     report = write_report(out_dir, sections, intro=intro)
     return report

@@ -120,6 +120,7 @@ def test_reproduce_short(tmp_path, fmu_dir):
     assert proc.returncode == 0, proc.stderr
     report = (out / "report.md").read_text()
     assert "Controller comparison" in report and "λ" in report and "internal delay against interface delay" in report
+    assert "master against libcosim" in report and "`plant.q1` |" in report  # libcosimpy is in the test extra
     for link in ("comparison/comparison_tracking_error.png", "lambda/sweep_tracking_error.png"):
         assert link in report and (out / link).is_file()
 
