@@ -7,7 +7,7 @@ results (the Gauss-Seidel co-simulation should equal the reference to round-off)
 Usage::
 
     python benchmarks/bench_cosim.py [--fmu-dir build/fmus] [--stop 20] [--repeat 3]
-                                     [--scenario paper] [--profile]
+                                     [--scenario paper] [--profile] [--libcosim]
 
 Builds the FMUs into a temporary directory when ``--fmu-dir`` holds none.
 """
@@ -35,6 +35,8 @@ def main(argv=None) -> int:
     parser.add_argument("--step", type=float, default=1e-3, help="communication step [s]")
     parser.add_argument("--repeat", type=int, default=3)
     parser.add_argument("--profile", action="store_true", help="cProfile one co-simulation")
+    parser.add_argument("--libcosim", action="store_true",
+                        help="also time libcosim on paper-deadzone-fmu (Jacobi) against our Jacobi master")
     args = parser.parse_args(argv)
 
     fmus = find_fmus(args.fmu_dir)
@@ -66,6 +68,8 @@ def main(argv=None) -> int:
         "targets": {"ratio<=1.5": min(cosim_times) / min(mono_times) <= 1.5,
                     "cosim_wall<2s": min(cosim_times) < 2.0},
     }
+    if args.libcosim:
+        report["libcosim"] = _libcosim_side_by_side(fmus, overrides, args.repeat)
     print(json.dumps(report, indent=2))
     if args.profile:
         sim = build_cosimulation(scenario)
@@ -75,6 +79,24 @@ def main(argv=None) -> int:
         sim.close()
         pstats.Stats(profiler, stream=sys.stderr).sort_stats("tottime").print_stats(20)
     return 0
+
+
+def _libcosim_side_by_side(fmus, overrides, repeat):
+    """Best wall times of libcosim and of our Jacobi master on the same FMUs and scenario."""
+    from orchestration.libcosim_host import run_libcosim
+
+    scenario = load_scenario("paper-deadzone-fmu", overrides + ["simulation.master=jacobi"], fmus=fmus)
+    ours, theirs = [], []
+    for _ in range(repeat):
+        tic = time.perf_counter()
+        mine = build_cosimulation(scenario).run()
+        ours.append(time.perf_counter() - tic)
+        tic = time.perf_counter()
+        other = run_libcosim(scenario)
+        theirs.append(time.perf_counter() - tic)
+    diff = max(abs(other[n] - mine[n][:-1]).max() for n in ("plant.q1", "plant.q2"))
+    return {"adcosim_jacobi_wall_s": min(ours), "libcosim_wall_s": min(theirs),
+            "libcosim_over_adcosim": min(theirs) / min(ours), "max_abs_dq": float(diff)}
 
 
 if __name__ == "__main__":
