@@ -264,6 +264,9 @@ def main(argv=None) -> int:
     except (SimulationError, BuildError) as exc:
         print(f"adcosim {args.command}: failed: {exc}", file=sys.stderr)
         return EXIT_FAILURE
+    except OSError as exc:
+        print(f"adcosim {args.command}: failed: {exc}", file=sys.stderr)
+        return EXIT_FAILURE
     except KeyboardInterrupt:
         print(f"adcosim {args.command}: interrupted", file=sys.stderr)
         return 130

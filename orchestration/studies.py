@@ -90,6 +90,28 @@ def load(name_or_path, *, controller=None, overrides: Sequence[str] = (), fmu_di
     return scenario
 
 
+def check_output_dir(out_dir, option="--out") -> Path:
+    """Refuse an output folder that cannot be written, before anything runs; create nothing.
+
+    Raises
+    ------
+    ScenarioError
+        If ``out_dir`` is an existing file, or its nearest existing ancestor is not a writable
+        folder.
+    """
+    import os
+
+    out_dir = Path(out_dir)
+    if out_dir.exists() and not out_dir.is_dir():
+        raise ScenarioError(option, str(out_dir), "exists and is not a folder")
+    probe = out_dir
+    while not probe.exists():
+        probe = probe.parent
+    if not probe.is_dir() or not os.access(probe, os.W_OK | os.X_OK):
+        raise ScenarioError(option, str(out_dir), f"cannot be written ({probe} is not a writable folder)")
+    return out_dir
+
+
 def _export(result: SimulationResult, out_dir: Path, label: str, plot: bool) -> list[Path]:
     files = list(result.export(out_dir).values())
     if plot:
@@ -119,6 +141,8 @@ def run_one(name_or_path="paper", *, controller=None, overrides: Sequence[str] =
         Progress factory, see :data:`Progress`.
     """
     scenario = load(name_or_path, controller=controller, overrides=overrides, fmu_dir=fmu_dir)
+    if out_dir is not None:
+        check_output_dir(out_dir)
     label = scenario.name if controller is None else f"{scenario.name} / {CONTROLLER_LABELS[controller]}"
     result = cosimulate(scenario, progress=progress(label) if progress else None)
     files = _export(result, Path(out_dir), label, plot) if out_dir is not None else []
@@ -152,6 +176,7 @@ def compare(name_or_path="paper", *, out_dir, controllers=tuple(CONTROLLER_LABEL
     """
     out_dir = Path(out_dir)
     scenarios = {c: load(name_or_path, controller=c, overrides=overrides, fmu_dir=fmu_dir) for c in controllers}
+    check_output_dir(out_dir)
     runs = {}
     for c, scenario in scenarios.items():
         label = CONTROLLER_LABELS[c]
@@ -226,6 +251,7 @@ def sweep(name_or_path="paper", *, settings: Sequence[str], out_dir, controller=
     fixed = [s for s in settings if all(s in combo for combo in sets)]
     scenarios = [(_sweep_label(o, fixed), load(name_or_path, controller=controller, overrides=o, fmu_dir=fmu_dir))
                  for o in sets]
+    check_output_dir(out_dir)
     runs = {}
     for k, (label, scenario) in enumerate(scenarios):
         result = cosimulate(scenario, progress=progress(label) if progress else None)
@@ -307,7 +333,7 @@ def reproduce(out_dir="results/paper", *, stop=None, fmu_dir="build/fmus", cross
     Path
         The report.
     """
-    out_dir = Path(out_dir)
+    out_dir = check_output_dir(out_dir)
     base = [f"simulation.stop={stop!r}"] if stop is not None else []
     comparison, comparison_figures = compare("paper", out_dir=out_dir / "comparison", overrides=base,
                                              fmu_dir=fmu_dir, progress=progress)

@@ -72,6 +72,16 @@ def test_user_errors_exit_2_without_traceback_or_files(tmp_path, fmu_dir, args, 
     assert not out.exists()
 
 
+def test_unwritable_output_folder_is_refused_before_running(tmp_path, fmu_dir):
+    afile = tmp_path / "afile"
+    afile.write_text("keep me")
+    proc = adcosim("run", "--stop", "0.1", "--out", afile, "--fmus", fmu_dir)
+    assert proc.returncode == 2 and "is not a folder" in proc.stderr and "Traceback" not in proc.stderr
+    assert afile.read_text() == "keep me"
+    proc = adcosim("compare", "--stop", "0.1", "--out", afile / "sub", "--fmus", fmu_dir)
+    assert proc.returncode == 2 and "cannot be written" in proc.stderr and "Traceback" not in proc.stderr
+
+
 def test_usage_error_from_argparse_exits_2(tmp_path):
     proc = adcosim("run", "--master", "newton")
     assert proc.returncode == 2 and "invalid choice" in proc.stderr
