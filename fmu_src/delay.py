@@ -96,24 +96,28 @@ class DelayHistory:
         self.newest += 1
         self.buffer[self.newest % self.size] = value
 
-    def sample(self, t):
-        """Linearly interpolated value at time ``t`` (s).
+    def locate(self, t):
+        """The stored points around time ``t`` (s) and the fraction between them.
 
-        Before ``t0`` the initial value; after the newest point the newest value (a delay
-        shorter than one grid step is resolved to that step).
+        Returns ``(p, n, f)`` such that the value at ``t`` is ``p + f·(n − p)`` per component:
+        the initial value before ``t0``, the newest value after the newest point (a delay
+        shorter than one grid step is resolved to that step). O(1): index arithmetic only.
         """
         x = (t - self.t0) / self.h
         if x <= 0.0:
-            return self.initial
+            return self.initial, self.initial, 0.0
         k = int(x)
         newest = self.newest
-        if k >= newest:
-            return self.buffer[newest % self.size]
         size = self.size
-        p = self.buffer[k % size]
-        n = self.buffer[(k + 1) % size]
-        f = x - k
-        return tuple(a + f * (b - a) for a, b in zip(p, n))
+        if k >= newest:
+            last = self.buffer[newest % size]
+            return last, last, 0.0
+        return self.buffer[k % size], self.buffer[(k + 1) % size], x - k
+
+    def sample(self, t):
+        """Linearly interpolated value at time ``t`` (s), every component (see :meth:`locate`)."""
+        p, n, f = self.locate(t)
+        return [a + f * (b - a) for a, b in zip(p, n)]
 
     def get_state(self):
         """JSON-able state: grid, buffer and newest index."""

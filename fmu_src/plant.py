@@ -20,7 +20,7 @@ import math
 from dataclasses import dataclass
 
 from .delay import PAPER_TAU1, PAPER_TAU2, DelayHistory, DelayProfile
-from .errors import NonFiniteStateError, require, require_finite
+from .errors import NonFiniteStateError, merge_flat, require, require_finite, require_positive
 from .integrate import rk4_step, substeps
 
 DYNAMICS_FORMS = ("paper", "physical")
@@ -73,9 +73,7 @@ class ManipulatorParams:
         """Raise :class:`ParameterError` for the first value out of range."""
         for name in ("m1", "m2", "l1", "l2", "g", "q1_0", "q2_0", "qd1_0", "qd2_0", "max_step"):
             require_finite(name, getattr(self, name))
-        for name in ("m1", "m2", "l1", "l2", "max_step"):
-            value = getattr(self, name)
-            require(value > 0, name, value, f"{name} > 0")
+        require_positive(self, ("m1", "m2", "l1", "l2", "max_step"))
         require(self.g >= 0, "g", self.g, "g >= 0")
         self.tau1.validate("tau1")
         self.tau2.validate("tau2")
@@ -88,11 +86,7 @@ class ManipulatorParams:
     @classmethod
     def from_flat(cls, values):
         """Build from FMU parameter names (``m1``, ``tau1_a``...); missing names keep defaults."""
-        d = cls().flat()
-        unknown = set(values) - set(d)
-        if unknown:
-            raise KeyError(f"unknown plant parameter(s) {sorted(unknown)}; known: {', '.join(d)}")
-        d.update(values)
+        d = merge_flat("plant", cls().flat(), values)
         taus = {k: DelayProfile(d.pop(f"{k}_a"), d.pop(f"{k}_b"), d.pop(f"{k}_omega"), d.pop(f"{k}_phi"))
                 for k in ("tau1", "tau2")}
         return cls(**d, **taus)
@@ -137,13 +131,13 @@ def acceleration(p, q, qd, q_del, qd_del, u):
     u : tuple of float
         Input torques after the dead-zone, N·m.
     """
-    return make_rhs(p)(q, q_del, qd_del, u)
+    return make_rhs(p)(q, q_del[1], qd_del[0], qd_del[1], u)
 
 
 def make_rhs(p):
-    """Return ``accel(q, q_del, qd_del, u) -> (q̈1, q̈2)`` with the parameters bound.
+    """Return ``accel(q, q2_del, qd1_del, qd2_del, u) -> (q̈1, q̈2)`` with the parameters bound.
 
-    ``q_del`` needs only its second component (``q̃2``), ``qd_del`` both.
+    Of the delayed state, F needs ``q̃2``, ``q̃d1`` and ``q̃d2`` only.
     """
     c = p.m2 * p.l1 * p.l2
     b22 = p.m2 * p.l2 * p.l2
@@ -155,10 +149,9 @@ def make_rhs(p):
     physical = p.dynamics_form == "physical"
     sin, cos = math.sin, math.cos
 
-    def accel(q, q_del, qd_del, u):
+    def accel(q, q2_del, w1, w2, u):
         q1, q2 = q[0], q[1]
-        s_del = sin(q_del[1])
-        w1, w2 = qd_del[0], qd_del[1]
+        s_del = sin(q2_del)
         f1 = -c * w1 * w2 * s_del - c * w2 * (w1 + w2) * s_del
         f2 = c * w1 * w1 * s_del
         cq2 = cos(q2)
@@ -272,23 +265,25 @@ class ManipulatorPlant:
         if self.history is None:
             if delayed is None:
                 raise ValueError("delay_source = 'external' needs the delayed values as inputs")
-            q_del = (delayed[0], delayed[1])
-            qd_del = (delayed[2], delayed[3])
+            q2_del, w1, w2 = delayed[1], delayed[2], delayed[3]
 
             def rhs(t, x):
-                a1, a2 = accel(x, q_del, qd_del, u)
+                a1, a2 = accel(x, q2_del, w1, w2, u)
                 return (x[2], x[3], a1, a2)
 
             push = None
         else:
             history = self.history
-            sample = history.sample
+            locate = history.locate
             tau1, tau2 = self._tau1, self._tau2
 
             def rhs(t, x):
-                pos = sample(t - tau1(t))
-                rate = sample(t - tau2(t))
-                a1, a2 = accel(x, pos, (rate[2], rate[3]), u)
+                p, n, f = locate(t - tau1(t))
+                q2_del = p[1] + f * (n[1] - p[1])
+                p, n, f = locate(t - tau2(t))
+                w1 = p[2] + f * (n[2] - p[2])
+                w2 = p[3] + f * (n[3] - p[3])
+                a1, a2 = accel(x, q2_del, w1, w2, u)
                 return (x[2], x[3], a1, a2)
 
             push = history.push

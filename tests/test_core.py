@@ -110,7 +110,7 @@ def test_history_exact_on_linear_signal_and_bounded():
             got = hist.sample(td)
             assert got[0] == pytest.approx(expect[0], abs=1e-12) and got[1] == pytest.approx(expect[1], abs=1e-12)
     assert len(hist.buffer) == size == math.ceil(window / h) + 3
-    assert hist.sample(-1.0) == (1.0, -2.0)
+    assert hist.sample(-1.0) == [1.0, -2.0]
     assert hist.sample(6.0) == pytest.approx((1.0 + 15.0, -2.0 + 2.5))
     again = DelayHistory.from_state(json.loads(json.dumps(hist.get_state())))
     assert again.sample(4.9876) == hist.sample(4.9876)
@@ -180,7 +180,7 @@ def test_plant_with_cancelling_input_is_a_double_integrator():
     def rhs(t, x):
         q, qd_del = (x[0], x[1]), (0.3 * math.sin(t), x[3])
         u = _cancelling_torque(p, q, qd_del, (0.0, x[1] - 0.2), a_des)
-        return [x[2], x[3], *accel(q, (0.0, x[1] - 0.2), qd_del, u)]
+        return [x[2], x[3], *accel(q, x[1] - 0.2, qd_del[0], qd_del[1], u)]
 
     x, h = [0.3, 0.5, 0.1, -0.2], 1e-2
     for i in range(200):
