@@ -13,7 +13,7 @@ import math
 import random
 from dataclasses import asdict, dataclass, fields
 
-from .errors import ParameterError, require, require_finite
+from .errors import ParameterError, merge_flat, require, require_finite, require_nonnegative, require_positive
 
 INPUTS = ("q1", "q2", "qd1", "qd2", "yd1", "yd2", "yd1_dot", "yd2_dot", "yd1_ddot", "yd2_ddot")
 """Inputs of every law: joint angles (rad), rates (rad/s), reference and its derivatives."""
@@ -38,11 +38,7 @@ class FlatParams:
     @classmethod
     def from_flat(cls, values):
         """Build from FMU parameter names; missing names keep the defaults."""
-        known = {f.name for f in fields(cls)}
-        unknown = set(values) - known
-        if unknown:
-            raise KeyError(f"unknown {cls.__name__} parameter(s) {sorted(unknown)}; known: {', '.join(sorted(known))}")
-        return cls(**values)
+        return cls(**merge_flat(cls.__name__, cls().flat(), values))
 
     def flat(self):
         """The parameters under their FMU names."""
@@ -151,12 +147,8 @@ class AdaptiveParams(FlatParams):
     def validate(self):
         """Raise :class:`ParameterError` for the first value out of range."""
         _require_all_finite(self)
-        for name in ("lambda1", "lambda2", "beta1", "beta2", "alpha", "eps_s", "eps_Y"):
-            value = getattr(self, name)
-            require(value > 0, name, value, f"{name} > 0")
-        for name in ("gamma1", "gamma2", "Omega1", "Omega2", "K1_1", "K1_2", "c_rho1", "c_rho2"):
-            value = getattr(self, name)
-            require(value >= 0, name, value, f"{name} >= 0")
+        require_positive(self, ("lambda1", "lambda2", "beta1", "beta2", "alpha", "eps_s", "eps_Y"))
+        require_nonnegative(self, ("gamma1", "gamma2", "Omega1", "Omega2", "K1_1", "K1_2", "c_rho1", "c_rho2"))
         require(0 <= self.tau_bar < 1, "tau_bar", self.tau_bar, "0 <= tau_bar < 1")
         if self.rho_denominator <= 0:
             raise ParameterError(
@@ -264,9 +256,7 @@ class PDParams(FlatParams):
 
     def validate(self):
         _require_all_finite(self)
-        for f in fields(self):
-            value = getattr(self, f.name)
-            require(value >= 0, f.name, value, f"{f.name} >= 0")
+        require_nonnegative(self, [f.name for f in fields(self)])
         return self
 
 
@@ -344,13 +334,9 @@ class NeuralParams(FlatParams):
 
     def validate(self):
         _require_all_finite(self)
-        for name in ("lambda1", "lambda2", "eta1", "eta2"):
-            value = getattr(self, name)
-            require(value > 0, name, value, f"{name} > 0")
-        for name in ("k1_1", "k1_2", "k3_1", "k3_2", "gamma0_1", "gamma0_2", "c_s1", "c_s2",
-                     "sigma1", "sigma2", "sigma_w", "sigma_v", "Gamma_w", "Gamma_v"):
-            value = getattr(self, name)
-            require(value >= 0, name, value, f"{name} >= 0")
+        require_positive(self, ("lambda1", "lambda2", "eta1", "eta2"))
+        require_nonnegative(self, ("k1_1", "k1_2", "k3_1", "k3_2", "gamma0_1", "gamma0_2", "c_s1", "c_s2",
+                                   "sigma1", "sigma2", "sigma_w", "sigma_v", "Gamma_w", "Gamma_v"))
         for name in ("n_hidden", "seed1", "seed2"):
             value = getattr(self, name)
             require(isinstance(value, int) and not isinstance(value, bool), name, value, f"{name} an integer")

@@ -13,7 +13,7 @@ break point [gap: the check and the expression form are ours].
 
 from dataclasses import dataclass
 
-from .errors import ParameterError, require, require_finite
+from .errors import ParameterError, merge_flat, require, require_finite
 from .expressions import ExpressionError, compile_expression
 
 _BREAK_TOLERANCE = 1e-9
@@ -136,11 +136,7 @@ class DeadZone:
     def from_flat(cls, values):
         """Build from FMU parameter names (``b1l, b1r, k1l, k1r, g1l, g1r, b2l, ...``);
         missing names keep the paper's values."""
-        d = cls().flat()
-        unknown = set(values) - set(d)
-        if unknown:
-            raise KeyError(f"unknown dead-zone parameter(s) {sorted(unknown)}; known: {', '.join(d)}")
-        d.update(values)
+        d = merge_flat("dead-zone", cls().flat(), values)
         return cls(tuple(DeadZoneChannel(d[f"b{i}l"], d[f"b{i}r"], d[f"k{i}l"], d[f"k{i}r"], d[f"g{i}l"], d[f"g{i}r"])
                          for i in (1, 2)))
 

@@ -63,3 +63,31 @@ def require_finite(name, value):
         ok = False
     if not ok or isinstance(value, bool):
         raise ParameterError(name, value, "a finite real number")
+
+
+def require_positive(obj, names):
+    """Require ``getattr(obj, name) > 0`` for each name."""
+    for name in names:
+        value = getattr(obj, name)
+        require(value > 0, name, value, f"{name} > 0")
+
+
+def require_nonnegative(obj, names):
+    """Require ``getattr(obj, name) >= 0`` for each name."""
+    for name in names:
+        value = getattr(obj, name)
+        require(value >= 0, name, value, f"{name} >= 0")
+
+
+def merge_flat(what, defaults, values):
+    """``defaults`` updated with ``values``; a name not in ``defaults`` raises :class:`KeyError`.
+
+    Used by the ``from_flat`` constructors of the parameter classes; ``what`` names the model
+    in the message.
+    """
+    unknown = set(values) - set(defaults)
+    if unknown:
+        raise KeyError(f"unknown {what} parameter(s) {sorted(unknown)}; known: {', '.join(defaults)}")
+    merged = dict(defaults)
+    merged.update(values)
+    return merged

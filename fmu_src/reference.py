@@ -6,7 +6,7 @@ The paper's reference is ``yd = (sin t, cos t)``, i.e. joint 2 has ``φ = π/2``
 import math
 from dataclasses import dataclass
 
-from .errors import require_finite
+from .errors import merge_flat, require_finite
 
 
 @dataclass(frozen=True)
@@ -57,11 +57,7 @@ class Reference:
     def from_flat(cls, values):
         """Build from FMU parameter names (``A1, omega1, phi1, offset1, A2, ...``);
         missing names keep the paper's values."""
-        d = cls().flat()
-        unknown = set(values) - set(d)
-        if unknown:
-            raise KeyError(f"unknown reference parameter(s) {sorted(unknown)}; known: {', '.join(d)}")
-        d.update(values)
+        d = merge_flat("reference", cls().flat(), values)
         return cls(*(SineReference(d[f"A{i}"], d[f"omega{i}"], d[f"phi{i}"], d[f"offset{i}"]) for i in (1, 2)))
 
     def flat(self):

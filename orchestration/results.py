@@ -19,7 +19,7 @@ from typing import Any
 
 import numpy as np
 
-__all__ = ["SimulationResult", "atomic_write_text", "tracking_metrics"]
+__all__ = ["SimulationResult", "atomic_write_text", "json_safe", "tracking_metrics"]
 
 
 def atomic_write_text(path, text: str) -> Path:
@@ -78,13 +78,14 @@ def tracking_metrics(time: np.ndarray, e: np.ndarray, v: np.ndarray,
     }
 
 
-def _json_safe(value):
+def json_safe(value):
+    """``value`` with non-finite floats replaced by None (JSON has no NaN), recursively."""
     if isinstance(value, float) and not math.isfinite(value):
         return None
     if isinstance(value, dict):
-        return {k: _json_safe(v) for k, v in value.items()}
+        return {k: json_safe(v) for k, v in value.items()}
     if isinstance(value, (list, tuple)):
-        return [_json_safe(v) for v in value]
+        return [json_safe(v) for v in value]
     return value
 
 
@@ -198,7 +199,7 @@ class SimulationResult:
 
     def write_metrics(self, path, **kwargs) -> Path:
         """Write :meth:`metrics` as JSON atomically to ``path`` (e.g. ``metrics.json``)."""
-        text = json.dumps(_json_safe(self.metrics(**kwargs)), indent=2, sort_keys=False)
+        text = json.dumps(json_safe(self.metrics(**kwargs)), indent=2, sort_keys=False)
         return atomic_write_text(path, text + "\n")
 
     def export(self, directory) -> dict[str, Path]:
