@@ -87,6 +87,9 @@ def build_parser() -> argparse.ArgumentParser:
                        description="Co-simulate a scenario; write results.csv, metrics.json and figures.")
     _scenario_arguments(p)
     p.add_argument("--controller", choices=("adaptive", "pd", "neural"), help="swap the scenario's controller")
+    p.add_argument("--host", choices=("adcosim", "libcosim"), default="adcosim",
+                   help="who co-simulates: adcosim's master (default) or libcosim's fixed-step master "
+                        "(scenarios without connection elements, e.g. paper-deadzone-fmu; needs the 'hosts' extra)")
     p.add_argument("--out", metavar="DIR", help="output directory (default: results/<scenario>[-<controller>])")
     p.set_defaults(func=cmd_run)
 
@@ -154,7 +157,7 @@ def cmd_run(args) -> int:
     if out is None:
         out = Path("results") / (Path(scenario_path(args.scenario)).stem + (f"-{args.controller}" if args.controller else ""))
     run = run_one(args.scenario, controller=args.controller, overrides=_simulation_overrides(args), out_dir=out,
-                  fmu_dir=args.fmus, plot=args.plot, progress=ProgressBar())
+                  fmu_dir=args.fmus, plot=args.plot, progress=ProgressBar(), host=args.host)
     _print_metrics(run.label, run.result.metrics())
     print(f"wall time {run.result.wall_time:.2f} s; wrote {len(run.files)} files to {out}")
     return EXIT_OK

@@ -26,7 +26,7 @@ from .results import SimulationResult, atomic_write_text, json_safe
 from .scenario import Scenario, load_scenario
 
 __all__ = [
-    "CONTROLLER_LABELS", "PAPER_LAMBDAS", "RunOutput", "check_parameters", "run_one",
+    "CONTROLLER_LABELS", "HOSTS", "PAPER_LAMBDAS", "RunOutput", "check_parameters", "run_one",
     "compare", "parse_sweep", "sweep", "delay_crosscheck", "reproduce",
 ]
 
@@ -119,8 +119,26 @@ def _export(result: SimulationResult, out_dir: Path, label: str, plot: bool) -> 
     return files
 
 
+HOSTS = ("adcosim", "libcosim")
+"""Who co-simulates a run: adcosim's own master, or libcosim (``hosts`` extra)."""
+
+
+def _host_runner(host):
+    if host == "adcosim":
+        return cosimulate
+    if host == "libcosim":
+        try:
+            import libcosimpy  # noqa: F401
+        except ImportError:
+            raise ScenarioError("--host", "libcosim", "needs libcosimpy: pip install 'adcosim[hosts]'") from None
+        from .libcosim_host import run_libcosim
+
+        return lambda scenario, progress=None: run_libcosim(scenario)
+    raise ScenarioError("--host", str(host), f"allowed: {', '.join(HOSTS)}")
+
+
 def run_one(name_or_path="paper", *, controller=None, overrides: Sequence[str] = (), out_dir=None,
-            fmu_dir="build/fmus", plot=True, progress: Progress | None = None) -> RunOutput:
+            fmu_dir="build/fmus", plot=True, progress: Progress | None = None, host="adcosim") -> RunOutput:
     """Co-simulate one scenario and export ``results.csv``, ``metrics.json`` and figures.
 
     Parameters
@@ -139,12 +157,19 @@ def run_one(name_or_path="paper", *, controller=None, overrides: Sequence[str] =
         Also write the PNG figures.
     progress : callable, optional
         Progress factory, see :data:`Progress`.
+    host : {"adcosim", "libcosim"}
+        Who co-simulates: our master (Gauss-Seidel or Jacobi, as the scenario says) or
+        libcosim's fixed-step master (scenarios without connection elements; its results hold
+        the outputs at ``t_0 .. t_{N-1}``).
     """
+    runner = _host_runner(host)
     scenario = load(name_or_path, controller=controller, overrides=overrides, fmu_dir=fmu_dir)
     if out_dir is not None:
         check_output_dir(out_dir)
     label = scenario.name if controller is None else f"{scenario.name} / {CONTROLLER_LABELS[controller]}"
-    result = cosimulate(scenario, progress=progress(label) if progress else None)
+    if host != "adcosim":
+        label += f" ({host})"
+    result = runner(scenario, progress=progress(label) if progress else None)
     files = _export(result, Path(out_dir), label, plot) if out_dir is not None else []
     return RunOutput(label, result, files)
 

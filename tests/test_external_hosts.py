@@ -40,3 +40,23 @@ def test_libcosim_agrees_with_our_jacobi_master(built_fmus):
         assert diff <= 1e-9 * scale, (name, diff)
     # and the loop really ran: it tracks after the transient
     assert np.max(np.abs(theirs["controller.e1"][theirs.time > 1.5])) < 0.05
+
+
+def test_cli_runs_a_scenario_in_libcosim(tmp_path, built_fmus):
+    import json
+    import subprocess
+    import sys
+
+    fmu_dir = next(iter(built_fmus.values())).parent
+    out = tmp_path / "lc"
+    proc = subprocess.run([sys.executable, "-m", "orchestration", "run", "paper-deadzone-fmu", "--host", "libcosim",
+                           "--master", "jacobi", "--step", "5e-4", "--stop", "0.5", "--out", str(out),
+                           "--fmus", str(fmu_dir), "--no-plots"], capture_output=True, text=True, timeout=300)
+    assert proc.returncode == 0, proc.stderr
+    metrics = json.loads((out / "metrics.json").read_text())
+    assert metrics["master"] == "libcosim fixed-step" and set(metrics["joints"]) == {"joint1", "joint2"}
+    refused = subprocess.run([sys.executable, "-m", "orchestration", "run", "paper", "--host", "libcosim",
+                              "--stop", "0.1", "--fmus", str(fmu_dir), "--out", str(tmp_path / "x")],
+                             capture_output=True, text=True, timeout=300)
+    assert refused.returncode == 2 and "cannot transform a signal" in refused.stderr
+    assert not (tmp_path / "x").exists()
