@@ -72,6 +72,16 @@ class DeadZoneChannel:
                 raise ParameterError(
                     names[field], text, f"an expression of v with {names[field]}({brk!r}) = 0, got {at_break!r}"
                 )
+            side = 1.0 if field == "g_r" else -1.0
+            for distance in (1e-3, 0.1, 1.0, 10.0):
+                v = brk + side * distance * max(1.0, abs(brk))
+                try:
+                    value = float(g(v))
+                except (ArithmeticError, ValueError, TypeError) as exc:
+                    raise ParameterError(names[field], text,
+                                         f"an expression of v defined on its branch; at v = {v!r}: {exc}") from None
+                if value != value:
+                    raise ParameterError(names[field], text, f"an expression of v; it is NaN at v = {v!r}")
         return self
 
     def __post_init__(self):

@@ -34,7 +34,7 @@ _BINARY = {
     ast.Sub: operator.sub,
     ast.Mult: operator.mul,
     ast.Div: operator.truediv,
-    ast.Pow: operator.pow,
+    ast.Pow: math.pow,  # real-valued: a negative base with a fractional exponent is an error, not complex
 }
 _UNARY = {ast.USub: operator.neg, ast.UAdd: operator.pos}
 _MAX_LENGTH = 1000

@@ -4,9 +4,11 @@ Each connection of a scenario carries a chain of elements (possibly empty); the 
 calls them in order at every communication point, ``value = element(t, value)``. The
 contract every element implements (see :class:`ConnectionElement`):
 
-- ``__call__(t, value) -> value``: called exactly once per communication point
+- ``__call__(t, value) -> value``: called at the communication points
   ``t = start + k*H`` [s], with consecutive ``k``; ``value`` is a float in the unit of
-  the signal. Stateful elements record ``value`` as part of their history.
+  the signal. Stateful elements record ``value`` as part of their history. A point may be
+  called again (Jacobi's start pass calls every element at ``t_0`` twice): the later call
+  replaces the earlier sample, it does not add one.
 - ``reset()``: back to the state before the first call.
 - ``get_state()`` / ``set_state(state)``: a copy of the full internal state (saved and
   restored together with the FMUs' states by the master).
@@ -322,7 +324,11 @@ class DeadZoneElement(ConnectionElement):
         self._channel = self.channel
 
     def __call__(self, t: float, value: float) -> float:
-        return self._channel(value)
+        try:
+            return self._channel(value)
+        except (ArithmeticError, ValueError) as exc:
+            raise ElementError(f"dead-zone on {self.label}: cannot evaluate at v = {value!r} "
+                               f"(t = {t:.9g} s): {exc}") from None
 
 
 @register_element("gain")

@@ -269,6 +269,7 @@ class CoSimulation:
                 raise ValueError(f"cannot record {name!r}: not an output nor a connected input")
         self.k = 0
         self._initialized = False
+        self._finished = False
         self._closed = False
 
     def slave(self, name: str):
@@ -438,10 +439,11 @@ class CoSimulation:
         except ElementError as exc:
             raise SimulationError("connection element", "__call__", t, str(exc)) from exc
         self._data[self.n_steps] = self._frame
+        self._finished = True
 
     def result(self, rows: int | None = None, wall_time: float = 0.0) -> SimulationResult:
         """The recorded columns so far (``rows`` first rows, default all reached)."""
-        rows = (self.k + 1 if self.k == self.n_steps else self.k) if rows is None else rows
+        rows = (self.k + 1 if self._finished else self.k) if rows is None else rows
         time = self.start + np.arange(rows) * self.step
         values = self._data[:rows][:, self._record_index]
         return SimulationResult(time, tuple(self.record), np.ascontiguousarray(values),
@@ -481,6 +483,7 @@ class CoSimulation:
             e.set_state(es)
         self._frame[:] = state.frame
         self.k = state.k
+        self._finished = False
 
     # -- tear-down -----------------------------------------------------------------------
 

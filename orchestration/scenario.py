@@ -338,7 +338,8 @@ def load_scenario(name_or_path, overrides: Sequence[str] = (), controller: str |
     Raises
     ------
     ScenarioError
-        For any problem, naming the file (or ``--set``), the key and what is allowed.
+        For any problem, naming the file (or ``--set``), the key and what is allowed,
+        parameter ranges of the adcosim FMUs included (checked by the core's validators).
     """
     path = scenario_path(name_or_path)
     ctx = _Context(str(path))
@@ -360,7 +361,30 @@ def load_scenario(name_or_path, overrides: Sequence[str] = (), controller: str |
         _swap_controller(ctx, raw, controller)
     for text in overrides:
         _apply_override(ctx, raw, text)
-    return _validate(ctx, path, raw, fmus)
+    scenario = _validate(ctx, path, raw, fmus)
+    _check_ranges(ctx, scenario)
+    return scenario
+
+
+def _check_ranges(ctx: _Context, scenario: Scenario) -> None:
+    """Validate the parameters of the adcosim components with the core's own range checks.
+
+    The FMUs refuse bad values too (at ``fmi2ExitInitializationMode``); checking here makes
+    it a load-time error naming the file (or ``--set``) and the key, before anything runs.
+    """
+    from fmu_src.errors import ParameterError
+    from fmu_src.models import PARAMETERS, parameters_of
+
+    from .monolithic import core_parameters
+
+    for component in scenario.components:
+        if component.model_identifier not in PARAMETERS:
+            continue
+        try:
+            parameters_of(component.model_identifier, core_parameters(component))
+        except ParameterError as exc:
+            raise ctx.error(f"component[{component.name}].parameters.{exc.name}",
+                            f"{exc.value!r} is out of range: allowed {exc.allowed}") from None
 
 
 def _swap_controller(ctx: _Context, raw: dict, controller: str) -> None:
@@ -522,8 +546,8 @@ def _validate(ctx: _Context, path: Path, raw: dict, fmus: Mapping[str, Path]) ->
     try:
         order = gauss_seidel_order([c.name for c in specs], feedthrough, edges)
     except AlgebraicLoopError as exc:
-        raise ctx.error("connection", f"{exc}; break the loop (e.g. with a delay element "
-                        "or a component without direct feed-through)") from None
+        raise ctx.error("connection", f"{exc}; break the loop with a component without direct "
+                        "feed-through on it") from None
 
     # outputs
     default = [f"{n}.{o}" for n in mds for o in outputs_of[n]] + [c.target for c in conns]

@@ -15,8 +15,6 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Callable, Sequence
 
-from fmu_src.errors import ParameterError
-
 from . import plots
 from .build import ensure_fmus
 from .errors import ScenarioError
@@ -26,7 +24,7 @@ from .results import SimulationResult, atomic_write_text, json_safe
 from .scenario import Scenario, load_scenario
 
 __all__ = [
-    "CONTROLLER_LABELS", "HOSTS", "PAPER_LAMBDAS", "RunOutput", "check_parameters", "run_one",
+    "CONTROLLER_LABELS", "HOSTS", "PAPER_LAMBDAS", "RunOutput", "run_one",
     "compare", "parse_sweep", "sweep", "delay_crosscheck", "reproduce",
 ]
 
@@ -53,41 +51,10 @@ class RunOutput:
     files: list[Path]
 
 
-def check_parameters(scenario: Scenario, overrides: Sequence[str] = ()) -> None:
-    """Validate the parameters of the adcosim components with the core's own checks.
-
-    The FMUs refuse bad values too (at ``exitInitializationMode``), but checking at load
-    time gives a usage error (exit code 2) naming the scenario file and key before anything
-    runs.
-
-    Raises
-    ------
-    ScenarioError
-        Naming ``component[<name>].parameters.<param>``, the value and the allowed range.
-    """
-    from fmu_src.models import PARAMETERS, parameters_of
-
-    from .monolithic import core_parameters
-
-    for component in scenario.components:
-        if component.model_identifier not in PARAMETERS:
-            continue
-        try:
-            parameters_of(component.model_identifier, core_parameters(component))
-        except ParameterError as exc:
-            key = f"{component.name}.{exc.name}"
-            given = [o for o in overrides if o.partition("=")[0].strip() == key]
-            source = f"--set {given[-1]}" if given else scenario.source
-            raise ScenarioError(source, f"component[{component.name}].parameters.{exc.name}",
-                                f"{exc.value!r} is out of range: allowed {exc.allowed}") from None
-
-
 def load(name_or_path, *, controller=None, overrides: Sequence[str] = (), fmu_dir="build/fmus") -> Scenario:
     """Build the FMUs if needed, then load, modify and validate a scenario."""
     fmus = ensure_fmus(fmu_dir)
-    scenario = load_scenario(name_or_path, overrides=list(overrides), controller=controller, fmus=fmus)
-    check_parameters(scenario, overrides)
-    return scenario
+    return load_scenario(name_or_path, overrides=list(overrides), controller=controller, fmus=fmus)
 
 
 def check_output_dir(out_dir, option="--out") -> Path:

@@ -48,6 +48,12 @@ def test_deadzone_nonlinear_branch_and_validation():
         DeadZoneChannel(-1.0, 1.0, 1.0, 1.0, g_r="v").validate("1")
     with pytest.raises(ParameterError, match="g1l"):
         DeadZoneChannel(-1.0, 1.0, 1.0, 1.0, g_l="__import__('os')").validate("1")
+    # real-valued only: (v + 1)**1.5 is complex for v < -1, sqrt(v - 1) undefined below 1
+    with pytest.raises(ParameterError, match="g1l"):
+        DeadZoneChannel(-1.0, 1.0, 1.0, 1.0, g_l="(v + 1)**1.5").validate("1")
+    with pytest.raises(ParameterError, match="g1r"):
+        DeadZoneChannel(-1.0, 1.0, 1.0, 1.0, g_r="sqrt(1 - v)").validate("1")
+    assert DeadZoneChannel(-1.0, 1.0, 1.0, 1.0, g_l="-(-(v + 1))**1.5").validate("1")(-2.0) == -1.0
 
 
 @pytest.mark.parametrize("kwargs, name", [
@@ -313,7 +319,7 @@ def test_adaptive_law_term_by_term():
     assert out == pytest.approx((v[0], v[1], e[0], e[1], s[0], s[1], W[0], W[1]), rel=1e-13)
     law.update(X0, 1e-3)
     assert law.W == pytest.approx([W[0] + 1e-3 * 0.02 * psi[0] * 14 * s[0], W[1] + 1e-3 * 0.1 * psi[1] * 14 * s[1]])
-    assert law.output(X0)[:6] != out[:6] or law.W != list(W)
+    assert law.output(X0)[6:] == tuple(law.W)  # the weights are reported from the new state
 
 
 def test_adaptive_law_s_zero_and_no_upsilon():

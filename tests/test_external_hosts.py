@@ -11,9 +11,11 @@ import pytest
 from orchestration.execution import run
 from orchestration.scenario import load_scenario
 
-pytestmark = [pytest.mark.fmu, pytest.mark.external]
+pytestmark = pytest.mark.fmu
 
-pytest.importorskip("libcosimpy", reason="install the test extra: pip install '.[test]'")
+
+def _needs_libcosim():
+    return pytest.importorskip("libcosimpy", reason="install the test extra: pip install '.[test]'")
 
 
 def test_deadzone_fmu_equals_deadzone_element_under_gauss_seidel(built_fmus):
@@ -24,7 +26,9 @@ def test_deadzone_fmu_equals_deadzone_element_under_gauss_seidel(built_fmus):
         np.testing.assert_array_equal(fmu[name], element[name])
 
 
+@pytest.mark.external
 def test_libcosim_agrees_with_our_jacobi_master(built_fmus):
+    _needs_libcosim()
     from orchestration.libcosim_host import run_libcosim
 
     sc = load_scenario("paper-deadzone-fmu", ["simulation.stop=2.0", "simulation.step=0.0005",
@@ -42,7 +46,9 @@ def test_libcosim_agrees_with_our_jacobi_master(built_fmus):
     assert np.max(np.abs(theirs["controller.e1"][theirs.time > 1.5])) < 0.05
 
 
+@pytest.mark.external
 def test_cli_runs_a_scenario_in_libcosim(tmp_path, built_fmus):
+    _needs_libcosim()
     import json
     import subprocess
     import sys

@@ -264,10 +264,19 @@ def test_parameters_are_fixed_after_initialization():
 def test_external_delay_source_reads_the_delayed_inputs():
     internal = make(Manipulator)
     external = make(Manipulator, delay_source="external")
-    external.set_real(names_to_vrs(external, ("q1_del", "q2_del", "qd1_del", "qd2_del")), [0.3, 0.5, 0.0, 0.0])
+    delayed = names_to_vrs(external, ("q1_del", "q2_del", "qd1_del", "qd2_del"))
+    external.set_real(delayed, [0.3, 0.5, 0.0, 0.0])
     internal.do_step(0.0, H)
     external.do_step(0.0, H)
     assert outputs(internal) == outputs(external)  # history before t = 0 is the initial state
+    other = make(Manipulator, delay_source="external")
+    other.set_real(delayed, [0.3, 1.2, 0.7, -0.4])   # F depends on q2_del, qd1_del, qd2_del
+    other.do_step(0.0, H)
+    assert outputs(other) != outputs(external)
+    ignored = make(Manipulator)                      # internal mode ignores those inputs
+    ignored.set_real(delayed, [0.3, 1.2, 0.7, -0.4])
+    ignored.do_step(0.0, H)
+    assert outputs(ignored) == outputs(internal)
 
 
 def _model_description(slave, tmp_path):
