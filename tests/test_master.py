@@ -126,3 +126,17 @@ def test_progress_reaches_the_end_when_steps_do_not_divide():
     chain(stop=1.999, step=0.001).run(progress=lambda k, n: calls.append((k, n)))
     assert calls[-1] == (1999, 1999)
     assert len(calls) == len(set(calls))
+
+
+def test_result_before_finish_has_no_unevaluated_final_row():
+    sim = chain(stop=0.3, step=0.1)
+    try:
+        sim.initialize()
+        sim.advance()
+        partial = sim.result()
+        sim.finish()
+        full = sim.result()
+    finally:
+        sim.close()
+    assert len(partial.time) == 3 and len(full.time) == 4
+    np.testing.assert_array_equal(full["src.y"], [0.0, 1.0, 2.0, 3.0])
