@@ -482,19 +482,8 @@ class FmuSlave:
             ``read(t)``: one ``fmi2GetReal`` at communication time ``t`` [s] (used only
             in error messages).
         """
-        n = c_size_t(len(names))
-        vrs = self._value_references(names, ("output", "local", "parameter",
-                                             "calculatedParameter", "input"))
-        raw = self._raw("fmi2GetReal")
-        c = self._component
-        status_of = self._status
-
-        def read(t: float) -> None:
-            status = raw(c, vrs, n, buffer)
-            if status:
-                status_of("fmi2GetReal", t, status)
-
-        return read
+        return self._bind_real("fmi2GetReal", names, buffer,
+                               ("output", "local", "parameter", "calculatedParameter", "input"))
 
     def bind_inputs(self, names, buffer) -> Callable[[float], None]:
         """Bind a group of Real inputs to be set from ``buffer`` in one call.
@@ -511,18 +500,22 @@ class FmuSlave:
         callable
             ``write(t)``: one ``fmi2SetReal`` at communication time ``t`` [s].
         """
+        return self._bind_real("fmi2SetReal", names, buffer, ("input",))
+
+    def _bind_real(self, function, names, buffer, causalities) -> Callable[[float], None]:
+        """``call(t)``: one ``function`` (``fmi2GetReal``/``fmi2SetReal``) on ``buffer``, status checked."""
         n = c_size_t(len(names))
-        vrs = self._value_references(names, ("input",))
-        raw = self._raw("fmi2SetReal")
+        vrs = self._value_references(names, causalities)
+        raw = self._raw(function)
         c = self._component
         status_of = self._status
 
-        def write(t: float) -> None:
+        def call(t: float) -> None:
             status = raw(c, vrs, n, buffer)
             if status:
-                status_of("fmi2SetReal", t, status)
+                status_of(function, t, status)
 
-        return write
+        return call
 
     def get_real(self, names, time: float | None = None) -> list[float]:
         """Read Real variables (slow path: diagnostics and tests)."""
