@@ -35,7 +35,7 @@ from __future__ import annotations
 import ctypes
 import time as _time
 from dataclasses import dataclass, field
-from typing import Any, Callable, ClassVar, Iterable, Sequence
+from typing import Any, Callable, ClassVar, Sequence
 
 import numpy as np
 

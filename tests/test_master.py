@@ -3,7 +3,7 @@
 import numpy as np
 import pytest
 
-from mock_slaves import MockSlave, counter, integrator, passthrough
+from mock_slaves import counter, integrator, passthrough
 from orchestration.elements import Gain, make_element
 from orchestration.errors import AlgebraicLoopError, SimulationError
 from orchestration.master import Connection, CoSimulation, GaussSeidel

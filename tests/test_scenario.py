@@ -197,10 +197,10 @@ def test_algebraic_loop_refused_and_named(write, fmus):
     """
     loop = STANDARD.replace('from = "plant.q1"', 'from = "dz.u1"') + \
         '\n[[connection]]\nfrom = "controller.v1"\nto = "dz.v1"\n'
-    message = fails(write(connections=loop, extra=""), fmus, "connection[7].from",
+    fails(write(connections=loop, extra=""), fmus, "connection[7].from",
                     "unknown component 'dz'")
     text = write(connections="").read_text() + textwrap.dedent(extra) + loop
-    message = fails(write(text=text), fmus, "connection", "algebraic loop",
+    fails(write(text=text), fmus, "connection", "algebraic loop",
                     "controller.v1 -> dz.v1 -> dz.u1 -> controller.q1 -> controller.v1")
 
 
