@@ -17,7 +17,7 @@ import sys
 import tempfile
 from pathlib import Path
 
-__all__ = ["FMU_SCRIPTS", "FMU_OPTIONS", "BuildError", "build_fmu", "build_fmus", "ensure_fmus",
+__all__ = ["FMU_SCRIPTS", "FMU_OPTIONS", "BuildError", "build_fmu", "build_fmus", "build_script_fmu", "ensure_fmus",
            "source_fingerprint", "main_build"]
 
 _ROOT = Path(__file__).resolve().parent.parent
@@ -62,7 +62,7 @@ class BuildError(RuntimeError):
 
 
 def build_fmu(name: str, out_dir="build/fmus") -> Path:
-    """Build and validate one FMU.
+    """Build and validate one FMU of the registry.
 
     Parameters
     ----------
@@ -83,10 +83,37 @@ def build_fmu(name: str, out_dir="build/fmus") -> Path:
     BuildError
         pythonfmu failed, or fmpy's validation reported a problem.
     """
+    return build_script_fmu(FMU_SCRIPTS[name], name, out_dir, FMU_OPTIONS.get(name, {}))
+
+
+def build_script_fmu(script, name: str, out_dir, options=None) -> Path:
+    """Build and validate the FMU of one slave script: the one build path of every FMU.
+
+    Parameters
+    ----------
+    script : pathlib.Path
+        The slave script (its slave class is the model identifier ``name``).
+    name : str
+        Model identifier; the FMU is written to ``out_dir/<name>.fmu``.
+    out_dir : str or pathlib.Path
+        Directory for the FMU (created if missing).
+    options : dict, optional
+        pythonfmu model options added to :data:`BUILD_OPTIONS`.
+
+    Returns
+    -------
+    pathlib.Path
+        The FMU file, written atomically.
+
+    Raises
+    ------
+    BuildError
+        pythonfmu failed, or fmpy's validation reported a problem.
+    """
     from fmpy.validation import validate_fmu
     from pythonfmu import FmuBuilder
 
-    script = FMU_SCRIPTS[name]
+    script = Path(script)
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
     target = out_dir / f"{name}.fmu"
@@ -97,7 +124,7 @@ def build_fmu(name: str, out_dir="build/fmus") -> Path:
     saved_module = sys.modules.get(script.stem)
     try:
         try:
-            options = {**BUILD_OPTIONS, **FMU_OPTIONS.get(name, {})}
+            options = {**BUILD_OPTIONS, **(options or {})}
             FmuBuilder.build_FMU(script, dest=tmp, project_files=PROJECT_PACKAGES, **options)
         except Exception as exc:
             raise BuildError(name, [f"pythonfmu: {exc!r}"]) from exc
