@@ -55,14 +55,26 @@ def require(condition, name, value, allowed):
         raise ParameterError(name, value, allowed)
 
 
+def finite_real(name, value):
+    """``value`` as a float if it is a finite real number, else :class:`ParameterError`.
+
+    The one test of "a finite real number" in adcosim: ``bool`` is not a number, and an
+    integer too large for a float (``10**400``) is not finite.
+    """
+    if isinstance(value, bool) or not isinstance(value, (int, float)):
+        raise ParameterError(name, value, "a finite real number")
+    try:
+        number = float(value)
+    except OverflowError:
+        number = float("inf")
+    if number != number or abs(number) == float("inf"):
+        raise ParameterError(name, value, "a finite real number")
+    return number
+
+
 def require_finite(name, value):
     """Raise :class:`ParameterError` unless ``value`` is a finite real number."""
-    try:
-        ok = value == value and abs(value) != float("inf")
-    except TypeError:
-        ok = False
-    if not ok or isinstance(value, bool):
-        raise ParameterError(name, value, "a finite real number")
+    finite_real(name, value)
 
 
 def require_positive(obj, names):

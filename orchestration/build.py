@@ -17,20 +17,15 @@ import sys
 import tempfile
 from pathlib import Path
 
+from fmu_src.models import MODELS
+
 __all__ = ["FMU_SCRIPTS", "FMU_OPTIONS", "BuildError", "build_fmu", "build_fmus", "build_script_fmu", "ensure_fmus",
-           "source_fingerprint", "main_build"]
+           "source_fingerprint"]
 
 _ROOT = Path(__file__).resolve().parent.parent
 
-FMU_SCRIPTS = {
-    "Manipulator": _ROOT / "plant_fmu" / "adcosim_manipulator.py",
-    "DeadZone": _ROOT / "plant_fmu" / "adcosim_deadzone.py",
-    "AdaptiveController": _ROOT / "controller_fmu" / "adcosim_adaptive.py",
-    "PDController": _ROOT / "controller_fmu" / "adcosim_pd.py",
-    "NeuralController": _ROOT / "controller_fmu" / "adcosim_neural.py",
-    "Reference": _ROOT / "controller_fmu" / "adcosim_reference.py",
-}
-"""Model identifier -> slave script."""
+FMU_SCRIPTS = {m.identifier: _ROOT / m.script for m in MODELS}
+"""Model identifier -> slave script (from the catalog, :data:`fmu_src.models.MODELS`)."""
 
 PROJECT_PACKAGES = (_ROOT / "fmu_src", _ROOT / "fmu_shell")
 """Packages copied into every FMU's ``resources/``."""
@@ -213,15 +208,3 @@ def ensure_fmus(out_dir="build/fmus") -> dict[str, Path]:
     if current and all(p.is_file() for p in paths.values()):
         return paths
     return build_fmus(out_dir)
-
-
-def main_build(out_dir="build/fmus", names=None) -> int:
-    """CLI entry: build, print one line per FMU, return the exit status (0 or 1)."""
-    try:
-        built = build_fmus(out_dir, names)
-    except (BuildError, KeyError) as exc:
-        print(f"adcosim build: {exc}", file=sys.stderr)
-        return 1
-    for name, path in built.items():
-        print(f"{name}: {path}")
-    return 0

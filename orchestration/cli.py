@@ -14,9 +14,12 @@ import time
 from pathlib import Path
 
 from fmu_src.errors import ParameterError
+from fmu_src.models import CONTROLLERS, MODELS
 
 from .build import BuildError
 from .errors import ScenarioError, SimulationError
+from .master import ALGORITHMS
+from .schema import Override
 
 EXIT_OK, EXIT_FAILURE, EXIT_USAGE = 0, 1, 2
 DEFAULT_FMU_DIR = "build/fmus"
@@ -54,18 +57,20 @@ def _scenario_arguments(p, sets_help="override a parameter, e.g. plant.m1=6 (rep
                    help=sets_help)
     p.add_argument("--stop", type=float, help="stop time [s]")
     p.add_argument("--step", type=float, help="communication step H [s]")
-    p.add_argument("--master", choices=("gauss-seidel", "jacobi"), help="coupling algorithm")
+    p.add_argument("--master", choices=tuple(ALGORITHMS), help="coupling algorithm")
     p.add_argument("--fmus", default=DEFAULT_FMU_DIR, metavar="DIR",
                    help=f"directory of the built FMUs, built there if missing or stale (default: {DEFAULT_FMU_DIR})")
     p.add_argument("--no-plots", dest="plot", action="store_false", help="write results and metrics only")
 
 
 def _simulation_overrides(args):
+    """The ``--set`` overrides, then ``--stop``/``--step``/``--master`` (each blamed on its option)."""
     sets = list(args.sets)
     for key in ("stop", "step", "master"):
         value = getattr(args, key, None)
         if value is not None:
-            sets.append(f"simulation.{key}={value!r}" if isinstance(value, float) else f"simulation.{key}={value}")
+            text = f"simulation.{key}={value!r}" if isinstance(value, float) else f"simulation.{key}={value}"
+            sets.append(Override(text, f"--{key}"))
     return sets
 
 
@@ -77,16 +82,16 @@ def build_parser() -> argparse.ArgumentParser:
                     "through FMI 2.0 (pythonfmu FMUs, fmpy master).")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND", required=True)
 
-    p = sub.add_parser("build", help="build and validate the six FMUs",
-                       description="Build Manipulator, AdaptiveController, PDController, NeuralController, "
-                                   "Reference and DeadZone with pythonfmu and validate them with fmpy.")
+    p = sub.add_parser("build", help="build and validate the adcosim FMUs",
+                       description=f"Build {', '.join(m.identifier for m in MODELS)} with pythonfmu and "
+                                   "validate them with fmpy.")
     p.add_argument("--out", default=DEFAULT_FMU_DIR, metavar="DIR", help=f"output directory (default: {DEFAULT_FMU_DIR})")
     p.set_defaults(func=cmd_build)
 
     p = sub.add_parser("run", help="co-simulate one scenario",
                        description="Co-simulate a scenario; write results.csv, metrics.json and figures.")
     _scenario_arguments(p)
-    p.add_argument("--controller", choices=("adaptive", "pd", "neural"), help="swap the scenario's controller")
+    p.add_argument("--controller", choices=tuple(CONTROLLERS), help="swap the scenario's controller")
     p.add_argument("--host", choices=("adcosim", "libcosim"), default="adcosim",
                    help="who co-simulates: adcosim's master (default) or libcosim's fixed-step master "
                         "(scenarios without connection elements, e.g. paper-deadzone-fmu; needs the 'hosts' extra)")
@@ -97,7 +102,8 @@ def build_parser() -> argparse.ArgumentParser:
                        description="Run the scenario with each controller; per-run results, overlaid figures "
                                    "and a metrics table.")
     _scenario_arguments(p)
-    p.add_argument("--controllers", default="adaptive,pd,neural", help="comma-separated (default: adaptive,pd,neural)")
+    p.add_argument("--controllers", default=",".join(CONTROLLERS),
+                   help=f"comma-separated (default: {','.join(CONTROLLERS)})")
     p.add_argument("--out", required=True, metavar="DIR", help="output directory")
     p.set_defaults(func=cmd_compare)
 
@@ -106,7 +112,7 @@ def build_parser() -> argparse.ArgumentParser:
                                    "(e.g. --set controller.lambda1=10,5,2.5 --set controller.lambda2=5,2.5,1.25, "
                                    "the paper's λ cases). Axes are zipped, or crossed with --grid.")
     _scenario_arguments(p, sets_help="a fixed override, or a sweep axis KEY=V1,V2,... (repeatable)")
-    p.add_argument("--controller", choices=("adaptive", "pd", "neural"), help="swap the scenario's controller")
+    p.add_argument("--controller", choices=tuple(CONTROLLERS), help="swap the scenario's controller")
     p.add_argument("--grid", action="store_true", help="Cartesian product of the axes instead of zipping them")
     p.add_argument("--out", required=True, metavar="DIR", help="output directory")
     p.set_defaults(func=cmd_sweep)

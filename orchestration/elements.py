@@ -15,7 +15,9 @@ contract every element implements (see :class:`ConnectionElement`):
 - ``stateful``: class flag, ``True`` when the output depends on past inputs.
 
 Elements are created by name through a registry (:func:`make_element`), which also
-accepts a class; :func:`register_element` adds new types.
+accepts a class; :func:`register_element` adds new types. An element's constructor is its
+only validator; :meth:`ConnectionElement.check_on_grid` runs its own run-time checks over the
+whole communication grid at load time.
 """
 
 from __future__ import annotations
@@ -23,6 +25,9 @@ from __future__ import annotations
 import inspect
 import math
 from typing import Any, Callable, ClassVar, Mapping
+
+from fmu_src.deadzone import DeadZoneChannel
+from fmu_src.errors import ParameterError, finite_real
 
 from .errors import ElementError
 
@@ -143,9 +148,10 @@ def make_element(kind, parameters: Mapping[str, Any] | None = None, *,
 def _number(name: str, value, *, positive: bool = False, nonnegative: bool = False) -> float:
     if isinstance(value, bool) or not isinstance(value, (int, float)):
         raise TypeError(f"{name} must be a number, got {value!r}")
-    value = float(value)
-    if not math.isfinite(value):
-        raise ValueError(f"{name} must be finite, got {value!r}")
+    try:
+        value = finite_real(name, value)
+    except ParameterError:
+        raise ValueError(f"{name} must be finite, got {value!r}") from None
     if positive and not value > 0.0:
         raise ValueError(f"{name} must be > 0, got {value!r}")
     if nonnegative and not value >= 0.0:
@@ -178,6 +184,34 @@ class ConnectionElement:
 
     def set_state(self, state: Any) -> None:
         """Restore a state from :meth:`get_state`."""
+
+    def check_on_grid(self, start: float, step: float, n_steps: int) -> None:
+        """Refuse, before the run, what the element would refuse on the grid ``start + k*step``.
+
+        A stateful element (its output depends on past inputs and on ``t``, like a delay with
+        ``tau(t)``) is called at every communication point ``k = 0 .. n_steps`` with the value
+        0 and then reset, so its own checks (e.g. ``0 <= tau(t) <= max_delay``) run at load
+        time. Stateless elements depend on the value only and were checked when built.
+
+        Raises
+        ------
+        ElementError
+            The first point the element refuses, or cannot evaluate.
+        """
+        if not self.stateful:
+            return
+        try:
+            for k in range(n_steps + 1):
+                t = start + k * step
+                try:
+                    self(t, 0.0)
+                except (ArithmeticError, ValueError) as exc:
+                    if isinstance(exc, ElementError):
+                        raise
+                    raise ElementError(f"{self.type_name} on {self.label}: cannot be evaluated "
+                                       f"at t = {t:.9g} s: {exc}") from None
+        finally:
+            self.reset()
 
     def __repr__(self) -> str:
         return f"<{type(self).__name__} {self.label}>"
@@ -314,18 +348,15 @@ class DeadZoneElement(ConnectionElement):
     """
 
     def __init__(self, b_l, b_r, k_l, k_r, g_l="", g_r=""):
-        from fmu_src.deadzone import DeadZoneChannel
-
         self.channel = DeadZoneChannel(
             _number("b_l", b_l), _number("b_r", b_r), _number("k_l", k_l),
             _number("k_r", k_r), g_l, g_r,
         )
         self.channel.validate("")
-        self._channel = self.channel
 
     def __call__(self, t: float, value: float) -> float:
         try:
-            return self._channel(value)
+            return self.channel(value)
         except (ArithmeticError, ValueError) as exc:
             raise ElementError(f"dead-zone on {self.label}: cannot evaluate at v = {value!r} "
                                f"(t = {t:.9g} s): {exc}") from None

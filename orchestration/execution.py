@@ -11,11 +11,10 @@ from __future__ import annotations
 
 from typing import Callable
 
-from .elements import make_element
 from .fmi import FmuSlave
 from .master import Connection, CoSimulation
 from .results import SimulationResult
-from .scenario import Scenario
+from .schema import Scenario
 
 __all__ = ["build_cosimulation", "run"]
 
@@ -36,13 +35,8 @@ def build_cosimulation(scenario: Scenario, *, logging_on: bool = True) -> CoSimu
     sim = scenario.simulation
     slaves = [FmuSlave(c.path, c.name, c.parameter_dict, logging_on=logging_on)
               for c in scenario.components]
-    connections = [
-        Connection(c.source, c.target, tuple(
-            make_element(e.type, e.parameter_dict, start=sim.start, step=sim.step,
-                         label=f"{c.source} -> {c.target}")
-            for e in c.elements))
-        for c in scenario.connections
-    ]
+    connections = [Connection(c.source, c.target, c.build_elements())
+                   for c in scenario.connections]
     metadata = {
         "scenario": scenario.name,
         "master": sim.master,

@@ -10,7 +10,10 @@ The hot path (reading outputs, setting inputs, ``fmi2DoStep``) calls the raw cty
 functions of the shared library with preallocated ctypes arrays of value references and
 values, one pair per *connection group* bound once before the run
 (:meth:`FmuSlave.bind_outputs`, :meth:`FmuSlave.bind_inputs`); fmpy's convenience wrappers
-(which build new ctypes arrays on every call) are not used in the loop.
+(which build new ctypes arrays on every call) are not used in the loop. fmpy's private
+attributes are read by :func:`fmpy_function` and :func:`fmpy_library` only. What an FMU
+declares is read by :mod:`orchestration.model_description`; the pythonfmu runtime's exit
+workaround lives in :mod:`orchestration.pythonfmu_runtime`.
 
 The slave interface the master relies on (any object providing it works, see
 :mod:`orchestration.master`): ``name``, ``inputs``, ``outputs``, ``feedthrough``,
@@ -21,16 +24,14 @@ buffer)``, ``do_step(t, h)``, ``get_state()``, ``set_state(state)``,
 
 from __future__ import annotations
 
-import atexit
 import collections
 import ctypes
-import math
 import shutil
 from ctypes import byref, c_char_p, c_double, c_int, c_size_t, c_uint, c_void_p
 from pathlib import Path
 from typing import Any, Callable, Mapping
 
-from fmpy import calloc, extract, free, read_model_description
+from fmpy import calloc, extract, free
 from fmpy.fmi2 import (
     FMU2Slave,
     fmi2CallbackFreeMemoryTYPE,
@@ -41,21 +42,13 @@ from fmpy.fmi2 import (
 )
 
 from .errors import SimulationError
+from .model_description import coerce_start_value, feedthrough_of, model_description, variables
+from .pythonfmu_runtime import release_pythonfmu_runtime
 
-__all__ = [
-    "FmuSlave",
-    "SimulationError",
-    "coerce_start_value",
-    "feedthrough_of",
-    "model_description",
-    "release_all_pythonfmu_runtimes",
-    "release_pythonfmu_runtime",
-]
+__all__ = ["FmuSlave", "SimulationError", "fmpy_function", "fmpy_library"]
 
 _STATUS = ("OK", "Warning", "Discard", "Error", "Fatal", "Pending")
 _LOG_LENGTH = 50
-
-_model_descriptions: dict[Path, Any] = {}
 
 _logs: dict[str, collections.deque] = {}
 """Instance name -> its log. fmpy's native logger proxy (which formats the variadic
@@ -75,161 +68,21 @@ def _dispatch_log(env, instance_name, status, category, message) -> None:
 _LOGGER = fmi2CallbackLoggerTYPE(_dispatch_log)
 
 
-def release_pythonfmu_runtime(dll) -> bool:
-    """Drop the process-wide Python state a pythonfmu runtime library keeps, if it is one.
+def fmpy_function(fmu: FMU2Slave, function: str) -> Callable:
+    """fmpy's ctypes wrapper of an FMI function, with argument types (private ``_functions``).
 
-    pythonfmu 0.7's runtime holds a global ``std::shared_ptr`` to its interpreter state and
-    resets it from a library destructor (``finalizePythonInterpreter``). Its libraries cannot
-    be unloaded (they carry unique C++ symbols), so that destructor runs only at process exit,
-    after the C++ static destructors have already freed the state: a use after free that
-    corrupts the heap at exit now and then ("corrupted double-linked list", seen under
-    valgrind as an invalid read in ``finalizePythonInterpreter``). Calling the exported
-    function ourselves once the instances of a library are freed leaves the pointer empty, so
-    both exit paths do nothing. Instances still alive keep their own reference to the state,
-    and a later ``fmi2Instantiate`` creates a new one, so this is safe at any time.
-
-    Parameters
-    ----------
-    dll : ctypes.CDLL
-        The FMU's library, still loaded (fmpy's ``FMU2Slave.freeInstance`` also unloads it:
-        call this first).
-
-    Returns
-    -------
-    bool
-        True if the library is a pythonfmu runtime and its state was released.
+    fmpy 0.3 keeps its wrappers in ``FMU2Slave._functions``; this and :func:`fmpy_library`
+    are the only readers of fmpy's private attributes (``tests/test_fmi_private.py`` fails
+    with a clear message when fmpy renames them).
     """
-    try:
-        release = dll.finalizePythonInterpreter
-    except (AttributeError, ValueError):  # not pythonfmu, or (garbled dlerror) not loaded
-        return False
-    release.argtypes = ()
-    release.restype = None
-    release()
-    return True
+    return fmu._functions[function]
 
 
-def release_all_pythonfmu_runtimes() -> int:
-    """:func:`release_pythonfmu_runtime` for every pythonfmu library mapped in this process.
-
-    Covers FMUs loaded by other hosts in the same process (libcosim, plain fmpy), whose
-    libraries we never see. Registered with :mod:`atexit`, so it runs before the C exit
-    handlers that would otherwise touch the freed state. Linux only (reads
-    ``/proc/self/maps``); elsewhere it does nothing.
-
-    Returns
-    -------
-    int
-        Number of pythonfmu libraries released.
-    """
-    try:
-        with open("/proc/self/maps", encoding="utf-8", errors="replace") as maps:
-            fields = [line.split(None, 5) for line in maps]
-        paths = {f[5].strip() for f in fields if len(f) == 6}
-    except OSError:
-        return 0
-    released = 0
-    for path in sorted(p for p in paths if p.endswith(".so") and "/binaries/linux64/" in p):
-        try:
-            dll = ctypes.CDLL(path)  # the loaded copy: dlopen of the same file adds a reference
-        except OSError:
-            continue
-        released += release_pythonfmu_runtime(dll)
-    return released
+def fmpy_library(fmu: FMU2Slave) -> ctypes.CDLL:
+    """The FMU's loaded shared library (fmpy's ``FMU2Slave.dll``)."""
+    return fmu.dll
 
 
-atexit.register(release_all_pythonfmu_runtimes)
-
-
-def model_description(path) -> Any:
-    """Read (and cache) the model description of an FMU.
-
-    Parameters
-    ----------
-    path : str or pathlib.Path
-        The ``.fmu`` file.
-
-    Returns
-    -------
-    fmpy.model_description.ModelDescription
-    """
-    key = Path(path).resolve()
-    md = _model_descriptions.get(key)
-    if md is None:
-        md = read_model_description(str(key), validate=False)
-        _model_descriptions[key] = md
-    return md
-
-
-def feedthrough_of(md) -> dict[str, tuple[str, ...]]:
-    """Direct feed-through of every output, from ``ModelStructure/Outputs``.
-
-    Parameters
-    ----------
-    md : fmpy.model_description.ModelDescription
-
-    Returns
-    -------
-    dict of str to tuple of str
-        Output name -> names of the inputs it depends on directly. An output whose
-        ``dependencies`` attribute is absent depends on every input (FMI 2.0, 5.2.4);
-        an empty attribute means no direct feed-through.
-    """
-    inputs = tuple(v.name for v in md.modelVariables if v.causality == "input")
-    result = {v.name: inputs for v in md.modelVariables if v.causality == "output"}
-    for unknown in md.outputs:
-        deps = unknown.dependencies
-        if deps is not None:
-            result[unknown.variable.name] = tuple(
-                d.name for d in deps if d.causality == "input"
-            )
-    return result
-
-
-def coerce_start_value(variable, value):
-    """Check a parameter value against its declared FMI type and convert it.
-
-    Parameters
-    ----------
-    variable : fmpy.model_description.ModelVariable
-        The variable (its ``type`` is Real, Integer, Boolean, String or Enumeration).
-    value : float, int, bool or str
-        The value from a scenario file or an override.
-
-    Returns
-    -------
-    float, int, bool or str
-        The value converted to the Python type of the FMI type.
-
-    Raises
-    ------
-    TypeError
-        If the value does not fit the type (e.g. a string for a Real, a non-finite
-        number, a float for an Integer).
-    """
-    kind = variable.type
-    if kind == "Real":
-        if isinstance(value, bool) or not isinstance(value, (int, float)):
-            raise TypeError(f"expects a Real (a number), got {value!r}")
-        value = float(value)
-        if not math.isfinite(value):
-            raise TypeError(f"expects a finite Real, got {value!r}")
-        return value
-    if kind in ("Integer", "Enumeration"):
-        if isinstance(value, float) and value.is_integer():
-            value = int(value)
-        if isinstance(value, bool) or not isinstance(value, int):
-            raise TypeError(f"expects an {kind} (a whole number), got {value!r}")
-        return value
-    if kind == "Boolean":
-        if not isinstance(value, bool):
-            raise TypeError(f"expects a Boolean (true or false), got {value!r}")
-        return value
-    if kind == "String":
-        if not isinstance(value, str):
-            raise TypeError(f"expects a String, got {value!r}")
-        return value
-    raise TypeError(f"has type {kind}, which cannot be set")
 
 
 class FmuSlave:
@@ -265,8 +118,8 @@ class FmuSlave:
             raise TypeError(f"{self.path} does not support FMI 2.0 co-simulation")
         self.model_identifier = md.coSimulation.modelIdentifier
         self.variables = {v.name: v for v in md.modelVariables}
-        self.inputs = tuple(v.name for v in md.modelVariables if v.causality == "input")
-        self.outputs = tuple(v.name for v in md.modelVariables if v.causality == "output")
+        self.inputs = tuple(variables(md, "input"))
+        self.outputs = tuple(variables(md, "output"))
         self.feedthrough = feedthrough_of(md)
         self.parameters = {}
         for key, value in (parameters or {}).items():
@@ -284,10 +137,7 @@ class FmuSlave:
     def _check_parameter(self, key: str, value):
         variable = self.variables.get(key)
         if variable is None or variable.causality != "parameter":
-            allowed = ", ".join(
-                v.name for v in self.model_description.modelVariables
-                if v.causality == "parameter"
-            )
+            allowed = ", ".join(variables(self.model_description, "parameter"))
             raise KeyError(
                 f"{self.model_identifier} has no parameter {key!r}; parameters are: {allowed}"
             )
@@ -295,6 +145,8 @@ class FmuSlave:
             return coerce_start_value(variable, value)
         except TypeError as exc:
             raise TypeError(f"parameter {key!r} of {self.model_identifier} {exc}") from None
+        except ValueError as exc:
+            raise ValueError(f"parameter {key!r} of {self.model_identifier}: {exc}") from None
 
     # -- the choke point ----------------------------------------------------------------
 
@@ -312,7 +164,7 @@ class FmuSlave:
 
     def _call(self, function: str, time: float | None, *args) -> None:
         """Call one FMI function (lifecycle, not the hot path) and check its status."""
-        status = self._fmu._functions[function](*args)
+        status = fmpy_function(self._fmu, function)(*args)
         if status:
             self._status(function, time, status)
 
@@ -349,7 +201,7 @@ class FmuSlave:
         addLoggerProxy(byref(callbacks))
         self._callbacks = callbacks
         resources = Path(self._unzipdir, "resources").as_uri()
-        ptr = self._fmu._functions["fmi2Instantiate"](
+        ptr = fmpy_function(self._fmu, "fmi2Instantiate")(
             self.name.encode(), fmi2CoSimulation, md.guid.encode(), resources.encode(),
             byref(callbacks), 0, 1 if self._logging_on else 0,
         )
@@ -390,7 +242,7 @@ class FmuSlave:
         fmpy's function objects carry ``argtypes``, whose per-call conversion of arrays
         costs about 0.6 us; the hot path passes ready ctypes objects instead.
         """
-        raw = self._fmu.dll[function]
+        raw = fmpy_library(self._fmu)[function]
         raw.argtypes = None
         raw.restype = c_int
         return raw
@@ -427,11 +279,11 @@ class FmuSlave:
             try:
                 if self._component is not None:
                     for state in self._states:
-                        fmu._functions["fmi2FreeFMUstate"](self._component, byref(state))
+                        fmpy_function(fmu, "fmi2FreeFMUstate")(self._component, byref(state))
                     self._states.clear()
-                    fmu._functions["fmi2FreeInstance"](self._component)
+                    fmpy_function(fmu, "fmi2FreeInstance")(self._component)
                     self._component = None
-                release_pythonfmu_runtime(fmu.dll)
+                release_pythonfmu_runtime(fmpy_library(fmu))
                 fmu.freeLibrary()
             except Exception:  # pragma: no cover - best effort clean-up
                 pass

@@ -17,7 +17,8 @@ import time as _time
 import numpy as np
 
 from .errors import ScenarioError, SimulationError
-from .fmi import model_description, release_all_pythonfmu_runtimes
+from .model_description import model_description
+from .pythonfmu_runtime import release_all_pythonfmu_runtimes
 from .results import SimulationResult
 from .scenario import Scenario
 

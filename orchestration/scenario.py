@@ -1,4 +1,4 @@
-"""Scenario files: TOML, read with :mod:`tomllib`, validated once at load time.
+"""Loading scenarios: TOML file (+ overrides) -> a checked :class:`~orchestration.schema.Scenario`.
 
 A scenario names the FMU instances, their parameters, the connections (with connection
 elements) and what to record::
@@ -31,19 +31,40 @@ elements) and what to record::
 counted from 1) and what is allowed. Nothing is evaluated as code: numbers in overrides are
 parsed, expressions (``tau``, dead-zone branches) are compiled by the core's safe
 evaluator.
+
+Loading runs in small steps, each checking one table with the owner of the facts it checks:
+:func:`_simulation` (the grid, :func:`fmu_src.grid.communication_steps`), :func:`_components`
+(model descriptions, :func:`~orchestration.model_description.coerce_start_value` for types,
+the core's ``validate`` through :func:`fmu_src.models.parameters_of` for ranges),
+:func:`_connections` (variables, and each element built once by its own class, then
+:meth:`~orchestration.elements.ConnectionElement.check_on_grid`), :func:`_order` (algebraic
+loops) and :func:`_outputs`. The schema lives in :mod:`orchestration.schema`; this module
+re-exports its names.
 """
 
 from __future__ import annotations
 
-import math
 import re
 import tomllib
-from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Any, Iterable, Mapping, Sequence
 
-from .errors import AlgebraicLoopError, ScenarioError
+from fmu_src.errors import ParameterError, finite_real
+from fmu_src.expressions import ExpressionError
+from fmu_src.grid import GridError, communication_steps
+from fmu_src.models import CATALOG, CONTROLLERS as CONTROLLER_MODELS, parameters_of
+
+from .elements import ELEMENTS, element_parameters, make_element
+from .errors import AlgebraicLoopError, ElementError, ScenarioError
 from .graph import gauss_seidel_order
+from .master import ALGORITHMS
+from .model_description import (
+    coerce_start_value, feedthrough_of, model_description, start_values, variables,
+)
+from .schema import (
+    ComponentSpec, ConnectionSpec, ElementSpec, Override, Scenario, SimulationSettings,
+    origin_of, parse_override, parse_value,
+)
 
 __all__ = [
     "BUILTIN_FMUS",
@@ -54,145 +75,29 @@ __all__ = [
     "ElementSpec",
     "ConnectionSpec",
     "Scenario",
+    "Override",
     "load_scenario",
     "list_scenarios",
     "scenario_path",
     "parse_override",
+    "parse_value",
     "find_fmus",
     "DEFAULT_FMU_DIR",
 ]
 
 SCENARIO_DIR = Path(__file__).resolve().parent / "scenarios"
 DEFAULT_FMU_DIR = Path("build") / "fmus"
-BUILTIN_FMUS = ("Manipulator", "DeadZone", "AdaptiveController", "PDController",
-                "NeuralController", "Reference")
-CONTROLLERS = {"adaptive": "AdaptiveController", "pd": "PDController",
-               "neural": "NeuralController"}
+BUILTIN_FMUS = tuple(CATALOG)
+"""Model identifiers of the adcosim FMUs (from the catalog, :data:`fmu_src.models.MODELS`)."""
+CONTROLLERS = {name: model.identifier for name, model in CONTROLLER_MODELS.items()}
 """``--controller`` choice -> model identifier."""
-MASTERS = ("gauss-seidel", "jacobi")
-_EXPRESSION_PARAMETERS = {"DeadZone": ("g1l", "g1r", "g2l", "g2r")}
+MASTERS = tuple(ALGORITHMS)
+"""The coupling algorithms of the master."""
 _NAME = re.compile(r"^[A-Za-z_][A-Za-z0-9_]*$")
+_GRID_KEYS = ("simulation.stop", "simulation.step", "simulation.start")
 
 
-# -- the frozen configuration ------------------------------------------------------------
-
-@dataclass(frozen=True)
-class SimulationSettings:
-    """The ``[simulation]`` table.
-
-    Parameters
-    ----------
-    start, stop, step : float
-        Communication grid [s]: ``t_k = start + k*step``, ``k = 0 .. n_steps``.
-    master : str
-        ``"gauss-seidel"`` or ``"jacobi"``.
-    """
-
-    stop: float
-    step: float
-    start: float = 0.0
-    master: str = "gauss-seidel"
-
-    @property
-    def n_steps(self) -> int:
-        """Number of communication steps from start to stop."""
-        return int(round((self.stop - self.start) / self.step))
-
-
-@dataclass(frozen=True)
-class ComponentSpec:
-    """One ``[[component]]``: an FMU instance and its parameter start values.
-
-    Parameters
-    ----------
-    name : str
-        Instance name.
-    fmu : str
-        As written in the file (model identifier or path).
-    path : pathlib.Path
-        Resolved ``.fmu`` file.
-    model_identifier : str
-        From the model description.
-    parameters : tuple of (str, value)
-        Start values, already converted to the declared FMI type.
-    """
-
-    name: str
-    fmu: str
-    path: Path
-    model_identifier: str
-    parameters: tuple[tuple[str, Any], ...] = ()
-
-    @property
-    def parameter_dict(self) -> dict[str, Any]:
-        return dict(self.parameters)
-
-
-@dataclass(frozen=True)
-class ElementSpec:
-    """One connection element: registry ``type`` and its parameters."""
-
-    type: str
-    parameters: tuple[tuple[str, Any], ...] = ()
-
-    @property
-    def parameter_dict(self) -> dict[str, Any]:
-        return dict(self.parameters)
-
-
-@dataclass(frozen=True)
-class ConnectionSpec:
-    """One ``[[connection]]``: ``source`` and ``target`` as ``"instance.variable"``."""
-
-    source: str
-    target: str
-    elements: tuple[ElementSpec, ...] = ()
-
-
-@dataclass(frozen=True)
-class Scenario:
-    """A validated scenario (see the module docstring for the file format).
-
-    Parameters
-    ----------
-    name : str
-        Scenario name (file stem).
-    source : str
-        The file it was read from.
-    description : str
-    simulation : SimulationSettings
-    components : tuple of ComponentSpec
-    connections : tuple of ConnectionSpec
-    outputs : tuple of str
-        Columns to record, ``"instance.variable"``.
-    order : tuple of str
-        Gauss-Seidel order of the instances (upstream first).
-    """
-
-    name: str
-    source: str
-    description: str
-    simulation: SimulationSettings
-    components: tuple[ComponentSpec, ...]
-    connections: tuple[ConnectionSpec, ...]
-    outputs: tuple[str, ...]
-    order: tuple[str, ...] = ()
-
-    def component(self, name: str) -> ComponentSpec:
-        """The component called ``name``."""
-        for c in self.components:
-            if c.name == name:
-                return c
-        raise KeyError(name)
-
-    @property
-    def controller(self) -> ComponentSpec | None:
-        """The component whose FMU is one of the three controllers, if exactly one."""
-        found = [c for c in self.components if c.model_identifier in CONTROLLERS.values()]
-        return found[0] if len(found) == 1 else None
-
-
-# -- registry and FMU look-up ------------------------------------------------------------
+# -- built-in scenarios and FMU look-up --------------------------------------------------
 
 def list_scenarios() -> list[str]:
     """Names of the built-in scenarios (files in ``orchestration/scenarios/``)."""
@@ -218,66 +123,24 @@ def find_fmus(directory=DEFAULT_FMU_DIR) -> dict[str, Path]:
     return {p.stem: p for p in sorted(directory.glob("*.fmu"))} if directory.is_dir() else {}
 
 
-# -- overrides ---------------------------------------------------------------------------
-
-_INT = re.compile(r"^[+-]?\d+$")
-_FLOAT = re.compile(r"^[+-]?(\d+\.?\d*|\.\d+)([eE][+-]?\d+)?$|^[+-]?(inf|nan)$", re.I)
-
-
-def parse_value(text: str):
-    """Parse an override value without ``eval``.
-
-    ``true``/``false`` -> bool, whole numbers -> int, decimal numbers -> float, text in
-    single or double quotes -> that text, anything else -> the text as is.
-    """
-    stripped = text.strip()
-    if stripped in ("true", "false"):
-        return stripped == "true"
-    if _INT.match(stripped):
-        return int(stripped)
-    if _FLOAT.match(stripped):
-        return float(stripped)
-    if len(stripped) >= 2 and stripped[0] == stripped[-1] and stripped[0] in "\"'":
-        return stripped[1:-1]
-    return stripped
-
-
-def parse_override(text: str) -> tuple[str, str, Any]:
-    """Split ``"instance.param=value"`` into ``(instance, param, value)``.
-
-    ``instance`` may be ``simulation`` (then ``param`` is ``start``, ``stop``, ``step``
-    or ``master``).
-    """
-    key, sep, value = text.partition("=")
-    instance, dot, param = key.strip().partition(".")
-    if not sep or not dot or not instance or not param:
-        raise ScenarioError("--set", text, "expected instance.parameter=value, e.g. "
-                            "plant.m1=6 or simulation.stop=5")
-    return instance, param, parse_value(value)
-
-
-# -- loading -----------------------------------------------------------------------------
+# -- where a value came from -------------------------------------------------------------
 
 class _Context:
-    """Where a value came from: the file, or ``--set`` for overridden keys."""
+    """Where a value came from: the file, or the option (``--set``, ``--stop``...) that set it."""
 
     def __init__(self, source: str):
         self.source = source
-        self.overridden: set[str] = set()
+        self.overridden: dict[str, str] = {}
 
     def error(self, key: str, problem: str) -> ScenarioError:
-        return ScenarioError("--set" if key in self.overridden else self.source, key, problem)
+        return ScenarioError(self.overridden.get(key, self.source), key, problem)
 
 
-def _number(ctx: _Context, key: str, value, *, positive=False) -> float:
-    if isinstance(value, bool) or not isinstance(value, (int, float)):
-        raise ctx.error(key, f"must be a number, got {value!r}")
-    value = float(value)
-    if not math.isfinite(value):
-        raise ctx.error(key, f"must be a finite number, got {value!r}")
-    if positive and not value > 0:
-        raise ctx.error(key, f"must be > 0, got {value!r}")
-    return value
+def _number(ctx: _Context, key: str, value) -> float:
+    try:
+        return finite_real(key, value)
+    except ParameterError:
+        raise ctx.error(key, f"must be a finite number, got {value!r}") from None
 
 
 def _text(ctx: _Context, key: str, value) -> str:
@@ -300,10 +163,16 @@ def _table(ctx: _Context, key: str, value, allowed: Iterable[str], required=()) 
     return value
 
 
+def _array(ctx: _Context, key: str, value, what: str) -> list:
+    if not isinstance(value, list):
+        raise ctx.error(key, f"must be an array of {what}")
+    return value
+
+
 def _check_finite_tree(ctx: _Context, key: str, value) -> None:
     """Refuse inf/nan anywhere (TOML allows them)."""
-    if isinstance(value, float) and not math.isfinite(value):
-        raise ctx.error(key, f"must be finite, got {value!r}")
+    if isinstance(value, float):
+        _number(ctx, key, value)
     if isinstance(value, dict):
         for k, v in value.items():
             _check_finite_tree(ctx, f"{key}.{k}" if key else k, v)
@@ -312,6 +181,15 @@ def _check_finite_tree(ctx: _Context, key: str, value) -> None:
             label = v.get("name") if key == "component" and isinstance(v, dict) else None
             _check_finite_tree(ctx, f"{key}[{label if isinstance(label, str) else i}]", v)
 
+
+def _range_problem(exc: ParameterError) -> str:
+    """The message of a core range check (an expression text is named as such)."""
+    if isinstance(exc.value, str):
+        return f"unsafe or invalid expression {exc.value!r}: allowed {exc.allowed}"
+    return f"{exc.value!r} is out of range: allowed {exc.allowed}"
+
+
+# -- the entry point ---------------------------------------------------------------------
 
 def load_scenario(name_or_path, overrides: Sequence[str] = (), controller: str | None = None,
                   fmus: Mapping[str, Path] | str | Path | None = None) -> Scenario:
@@ -323,7 +201,8 @@ def load_scenario(name_or_path, overrides: Sequence[str] = (), controller: str |
         A built-in scenario name (:func:`list_scenarios`) or a TOML file.
     overrides : sequence of str
         ``"instance.param=value"`` (``--set``), applied after the file; ``simulation.stop``
-        and friends are accepted too.
+        and friends are accepted too. An :class:`~orchestration.schema.Override` names the
+        option it came from (e.g. ``--stop``) in error messages.
     controller : {"adaptive", "pd", "neural"}, optional
         Replace the controller component's FMU (its parameters from the file are
         dropped, connections kept; recorded outputs it lacks are dropped).
@@ -338,18 +217,42 @@ def load_scenario(name_or_path, overrides: Sequence[str] = (), controller: str |
     Raises
     ------
     ScenarioError
-        For any problem, naming the file (or ``--set``), the key and what is allowed,
+        For any problem, naming the file (or the option), the key and what is allowed,
         parameter ranges of the adcosim FMUs included (checked by the core's validators).
     """
     path = scenario_path(name_or_path)
     ctx = _Context(str(path))
-    try:
-        with open(path, "rb") as stream:
-            raw = tomllib.load(stream)
-    except tomllib.TOMLDecodeError as exc:
-        raise ScenarioError(str(path), "", f"not valid TOML: {exc}") from None
+    raw = _read(path)
     if fmus is None or isinstance(fmus, (str, Path)):
         fmus = find_fmus(DEFAULT_FMU_DIR if fmus is None else fmus)
+    _check_document(ctx, raw)
+    swapped = _swap_controller(ctx, raw, controller) if controller is not None else None
+    for text in overrides:
+        _apply_override(ctx, raw, text)
+    settings = _simulation(ctx, raw)
+    description = raw.get("description", "")
+    if not isinstance(description, str):
+        raise ctx.error("description", "must be a string")
+    components, descriptions = _components(ctx, raw, path, fmus)
+    connections = _connections(ctx, raw, descriptions, settings)
+    order = _order(ctx, components, descriptions, connections)
+    outputs = _outputs(ctx, raw, descriptions, connections, swapped)
+    return Scenario(name=path.stem, source=str(path), description=description,
+                    simulation=settings, components=components, connections=connections,
+                    outputs=outputs, order=order)
+
+
+def _read(path: Path) -> dict:
+    try:
+        with open(path, "rb") as stream:
+            return tomllib.load(stream)
+    except tomllib.TOMLDecodeError as exc:
+        raise ScenarioError(str(path), "", f"not valid TOML: {exc}") from None
+    except (OSError, UnicodeDecodeError) as exc:
+        raise ScenarioError(str(path), "", f"cannot be read: {exc}") from None
+
+
+def _check_document(ctx: _Context, raw: dict) -> None:
     _table(ctx, "", raw, ("description", "simulation", "component", "connection", "output"),
            ("simulation", "component"))
     _check_finite_tree(ctx, "", raw)
@@ -357,37 +260,11 @@ def load_scenario(name_or_path, overrides: Sequence[str] = (), controller: str |
     if not isinstance(components, list) or not components:
         raise ctx.error("component", "must be a non-empty array of tables ([[component]])")
 
-    if controller is not None:
-        _swap_controller(ctx, raw, controller)
-    for text in overrides:
-        _apply_override(ctx, raw, text)
-    scenario = _validate(ctx, path, raw, fmus)
-    _check_ranges(ctx, scenario)
-    return scenario
 
+# -- modifications: --controller and overrides -------------------------------------------
 
-def _check_ranges(ctx: _Context, scenario: Scenario) -> None:
-    """Validate the parameters of the adcosim components with the core's own range checks.
-
-    The FMUs refuse bad values too (at ``fmi2ExitInitializationMode``); checking here makes
-    it a load-time error naming the file (or ``--set``) and the key, before anything runs.
-    """
-    from fmu_src.errors import ParameterError
-    from fmu_src.models import PARAMETERS, parameters_of
-
-    from .monolithic import core_parameters
-
-    for component in scenario.components:
-        if component.model_identifier not in PARAMETERS:
-            continue
-        try:
-            parameters_of(component.model_identifier, core_parameters(component))
-        except ParameterError as exc:
-            raise ctx.error(f"component[{component.name}].parameters.{exc.name}",
-                            f"{exc.value!r} is out of range: allowed {exc.allowed}") from None
-
-
-def _swap_controller(ctx: _Context, raw: dict, controller: str) -> None:
+def _swap_controller(ctx: _Context, raw: dict, controller: str) -> str | None:
+    """Put ``controller``'s FMU into the one controller component; its name if it changed."""
     if controller not in CONTROLLERS:
         raise ScenarioError("--controller", "", f"unknown controller {controller!r}; "
                             f"allowed: {', '.join(CONTROLLERS)}")
@@ -400,183 +277,89 @@ def _swap_controller(ctx: _Context, raw: dict, controller: str) -> None:
     comp = found[0]
     old = comp.get("fmu")
     comp["fmu"] = CONTROLLERS[controller]
-    if old != comp["fmu"]:
-        comp.pop("parameters", None)
-        raw["_swapped"] = comp.get("name")
+    if old == comp["fmu"]:
+        return None
+    comp.pop("parameters", None)
+    return comp.get("name")
 
 
 def _apply_override(ctx: _Context, raw: dict, text: str) -> None:
     instance, param, value = parse_override(text)
+    origin = origin_of(text)
     if instance == "simulation":
         sim = raw.setdefault("simulation", {})
         if not isinstance(sim, dict):
             raise ctx.error("simulation", "must be a table")
         sim[param] = value
-        ctx.overridden.add(f"simulation.{param}")
+        ctx.overridden[f"simulation.{param}"] = origin
         return
     for comp in raw["component"]:
         if isinstance(comp, dict) and comp.get("name") == instance:
-            comp.setdefault("parameters", {})[param] = value
-            ctx.overridden.add(f"component[{instance}].parameters.{param}")
+            params = comp.setdefault("parameters", {})
+            if not isinstance(params, dict):
+                raise ctx.error(f"component[{instance}].parameters", "must be a table")
+            params[param] = value
+            ctx.overridden[f"component[{instance}].parameters.{param}"] = origin
             return
     names = [c.get("name") for c in raw["component"] if isinstance(c, dict)]
-    raise ScenarioError("--set", text, f"unknown component {instance!r}; components: "
+    raise ScenarioError(origin, text, f"unknown component {instance!r}; components: "
                         f"{', '.join(map(str, names))} (or 'simulation')")
 
 
-def _validate(ctx: _Context, path: Path, raw: dict, fmus: Mapping[str, Path]) -> Scenario:
-    from .elements import make_element, element_class
-    from .fmi import coerce_start_value, feedthrough_of, model_description
+# -- [simulation] ------------------------------------------------------------------------
 
+def _simulation(ctx: _Context, raw: dict) -> SimulationSettings:
     sim = _table(ctx, "simulation", raw["simulation"], ("start", "stop", "step", "master"),
                  ("stop", "step"))
     start = _number(ctx, "simulation.start", sim.get("start", 0.0))
     stop = _number(ctx, "simulation.stop", sim["stop"])
-    step = _number(ctx, "simulation.step", sim["step"], positive=True)
-    if not stop > start:
-        raise ctx.error("simulation.stop", f"must be > start = {start!r}, got {stop!r}")
-    n = round((stop - start) / step)
-    if n < 1 or abs(start + n * step - stop) > 1e-9 * max(1.0, abs(stop)):
-        raise ctx.error("simulation.step", f"(stop - start) = {stop - start!r} s must be a "
-                        f"whole multiple of step = {step!r} s")
+    step = _number(ctx, "simulation.step", sim["step"])
+    try:
+        communication_steps(start, stop, step)
+    except GridError as exc:
+        key = f"simulation.{exc.name}"
+        if key not in ctx.overridden:  # blame the option that moved the grid, if any
+            key = next((k for k in _GRID_KEYS if k in ctx.overridden), key)
+        raise ctx.error(key, exc.problem) from None
     master = sim.get("master", "gauss-seidel")
     if master not in MASTERS:
         raise ctx.error("simulation.master", f"unknown master {master!r}; allowed: "
                         f"{', '.join(MASTERS)}")
-    settings = SimulationSettings(stop=stop, step=step, start=start, master=master)
-    description = raw.get("description", "")
-    if not isinstance(description, str):
-        raise ctx.error("description", "must be a string")
+    return SimulationSettings(stop=stop, step=step, start=start, master=master)
 
-    # components
+
+# -- [[component]] -----------------------------------------------------------------------
+
+def _components(ctx: _Context, raw: dict, path: Path, fmus: Mapping[str, Path],
+                ) -> tuple[tuple[ComponentSpec, ...], dict[str, Any]]:
+    """The components and their model descriptions (instance name -> description)."""
     specs: list[ComponentSpec] = []
-    mds: dict[str, Any] = {}
+    descriptions: dict[str, Any] = {}
     for i, comp in enumerate(raw["component"], start=1):
-        key = f"component[{i}]"
-        _table(ctx, key, comp, ("name", "fmu", "parameters"), ("name", "fmu"))
-        name = _text(ctx, f"{key}.name", comp["name"])
-        if not _NAME.match(name) or name == "simulation":
-            raise ctx.error(f"{key}.name", f"{name!r} is not a valid instance name "
-                            "(letters, digits, _; not 'simulation')")
-        if name in mds:
-            raise ctx.error(f"{key}.name", f"component {name!r} is declared twice")
-        key = f"component[{name}]"
-        fmu = _text(ctx, f"{key}.fmu", comp["fmu"])
-        fmu_path = _resolve_fmu(ctx, f"{key}.fmu", fmu, path, fmus)
-        try:
-            md = model_description(fmu_path)
-        except Exception as exc:
-            raise ctx.error(f"{key}.fmu", f"cannot read the model description of "
-                            f"{fmu_path}: {exc}") from None
-        if md.coSimulation is None:
-            raise ctx.error(f"{key}.fmu", f"{fmu_path} is not an FMI 2.0 co-simulation FMU")
-        mds[name] = md
-        params = comp.get("parameters", {})
-        if not isinstance(params, dict):
-            raise ctx.error(f"{key}.parameters", "must be a table")
-        variables = {v.name: v for v in md.modelVariables}
-        allowed = [v.name for v in md.modelVariables if v.causality == "parameter"]
-        values = []
-        for pname, value in params.items():
-            pkey = f"{key}.parameters.{pname}"
-            var = variables.get(pname)
-            if var is None or var.causality != "parameter":
-                raise ctx.error(pkey, f"unknown parameter of {md.coSimulation.modelIdentifier}"
-                                f"; parameters: {', '.join(allowed)}")
-            try:
-                value = coerce_start_value(var, value)
-            except TypeError as exc:
-                raise ctx.error(pkey, f"type mismatch: {var.name} {exc}") from None
-            if pname in _EXPRESSION_PARAMETERS.get(md.coSimulation.modelIdentifier, ()) and value:
-                _check_expression(ctx, pkey, value, ("v",))
-            values.append((pname, value))
-        specs.append(ComponentSpec(name, fmu, fmu_path, md.coSimulation.modelIdentifier,
-                                   tuple(values)))
+        spec, md = _component(ctx, f"component[{i}]", comp, path, fmus, descriptions)
+        specs.append(spec)
+        descriptions[spec.name] = md
+    return tuple(specs), descriptions
 
-    outputs_of = {n: {v.name: v for v in md.modelVariables if v.causality == "output"}
-                  for n, md in mds.items()}
-    inputs_of = {n: {v.name: v for v in md.modelVariables if v.causality == "input"}
-                 for n, md in mds.items()}
 
-    def variable(key: str, ref, table: dict, kind: str):
-        ref = _text(ctx, key, ref)
-        inst, dot, var = ref.partition(".")
-        if not dot:
-            raise ctx.error(key, f"{ref!r} must be 'instance.variable'")
-        if inst not in table:
-            raise ctx.error(key, f"unknown component {inst!r} in {ref!r}; components: "
-                            f"{', '.join(table)}")
-        if var not in table[inst]:
-            raise ctx.error(key, f"unknown variable {var!r}: {inst} "
-                            f"({mds[inst].coSimulation.modelIdentifier}) has the {kind}s "
-                            f"{', '.join(table[inst]) or '(none)'}")
-        return ref, table[inst][var]
-
-    # connections
-    conns: list[ConnectionSpec] = []
-    targets: dict[str, int] = {}
-    raw_conns = raw.get("connection", [])
-    if not isinstance(raw_conns, list):
-        raise ctx.error("connection", "must be an array of tables ([[connection]])")
-    for i, conn in enumerate(raw_conns, start=1):
-        key = f"connection[{i}]"
-        _table(ctx, key, conn, ("from", "to", "elements"), ("from", "to"))
-        source, out_var = variable(f"{key}.from", conn["from"], outputs_of, "output")
-        target, in_var = variable(f"{key}.to", conn["to"], inputs_of, "input")
-        if out_var.type != in_var.type or out_var.type != "Real":
-            raise ctx.error(key, f"type mismatch: {source} is {out_var.type}, {target} is "
-                            f"{in_var.type}; only Real -> Real connections are supported")
-        if target in targets:
-            raise ctx.error(f"{key}.to", f"input {target} is already connected by "
-                            f"connection[{targets[target]}]; an input takes one connection")
-        targets[target] = i
-        elements = conn.get("elements", [])
-        if not isinstance(elements, list):
-            raise ctx.error(f"{key}.elements", "must be an array of tables")
-        element_specs = []
-        for j, el in enumerate(elements, start=1):
-            ekey = f"{key}.elements[{j}]"
-            element_specs.append(_element(ctx, ekey, el, settings, f"{source} -> {target}",
-                                          make_element, element_class))
-        conns.append(ConnectionSpec(source, target, tuple(element_specs)))
-
-    # algebraic loops and order
-    feedthrough = {n: feedthrough_of(md) for n, md in mds.items()}
-    edges = [(*c.source.split(".", 1), *c.target.split(".", 1)) for c in conns]
-    try:
-        order = gauss_seidel_order([c.name for c in specs], feedthrough, edges)
-    except AlgebraicLoopError as exc:
-        raise ctx.error("connection", f"{exc}; break the loop with a component without direct "
-                        "feed-through on it") from None
-
-    # outputs
-    default = [f"{n}.{o}" for n in mds for o in outputs_of[n]] + [c.target for c in conns]
-    out = raw.get("output", {})
-    _table(ctx, "output", out, ("variables",))
-    if "variables" in out:
-        names = out["variables"]
-        if not isinstance(names, list):
-            raise ctx.error("output.variables", "must be an array of 'instance.variable'")
-        swapped = raw.get("_swapped")
-        recorded = []
-        for j, ref in enumerate(names, start=1):
-            okey = f"output.variables[{j}]"
-            ref = _text(ctx, okey, ref)
-            if swapped and ref.startswith(f"{swapped}."):
-                # --controller: record every output of the swapped-in controller instead
-                recorded += [f"{swapped}.{o}" for o in outputs_of[swapped]]
-            elif ref in default:
-                recorded.append(ref)
-            else:
-                raise ctx.error(okey, f"cannot record {ref!r}: allowed are the outputs of "
-                                "the components and the connected inputs")
-        outputs = tuple(dict.fromkeys(recorded))
-    else:
-        outputs = tuple(dict.fromkeys(default))
-
-    return Scenario(name=path.stem, source=str(path), description=description,
-                    simulation=settings, components=tuple(specs), connections=tuple(conns),
-                    outputs=outputs, order=tuple(order))
+def _component(ctx: _Context, key: str, comp, path: Path, fmus: Mapping[str, Path],
+               declared: Mapping[str, Any]) -> tuple[ComponentSpec, Any]:
+    _table(ctx, key, comp, ("name", "fmu", "parameters"), ("name", "fmu"))
+    name = _text(ctx, f"{key}.name", comp["name"])
+    if not _NAME.match(name) or name == "simulation":
+        raise ctx.error(f"{key}.name", f"{name!r} is not a valid instance name "
+                        "(letters, digits, _; not 'simulation')")
+    if name in declared:
+        raise ctx.error(f"{key}.name", f"component {name!r} is declared twice")
+    key = f"component[{name}]"
+    fmu = _text(ctx, f"{key}.fmu", comp["fmu"])
+    fmu_path = _resolve_fmu(ctx, f"{key}.fmu", fmu, path, fmus)
+    md = _description(ctx, f"{key}.fmu", fmu_path)
+    identifier = md.coSimulation.modelIdentifier
+    values = _parameters(ctx, f"{key}.parameters", md, comp.get("parameters", {}))
+    if identifier in CATALOG:
+        _check_ranges(ctx, f"{key}.parameters", identifier, {**start_values(md), **values})
+    return ComponentSpec(name, fmu, fmu_path, identifier, tuple(values.items())), md
 
 
 def _resolve_fmu(ctx: _Context, key: str, fmu: str, scenario: Path,
@@ -598,27 +381,118 @@ def _resolve_fmu(ctx: _Context, key: str, fmu: str, scenario: Path,
     return candidate
 
 
-def _check_expression(ctx: _Context, key: str, text: str, variables) -> None:
-    from fmu_src.expressions import ExpressionError, compile_expression
-
+def _description(ctx: _Context, key: str, fmu_path: Path):
     try:
-        compile_expression(text, variables)
-    except ExpressionError as exc:
-        raise ctx.error(key, f"unsafe or invalid expression: {exc}") from None
+        md = model_description(fmu_path)
+    except Exception as exc:  # fmpy raises anything from zipfile, lxml, its own checks
+        raise ctx.error(key, f"cannot read the model description of {fmu_path}: "
+                        f"{exc}") from None
+    if md.coSimulation is None:
+        raise ctx.error(key, f"{fmu_path} is not an FMI 2.0 co-simulation FMU")
+    return md
 
 
-def _element(ctx: _Context, key: str, raw, settings: SimulationSettings, label: str,
-             make_element, element_class) -> ElementSpec:
-    from .elements import ELEMENTS, element_parameters
+def _parameters(ctx: _Context, key: str, md, params) -> dict[str, Any]:
+    """The scenario's start values, each checked against its declared type (the one type check)."""
+    if not isinstance(params, dict):
+        raise ctx.error(key, "must be a table")
+    declared = variables(md, "parameter")
+    values = {}
+    for pname, value in params.items():
+        pkey = f"{key}.{pname}"
+        var = declared.get(pname)
+        if var is None:
+            raise ctx.error(pkey, f"unknown parameter of {md.coSimulation.modelIdentifier}"
+                            f"; parameters: {', '.join(declared)}")
+        try:
+            values[pname] = coerce_start_value(var, value)
+        except TypeError as exc:
+            raise ctx.error(pkey, f"type mismatch: {var.name} {exc}") from None
+        except ValueError as exc:
+            raise ctx.error(pkey, str(exc)) from None
+    return values
 
+
+def _check_ranges(ctx: _Context, key: str, identifier: str, values: dict) -> None:
+    """The core's own range checks (the one range check), as the FMU runs them at init."""
+    try:
+        parameters_of(identifier, values)
+    except ParameterError as exc:
+        raise ctx.error(f"{key}.{exc.name}", _range_problem(exc)) from None
+
+
+# -- [[connection]] ----------------------------------------------------------------------
+
+def _connections(ctx: _Context, raw: dict, descriptions: Mapping[str, Any],
+                 settings: SimulationSettings) -> tuple[ConnectionSpec, ...]:
+    outputs = {n: variables(md, "output") for n, md in descriptions.items()}
+    inputs = {n: variables(md, "input") for n, md in descriptions.items()}
+    specs: list[ConnectionSpec] = []
+    targets: dict[str, int] = {}
+    raw_conns = _array(ctx, "connection", raw.get("connection", []),
+                       "tables ([[connection]])")
+    for i, conn in enumerate(raw_conns, start=1):
+        key = f"connection[{i}]"
+        _table(ctx, key, conn, ("from", "to", "elements"), ("from", "to"))
+        source, out_var = _variable(ctx, f"{key}.from", conn["from"], outputs, "output",
+                                    descriptions)
+        target, in_var = _variable(ctx, f"{key}.to", conn["to"], inputs, "input", descriptions)
+        if out_var.type != in_var.type or out_var.type != "Real":
+            raise ctx.error(key, f"type mismatch: {source} is {out_var.type}, {target} is "
+                            f"{in_var.type}; only Real -> Real connections are supported")
+        if target in targets:
+            raise ctx.error(f"{key}.to", f"input {target} is already connected by "
+                            f"connection[{targets[target]}]; an input takes one connection")
+        targets[target] = i
+        label = f"{source} -> {target}"
+        elements = _array(ctx, f"{key}.elements", conn.get("elements", []), "tables")
+        specs.append(ConnectionSpec(source, target, tuple(
+            _element(ctx, f"{key}.elements[{j}]", el, settings, label)
+            for j, el in enumerate(elements, start=1))))
+    return tuple(specs)
+
+
+def _variable(ctx: _Context, key: str, ref, table: Mapping[str, Mapping[str, Any]], kind: str,
+              descriptions: Mapping[str, Any]):
+    ref = _text(ctx, key, ref)
+    inst, dot, var = ref.partition(".")
+    if not dot:
+        raise ctx.error(key, f"{ref!r} must be 'instance.variable'")
+    if inst not in table:
+        raise ctx.error(key, f"unknown component {inst!r} in {ref!r}; components: "
+                        f"{', '.join(table)}")
+    if var not in table[inst]:
+        raise ctx.error(key, f"unknown variable {var!r}: {inst} "
+                        f"({descriptions[inst].coSimulation.modelIdentifier}) has the {kind}s "
+                        f"{', '.join(table[inst]) or '(none)'}")
+    return ref, table[inst][var]
+
+
+def _element(ctx: _Context, key: str, raw, settings: SimulationSettings,
+             label: str) -> ElementSpec:
+    """Build the element once (its class checks it), then run it over the grid."""
+    params = _element_table(ctx, key, raw)
+    kind = raw["type"]
+    try:
+        element = make_element(kind, params, start=settings.start, step=settings.step,
+                               label=label)
+        element.check_on_grid(settings.start, settings.step, settings.n_steps)
+    except (TypeError, ValueError, KeyError, ArithmeticError, MemoryError) as exc:
+        raise ctx.error(_element_key(key, params, exc), _element_problem(exc)) from None
+    return ElementSpec(kind, tuple(params.items()), element)
+
+
+def _element_table(ctx: _Context, key: str, raw) -> dict:
+    """The element's parameters, with known names only and the required ones present."""
     if not isinstance(raw, dict):
         raise ctx.error(key, "must be a table like {type = \"delay\", ...}")
+    allowed_types = ", ".join(sorted(ELEMENTS))
     if "type" not in raw:
-        raise ctx.error(f"{key}.type", f"missing (required); allowed: {', '.join(sorted(ELEMENTS))}")
+        raise ctx.error(f"{key}.type", f"missing (required); allowed: {allowed_types}")
     kind = raw["type"]
-    if kind not in ELEMENTS:
+    if not isinstance(kind, str) or kind not in ELEMENTS:
         raise ctx.error(f"{key}.type", f"unknown element type {kind!r}; allowed: "
-                        f"{', '.join(sorted(ELEMENTS))}")
+                        f"{allowed_types}")
     params = {k: v for k, v in raw.items() if k != "type"}
     optional, required = element_parameters(kind)
     allowed = list(required) + list(optional)
@@ -629,39 +503,65 @@ def _element(ctx: _Context, key: str, raw, settings: SimulationSettings, label: 
     for p in required:
         if p not in params:
             raise ctx.error(f"{key}.{p}", f"missing (required by element {kind!r})")
-    for p in ("tau", "g_l", "g_r"):
-        if isinstance(params.get(p), str) and params[p].strip():
-            _check_expression(ctx, f"{key}.{p}", params[p], ("t",) if p == "tau" else ("v",))
+    return params
+
+
+def _element_key(key: str, params: Mapping[str, Any], exc: BaseException) -> str:
+    """The key of the parameter an element's error is about (else the element's key)."""
+    name = getattr(exc, "name", None)
+    if isinstance(name, str) and name in params:
+        return f"{key}.{name}"
+    message = str(exc)
+    named = [p for p in params if message.startswith(f"{p} ")]
+    if not named and isinstance(exc, (ExpressionError, ElementError)):
+        named = [p for p, v in params.items() if isinstance(v, str) and v.strip()]
+    return f"{key}.{named[0]}" if len(named) == 1 else key
+
+
+def _element_problem(exc: BaseException) -> str:
+    if isinstance(exc, ParameterError):
+        return _range_problem(exc)
+    if isinstance(exc, ExpressionError):
+        return f"unsafe or invalid expression: {exc}"
+    if isinstance(exc, MemoryError):
+        return "too large: its history does not fit in memory"
+    if isinstance(exc, KeyError) and exc.args:
+        return str(exc.args[0])
+    return str(exc) or type(exc).__name__
+
+
+# -- algebraic loops and [output] --------------------------------------------------------
+
+def _order(ctx: _Context, components: Sequence[ComponentSpec], descriptions: Mapping[str, Any],
+           connections: Sequence[ConnectionSpec]) -> tuple[str, ...]:
+    feedthrough = {n: feedthrough_of(md) for n, md in descriptions.items()}
+    edges = [(*c.source.split(".", 1), *c.target.split(".", 1)) for c in connections]
     try:
-        element = make_element(kind, params, start=settings.start, step=settings.step,
-                               label=label)
-    except (TypeError, ValueError, KeyError) as exc:
-        name = getattr(exc, "name", None)
-        pkey = f"{key}.{name}" if isinstance(name, str) and name in params else key
-        raise ctx.error(pkey, str(exc).strip("'\"")) from None
-    if kind == "delay" and element._constant is None:
-        _check_delay_profile(ctx, f"{key}.tau", element, settings)
-    return ElementSpec(kind, tuple(params.items()))
+        return tuple(gauss_seidel_order([c.name for c in components], feedthrough, edges))
+    except AlgebraicLoopError as exc:
+        raise ctx.error("connection", f"{exc}; break the loop with a component without direct "
+                        "feed-through on it") from None
 
 
-def _check_delay_profile(ctx: _Context, key: str, element, settings: SimulationSettings) -> None:
-    """Evaluate ``tau(t)`` on the whole communication grid: 0 <= tau <= max_delay."""
-    start, h = settings.start, settings.step
-    for k in range(settings.n_steps + 1):
-        t = start + k * h
-        try:
-            tau = element.tau(t)
-        except (ArithmeticError, ValueError) as exc:
-            raise ctx.error(key, f"tau({t:.9g}) cannot be evaluated: {exc}") from None
-        if not (0.0 <= tau <= element.max_delay):
-            raise ctx.error(key, f"tau(t) = {tau!r} s at t = {t:.9g} s is outside "
-                            f"[0, max_delay = {element.max_delay!r} s]")
-
-
-def with_simulation(scenario: Scenario, **changes) -> Scenario:
-    """A copy of ``scenario`` with ``[simulation]`` fields replaced (e.g. ``stop=2``).
-
-    Re-validation of the grid is the caller's concern; prefer ``--set simulation.x=...``
-    through :func:`load_scenario` for user input.
-    """
-    return replace(scenario, simulation=replace(scenario.simulation, **changes))
+def _outputs(ctx: _Context, raw: dict, descriptions: Mapping[str, Any],
+             connections: Sequence[ConnectionSpec], swapped: str | None) -> tuple[str, ...]:
+    outputs_of = {n: tuple(variables(md, "output")) for n, md in descriptions.items()}
+    default = [f"{n}.{o}" for n, outs in outputs_of.items() for o in outs] + \
+        [c.target for c in connections]
+    out = _table(ctx, "output", raw.get("output", {}), ("variables",))
+    if "variables" not in out:
+        return tuple(dict.fromkeys(default))
+    names = _array(ctx, "output.variables", out["variables"], "'instance.variable'")
+    recorded = []
+    for j, ref in enumerate(names, start=1):
+        okey = f"output.variables[{j}]"
+        ref = _text(ctx, okey, ref)
+        if swapped and ref.startswith(f"{swapped}."):
+            # --controller: record every output of the swapped-in controller instead
+            recorded += [f"{swapped}.{o}" for o in outputs_of[swapped]]
+        elif ref in default:
+            recorded.append(ref)
+        else:
+            raise ctx.error(okey, f"cannot record {ref!r}: allowed are the outputs of "
+                            "the components and the connected inputs")
+    return tuple(dict.fromkeys(recorded))

@@ -15,6 +15,8 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Callable, Sequence
 
+from fmu_src.models import CONTROLLERS
+
 from . import plots
 from .build import ensure_fmus
 from .errors import ScenarioError
@@ -28,12 +30,8 @@ __all__ = [
     "compare", "parse_sweep", "sweep", "delay_crosscheck", "reproduce",
 ]
 
-CONTROLLER_LABELS = {
-    "adaptive": "direct adaptive (A)",
-    "pd": "PD (B)",
-    "neural": "adaptive neural (C)",
-}
-"""Legend labels of the three controllers."""
+CONTROLLER_LABELS = {name: model.label for name, model in CONTROLLERS.items()}
+"""Legend labels of the controllers (from the catalog, :data:`fmu_src.models.MODELS`)."""
 
 PAPER_LAMBDAS = ((10.0, 5.0), (5.0, 2.5), (2.5, 1.25))
 """The λ cases of the paper's parameter study (MODEL.md §4)."""
