@@ -19,6 +19,7 @@ from fmu_src.models import CONTROLLERS, MODELS
 from .build import BuildError
 from .errors import ScenarioError, SimulationError
 from .master import ALGORITHMS
+from .model_description import feedthrough_of, model_description, variables
 from .schema import Override
 
 EXIT_OK, EXIT_FAILURE, EXIT_USAGE = 0, 1, 2
@@ -204,10 +205,17 @@ def cmd_reproduce(args) -> int:
 
 
 def describe_fmu(path) -> str:
-    """A human-readable description of an FMU: capabilities and a table of variables."""
-    from fmpy import read_model_description
+    """A human-readable description of an FMU: capabilities and a table of variables.
 
-    md = read_model_description(str(path), validate=False)
+    Raises
+    ------
+    ScenarioError
+        If ``path`` is not an FMU whose model description can be read.
+    """
+    try:
+        md = model_description(path)
+    except Exception as exc:  # fmpy raises anything from zipfile, lxml, its own checks
+        raise ScenarioError(str(path), "", f"cannot read the model description: {exc}") from None
     lines = [f"{md.modelName}  (FMI {md.fmiVersion}, {md.generationTool})"]
     if md.description:
         lines.append(md.description)
@@ -219,9 +227,9 @@ def describe_fmu(path) -> str:
     if md.defaultExperiment is not None:
         de = md.defaultExperiment
         lines.append(f"default experiment: start={de.startTime} stop={de.stopTime} step={de.stepSize}")
-    deps = {u.variable.name: [d.name for d in (u.dependencies or [])] for u in md.outputs}
+    deps = feedthrough_of(md)
     for causality in ("input", "output", "parameter"):
-        rows = [v for v in md.modelVariables if v.causality == causality]
+        rows = variables(md, causality).values()
         if not rows:
             continue
         lines.append(f"\n{causality}s:")
@@ -230,7 +238,7 @@ def describe_fmu(path) -> str:
             start = "" if v.start is None else f"= {v.start}"
             extra = ""
             if causality == "output":
-                extra = f"  [depends on: {', '.join(deps.get(v.name, [])) or 'no inputs'}]"
+                extra = f"  [depends on: {', '.join(deps.get(v.name, ())) or 'no inputs'}]"
             lines.append(f"  {v.name:<14} {v.type:<8} {unit:<9} {start:<22} {v.description or ''}{extra}")
     return "\n".join(lines)
 

@@ -106,3 +106,10 @@ def integrator(name="sink", log=None):
     return MockSlave(name, inputs=("u",), outputs=("x",),
                      output=lambda x, u, t: {"x": x},
                      step=lambda x, u, t, h: x + h * u["u"], x0=0.0, log=log)
+
+
+def adder(name="mid", log=None):
+    """Output ``y = a + b`` (direct feed-through from both inputs)."""
+    return MockSlave(name, inputs=("a", "b"), outputs=("y",),
+                     output=lambda x, u, t: {"y": u["a"] + u["b"]},
+                     feedthrough={"y": ("a", "b")}, log=log)

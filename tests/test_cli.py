@@ -124,6 +124,7 @@ def test_sweep_and_compare_short(tmp_path, fmu_dir):
     assert (out / "sweep_tracking_error.png").is_file()
 
 
+@pytest.mark.external  # the report's libcosim cross-check needs libcosimpy
 def test_reproduce_short(tmp_path, fmu_dir):
     out = tmp_path / "paper"
     proc = adcosim("reproduce", "--stop", "1", "--out", out, "--fmus", fmu_dir)

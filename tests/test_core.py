@@ -394,3 +394,15 @@ def test_flat_parameters_round_trip_and_unknown_names():
     assert plant.tau2 == DelayProfile(1.0, 0.25, 1.0, -math.pi / 2) and plant.m1 == 7.0
     with pytest.raises(ParameterError, match="b2r"):
         parameters_of("DeadZone", {"b2r": -1.0})
+
+
+def test_history_holds_the_newest_value_up_to_one_step_ahead():
+    """Between the newest point and the next one the history is constant (RK4 stages look
+    there), never an interpolation towards a stale slot of the ring buffer."""
+    hist = DelayHistory((0.0,), t0=0.0, h=1.0, window=1.0)
+    for value in (1.0, 2.0, 3.0):
+        hist.push((value,))
+    assert hist.sample(3.0) == [3.0]
+    assert hist.sample(3.5) == [3.0]
+    assert hist.sample(2.5) == [2.5]
+    assert hist.sample(-1.0) == [0.0]

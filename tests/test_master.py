@@ -3,7 +3,7 @@
 import numpy as np
 import pytest
 
-from mock_slaves import counter, integrator, passthrough
+from mock_slaves import adder, counter, integrator, passthrough
 from orchestration.elements import Gain, make_element
 from orchestration.errors import AlgebraicLoopError, SimulationError
 from orchestration.master import Connection, CoSimulation, GaussSeidel
@@ -79,7 +79,37 @@ def test_loop_through_state_is_not_algebraic():
     sim = CoSimulation([integrator(), passthrough(gain=-1.0)],
                        [Connection("sink.x", "mid.u"), Connection("mid.y", "sink.u")],
                        start=0, stop=1, step=0.5)
-    sim.run()
+    res = sim.run()
+    # mid.y = -sink.x at every point; sink integrates it by explicit Euler: x <- x - 0.5 x
+    np.testing.assert_array_equal(res["mid.y"], -res["sink.x"])
+    np.testing.assert_array_equal(res["sink.u"], res["mid.y"])
+    assert list(res["sink.x"]) == [0.0, 0.0, 0.0]
+
+
+def test_loop_through_state_propagates_a_nonzero_state():
+    # a source adds to the loop so that the feedback path carries a nonzero signal
+    sim = CoSimulation([counter("src"), integrator("sink"), adder("mid")],
+                       [Connection("src.y", "mid.a"), Connection("sink.x", "mid.b"),
+                        Connection("mid.y", "sink.u")],
+                       start=0, stop=1, step=0.25)
+    res = sim.run()
+    np.testing.assert_array_equal(res["mid.y"], res["src.y"] + res["sink.x"])
+    x = [0.0]
+    for k in range(4):
+        x.append(x[-1] + 0.25 * (k + x[-1]))
+    np.testing.assert_allclose(res["sink.x"], x, rtol=1e-15)
+
+
+def test_mixed_plain_and_shaped_connections_into_one_slave():
+    # one slave with a plain input and an input behind an element: both must arrive
+    sim = CoSimulation([counter("src"), adder("mid")],
+                       [Connection("src.y", "mid.a"), Connection("src.y", "mid.b", (Gain(10.0),))],
+                       start=0, stop=1, step=0.25)
+    res = sim.run()
+    np.testing.assert_array_equal(res["mid.a"], res["src.y"])
+    np.testing.assert_array_equal(res["mid.b"], 10.0 * res["src.y"])
+    np.testing.assert_array_equal(res["mid.y"], 11.0 * res["src.y"])
+    assert res["mid.y"][-1] == 44.0
 
 
 def test_input_connected_twice_refused():

@@ -19,6 +19,8 @@ from controller_fmu.adcosim_pd import PDController
 from controller_fmu.adcosim_reference import Reference
 from fmu_src.controllers import INPUTS, AdaptiveLaw, AdaptiveParams, NeuralLaw, NeuralParams, PDLaw, PDParams
 from fmu_src.errors import ParameterError
+from fmu_src.models import CATALOG
+from fmu_shell.units import BASE_UNITS
 from fmu_src.plant import ManipulatorParams, ManipulatorPlant
 from fmu_src.reference import Reference as ReferenceModel
 from plant_fmu.adcosim_deadzone import DeadZone
@@ -82,6 +84,16 @@ def test_every_parameter_has_its_default_unit_or_description(cls):
         assert var.description, name
     reals = [n for n in slave._parameter_names if slave.vr_of(n) in slave._real_vrs]
     assert reals
+    # the defaults are the core's (the catalog's parameter class), under the same names
+    core = CATALOG[cls.__name__].parameters().flat()
+    assert slave.parameter_values() == core
+    # a parameter without a unit is dimensionless or of mixed unit: its description says what it is
+    for name in reals:
+        vr = slave.vr_of(name)
+        if vr in slave._units:
+            assert slave._units[vr] in BASE_UNITS, name
+        else:
+            assert len(slave.vars[vr].description) > 10, name
 
 
 def test_manipulator_defaults_are_the_paper_values():
