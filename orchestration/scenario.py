@@ -76,6 +76,7 @@ __all__ = [
     "ConnectionSpec",
     "Scenario",
     "Override",
+    "origin_of",
     "load_scenario",
     "list_scenarios",
     "scenario_path",
@@ -270,7 +271,7 @@ def _swap_controller(ctx: _Context, raw: dict, controller: str) -> str | None:
                             f"allowed: {', '.join(CONTROLLERS)}")
     ids = set(CONTROLLERS.values())
     found = [c for c in raw["component"] if isinstance(c, dict) and
-             (c.get("fmu") in ids or Path(str(c.get("fmu", ""))).stem in ids)]
+             isinstance(c.get("fmu"), str) and (c["fmu"] in ids or Path(c["fmu"]).stem in ids)]
     if len(found) != 1:
         raise ScenarioError("--controller", "", f"{ctx.source} has {len(found)} controller "
                             "components; --controller needs exactly one")

@@ -1,0 +1,236 @@
+"""The configuration path: one owner per fact, no import cycle, measured properties.
+
+Static checks on the source (import graph, function length, function-local imports), the
+catalog as the one list of models, the grid and Integer checks, the option an error is
+blamed on, ``adcosim info``'s dependencies, and "each expression compiled once per run".
+"""
+
+from __future__ import annotations
+
+import ast
+import zipfile
+from pathlib import Path
+
+import pytest
+
+import fmu_src.deadzone
+import fmu_src.expressions
+from fake_fmus import _xml, make_fake_fmus
+from fmu_src.grid import GridError, communication_steps
+from fmu_src.models import CATALOG, CONTROLLERS, MODELS, PARAMETERS
+from orchestration import build, cli, scenario, studies
+from orchestration.errors import ScenarioError
+from orchestration.master import ALGORITHMS
+from orchestration.schema import Override
+
+ROOT = Path(__file__).resolve().parent.parent
+PACKAGES = ("fmu_src", "fmu_shell", "plant_fmu", "controller_fmu", "orchestration")
+CONFIGURATION_PATH = [
+    "orchestration/schema.py", "orchestration/scenario.py", "orchestration/model_description.py",
+    "orchestration/monolithic.py", "orchestration/execution.py", "orchestration/elements.py",
+    "orchestration/graph.py", "orchestration/errors.py", "orchestration/fmi.py",
+    "orchestration/pythonfmu_runtime.py", "fmu_src/models.py", "fmu_src/grid.py",
+    "fmu_src/errors.py",
+]
+"""The modules of the configuration path (TOML -> checked scenario -> FMUs)."""
+
+
+def _module_name(path: Path) -> str:
+    parts = list(path.relative_to(ROOT).with_suffix("").parts)
+    return ".".join(parts[:-1] if parts[-1] == "__init__" else parts)
+
+
+def _imports(path: Path):
+    """``(imported project module, function-local?)`` for every import in ``path``."""
+    tree = ast.parse(path.read_text(encoding="utf-8"))
+    package = _module_name(path).rsplit(".", 1)[0] if path.name != "__init__.py" \
+        else _module_name(path)
+    local = {id(n) for f in ast.walk(tree) if isinstance(f, (ast.FunctionDef, ast.AsyncFunctionDef))
+             for n in ast.walk(f) if n is not f}
+    for node in ast.walk(tree):
+        names = []
+        if isinstance(node, ast.Import):
+            names = [a.name for a in node.names]
+        elif isinstance(node, ast.ImportFrom):
+            base = node.module or ""
+            if node.level:
+                base = ".".join(package.split(".")[: len(package.split(".")) - node.level + 1]
+                                + ([base] if base else []))
+            names = [base] + [f"{base}.{a.name}" for a in node.names]
+        for name in names:
+            if name.split(".")[0] in PACKAGES:
+                yield name, id(node) in local
+
+
+def _graph():
+    modules = {_module_name(p): p for pkg in PACKAGES for p in (ROOT / pkg).glob("*.py")}
+    edges = {}
+    for name, path in modules.items():
+        edges[name] = {m for m, in_function in _imports(path) if m in modules and m != name
+                       and not in_function}
+    return edges
+
+
+def test_no_import_cycle():
+    edges = _graph()
+    state: dict[str, int] = {}
+
+    def visit(node, path):
+        state[node] = 1
+        for nxt in sorted(edges[node]):
+            if state.get(nxt) == 1:
+                cycle = path[path.index(nxt):] + [nxt] if nxt in path else [node, nxt]
+                pytest.fail("import cycle: " + " -> ".join(cycle))
+            if not state.get(nxt):
+                visit(nxt, path + [nxt])
+        state[node] = 2
+
+    for node in sorted(edges):
+        if not state.get(node):
+            visit(node, [node])
+    assert "orchestration.monolithic" not in _reachable(edges, "orchestration.scenario")
+
+
+def _reachable(edges, start):
+    seen, todo = set(), [start]
+    while todo:
+        for nxt in edges[todo.pop()]:
+            if nxt not in seen:
+                seen.add(nxt)
+                todo.append(nxt)
+    return seen
+
+
+def test_no_function_local_imports_of_project_modules_on_the_configuration_path():
+    found = []
+    for rel in CONFIGURATION_PATH:
+        for name, in_function in _imports(ROOT / rel):
+            if in_function:
+                found.append(f"{rel}: {name}")
+    # TransportDelay (orchestration/elements.py) is being merged with fmu_src.delay elsewhere
+    allowed = {"orchestration/elements.py: fmu_src.expressions",
+               "orchestration/elements.py: fmu_src.expressions.compile_expression"}
+    assert sorted(set(found) - allowed) == []
+
+
+def test_no_function_over_80_lines_on_the_configuration_path():
+    long = []
+    for rel in CONFIGURATION_PATH + ["orchestration/cli.py", "orchestration/build.py"]:
+        tree = ast.parse((ROOT / rel).read_text(encoding="utf-8"))
+        for node in ast.walk(tree):
+            if isinstance(node, (ast.FunctionDef, ast.AsyncFunctionDef)):
+                length = node.end_lineno - node.lineno + 1
+                if length > 80:
+                    long.append(f"{rel}:{node.lineno} {node.name} ({length} lines)")
+    assert long == []
+
+
+def test_every_list_of_models_derives_from_the_catalog():
+    identifiers = [m.identifier for m in MODELS]
+    assert list(scenario.BUILTIN_FMUS) == identifiers
+    assert list(build.FMU_SCRIPTS) == identifiers
+    assert all(build.FMU_SCRIPTS[m.identifier] == ROOT / m.script for m in MODELS)
+    assert all(p.is_file() for p in build.FMU_SCRIPTS.values())
+    assert PARAMETERS == {m.identifier: m.parameters for m in MODELS}
+    assert scenario.CONTROLLERS == {name: m.identifier for name, m in CONTROLLERS.items()}
+    assert studies.CONTROLLER_LABELS == {name: m.label for name, m in CONTROLLERS.items()}
+    assert scenario.MASTERS == tuple(ALGORITHMS)
+    parser = cli.build_parser()
+    run = parser._subparsers._group_actions[0].choices["run"]
+    choices = {a.dest: a.choices for a in run._actions if a.choices}
+    assert tuple(choices["controller"]) == tuple(CONTROLLERS)
+    assert tuple(choices["master"]) == tuple(ALGORITHMS)
+    assert all(CATALOG[m.identifier].law is not None for m in CONTROLLERS.values())
+
+
+def test_one_grid_check():
+    assert communication_steps(0.0, 1.0, 1e-3) == 1000
+    for args, name, word in [((0.0, 1.0, 0.0), "step", "> 0"),
+                             ((1.0, 1.0, 0.1), "stop", "> start"),
+                             ((0.0, 1.0, 1e-300), "step", "1 ns"),
+                             ((0.0, 1e9, 1e-3), "stop", "at most"),
+                             ((0.0, 1.0, 0.3), "step", "whole multiple")]:
+        with pytest.raises(GridError) as info:
+            communication_steps(*args)
+        assert info.value.name == name and word in str(info.value)
+
+
+@pytest.fixture(scope="module")
+def fakes(tmp_path_factory):
+    return make_fake_fmus(tmp_path_factory.mktemp("fakes"))
+
+
+def _fails(overrides, fakes, source, key, *words, controller=None):
+    with pytest.raises(ScenarioError) as info:
+        scenario.load_scenario("paper", overrides, controller, fmus=fakes)
+    message = str(info.value)
+    assert message.startswith(f"{source}: [{key}]"), message
+    for word in words:
+        assert word in message, message
+
+
+def test_grid_errors_name_the_option_that_moved_the_grid(fakes):
+    _fails([Override("simulation.stop=1e9", "--stop")], fakes, "--stop", "simulation.stop",
+           "at most")
+    _fails([Override("simulation.step=1e-300", "--step")], fakes, "--step", "simulation.step",
+           "1 ns")
+    # step is the file's, but the stop of --stop made it misfit: blame --stop
+    _fails([Override("simulation.stop=0.0005", "--stop")], fakes, "--stop", "simulation.stop",
+           "whole multiple")
+    _fails(["simulation.step=0.3"], fakes, "--set", "simulation.step", "whole multiple")
+
+
+def test_cli_passes_stop_and_step_with_their_options():
+    args = cli.build_parser().parse_args(["run", "--stop", "1e9", "--step", "0.5",
+                                          "--set", "plant.m1=6"])
+    sets = cli._simulation_overrides(args)
+    assert sets == ["plant.m1=6", "simulation.stop=1000000000.0", "simulation.step=0.5"]
+    assert [scenario.origin_of(s) for s in sets] == ["--set", "--stop", "--step"]
+
+
+def test_integer_parameters_out_of_range_are_refused(fakes):
+    scenario.load_scenario("paper", ["controller.n_hidden=10"], "neural", fmus=fakes)
+    _fails(["controller.n_hidden=4294967297"], fakes, "--set",
+           "component[controller].parameters.n_hidden", "out of range", "2147483647",
+           controller="neural")
+    _fails(["controller.n_hidden=-2147483649"], fakes, "--set",
+           "component[controller].parameters.n_hidden", "out of range", controller="neural")
+
+
+def test_info_reads_a_missing_dependencies_attribute_as_all_inputs(tmp_path):
+    spec = dict(inputs=("a", "b"), outputs={"y": None, "z": ()}, parameters={})
+    path = tmp_path / "Odd.fmu"
+    with zipfile.ZipFile(path, "w") as zf:
+        zf.writestr("modelDescription.xml", _xml("Odd", spec))
+    text = cli.describe_fmu(path)
+    assert "[depends on: a, b]" in text
+    assert "[depends on: no inputs]" in text  # z declares an empty dependency list
+    bad = tmp_path / "Bad.fmu"
+    bad.write_text("not a zip")
+    with pytest.raises(ScenarioError, match="cannot read the model description"):
+        cli.describe_fmu(bad)
+
+
+@pytest.mark.fmu
+def test_each_expression_compiled_once_per_run(built_fmus, monkeypatch):
+    """Load + co-simulation + monolithic reference: every tau(t) text compiled once."""
+    from orchestration.execution import run
+    from orchestration.monolithic import run_monolithic
+
+    compiled: list[str] = []
+    original = fmu_src.expressions.compile_expression
+
+    def counting(text, variables=("t",)):
+        compiled.append(text)
+        return original(text, variables)
+
+    monkeypatch.setattr(fmu_src.expressions, "compile_expression", counting)
+    monkeypatch.setattr(fmu_src.deadzone, "compile_expression", counting)
+    loaded = scenario.load_scenario("paper-external-delay", ["simulation.stop=0.05"],
+                                    fmus=built_fmus)
+    run(loaded)
+    run_monolithic(loaded)
+    texts = [e.parameter_dict["tau"] for c in loaded.connections for e in c.elements
+             if e.type == "delay" and isinstance(e.parameter_dict["tau"], str)]
+    assert len(texts) == 4
+    assert sorted(compiled) == sorted(texts), compiled
