@@ -115,17 +115,18 @@ def inertia(p, q2):
     return b11, b12, b22
 
 
-def acceleration(p, q, qd, q_del, qd_del, u):
-    """Joint accelerations ``q̈`` (rad/s²) of the equation of motion.
+def acceleration(p, q, q_del, qd_del, u):
+    """Joint accelerations ``q̈`` (rad/s²) of the equation of motion, for one state.
 
-    A plain, readable evaluation of the model, used as the reference in tests; the plant's
-    integrator uses :func:`make_rhs`, the same arithmetic with the constants hoisted.
+    :func:`make_rhs` with the parameters bound for this one call (tests compare it with the
+    analytic facts of the model). The current rates do not enter: the Coriolis terms of the
+    paper's model use the delayed rates.
 
     Parameters
     ----------
     p : ManipulatorParams
-    q, qd : tuple of float
-        Current angles (rad) and rates (rad/s).
+    q : tuple of float
+        Current angles (rad).
     q_del, qd_del : tuple of float
         Delayed angles ``q(t − τ1)`` (rad) and rates ``qd(t − τ2)`` (rad/s).
     u : tuple of float

@@ -28,8 +28,18 @@ class ScenarioError(ValueError):
         self.source = str(source)
         self.key = key
         self.problem = problem
-        where = f"{self.source}: [{key}]" if key else f"{self.source}:"
-        super().__init__(f"{where} {problem}")
+        where = f"{_one_line(self.source)}: [{_one_line(key)}]" if key else \
+            f"{_one_line(self.source)}:"
+        super().__init__(f"{where} {_one_line(problem)}")
+
+
+def _one_line(text: str) -> str:
+    """``text`` with control characters escaped, so that a message stays on one line."""
+    text = str(text)
+    if text.isprintable():
+        return text
+    return "".join(c if c.isprintable() else c.encode("unicode_escape").decode("ascii")
+                   for c in text)
 
 
 class SimulationError(RuntimeError):

@@ -216,11 +216,3 @@ class SimulationResult:
             raise ValueError("results are on different time grids")
         names = names or [n for n in self.names if n in other]
         return {n: float(np.max(np.abs(self[n] - other[n]))) for n in names}
-
-    def resample(self, time: np.ndarray) -> "SimulationResult":
-        """Columns interpolated linearly onto ``time`` [s] (to compare different H)."""
-        values = np.column_stack([np.interp(time, self.time, self.values[:, j])
-                                  for j in range(len(self.names))]) if self.names else \
-            np.zeros((len(time), 0))
-        return SimulationResult(np.asarray(time, float), self.names, values, self.wall_time,
-                                dict(self.metadata))

@@ -178,7 +178,7 @@ def test_plant_with_cancelling_input_is_a_double_integrator():
         qd_del = (rng.uniform(-2, 2), rng.uniform(-2, 2))
         a = (rng.uniform(-5, 5), rng.uniform(-5, 5))
         u = _cancelling_torque(p, q, qd_del, q_del, a)
-        got = acceleration(p, q, (0.0, 0.0), q_del, qd_del, u)
+        got = acceleration(p, q, q_del, qd_del, u)
         assert got == pytest.approx(a, abs=1e-9)
     # integrate the cancelled system with the plant's own right-hand side: exact parabola
     accel, a_des = make_rhs(p), (1.5, -0.75)
@@ -206,7 +206,7 @@ def test_physical_form():
     d = ((p.m1 + p.m2) * p.l1 * p.g * math.cos(q[1]) + p.m2 * p.l2 * p.g * math.cos(q[0] + q[1]),
          p.m2 * p.l2 * math.cos(q[0] + q[1]))
     r = (f[0] + d[0] + u[0], f[1] + d[1] + u[1])
-    got = acceleration(p, q, (0, 0), q_del, qd_del, u)
+    got = acceleration(p, q, q_del, qd_del, u)
     # B·q̈ = F + D + u
     assert b11 * got[0] + b12 * got[1] == pytest.approx(r[0]) and b12 * got[0] + b22 * got[1] == pytest.approx(r[1])
 
