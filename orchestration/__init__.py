@@ -11,7 +11,9 @@ Typical use (what the CLI does)::
 
 Modules: :mod:`~orchestration.fmi` (the one place that calls FMUs), :mod:`~orchestration.master`
 (the master loop and coupling algorithms), :mod:`~orchestration.elements` (connection
-elements), :mod:`~orchestration.scenario` (TOML scenarios), :mod:`~orchestration.execution`
+elements), :mod:`~orchestration.schema` (the scenario's frozen dataclasses),
+:mod:`~orchestration.scenario` (loading TOML scenarios), :mod:`~orchestration.model_description`
+(what an FMU declares), :mod:`~orchestration.execution`
 (scenario -> co-simulation), :mod:`~orchestration.monolithic` (reference loop),
 :mod:`~orchestration.results` (results and export).
 """

@@ -331,7 +331,7 @@ class TransportDelay(ConnectionElement):
 
 @register_element("deadzone")
 class DeadZoneElement(ConnectionElement):
-    """Dead-zone nonlinearity of one channel (MODEL.md section 2).
+    """Dead-zone nonlinearity of one channel (docs/MODEL.md §2).
 
     ``u = g_r(v)`` (default ``k_r*(v - b_r)``) for ``v >= b_r``, ``0`` inside
     ``(b_l, b_r)``, ``g_l(v)`` (default ``k_l*(v - b_l)``) for ``v <= b_l``.

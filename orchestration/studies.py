@@ -34,7 +34,7 @@ CONTROLLER_LABELS = {name: model.label for name, model in CONTROLLERS.items()}
 """Legend labels of the controllers (from the catalog, :data:`fmu_src.models.MODELS`)."""
 
 PAPER_LAMBDAS = ((10.0, 5.0), (5.0, 2.5), (2.5, 1.25))
-"""The λ cases of the paper's parameter study (MODEL.md §4)."""
+"""The λ cases of the paper's parameter study (docs/MODEL.md §4)."""
 
 Progress = Callable[[str], Callable[[int, int], None] | None]
 """Factory: label -> progress callback ``(k, n)`` for that run (or None)."""
@@ -336,7 +336,7 @@ def reproduce(out_dir="results/paper", *, stop=None, fmu_dir="build/fmus", cross
     sections = [
         ("Controller comparison (paper's section 4)",
          "The paper's closed loop (Gauss-Seidel, H = 1 ms, internal time-varying delays, dead-zones on the "
-         "controller-to-plant connections) under the three controllers. Expected (MODEL.md §7): the direct "
+         "controller-to-plant connections) under the three controllers. Expected (adcosim's `docs/MODEL.md` §7): the direct "
          "adaptive controller tracks with |e1| of a few hundredths of a rad after the transient, PD does not "
          "converge, the neural baseline lies in between, with bursts. The neural baseline is our "
          "reconstruction of Zhang & Ge (2007) [gap].",

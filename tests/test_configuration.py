@@ -234,3 +234,15 @@ def test_each_expression_compiled_once_per_run(built_fmus, monkeypatch):
              if e.type == "delay" and isinstance(e.parameter_dict["tau"], str)]
     assert len(texts) == 4
     assert sorted(compiled) == sorted(texts), compiled
+
+
+def test_report_and_code_cite_only_the_shipped_specification():
+    """``MODEL.md`` citations point at ``docs/MODEL.md``, which exists and has the sections."""
+    spec = (ROOT / "docs" / "MODEL.md").read_text(encoding="utf-8")
+    for section in range(1, 9):
+        assert f"\n## {section}. " in spec, section
+    for rel in ("orchestration/studies.py", "orchestration/report.py"):
+        text = (ROOT / rel).read_text(encoding="utf-8")
+        for line in text.splitlines():
+            if "MODEL.md" in line:
+                assert "docs/MODEL.md" in line, f"{rel}: {line.strip()}"
