@@ -47,10 +47,10 @@ class _Core:
         self.outputs = tuple(variables(md, "output"))
         self.x = [float(v.start or 0.0) for v in variables(md, "input").values()]
         self.reads = self.inputs
-        self.build(parameters_of(component.model_identifier, core_parameters(component)),
+        self.setup(parameters_of(component.model_identifier, core_parameters(component)),
                    component, start)
 
-    def build(self, params, component: ComponentSpec, start: float) -> None:
+    def setup(self, params, component: ComponentSpec, start: float) -> None:
         raise NotImplementedError
 
     def evaluate(self, t: float) -> tuple:
@@ -61,12 +61,12 @@ class _Core:
 
 
 class _ReferenceCore(_Core):
-    def build(self, params, component, start):
+    def setup(self, params, component, start):
         self.evaluate = params.outputs
 
 
 class _DeadZoneCore(_Core):
-    def build(self, params, component, start):
+    def setup(self, params, component, start):
         self.deadzone = params
 
     def evaluate(self, t):
@@ -76,7 +76,7 @@ class _DeadZoneCore(_Core):
 class _PlantCore(_Core):
     """Inputs: the two torques, then the four delayed states (read when external)."""
 
-    def build(self, params, component, start):
+    def setup(self, params, component, start):
         self.plant = ManipulatorPlant(params, t0=start)
         self.external = params.delay_source == "external"
         self.reads = self.inputs if self.external else self.inputs[:2]
@@ -90,7 +90,7 @@ class _PlantCore(_Core):
 
 
 class _LawCore(_Core):
-    def build(self, params, component, start):
+    def setup(self, params, component, start):
         self.law = CATALOG[component.model_identifier].law(params)
 
     def evaluate(self, t):
