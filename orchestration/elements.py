@@ -205,7 +205,7 @@ class ConnectionElement:
                 t = start + k * step
                 try:
                     self(t, 0.0)
-                except (ArithmeticError, ValueError) as exc:
+                except (ArithmeticError, ValueError, TypeError) as exc:
                     if isinstance(exc, ElementError):
                         raise
                     raise ElementError(f"{self.type_name} on {self.label}: cannot be evaluated "
@@ -348,6 +348,9 @@ class DeadZoneElement(ConnectionElement):
     """
 
     def __init__(self, b_l, b_r, k_l, k_r, g_l="", g_r=""):
+        for name, text in (("g_l", g_l), ("g_r", g_r)):
+            if not isinstance(text, str):
+                raise TypeError(f"{name} must be a string (an expression of v), got {text!r}")
         self.channel = DeadZoneChannel(
             _number("b_l", b_l), _number("b_r", b_r), _number("k_l", k_l),
             _number("k_r", k_r), g_l, g_r,

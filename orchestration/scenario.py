@@ -420,6 +420,8 @@ def _check_ranges(ctx: _Context, key: str, identifier: str, values: dict) -> Non
         parameters_of(identifier, values)
     except ParameterError as exc:
         raise ctx.error(f"{key}.{exc.name}", _range_problem(exc)) from None
+    except RecursionError:
+        raise ctx.error(key, "an expression is nested too deeply") from None
 
 
 # -- [[connection]] ----------------------------------------------------------------------
@@ -478,8 +480,11 @@ def _element(ctx: _Context, key: str, raw, settings: SimulationSettings,
         element = make_element(kind, params, start=settings.start, step=settings.step,
                                label=label)
         element.check_on_grid(settings.start, settings.step, settings.n_steps)
-    except (TypeError, ValueError, KeyError, ArithmeticError, MemoryError) as exc:
-        raise ctx.error(_element_key(key, params, exc), _element_problem(exc)) from None
+    except (TypeError, ValueError, KeyError, ArithmeticError, MemoryError,
+            RecursionError) as exc:
+        name = None if isinstance(exc, MemoryError) else _element_parameter(params, exc)
+        raise ctx.error(f"{key}.{name}" if name else key,
+                        _element_problem(exc, params.get(name))) from None
     return ElementSpec(kind, tuple(params.items()), element)
 
 
@@ -507,28 +512,35 @@ def _element_table(ctx: _Context, key: str, raw) -> dict:
     return params
 
 
-def _element_key(key: str, params: Mapping[str, Any], exc: BaseException) -> str:
-    """The key of the parameter an element's error is about (else the element's key)."""
+def _element_parameter(params: Mapping[str, Any], exc: BaseException) -> str | None:
+    """The parameter an element's error is about: the one it names, else the element's one
+    expression (text) parameter, else None (the element as a whole)."""
     name = getattr(exc, "name", None)
     if isinstance(name, str) and name in params:
-        return f"{key}.{name}"
+        return name
     message = str(exc)
     named = [p for p in params if message.startswith(f"{p} ")]
-    if not named and isinstance(exc, (ExpressionError, ElementError)):
+    if not named:
         named = [p for p, v in params.items() if isinstance(v, str) and v.strip()]
-    return f"{key}.{named[0]}" if len(named) == 1 else key
+    return named[0] if len(named) == 1 else None
 
 
-def _element_problem(exc: BaseException) -> str:
+def _element_problem(exc: BaseException, value) -> str:
     if isinstance(exc, ParameterError):
         return _range_problem(exc)
     if isinstance(exc, ExpressionError):
         return f"unsafe or invalid expression: {exc}"
     if isinstance(exc, MemoryError):
         return "too large: its history does not fit in memory"
+    if isinstance(exc, RecursionError):
+        return f"expression {value!r} is nested too deeply" if isinstance(value, str) else \
+            "nested too deeply"
     if isinstance(exc, KeyError) and exc.args:
         return str(exc.args[0])
-    return str(exc) or type(exc).__name__
+    text = str(exc) or type(exc).__name__
+    if isinstance(value, str) and not isinstance(exc, ElementError):
+        return f"invalid expression {value!r}: {text}"
+    return text
 
 
 # -- algebraic loops and [output] --------------------------------------------------------

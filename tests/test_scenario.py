@@ -304,3 +304,29 @@ def test_parse_value_never_evaluates():
     assert parse_value("'physical'") == "physical"
     assert parse_value("__import__('os')") == "__import__('os')"
     assert parse_override("plant.m1=6") == ("plant", "m1", 6)
+
+
+DELAYED = '\n[[connection]]\nfrom = "plant.q1"\nto = "plant.q1_del"\nelements = [{{type = "delay", {params}}}]\n'
+
+
+@pytest.mark.parametrize("params, key, word", [
+    ('tau = "min()", max_delay = 1.0', "tau", "cannot be evaluated at t = 0 s"),
+    ('tau = "sin(t, t)", max_delay = 1.0', "tau", "sin"),
+    ('tau = "max(t)", max_delay = 1.0', "tau", "'float' object is not iterable"),
+    ('tau = "' + "-" * 991 + '1", max_delay = 1.0', "tau", "nested too deeply"),
+    ('tau = "1' + "0" * 400 + '", max_delay = 1.0', "tau", "too large"),
+    ("tau = 0.1, max_delay = 1e12", "", "does not fit in memory"),
+    ('tau = "log(t)", max_delay = 1.0', "tau", "t = 0 s"),
+])
+def test_hostile_delay_parameters_refused_at_load_time(write, fmus, params, key, word):
+    path = write(connections=STANDARD + DELAYED.format(params=params))
+    fails(path, fmus, "connection[13].elements[1]" + (f".{key}" if key else ""), word)
+
+
+@pytest.mark.parametrize("branch, key, word", [
+    ("g_l = 1.5", "g_l", "must be a string"),
+    ('g_r = "sin(v, v)"', "g_r", "invalid expression"),
+])
+def test_hostile_deadzone_branches_refused_at_load_time(write, fmus, branch, key, word):
+    path = write(connections=STANDARD.replace("k_r = 1.5", f"k_r = 1.5, {branch}"))
+    fails(path, fmus, f"connection[11].elements[1].{key}", word)
