@@ -35,7 +35,7 @@ def build_cosimulation(scenario: Scenario, *, logging_on: bool = True) -> CoSimu
     sim = scenario.simulation
     slaves = [FmuSlave(c.path, c.name, c.parameter_dict, logging_on=logging_on)
               for c in scenario.components]
-    connections = [Connection(c.source, c.target, c.build_elements())
+    connections = [Connection(c.source, c.target, c.build_elements(sim.start, sim.step))
                    for c in scenario.connections]
     metadata = {
         "scenario": scenario.name,

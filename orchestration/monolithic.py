@@ -130,12 +130,13 @@ def _wiring(scenario: Scenario, cores: dict[str, _Core]):
     """Per instance in Gauss-Seidel order: ``(core, [(input index, source core, output
     index, elements)])``; and the connected input values' places for recording."""
     into: dict[str, list] = {name: [] for name in cores}
+    sim = scenario.simulation
     for c in scenario.connections:
         src, out = c.source.split(".", 1)
         dst, inp = c.target.split(".", 1)
         source, target = cores[src], cores[dst]
         into[dst].append((target.inputs.index(inp), source, source.outputs.index(out),
-                          c.build_elements()))
+                          c.build_elements(sim.start, sim.step)))
     for name, core in cores.items():
         connected = {core.inputs[i] for i, *_ in into[name]}
         missing = [f"{name}.{i}" for i in core.reads if i not in connected]

@@ -13,6 +13,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+from .elements import make_element
 from .errors import ScenarioError
 
 __all__ = [
@@ -95,10 +96,12 @@ class ElementSpec:
     def parameter_dict(self) -> dict[str, Any]:
         return dict(self.parameters)
 
-    def build(self):
-        """A fresh element (reset, sharing nothing mutable with other copies)."""
+    def build(self, start: float, step: float, label: str = ""):
+        """A fresh element on the grid ``start + k*step`` [s] (reset, sharing nothing mutable
+        with other copies); built from ``type`` and ``parameters`` if the loader did not."""
         if self.element is None:
-            raise ValueError(f"element {self.type!r} was not built by the scenario loader")
+            return make_element(self.type, self.parameter_dict, start=start, step=step,
+                                label=label)
         element = copy.copy(self.element)
         element.reset()
         return element
@@ -117,9 +120,9 @@ class ConnectionSpec:
         """``"source -> target"``, as element error messages name the connection."""
         return f"{self.source} -> {self.target}"
 
-    def build_elements(self) -> tuple:
+    def build_elements(self, start: float, step: float) -> tuple:
         """Fresh elements of this connection, in order (see :meth:`ElementSpec.build`)."""
-        return tuple(e.build() for e in self.elements)
+        return tuple(e.build(start, step, self.label) for e in self.elements)
 
 
 @dataclass(frozen=True)
