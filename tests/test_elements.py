@@ -7,7 +7,7 @@ import pytest
 
 from orchestration.elements import (
     ELEMENTS, ConnectionElement, DeadZoneElement, Gain, Saturation, TransportDelay,
-    element_class, make_element,
+    element_class, element_parameters, make_element,
 )
 from orchestration.errors import ElementError
 
@@ -141,3 +141,28 @@ def test_custom_element_class_accepted():
             return value + self.b
 
     assert make_element(Offset, {"b": 1.0})(0.0, 1.0) == 2.0
+
+
+def test_element_parameters_leave_out_the_grid():
+    assert element_parameters("delay") == ({"initial": None}, ("tau", "max_delay"))
+    assert element_parameters("gain") == ({}, ("k",))
+
+
+def test_make_element_grid_starts_at_zero_by_default():
+    delay = make_element("delay", {"tau": 0.1, "max_delay": 0.1}, step=0.1)
+    assert [delay(k * 0.1, float(k + 1)) for k in range(3)] == [1.0, 1.0, 2.0]
+
+
+def test_booleans_are_not_numbers():
+    with pytest.raises(TypeError, match="k must be a number"):
+        Gain(True)
+    with pytest.raises(TypeError, match="b_l must be a number"):
+        make_element("deadzone", {"b_l": False, "b_r": 0.5, "k_l": 1.0, "k_r": 1.0})
+
+
+def test_check_on_grid_covers_the_last_point_and_resets():
+    delay = make_element("delay", {"tau": "t*1.0005", "max_delay": 1.0}, step=0.001)
+    with pytest.raises(ElementError, match="t = 1 s"):
+        delay.check_on_grid(0.0, 0.001, 1000)
+    delay.check_on_grid(0.0, 0.001, 999)
+    assert delay.get_state()["last"] == -1
