@@ -145,6 +145,10 @@ def test_every_list_of_models_derives_from_the_catalog():
 
 def test_one_grid_check():
     assert communication_steps(0.0, 1.0, 1e-3) == 1000
+    assert communication_steps(0.0, 1e-6, 1e-9) == 1000          # 1 ns is allowed
+    assert communication_steps(0.0, 1e6, 1e-3) == 10**9          # so are 1e9 steps
+    with pytest.raises(GridError, match="at most"):
+        communication_steps(0.0, 1e6 + 1e-3, 1e-3)
     for args, name, word in [((0.0, 1.0, 0.0), "step", "> 0"),
                              ((1.0, 1.0, 0.1), "stop", "> start"),
                              ((0.0, 1.0, 1e-300), "step", "1 ns"),
