@@ -96,6 +96,14 @@ class ElementSpec:
     def parameter_dict(self) -> dict[str, Any]:
         return dict(self.parameters)
 
+    def __getstate__(self):
+        # a built element holds compiled expressions (closures): pickle the spec only
+        return {"type": self.type, "parameters": self.parameters, "element": None}
+
+    def __setstate__(self, state):
+        for name, value in state.items():
+            object.__setattr__(self, name, value)
+
     def build(self, start: float, step: float, label: str = ""):
         """A fresh element on the grid ``start + k*step`` [s] (reset, sharing nothing mutable
         with other copies); built from ``type`` and ``parameters`` if the loader did not."""

@@ -250,3 +250,15 @@ def test_report_and_code_cite_only_the_shipped_specification():
         for line in text.splitlines():
             if "MODEL.md" in line:
                 assert "docs/MODEL.md" in line, f"{rel}: {line.strip()}"
+
+
+def test_a_loaded_scenario_pickles_and_its_elements_rebuild(fakes):
+    import pickle
+
+    loaded = scenario.load_scenario("paper-external-delay", fmus=fakes)
+    again = pickle.loads(pickle.dumps(loaded))
+    assert again == loaded
+    delay = again.connections[-1].build_elements(0.0, 1e-3)[0]
+    original = loaded.connections[-1].build_elements(0.0, 1e-3)[0]
+    assert [delay(k * 1e-3, float(k)) for k in range(5)] == \
+        [original(k * 1e-3, float(k)) for k in range(5)]
