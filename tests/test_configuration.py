@@ -145,6 +145,7 @@ def test_every_list_of_models_derives_from_the_catalog():
 
 def test_one_grid_check():
     assert communication_steps(0.0, 1.0, 1e-3) == 1000
+    assert communication_steps(1.0, 2.0, 0.1) == 10
     assert communication_steps(0.0, 1e-6, 1e-9) == 1000          # 1 ns is allowed
     assert communication_steps(0.0, 1e6, 1e-3) == 10**9          # so are 1e9 steps
     with pytest.raises(GridError, match="at most"):

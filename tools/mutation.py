@@ -99,6 +99,30 @@ def run_tests(tests, timeout: float) -> bool:
     return proc.returncode == 0
 
 
+def recheck(listing: Path, timeout: float) -> int:
+    """Rerun the listed survivors against the current tests; print those that still survive."""
+    still = 0
+    for entry in listing.read_text(encoding="utf-8").split("\n"):
+        if not entry.strip():
+            continue
+        rel, _, what = entry.partition(":")
+        path = ROOT / rel
+        original = path.read_text(encoding="utf-8")
+        found = [i for i, m in enumerate(mutations(ast.parse(original))) if m[3] == what]
+        if not found:
+            print(f"GONE     {entry} (the code changed)")
+            continue
+        try:
+            path.write_text(apply(original, found[0])[0], encoding="utf-8")
+            survived = run_tests(TARGETS[rel], timeout)
+        finally:
+            path.write_text(original, encoding="utf-8")
+        still += survived
+        print(f"{'SURVIVED' if survived else 'KILLED  '} {entry}", flush=True)
+    print(f"{still} still survive")
+    return 0
+
+
 def main(argv=None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--per-file", type=int, default=30, help="mutants sampled per file")
@@ -106,7 +130,11 @@ def main(argv=None) -> int:
     parser.add_argument("--timeout", type=float, default=120.0)
     parser.add_argument("--files", nargs="*", default=list(TARGETS))
     parser.add_argument("--out", default="docs/mutation-survivors.txt")
+    parser.add_argument("--recheck", metavar="FILE",
+                        help="rerun only the survivors listed in FILE (lines 'file:line: change')")
     args = parser.parse_args(argv)
+    if args.recheck:
+        return recheck(Path(args.recheck), args.timeout)
     rng = random.Random(args.seed)
     report, totals = [], {"killed": 0, "survived": 0}
     for rel in args.files:
