@@ -174,3 +174,11 @@ def test_results_export_loads_in_pandas_and_fmpy(built_fmus, tmp_path):
                                                 "chattering"}
     assert metrics["wall_time_s"] > 0 and metrics["scenario"] == "paper"
     assert not list(tmp_path.glob("*.tmp"))
+
+
+def test_monolithic_drives_any_catalog_loop_bit_for_bit(built_fmus):
+    """The reference is a driver of the cores, not of one loop: the DeadZone FMU on the torque
+    path (scenario paper-deadzone-fmu) is reproduced as well."""
+    sc = scenario(built_fmus, "paper-deadzone-fmu", "simulation.master=gauss-seidel", stop=0.5)
+    assert "DeadZone" in {c.model_identifier for c in sc.components}
+    np.testing.assert_array_equal(run(sc).values, run_monolithic(sc).values)
