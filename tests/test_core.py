@@ -406,3 +406,33 @@ def test_history_holds_the_newest_value_up_to_one_step_ahead():
     assert hist.sample(3.5) == [3.0]
     assert hist.sample(2.5) == [2.5]
     assert hist.sample(-1.0) == [0.0]
+
+
+def test_defaults_are_the_values_of_the_specification():
+    """docs/MODEL.md §1-6, written out: a changed default is a changed model."""
+    from fmu_src.models import PARAMETERS
+
+    paper = {
+        "Manipulator": dict(m1=6.0, m2=3.0, l1=0.8, l2=0.4, g=9.81, q1_0=0.3, q2_0=0.5, qd1_0=0.0,
+                            qd2_0=0.0, tau1_a=0.22, tau1_b=0.2, tau1_omega=1.0, tau1_phi=0.0,
+                            tau2_a=1.0, tau2_b=0.5, tau2_omega=1.0, tau2_phi=-math.pi / 2,
+                            max_step=1e-3, dynamics_form="paper", delay_source="internal"),
+        "DeadZone": dict(b1l=-0.5, b1r=0.5, k1l=0.5, k1r=1.5, b2l=-2.5, b2r=2.0, k2l=1.5, k2r=2.5,
+                         g1l="", g1r="", g2l="", g2r=""),
+        "Reference": dict(A1=1.0, omega1=1.0, phi1=0.0, offset1=0.0, A2=1.0, omega2=1.0,
+                          phi2=math.pi / 2, offset2=0.0),
+        "AdaptiveController": dict(lambda1=10.0, lambda2=5.0, gamma1=7.2, gamma2=0.2, Omega1=0.02,
+                                   Omega2=0.1, K1_1=10.0, K1_2=5.0, beta1=0.3, beta2=1.1,
+                                   alpha=14.0, eps_s=0.2, tau_bar=0.6, W_hat1_0=-0.1,
+                                   W_hat2_0=1.0, c_rho1=1.92, c_rho2=1.92, eps_Y=0.05),
+        "PDController": dict(Kp1=45.0, Kp2=35.0, Kd1=10.0, Kd2=10.0),
+        "NeuralController": dict(lambda1=7.5, lambda2=5.0, k1_1=3.0, k1_2=3.2, k3_1=0.02,
+                                 k3_2=0.02, eta1=0.15, eta2=0.2, gamma0_1=3.5, gamma0_2=3.5,
+                                 c_s1=0.1, c_s2=0.1, sigma1=0.01, sigma2=0.01, sigma_w=0.1,
+                                 sigma_v=0.01, Gamma_w=2.5, Gamma_v=15.0, n_hidden=10, seed1=1,
+                                 seed2=2),
+    }
+    assert set(paper) == set(PARAMETERS)
+    for identifier, values in paper.items():
+        assert PARAMETERS[identifier]().flat() == values, identifier
+    assert (PAPER_TAU1.a, PAPER_TAU1.b, PAPER_TAU2.a, PAPER_TAU2.b) == (0.22, 0.2, 1.0, 0.5)
