@@ -436,3 +436,28 @@ def test_defaults_are_the_values_of_the_specification():
     for identifier, values in paper.items():
         assert PARAMETERS[identifier]().flat() == values, identifier
     assert (PAPER_TAU1.a, PAPER_TAU1.b, PAPER_TAU2.a, PAPER_TAU2.b) == (0.22, 0.2, 1.0, 0.5)
+
+
+def test_delay_profile_bounds_are_the_specification():
+    """|b| <= a (equality allowed) and |b·ω| < 1, with ω entering as a product."""
+    DelayProfile(a=0.5, b=0.5, omega=1.0, phi=0.0).validate("tau1")
+    DelayProfile(a=1.0, b=-0.5, omega=1.9, phi=0.0).validate("tau1")
+    with pytest.raises(ParameterError, match="tau1_omega"):
+        DelayProfile(a=1.0, b=0.5, omega=3.0, phi=0.0).validate("tau1")
+    with pytest.raises(ParameterError, match="tau1_b"):
+        DelayProfile(a=0.5, b=0.5000001, omega=1.0, phi=0.0).validate("tau1")
+
+
+def test_history_grid_starts_at_its_own_t0():
+    hist = DelayHistory((0.0,), t0=2.0, h=0.5, window=2.0)
+    for value in (1.0, 2.0):
+        hist.push((value,))
+    assert hist.sample(2.25) == [0.5]
+    assert hist.sample(2.75) == [1.5]
+    assert hist.sample(1.0) == [0.0]
+
+
+def test_expression_length_limit_is_inclusive():
+    assert compile_expression(" " * 999 + "1", ("t",))(0.0) == 1.0  # 1000 characters
+    with pytest.raises(ExpressionError, match="longer than 1000"):
+        compile_expression(" " * 1000 + "1", ("t",))
