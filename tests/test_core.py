@@ -461,3 +461,68 @@ def test_expression_length_limit_is_inclusive():
     assert compile_expression(" " * 999 + "1", ("t",))(0.0) == 1.0  # 1000 characters
     with pytest.raises(ExpressionError, match="longer than 1000"):
         compile_expression(" " * 1000 + "1", ("t",))
+
+
+XR = (0.31, -0.52, 0.13, -0.27, 0.05, 0.83, 0.61, -0.44, 0.29, -0.71)
+"""The ten controller inputs, all different: an input read at the wrong index shows."""
+
+
+@pytest.mark.parametrize("law", [AdaptiveLaw(AdaptiveParams()), PDLaw(PDParams()),
+                                 NeuralLaw(NeuralParams())], ids=["adaptive", "pd", "neural"])
+def test_laws_read_each_input_at_its_place(law):
+    out = dict(zip(law.OUTPUTS, law.output(XR)))
+    assert out["e1"] == XR[0] - XR[4] and out["e2"] == XR[1] - XR[5]
+    if "s1" in out:
+        lam = (law.params.lambda1, law.params.lambda2)
+        for i in (0, 1):
+            s = (XR[2 + i] - XR[6 + i]) + lam[i] * (XR[i] - XR[4 + i])
+            assert out[f"s{i + 1}"] == pytest.approx(s, rel=1e-15)
+
+
+def test_pd_law_on_distinct_inputs():
+    v1, v2, _, _ = PDLaw(PDParams()).output(XR)
+    assert v1 == pytest.approx(-45 * (XR[0] - XR[4]) - 10 * (XR[2] - XR[6]), rel=1e-15)
+    assert v2 == pytest.approx(-35 * (XR[1] - XR[5]) - 10 * (XR[3] - XR[7]), rel=1e-15)
+
+
+def test_neural_network_input_and_weight_norms():
+    law = NeuralLaw(NeuralParams())
+    for _ in range(3):
+        law.update(XR, 1e-2)
+    for i in (0, 1):
+        e, s, z, a, S, dS = law._joint_signals(XR, i)
+        assert z[:4] == XR[:4] and z[5] == 1.0
+        assert S == pytest.approx([1.0 / (1.0 + math.exp(-ak)) for ak in a], rel=1e-15)
+    out = dict(zip(law.OUTPUTS, law.output(XR)))
+    assert law.W[0] != law.W[1]
+    for i in (1, 2):
+        norm = math.sqrt(sum(w * w for w in law.W[i - 1]))
+        assert out[f"W_hat{i}"] == pytest.approx(norm, rel=1e-15)
+
+
+def test_rk4_uses_the_stage_times():
+    """x' = t³ from t = 1: RK4 is Simpson's rule here, exact for a cubic."""
+    (x,) = rk4_step(lambda t, x: [t ** 3], 1.0, [0.0], 0.5)
+    assert x == pytest.approx((1.5 ** 4 - 1.0) / 4, rel=1e-14)
+
+
+def test_reference_offset_and_phase():
+    ref = SineReference(amplitude=2.0, omega=3.0, phase=0.5, offset=0.25)
+    y, yd, ydd = ref.evaluate(0.7)
+    assert y == pytest.approx(2.0 * math.sin(2.6) + 0.25, rel=1e-15)
+    assert yd == pytest.approx(6.0 * math.cos(2.6), rel=1e-15)
+    assert ydd == pytest.approx(-18.0 * math.sin(2.6), rel=1e-15)
+
+
+def test_external_plant_reads_each_delayed_input_at_its_place():
+    p = ManipulatorParams(delay_source="external")
+    plant = ManipulatorPlant(p)
+    delayed = (0.11, 0.27, -0.35, 0.42)
+    u = (1.5, -0.7)
+    plant.do_step(1e-3, u, delayed)
+
+    def f(t, x):
+        return [x[2], x[3], *acceleration(p, (x[0], x[1]), delayed[:2], delayed[2:], u)]
+
+    expected = rk4_step(f, 0.0, list(p.initial_state), 1e-3)
+    assert list(plant.outputs) == pytest.approx(expected, rel=1e-13, abs=1e-15)
