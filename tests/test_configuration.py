@@ -146,6 +146,10 @@ def test_every_list_of_models_derives_from_the_catalog():
 def test_one_grid_check():
     assert communication_steps(0.0, 1.0, 1e-3) == 1000
     assert communication_steps(1.0, 2.0, 0.1) == 10
+    assert communication_steps(0.0, 1.0, 1.0) == 1                # one step is a grid
+    # the tolerance is relative to max(1, |stop|): 1e-5 s at stop = 1e4, 1e-9 s at stop = 0.5
+    assert communication_steps(0.0, 1e4, (1e4 + 1e-6) / 2) == 2
+    assert communication_steps(0.0, 0.5, 0.25 + 3.5e-10) == 2
     assert communication_steps(0.0, 1e-6, 1e-9) == 1000          # 1 ns is allowed
     assert communication_steps(0.0, 1e6, 1e-3) == 10**9          # so are 1e9 steps
     with pytest.raises(GridError, match="at most"):
@@ -154,7 +158,9 @@ def test_one_grid_check():
                              ((1.0, 1.0, 0.1), "stop", "> start"),
                              ((0.0, 1.0, 1e-300), "step", "1 ns"),
                              ((0.0, 1e9, 1e-3), "stop", "at most"),
-                             ((0.0, 1.0, 0.3), "step", "whole multiple")]:
+                             ((0.0, 1.0, 0.3), "step", "whole multiple"),
+                             ((0.0, 0.4, 1.0), "step", "whole multiple"),
+                             ((2.0, 3.0, 0.3), "step", "(stop - start) = 1.0 s")]:
         with pytest.raises(GridError) as info:
             communication_steps(*args)
         assert info.value.name == name and word in str(info.value)
