@@ -436,6 +436,8 @@ class AdcosimSlave(Fmi2Slave):
     def to_xml(self, model_options=dict()):
         """pythonfmu's model description plus units, dependencies and initial unknowns."""
         root = super().to_xml(model_options)
+        # the binary starts its own interpreter (or joins the host's): no external tool needed
+        root.find("CoSimulation").set("needsExecutionTool", "false")
         variables = root.find("ModelVariables")
         for vr, element in enumerate(variables):
             real = element.find("Real")
