@@ -8,6 +8,7 @@ messages reach the logger callback only with ``loggingOn``).
 """
 
 import gc
+import json
 import math
 import re
 import zipfile
@@ -117,8 +118,10 @@ def test_all_fmus_built_and_valid(built_fmus):
 def test_fmus_carry_their_sources(built_fmus):
     for name, path in built_fmus.items():
         files = zipfile.ZipFile(path).namelist()
-        assert f"resources/{FMU_SCRIPTS[name].name}" in files
-        assert "resources/fmu_src/plant.py" in files and "resources/fmu_shell/slave.py" in files
+        info = json.loads(zipfile.ZipFile(path).read("resources/adcosim-host.json"))  # hermetic layout
+        assert f"resources/{FMU_SCRIPTS[name].stem}_{info['fingerprint']}.py" in files
+        package = f"resources/{info['package']}"
+        assert f"{package}/fmu_src/plant.py" in files and f"{package}/fmu_shell/slave.py" in files
         assert not [f for f in files if "__pycache__" in f]
 
 
