@@ -14,3 +14,19 @@ def built_fmus(tmp_path_factory):
     from orchestration.build import build_fmus
 
     return build_fmus(tmp_path_factory.mktemp("fmus"))
+
+
+@pytest.fixture(scope="session")
+def c_host(tmp_path_factory):
+    """``tests/c_host.c`` compiled with the system C compiler: a plain FMI 2.0 host."""
+    import subprocess
+    from pathlib import Path
+
+    from orchestration.build import find_c_compiler
+
+    compiler = find_c_compiler()
+    assert compiler is not None, "these tests need the system C compiler (cc or gcc)"
+    exe = tmp_path_factory.mktemp("c_host") / "c_host"
+    source = Path(__file__).resolve().parent / "c_host.c"
+    subprocess.run([*compiler, "-O2", "-o", str(exe), str(source), "-ldl"], check=True)
+    return exe

@@ -38,16 +38,6 @@ fmi2DoStep fmi2CancelStep fmi2GetStatus fmi2GetRealStatus fmi2GetIntegerStatus
 fmi2GetBooleanStatus fmi2GetStringStatus""".split()
 
 
-@pytest.fixture(scope="module")
-def c_host(tmp_path_factory):
-    """The compiled test host."""
-    compiler = build.find_c_compiler()
-    assert compiler is not None, "these tests need the system C compiler (cc or gcc)"
-    exe = tmp_path_factory.mktemp("c_host") / "c_host"
-    subprocess.run([*compiler, "-O2", "-o", str(exe), str(HERE / "c_host.c"), "-ldl"], check=True)
-    return exe
-
-
 def fmu_spec(path, instance):
     """``instance=ID:DIR:GUID`` of an FMU extracted by the test."""
     md = model_description(path)
