@@ -492,8 +492,6 @@ def _make_hermetic(fmu: Path, name: str) -> None:
     if loader is not None:
         out[f"binaries/linux64/{name}{RUNTIME_SUFFIX}"] = out[runtime_name]
         out[runtime_name] = loader.read_bytes()
-    glibc = max(filter(None, (glibc_required(d) for p, d in out.items() if p.startswith("binaries/linux64/"))),
-                default=None)
     info = {
         "model": name,
         "fingerprint": fingerprint,
@@ -503,7 +501,6 @@ def _make_hermetic(fmu: Path, name: str) -> None:
         "libpython": python["libpython"],
         "home": python["home"],
         "loader": loader is not None,
-        "glibc": ".".join(map(str, glibc)) if glibc else None,
     }
     out[f"resources/{HOST_INFO}"] = (json.dumps(info, indent=2) + "\n").encode()
 

@@ -130,6 +130,13 @@ def build_parser() -> argparse.ArgumentParser:
 
     p = sub.add_parser("scenarios", help="list the built-in scenarios")
     p.set_defaults(func=cmd_scenarios)
+
+    p = sub.add_parser("host-env", help="what a non-Python FMI host needs to run an FMU, checked here",
+                       description="Print what a C host (Simulink, Dymola, FMI Library, libcosim) needs to run "
+                                   "the FMU: nothing, or the exact environment lines; checks the Python version, "
+                                   "libpython and glibc on this machine. Exit 0 if it can run, 1 if not.")
+    p.add_argument("fmu", help="path to an .fmu built by adcosim")
+    p.set_defaults(func=cmd_host_env)
     return parser
 
 
@@ -253,6 +260,12 @@ def cmd_scenarios(args) -> int:
             description = " ".join(str(tomllib.load(stream).get("description", "")).split())
         print(f"{name:<22} {description}")
     return EXIT_OK
+
+
+def cmd_host_env(args) -> int:
+    from .hostenv import main_host_env
+
+    return main_host_env(args.fmu)
 
 
 def main(argv=None) -> int:

@@ -1,0 +1,212 @@
+"""``adcosim host-env FMU``: what a non-Python FMI host needs to run an adcosim FMU.
+
+An adcosim FMU needs a Python interpreter in the host process (pythonfmu 0.7's runtime calls
+into it). A Python host (fmpy, PyFMI, libcosimpy) has one and needs nothing. For a C host
+(Simulink, Dymola, FMI Library tools, libcosim) the FMU's Linux binary is adcosim's loader
+(``orchestration/native/loader.c``): it starts the Python recorded at build time in
+``resources/adcosim-host.json`` unless ``ADCOSIM_LIBPYTHON`` / ``ADCOSIM_PYTHONHOME`` name
+another. This module checks, on the machine it runs on, what that start needs: the Python
+version, the shared libpython, its standard library, and the glibc / libstdc++ symbol
+versions the FMU's binaries require (read from the binaries themselves). It prints either
+"nothing to set" or the exact lines to set.
+"""
+
+from __future__ import annotations
+
+import ctypes.util
+import json
+import os
+import re
+import shutil
+import subprocess
+import sys
+import zipfile
+from dataclasses import dataclass, field
+from pathlib import Path
+
+from .build import HOST_INFO, RUNTIME_SUFFIX, glibc_required
+
+__all__ = ["HostCheck", "check_host", "main_host_env"]
+
+
+class HostEnvError(ValueError):
+    """The file is not an adcosim FMU with host information (bad user input)."""
+
+
+@dataclass
+class HostCheck:
+    """The outcome of :func:`check_host`.
+
+    Attributes
+    ----------
+    lines : list of str
+        Report lines, one per check (``ok`` / ``MISSING`` / ``TOO OLD``).
+    settings : list of str
+        Lines a C host's environment needs (``export NAME=value``); empty: nothing to set.
+    runnable : bool
+        False when a check failed that no setting fixes.
+    """
+
+    lines: list = field(default_factory=list)
+    settings: list = field(default_factory=list)
+    runnable: bool = True
+
+
+def _read(path: Path):
+    try:
+        with zipfile.ZipFile(path) as z:
+            names = set(z.namelist())
+            if f"resources/{HOST_INFO}" not in names:
+                raise HostEnvError(f"{path}: no resources/{HOST_INFO}: not an FMU built by this adcosim "
+                                   "(rebuild it with `adcosim build`)")
+            info = json.loads(z.read(f"resources/{HOST_INFO}"))
+            binaries = {n: z.read(n) for n in names if n.startswith("binaries/linux64/") and n.endswith(".so")}
+    except (zipfile.BadZipFile, OSError) as exc:
+        raise HostEnvError(f"{path}: not a readable FMU (zip) file: {exc}") from exc
+    except (json.JSONDecodeError, UnicodeDecodeError) as exc:
+        raise HostEnvError(f"{path}: resources/{HOST_INFO} is not valid JSON: {exc}") from exc
+    return info, binaries
+
+
+def _python_of(version: str):
+    """(libpython, home) of this Python or a ``python<version>`` on PATH, if of that version with a shared
+    libpython; else None."""
+    this = f"{sys.version_info.major}.{sys.version_info.minor}"
+    exe = sys.executable if this == version and sys.executable else shutil.which(f"python{version}")
+    if exe is None:
+        return None
+    code = ("import sys, sysconfig, os; d = sysconfig.get_config_var('LIBDIR') or ''; "
+            "n = sysconfig.get_config_var('INSTSONAME') or ''; p = os.path.join(d, n); "
+            "print(p if n and os.path.isfile(p) else ''); print(sys.base_prefix)")
+    try:
+        out = subprocess.run([exe, "-c", code], capture_output=True, text=True, timeout=30).stdout.splitlines()
+    except (OSError, subprocess.TimeoutExpired):
+        return None
+    return (out[0], out[1]) if len(out) == 2 and out[0] else None
+
+
+def _glibc_version():
+    try:
+        text = os.confstr("CS_GNU_LIBC_VERSION") or ""
+    except (ValueError, OSError):
+        return None
+    m = re.search(r"(\d+)\.(\d+)", text)
+    return (int(m.group(1)), int(m.group(2))) if m else None
+
+
+def _glibcxx_required(data: bytes):
+    versions = [tuple(map(int, v.split(b"."))) for v in re.findall(rb"GLIBCXX_(\d+(?:\.\d+)+)", data)]
+    return max(versions) if versions else None
+
+
+def _glibcxx_available():
+    name = ctypes.util.find_library("stdc++")
+    if not name:
+        return None
+    for d in ("/usr/lib/x86_64-linux-gnu", "/lib/x86_64-linux-gnu", "/usr/lib64", "/usr/lib", "/lib64", "/lib"):
+        p = Path(d) / name
+        if p.is_file():
+            return _glibcxx_required(p.read_bytes())
+    return None
+
+
+def _dotted(v):
+    return ".".join(map(str, v))
+
+
+def check_host(path, environ=None) -> HostCheck:
+    """Check this machine as a C host of the FMU at ``path``.
+
+    Parameters
+    ----------
+    path : str or pathlib.Path
+        The ``.fmu``.
+    environ : mapping, optional
+        The host's environment (default ``os.environ``): ``ADCOSIM_LIBPYTHON`` and
+        ``ADCOSIM_PYTHONHOME`` there override the recorded Python.
+
+    Raises
+    ------
+    HostEnvError
+        Not an adcosim FMU with host information.
+    """
+    environ = os.environ if environ is None else environ
+    path = Path(path)
+    info, binaries = _read(path)
+    result = HostCheck()
+    name, version = info["model"], info["python_version"]
+    loader = bool(info.get("loader"))
+    result.lines.append(f"FMU {name} (adcosim build {info['fingerprint']}), Linux binary: "
+                        + ("adcosim loader in front of pythonfmu's runtime" if loader else
+                           "pythonfmu's runtime (built without a C compiler)"))
+    result.lines.append(f"Python hosts (fmpy, PyFMI, libcosimpy): nothing to set; the FMU runs in the host's "
+                        f"interpreter (Python >= 3.8)")
+    if sys.platform != "linux":
+        result.lines.append("this check covers Linux C hosts; on Windows pythonfmu's binary links python3.dll: "
+                            "put the folder of a Python 3 installation's python3.dll on PATH")
+        return result
+
+    libpython = environ.get("ADCOSIM_LIBPYTHON") or info["libpython"]
+    home = environ.get("ADCOSIM_PYTHONHOME") or info["home"]
+    source = "ADCOSIM_LIBPYTHON" if environ.get("ADCOSIM_LIBPYTHON") else "recorded at build"
+    lib_ok = bool(libpython) and Path(libpython).is_file()
+    stdlib = Path(home or "/nonexistent") / "lib" / f"python{version}"
+    home_ok = (stdlib / "os.py").is_file() and (stdlib / "lib-dynload").is_dir()
+    result.lines.append(f"Python {version} library ({source}): {libpython or 'none'}  "
+                        + ("ok" if lib_ok else "MISSING"))
+    result.lines.append(f"Python {version} home: {home}  "
+                        + ("ok (standard library found)" if home_ok else f"MISSING ({stdlib} has no os.py or lib-dynload)"))
+    if libpython and lib_ok and f"python{version}" not in Path(libpython).name:
+        result.lines.append(f"  {Path(libpython).name} is not a Python {version} library  WRONG VERSION")
+        lib_ok = False
+    if not (lib_ok and home_ok):
+        other = _python_of(version)
+        if other is None:
+            result.runnable = False
+            result.lines.append(f"no python{version} with a shared libpython on PATH: install Python {version} "
+                                "(with --enable-shared) and set the lines below to it")
+            other = (f"<path of libpython{version}.so.1.0>", "<that Python's sys.base_prefix>")
+        lib, prefix = other
+        if loader:
+            result.settings += [f"export ADCOSIM_LIBPYTHON={lib}", f"export ADCOSIM_PYTHONHOME={prefix}"]
+        else:
+            result.settings += [f"export LD_PRELOAD={lib}", f"export PYTHONHOME={prefix}"]
+    elif not loader:
+        result.settings += [f"export LD_PRELOAD={libpython}", f"export PYTHONHOME={home}"]
+
+    need_glibc = max(filter(None, (glibc_required(d) for d in binaries.values())), default=None)
+    have_glibc = _glibc_version()
+    if need_glibc:
+        ok = have_glibc is not None and have_glibc >= need_glibc
+        result.runnable &= ok
+        result.lines.append(f"glibc {_dotted(have_glibc) if have_glibc else 'unknown'}, the binaries need >= "
+                            f"{_dotted(need_glibc)}  " + ("ok" if ok else "TOO OLD"))
+    runtime = binaries.get(f"binaries/linux64/{name}{RUNTIME_SUFFIX}") or binaries.get(f"binaries/linux64/{name}.so")
+    need_cxx = _glibcxx_required(runtime) if runtime else None
+    if need_cxx:
+        have_cxx = _glibcxx_available()
+        ok = have_cxx is not None and have_cxx >= need_cxx
+        result.runnable &= ok
+        result.lines.append(f"libstdc++ GLIBCXX_{_dotted(have_cxx) if have_cxx else '(not found)'}, pythonfmu's "
+                            f"runtime needs GLIBCXX_{_dotted(need_cxx)}  " + ("ok" if ok else "TOO OLD"))
+    return result
+
+
+def main_host_env(fmu) -> int:
+    """CLI entry: print the report and what to set; 0 if the host can run the FMU, else 1."""
+    try:
+        check = check_host(fmu)
+    except HostEnvError as exc:
+        print(f"adcosim host-env: error: {exc}", file=sys.stderr)
+        return 2
+    for line in check.lines:
+        print(line)
+    if check.settings:
+        print("A C host needs, in its environment:")
+        for line in check.settings:
+            print(f"  {line}")
+    elif check.runnable:
+        print("A C host needs: nothing to set (the FMU finds its Python by itself)")
+    if not check.runnable:
+        print("This machine cannot run the FMU in a C host as it is (see above).")
+    return 0 if check.runnable else 1
