@@ -186,16 +186,20 @@ FINGERPRINT_FILE = ".adcosim-source"
 
 
 def source_fingerprint() -> str:
-    """SHA-256 over the sources an FMU carries (core, shell, slave scripts) and pythonfmu's version.
+    """SHA-256 over the sources an FMU carries (core, shell, slave scripts), pythonfmu's version,
+    the packaging (this module, the loader's C source) and the Python recorded for C hosts.
 
     FMUs built from other sources are stale: :func:`ensure_fmus` rebuilds them.
     """
     import hashlib
+    import json
 
     import pythonfmu
 
     digest = hashlib.sha256(f"pythonfmu {pythonfmu.__version__}\n".encode())
-    files = sorted(FMU_SCRIPTS.values()) + sorted(p for pkg in PROJECT_PACKAGES for p in pkg.glob("*.py"))
+    digest.update(json.dumps(python_for_hosts(), sort_keys=True).encode())
+    files = (sorted(FMU_SCRIPTS.values()) + sorted(p for pkg in PROJECT_PACKAGES for p in pkg.glob("*.py"))
+             + [Path(__file__).resolve(), LOADER_SOURCE])
     for path in files:
         digest.update(path.name.encode() + b"\0" + path.read_bytes() + b"\0")
     return digest.hexdigest()

@@ -92,7 +92,8 @@ def release_pythonfmu_runtime(dll) -> bool:
     ----------
     dll : ctypes.CDLL
         The FMU's library, still loaded (fmpy's ``FMU2Slave.freeInstance`` also unloads it:
-        call this first).
+        call this first). For adcosim's FMUs that is the loader, which forwards the call to
+        the runtime it loaded (``<id>.pythonfmu.so`` beside it; nothing before an instance).
 
     Returns
     -------
@@ -113,7 +114,8 @@ def release_all_pythonfmu_runtimes() -> int:
     """:func:`release_pythonfmu_runtime` for every pythonfmu library mapped in this process.
 
     Covers FMUs loaded by other hosts in the same process (libcosim, plain fmpy), whose
-    libraries we never see. Registered with :mod:`atexit`, so it runs before the C exit
+    libraries we never see; an adcosim FMU maps two (the loader and its runtime), and the
+    release is idempotent. Registered with :mod:`atexit`, so it runs before the C exit
     handlers that would otherwise touch the freed state. Linux only (reads
     ``/proc/self/maps``); elsewhere it does nothing.
 
