@@ -324,7 +324,8 @@ def python_for_hosts() -> dict:
     """The Python this build records for C hosts: version, libpython and home.
 
     ``libpython`` is the shared library this interpreter runs on (its ``INSTSONAME``, as
-    mapped in this process or found in ``LIBDIR``), or None for a statically linked Python.
+    mapped in this process or found in ``LIBDIR`` or the multiarch library directory), or
+    None when there is no shared libpython.
     ``home`` is ``sys.base_prefix`` (a venv's base Python: the FMU carries what it imports
     beyond the standard library).
     """
@@ -333,7 +334,7 @@ def python_for_hosts() -> dict:
     version = f"{sys.version_info.major}.{sys.version_info.minor}"
     soname = sysconfig.get_config_var("INSTSONAME") or ""
     found = None
-    if soname and sysconfig.get_config_var("Py_ENABLE_SHARED"):
+    if ".so" in soname:  # not "libpython3.x.a"; a static interpreter's distribution may ship the .so
         try:
             with open("/proc/self/maps", encoding="utf-8", errors="replace") as maps:
                 mapped = {line.split(None, 5)[5].strip() for line in maps if len(line.split(None, 5)) == 6}
