@@ -18,6 +18,7 @@ from pathlib import Path
 
 import pytest
 from fmpy import extract, simulate_fmu
+from fmpy.fmi2 import FMU2Slave
 
 from orchestration import build
 from orchestration.fmi import model_description
@@ -68,11 +69,31 @@ def test_changed_build_runs_its_own_code_after_the_core_was_imported(changed_ref
 def test_two_builds_side_by_side_each_run_their_own(built_fmus, changed_reference):
     original, changed = host_info(built_fmus["Reference"]), host_info(changed_reference)
     assert original["package"] != changed["package"]
-    t, y_original = yd1(built_fmus["Reference"])
-    _, y_changed = yd1(changed_reference)
-    _, y_again = yd1(built_fmus["Reference"])  # and back: the first build is not shadowed
-    assert list(y_original) == [math.sin(x) for x in t] == list(y_again)
-    assert [c - o for c, o in zip(y_changed, y_original)] == pytest.approx([SHIFT] * len(t), abs=1e-15)
+    # both instantiated at once in this process, stepped in turn
+    instances = []
+    for k, path in enumerate((built_fmus["Reference"], changed_reference)):
+        md = model_description(path)
+        fmu = FMU2Slave(guid=md.guid, unzipDirectory=extract(str(path)), modelIdentifier="Reference",
+                        instanceName=f"ref{k}")
+        fmu.instantiate()
+        fmu.setupExperiment(startTime=0.0)
+        fmu.enterInitializationMode()
+        fmu.exitInitializationMode()
+        vr = next(v.valueReference for v in md.modelVariables if v.name == "yd1")
+        instances.append((fmu, vr))
+    try:
+        for k in range(10):
+            t = k * 1e-3
+            (y_original,), (y_changed,) = (fmu.getReal([vr]) for fmu, vr in instances)
+            assert y_original == math.sin(t) and y_changed == math.sin(t) + SHIFT
+            for fmu, _ in instances:
+                fmu.doStep(t, 1e-3)
+    finally:
+        for fmu, _ in instances:
+            fmu.terminate()
+            fmu.freeInstance()
+    _, y_again = yd1(built_fmus["Reference"])  # and afterwards, alone: not shadowed either
+    assert y_again[-1] == math.sin(0.01)
 
 
 def test_fmus_of_two_builds_in_one_c_host(built_fmus, changed_reference, c_host, tmp_path):
