@@ -139,8 +139,8 @@ def check_host(path, environ=None) -> HostCheck:
     result.lines.append(f"FMU {name} (adcosim build {info['fingerprint']}), Linux binary: "
                         + ("adcosim loader in front of pythonfmu's runtime" if loader else
                            "pythonfmu's runtime (built without a C compiler)"))
-    result.lines.append(f"Python hosts (fmpy, PyFMI, libcosimpy): nothing to set; the FMU runs in the host's "
-                        f"interpreter (Python >= 3.8)")
+    result.lines.append("Python hosts (fmpy, PyFMI, libcosimpy): nothing to set; the FMU runs in the host's "
+                        "interpreter (Python >= 3.8)")
     if sys.platform != "linux":
         result.lines.append("this check covers Linux C hosts; on Windows pythonfmu's binary links python3.dll: "
                             "put the folder of a Python 3 installation's python3.dll on PATH")
