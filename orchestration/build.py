@@ -468,9 +468,9 @@ def _make_hermetic(fmu: Path, name: str) -> None:
             new_path = "/".join(["resources", package] + parts[1:])
             if path.endswith(".py"):
                 data = rewrite_imports(data.decode("utf-8"), package, filename=path).encode("utf-8")
-                if parts[1] != "pythonfmu" and len(parts) == 3:
-                    stem = parts[2][:-3]
-                    bundled_modules.append(parts[1] if stem == "__init__" else f"{parts[1]}.{stem}")
+                if parts[1] != "pythonfmu":  # pythonfmu's __init__ imports what the runtime needs
+                    dotted = ".".join(parts[1:])[:-3]
+                    bundled_modules.append(dotted.removesuffix(".__init__"))
             out[new_path] = data
         elif path == f"resources/{module}.py":
             out[f"resources/{slave_module}.py"] = rewrite_imports(data.decode("utf-8"), package,
