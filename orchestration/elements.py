@@ -24,6 +24,8 @@ import inspect
 import math
 from typing import Any, Callable, ClassVar, Mapping
 
+from fmu_src.delay import DelayLine, DelayOutOfRange
+
 from .errors import ElementError
 
 __all__ = [
@@ -187,11 +189,13 @@ class ConnectionElement:
 class TransportDelay(ConnectionElement):
     """Transport delay ``y(t) = x(t - tau(t))`` on the communication grid.
 
-    The history holds the values delivered at the communication points
-    ``t_j = start + j*H``; the delayed value is interpolated linearly between the two
-    samples around ``t - tau(t)``, found by index arithmetic (O(1), no search). Before
-    the first sample the initial function is constant: ``initial`` if given, else the
-    first value delivered. Memory is a ring buffer of ``ceil(max_delay/H) + 2`` floats.
+    The numerics are the core's :class:`fmu_src.delay.DelayLine` (the same class runs each
+    channel of the ``TransportDelay`` FMU): the history holds the values delivered at the
+    communication points ``t_j = start + j*H``; the delayed value is interpolated linearly
+    between the two samples around ``t - tau(t)``, found by index arithmetic (O(1), no
+    search). Before the first sample the initial function is constant: ``initial`` if given,
+    else the first value delivered. Memory is the core's ring buffer of
+    ``ceil(max_delay/H) + 2`` floats.
 
     Parameters
     ----------
@@ -199,8 +203,9 @@ class TransportDelay(ConnectionElement):
         Delay [s]: a constant, or an expression of ``t`` [s] (safe arithmetic, see
         :func:`fmu_src.expressions.compile_expression`), e.g. ``"0.2*(1.1 + sin(t))"``.
     max_delay : float
-        Upper bound of ``tau`` [s]; sizes the history. ``tau(t)`` outside
-        ``[0, max_delay]`` raises :class:`~orchestration.errors.ElementError`.
+        Upper bound of ``tau`` [s]; sizes the history (at most
+        :data:`fmu_src.delay.MAX_SLOTS` points). ``tau(t)`` outside ``[0, max_delay]``
+        raises :class:`~orchestration.errors.ElementError`.
     initial : float, optional
         Value of the constant initial function (default: the first value delivered).
     start, step : float
@@ -224,75 +229,42 @@ class TransportDelay(ConnectionElement):
             from fmu_src.expressions import compile_expression
 
             self.tau_text = tau
-            self._tau = compile_expression(tau, ("t",))
+            law = compile_expression(tau, ("t",))
             self._constant = None
         else:
-            value = _number("tau", tau)
-            self.tau_text = repr(value)
-            self._tau = lambda t, value=value: value
-            self._constant = value
-            self._check_tau(self.start, value)
-        self.capacity = int(math.ceil(self.max_delay / self.step - 1e-9)) + 2
-        self.reset()
+            law = self._constant = _number("tau", tau)
+            self.tau_text = repr(law)
+        try:
+            self.line = DelayLine(law, self.max_delay, self.step, self.start, self.initial)
+        except DelayOutOfRange as exc:
+            self._out_of_range(exc)
+        self.capacity = self.line.capacity
+        self._tau = self.line.tau
 
     def tau(self, t: float) -> float:
         """The delay at time ``t`` [s], in s."""
         return float(self._tau(t))
 
-    def _check_tau(self, t: float, tau: float) -> None:
-        if not 0.0 <= tau <= self.max_delay * (1.0 + 1e-12):
-            where = f" on {self.label}" if self.label else ""
-            raise ElementError(
-                f"delay{where}: tau(t) = {tau!r} s at t = {t:.9g} s is outside "
-                f"[0, max_delay = {self.max_delay!r} s]"
-            )
+    def _out_of_range(self, exc) -> None:
+        where = f" on {self.label}" if self.label else ""
+        raise ElementError(f"delay{where}: {exc}") from None
 
     def reset(self) -> None:
-        self._buffer = [0.0] * self.capacity
-        self._first = -1  # grid index of the first sample; -1 before any call
-        self._last = -1
-        self._phi = self.initial
+        self.line.reset()
 
     def __call__(self, t: float, value: float) -> float:
-        step = self.step
-        k = int((t - self.start) / step + 0.5)
-        buffer = self._buffer
-        cap = self.capacity
-        last = self._last
-        if last < 0:
-            self._first = k
-            if self._phi is None:
-                self._phi = value
-        elif k != last + 1 and k != last:
-            raise ElementError(f"delay on {self.label}: called at grid index {k} after "
-                               f"{last}; communication points must be consecutive")
-        buffer[k % cap] = value
-        self._last = k
-        tau = self._constant
-        if tau is None:
-            tau = self._tau(t)
-            if not 0.0 <= tau <= self.max_delay:
-                self._check_tau(t, tau)
-        s = k - tau / step
-        j = math.floor(s)
-        first = self._first
-        if j < first:
-            return self._phi
-        x0 = buffer[j % cap]
-        frac = s - j
-        if frac == 0.0:
-            return x0
-        return x0 + frac * (buffer[(j + 1) % cap] - x0)
+        try:
+            return self.line(t, value)
+        except DelayOutOfRange as exc:
+            self._out_of_range(exc)
+        except ValueError as exc:
+            raise ElementError(f"delay on {self.label}: {exc}") from None
 
     def get_state(self) -> dict:
-        return {"buffer": list(self._buffer), "first": self._first, "last": self._last,
-                "phi": self._phi}
+        return self.line.get_state()
 
     def set_state(self, state: dict) -> None:
-        self._buffer = list(state["buffer"])
-        self._first = state["first"]
-        self._last = state["last"]
-        self._phi = state["phi"]
+        self.line.set_state(state)
 
 
 @register_element("deadzone")
