@@ -294,8 +294,13 @@ class DelayLine:
 
     def check(self, t, tau):
         """Raise :class:`DelayOutOfRange` unless ``0 <= tau <= max_delay`` (1e-12 relative slack)."""
-        if not 0.0 <= tau <= self.max_delay * (1.0 + 1e-12):
-            raise DelayOutOfRange(t, tau, self.max_delay)
+        self.check_bounds(t, tau, self.max_delay)
+
+    @staticmethod
+    def check_bounds(t, tau, max_delay):
+        """Raise :class:`DelayOutOfRange` unless ``0 <= tau <= max_delay`` (1e-12 relative slack)."""
+        if not 0.0 <= tau <= max_delay * (1.0 + 1e-12):
+            raise DelayOutOfRange(t, tau, max_delay)
 
     def reset(self):
         """Back to the state before the first sample."""

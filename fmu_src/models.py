@@ -9,6 +9,7 @@ from .controllers import AdaptiveParams, NeuralParams, PDParams
 from .deadzone import DeadZone
 from .plant import ManipulatorParams
 from .reference import Reference
+from .transport_delay import TransportDelayParams
 
 PARAMETERS = {
     "Manipulator": ManipulatorParams,
@@ -17,6 +18,7 @@ PARAMETERS = {
     "AdaptiveController": AdaptiveParams,
     "PDController": PDParams,
     "NeuralController": NeuralParams,
+    "TransportDelay": TransportDelayParams,
 }
 
 

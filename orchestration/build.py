@@ -29,6 +29,7 @@ FMU_SCRIPTS = {
     "PDController": _ROOT / "controller_fmu" / "adcosim_pd.py",
     "NeuralController": _ROOT / "controller_fmu" / "adcosim_neural.py",
     "Reference": _ROOT / "controller_fmu" / "adcosim_reference.py",
+    "TransportDelay": _ROOT / "plant_fmu" / "adcosim_transport_delay.py",
 }
 """Model identifier -> slave script."""
 
@@ -38,7 +39,8 @@ PROJECT_PACKAGES = (_ROOT / "fmu_src", _ROOT / "fmu_shell")
 BUILD_OPTIONS = {"canGetAndSetFMUstate": True, "canSerializeFMUstate": True}
 """pythonfmu model options of every FMU (the ``handle-state`` and ``serialize-state`` switches)."""
 
-FMU_OPTIONS = {"Manipulator": {"canHandleVariableCommunicationStepSize": False}}
+FMU_OPTIONS = {"Manipulator": {"canHandleVariableCommunicationStepSize": False},
+               "TransportDelay": {"canHandleVariableCommunicationStepSize": False}}
 """Per-FMU options: the plant fixes its internal RK4 grid at the first step, so later steps
 must be multiples of it (it refuses others); the other FMUs take any step."""
 

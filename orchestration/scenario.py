@@ -65,7 +65,7 @@ __all__ = [
 SCENARIO_DIR = Path(__file__).resolve().parent / "scenarios"
 DEFAULT_FMU_DIR = Path("build") / "fmus"
 BUILTIN_FMUS = ("Manipulator", "DeadZone", "AdaptiveController", "PDController",
-                "NeuralController", "Reference")
+                "NeuralController", "Reference", "TransportDelay")
 CONTROLLERS = {"adaptive": "AdaptiveController", "pd": "PDController",
                "neural": "NeuralController"}
 """``--controller`` choice -> model identifier."""
