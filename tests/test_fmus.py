@@ -111,7 +111,7 @@ def test_all_fmus_built_and_valid(built_fmus):
         assert validate_fmu(str(path)) == [], name
         md = read_model_description(str(path))
         assert md.coSimulation.canGetAndSetFMUstate and md.coSimulation.canSerializeFMUstate
-        assert md.coSimulation.canHandleVariableCommunicationStepSize == (name != "Manipulator")
+        assert md.coSimulation.canHandleVariableCommunicationStepSize == (name not in ("Manipulator", "TransportDelay"))
 
 
 def test_fmus_carry_their_sources(built_fmus):
