@@ -130,7 +130,29 @@ def build_parser() -> argparse.ArgumentParser:
 
     p = sub.add_parser("scenarios", help="list the built-in scenarios")
     p.set_defaults(func=cmd_scenarios)
+
+    p = sub.add_parser("export", help="write a scenario as an SSP 1.0 archive and/or an OSP system structure",
+                       description="Export a scenario for other FMI tools: every connection element becomes an FMU "
+                                   "(DeadZone, TransportDelay) or an ssc:LinearTransformation (gain); libcosim runs "
+                                   "both outputs as they are. 'adcosim run FILE.ssp' runs the archive again.")
+    p.add_argument("scenario", help="built-in scenario name or a TOML file")
+    p.add_argument("--set", dest="sets", action="append", default=[], metavar="INSTANCE.PARAM=VALUE",
+                   help="override a parameter, e.g. plant.m1=6 (repeatable)")
+    p.add_argument("--stop", type=float, help="stop time [s]")
+    p.add_argument("--step", type=float, help="communication step H [s]")
+    p.add_argument("--master", choices=("gauss-seidel", "jacobi"), help="coupling algorithm recorded for adcosim")
+    p.add_argument("--fmus", default=DEFAULT_FMU_DIR, metavar="DIR",
+                   help=f"directory of the built FMUs, built there if missing or stale (default: {DEFAULT_FMU_DIR})")
+    p.add_argument("--ssp", metavar="FILE.ssp", help="write an SSP 1.0 archive")
+    p.add_argument("--osp", metavar="DIR", help="write OspSystemStructure.xml and the FMUs into DIR")
+    p.set_defaults(func=cmd_export)
     return parser
+
+
+def cmd_export(args) -> int:
+    from .ssp import export_main
+
+    return export_main(args, _simulation_overrides(args))
 
 
 # -- subcommands: each a plain function of the parsed arguments, returning an exit code ----

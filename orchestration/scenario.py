@@ -341,6 +341,10 @@ def load_scenario(name_or_path, overrides: Sequence[str] = (), controller: str |
         For any problem, naming the file (or ``--set``), the key and what is allowed,
         parameter ranges of the adcosim FMUs included (checked by the core's validators).
     """
+    if str(name_or_path).endswith(".ssp"):  # an SSP archive: read by orchestration.ssp
+        from .ssp import load_ssp
+
+        return load_ssp(name_or_path, overrides, controller, fmus)
     path = scenario_path(name_or_path)
     ctx = _Context(str(path))
     try:
