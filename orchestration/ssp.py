@@ -241,7 +241,7 @@ def ssd_document(system: FlatSystem, resources: dict[Path, str]) -> ET.Element:
             _sub(_annotation(comp, ELEMENT_ANNOTATION), ADCOSIM, "ConnectionElement",
                  type=c.element["type"], connection=c.element["connection"], position=c.element["position"],
                  source=c.element["source"], target=c.element["target"],
-                 parameters=json.dumps(c.element["parameters"], sort_keys=True))
+                 parameters=json.dumps(c.element["parameters"]))
     connections = _sub(ssd_system, SSD, "Connections")
     for source, target, factor in system.connections:
         s_inst, _, s_var = source.partition(".")
