@@ -292,12 +292,13 @@ def export_ssp(scenario: Scenario, fmus, target) -> Path:
 def osp_document(system: FlatSystem, resources: dict[Path, str]) -> ET.Element:
     """libcosim's ``OspSystemStructure.xml`` of ``system`` (FMUs beside it)."""
     def sub(parent, tag, text=None, **attrib):
-        element = ET.SubElement(parent, _q(OSP_CONFIG, tag), {k: str(v) for k, v in attrib.items()})
+        element = ET.SubElement(parent, tag, {k: str(v) for k, v in attrib.items()})
         if text is not None:
             element.text = text
         return element
 
-    root = ET.Element(_q(OSP_CONFIG, "OspSystemStructure"), {"version": "0.1"})
+    # plain tags under a default namespace declared once on the root
+    root = ET.Element("OspSystemStructure", {"xmlns": OSP_CONFIG, "version": "0.1"})
     sub(root, "StartTime", repr(system.start))
     sub(root, "BaseStepSize", repr(system.step))
     sub(root, "Algorithm", "fixedStep")
@@ -339,11 +340,7 @@ def export_osp(scenario: Scenario, fmus, directory) -> Path:
     for path, name in resources.items():
         shutil.copyfile(path, directory / name)
     target = directory / "OspSystemStructure.xml"
-    ET.register_namespace("", OSP_CONFIG)
-    try:
-        text = ET.tostring(osp_document(system, resources), encoding="utf-8", xml_declaration=True)
-    finally:
-        ET.register_namespace("ns_osp", OSP_CONFIG)
+    text = ET.tostring(osp_document(system, resources), encoding="utf-8", xml_declaration=True)
     fd, tmp = tempfile.mkstemp(prefix=".OspSystemStructure.", suffix=".tmp", dir=directory)
     with os.fdopen(fd, "wb") as stream:
         stream.write(text)
@@ -374,6 +371,8 @@ class _Reader:
         return ScenarioError(self.source, key, problem)
 
     def open(self) -> tuple[zipfile.ZipFile, ET.Element]:
+        if not self.path.is_file():
+            raise self.error("", "no such SSP file")
         if not zipfile.is_zipfile(self.path):
             raise self.error("", "not an SSP archive (not a zip file)")
         try:
@@ -548,7 +547,7 @@ def _toml_value(value) -> str:
         return json.dumps(value)
     if isinstance(value, list):
         return "[" + ", ".join(_toml_value(v) for v in value) + "]"
-    return "{" + ", ".join(f"{k} = {_toml_value(v)}" for k, v in value.items()) + "}"
+    return "{" + ", ".join(f"{json.dumps(k)} = {_toml_value(v)}" for k, v in value.items()) + "}"
 
 
 def _toml(description, simulation, components, connections, outputs) -> str:
@@ -605,8 +604,9 @@ def load_ssp(path, overrides: Sequence[str] = (), controller: str | None = None,
         if stop is not None:
             simulation["stop"] = stop
         fixed = experiment.find(f".//{{{OSP}}}FixedStepAlgorithm")
-        if fixed is not None:
-            simulation["step"] = reader.number(fixed, "baseStepSize", "DefaultExperiment.FixedStepAlgorithm")
+        step = None if fixed is None else reader.number(fixed, "baseStepSize", "DefaultExperiment.FixedStepAlgorithm")
+        if step is not None:
+            simulation["step"] = step
     scenario_note = system.find(f"{{{SSD}}}Annotations/{{{SSC}}}Annotation[@type='{SCENARIO_ANNOTATION}']/"
                                 f"{{{ADCOSIM}}}Scenario")
     outputs: list[str] = []
@@ -614,6 +614,12 @@ def load_ssp(path, overrides: Sequence[str] = (), controller: str | None = None,
         if scenario_note.get("master"):
             simulation["master"] = scenario_note.get("master")
         outputs = scenario_note.get("outputs", "").split()
+    given = {text.partition("=")[0].strip() for text in overrides}
+    for key, what in (("step", "no communication step in the file: give the osp:FixedStepAlgorithm "
+                               "baseStepSize annotation of ssd:DefaultExperiment, or --step"),
+                      ("stop", "no stop time in the file: give ssd:DefaultExperiment stopTime, or --stop")):
+        if key not in simulation and f"simulation.{key}" not in given:
+            raise reader.error("DefaultExperiment", what)
     if restore_elements:
         components, connections = _restore(components, connections)
     for c in components.values():

@@ -210,3 +210,78 @@ def test_libcosim_runs_the_exported_ssp_and_osp_like_adcosim_run(built_fmus, exp
         np.testing.assert_array_equal(theirs[:3], mine[:3])
         del execution
     release_all_pythonfmu_runtimes()
+
+
+FOREIGN_SSD = """<?xml version="1.0" encoding="UTF-8"?>
+<ssd:SystemStructureDescription name="foreign" version="1.0"
+    xmlns:ssd="http://ssp-standard.org/SSP1/SystemStructureDescription"
+    xmlns:ssc="http://ssp-standard.org/SSP1/SystemStructureCommon"
+    xmlns:ssv="http://ssp-standard.org/SSP1/SystemStructureParameterValues"
+    xmlns:osp="http://opensimulationplatform.com/SSP/OSPAnnotations">
+  <ssd:System name="two">
+    <ssd:Elements>
+      <ssd:Component name="ref" source="resources/Reference.fmu">
+        <ssd:Connectors><ssd:Connector name="yd1" kind="output"><ssc:Real/></ssd:Connector></ssd:Connectors>
+        <ssd:ParameterBindings><ssd:ParameterBinding source="ref.ssv"/></ssd:ParameterBindings>
+      </ssd:Component>
+      <ssd:Component name="dz" source="./resources/DeadZone.fmu">
+        <ssd:Connectors>
+          <ssd:Connector name="v1" kind="input"><ssc:Real/></ssd:Connector>
+          <ssd:Connector name="u1" kind="output"><ssc:Real/></ssd:Connector>
+        </ssd:Connectors>
+        <ssd:ParameterBindings><ssd:ParameterBinding><ssd:ParameterValues>
+          <ssv:ParameterSet version="1.0" name="p"><ssv:Parameters>
+            <ssv:Parameter name="b1r"><ssv:Real value="0.25"/></ssv:Parameter>
+          </ssv:Parameters></ssv:ParameterSet>
+        </ssd:ParameterValues></ssd:ParameterBinding></ssd:ParameterBindings>
+      </ssd:Component>
+    </ssd:Elements>
+    <ssd:Connections>
+      <ssd:Connection startElement="ref" startConnector="yd1" endElement="dz" endConnector="v1">
+        <ssc:LinearTransformation factor="3"/>
+      </ssd:Connection>
+    </ssd:Connections>
+  </ssd:System>
+  <ssd:DefaultExperiment startTime="0" stopTime="1">
+    <ssd:Annotations><ssc:Annotation type="com.opensimulationplatform">
+      <osp:Algorithm><osp:FixedStepAlgorithm baseStepSize="0.01"/></osp:Algorithm>
+    </ssc:Annotation></ssd:Annotations>
+  </ssd:DefaultExperiment>
+</ssd:SystemStructureDescription>
+"""
+
+FOREIGN_SSV = """<?xml version="1.0" encoding="UTF-8"?>
+<ssv:ParameterSet version="1.0" name="ref" xmlns:ssv="http://ssp-standard.org/SSP1/SystemStructureParameterValues">
+  <ssv:Parameters><ssv:Parameter name="omega1"><ssv:Real value="2"/></ssv:Parameter></ssv:Parameters>
+</ssv:ParameterSet>
+"""
+
+
+def test_a_hand_written_ssp_from_another_tool_runs(built_fmus, tmp_path):
+    """No adcosim annotations: an .ssv binding, an inline binding, a linear transformation."""
+    lxml, schema = _schema()
+    assert schema.validate(lxml.fromstring(FOREIGN_SSD.encode())), schema.error_log
+    path = tmp_path / "foreign.ssp"
+    with zipfile.ZipFile(path, "w") as z:
+        z.writestr("SystemStructure.ssd", FOREIGN_SSD)
+        z.writestr("ref.ssv", FOREIGN_SSV)
+        z.write(built_fmus["Reference"], "resources/Reference.fmu")
+        z.write(built_fmus["DeadZone"], "resources/DeadZone.fmu")
+    sc = load_ssp(path, fmus=built_fmus)
+    assert [c.name for c in sc.components] == ["ref", "dz"]
+    assert sc.component("ref").parameter_dict == {"omega1": 2.0}
+    assert sc.component("dz").parameter_dict == {"b1r": 0.25}
+    assert (sc.simulation.stop, sc.simulation.step, sc.simulation.master) == (1.0, 0.01, "gauss-seidel")
+    result = run(sc)
+    t = result.time
+    v = 3.0 * np.sin(2.0 * t)
+    expected = np.where(v >= 0.25, 1.5 * (v - 0.25), np.where(v <= -0.5, 0.5 * (v + 0.5), 0.0))
+    np.testing.assert_allclose(result["dz.u1"], expected, rtol=0, atol=1e-15)
+    no_step = tmp_path / "no-step.ssp"
+    with zipfile.ZipFile(path) as src, zipfile.ZipFile(no_step, "w") as dst:
+        for name in src.namelist():
+            data = src.read(name)
+            dst.writestr(name, data.replace(b'baseStepSize="0.01"', b'') if name.endswith(".ssd") else data)
+    with pytest.raises(ScenarioError, match="no communication step.*or --step"):
+        load_ssp(no_step, fmus=built_fmus)
+    assert load_ssp(no_step, ["simulation.step=0.02"], fmus=built_fmus).simulation.step == 0.02
