@@ -338,15 +338,22 @@ def export_osp(scenario: Scenario, fmus, directory) -> Path:
     directory = Path(directory)
     directory.mkdir(parents=True, exist_ok=True)
     for path, name in resources.items():
-        shutil.copyfile(path, directory / name)
+        _atomic_write(directory / name, path.read_bytes())
     target = directory / "OspSystemStructure.xml"
-    text = ET.tostring(osp_document(system, resources), encoding="utf-8", xml_declaration=True)
-    fd, tmp = tempfile.mkstemp(prefix=".OspSystemStructure.", suffix=".tmp", dir=directory)
-    with os.fdopen(fd, "wb") as stream:
-        stream.write(text)
-    os.chmod(tmp, 0o644)
-    os.replace(tmp, target)
+    _atomic_write(target, ET.tostring(osp_document(system, resources), encoding="utf-8", xml_declaration=True))
     return target
+
+
+def _atomic_write(target: Path, data: bytes) -> None:
+    fd, tmp = tempfile.mkstemp(prefix=f".{target.name}.", suffix=".tmp", dir=target.parent)
+    try:
+        with os.fdopen(fd, "wb") as stream:
+            stream.write(data)
+        os.chmod(tmp, 0o644)
+        os.replace(tmp, target)
+    finally:
+        if os.path.exists(tmp):
+            os.unlink(tmp)
 
 
 # -- reading ------------------------------------------------------------------------------
@@ -508,34 +515,46 @@ def _connections(reader: _Reader, system, components: dict) -> list[dict]:
     return out
 
 
-def _restore(components: dict, connections: list[dict]) -> tuple[dict, list[dict]]:
-    """Turn annotated element FMUs back into connection elements on the connections they sit on."""
+def _restore(reader: _Reader, components: dict, connections: list[dict]) -> tuple[dict, list[dict]]:
+    """Turn annotated element FMUs back into connection elements on the connections they sit on.
+
+    Each chain ``source -> FMU -> ... -> FMU -> target`` becomes one connection with the
+    elements in order, at the place of its last segment; gains on the segments stay in place.
+    """
     replaced = {n: c["element"] for n, c in components.items() if c["element"] is not None}
-    if not replaced:
-        return components, connections
-    into = {c["to"].partition(".")[0]: c for c in connections if c["to"].partition(".")[0] in replaced}
+    into: dict[str, dict] = {}
+    for conn in connections:
+        inst = conn["to"].partition(".")[0]
+        if inst in replaced:
+            if inst in into:
+                raise reader.error(f"System.Elements[{inst}]", "cannot restore its connection element: "
+                                   "it has more than one incoming connection")
+            into[inst] = conn
     kept = []
     for conn in connections:
-        if conn["from"].partition(".")[0] in replaced or conn["to"].partition(".")[0] in replaced:
+        if conn["to"].partition(".")[0] in replaced:
             continue
-        kept.append(conn)
-    for conn in connections:
-        inst = conn["from"].partition(".")[0]
-        if inst not in replaced or conn["to"].partition(".")[0] in replaced:
-            continue
-        chain, elements = [], list(conn["elements"])
-        while inst in replaced:
-            chain.append(inst)
+        source, elements, seen = conn["from"], list(conn["elements"]), set()
+        while (inst := source.partition(".")[0]) in replaced:
+            if inst not in into or inst in seen:
+                raise reader.error(f"System.Elements[{inst}]", "cannot restore its connection element: "
+                                   "no single chain from a component's output runs through it")
+            seen.add(inst)
             upstream = into[inst]
-            elements = list(upstream["elements"]) + [_element_of(replaced[inst])] + elements
-            inst = upstream["from"].partition(".")[0]
+            elements = list(upstream["elements"]) + [_element_of(reader, inst, replaced[inst])] + elements
             source = upstream["from"]
         kept.append({"from": source, "to": conn["to"], "elements": elements})
     return {n: c for n, c in components.items() if n not in replaced}, kept
 
 
-def _element_of(annotation: dict) -> dict:
-    return {"type": annotation["type"], **json.loads(annotation.get("parameters", "{}"))}
+def _element_of(reader: _Reader, name: str, annotation: dict) -> dict:
+    try:
+        parameters = json.loads(annotation.get("parameters", "{}"))
+        if not isinstance(parameters, dict):
+            raise ValueError("not a JSON object")
+        return {"type": str(annotation["type"]), **parameters}
+    except (KeyError, ValueError) as exc:
+        raise reader.error(f"System.Elements[{name}]", f"bad {ELEMENT_ANNOTATION} annotation: {exc}") from None
 
 
 def _toml_value(value) -> str:
@@ -621,7 +640,7 @@ def load_ssp(path, overrides: Sequence[str] = (), controller: str | None = None,
         if key not in simulation and f"simulation.{key}" not in given:
             raise reader.error("DefaultExperiment", what)
     if restore_elements:
-        components, connections = _restore(components, connections)
+        components, connections = _restore(reader, components, connections)
     for c in components.values():
         c.pop("connectors"), c.pop("element")
     toml = folder / f"{reader.path.stem}.toml"

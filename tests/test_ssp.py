@@ -78,10 +78,30 @@ def test_restore_elements_gives_back_the_original_connections(built_fmus, export
     assert all(not c.elements for c in plain.connections)
     restored = load_ssp(ssp, fmus=built_fmus, restore_elements=True)
     assert [c.name for c in restored.components] == [c.name for c in sc.components]
-    key = lambda c: c.target  # noqa: E731
-    assert sorted(restored.connections, key=key) == sorted(sc.connections, key=key)
+    assert restored.connections == sc.connections
     assert restored.simulation == sc.simulation and restored.outputs == sc.outputs
     np.testing.assert_array_equal(run(restored).values, run(sc).values)
+
+
+def test_chains_of_elements_export_and_restore_in_order(built_fmus, tmp_path):
+    text = (SCENARIO_DIR / "paper-external-delay.toml").read_text()
+    old = 'elements = [{type = "deadzone", b_l = -0.5, b_r = 0.5, k_l = 0.5, k_r = 1.5}]'
+    assert old in text
+    chain = ('elements = [{type = "gain", k = 0.75}, {type = "deadzone", b_l = -0.5, b_r = 0.5, k_l = 0.5, k_r = 1.5}, '
+             '{type = "delay", tau = 0.002, max_delay = 0.003, initial = 0.25}]')
+    path = tmp_path / "chain.toml"
+    path.write_text(text.replace(old, chain, 1))
+    sc = load_scenario(path, ["simulation.stop=0.5"], fmus=built_fmus)
+    ssp = export_ssp(sc, built_fmus, tmp_path / "chain.ssp")
+    plain = load_ssp(ssp, fmus=built_fmus)
+    assert {"plant_u1_deadzone2", "plant_u1_delay3"} <= {c.name for c in plain.components}
+    [into_dz] = [c for c in plain.connections if c.target == "plant_u1_deadzone2.v1"]
+    assert [e.type for e in into_dz.elements] == ["gain"]
+    expected = run(sc)
+    np.testing.assert_array_equal(run(plain).values, expected.values)
+    restored = load_ssp(ssp, fmus=built_fmus, restore_elements=True)
+    assert restored.connections == sc.connections
+    np.testing.assert_array_equal(run(restored).values, expected.values)
 
 
 def test_gain_is_a_linear_transformation_and_saturation_is_refused(built_fmus, tmp_path):

@@ -38,18 +38,25 @@ def test_element_and_plant_history_use_the_one_ring_buffer():
 
 @settings(max_examples=60, deadline=None)
 @given(a=st.floats(0.0, 0.5), b=st.floats(0.0, 1.0), omega=st.floats(0.0, 5.0),
-       slope=st.floats(-10, 10), offset=st.floats(-5, 5), h=st.sampled_from([1e-3, 5e-4, 1e-2]),
+       slope=st.floats(-10, 10), offset=st.floats(-5, 5), h=st.sampled_from([1e-3, 5e-4, 1e-2, 0.0123]),
        start=st.floats(-2.0, 2.0))
-def test_delay_line_is_exact_on_linear_signals_for_any_tau_within_its_bounds(a, b, omega, slope, offset, h, start):
-    """x(t) = offset + slope·t, τ(t) = a + b·a·sin(ω t) in [0, max_delay]: y = x(t − τ) (or x(start) before)."""
+def test_delay_element_is_exact_on_linear_signals_for_any_tau_within_its_bounds(a, b, omega, slope, offset, h, start):
+    """x(t) = offset + slope·t, τ(t) = a + b·a·sin(ω t) in [0, max_delay = 2a]: y = x(max(t − τ, start)).
+
+    The element (τ as expression text) and the core line it wraps give the same numbers.
+    """
     max_delay = 2 * a
-    tau = lambda t: a + b * a * math.sin(omega * t)  # noqa: E731 - the delay law under test
+    text = f"{a!r} + {b * a!r}*sin({omega!r}*t)"
+    element = TransportDelay(text, max_delay, start=start, step=h)
+    tau = element.tau
     line = DelayLine(tau, max_delay, h, start)
     for k in range(400):
         t = start + k * h
-        got = line(t, offset + slope * t)
+        x = offset + slope * t
+        got = element(t, x)
+        assert line(t, x) == got
         delayed = max(t - tau(t), start)
-        assert got == pytest.approx(offset + slope * delayed, abs=1e-9 * (1 + abs(slope)) + 1e-12)
+        assert got == pytest.approx(offset + slope * delayed, abs=1e-12 * (1 + abs(slope) + abs(offset)))
 
 
 def test_delay_line_refuses_tau_outside_bounds_and_huge_buffers():
