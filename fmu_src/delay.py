@@ -131,10 +131,10 @@ class RingBuffer:
         return list(self.slots)
 
     def set_state(self, slots):
-        """Restore :meth:`get_state` output (the same size)."""
+        """Restore :meth:`get_state` output (the same size), in place: ``slots`` keeps its identity."""
         if len(slots) != self.size:
             raise ValueError(f"ring buffer state holds {len(slots)} slots, expected {self.size}")
-        self.slots = list(slots)
+        self.slots[:] = slots
 
 
 class DelayHistory:
@@ -293,8 +293,15 @@ class DelayLine:
         self.reset()
 
     def check(self, t, tau):
-        """Raise :class:`DelayOutOfRange` unless ``0 <= tau <= max_delay`` (1e-12 relative slack)."""
-        self.check_bounds(t, tau, self.max_delay)
+        """Refuse (:meth:`_refuse`) ``tau`` unless ``0 <= tau <= max_delay`` (1e-12 relative slack)."""
+        try:
+            self.check_bounds(t, tau, self.max_delay)
+        except DelayOutOfRange as exc:
+            self._refuse(exc)
+
+    def _refuse(self, exc):
+        """Raise ``exc`` (a :class:`DelayOutOfRange` or ``ValueError``); users may translate it."""
+        raise exc
 
     @staticmethod
     def check_bounds(t, tau, max_delay):
@@ -305,6 +312,7 @@ class DelayLine:
     def reset(self):
         """Back to the state before the first sample."""
         self.ring = RingBuffer(self.capacity, 0.0)
+        self._slots = self.ring.slots  # the hot path indexes the slot list directly
         self.first = -1  # grid index of the first sample; -1 before any
         self.last = -1
         self.phi = self.initial
@@ -318,20 +326,22 @@ class DelayLine:
             ``τ(t)`` outside ``[0, max_delay]``.
         ValueError
             ``t`` is neither the last point again nor the next one.
+
+        Both go through :meth:`_refuse`, which a subclass may override (the connection
+        element raises its own error type, naming the connection).
         """
         step = self.step
         k = int((t - self.start) / step + 0.5)
-        ring = self.ring
-        buffer = ring.slots
-        cap = ring.size
+        buffer = self._slots
+        cap = self.capacity
         last = self.last
         if last < 0:
             self.first = k
             if self.phi is None:
                 self.phi = value
         elif k != last + 1 and k != last:
-            raise ValueError(f"called at grid index {k} after {last}; communication points "
-                             "must be consecutive")
+            self._refuse(ValueError(f"called at grid index {k} after {last}; communication points "
+                                    "must be consecutive"))
         buffer[k % cap] = value
         self.last = k
         tau = self.constant

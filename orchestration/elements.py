@@ -186,16 +186,17 @@ class ConnectionElement:
 
 
 @register_element("delay")
-class TransportDelay(ConnectionElement):
+class TransportDelay(DelayLine, ConnectionElement):
     """Transport delay ``y(t) = x(t - tau(t))`` on the communication grid.
 
-    The numerics are the core's :class:`fmu_src.delay.DelayLine` (the same class runs each
-    channel of the ``TransportDelay`` FMU): the history holds the values delivered at the
+    The core's :class:`fmu_src.delay.DelayLine` as a connection element (the same class runs
+    each channel of the ``TransportDelay`` FMU): the history holds the values delivered at the
     communication points ``t_j = start + j*H``; the delayed value is interpolated linearly
     between the two samples around ``t - tau(t)``, found by index arithmetic (O(1), no
     search). Before the first sample the initial function is constant: ``initial`` if given,
     else the first value delivered. Memory is the core's ring buffer of
-    ``ceil(max_delay/H) + 2`` floats.
+    ``ceil(max_delay/H) + 2`` floats. This class adds the scenario parameters (``tau`` as
+    text), their checks, and the element error type.
 
     Parameters
     ----------
@@ -221,50 +222,24 @@ class TransportDelay(ConnectionElement):
     stateful = True
 
     def __init__(self, tau, max_delay, initial=None, *, start=0.0, step=None):
-        self.max_delay = _number("max_delay", max_delay, nonnegative=True)
-        self.step = _number("step", step, positive=True)
-        self.start = _number("start", start)
-        self.initial = None if initial is None else _number("initial", initial)
+        max_delay = _number("max_delay", max_delay, nonnegative=True)
+        step = _number("step", step, positive=True)
+        start = _number("start", start)
+        initial = None if initial is None else _number("initial", initial)
         if isinstance(tau, str):
             from fmu_src.expressions import compile_expression
 
             self.tau_text = tau
             law = compile_expression(tau, ("t",))
-            self._constant = None
         else:
-            law = self._constant = _number("tau", tau)
+            law = _number("tau", tau)
             self.tau_text = repr(law)
-        try:
-            self.line = DelayLine(law, self.max_delay, self.step, self.start, self.initial)
-        except DelayOutOfRange as exc:
-            self._out_of_range(exc)
-        self.capacity = self.line.capacity
-        self._tau = self.line.tau
+        super().__init__(law, max_delay, step, start, initial)
+        self._constant = self.constant
 
-    def tau(self, t: float) -> float:
-        """The delay at time ``t`` [s], in s."""
-        return float(self._tau(t))
-
-    def _out_of_range(self, exc) -> None:
+    def _refuse(self, exc) -> None:
         where = f" on {self.label}" if self.label else ""
         raise ElementError(f"delay{where}: {exc}") from None
-
-    def reset(self) -> None:
-        self.line.reset()
-
-    def __call__(self, t: float, value: float) -> float:
-        try:
-            return self.line(t, value)
-        except DelayOutOfRange as exc:
-            self._out_of_range(exc)
-        except ValueError as exc:
-            raise ElementError(f"delay on {self.label}: {exc}") from None
-
-    def get_state(self) -> dict:
-        return self.line.get_state()
-
-    def set_state(self, state: dict) -> None:
-        self.line.set_state(state)
 
 
 @register_element("deadzone")

@@ -28,7 +28,7 @@ from orchestration.scenario import SCENARIO_DIR, load_scenario
 
 def test_element_and_plant_history_use_the_one_ring_buffer():
     element = TransportDelay("0.1 + 0.05*sin(t)", 0.2, step=1e-2)
-    assert isinstance(element.line, DelayLine) and isinstance(element.line.ring, RingBuffer)
+    assert isinstance(element, DelayLine) and isinstance(element.ring, RingBuffer)
     history = DelayHistory((0.0,), 0.0, 1e-3, 0.5)
     assert isinstance(history.ring, RingBuffer) and history.buffer is history.ring.slots
     bank = TransportDelayBank(TransportDelayParams())
