@@ -201,3 +201,28 @@ def test_the_slave_script_is_registered_for_the_build():
 
     assert FMU_SCRIPTS["TransportDelay"] == Path(__file__).resolve().parent.parent / "plant_fmu" / "adcosim_transport_delay.py"
     assert FMU_OPTIONS["TransportDelay"]["canHandleVariableCommunicationStepSize"] is False
+
+
+def test_slave_in_process_delivers_the_bank_outputs_with_feedthrough():
+    from plant_fmu.adcosim_transport_delay import TransportDelay as Slave
+
+    slave = Slave(instance_name="in-process")
+    slave.setup_experiment(0.5)
+    slave.enter_initialization_mode()
+    params = {"tau1": "0.02", "max_delay1": 0.02, "tau2": "0.01*(1 + sin(t))", "max_delay2": 0.02,
+              "tau3": "0.005", "max_delay3": 0.01, "initial3": "9"}
+    for name, value in params.items():
+        (slave.set_string if isinstance(value, str) else slave.set_real)([slave.vr_of(name)], [value])
+    slave.exit_initialization_mode()
+    bank = TransportDelayBank(TransportDelayParams.from_flat(params).validate())
+    inputs = [slave.vr_of(f"u{i}") for i in range(1, 5)]
+    outputs = [slave.vr_of(f"y{i}") for i in range(1, 5)]
+    h = 1e-3
+    for k in range(100):
+        t = 0.5 + k * h
+        u = [math.sin(3 * t + i) for i in range(4)]
+        slave.set_real(inputs, u)
+        assert tuple(slave.get_real(outputs)) == bank.outputs(t, u)
+        assert slave.get_real(outputs)[3] == u[3]  # tau4 = 0: direct feed-through
+        assert slave.do_step(t, h)
+        bank.step(t, h, u)
