@@ -18,7 +18,7 @@ Both interpolate linearly between the two stored points around the delayed time.
 import math
 from dataclasses import dataclass
 
-from .errors import ParameterError, require, require_finite
+from .errors import require, require_finite
 
 
 @dataclass(frozen=True)

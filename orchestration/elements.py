@@ -24,7 +24,7 @@ import inspect
 import math
 from typing import Any, Callable, ClassVar, Mapping
 
-from fmu_src.delay import DelayLine, DelayOutOfRange
+from fmu_src.delay import DelayLine
 
 from .errors import ElementError
 
