@@ -93,6 +93,8 @@ def test_chains_of_elements_export_and_restore_in_order(built_fmus, tmp_path):
     path.write_text(text.replace(old, chain, 1))
     sc = load_scenario(path, ["simulation.stop=0.5"], fmus=built_fmus)
     ssp = export_ssp(sc, built_fmus, tmp_path / "chain.ssp")
+    lxml, schema = _schema()
+    assert schema.validate(lxml.fromstring(zipfile.ZipFile(ssp).read("SystemStructure.ssd"))), schema.error_log
     plain = load_ssp(ssp, fmus=built_fmus)
     assert {"plant_u1_deadzone2", "plant_u1_delay3"} <= {c.name for c in plain.components}
     [into_dz] = [c for c in plain.connections if c.target == "plant_u1_deadzone2.v1"]
@@ -305,3 +307,32 @@ def test_a_hand_written_ssp_from_another_tool_runs(built_fmus, tmp_path):
     with pytest.raises(ScenarioError, match="no communication step.*or --step"):
         load_ssp(no_step, fmus=built_fmus)
     assert load_ssp(no_step, ["simulation.step=0.02"], fmus=built_fmus).simulation.step == 0.02
+
+
+@pytest.mark.external
+def test_libcosim_applies_the_exported_gain_like_adcosim(built_fmus, tmp_path):
+    """A gain exported as ssc:LinearTransformation (SSP) and a LinearTransformation function (OSP)."""
+    pytest.importorskip("libcosimpy")
+    from libcosimpy.CosimExecution import CosimExecution
+    from libcosimpy.CosimLogging import CosimLogLevel, log_output_level
+
+    from orchestration.fmi import release_all_pythonfmu_runtimes
+
+    log_output_level(CosimLogLevel.ERROR)
+    text = (SCENARIO_DIR / "paper-deadzone-fmu.toml").read_text()
+    old = 'from = "reference.yd1"\nto = "controller.yd1"\n'
+    path = tmp_path / "gain.toml"
+    path.write_text(text.replace(old, old + 'elements = [{type = "gain", k = 0.5}]\n', 1))
+    sc = load_scenario(path, ["simulation.stop=1.0", "simulation.step=0.0005", "simulation.master=jacobi"],
+                       fmus=built_fmus)
+    ssp = export_ssp(sc, built_fmus, tmp_path / "gain.ssp")
+    osp = export_osp(sc, built_fmus, tmp_path / "gain-osp").parent
+    scenario = load_ssp(ssp, fmus=built_fmus)
+    ours = run(scenario)
+    for execution in (CosimExecution.from_ssp_file(str(ssp)), CosimExecution.from_osp_config_file(str(osp))):
+        names, theirs = _libcosim_outputs(execution, scenario)
+        mine = np.column_stack([ours[k][: scenario.simulation.n_steps] for k in names])
+        assert np.max(np.abs(theirs - mine) / np.max(np.abs(mine), axis=0)) < 1e-10
+        np.testing.assert_array_equal(theirs[:3], mine[:3])
+        del execution
+    release_all_pythonfmu_runtimes()
