@@ -9,6 +9,8 @@ never a traceback.
 from __future__ import annotations
 
 import argparse
+import contextlib
+import io
 import sys
 import time
 from pathlib import Path
@@ -25,10 +27,13 @@ DEFAULT_FMU_DIR = "build/fmus"
 class ProgressBar:
     """A one-line progress bar on stderr, drawn only when stderr is a terminal."""
 
+    quiet = False
+    """Set by ``--quiet``: no bar at all."""
+
     def __init__(self, stream=None, width=30):
         self.stream = stream or sys.stderr
         self.width = width
-        self.enabled = self.stream.isatty()
+        self.enabled = self.stream.isatty() and not self.quiet
 
     def __call__(self, label):
         """A progress callback ``(k, n)`` for the run called ``label`` (None when disabled)."""
@@ -130,7 +135,53 @@ def build_parser() -> argparse.ArgumentParser:
 
     p = sub.add_parser("scenarios", help="list the built-in scenarios")
     p.set_defaults(func=cmd_scenarios)
+    _output_options(parser, sub)
     return parser
+
+
+def _format_list(text: str) -> list[str]:
+    from .style import FORMATS
+
+    formats = [f.strip().lower() for f in text.split(",") if f.strip()]
+    unknown = [f for f in formats if f not in FORMATS]
+    if unknown or not formats:
+        raise argparse.ArgumentTypeError(f"unknown format {','.join(unknown) or text!r}; allowed: {', '.join(FORMATS)}")
+    return formats
+
+
+def _output_options(parser, sub) -> None:
+    """``--version`` and, on the main parser and every subcommand, ``--quiet``, ``--verbose``,
+    ``--fmu-log``; ``--format`` on the commands that draw."""
+    from .provenance import version_string
+
+    parser.add_argument("--version", action="version", version=version_string())
+    for p, default in [(parser, None)] + [(p, argparse.SUPPRESS) for p in sub.choices.values()]:
+        group = p.add_argument_group("output")
+        loud = group.add_mutually_exclusive_group()
+        loud.add_argument("--quiet", "-q", action="store_true", default=default or False,
+                          help="print errors only (no progress, no metrics)")
+        loud.add_argument("--verbose", "-v", action="store_true", default=default or False,
+                          help="also print every FMU log message (stderr) and every file written")
+        group.add_argument("--fmu-log", metavar="FILE", default=default,
+                           help="write every FMU log message (time, instance, status, category, message) "
+                                "to FILE, tab-separated")
+    for name in ("run", "compare", "sweep", "reproduce"):
+        sub.choices[name].add_argument(
+            "--format", dest="formats", action="extend", type=_format_list, metavar="png|svg|pdf",
+            help="figure format(s): repeat or separate by commas, e.g. --format png,pdf (default: png)")
+
+
+def _plot(args):
+    """What the studies' ``plot`` argument gets: False, or the figure formats."""
+    if not getattr(args, "plot", True):
+        return False
+    return tuple(dict.fromkeys(args.formats)) if getattr(args, "formats", None) else True
+
+
+def _print_files(args, files) -> None:
+    if getattr(args, "verbose", False):
+        for path in files:
+            print(f"  {path}")
 
 
 # -- subcommands: each a plain function of the parsed arguments, returning an exit code ----
@@ -157,8 +208,9 @@ def cmd_run(args) -> int:
     if out is None:
         out = Path("results") / (Path(scenario_path(args.scenario)).stem + (f"-{args.controller}" if args.controller else ""))
     run = run_one(args.scenario, controller=args.controller, overrides=_simulation_overrides(args), out_dir=out,
-                  fmu_dir=args.fmus, plot=args.plot, progress=ProgressBar(), host=args.host)
+                  fmu_dir=args.fmus, plot=_plot(args), progress=ProgressBar(), host=args.host)
     _print_metrics(run.label, run.result.metrics())
+    _print_files(args, run.files)
     print(f"wall time {run.result.wall_time:.2f} s; wrote {len(run.files)} files to {out}")
     return EXIT_OK
 
@@ -171,9 +223,10 @@ def cmd_compare(args) -> int:
     if unknown or not controllers:
         raise ScenarioError("--controllers", "", f"unknown controller(s) {unknown}; allowed: {', '.join(CONTROLLER_LABELS)}")
     runs, _ = compare(args.scenario, out_dir=args.out, controllers=controllers, overrides=_simulation_overrides(args),
-                      fmu_dir=args.fmus, plot=args.plot, progress=ProgressBar())
+                      fmu_dir=args.fmus, plot=_plot(args), progress=ProgressBar())
     for label, run in runs.items():
         _print_metrics(label, run.result.metrics())
+        _print_files(args, run.files)
     print(f"wrote {args.out}")
     return EXIT_OK
 
@@ -182,9 +235,10 @@ def cmd_sweep(args) -> int:
     from .studies import sweep
 
     runs, _ = sweep(args.scenario, settings=_simulation_overrides(args), out_dir=args.out, controller=args.controller,
-                    grid=args.grid, fmu_dir=args.fmus, plot=args.plot, progress=ProgressBar())
+                    grid=args.grid, fmu_dir=args.fmus, plot=_plot(args), progress=ProgressBar())
     for label, run in runs.items():
         _print_metrics(label, run.result.metrics())
+        _print_files(args, run.files)
     print(f"wrote {args.out}")
     return EXIT_OK
 
@@ -192,7 +246,8 @@ def cmd_sweep(args) -> int:
 def cmd_reproduce(args) -> int:
     from .studies import reproduce
 
-    report = reproduce(args.out, stop=args.stop, fmu_dir=args.fmus, crosscheck=args.crosscheck, progress=ProgressBar())
+    report = reproduce(args.out, stop=args.stop, fmu_dir=args.fmus, crosscheck=args.crosscheck, progress=ProgressBar(),
+                       plot=_plot(args))
     print(f"report: {report}")
     return EXIT_OK
 
@@ -260,7 +315,8 @@ def main(argv=None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
     try:
-        return args.func(args)
+        with _fmu_log_sinks(args), _quiet(args):
+            return args.func(args)
     except (ScenarioError, ParameterError) as exc:
         print(f"adcosim {args.command}: error: {exc}", file=sys.stderr)
         return EXIT_USAGE
@@ -273,6 +329,59 @@ def main(argv=None) -> int:
     except KeyboardInterrupt:
         print(f"adcosim {args.command}: interrupted", file=sys.stderr)
         return 130
+
+
+class _FmuLogSink:
+    """Receives every FMU log message (see :func:`orchestration.fmi.set_log_sink`): writes it to
+    the ``--fmu-log`` file and, with ``--verbose``, to stderr."""
+
+    def __init__(self, stream=None, echo=None):
+        self.stream, self.echo = stream, echo
+        if stream is not None:
+            stream.write("time\tinstance\tstatus\tcategory\tmessage\n")
+
+    def __call__(self, time, instance, status, category, message) -> None:
+        when = "" if time is None else repr(time)
+        flat = " ".join(message.split())
+        if self.stream is not None:
+            self.stream.write(f"{when}\t{instance}\t{status}\t{category}\t{flat}\n")
+            self.stream.flush()
+        if self.echo is not None:
+            self.echo.write(f"FMU {instance} t={when or '-'} {status} [{category}]: {flat}\n")
+
+
+@contextlib.contextmanager
+def _fmu_log_sinks(args):
+    path, verbose = getattr(args, "fmu_log", None), getattr(args, "verbose", False)
+    if not path and not verbose:
+        yield
+        return
+    from . import fmi
+
+    try:
+        stream = open(path, "w", encoding="utf-8") if path else None
+    except OSError as exc:
+        raise ScenarioError("--fmu-log", str(path), f"cannot be written: {exc.strerror}") from None
+    previous = fmi.set_log_sink(_FmuLogSink(stream, sys.stderr if verbose else None))
+    try:
+        yield
+    finally:
+        fmi.set_log_sink(previous)
+        if stream is not None:
+            stream.close()
+
+
+@contextlib.contextmanager
+def _quiet(args):
+    if not getattr(args, "quiet", False):
+        yield
+        return
+    ProgressBar.quiet = True
+    try:
+        with contextlib.redirect_stdout(io.StringIO()):
+            yield
+    finally:
+        ProgressBar.quiet = False
 
 
 if __name__ == "__main__":

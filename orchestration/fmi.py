@@ -50,6 +50,7 @@ __all__ = [
     "model_description",
     "release_all_pythonfmu_runtimes",
     "release_pythonfmu_runtime",
+    "set_log_sink",
 ]
 
 _STATUS = ("OK", "Warning", "Discard", "Error", "Fatal", "Pending")
@@ -63,6 +64,23 @@ messages) keeps one Python callback for the whole process, so a single callback
 dispatches every message by instance name."""
 
 
+_log_sink: Callable[[float | None, str, str, str, str], None] | None = None
+_log_time: dict[str, float] = {}
+"""Instance name -> communication time of its FMI call in progress (tracked for the sink only)."""
+
+
+def set_log_sink(sink):
+    """Also send every FMU log message to ``sink(time, instance, status, category, message)``.
+
+    ``time`` [s] is the communication time of the FMI call that logged (the step's start
+    for ``fmi2DoStep``), None before the instance is initialized. Returns the previous sink;
+    ``None`` removes it. Instances initialized while a sink is set track their time.
+    """
+    global _log_sink
+    previous, _log_sink = _log_sink, sink
+    return previous
+
+
 def _dispatch_log(env, instance_name, status, category, message) -> None:
     name = instance_name.decode("utf-8", "replace") if instance_name else ""
     text = message.decode("utf-8", "replace") if message else ""
@@ -70,6 +88,9 @@ def _dispatch_log(env, instance_name, status, category, message) -> None:
     log = _logs.get(name)
     if log is not None:
         log.append((label, text))
+    if _log_sink is not None:
+        _log_sink(_log_time.get(name), name, label,
+                  category.decode("utf-8", "replace") if category else "", text)
 
 
 _LOGGER = fmi2CallbackLoggerTYPE(_dispatch_log)
@@ -342,6 +363,7 @@ class FmuSlave:
         callbacks = fmi2CallbackFunctions()
         callbacks.logger = _LOGGER
         _logs[self.name] = self.log
+        _log_time[self.name] = start
         from fmpy.logging import addLoggerProxy  # loads a native helper: import late
 
         callbacks.allocateMemory = fmi2CallbackAllocateMemoryTYPE(calloc)
@@ -406,6 +428,13 @@ class FmuSlave:
             status = raw(c, real(t), real(h), no_set_prior)
             if status:
                 status_of("fmi2DoStep", t, status)
+
+        if _log_sink is not None:  # the sink wants the time: track it (not on the plain hot path)
+            untimed, name = do_step, self.name
+
+            def do_step(t: float, h: float) -> None:
+                _log_time[name] = t
+                untimed(t, h)
 
         self.do_step = do_step
 

@@ -15,13 +15,15 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Callable, Sequence
 
-from . import plots
+from datetime import datetime, timedelta
+
+from . import plots, provenance, style
 from .build import ensure_fmus
 from .errors import ScenarioError
 from .execution import run as cosimulate
-from .report import write_report
+from .report import paper_claims, write_report
 from .results import SimulationResult, atomic_write_text, json_safe
-from .scenario import Scenario, load_scenario
+from .scenario import CONTROLLERS, Scenario, load_scenario
 
 __all__ = [
     "CONTROLLER_LABELS", "HOSTS", "PAPER_LAMBDAS", "RunOutput", "run_one",
@@ -79,10 +81,33 @@ def check_output_dir(out_dir, option="--out") -> Path:
     return out_dir
 
 
-def _export(result: SimulationResult, out_dir: Path, label: str, plot: bool) -> list[Path]:
+def figure_formats(plot) -> tuple[str, ...]:
+    """The figure formats a ``plot`` argument asks for: False -> none, True -> PNG, or the formats given."""
+    if not plot:
+        return ()
+    if plot is True:
+        return style.DEFAULT_FORMATS
+    try:
+        return plots.check_formats([plot] if isinstance(plot, str) else plot)
+    except ValueError as exc:
+        raise ScenarioError("--format", ",".join(map(str, plot)), str(exc)) from None
+
+
+def _export(result: SimulationResult, out_dir: Path, label: str, plot, scenario: Scenario | None = None,
+            overrides: Sequence[str] = ()) -> list[Path]:
+    """Write a run's results, metrics, figures and provenance (``scenario.toml``, ``run.json``)."""
+    end = provenance.utc_now()
     files = list(result.export(out_dir).values())
-    if plot:
-        files += plots.plot_run(result, out_dir, label=label)
+    formats = figure_formats(plot)
+    if formats:
+        loop = plots.loop_nonlinearities(scenario) if scenario is not None else None
+        files += plots.plot_run(result, out_dir, label=label, formats=formats, loop=loop)
+    if scenario is not None:
+        start = datetime.fromisoformat(end) - timedelta(seconds=result.wall_time)
+        files.append(provenance.write_scenario(scenario, out_dir))
+        files.append(provenance.write_run_json(out_dir, provenance.run_record(
+            scenario, overrides=overrides, start_utc=start.isoformat(timespec="microseconds"), end_utc=end,
+            wall_time_s=result.wall_time, extra={"label": label})))
     return files
 
 
@@ -137,17 +162,37 @@ def run_one(name_or_path="paper", *, controller=None, overrides: Sequence[str] =
     if host != "adcosim":
         label += f" ({host})"
     result = runner(scenario, progress=progress(label) if progress else None)
-    files = _export(result, Path(out_dir), label, plot) if out_dir is not None else []
+    files = _export(result, Path(out_dir), label, plot, scenario, overrides) if out_dir is not None else []
     return RunOutput(label, result, files)
 
 
-def _overlays(results: dict[str, SimulationResult], out_dir: Path, prefix: str, title: str) -> list[tuple[str, Path]]:
+OVERLAY_CAPTIONS = {
+    "tracking_error": "tracking errors",
+    "control": "controller outputs",
+    "weights": "adaptive weights",
+    "sliding": "sliding variables",
+}
+"""Overlay figure -> caption in the report."""
+
+
+def _embeddable(paths: list[Path]) -> Path:
+    """The file a markdown report shows: PNG, else SVG, else the first (a PDF is linked)."""
+    for suffix in (".png", ".svg"):
+        for p in paths:
+            if p.suffix == suffix:
+                return p
+    return paths[0]
+
+
+def _overlays(results: dict[str, SimulationResult], out_dir: Path, prefix: str, title: str,
+              plot=True) -> list[tuple[str, Path]]:
     figures = []
-    captions = {"tracking_error": "Tracking errors", "control": "Controller outputs", "weights": "Adaptive weights"}
-    for figure, caption in captions.items():
-        path = plots.plot_overlay(results, figure, out_dir / f"{prefix}_{figure}.png", title=f"{title}: {caption.lower()}")
-        if path is not None:
-            figures.append((f"{title}: {caption.lower()}", path))
+    formats = figure_formats(plot)
+    for figure, caption in OVERLAY_CAPTIONS.items():
+        paths = plots.plot_overlay(results, figure, out_dir / f"{prefix}_{figure}", title=f"{title}: {caption}",
+                                   formats=formats)
+        if paths:
+            figures.append((f"{title}: {caption}", _embeddable(paths)))
     return figures
 
 
@@ -167,6 +212,8 @@ def compare(name_or_path="paper", *, out_dir, controllers=tuple(CONTROLLER_LABEL
     (dict of label -> RunOutput, list of (caption, figure path))
     """
     out_dir = Path(out_dir)
+    started = provenance.utc_now()
+    figure_formats(plot)
     scenarios = {c: load(name_or_path, controller=c, overrides=overrides, fmu_dir=fmu_dir) for c in controllers}
     check_output_dir(out_dir)
     runs = {}
@@ -175,10 +222,13 @@ def compare(name_or_path="paper", *, out_dir, controllers=tuple(CONTROLLER_LABEL
         result = cosimulate(scenario, progress=progress(label) if progress else None)
         runs[label] = RunOutput(label, result, [])
     for c, label in ((c, CONTROLLER_LABELS[c]) for c in controllers):
-        runs[label].files = _export(runs[label].result, out_dir / c, label, plot)
+        runs[label].files = _export(runs[label].result, out_dir / c, label, plot, scenarios[c], overrides)
     results = {label: run.result for label, run in runs.items()}
-    figures = _overlays(results, out_dir, "comparison", "Controller comparison") if plot else []
+    figures = _overlays(results, out_dir, "comparison", "Controller comparison", plot) if plot else []
     _write_metrics({label: r.metrics() for label, r in results.items()}, out_dir / "metrics.json")
+    provenance.write_run_json(out_dir, provenance.study_record(
+        overrides=overrides, start_utc=started, study="compare", scenario=str(name_or_path),
+        runs={label: c for c, label in ((c, CONTROLLER_LABELS[c]) for c in controllers)}))
     return runs, figures
 
 
@@ -239,6 +289,8 @@ def sweep(name_or_path="paper", *, settings: Sequence[str], out_dir, controller=
     (dict of label -> RunOutput, list of (caption, figure path))
     """
     out_dir = Path(out_dir)
+    started = provenance.utc_now()
+    figure_formats(plot)
     sets = parse_sweep(settings, grid)
     fixed = [s for s in settings if all(s in combo for combo in sets)]
     scenarios = [(_sweep_label(o, fixed), load(name_or_path, controller=controller, overrides=o, fmu_dir=fmu_dir))
@@ -247,10 +299,19 @@ def sweep(name_or_path="paper", *, settings: Sequence[str], out_dir, controller=
     runs = {}
     for k, (label, scenario) in enumerate(scenarios):
         result = cosimulate(scenario, progress=progress(label) if progress else None)
-        runs[label] = RunOutput(label, result, _export(result, out_dir / f"run{k}", label, plot))
+        runs[label] = RunOutput(label, result, _export(result, out_dir / f"run{k}", label, plot, scenario, sets[k]))
     results = {label: run.result for label, run in runs.items()}
-    figures = _overlays(results, out_dir, "sweep", "Parameter sweep") if plot else []
-    _write_metrics({label: r.metrics() for label, r in results.items()}, out_dir / "metrics.json")
+    figures = _overlays(results, out_dir, "sweep", "Parameter sweep", plot) if plot else []
+    metrics = {label: r.metrics() for label, r in results.items()}
+    if plot:
+        paths = plots.plot_sweep_metrics(metrics, out_dir / "sweep_metrics", figure_formats(plot),
+                                         title="Parameter sweep: errors per case")
+        if paths:
+            figures.append(("Parameter sweep: errors per case", _embeddable(paths)))
+    _write_metrics(metrics, out_dir / "metrics.json")
+    provenance.write_run_json(out_dir, provenance.study_record(
+        overrides=list(settings), start_utc=started, study="sweep", scenario=str(name_or_path), grid=grid,
+        runs={f"run{k}": label for k, (label, _) in enumerate(scenarios)}))
     return runs, figures
 
 
@@ -308,7 +369,7 @@ def libcosim_crosscheck(*, step=5e-4, overrides: Sequence[str] = (), fmu_dir="bu
 
 
 def reproduce(out_dir="results/paper", *, stop=None, fmu_dir="build/fmus", crosscheck=True,
-              progress: Progress | None = None) -> Path:
+              progress: Progress | None = None, plot=True) -> Path:
     """The paper's study: controller comparison, λ study, delay cross-check and ``report.md``.
 
     Parameters
@@ -319,6 +380,8 @@ def reproduce(out_dir="results/paper", *, stop=None, fmu_dir="build/fmus", cross
         Shorter stop time (s) for a quick look; the paper's is 20 s.
     crosscheck : bool
         Also run the internal-vs-interface delay cross-check at H = 1 ms and 0.5 ms.
+    plot : bool or sequence of str
+        Figure formats (True: PNG); the report shows PNG or SVG and links PDF.
 
     Returns
     -------
@@ -326,19 +389,22 @@ def reproduce(out_dir="results/paper", *, stop=None, fmu_dir="build/fmus", cross
         The report.
     """
     out_dir = check_output_dir(out_dir)
+    started = provenance.utc_now()
+    formats = figure_formats(plot) or style.DEFAULT_FORMATS
     base = [f"simulation.stop={stop!r}"] if stop is not None else []
     comparison, comparison_figures = compare("paper", out_dir=out_dir / "comparison", overrides=base,
-                                             fmu_dir=fmu_dir, progress=progress)
+                                             fmu_dir=fmu_dir, progress=progress, plot=formats)
     lam_settings = base + [
         "controller.lambda1=" + ",".join(f"{a:g}" for a, _ in PAPER_LAMBDAS),
         "controller.lambda2=" + ",".join(f"{b:g}" for _, b in PAPER_LAMBDAS),
     ]
     lam_runs, lam_figures = sweep("paper", settings=lam_settings, out_dir=out_dir / "lambda",
-                                  fmu_dir=fmu_dir, progress=progress)
+                                  fmu_dir=fmu_dir, progress=progress, plot=formats)
+    comparison_figures += _loop_figures(comparison, out_dir / "comparison")
     sections = [
         ("Controller comparison (paper's section 4)",
          "The paper's closed loop (Gauss-Seidel, H = 1 ms, internal time-varying delays, dead-zones on the "
-         "controller-to-plant connections) under the three controllers. Expected (MODEL.md §7): the direct "
+         "controller-to-plant connections) under the three controllers. Expected (docs/MODEL.md §7): the direct "
          "adaptive controller tracks with |e1| of a few hundredths of a rad after the transient, PD does not "
          "converge, the neural baseline lies in between, with bursts. The neural baseline is our "
          "reconstruction of Zhang & Ge (2007) [gap].",
@@ -383,5 +449,28 @@ def reproduce(out_dir="results/paper", *, stop=None, fmu_dir="build/fmus", cross
                     "H = 1 ms that destabilizes the paper's high-gain loop, hence H = 0.5 ms here.\n")
             _write_metrics(host, out_dir / "libcosim_crosscheck.json")
         sections.append(("Cross-check: adcosim's master against libcosim", text, {}, []))
-    report = write_report(out_dir, sections, intro=intro)
+    summary = {CONTROLLERS[c]: runs.result.metrics() for c, runs in
+               ((c, comparison[CONTROLLER_LABELS[c]]) for c in CONTROLLER_LABELS if CONTROLLER_LABELS[c] in comparison)}
+    lam_metrics = [lam_runs[label].result.metrics() for label in lam_runs]
+    report = write_report(out_dir, sections, intro=intro,
+                          summary=(summary, {m: CONTROLLER_LABELS[c] for c, m in CONTROLLERS.items()}),
+                          claims=paper_claims(summary, lam_metrics))
+    provenance.write_run_json(out_dir, provenance.study_record(
+        start_utc=started, study="reproduce", stop=stop, crosscheck=crosscheck, formats=list(formats)))
     return report
+
+
+def _loop_figures(comparison: dict[str, RunOutput], out_dir: Path) -> list[tuple[str, Path]]:
+    """The dead-zone and delay figures of the comparison's controller A run, for the report."""
+    run = comparison.get(CONTROLLER_LABELS["adaptive"])
+    if run is None:
+        return []
+    figures = []
+    for stem, caption in (("deadzone", "The dead-zones u(v) with their breakpoints, and the (v, u) visited under "
+                                       "controller A"),
+                          ("delays", "The time-varying delays τ₁(t), τ₂(t) as the plant used them")):
+        paths = [p for p in run.files if p.stem == stem and p.suffix != ".pdf"] or \
+                [p for p in run.files if p.stem == stem]
+        if paths:
+            figures.append((caption, _embeddable(paths)))
+    return figures
