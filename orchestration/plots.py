@@ -30,6 +30,7 @@ from pathlib import Path
 from typing import Iterable, Mapping, Sequence
 
 import numpy as np
+from matplotlib import rc_context
 from matplotlib.figure import Figure
 
 from . import style
@@ -42,6 +43,8 @@ __all__ = [
 ]
 
 JOINTS = (1, 2)
+_UMASK = os.umask(0)
+os.umask(_UMASK)
 
 
 # -- files ---------------------------------------------------------------------------------
@@ -70,8 +73,10 @@ def save_figure(fig: Figure, path, formats: Sequence[str] = style.DEFAULT_FORMAT
         target = path.with_suffix(f".{fmt}")
         fd, tmp = tempfile.mkstemp(prefix=f".{target.stem}.", suffix=f".{fmt}", dir=target.parent)
         os.close(fd)
+        os.chmod(tmp, 0o666 & ~_UMASK)  # as a plain open() would create it, not mkstemp's 0600
         try:
-            fig.savefig(tmp, format=fmt, dpi=style.DPI, metadata=_metadata(fmt))
+            with rc_context({"svg.hashsalt": "adcosim"}):  # SVG ids from a fixed salt: same figure, same file
+                fig.savefig(tmp, format=fmt, dpi=style.DPI, metadata=_metadata(fmt))
             os.replace(tmp, target)
         except BaseException:
             Path(tmp).unlink(missing_ok=True)
@@ -479,12 +484,14 @@ def plot_sweep_metrics(metrics: Mapping[str, Mapping], path, formats=style.DEFAU
     x = np.arange(len(labels))
     for col, i in enumerate(JOINTS):
         ax = axes[0, col]
-        for key, marker, name in (("max_abs_e_last", "o", f"max |$e_{i}$|, last {style.STEADY_WINDOW:g} s"),
-                                  ("rms_e", "s", f"RMS $e_{i}$ over the run")):
+        for key, marker, color, name in (
+                ("max_abs_e_last", "o", style.FALLBACK_COLORS[0], f"max |$e_i$| over the last {style.STEADY_WINDOW:g} s"),
+                ("rms_e", "s", style.FALLBACK_COLORS[1], "RMS $e_i$ over the run")):
             y = [metrics[label]["joints"].get(f"joint{i}", {}).get(key, math.nan) for label in labels]
-            ax.semilogy(x, np.maximum(np.asarray(y, float), style.LOG_FLOOR), marker=marker, lw=1, label=name)
+            ax.semilogy(x, np.maximum(np.asarray(y, float), style.LOG_FLOOR), marker=marker, lw=1, color=color,
+                        label=name)
         ax.set_xticks(x, [pretty_label(label).replace(", ", "\n") for label in labels], fontsize=style.LEGEND_FONT_SIZE)
-        ax.set_ylabel(f"joint {i} [rad]", fontsize=style.FONT_SIZE)
+        ax.set_ylabel(f"{style.QUANTITIES['e'].label(i)}", fontsize=style.FONT_SIZE)
         ax.set_title(f"joint {i}", fontsize=style.FONT_SIZE, loc="left")
     _legend(fig, axes, title)
     return save_figure(fig, path, formats)
