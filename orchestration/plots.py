@@ -32,6 +32,7 @@ from typing import Iterable, Mapping, Sequence
 import numpy as np
 from matplotlib import rc_context
 from matplotlib.figure import Figure
+from matplotlib.ticker import MaxNLocator
 
 from . import style
 
@@ -446,7 +447,8 @@ def plot_deadzone(result, deadzones: Iterable, path, formats=style.DEFAULT_FORMA
                   bbox={"facecolor": "white", "edgecolor": "0.8", "alpha": 0.9})
         zoom.set_title(f"{name}: around the breakpoints", fontsize=style.FONT_SIZE, loc="left")
         axes[row, 1].set_title("range visited by the run", fontsize=style.FONT_SIZE, loc="left")
-    _legend(fig, axes, title)
+        axes[row, 1].xaxis.set_major_locator(MaxNLocator(7))
+    _legend(fig, axes, f"Input dead-zones $u = D(v)$: {title}" if title else "Input dead-zones $u = D(v)$")
     return save_figure(fig, path, formats)
 
 
@@ -463,7 +465,7 @@ def plot_delays(delays: Iterable, time: np.ndarray, path, formats=style.DEFAULT_
     ax.set_ylabel(r"delay $\tau(t)$ [s]", fontsize=style.FONT_SIZE)
     ax.set_xlabel(style.TIME_LABEL, fontsize=style.FONT_SIZE)
     ax.set_ylim(bottom=0)
-    _legend(fig, axes, title)
+    _legend(fig, axes, f"Delays of the loop: {title}" if title else "Delays of the loop")
     return save_figure(fig, path, formats)
 
 
