@@ -116,8 +116,10 @@ def _legend(fig: Figure, axes, title: str = "") -> None:
     if title:
         fig.suptitle(title, fontsize=style.FONT_SIZE + 2)
     if labels:
+        longest = max(len(label) for label in labels)
+        ncols = min(len(labels), 4 if longest <= 28 else 2 if longest <= 60 else 1)
         fig.legend([handles[label] for label in labels], labels, loc="outside lower center",
-                   ncols=min(len(labels), 4), fontsize=style.LEGEND_FONT_SIZE, frameon=False)
+                   ncols=ncols, fontsize=style.LEGEND_FONT_SIZE, frameon=False)
 
 
 # -- runs, labels, colours -----------------------------------------------------------------
@@ -461,7 +463,8 @@ def plot_delays(delays: Iterable, time: np.ndarray, path, formats=style.DEFAULT_
     ax = axes[0, 0]
     for k, (label, tau) in enumerate(delays):
         ax.plot(time, [tau(float(t)) for t in time], lw=1.4, label=label,
-                color=style.FALLBACK_COLORS[k % len(style.FALLBACK_COLORS)])
+                color=style.FALLBACK_COLORS[k % len(style.FALLBACK_COLORS)],
+                ls=("-", "--", ":", "-.")[k % 4])  # equal delays on several connections stay visible
     ax.set_ylabel(r"delay $\tau(t)$ [s]", fontsize=style.FONT_SIZE)
     ax.set_xlabel(style.TIME_LABEL, fontsize=style.FONT_SIZE)
     ax.set_ylim(bottom=0)

@@ -230,3 +230,47 @@ def test_monte_carlo_figures_from_a_table(tmp_path, captured, shape):
     assert "pd: failed" in colors
     heights = [bar.get_height() for bar in success.axes[0].patches]
     assert heights == pytest.approx([100.0, 100.0 * 11 / 12, 100.0])
+
+
+# -- report.md: summary and the paper's claims, decided from the metrics -------------------
+
+def metrics_of(e_last, rms, chattering, v=100.0):
+    return {"joints": {f"joint{i}": {"max_abs_e_last": e_last[i - 1], "rms_e": rms[i - 1],
+                                     "chattering": chattering[i - 1], "max_abs_v": v} for i in (1, 2)}}
+
+
+def paper_like():
+    return {"AdaptiveController": metrics_of((0.022, 0.002), (0.025, 0.036), (1990, 1680), 1332),
+            "PDController": metrics_of((3.96, 0.28), (2.34, 0.15), (92, 13), 205),
+            "NeuralController": metrics_of((0.16, 0.034), (0.32, 0.063), (38387, 2129), 1024)}
+
+
+def test_claims_hold_on_paper_like_metrics_and_fail_when_the_numbers_say_so():
+    from orchestration.report import paper_claims
+
+    lam = [metrics_of((0.02, 0.002), (0.025, 0.036), (0, 0)), metrics_of((0.05, 0.004), (0.046, 0.05), (0, 0))]
+    assert [c.holds for c in paper_claims(paper_like(), lam)] == [True, True, True, True]
+    worse = paper_like()
+    worse["AdaptiveController"] = metrics_of((0.2, 0.002), (0.3, 0.036), (1990, 1680))     # A does not track
+    worse["PDController"] = metrics_of((0.1, 0.05), (0.2, 0.1), (92, 13))                 # PD converges
+    worse["NeuralController"] = metrics_of((0.16, 0.034), (0.32, 0.063), (1000, 2129))    # A chatters more on joint 1
+    assert [c.holds for c in paper_claims(worse, lam[::-1])] == [False, False, False, False]
+    missing = paper_like()
+    del missing["PDController"]
+    claims = paper_claims(missing)
+    assert claims[1].holds is None and claims[0].holds is True
+
+
+def test_report_opens_with_the_summary_and_the_claims(tmp_path):
+    from orchestration.report import paper_claims, write_report
+
+    figure = tmp_path / "comparison" / "f.pdf"
+    report = write_report(tmp_path, [("Comparison", "text", {}, [("a PDF figure", figure)])], intro="intro",
+                          summary=(paper_like(), {"AdaptiveController": "direct adaptive (A)"}),
+                          claims=paper_claims(paper_like())).read_text()
+    assert report.index("## Summary") < report.index("paper's claims") < report.index("intro")
+    assert "| direct adaptive (A) | 0.022 / 0.002 | 0.025 / 0.036 | 1.99e+03 / 1.68e+03 | 1332 / 1332 |" in report
+    assert report.count("**holds**") == 3
+    assert "max \\|e_i\\| over the last 5 s" in report            # pipes escaped inside table cells
+    assert "[a PDF figure (PDF)](comparison/f.pdf)" in report
+    assert "MODEL.md" not in report.replace("docs/MODEL.md", "")
