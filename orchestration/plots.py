@@ -116,10 +116,15 @@ def _legend(fig: Figure, axes, title: str = "") -> None:
     if title:
         fig.suptitle(title, fontsize=style.FONT_SIZE + 2)
     if labels:
-        longest = max(len(label) for label in labels)
+        longest = max(_visible_length(label) for label in labels)
         ncols = min(len(labels), 4 if longest <= 28 else 2 if longest <= 60 else 1)
         fig.legend([handles[label] for label in labels], labels, loc="outside lower center",
                    ncols=ncols, fontsize=style.LEGEND_FONT_SIZE, frameon=False)
+
+
+def _visible_length(label: str) -> int:
+    """Approximate number of characters a (mathtext) label shows: ``$\\lambda_1$`` counts 2."""
+    return len(re.sub(r"[${}_^]", "", re.sub(r"\\[A-Za-z]+", "x", label)))
 
 
 # -- runs, labels, colours -----------------------------------------------------------------
