@@ -12,10 +12,9 @@ from __future__ import annotations
 import itertools
 import json
 from dataclasses import dataclass
+from datetime import datetime, timedelta
 from pathlib import Path
 from typing import Callable, Sequence
-
-from datetime import datetime, timedelta
 
 from . import plots, provenance, style
 from .build import ensure_fmus
@@ -94,9 +93,13 @@ def figure_formats(plot) -> tuple[str, ...]:
 
 
 def _export(result: SimulationResult, out_dir: Path, label: str, plot, scenario: Scenario | None = None,
-            overrides: Sequence[str] = ()) -> list[Path]:
-    """Write a run's results, metrics, figures and provenance (``scenario.toml``, ``run.json``)."""
-    end = provenance.utc_now()
+            overrides: Sequence[str] = (), end_utc: str | None = None) -> list[Path]:
+    """Write a run's results, metrics, figures and provenance (``scenario.toml``, ``run.json``).
+
+    ``end_utc`` is when the run finished (default: now, for a run exported as soon as it ends);
+    its start is that minus the run's wall time.
+    """
+    end = end_utc or provenance.utc_now()
     files = list(result.export(out_dir).values())
     formats = figure_formats(plot)
     if formats:
@@ -216,13 +219,14 @@ def compare(name_or_path="paper", *, out_dir, controllers=tuple(CONTROLLER_LABEL
     figure_formats(plot)
     scenarios = {c: load(name_or_path, controller=c, overrides=overrides, fmu_dir=fmu_dir) for c in controllers}
     check_output_dir(out_dir)
-    runs = {}
+    runs, ended = {}, {}
     for c, scenario in scenarios.items():
         label = CONTROLLER_LABELS[c]
         result = cosimulate(scenario, progress=progress(label) if progress else None)
         runs[label] = RunOutput(label, result, [])
+        ended[c] = provenance.utc_now()
     for c, label in ((c, CONTROLLER_LABELS[c]) for c in controllers):
-        runs[label].files = _export(runs[label].result, out_dir / c, label, plot, scenarios[c], overrides)
+        runs[label].files = _export(runs[label].result, out_dir / c, label, plot, scenarios[c], overrides, ended[c])
     results = {label: run.result for label, run in runs.items()}
     figures = _overlays(results, out_dir, "comparison", "Controller comparison", plot) if plot else []
     _write_metrics({label: r.metrics() for label, r in results.items()}, out_dir / "metrics.json")

@@ -147,3 +147,18 @@ def test_format_selects_the_figure_files(tmp_path, fmu_dir):
                                                    "deadzone", "delays"}
     bad = adcosim("run", "--stop", "0.3", "--out", tmp_path / "bad", "--fmus", fmu_dir, "--format", "jpg")
     assert bad.returncode == 2 and "allowed: png, svg, pdf" in bad.stderr and not (tmp_path / "bad").exists()
+
+
+@pytest.mark.fmu
+def test_compare_records_when_each_run_ran_and_the_study(tmp_path, fmu_dir):
+    from orchestration.studies import compare
+
+    out = tmp_path / "cmp"
+    compare("paper", out_dir=out, controllers=("adaptive", "pd"), overrides=["simulation.stop=0.2"],
+            fmu_dir=fmu_dir, plot=False)
+    study = json.loads((out / "run.json").read_text())
+    runs = [json.loads((out / c / "run.json").read_text()) for c in ("adaptive", "pd")]
+    assert study["study"] == "compare" and study["overrides"] == ["simulation.stop=0.2"]
+    assert study["start_utc"] <= runs[0]["start_utc"] <= runs[0]["end_utc"] <= runs[1]["start_utc"]
+    assert runs[1]["end_utc"] <= study["end_utc"]
+    assert tomllib.loads((out / "pd" / "scenario.toml").read_text())["component"][1]["fmu"] == "PDController"
