@@ -1,9 +1,9 @@
-"""Sampled-data control laws: the direct adaptive controller (A), PD (B), neural baseline (C).
+"""The 2-DOF control laws: the direct adaptive controller (A), PD (B), neural baseline (C).
 
-Every law follows MODEL.md §7: at a communication point it computes its outputs from its
-current inputs and states (:meth:`SampledDataLaw.output`, pure), holds them over the step, and
-advances its adaptive states by forward Euler with the inputs of that point
-(:meth:`SampledDataLaw.update`). The inputs are always the ten signals of :data:`INPUTS`.
+Every law follows MODEL.md §7 (:class:`fmu_src.sampled.SampledDataLaw`). The inputs are always
+the ten signals of :data:`INPUTS`. Controllers A and B are the general laws of
+:mod:`fmu_src.general` (m channels, order n) for m = n = 2 with the paper's expressions —
+one implementation — behind the 2-DOF parameter names.
 
 Parameter dataclasses use the FMU parameter names as field names, so the FMI shell and the
 scenario files need no mapping table.
@@ -14,14 +14,11 @@ import random
 from dataclasses import asdict, dataclass, fields
 
 from .errors import ParameterError, merge_flat, require, require_finite, require_nonnegative, require_positive
+from .general import GeneralAdaptiveLaw, GeneralAdaptiveParams, GeneralPDLaw, GeneralPDParams, Shape
+from .sampled import SampledDataLaw, sgn  # noqa: F401 - the laws' contract, re-exported
 
 INPUTS = ("q1", "q2", "qd1", "qd2", "yd1", "yd2", "yd1_dot", "yd2_dot", "yd1_ddot", "yd2_ddot")
 """Inputs of every law: joint angles (rad), rates (rad/s), reference and its derivatives."""
-
-
-def sgn(x):
-    """Sign with ``sgn(0) = 0``."""
-    return 1.0 if x > 0.0 else (-1.0 if x < 0.0 else 0.0)
 
 
 def sat(s1, s2, eps):
@@ -50,43 +47,6 @@ def _require_all_finite(params):
         value = getattr(params, f.name)
         if isinstance(value, float) or (isinstance(value, int) and not isinstance(value, bool)):
             require_finite(f.name, value)
-
-
-class SampledDataLaw:
-    """Contract of a control law with explicit state.
-
-    Implementers define ``OUTPUTS`` (``v1, v2`` first), ``USES`` (the inputs the outputs depend
-    on, for the model description's dependencies), :meth:`output`, :meth:`update` (when the
-    law has adaptive states) and :meth:`reset`. State is exposed as a JSON-able dict.
-    """
-
-    OUTPUTS = ("v1", "v2")
-    USES = INPUTS
-
-    def __init__(self, params):
-        self.params = params.validate()
-        self.steps = 0
-        self.reset()
-
-    def reset(self):
-        """Back to the initial adaptive state."""
-        self.steps = 0
-
-    def output(self, x):
-        """Outputs (see ``OUTPUTS``) for the ten inputs ``x`` in the order of :data:`INPUTS`."""
-        raise NotImplementedError
-
-    def update(self, x, step):
-        """Advance the adaptive states over ``step`` (s) by forward Euler with inputs ``x``."""
-        self.steps += 1
-
-    def get_state(self):
-        """JSON-able snapshot of the state."""
-        return {"steps": self.steps}
-
-    def set_state(self, state):
-        """Restore a snapshot taken by :meth:`get_state`."""
-        self.steps = state["steps"]
 
 
 # --------------------------------------------------------------------------------------------
@@ -168,8 +128,28 @@ class AdaptiveParams(FlatParams):
         return 1.0 - self.gamma2 * self.max_inv_beta
 
 
-class AdaptiveLaw(SampledDataLaw):
-    """The direct adaptive controller of Li, Chen, Fu, Sun for n = 2, m = 2 (MODEL.md §4).
+    def general(self):
+        """The same controller as :class:`fmu_src.general.GeneralAdaptiveParams` (m = n = 2):
+        Φ_B1 = cos q2 + 2, Φ_B2 = 1 + 0.5·sin q1, ϱ_i1 = 0, ϱ_i2 = c_ϱi·‖qd‖² (MODEL.md §4)."""
+        rate2 = "(y1_d1*y1_d1 + y2_d1*y2_d1)"
+        return GeneralAdaptiveParams(
+            Shape(2, 2, (1, 1)),
+            regressor=PAPER_REGRESSOR,
+            bounds=(("0", f"{float(self.c_rho1)!r}*{rate2}"), ("0", f"{float(self.c_rho2)!r}*{rate2}")),
+            lambdas=((self.lambda1,), (self.lambda2,)), K1=(self.K1_1, self.K1_2), beta=(self.beta1, self.beta2),
+            Omega=((self.Omega1,), (self.Omega2,)), W_hat_0=((self.W_hat1_0,), (self.W_hat2_0,)),
+            gamma1=self.gamma1, gamma2=self.gamma2, alpha=self.alpha, eps_s=self.eps_s,
+            tau_bar=self.tau_bar, eps_Y=self.eps_Y,
+        )
+
+
+PAPER_REGRESSOR = ("cos(y2) + 2", "1 + 0.5*sin(y1)")
+"""The paper's known regressor Φ_B1, Φ_B2 in the general laws' variable names (y = q, y_d1 = qd)."""
+
+
+class AdaptiveLaw(GeneralAdaptiveLaw):
+    """The direct adaptive controller of Li, Chen, Fu, Sun for n = 2, m = 2 (MODEL.md §4):
+    :class:`fmu_src.general.GeneralAdaptiveLaw` with the paper's expressions.
 
     Outputs: ``v1, v2`` (N·m), tracking errors ``e1, e2`` (rad), sliding variables ``s1, s2``
     (rad/s) and adaptive weights ``W_hat1, W_hat2``.
@@ -177,60 +157,14 @@ class AdaptiveLaw(SampledDataLaw):
 
     OUTPUTS = ("v1", "v2", "e1", "e2", "s1", "s2", "W_hat1", "W_hat2")
 
-    def reset(self):
-        super().reset()
-        self.W = [float(self.params.W_hat1_0), float(self.params.W_hat2_0)]
+    def __init__(self, params):
+        super().__init__(params.validate().general())
+        self.params = params
 
-    def _signals(self, x):
-        """Errors ``e``, sliding variables ``s`` and regressors ``Ψ`` for inputs ``x``."""
-        p = self.params
-        q1, q2, qd1, qd2, yd1, yd2, yd1_dot, yd2_dot, yd1_ddot, yd2_ddot = x
-        lam1, lam2 = p.lambda1, p.lambda2
-        e1, e2 = q1 - yd1, q2 - yd2
-        ed1, ed2 = qd1 - yd1_dot, qd2 - yd2_dot
-        s1, s2 = ed1 + lam1 * e1, ed2 + lam2 * e2
-        nu1, nu2 = -yd1_ddot + lam1 * ed1, -yd2_ddot + lam2 * ed2
-        phi1 = math.cos(q2) + 2.0
-        phi2 = 1.0 + 0.5 * math.sin(q1)
-        phid1 = -math.sin(q2) * qd2
-        phid2 = 0.5 * math.cos(q1) * qd1
-        psi1 = phi1 * nu1 + 0.5 * phid1 * s1
-        psi2 = phi2 * nu2 + 0.5 * phid2 * s2
-        return e1, e2, s1, s2, psi1, psi2
-
-    def output(self, x):
-        p = self.params
-        e1, e2, s1, s2, psi1, psi2 = self._signals(x)
-        W1, W2 = self.W
-        rate2 = x[2] * x[2] + x[3] * x[3]
-        r1 = (p.c_rho1 * rate2) ** 2
-        r2 = (p.c_rho2 * rate2) ** 2
-        scale = 2.0 * (1.0 - p.tau_bar) * p.alpha
-        ups1 = r1 / scale * s1 / (s1 * s1 + p.eps_Y * p.eps_Y)
-        ups2 = r2 / scale * s2 / (s2 * s2 + p.eps_Y * p.eps_Y)
-        half_m_alpha = 0.5 * 2 * p.alpha
-        u1_1 = -((p.K1_1 + half_m_alpha) * abs(s1) + abs(W1 * psi1) + abs(ups1)) / p.beta1
-        u1_2 = -((p.K1_2 + half_m_alpha) * abs(s2) + abs(W2 * psi2) + abs(ups2)) / p.beta2
-        rho = (p.gamma1 + p.gamma2 * math.sqrt(u1_1 * u1_1 + u1_2 * u1_2)) / p.rho_denominator
-        sat1, sat2 = sat(s1, s2, p.eps_s)
-        v1 = sgn(s1) * u1_1 - sat1 * rho / p.beta1
-        v2 = sgn(s2) * u1_2 - sat2 * rho / p.beta2
-        return v1, v2, e1, e2, s1, s2, W1, W2
-
-    def update(self, x, step):
-        p = self.params
-        _, _, s1, s2, psi1, psi2 = self._signals(x)
-        W = self.W
-        self.W = [W[0] + step * (p.Omega1 * psi1 * p.alpha * s1),
-                  W[1] + step * (p.Omega2 * psi2 * p.alpha * s2)]
-        self.steps += 1
-
-    def get_state(self):
-        return {"steps": self.steps, "W": list(self.W)}
-
-    def set_state(self, state):
-        self.steps = state["steps"]
-        self.W = [float(w) for w in state["W"]]
+    @property
+    def W(self):
+        """The weights ``[Ŵ1, Ŵ2]``."""
+        return [ws[0] for ws in self.weights]
 
 
 # --------------------------------------------------------------------------------------------
@@ -259,18 +193,20 @@ class PDParams(FlatParams):
         require_nonnegative(self, [f.name for f in fields(self)])
         return self
 
+    def general(self):
+        """The same PD as :class:`fmu_src.general.GeneralPDParams` (m = n = 2)."""
+        return GeneralPDParams(Shape(2, 2), ((self.Kp1, self.Kd1), (self.Kp2, self.Kd2)))
 
-class PDLaw(SampledDataLaw):
-    """``v = −Kp∘e − Kd∘ė`` (MODEL.md §5). Outputs ``v1, v2`` (N·m), ``e1, e2`` (rad)."""
+
+class PDLaw(GeneralPDLaw):
+    """``v = −Kp∘e − Kd∘ė`` (MODEL.md §5): :class:`fmu_src.general.GeneralPDLaw` for m = n = 2.
+    Outputs ``v1, v2`` (N·m), ``e1, e2`` (rad)."""
 
     OUTPUTS = ("v1", "v2", "e1", "e2")
-    USES = ("q1", "q2", "qd1", "qd2", "yd1", "yd2", "yd1_dot", "yd2_dot")
 
-    def output(self, x):
-        p = self.params
-        e1, e2 = x[0] - x[4], x[1] - x[5]
-        ed1, ed2 = x[2] - x[6], x[3] - x[7]
-        return -p.Kp1 * e1 - p.Kd1 * ed1, -p.Kp2 * e2 - p.Kd2 * ed2, e1, e2
+    def __init__(self, params):
+        super().__init__(params.validate().general())
+        self.params = params
 
 
 # --------------------------------------------------------------------------------------------
@@ -470,7 +406,3 @@ class NeuralLaw(SampledDataLaw):
         self.W = [[float(w) for w in ws] for ws in state["W"]]
         self.V = [[[float(v) for v in row] for row in vs] for vs in state["V"]]
         self.psi = [float(p) for p in state["psi"]]
-
-
-LAWS = {"adaptive": (AdaptiveParams, AdaptiveLaw), "pd": (PDParams, PDLaw), "neural": (NeuralParams, NeuralLaw)}
-"""Registry: controller name -> (parameter class, law class)."""
