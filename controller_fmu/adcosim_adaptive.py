@@ -6,7 +6,7 @@ when read (direct feed-through, declared). The numerics are
 :class:`fmu_src.controllers.AdaptiveLaw`.
 """
 
-from fmu_shell.law import LawSlave, error_dependencies, sliding_dependencies
+from fmu_shell.law import LawSlave, error_dependencies, state_error_dependencies
 from fmu_src.controllers import INPUTS, AdaptiveLaw, AdaptiveParams
 
 _GAP_RHO = " [gap: rho_i2 = c_rho_i*|qd|^2; the paper leaves rho open; default 2*m2*l1*l2]"
@@ -26,8 +26,8 @@ class AdaptiveController(LawSlave):
         self.real_output("v2", "N.m", "commanded torque of joint 2 (before the dead-zone)", INPUTS)
         self.real_output("e1", "rad", "tracking error q1 - yd1", error_dependencies(1))
         self.real_output("e2", "rad", "tracking error q2 - yd2", error_dependencies(2))
-        self.real_output("s1", "rad/s", "sliding variable s1 = de1/dt + lambda1*e1", sliding_dependencies(1))
-        self.real_output("s2", "rad/s", "sliding variable s2 = de2/dt + lambda2*e2", sliding_dependencies(2))
+        self.real_output("s1", "rad/s", "sliding variable s1 = de1/dt + lambda1*e1", state_error_dependencies(1))
+        self.real_output("s2", "rad/s", "sliding variable s2 = de2/dt + lambda2*e2", state_error_dependencies(2))
         self.real_output("W_hat1", None, "adaptive weight W_hat1 (state)")
         self.real_output("W_hat2", None, "adaptive weight W_hat2 (state)")
         d = AdaptiveParams()

@@ -7,7 +7,7 @@ W_hat2 psi_hat1 psi_hat2`` from the current inputs when read (direct feed-throug
 declared). The numerics are :class:`fmu_src.controllers.NeuralLaw`.
 """
 
-from fmu_shell.law import LawSlave, error_dependencies, sliding_dependencies
+from fmu_shell.law import LawSlave, error_dependencies, state_error_dependencies
 from fmu_src.controllers import NeuralLaw, NeuralParams
 
 _GAP = " [gap: reconstruction of Zhang & Ge 2007]"
@@ -32,23 +32,23 @@ class NeuralController(LawSlave):
         self.real_output("v2", "N.m", "commanded torque of joint 2 (before the dead-zone)", _v_dependencies(2))
         self.real_output("e1", "rad", "tracking error q1 - yd1", error_dependencies(1))
         self.real_output("e2", "rad", "tracking error q2 - yd2", error_dependencies(2))
-        self.real_output("s1", "rad/s", "sliding variable s1 = de1/dt + lambda1*e1", sliding_dependencies(1))
-        self.real_output("s2", "rad/s", "sliding variable s2 = de2/dt + lambda2*e2", sliding_dependencies(2))
+        self.real_output("s1", "rad/s", "sliding variable s1 = de1/dt + lambda1*e1", state_error_dependencies(1))
+        self.real_output("s2", "rad/s", "sliding variable s2 = de2/dt + lambda2*e2", state_error_dependencies(2))
         self.real_output("W_hat1", None, "norm of the output weights of the joint 1 network (state)")
         self.real_output("W_hat2", None, "norm of the output weights of the joint 2 network (state)")
         self.real_output("psi_hat1", "N.m", "robust gain psi_hat1 (state)")
         self.real_output("psi_hat2", "N.m", "robust gain psi_hat2 (state)")
         d = NeuralParams()
         per_joint = (
-            ("lambda", "", "1/s", "sliding-surface slope, > 0"),
-            ("k1_", "", "N.m.s/rad", "linear feedback gain k_i1, >= 0"),
-            ("k3_", "", None, "robustifying gain k_i3, >= 0"),
-            ("eta", "", "rad/s", "width eta_i of tanh(s_i/eta_i), > 0"),
-            ("gamma0_", "", None, "adaptation gain gamma_i0 of psi_hat_i, >= 0"),
-            ("c_s", "", "rad/s", "half-width of the band |s_i| < c_s_i where adaptation is off, >= 0"),
-            ("sigma", "", None, "sigma-modification of psi_hat_i, >= 0"),
+            ("lambda", "1/s", "sliding-surface slope, > 0"),
+            ("k1_", "N.m.s/rad", "linear feedback gain k_i1, >= 0"),
+            ("k3_", None, "robustifying gain k_i3, >= 0"),
+            ("eta", "rad/s", "width eta_i of tanh(s_i/eta_i), > 0"),
+            ("gamma0_", None, "adaptation gain gamma_i0 of psi_hat_i, >= 0"),
+            ("c_s", "rad/s", "half-width of the band |s_i| < c_s_i where adaptation is off, >= 0"),
+            ("sigma", None, "sigma-modification of psi_hat_i, >= 0"),
         )
-        for stem, _, unit, what in per_joint:
+        for stem, unit, what in per_joint:
             for i in (1, 2):
                 name = f"{stem}{i}"
                 self.real_parameter(name, getattr(d, name), unit, f"joint {i}: {what}{_GAP}")

@@ -4,7 +4,7 @@ Outputs ``v1 v2 e1 e2`` from the current inputs when read (direct feed-through, 
 The numerics are :class:`fmu_src.controllers.PDLaw`.
 """
 
-from fmu_shell.law import LawSlave, error_dependencies, sliding_dependencies
+from fmu_shell.law import LawSlave, error_dependencies, state_error_dependencies
 from fmu_src.controllers import PDLaw, PDParams
 
 
@@ -17,8 +17,8 @@ class PDController(LawSlave):
 
     def __init__(self, **kwargs):
         super().__init__(**kwargs)
-        self.real_output("v1", "N.m", "commanded torque of joint 1 (before the dead-zone)", sliding_dependencies(1))
-        self.real_output("v2", "N.m", "commanded torque of joint 2 (before the dead-zone)", sliding_dependencies(2))
+        self.real_output("v1", "N.m", "commanded torque of joint 1 (before the dead-zone)", state_error_dependencies(1))
+        self.real_output("v2", "N.m", "commanded torque of joint 2 (before the dead-zone)", state_error_dependencies(2))
         self.real_output("e1", "rad", "tracking error q1 - yd1", error_dependencies(1))
         self.real_output("e2", "rad", "tracking error q2 - yd2", error_dependencies(2))
         d = PDParams()
