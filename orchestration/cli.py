@@ -60,6 +60,18 @@ def _scenario_arguments(p, sets_help="override a parameter, e.g. plant.m1=6 (rep
     p.add_argument("--no-plots", dest="plot", action="store_false", help="write results and metrics only")
 
 
+def _shape_arguments(p):
+    what = p.add_mutually_exclusive_group()
+    what.add_argument("--controller", choices=("adaptive", "pd"), help="a controller of the given shape")
+    what.add_argument("--plant", action="store_true", help="a delayed plant of the class, B, F, D, tau as expressions")
+    what.add_argument("--reference", action="store_true", help="a sinusoidal reference with N derivatives")
+    p.add_argument("--channels", type=int, metavar="M", help="number of channels m (with a shape)")
+    p.add_argument("--order", type=int, metavar="N", help="order n >= 2 (with a shape)")
+    p.add_argument("--regressor", action="append", default=[], metavar="EXPR[;EXPR...]",
+                   help="controller A: the regressor of one channel (repeat once per channel, in order); "
+                        "expressions of y1.., y1_d1.. up to derivative N-2, separated by ';' (default: 1)")
+
+
 def _simulation_overrides(args):
     sets = list(args.sets)
     for key in ("stop", "step", "master"):
@@ -77,10 +89,13 @@ def build_parser() -> argparse.ArgumentParser:
                     "through FMI 2.0 (pythonfmu FMUs, fmpy master).")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND", required=True)
 
-    p = sub.add_parser("build", help="build and validate the six FMUs",
+    p = sub.add_parser("build", help="build and validate the six FMUs, or one FMU of a given shape",
                        description="Build Manipulator, AdaptiveController, PDController, NeuralController, "
-                                   "Reference and DeadZone with pythonfmu and validate them with fmpy.")
+                                   "Reference and DeadZone with pythonfmu and validate them with fmpy. With "
+                                   "--controller, --plant or --reference: build one FMU for M channels of "
+                                   "order N instead (docs/OWN_PLANT.md).")
     p.add_argument("--out", default=DEFAULT_FMU_DIR, metavar="DIR", help=f"output directory (default: {DEFAULT_FMU_DIR})")
+    _shape_arguments(p)
     p.set_defaults(func=cmd_build)
 
     p = sub.add_parser("run", help="co-simulate one scenario",
@@ -138,8 +153,31 @@ def build_parser() -> argparse.ArgumentParser:
 def cmd_build(args) -> int:
     from .build import build_fmus
 
+    kind = args.controller or ("plant" if args.plant else "reference" if args.reference else None)
+    if kind is not None:
+        return _build_shaped(kind, args)
+    for option in ("channels", "order"):
+        if getattr(args, option) is not None:
+            raise ScenarioError(f"--{option}", "", "needs --controller, --plant or --reference")
+    if args.regressor:
+        raise ScenarioError("--regressor", "", "needs --controller adaptive")
     for name, path in build_fmus(args.out).items():
         print(f"{name}: {path}")
+    return EXIT_OK
+
+
+def _build_shaped(kind, args) -> int:
+    from .shapes import ShapeError, ShapeSpec, build_shaped_fmu
+
+    for option in ("channels", "order"):
+        if getattr(args, option) is None:
+            raise ScenarioError(f"--{option}", "", "required with --controller, --plant or --reference")
+    try:
+        spec = ShapeSpec(kind, args.channels, args.order, tuple(args.regressor)).validate()
+    except ShapeError as exc:
+        raise ScenarioError(f"--{exc.key}", "", str(exc).split(": ", 1)[-1]) from None
+    path = build_shaped_fmu(spec, args.out)
+    print(f"{spec.model_identifier}: {path}")
     return EXIT_OK
 
 

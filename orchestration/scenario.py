@@ -44,6 +44,7 @@ from typing import Any, Iterable, Mapping, Sequence
 
 from .errors import AlgebraicLoopError, ScenarioError
 from .graph import gauss_seidel_order
+from .shapes import ShapeError, resolve_shaped_fmu
 
 __all__ = [
     "BUILTIN_FMUS",
@@ -461,8 +462,11 @@ def _validate(ctx: _Context, path: Path, raw: dict, fmus: Mapping[str, Path]) ->
         if name in mds:
             raise ctx.error(f"{key}.name", f"component {name!r} is declared twice")
         key = f"component[{name}]"
-        fmu = _text(ctx, f"{key}.fmu", comp["fmu"])
-        fmu_path = _resolve_fmu(ctx, f"{key}.fmu", fmu, path, fmus)
+        if isinstance(comp["fmu"], dict):
+            fmu, fmu_path = _shaped_fmu(ctx, f"{key}.fmu", comp["fmu"], fmus)
+        else:
+            fmu = _text(ctx, f"{key}.fmu", comp["fmu"])
+            fmu_path = _resolve_fmu(ctx, f"{key}.fmu", fmu, path, fmus)
         try:
             md = model_description(fmu_path)
         except Exception as exc:
@@ -596,6 +600,17 @@ def _resolve_fmu(ctx: _Context, key: str, fmu: str, scenario: Path,
     if not candidate.is_file():
         raise ctx.error(key, f"no such FMU file: {candidate}")
     return candidate
+
+
+def _shaped_fmu(ctx: _Context, key: str, table: dict, fmus: Mapping[str, Path]) -> tuple[str, Path]:
+    """``fmu = {shape = "adaptive", channels = 3, order = 2, ...}``: the shaped FMU, built
+    once beside the other FMUs (see :mod:`orchestration.shapes`)."""
+    directory = Path(next(iter(fmus.values()))).parent if fmus else DEFAULT_FMU_DIR
+    try:
+        path = resolve_shaped_fmu(table, directory)
+    except ShapeError as exc:
+        raise ctx.error(f"{key}.{exc.key}", str(exc).split(": ", 1)[-1]) from None
+    return path.stem, path
 
 
 def _check_expression(ctx: _Context, key: str, text: str, variables) -> None:
