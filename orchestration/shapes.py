@@ -10,6 +10,9 @@ one of the shaped slave classes with the shape as class constants::
         N = 2
         REGRESSOR = ('1', '1', '1')
 
+        def __init__(self, **kwargs):
+            super().__init__(**kwargs)
+
 — written into a temporary directory and built by the one build path,
 :func:`orchestration.build.build_script_fmu`. The model identifier names the kind and the
 shape (``AdaptiveController_m3_n2``, ``PDController_m3_n2``, ``DelayedPlant_m3_n2``,
@@ -20,6 +23,13 @@ A scenario refers to a shaped FMU by an inline table in place of a model identif
     [[component]]
     name = "controller"
     fmu = {shape = "adaptive", channels = 3, order = 2, regressor = ["1", "1", "1"]}
+
+The ``__init__`` is not decoration: pythonfmu 0.7's runtime drops one reference too many to
+the script module's namespace when its state is released
+(:func:`orchestration.fmi.release_pythonfmu_runtime`); a script whose namespace no function
+refers to then has it freed under the live module, and the process crashes at exit (measured:
+a segmentation fault in the final garbage collection, the module ``AdaptiveController_m2_n2``
+pointing to a freed dict). A method keeps a reference (its ``__globals__``).
 
 (:func:`resolve_shaped_fmu`: built once into ``<FMU directory>/shaped/<fingerprint>/``, reused
 while the sources and the shape are unchanged).
@@ -132,6 +142,7 @@ def shaped_script(spec: ShapeSpec) -> str:
              f"class {spec.model_identifier}({base}):", f"    M = {spec.channels}", f"    N = {spec.order}"]
     if spec.regressor:
         lines.append(f"    REGRESSOR = {tuple(spec.regressor)!r}")
+    lines += ["", "    def __init__(self, **kwargs):", "        super().__init__(**kwargs)"]
     return "\n".join(lines) + "\n"
 
 
@@ -190,6 +201,6 @@ def resolve_shaped_fmu(table, fmu_dir) -> Path:
     digest = hashlib.sha256((source_fingerprint() + shaped_script(spec)).encode()).hexdigest()[:16]
     directory = Path(fmu_dir) / "shaped" / digest
     path = directory / f"{spec.model_identifier}.fmu"
-    if path.is_file():
-        return path
-    return build_shaped_fmu(spec, directory)
+    if not path.is_file():
+        build_shaped_fmu(spec, directory)
+    return path
