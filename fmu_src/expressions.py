@@ -25,6 +25,7 @@ Grammar::
 import ast
 import math
 import operator
+import warnings
 
 FUNCTIONS = {
     "sin": math.sin,
@@ -88,7 +89,9 @@ def parse(text, variables=("t",)):
         raise ExpressionError(f"expression longer than {MAX_LENGTH} characters")
     short = text if len(text) <= 60 else text[:57] + "..."
     try:
-        tree = ast.parse(text.strip(), mode="eval")
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")  # e.g. "invalid decimal literal": the text is refused or fine
+            tree = ast.parse(text.strip(), mode="eval")
     except SyntaxError as exc:
         raise ExpressionError(f"cannot parse expression {short!r}: {exc.msg}") from None
     except (ValueError, RecursionError, MemoryError) as exc:
