@@ -140,7 +140,9 @@ def _convert(node, index, text):
         return (_BINARY[type(node.op)], _convert(node.left, index, text), _convert(node.right, index, text))
     if isinstance(node, ast.UnaryOp):
         operand = _convert(node.operand, index, text)
-        return ("neg", operand) if _UNARY[type(node.op)] == "neg" else operand
+        if _UNARY[type(node.op)] != "neg":
+            return operand
+        return ("const", -operand[1]) if operand[0] == "const" else ("neg", operand)
     # ast.Call
     if not isinstance(node.func, ast.Name) or node.func.id not in FUNCTIONS:
         what = node.func.id if isinstance(node.func, ast.Name) else type(node.func).__name__
@@ -185,6 +187,9 @@ def compile_tree(tree):
     if kind == "var":
         return operator.itemgetter(tree[1])
     if kind == "neg":
+        if _is_call_of_var(tree[1]):
+            func, i = FUNCTIONS[tree[1][1]], tree[1][2][0][1]
+            return lambda values: -func(values[i])
         a = compile_tree(tree[1])
         return lambda values: -a(values)
     if kind in _OPS:
@@ -221,8 +226,29 @@ def compile_tree(tree):
     raise ExpressionError(f"unknown expression node {kind!r}")
 
 
+def _is_call_of_var(tree):
+    return tree[0] == "call" and len(tree[2]) == 1 and tree[2][0][0] == "var"
+
+
 def _compile_binary(kind, left, right):
     """Binary operations, with the common operand shapes unrolled (fewer calls per evaluation)."""
+    if kind in ("add", "mul") and _is_call_of_var(left) and right[0] in ("const", "var"):
+        f, i = FUNCTIONS[left[1]], left[2][0][1]
+        if right[0] == "const":
+            c = right[1]
+            return (lambda v: f(v[i]) + c) if kind == "add" else (lambda v: f(v[i]) * c)
+        j = right[1]
+        return (lambda v: f(v[i]) + v[j]) if kind == "add" else (lambda v: f(v[i]) * v[j])
+    if kind == "mul" and left[0] == "neg" and _is_call_of_var(left[1]) and right[0] == "var":
+        f, i, j = FUNCTIONS[left[1][1]], left[1][2][0][1], right[1]
+        return lambda v: -f(v[i]) * v[j]
+    if kind in ("add", "mul") and left[0] == "const" and _is_call_of_var(right):
+        c, f, i = left[1], FUNCTIONS[right[1]], right[2][0][1]
+        return (lambda v: c + f(v[i])) if kind == "add" else (lambda v: c * f(v[i]))
+    if kind == "add" and left[0] == "mul" and right[0] == "mul" and all(
+            t[0] == "var" for t in (left[1], left[2], right[1], right[2])):
+        i, j, k, l = left[1][1], left[2][1], right[1][1], right[2][1]
+        return lambda v: v[i] * v[j] + v[k] * v[l]
     a, b = compile_tree(left), compile_tree(right)
     lc, rc = left[0] == "const", right[0] == "const"
     lv, rv = left[0] == "var", right[0] == "var"

@@ -383,12 +383,20 @@ class GeneralAdaptiveLaw(SampledDataLaw):
                         + tuple(f"W_hat{s}" for i, l in enumerate(shape.lengths, 1) for s in weight_suffixes(i, l)))
         self.INPUTS = controller_inputs(m, n)
         mn = m * n
+        unique = {}   # one evaluation per point of a bound that several channels share
+        for i in range(m):
+            for b in params.compiled[i][2]:
+                unique.setdefault(b.text, b.at)
+        self._bounds = tuple(unique.values())
+        texts = list(unique)
         self._channels = tuple(
-            (tuple(k * m + i for k in range(n)), tuple(mn + k * m + i for k in range(n + 1)),
-             tuple(params.lambdas[i]),
-             tuple(phi.at for phi in params.compiled[i][0]), tuple(d.at for d in params.compiled[i][1]),
-             tuple(b.at for b in params.compiled[i][2]))
+            _channel_signals(tuple(k * m + i for k in range(n)), tuple(mn + k * m + i for k in range(n + 1)),
+                             tuple(params.lambdas[i]), tuple(phi.at for phi in params.compiled[i][0]),
+                             tuple(d.at for d in params.compiled[i][1]),
+                             tuple(texts.index(b.text) for b in params.compiled[i][2]),
+                             2.0 * (1.0 - params.tau_bar) * params.alpha, params.eps_Y * params.eps_Y)
             for i in range(m))
+        self._single = all(l == 1 for l in shape.lengths)
         self._K1_total = tuple(k1 + 0.5 * m * params.alpha for k1 in params.K1)
         self._beta = tuple(params.beta)
         self._Omega = tuple(tuple(params.Omega[i]) for i in range(m))
@@ -407,56 +415,49 @@ class GeneralAdaptiveLaw(SampledDataLaw):
         self.weights = [[float(w) for w in ws] for ws in self._W_hat_0]
 
     def _signals(self, x):
-        """Per channel ``(e_i, s_i, Ψ_i, Υ_i)``, cached for the input vector ``x``."""
+        """``(e, s, Ψ, Υ)``, each a tuple over the channels, cached for the input vector ``x``."""
         key = tuple(x)
         if key == self._key:
             return self._signals_cache
-        scale, eps_Y2 = self._scale, self._eps_Y2
-        signals = []
-        for ys, yds, lam, phis, phids, bounds in self._channels:
-            e = [x[a] - x[b] for a, b in zip(ys, yds)]
-            top = len(e) - 1
-            s = e[top]
-            nu = -x[yds[-1]]
-            for k, lk in enumerate(lam, start=1):
-                s += lk * e[top - k]
-                nu += lk * e[top + 1 - k]
-            psi = [phi(x) * nu + 0.5 * phid(x) * s for phi, phid in zip(phis, phids)]
-            r = 0.0
-            for bound in bounds:
-                r += bound(x) ** 2
-            ups = r / scale * s / (s * s + eps_Y2)
-            signals.append((e[0], s, psi, ups))
+        squares = [bound(x) ** 2 for bound in self._bounds]
+        signals = tuple(zip(*[channel(x, squares) for channel in self._channels]))
         self._key, self._signals_cache = key, signals
         return signals
 
     def output(self, x):
-        signals = self._signals(x)
+        es, ss, psis, upss = self._signals(x)
         weights = self.weights
-        u1 = []
-        for (e0, s, psi, ups), ws, k1, beta in zip(signals, weights, self._K1_total, self._beta):
-            wpsi = ws[0] * psi[0]
-            for j in range(1, len(psi)):
-                wpsi += ws[j] * psi[j]
-            u1.append(-(k1 * abs(s) + abs(wpsi) + abs(ups)) / beta)
-        norm2 = u1[0] * u1[0]
-        for u in u1[1:]:
+        if self._single:
+            u1 = [-(k1 * abs(s) + abs(ws[0] * psi[0]) + abs(ups)) / beta
+                  for k1, s, ws, psi, ups, beta in zip(self._K1_total, ss, weights, psis, upss, self._beta)]
+        else:
+            u1 = [-(k1 * abs(s) + abs(_dot(ws, psi)) + abs(ups)) / beta
+                  for k1, s, ws, psi, ups, beta in zip(self._K1_total, ss, weights, psis, upss, self._beta)]
+        norm2 = 0.0
+        for u in u1:
             norm2 += u * u
-        rho = (self._gamma1 + self._gamma2 * math.sqrt(norm2)) / self._rho_denominator
-        ss = [sig[1] for sig in signals]
-        s2 = ss[0] * ss[0]
-        for s in ss[1:]:
+        s2 = 0.0
+        for s in ss:
             s2 += s * s
+        rho = (self._gamma1 + self._gamma2 * math.sqrt(norm2)) / self._rho_denominator
         ns = math.sqrt(s2)
         eps_s = self._eps_s
         denominator = eps_s if ns <= eps_s else ns
-        v = [sgn(s) * u - s / denominator * rho / beta for s, u, beta in zip(ss, u1, self._beta)]
-        return (*v, *(sig[0] for sig in signals), *ss, *(w for ws in weights for w in ws))
+        v = tuple([(1.0 if s > 0.0 else (-1.0 if s < 0.0 else 0.0)) * u - s / denominator * rho / beta
+                   for s, u, beta in zip(ss, u1, self._beta)])
+        if self._single:
+            return v + es + ss + tuple([ws[0] for ws in weights])
+        return v + es + ss + tuple([w for ws in weights for w in ws])
 
     def update(self, x, step):
         alpha = self._alpha
-        self.weights = [[w + step * (omega * p * alpha * s) for w, omega, p in zip(ws, omegas, psi)]
-                        for (_, s, psi, _), ws, omegas in zip(self._signals(x), self.weights, self._Omega)]
+        _, ss, psis, _ = self._signals(x)
+        if self._single:
+            self.weights = [[ws[0] + step * (omegas[0] * psi[0] * alpha * s)]
+                            for s, psi, ws, omegas in zip(ss, psis, self.weights, self._Omega)]
+        else:
+            self.weights = [[w + step * (omega * p * alpha * s) for w, omega, p in zip(ws, omegas, psi)]
+                            for s, psi, ws, omegas in zip(ss, psis, self.weights, self._Omega)]
         self.steps += 1
 
     def get_state(self):
@@ -465,6 +466,67 @@ class GeneralAdaptiveLaw(SampledDataLaw):
     def set_state(self, state):
         self.steps = state["steps"]
         self.weights = [[float(w) for w in ws] for ws in state["W"]]
+
+
+def _dot(ws, psi):
+    """``Ŵᵀ·Ψ`` summed in order (no compensated sum: the same rounding on every Python)."""
+    acc = ws[0] * psi[0]
+    for j in range(1, len(psi)):
+        acc += ws[j] * psi[j]
+    return acc
+
+
+def _channel_signals(ys, yds, lambdas, phis, phids, bounds, scale, eps_Y2):
+    """``channel(x, squares) -> (e_i, s_i, Ψ_i, Υ_i)`` for one channel, unrolled for n = 2 and one
+    bound; ``bounds`` are indices into ``squares``, the values ϱ² of the point.
+
+    The arithmetic is the same in every variant: ``s = e^(n−1) + Σ_k λ_k e^(n−1−k)``,
+    ``ν = −yd^(n) + Σ_k λ_k e^(n−k)``, ``Ψ_j = Φ_j ν + ½ Φ̇_j s``, ``R = Σ ϱ²``.
+    """
+    if len(ys) == 2 and len(bounds) <= 1:
+        (a0, a1), (b0, b1, b2), (lam,) = ys, yds, lambdas
+        pairs = tuple(zip(phis, phids))
+        bound = bounds[0] if bounds else None
+        if len(pairs) == 1:
+            ((phi, phid),) = pairs
+
+            def channel(x, squares):
+                e0 = x[a0] - x[b0]
+                e1 = x[a1] - x[b1]
+                s = e1 + lam * e0
+                nu = -x[b2] + lam * e1
+                r = 0.0 if bound is None else 0.0 + squares[bound]
+                return e0, s, (phi(x) * nu + 0.5 * phid(x) * s,), r / scale * s / (s * s + eps_Y2)
+
+            return channel
+
+        def channel(x, squares):
+            e0 = x[a0] - x[b0]
+            e1 = x[a1] - x[b1]
+            s = e1 + lam * e0
+            nu = -x[b2] + lam * e1
+            r = 0.0 if bound is None else 0.0 + squares[bound]
+            return e0, s, tuple(phi(x) * nu + 0.5 * phid(x) * s for phi, phid in pairs), r / scale * s / (s * s + eps_Y2)
+
+        return channel
+
+    top = len(ys) - 1
+    steps = tuple(enumerate(lambdas, start=1))
+
+    def channel(x, squares):
+        e = [x[a] - x[b] for a, b in zip(ys, yds)]
+        s = e[top]
+        nu = -x[yds[-1]]
+        for k, lk in steps:
+            s += lk * e[top - k]
+            nu += lk * e[top + 1 - k]
+        r = 0.0
+        for bound in bounds:
+            r += squares[bound]
+        return e[0], s, tuple(phi(x) * nu + 0.5 * phid(x) * s for phi, phid in zip(phis, phids)), \
+            r / scale * s / (s * s + eps_Y2)
+
+    return channel
 
 
 # -- controller B, general -----------------------------------------------------------------------
