@@ -13,7 +13,7 @@ from pathlib import Path
 
 from matplotlib.figure import Figure
 
-__all__ = ["FIGURES", "plot_run", "plot_overlay"]
+__all__ = ["FIGURES", "plot_run", "plot_overlay", "plot_channels"]
 
 FIGURES = {
     "tracking_error": ("e{i}", "tracking error $e_{i}$ [rad]"),
@@ -122,3 +122,25 @@ def plot_run(result, out_dir, label: str = "", controller: str | None = None) ->
     if path is not None:
         written.append(path)
     return written
+
+
+def plot_channels(results: dict, path, channels: int, variable: str = "e", ylabel: str = "tracking error $e_{i}$",
+                  title: str = "", controller: str = "controller") -> Path:
+    """``controller.<variable><i>`` of every run overlaid, one panel per channel (m channels).
+
+    For the shaped FMUs of any number of channels (docs/OWN_PLANT.md); units are the plant's.
+    """
+    fig = Figure(figsize=(8, 1.9 * channels + 1.2), layout="constrained")
+    axes = fig.subplots(channels, 1, sharex=True, squeeze=False)[:, 0]
+    for label, result in results.items():
+        for i, ax in enumerate(axes, start=1):
+            ax.plot(result.time, result[f"{controller}.{variable}{i}"], label=label, linewidth=0.9)
+    for i, ax in enumerate(axes, start=1):
+        ax.set_ylabel(ylabel.format(i=i))
+        ax.grid(True, alpha=0.3)
+        ax.set_title(f"channel {i}", fontsize=9, loc="left")
+    axes[0].legend(loc="upper right", fontsize=8)
+    axes[-1].set_xlabel("time [s]")
+    if title:
+        fig.suptitle(title)
+    return _save(fig, Path(path))
