@@ -394,12 +394,15 @@ class GeneralAdaptiveLaw(SampledDataLaw):
                              tuple(params.lambdas[i]), tuple(phi.at for phi in params.compiled[i][0]),
                              tuple(d.at for d in params.compiled[i][1]),
                              tuple(texts.index(b.text) for b in params.compiled[i][2]),
-                             2.0 * (1.0 - params.tau_bar) * params.alpha, params.eps_Y * params.eps_Y)
+                             2.0 * (1.0 - params.tau_bar) * params.alpha, params.eps_Y * params.eps_Y,
+                             all(l == 1 for l in shape.lengths))
             for i in range(m))
         self._single = all(l == 1 for l in shape.lengths)
+        self._lengths = tuple(shape.lengths)
         self._K1_total = tuple(k1 + 0.5 * m * params.alpha for k1 in params.K1)
         self._beta = tuple(params.beta)
         self._Omega = tuple(tuple(params.Omega[i]) for i in range(m))
+        self._Omega1 = tuple(o[0] for o in self._Omega)
         self._rho_denominator = params.rho_denominator
         self._scale = 2.0 * (1.0 - params.tau_bar) * params.alpha
         self._eps_Y2 = params.eps_Y * params.eps_Y
@@ -426,13 +429,12 @@ class GeneralAdaptiveLaw(SampledDataLaw):
 
     def output(self, x):
         es, ss, psis, upss = self._signals(x)
-        weights = self.weights
-        if self._single:
-            u1 = [-(k1 * abs(s) + abs(ws[0] * psi[0]) + abs(ups)) / beta
-                  for k1, s, ws, psi, ups, beta in zip(self._K1_total, ss, weights, psis, upss, self._beta)]
+        if self._single:   # psis are the scalars Ψ_i, weights one per channel
+            u1 = [-(k1 * abs(s) + abs(w * psi) + abs(ups)) / beta
+                  for k1, s, w, psi, ups, beta in zip(self._K1_total, ss, self._w, psis, upss, self._beta)]
         else:
             u1 = [-(k1 * abs(s) + abs(_dot(ws, psi)) + abs(ups)) / beta
-                  for k1, s, ws, psi, ups, beta in zip(self._K1_total, ss, weights, psis, upss, self._beta)]
+                  for k1, s, ws, psi, ups, beta in zip(self._K1_total, ss, self.weights, psis, upss, self._beta)]
         norm2 = 0.0
         for u in u1:
             norm2 += u * u
@@ -445,20 +447,30 @@ class GeneralAdaptiveLaw(SampledDataLaw):
         denominator = eps_s if ns <= eps_s else ns
         v = tuple([(1.0 if s > 0.0 else (-1.0 if s < 0.0 else 0.0)) * u - s / denominator * rho / beta
                    for s, u, beta in zip(ss, u1, self._beta)])
-        if self._single:
-            return v + es + ss + tuple([ws[0] for ws in weights])
-        return v + es + ss + tuple([w for ws in weights for w in ws])
+        return v + es + ss + tuple(self._w)
 
     def update(self, x, step):
         alpha = self._alpha
         _, ss, psis, _ = self._signals(x)
         if self._single:
-            self.weights = [[ws[0] + step * (omegas[0] * psi[0] * alpha * s)]
-                            for s, psi, ws, omegas in zip(ss, psis, self.weights, self._Omega)]
+            self._w = [w + step * (omega * psi * alpha * s) for s, psi, w, omega in zip(ss, psis, self._w, self._Omega1)]
         else:
             self.weights = [[w + step * (omega * p * alpha * s) for w, omega, p in zip(ws, omegas, psi)]
                             for s, psi, ws, omegas in zip(ss, psis, self.weights, self._Omega)]
         self.steps += 1
+
+    @property
+    def weights(self):
+        """The weights Ŵ_i of each channel (lists)."""
+        w, out, k = self._w, [], 0
+        for l in self._lengths:
+            out.append(w[k:k + l])
+            k += l
+        return out
+
+    @weights.setter
+    def weights(self, value):
+        self._w = [float(w) for ws in value for w in ws]
 
     def get_state(self):
         return {"steps": self.steps, "W": [list(ws) for ws in self.weights]}
@@ -476,9 +488,10 @@ def _dot(ws, psi):
     return acc
 
 
-def _channel_signals(ys, yds, lambdas, phis, phids, bounds, scale, eps_Y2):
+def _channel_signals(ys, yds, lambdas, phis, phids, bounds, scale, eps_Y2, scalar):
     """``channel(x, squares) -> (e_i, s_i, Ψ_i, Υ_i)`` for one channel, unrolled for n = 2 and one
-    bound; ``bounds`` are indices into ``squares``, the values ϱ² of the point.
+    bound; ``bounds`` are indices into ``squares``, the values ϱ² of the point. Ψ_i is a float
+    when every channel's regressor has one component (``scalar``), else a tuple.
 
     The arithmetic is the same in every variant: ``s = e^(n−1) + Σ_k λ_k e^(n−1−k)``,
     ``ν = −yd^(n) + Σ_k λ_k e^(n−k)``, ``Ψ_j = Φ_j ν + ½ Φ̇_j s``, ``R = Σ ϱ²``.
@@ -487,7 +500,7 @@ def _channel_signals(ys, yds, lambdas, phis, phids, bounds, scale, eps_Y2):
         (a0, a1), (b0, b1, b2), (lam,) = ys, yds, lambdas
         pairs = tuple(zip(phis, phids))
         bound = bounds[0] if bounds else None
-        if len(pairs) == 1:
+        if scalar:
             ((phi, phid),) = pairs
 
             def channel(x, squares):
@@ -496,7 +509,7 @@ def _channel_signals(ys, yds, lambdas, phis, phids, bounds, scale, eps_Y2):
                 s = e1 + lam * e0
                 nu = -x[b2] + lam * e1
                 r = 0.0 if bound is None else 0.0 + squares[bound]
-                return e0, s, (phi(x) * nu + 0.5 * phid(x) * s,), r / scale * s / (s * s + eps_Y2)
+                return e0, s, phi(x) * nu + 0.5 * phid(x) * s, r / scale * s / (s * s + eps_Y2)
 
             return channel
 
@@ -523,8 +536,8 @@ def _channel_signals(ys, yds, lambdas, phis, phids, bounds, scale, eps_Y2):
         r = 0.0
         for bound in bounds:
             r += squares[bound]
-        return e[0], s, tuple(phi(x) * nu + 0.5 * phid(x) * s for phi, phid in zip(phis, phids)), \
-            r / scale * s / (s * s + eps_Y2)
+        psi = tuple(phi(x) * nu + 0.5 * phid(x) * s for phi, phid in zip(phis, phids))
+        return e[0], s, (psi[0] if scalar else psi), r / scale * s / (s * s + eps_Y2)
 
     return channel
 
