@@ -163,11 +163,20 @@ def test_shaped_controller_interface(three_channel_controller):
     assert len(deps["v1"]) == 15
 
 
-def test_shaped_controller_state_is_bit_exact(three_channel_controller):
-    inst = Instance(three_channel_controller)
+@pytest.fixture(scope="module")
+def three_channel_plant(built_fmus):
+    return resolve_shaped_fmu({"shape": "plant", "channels": 3, "order": 2}, next(iter(built_fmus.values())).parent)
+
+
+@pytest.mark.parametrize("which", ["controller", "plant"])
+def test_shaped_fmu_state_is_bit_exact(three_channel_controller, three_channel_plant, which):
+    inst = Instance(three_channel_controller if which == "controller" else three_channel_plant)
     fmu, vr = inst.fmu, inst.vr
     fmu.setupExperiment(startTime=0.0)
     fmu.enterInitializationMode()
+    if which == "plant":   # delayed F: the history is part of the state
+        fmu.setString([vr["F1"], vr["tau1"], vr["tau2"]], ["-y1_del - y2_d1_del", "0.02*(1 + sin(t))", "0.03"])
+        fmu.setReal([vr["tau1_max"], vr["tau2_max"]], [0.04, 0.03])
     fmu.exitInitializationMode()
     inputs = [v.valueReference for v in inst.md.modelVariables if v.causality == "input"]
     outputs = [v.valueReference for v in inst.md.modelVariables if v.causality == "output"]
@@ -188,7 +197,7 @@ def test_shaped_controller_state_is_bit_exact(three_channel_controller):
     assert steps(50, 100) == first
     fmu.setFMUstate(fmu.deSerializeFMUstate(data))
     assert steps(50, 100) == first
-    assert vr["W_hat1_2"] in outputs
+    assert first[-1] != first[0]
     fmu.terminate()
     fmu.freeInstance()
 
