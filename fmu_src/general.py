@@ -411,7 +411,14 @@ class GeneralAdaptiveLaw(SampledDataLaw):
         self._key = None
         self._signals_cache = None
         self.general_params = params
+        if self.UNROLL and m == 2 and self._single:
+            self.output, self.update = self._output_two, self._update_two
+            self._c1, self._c2 = self._channels
         super().__init__(params)
+
+    UNROLL = True
+    """Use the kernels unrolled for two channels with one-component regressors (the paper's
+    shape) when they apply; the same operations in the same order as the generic ones."""
 
     def reset(self):
         super().reset()
@@ -457,6 +464,39 @@ class GeneralAdaptiveLaw(SampledDataLaw):
         else:
             self.weights = [[w + step * (omega * p * alpha * s) for w, omega, p in zip(ws, omegas, psi)]
                             for s, psi, ws, omegas in zip(ss, psis, self.weights, self._Omega)]
+        self.steps += 1
+
+    def _signals_two(self, x):
+        key = tuple(x)
+        if key == self._key:
+            return self._signals_cache
+        squares = [bound(x) ** 2 for bound in self._bounds]
+        signals = self._c1(x, squares), self._c2(x, squares)
+        self._key, self._signals_cache = key, signals
+        return signals
+
+    def _output_two(self, x):
+        """:meth:`output` for m = 2, l = 1, unrolled: (0.0 + a) + b is a + b, so the sums agree."""
+        (e1, s1, psi1, ups1), (e2, s2, psi2, ups2) = self._signals_two(x)
+        w1, w2 = self._w
+        k1, k2 = self._K1_total
+        b1, b2 = self._beta
+        u1 = -(k1 * abs(s1) + abs(w1 * psi1) + abs(ups1)) / b1
+        u2 = -(k2 * abs(s2) + abs(w2 * psi2) + abs(ups2)) / b2
+        rho = (self._gamma1 + self._gamma2 * math.sqrt(u1 * u1 + u2 * u2)) / self._rho_denominator
+        ns = math.sqrt(s1 * s1 + s2 * s2)
+        eps_s = self._eps_s
+        denominator = eps_s if ns <= eps_s else ns
+        v1 = (1.0 if s1 > 0.0 else (-1.0 if s1 < 0.0 else 0.0)) * u1 - s1 / denominator * rho / b1
+        v2 = (1.0 if s2 > 0.0 else (-1.0 if s2 < 0.0 else 0.0)) * u2 - s2 / denominator * rho / b2
+        return v1, v2, e1, e2, s1, s2, w1, w2
+
+    def _update_two(self, x, step):
+        (_, s1, psi1, _), (_, s2, psi2, _) = self._signals_two(x)
+        w1, w2 = self._w
+        o1, o2 = self._Omega1
+        alpha = self._alpha
+        self._w = [w1 + step * (o1 * psi1 * alpha * s1), w2 + step * (o2 * psi2 * alpha * s2)]
         self.steps += 1
 
     @property

@@ -305,3 +305,22 @@ def grammar(draw, depth=0):
 def test_expressions_of_the_grammar_evaluate_to_their_value(case):
     text, value = case
     assert compile_expression(text, ("t", "v"))(0.4, -1.7) == value
+
+
+class Generic(GeneralAdaptiveLaw):
+    UNROLL = False
+
+
+@pytest.mark.parametrize("params", [AdaptiveParams().general(), AdaptiveParams(c_rho2=0.0, eps_s=3.0).general(),
+                                    GeneralAdaptiveParams(Shape(2, 2), regressor=("1", "cos(y1)"),
+                                                          bounds=(("0", "y1_d1*y2_d1"), ("y2", "0")))])
+def test_unrolled_two_channel_kernel_equals_the_generic_path(params):
+    rng = random.Random(5)
+    fast, generic = GeneralAdaptiveLaw(params), Generic(params)
+    assert fast.output == fast._output_two and generic.output != generic._output_two  # which kernel runs
+    for _ in range(300):
+        x = random_inputs(rng, 10)
+        assert fast.output(x) == generic.output(x)
+        fast.update(x, 1e-3)
+        generic.update(x, 1e-3)
+        assert fast.get_state() == generic.get_state()
