@@ -37,7 +37,7 @@ from dataclasses import dataclass, field
 
 from .errors import ParameterError, require, require_finite
 from .expressions import Expression, ExpressionError
-from .sampled import SampledDataLaw, sgn
+from .sampled import SampledDataLaw
 
 MAX_CHANNELS = 64
 """Most channels a shaped model may have [ours]."""
