@@ -44,7 +44,7 @@ from typing import Any, Iterable, Mapping, Sequence
 
 from .errors import AlgebraicLoopError, ScenarioError
 from .graph import gauss_seidel_order
-from .shapes import ShapeError, resolve_shaped_fmu
+from .shapes import ShapeError, check_shaped_parameters, resolve_shaped_fmu
 
 __all__ = [
     "BUILTIN_FMUS",
@@ -463,7 +463,7 @@ def _validate(ctx: _Context, path: Path, raw: dict, fmus: Mapping[str, Path]) ->
             raise ctx.error(f"{key}.name", f"component {name!r} is declared twice")
         key = f"component[{name}]"
         if isinstance(comp["fmu"], dict):
-            fmu, fmu_path = _shaped_fmu(ctx, f"{key}.fmu", comp["fmu"], fmus)
+            fmu, fmu_path = _shaped_fmu(ctx, key, comp["fmu"], comp.get("parameters", {}), fmus)
         else:
             fmu = _text(ctx, f"{key}.fmu", comp["fmu"])
             fmu_path = _resolve_fmu(ctx, f"{key}.fmu", fmu, path, fmus)
@@ -602,14 +602,21 @@ def _resolve_fmu(ctx: _Context, key: str, fmu: str, scenario: Path,
     return candidate
 
 
-def _shaped_fmu(ctx: _Context, key: str, table: dict, fmus: Mapping[str, Path]) -> tuple[str, Path]:
+def _shaped_fmu(ctx: _Context, key: str, table: dict, params, fmus: Mapping[str, Path]) -> tuple[str, Path]:
     """``fmu = {shape = "adaptive", channels = 3, order = 2, ...}``: the shaped FMU, built
-    once beside the other FMUs (see :mod:`orchestration.shapes`)."""
+    once beside the other FMUs, its parameters checked as it will check them (see
+    :mod:`orchestration.shapes`)."""
+    from fmu_src.errors import ParameterError
+
     directory = Path(next(iter(fmus.values()))).parent if fmus else DEFAULT_FMU_DIR
     try:
+        if isinstance(params, dict):
+            check_shaped_parameters(table, params)
         path = resolve_shaped_fmu(table, directory)
     except ShapeError as exc:
-        raise ctx.error(f"{key}.{exc.key}", str(exc).split(": ", 1)[-1]) from None
+        raise ctx.error(f"{key}.fmu.{exc.key}", str(exc).split(": ", 1)[-1]) from None
+    except ParameterError as exc:
+        raise ctx.error(f"{key}.parameters.{exc.name}", f"{exc.value!r} is out of range: allowed {exc.allowed}") from None
     return path.stem, path
 
 

@@ -204,3 +204,39 @@ def resolve_shaped_fmu(table, fmu_dir) -> Path:
     if not path.is_file():
         build_shaped_fmu(spec, directory)
     return path
+
+
+def check_shaped_parameters(table, values) -> None:
+    """Validate a shaped component's parameters at load time, as its FMU will at initialization.
+
+    Parameters
+    ----------
+    table : dict
+        The component's ``fmu = {shape = ...}`` table.
+    values : dict
+        Its parameters (file and ``--set``). Names the shape does not have, and values of the
+        wrong type, are left to the scenario's own checks.
+
+    Raises
+    ------
+    fmu_src.errors.ParameterError
+        Naming the parameter, for a value out of range or an expression that is refused.
+    """
+    from fmu_src.general import GeneralAdaptiveParams, GeneralPDParams, Shape
+    from fmu_src.general_plant import GeneralPlant, GeneralPlantParams, ShapedReferenceParams
+
+    spec = shape_from_table(table)
+    m, n = spec.channels, spec.order
+    try:
+        if spec.kind == "adaptive":
+            merged = {f"Phi{i}": text for i, text in enumerate(spec.regressor, start=1)}
+            merged.update(values)
+            GeneralAdaptiveParams.from_flat(Shape(m, n, spec.lengths), merged).validate()
+        elif spec.kind == "pd":
+            GeneralPDParams.from_flat(Shape(m, n), values).validate()
+        elif spec.kind == "plant":
+            GeneralPlant(GeneralPlantParams.from_flat(m, n, values))
+        else:
+            ShapedReferenceParams.from_flat(m, n, values).validate()
+    except (KeyError, TypeError):
+        return

@@ -280,3 +280,20 @@ def test_cli_hostile_deadzone_expressions_are_one_line_errors(built_fmus, tmp_pa
                str(next(iter(built_fmus.values())).parent), "--out", str(tmp_path / "out"), "--no-plots", "--stop", "0.01")
     assert done.returncode == 2 and len(done.stderr.strip().splitlines()) == 1, done.stderr
     assert "g1r" in done.stderr and "Traceback" not in done.stderr
+
+
+@pytest.mark.parametrize("setting, key", [
+    ("controller.lambda1_1=-1", "component[controller].parameters.lambda1_1"),
+    ("controller.Phi1='cos(y1_d1); 1'", "component[controller].parameters.Phi1"),
+    ("controller.Phi1='1'", "component[controller].parameters.Phi1"),
+    ("controller.rho2_2='y3'", "component[controller].parameters.rho2_2"),
+    ("plant.tau1='min()'", "component[plant].parameters.tau1"),
+    ("plant.B1_2='5'", "component[plant].parameters.B1_1"),
+])
+def test_shaped_parameters_are_checked_at_load_time(built_fmus, setting, key):
+    from orchestration.errors import ScenarioError
+
+    with pytest.raises(ScenarioError) as info:
+        load_scenario("three-axes", [setting], fmus=built_fmus)
+    assert info.value.key == key and "\n" not in str(info.value)
+    assert info.value.source == "--set" or "positive definite" in str(info.value)   # B as a whole
