@@ -324,3 +324,13 @@ def test_unrolled_two_channel_kernel_equals_the_generic_path(params):
         fast.update(x, 1e-3)
         generic.update(x, 1e-3)
         assert fast.get_state() == generic.get_state()
+
+
+def test_generic_plant_external_delays_read_the_held_inputs():
+    plant = GeneralPlant(GeneralPlantParams.from_flat(2, 2, {"F1": "-y1_del", "F2": "y2_d1_del", "delay_source": "external"}))
+    for _ in range(100):
+        plant.do_step(1e-2, (0.0, 0.0), delayed=(0.5, 0.0, 0.0, 0.25))   # y1_del = 0.5, y2_d1_del = 0.25
+    y1, y2, y1d, y2d = plant.state
+    assert y1 == pytest.approx(-0.25, rel=1e-12) and y2d == pytest.approx(0.25, rel=1e-12)
+    with pytest.raises(ValueError, match="external"):
+        GeneralPlant(GeneralPlantParams.from_flat(2, 2, {"delay_source": "external"})).do_step(1e-2, (0.0, 0.0))
