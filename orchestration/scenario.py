@@ -393,8 +393,8 @@ def _swap_controller(ctx: _Context, raw: dict, controller: str) -> None:
         raise ScenarioError("--controller", "", f"unknown controller {controller!r}; "
                             f"allowed: {', '.join(CONTROLLERS)}")
     ids = set(CONTROLLERS.values())
-    found = [c for c in raw["component"] if isinstance(c, dict) and
-             (c.get("fmu") in ids or Path(str(c.get("fmu", ""))).stem in ids)]
+    found = [c for c in raw["component"] if isinstance(c, dict) and isinstance(c.get("fmu"), str) and
+             (c.get("fmu") in ids or Path(c.get("fmu", "")).stem in ids)]
     if len(found) != 1:
         raise ScenarioError("--controller", "", f"{ctx.source} has {len(found)} controller "
                             "components; --controller needs exactly one")

@@ -297,3 +297,29 @@ def test_shaped_parameters_are_checked_at_load_time(built_fmus, setting, key):
         load_scenario("three-axes", [setting], fmus=built_fmus)
     assert info.value.key == key and "\n" not in str(info.value)
     assert info.value.source == "--set" or "positive definite" in str(info.value)   # B as a whole
+
+
+@pytest.mark.parametrize("table, key", [
+    ('{shape = "robot", channels = 2, order = 2}', "component[c].fmu.kind"),
+    ('{shape = "adaptive", channels = "3", order = 2}', "component[c].fmu.channels"),
+    ('{shape = "adaptive", channels = 2, order = 1}', "component[c].fmu.order"),
+    ('{shape = "adaptive", channels = 2}', "component[c].fmu.order"),
+    ('{shape = "pd", channels = 2, order = 2, regressor = ["1", "1"]}', "component[c].fmu.regressor"),
+    ('{shape = "adaptive", channels = 2, order = 2, regressor = "1"}', "component[c].fmu.regressor"),
+    ('{shape = "adaptive", channels = 2, order = 2, regressor = ["1", "y1_d1"]}', "component[c].fmu.regressor"),
+    ('{shape = "adaptive", channels = 2, order = 2, colour = 1}', "component[c].fmu.colour"),
+])
+def test_bad_shape_tables_are_scenario_errors(built_fmus, tmp_path, table, key):
+    from orchestration.errors import ScenarioError
+
+    path = tmp_path / "s.toml"
+    path.write_text(f'[simulation]\nstop = 0.01\nstep = 1e-3\n[[component]]\nname = "c"\nfmu = {table}\n')
+    with pytest.raises(ScenarioError) as info:
+        load_scenario(path, fmus=built_fmus)
+    assert info.value.key == key, str(info.value)
+
+
+def test_cli_controller_swap_refuses_shaped_scenarios(built_fmus, tmp_path):
+    done = cli("run", "chain3", "--controller", "pd", "--fmus", str(next(iter(built_fmus.values())).parent),
+               "--out", str(tmp_path / "out"), "--no-plots")
+    assert done.returncode == 2 and "--controller" in done.stderr and "Traceback" not in done.stderr
