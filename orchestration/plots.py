@@ -40,7 +40,7 @@ __all__ = [
     "FIGURES", "check_formats", "save_figure", "run_colors", "pretty_label",
     "plot_errors", "plot_controls", "plot_weights", "plot_sliding", "plot_tracking",
     "plot_overlay", "plot_run", "plot_deadzone", "plot_delays", "loop_nonlinearities",
-    "plot_sweep_metrics", "plot_mc_distribution", "plot_mc_against", "plot_mc_success",
+    "plot_sweep_metrics", "plot_mc_distribution", "plot_mc_against", "plot_mc_success", "plot_channels",
 ]
 
 JOINTS = (1, 2)
@@ -643,4 +643,27 @@ def plot_mc_success(table, path, formats=style.DEFAULT_FORMATS, title: str = "")
     ax.set_ylim(0, 110)
     ax.set_ylabel("runs that finished [%]", fontsize=style.FONT_SIZE)
     _legend(fig, axes, title)
+    return save_figure(fig, path, formats)
+
+
+def plot_channels(results: dict, path, channels: int, variable: str = "e", ylabel: str = "tracking error $e_{i}$",
+                  title: str = "", controller: str = "controller",
+                  formats: Sequence[str] = style.DEFAULT_FORMATS) -> list[Path]:
+    """``controller.<variable><i>`` of every run overlaid, one panel per channel (m channels).
+
+    For the shaped FMUs of any number of channels (docs/OWN_PLANT.md); units are the plant's.
+    """
+    fig = Figure(figsize=(8, 1.9 * channels + 1.2), layout="constrained")
+    axes = fig.subplots(channels, 1, sharex=True, squeeze=False)[:, 0]
+    for label, result in results.items():
+        for i, ax in enumerate(axes, start=1):
+            ax.plot(result.time, result[f"{controller}.{variable}{i}"], label=label, linewidth=0.9)
+    for i, ax in enumerate(axes, start=1):
+        ax.set_ylabel(ylabel.format(i=i))
+        ax.grid(True, alpha=0.3)
+        ax.set_title(f"channel {i}", fontsize=9, loc="left")
+    axes[0].legend(loc="upper right", fontsize=8)
+    axes[-1].set_xlabel("time [s]")
+    if title:
+        fig.suptitle(title)
     return save_figure(fig, path, formats)

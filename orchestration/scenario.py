@@ -44,6 +44,7 @@ from typing import Any, Iterable, Mapping, Sequence
 
 from .errors import AlgebraicLoopError, ScenarioError
 from .graph import gauss_seidel_order
+from .shapes import ShapeError, check_shaped_parameters, resolve_shaped_fmu
 
 __all__ = [
     "BUILTIN_FMUS",
@@ -396,8 +397,8 @@ def _swap_controller(ctx: _Context, raw: dict, controller: str) -> None:
         raise ScenarioError("--controller", "", f"unknown controller {controller!r}; "
                             f"allowed: {', '.join(CONTROLLERS)}")
     ids = set(CONTROLLERS.values())
-    found = [c for c in raw["component"] if isinstance(c, dict) and
-             (c.get("fmu") in ids or Path(str(c.get("fmu", ""))).stem in ids)]
+    found = [c for c in raw["component"] if isinstance(c, dict) and isinstance(c.get("fmu"), str) and
+             (c.get("fmu") in ids or Path(c.get("fmu", "")).stem in ids)]
     if len(found) != 1:
         raise ScenarioError("--controller", "", f"{ctx.source} has {len(found)} controller "
                             "components; --controller needs exactly one")
@@ -465,8 +466,11 @@ def _validate(ctx: _Context, path: Path, raw: dict, fmus: Mapping[str, Path]) ->
         if name in mds:
             raise ctx.error(f"{key}.name", f"component {name!r} is declared twice")
         key = f"component[{name}]"
-        fmu = _text(ctx, f"{key}.fmu", comp["fmu"])
-        fmu_path = _resolve_fmu(ctx, f"{key}.fmu", fmu, path, fmus)
+        if isinstance(comp["fmu"], dict):
+            fmu, fmu_path = _shaped_fmu(ctx, key, comp["fmu"], comp.get("parameters", {}), fmus)
+        else:
+            fmu = _text(ctx, f"{key}.fmu", comp["fmu"])
+            fmu_path = _resolve_fmu(ctx, f"{key}.fmu", fmu, path, fmus)
         try:
             md = model_description(fmu_path)
         except Exception as exc:
@@ -600,6 +604,24 @@ def _resolve_fmu(ctx: _Context, key: str, fmu: str, scenario: Path,
     if not candidate.is_file():
         raise ctx.error(key, f"no such FMU file: {candidate}")
     return candidate
+
+
+def _shaped_fmu(ctx: _Context, key: str, table: dict, params, fmus: Mapping[str, Path]) -> tuple[str, Path]:
+    """``fmu = {shape = "adaptive", channels = 3, order = 2, ...}``: the shaped FMU, built
+    once beside the other FMUs, its parameters checked as it will check them (see
+    :mod:`orchestration.shapes`)."""
+    from fmu_src.errors import ParameterError
+
+    directory = Path(next(iter(fmus.values()))).parent if fmus else DEFAULT_FMU_DIR
+    try:
+        if isinstance(params, dict):
+            check_shaped_parameters(table, params)
+        path = resolve_shaped_fmu(table, directory)
+    except ShapeError as exc:
+        raise ctx.error(f"{key}.fmu.{exc.key}", str(exc).split(": ", 1)[-1]) from None
+    except ParameterError as exc:
+        raise ctx.error(f"{key}.parameters.{exc.name}", f"{exc.value!r} is out of range: allowed {exc.allowed}") from None
+    return path.stem, path
 
 
 def _check_expression(ctx: _Context, key: str, text: str, variables) -> None:
