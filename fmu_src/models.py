@@ -17,6 +17,7 @@ from .controllers import AdaptiveLaw, AdaptiveParams, NeuralLaw, NeuralParams, P
 from .deadzone import DeadZone
 from .plant import ManipulatorParams
 from .reference import Reference
+from .transport_delay import TransportDelayParams
 
 __all__ = ["Model", "MODELS", "CATALOG", "PARAMETERS", "CONTROLLERS", "parameters_of"]
 
@@ -58,6 +59,7 @@ MODELS = (
     Model("NeuralController", "controller_fmu/adcosim_neural.py", NeuralParams, NeuralLaw,
           "neural", "adaptive neural (C)"),
     Model("Reference", "controller_fmu/adcosim_reference.py", Reference),
+    Model("TransportDelay", "plant_fmu/adcosim_transport_delay.py", TransportDelayParams),
 )
 """Every adcosim FMU, in build order."""
 

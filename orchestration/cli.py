@@ -9,6 +9,8 @@ never a traceback.
 from __future__ import annotations
 
 import argparse
+import contextlib
+import io
 import sys
 import time
 from pathlib import Path
@@ -21,6 +23,7 @@ from .errors import ScenarioError, SimulationError
 from .master import ALGORITHMS
 from .model_description import feedthrough_of, model_description, variables
 from .schema import Override
+from .shapes import KINDS
 
 EXIT_OK, EXIT_FAILURE, EXIT_USAGE = 0, 1, 2
 DEFAULT_FMU_DIR = "build/fmus"
@@ -29,10 +32,13 @@ DEFAULT_FMU_DIR = "build/fmus"
 class ProgressBar:
     """A one-line progress bar on stderr, drawn only when stderr is a terminal."""
 
+    quiet = False
+    """Set by ``--quiet``: no bar at all."""
+
     def __init__(self, stream=None, width=30):
         self.stream = stream or sys.stderr
         self.width = width
-        self.enabled = self.stream.isatty()
+        self.enabled = self.stream.isatty() and not self.quiet
 
     def __call__(self, label):
         """A progress callback ``(k, n)`` for the run called ``label`` (None when disabled)."""
@@ -64,6 +70,19 @@ def _scenario_arguments(p, sets_help="override a parameter, e.g. plant.m1=6 (rep
     p.add_argument("--no-plots", dest="plot", action="store_false", help="write results and metrics only")
 
 
+def _shape_arguments(p):
+    what = p.add_mutually_exclusive_group()
+    what.add_argument("--controller", choices=tuple(k for k in KINDS if k not in ("plant", "reference")),
+                      help="a controller of the given shape")
+    what.add_argument("--plant", action="store_true", help="a delayed plant of the class, B, F, D, tau as expressions")
+    what.add_argument("--reference", action="store_true", help="a sinusoidal reference with N derivatives")
+    p.add_argument("--channels", type=int, metavar="M", help="number of channels m (with a shape)")
+    p.add_argument("--order", type=int, metavar="N", help="order n >= 2 (with a shape)")
+    p.add_argument("--regressor", action="append", default=[], metavar="EXPR[;EXPR...]",
+                   help="controller A: the regressor of one channel (repeat once per channel, in order); "
+                        "expressions of y1.., y1_d1.. up to derivative N-2, separated by ';' (default: 1)")
+
+
 def _simulation_overrides(args):
     """The ``--set`` overrides, then ``--stop``/``--step``/``--master`` (each blamed on its option)."""
     sets = list(args.sets)
@@ -83,10 +102,12 @@ def build_parser() -> argparse.ArgumentParser:
                     "through FMI 2.0 (pythonfmu FMUs, fmpy master).")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND", required=True)
 
-    p = sub.add_parser("build", help="build and validate the adcosim FMUs",
+    p = sub.add_parser("build", help="build and validate the adcosim FMUs, or one FMU of a given shape",
                        description=f"Build {', '.join(m.identifier for m in MODELS)} with pythonfmu and "
-                                   "validate them with fmpy.")
+                                   "validate them with fmpy. With --controller, --plant or --reference: "
+                                   "build one FMU for M channels of order N instead (docs/OWN_PLANT.md).")
     p.add_argument("--out", default=DEFAULT_FMU_DIR, metavar="DIR", help=f"output directory (default: {DEFAULT_FMU_DIR})")
+    _shape_arguments(p)
     p.set_defaults(func=cmd_build)
 
     p = sub.add_parser("run", help="co-simulate one scenario",
@@ -128,6 +149,14 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--fmus", default=DEFAULT_FMU_DIR, metavar="DIR", help=f"FMU directory (default: {DEFAULT_FMU_DIR})")
     p.set_defaults(func=cmd_reproduce)
 
+    _inspection_commands(sub)
+    _export_command(sub)
+    _output_options(parser, sub)
+    return parser
+
+
+def _inspection_commands(sub) -> None:
+    """``info``, ``scenarios`` and ``host-env``."""
     p = sub.add_parser("info", help="describe an FMU: variables, parameters, capabilities",
                        description="Print an FMU's variables (causality, type, unit, start, description), "
                                    "its parameters and its co-simulation capabilities.")
@@ -137,7 +166,84 @@ def build_parser() -> argparse.ArgumentParser:
 
     p = sub.add_parser("scenarios", help="list the built-in scenarios")
     p.set_defaults(func=cmd_scenarios)
-    return parser
+
+    p = sub.add_parser("host-env", help="what a non-Python FMI host needs to run an FMU, checked here",
+                       description="Print what a C host (Simulink, Dymola, FMI Library, libcosim) needs to run "
+                                   "the FMU: nothing, or the exact environment lines; checks the Python version, "
+                                   "libpython and glibc on this machine. Exit 0 if it can run, 1 if not.")
+    p.add_argument("fmu", help="path to an .fmu built by adcosim")
+    p.set_defaults(func=cmd_host_env)
+
+
+
+def _export_command(sub) -> None:
+    """``export``: SSP 1.0 and OSP."""
+    p = sub.add_parser("export", help="write a scenario as an SSP 1.0 archive and/or an OSP system structure",
+                       description="Export a scenario for other FMI tools: every connection element becomes an FMU "
+                                   "(DeadZone, TransportDelay) or an ssc:LinearTransformation (gain); libcosim runs "
+                                   "both outputs as they are. 'adcosim run FILE.ssp' runs the archive again.")
+    p.add_argument("scenario", help="built-in scenario name or a TOML file")
+    p.add_argument("--set", dest="sets", action="append", default=[], metavar="INSTANCE.PARAM=VALUE",
+                   help="override a parameter, e.g. plant.m1=6 (repeatable)")
+    p.add_argument("--stop", type=float, help="stop time [s]")
+    p.add_argument("--step", type=float, help="communication step H [s]")
+    p.add_argument("--master", choices=tuple(ALGORITHMS), help="coupling algorithm recorded for adcosim")
+    p.add_argument("--fmus", default=DEFAULT_FMU_DIR, metavar="DIR",
+                   help=f"directory of the built FMUs, built there if missing or stale (default: {DEFAULT_FMU_DIR})")
+    p.add_argument("--ssp", metavar="FILE.ssp", help="write an SSP 1.0 archive")
+    p.add_argument("--osp", metavar="DIR", help="write OspSystemStructure.xml and the FMUs into DIR")
+    p.set_defaults(func=cmd_export)
+
+
+def cmd_export(args) -> int:
+    from .ssp import export_main
+
+    return export_main(args, _simulation_overrides(args))
+
+
+def _format_list(text: str) -> list[str]:
+    from .style import FORMATS
+
+    formats = [f.strip().lower() for f in text.split(",") if f.strip()]
+    unknown = [f for f in formats if f not in FORMATS]
+    if unknown or not formats:
+        raise argparse.ArgumentTypeError(f"unknown format {','.join(unknown) or text!r}; allowed: {', '.join(FORMATS)}")
+    return formats
+
+
+def _output_options(parser, sub) -> None:
+    """``--version`` and, on the main parser and every subcommand, ``--quiet``, ``--verbose``,
+    ``--fmu-log``; ``--format`` on the commands that draw."""
+    from .provenance import version_string
+
+    parser.add_argument("--version", action="version", version=version_string())
+    for p, default in [(parser, None)] + [(p, argparse.SUPPRESS) for p in sub.choices.values()]:
+        group = p.add_argument_group("output")
+        loud = group.add_mutually_exclusive_group()
+        loud.add_argument("--quiet", "-q", action="store_true", default=default or False,
+                          help="print errors only (no progress, no metrics)")
+        loud.add_argument("--verbose", "-v", action="store_true", default=default or False,
+                          help="also print every FMU log message (stderr) and every file written")
+        group.add_argument("--fmu-log", metavar="FILE", default=default,
+                           help="write every FMU log message (time, instance, status, category, message) "
+                                "to FILE, tab-separated")
+    for name in ("run", "compare", "sweep", "reproduce"):
+        sub.choices[name].add_argument(
+            "--format", dest="formats", action="extend", type=_format_list, metavar="png|svg|pdf",
+            help="figure format(s): repeat or separate by commas, e.g. --format png,pdf (default: png)")
+
+
+def _plot(args):
+    """What the studies' ``plot`` argument gets: False, or the figure formats."""
+    if not getattr(args, "plot", True):
+        return False
+    return tuple(dict.fromkeys(args.formats)) if getattr(args, "formats", None) else True
+
+
+def _print_files(args, files) -> None:
+    if getattr(args, "verbose", False):
+        for path in files:
+            print(f"  {path}")
 
 
 # -- subcommands: each a plain function of the parsed arguments, returning an exit code ----
@@ -145,8 +251,31 @@ def build_parser() -> argparse.ArgumentParser:
 def cmd_build(args) -> int:
     from .build import build_fmus
 
+    kind = args.controller or ("plant" if args.plant else "reference" if args.reference else None)
+    if kind is not None:
+        return _build_shaped(kind, args)
+    for option in ("channels", "order"):
+        if getattr(args, option) is not None:
+            raise ScenarioError(f"--{option}", "", "needs --controller, --plant or --reference")
+    if args.regressor:
+        raise ScenarioError("--regressor", "", "needs --controller adaptive")
     for name, path in build_fmus(args.out).items():
         print(f"{name}: {path}")
+    return EXIT_OK
+
+
+def _build_shaped(kind, args) -> int:
+    from .shapes import ShapeError, ShapeSpec, build_shaped_fmu
+
+    for option in ("channels", "order"):
+        if getattr(args, option) is None:
+            raise ScenarioError(f"--{option}", "", "required with --controller, --plant or --reference")
+    try:
+        spec = ShapeSpec(kind, args.channels, args.order, tuple(args.regressor)).validate()
+    except ShapeError as exc:
+        raise ScenarioError(f"--{exc.key}", "", str(exc).split(": ", 1)[-1]) from None
+    path = build_shaped_fmu(spec, args.out)
+    print(f"{spec.model_identifier}: {path}")
     return EXIT_OK
 
 
@@ -164,8 +293,9 @@ def cmd_run(args) -> int:
     if out is None:
         out = Path("results") / (Path(scenario_path(args.scenario)).stem + (f"-{args.controller}" if args.controller else ""))
     run = run_one(args.scenario, controller=args.controller, overrides=_simulation_overrides(args), out_dir=out,
-                  fmu_dir=args.fmus, plot=args.plot, progress=ProgressBar(), host=args.host)
+                  fmu_dir=args.fmus, plot=_plot(args), progress=ProgressBar(), host=args.host)
     _print_metrics(run.label, run.result.metrics())
+    _print_files(args, run.files)
     print(f"wall time {run.result.wall_time:.2f} s; wrote {len(run.files)} files to {out}")
     return EXIT_OK
 
@@ -178,9 +308,10 @@ def cmd_compare(args) -> int:
     if unknown or not controllers:
         raise ScenarioError("--controllers", "", f"unknown controller(s) {unknown}; allowed: {', '.join(CONTROLLER_LABELS)}")
     runs, _ = compare(args.scenario, out_dir=args.out, controllers=controllers, overrides=_simulation_overrides(args),
-                      fmu_dir=args.fmus, plot=args.plot, progress=ProgressBar())
+                      fmu_dir=args.fmus, plot=_plot(args), progress=ProgressBar())
     for label, run in runs.items():
         _print_metrics(label, run.result.metrics())
+        _print_files(args, run.files)
     print(f"wrote {args.out}")
     return EXIT_OK
 
@@ -189,9 +320,10 @@ def cmd_sweep(args) -> int:
     from .studies import sweep
 
     runs, _ = sweep(args.scenario, settings=_simulation_overrides(args), out_dir=args.out, controller=args.controller,
-                    grid=args.grid, fmu_dir=args.fmus, plot=args.plot, progress=ProgressBar())
+                    grid=args.grid, fmu_dir=args.fmus, plot=_plot(args), progress=ProgressBar())
     for label, run in runs.items():
         _print_metrics(label, run.result.metrics())
+        _print_files(args, run.files)
     print(f"wrote {args.out}")
     return EXIT_OK
 
@@ -199,7 +331,8 @@ def cmd_sweep(args) -> int:
 def cmd_reproduce(args) -> int:
     from .studies import reproduce
 
-    report = reproduce(args.out, stop=args.stop, fmu_dir=args.fmus, crosscheck=args.crosscheck, progress=ProgressBar())
+    report = reproduce(args.out, stop=args.stop, fmu_dir=args.fmus, crosscheck=args.crosscheck, progress=ProgressBar(),
+                       plot=_plot(args))
     print(f"report: {report}")
     return EXIT_OK
 
@@ -269,12 +402,19 @@ def cmd_scenarios(args) -> int:
     return EXIT_OK
 
 
+def cmd_host_env(args) -> int:
+    from .hostenv import main_host_env
+
+    return main_host_env(args.fmu)
+
+
 def main(argv=None) -> int:
     """Entry point of the ``adcosim`` command; returns the exit code."""
     parser = build_parser()
     args = parser.parse_args(argv)
     try:
-        return args.func(args)
+        with _fmu_log_sinks(args), _quiet(args):
+            return args.func(args)
     except (ScenarioError, ParameterError) as exc:
         print(f"adcosim {args.command}: error: {exc}", file=sys.stderr)
         return EXIT_USAGE
@@ -287,6 +427,59 @@ def main(argv=None) -> int:
     except KeyboardInterrupt:
         print(f"adcosim {args.command}: interrupted", file=sys.stderr)
         return 130
+
+
+class _FmuLogSink:
+    """Receives every FMU log message (see :func:`orchestration.fmi.set_log_sink`): writes it to
+    the ``--fmu-log`` file and, with ``--verbose``, to stderr."""
+
+    def __init__(self, stream=None, echo=None):
+        self.stream, self.echo = stream, echo
+        if stream is not None:
+            stream.write("time\tinstance\tstatus\tcategory\tmessage\n")
+
+    def __call__(self, time, instance, status, category, message) -> None:
+        when = "" if time is None else repr(time)
+        flat = " ".join(message.split())
+        if self.stream is not None:
+            self.stream.write(f"{when}\t{instance}\t{status}\t{category}\t{flat}\n")
+            self.stream.flush()
+        if self.echo is not None:
+            self.echo.write(f"FMU {instance} t={when or '-'} {status} [{category}]: {flat}\n")
+
+
+@contextlib.contextmanager
+def _fmu_log_sinks(args):
+    path, verbose = getattr(args, "fmu_log", None), getattr(args, "verbose", False)
+    if not path and not verbose:
+        yield
+        return
+    from . import fmi
+
+    try:
+        stream = open(path, "w", encoding="utf-8") if path else None
+    except OSError as exc:
+        raise ScenarioError("--fmu-log", str(path), f"cannot be written: {exc.strerror}") from None
+    previous = fmi.set_log_sink(_FmuLogSink(stream, sys.stderr if verbose else None))
+    try:
+        yield
+    finally:
+        fmi.set_log_sink(previous)
+        if stream is not None:
+            stream.close()
+
+
+@contextlib.contextmanager
+def _quiet(args):
+    if not getattr(args, "quiet", False):
+        yield
+        return
+    ProgressBar.quiet = True
+    try:
+        with contextlib.redirect_stdout(io.StringIO()):
+            yield
+    finally:
+        ProgressBar.quiet = False
 
 
 if __name__ == "__main__":

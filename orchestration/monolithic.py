@@ -2,8 +2,8 @@
 
 A second driver of the same cores the FMUs wrap (the catalog's parameter and law classes,
 :class:`fmu_src.plant.ManipulatorPlant`, :class:`fmu_src.reference.Reference`,
-:class:`fmu_src.deadzone.DeadZone`), through the scenario's own connections and elements (the
-ones the loader built), with the sampled-data semantics of a Gauss-Seidel co-simulation
+:class:`fmu_src.deadzone.DeadZone`, :class:`fmu_src.transport_delay.TransportDelayBank`),
+through the scenario's own connections and elements (the ones the loader built), with the sampled-data semantics of a Gauss-Seidel co-simulation
 (``docs/MODEL.md`` §7). At every communication point ``t_k``, for each instance in the
 scenario's Gauss-Seidel order: its inputs are set from the outputs they are connected to (each
 through its connection's elements), then its outputs are evaluated. After recording, every
@@ -11,8 +11,9 @@ core advances by ``H`` with the inputs of ``t_k``.
 
 Variable names come from each component's model description (what its slave registered); a
 core maps them by position, as its slave does. A Gauss-Seidel co-simulation of the same
-scenario therefore matches this bit for bit with the adcosim FMUs. Scenarios with other FMUs,
-or with an input a core reads left unconnected, are refused.
+scenario therefore matches this bit for bit with the adcosim FMUs. Scenarios with other FMUs
+(shaped FMUs, ``.fmu`` files from elsewhere), or with an input a core reads left unconnected,
+are refused by name.
 """
 
 from __future__ import annotations
@@ -24,6 +25,7 @@ import numpy as np
 
 from fmu_src.models import CATALOG, parameters_of
 from fmu_src.plant import ManipulatorPlant
+from fmu_src.transport_delay import TransportDelayBank
 
 from .errors import ScenarioError
 from .model_description import core_parameters, model_description, variables
@@ -66,8 +68,11 @@ class _ReferenceCore(_Core):
 
 
 class _DeadZoneCore(_Core):
+    """An unconnected channel holds its input's start value, as in the FMU."""
+
     def setup(self, params, component, start):
         self.deadzone = params
+        self.reads = ()
 
     def evaluate(self, t):
         return self.deadzone(self.x[0], self.x[1])
@@ -100,7 +105,24 @@ class _LawCore(_Core):
         self.law.update(tuple(self.x), h)
 
 
-_CORES = {"Reference": _ReferenceCore, "DeadZone": _DeadZoneCore, "Manipulator": _PlantCore}
+class _TransportDelayCore(_Core):
+    """The ``TransportDelay`` FMU's bank; an unconnected channel delays its input's start value."""
+
+    def setup(self, params, component, start):
+        self.bank = TransportDelayBank(params)
+        self.reads = ()
+
+    def evaluate(self, t):
+        return self.bank.outputs(t, tuple(self.x))
+
+    def step(self, t, h):
+        self.bank.step(t, h, tuple(self.x))
+
+
+_CORES = {"Reference": _ReferenceCore, "DeadZone": _DeadZoneCore, "Manipulator": _PlantCore,
+          "TransportDelay": _TransportDelayCore}
+"""Model identifier -> core of every catalog model that is not a controller (controllers run
+their catalog law, :class:`_LawCore`). A catalog model missing here is refused by name."""
 
 
 def _core_class(identifier: str):

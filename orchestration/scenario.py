@@ -61,6 +61,8 @@ from .master import ALGORITHMS
 from .model_description import (
     coerce_start_value, feedthrough_of, model_description, start_values, variables,
 )
+from .shapes import ShapeError, check_shaped_parameters, resolve_shaped_fmu
+from .ssd import read_ssp
 from .schema import (
     ComponentSpec, ConnectionSpec, ElementSpec, Override, Scenario, SimulationSettings,
     origin_of, parse_override, parse_value,
@@ -78,6 +80,7 @@ __all__ = [
     "Override",
     "origin_of",
     "load_scenario",
+    "load_document",
     "list_scenarios",
     "scenario_path",
     "parse_override",
@@ -199,7 +202,8 @@ def load_scenario(name_or_path, overrides: Sequence[str] = (), controller: str |
     Parameters
     ----------
     name_or_path : str or pathlib.Path
-        A built-in scenario name (:func:`list_scenarios`) or a TOML file.
+        A built-in scenario name (:func:`list_scenarios`), a TOML file, or an SSP archive
+        (``.ssp``, read by :func:`orchestration.ssd.read_ssp`).
     overrides : sequence of str
         ``"instance.param=value"`` (``--set``), applied after the file; ``simulation.stop``
         and friends are accepted too. An :class:`~orchestration.schema.Override` names the
@@ -221,9 +225,23 @@ def load_scenario(name_or_path, overrides: Sequence[str] = (), controller: str |
         For any problem, naming the file (or the option), the key and what is allowed,
         parameter ranges of the adcosim FMUs included (checked by the core's validators).
     """
-    path = scenario_path(name_or_path)
+    if str(name_or_path).endswith(".ssp"):  # an SSP archive (orchestration.ssd reads it)
+        path = Path(name_or_path)
+        document = read_ssp(path, overrides)
+    else:
+        path = scenario_path(name_or_path)
+        document = _read(path)
+    return load_document(document, path, overrides, controller, fmus)
+
+
+def load_document(raw: dict, path: Path, overrides: Sequence[str] = (), controller: str | None = None,
+                  fmus: Mapping[str, Path] | str | Path | None = None) -> Scenario:
+    """Modify and validate a scenario document: the dict a TOML file (or an SSP archive) gives.
+
+    ``path`` is the file it came from (errors name it; relative FMU paths are relative to it);
+    the other parameters are those of :func:`load_scenario`. ``raw`` is modified in place.
+    """
     ctx = _Context(str(path))
-    raw = _read(path)
     if fmus is None or isinstance(fmus, (str, Path)):
         fmus = find_fmus(DEFAULT_FMU_DIR if fmus is None else fmus)
     _check_document(ctx, raw)
@@ -353,8 +371,11 @@ def _component(ctx: _Context, key: str, comp, path: Path, fmus: Mapping[str, Pat
     if name in declared:
         raise ctx.error(f"{key}.name", f"component {name!r} is declared twice")
     key = f"component[{name}]"
-    fmu = _text(ctx, f"{key}.fmu", comp["fmu"])
-    fmu_path = _resolve_fmu(ctx, f"{key}.fmu", fmu, path, fmus)
+    if isinstance(comp["fmu"], dict):  # {shape = ...}: a shaped FMU (orchestration.shapes)
+        fmu, fmu_path = _shaped_fmu(ctx, key, comp["fmu"], comp.get("parameters", {}), fmus)
+    else:
+        fmu = _text(ctx, f"{key}.fmu", comp["fmu"])
+        fmu_path = _resolve_fmu(ctx, f"{key}.fmu", fmu, path, fmus)
     md = _description(ctx, f"{key}.fmu", fmu_path)
     identifier = md.coSimulation.modelIdentifier
     values = _parameters(ctx, f"{key}.parameters", md, comp.get("parameters", {}))
@@ -380,6 +401,22 @@ def _resolve_fmu(ctx: _Context, key: str, fmu: str, scenario: Path,
     if not candidate.is_file():
         raise ctx.error(key, f"no such FMU file: {candidate}")
     return candidate
+
+
+def _shaped_fmu(ctx: _Context, key: str, table: dict, params, fmus: Mapping[str, Path]) -> tuple[str, Path]:
+    """``fmu = {shape = "adaptive", channels = 3, order = 2, ...}``: the shaped FMU, built
+    once beside the other FMUs, its parameters checked as it will check them (see
+    :mod:`orchestration.shapes`)."""
+    directory = Path(next(iter(fmus.values()))).parent if fmus else DEFAULT_FMU_DIR
+    try:
+        if isinstance(params, dict):
+            check_shaped_parameters(table, params)
+        path = resolve_shaped_fmu(table, directory)
+    except ShapeError as exc:
+        raise ctx.error(f"{key}.fmu.{exc.key}", str(exc).split(": ", 1)[-1]) from None
+    except ParameterError as exc:
+        raise ctx.error(f"{key}.parameters.{exc.name}", f"{exc.value!r} is out of range: allowed {exc.allowed}") from None
+    return path.stem, path
 
 
 def _description(ctx: _Context, key: str, fmu_path: Path):

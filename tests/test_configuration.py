@@ -15,6 +15,7 @@ import pytest
 
 import fmu_src.deadzone
 import fmu_src.expressions
+import orchestration.elements
 from fake_fmus import _xml, make_fake_fmus
 from fmu_src.grid import GridError, communication_steps
 from fmu_src.models import CATALOG, CONTROLLERS, MODELS, PARAMETERS
@@ -30,7 +31,8 @@ CONFIGURATION_PATH = [
     "orchestration/monolithic.py", "orchestration/execution.py", "orchestration/elements.py",
     "orchestration/graph.py", "orchestration/errors.py", "orchestration/fmi.py",
     "orchestration/pythonfmu_runtime.py", "fmu_src/models.py", "fmu_src/grid.py",
-    "fmu_src/errors.py",
+    "fmu_src/errors.py", "orchestration/shapes.py", "orchestration/ssd.py", "orchestration/ssp.py",
+    "orchestration/plots.py", "orchestration/provenance.py",
 ]
 """The modules of the configuration path (TOML -> checked scenario -> FMUs)."""
 
@@ -107,10 +109,7 @@ def test_no_function_local_imports_of_project_modules_on_the_configuration_path(
         for name, in_function in _imports(ROOT / rel):
             if in_function:
                 found.append(f"{rel}: {name}")
-    # TransportDelay (orchestration/elements.py) is being merged with fmu_src.delay elsewhere
-    allowed = {"orchestration/elements.py: fmu_src.expressions",
-               "orchestration/elements.py: fmu_src.expressions.compile_expression"}
-    assert sorted(set(found) - allowed) == []
+    assert sorted(found) == []
 
 
 def test_no_function_over_80_lines_on_the_configuration_path():
@@ -237,6 +236,7 @@ def test_each_expression_compiled_once_per_run(built_fmus, monkeypatch):
 
     monkeypatch.setattr(fmu_src.expressions, "compile_expression", counting)
     monkeypatch.setattr(fmu_src.deadzone, "compile_expression", counting)
+    monkeypatch.setattr(orchestration.elements, "compile_expression", counting)
     loaded = scenario.load_scenario("paper-external-delay", ["simulation.stop=0.05"],
                                     fmus=built_fmus)
     run(loaded)

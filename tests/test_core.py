@@ -431,6 +431,9 @@ def test_defaults_are_the_values_of_the_specification():
                                  c_s1=0.1, c_s2=0.1, sigma1=0.01, sigma2=0.01, sigma_w=0.1,
                                  sigma_v=0.01, Gamma_w=2.5, Gamma_v=15.0, n_hidden=10, seed1=1,
                                  seed2=2),
+        # not in the paper: a pass-through (tau = 0) on each of the four channels by default
+        "TransportDelay": {f"{name}{i}": value for i in range(1, 5)
+                           for name, value in (("tau", "0"), ("max_delay", 1.0), ("initial", ""))},
     }
     assert set(paper) == set(PARAMETERS)
     for identifier, values in paper.items():

@@ -310,12 +310,14 @@ DELAYED = '\n[[connection]]\nfrom = "plant.q1"\nto = "plant.q1_del"\nelements = 
 
 
 @pytest.mark.parametrize("params, key, word", [
-    ('tau = "min()", max_delay = 1.0', "tau", "cannot be evaluated at t = 0 s"),
+    # the safe evaluator checks arity, depth and literals when it compiles the text
+    ('tau = "min()", max_delay = 1.0', "tau", "min() takes at least 2 argument(s), got 0"),
     ('tau = "sin(t, t)", max_delay = 1.0', "tau", "sin"),
-    ('tau = "max(t)", max_delay = 1.0', "tau", "'float' object is not iterable"),
-    ('tau = "' + "-" * 991 + '1", max_delay = 1.0', "tau", "nested too deeply"),
-    ('tau = "1' + "0" * 400 + '", max_delay = 1.0', "tau", "too large"),
-    ("tau = 0.1, max_delay = 1e12", "", "does not fit in memory"),
+    ('tau = "max(t)", max_delay = 1.0', "tau", "max() takes at least 2 argument(s), got 1"),
+    ('tau = "' + "-" * 991 + '1", max_delay = 1.0', "tau", "nested deeper than"),
+    ('tau = "1' + "0" * 400 + '", max_delay = 1.0', "tau", "is not a finite float"),
+    # the ring buffer's own bound (fmu_src.delay.MAX_SLOTS), blamed on max_delay
+    ("tau = 0.1, max_delay = 1e12", "max_delay", "max_delay / step <= 10000000"),
     ('tau = "log(t)", max_delay = 1.0', "tau", "t = 0 s"),
 ])
 def test_hostile_delay_parameters_refused_at_load_time(write, fmus, params, key, word):
