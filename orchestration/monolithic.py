@@ -143,7 +143,8 @@ def _cores(scenario: Scenario) -> dict[str, _Core]:
         cls = _core_class(component.model_identifier)
         if cls is None:
             raise _refusal(scenario, f"{component.name} ({component.model_identifier}) has no "
-                           "core in the catalog")
+                           "core in the catalog (shaped FMUs and FMUs from elsewhere run in "
+                           "co-simulation only)")
         cores[component.name] = cls(component, scenario.simulation.start)
     return cores
 
