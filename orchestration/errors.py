@@ -8,7 +8,7 @@ choke point that calls FMUs, or by a connection element).
 
 from __future__ import annotations
 
-__all__ = ["ScenarioError", "SimulationError", "ElementError", "AlgebraicLoopError"]
+__all__ = ["ScenarioError", "SimulationError", "DivergenceError", "ElementError", "AlgebraicLoopError"]
 
 
 class ScenarioError(ValueError):
@@ -57,6 +57,26 @@ class SimulationError(RuntimeError):
         if detail:
             message += f": {detail}"
         super().__init__(message)
+
+
+class DivergenceError(SimulationError):
+    """The co-simulation diverged: a state or output became non-finite or overflowed.
+
+    Parameters
+    ----------
+    instance, function, time, detail
+        As for :class:`SimulationError`.
+    variable : str, optional
+        The offending column, ``"instance.variable"``.
+    value : float, optional
+        Its value (non-finite, or the largest finite one before an overflow).
+    """
+
+    def __init__(self, instance: str, function: str, time: float | None, detail: str = "", *,
+                 variable: str = "", value: float | None = None):
+        super().__init__(instance, function, time, detail)
+        self.variable = variable
+        self.value = value
 
 
 class ElementError(ValueError):

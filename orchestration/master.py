@@ -39,7 +39,7 @@ from typing import Any, Callable, ClassVar, Sequence
 
 import numpy as np
 
-from .errors import AlgebraicLoopError, ElementError, SimulationError
+from .errors import AlgebraicLoopError, DivergenceError, ElementError, SimulationError
 from .graph import gauss_seidel_order
 from .results import SimulationResult
 
@@ -229,6 +229,9 @@ class CoSimulation:
         Columns to record, ``"instance.variable"``: outputs, or connected inputs (the
         value delivered by the connection). Default: every output of every slave and
         every connected input.
+    output_interval : int, optional
+        Record every n-th communication point (``k = 0, n, 2n, ...``); the final point
+        ``t_N`` is always recorded. Default 1: every point.
 
     Notes
     -----
@@ -239,7 +242,8 @@ class CoSimulation:
 
     def __init__(self, slaves: Sequence[Any], connections: Sequence[Connection], *,
                  start: float, stop: float, step: float, algorithm="gauss-seidel",
-                 record: Sequence[str] | None = None, metadata: dict | None = None):
+                 record: Sequence[str] | None = None, metadata: dict | None = None,
+                 output_interval: int = 1):
         self.slaves = list(slaves)
         self._by_name = {s.name: s for s in self.slaves}
         if len(self._by_name) != len(self.slaves):
@@ -267,10 +271,19 @@ class CoSimulation:
             s = self._by_name.get(inst)
             if s is None or (var not in s.outputs and name not in connected):
                 raise ValueError(f"cannot record {name!r}: not an output nor a connected input")
+        if isinstance(output_interval, bool) or not isinstance(output_interval, int) \
+                or output_interval < 1:
+            raise ValueError(f"output_interval must be a whole number >= 1, got {output_interval!r}")
+        self.output_interval = output_interval
         self.k = 0
         self._initialized = False
         self._finished = False
         self._closed = False
+        self._sink = None
+        self._chunk_rows = 0
+        self.stop_flag = [False]
+        """Set ``stop_flag[0] = True`` (e.g. from a signal handler) to make :meth:`advance`
+        return at the next communication point, never inside an FMU call."""
 
     def slave(self, name: str):
         """The slave called ``name``."""
@@ -382,7 +395,78 @@ class CoSimulation:
         self._steppers = [s.do_step for s in self.slaves]
         self._elements = [e for c in self.connections for e in c.elements]
         self._record_index = np.array([index[name] for name in self.record], dtype=np.intp)
-        self._data = np.zeros((self.n_steps + 1, len(frame)))
+        every = self.output_interval
+        self.n_rows = self.n_steps // every + 1 + (1 if self.n_steps % every else 0)
+        rows = self.n_rows if self._sink is None else min(self.n_rows, self._chunk_rows)
+        self._data = np.zeros((rows, len(frame)))
+        self._base = 0       # row index of _data[0]
+        self._fill = 0       # rows filled in _data
+        self._next_record = 0  # the next k to record
+
+    # -- streaming ---------------------------------------------------------------------
+
+    def stream_to(self, sink, chunk_rows: int = 4096) -> None:
+        """Send the recorded rows to ``sink`` in chunks instead of keeping them all.
+
+        Call before :meth:`initialize`. Memory then holds at most ``chunk_rows`` rows,
+        whatever the run length.
+
+        Parameters
+        ----------
+        sink : callable
+            ``sink(time, values)``: ``time`` [s] of shape (n,), ``values`` of shape
+            (n, len(record)), in the order of :attr:`record`. Called with consecutive
+            rows; every value is finite (see :meth:`flush`).
+        chunk_rows : int
+            Rows kept in memory between two calls.
+        """
+        if self._initialized:
+            raise RuntimeError("stream_to() must be called before initialize()")
+        self._sink = sink
+        self._chunk_rows = max(1, int(chunk_rows))
+
+    def _row_k(self, rows: np.ndarray) -> np.ndarray:
+        """Step index ``k`` of absolute row numbers (the last row may be the final point)."""
+        k = rows * self.output_interval
+        return np.minimum(k, self.n_steps)
+
+    def flush(self) -> int:
+        """Hand the rows in memory to the sink; return the number of rows sent.
+
+        Raises
+        ------
+        DivergenceError
+            If a recorded value is not finite: the rows before it are sent first.
+        """
+        n = self._fill
+        if self._sink is None or n == 0:
+            return 0
+        values = self._data[:n][:, self._record_index]
+        ks = self._row_k(np.arange(self._base, self._base + n))
+        if self._finished:
+            ks[-1] = self.k
+        time = self.start + ks * self.step
+        finite = np.isfinite(values)
+        good = n
+        if not finite.all():
+            good = int(np.argmin(finite.all(axis=1)))
+        if good:
+            self._sink(time[:good], values[:good])
+        self._base += n
+        self._fill = 0
+        if good < n:
+            bad = int(np.argmin(finite[good]))
+            self.rows_sent = self._base - n + good
+            raise DivergenceError(self.record[bad].partition(".")[0], "record", float(time[good]),
+                                  f"{self.record[bad]} = {values[good, bad]!r}",
+                                  variable=self.record[bad], value=float(values[good, bad]))
+        self.rows_sent = self._base
+        return n
+
+    @property
+    def rows_recorded(self) -> int:
+        """Rows recorded so far (sent to the sink or in memory)."""
+        return self._base + self._fill
 
     # -- the master loop -----------------------------------------------------------------
 
@@ -405,16 +489,29 @@ class CoSimulation:
         row_bytes = self._frame.nbytes
         row0 = self._data.ctypes.data
         frame_address = self._frame.ctypes.data
+        capacity = len(self._data)
+        every_row = self.output_interval
+        stop_flag = self.stop_flag
         every = max(1, n // 100)
         next_report = (self.k // every + 1) * every if progress else k_end + 1
         k = self.k
+        fill, record_k = self._fill, self._next_record
         t = start + k * h
         try:
             while k < k_end:
+                if stop_flag[0]:
+                    break
                 t = start + k * h
                 for act in actions:
                     act(t)
-                memmove(row0 + k * row_bytes, frame_address, row_bytes)  # data[k] = frame
+                if k == record_k:
+                    if fill == capacity:
+                        self._fill = fill
+                        self.flush()
+                        fill = 0
+                    memmove(row0 + fill * row_bytes, frame_address, row_bytes)  # row = frame
+                    fill += 1
+                    record_k += every_row
                 for do_step in steppers:
                     do_step(t, h)
                 k += 1
@@ -425,26 +522,43 @@ class CoSimulation:
             raise SimulationError("connection element", "__call__", t, str(exc)) from exc
         finally:
             self.k = k
+            self._fill, self._next_record = fill, record_k
         if progress is not None and k == n and next_report - every < n:
             progress(n, n)
 
-    def finish(self) -> None:
-        """Evaluate and record the final communication point ``t_N = stop`` (no doStep)."""
-        if self.k != self.n_steps:
+    def finish(self, partial: bool = False) -> None:
+        """Evaluate and record the communication point ``t_k`` without stepping.
+
+        Parameters
+        ----------
+        partial : bool
+            False (default): the final point ``t_N = stop`` (requires ``k == N``). True:
+            the current point of a run stopped early (an interrupt), recorded as its last
+            row.
+        """
+        if not partial and self.k != self.n_steps:
             raise RuntimeError(f"finish() at step {self.k} of {self.n_steps}")
-        t = self.start + self.n_steps * self.step
+        t = self.start + self.k * self.step
         try:
             for act in self._actions:
                 act(t)
         except ElementError as exc:
             raise SimulationError("connection element", "__call__", t, str(exc)) from exc
-        self._data[self.n_steps] = self._frame
+        if self._fill == len(self._data):
+            self.flush()
+        self._data[self._fill] = self._frame
+        self._fill += 1
         self._finished = True
 
     def result(self, rows: int | None = None, wall_time: float = 0.0) -> SimulationResult:
-        """The recorded columns so far (``rows`` first rows, default all reached)."""
-        rows = (self.k + 1 if self._finished else self.k) if rows is None else rows
-        time = self.start + np.arange(rows) * self.step
+        """The recorded columns in memory (``rows`` first rows, default all reached)."""
+        if self._sink is not None and self._base:
+            raise RuntimeError("result() of a streamed run: the rows went to the sink")
+        rows = self._fill if rows is None else rows
+        ks = self._row_k(np.arange(rows))
+        if self._finished and rows and rows == self._fill:
+            ks[rows - 1] = self.k
+        time = self.start + ks * self.step
         values = self._data[:rows][:, self._record_index]
         return SimulationResult(time, tuple(self.record), np.ascontiguousarray(values),
                                 wall_time, dict(self.metadata))
@@ -482,7 +596,24 @@ class CoSimulation:
         for e, es in zip(self._elements, state.element_states):
             e.set_state(es)
         self._frame[:] = state.frame
-        self.k = state.k
+        self.set_position(state.k)
+
+    def set_position(self, k: int) -> None:
+        """Continue at step ``k``: rows of ``t_j``, ``j >= k``, are (re)recorded.
+
+        In memory the rows from ``k`` on are dropped; with a sink (:meth:`stream_to`) the
+        rows before ``k`` are taken as already sent (the sink resumes after them).
+        """
+        self.initialize()
+        every = self.output_interval
+        rows = -(-int(k) // every)
+        if self._sink is None:
+            self._base, self._fill = 0, rows
+        else:
+            self._base, self._fill = rows, 0
+        self.rows_sent = self._base
+        self._next_record = rows * every
+        self.k = int(k)
         self._finished = False
 
     # -- tear-down -----------------------------------------------------------------------
