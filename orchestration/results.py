@@ -19,7 +19,15 @@ from typing import Any
 
 import numpy as np
 
-__all__ = ["SimulationResult", "atomic_write_text", "json_safe", "tracking_metrics"]
+__all__ = ["SimulationResult", "CsvStreamWriter", "TrackingAccumulator", "atomic_write_text",
+           "csv_rows", "file_mode", "json_safe", "tracking_metrics"]
+
+
+def file_mode() -> int:
+    """The mode a new file gets under the current umask (``0o666 & ~umask``)."""
+    mask = os.umask(0o022)
+    os.umask(mask)
+    return 0o666 & ~mask
 
 
 def atomic_write_text(path, text: str) -> Path:
@@ -32,6 +40,7 @@ def atomic_write_text(path, text: str) -> Path:
     path.parent.mkdir(parents=True, exist_ok=True)
     fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
     try:
+        os.fchmod(fd, file_mode())  # mkstemp makes 0600; result files follow the umask
         with os.fdopen(fd, "w", encoding="utf-8", newline="\n") as stream:
             stream.write(text)
             stream.flush()
@@ -44,6 +53,20 @@ def atomic_write_text(path, text: str) -> Path:
             pass
         raise
     return path
+
+
+def csv_rows(time: np.ndarray, values: np.ndarray) -> str:
+    """CSV lines ``time,value,...`` of a block of rows, each float as ``%.17g``.
+
+    ``%.17g`` round-trips every double exactly (it is what :func:`numpy.savetxt` wrote
+    before); one ``%`` over the whole block is faster than formatting value by value.
+    """
+    table = np.column_stack((time, values)) if values.size or len(time) else np.zeros((0, 1))
+    n, m = table.shape
+    if n == 0:
+        return ""
+    line = ",".join(("%.17g",) * m) + "\n"
+    return (line * n) % tuple(table.ravel().tolist())
 
 
 def tracking_metrics(time: np.ndarray, e: np.ndarray, v: np.ndarray,
@@ -65,7 +88,8 @@ def tracking_metrics(time: np.ndarray, e: np.ndarray, v: np.ndarray,
     -------
     dict
         ``rms_e`` [rad] over the whole run; ``max_abs_e_last`` [rad] over
-        ``t >= t_end - last``; ``max_abs_v`` [N.m]; ``chattering`` [N.m/s], the total
+        ``t >= t_end - last``; ``window_s`` [s], the window actually used (shorter than
+        ``last`` when the run is); ``max_abs_v`` [N.m]; ``chattering`` [N.m/s], the total
         variation of ``v`` divided by the duration.
     """
     duration = float(time[-1] - time[0])
@@ -73,6 +97,7 @@ def tracking_metrics(time: np.ndarray, e: np.ndarray, v: np.ndarray,
     return {
         "rms_e": float(np.sqrt(np.mean(e * e))),
         "max_abs_e_last": float(np.max(np.abs(e[window]))),
+        "window_s": min(float(last), duration),
         "max_abs_v": float(np.max(np.abs(v))),
         "chattering": float(np.sum(np.abs(np.diff(v))) / duration) if duration > 0 else 0.0,
     }
@@ -148,8 +173,8 @@ class SimulationResult:
         """CSV with header ``time,instance.variable,...``; floats round-trip exactly."""
         out = io.StringIO()
         out.write(",".join(("time",) + self.names) + "\n")
-        table = np.column_stack((self.time, self.values))
-        np.savetxt(out, table, delimiter=",", fmt="%.17g")
+        for i in range(0, len(self.time), 4096):
+            out.write(csv_rows(self.time[i:i + 4096], self.values[i:i + 4096]))
         return out.getvalue()
 
     def write_csv(self, path) -> Path:
@@ -224,3 +249,164 @@ class SimulationResult:
             np.zeros((len(time), 0))
         return SimulationResult(np.asarray(time, float), self.names, values, self.wall_time,
                                 dict(self.metadata))
+
+
+class TrackingAccumulator:
+    """The metrics of :func:`tracking_metrics`, accumulated block by block.
+
+    Memory is bounded by the final window (``last`` seconds of rows), not the run length.
+
+    Parameters
+    ----------
+    names : sequence of str
+        The recorded columns (without ``time``).
+    last : float
+        Final window for the maximum error [s].
+    """
+
+    def __init__(self, names, last: float = 5.0):
+        names = tuple(names)
+        probe = SimulationResult(np.zeros(0), names, np.zeros((0, len(names))))
+        self.controller = probe.controller_instance()
+        self.last = float(last)
+        self.joints: dict[str, tuple[int, int]] = {}
+        if self.controller is not None:
+            for i in (1, 2):
+                e, v = f"{self.controller}.e{i}", f"{self.controller}.v{i}"
+                if e in names and v in names:
+                    self.joints[f"joint{i}"] = (names.index(e), names.index(v))
+        self.rows = 0
+        self.t0 = self.t_end = None
+        self.sum_sq = {j: 0.0 for j in self.joints}
+        self.max_v = {j: 0.0 for j in self.joints}
+        self.variation = {j: 0.0 for j in self.joints}
+        self.last_v = {j: None for j in self.joints}
+        self.tail: list[tuple[list, dict]] = []  # (time, {joint: |e|}) blocks of the window
+
+    def add(self, time: np.ndarray, values: np.ndarray) -> None:
+        """Take a block of rows (``time`` [s], ``values`` in the column order)."""
+        if not len(time):
+            return
+        if self.t0 is None:
+            self.t0 = float(time[0])
+        self.t_end = float(time[-1])
+        self.rows += len(time)
+        block = {}
+        for joint, (ie, iv) in self.joints.items():
+            e, v = values[:, ie], values[:, iv]
+            self.sum_sq[joint] += float(np.dot(e, e))
+            self.max_v[joint] = max(self.max_v[joint], float(np.max(np.abs(v))))
+            previous = self.last_v[joint]
+            tv = float(np.sum(np.abs(np.diff(v))))
+            if previous is not None:
+                tv += abs(float(v[0]) - previous)
+            self.variation[joint] += tv
+            self.last_v[joint] = float(v[-1])
+            block[joint] = np.abs(e)
+        self.tail.append((np.array(time, dtype=float), block))
+        edge = self.t_end - self.last - 1e-12
+        while len(self.tail) > 1 and self.tail[1][0][0] <= edge:
+            del self.tail[0]
+
+    def metrics(self) -> dict[str, Any]:
+        """``{"controller": ..., "joints": {joint: metrics}}`` as :meth:`SimulationResult.metrics`."""
+        joints = {}
+        if self.rows:
+            duration = self.t_end - self.t0
+            time = np.concatenate([t for t, _ in self.tail])
+            window = time >= self.t_end - self.last - 1e-12
+            for joint in self.joints:
+                e = np.concatenate([b[joint] for _, b in self.tail])
+                joints[joint] = {
+                    "rms_e": float(np.sqrt(self.sum_sq[joint] / self.rows)),
+                    "max_abs_e_last": float(np.max(e[window])),
+                    "window_s": min(self.last, duration),
+                    "max_abs_v": self.max_v[joint],
+                    "chattering": self.variation[joint] / duration if duration > 0 else 0.0,
+                }
+        return {"controller": self.controller, "joints": joints}
+
+    def get_state(self) -> dict:
+        """A JSON-able copy of the accumulated state (floats round-trip exactly)."""
+        return {"rows": self.rows, "t0": self.t0, "t_end": self.t_end, "sum_sq": self.sum_sq,
+                "max_v": self.max_v, "variation": self.variation, "last_v": self.last_v,
+                "tail": [[t.tolist(), {j: a.tolist() for j, a in b.items()}] for t, b in self.tail]}
+
+    def set_state(self, state: dict) -> None:
+        """Restore a state from :meth:`get_state`."""
+        self.rows, self.t0, self.t_end = state["rows"], state["t0"], state["t_end"]
+        self.sum_sq, self.max_v = dict(state["sum_sq"]), dict(state["max_v"])
+        self.variation, self.last_v = dict(state["variation"]), dict(state["last_v"])
+        self.tail = [(np.array(t, dtype=float), {j: np.array(a, dtype=float) for j, a in b.items()})
+                     for t, b in state["tail"]]
+
+
+class CsvStreamWriter:
+    """Write rows to ``results.csv`` as the run goes, through ``results.csv.part``.
+
+    The rows go to ``<name>.part`` in blocks (a sink for
+    :meth:`orchestration.master.CoSimulation.stream_to`); :meth:`finalize` renames it to
+    ``<name>`` (a reader never sees a half-written ``results.csv``), :meth:`discard`
+    removes it. Metrics accumulate on the way (:attr:`metrics`).
+
+    Parameters
+    ----------
+    path : path-like
+        The final file, e.g. ``out/results.csv``.
+    names : sequence of str
+        Column names (``time`` is added first).
+    resume : (int, int), optional
+        ``(rows, offset)`` from :meth:`position`: reopen an existing ``.part`` (or the
+        finished file) and continue after ``rows`` rows, at byte ``offset``.
+    """
+
+    def __init__(self, path, names, *, resume: tuple[int, int] | None = None):
+        self.path = Path(path)
+        self.part = self.path.with_name(self.path.name + ".part")
+        self.names = tuple(names)
+        self.metrics = TrackingAccumulator(self.names)
+        if resume is None:
+            self.path.parent.mkdir(parents=True, exist_ok=True)
+            self._stream = open(self.part, "w", encoding="utf-8", newline="\n")
+            self._stream.write(",".join(("time",) + self.names) + "\n")
+            self.rows = 0
+        else:
+            if not self.part.exists() and self.path.exists():
+                os.replace(self.path, self.part)
+            self._stream = open(self.part, "r+", encoding="utf-8", newline="\n")
+            self._stream.seek(resume[1])
+            self._stream.truncate()
+            self.rows = resume[0]
+
+    def __call__(self, time: np.ndarray, values: np.ndarray) -> None:
+        """Append a block of rows."""
+        self._stream.write(csv_rows(time, values))
+        self.rows += len(time)
+        self.metrics.add(time, values)
+
+    def position(self) -> tuple[int, int]:
+        """``(rows, byte offset)`` after flushing everything to disk (``fsync``)."""
+        self._stream.flush()
+        os.fsync(self._stream.fileno())
+        return self.rows, self._stream.tell()
+
+    def finalize(self) -> Path:
+        """Flush, close and rename the part file to :attr:`path`."""
+        if not self._stream.closed:
+            self.position()
+            self._stream.close()
+        os.replace(self.part, self.path)
+        return self.path
+
+    def close(self) -> None:
+        """Close the part file, keep it (e.g. for ``adcosim resume``)."""
+        if not self._stream.closed:
+            self._stream.close()
+
+    def discard(self) -> None:
+        """Close and delete the part file."""
+        self.close()
+        try:
+            os.unlink(self.part)
+        except FileNotFoundError:
+            pass
