@@ -9,6 +9,7 @@ never a traceback.
 from __future__ import annotations
 
 import argparse
+import re
 import sys
 import time
 from pathlib import Path
@@ -90,7 +91,12 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--host", choices=("adcosim", "libcosim"), default="adcosim",
                    help="who co-simulates: adcosim's master (default) or libcosim's fixed-step master "
                         "(scenarios without connection elements, e.g. paper-deadzone-fmu; needs the 'hosts' extra)")
-    p.add_argument("--out", metavar="DIR", help="output directory (default: results/<scenario>[-<controller>])")
+    p.add_argument("--out", metavar="DIR", help="output directory (default: results/run-<scenario>[-<controller>])")
+    p.add_argument("--output-interval", type=int, default=1, metavar="N",
+                   help="record every N-th communication point (default 1: every point; the last is always recorded)")
+    p.add_argument("--checkpoint-every", type=float, metavar="SECONDS",
+                   help="write a checkpoint of the whole co-simulation into --out every SECONDS of simulated time "
+                        "(continue an interrupted or killed run with 'adcosim resume DIR')")
     p.set_defaults(func=cmd_run)
 
     p = sub.add_parser("compare", help="run the three controllers and overlay them",
@@ -130,6 +136,12 @@ def build_parser() -> argparse.ArgumentParser:
 
     p = sub.add_parser("scenarios", help="list the built-in scenarios")
     p.set_defaults(func=cmd_scenarios)
+
+    p = sub.add_parser("resume", help="continue a run from its checkpoint",
+                       description="Continue a run started with --checkpoint-every after an interrupt, a crash or "
+                                   "kill -9; results.csv ends up equal to an uninterrupted run's.")
+    p.add_argument("dir", help="the run's --out folder (holds checkpoint.json)")
+    p.set_defaults(func=cmd_resume)
     return parser
 
 
@@ -145,8 +157,25 @@ def cmd_build(args) -> int:
 
 def _print_metrics(label, metrics):
     for joint, m in metrics.get("joints", {}).items():
-        print(f"{label:<28} {joint}: RMS e = {m['rms_e']:.4f} rad, max |e| (last 5 s) = {m['max_abs_e_last']:.4f} rad, "
-              f"max |v| = {m['max_abs_v']:.1f} N.m")
+        window = m.get("window_s", 5.0)
+        print(f"{label:<28} {joint}: RMS e = {m['rms_e']:.4f} rad, max |e| (last {window:g} s) = "
+              f"{m['max_abs_e_last']:.4f} rad, max |v| = {m['max_abs_v']:.1f} N.m")
+
+
+def _finish_streamed(command, outcome, out) -> int:
+    """Print the outcome of a streamed run; its exit code."""
+    from .runner import received_signal
+
+    if outcome.status == "completed":
+        _print_metrics(outcome.label, outcome.metrics)
+        print(f"wall time {outcome.wall_time:.2f} s; wrote {len(outcome.files)} files to {out}")
+        return EXIT_OK
+    if outcome.status == "interrupted":
+        print(f"adcosim {command}: {outcome.message}", file=sys.stderr)
+        return 128 + (received_signal() or 2)
+    print(f"adcosim {command}: {outcome.message}; results up to t = {outcome.metrics.get('time') or 0:.9g} s "
+          f"kept in {out}", file=sys.stderr)
+    return EXIT_FAILURE
 
 
 def cmd_run(args) -> int:
@@ -155,7 +184,27 @@ def cmd_run(args) -> int:
 
     out = args.out
     if out is None:
-        out = Path("results") / (Path(scenario_path(args.scenario)).stem + (f"-{args.controller}" if args.controller else ""))
+        out = Path("results") / ("run-" + Path(scenario_path(args.scenario)).stem
+                                 + (f"-{args.controller}" if args.controller else ""))
+    if args.output_interval < 1:
+        raise ScenarioError("--output-interval", str(args.output_interval), "must be a whole number >= 1")
+    every = args.checkpoint_every
+    if every is not None and not (every > 0 and every < float("inf")):
+        raise ScenarioError("--checkpoint-every", repr(every), "must be a finite number of seconds > 0")
+    if args.host == "adcosim":
+        from .runner import RunSpec, run_streamed
+
+        scenario = args.scenario
+        if Path(scenario).suffix == ".toml" or Path(scenario).is_file():
+            scenario = str(Path(scenario).resolve())
+        spec = RunSpec(scenario=scenario, controller=args.controller, overrides=_simulation_overrides(args),
+                       fmu_dir=str(Path(args.fmus).resolve()), output_interval=args.output_interval,
+                       checkpoint_every=every, plot=args.plot)
+        outcome = run_streamed(spec, out, progress=ProgressBar()(spec.scenario if args.controller is None
+                                                                  else f"{spec.scenario} / {args.controller}"))
+        return _finish_streamed("run", outcome, out)
+    if args.output_interval != 1 or every is not None:
+        raise ScenarioError("--host", args.host, "--output-interval and --checkpoint-every need --host adcosim")
     run = run_one(args.scenario, controller=args.controller, overrides=_simulation_overrides(args), out_dir=out,
                   fmu_dir=args.fmus, plot=args.plot, progress=ProgressBar(), host=args.host)
     _print_metrics(run.label, run.result.metrics())
@@ -244,6 +293,13 @@ def cmd_info(args) -> int:
     return EXIT_OK
 
 
+def cmd_resume(args) -> int:
+    from .runner import resume
+
+    outcome = resume(args.dir, progress=ProgressBar()(f"resume {args.dir}"))
+    return _finish_streamed("resume", outcome, args.dir)
+
+
 def cmd_scenarios(args) -> int:
     from .scenario import list_scenarios, scenario_path
     import tomllib
@@ -255,24 +311,49 @@ def cmd_scenarios(args) -> int:
     return EXIT_OK
 
 
+_VALUE_OPTIONS = ("--stop", "--step", "--checkpoint-every", "--output-interval")
+_NUMBER = re.compile(r"^-(\d+\.?\d*|\.\d+)([eE][-+]?\d+)?$|^-(inf|nan)$", re.IGNORECASE)
+
+
+def _join_negative_values(argv):
+    """``--step -1e-3`` -> ``--step=-1e-3``: argparse would take ``-1e-3`` for an option."""
+    out = []
+    for token in argv:
+        if out and out[-1] in _VALUE_OPTIONS and _NUMBER.match(token):
+            out[-1] = f"{out[-1]}={token}"
+        else:
+            out.append(token)
+    return out
+
+
+def _one_line(exc) -> str:
+    return " ".join(str(exc).split())
+
+
 def main(argv=None) -> int:
     """Entry point of the ``adcosim`` command; returns the exit code."""
+    from .runner import install_signal_handlers, received_signal
+
+    install_signal_handlers()
     parser = build_parser()
-    args = parser.parse_args(argv)
+    args = parser.parse_args(_join_negative_values(sys.argv[1:] if argv is None else list(argv)))
     try:
         return args.func(args)
-    except (ScenarioError, ParameterError) as exc:
-        print(f"adcosim {args.command}: error: {exc}", file=sys.stderr)
-        return EXIT_USAGE
-    except (SimulationError, BuildError) as exc:
-        print(f"adcosim {args.command}: failed: {exc}", file=sys.stderr)
-        return EXIT_FAILURE
-    except OSError as exc:
-        print(f"adcosim {args.command}: failed: {exc}", file=sys.stderr)
-        return EXIT_FAILURE
     except KeyboardInterrupt:
         print(f"adcosim {args.command}: interrupted", file=sys.stderr)
-        return 130
+        return 128 + (received_signal() or 2)
+    except (ScenarioError, ParameterError) as exc:
+        if received_signal():
+            print(f"adcosim {args.command}: interrupted", file=sys.stderr)
+            return 128 + received_signal()
+        print(f"adcosim {args.command}: error: {_one_line(exc)}", file=sys.stderr)
+        return EXIT_USAGE
+    except (SimulationError, BuildError, OSError) as exc:
+        if received_signal():
+            print(f"adcosim {args.command}: interrupted", file=sys.stderr)
+            return 128 + received_signal()
+        print(f"adcosim {args.command}: failed: {_one_line(exc)}", file=sys.stderr)
+        return EXIT_FAILURE
 
 
 if __name__ == "__main__":

@@ -20,7 +20,8 @@ from .scenario import Scenario
 __all__ = ["build_cosimulation", "run"]
 
 
-def build_cosimulation(scenario: Scenario, *, logging_on: bool = True) -> CoSimulation:
+def build_cosimulation(scenario: Scenario, *, logging_on: bool = True,
+                       output_interval: int = 1) -> CoSimulation:
     """Create the FMU slaves, connection elements and master of ``scenario``.
 
     Nothing runs yet: the FMUs are extracted and instantiated by
@@ -32,6 +33,8 @@ def build_cosimulation(scenario: Scenario, *, logging_on: bool = True) -> CoSimu
         From :func:`orchestration.scenario.load_scenario`.
     logging_on : bool, optional
         Ask the FMUs to send their log messages (they then appear in error messages).
+    output_interval : int, optional
+        Record every n-th communication point (see :class:`CoSimulation`).
     """
     sim = scenario.simulation
     slaves = [FmuSlave(c.path, c.name, c.parameter_dict, logging_on=logging_on)
@@ -53,7 +56,7 @@ def build_cosimulation(scenario: Scenario, *, logging_on: bool = True) -> CoSimu
     }
     return CoSimulation(slaves, connections, start=sim.start, stop=sim.stop, step=sim.step,
                         algorithm=sim.master, record=list(scenario.outputs),
-                        metadata=metadata)
+                        metadata=metadata, output_interval=output_interval)
 
 
 def run(scenario: Scenario, progress: Callable[[int, int], None] | None = None,

@@ -292,6 +292,14 @@ class TrackingAccumulator:
         self.t_end = float(time[-1])
         self.rows += len(time)
         block = {}
+        with np.errstate(over="ignore", invalid="ignore"):
+            self._add(time, values, block)
+        self.tail.append((np.array(time, dtype=float), block))
+        edge = self.t_end - self.last - 1e-12
+        while len(self.tail) > 1 and self.tail[1][0][0] <= edge:
+            del self.tail[0]
+
+    def _add(self, time, values, block) -> None:
         for joint, (ie, iv) in self.joints.items():
             e, v = values[:, ie], values[:, iv]
             self.sum_sq[joint] += float(np.dot(e, e))
@@ -303,10 +311,6 @@ class TrackingAccumulator:
             self.variation[joint] += tv
             self.last_v[joint] = float(v[-1])
             block[joint] = np.abs(e)
-        self.tail.append((np.array(time, dtype=float), block))
-        edge = self.t_end - self.last - 1e-12
-        while len(self.tail) > 1 and self.tail[1][0][0] <= edge:
-            del self.tail[0]
 
     def metrics(self) -> dict[str, Any]:
         """``{"controller": ..., "joints": {joint: metrics}}`` as :meth:`SimulationResult.metrics`."""
