@@ -289,7 +289,19 @@ def cmd_info(args) -> int:
                 raise ScenarioError(args.fmu, "", f"no such FMU file, and not a model identifier ({', '.join(FMU_SCRIPTS)})")
             candidate = ensure_fmus(args.fmus)[args.fmu]
         path = candidate
-    print(describe_fmu(path))
+    try:
+        text = describe_fmu(path)
+    except Exception as exc:  # fmpy raises zipfile, KeyError, XML and attribute errors alike
+        import zipfile
+
+        if isinstance(exc, zipfile.BadZipFile):
+            problem = "not an FMU: not a zip file"
+        elif isinstance(exc, KeyError) and "modelDescription.xml" in str(exc):
+            problem = "not an FMU: no modelDescription.xml in the zip"
+        else:
+            problem = f"not a valid FMU: {type(exc).__name__}: {exc}"
+        raise ScenarioError(str(path), "", problem) from None
+    print(text)
     return EXIT_OK
 
 

@@ -232,6 +232,37 @@ def coerce_start_value(variable, value):
     raise TypeError(f"has type {kind}, which cannot be set")
 
 
+def check_loadable(path, md) -> None:
+    """Refuse, before any of its code runs, an FMU that would crash the process when loaded.
+
+    A pythonfmu FMU keeps its Python slave in ``resources/`` (named by
+    ``resources/slavemodule.txt``); pythonfmu 0.7's runtime dereferences a missing one and
+    the process dies with a segmentation fault (exit 139). Also refused: no binary for
+    this platform.
+
+    Raises
+    ------
+    ScenarioError
+        Naming the file and what is missing.
+    """
+    import sys
+    import zipfile
+
+    from .errors import ScenarioError
+
+    try:
+        with zipfile.ZipFile(path) as archive:
+            names = set(archive.namelist())
+    except (OSError, zipfile.BadZipFile) as exc:
+        raise ScenarioError(str(path), "", f"not a readable FMU (zip) file: {exc}") from None
+    identifier = md.coSimulation.modelIdentifier
+    if sys.platform.startswith("linux") and f"binaries/linux64/{identifier}.so" not in names:
+        raise ScenarioError(str(path), "", f"has no binaries/linux64/{identifier}.so for this platform")
+    if "PythonFMU" in (md.generationTool or "") and "resources/slavemodule.txt" not in names:
+        raise ScenarioError(str(path), "", "is a pythonfmu FMU without resources/slavemodule.txt "
+                            "(its Python slave): refused, its runtime would crash the process")
+
+
 class FmuSlave:
     """One instance of an FMI 2.0 co-simulation FMU, loaded through fmpy.
 
@@ -264,6 +295,7 @@ class FmuSlave:
         if md.coSimulation is None:
             raise TypeError(f"{self.path} does not support FMI 2.0 co-simulation")
         self.model_identifier = md.coSimulation.modelIdentifier
+        check_loadable(self.path, md)
         self.variables = {v.name: v for v in md.modelVariables}
         self.inputs = tuple(v.name for v in md.modelVariables if v.causality == "input")
         self.outputs = tuple(v.name for v in md.modelVariables if v.causality == "output")

@@ -150,9 +150,8 @@ def run_streamed(spec: RunSpec, out_dir, *, progress=None, _checkpoint: dict | N
     from .execution import build_cosimulation
     from .studies import check_output_dir
 
-    out_dir = Path(out_dir)
     scenario = _load(spec)
-    check_output_dir(out_dir)
+    out_dir = check_output_dir(out_dir)
     scenario_fp, fmus = _fingerprints(scenario)
     if _checkpoint is not None:
         _check_compatible(_checkpoint, out_dir, scenario_fp, fmus)

@@ -68,6 +68,8 @@ def check_output_dir(out_dir, option="--out") -> Path:
     """
     import os
 
+    if not str(out_dir).strip():
+        raise ScenarioError(option, repr(str(out_dir)), "is empty (give a folder; '.' for the current one)")
     out_dir = Path(out_dir)
     if out_dir.exists() and not out_dir.is_dir():
         raise ScenarioError(option, str(out_dir), "exists and is not a folder")
@@ -137,6 +139,10 @@ def run_one(name_or_path="paper", *, controller=None, overrides: Sequence[str] =
     if host != "adcosim":
         label += f" ({host})"
     result = runner(scenario, progress=progress(label) if progress else None)
+    if out_dir is not None:
+        from .runner import clear_run_files
+
+        clear_run_files(Path(out_dir))  # nothing stale: the folder holds this run's files only
     files = _export(result, Path(out_dir), label, plot) if out_dir is not None else []
     return RunOutput(label, result, files)
 
