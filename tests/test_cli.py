@@ -87,14 +87,14 @@ def test_usage_error_from_argparse_exits_2(tmp_path):
     assert proc.returncode == 2 and "invalid choice" in proc.stderr
 
 
-def test_simulation_failure_exits_1_and_writes_nothing(tmp_path, fmu_dir):
-    """A PD loop with absurd gains diverges: the plant refuses the step, the run fails cleanly."""
+def test_simulation_failure_exits_1_and_keeps_the_good_rows(tmp_path, fmu_dir):
+    """A PD loop with absurd gains diverges: the run stops cleanly, the rows before are kept."""
     out = tmp_path / "out"
     proc = adcosim("run", "--controller", "pd", "--set", "controller.Kp1=1e6", "--set", "controller.Kd1=1e5",
                    "--stop", "2", "--out", out, "--fmus", fmu_dir)
     assert proc.returncode == 1, proc.stderr
-    assert "plant: fmi2DoStep failed at t = " in proc.stderr and "Traceback" not in proc.stderr
-    assert not out.exists()
+    assert "diverged at t = 0.258 s" in proc.stderr and "Traceback" not in proc.stderr
+    assert sorted(p.name for p in out.iterdir()) == ["metrics.json", "results.csv"]  # no figures
 
 
 def test_info_lists_variables_and_capabilities(fmu_dir):

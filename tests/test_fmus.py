@@ -9,6 +9,7 @@ messages reach the logger callback only with ``loggingOn``).
 
 import gc
 import math
+import shutil
 import re
 import zipfile
 
@@ -49,6 +50,7 @@ class Loaded:
         self._callbacks.logger = fmi2CallbackLoggerTYPE(self._log)
         self._callbacks.allocateMemory = fmi2CallbackAllocateMemoryTYPE(calloc)
         self._callbacks.freeMemory = fmi2CallbackFreeMemoryTYPE(free)
+        self._own_unzipdir = unzipdir is None  # extracted here: removed by free()
         self.unzipdir = unzipdir or extract(str(path))
         self.fmu = FMU2Slave(guid=self.md.guid, unzipDirectory=self.unzipdir,
                              modelIdentifier=self.md.coSimulation.modelIdentifier,
@@ -91,6 +93,8 @@ class Loaded:
     def free(self):
         release_pythonfmu_runtime(self.fmu.dll)  # while loaded: fmpy's freeInstance unloads
         self.fmu.freeInstance()
+        if self._own_unzipdir:
+            shutil.rmtree(self.unzipdir, ignore_errors=True)
 
     def close(self):
         self.fmu.terminate()

@@ -128,17 +128,21 @@ def test_jacobi_with_an_fmu_on_the_torque_path_hints_at_a_smaller_step(tmp_path,
     assert json.loads((out / "metrics.json").read_text())["status"] == "diverged"
 
 
-def test_element_failure_is_status_failed(tmp_path, fmu_dir):
-    scenario = tmp_path / "bad.toml"
-    text = (load_scenario.__globals__["scenario_path"]("paper-external-delay")).read_text()
-    scenario.write_text(text.replace("max_delay = ", "max_delay = 0.01 #", 1))
-    out = tmp_path / "out"
-    proc = adcosim(tmp_path, "run", scenario, "--out", out, "--fmus", fmu_dir, "--no-plots", "--stop", "1")
-    if proc.returncode == 2:  # the loader refused the profile at load time: also fine, nothing written
-        assert not out.exists()
-        return
-    assert proc.returncode == 1 and len(lines(proc.stderr)) == 1, proc.stderr
-    assert json.loads((out / "metrics.json").read_text())["status"] == "failed"
+def test_a_failure_that_is_not_a_divergence_is_status_failed(built_fmus):
+    from orchestration.errors import SimulationError
+    from orchestration.runner import RunSpec, _describe_failure
+
+    sc = load_scenario("paper", ["simulation.stop=0.1"], fmus=built_fmus)
+    sim = build_cosimulation(sc)
+    with sim:
+        sim.initialize()
+        sim.advance(10)
+        error = SimulationError("plant", "fmi2DoStep", 0.01, "status Error; FMU log: license check failed")
+        status, message = _describe_failure(error, sim, sc, RunSpec("paper"))
+        assert status == "failed" and "diverged" not in message and "license check failed" in message
+        sim._frame[3] = float("nan")
+        status, message = _describe_failure(error, sim, sc, RunSpec("paper"))
+        assert status == "diverged" and "plant.qd2 = nan" in message
 
 
 # -- checkpoints -------------------------------------------------------------------------------
