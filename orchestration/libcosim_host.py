@@ -39,8 +39,9 @@ def run_libcosim(scenario: Scenario) -> SimulationResult:
     -------
     SimulationResult
         The scenario's recorded *outputs* (libcosim samples inputs at other instants than
-        adcosim records delivered values, so inputs are left out) at ``t_0 .. t_{N-1}``
-        (libcosim's time-series observer keeps no sample of the final point).
+        adcosim records delivered values, so inputs are left out) at ``t_0 .. t_N``: the
+        time-series observer keeps ``t_0 .. t_{N-1}``, a last-value observer gives the final
+        point. Metadata as adcosim's own runs (scenario, master, grid, components).
 
     Raises
     ------
@@ -92,6 +93,8 @@ def run_libcosim(scenario: Scenario) -> SimulationResult:
                if variables[key.partition(".")[0]][key.partition(".")[2]].causality == "output"]
     observer = CosimObserver.create_time_series(buffer_size=sim.n_steps + 2)
     execution.add_observer(observer)
+    last = CosimObserver.create_last_value()
+    execution.add_observer(last)
     for key in outputs:
         observer.start_time_series(*ref(key), CosimVariableType.REAL)
     tic = _time.perf_counter()
@@ -103,11 +106,15 @@ def run_libcosim(scenario: Scenario) -> SimulationResult:
     for j, key in enumerate(outputs):
         _, steps, samples = observer.time_series_real_samples(*ref(key), from_step=0, sample_count=n + 1)
         values[np.asarray(steps, dtype=np.intp), j] = samples
-    values = values[:n]
+    for j, key in enumerate(outputs):
+        values[n, j] = last.last_real_values(ref(key)[0], [ref(key)[1]])[0]
     release_all_pythonfmu_runtimes()
     if np.isnan(values).any():
         raise SimulationError("libcosim", "time series observer", None, "samples missing")
-    result = SimulationResult(sim.start + np.arange(n) * sim.step, tuple(outputs), values, wall,
-                              {"scenario": scenario.name, "master": "libcosim fixed-step", "step": sim.step})
+    metadata = {"scenario": scenario.name, "master": "libcosim fixed-step", "start": sim.start,
+                "stop": sim.stop, "step": sim.step,
+                "components": {c.name: c.model_identifier for c in scenario.components}}
+    result = SimulationResult(sim.start + np.arange(n + 1) * sim.step, tuple(outputs), values, wall,
+                              metadata)
     del keep, execution
     return result

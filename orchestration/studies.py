@@ -129,7 +129,7 @@ def run_one(name_or_path="paper", *, controller=None, overrides: Sequence[str] =
     host : {"adcosim", "libcosim"}
         Who co-simulates: our master (Gauss-Seidel or Jacobi, as the scenario says) or
         libcosim's fixed-step master (scenarios without connection elements; its results hold
-        the outputs at ``t_0 .. t_{N-1}``).
+        the outputs at ``t_0 .. t_N``).
     """
     runner = _host_runner(host)
     scenario = load(name_or_path, controller=controller, overrides=overrides, fmu_dir=fmu_dir)
@@ -308,7 +308,7 @@ def libcosim_crosscheck(*, step=5e-4, overrides: Sequence[str] = (), fmu_dir="bu
     ours = cosimulate(scenario, progress=progress(f"adcosim Jacobi, H = {step:g} s") if progress else None)
     theirs = run_libcosim(scenario)
     names = [n for n in theirs.names if n.startswith(("plant.", "controller."))]
-    diff = {n: float(abs(theirs[n] - ours[n][:-1]).max()) for n in names}
+    diff = {n: float(abs(theirs[n] - ours[n]).max()) for n in names}
     return {"step": step, "max_abs_difference": diff, "libcosim_wall_s": theirs.wall_time,
             "adcosim_wall_s": ours.wall_time}
 

@@ -35,10 +35,13 @@ def test_libcosim_agrees_with_our_jacobi_master(built_fmus):
                                               "simulation.master=jacobi"], fmus=built_fmus)
     theirs = run_libcosim(sc)
     ours = run(sc)
-    assert len(theirs.time) == len(ours.time) - 1 and "plant.q1" in theirs.names
+    assert len(theirs.time) == len(ours.time) and "plant.q1" in theirs.names
+    assert theirs.time[-1] == ours.time[-1] == 2.0  # the final point is there
+    assert theirs.metadata["components"] == ours.metadata["components"]
+    assert theirs.metadata["stop"] == 2.0 and theirs.metadata["scenario"] == "paper-deadzone-fmu"
     for name in theirs.names:
         scale = max(1.0, float(np.max(np.abs(ours[name]))))
-        diff = np.max(np.abs(theirs[name] - ours[name][:-1]))
+        diff = np.max(np.abs(theirs[name] - ours[name]))
         # libcosim converts its ns clock to seconds: t differs from start + k*H in the last
         # bit, and the switching law amplifies that round-off (to ~1e-6 rad over 20 s)
         assert diff <= 1e-9 * scale, (name, diff)
