@@ -177,7 +177,7 @@ def test_resume_after_kill_9_gives_the_uninterrupted_file_bit_for_bit(tmp_path, 
 
 def test_resume_after_an_interrupt_and_refusals(tmp_path, fmu_dir):
     out = tmp_path / "out"
-    proc = start(tmp_path, "run", "paper", "--stop", "100", "--checkpoint-every", "1", "--out", out,
+    proc = start(tmp_path, "run", "paper", "--stop", "12", "--checkpoint-every", "1", "--out", out,
                  "--fmus", fmu_dir, "--no-plots")
     assert wait_for(lambda: (out / "checkpoint.json").exists()), proc.communicate()
     proc.send_signal(signal.SIGINT)
@@ -193,7 +193,7 @@ def test_resume_after_an_interrupt_and_refusals(tmp_path, fmu_dir):
     proc = adcosim(tmp_path, "resume", out)
     assert proc.returncode == 2 and "another build of Manipulator.fmu" in proc.stderr, proc.stderr
     # another scenario
-    tampered = dict(checkpoint, spec={**checkpoint["spec"], "overrides": ["simulation.stop=100", "plant.m1=3"]})
+    tampered = dict(checkpoint, spec={**checkpoint["spec"], "overrides": ["simulation.stop=12", "plant.m1=3"]})
     (out / "checkpoint.json").write_text(json.dumps(tampered))
     proc = adcosim(tmp_path, "resume", out)
     assert proc.returncode == 2 and "another scenario" in proc.stderr, proc.stderr
@@ -203,6 +203,14 @@ def test_resume_after_an_interrupt_and_refusals(tmp_path, fmu_dir):
     assert proc.returncode == 2 and "not a readable checkpoint" in proc.stderr and len(lines(proc.stderr)) == 1
     proc = adcosim(tmp_path, "resume", tmp_path)
     assert proc.returncode == 2 and "nothing to resume" in proc.stderr
+    # the real checkpoint: the interrupted run continues to the uninterrupted file
+    (out / "checkpoint.json").write_text(json.dumps(checkpoint))
+    proc = adcosim(tmp_path, "resume", out)
+    assert proc.returncode == 0, proc.stderr
+    ref = tmp_path / "ref"
+    assert adcosim(tmp_path, "run", "paper", "--stop", "12", "--out", ref, "--fmus", fmu_dir,
+                   "--no-plots").returncode == 0
+    assert (out / "results.csv").read_bytes() == (ref / "results.csv").read_bytes()
 
 
 # -- streaming -----------------------------------------------------------------------------------
