@@ -149,11 +149,11 @@ def test_a_failure_that_is_not_a_divergence_is_status_failed(built_fmus):
 
 def test_resume_after_kill_9_gives_the_uninterrupted_file_bit_for_bit(tmp_path, fmu_dir):
     ref = tmp_path / "ref"
-    proc = adcosim(tmp_path, "run", "paper", "--stop", "8", "--output-interval", "3", "--out", ref,
+    proc = adcosim(tmp_path, "run", "paper-external-delay", "--stop", "8", "--output-interval", "3", "--out", ref,
                    "--fmus", fmu_dir, "--no-plots")
     assert proc.returncode == 0, proc.stderr
     out = tmp_path / "out"
-    proc = start(tmp_path, "run", "paper", "--stop", "8", "--output-interval", "3", "--checkpoint-every", "0.5",
+    proc = start(tmp_path, "run", "paper-external-delay", "--stop", "8", "--output-interval", "3", "--checkpoint-every", "0.5",
                  "--out", out, "--fmus", fmu_dir, "--no-plots")
 
     def checkpoint_past_two_seconds():
