@@ -8,6 +8,7 @@ in :mod:`orchestration.plots`, not here.
 
 from __future__ import annotations
 
+import copy
 import io
 import json
 import math
@@ -254,7 +255,10 @@ class SimulationResult:
 class TrackingAccumulator:
     """The metrics of :func:`tracking_metrics`, accumulated block by block.
 
-    Memory is bounded by the final window (``last`` seconds of rows), not the run length.
+    Rows are summed in blocks of :attr:`BLOCK` rows counted from the first row, whatever
+    blocks they arrive in: the metrics of a run do not depend on where it was flushed,
+    checkpointed or resumed. Memory is bounded by the final window (``last`` seconds of
+    rows) and one block, not by the run length.
 
     Parameters
     ----------
@@ -263,6 +267,8 @@ class TrackingAccumulator:
     last : float
         Final window for the maximum error [s].
     """
+
+    BLOCK = 4096
 
     def __init__(self, names, last: float = 5.0):
         names = tuple(names)
@@ -275,58 +281,70 @@ class TrackingAccumulator:
                 e, v = f"{self.controller}.e{i}", f"{self.controller}.v{i}"
                 if e in names and v in names:
                     self.joints[f"joint{i}"] = (names.index(e), names.index(v))
+        self._columns = [j for pair in self.joints.values() for j in pair]
         self.rows = 0
         self.t0 = self.t_end = None
         self.sum_sq = {j: 0.0 for j in self.joints}
         self.max_v = {j: 0.0 for j in self.joints}
         self.variation = {j: 0.0 for j in self.joints}
         self.last_v = {j: None for j in self.joints}
-        self.tail: list[tuple[list, dict]] = []  # (time, {joint: |e|}) blocks of the window
+        self.tail: list[np.ndarray] = []  # blocks (time, |e| per joint) of the final window
+        self.pending = np.zeros((0, 1 + len(self._columns)))
+        self.last_time: float | None = None
+        """Time of the last row taken [s]."""
 
     def add(self, time: np.ndarray, values: np.ndarray) -> None:
         """Take a block of rows (``time`` [s], ``values`` in the column order)."""
         if not len(time):
             return
+        self.last_time = float(time[-1])
+        block = np.column_stack((time, values[:, self._columns])) if self._columns else \
+            np.asarray(time, dtype=float)[:, None]
+        self.pending = np.concatenate((self.pending, block))
+        while len(self.pending) >= self.BLOCK:
+            self._process(self.pending[:self.BLOCK])
+            self.pending = self.pending[self.BLOCK:]
+
+    def _process(self, block: np.ndarray) -> None:
+        time = block[:, 0]
         if self.t0 is None:
             self.t0 = float(time[0])
         self.t_end = float(time[-1])
-        self.rows += len(time)
-        block = {}
+        self.rows += len(block)
+        tail = [time]
         with np.errstate(over="ignore", invalid="ignore"):
-            self._add(time, values, block)
-        self.tail.append((np.array(time, dtype=float), block))
+            for n, joint in enumerate(self.joints):
+                e, v = block[:, 1 + 2 * n], block[:, 2 + 2 * n]
+                self.sum_sq[joint] += float(np.dot(e, e))
+                self.max_v[joint] = max(self.max_v[joint], float(np.max(np.abs(v))))
+                tv = float(np.sum(np.abs(np.diff(v))))
+                if self.last_v[joint] is not None:
+                    tv += abs(float(v[0]) - self.last_v[joint])
+                self.variation[joint] += tv
+                self.last_v[joint] = float(v[-1])
+                tail.append(np.abs(e))
+        self.tail.append(np.column_stack(tail))
         edge = self.t_end - self.last - 1e-12
-        while len(self.tail) > 1 and self.tail[1][0][0] <= edge:
+        while len(self.tail) > 1 and self.tail[1][0, 0] <= edge:
             del self.tail[0]
-
-    def _add(self, time, values, block) -> None:
-        for joint, (ie, iv) in self.joints.items():
-            e, v = values[:, ie], values[:, iv]
-            self.sum_sq[joint] += float(np.dot(e, e))
-            self.max_v[joint] = max(self.max_v[joint], float(np.max(np.abs(v))))
-            previous = self.last_v[joint]
-            tv = float(np.sum(np.abs(np.diff(v))))
-            if previous is not None:
-                tv += abs(float(v[0]) - previous)
-            self.variation[joint] += tv
-            self.last_v[joint] = float(v[-1])
-            block[joint] = np.abs(e)
 
     def metrics(self) -> dict[str, Any]:
         """``{"controller": ..., "joints": {joint: metrics}}`` as :meth:`SimulationResult.metrics`."""
+        done = copy.deepcopy(self)
+        if len(done.pending):
+            done._process(done.pending)
         joints = {}
-        if self.rows:
-            duration = self.t_end - self.t0
-            time = np.concatenate([t for t, _ in self.tail])
-            window = time >= self.t_end - self.last - 1e-12
-            for joint in self.joints:
-                e = np.concatenate([b[joint] for _, b in self.tail])
+        if done.rows:
+            duration = done.t_end - done.t0
+            tail = np.concatenate(done.tail)
+            window = tail[:, 0] >= done.t_end - done.last - 1e-12
+            for n, joint in enumerate(done.joints):
                 joints[joint] = {
-                    "rms_e": float(np.sqrt(self.sum_sq[joint] / self.rows)),
-                    "max_abs_e_last": float(np.max(e[window])),
-                    "window_s": min(self.last, duration),
-                    "max_abs_v": self.max_v[joint],
-                    "chattering": self.variation[joint] / duration if duration > 0 else 0.0,
+                    "rms_e": float(np.sqrt(done.sum_sq[joint] / done.rows)),
+                    "max_abs_e_last": float(np.max(tail[window, 1 + n])),
+                    "window_s": min(done.last, duration),
+                    "max_abs_v": done.max_v[joint],
+                    "chattering": done.variation[joint] / duration if duration > 0 else 0.0,
                 }
         return {"controller": self.controller, "joints": joints}
 
@@ -334,15 +352,18 @@ class TrackingAccumulator:
         """A JSON-able copy of the accumulated state (floats round-trip exactly)."""
         return {"rows": self.rows, "t0": self.t0, "t_end": self.t_end, "sum_sq": self.sum_sq,
                 "max_v": self.max_v, "variation": self.variation, "last_v": self.last_v,
-                "tail": [[t.tolist(), {j: a.tolist() for j, a in b.items()}] for t, b in self.tail]}
+                "tail": [t.tolist() for t in self.tail], "pending": self.pending.tolist(),
+                "last_time": self.last_time}
 
     def set_state(self, state: dict) -> None:
         """Restore a state from :meth:`get_state`."""
         self.rows, self.t0, self.t_end = state["rows"], state["t0"], state["t_end"]
         self.sum_sq, self.max_v = dict(state["sum_sq"]), dict(state["max_v"])
         self.variation, self.last_v = dict(state["variation"]), dict(state["last_v"])
-        self.tail = [(np.array(t, dtype=float), {j: np.array(a, dtype=float) for j, a in b.items()})
-                     for t, b in state["tail"]]
+        width = 1 + len(self._columns)
+        self.tail = [np.array(t, dtype=float).reshape(-1, width) for t in state["tail"]]
+        self.pending = np.array(state["pending"], dtype=float).reshape(-1, width)
+        self.last_time = state["last_time"]
 
 
 class CsvStreamWriter:

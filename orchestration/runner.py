@@ -219,7 +219,7 @@ def run_streamed(spec: RunSpec, out_dir, *, progress=None, _checkpoint: dict | N
         files = [writer.finalize()]
         if status == "completed":
             (out_dir / CHECKPOINT).unlink(missing_ok=True)
-        last_t = writer.metrics.t_end
+        last_t = writer.metrics.last_time
         metrics = {
             "status": status,
             "time": last_t,

@@ -24,7 +24,7 @@ def fmu_dir(built_fmus):
     return next(iter(built_fmus.values())).parent
 
 
-@pytest.mark.parametrize("command", ["build", "run", "compare", "sweep", "reproduce", "info", "scenarios"])
+@pytest.mark.parametrize("command", ["build", "run", "compare", "sweep", "reproduce", "info", "scenarios", "resume"])
 def test_help_of_every_subcommand(command, capsys):
     with pytest.raises(SystemExit) as info:
         cli.main([command, "--help"])

@@ -173,6 +173,10 @@ def test_resume_after_kill_9_gives_the_uninterrupted_file_bit_for_bit(tmp_path, 
     assert sorted(p.name for p in out.iterdir()) == ["metrics.json", "results.csv"]
     metrics = json.loads((out / "metrics.json").read_text())
     assert metrics["status"] == "completed" and metrics["steps"] == 8000
+    uninterrupted = json.loads((ref / "metrics.json").read_text())
+    for m in (metrics, uninterrupted):
+        del m["wall_time_s"]
+    assert metrics == uninterrupted  # the metrics too: summed in blocks counted from row 0
 
 
 def test_resume_after_an_interrupt_and_refusals(tmp_path, fmu_dir):
