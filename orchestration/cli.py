@@ -173,8 +173,9 @@ def _finish_streamed(command, outcome, out) -> int:
     if outcome.status == "interrupted":
         print(f"adcosim {command}: {outcome.message}", file=sys.stderr)
         return 128 + (received_signal() or 2)
-    print(f"adcosim {command}: {outcome.message}; results up to t = {outcome.metrics.get('time') or 0:.9g} s "
-          f"kept in {out}", file=sys.stderr)
+    last = outcome.metrics.get("time")
+    kept = f"results up to t = {last:.9g} s kept in {out}" if last is not None else f"no rows recorded (see {out})"
+    print(f"adcosim {command}: {outcome.message}; {kept}", file=sys.stderr)
     return EXIT_FAILURE
 
 

@@ -281,6 +281,7 @@ class CoSimulation:
         self._closed = False
         self._sink = None
         self._chunk_rows = 0
+        self._base = self._fill = self._next_record = self.rows_sent = 0
         self.stop_flag = [False]
         """Set ``stop_flag[0] = True`` (e.g. from a signal handler) to make :meth:`advance`
         return at the next communication point, never inside an FMU call."""
