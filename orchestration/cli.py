@@ -345,11 +345,11 @@ def _one_line(exc) -> str:
 
 def main(argv=None) -> int:
     """Entry point of the ``adcosim`` command; returns the exit code."""
-    from .runner import install_signal_handlers, received_signal
+    from .runner import install_signal_handlers, received_signal, restore_signal_handlers
 
-    install_signal_handlers()
     parser = build_parser()
     args = parser.parse_args(_join_negative_values(sys.argv[1:] if argv is None else list(argv)))
+    previous = install_signal_handlers()
     try:
         return args.func(args)
     except KeyboardInterrupt:
@@ -367,6 +367,8 @@ def main(argv=None) -> int:
             return 128 + received_signal()
         print(f"adcosim {args.command}: failed: {_one_line(exc)}", file=sys.stderr)
         return EXIT_FAILURE
+    finally:
+        restore_signal_handlers(previous)
 
 
 if __name__ == "__main__":

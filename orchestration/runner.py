@@ -61,10 +61,29 @@ def _handler(signum, frame) -> None:
         raise KeyboardInterrupt
 
 
-def install_signal_handlers() -> None:
-    """SIGINT and SIGTERM: stop a running master loop at its next point, else interrupt."""
-    for sig in (signal.SIGINT, signal.SIGTERM):
-        signal.signal(sig, _handler)
+def install_signal_handlers() -> dict:
+    """SIGINT and SIGTERM: stop a running master loop at its next point, else interrupt.
+
+    Returns
+    -------
+    dict
+        The previous handlers (for :func:`restore_signal_handlers`); empty when not called
+        from the main thread (where Python allows no handler).
+    """
+    previous = {}
+    try:
+        for sig in (signal.SIGINT, signal.SIGTERM):
+            previous[sig] = signal.signal(sig, _handler)
+    except ValueError:  # not the main thread
+        pass
+    _state["signal"] = None
+    return previous
+
+
+def restore_signal_handlers(previous: dict) -> None:
+    """Put back the handlers :func:`install_signal_handlers` replaced."""
+    for sig, handler in previous.items():
+        signal.signal(sig, handler)
 
 
 def received_signal() -> int | None:
