@@ -5,7 +5,9 @@ or any object with the same interface, e.g. a mock built from plain Python in th
 a *connection* carries an output to an input through a chain of connection elements
 (:mod:`orchestration.elements`); an *algorithm* decides the order in which inputs are set
 and outputs are read at a communication point; the :class:`CoSimulation` owns them all,
-runs the one master loop and records into preallocated numpy arrays.
+runs the one master loop and records into a preallocated numpy array: every row, or
+one chunk at a time handed to a sink (:meth:`CoSimulation.stream_to`) so that memory does
+not grow with the run length.
 
 Semantics at the communication point ``t_k = start + k*H`` (``k`` an integer counter;
 MODEL.md section 7), for both algorithms:
@@ -507,9 +509,8 @@ class CoSimulation:
                     act(t)
                 if k == record_k:
                     if fill == capacity:
-                        self._fill = fill
+                        self._fill, fill = fill, 0
                         self.flush()
-                        fill = 0
                     memmove(row0 + fill * row_bytes, frame_address, row_bytes)  # row = frame
                     fill += 1
                     record_k += every_row

@@ -140,3 +140,21 @@ def test_result_before_finish_has_no_unevaluated_final_row():
         sim.close()
     assert len(partial.time) == 3 and len(full.time) == 4
     np.testing.assert_array_equal(full["src.y"], [0.0, 1.0, 2.0, 3.0])
+
+
+def test_streamed_rows_stop_before_the_first_non_finite_value_each_row_sent_once():
+    """A slave that overflows to inf and keeps going: the rows before it are sent once."""
+    from mock_slaves import MockSlave
+    from orchestration.errors import DivergenceError
+
+    grow = MockSlave("g", outputs=["y"], output=lambda x, u, t: {"y": x},
+                     step=lambda x, u, t, h: x * 1e100, x0=1.0)
+    sent = []
+    sim = CoSimulation([grow], [], start=0.0, stop=1.0, step=0.1)
+    sim.stream_to(lambda t, v: sent.extend(t.tolist()), chunk_rows=2)
+    with sim:
+        with pytest.raises(DivergenceError) as info:
+            sim.advance()
+    assert sent == [0.0, 0.1, 0.2, 0.30000000000000004]  # y = 1, 1e100, 1e200, 1e300; then inf
+    assert info.value.time == 0.4 and info.value.variable == "g.y"
+    assert sim.flush() == 0  # nothing left to send twice

@@ -244,6 +244,25 @@ def test_streamed_rows_equal_in_memory_rows_with_a_bounded_buffer(tmp_path, buil
                 assert metrics[key] == pytest.approx(value, rel=1e-12), key
 
 
+def test_divergence_found_while_streaming_sends_each_good_row_once(tmp_path, built_fmus):
+    from orchestration.errors import DivergenceError, SimulationError
+
+    sc = load_scenario("paper", ["simulation.stop=2", "controller.Kp1=1e6", "controller.Kd1=1e5"], "pd",
+                       fmus=built_fmus)
+    sim = build_cosimulation(sc)
+    writer = CsvStreamWriter(tmp_path / "r.csv", sim.record)
+    sim.stream_to(writer, chunk_rows=3)
+    with sim:
+        with pytest.raises(SimulationError):
+            sim.advance()
+        with pytest.raises(DivergenceError) as info:
+            sim.flush()
+    writer.finalize()
+    back = SimulationResult.read_csv(tmp_path / "r.csv")
+    np.testing.assert_array_equal(back.time, np.arange(len(back.time)) * 1e-3)
+    assert back.time[-1] == 0.257 and info.value.time == 0.258 and info.value.variable == "controller.v1"
+
+
 def test_results_load_exactly_in_pandas_and_fmpy(tmp_path, fmu_dir):
     out = tmp_path / "out"
     proc = adcosim(tmp_path, "run", "paper", "--stop", "1", "--out", out, "--fmus", fmu_dir, "--no-plots")
