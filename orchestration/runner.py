@@ -116,15 +116,21 @@ class RunOutcome:
     wall_time: float = 0.0
 
 
-def clear_run_files(out_dir: Path) -> None:
-    """Remove what an earlier run left in ``out_dir`` (results, metrics, checkpoint, figures)."""
+FIGURE_SUFFIXES = (".png", ".svg", ".pdf")
+PROVENANCE_FILES = ("scenario.toml", "run.json")
+
+
+def clear_run_files(out_dir: Path, keep=()) -> None:
+    """Remove what an earlier run left in ``out_dir``: results, metrics, checkpoint, figures,
+    provenance files and temporary files; never a file in ``keep`` (e.g. the scenario itself)."""
     if not out_dir.is_dir():
         return
+    keep = {Path(k).resolve() for k in keep}
     for path in out_dir.iterdir():
         name = path.name
-        stale = name in RUN_FILES or name.endswith(".png") or (
+        stale = name in RUN_FILES or name in PROVENANCE_FILES or name.endswith(FIGURE_SUFFIXES) or (
             name.startswith(".") and name.endswith(".tmp"))
-        if stale and path.is_file():
+        if stale and path.is_file() and path.resolve() not in keep:
             path.unlink()
 
 
@@ -175,7 +181,7 @@ def run_streamed(spec: RunSpec, out_dir, *, progress=None, _checkpoint: dict | N
     if _checkpoint is not None:
         _check_compatible(_checkpoint, out_dir, scenario_fp, fmus)
     else:
-        clear_run_files(out_dir)
+        clear_run_files(out_dir, keep=[scenario.source])
     label = _label(scenario, spec)
     cosim = build_cosimulation(scenario, output_interval=spec.output_interval)
     resume_at = None if _checkpoint is None else (_checkpoint["writer"]["rows"],

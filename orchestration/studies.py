@@ -142,7 +142,7 @@ def run_one(name_or_path="paper", *, controller=None, overrides: Sequence[str] =
     if out_dir is not None:
         from .runner import clear_run_files
 
-        clear_run_files(Path(out_dir))  # nothing stale: the folder holds this run's files only
+        clear_run_files(Path(out_dir), keep=[scenario.source])  # nothing stale: only this run's files
     files = _export(result, Path(out_dir), label, plot) if out_dir is not None else []
     return RunOutput(label, result, files)
 
