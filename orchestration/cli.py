@@ -9,6 +9,8 @@ never a traceback.
 from __future__ import annotations
 
 import argparse
+import contextlib
+import io
 import re
 import sys
 import time
@@ -26,10 +28,13 @@ DEFAULT_FMU_DIR = "build/fmus"
 class ProgressBar:
     """A one-line progress bar on stderr, drawn only when stderr is a terminal."""
 
+    quiet = False
+    """Set by ``--quiet``: no bar at all."""
+
     def __init__(self, stream=None, width=30):
         self.stream = stream or sys.stderr
         self.width = width
-        self.enabled = self.stream.isatty()
+        self.enabled = self.stream.isatty() and not self.quiet
 
     def __call__(self, label):
         """A progress callback ``(k, n)`` for the run called ``label`` (None when disabled)."""
@@ -141,8 +146,86 @@ def build_parser() -> argparse.ArgumentParser:
                        description="Continue a run started with --checkpoint-every after an interrupt, a crash or "
                                    "kill -9; results.csv ends up equal to an uninterrupted run's.")
     p.add_argument("dir", help="the run's --out folder (holds checkpoint.json)")
+    p.add_argument("--no-plots", dest="plot", action="store_false", default=None,
+                   help="draw no figures (default: those the run was started with)")
     p.set_defaults(func=cmd_resume)
+
+    p = sub.add_parser("host-env", help="what a non-Python FMI host needs to run an FMU, checked here",
+                       description="Print what a C host (Simulink, Dymola, FMI Library, libcosim) needs to run "
+                                   "the FMU: nothing, or the exact environment lines; checks the Python version, "
+                                   "libpython and glibc on this machine. Exit 0 if it can run, 1 if not.")
+    p.add_argument("fmu", help="path to an .fmu built by adcosim")
+    p.set_defaults(func=cmd_host_env)
+
+    p = sub.add_parser("export", help="write a scenario as an SSP 1.0 archive and/or an OSP system structure",
+                       description="Export a scenario for other FMI tools: every connection element becomes an FMU "
+                                   "(DeadZone, TransportDelay) or an ssc:LinearTransformation (gain); libcosim runs "
+                                   "both outputs as they are. 'adcosim run FILE.ssp' runs the archive again.")
+    p.add_argument("scenario", help="built-in scenario name or a TOML file")
+    p.add_argument("--set", dest="sets", action="append", default=[], metavar="INSTANCE.PARAM=VALUE",
+                   help="override a parameter, e.g. plant.m1=6 (repeatable)")
+    p.add_argument("--stop", type=float, help="stop time [s]")
+    p.add_argument("--step", type=float, help="communication step H [s]")
+    p.add_argument("--master", choices=("gauss-seidel", "jacobi"), help="coupling algorithm recorded for adcosim")
+    p.add_argument("--fmus", default=DEFAULT_FMU_DIR, metavar="DIR",
+                   help=f"directory of the built FMUs, built there if missing or stale (default: {DEFAULT_FMU_DIR})")
+    p.add_argument("--ssp", metavar="FILE.ssp", help="write an SSP 1.0 archive")
+    p.add_argument("--osp", metavar="DIR", help="write OspSystemStructure.xml and the FMUs into DIR")
+    p.set_defaults(func=cmd_export)
+    _output_options(parser, sub)
     return parser
+
+
+def cmd_export(args) -> int:
+    from .ssp import export_main
+
+    return export_main(args, _simulation_overrides(args))
+
+
+def _format_list(text: str) -> list[str]:
+    from .style import FORMATS
+
+    formats = [f.strip().lower() for f in text.split(",") if f.strip()]
+    unknown = [f for f in formats if f not in FORMATS]
+    if unknown or not formats:
+        raise argparse.ArgumentTypeError(f"unknown format {','.join(unknown) or text!r}; allowed: {', '.join(FORMATS)}")
+    return formats
+
+
+def _output_options(parser, sub) -> None:
+    """``--version`` and, on the main parser and every subcommand, ``--quiet``, ``--verbose``,
+    ``--fmu-log``; ``--format`` on the commands that draw."""
+    from .provenance import version_string
+
+    parser.add_argument("--version", action="version", version=version_string())
+    for p, default in [(parser, None)] + [(p, argparse.SUPPRESS) for p in sub.choices.values()]:
+        group = p.add_argument_group("output")
+        loud = group.add_mutually_exclusive_group()
+        loud.add_argument("--quiet", "-q", action="store_true", default=default or False,
+                          help="print errors only (no progress, no metrics)")
+        loud.add_argument("--verbose", "-v", action="store_true", default=default or False,
+                          help="also print every FMU log message (stderr) and every file written")
+        group.add_argument("--fmu-log", metavar="FILE", default=default,
+                           help="write every FMU log message (time, instance, status, category, message) "
+                                "to FILE, tab-separated")
+    for name in ("run", "compare", "sweep", "reproduce", "resume"):
+        sub.choices[name].add_argument(
+            "--format", dest="formats", action="extend", type=_format_list, metavar="png|svg|pdf",
+            help="figure format(s): repeat or separate by commas, e.g. --format png,pdf (default: png"
+                 + ("; resume: the run's own)" if name == "resume" else ")"))
+
+
+def _plot(args):
+    """What the studies' ``plot`` argument gets: False, or the figure formats."""
+    if not getattr(args, "plot", True):
+        return False
+    return tuple(dict.fromkeys(args.formats)) if getattr(args, "formats", None) else True
+
+
+def _print_files(args, files) -> None:
+    if getattr(args, "verbose", False):
+        for path in files:
+            print(f"  {path}")
 
 
 # -- subcommands: each a plain function of the parsed arguments, returning an exit code ----
@@ -162,10 +245,12 @@ def _print_metrics(label, metrics):
               f"{m['max_abs_e_last']:.4f} rad, max |v| = {m['max_abs_v']:.1f} N.m")
 
 
-def _finish_streamed(command, outcome, out) -> int:
+def _finish_streamed(args, outcome, out) -> int:
     """Print the outcome of a streamed run; its exit code."""
     from .runner import received_signal
 
+    command = args.command
+    _print_files(args, outcome.files)
     if outcome.status == "completed":
         _print_metrics(outcome.label, outcome.metrics)
         print(f"wall time {outcome.wall_time:.2f} s; wrote {len(outcome.files)} files to {out}")
@@ -181,7 +266,7 @@ def _finish_streamed(command, outcome, out) -> int:
 
 def cmd_run(args) -> int:
     from .scenario import scenario_path
-    from .studies import run_one
+    from .studies import figure_formats, run_one
 
     out = args.out
     if out is None:
@@ -200,15 +285,16 @@ def cmd_run(args) -> int:
             scenario = str(Path(scenario).resolve())
         spec = RunSpec(scenario=scenario, controller=args.controller, overrides=_simulation_overrides(args),
                        fmu_dir=str(Path(args.fmus).resolve()), output_interval=args.output_interval,
-                       checkpoint_every=every, plot=args.plot)
+                       checkpoint_every=every, plot=list(figure_formats(_plot(args))))
         outcome = run_streamed(spec, out, progress=ProgressBar()(spec.scenario if args.controller is None
                                                                   else f"{spec.scenario} / {args.controller}"))
-        return _finish_streamed("run", outcome, out)
+        return _finish_streamed(args, outcome, out)
     if args.output_interval != 1 or every is not None:
         raise ScenarioError("--host", args.host, "--output-interval and --checkpoint-every need --host adcosim")
     run = run_one(args.scenario, controller=args.controller, overrides=_simulation_overrides(args), out_dir=out,
-                  fmu_dir=args.fmus, plot=args.plot, progress=ProgressBar(), host=args.host)
+                  fmu_dir=args.fmus, plot=_plot(args), progress=ProgressBar(), host=args.host)
     _print_metrics(run.label, run.result.metrics())
+    _print_files(args, run.files)
     print(f"wall time {run.result.wall_time:.2f} s; wrote {len(run.files)} files to {out}")
     return EXIT_OK
 
@@ -221,9 +307,10 @@ def cmd_compare(args) -> int:
     if unknown or not controllers:
         raise ScenarioError("--controllers", "", f"unknown controller(s) {unknown}; allowed: {', '.join(CONTROLLER_LABELS)}")
     runs, _ = compare(args.scenario, out_dir=args.out, controllers=controllers, overrides=_simulation_overrides(args),
-                      fmu_dir=args.fmus, plot=args.plot, progress=ProgressBar())
+                      fmu_dir=args.fmus, plot=_plot(args), progress=ProgressBar())
     for label, run in runs.items():
         _print_metrics(label, run.result.metrics())
+        _print_files(args, run.files)
     print(f"wrote {args.out}")
     return EXIT_OK
 
@@ -232,9 +319,10 @@ def cmd_sweep(args) -> int:
     from .studies import sweep
 
     runs, _ = sweep(args.scenario, settings=_simulation_overrides(args), out_dir=args.out, controller=args.controller,
-                    grid=args.grid, fmu_dir=args.fmus, plot=args.plot, progress=ProgressBar())
+                    grid=args.grid, fmu_dir=args.fmus, plot=_plot(args), progress=ProgressBar())
     for label, run in runs.items():
         _print_metrics(label, run.result.metrics())
+        _print_files(args, run.files)
     print(f"wrote {args.out}")
     return EXIT_OK
 
@@ -242,7 +330,8 @@ def cmd_sweep(args) -> int:
 def cmd_reproduce(args) -> int:
     from .studies import reproduce
 
-    report = reproduce(args.out, stop=args.stop, fmu_dir=args.fmus, crosscheck=args.crosscheck, progress=ProgressBar())
+    report = reproduce(args.out, stop=args.stop, fmu_dir=args.fmus, crosscheck=args.crosscheck, progress=ProgressBar(),
+                       plot=_plot(args))
     print(f"report: {report}")
     return EXIT_OK
 
@@ -309,8 +398,15 @@ def cmd_info(args) -> int:
 def cmd_resume(args) -> int:
     from .runner import resume
 
-    outcome = resume(args.dir, progress=ProgressBar()(f"resume {args.dir}"))
-    return _finish_streamed("resume", outcome, args.dir)
+    from .studies import figure_formats
+
+    plot = None  # the formats the run was started with
+    if args.plot is False:
+        plot = []
+    elif args.formats:
+        plot = list(figure_formats(tuple(dict.fromkeys(args.formats))))
+    outcome = resume(args.dir, progress=ProgressBar()(f"resume {args.dir}"), plot=plot)
+    return _finish_streamed(args, outcome, args.dir)
 
 
 def cmd_scenarios(args) -> int:
@@ -343,6 +439,12 @@ def _one_line(exc) -> str:
     return " ".join(str(exc).split())
 
 
+def cmd_host_env(args) -> int:
+    from .hostenv import main_host_env
+
+    return main_host_env(args.fmu)
+
+
 def main(argv=None) -> int:
     """Entry point of the ``adcosim`` command; returns the exit code."""
     from .runner import install_signal_handlers, received_signal, restore_signal_handlers
@@ -351,7 +453,8 @@ def main(argv=None) -> int:
     args = parser.parse_args(_join_negative_values(sys.argv[1:] if argv is None else list(argv)))
     previous = install_signal_handlers()
     try:
-        return args.func(args)
+        with _fmu_log_sinks(args), _quiet(args):
+            return args.func(args)
     except KeyboardInterrupt:
         print(f"adcosim {args.command}: interrupted", file=sys.stderr)
         return 128 + (received_signal() or 2)
@@ -369,6 +472,59 @@ def main(argv=None) -> int:
         return EXIT_FAILURE
     finally:
         restore_signal_handlers(previous)
+
+
+class _FmuLogSink:
+    """Receives every FMU log message (see :func:`orchestration.fmi.set_log_sink`): writes it to
+    the ``--fmu-log`` file and, with ``--verbose``, to stderr."""
+
+    def __init__(self, stream=None, echo=None):
+        self.stream, self.echo = stream, echo
+        if stream is not None:
+            stream.write("time\tinstance\tstatus\tcategory\tmessage\n")
+
+    def __call__(self, time, instance, status, category, message) -> None:
+        when = "" if time is None else repr(time)
+        flat = " ".join(message.split())
+        if self.stream is not None:
+            self.stream.write(f"{when}\t{instance}\t{status}\t{category}\t{flat}\n")
+            self.stream.flush()
+        if self.echo is not None:
+            self.echo.write(f"FMU {instance} t={when or '-'} {status} [{category}]: {flat}\n")
+
+
+@contextlib.contextmanager
+def _fmu_log_sinks(args):
+    path, verbose = getattr(args, "fmu_log", None), getattr(args, "verbose", False)
+    if not path and not verbose:
+        yield
+        return
+    from . import fmi
+
+    try:
+        stream = open(path, "w", encoding="utf-8") if path else None
+    except OSError as exc:
+        raise ScenarioError("--fmu-log", str(path), f"cannot be written: {exc.strerror}") from None
+    previous = fmi.set_log_sink(_FmuLogSink(stream, sys.stderr if verbose else None))
+    try:
+        yield
+    finally:
+        fmi.set_log_sink(previous)
+        if stream is not None:
+            stream.close()
+
+
+@contextlib.contextmanager
+def _quiet(args):
+    if not getattr(args, "quiet", False):
+        yield
+        return
+    ProgressBar.quiet = True
+    try:
+        with contextlib.redirect_stdout(io.StringIO()):
+            yield
+    finally:
+        ProgressBar.quiet = False
 
 
 if __name__ == "__main__":

@@ -12,6 +12,8 @@ guarantees:
   up to the last good point and gives ``"status": "diverged"`` / ``"failed"`` with a one-line
   message naming the time, the instance and the variable, and a hint where one is known;
 - ``--out`` holds only this run's files: those of an earlier run are removed first;
+- however it ends, the folder also holds the run's provenance (``scenario.toml`` and
+  ``run.json``, :mod:`orchestration.provenance`) and, for a completed run, its figures;
 - with ``checkpoint_every`` a whole-co-simulation checkpoint (serialized FMU states, element
   states, the step counter, the writer's position and metrics) is written atomically to
   ``checkpoint.json``; :func:`resume` continues from it and gives the same ``results.csv``
@@ -45,7 +47,7 @@ __all__ = ["RunSpec", "RunOutcome", "run_streamed", "resume", "install_signal_ha
 CHECKPOINT = "checkpoint.json"
 CHECKPOINT_FORMAT = "adcosim-checkpoint-1"
 RUN_FILES = ("results.csv", "results.csv.part", "metrics.json", CHECKPOINT)
-"""Files a run writes into its folder (besides its figures, ``*.png``)."""
+"""Files a run writes into its folder (besides its figures and provenance files)."""
 
 CHUNK_ROWS = 4096
 
@@ -101,7 +103,8 @@ class RunSpec:
     fmu_dir: str = "build/fmus"
     output_interval: int = 1
     checkpoint_every: float | None = None
-    plot: bool = True
+    plot: list | bool = field(default_factory=lambda: ["png"])
+    """The figure formats (e.g. ``["png", "svg"]``); empty or False: no figures, True: PNG."""
 
 
 @dataclass
@@ -116,20 +119,28 @@ class RunOutcome:
     wall_time: float = 0.0
 
 
-FIGURE_SUFFIXES = (".png", ".svg", ".pdf")
-PROVENANCE_FILES = ("scenario.toml", "run.json")
+def run_file_names() -> frozenset[str]:
+    """Every file name a run can write into its folder: :data:`RUN_FILES`, the provenance
+    files and each figure of :func:`orchestration.plots.plot_run` in each format."""
+    from .plots import RUN_FIGURES
+    from .provenance import RUN_FILE, SCENARIO_FILE
+    from .style import FORMATS
+
+    return frozenset((*RUN_FILES, SCENARIO_FILE, RUN_FILE,
+                      *(f"{stem}.{fmt}" for stem in RUN_FIGURES for fmt in FORMATS)))
 
 
 def clear_run_files(out_dir: Path, keep=()) -> None:
     """Remove what an earlier run left in ``out_dir``: results, metrics, checkpoint, figures,
-    provenance files and temporary files; never a file in ``keep`` (e.g. the scenario itself)."""
+    provenance files and temporary files (:func:`run_file_names`, ``.*.tmp``); never a file in
+    ``keep`` (e.g. the scenario itself) and no other file."""
     if not out_dir.is_dir():
         return
     keep = {Path(k).resolve() for k in keep}
+    names = run_file_names()
     for path in out_dir.iterdir():
         name = path.name
-        stale = name in RUN_FILES or name in PROVENANCE_FILES or name.endswith(FIGURE_SUFFIXES) or (
-            name.startswith(".") and name.endswith(".tmp"))
+        stale = name in names or (name.startswith(".") and name.endswith(".tmp"))
         if stale and path.is_file() and path.resolve() not in keep:
             path.unlink()
 
@@ -172,10 +183,15 @@ def run_streamed(spec: RunSpec, out_dir, *, progress=None, _checkpoint: dict | N
     ScenarioError
         Bad input (before anything in ``out_dir`` is touched).
     """
-    from .execution import build_cosimulation
-    from .studies import check_output_dir
+    import sys
 
+    from . import provenance
+    from .execution import build_cosimulation
+    from .studies import check_output_dir, figure_formats
+
+    started = provenance.utc_now()
     scenario = _load(spec)
+    formats = figure_formats(spec.plot)
     out_dir = check_output_dir(out_dir)
     scenario_fp, fmus = _fingerprints(scenario)
     if _checkpoint is not None:
@@ -183,6 +199,12 @@ def run_streamed(spec: RunSpec, out_dir, *, progress=None, _checkpoint: dict | N
     else:
         clear_run_files(out_dir, keep=[scenario.source])
     label = _label(scenario, spec)
+    if _checkpoint is None:
+        history = {"command": list(sys.argv), "start_utc": started, "resumes": []}
+    else:  # the run as first started, and every resume
+        history = dict(_checkpoint.get("provenance") or {"command": None, "start_utc": None, "resumes": []})
+        history["resumes"] = [*history.get("resumes", []), {
+            "command": list(sys.argv), "utc": started, "from_time": _checkpoint["time"]}]
     cosim = build_cosimulation(scenario, output_interval=spec.output_interval)
     resume_at = None if _checkpoint is None else (_checkpoint["writer"]["rows"],
                                                   _checkpoint["writer"]["offset"])
@@ -200,7 +222,7 @@ def run_streamed(spec: RunSpec, out_dir, *, progress=None, _checkpoint: dict | N
     def checkpoint() -> None:
         cosim.flush()
         _write_checkpoint(out_dir, spec, cosim, writer, scenario_fp, fmus,
-                          wall_before + _time.perf_counter() - tic)
+                          wall_before + _time.perf_counter() - tic, history)
 
     previous_flag = _state["flag"]
     _state["flag"] = flag
@@ -238,8 +260,6 @@ def run_streamed(spec: RunSpec, out_dir, *, progress=None, _checkpoint: dict | N
             cosim.close()
         wall = wall_before + _time.perf_counter() - tic
         if progress is not None and status != "completed":
-            import sys
-
             sys.stderr.write("\n")
         files = [writer.finalize()]
         if status == "completed":
@@ -258,13 +278,19 @@ def run_streamed(spec: RunSpec, out_dir, *, progress=None, _checkpoint: dict | N
         }
         files.append(atomic_write_text(out_dir / "metrics.json",
                                        json.dumps(json_safe(metrics), indent=2) + "\n"))
+        files.append(provenance.write_scenario(scenario, out_dir))
+        files.append(provenance.write_run_json(out_dir, provenance.run_record(
+            scenario, overrides=spec.overrides, start_utc=history.get("start_utc"), end_utc=provenance.utc_now(),
+            wall_time_s=wall, command=history.get("command") or sys.argv,
+            extra={"label": label, "status": status, "output_interval": spec.output_interval,
+                   **({"resumes": history["resumes"]} if history.get("resumes") else {})})))
         if status == "interrupted":
             sig = _state["signal"] or signal.SIGINT
             message = (f"interrupted by {signal.Signals(sig).name} at t = {last_t:.9g} s; "
                        f"results up to there in {out_dir}"
                        + (f" (continue with: adcosim resume {out_dir})" if every_k else ""))
-        if status == "completed" and spec.plot:
-            files += _plots(writer.path, out_dir, label)
+        if status == "completed" and formats:
+            files += _plots(writer.path, out_dir, label, scenario, formats)
     except BaseException:
         writer.discard()
         raise
@@ -273,8 +299,10 @@ def run_streamed(spec: RunSpec, out_dir, *, progress=None, _checkpoint: dict | N
     return RunOutcome(status, label, metrics, files, message, wall)
 
 
-def _plots(csv_path: Path, out_dir: Path, label: str, max_rows: int = 50001) -> list:
-    """The run's figures from its CSV (every m-th row when it holds more than ``max_rows``)."""
+def _plots(csv_path: Path, out_dir: Path, label: str, scenario, formats, max_rows: int = 50001) -> list:
+    """The run's figures (those of :func:`orchestration.plots.plot_run`, dead-zones and delays
+    of ``scenario`` included) in ``formats``, from its CSV (every m-th row when it holds more
+    than ``max_rows``)."""
     from . import plots
     from .results import SimulationResult
 
@@ -287,7 +315,8 @@ def _plots(csv_path: Path, out_dir: Path, label: str, max_rows: int = 50001) -> 
         lines = (line for i, line in enumerate(stream) if i % stride == 0)
         table = np.loadtxt(lines, delimiter=",", ndmin=2)
     result = SimulationResult(table[:, 0].copy(), tuple(header[1:]), table[:, 1:].copy())
-    return plots.plot_run(result, out_dir, label=label)
+    return plots.plot_run(result, out_dir, label=label, formats=formats,
+                          loop=plots.loop_nonlinearities(scenario))
 
 
 # -- failures ------------------------------------------------------------------------------
@@ -349,7 +378,7 @@ def _hint(scenario, spec: RunSpec) -> str:
 
 # -- checkpoints ---------------------------------------------------------------------------
 
-def _write_checkpoint(out_dir: Path, spec: RunSpec, cosim, writer, scenario_fp, fmus, wall) -> None:
+def _write_checkpoint(out_dir: Path, spec: RunSpec, cosim, writer, scenario_fp, fmus, wall, history) -> None:
     rows, offset = writer.position()
     states = {}
     for s in cosim.slaves:
@@ -371,6 +400,7 @@ def _write_checkpoint(out_dir: Path, spec: RunSpec, cosim, writer, scenario_fp, 
         "writer": {"rows": rows, "offset": offset},
         "metrics": writer.metrics.get_state(),
         "wall_time_s": wall,
+        "provenance": history,
     }
     atomic_write_text(out_dir / CHECKPOINT, json.dumps(data) + "\n")
 
@@ -422,11 +452,16 @@ def _check_compatible(data: dict, out_dir: Path, scenario_fp: str, fmus: dict) -
         raise ScenarioError(str(out_dir), "", "results.csv(.part) is missing or shorter than the checkpoint")
 
 
-def resume(out_dir, *, progress=None) -> RunOutcome:
-    """Continue the run whose checkpoint is in ``out_dir`` (same files, same numbers)."""
+def resume(out_dir, *, progress=None, plot=None) -> RunOutcome:
+    """Continue the run whose checkpoint is in ``out_dir`` (same files, same numbers).
+
+    ``plot``: the figure formats (as :attr:`RunSpec.plot`); None keeps the run's own.
+    """
     data = read_checkpoint(out_dir)
     try:
         spec = RunSpec(**data["spec"])
     except TypeError as exc:
         raise ScenarioError(str(Path(out_dir) / CHECKPOINT), "spec", str(exc)) from None
+    if plot is not None:
+        spec.plot = plot
     return run_streamed(spec, out_dir, progress=progress, _checkpoint=data)

@@ -94,7 +94,9 @@ def test_simulation_failure_exits_1_and_keeps_the_good_rows(tmp_path, fmu_dir):
                    "--stop", "2", "--out", out, "--fmus", fmu_dir)
     assert proc.returncode == 1, proc.stderr
     assert "diverged at t = 0.258 s" in proc.stderr and "Traceback" not in proc.stderr
-    assert sorted(p.name for p in out.iterdir()) == ["metrics.json", "results.csv"]  # no figures
+    # no figures; the provenance of the rows kept
+    assert sorted(p.name for p in out.iterdir()) == ["metrics.json", "results.csv", "run.json", "scenario.toml"]
+    assert json.loads((out / "run.json").read_text())["status"] == "diverged"
 
 
 def test_info_lists_variables_and_capabilities(fmu_dir):

@@ -73,7 +73,8 @@ def test_signal_stops_at_a_point_keeps_results_and_cleans_up(tmp_path, fmu_dir, 
     stdout, stderr = proc.communicate(timeout=120)
     assert proc.returncode == code, stderr
     assert len(lines(stderr)) == 1 and "interrupted" in stderr and "Traceback" not in stderr
-    assert sorted(p.name for p in out.iterdir()) == ["metrics.json", "results.csv"]
+    assert sorted(p.name for p in out.iterdir()) == ["metrics.json", "results.csv", "run.json", "scenario.toml"]
+    assert json.loads((out / "run.json").read_text())["status"] == "interrupted"
     metrics = json.loads((out / "metrics.json").read_text())
     assert metrics["status"] == "interrupted" and 0 < metrics["time"] < 200
     import pandas as pd
@@ -91,7 +92,8 @@ def test_signal_stops_at_a_point_keeps_results_and_cleans_up(tmp_path, fmu_dir, 
 def test_divergence_is_one_line_keeps_good_rows_and_replaces_stale_files(tmp_path, fmu_dir):
     out = tmp_path / "out"
     out.mkdir()
-    for stale in ("tracking.png", "control.png", "checkpoint.json", "results.csv", "metrics.json"):
+    for stale in ("tracking.png", "control.png", "sliding.svg", "deadzone.pdf", "checkpoint.json", "results.csv",
+                  "metrics.json", "run.json"):
         (out / stale).write_text("from an earlier run")
     (out / "notes.txt").write_text("mine")
     proc = adcosim(tmp_path, "run", "paper", "--set", "controller.lambda1=1e6", "--out", out, "--fmus", fmu_dir)
@@ -100,7 +102,9 @@ def test_divergence_is_one_line_keeps_good_rows_and_replaces_stale_files(tmp_pat
     message = proc.stderr
     assert "diverged at t = 0.004 s" in message and "controller" in message and "plant.u1 = " in message
     assert "hint:" in message and "lambda1=1e6" in message
-    assert sorted(p.name for p in out.iterdir()) == ["metrics.json", "notes.txt", "results.csv"]
+    assert sorted(p.name for p in out.iterdir()) == ["metrics.json", "notes.txt", "results.csv", "run.json",
+                                                     "scenario.toml"]
+    assert json.loads((out / "run.json").read_text())["status"] == "diverged"
     metrics = json.loads((out / "metrics.json").read_text())
     assert metrics["status"] == "diverged" and metrics["time"] == 0.003 and "diverged" in metrics["message"]
     back = SimulationResult.read_csv(out / "results.csv")
@@ -154,7 +158,7 @@ def test_resume_after_kill_9_gives_the_uninterrupted_file_bit_for_bit(tmp_path, 
     assert proc.returncode == 0, proc.stderr
     out = tmp_path / "out"
     proc = start(tmp_path, "run", "paper-external-delay", "--stop", "8", "--output-interval", "3", "--checkpoint-every", "0.5",
-                 "--out", out, "--fmus", fmu_dir, "--no-plots")
+                 "--out", out, "--fmus", fmu_dir, "--format", "svg")
 
     def checkpoint_past_two_seconds():
         try:
@@ -170,7 +174,17 @@ def test_resume_after_kill_9_gives_the_uninterrupted_file_bit_for_bit(tmp_path, 
     proc = adcosim(tmp_path, "resume", out)
     assert proc.returncode == 0, proc.stderr
     assert (out / "results.csv").read_bytes() == (ref / "results.csv").read_bytes()
-    assert sorted(p.name for p in out.iterdir()) == ["metrics.json", "results.csv"]
+    # the figures in the run's own formats, and the provenance of the whole run
+    from orchestration.plots import RUN_FIGURES
+
+    figures = sorted(f"{stem}.svg" for stem in RUN_FIGURES)
+    assert sorted(p.name for p in out.iterdir()) == sorted(["metrics.json", "results.csv", "run.json",
+                                                            "scenario.toml", *figures])
+    record = json.loads((out / "run.json").read_text())
+    assert record["status"] == "completed" and record["command"][1:3] == ["run", "paper-external-delay"]
+    assert len(record["resumes"]) == 1 and record["resumes"][0]["command"][1:] == ["resume", str(out)]
+    assert record["resumes"][0]["from_time"] >= 2.0 and record["start_utc"] < record["resumes"][0]["utc"]
+    assert (out / "scenario.toml").read_text() == (ref / "scenario.toml").read_text()
     metrics = json.loads((out / "metrics.json").read_text())
     assert metrics["status"] == "completed" and metrics["steps"] == 8000
     uninterrupted = json.loads((ref / "metrics.json").read_text())
@@ -284,13 +298,22 @@ def test_results_load_exactly_in_pandas_and_fmpy(tmp_path, fmu_dir):
 
 
 def test_no_plots_removes_stale_figures_and_default_folder_is_not_reproduces(tmp_path, fmu_dir):
-    proc = adcosim(tmp_path, "run", "paper", "--stop", "0.3", "--fmus", fmu_dir, cwd=tmp_path)
+    proc = adcosim(tmp_path, "run", "paper-external-delay", "--stop", "0.3", "--fmus", fmu_dir,
+                   "--format", "png,svg,pdf", cwd=tmp_path)
     assert proc.returncode == 0, proc.stderr
-    out = tmp_path / "results" / "run-paper"
-    assert (out / "tracking.png").is_file() and not (tmp_path / "results" / "paper").exists()
-    proc = adcosim(tmp_path, "run", "paper", "--stop", "0.3", "--fmus", fmu_dir, "--no-plots", cwd=tmp_path)
+    out = tmp_path / "results" / "run-paper-external-delay"
+    from orchestration.plots import RUN_FIGURES
+
+    drawn = {p.name for p in out.iterdir() if p.suffix in (".png", ".svg", ".pdf")}
+    assert {"tracking.png", "delays.svg", "sliding.pdf"} <= drawn
+    assert {p.rsplit(".", 1)[0] for p in drawn} <= set(RUN_FIGURES)  # the cleaner knows every figure
+    assert not (tmp_path / "results" / "paper").exists()
+    (out / "notes.pdf").write_text("not ours")
+    proc = adcosim(tmp_path, "run", "paper-external-delay", "--stop", "0.3", "--fmus", fmu_dir, "--no-plots",
+                   cwd=tmp_path)
     assert proc.returncode == 0, proc.stderr
-    assert sorted(p.name for p in out.iterdir()) == ["metrics.json", "results.csv"]
+    assert sorted(p.name for p in out.iterdir()) == ["metrics.json", "notes.pdf", "results.csv", "run.json",
+                                                     "scenario.toml"]
 
 
 # -- bad input ---------------------------------------------------------------------------------------
