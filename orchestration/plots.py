@@ -37,7 +37,7 @@ from matplotlib.ticker import MaxNLocator
 from . import style
 
 __all__ = [
-    "FIGURES", "RUN_FIGURES", "check_formats", "save_figure", "run_colors", "pretty_label",
+    "FIGURES", "check_formats", "save_figure", "run_colors", "pretty_label",
     "plot_errors", "plot_controls", "plot_weights", "plot_sliding", "plot_tracking",
     "plot_overlay", "plot_run", "plot_deadzone", "plot_delays", "loop_nonlinearities",
     "plot_sweep_metrics", "plot_mc_distribution", "plot_mc_against", "plot_mc_success",
@@ -333,10 +333,6 @@ FIGURES = {
     "sliding": plot_sliding,
 }
 """Overlay figures of one or several runs: file stem -> drawing function."""
-
-RUN_FIGURES = (*FIGURES, "tracking", "deadzone", "delays")
-"""File stems of the figures :func:`plot_run` can write into a run's folder (each in any of
-:data:`orchestration.style.FORMATS`)."""
 
 
 def plot_overlay(results: dict, figure: str, path, title: str = "", controllers: dict | None = None,

@@ -40,6 +40,8 @@ import numpy as np
 
 from .errors import DivergenceError, ScenarioError, SimulationError
 from .results import CsvStreamWriter, atomic_write_text, json_safe
+from .style import FORMATS as FIGURE_FORMATS
+from .style import RUN_FIGURES as RUN_FIGURE_STEMS
 
 __all__ = ["RunSpec", "RunOutcome", "run_streamed", "resume", "install_signal_handlers",
            "clear_run_files", "CHECKPOINT", "received_signal"]
@@ -111,7 +113,10 @@ class RunSpec:
 class RunOutcome:
     """How a streamed run ended."""
 
-    status: str  # completed, interrupted, diverged, failed
+    status: str
+    """completed, interrupted, diverged or failed; also interrupted when a signal came after a
+    completed simulation, while its figures were drawn (``metrics["status"]`` is then
+    ``"completed"``: the results are whole)."""
     label: str
     metrics: dict
     files: list
@@ -122,12 +127,10 @@ class RunOutcome:
 def run_file_names() -> frozenset[str]:
     """Every file name a run can write into its folder: :data:`RUN_FILES`, the provenance
     files and each figure of :func:`orchestration.plots.plot_run` in each format."""
-    from .plots import RUN_FIGURES
     from .provenance import RUN_FILE, SCENARIO_FILE
-    from .style import FORMATS
 
     return frozenset((*RUN_FILES, SCENARIO_FILE, RUN_FILE,
-                      *(f"{stem}.{fmt}" for stem in RUN_FIGURES for fmt in FORMATS)))
+                      *(f"{stem}.{fmt}" for stem in RUN_FIGURE_STEMS for fmt in FIGURE_FORMATS)))
 
 
 def clear_run_files(out_dir: Path, keep=()) -> None:
@@ -140,7 +143,9 @@ def clear_run_files(out_dir: Path, keep=()) -> None:
     names = run_file_names()
     for path in out_dir.iterdir():
         name = path.name
-        stale = name in names or (name.startswith(".") and name.endswith(".tmp"))
+        temporary = name.startswith(".") and (name.endswith(".tmp") or (  # atomic writes cut short
+            name.split(".")[1] in RUN_FIGURE_STEMS and name.rpartition(".")[2] in FIGURE_FORMATS))
+        stale = name in names or temporary
         if stale and path.is_file() and path.resolve() not in keep:
             path.unlink()
 
@@ -290,7 +295,16 @@ def run_streamed(spec: RunSpec, out_dir, *, progress=None, _checkpoint: dict | N
                        f"results up to there in {out_dir}"
                        + (f" (continue with: adcosim resume {out_dir})" if every_k else ""))
         if status == "completed" and formats:
-            files += _plots(writer.path, out_dir, label, scenario, formats)
+            _state["flag"] = previous_flag  # from here a signal interrupts the drawing itself
+            try:
+                if flag[0]:
+                    raise KeyboardInterrupt
+                files += _plots(writer.path, out_dir, label, scenario, formats)
+            except KeyboardInterrupt:
+                status = "interrupted"
+                sig = _state["signal"] or signal.SIGINT
+                message = (f"interrupted by {signal.Signals(sig).name} while drawing the figures; the run completed, "
+                           f"its results are in {out_dir} (figures incomplete)")
     except BaseException:
         writer.discard()
         raise

@@ -18,7 +18,7 @@ __all__ = [
     "Quantity", "QUANTITIES", "WEIGHT_QUANTITY", "PARAMETER_SYMBOLS", "TIME_LABEL",
     "FIGURE_SIZE", "PANEL_HEIGHT", "DPI", "LINE_WIDTH", "FONT_SIZE", "LEGEND_FONT_SIZE",
     "STARTUP_WINDOW", "STEADY_WINDOW", "LOG_FLOOR", "FORMATS",
-    "DEFAULT_FORMATS",
+    "DEFAULT_FORMATS", "RUN_FIGURES",
 ]
 
 CONTROLLER_COLORS = {
@@ -122,3 +122,7 @@ LOG_FLOOR = 1e-6
 FORMATS = ("png", "svg", "pdf")
 """Figure file formats the commands can write (``--format``)."""
 DEFAULT_FORMATS = ("png",)
+RUN_FIGURES = ("tracking_error", "control", "weights", "sliding", "tracking", "deadzone", "delays")
+"""File stems of the figures :func:`orchestration.plots.plot_run` can write into a run's folder
+(the overlays of ``plots.FIGURES``, then tracking, dead-zones and delays), each in any of
+:data:`FORMATS`: the stale-file cleaner of :mod:`orchestration.runner` removes exactly these."""

@@ -87,6 +87,22 @@ def test_signal_stops_at_a_point_keeps_results_and_cleans_up(tmp_path, fmu_dir, 
     assert list(tmp.iterdir()) == []  # no FMU extraction folders, no temporary files
 
 
+def test_signal_while_the_figures_are_drawn_stops_drawing_keeps_the_whole_results(tmp_path, fmu_dir):
+    out = tmp_path / "out"
+    proc = start(tmp_path, "run", "paper", "--stop", "1", "--out", out, "--fmus", fmu_dir, "--format", "png,svg,pdf")
+    # metrics.json is written when the simulation has ended, before the figures
+    assert wait_for(lambda: (out / "metrics.json").exists()), proc.communicate()
+    proc.send_signal(signal.SIGINT)
+    _, stderr = proc.communicate(timeout=120)
+    assert proc.returncode == 130, stderr
+    assert len(lines(stderr)) == 1 and "while drawing the figures" in stderr and "Traceback" not in stderr, stderr
+    assert json.loads((out / "metrics.json").read_text())["status"] == "completed"
+    assert len(SimulationResult.read_csv(out / "results.csv").time) == 1001
+    assert not [p for p in out.iterdir() if p.name.startswith(".")]  # no half-written figure
+    _, tmp = _env(tmp_path)
+    assert list(tmp.iterdir()) == []
+
+
 # -- divergence and failures ----------------------------------------------------------------
 
 def test_divergence_is_one_line_keeps_good_rows_and_replaces_stale_files(tmp_path, fmu_dir):
@@ -175,7 +191,7 @@ def test_resume_after_kill_9_gives_the_uninterrupted_file_bit_for_bit(tmp_path, 
     assert proc.returncode == 0, proc.stderr
     assert (out / "results.csv").read_bytes() == (ref / "results.csv").read_bytes()
     # the figures in the run's own formats, and the provenance of the whole run
-    from orchestration.plots import RUN_FIGURES
+    from orchestration.style import RUN_FIGURES
 
     figures = sorted(f"{stem}.svg" for stem in RUN_FIGURES)
     assert sorted(p.name for p in out.iterdir()) == sorted(["metrics.json", "results.csv", "run.json",
@@ -302,11 +318,11 @@ def test_no_plots_removes_stale_figures_and_default_folder_is_not_reproduces(tmp
                    "--format", "png,svg,pdf", cwd=tmp_path)
     assert proc.returncode == 0, proc.stderr
     out = tmp_path / "results" / "run-paper-external-delay"
-    from orchestration.plots import RUN_FIGURES
+    from orchestration.style import RUN_FIGURES
 
     drawn = {p.name for p in out.iterdir() if p.suffix in (".png", ".svg", ".pdf")}
     assert {"tracking.png", "delays.svg", "sliding.pdf"} <= drawn
-    assert {p.rsplit(".", 1)[0] for p in drawn} <= set(RUN_FIGURES)  # the cleaner knows every figure
+    assert {p.rsplit(".", 1)[0] for p in drawn} == set(RUN_FIGURES)  # the cleaner knows every figure
     assert not (tmp_path / "results" / "paper").exists()
     (out / "notes.pdf").write_text("not ours")
     proc = adcosim(tmp_path, "run", "paper-external-delay", "--stop", "0.3", "--fmus", fmu_dir, "--no-plots",
