@@ -360,9 +360,9 @@ class TrackingAccumulator:
         self.rows, self.t0, self.t_end = state["rows"], state["t0"], state["t_end"]
         self.sum_sq, self.max_v = dict(state["sum_sq"]), dict(state["max_v"])
         self.variation, self.last_v = dict(state["variation"]), dict(state["last_v"])
-        width = 1 + len(self._columns)
-        self.tail = [np.array(t, dtype=float).reshape(-1, width) for t in state["tail"]]
-        self.pending = np.array(state["pending"], dtype=float).reshape(-1, width)
+        # tail blocks: time, |e| per joint; pending rows: time, (e, v) per joint
+        self.tail = [np.array(t, dtype=float).reshape(-1, 1 + len(self.joints)) for t in state["tail"]]
+        self.pending = np.array(state["pending"], dtype=float).reshape(-1, 1 + len(self._columns))
         self.last_time = state["last_time"]
 
 

@@ -237,7 +237,11 @@ def run_streamed(spec: RunSpec, out_dir, *, progress=None, _checkpoint: dict | N
         try:
             cosim.initialize()
             if _checkpoint is not None:
-                _restore(cosim, writer, _checkpoint)
+                try:
+                    _restore(cosim, writer, _checkpoint)
+                except (KeyError, TypeError, ValueError, IndexError) as exc:
+                    raise ScenarioError(str(out_dir / CHECKPOINT), "", f"damaged checkpoint, cannot resume "
+                                        f"({type(exc).__name__}: {exc})") from None
             while cosim.k < n:
                 k_end = n if every_k is None else min(n, (cosim.k // every_k + 1) * every_k)
                 cosim.advance(k_end, progress=progress)
@@ -306,7 +310,10 @@ def run_streamed(spec: RunSpec, out_dir, *, progress=None, _checkpoint: dict | N
                 message = (f"interrupted by {signal.Signals(sig).name} while drawing the figures; the run completed, "
                            f"its results are in {out_dir} (figures incomplete)")
     except BaseException:
-        writer.discard()
+        if _checkpoint is None:
+            writer.discard()
+        else:  # a failed resume keeps the rows it resumes from (and the checkpoint)
+            writer.close()
         raise
     finally:
         _state["flag"] = previous_flag

@@ -231,6 +231,14 @@ def test_resume_after_an_interrupt_and_refusals(tmp_path, fmu_dir):
     (out / "checkpoint.json").write_text(json.dumps(tampered))
     proc = adcosim(tmp_path, "resume", out)
     assert proc.returncode == 2 and "another scenario" in proc.stderr, proc.stderr
+    # a damaged checkpoint: refused in one line, the rows it would resume from are kept
+    size = (out / "results.csv").stat().st_size
+    tampered = dict(checkpoint, metrics={**checkpoint["metrics"], "pending": [[1.0, 2.0]]})
+    (out / "checkpoint.json").write_text(json.dumps(tampered))
+    proc = adcosim(tmp_path, "resume", out)
+    assert proc.returncode == 2 and "damaged checkpoint" in proc.stderr and len(lines(proc.stderr)) == 1, proc.stderr
+    kept = out / "results.csv.part" if (out / "results.csv.part").exists() else out / "results.csv"
+    assert kept.stat().st_size >= checkpoint["writer"]["offset"] and size >= checkpoint["writer"]["offset"]
     # not a checkpoint, no checkpoint
     (out / "checkpoint.json").write_text("{]")
     proc = adcosim(tmp_path, "resume", out)
@@ -272,6 +280,27 @@ def test_streamed_rows_equal_in_memory_rows_with_a_bounded_buffer(tmp_path, buil
             exact = memory.metrics()["joints"]["joint1"]
             for key, value in exact.items():
                 assert metrics[key] == pytest.approx(value, rel=1e-12), key
+
+
+def test_metrics_state_round_trips_through_json_past_several_blocks():
+    """A checkpoint after more than one block of rows (the final window then holds blocks)."""
+    from orchestration.results import TrackingAccumulator
+
+    names = ("controller.e1", "controller.v1", "controller.e2", "controller.v2", "plant.q1")
+    rng = np.random.default_rng(8)
+    n = 5 * TrackingAccumulator.BLOCK + 123
+    time = np.arange(n) * 1e-3
+    values = rng.normal(size=(n, len(names)))
+    whole = TrackingAccumulator(names)
+    whole.add(time, values)
+    cut = 3 * TrackingAccumulator.BLOCK + 77
+    first = TrackingAccumulator(names)
+    first.add(time[:cut], values[:cut])
+    assert first.tail  # the state to restore holds final-window blocks
+    second = TrackingAccumulator(names)
+    second.set_state(json.loads(json.dumps(first.get_state())))
+    second.add(time[cut:], values[cut:])
+    assert second.metrics() == whole.metrics()
 
 
 def test_divergence_found_while_streaming_sends_each_good_row_once(tmp_path, built_fmus):
