@@ -211,8 +211,8 @@ def _output_options(parser, sub) -> None:
     for name in ("run", "compare", "sweep", "reproduce", "resume"):
         sub.choices[name].add_argument(
             "--format", dest="formats", action="extend", type=_format_list, metavar="png|svg|pdf",
-            help="figure format(s): repeat or separate by commas, e.g. --format png,pdf (default: png"
-                 + ("; resume: the run's own)" if name == "resume" else ")"))
+            help="figure format(s): repeat or separate by commas, e.g. --format png,pdf (default: "
+                 + ("those the run was started with)" if name == "resume" else "png)"))
 
 
 def _plot(args):

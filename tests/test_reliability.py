@@ -247,8 +247,9 @@ def test_resume_after_an_interrupt_and_refusals(tmp_path, fmu_dir):
     assert proc.returncode == 2 and "nothing to resume" in proc.stderr
     # the real checkpoint: the interrupted run continues to the uninterrupted file
     (out / "checkpoint.json").write_text(json.dumps(checkpoint))
-    proc = adcosim(tmp_path, "resume", out)
+    proc = adcosim(tmp_path, "resume", out, "--format", "pdf")  # figures, though the run was started without
     assert proc.returncode == 0, proc.stderr
+    assert (out / "tracking_error.pdf").is_file() and not list(out.glob("*.png"))
     ref = tmp_path / "ref"
     assert adcosim(tmp_path, "run", "paper", "--stop", "12", "--out", ref, "--fmus", fmu_dir,
                    "--no-plots").returncode == 0
