@@ -94,7 +94,7 @@ def _libcosim_side_by_side(fmus, overrides, repeat):
         tic = time.perf_counter()
         other = run_libcosim(scenario)
         theirs.append(time.perf_counter() - tic)
-    diff = max(abs(other[n] - mine[n][:-1]).max() for n in ("plant.q1", "plant.q2"))
+    diff = max(abs(other[n] - mine[n]).max() for n in ("plant.q1", "plant.q2"))  # both t_0 .. t_N
     return {"adcosim_jacobi_wall_s": min(ours), "libcosim_wall_s": min(theirs),
             "libcosim_over_adcosim": min(theirs) / min(ours), "max_abs_dq": float(diff)}
 

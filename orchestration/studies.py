@@ -69,6 +69,8 @@ def check_output_dir(out_dir, option="--out") -> Path:
     """
     import os
 
+    if not str(out_dir).strip():
+        raise ScenarioError(option, repr(str(out_dir)), "is empty (give a folder; '.' for the current one)")
     out_dir = Path(out_dir)
     if out_dir.exists() and not out_dir.is_dir():
         raise ScenarioError(option, str(out_dir), "exists and is not a folder")
@@ -155,7 +157,7 @@ def run_one(name_or_path="paper", *, controller=None, overrides: Sequence[str] =
     host : {"adcosim", "libcosim"}
         Who co-simulates: our master (Gauss-Seidel or Jacobi, as the scenario says) or
         libcosim's fixed-step master (scenarios without connection elements; its results hold
-        the outputs at ``t_0 .. t_{N-1}``).
+        the outputs at ``t_0 .. t_N``).
     """
     runner = _host_runner(host)
     scenario = load(name_or_path, controller=controller, overrides=overrides, fmu_dir=fmu_dir)
@@ -165,6 +167,10 @@ def run_one(name_or_path="paper", *, controller=None, overrides: Sequence[str] =
     if host != "adcosim":
         label += f" ({host})"
     result = runner(scenario, progress=progress(label) if progress else None)
+    if out_dir is not None:
+        from .runner import clear_run_files
+
+        clear_run_files(Path(out_dir), keep=[scenario.source])  # nothing stale: only this run's files
     files = _export(result, Path(out_dir), label, plot, scenario, overrides) if out_dir is not None else []
     return RunOutput(label, result, files)
 
@@ -367,7 +373,7 @@ def libcosim_crosscheck(*, step=5e-4, overrides: Sequence[str] = (), fmu_dir="bu
     ours = cosimulate(scenario, progress=progress(f"adcosim Jacobi, H = {step:g} s") if progress else None)
     theirs = run_libcosim(scenario)
     names = [n for n in theirs.names if n.startswith(("plant.", "controller."))]
-    diff = {n: float(abs(theirs[n] - ours[n][:-1]).max()) for n in names}
+    diff = {n: float(abs(theirs[n] - ours[n]).max()) for n in names}
     return {"step": step, "max_abs_difference": diff, "libcosim_wall_s": theirs.wall_time,
             "adcosim_wall_s": ours.wall_time}
 
