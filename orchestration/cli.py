@@ -11,8 +11,10 @@ from __future__ import annotations
 import argparse
 import contextlib
 import io
+import re
 import sys
 import time
+import zipfile
 from pathlib import Path
 
 from fmu_src.errors import ParameterError
@@ -117,7 +119,12 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--host", choices=("adcosim", "libcosim"), default="adcosim",
                    help="who co-simulates: adcosim's master (default) or libcosim's fixed-step master "
                         "(scenarios without connection elements, e.g. paper-deadzone-fmu; needs the 'hosts' extra)")
-    p.add_argument("--out", metavar="DIR", help="output directory (default: results/<scenario>[-<controller>])")
+    p.add_argument("--out", metavar="DIR", help="output directory (default: results/run-<scenario>[-<controller>])")
+    p.add_argument("--output-interval", type=int, default=1, metavar="N",
+                   help="record every N-th communication point (default 1: every point; the last is always recorded)")
+    p.add_argument("--checkpoint-every", type=float, metavar="SECONDS",
+                   help="write a checkpoint of the whole co-simulation into --out every SECONDS of simulated time "
+                        "(continue an interrupted or killed run with 'adcosim resume DIR')")
     p.set_defaults(func=cmd_run)
 
     p = sub.add_parser("compare", help="run the three controllers and overlay them",
@@ -166,6 +173,14 @@ def _inspection_commands(sub) -> None:
 
     p = sub.add_parser("scenarios", help="list the built-in scenarios")
     p.set_defaults(func=cmd_scenarios)
+
+    p = sub.add_parser("resume", help="continue a run from its checkpoint",
+                       description="Continue a run started with --checkpoint-every after an interrupt, a crash or "
+                                   "kill -9; results.csv ends up equal to an uninterrupted run's.")
+    p.add_argument("dir", help="the run's --out folder (holds checkpoint.json)")
+    p.add_argument("--no-plots", dest="plot", action="store_false", default=None,
+                   help="draw no figures (default: those the run was started with)")
+    p.set_defaults(func=cmd_resume)
 
     p = sub.add_parser("host-env", help="what a non-Python FMI host needs to run an FMU, checked here",
                        description="Print what a C host (Simulink, Dymola, FMI Library, libcosim) needs to run "
@@ -227,10 +242,11 @@ def _output_options(parser, sub) -> None:
         group.add_argument("--fmu-log", metavar="FILE", default=default,
                            help="write every FMU log message (time, instance, status, category, message) "
                                 "to FILE, tab-separated")
-    for name in ("run", "compare", "sweep", "reproduce"):
+    for name in ("run", "compare", "sweep", "reproduce", "resume"):
         sub.choices[name].add_argument(
             "--format", dest="formats", action="extend", type=_format_list, metavar="png|svg|pdf",
-            help="figure format(s): repeat or separate by commas, e.g. --format png,pdf (default: png)")
+            help="figure format(s): repeat or separate by commas, e.g. --format png,pdf (default: "
+                 + ("those the run was started with)" if name == "resume" else "png)"))
 
 
 def _plot(args):
@@ -281,17 +297,57 @@ def _build_shaped(kind, args) -> int:
 
 def _print_metrics(label, metrics):
     for joint, m in metrics.get("joints", {}).items():
-        print(f"{label:<28} {joint}: RMS e = {m['rms_e']:.4f} rad, max |e| (last 5 s) = {m['max_abs_e_last']:.4f} rad, "
-              f"max |v| = {m['max_abs_v']:.1f} N.m")
+        window = m.get("window_s", 5.0)
+        print(f"{label:<28} {joint}: RMS e = {m['rms_e']:.4f} rad, max |e| (last {window:g} s) = "
+              f"{m['max_abs_e_last']:.4f} rad, max |v| = {m['max_abs_v']:.1f} N.m")
+
+
+def _finish_streamed(args, outcome, out) -> int:
+    """Print the outcome of a streamed run; its exit code."""
+    from .runner import received_signal
+
+    command = args.command
+    _print_files(args, outcome.files)
+    if outcome.status == "completed":
+        _print_metrics(outcome.label, outcome.metrics)
+        print(f"wall time {outcome.wall_time:.2f} s; wrote {len(outcome.files)} files to {out}")
+        return EXIT_OK
+    if outcome.status == "interrupted":
+        print(f"adcosim {command}: {outcome.message}", file=sys.stderr)
+        return 128 + (received_signal() or 2)
+    last = outcome.metrics.get("time")
+    kept = f"results up to t = {last:.9g} s kept in {out}" if last is not None else f"no rows recorded (see {out})"
+    print(f"adcosim {command}: {outcome.message}; {kept}", file=sys.stderr)
+    return EXIT_FAILURE
 
 
 def cmd_run(args) -> int:
     from .scenario import scenario_path
-    from .studies import run_one
+    from .studies import figure_formats, run_one
 
     out = args.out
     if out is None:
-        out = Path("results") / (Path(scenario_path(args.scenario)).stem + (f"-{args.controller}" if args.controller else ""))
+        out = Path("results") / ("run-" + Path(scenario_path(args.scenario)).stem
+                                 + (f"-{args.controller}" if args.controller else ""))
+    if args.output_interval < 1:
+        raise ScenarioError("--output-interval", str(args.output_interval), "must be a whole number >= 1")
+    every = args.checkpoint_every
+    if every is not None and not (every > 0 and every < float("inf")):
+        raise ScenarioError("--checkpoint-every", repr(every), "must be a finite number of seconds > 0")
+    if args.host == "adcosim":
+        from .runner import RunSpec, run_streamed
+
+        scenario = args.scenario
+        if Path(scenario).suffix == ".toml" or Path(scenario).is_file():
+            scenario = str(Path(scenario).resolve())
+        spec = RunSpec(scenario=scenario, controller=args.controller, overrides=_simulation_overrides(args),
+                       fmu_dir=str(Path(args.fmus).resolve()), output_interval=args.output_interval,
+                       checkpoint_every=every, plot=list(figure_formats(_plot(args))))
+        outcome = run_streamed(spec, out, progress=ProgressBar()(spec.scenario if args.controller is None
+                                                                  else f"{spec.scenario} / {args.controller}"))
+        return _finish_streamed(args, outcome, out)
+    if args.output_interval != 1 or every is not None:
+        raise ScenarioError("--host", args.host, "--output-interval and --checkpoint-every need --host adcosim")
     run = run_one(args.scenario, controller=args.controller, overrides=_simulation_overrides(args), out_dir=out,
                   fmu_dir=args.fmus, plot=_plot(args), progress=ProgressBar(), host=args.host)
     _print_metrics(run.label, run.result.metrics())
@@ -347,8 +403,14 @@ def describe_fmu(path) -> str:
     """
     try:
         md = model_description(path)
-    except Exception as exc:  # fmpy raises anything from zipfile, lxml, its own checks
-        raise ScenarioError(str(path), "", f"cannot read the model description: {exc}") from None
+    except Exception as exc:  # fmpy raises zipfile, KeyError, XML and attribute errors alike
+        if isinstance(exc, zipfile.BadZipFile):
+            problem = "not an FMU: not a zip file"
+        elif isinstance(exc, KeyError) and "modelDescription.xml" in str(exc):
+            problem = "not an FMU: no modelDescription.xml in the zip"
+        else:
+            problem = f"not a valid FMU: {type(exc).__name__}: {exc}"
+        raise ScenarioError(str(path), "", f"cannot read the model description: {problem}") from None
     lines = [f"{md.modelName}  (FMI {md.fmiVersion}, {md.generationTool})"]
     if md.description:
         lines.append(md.description)
@@ -391,6 +453,20 @@ def cmd_info(args) -> int:
     return EXIT_OK
 
 
+def cmd_resume(args) -> int:
+    from .runner import resume
+
+    from .studies import figure_formats
+
+    plot = None  # the formats the run was started with
+    if args.plot is False:
+        plot = []
+    elif args.formats:
+        plot = list(figure_formats(tuple(dict.fromkeys(args.formats))))
+    outcome = resume(args.dir, progress=ProgressBar()(f"resume {args.dir}"), plot=plot)
+    return _finish_streamed(args, outcome, args.dir)
+
+
 def cmd_scenarios(args) -> int:
     from .scenario import list_scenarios, scenario_path
     import tomllib
@@ -402,6 +478,25 @@ def cmd_scenarios(args) -> int:
     return EXIT_OK
 
 
+_VALUE_OPTIONS = ("--stop", "--step", "--checkpoint-every", "--output-interval")
+_NUMBER = re.compile(r"^-(\d+\.?\d*|\.\d+)([eE][-+]?\d+)?$|^-(inf|nan)$", re.IGNORECASE)
+
+
+def _join_negative_values(argv):
+    """``--step -1e-3`` -> ``--step=-1e-3``: argparse would take ``-1e-3`` for an option."""
+    out = []
+    for token in argv:
+        if out and out[-1] in _VALUE_OPTIONS and _NUMBER.match(token):
+            out[-1] = f"{out[-1]}={token}"
+        else:
+            out.append(token)
+    return out
+
+
+def _one_line(exc) -> str:
+    return " ".join(str(exc).split())
+
+
 def cmd_host_env(args) -> int:
     from .hostenv import main_host_env
 
@@ -410,23 +505,31 @@ def cmd_host_env(args) -> int:
 
 def main(argv=None) -> int:
     """Entry point of the ``adcosim`` command; returns the exit code."""
+    from .runner import install_signal_handlers, received_signal, restore_signal_handlers
+
     parser = build_parser()
-    args = parser.parse_args(argv)
+    args = parser.parse_args(_join_negative_values(sys.argv[1:] if argv is None else list(argv)))
+    previous = install_signal_handlers()
     try:
         with _fmu_log_sinks(args), _quiet(args):
             return args.func(args)
-    except (ScenarioError, ParameterError) as exc:
-        print(f"adcosim {args.command}: error: {exc}", file=sys.stderr)
-        return EXIT_USAGE
-    except (SimulationError, BuildError) as exc:
-        print(f"adcosim {args.command}: failed: {exc}", file=sys.stderr)
-        return EXIT_FAILURE
-    except OSError as exc:
-        print(f"adcosim {args.command}: failed: {exc}", file=sys.stderr)
-        return EXIT_FAILURE
     except KeyboardInterrupt:
         print(f"adcosim {args.command}: interrupted", file=sys.stderr)
-        return 130
+        return 128 + (received_signal() or 2)
+    except (ScenarioError, ParameterError) as exc:
+        if received_signal():
+            print(f"adcosim {args.command}: interrupted", file=sys.stderr)
+            return 128 + received_signal()
+        print(f"adcosim {args.command}: error: {_one_line(exc)}", file=sys.stderr)
+        return EXIT_USAGE
+    except (SimulationError, BuildError, OSError) as exc:
+        if received_signal():
+            print(f"adcosim {args.command}: interrupted", file=sys.stderr)
+            return 128 + received_signal()
+        print(f"adcosim {args.command}: failed: {_one_line(exc)}", file=sys.stderr)
+        return EXIT_FAILURE
+    finally:
+        restore_signal_handlers(previous)
 
 
 class _FmuLogSink:

@@ -39,7 +39,9 @@ the core's ``validate`` through :func:`fmu_src.models.parameters_of` for ranges)
 :func:`_connections` (variables, and each element built once by its own class, then
 :meth:`~orchestration.elements.ConnectionElement.check_on_grid`), :func:`_order` (algebraic
 loops) and :func:`_outputs`. The schema lives in :mod:`orchestration.schema`; this module
-re-exports its names.
+re-exports its names. An SSP archive (``FILE.ssp``) is read into the same document by
+:func:`orchestration.ssd.read_ssp`; :func:`load_document` runs the steps on any document. A
+component's ``fmu = {shape = ...}`` table names a shaped FMU (:mod:`orchestration.shapes`).
 """
 
 from __future__ import annotations

@@ -67,6 +67,8 @@ def check_output_dir(out_dir, option="--out") -> Path:
     """
     import os
 
+    if not str(out_dir).strip():
+        raise ScenarioError(option, repr(str(out_dir)), "is empty (give a folder; '.' for the current one)")
     out_dir = Path(out_dir)
     if out_dir.exists() and not out_dir.is_dir():
         raise ScenarioError(option, str(out_dir), "exists and is not a folder")
@@ -153,7 +155,7 @@ def run_one(name_or_path="paper", *, controller=None, overrides: Sequence[str] =
     host : {"adcosim", "libcosim"}
         Who co-simulates: our master (Gauss-Seidel or Jacobi, as the scenario says) or
         libcosim's fixed-step master (scenarios without connection elements; its results hold
-        the outputs at ``t_0 .. t_{N-1}``).
+        the outputs at ``t_0 .. t_N``).
     """
     runner = _host_runner(host)
     scenario = load(name_or_path, controller=controller, overrides=overrides, fmu_dir=fmu_dir)
@@ -163,6 +165,10 @@ def run_one(name_or_path="paper", *, controller=None, overrides: Sequence[str] =
     if host != "adcosim":
         label += f" ({host})"
     result = runner(scenario, progress=progress(label) if progress else None)
+    if out_dir is not None:
+        from .runner import clear_run_files
+
+        clear_run_files(Path(out_dir), keep=[scenario.source])  # nothing stale: only this run's files
     files = _export(result, Path(out_dir), label, plot, scenario, overrides) if out_dir is not None else []
     return RunOutput(label, result, files)
 
@@ -365,7 +371,7 @@ def libcosim_crosscheck(*, step=5e-4, overrides: Sequence[str] = (), fmu_dir="bu
     ours = cosimulate(scenario, progress=progress(f"adcosim Jacobi, H = {step:g} s") if progress else None)
     theirs = run_libcosim(scenario)
     names = [n for n in theirs.names if n.startswith(("plant.", "controller."))]
-    diff = {n: float(abs(theirs[n] - ours[n][:-1]).max()) for n in names}
+    diff = {n: float(abs(theirs[n] - ours[n]).max()) for n in names}
     return {"step": step, "max_abs_difference": diff, "libcosim_wall_s": theirs.wall_time,
             "adcosim_wall_s": ours.wall_time}
 
@@ -424,36 +430,7 @@ def reproduce(out_dir="results/paper", *, stop=None, fmu_dir="build/fmus", cross
         intro += (f"\n\nShortened run: stop = {stop:g} s (the paper's is 20 s); the claims above refer to "
                   "the paper's 20 s run and need not hold on a shorter one.")
     if crosscheck:
-        diffs = delay_crosscheck(overrides=base, fmu_dir=fmu_dir, progress=progress)
-        rows = "\n".join(f"| {h * 1e3:g} ms | {d:.3e} |" for h, d in diffs.items())
-        hs = sorted(diffs, reverse=True)
-        ratio = diffs[hs[0]] / diffs[hs[-1]] if diffs[hs[-1]] > 0 else float("inf")
-        text = ("The plant's delayed state computed inside the plant (`paper`) against the same delays applied by "
-                "transport-delay elements on the plant's own feedback connections (`paper-external-delay`). "
-                "The difference is the coupling error of the interface delay (delayed values held over a step) "
-                f"and shrinks with H (ratio {ratio:.2f} for a halved step).\n\n"
-                "| H | max abs Δq over the run [rad] |\n|---|---|\n" + rows + "\n")
-        _write_metrics({f"{h:g}": d for h, d in diffs.items()}, out_dir / "delay_crosscheck.json")
-        sections.append(("Cross-check: internal delay against interface delay", text, {}, []))
-        host = libcosim_crosscheck(overrides=base, fmu_dir=fmu_dir, progress=progress)
-        if host is None:
-            text = ("libcosimpy is not installed (`pip install '.[hosts]'`): the cross-check of our master "
-                    "against libcosim was not run.")
-        else:
-            rows = "\n".join(f"| `{n}` | {d:.2e} |" for n, d in host["max_abs_difference"].items())
-            text = ("The same FMUs (`paper-deadzone-fmu`: reference → controller → DeadZone FMU → plant, "
-                    f"H = {host['step'] * 1e3:g} ms) co-simulated by libcosim's fixed-step algorithm and by "
-                    "adcosim's Jacobi master, which propagates initial values the same way. Largest "
-                    "differences over the run. They start at round-off (libcosim converts its ns clock to "
-                    "seconds, so its t_k differs from start + k·H in the last bit: the reference differs "
-                    "at 1e-17 from the first steps) and the switching of the sliding-mode law amplifies "
-                    "them over the run:\n\n"
-                    "| column | max abs difference |\n|---|---|\n" + rows + "\n\n"
-                    f"Wall time: libcosim {host['libcosim_wall_s']:.2f} s, adcosim {host['adcosim_wall_s']:.2f} s. "
-                    "With the dead-zone as a separate FMU a Jacobi master delays the torque by two steps; at "
-                    "H = 1 ms that destabilizes the paper's high-gain loop, hence H = 0.5 ms here.\n")
-            _write_metrics(host, out_dir / "libcosim_crosscheck.json")
-        sections.append(("Cross-check: adcosim's master against libcosim", text, {}, []))
+        sections += _crosscheck_sections(out_dir, base, fmu_dir, progress)
     summary = {CONTROLLERS[c].identifier: runs.result.metrics() for c, runs in
                ((c, comparison[CONTROLLER_LABELS[c]]) for c in CONTROLLER_LABELS if CONTROLLER_LABELS[c] in comparison)}
     lam_metrics = [lam_runs[label].result.metrics() for label in lam_runs]
@@ -463,6 +440,43 @@ def reproduce(out_dir="results/paper", *, stop=None, fmu_dir="build/fmus", cross
     provenance.write_run_json(out_dir, provenance.study_record(
         start_utc=started, study="reproduce", stop=stop, crosscheck=crosscheck, formats=list(formats)))
     return report
+
+
+def _crosscheck_sections(out_dir: Path, base, fmu_dir, progress) -> list[tuple]:
+    """The report's two cross-checks (internal against interface delay; adcosim's master
+    against libcosim), their metrics written beside the report."""
+    sections = []
+    diffs = delay_crosscheck(overrides=base, fmu_dir=fmu_dir, progress=progress)
+    rows = "\n".join(f"| {h * 1e3:g} ms | {d:.3e} |" for h, d in diffs.items())
+    hs = sorted(diffs, reverse=True)
+    ratio = diffs[hs[0]] / diffs[hs[-1]] if diffs[hs[-1]] > 0 else float("inf")
+    text = ("The plant's delayed state computed inside the plant (`paper`) against the same delays applied by "
+            "transport-delay elements on the plant's own feedback connections (`paper-external-delay`). "
+            "The difference is the coupling error of the interface delay (delayed values held over a step) "
+            f"and shrinks with H (ratio {ratio:.2f} for a halved step).\n\n"
+            "| H | max abs Δq over the run [rad] |\n|---|---|\n" + rows + "\n")
+    _write_metrics({f"{h:g}": d for h, d in diffs.items()}, out_dir / "delay_crosscheck.json")
+    sections.append(("Cross-check: internal delay against interface delay", text, {}, []))
+    host = libcosim_crosscheck(overrides=base, fmu_dir=fmu_dir, progress=progress)
+    if host is None:
+        text = ("libcosimpy is not installed (`pip install '.[hosts]'`): the cross-check of our master "
+                "against libcosim was not run.")
+    else:
+        rows = "\n".join(f"| `{n}` | {d:.2e} |" for n, d in host["max_abs_difference"].items())
+        text = ("The same FMUs (`paper-deadzone-fmu`: reference → controller → DeadZone FMU → plant, "
+                f"H = {host['step'] * 1e3:g} ms) co-simulated by libcosim's fixed-step algorithm and by "
+                "adcosim's Jacobi master, which propagates initial values the same way. Largest "
+                "differences over the run. They start at round-off (libcosim converts its ns clock to "
+                "seconds, so its t_k differs from start + k·H in the last bit: the reference differs "
+                "at 1e-17 from the first steps) and the switching of the sliding-mode law amplifies "
+                "them over the run:\n\n"
+                "| column | max abs difference |\n|---|---|\n" + rows + "\n\n"
+                f"Wall time: libcosim {host['libcosim_wall_s']:.2f} s, adcosim {host['adcosim_wall_s']:.2f} s. "
+                "With the dead-zone as a separate FMU a Jacobi master delays the torque by two steps; at "
+                "H = 1 ms that destabilizes the paper's high-gain loop, hence H = 0.5 ms here.\n")
+        _write_metrics(host, out_dir / "libcosim_crosscheck.json")
+    sections.append(("Cross-check: adcosim's master against libcosim", text, {}, []))
+    return sections
 
 
 def _loop_figures(comparison: dict[str, RunOutput], out_dir: Path) -> list[tuple[str, Path]]:

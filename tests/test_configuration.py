@@ -112,6 +112,54 @@ def test_no_function_local_imports_of_project_modules_on_the_configuration_path(
     assert sorted(found) == []
 
 
+LATE_IMPORTS = {
+    "orchestration/__init__.py": "the package's public names resolve on first use, so "
+                                 "'import orchestration' loads no FMU machinery",
+    "orchestration/cli.py": "each subcommand imports what it runs: 'adcosim --help' and "
+                            "'--version' start without fmpy and matplotlib",
+    "orchestration/studies.py: orchestration.libcosim_host": "libcosimpy is an optional extra",
+    "orchestration/studies.py: orchestration.runner": "the runner builds on studies (loading, "
+                                                      "output checks); the clean-up of stale run "
+                                                      "files is the runner's: a late import, not "
+                                                      "a cycle",
+}
+"""The function-local imports of project modules outside the configuration path, with why."""
+
+
+def _project_modules():
+    return sorted(p for pkg in PACKAGES for p in (ROOT / pkg).glob("*.py"))
+
+
+def test_every_function_local_import_of_a_project_module_has_a_reason():
+    found = set()
+    for path in _project_modules():
+        rel = path.relative_to(ROOT).as_posix()
+        for name, in_function in _imports(path):
+            if in_function and rel not in LATE_IMPORTS and f"{rel}: {name}" not in LATE_IMPORTS \
+                    and not any(f"{rel}: {name}".startswith(k + ".") for k in LATE_IMPORTS):
+                found.add(f"{rel}: {name}")
+    assert sorted(found) == []
+
+
+LONG_FUNCTIONS = {
+    "orchestration/runner.py run_streamed": "the interruptible, checkpointed loop of a streamed "
+                                            "run (merged from main); splitting it needs its signal "
+                                            "and checkpoint state as an object, left to its owner",
+}
+"""Functions over 80 lines, with why."""
+
+
+def test_no_function_over_80_lines_anywhere_but_the_listed_ones():
+    long = []
+    for path in _project_modules():
+        rel = path.relative_to(ROOT).as_posix()
+        for node in ast.walk(ast.parse(path.read_text(encoding="utf-8"))):
+            if isinstance(node, (ast.FunctionDef, ast.AsyncFunctionDef)) \
+                    and node.end_lineno - node.lineno + 1 > 80 and f"{rel} {node.name}" not in LONG_FUNCTIONS:
+                long.append(f"{rel}:{node.lineno} {node.name}")
+    assert long == []
+
+
 def test_no_function_over_80_lines_on_the_configuration_path():
     long = []
     for rel in CONFIGURATION_PATH + ["orchestration/cli.py", "orchestration/build.py"]:
