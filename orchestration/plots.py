@@ -2,8 +2,8 @@
 
 The only module that imports matplotlib. It uses the object-oriented API
 (:class:`matplotlib.figure.Figure`, rendered by the Agg canvas), so no GUI backend and no
-global pyplot state are involved; every file is written atomically (temporary file, then
-:func:`os.replace`). Colours, symbols, units and sizes come from :mod:`orchestration.style`.
+global pyplot state are involved; every file is written atomically
+(:func:`orchestration.results.atomic_write`). Colours, symbols, units and sizes come from :mod:`orchestration.style`.
 
 Every drawing function takes the output path (its suffix is replaced by each format) and
 ``formats`` (a subset of :data:`~orchestration.style.FORMATS`) and returns the list of files
@@ -23,9 +23,7 @@ Layouts, chosen for errors that differ by orders of magnitude between controller
 from __future__ import annotations
 
 import math
-import os
 import re
-import tempfile
 from pathlib import Path
 from typing import Iterable, Mapping, Sequence
 
@@ -38,6 +36,7 @@ from fmu_src.models import CONTROLLERS, parameters_of
 
 from . import style
 from .model_description import core_parameters
+from .results import atomic_write
 
 __all__ = [
     "FIGURES", "check_formats", "save_figure", "run_colors", "pretty_label",
@@ -47,8 +46,6 @@ __all__ = [
 ]
 
 JOINTS = (1, 2)
-_UMASK = os.umask(0)
-os.umask(_UMASK)
 
 
 # -- files ---------------------------------------------------------------------------------
@@ -75,17 +72,12 @@ def save_figure(fig: Figure, path, formats: Sequence[str] = style.DEFAULT_FORMAT
     written = []
     for fmt in check_formats(formats):
         target = path.with_suffix(f".{fmt}")
-        fd, tmp = tempfile.mkstemp(prefix=f".{target.stem}.", suffix=f".{fmt}", dir=target.parent)
-        os.close(fd)
-        os.chmod(tmp, 0o666 & ~_UMASK)  # as a plain open() would create it, not mkstemp's 0600
-        try:
+
+        def fill(stream, fmt=fmt) -> None:
             with rc_context({"svg.hashsalt": "adcosim"}):  # SVG ids from a fixed salt: same figure, same file
-                fig.savefig(tmp, format=fmt, dpi=style.DPI, metadata=_metadata(fmt))
-            os.replace(tmp, target)
-        except BaseException:
-            Path(tmp).unlink(missing_ok=True)
-            raise
-        written.append(target)
+                fig.savefig(stream, format=fmt, dpi=style.DPI, metadata=_metadata(fmt))
+
+        written.append(atomic_write(target, fill))
     return written
 
 

@@ -16,11 +16,11 @@ import os
 import tempfile
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import Any, BinaryIO, Callable
 
 import numpy as np
 
-__all__ = ["SimulationResult", "CsvStreamWriter", "TrackingAccumulator", "atomic_write_text",
+__all__ = ["SimulationResult", "CsvStreamWriter", "TrackingAccumulator", "atomic_write", "atomic_write_text",
            "csv_rows", "file_mode", "json_safe", "tracking_metrics"]
 
 
@@ -31,19 +31,22 @@ def file_mode() -> int:
     return 0o666 & ~mask
 
 
-def atomic_write_text(path, text: str) -> Path:
-    """Write ``text`` to ``path`` through a temporary file and :func:`os.replace`.
+def atomic_write(path, fill: Callable[[BinaryIO], Any]) -> Path:
+    """Write ``path`` through a temporary file beside it and :func:`os.replace`: the one
+    atomic writer of the project (results, metrics, provenance, figures, SSP/OSP files).
 
-    A reader never sees a half-written file: on any error the temporary file is
-    removed and ``path`` keeps its previous content (or stays absent).
+    ``fill(stream)`` writes the content to a binary stream. A reader never sees a
+    half-written file: on any error the temporary file (``.<name>.<random>.tmp``) is removed
+    and ``path`` keeps its previous content (or stays absent). The file's mode follows the
+    umask (:func:`file_mode`), as a plain :func:`open` would create it.
     """
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
     try:
         os.fchmod(fd, file_mode())  # mkstemp makes 0600; result files follow the umask
-        with os.fdopen(fd, "w", encoding="utf-8", newline="\n") as stream:
-            stream.write(text)
+        with os.fdopen(fd, "wb") as stream:
+            fill(stream)
             stream.flush()
             os.fsync(stream.fileno())
         os.replace(tmp, path)
@@ -54,6 +57,12 @@ def atomic_write_text(path, text: str) -> Path:
             pass
         raise
     return path
+
+
+def atomic_write_text(path, text: str) -> Path:
+    """:func:`atomic_write` of ``text`` in UTF-8 with ``\\n`` line ends."""
+    data = text.encode("utf-8")
+    return atomic_write(path, lambda stream: stream.write(data))
 
 
 def csv_rows(time: np.ndarray, values: np.ndarray) -> str:

@@ -35,8 +35,6 @@ element.
 from __future__ import annotations
 
 import json
-import os
-import tempfile
 import xml.etree.ElementTree as ET
 import zipfile
 from dataclasses import dataclass, field
@@ -46,6 +44,7 @@ from typing import Any, Sequence
 from .build import ensure_fmus
 from .errors import ScenarioError
 from .model_description import model_description
+from .results import atomic_write
 from .scenario import load_document, load_scenario
 from .schema import Scenario
 from .ssd import (
@@ -246,21 +245,15 @@ def ssd_document(system: FlatSystem, resources: dict[Path, str]) -> ET.Element:
 
 
 def _atomic_zip(target: Path, members: dict[str, bytes | Path]) -> None:
-    target.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f".{target.name}.", suffix=".tmp", dir=target.parent)
-    os.close(fd)
-    try:
-        with zipfile.ZipFile(tmp, "w", zipfile.ZIP_DEFLATED) as archive:
+    def fill(stream) -> None:
+        with zipfile.ZipFile(stream, "w", zipfile.ZIP_DEFLATED) as archive:
             for name, content in members.items():
                 if isinstance(content, Path):
                     archive.write(content, name)
                 else:
                     archive.writestr(name, content)
-        os.chmod(tmp, 0o644)
-        os.replace(tmp, target)
-    finally:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
+
+    atomic_write(target, fill)
 
 
 def export_ssp(scenario: Scenario, fmus, target) -> Path:
@@ -331,15 +324,7 @@ def export_osp(scenario: Scenario, fmus, directory) -> Path:
 
 
 def _atomic_write(target: Path, data: bytes) -> None:
-    fd, tmp = tempfile.mkstemp(prefix=f".{target.name}.", suffix=".tmp", dir=target.parent)
-    try:
-        with os.fdopen(fd, "wb") as stream:
-            stream.write(data)
-        os.chmod(tmp, 0o644)
-        os.replace(tmp, target)
-    finally:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
+    atomic_write(target, lambda stream: stream.write(data))
 
 
 def load_ssp(path, overrides: Sequence[str] = (), controller: str | None = None, fmus=None, *,

@@ -317,3 +317,12 @@ def test_a_loaded_scenario_pickles_and_its_elements_rebuild(fakes):
     original = loaded.connections[-1].build_elements(0.0, 1e-3)[0]
     assert [delay(k * 1e-3, float(k)) for k in range(5)] == \
         [original(k * 1e-3, float(k)) for k in range(5)]
+
+
+def test_one_atomic_writer():
+    """Files are replaced atomically by ``orchestration.results`` (``atomic_write`` and the
+    streaming CSV writer) and by the FMU build (pythonfmu needs a file name to build into)."""
+    replacing = sorted(p.relative_to(ROOT).as_posix() for p in _project_modules()
+                       if "os.replace(" in p.read_text(encoding="utf-8")
+                       or "mkstemp(" in p.read_text(encoding="utf-8"))
+    assert replacing == ["orchestration/build.py", "orchestration/results.py"]
