@@ -29,7 +29,6 @@ import base64
 import hashlib
 import json
 import math
-import os
 import re
 import signal
 import sys
