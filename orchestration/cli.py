@@ -99,6 +99,7 @@ def build_parser() -> argparse.ArgumentParser:
     _scenario_arguments(p)
     p.add_argument("--controllers", default="adaptive,pd,neural", help="comma-separated (default: adaptive,pd,neural)")
     p.add_argument("--out", required=True, metavar="DIR", help="output directory")
+    _study_arguments(p, resume=False)
     p.set_defaults(func=cmd_compare)
 
     p = sub.add_parser("sweep", help="run a parameter sweep",
@@ -109,6 +110,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--controller", choices=("adaptive", "pd", "neural"), help="swap the scenario's controller")
     p.add_argument("--grid", action="store_true", help="Cartesian product of the axes instead of zipping them")
     p.add_argument("--out", required=True, metavar="DIR", help="output directory")
+    _study_arguments(p)
     p.set_defaults(func=cmd_sweep)
 
     p = sub.add_parser("reproduce", help="the paper's study: comparison, λ study, delay cross-check, report.md",
@@ -130,7 +132,74 @@ def build_parser() -> argparse.ArgumentParser:
 
     p = sub.add_parser("scenarios", help="list the built-in scenarios")
     p.set_defaults(func=cmd_scenarios)
+
+    _add_montecarlo_parser(sub)
     return parser
+
+
+# -- studies at scale: sweep/compare options and the montecarlo subcommand -------------------
+
+def _study_arguments(p, resume=True):
+    p.add_argument("--workers", type=int, metavar="N",
+                   help="cases run in N worker processes, each loading the FMUs once (default: the number of cores)")
+    p.add_argument("--scheduler", metavar="ADDRESS",
+                   help="run the cases on a Dask distributed cluster, e.g. tcp://host:8786 (extra 'cluster'; "
+                        "workers with --nthreads 1, FMU files at the same path on every worker)")
+    if resume:
+        p.add_argument("--resume", action="store_true",
+                       help="keep the cases already in OUT/runs.csv and run only the missing ones")
+        p.add_argument("--diverge-above", type=float, default=None, metavar="RAD",
+                       help="a case whose |e| exceeds this bound counts as diverged (default 10 rad)")
+
+
+def _add_montecarlo_parser(sub):
+    p = sub.add_parser("montecarlo", help="Monte Carlo robustness study over uncertain parameters",
+                       description="Draw the varied parameters (--vary PARAM=DIST: uniform(a,b), normal(mu,sigma), "
+                                   "lognormal(mu,sigma); Latin hypercube with --lhs), run every controller on the "
+                                   "same samples, write runs.csv, summary.json and figures. Options may also come "
+                                   "from a [montecarlo] table in the scenario file.")
+    _scenario_arguments(p, sets_help="a fixed override for every case, e.g. simulation.stop=10 (repeatable)")
+    p.add_argument("--samples", type=int, metavar="N", help="number of samples")
+    p.add_argument("--seed", type=int, metavar="S", help="seed of the random draws (default 0)")
+    p.add_argument("--vary", action="append", default=[], metavar="PARAM=DIST",
+                   help="a varied parameter as in --set and its distribution, e.g. plant.m2=uniform(2.5,3.5)")
+    p.add_argument("--lhs", action="store_true", default=None, help="Latin-hypercube sampling")
+    p.add_argument("--controllers", metavar="LIST",
+                   help="comma-separated controllers run on every sample (default: the scenario's)")
+    p.add_argument("--out", required=True, metavar="DIR", help="output directory")
+    p.add_argument("--keep-traces", action="store_true", help="also write each case's results.csv and metrics.json")
+    _study_arguments(p)
+    p.set_defaults(func=cmd_montecarlo)
+
+
+def _workers(args):
+    from .parallel import default_workers
+
+    return default_workers() if args.workers is None else args.workers
+
+
+def _command(args):
+    return ["adcosim", *getattr(args, "argv", sys.argv[1:])]
+
+
+def cmd_montecarlo(args) -> int:
+    from .montecarlo import montecarlo
+
+    controllers = None
+    if args.controllers is not None:
+        controllers = [c.strip() for c in args.controllers.split(",") if c.strip()]
+    outcome = montecarlo(args.scenario, out_dir=args.out, samples=args.samples, seed=args.seed, vary=args.vary,
+                         lhs=args.lhs, controllers=controllers, overrides=_simulation_overrides(args),
+                         fmu_dir=args.fmus, workers=_workers(args), scheduler=args.scheduler, resume=args.resume,
+                         keep_traces=args.keep_traces, plot=args.plot, command=_command(args), progress=True,
+                         diverge_above=args.diverge_above)
+    for controller, s in outcome.summary.items():
+        e = s["metrics"].get("joint1.max_abs_e_last", {})
+        median = f", median max|e1| = {e['median']:.4f} rad, p95 = {e['p95']:.4f} rad" if e else ""
+        print(f"{controller or 'scenario':<10} {s['ok']}/{s['cases']} ok, {s['failed']} failed, "
+              f"{s['diverged']} diverged{median}")
+    print(f"{outcome.line()}; wrote {args.out}")
+    return EXIT_OK
 
 
 # -- subcommands: each a plain function of the parsed arguments, returning an exit code ----
@@ -171,21 +240,28 @@ def cmd_compare(args) -> int:
     if unknown or not controllers:
         raise ScenarioError("--controllers", "", f"unknown controller(s) {unknown}; allowed: {', '.join(CONTROLLER_LABELS)}")
     runs, _ = compare(args.scenario, out_dir=args.out, controllers=controllers, overrides=_simulation_overrides(args),
-                      fmu_dir=args.fmus, plot=args.plot, progress=ProgressBar())
+                      fmu_dir=args.fmus, plot=args.plot, progress=ProgressBar(), workers=_workers(args),
+                      scheduler=args.scheduler, command=_command(args))
     for label, run in runs.items():
         _print_metrics(label, run.result.metrics())
-    print(f"wrote {args.out}")
-    return EXIT_OK
+    for label, reason in runs.failures.items():
+        print(f"{label:<28} FAILED: {reason}")
+    print(f"{runs.study.line()}; wrote {args.out}")
+    return EXIT_OK if runs else EXIT_FAILURE
 
 
 def cmd_sweep(args) -> int:
     from .studies import sweep
 
     runs, _ = sweep(args.scenario, settings=_simulation_overrides(args), out_dir=args.out, controller=args.controller,
-                    grid=args.grid, fmu_dir=args.fmus, plot=args.plot, progress=ProgressBar())
+                    grid=args.grid, fmu_dir=args.fmus, plot=args.plot, progress=ProgressBar(), workers=_workers(args),
+                    scheduler=args.scheduler, resume=args.resume, command=_command(args), study_progress=True,
+                    diverge_above=10.0 if args.diverge_above is None else args.diverge_above)
     for label, run in runs.items():
         _print_metrics(label, run.result.metrics())
-    print(f"wrote {args.out}")
+    for label, reason in runs.failures.items():
+        print(f"{label:<28} FAILED: {reason}")
+    print(f"{runs.study.line()}; wrote {args.out}")
     return EXIT_OK
 
 
@@ -259,6 +335,7 @@ def main(argv=None) -> int:
     """Entry point of the ``adcosim`` command; returns the exit code."""
     parser = build_parser()
     args = parser.parse_args(argv)
+    args.argv = list(sys.argv[1:] if argv is None else argv)
     try:
         return args.func(args)
     except (ScenarioError, ParameterError) as exc:

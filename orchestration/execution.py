@@ -20,7 +20,8 @@ from .scenario import Scenario
 __all__ = ["build_cosimulation", "run"]
 
 
-def build_cosimulation(scenario: Scenario, *, logging_on: bool = True) -> CoSimulation:
+def build_cosimulation(scenario: Scenario, *, logging_on: bool = True,
+                       slave_factory: Callable[..., FmuSlave] = FmuSlave) -> CoSimulation:
     """Create the FMU slaves, connection elements and master of ``scenario``.
 
     Nothing runs yet: the FMUs are extracted and instantiated by
@@ -32,9 +33,13 @@ def build_cosimulation(scenario: Scenario, *, logging_on: bool = True) -> CoSimu
         From :func:`orchestration.scenario.load_scenario`.
     logging_on : bool, optional
         Ask the FMUs to send their log messages (they then appear in error messages).
+    slave_factory : callable, optional
+        ``slave_factory(path, name, parameters, logging_on=...)`` -> slave; default
+        :class:`FmuSlave` (a new instance). The study workers pass a pool of loaded FMUs
+        (:class:`orchestration.parallel.SlavePool`).
     """
     sim = scenario.simulation
-    slaves = [FmuSlave(c.path, c.name, c.parameter_dict, logging_on=logging_on)
+    slaves = [slave_factory(c.path, c.name, c.parameter_dict, logging_on=logging_on)
               for c in scenario.components]
     connections = [
         Connection(c.source, c.target, tuple(

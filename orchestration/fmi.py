@@ -358,6 +358,11 @@ class FmuSlave:
                                   "returned NULL" + self._log_tail())
         self._component = c = c_void_p(ptr)
         self._fmu.component = c
+        self._enter_initialization(start, stop)
+
+    def _enter_initialization(self, start: float, stop: float | None) -> None:
+        """Parameters, ``fmi2SetupExperiment`` and initialization of an instantiated FMU."""
+        c = self._component
         self._set_start_values(start)
         self._call("fmi2SetupExperiment", start, c, 0, 0.0, start,
                    0 if stop is None else 1, 0.0 if stop is None else float(stop))
@@ -365,6 +370,25 @@ class FmuSlave:
         self._call("fmi2ExitInitializationMode", start, c)
         self._initialized = True
         self._bind_do_step()
+
+    def reset(self) -> None:
+        """Return the loaded instance to its just-instantiated state (``fmi2Reset``).
+
+        The library stays loaded and the instance allocated: :meth:`initialize` then only
+        sets :attr:`parameters` and runs the initialization again (a warm start, used by the
+        study workers, :mod:`orchestration.parallel`). Allowed after :meth:`terminate` or
+        after a step; an instance that returned Fatal must be closed instead.
+
+        Raises
+        ------
+        SimulationError
+            If the instance was never instantiated, or ``fmi2Reset`` fails.
+        """
+        if self._component is None or self._fmu is None:
+            raise SimulationError(self.name, "fmi2Reset", None, "instance not instantiated")
+        self._initialized = False
+        _logs[self.name] = self.log  # the log dispatch follows the instance in use
+        self._call("fmi2Reset", None, self._component)
 
     def _log_tail(self) -> str:
         return ("; FMU log: " + " | ".join(m for _, m in list(self.log)[-3:])) if self.log else ""

@@ -350,7 +350,8 @@ def load_scenario(name_or_path, overrides: Sequence[str] = (), controller: str |
         raise ScenarioError(str(path), "", f"not valid TOML: {exc}") from None
     if fmus is None or isinstance(fmus, (str, Path)):
         fmus = find_fmus(DEFAULT_FMU_DIR if fmus is None else fmus)
-    _table(ctx, "", raw, ("description", "simulation", "component", "connection", "output"),
+    _table(ctx, "", raw, ("description", "simulation", "component", "connection", "output",
+                          "montecarlo"),  # [montecarlo]: read by orchestration.montecarlo
            ("simulation", "component"))
     _check_finite_tree(ctx, "", raw)
     components = raw.get("component")

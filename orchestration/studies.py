@@ -155,30 +155,55 @@ def _write_metrics(metrics: dict, path: Path) -> Path:
     return atomic_write_text(path, json.dumps(json_safe(metrics), indent=2) + "\n")
 
 
+class StudyRuns(dict):
+    """Label -> :class:`RunOutput` of the cases that finished, plus the whole study.
+
+    ``failures``: label -> reason of the cases that failed or diverged; ``study``: the
+    :class:`orchestration.study.StudyOutcome` (rows of ``runs.csv``, summary).
+    """
+
+    failures: dict
+    study: object
+
+
 def compare(name_or_path="paper", *, out_dir, controllers=tuple(CONTROLLER_LABELS), overrides: Sequence[str] = (),
-            fmu_dir="build/fmus", plot=True, progress: Progress | None = None):
+            fmu_dir="build/fmus", plot=True, progress: Progress | None = None, workers: int | None = 1,
+            scheduler: str | None = None, command: Sequence[str] | None = None):
     """Run the scenario with each controller and overlay the results.
 
-    Writes ``<out_dir>/<controller>/`` per run, ``comparison_*.png`` overlays and a combined
-    ``metrics.json``. All scenarios are validated before the first run starts.
+    Writes ``<out_dir>/<controller>/`` per finished run, ``comparison_*.png`` overlays of
+    the runs that finished, a combined ``metrics.json`` (a failed controller has its
+    ``status`` and ``reason`` there) and the study table ``runs.csv``/``summary.json``. All
+    scenarios are validated before the first run starts; a controller that fails does not
+    stop the others.
 
     Returns
     -------
-    (dict of label -> RunOutput, list of (caption, figure path))
+    (StudyRuns of label -> RunOutput, list of (caption, figure path))
     """
+    from .study import PlannedCase, Study, run_study
+
     out_dir = Path(out_dir)
-    scenarios = {c: load(name_or_path, controller=c, overrides=overrides, fmu_dir=fmu_dir) for c in controllers}
-    check_output_dir(out_dir)
-    runs = {}
-    for c, scenario in scenarios.items():
-        label = CONTROLLER_LABELS[c]
-        result = cosimulate(scenario, progress=progress(label) if progress else None)
-        runs[label] = RunOutput(label, result, [])
-    for c, label in ((c, CONTROLLER_LABELS[c]) for c in controllers):
-        runs[label].files = _export(runs[label].result, out_dir / c, label, plot)
+    study = Study(str(name_or_path), tuple(overrides), [PlannedCase(0, c) for c in controllers], (),
+                  kind="compare")
+    outcome = run_study(study, out_dir=out_dir, fmus=ensure_fmus(fmu_dir), workers=workers, scheduler=scheduler,
+                        want_results=True, plot=False, command=command, progress=False)
+    runs, metrics = StudyRuns(), {}
+    runs.failures, runs.study = {}, outcome
+    for row in outcome.rows:
+        c = row["controller"]
+        label = CONTROLLER_LABELS.get(c, c)
+        result = outcome.results.get((0, c))
+        if result is None:
+            runs.failures[label] = row["reason"] or row["status"]
+            metrics[label] = {"status": row["status"], "reason": row["reason"],
+                              "fail_time": float(row["fail_time"]) if row["fail_time"] else None}
+            continue
+        runs[label] = RunOutput(label, result, _export(result, out_dir / c, label, plot))
+        metrics[label] = result.metrics()
     results = {label: run.result for label, run in runs.items()}
-    figures = _overlays(results, out_dir, "comparison", "Controller comparison") if plot else []
-    _write_metrics({label: r.metrics() for label, r in results.items()}, out_dir / "metrics.json")
+    figures = _overlays(results, out_dir, "comparison", "Controller comparison") if plot and results else []
+    _write_metrics(metrics, out_dir / "metrics.json")
     return runs, figures
 
 
@@ -228,29 +253,71 @@ def _sweep_label(overrides: Sequence[str], fixed: Sequence[str]) -> str:
 
 
 def sweep(name_or_path="paper", *, settings: Sequence[str], out_dir, controller=None, grid=False,
-          fmu_dir="build/fmus", plot=True, progress: Progress | None = None):
+          fmu_dir="build/fmus", plot=True, progress: Progress | None = None, workers: int | None = 1,
+          scheduler: str | None = None, resume=False, command: Sequence[str] | None = None,
+          study_progress=False, diverge_above=10.0):
     """Run the scenario once per combination of the swept values and overlay the results.
 
-    Writes ``<out_dir>/run<k>/`` per run, ``sweep_*.png`` overlays and a combined
-    ``metrics.json`` keyed by the swept values. All combinations are validated first.
+    Every combination is a case, repeated values included. Writes ``<out_dir>/run<k>/`` per
+    finished case, ``sweep_*.png`` overlays, a combined ``metrics.json`` keyed by the swept
+    values, and the study table (:mod:`orchestration.study`: ``runs.csv`` with a column per
+    swept key, ``summary.json``, figures). All combinations are validated first; a failing
+    case is a row of ``runs.csv`` and does not stop the sweep.
+
+    Parameters
+    ----------
+    workers : int, optional
+        Worker processes (1: this process; None: one per core).
+    scheduler : str, optional
+        Dask scheduler address (``tcp://host:8786``, extra ``cluster``).
+    resume : bool
+        Keep the cases already in ``<out_dir>/runs.csv`` and run only the others.
 
     Returns
     -------
-    (dict of label -> RunOutput, list of (caption, figure path))
+    (StudyRuns of label -> RunOutput, list of (caption, figure path))
     """
+    from .study import PlannedCase, Study, run_study
+
     out_dir = Path(out_dir)
     sets = parse_sweep(settings, grid)
     fixed = [s for s in settings if all(s in combo for combo in sets)]
-    scenarios = [(_sweep_label(o, fixed), load(name_or_path, controller=controller, overrides=o, fmu_dir=fmu_dir))
-                 for o in sets]
-    check_output_dir(out_dir)
-    runs = {}
-    for k, (label, scenario) in enumerate(scenarios):
-        result = cosimulate(scenario, progress=progress(label) if progress else None)
-        runs[label] = RunOutput(label, result, _export(result, out_dir / f"run{k}", label, plot))
+    cases, columns = [], []
+    for k, combo in enumerate(sets):
+        params = []
+        for text in [o for o in combo if o not in fixed]:
+            key, _, value = text.partition("=")
+            params.append((key.strip(), value.strip()))
+            if key.strip() not in columns:
+                columns.append(key.strip())
+        cases.append(PlannedCase(k, controller, tuple(params)))
+    study = Study(str(name_or_path), tuple(fixed), cases, tuple(columns), kind="sweep",
+                  definition={"grid": bool(grid), "settings": list(settings)})
+    outcome = run_study(study, out_dir=out_dir, fmus=ensure_fmus(fmu_dir), workers=workers, scheduler=scheduler,
+                        resume=resume, want_results=True, plot=plot, command=command, progress=study_progress,
+                        diverge_above=diverge_above)
+    runs, metrics = StudyRuns(), {}
+    runs.failures, runs.study = {}, outcome
+    for row in outcome.rows:
+        k = int(row["run"])
+        label = _sweep_label(sets[k], fixed) if k < len(sets) else f"run {k}"
+        if label in runs or label in runs.failures:
+            label = f"{label} (run {k})"
+        result = outcome.results.get((k, row["controller"]))
+        files = []
+        if result is not None:
+            files = _export(result, out_dir / f"run{k}", label, plot)
+        elif row["status"] == "ok" and (out_dir / f"run{k}" / "results.csv").is_file():
+            result = SimulationResult.read_csv(out_dir / f"run{k}" / "results.csv")  # resumed
+        if result is None:
+            runs.failures[label] = row["reason"] or row["status"]
+            metrics[label] = {"status": row["status"], "reason": row["reason"]}
+            continue
+        runs[label] = RunOutput(label, result, files)
+        metrics[label] = result.metrics()
     results = {label: run.result for label, run in runs.items()}
-    figures = _overlays(results, out_dir, "sweep", "Parameter sweep") if plot else []
-    _write_metrics({label: r.metrics() for label, r in results.items()}, out_dir / "metrics.json")
+    figures = _overlays(results, out_dir, "sweep", "Parameter sweep") if plot and results else []
+    _write_metrics(metrics, out_dir / "metrics.json")
     return runs, figures
 
 

@@ -1,0 +1,438 @@
+"""A study: many cases of one scenario, run anywhere, recorded as a table, resumable.
+
+A study is a scenario, fixed overrides and a list of planned cases (:class:`PlannedCase`:
+a run number, a controller, the varied parameters as in ``--set``). :func:`run_study`
+validates every case, runs the pending ones (:func:`orchestration.parallel.execute`: this
+process, worker processes, or a Dask cluster) and writes, into the output folder:
+
+``runs.csv``
+    One row per case: ``run``, ``controller``, ``status`` (``ok``/``failed``/``diverged``),
+    ``reason``, ``fail_time`` [s], one column per varied parameter (named as in ``--set``),
+    the metrics ``joint<i>.<metric>`` (:data:`orchestration.parallel.METRIC_NAMES`) and
+    ``wall_s``. Rows are appended as cases finish (an interrupted study keeps them), and the
+    file is rewritten in plan order at the end. Floats are written with ``repr``: exact.
+``summary.json``
+    Per controller: cases, counts per status, success rate, median and 95th percentile of
+    every metric over the ``ok`` cases.
+``study.json``, ``scenario.toml``, ``scenario.resolved.json``, ``command.txt``
+    The study's definition, the scenario file as read, the validated scenario with the
+    fixed overrides, and the command line.
+``cases/run<k>-<controller>/``
+    ``results.csv`` and ``metrics.json`` of each case, only with ``keep_traces``.
+figures
+    :func:`study_figures` (distribution of max|e| per controller, max|e| against each
+    varied parameter, success rate).
+
+Resume: with ``resume=True`` the rows already in ``runs.csv`` are kept and their cases are
+not run again; a case is known by its controller and its resolved parameter values (a value
+repeated in a sweep is a separate case: the k-th occurrence of a key matches the k-th row).
+"""
+
+from __future__ import annotations
+
+import csv
+import io
+import json
+import math
+import os
+import shlex
+import shutil
+import sys
+import time
+from collections import Counter
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+from typing import Callable, Sequence
+
+import numpy as np
+
+from .errors import ScenarioError
+from .parallel import METRIC_NAMES, CaseOutcome, CaseSpec, STATUSES, execute
+from .results import SimulationResult, atomic_write_text, json_safe
+from .scenario import CONTROLLERS, Scenario, load_scenario, scenario_path
+
+__all__ = ["PlannedCase", "Study", "StudyOutcome", "StudyProgress", "run_study", "read_runs",
+           "summarize", "study_figures", "METRIC_COLUMNS", "controller_name"]
+
+METRIC_COLUMNS = tuple(f"joint{i}.{m}" for i in (1, 2) for m in METRIC_NAMES)
+"""The metric columns of ``runs.csv``."""
+
+_HEAD = ("run", "controller", "status", "reason", "fail_time")
+
+
+@dataclass(frozen=True)
+class PlannedCase:
+    """One case of a study before validation.
+
+    Parameters
+    ----------
+    run : int
+        Case number (a Monte Carlo sample number is shared by the controllers).
+    controller : str or None
+        ``adaptive``/``pd``/``neural``; None keeps the scenario's own controller.
+    params : tuple of (str, str)
+        ``(key as in --set, value text)``; the overrides are ``key=value``.
+    """
+
+    run: int
+    controller: str | None
+    params: tuple[tuple[str, str], ...] = ()
+
+
+@dataclass
+class Study:
+    """What to run: scenario, fixed overrides, planned cases and their parameter columns.
+
+    ``strict``: an invalid case is a usage error before anything runs (a sweep's values);
+    otherwise it is a ``failed`` row (a Monte Carlo sample out of a parameter's range).
+    ``definition``: extra facts for ``study.json`` (distributions, seed, ...).
+    """
+
+    scenario: str
+    fixed: tuple[str, ...]
+    cases: list[PlannedCase]
+    columns: tuple[str, ...]
+    kind: str = "study"
+    strict: bool = True
+    definition: dict = field(default_factory=dict)
+
+
+@dataclass
+class StudyOutcome:
+    """A finished study: the rows (plan order), summary, files, and optional results."""
+
+    out_dir: Path
+    rows: list[dict[str, str]]
+    summary: dict
+    files: list[Path]
+    results: dict[tuple[int, str], SimulationResult]
+    resumed: int
+    ran: int
+
+    @property
+    def counts(self) -> dict[str, int]:
+        """Cases per status over the whole study."""
+        counts = Counter(row["status"] for row in self.rows)
+        return {s: counts.get(s, 0) for s in STATUSES}
+
+    def line(self) -> str:
+        """``12 cases: 10 ok, 1 failed, 1 diverged (3 resumed)``."""
+        c = self.counts
+        text = f"{len(self.rows)} cases: {c['ok']} ok, {c['failed']} failed, {c['diverged']} diverged"
+        return text + (f" ({self.resumed} resumed from runs.csv)" if self.resumed else "")
+
+
+def controller_name(scenario: Scenario) -> str:
+    """``adaptive``/``pd``/``neural`` for the scenario's controller (else its model identifier)."""
+    spec = scenario.controller
+    if spec is None:
+        return ""
+    names = {v: k for k, v in CONTROLLERS.items()}
+    return names.get(spec.model_identifier, spec.model_identifier)
+
+
+def _text(value) -> str:
+    if value is None:
+        return ""
+    if isinstance(value, float):
+        return repr(value)
+    return str(value)
+
+
+def _key(controller: str, params) -> tuple:
+    return (controller, tuple((k, str(v)) for k, v in params))
+
+
+# -- progress ----------------------------------------------------------------------------
+
+class StudyProgress:
+    """One progress line for the whole study: cases done, failures, ETA (stderr, a terminal).
+
+    Parameters
+    ----------
+    total : int
+        Cases in the study.
+    resumed : int
+        Cases already done before this session (counted as done, not in the ETA).
+    stream : file, optional
+        Default ``sys.stderr``.
+    enabled : bool, optional
+        Default: only when ``stream`` is a terminal.
+    """
+
+    def __init__(self, total: int, resumed: int = 0, stream=None, enabled: bool | None = None, width=24):
+        self.stream = stream or sys.stderr
+        self.enabled = self.stream.isatty() if enabled is None else enabled
+        self.total, self.resumed, self.width = total, resumed, width
+        self.done, self.failed, self.diverged = resumed, 0, 0
+        self.start = time.perf_counter()
+
+    def text(self) -> str:
+        """The current line (without carriage return)."""
+        frac = self.done / self.total if self.total else 1.0
+        filled = int(round(frac * self.width))
+        ran = self.done - self.resumed
+        left = self.total - self.done
+        elapsed = time.perf_counter() - self.start
+        eta = "--" if ran == 0 else _duration(elapsed / ran * left)
+        return (f"study [{'#' * filled}{'.' * (self.width - filled)}] {self.done}/{self.total} cases, "
+                f"{self.failed} failed, {self.diverged} diverged, elapsed {_duration(elapsed)}, ETA {eta}")
+
+    def update(self, outcome: CaseOutcome) -> None:
+        """Count one finished case and redraw."""
+        self.done += 1
+        self.failed += outcome.status == "failed"
+        self.diverged += outcome.status == "diverged"
+        self.draw()
+
+    def draw(self, end: str = "") -> None:
+        if self.enabled:
+            self.stream.write("\r" + self.text() + end)
+            self.stream.flush()
+
+    def close(self) -> None:
+        self.draw("\n")
+
+
+def _duration(seconds: float) -> str:
+    seconds = int(round(seconds))
+    if seconds < 60:
+        return f"{seconds}s"
+    if seconds < 3600:
+        return f"{seconds // 60}m{seconds % 60:02d}s"
+    return f"{seconds // 3600}h{seconds // 60 % 60:02d}m"
+
+
+# -- the table ---------------------------------------------------------------------------
+
+def _header(columns: Sequence[str]) -> list[str]:
+    return [*_HEAD, *columns, *METRIC_COLUMNS, "wall_s"]
+
+
+def _row(outcome: CaseOutcome) -> dict[str, str]:
+    row = {"run": str(outcome.run), "controller": outcome.controller, "status": outcome.status,
+           "reason": outcome.reason, "fail_time": _text(outcome.fail_time)}
+    row.update({k: str(v) for k, v in outcome.params})
+    row.update({k: _text(v) for k, v in outcome.metrics.items() if k in METRIC_COLUMNS})
+    row["wall_s"] = _text(round(outcome.timings.get("total_s", 0.0), 4))
+    return row
+
+
+def _csv_text(header, rows) -> str:
+    buffer = io.StringIO()
+    writer = csv.DictWriter(buffer, fieldnames=header, lineterminator="\n", extrasaction="ignore")
+    writer.writeheader()
+    for row in rows:
+        writer.writerow({k: row.get(k, "") for k in header})
+    return buffer.getvalue()
+
+
+def read_runs(path) -> tuple[list[str], list[dict[str, str]]]:
+    """Header and complete rows of a ``runs.csv`` (an unfinished last line is dropped)."""
+    text = Path(path).read_text(encoding="utf-8")
+    if text and not text.endswith("\n"):
+        text = text[: text.rfind("\n") + 1]
+    reader = csv.DictReader(io.StringIO(text))
+    header = list(reader.fieldnames or [])
+    rows = [row for row in reader if None not in row and all(v is not None for v in row.values())]
+    return header, rows
+
+
+def summarize(rows: Sequence[dict[str, str]], controllers: Sequence[str]) -> dict:
+    """Per controller: cases, status counts, success rate, median and p95 of every metric.
+
+    Metrics are over the ``ok`` cases; the success rate is ``ok / cases``.
+    """
+    summary = {}
+    for controller in controllers:
+        mine = [r for r in rows if r["controller"] == controller]
+        counts = Counter(r["status"] for r in mine)
+        ok = [r for r in mine if r["status"] == "ok"]
+        metrics = {}
+        for column in METRIC_COLUMNS:
+            values = np.array([float(r[column]) for r in ok if r.get(column, "") != ""])
+            if values.size:
+                metrics[column] = {"median": float(np.median(values)),
+                                   "p95": float(np.percentile(values, 95)),
+                                   "min": float(values.min()), "max": float(values.max())}
+        summary[controller] = {
+            "cases": len(mine),
+            **{s: counts.get(s, 0) for s in STATUSES},
+            "success_rate": (len(ok) / len(mine)) if mine else None,
+            "metrics": metrics,
+        }
+    return summary
+
+
+def study_figures(rows, columns, controllers, out_dir) -> list[Path]:
+    """The figures of a study (one place, so the plotting module can be swapped).
+
+    Delegates to :func:`orchestration.study_figures.write_study_figures`.
+    """
+    from .study_figures import write_study_figures
+
+    return write_study_figures(rows, columns, controllers, Path(out_dir))
+
+
+# -- running -----------------------------------------------------------------------------
+
+def _definition(study: Study, source: Path) -> dict:
+    return {"kind": study.kind, "scenario": str(source), "fixed": list(study.fixed),
+            "columns": list(study.columns), **study.definition}
+
+
+def _check_resume(out_dir: Path, definition: dict, header: list[str], columns) -> None:
+    path = out_dir / "study.json"
+    if path.is_file():
+        try:
+            old = json.loads(path.read_text(encoding="utf-8"))
+        except (OSError, json.JSONDecodeError):
+            old = {}
+        for key in ("scenario", "fixed", "columns"):
+            if old.get(key) != definition.get(key):
+                raise ScenarioError("--resume", str(out_dir), f"holds a different study ({key}: "
+                                    f"{old.get(key)!r} there, {definition.get(key)!r} now); "
+                                    "use another --out or drop --resume")
+    if header != _header(columns):
+        raise ScenarioError("--resume", str(out_dir / "runs.csv"), "has other columns than this study; "
+                            "use another --out or drop --resume")
+
+
+def run_study(study: Study, *, out_dir, fmus, workers: int | None = 1, scheduler: str | None = None,
+              resume: bool = False, keep_traces: bool = False, want_results: bool = False,
+              diverge_above: float = 10.0, plot: bool = True, command: Sequence[str] | None = None,
+              progress: StudyProgress | bool | None = None,
+              on_outcome: Callable[[CaseOutcome], None] | None = None) -> StudyOutcome:
+    """Validate, run and record a study (see the module docstring for the files).
+
+    Parameters
+    ----------
+    study : Study
+    out_dir : path-like
+        Output folder (created).
+    fmus : mapping
+        Model identifier -> ``.fmu`` path (:func:`orchestration.build.ensure_fmus`).
+    workers, scheduler
+        Where the cases run (:func:`orchestration.parallel.execute`).
+    resume : bool
+        Keep the rows of an existing ``runs.csv`` and run only the missing cases.
+    keep_traces : bool
+        Write ``cases/run<k>-<controller>/results.csv`` and ``metrics.json`` per case.
+    want_results : bool
+        Keep every finished case's :class:`SimulationResult` in memory (for overlays).
+    diverge_above : float
+        Bound on ``|e|`` [rad] above which a finished case counts as ``diverged``.
+    plot : bool
+        Draw the study's figures.
+    command : sequence of str, optional
+        The command line, saved to ``command.txt``.
+    progress : StudyProgress or bool, optional
+        True: a bar on stderr when it is a terminal.
+
+    Raises
+    ------
+    ScenarioError
+        A fixed override or (``strict`` studies) a case does not validate, or ``--resume``
+        meets a different study; nothing is run or written then.
+    """
+    from .studies import check_output_dir
+
+    out_dir = check_output_dir(out_dir)
+    source = scenario_path(study.scenario)
+    base = load_scenario(study.scenario, overrides=list(study.fixed), fmus=fmus)
+    definition = _definition(study, source)
+    runs_path = out_dir / "runs.csv"
+    header = _header(study.columns)
+
+    done: list[dict[str, str]] = []
+    if resume and runs_path.is_file():
+        old_header, done = read_runs(runs_path)
+        _check_resume(out_dir, definition, old_header, study.columns)
+    available = Counter(_key(r["controller"], [(c, r[c]) for c in study.columns]) for r in done)
+
+    default_controller = controller_name(base)
+    pending: list[PlannedCase] = []
+    order: dict[tuple, int] = {}
+    planned_keys = []
+    for case in study.cases:
+        controller = case.controller or default_controller
+        key = _key(controller, case.params)
+        planned_keys.append(key)
+        order.setdefault((case.run, controller), len(order))
+        if available[key] > 0:
+            available[key] -= 1
+        else:
+            pending.append(case)
+    if resume and done and not pending:
+        pass  # a finished study: rewrite nothing but the summary below
+
+    specs = []
+    for case in pending:
+        controller = case.controller or default_controller
+        overrides = list(study.fixed) + [f"{k}={v}" for k, v in case.params]
+        try:
+            scenario = load_scenario(study.scenario, overrides=overrides, controller=case.controller, fmus=fmus)
+            invalid = ""
+        except ScenarioError as exc:
+            if study.strict:
+                raise
+            scenario, invalid = None, f"invalid: {exc}"
+        specs.append(CaseSpec(case.run, controller, tuple(case.params), scenario, invalid,
+                              want_result=keep_traces or want_results, diverge_above=diverge_above))
+
+    out_dir.mkdir(parents=True, exist_ok=True)
+    files = [atomic_write_text(out_dir / "study.json", json.dumps(json_safe(definition), indent=2) + "\n")]
+    if not (out_dir / "scenario.toml").exists() or not resume:
+        shutil.copyfile(source, out_dir / ".scenario.toml.tmp")
+        os.replace(out_dir / ".scenario.toml.tmp", out_dir / "scenario.toml")
+    files.append(out_dir / "scenario.toml")
+    files.append(atomic_write_text(out_dir / "scenario.resolved.json",
+                                   json.dumps(json_safe(asdict(base)), indent=2, default=str) + "\n"))
+    if command is not None:
+        files.append(atomic_write_text(out_dir / "command.txt", shlex.join(list(command)) + "\n"))
+    # the table so far (drops an unfinished line of an interrupted run), then append
+    atomic_write_text(runs_path, _csv_text(header, done))
+
+    if progress is True or progress is None:
+        progress = StudyProgress(len(study.cases), len(study.cases) - len(pending),
+                                 enabled=None if progress else False)
+    results: dict[tuple[int, str], SimulationResult] = {}
+    new_rows = []
+    with open(runs_path, "a", encoding="utf-8", newline="") as table:
+        writer = csv.DictWriter(table, fieldnames=header, lineterminator="\n", extrasaction="ignore")
+        for outcome in execute(specs, workers=workers, scheduler=scheduler):
+            row = _row(outcome)
+            writer.writerow({k: row.get(k, "") for k in header})
+            table.flush()
+            new_rows.append(row)
+            if outcome.result is not None:
+                if keep_traces:
+                    case_dir = out_dir / "cases" / f"run{outcome.run}-{outcome.controller}"
+                    outcome.result.export(case_dir)
+                if want_results:
+                    results[(outcome.run, outcome.controller)] = outcome.result
+                outcome.result = None if not want_results else outcome.result
+            if on_outcome is not None:
+                on_outcome(outcome)
+            if progress:
+                progress.update(outcome)
+    if progress:
+        progress.close()
+
+    rows = _plan_order(done + new_rows, order)
+    files.append(atomic_write_text(runs_path, _csv_text(header, rows)))
+    controllers = list(dict.fromkeys(c for _, c in order))
+    summary = summarize(rows, controllers)
+    files.append(atomic_write_text(out_dir / "summary.json", json.dumps(json_safe(summary), indent=2) + "\n"))
+    if plot and rows:
+        files += study_figures(rows, study.columns, controllers, out_dir)
+    return StudyOutcome(out_dir, rows, summary, files, results, resumed=len(done), ran=len(new_rows))
+
+
+def _plan_order(rows, order) -> list[dict[str, str]]:
+    def position(row):
+        try:
+            return order.get((int(row["run"]), row["controller"]), math.inf), int(row["run"])
+        except ValueError:
+            return math.inf, 0
+    return sorted(rows, key=position)
