@@ -11,7 +11,8 @@ extracts, loads and instantiates it; every later case calls ``fmi2Reset`` on it
 again: no extraction, no library load, no ``fmi2Instantiate`` per case. pythonfmu's
 ``fmi2Reset`` builds a new Python slave object, so a warm case starts from exactly the
 state of a fresh instance (same per-case results, bit for bit; ``tests/test_study.py``).
-An instance whose case failed is closed, not reused.
+The instance that failed a case is closed, not reused (all of them if the failure is
+not an FMU's).
 
 Executors (:func:`execute`): ``workers == 1`` runs in this process; ``workers > 1`` a
 :class:`concurrent.futures.ProcessPoolExecutor`; ``scheduler="tcp://host:8786"`` a Dask
@@ -263,7 +264,10 @@ def run_case(spec: CaseSpec, pool: SlavePool | None = None) -> CaseOutcome:
         loop = time.perf_counter() - setup
     except (SimulationError, ElementError, ScenarioError, ArithmeticError, ValueError, KeyError,
             TypeError, RuntimeError, OSError) as exc:
-        pool.discard(cosim.slaves)
+        # the failing instance may be in an Error or Fatal state: free it; the others
+        # stopped between two steps and are reset by the next case
+        culprit = [s for s in cosim.slaves if s.name == getattr(exc, "instance", None)]
+        pool.discard(culprit or cosim.slaves)
         outcome.reason = " ".join(str(exc).split())
         outcome.fail_time = getattr(exc, "time", None)
         outcome.status = "diverged" if _diverged_message(outcome.reason) else "failed"

@@ -407,6 +407,12 @@ def _swap_controller(ctx: _Context, raw: dict, controller: str) -> None:
 
 
 def _apply_override(ctx: _Context, raw: dict, text: str) -> None:
+    from .overrides import apply_element_override  # plant.u1.deadzone.b_r=0.6
+
+    element_key = apply_element_override(raw, text)
+    if element_key is not None:
+        ctx.overridden.add(element_key)
+        return
     instance, param, value = parse_override(text)
     if instance == "simulation":
         sim = raw.setdefault("simulation", {})

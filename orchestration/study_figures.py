@@ -61,7 +61,8 @@ def write_study_figures(rows: Sequence[dict], columns: Sequence[str], controller
         for i, ax in enumerate(axes, start=1):
             data = [_ok_values(rows, c, f"joint{i}.max_abs_e_last") for c in controllers]
             shown = [(c, d) for c, d in zip(controllers, data) if d]
-            ax.boxplot([d for _, d in shown], labels=[c for c, _ in shown], showfliers=True)
+            ax.boxplot([d for _, d in shown], showfliers=True)
+            ax.set_xticks(range(1, len(shown) + 1), [c for c, _ in shown])
             ax.set_yscale("log")
             ax.set_title(f"joint {i}")
             ax.grid(True, which="both", alpha=0.3)

@@ -1,0 +1,176 @@
+"""Studies at scale on the real FMUs: warm starts, workers, the study table, resume, compare/sweep."""
+
+import csv
+import io
+import json
+
+import numpy as np
+import pytest
+
+from orchestration import cli
+from orchestration.errors import ScenarioError
+from orchestration.execution import run as cosimulate
+from orchestration.parallel import CaseSpec, SlavePool, execute, run_case
+from orchestration.scenario import load_scenario
+from orchestration.study import (METRIC_COLUMNS, PlannedCase, Study, StudyProgress, read_runs, run_study,
+                                 summarize)
+from orchestration.studies import compare, sweep
+
+pytestmark = pytest.mark.fmu
+
+SHORT = "simulation.stop=0.3"
+
+
+@pytest.fixture(scope="module")
+def fmu_dir(built_fmus):
+    return next(iter(built_fmus.values())).parent
+
+
+def _spec(built_fmus, run, overrides, controller=None, **kw):
+    scenario = load_scenario("paper", overrides=[SHORT, *overrides], controller=controller, fmus=built_fmus)
+    kw.setdefault("want_result", True)
+    return CaseSpec(run, controller or "adaptive", (), scenario, **kw)
+
+
+def test_warm_start_gives_the_fresh_result_bit_for_bit(built_fmus):
+    """fmi2Reset + parameters + initialization == a freshly loaded instance, case after case."""
+    fresh = cosimulate(load_scenario("paper", overrides=[SHORT, "plant.m2=3.4"], fmus=built_fmus))
+    with SlavePool() as pool:
+        other = run_case(_spec(built_fmus, 0, ["plant.m2=2.6", "controller.lambda1=7"]), pool)
+        loads = pool.loads
+        warm = run_case(_spec(built_fmus, 1, ["plant.m2=3.4"]), pool)
+        assert pool.loads == loads == 3  # reference, controller, plant: loaded once
+        assert all(s.warm_starts == 1 for s in pool._slaves.values())
+    assert other.status == warm.status == "ok"
+    assert warm.result.names == fresh.names
+    assert np.array_equal(warm.result.values, fresh.values)
+    assert not np.array_equal(other.result.values, fresh.values)
+
+
+def test_failed_case_discards_its_instances_and_the_next_case_runs(built_fmus):
+    with SlavePool() as pool:
+        bad = run_case(_spec(built_fmus, 0, ["controller.lambda1=1e6"]), pool)
+        good = run_case(_spec(built_fmus, 1, []), pool)
+        assert pool.loads == 4  # the failed case's three instances, then a new controller
+    assert bad.status == "failed" and "fmi2GetReal" in bad.reason and bad.fail_time == pytest.approx(0.004)
+    fresh = cosimulate(load_scenario("paper", overrides=[SHORT], fmus=built_fmus))
+    assert good.status == "ok" and np.array_equal(good.result.values, fresh.values)
+
+
+def _metrics_table(path):
+    _, rows = read_runs(path)
+    return [{k: v for k, v in row.items() if k != "wall_s"} for row in rows]
+
+
+def test_two_workers_give_the_results_of_one_bit_for_bit(tmp_path, built_fmus):
+    cases = [PlannedCase(k, c, (("plant.m2", m),))
+             for k, m in enumerate(["2.5", "3.0", "3.5"]) for c in ("adaptive", "pd")]
+    study = Study("paper", (SHORT,), cases, ("plant.m2",), kind="test")
+    one = run_study(study, out_dir=tmp_path / "one", fmus=built_fmus, workers=1, keep_traces=True, plot=False)
+    two = run_study(study, out_dir=tmp_path / "two", fmus=built_fmus, workers=2, keep_traces=True, plot=False)
+    assert one.counts["ok"] == two.counts["ok"] == 6
+    assert _metrics_table(tmp_path / "one" / "runs.csv") == _metrics_table(tmp_path / "two" / "runs.csv")
+    for case in (tmp_path / "one" / "cases").iterdir():
+        a = (case / "results.csv").read_bytes()
+        b = (tmp_path / "two" / "cases" / case.name / "results.csv").read_bytes()
+        assert a == b, case.name
+    assert {p.name for p in (tmp_path / "two" / "cases").iterdir()} == {
+        f"run{k}-{c}" for k in range(3) for c in ("adaptive", "pd")}
+
+
+def test_execute_yields_every_case_and_refuses_zero_workers(built_fmus):
+    specs = [_spec(built_fmus, k, [f"plant.m2={m}"], want_result=False) for k, m in enumerate([2.8, 3.2])]
+    assert sorted(o.run for o in execute(specs, workers=2)) == [0, 1]
+    with pytest.raises(ScenarioError, match="workers"):
+        list(execute(specs, workers=0))
+
+
+def test_sweep_keeps_failures_and_repeated_values_as_rows(tmp_path, fmu_dir, capsys):
+    out = tmp_path / "sweep"
+    code = cli.main(["sweep", "--set", "controller.lambda1=10,1e6,5,5", "--stop", "0.3", "--out", str(out),
+                     "--fmus", str(fmu_dir), "--no-plots", "--workers", "2"])
+    stdout = capsys.readouterr().out
+    assert code == 0
+    assert "4 cases: 3 ok, 1 failed, 0 diverged" in stdout and "FAILED" in stdout
+    header, rows = read_runs(out / "runs.csv")
+    assert header[:6] == ["run", "controller", "status", "reason", "fail_time", "controller.lambda1"]
+    assert [r["controller.lambda1"] for r in rows] == ["10", "1e6", "5", "5"]
+    assert [r["status"] for r in rows] == ["ok", "failed", "ok", "ok"]
+    assert "OverflowError" in rows[1]["reason"] and float(rows[1]["fail_time"]) > 0
+    assert rows[2]["joint1.rms_e"] == rows[3]["joint1.rms_e"] != ""
+    assert (out / "run0").is_dir() and not (out / "run1").exists() and (out / "run3").is_dir()
+    assert len(json.loads((out / "metrics.json").read_text())) == 4
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["adaptive"]["success_rate"] == 0.75 and summary["adaptive"]["failed"] == 1
+    assert "joint1.max_abs_e_last" in summary["adaptive"]["metrics"]
+    assert (out / "command.txt").read_text().startswith("adcosim sweep --set controller.lambda1=10,1e6,5,5")
+    assert (out / "scenario.toml").is_file() and (out / "scenario.resolved.json").is_file()
+
+
+def test_resume_runs_only_the_missing_cases(tmp_path, fmu_dir):
+    settings = ["controller.lambda1=10,8,6", SHORT]
+    out = tmp_path / "sweep"
+    first, _ = sweep("paper", settings=settings, out_dir=out, fmu_dir=fmu_dir, plot=False)
+    assert first.study.ran == 3
+    full = (out / "runs.csv").read_text()
+    lines = full.splitlines(keepends=True)
+    (out / "runs.csv").write_text(lines[0] + lines[2] + lines[3][:20])  # run 1 done, run 2 cut off
+    again, _ = sweep("paper", settings=settings, out_dir=out, fmu_dir=fmu_dir, plot=False, resume=True)
+    assert (again.study.resumed, again.study.ran) == (1, 2)
+    before = [{k: v for k, v in r.items() if k != "wall_s"} for r in csv.DictReader(io.StringIO(full))]
+    assert _metrics_table(out / "runs.csv") == before
+    assert len(again) == 3  # resumed runs read back from run<k>/results.csv for the overlays
+    done, _ = sweep("paper", settings=settings, out_dir=out, fmu_dir=fmu_dir, plot=False, resume=True)
+    assert (done.study.resumed, done.study.ran) == (3, 0)
+    with pytest.raises(ScenarioError, match="different study"):
+        sweep("paper", settings=["controller.lambda1=10,8,6", "simulation.stop=0.2"], out_dir=out,
+              fmu_dir=fmu_dir, plot=False, resume=True)
+
+
+def test_compare_keeps_the_controllers_that_finished(tmp_path, fmu_dir, capsys):
+    out = tmp_path / "cmp"
+    code = cli.main(["compare", "--controllers", "adaptive,neural", "--set", "controller.lambda1=1e6",
+                     "--stop", "0.05", "--out", str(out), "--fmus", str(fmu_dir), "--workers", "1"])
+    stdout = capsys.readouterr().out
+    assert code == 0
+    assert "direct adaptive (A)          FAILED" in stdout
+    metrics = json.loads((out / "metrics.json").read_text())
+    assert metrics["direct adaptive (A)"]["status"] == "failed"
+    assert "joints" in metrics["adaptive neural (C)"]
+    assert (out / "neural" / "results.csv").is_file() and not (out / "adaptive").exists()
+    assert (out / "comparison_tracking_error.png").is_file()
+
+
+def test_compare_in_parallel_equals_sequential(tmp_path, fmu_dir):
+    one, _ = compare("paper", out_dir=tmp_path / "a", overrides=[SHORT], fmu_dir=fmu_dir, plot=False, workers=1)
+    two, _ = compare("paper", out_dir=tmp_path / "b", overrides=[SHORT], fmu_dir=fmu_dir, plot=False, workers=3)
+    assert list(one) == list(two) and len(one) == 3
+    for label in one:
+        assert np.array_equal(one[label].result.values, two[label].result.values)
+
+
+def test_study_figures_and_summary(tmp_path, built_fmus):
+    cases = [PlannedCase(k, c, (("plant.m2", m),)) for k, m in enumerate(["2.5", "3.5"]) for c in ("adaptive", "pd")]
+    outcome = run_study(Study("paper", (SHORT,), cases, ("plant.m2",)), out_dir=tmp_path, fmus=built_fmus)
+    names = {p.name for p in outcome.files}
+    assert {"study_max_e.png", "study_max_e_vs_plant.m2.png", "study_success.png", "runs.csv",
+            "summary.json"} <= names
+    summary = summarize(outcome.rows, ["adaptive", "pd"])
+    values = sorted(float(r["joint1.rms_e"]) for r in outcome.rows if r["controller"] == "pd")
+    assert summary["pd"]["metrics"]["joint1.rms_e"]["median"] == pytest.approx(sum(values) / 2)
+    assert summary["pd"]["metrics"]["joint1.rms_e"]["p95"] == pytest.approx(values[0] + 0.95 * (values[1] - values[0]))
+    assert set(METRIC_COLUMNS) <= set(outcome.rows[0])
+
+
+def test_progress_line_counts_cases_failures_and_eta():
+    stream = io.StringIO()
+    bar = StudyProgress(4, resumed=1, stream=stream, enabled=True)
+
+    class Outcome:
+        status = "failed"
+
+    bar.update(Outcome())
+    text = bar.text()
+    assert "2/4 cases" in text and "1 failed" in text and "ETA" in text and "ETA --" not in text
+    bar.close()
+    assert stream.getvalue().endswith("\n")
