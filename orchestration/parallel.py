@@ -374,7 +374,7 @@ def _execute_dask(specs: Sequence[CaseSpec], scheduler: str) -> Iterator[CaseOut
         raise ScenarioError("--scheduler", scheduler,
                             "needs Dask distributed: pip install 'adcosim[cluster]'") from None
     try:
-        client = Client(scheduler, timeout="20s", set_as_default=False)
+        client = Client(scheduler, timeout="20s")
     except (OSError, TimeoutError) as exc:
         raise ScenarioError("--scheduler", scheduler, f"cannot reach the scheduler: {exc}") from None
     try:
