@@ -241,7 +241,7 @@ def cmd_compare(args) -> int:
         raise ScenarioError("--controllers", "", f"unknown controller(s) {unknown}; allowed: {', '.join(CONTROLLER_LABELS)}")
     runs, _ = compare(args.scenario, out_dir=args.out, controllers=controllers, overrides=_simulation_overrides(args),
                       fmu_dir=args.fmus, plot=args.plot, progress=ProgressBar(), workers=_workers(args),
-                      scheduler=args.scheduler, command=_command(args))
+                      scheduler=args.scheduler, command=_command(args), study_progress=True)
     for label, run in runs.items():
         _print_metrics(label, run.result.metrics())
     for label, reason in runs.failures.items():

@@ -312,14 +312,19 @@ def _pythonfmu_loaded() -> bool:
 
 
 def _context():
-    """``fork`` (fast start) while no FMU library is loaded in this process, else ``spawn``.
+    """``fork`` while no FMU library is loaded in this process, else ``forkserver``.
 
-    A forked child would inherit a loaded pythonfmu runtime's process-wide state; a spawned
-    one starts clean (and pays an interpreter start, about a second).
+    A forked child would inherit a loaded pythonfmu runtime's process-wide state. The fork
+    server is a clean interpreter started once per process (it imports this module and
+    never loads an FMU), so later pools fork from it cheaply; ``spawn`` where neither exists.
     """
     methods = multiprocessing.get_all_start_methods()
     if "fork" in methods and not _pythonfmu_loaded():
         return multiprocessing.get_context("fork")
+    if "forkserver" in methods:
+        context = multiprocessing.get_context("forkserver")
+        context.set_forkserver_preload(["orchestration.parallel"])
+        return context
     return multiprocessing.get_context("spawn")
 
 

@@ -168,14 +168,15 @@ class StudyRuns(dict):
 
 def compare(name_or_path="paper", *, out_dir, controllers=tuple(CONTROLLER_LABELS), overrides: Sequence[str] = (),
             fmu_dir="build/fmus", plot=True, progress: Progress | None = None, workers: int | None = 1,
-            scheduler: str | None = None, command: Sequence[str] | None = None):
+            scheduler: str | None = None, command: Sequence[str] | None = None, study_progress=False):
     """Run the scenario with each controller and overlay the results.
 
     Writes ``<out_dir>/<controller>/`` per finished run, ``comparison_*.png`` overlays of
     the runs that finished, a combined ``metrics.json`` (a failed controller has its
     ``status`` and ``reason`` there) and the study table ``runs.csv``/``summary.json``. All
     scenarios are validated before the first run starts; a controller that fails does not
-    stop the others.
+    stop the others. ``workers``/``scheduler`` as in :func:`sweep`; ``study_progress``: one
+    bar for the study on a terminal (``progress``, per run, is no longer drawn).
 
     Returns
     -------
@@ -187,7 +188,7 @@ def compare(name_or_path="paper", *, out_dir, controllers=tuple(CONTROLLER_LABEL
     study = Study(str(name_or_path), tuple(overrides), [PlannedCase(0, c) for c in controllers], (),
                   kind="compare")
     outcome = run_study(study, out_dir=out_dir, fmus=ensure_fmus(fmu_dir), workers=workers, scheduler=scheduler,
-                        want_results=True, plot=False, command=command, progress=False)
+                        want_results=True, plot=False, command=command, progress=study_progress)
     runs, metrics = StudyRuns(), {}
     runs.failures, runs.study = {}, outcome
     for row in outcome.rows:
@@ -272,6 +273,11 @@ def sweep(name_or_path="paper", *, settings: Sequence[str], out_dir, controller=
         Dask scheduler address (``tcp://host:8786``, extra ``cluster``).
     resume : bool
         Keep the cases already in ``<out_dir>/runs.csv`` and run only the others.
+    study_progress : bool
+        One progress bar for the whole study on stderr (a terminal only); ``progress``
+        (per run) is no longer drawn: the cases run in the workers.
+    diverge_above : float
+        A case whose ``|e|`` exceeds this bound [rad] counts as ``diverged``.
 
     Returns
     -------
