@@ -4,7 +4,9 @@ Each function is a plain library call that the CLI wraps (:mod:`orchestration.cl
 load and validate scenarios (:mod:`orchestration.scenario`), co-simulate them
 (:mod:`orchestration.execution`), export results (:mod:`orchestration.results`) and draw the
 figures (:mod:`orchestration.plots`). Nothing is written for a run that fails: files are
-written only after a simulation completed, each one atomically.
+written only after a simulation completed, each one atomically. ``compare`` and ``sweep``
+run their cases as a study (:mod:`orchestration.study`: worker processes or a Dask cluster,
+``runs.csv`` with a row per case, failures included, ``--resume``).
 """
 
 from __future__ import annotations
