@@ -22,7 +22,6 @@ per core; the FMU files must be readable at the same path on every worker).
 
 from __future__ import annotations
 
-import math
 import multiprocessing
 import os
 import threading
@@ -365,11 +364,20 @@ def execute(specs: Sequence[CaseSpec], *, workers: int | None = None, scheduler:
 
     executor = ProcessPoolExecutor(max_workers=workers, mp_context=_context())
     try:
-        futures = [executor.submit(run_case, spec) for spec in specs]
+        futures = {executor.submit(run_case, spec): spec for spec in specs}
         for future in as_completed(futures):
-            yield future.result()
+            yield _result_or_failure(future, futures[future])
     finally:
         executor.shutdown(wait=True, cancel_futures=True)
+
+
+def _result_or_failure(future, spec: CaseSpec) -> CaseOutcome:
+    """The outcome of a future; a lost worker (a crash in an FMU) makes the case a failed row."""
+    try:
+        return future.result()
+    except Exception as exc:  # BrokenProcessPool, a Dask worker lost, an unpicklable result
+        return CaseOutcome(spec.run, spec.controller, spec.params, "failed",
+                           reason=f"worker error: {type(exc).__name__}: {' '.join(str(exc).split())}")
 
 
 def _execute_dask(specs: Sequence[CaseSpec], scheduler: str) -> Iterator[CaseOutcome]:
@@ -383,18 +391,13 @@ def _execute_dask(specs: Sequence[CaseSpec], scheduler: str) -> Iterator[CaseOut
     except (OSError, TimeoutError) as exc:
         raise ScenarioError("--scheduler", scheduler, f"cannot reach the scheduler: {exc}") from None
     try:
-        futures = [client.submit(run_case, spec, pure=False, key=f"adcosim-case-{spec.run}-{spec.controller}-{i}-{os.getpid()}-{time.time_ns()}")
-                   for i, spec in enumerate(specs)]
-        for future in as_completed(futures):
-            yield future.result()
+        stamp = f"{os.getpid()}-{time.time_ns()}"
+        futures = {client.submit(run_case, spec, pure=False, key=f"adcosim-case-{spec.run}-{spec.controller}-{i}-{stamp}"): spec
+                   for i, spec in enumerate(specs)}
+        for future in as_completed(list(futures)):
+            yield _result_or_failure(future, futures[future])
             future.release()
     finally:
         client.close()
 
 
-def finite_or_none(value) -> float | None:
-    """``value`` as a float, None for None or non-finite."""
-    if value is None:
-        return None
-    value = float(value)
-    return value if math.isfinite(value) else None

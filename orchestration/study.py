@@ -363,9 +363,6 @@ def run_study(study: Study, *, out_dir, fmus, workers: int | None = 1, scheduler
             available[key] -= 1
         else:
             pending.append(case)
-    if resume and done and not pending:
-        pass  # a finished study: rewrite nothing but the summary below
-
     specs = []
     for case in pending:
         controller = case.controller or default_controller
@@ -424,7 +421,8 @@ def run_study(study: Study, *, out_dir, fmus, workers: int | None = 1, scheduler
     controllers = list(dict.fromkeys(c for _, c in order))
     summary = summarize(rows, controllers)
     files.append(atomic_write_text(out_dir / "summary.json", json.dumps(json_safe(summary), indent=2) + "\n"))
-    if plot and rows:
+    finished_before = resume and not new_rows and (out_dir / "study_success.png").is_file()
+    if plot and rows and not finished_before:  # a finished study resumed returns at once
         files += study_figures(rows, study.columns, controllers, out_dir)
     return StudyOutcome(out_dir, rows, summary, files, results, resumed=len(done), ran=len(new_rows))
 

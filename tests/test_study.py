@@ -174,3 +174,16 @@ def test_progress_line_counts_cases_failures_and_eta():
     assert "2/4 cases" in text and "1 failed" in text and "ETA" in text and "ETA --" not in text
     bar.close()
     assert stream.getvalue().endswith("\n")
+
+
+def test_a_lost_worker_makes_its_case_a_failed_row():
+    from concurrent.futures import Future
+    from concurrent.futures.process import BrokenProcessPool
+
+    from orchestration.parallel import _result_or_failure
+
+    future = Future()
+    future.set_exception(BrokenProcessPool("A process in the process pool was terminated abruptly"))
+    outcome = _result_or_failure(future, CaseSpec(3, "pd", (("plant.m2", "3"),), None))
+    assert (outcome.run, outcome.controller, outcome.status) == (3, "pd", "failed")
+    assert outcome.reason.startswith("worker error: BrokenProcessPool: A process")
