@@ -288,8 +288,11 @@ def _check_resume(out_dir: Path, definition: dict, header: list[str], columns) -
             old = json.loads(path.read_text(encoding="utf-8"))
         except (OSError, json.JSONDecodeError):
             old = {}
-        for key in ("scenario", "fixed", "columns"):
-            if old.get(key) != definition.get(key):
+        # more samples (plain sampling draws a prefix-stable sequence) or more controllers
+        # extend a study; anything else makes it another study
+        free = {"samples", "controllers"} - ({"samples"} if definition.get("lhs") else set())
+        for key in sorted(set(old) | set(definition)):
+            if key not in free and old.get(key) != definition.get(key):
                 raise ScenarioError("--resume", str(out_dir), f"holds a different study ({key}: "
                                     f"{old.get(key)!r} there, {definition.get(key)!r} now); "
                                     "use another --out or drop --resume")

@@ -160,3 +160,13 @@ def test_montecarlo_cli_usage_errors_exit_2(tmp_path, fmu_dir, capsys, vary, mes
     assert cli.main(["montecarlo", "--samples", "2", "--out", str(out), "--fmus", str(fmu_dir), "--vary", vary]) == 2
     err = capsys.readouterr().err
     assert message in err and "Traceback" not in err and not out.exists()
+
+
+@pytest.mark.fmu
+def test_resume_extends_the_samples_and_refuses_another_seed(tmp_path, fmu_dir):
+    kw = dict(vary=["plant.m2=uniform(2.5,3.5)"], overrides=["simulation.stop=0.2"], fmu_dir=fmu_dir, plot=False)
+    first = montecarlo("paper", out_dir=tmp_path, samples=2, seed=3, **kw)
+    more = montecarlo("paper", out_dir=tmp_path, samples=3, seed=3, resume=True, **kw)
+    assert (more.resumed, more.ran) == (2, 1) and more.rows[:2] == first.rows
+    with pytest.raises(ScenarioError, match="different study .seed"):
+        montecarlo("paper", out_dir=tmp_path, samples=3, seed=4, resume=True, **kw)
