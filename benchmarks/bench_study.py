@@ -30,7 +30,7 @@ import time
 
 from orchestration.build import ensure_fmus
 from orchestration.execution import build_cosimulation
-from orchestration.parallel import CaseSpec, SlavePool, execute, run_case
+from orchestration.parallel import CaseSpec, execute
 from orchestration.scenario import load_scenario
 
 
@@ -107,7 +107,6 @@ def main(argv=None) -> int:
             start = time.perf_counter() - tic
             _timed(specs[:2], scheduler=cluster.scheduler_address)  # workers import and load the FMUs once
             dask, _ = _best(args.repeat, specs, scheduler=cluster.scheduler_address)
-        # the same with a warm local pool for a fair pairing: execute() starts new processes each time
         out.update(dask_s=dask, dask_cluster_start_s=start, dask_over_workers2=dask / two)
         print(f"Dask LocalCluster (2 workers x 1 thread, 127.0.0.1): {dask:.2f} s vs --workers 2 {two:.2f} s, "
               f"ratio {dask / two:.2f} (target <= 1.15); cluster start {start:.1f} s not counted")

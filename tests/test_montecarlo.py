@@ -2,7 +2,6 @@
 ``[montecarlo]`` table, and a short study on the real FMUs."""
 
 import json
-import shutil
 
 import numpy as np
 import pytest
