@@ -71,13 +71,51 @@ def main(argv=None) -> int:
     specs, validate_s = _specs(fmus, args.cases, args.stop)
     out = {"cases": args.cases, "stop_s": args.stop}
 
-    one, outcomes = _best(args.repeat, specs, workers=1)
-    two, parallel = _best(args.repeat, specs, workers=2)
+    import contextlib
+
+    cluster = None
+    with contextlib.ExitStack() as stack:
+        if args.dask:
+            from distributed import LocalCluster
+
+            tic = time.perf_counter()
+            cluster = stack.enter_context(LocalCluster(n_workers=2, threads_per_worker=1, processes=True,
+                                                       host="127.0.0.1", dashboard_address=None, protocol="tcp"))
+            out["dask_cluster_start_s"] = time.perf_counter() - tic
+            _timed(specs[:2], scheduler=cluster.scheduler_address)  # workers import and load the FMUs once
+        # interleaved, so that the modes see the same load of a shared machine
+        walls: dict[str, list] = {"w1": [], "w2": [], "dask": []}
+        kept = {}
+        for _ in range(args.repeat):
+            for mode, kw in (("w1", dict(workers=1)), ("w2", dict(workers=2)),
+                             ("dask", dict(scheduler=cluster.scheduler_address) if cluster else None)):
+                if kw is None:
+                    continue
+                wall, outs = _timed(specs, **kw)
+                walls[mode].append(wall)
+                if wall == min(walls[mode]):
+                    kept[mode] = outs
+    one, two = min(walls["w1"]), min(walls["w2"])
+    outcomes, parallel = kept["w1"], kept["w2"]
+    ratios = [a / b for a, b in zip(walls["w1"], walls["w2"])]
     loops = {n: statistics.median(o.timings["loop_s"] for o in outs) for n, outs in ((1, outcomes), (2, parallel))}
-    out.update(workers1_s=one, workers2_s=two, speedup=one / two, loop_workers1_s=loops[1], loop_workers2_s=loops[2])
-    print(f"{args.cases} cases of {args.stop:g} s: --workers 1 {one:.2f} s, --workers 2 {two:.2f} s, "
-          f"speed-up {one / two:.2f}x (target >= 1.8x); median loop per case {loops[1]:.3f} s alone, "
-          f"{loops[2]:.3f} s with 2 workers (> alone: the cores are shared)")
+    busy = sum(o.timings["total_s"] for o in parallel) / (2 * two)
+    out.update(workers1_s=one, workers2_s=two, speedup=one / two, speedup_per_round=ratios,
+               loop_workers1_s=loops[1], loop_workers2_s=loops[2], workers2_busy=busy)
+    print(f"{args.cases} cases of {args.stop:g} s: --workers 1 {one:.2f} s, --workers 2 {two:.2f} s (best of "
+          f"{args.repeat}), speed-up {one / two:.2f}x (target >= 1.8x); per round: "
+          + ", ".join(f"{r:.2f}x" for r in ratios))
+    print(f"  median loop per case: {loops[1]:.3f} s alone, {loops[2]:.3f} s each with 2 workers "
+          f"(x{loops[2] / loops[1]:.2f}: > 1 when other jobs hold the cores); "
+          f"the 2 workers were busy {busy:.0%} of the wall time (cases / (2 x wall))")
+    if cluster is not None:
+        dask = min(walls["dask"])
+        out.update(dask_s=dask, dask_over_workers2=dask / two,
+                   dask_over_workers2_per_round=[a / b for a, b in zip(walls["dask"], walls["w2"])])
+        print(f"Dask LocalCluster (2 workers x 1 thread, 127.0.0.1): {dask:.2f} s vs --workers 2 {two:.2f} s, "
+              f"ratio {dask / two:.2f} (target <= 1.15); per round: "
+              + ", ".join(f"{r:.2f}" for r in out["dask_over_workers2_per_round"])
+              + f"; cluster start {out['dask_cluster_start_s']:.1f} s not counted")
 
     loop = statistics.median(o.timings["loop_s"] for o in outcomes)
     warm = [o.timings["setup_s"] for o in outcomes[1:]]
@@ -98,18 +136,6 @@ def main(argv=None) -> int:
           f"(target <= 10 %); a cold set-up (extract, load, instantiate) would cost {cold * 1e3:.1f} ms "
           f"= {(validate_s + cold) / loop:.1%}")
 
-    if args.dask:
-        from distributed import LocalCluster
-
-        tic = time.perf_counter()
-        with LocalCluster(n_workers=2, threads_per_worker=1, processes=True, host="127.0.0.1",
-                          dashboard_address=None, protocol="tcp") as cluster:
-            start = time.perf_counter() - tic
-            _timed(specs[:2], scheduler=cluster.scheduler_address)  # workers import and load the FMUs once
-            dask, _ = _best(args.repeat, specs, scheduler=cluster.scheduler_address)
-        out.update(dask_s=dask, dask_cluster_start_s=start, dask_over_workers2=dask / two)
-        print(f"Dask LocalCluster (2 workers x 1 thread, 127.0.0.1): {dask:.2f} s vs --workers 2 {two:.2f} s, "
-              f"ratio {dask / two:.2f} (target <= 1.15); cluster start {start:.1f} s not counted")
     if args.json:
         print(json.dumps(out, indent=2))
     return 0
