@@ -28,6 +28,7 @@ import os
 import threading
 import time
 from dataclasses import dataclass, field
+from datetime import datetime, timezone
 from pathlib import Path
 from typing import Any, Iterable, Iterator, Sequence
 
@@ -82,6 +83,7 @@ class CaseSpec:
 class CaseOutcome:
     """What a case gave: status, failure (reason, time), flat metrics, timings.
 
+    ``finished_utc``: when the case ended (ISO 8601, UTC), ``worker``: ``host:pid``.
     ``metrics`` holds ``joint<i>.<metric>`` (see :func:`flat_metrics`); ``timings`` the wall
     times [s] of the set-up (``setup_s``: slaves from the pool, reset, initialization) and of
     the master loop (``loop_s``), and ``total_s`` in the worker.
@@ -97,6 +99,7 @@ class CaseOutcome:
     timings: dict[str, float] = field(default_factory=dict)
     result: SimulationResult | None = None
     worker: str = ""
+    finished_utc: str = ""
 
 
 # -- warm-started FMU instances ---------------------------------------------------------
@@ -249,6 +252,13 @@ def run_case(spec: CaseSpec, pool: SlavePool | None = None) -> CaseOutcome:
     CaseOutcome
         ``ok``, ``failed`` (reason and time of the failure) or ``diverged``.
     """
+    outcome = _run_case(spec, pool)
+    outcome.finished_utc = datetime.now(timezone.utc).isoformat(timespec="seconds")
+    return outcome
+
+
+def _run_case(spec: CaseSpec, pool: SlavePool | None = None) -> CaseOutcome:
+    """The body of :func:`run_case` (without the end time)."""
     tic = time.perf_counter()
     outcome = CaseOutcome(spec.run, spec.controller, spec.params, "failed",
                           worker=f"{os.uname().nodename}:{os.getpid()}")
@@ -312,14 +322,15 @@ def _pythonfmu_loaded() -> bool:
 
 
 def _context():
-    """``fork`` while no FMU library is loaded in this process, else ``forkserver``.
+    """``fork`` while no FMU library is loaded and no other thread runs, else ``forkserver``.
 
-    A forked child would inherit a loaded pythonfmu runtime's process-wide state. The fork
+    A forked child would inherit a loaded pythonfmu runtime's process-wide state, or a lock
+    another thread holds (e.g. a Dask client's event loop). The fork
     server is a clean interpreter started once per process (it imports this module and
     never loads an FMU), so later pools fork from it cheaply; ``spawn`` where neither exists.
     """
     methods = multiprocessing.get_all_start_methods()
-    if "fork" in methods and not _pythonfmu_loaded():
+    if "fork" in methods and threading.active_count() == 1 and not _pythonfmu_loaded():
         return multiprocessing.get_context("fork")
     if "forkserver" in methods:
         context = multiprocessing.get_context("forkserver")

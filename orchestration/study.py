@@ -108,6 +108,10 @@ class StudyOutcome:
     results: dict[tuple[int, str], SimulationResult]
     resumed: int
     ran: int
+    scenarios: dict[tuple[int, str], Scenario] = field(default_factory=dict)
+    """(run, controller) -> the validated scenario of each case run in this session."""
+    finished: dict[tuple[int, str], str] = field(default_factory=dict)
+    """(run, controller) -> when that case ended (ISO 8601, UTC)."""
 
     @property
     def counts(self) -> dict[str, int]:
@@ -397,6 +401,7 @@ def run_study(study: Study, *, out_dir, fmus, workers: int | None = 1, scheduler
         progress = StudyProgress(len(study.cases), len(study.cases) - len(pending),
                                  enabled=None if progress else False)
     results: dict[tuple[int, str], SimulationResult] = {}
+    finished: dict[tuple[int, str], str] = {}
     new_rows = []
     with open(runs_path, "a", encoding="utf-8", newline="") as table:
         writer = csv.DictWriter(table, fieldnames=header, lineterminator="\n", extrasaction="ignore")
@@ -405,6 +410,7 @@ def run_study(study: Study, *, out_dir, fmus, workers: int | None = 1, scheduler
             writer.writerow({k: row.get(k, "") for k in header})
             table.flush()
             new_rows.append(row)
+            finished[(outcome.run, outcome.controller)] = outcome.finished_utc
             if outcome.result is not None:
                 if keep_traces:
                     case_dir = out_dir / "cases" / f"run{outcome.run}-{outcome.controller}"
@@ -427,7 +433,9 @@ def run_study(study: Study, *, out_dir, fmus, workers: int | None = 1, scheduler
     finished_before = resume and not new_rows and (out_dir / "study_success.png").is_file()
     if plot and rows and not finished_before:  # a finished study resumed returns at once
         files += study_figures(rows, study.columns, controllers, out_dir)
-    return StudyOutcome(out_dir, rows, summary, files, results, resumed=len(done), ran=len(new_rows))
+    scenarios = {(spec.run, spec.controller): spec.scenario for spec in specs if spec.scenario is not None}
+    return StudyOutcome(out_dir, rows, summary, files, results, resumed=len(done), ran=len(new_rows),
+                        scenarios=scenarios, finished=finished)
 
 
 def _plan_order(rows, order) -> list[dict[str, str]]:
