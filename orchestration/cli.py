@@ -9,6 +9,9 @@ never a traceback.
 from __future__ import annotations
 
 import argparse
+import contextlib
+import io
+import re
 import sys
 import time
 from pathlib import Path
@@ -25,10 +28,13 @@ DEFAULT_FMU_DIR = "build/fmus"
 class ProgressBar:
     """A one-line progress bar on stderr, drawn only when stderr is a terminal."""
 
+    quiet = False
+    """Set by ``--quiet``: no bar at all."""
+
     def __init__(self, stream=None, width=30):
         self.stream = stream or sys.stderr
         self.width = width
-        self.enabled = self.stream.isatty()
+        self.enabled = self.stream.isatty() and not self.quiet
 
     def __call__(self, label):
         """A progress callback ``(k, n)`` for the run called ``label`` (None when disabled)."""
@@ -60,6 +66,18 @@ def _scenario_arguments(p, sets_help="override a parameter, e.g. plant.m1=6 (rep
     p.add_argument("--no-plots", dest="plot", action="store_false", help="write results and metrics only")
 
 
+def _shape_arguments(p):
+    what = p.add_mutually_exclusive_group()
+    what.add_argument("--controller", choices=("adaptive", "pd"), help="a controller of the given shape")
+    what.add_argument("--plant", action="store_true", help="a delayed plant of the class, B, F, D, tau as expressions")
+    what.add_argument("--reference", action="store_true", help="a sinusoidal reference with N derivatives")
+    p.add_argument("--channels", type=int, metavar="M", help="number of channels m (with a shape)")
+    p.add_argument("--order", type=int, metavar="N", help="order n >= 2 (with a shape)")
+    p.add_argument("--regressor", action="append", default=[], metavar="EXPR[;EXPR...]",
+                   help="controller A: the regressor of one channel (repeat once per channel, in order); "
+                        "expressions of y1.., y1_d1.. up to derivative N-2, separated by ';' (default: 1)")
+
+
 def _simulation_overrides(args):
     sets = list(args.sets)
     for key in ("stop", "step", "master"):
@@ -77,10 +95,13 @@ def build_parser() -> argparse.ArgumentParser:
                     "through FMI 2.0 (pythonfmu FMUs, fmpy master).")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND", required=True)
 
-    p = sub.add_parser("build", help="build and validate the six FMUs",
+    p = sub.add_parser("build", help="build and validate the six FMUs, or one FMU of a given shape",
                        description="Build Manipulator, AdaptiveController, PDController, NeuralController, "
-                                   "Reference and DeadZone with pythonfmu and validate them with fmpy.")
+                                   "Reference and DeadZone with pythonfmu and validate them with fmpy. With "
+                                   "--controller, --plant or --reference: build one FMU for M channels of "
+                                   "order N instead (docs/OWN_PLANT.md).")
     p.add_argument("--out", default=DEFAULT_FMU_DIR, metavar="DIR", help=f"output directory (default: {DEFAULT_FMU_DIR})")
+    _shape_arguments(p)
     p.set_defaults(func=cmd_build)
 
     p = sub.add_parser("run", help="co-simulate one scenario",
@@ -90,7 +111,12 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--host", choices=("adcosim", "libcosim"), default="adcosim",
                    help="who co-simulates: adcosim's master (default) or libcosim's fixed-step master "
                         "(scenarios without connection elements, e.g. paper-deadzone-fmu; needs the 'hosts' extra)")
-    p.add_argument("--out", metavar="DIR", help="output directory (default: results/<scenario>[-<controller>])")
+    p.add_argument("--out", metavar="DIR", help="output directory (default: results/run-<scenario>[-<controller>])")
+    p.add_argument("--output-interval", type=int, default=1, metavar="N",
+                   help="record every N-th communication point (default 1: every point; the last is always recorded)")
+    p.add_argument("--checkpoint-every", type=float, metavar="SECONDS",
+                   help="write a checkpoint of the whole co-simulation into --out every SECONDS of simulated time "
+                        "(continue an interrupted or killed run with 'adcosim resume DIR')")
     p.set_defaults(func=cmd_run)
 
     p = sub.add_parser("compare", help="run the three controllers and overlay them",
@@ -133,8 +159,91 @@ def build_parser() -> argparse.ArgumentParser:
     p = sub.add_parser("scenarios", help="list the built-in scenarios")
     p.set_defaults(func=cmd_scenarios)
 
+    p = sub.add_parser("resume", help="continue a run from its checkpoint",
+                       description="Continue a run started with --checkpoint-every after an interrupt, a crash or "
+                                   "kill -9; results.csv ends up equal to an uninterrupted run's.")
+    p.add_argument("dir", help="the run's --out folder (holds checkpoint.json)")
+    p.add_argument("--no-plots", dest="plot", action="store_false", default=None,
+                   help="draw no figures (default: those the run was started with)")
+    p.set_defaults(func=cmd_resume)
+
+    p = sub.add_parser("host-env", help="what a non-Python FMI host needs to run an FMU, checked here",
+                       description="Print what a C host (Simulink, Dymola, FMI Library, libcosim) needs to run "
+                                   "the FMU: nothing, or the exact environment lines; checks the Python version, "
+                                   "libpython and glibc on this machine. Exit 0 if it can run, 1 if not.")
+    p.add_argument("fmu", help="path to an .fmu built by adcosim")
+    p.set_defaults(func=cmd_host_env)
+
+    p = sub.add_parser("export", help="write a scenario as an SSP 1.0 archive and/or an OSP system structure",
+                       description="Export a scenario for other FMI tools: every connection element becomes an FMU "
+                                   "(DeadZone, TransportDelay) or an ssc:LinearTransformation (gain); libcosim runs "
+                                   "both outputs as they are. 'adcosim run FILE.ssp' runs the archive again.")
+    p.add_argument("scenario", help="built-in scenario name or a TOML file")
+    p.add_argument("--set", dest="sets", action="append", default=[], metavar="INSTANCE.PARAM=VALUE",
+                   help="override a parameter, e.g. plant.m1=6 (repeatable)")
+    p.add_argument("--stop", type=float, help="stop time [s]")
+    p.add_argument("--step", type=float, help="communication step H [s]")
+    p.add_argument("--master", choices=("gauss-seidel", "jacobi"), help="coupling algorithm recorded for adcosim")
+    p.add_argument("--fmus", default=DEFAULT_FMU_DIR, metavar="DIR",
+                   help=f"directory of the built FMUs, built there if missing or stale (default: {DEFAULT_FMU_DIR})")
+    p.add_argument("--ssp", metavar="FILE.ssp", help="write an SSP 1.0 archive")
+    p.add_argument("--osp", metavar="DIR", help="write OspSystemStructure.xml and the FMUs into DIR")
+    p.set_defaults(func=cmd_export)
     _add_montecarlo_parser(sub)
+    _output_options(parser, sub)
     return parser
+
+
+def cmd_export(args) -> int:
+    from .ssp import export_main
+
+    return export_main(args, _simulation_overrides(args))
+
+
+def _format_list(text: str) -> list[str]:
+    from .style import FORMATS
+
+    formats = [f.strip().lower() for f in text.split(",") if f.strip()]
+    unknown = [f for f in formats if f not in FORMATS]
+    if unknown or not formats:
+        raise argparse.ArgumentTypeError(f"unknown format {','.join(unknown) or text!r}; allowed: {', '.join(FORMATS)}")
+    return formats
+
+
+def _output_options(parser, sub) -> None:
+    """``--version`` and, on the main parser and every subcommand, ``--quiet``, ``--verbose``,
+    ``--fmu-log``; ``--format`` on the commands that draw."""
+    from .provenance import version_string
+
+    parser.add_argument("--version", action="version", version=version_string())
+    for p, default in [(parser, None)] + [(p, argparse.SUPPRESS) for p in sub.choices.values()]:
+        group = p.add_argument_group("output")
+        loud = group.add_mutually_exclusive_group()
+        loud.add_argument("--quiet", "-q", action="store_true", default=default or False,
+                          help="print errors only (no progress, no metrics)")
+        loud.add_argument("--verbose", "-v", action="store_true", default=default or False,
+                          help="also print every FMU log message (stderr) and every file written")
+        group.add_argument("--fmu-log", metavar="FILE", default=default,
+                           help="write every FMU log message (time, instance, status, category, message) "
+                                "to FILE, tab-separated")
+    for name in ("run", "compare", "sweep", "reproduce", "resume", "montecarlo"):
+        sub.choices[name].add_argument(
+            "--format", dest="formats", action="extend", type=_format_list, metavar="png|svg|pdf",
+            help="figure format(s): repeat or separate by commas, e.g. --format png,pdf (default: "
+                 + ("those the run was started with)" if name == "resume" else "png)"))
+
+
+def _plot(args):
+    """What the studies' ``plot`` argument gets: False, or the figure formats."""
+    if not getattr(args, "plot", True):
+        return False
+    return tuple(dict.fromkeys(args.formats)) if getattr(args, "formats", None) else True
+
+
+def _print_files(args, files) -> None:
+    if getattr(args, "verbose", False):
+        for path in files:
+            print(f"  {path}")
 
 
 # -- studies at scale: sweep/compare options and the montecarlo subcommand -------------------
@@ -191,7 +300,7 @@ def cmd_montecarlo(args) -> int:
     outcome = montecarlo(args.scenario, out_dir=args.out, samples=args.samples, seed=args.seed, vary=args.vary,
                          lhs=args.lhs, controllers=controllers, overrides=_simulation_overrides(args),
                          fmu_dir=args.fmus, workers=_workers(args), scheduler=args.scheduler, resume=args.resume,
-                         keep_traces=args.keep_traces, plot=args.plot, command=_command(args), progress=True,
+                         keep_traces=args.keep_traces, plot=_plot(args), command=_command(args), progress=True,
                          diverge_above=args.diverge_above)
     for controller, s in outcome.summary.items():
         e = s["metrics"].get("joint1.max_abs_e_last", {})
@@ -207,27 +316,91 @@ def cmd_montecarlo(args) -> int:
 def cmd_build(args) -> int:
     from .build import build_fmus
 
+    kind = args.controller or ("plant" if args.plant else "reference" if args.reference else None)
+    if kind is not None:
+        return _build_shaped(kind, args)
+    for option in ("channels", "order"):
+        if getattr(args, option) is not None:
+            raise ScenarioError(f"--{option}", "", "needs --controller, --plant or --reference")
+    if args.regressor:
+        raise ScenarioError("--regressor", "", "needs --controller adaptive")
     for name, path in build_fmus(args.out).items():
         print(f"{name}: {path}")
     return EXIT_OK
 
 
+def _build_shaped(kind, args) -> int:
+    from .shapes import ShapeError, ShapeSpec, build_shaped_fmu
+
+    for option in ("channels", "order"):
+        if getattr(args, option) is None:
+            raise ScenarioError(f"--{option}", "", "required with --controller, --plant or --reference")
+    try:
+        spec = ShapeSpec(kind, args.channels, args.order, tuple(args.regressor)).validate()
+    except ShapeError as exc:
+        raise ScenarioError(f"--{exc.key}", "", str(exc).split(": ", 1)[-1]) from None
+    path = build_shaped_fmu(spec, args.out)
+    print(f"{spec.model_identifier}: {path}")
+    return EXIT_OK
+
+
 def _print_metrics(label, metrics):
     for joint, m in metrics.get("joints", {}).items():
-        print(f"{label:<28} {joint}: RMS e = {m['rms_e']:.4f} rad, max |e| (last 5 s) = {m['max_abs_e_last']:.4f} rad, "
-              f"max |v| = {m['max_abs_v']:.1f} N.m")
+        window = m.get("window_s", 5.0)
+        print(f"{label:<28} {joint}: RMS e = {m['rms_e']:.4f} rad, max |e| (last {window:g} s) = "
+              f"{m['max_abs_e_last']:.4f} rad, max |v| = {m['max_abs_v']:.1f} N.m")
+
+
+def _finish_streamed(args, outcome, out) -> int:
+    """Print the outcome of a streamed run; its exit code."""
+    from .runner import received_signal
+
+    command = args.command
+    _print_files(args, outcome.files)
+    if outcome.status == "completed":
+        _print_metrics(outcome.label, outcome.metrics)
+        print(f"wall time {outcome.wall_time:.2f} s; wrote {len(outcome.files)} files to {out}")
+        return EXIT_OK
+    if outcome.status == "interrupted":
+        print(f"adcosim {command}: {outcome.message}", file=sys.stderr)
+        return 128 + (received_signal() or 2)
+    last = outcome.metrics.get("time")
+    kept = f"results up to t = {last:.9g} s kept in {out}" if last is not None else f"no rows recorded (see {out})"
+    print(f"adcosim {command}: {outcome.message}; {kept}", file=sys.stderr)
+    return EXIT_FAILURE
 
 
 def cmd_run(args) -> int:
     from .scenario import scenario_path
-    from .studies import run_one
+    from .studies import figure_formats, run_one
 
     out = args.out
     if out is None:
-        out = Path("results") / (Path(scenario_path(args.scenario)).stem + (f"-{args.controller}" if args.controller else ""))
+        out = Path("results") / ("run-" + Path(scenario_path(args.scenario)).stem
+                                 + (f"-{args.controller}" if args.controller else ""))
+    if args.output_interval < 1:
+        raise ScenarioError("--output-interval", str(args.output_interval), "must be a whole number >= 1")
+    every = args.checkpoint_every
+    if every is not None and not (every > 0 and every < float("inf")):
+        raise ScenarioError("--checkpoint-every", repr(every), "must be a finite number of seconds > 0")
+    if args.host == "adcosim":
+        from .runner import RunSpec, run_streamed
+
+        scenario = args.scenario
+        if Path(scenario).suffix == ".toml" or Path(scenario).is_file():
+            scenario = str(Path(scenario).resolve())
+        spec = RunSpec(scenario=scenario, controller=args.controller, overrides=_simulation_overrides(args),
+                       fmu_dir=str(Path(args.fmus).resolve()), output_interval=args.output_interval,
+                       checkpoint_every=every, plot=list(figure_formats(_plot(args))))
+        outcome = run_streamed(spec, out, progress=ProgressBar()(spec.scenario if args.controller is None
+                                                                  else f"{spec.scenario} / {args.controller}"))
+        return _finish_streamed(args, outcome, out)
+    if args.output_interval != 1 or every is not None:
+        raise ScenarioError("--host", args.host, "--output-interval and --checkpoint-every need --host adcosim")
     run = run_one(args.scenario, controller=args.controller, overrides=_simulation_overrides(args), out_dir=out,
-                  fmu_dir=args.fmus, plot=args.plot, progress=ProgressBar(), host=args.host)
+                  fmu_dir=args.fmus, plot=_plot(args), progress=ProgressBar(), host=args.host)
     _print_metrics(run.label, run.result.metrics())
+    _print_files(args, run.files)
     print(f"wall time {run.result.wall_time:.2f} s; wrote {len(run.files)} files to {out}")
     return EXIT_OK
 
@@ -240,10 +413,11 @@ def cmd_compare(args) -> int:
     if unknown or not controllers:
         raise ScenarioError("--controllers", "", f"unknown controller(s) {unknown}; allowed: {', '.join(CONTROLLER_LABELS)}")
     runs, _ = compare(args.scenario, out_dir=args.out, controllers=controllers, overrides=_simulation_overrides(args),
-                      fmu_dir=args.fmus, plot=args.plot, progress=ProgressBar(), workers=_workers(args),
+                      fmu_dir=args.fmus, plot=_plot(args), progress=ProgressBar(), workers=_workers(args),
                       scheduler=args.scheduler, command=_command(args), study_progress=True)
     for label, run in runs.items():
         _print_metrics(label, run.result.metrics())
+        _print_files(args, run.files)
     for label, reason in runs.failures.items():
         print(f"{label:<28} FAILED: {reason}")
     print(f"{runs.study.line()}; wrote {args.out}")
@@ -254,11 +428,12 @@ def cmd_sweep(args) -> int:
     from .studies import sweep
 
     runs, _ = sweep(args.scenario, settings=_simulation_overrides(args), out_dir=args.out, controller=args.controller,
-                    grid=args.grid, fmu_dir=args.fmus, plot=args.plot, progress=ProgressBar(), workers=_workers(args),
+                    grid=args.grid, fmu_dir=args.fmus, plot=_plot(args), progress=ProgressBar(), workers=_workers(args),
                     scheduler=args.scheduler, resume=args.resume, command=_command(args), study_progress=True,
                     diverge_above=10.0 if args.diverge_above is None else args.diverge_above)
     for label, run in runs.items():
         _print_metrics(label, run.result.metrics())
+        _print_files(args, run.files)
     for label, reason in runs.failures.items():
         print(f"{label:<28} FAILED: {reason}")
     print(f"{runs.study.line()}; wrote {args.out}")
@@ -268,7 +443,8 @@ def cmd_sweep(args) -> int:
 def cmd_reproduce(args) -> int:
     from .studies import reproduce
 
-    report = reproduce(args.out, stop=args.stop, fmu_dir=args.fmus, crosscheck=args.crosscheck, progress=ProgressBar())
+    report = reproduce(args.out, stop=args.stop, fmu_dir=args.fmus, crosscheck=args.crosscheck, progress=ProgressBar(),
+                       plot=_plot(args))
     print(f"report: {report}")
     return EXIT_OK
 
@@ -316,8 +492,34 @@ def cmd_info(args) -> int:
                 raise ScenarioError(args.fmu, "", f"no such FMU file, and not a model identifier ({', '.join(FMU_SCRIPTS)})")
             candidate = ensure_fmus(args.fmus)[args.fmu]
         path = candidate
-    print(describe_fmu(path))
+    try:
+        text = describe_fmu(path)
+    except Exception as exc:  # fmpy raises zipfile, KeyError, XML and attribute errors alike
+        import zipfile
+
+        if isinstance(exc, zipfile.BadZipFile):
+            problem = "not an FMU: not a zip file"
+        elif isinstance(exc, KeyError) and "modelDescription.xml" in str(exc):
+            problem = "not an FMU: no modelDescription.xml in the zip"
+        else:
+            problem = f"not a valid FMU: {type(exc).__name__}: {exc}"
+        raise ScenarioError(str(path), "", problem) from None
+    print(text)
     return EXIT_OK
+
+
+def cmd_resume(args) -> int:
+    from .runner import resume
+
+    from .studies import figure_formats
+
+    plot = None  # the formats the run was started with
+    if args.plot is False:
+        plot = []
+    elif args.formats:
+        plot = list(figure_formats(tuple(dict.fromkeys(args.formats))))
+    outcome = resume(args.dir, progress=ProgressBar()(f"resume {args.dir}"), plot=plot)
+    return _finish_streamed(args, outcome, args.dir)
 
 
 def cmd_scenarios(args) -> int:
@@ -331,25 +533,113 @@ def cmd_scenarios(args) -> int:
     return EXIT_OK
 
 
+_VALUE_OPTIONS = ("--stop", "--step", "--checkpoint-every", "--output-interval")
+_NUMBER = re.compile(r"^-(\d+\.?\d*|\.\d+)([eE][-+]?\d+)?$|^-(inf|nan)$", re.IGNORECASE)
+
+
+def _join_negative_values(argv):
+    """``--step -1e-3`` -> ``--step=-1e-3``: argparse would take ``-1e-3`` for an option."""
+    out = []
+    for token in argv:
+        if out and out[-1] in _VALUE_OPTIONS and _NUMBER.match(token):
+            out[-1] = f"{out[-1]}={token}"
+        else:
+            out.append(token)
+    return out
+
+
+def _one_line(exc) -> str:
+    return " ".join(str(exc).split())
+
+
+def cmd_host_env(args) -> int:
+    from .hostenv import main_host_env
+
+    return main_host_env(args.fmu)
+
+
 def main(argv=None) -> int:
     """Entry point of the ``adcosim`` command; returns the exit code."""
+    from .runner import install_signal_handlers, received_signal, restore_signal_handlers
+
     parser = build_parser()
-    args = parser.parse_args(argv)
-    args.argv = list(sys.argv[1:] if argv is None else argv)
+    argv = list(sys.argv[1:] if argv is None else argv)
+    args = parser.parse_args(_join_negative_values(argv))
+    args.argv = argv
+    previous = install_signal_handlers()
     try:
-        return args.func(args)
-    except (ScenarioError, ParameterError) as exc:
-        print(f"adcosim {args.command}: error: {exc}", file=sys.stderr)
-        return EXIT_USAGE
-    except (SimulationError, BuildError) as exc:
-        print(f"adcosim {args.command}: failed: {exc}", file=sys.stderr)
-        return EXIT_FAILURE
-    except OSError as exc:
-        print(f"adcosim {args.command}: failed: {exc}", file=sys.stderr)
-        return EXIT_FAILURE
+        with _fmu_log_sinks(args), _quiet(args):
+            return args.func(args)
     except KeyboardInterrupt:
         print(f"adcosim {args.command}: interrupted", file=sys.stderr)
-        return 130
+        return 128 + (received_signal() or 2)
+    except (ScenarioError, ParameterError) as exc:
+        if received_signal():
+            print(f"adcosim {args.command}: interrupted", file=sys.stderr)
+            return 128 + received_signal()
+        print(f"adcosim {args.command}: error: {_one_line(exc)}", file=sys.stderr)
+        return EXIT_USAGE
+    except (SimulationError, BuildError, OSError) as exc:
+        if received_signal():
+            print(f"adcosim {args.command}: interrupted", file=sys.stderr)
+            return 128 + received_signal()
+        print(f"adcosim {args.command}: failed: {_one_line(exc)}", file=sys.stderr)
+        return EXIT_FAILURE
+    finally:
+        restore_signal_handlers(previous)
+
+
+class _FmuLogSink:
+    """Receives every FMU log message (see :func:`orchestration.fmi.set_log_sink`): writes it to
+    the ``--fmu-log`` file and, with ``--verbose``, to stderr."""
+
+    def __init__(self, stream=None, echo=None):
+        self.stream, self.echo = stream, echo
+        if stream is not None:
+            stream.write("time\tinstance\tstatus\tcategory\tmessage\n")
+
+    def __call__(self, time, instance, status, category, message) -> None:
+        when = "" if time is None else repr(time)
+        flat = " ".join(message.split())
+        if self.stream is not None:
+            self.stream.write(f"{when}\t{instance}\t{status}\t{category}\t{flat}\n")
+            self.stream.flush()
+        if self.echo is not None:
+            self.echo.write(f"FMU {instance} t={when or '-'} {status} [{category}]: {flat}\n")
+
+
+@contextlib.contextmanager
+def _fmu_log_sinks(args):
+    path, verbose = getattr(args, "fmu_log", None), getattr(args, "verbose", False)
+    if not path and not verbose:
+        yield
+        return
+    from . import fmi
+
+    try:
+        stream = open(path, "w", encoding="utf-8") if path else None
+    except OSError as exc:
+        raise ScenarioError("--fmu-log", str(path), f"cannot be written: {exc.strerror}") from None
+    previous = fmi.set_log_sink(_FmuLogSink(stream, sys.stderr if verbose else None))
+    try:
+        yield
+    finally:
+        fmi.set_log_sink(previous)
+        if stream is not None:
+            stream.close()
+
+
+@contextlib.contextmanager
+def _quiet(args):
+    if not getattr(args, "quiet", False):
+        yield
+        return
+    ProgressBar.quiet = True
+    try:
+        with contextlib.redirect_stdout(io.StringIO()):
+            yield
+    finally:
+        ProgressBar.quiet = False
 
 
 if __name__ == "__main__":

@@ -21,6 +21,7 @@ __all__ = ["build_cosimulation", "run"]
 
 
 def build_cosimulation(scenario: Scenario, *, logging_on: bool = True,
+                       output_interval: int = 1,
                        slave_factory: Callable[..., FmuSlave] = FmuSlave) -> CoSimulation:
     """Create the FMU slaves, connection elements and master of ``scenario``.
 
@@ -33,6 +34,8 @@ def build_cosimulation(scenario: Scenario, *, logging_on: bool = True,
         From :func:`orchestration.scenario.load_scenario`.
     logging_on : bool, optional
         Ask the FMUs to send their log messages (they then appear in error messages).
+    output_interval : int, optional
+        Record every n-th communication point (see :class:`CoSimulation`).
     slave_factory : callable, optional
         ``slave_factory(path, name, parameters, logging_on=...)`` -> slave; default
         :class:`FmuSlave` (a new instance). The study workers pass a pool of loaded FMUs
@@ -58,7 +61,7 @@ def build_cosimulation(scenario: Scenario, *, logging_on: bool = True,
     }
     return CoSimulation(slaves, connections, start=sim.start, stop=sim.stop, step=sim.step,
                         algorithm=sim.master, record=list(scenario.outputs),
-                        metadata=metadata)
+                        metadata=metadata, output_interval=output_interval)
 
 
 def run(scenario: Scenario, progress: Callable[[int, int], None] | None = None,

@@ -50,6 +50,7 @@ __all__ = [
     "model_description",
     "release_all_pythonfmu_runtimes",
     "release_pythonfmu_runtime",
+    "set_log_sink",
 ]
 
 _STATUS = ("OK", "Warning", "Discard", "Error", "Fatal", "Pending")
@@ -63,6 +64,23 @@ messages) keeps one Python callback for the whole process, so a single callback
 dispatches every message by instance name."""
 
 
+_log_sink: Callable[[float | None, str, str, str, str], None] | None = None
+_log_time: dict[str, float] = {}
+"""Instance name -> communication time of its FMI call in progress (tracked for the sink only)."""
+
+
+def set_log_sink(sink):
+    """Also send every FMU log message to ``sink(time, instance, status, category, message)``.
+
+    ``time`` [s] is the communication time of the FMI call that logged (the step's start
+    for ``fmi2DoStep``), None before the instance is initialized. Returns the previous sink;
+    ``None`` removes it. Instances initialized while a sink is set track their time.
+    """
+    global _log_sink
+    previous, _log_sink = _log_sink, sink
+    return previous
+
+
 def _dispatch_log(env, instance_name, status, category, message) -> None:
     name = instance_name.decode("utf-8", "replace") if instance_name else ""
     text = message.decode("utf-8", "replace") if message else ""
@@ -70,6 +88,9 @@ def _dispatch_log(env, instance_name, status, category, message) -> None:
     log = _logs.get(name)
     if log is not None:
         log.append((label, text))
+    if _log_sink is not None:
+        _log_sink(_log_time.get(name), name, label,
+                  category.decode("utf-8", "replace") if category else "", text)
 
 
 _LOGGER = fmi2CallbackLoggerTYPE(_dispatch_log)
@@ -92,7 +113,8 @@ def release_pythonfmu_runtime(dll) -> bool:
     ----------
     dll : ctypes.CDLL
         The FMU's library, still loaded (fmpy's ``FMU2Slave.freeInstance`` also unloads it:
-        call this first).
+        call this first). For adcosim's FMUs that is the loader, which forwards the call to
+        the runtime it loaded (``<id>.pythonfmu.so`` beside it; nothing before an instance).
 
     Returns
     -------
@@ -113,7 +135,8 @@ def release_all_pythonfmu_runtimes() -> int:
     """:func:`release_pythonfmu_runtime` for every pythonfmu library mapped in this process.
 
     Covers FMUs loaded by other hosts in the same process (libcosim, plain fmpy), whose
-    libraries we never see. Registered with :mod:`atexit`, so it runs before the C exit
+    libraries we never see; an adcosim FMU maps two (the loader and its runtime), and the
+    release is idempotent. Registered with :mod:`atexit`, so it runs before the C exit
     handlers that would otherwise touch the freed state. Linux only (reads
     ``/proc/self/maps``); elsewhere it does nothing.
 
@@ -232,6 +255,37 @@ def coerce_start_value(variable, value):
     raise TypeError(f"has type {kind}, which cannot be set")
 
 
+def check_loadable(path, md) -> None:
+    """Refuse, before any of its code runs, an FMU that would crash the process when loaded.
+
+    A pythonfmu FMU keeps its Python slave in ``resources/`` (named by
+    ``resources/slavemodule.txt``); pythonfmu 0.7's runtime dereferences a missing one and
+    the process dies with a segmentation fault (exit 139). Also refused: no binary for
+    this platform.
+
+    Raises
+    ------
+    ScenarioError
+        Naming the file and what is missing.
+    """
+    import sys
+    import zipfile
+
+    from .errors import ScenarioError
+
+    try:
+        with zipfile.ZipFile(path) as archive:
+            names = set(archive.namelist())
+    except (OSError, zipfile.BadZipFile) as exc:
+        raise ScenarioError(str(path), "", f"not a readable FMU (zip) file: {exc}") from None
+    identifier = md.coSimulation.modelIdentifier
+    if sys.platform.startswith("linux") and f"binaries/linux64/{identifier}.so" not in names:
+        raise ScenarioError(str(path), "", f"has no binaries/linux64/{identifier}.so for this platform")
+    if "PythonFMU" in (md.generationTool or "") and "resources/slavemodule.txt" not in names:
+        raise ScenarioError(str(path), "", "is a pythonfmu FMU without resources/slavemodule.txt "
+                            "(its Python slave): refused, its runtime would crash the process")
+
+
 class FmuSlave:
     """One instance of an FMI 2.0 co-simulation FMU, loaded through fmpy.
 
@@ -264,6 +318,7 @@ class FmuSlave:
         if md.coSimulation is None:
             raise TypeError(f"{self.path} does not support FMI 2.0 co-simulation")
         self.model_identifier = md.coSimulation.modelIdentifier
+        check_loadable(self.path, md)
         self.variables = {v.name: v for v in md.modelVariables}
         self.inputs = tuple(v.name for v in md.modelVariables if v.causality == "input")
         self.outputs = tuple(v.name for v in md.modelVariables if v.causality == "output")
@@ -342,6 +397,7 @@ class FmuSlave:
         callbacks = fmi2CallbackFunctions()
         callbacks.logger = _LOGGER
         _logs[self.name] = self.log
+        _log_time[self.name] = start
         from fmpy.logging import addLoggerProxy  # loads a native helper: import late
 
         callbacks.allocateMemory = fmi2CallbackAllocateMemoryTYPE(calloc)
@@ -363,6 +419,7 @@ class FmuSlave:
     def _enter_initialization(self, start: float, stop: float | None) -> None:
         """Parameters, ``fmi2SetupExperiment`` and initialization of an instantiated FMU."""
         c = self._component
+        _log_time[self.name] = start  # a warm start (after reset) logs at its own start time
         self._set_start_values(start)
         self._call("fmi2SetupExperiment", start, c, 0, 0.0, start,
                    0 if stop is None else 1, 0.0 if stop is None else float(stop))
@@ -430,6 +487,13 @@ class FmuSlave:
             status = raw(c, real(t), real(h), no_set_prior)
             if status:
                 status_of("fmi2DoStep", t, status)
+
+        if _log_sink is not None:  # the sink wants the time: track it (not on the plain hot path)
+            untimed, name = do_step, self.name
+
+            def do_step(t: float, h: float) -> None:
+                _log_time[name] = t
+                untimed(t, h)
 
         self.do_step = do_step
 

@@ -25,6 +25,7 @@ from __future__ import annotations
 import multiprocessing
 import multiprocessing.util
 import os
+import signal
 import threading
 import time
 from dataclasses import dataclass, field
@@ -34,7 +35,7 @@ from typing import Any, Iterable, Iterator, Sequence
 
 import numpy as np
 
-from .errors import ElementError, ScenarioError, SimulationError
+from .errors import DivergenceError, ElementError, ScenarioError, SimulationError
 from .execution import build_cosimulation
 from .fmi import FmuSlave
 from .results import SimulationResult
@@ -253,8 +254,36 @@ def run_case(spec: CaseSpec, pool: SlavePool | None = None) -> CaseOutcome:
         ``ok``, ``failed`` (reason and time of the failure) or ``diverged``.
     """
     outcome = _run_case(spec, pool)
-    outcome.finished_utc = datetime.now(timezone.utc).isoformat(timespec="seconds")
+    outcome.finished_utc = datetime.now(timezone.utc).isoformat(timespec="microseconds")
     return outcome
+
+
+class _stop_on_signal:
+    """While a case runs in the main thread of the adcosim process, SIGINT/SIGTERM set the
+    master's stop flag (the handlers of :func:`orchestration.runner.install_signal_handlers`):
+    the case stops at its next communication point, never inside an FMU call, and the
+    interrupt reaches the study as :class:`KeyboardInterrupt` (the case is no row: a resumed
+    study runs it again). Elsewhere (worker processes, Dask threads) nothing changes."""
+
+    def __init__(self, flag):
+        self.flag, self.previous, self.active = flag, None, False
+
+    def __enter__(self):
+        from . import runner
+
+        self.active = threading.current_thread() is threading.main_thread()
+        if self.active:
+            self.previous, runner._state["flag"] = runner._state["flag"], self.flag
+        return self
+
+    def __exit__(self, exc_type, exc, tb):
+        from . import runner
+
+        if self.active:
+            runner._state["flag"] = self.previous
+        if self.flag[0] and exc_type is None or self.flag[0] and issubclass(exc_type, Exception):
+            raise KeyboardInterrupt
+        return False
 
 
 def _run_case(spec: CaseSpec, pool: SlavePool | None = None) -> CaseOutcome:
@@ -267,22 +296,24 @@ def _run_case(spec: CaseSpec, pool: SlavePool | None = None) -> CaseOutcome:
         return outcome
     pool = local_pool() if pool is None else pool
     cosim = build_cosimulation(spec.scenario, slave_factory=pool)
-    try:
-        cosim.initialize()
-        setup = time.perf_counter()
-        result = cosim.run()
-        loop = time.perf_counter() - setup
-    except (SimulationError, ElementError, ScenarioError, ArithmeticError, ValueError, KeyError,
-            TypeError, RuntimeError, OSError) as exc:
-        # the failing instance may be in an Error or Fatal state: free it; the others
-        # stopped between two steps and are reset by the next case
-        culprit = [s for s in cosim.slaves if s.name == getattr(exc, "instance", None)]
-        pool.discard(culprit or cosim.slaves)
-        outcome.reason = " ".join(str(exc).split())
-        outcome.fail_time = getattr(exc, "time", None)
-        outcome.status = "diverged" if _diverged_message(outcome.reason) else "failed"
-        outcome.timings = {"total_s": time.perf_counter() - tic}
-        return outcome
+    with _stop_on_signal(cosim.stop_flag):
+        try:
+            cosim.initialize()
+            setup = time.perf_counter()
+            result = cosim.run()
+            loop = time.perf_counter() - setup
+        except (SimulationError, ElementError, ScenarioError, ArithmeticError, ValueError, KeyError,
+                TypeError, RuntimeError, OSError) as exc:
+            # the failing instance may be in an Error or Fatal state: free it; the others
+            # stopped between two steps and are reset by the next case
+            culprit = [s for s in cosim.slaves if s.name == getattr(exc, "instance", None)]
+            pool.discard(culprit or cosim.slaves)
+            outcome.reason = " ".join(str(exc).split())
+            outcome.fail_time = getattr(exc, "time", None)
+            diverged = isinstance(exc, DivergenceError) or _diverged_message(outcome.reason)
+            outcome.status = "diverged" if diverged else "failed"
+            outcome.timings = {"total_s": time.perf_counter() - tic}
+            return outcome
     outcome.metrics = flat_metrics(result)
     outcome.timings = {"setup_s": setup - tic, "loop_s": loop, "total_s": time.perf_counter() - tic}
     values = result.values
@@ -374,13 +405,34 @@ def execute(specs: Sequence[CaseSpec], *, workers: int | None = None, scheduler:
         return
     from concurrent.futures import ProcessPoolExecutor, as_completed
 
-    executor = ProcessPoolExecutor(max_workers=workers, mp_context=_context())
+    executor = ProcessPoolExecutor(max_workers=workers, mp_context=_context(), initializer=_worker_signals)
     try:
         futures = {executor.submit(run_case, spec): spec for spec in specs}
         for future in as_completed(futures):
             yield _result_or_failure(future, futures[future])
+    except BaseException:  # an interrupt (KeyboardInterrupt), or the consumer stopped early
+        _terminate(executor)
+        raise
     finally:
         executor.shutdown(wait=True, cancel_futures=True)
+
+
+def _worker_signals() -> None:
+    """A worker process leaves SIGINT to the adcosim process (which stops the study and
+    terminates the workers) and dies on SIGTERM: it must not inherit the parent's handlers,
+    which only set a flag."""
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    signal.signal(signal.SIGTERM, signal.SIG_DFL)
+
+
+def _terminate(executor) -> None:
+    """Stop the pool's workers now (their running cases are lost: no row, rerun on resume)."""
+    processes = list((getattr(executor, "_processes", None) or {}).values())
+    for process in processes:
+        if process.is_alive():
+            process.terminate()
+    for process in processes:
+        process.join(timeout=5)
 
 
 def _result_or_failure(future, spec: CaseSpec) -> CaseOutcome:

@@ -18,9 +18,10 @@ process, worker processes, or a Dask cluster) and writes, into the output folder
     The study's definition, the scenario file as read, the validated scenario with the
     fixed overrides, and the command line.
 ``cases/run<k>-<controller>/``
-    ``results.csv`` and ``metrics.json`` of each case, only with ``keep_traces``.
+    ``results.csv``, ``metrics.json``, ``scenario.toml`` and ``run.json`` of each case
+    (:func:`orchestration.studies._export`: with its provenance), only with ``keep_traces``.
 figures
-    :func:`study_figures` (distribution of max|e| per controller, max|e| against each
+    :func:`study_figures` in the ``--format`` formats (distribution of max|e| per controller, max|e| against each
     varied parameter, success rate).
 
 Resume: with ``resume=True`` the rows already in ``runs.csv`` are kept and their cases are
@@ -30,11 +31,13 @@ repeated in a sweep is a separate case: the k-th occurrence of a key matches the
 
 from __future__ import annotations
 
+import contextlib
 import csv
 import io
 import json
 import math
 import os
+import re
 import shlex
 import shutil
 import sys
@@ -52,7 +55,7 @@ from .results import SimulationResult, atomic_write_text, json_safe
 from .scenario import CONTROLLERS, Scenario, load_scenario, scenario_path
 
 __all__ = ["PlannedCase", "Study", "StudyOutcome", "StudyProgress", "run_study", "read_runs",
-           "summarize", "study_figures", "METRIC_COLUMNS", "controller_name"]
+           "summarize", "study_figures", "STUDY_FIGURES", "METRIC_COLUMNS", "controller_name"]
 
 METRIC_COLUMNS = tuple(f"joint{i}.{m}" for i in (1, 2) for m in METRIC_NAMES)
 """The metric columns of ``runs.csv``."""
@@ -268,14 +271,31 @@ def summarize(rows: Sequence[dict[str, str]], controllers: Sequence[str]) -> dic
     return summary
 
 
-def study_figures(rows, columns, controllers, out_dir) -> list[Path]:
-    """The figures of a study (one place, so the plotting module can be swapped).
+STUDY_FIGURES = ("study_max_e", "study_success")
+"""File stems of a study's figures, besides ``study_max_e_vs_<parameter>`` per varied parameter."""
 
-    Delegates to :func:`orchestration.study_figures.write_study_figures`.
+
+def study_figures(rows, columns, controllers, out_dir, formats=("png",)) -> list[Path]:
+    """The figures of a study, in each of ``formats`` (drawn by :mod:`orchestration.plots`).
+
+    ``study_max_e``: distribution of max |e| over the final window per controller (box
+    plots, both joints); ``study_max_e_vs_<parameter>``: max |e| against each varied
+    parameter; ``study_success``: success rate per controller, with the counts.
     """
-    from .study_figures import write_study_figures
+    from . import plots
 
-    return write_study_figures(rows, columns, controllers, Path(out_dir))
+    out_dir = Path(out_dir)
+    rank = {c: k for k, c in enumerate(controllers)}
+    rows = sorted(rows, key=lambda r: rank.get(r["controller"], len(rank)))
+    files = plots.plot_mc_distribution(rows, out_dir / "study_max_e", formats,
+                                       title="max |e| over the final window, per controller (ok cases)")
+    for column in columns:
+        safe = re.sub(r"[^A-Za-z0-9_.-]+", "_", column)
+        # the stem keeps its dots (plant.m2): the suffix given here is replaced per format
+        files += plots.plot_mc_against(rows, column, out_dir / f"study_max_e_vs_{safe}.png", formats,
+                                       title=f"max |e| over the final window against {column}")
+    files += plots.plot_mc_success(rows, out_dir / "study_success", formats, title="cases that finished (ok)")
+    return files
 
 
 # -- running -----------------------------------------------------------------------------
@@ -307,7 +327,7 @@ def _check_resume(out_dir: Path, definition: dict, header: list[str], columns) -
 
 def run_study(study: Study, *, out_dir, fmus, workers: int | None = 1, scheduler: str | None = None,
               resume: bool = False, keep_traces: bool = False, want_results: bool = False,
-              diverge_above: float = 10.0, plot: bool = True, command: Sequence[str] | None = None,
+              diverge_above: float = 10.0, plot=True, command: Sequence[str] | None = None,
               progress: StudyProgress | bool | None = None,
               on_outcome: Callable[[CaseOutcome], None] | None = None) -> StudyOutcome:
     """Validate, run and record a study (see the module docstring for the files).
@@ -329,8 +349,8 @@ def run_study(study: Study, *, out_dir, fmus, workers: int | None = 1, scheduler
         Keep every finished case's :class:`SimulationResult` in memory (for overlays).
     diverge_above : float
         Bound on ``|e|`` [rad] above which a finished case counts as ``diverged``.
-    plot : bool
-        Draw the study's figures.
+    plot : bool or sequence of str
+        Draw the study's figures: True for PNG, or the formats (``--format``).
     command : sequence of str, optional
         The command line, saved to ``command.txt``.
     progress : StudyProgress or bool, optional
@@ -342,8 +362,9 @@ def run_study(study: Study, *, out_dir, fmus, workers: int | None = 1, scheduler
         A fixed override or (``strict`` studies) a case does not validate, or ``--resume``
         meets a different study; nothing is run or written then.
     """
-    from .studies import check_output_dir
+    from .studies import _export, check_output_dir, figure_formats
 
+    formats = figure_formats(plot)
     out_dir = check_output_dir(out_dir)
     source = scenario_path(study.scenario)
     base = load_scenario(study.scenario, overrides=list(study.fixed), fmus=fmus)
@@ -403,18 +424,25 @@ def run_study(study: Study, *, out_dir, fmus, workers: int | None = 1, scheduler
     results: dict[tuple[int, str], SimulationResult] = {}
     finished: dict[tuple[int, str], str] = {}
     new_rows = []
-    with open(runs_path, "a", encoding="utf-8", newline="") as table:
+    scenarios = {(spec.run, spec.controller): spec.scenario for spec in specs if spec.scenario is not None}
+    overrides = {(spec.run, spec.controller): list(study.fixed) + [f"{k}={v}" for k, v in spec.params]
+                 for spec in specs}
+    with open(runs_path, "a", encoding="utf-8", newline="") as table, \
+            contextlib.closing(execute(specs, workers=workers, scheduler=scheduler)) as outcomes:
+        # closing: an interrupt stops the workers at once (the rows written so far stay)
         writer = csv.DictWriter(table, fieldnames=header, lineterminator="\n", extrasaction="ignore")
-        for outcome in execute(specs, workers=workers, scheduler=scheduler):
+        for outcome in outcomes:
             row = _row(outcome)
             writer.writerow({k: row.get(k, "") for k in header})
             table.flush()
             new_rows.append(row)
             finished[(outcome.run, outcome.controller)] = outcome.finished_utc
             if outcome.result is not None:
-                if keep_traces:
-                    case_dir = out_dir / "cases" / f"run{outcome.run}-{outcome.controller}"
-                    outcome.result.export(case_dir)
+                if keep_traces:  # results, metrics and the case's provenance (scenario.toml, run.json)
+                    key = (outcome.run, outcome.controller)
+                    _export(outcome.result, out_dir / "cases" / f"run{outcome.run}-{outcome.controller}",
+                            f"run {outcome.run} / {outcome.controller}", False, scenarios.get(key),
+                            overrides.get(key, ()), outcome.finished_utc or None)
                 if want_results:
                     results[(outcome.run, outcome.controller)] = outcome.result
                 outcome.result = None if not want_results else outcome.result
@@ -430,10 +458,10 @@ def run_study(study: Study, *, out_dir, fmus, workers: int | None = 1, scheduler
     controllers = list(dict.fromkeys(c for _, c in order))
     summary = summarize(rows, controllers)
     files.append(atomic_write_text(out_dir / "summary.json", json.dumps(json_safe(summary), indent=2) + "\n"))
-    finished_before = resume and not new_rows and (out_dir / "study_success.png").is_file()
-    if plot and rows and not finished_before:  # a finished study resumed returns at once
-        files += study_figures(rows, study.columns, controllers, out_dir)
-    scenarios = {(spec.run, spec.controller): spec.scenario for spec in specs if spec.scenario is not None}
+    finished_before = resume and not new_rows and all(
+        (out_dir / f"study_success.{fmt}").is_file() for fmt in formats)
+    if formats and rows and not finished_before:  # a finished study resumed returns at once
+        files += study_figures(rows, study.columns, controllers, out_dir, formats)
     return StudyOutcome(out_dir, rows, summary, files, results, resumed=len(done), ran=len(new_rows),
                         scenarios=scenarios, finished=finished)
 
