@@ -311,6 +311,13 @@ def _run_case(spec: CaseSpec, pool: SlavePool | None = None) -> CaseOutcome:
             outcome.reason = " ".join(str(exc).split())
             outcome.fail_time = getattr(exc, "time", None)
             diverged = isinstance(exc, DivergenceError) or _diverged_message(outcome.reason)
+            if isinstance(exc, SimulationError) and not cosim.stop_flag[0]:
+                # worded and classified as `adcosim run` does (non-finite or overflowing values)
+                from .runner import describe_failure
+
+                status, outcome.reason = describe_failure(exc, cosim, spec.scenario,
+                                                          [f"{k}={v}" for k, v in spec.params])
+                diverged = diverged or status == "diverged"
             outcome.status = "diverged" if diverged else "failed"
             outcome.timings = {"total_s": time.perf_counter() - tic}
             return outcome

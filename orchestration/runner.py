@@ -35,6 +35,8 @@ import signal
 import time as _time
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
+from types import SimpleNamespace
+from typing import Sequence
 
 import numpy as np
 
@@ -44,7 +46,7 @@ from .style import FORMATS as FIGURE_FORMATS
 from .style import RUN_FIGURES as RUN_FIGURE_STEMS
 
 __all__ = ["RunSpec", "RunOutcome", "run_streamed", "resume", "install_signal_handlers",
-           "clear_run_files", "CHECKPOINT", "received_signal"]
+           "clear_run_files", "CHECKPOINT", "received_signal", "describe_failure"]
 
 CHECKPOINT = "checkpoint.json"
 CHECKPOINT_FORMAT = "adcosim-checkpoint-1"
@@ -374,6 +376,15 @@ def _describe_failure(exc: SimulationError, cosim, scenario, spec: RunSpec) -> t
         hint = _hint(scenario, spec)
         return "diverged", text + (f"; hint: {hint}" if hint else "")
     return "failed", " ".join(str(exc).split())
+
+
+def describe_failure(exc: SimulationError, cosim, scenario, overrides: Sequence[str] = ()) -> tuple[str, str]:
+    """``("diverged" | "failed", one-line reason)`` of a co-simulation that raised ``exc``,
+    worded as ``adcosim run`` words it (the studies' rows use it: :mod:`orchestration.parallel`).
+
+    ``overrides``: the ``--set`` values of the run (named in the hint of a diverging loop).
+    """
+    return _describe_failure(exc, cosim, scenario, SimpleNamespace(overrides=list(overrides)))
 
 
 def _hint(scenario, spec: RunSpec) -> str:

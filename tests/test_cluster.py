@@ -54,5 +54,5 @@ def test_sweep_cli_on_the_cluster(tmp_path, built_fmus, cluster, capsys):
     out = tmp_path / "sweep"
     assert cli.main(["sweep", "--set", "controller.lambda1=10,1e6", "--stop", "0.3", "--out", str(out),
                      "--fmus", str(fmu_dir), "--no-plots", "--scheduler", cluster.scheduler_address]) == 0
-    assert "2 cases: 1 ok, 1 failed" in capsys.readouterr().out
-    assert [r["status"] for r in read_runs(out / "runs.csv")[1]] == ["ok", "failed"]
+    assert "2 cases: 1 ok, 0 failed, 1 diverged" in capsys.readouterr().out
+    assert [r["status"] for r in read_runs(out / "runs.csv")[1]] == ["ok", "diverged"]

@@ -52,7 +52,10 @@ def test_failed_case_discards_its_instances_and_the_next_case_runs(built_fmus):
         bad = run_case(_spec(built_fmus, 0, ["controller.lambda1=1e6"]), pool)
         good = run_case(_spec(built_fmus, 1, []), pool)
         assert pool.loads == 4  # the failed case's three instances, then a new controller
-    assert bad.status == "failed" and "fmi2GetReal" in bad.reason and bad.fail_time == pytest.approx(0.004)
+    # an overflow is a divergence, worded as `adcosim run` words it (orchestration.runner)
+    assert bad.status == "diverged" and bad.reason.startswith("diverged at t = 0.004 s in controller (fmi2GetReal)")
+    assert "OverflowError" in bad.reason and "; hint: " in bad.reason
+    assert bad.fail_time == pytest.approx(0.004)
     fresh = cosimulate(load_scenario("paper", overrides=[SHORT], fmus=built_fmus))
     assert good.status == "ok" and np.array_equal(good.result.values, fresh.values)
 
@@ -91,17 +94,19 @@ def test_sweep_keeps_failures_and_repeated_values_as_rows(tmp_path, fmu_dir, cap
                      "--fmus", str(fmu_dir), "--no-plots", "--workers", "2"])
     stdout = capsys.readouterr().out
     assert code == 0
-    assert "4 cases: 3 ok, 1 failed, 0 diverged" in stdout and "FAILED" in stdout
+    assert "4 cases: 3 ok, 0 failed, 1 diverged" in stdout and "FAILED: diverged at t = 0.004 s" in stdout
     header, rows = read_runs(out / "runs.csv")
     assert header[:6] == ["run", "controller", "status", "reason", "fail_time", "controller.lambda1"]
     assert [r["controller.lambda1"] for r in rows] == ["10", "1e6", "5", "5"]
-    assert [r["status"] for r in rows] == ["ok", "failed", "ok", "ok"]
+    assert [r["status"] for r in rows] == ["ok", "diverged", "ok", "ok"]
     assert "OverflowError" in rows[1]["reason"] and float(rows[1]["fail_time"]) > 0
+    assert rows[1]["reason"].endswith("hint: the loop is unstable with controller.lambda1=1e6: "
+                                      "try milder values or a smaller --step")
     assert rows[2]["joint1.rms_e"] == rows[3]["joint1.rms_e"] != ""
     assert (out / "run0").is_dir() and not (out / "run1").exists() and (out / "run3").is_dir()
     assert len(json.loads((out / "metrics.json").read_text())) == 4
     summary = json.loads((out / "summary.json").read_text())
-    assert summary["adaptive"]["success_rate"] == 0.75 and summary["adaptive"]["failed"] == 1
+    assert summary["adaptive"]["success_rate"] == 0.75 and summary["adaptive"]["diverged"] == 1
     assert "joint1.max_abs_e_last" in summary["adaptive"]["metrics"]
     assert (out / "command.txt").read_text().startswith("adcosim sweep --set controller.lambda1=10,1e6,5,5")
     assert (out / "scenario.toml").is_file() and (out / "scenario.resolved.json").is_file()
@@ -135,7 +140,7 @@ def test_compare_keeps_the_controllers_that_finished(tmp_path, fmu_dir, capsys):
     assert code == 0
     assert "direct adaptive (A)          FAILED" in stdout
     metrics = json.loads((out / "metrics.json").read_text())
-    assert metrics["direct adaptive (A)"]["status"] == "failed"
+    assert metrics["direct adaptive (A)"]["status"] == "diverged"
     assert "joints" in metrics["adaptive neural (C)"]
     assert (out / "neural" / "results.csv").is_file() and not (out / "adaptive").exists()
     assert (out / "comparison_tracking_error.png").is_file()
@@ -187,3 +192,100 @@ def test_a_lost_worker_makes_its_case_a_failed_row():
     outcome = _result_or_failure(future, CaseSpec(3, "pd", (("plant.m2", "3"),), None))
     assert (outcome.run, outcome.controller, outcome.status) == (3, "pd", "failed")
     assert outcome.reason.startswith("worker error: BrokenProcessPool: A process")
+
+
+def test_a_warm_start_logs_at_its_own_start_time(built_fmus):
+    from orchestration import fmi
+
+    previous = fmi.set_log_sink(lambda *message: None)  # --fmu-log / --verbose: the times are tracked
+    try:
+        with SlavePool() as pool:
+            assert run_case(_spec(built_fmus, 0, []), pool).status == "ok"
+            controller = next(s for s in pool._slaves.values() if s.name == "controller")
+            assert fmi._log_time["controller"] > 0.29  # the last step of the case
+            controller.initialize(0.0, 0.3)  # warm: fmi2Reset, then the initialization
+            assert controller.warm_starts >= 1 and fmi._log_time["controller"] == 0.0
+    finally:
+        fmi.set_log_sink(previous)
+
+
+def _children(pid):
+    import pathlib
+
+    return [p for p in pathlib.Path("/proc").iterdir() if p.name.isdigit() and
+            (p / "stat").is_file() and _ppid(p) == pid]
+
+
+def _ppid(proc):
+    try:
+        return int((proc / "stat").read_text().rsplit(")", 1)[1].split()[1])
+    except (OSError, IndexError, ValueError):
+        return None
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("sig, code", [("SIGTERM", 143), ("SIGINT", 130)])
+def test_an_interrupted_study_stops_its_workers_and_resumes(tmp_path, fmu_dir, sig, code):
+    import os
+    import signal
+    import subprocess
+    import sys
+    import time
+
+    out = tmp_path / "mc"
+    args = [sys.executable, "-m", "orchestration", "montecarlo", "paper", "--samples", "16", "--seed", "3",
+            "--vary", "plant.m2=uniform(2.5,3.5)", "--stop", "4", "--workers", "2", "--no-plots",
+            "--fmus", str(fmu_dir), "--out", str(out)]
+    # a session of its own: SIGINT goes to the whole group, as Ctrl-C on a terminal does
+    proc = subprocess.Popen(args, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, start_new_session=True)
+    deadline = time.monotonic() + 120
+    while time.monotonic() < deadline and proc.poll() is None:
+        if (out / "runs.csv").is_file() and len(read_runs(out / "runs.csv")[1]) >= 2:
+            break
+        time.sleep(0.05)
+    assert proc.poll() is None, "the study ended before the signal"
+    workers = _children(proc.pid)
+    assert workers  # the pool's processes (and possibly a resource tracker)
+    if sig == "SIGINT":
+        os.killpg(proc.pid, signal.SIGINT)
+    else:
+        os.kill(proc.pid, signal.SIGTERM)  # kill PID: the adcosim process alone
+    _, stderr = proc.communicate(timeout=60)
+    assert proc.returncode == code, stderr
+    assert "interrupted" in stderr and "Traceback" not in stderr
+    assert not [p for p in workers if p.exists() and "Z" not in (p / "stat").read_text().rsplit(")", 1)[1][:3]]
+    _, rows = read_runs(out / "runs.csv")
+    assert 2 <= len(rows) < 16 and all(r["status"] == "ok" for r in rows)  # no row for a stopped case
+    resumed = subprocess.run(args + ["--resume"], capture_output=True, text=True, timeout=300)
+    assert resumed.returncode == 0, resumed.stderr
+    assert f"16 cases: 16 ok, 0 failed, 0 diverged ({len(rows)} resumed from runs.csv)" in resumed.stdout
+    assert sorted(int(r["run"]) for r in read_runs(out / "runs.csv")[1]) == list(range(16))
+
+
+@pytest.mark.slow
+def test_a_worker_dies_on_sigterm_and_its_case_is_a_failed_row(tmp_path, fmu_dir):
+    """The workers do not inherit adcosim's handlers (which only set a stop flag)."""
+    import os
+    import signal
+    import subprocess
+    import sys
+    import time
+
+    out = tmp_path / "mc"
+    args = [sys.executable, "-m", "orchestration", "montecarlo", "paper", "--samples", "8", "--seed", "3",
+            "--vary", "plant.m2=uniform(2.5,3.5)", "--stop", "4", "--workers", "2", "--no-plots",
+            "--fmus", str(fmu_dir), "--out", str(out)]
+    proc = subprocess.Popen(args, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    deadline = time.monotonic() + 120
+    while time.monotonic() < deadline and proc.poll() is None:
+        if (out / "runs.csv").is_file() and read_runs(out / "runs.csv")[1]:
+            break
+        time.sleep(0.05)
+    workers = [p for p in _children(proc.pid) if b"forkserver" not in (p / "cmdline").read_bytes()
+               and b"resource_tracker" not in (p / "cmdline").read_bytes()]
+    assert proc.poll() is None and workers
+    os.kill(int(workers[0].name), signal.SIGTERM)
+    stdout, stderr = proc.communicate(timeout=120)
+    assert proc.returncode == 0, stderr
+    _, rows = read_runs(out / "runs.csv")
+    assert len(rows) == 8 and any("worker error" in r["reason"] for r in rows if r["status"] == "failed")
