@@ -169,3 +169,15 @@ def test_resume_extends_the_samples_and_refuses_another_seed(tmp_path, fmu_dir):
     assert (more.resumed, more.ran) == (2, 1) and more.rows[:2] == first.rows
     with pytest.raises(ScenarioError, match="different study .seed"):
         montecarlo("paper", out_dir=tmp_path, samples=3, seed=4, resume=True, **kw)
+
+
+@pytest.mark.fmu
+def test_montecarlo_figures_follow_format(tmp_path, fmu_dir):
+    from orchestration import cli
+
+    out = tmp_path / "mc"
+    assert cli.main(["montecarlo", "paper", "--samples", "2", "--vary", "plant.m2=uniform(2.5,3.5)",
+                     "--stop", "0.05", "--workers", "1", "--format", "svg", "--fmus", str(fmu_dir),
+                     "--out", str(out), "-q"]) == 0
+    figures = {p.name for p in out.iterdir() if p.name.startswith("study_")}
+    assert figures == {"study_max_e.svg", "study_max_e_vs_plant.m2.svg", "study_success.svg"}
