@@ -20,7 +20,8 @@ __all__ = ["build_cosimulation", "run"]
 
 
 def build_cosimulation(scenario: Scenario, *, logging_on: bool = True,
-                       output_interval: int = 1) -> CoSimulation:
+                       output_interval: int = 1,
+                       slave_factory: Callable[..., FmuSlave] = FmuSlave) -> CoSimulation:
     """Create the FMU slaves, connection elements and master of ``scenario``.
 
     Nothing runs yet: the FMUs are extracted and instantiated by
@@ -34,9 +35,13 @@ def build_cosimulation(scenario: Scenario, *, logging_on: bool = True,
         Ask the FMUs to send their log messages (they then appear in error messages).
     output_interval : int, optional
         Record every n-th communication point (see :class:`CoSimulation`).
+    slave_factory : callable, optional
+        ``slave_factory(path, name, parameters, logging_on=...)`` -> slave; default
+        :class:`FmuSlave` (a new instance). The study workers pass a pool of loaded FMUs
+        (:class:`orchestration.parallel.SlavePool`).
     """
     sim = scenario.simulation
-    slaves = [FmuSlave(c.path, c.name, c.parameter_dict, logging_on=logging_on)
+    slaves = [slave_factory(c.path, c.name, c.parameter_dict, logging_on=logging_on)
               for c in scenario.components]
     connections = [Connection(c.source, c.target, c.build_elements(sim.start, sim.step))
                    for c in scenario.connections]

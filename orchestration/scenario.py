@@ -59,6 +59,7 @@ from fmu_src.models import CATALOG, CONTROLLERS as CONTROLLER_MODELS, parameters
 from .elements import ELEMENTS, element_parameters, make_element
 from .errors import AlgebraicLoopError, ElementError, ScenarioError
 from .graph import gauss_seidel_order
+from .overrides import apply_element_override
 from .master import ALGORITHMS
 from .model_description import (
     coerce_start_value, feedthrough_of, model_description, start_values, variables,
@@ -274,7 +275,8 @@ def _read(path: Path) -> dict:
 
 
 def _check_document(ctx: _Context, raw: dict) -> None:
-    _table(ctx, "", raw, ("description", "simulation", "component", "connection", "output"),
+    _table(ctx, "", raw, ("description", "simulation", "component", "connection", "output",
+                          "montecarlo"),  # [montecarlo]: read by orchestration.montecarlo
            ("simulation", "component"))
     _check_finite_tree(ctx, "", raw)
     components = raw.get("component")
@@ -305,8 +307,12 @@ def _swap_controller(ctx: _Context, raw: dict, controller: str) -> str | None:
 
 
 def _apply_override(ctx: _Context, raw: dict, text: str) -> None:
-    instance, param, value = parse_override(text)
     origin = origin_of(text)
+    element_key = apply_element_override(raw, text)  # plant.u1.deadzone.b_r=0.6
+    if element_key is not None:
+        ctx.overridden[element_key] = origin
+        return
+    instance, param, value = parse_override(text)
     if instance == "simulation":
         sim = raw.setdefault("simulation", {})
         if not isinstance(sim, dict):

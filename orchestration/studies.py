@@ -4,7 +4,9 @@ Each function is a plain library call that the CLI wraps (:mod:`orchestration.cl
 load and validate scenarios (:mod:`orchestration.scenario`), co-simulate them
 (:mod:`orchestration.execution`), export results (:mod:`orchestration.results`) and draw the
 figures (:mod:`orchestration.plots`). Nothing is written for a run that fails: files are
-written only after a simulation completed, each one atomically.
+written only after a simulation completed, each one atomically. ``compare`` and ``sweep``
+run their cases as a study (:mod:`orchestration.study`: worker processes or a Dask cluster,
+``runs.csv`` with a row per case, failures included, ``--resume``).
 """
 
 from __future__ import annotations
@@ -207,36 +209,63 @@ def _write_metrics(metrics: dict, path: Path) -> Path:
     return atomic_write_text(path, json.dumps(json_safe(metrics), indent=2) + "\n")
 
 
+class StudyRuns(dict):
+    """Label -> :class:`RunOutput` of the cases that finished, plus the whole study.
+
+    ``failures``: label -> reason of the cases that failed or diverged; ``study``: the
+    :class:`orchestration.study.StudyOutcome` (rows of ``runs.csv``, summary).
+    """
+
+    failures: dict
+    study: object
+
+
 def compare(name_or_path="paper", *, out_dir, controllers=tuple(CONTROLLER_LABELS), overrides: Sequence[str] = (),
-            fmu_dir="build/fmus", plot=True, progress: Progress | None = None):
+            fmu_dir="build/fmus", plot=True, progress: Progress | None = None, workers: int | None = 1,
+            scheduler: str | None = None, command: Sequence[str] | None = None, study_progress=False):
     """Run the scenario with each controller and overlay the results.
 
-    Writes ``<out_dir>/<controller>/`` per run, ``comparison_*.png`` overlays and a combined
-    ``metrics.json``. All scenarios are validated before the first run starts.
+    Writes ``<out_dir>/<controller>/`` per finished run, ``comparison_*.png`` overlays of
+    the runs that finished, a combined ``metrics.json`` (a failed controller has its
+    ``status`` and ``reason`` there) and the study table ``runs.csv``/``summary.json``. All
+    scenarios are validated before the first run starts; a controller that fails does not
+    stop the others. ``workers``/``scheduler`` as in :func:`sweep`; ``study_progress``: one
+    bar for the study on a terminal (``progress``, per run, is no longer drawn).
 
     Returns
     -------
-    (dict of label -> RunOutput, list of (caption, figure path))
+    (StudyRuns of label -> RunOutput, list of (caption, figure path))
     """
+    from .study import PlannedCase, Study, run_study
+
     out_dir = Path(out_dir)
     started = provenance.utc_now()
     figure_formats(plot)
-    scenarios = {c: load(name_or_path, controller=c, overrides=overrides, fmu_dir=fmu_dir) for c in controllers}
-    check_output_dir(out_dir)
-    runs, ended = {}, {}
-    for c, scenario in scenarios.items():
-        label = CONTROLLER_LABELS[c]
-        result = cosimulate(scenario, progress=progress(label) if progress else None)
-        runs[label] = RunOutput(label, result, [])
-        ended[c] = provenance.utc_now()
-    for c, label in ((c, CONTROLLER_LABELS[c]) for c in controllers):
-        runs[label].files = _export(runs[label].result, out_dir / c, label, plot, scenarios[c], overrides, ended[c])
+    study = Study(str(name_or_path), tuple(overrides), [PlannedCase(0, c) for c in controllers], (),
+                  kind="compare")
+    outcome = run_study(study, out_dir=out_dir, fmus=ensure_fmus(fmu_dir), workers=workers, scheduler=scheduler,
+                        want_results=True, plot=False, command=command, progress=study_progress)
+    runs, metrics = StudyRuns(), {}
+    runs.failures, runs.study = {}, outcome
+    for row in outcome.rows:
+        c = row["controller"]
+        label = CONTROLLER_LABELS.get(c, c)
+        result = outcome.results.get((0, c))
+        if result is None:
+            runs.failures[label] = row["reason"] or row["status"]
+            metrics[label] = {"status": row["status"], "reason": row["reason"],
+                              "fail_time": float(row["fail_time"]) if row["fail_time"] else None}
+            continue
+        runs[label] = RunOutput(label, result, _export(result, out_dir / c, label, plot, outcome.scenarios.get((0, c)),
+                                                       overrides, outcome.finished.get((0, c))))
+        metrics[label] = result.metrics()
     results = {label: run.result for label, run in runs.items()}
-    figures = _overlays(results, out_dir, "comparison", "Controller comparison", plot) if plot else []
-    _write_metrics({label: r.metrics() for label, r in results.items()}, out_dir / "metrics.json")
+    figures = _overlays(results, out_dir, "comparison", "Controller comparison", plot) if plot and results else []
+    _write_metrics(metrics, out_dir / "metrics.json")
     provenance.write_run_json(out_dir, provenance.study_record(
-        overrides=overrides, start_utc=started, study="compare", scenario=str(name_or_path),
-        runs={label: c for c, label in ((c, CONTROLLER_LABELS[c]) for c in controllers)}))
+        overrides=overrides, start_utc=started, command=command, study="compare", scenario=str(name_or_path),
+        runs={CONTROLLER_LABELS.get(row["controller"], row["controller"]): row["controller"] for row in outcome.rows},
+        failures=dict(runs.failures)))
     return runs, figures
 
 
@@ -286,40 +315,90 @@ def _sweep_label(overrides: Sequence[str], fixed: Sequence[str]) -> str:
 
 
 def sweep(name_or_path="paper", *, settings: Sequence[str], out_dir, controller=None, grid=False,
-          fmu_dir="build/fmus", plot=True, progress: Progress | None = None):
+          fmu_dir="build/fmus", plot=True, progress: Progress | None = None, workers: int | None = 1,
+          scheduler: str | None = None, resume=False, command: Sequence[str] | None = None,
+          study_progress=False, diverge_above=10.0):
     """Run the scenario once per combination of the swept values and overlay the results.
 
-    Writes ``<out_dir>/run<k>/`` per run, ``sweep_*.png`` overlays and a combined
-    ``metrics.json`` keyed by the swept values. All combinations are validated first.
+    Every combination is a case, repeated values included. Writes ``<out_dir>/run<k>/`` per
+    finished case, ``sweep_*.png`` overlays, a combined ``metrics.json`` keyed by the swept
+    values, and the study table (:mod:`orchestration.study`: ``runs.csv`` with a column per
+    swept key, ``summary.json``, figures). All combinations are validated first; a failing
+    case is a row of ``runs.csv`` and does not stop the sweep.
+
+    Parameters
+    ----------
+    workers : int, optional
+        Worker processes (1: this process; None: one per core).
+    scheduler : str, optional
+        Dask scheduler address (``tcp://host:8786``, extra ``cluster``).
+    resume : bool
+        Keep the cases already in ``<out_dir>/runs.csv`` and run only the others.
+    study_progress : bool
+        One progress bar for the whole study on stderr (a terminal only); ``progress``
+        (per run) is no longer drawn: the cases run in the workers.
+    diverge_above : float
+        A case whose ``|e|`` exceeds this bound [rad] counts as ``diverged``.
 
     Returns
     -------
-    (dict of label -> RunOutput, list of (caption, figure path))
+    (StudyRuns of label -> RunOutput, list of (caption, figure path))
     """
+    from .study import PlannedCase, Study, run_study
+
     out_dir = Path(out_dir)
     started = provenance.utc_now()
     figure_formats(plot)
     sets = parse_sweep(settings, grid)
     fixed = [s for s in settings if all(s in combo for combo in sets)]
-    scenarios = [(_sweep_label(o, fixed), load(name_or_path, controller=controller, overrides=o, fmu_dir=fmu_dir))
-                 for o in sets]
-    check_output_dir(out_dir)
-    runs = {}
-    for k, (label, scenario) in enumerate(scenarios):
-        result = cosimulate(scenario, progress=progress(label) if progress else None)
-        runs[label] = RunOutput(label, result, _export(result, out_dir / f"run{k}", label, plot, scenario, sets[k]))
+    cases, columns = [], []
+    for k, combo in enumerate(sets):
+        params = []
+        for text in [o for o in combo if o not in fixed]:
+            key, _, value = text.partition("=")
+            params.append((key.strip(), value.strip()))
+            if key.strip() not in columns:
+                columns.append(key.strip())
+        cases.append(PlannedCase(k, controller, tuple(params)))
+    study = Study(str(name_or_path), tuple(fixed), cases, tuple(columns), kind="sweep",
+                  definition={"grid": bool(grid), "settings": list(settings)})
+    outcome = run_study(study, out_dir=out_dir, fmus=ensure_fmus(fmu_dir), workers=workers, scheduler=scheduler,
+                        resume=resume, want_results=True, plot=plot, command=command, progress=study_progress,
+                        diverge_above=diverge_above)
+    runs, metrics, labels = StudyRuns(), {}, {}
+    runs.failures, runs.study = {}, outcome
+    for row in outcome.rows:
+        k = int(row["run"])
+        label = _sweep_label(sets[k], fixed) if k < len(sets) else f"run {k}"
+        if label in runs or label in runs.failures:
+            label = f"{label} (run {k})"
+        labels[f"run{k}"] = label
+        key = (k, row["controller"])
+        result = outcome.results.get(key)
+        files = []
+        if result is not None:
+            files = _export(result, out_dir / f"run{k}", label, plot, outcome.scenarios.get(key),
+                            sets[k] if k < len(sets) else (), outcome.finished.get(key))
+        elif row["status"] == "ok" and (out_dir / f"run{k}" / "results.csv").is_file():
+            result = SimulationResult.read_csv(out_dir / f"run{k}" / "results.csv")  # resumed
+        if result is None:
+            runs.failures[label] = row["reason"] or row["status"]
+            metrics[label] = {"status": row["status"], "reason": row["reason"]}
+            continue
+        runs[label] = RunOutput(label, result, files)
+        metrics[label] = result.metrics()
     results = {label: run.result for label, run in runs.items()}
-    figures = _overlays(results, out_dir, "sweep", "Parameter sweep", plot) if plot else []
-    metrics = {label: r.metrics() for label, r in results.items()}
-    if plot:
-        paths = plots.plot_sweep_metrics(metrics, out_dir / "sweep_metrics", figure_formats(plot),
+    figures = _overlays(results, out_dir, "sweep", "Parameter sweep", plot) if plot and results else []
+    finished_metrics = {label: metrics[label] for label in runs}
+    if plot and finished_metrics:
+        paths = plots.plot_sweep_metrics(finished_metrics, out_dir / "sweep_metrics", figure_formats(plot),
                                          title="Parameter sweep: errors per case")
         if paths:
             figures.append(("Parameter sweep: errors per case", _embeddable(paths)))
     _write_metrics(metrics, out_dir / "metrics.json")
     provenance.write_run_json(out_dir, provenance.study_record(
-        overrides=list(settings), start_utc=started, study="sweep", scenario=str(name_or_path), grid=grid,
-        runs={f"run{k}": label for k, (label, _) in enumerate(scenarios)}))
+        overrides=list(settings), start_utc=started, command=command, study="sweep", scenario=str(name_or_path),
+        grid=grid, runs=labels, failures=dict(runs.failures)))
     return runs, figures
 
 
