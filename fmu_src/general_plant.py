@@ -25,7 +25,7 @@ import math
 from dataclasses import dataclass
 
 from .delay import DelayHistory
-from .errors import NonFiniteStateError, ParameterError, require, require_finite
+from .errors import NonFiniteStateError, ParameterError, finite_real, require, require_finite
 from .expressions import Expression, ExpressionError
 from .general import MAX_CHANNELS, MAX_ORDER, reference_name, state_name, state_names
 from .integrate import rk4_step, substeps
@@ -91,9 +91,10 @@ class GeneralPlantParams:
         require(isinstance(m, int) and 1 <= m <= MAX_CHANNELS, "channels", m, f"1 <= channels <= {MAX_CHANNELS}")
         require(isinstance(n, int) and 2 <= n <= MAX_ORDER, "order", n, f"2 <= order <= {MAX_ORDER}")
         d = self.flat()
+        defaults = self.defaults(m, n)
         for name, value in d.items():
-            if isinstance(value, float) or (isinstance(value, int) and not isinstance(value, bool)):
-                require_finite(name, value)
+            if isinstance(defaults[name], float):  # a Real parameter: a finite number, not text
+                d[name] = finite_real(name, value)
         require(d["max_step"] > 0, "max_step", d["max_step"], "max_step > 0")
         for k in range(1, n + 1):
             require(d[f"tau{k}_max"] >= 0, f"tau{k}_max", d[f"tau{k}_max"], f"tau{k}_max >= 0")

@@ -39,7 +39,9 @@ from typing import Sequence
 import numpy as np
 
 from .errors import ScenarioError
+from .build import ensure_fmus
 from .scenario import CONTROLLERS, scenario_path
+from .study import PlannedCase, Study, run_study
 
 __all__ = ["Distribution", "parse_distribution", "parse_vary", "draw", "read_table", "montecarlo_study",
            "montecarlo", "DISTRIBUTIONS"]
@@ -159,7 +161,6 @@ def montecarlo_study(name_or_path, *, samples=None, seed=None, vary: Sequence[st
         The study and its settings (``samples``, ``seed``, ``lhs``, ``vary``, ``controllers``,
         ``diverge_above``).
     """
-    from .study import PlannedCase, Study
 
     table = read_table(name_or_path)
     distributions = dict(table.get("vary", {}))
@@ -199,8 +200,6 @@ def montecarlo(name_or_path="paper", *, out_dir, samples=None, seed=None, vary: 
     -------
     orchestration.study.StudyOutcome
     """
-    from .build import ensure_fmus
-    from .study import run_study
 
     study, settings = montecarlo_study(name_or_path, samples=samples, seed=seed, vary=vary, lhs=lhs,
                                        controllers=controllers, overrides=overrides)

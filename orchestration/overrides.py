@@ -19,6 +19,7 @@ from __future__ import annotations
 import re
 
 from .errors import ScenarioError
+from .schema import parse_value
 
 __all__ = ["apply_element_override", "is_element_override"]
 
@@ -54,7 +55,6 @@ def apply_element_override(raw: dict, text: str) -> str | None:
         A malformed address, no connection into that input, no element of that type on it,
         an ambiguous or out-of-range ``[n]``; the message lists what exists.
     """
-    from .scenario import parse_value
 
     if not is_element_override(text):
         return None

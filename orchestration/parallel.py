@@ -35,10 +35,12 @@ from typing import Any, Iterable, Iterator, Sequence
 
 import numpy as np
 
+from . import runner
 from .errors import DivergenceError, ElementError, ScenarioError, SimulationError
 from .execution import build_cosimulation
 from .fmi import FmuSlave
 from .results import SimulationResult
+from .runner import describe_failure
 from .scenario import Scenario
 
 __all__ = ["CaseSpec", "CaseOutcome", "ReusableSlave", "SlavePool", "run_case", "execute",
@@ -269,7 +271,6 @@ class _stop_on_signal:
         self.flag, self.previous, self.active = flag, None, False
 
     def __enter__(self):
-        from . import runner
 
         self.active = threading.current_thread() is threading.main_thread()
         if self.active:
@@ -277,7 +278,6 @@ class _stop_on_signal:
         return self
 
     def __exit__(self, exc_type, exc, tb):
-        from . import runner
 
         if self.active:
             runner._state["flag"] = self.previous
@@ -313,7 +313,6 @@ def _run_case(spec: CaseSpec, pool: SlavePool | None = None) -> CaseOutcome:
             diverged = isinstance(exc, DivergenceError) or _diverged_message(outcome.reason)
             if isinstance(exc, SimulationError) and not cosim.stop_flag[0]:
                 # worded and classified as `adcosim run` does (non-finite or overflowing values)
-                from .runner import describe_failure
 
                 status, outcome.reason = describe_failure(exc, cosim, spec.scenario,
                                                           [f"{k}={v}" for k, v in spec.params])

@@ -36,10 +36,8 @@ import csv
 import io
 import json
 import math
-import os
 import re
 import shlex
-import shutil
 import sys
 import time
 from collections import Counter
@@ -49,10 +47,13 @@ from typing import Callable, Sequence
 
 import numpy as np
 
+from . import plots
 from .errors import ScenarioError
 from .parallel import METRIC_NAMES, CaseOutcome, CaseSpec, STATUSES, execute
+from .provenance import write_scenario
 from .results import SimulationResult, atomic_write_text, json_safe
 from .scenario import CONTROLLERS, Scenario, load_scenario, scenario_path
+from .studies import _export, check_output_dir, figure_formats
 
 __all__ = ["PlannedCase", "Study", "StudyOutcome", "StudyProgress", "run_study", "read_runs",
            "summarize", "study_figures", "STUDY_FIGURES", "METRIC_COLUMNS", "controller_name"]
@@ -131,11 +132,11 @@ class StudyOutcome:
 
 def controller_name(scenario: Scenario) -> str:
     """``adaptive``/``pd``/``neural`` for the scenario's controller (else its model identifier)."""
-    spec = scenario.controller
-    if spec is None:
-        return ""
     names = {v: k for k, v in CONTROLLERS.items()}
-    return names.get(spec.model_identifier, spec.model_identifier)
+    found = [c.model_identifier for c in scenario.components if c.model_identifier in names]
+    if len(found) != 1:
+        return ""
+    return names[found[0]]
 
 
 def _text(value) -> str:
@@ -282,7 +283,6 @@ def study_figures(rows, columns, controllers, out_dir, formats=("png",)) -> list
     plots, both joints); ``study_max_e_vs_<parameter>``: max |e| against each varied
     parameter; ``study_success``: success rate per controller, with the counts.
     """
-    from . import plots
 
     out_dir = Path(out_dir)
     rank = {c: k for k, c in enumerate(controllers)}
@@ -362,7 +362,6 @@ def run_study(study: Study, *, out_dir, fmus, workers: int | None = 1, scheduler
         A fixed override or (``strict`` studies) a case does not validate, or ``--resume``
         meets a different study; nothing is run or written then.
     """
-    from .studies import _export, check_output_dir, figure_formats
 
     formats = figure_formats(plot)
     out_dir = check_output_dir(out_dir)
@@ -407,9 +406,8 @@ def run_study(study: Study, *, out_dir, fmus, workers: int | None = 1, scheduler
 
     out_dir.mkdir(parents=True, exist_ok=True)
     files = [atomic_write_text(out_dir / "study.json", json.dumps(json_safe(definition), indent=2) + "\n")]
-    if not (out_dir / "scenario.toml").exists() or not resume:
-        shutil.copyfile(source, out_dir / ".scenario.toml.tmp")
-        os.replace(out_dir / ".scenario.toml.tmp", out_dir / "scenario.toml")
+    if not (out_dir / "scenario.toml").exists() or not resume:  # the resolved scenario, re-runnable
+        write_scenario(base, out_dir)
     files.append(out_dir / "scenario.toml")
     files.append(atomic_write_text(out_dir / "scenario.resolved.json",
                                    json.dumps(json_safe(asdict(base)), indent=2, default=str) + "\n"))

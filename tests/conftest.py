@@ -3,9 +3,20 @@
 ``built_fmus`` builds the six FMUs once per test session (into a session temporary
 directory) and returns ``{model identifier: path of the .fmu}``; tests that use it are FMU
 tests and should carry the ``fmu`` marker.
+
+Property tests (hypothesis) draw new examples on every developer run, so they keep finding
+what they can find; under CI (``CI`` set) they run derandomized, so a landing never depends on
+the draw.
 """
 
+import os
+
 import pytest
+from hypothesis import settings
+
+settings.register_profile("ci", derandomize=True, print_blob=True)
+if os.environ.get("CI"):
+    settings.load_profile("ci")
 
 
 @pytest.fixture(scope="session")

@@ -11,13 +11,51 @@ VARY = ["plant.m2=uniform(2.5,3.5)", "plant.u2.deadzone.k_r=uniform(2,3)"]
 
 
 @pytest.fixture(scope="module")
-def cluster():
-    from distributed import LocalCluster
+def cluster(tmp_path_factory):
+    """A real Dask scheduler and two single-thread worker processes on 127.0.0.1, started
+    with Dask's own command line (as a user starts a cluster), stopped at the end."""
+    import json
+    import signal
+    import subprocess
+    import sys
+    import time
 
-    with LocalCluster(n_workers=2, threads_per_worker=1, processes=True, host="127.0.0.1",
-                      dashboard_address=None, protocol="tcp", timeout=120) as local:
-        assert local.scheduler_address.startswith("tcp://127.0.0.1:")
-        yield local
+    folder = tmp_path_factory.mktemp("dask")
+    address_file = folder / "scheduler.json"
+    dask = [sys.executable, "-m", "dask"]
+    common = dict(cwd=folder, stdout=subprocess.DEVNULL, stderr=open(folder / "dask.log", "wb"),
+                  start_new_session=True)
+    processes = [subprocess.Popen(dask + ["scheduler", "--host", "127.0.0.1", "--port", "0",
+                                          "--no-dashboard", "--scheduler-file", str(address_file)], **common)]
+    try:
+        deadline = time.monotonic() + 60
+        while not address_file.exists():
+            assert time.monotonic() < deadline and processes[0].poll() is None, (folder / "dask.log").read_text()
+            time.sleep(0.1)
+        processes += [subprocess.Popen(dask + ["worker", "--scheduler-file", str(address_file), "--nthreads", "1",
+                                               "--nworkers", "1", "--host", "127.0.0.1", "--no-dashboard"], **common)
+                      for _ in range(2)]
+        address = json.loads(address_file.read_text())["address"]
+        assert address.startswith("tcp://127.0.0.1:")
+        from distributed import Client
+
+        with Client(address, timeout=60) as client:
+            client.wait_for_workers(2, timeout=60)
+
+        class Cluster:
+            scheduler_address = address
+
+        yield Cluster
+    finally:
+        for process in reversed(processes):
+            if process.poll() is None:
+                process.send_signal(signal.SIGTERM)
+        for process in processes:
+            try:
+                process.wait(timeout=30)
+            except subprocess.TimeoutExpired:
+                process.kill()
+                process.wait()
 
 
 def test_dask_cluster_gives_the_local_results(tmp_path, built_fmus, cluster):
@@ -27,7 +65,7 @@ def test_dask_cluster_gives_the_local_results(tmp_path, built_fmus, cluster):
     kw = dict(samples=3, seed=4, vary=VARY, controllers=["adaptive", "pd"], overrides=["simulation.stop=0.3"],
               fmu_dir=fmu_dir, plot=False)
     local = montecarlo("paper", out_dir=tmp_path / "local", workers=1, **kw)
-    from orchestration import study as study_module
+    from orchestration import montecarlo as study_module  # where montecarlo() finds run_study
 
     workers = []
     original = study_module.run_study

@@ -122,6 +122,9 @@ LATE_IMPORTS = {
                                                       "output checks); the clean-up of stale run "
                                                       "files is the runner's: a late import, not "
                                                       "a cycle",
+    "orchestration/studies.py: orchestration.study": "a study's cases run through parallel -> runner, "
+                                                     "and the runner builds on studies: compare and "
+                                                     "sweep reach the study engine late, not in a cycle",
 }
 """The function-local imports of project modules outside the configuration path, with why."""
 
@@ -145,6 +148,12 @@ LONG_FUNCTIONS = {
     "orchestration/runner.py run_streamed": "the interruptible, checkpointed loop of a streamed "
                                             "run (merged from main); splitting it needs its signal "
                                             "and checkpoint state as an object, left to its owner",
+    "orchestration/studies.py sweep": "the sweep's argument checks, plan and outputs in one "
+                                      "place (merged from the studies branch); to be split with "
+                                      "compare, which shares its shape",
+    "orchestration/study.py run_study": "plan, resume bookkeeping, outputs and the progress of a "
+                                        "study (merged from the studies branch); to be split into "
+                                        "those steps",
 }
 """Functions over 80 lines, with why."""
 
