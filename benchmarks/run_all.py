@@ -1,0 +1,233 @@
+"""The benchmark suite: every side-by-side ratio of issue 10 in one table.
+
+Usage::
+
+    python benchmarks/run_all.py [--quick] [--fmus build/fmus] [--repeat N] [--only NAME ...]
+
+Each row times two things *interleaved* (A, B, A, B, ...: the machine is shared and noisy)
+and prints the median of A, the median of B and the median of the per-pair ratios A / B,
+with the command that reproduces the row and the issue's target where it has one. The rows
+reuse the single-purpose scripts beside this one (``bench_cosim.py``, ``bench_fmi_call.py``,
+``bench_recorder.py``, ``monolithic_program.py``, ``fmpy_loop.py``). ``--quick`` shortens
+every run (a smoke run of the suite, ratios less exact). The table is Markdown: the README's
+performance table is its output.
+
+The FMUs are built into ``--fmus`` when missing or stale (as ``adcosim run`` does).
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import statistics
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+HERE = Path(__file__).resolve().parent
+ROOT = HERE.parent
+sys.path.insert(0, str(HERE))
+sys.path.insert(0, str(ROOT))
+
+import bench_recorder  # noqa: E402
+import fmpy_loop  # noqa: E402
+
+from orchestration.build import build_fmus  # noqa: E402
+from orchestration.execution import build_cosimulation  # noqa: E402
+from orchestration.monolithic import run_monolithic  # noqa: E402
+from orchestration.scenario import load_scenario  # noqa: E402
+
+
+def _timed(f):
+    tic = time.perf_counter()
+    f()
+    return time.perf_counter() - tic
+
+
+def pairs(a, b, repeat):
+    """Medians of ``a()``'s and ``b()``'s wall times [s] and of the pairwise ratio, interleaved."""
+    ta, tb = [], []
+    for _ in range(repeat):
+        ta.append(_timed(a))
+        tb.append(_timed(b))
+    return statistics.median(ta), statistics.median(tb), statistics.median(x / y for x, y in zip(ta, tb))
+
+
+def loop_time(scenario):
+    """Wall time [s] of the master loop alone (``advance``: instantiation and close excluded)."""
+    sim = build_cosimulation(scenario)
+    try:
+        sim.initialize()
+        tic = time.perf_counter()
+        sim.advance()
+        return time.perf_counter() - tic
+    finally:
+        sim.close()
+
+
+def _process(cmd):
+    return lambda: subprocess.run(cmd, check=True, cwd=ROOT, stdout=subprocess.DEVNULL)
+
+
+class Suite:
+    def __init__(self, fmus, quick, repeat):
+        self.fmus_dir = fmus
+        self.fmus = build_fmus(fmus)
+        self.quick = quick
+        self.stop = 5.0 if quick else 20.0
+        self.repeat = repeat
+        self.tmp = Path(tempfile.mkdtemp(prefix="adcosim-suite-"))
+        self.rows = []
+
+    def scenario(self, name="paper", stop=None, step=1e-3, extra=(), controller=None):
+        overrides = [f"simulation.stop={stop or self.stop!r}", f"simulation.step={step!r}", *extra]
+        return load_scenario(name, overrides, controller=controller, fmus=self.fmus)
+
+    def row(self, what, command, a, b, unit="s", target=""):
+        """One table row; ``a`` is either A's value (then ``b`` is B's) or ``pairs(...)``."""
+        ma, mb, ratio = a if isinstance(a, tuple) else (a, b, a / b)
+        self.rows.append((what, command, ma, mb, ratio, unit, target))
+        print(f"  {what}: {ma:.4g} / {mb:.4g} {unit} = {ratio:.2f} {target}", file=sys.stderr, flush=True)
+
+    # -- the rows --------------------------------------------------------------------------
+    def cosim_vs_monolithic(self):
+        s = self.scenario()
+        self.row(f"co-simulation / in-process monolithic reference (`paper`, {self.stop:g} s)",
+                 f"python benchmarks/bench_cosim.py --stop {self.stop:g}",
+                 pairs(lambda: build_cosimulation(s).run(), lambda: run_monolithic(s), self.repeat), None,
+                 target="<= 2.0 (goal 1.5)")
+
+    def whole_process(self):
+        out = self.tmp / "run"
+        ours = [sys.executable, "-m", "orchestration", "run", "paper", "--no-plots", "--quiet",
+                "--stop", str(self.stop), "--fmus", str(self.fmus_dir), "--out", str(out)]
+        theirs = [sys.executable, str(HERE / "monolithic_program.py"), "--stop", str(self.stop),
+                  "--out", str(self.tmp / "mono.csv")]
+        _process(ours)()  # FMUs built and cached before timing
+        self.row(f"whole process `adcosim run paper --no-plots` / pure-Python program ({self.stop:g} s)",
+                 f"adcosim run paper --no-plots --stop {self.stop:g}` vs `python benchmarks/monolithic_program.py --stop {self.stop:g}",
+                 pairs(_process(ours), _process(theirs), self.repeat), None, target="<= 1.5 (goal 1.0)")
+
+    def master_vs_fmpy(self):
+        s = self.scenario()
+        self.row(f"adcosim master / hand-written fmpy `FMU2Slave` loop (same FMUs, {self.stop:g} s)",
+                 f"python benchmarks/fmpy_loop.py --stop {self.stop:g}",
+                 pairs(lambda: build_cosimulation(s).run(),
+                       lambda: fmpy_loop.simulate(self.fmus, self.stop, 1e-3), self.repeat), None,
+                 target="<= 0.6 (goal 0.4)")
+
+    def libcosim(self):
+        try:
+            from orchestration.libcosim_host import run_libcosim
+        except ImportError:
+            print("  libcosim: libcosimpy not installed, row skipped", file=sys.stderr)
+            return
+        stop = 2.0 if self.quick else 10.0
+        s = self.scenario("paper-deadzone-fmu", stop=stop, step=5e-4, extra=["simulation.master=jacobi"])
+        self.row(f"adcosim (Jacobi) / libcosim on the same FMUs (`paper-deadzone-fmu`, {stop:g} s, H = 0.5 ms)",
+                 f"python benchmarks/bench_cosim.py --libcosim --stop {stop:g} --step 5e-4",
+                 pairs(lambda: build_cosimulation(s).run(), lambda: run_libcosim(s), max(1, self.repeat // 2)), None)
+
+    def gauss_seidel_vs_jacobi(self):
+        gs, jac = self.scenario(), self.scenario(extra=["simulation.master=jacobi"])
+        self.row(f"Gauss-Seidel / Jacobi (`paper`, {self.stop:g} s)",
+                 f"adcosim run paper --no-plots --master jacobi --stop {self.stop:g}",
+                 pairs(lambda: build_cosimulation(gs).run(), lambda: build_cosimulation(jac).run(), self.repeat), None)
+
+    def fmi_call(self):
+        calls = 20_000 if self.quick else 200_000
+        out = subprocess.run([sys.executable, str(HERE / "bench_fmi_call.py"), "--calls", str(calls),
+                              "--repeat", "3"], capture_output=True, text=True, cwd=ROOT)
+        python = loader = None
+        for line in out.stdout.splitlines():
+            if line.startswith("Python host"):
+                python = [float(x) for x in line.split("us")[0].split()[-1:]] + \
+                         [float(line.split("us")[1].split()[-1])]
+            if line.startswith("C host, adcosim loader"):
+                loader = [float(line.split("us")[0].split()[-1]), float(line.split("us")[1].split()[-1])]
+        if python is None or loader is None:
+            print(f"  bench_fmi_call failed: {out.stderr.strip()[-300:]}", file=sys.stderr)
+            return
+        cmd = f"python benchmarks/bench_fmi_call.py --calls {calls}"
+        self.row("C host (loader) / Python host (fmpy ctypes), one `fmi2GetReal`", cmd, loader[0], python[0], "µs")
+        self.row("C host (loader) / Python host (fmpy ctypes), one `fmi2DoStep`", cmd, loader[1], python[1], "µs")
+
+    def neural_vs_adaptive(self):
+        a, n = self.scenario(), self.scenario(controller="neural")
+        steps = a.simulation.n_steps
+        ma, mn, ratio = pairs(lambda: build_cosimulation(n).run(), lambda: build_cosimulation(a).run(), self.repeat)
+        self.row(f"neural / adaptive controller, per step (`paper`, {self.stop:g} s)",
+                 f"adcosim run paper --no-plots --controller neural --stop {self.stop:g}",
+                 (ma / steps * 1e6, mn / steps * 1e6, ratio), None, "µs/step")
+
+    def run_length(self):
+        lengths = (1.0, 10.0) if self.quick else (1.0, 10.0, 100.0)
+        scenarios = {stop: self.scenario(stop=stop) for stop in lengths}
+        samples = {stop: [] for stop in lengths}
+        for _ in range(max(1, self.repeat // 2) if not self.quick else self.repeat):
+            for stop, s in scenarios.items():  # interleaved
+                samples[stop].append(loop_time(s) / s.simulation.n_steps * 1e6)
+        per_step = {stop: statistics.median(v) for stop, v in samples.items()}
+        for longer, shorter in zip(lengths[1:], lengths):
+            self.row(f"master loop per step, {longer:g} s run / {shorter:g} s run (`paper`)",
+                     f"python benchmarks/run_all.py --only run_length",
+                     per_step[longer], per_step[shorter], "µs/step", "~1.0 (linear in run length)")
+
+    def step_size(self):
+        """Per-step cost at H = 0.5, 1, 2 ms: the plant's RK4 substeps are at most 1 ms, so
+        H = 2 ms does two (the plant's ``max_step``) and costs more per step; below 1 ms it is flat."""
+        steps = (5e-4, 1e-3, 2e-3)
+        scenarios = {h: self.scenario(step=h) for h in steps}
+        samples = {h: [] for h in steps}
+        for _ in range(self.repeat):
+            for h, s in scenarios.items():  # interleaved
+                samples[h].append(loop_time(s) / s.simulation.n_steps * 1e6)
+        per_step = {h: statistics.median(v) for h, v in samples.items()}
+        for h, target in ((5e-4, "~1.0"), (2e-3, "> 1 (two RK4 substeps per step)")):
+            self.row(f"master loop per step, H = {h * 1e3:g} ms / H = 1 ms (`paper`, {self.stop:g} s)",
+                     "python benchmarks/run_all.py --only step_size",
+                     per_step[h], per_step[1e-3], "µs/step", target)
+
+    def csv_writer(self):
+        result = build_cosimulation(self.scenario()).run()
+        t = bench_recorder.writer_times(result, self.repeat)
+        self.row(f"CSV text: `numpy.savetxt` %.17g / `results.csv_rows` ({self.stop:g} s result)",
+                 "python benchmarks/bench_recorder.py", t["savetxt"], t["csv_rows"], "s", ">= 3 (issue: 3x faster)")
+
+    def memory(self):
+        short, long = (10, 100) if self.quick else (20, 200)
+        a = bench_recorder.peak_rss_mb(long, str(self.fmus_dir), str(self.tmp / "mem-long"))
+        b = bench_recorder.peak_rss_mb(short, str(self.fmus_dir), str(self.tmp / "mem-short"))
+        self.row(f"peak RSS, `adcosim run paper --no-plots` {long} s / {short} s",
+                 "python benchmarks/bench_recorder.py --memory", a, b, "MB", "~1.0 (memory flat)")
+
+    ALL = ("cosim_vs_monolithic", "whole_process", "master_vs_fmpy", "libcosim", "gauss_seidel_vs_jacobi",
+           "fmi_call", "neural_vs_adaptive", "run_length", "step_size", "csv_writer", "memory")
+
+    def table(self):
+        lines = ["| ratio | command | A | B | A / B | target |", "|---|---|---|---|---|---|"]
+        for what, command, a, b, ratio, unit, target in self.rows:
+            lines.append(f"| {what} | `{command}` | {a:.4g} {unit} | {b:.4g} {unit} | {ratio:.2f} | {target} |")
+        return "\n".join(lines)
+
+
+def main(argv=None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--quick", action="store_true", help="short runs (a smoke run)")
+    parser.add_argument("--fmus", default=str(ROOT / "build" / "fmus"))
+    parser.add_argument("--repeat", type=int, default=None, help="interleaved pairs per row (default 5, quick 3)")
+    parser.add_argument("--only", nargs="+", choices=Suite.ALL, help="run these rows only")
+    args = parser.parse_args(argv)
+    suite = Suite(args.fmus, args.quick, args.repeat or (3 if args.quick else 5))
+    print(f"adcosim benchmark suite ({'quick' if args.quick else 'full'}, medians of "
+          f"{suite.repeat} interleaved pairs, {os.cpu_count()} cores)", file=sys.stderr)
+    for name in args.only or Suite.ALL:
+        getattr(suite, name)()
+    print(suite.table())
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
