@@ -25,12 +25,9 @@ from __future__ import annotations
 import math
 import re
 from pathlib import Path
-from typing import Iterable, Mapping, Sequence
+from typing import TYPE_CHECKING, Iterable, Mapping, Sequence
 
 import numpy as np
-from matplotlib import rc_context
-from matplotlib.figure import Figure
-from matplotlib.ticker import MaxNLocator
 
 from fmu_src.models import CONTROLLERS, parameters_of
 
@@ -49,6 +46,14 @@ JOINTS = (1, 2)
 
 
 # -- files ---------------------------------------------------------------------------------
+
+if TYPE_CHECKING:
+    from matplotlib.figure import Figure
+
+# matplotlib is imported by the functions that draw, on first use: importing this module (as
+# the runner and the studies do) costs nothing to a command that does not plot (``run --no-plots``
+# starts ~0.5 s faster; ``benchmarks/run_all.py``, row "whole process").
+
 
 def check_formats(formats) -> tuple[str, ...]:
     """Validate figure formats: a subset of :data:`style.FORMATS`, duplicates dropped.
@@ -74,11 +79,19 @@ def save_figure(fig: Figure, path, formats: Sequence[str] = style.DEFAULT_FORMAT
         target = path.with_suffix(f".{fmt}")
 
         def fill(stream, fmt=fmt) -> None:
+            from matplotlib import rc_context
+
             with rc_context({"svg.hashsalt": "adcosim"}):  # SVG ids from a fixed salt: same figure, same file
                 fig.savefig(stream, format=fmt, dpi=style.DPI, metadata=_metadata(fmt))
 
         written.append(atomic_write(target, fill))
     return written
+
+
+def _max_n_locator(n: int):
+    from matplotlib.ticker import MaxNLocator
+
+    return MaxNLocator(n)
 
 
 def _metadata(fmt: str) -> dict:
@@ -91,6 +104,8 @@ def _metadata(fmt: str) -> dict:
 
 
 def _figure(rows: int, cols: int, *, width_ratios=None, height=None, sharex="col") -> tuple[Figure, np.ndarray]:
+    from matplotlib.figure import Figure
+
     fig = Figure(figsize=(style.FIGURE_SIZE[0], height or style.FIGURE_SIZE[1]), layout="constrained")
     axes = fig.subplots(rows, cols, sharex=sharex, squeeze=False,
                         gridspec_kw={"width_ratios": width_ratios} if width_ratios else None)
@@ -441,7 +456,7 @@ def plot_deadzone(result, deadzones: Iterable, path, formats=style.DEFAULT_FORMA
                   bbox={"facecolor": "white", "edgecolor": "0.8", "alpha": 0.9})
         zoom.set_title(f"{name}: around the breakpoints", fontsize=style.FONT_SIZE, loc="left")
         axes[row, 1].set_title("range visited by the run", fontsize=style.FONT_SIZE, loc="left")
-        axes[row, 1].xaxis.set_major_locator(MaxNLocator(7))
+        axes[row, 1].xaxis.set_major_locator(_max_n_locator(7))
     _legend(fig, axes, f"Input dead-zones $u = D(v)$: {title}" if title else "Input dead-zones $u = D(v)$")
     return save_figure(fig, path, formats)
 
@@ -640,6 +655,8 @@ def plot_channels(results: dict, path, channels: int, variable: str = "e", ylabe
 
     For the shaped FMUs of any number of channels (docs/OWN_PLANT.md); units are the plant's.
     """
+    from matplotlib.figure import Figure
+
     fig = Figure(figsize=(8, 1.9 * channels + 1.2), layout="constrained")
     axes = fig.subplots(channels, 1, sharex=True, squeeze=False)[:, 0]
     for label, result in results.items():
