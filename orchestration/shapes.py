@@ -94,7 +94,7 @@ class ShapeSpec:
     regressor: tuple = ()
 
     def validate(self):
-        if self.kind not in KINDS:
+        if not isinstance(self.kind, str) or self.kind not in KINDS:  # a TOML list is unhashable
             raise ShapeError("kind", f"unknown {self.kind!r}; allowed: {', '.join(KINDS)}")
         for key, value, high in (("channels", self.channels, MAX_CHANNELS), ("order", self.order, MAX_ORDER)):
             low = 1 if key == "channels" else (1 if self.kind == "reference" else 2)
