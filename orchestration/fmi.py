@@ -26,14 +26,13 @@ from __future__ import annotations
 
 import collections
 import ctypes
-import shutil
 import sys
 import zipfile
 from ctypes import byref, c_char_p, c_double, c_int, c_size_t, c_uint, c_void_p
 from pathlib import Path
 from typing import Any, Callable, Mapping
 
-from fmpy import calloc, extract, free
+from fmpy import calloc, free
 from fmpy.fmi2 import (
     FMU2Slave,
     fmi2CallbackFreeMemoryTYPE,
@@ -44,6 +43,7 @@ from fmpy.fmi2 import (
 )
 
 from .errors import ScenarioError, SimulationError
+from .extraction import acquire as acquire_extraction
 from .model_description import coerce_start_value, feedthrough_of, model_description, variables
 from .pythonfmu_runtime import release_pythonfmu_runtime
 
@@ -174,6 +174,7 @@ class FmuSlave:
         self.log: collections.deque = collections.deque(maxlen=_LOG_LENGTH)
         self._logging_on = logging_on
         self._unzipdir: str | None = None
+        self._extraction = None  # orchestration.extraction.Extraction: the cached unzip in use
         self._fmu: FMU2Slave | None = None
         self._component: c_void_p | None = None
         self._initialized = False
@@ -228,7 +229,8 @@ class FmuSlave:
             Stop time of the experiment [s] (declared to the FMU).
         """
         md = self.model_description
-        self._unzipdir = extract(str(self.path))
+        self._extraction = acquire_extraction(self.path)  # once per FMU content, shared
+        self._unzipdir = self._extraction.directory
         try:
             self._fmu = FMU2Slave(
                 guid=md.guid,
@@ -327,7 +329,7 @@ class FmuSlave:
             self._call("fmi2Terminate", None, self._component)
 
     def close(self) -> None:
-        """Free the instance and its states, unload the library, delete the extraction."""
+        """Free the instance and its states, unload the library, release the extraction."""
         fmu = self._fmu
         if fmu is not None:
             self._fmu = None
@@ -344,9 +346,10 @@ class FmuSlave:
                 pass
         if _logs.get(self.name) is self.log:
             del _logs[self.name]
-        if self._unzipdir is not None:
-            shutil.rmtree(self._unzipdir, ignore_errors=True)
-            self._unzipdir = None
+        if self._extraction is not None:
+            self._extraction.release()  # the cache entry stays for the next run
+            self._extraction = None
+        self._unzipdir = None
 
     def __enter__(self):
         return self
