@@ -25,7 +25,6 @@ Safety between processes (``fcntl`` advisory locks on ``<sha256>.lock``):
 from __future__ import annotations
 
 import compileall
-import fcntl
 import hashlib
 import os
 import shutil
@@ -33,6 +32,11 @@ import tempfile
 import time
 import zipfile
 from pathlib import Path
+
+try:
+    import fcntl
+except ImportError:  # not POSIX (Windows): no shared cache, private extractions as before
+    fcntl = None
 
 __all__ = ["Extraction", "acquire", "cache_dir", "fmu_digest", "prune", "KEEP"]
 
@@ -126,6 +130,8 @@ def acquire(path) -> Extraction:
         Call :meth:`Extraction.release` when the instance using it is freed.
     """
     root = cache_dir()
+    if fcntl is None:
+        return Extraction(_extract_private(path), None)
     try:
         root.mkdir(parents=True, exist_ok=True)
         digest = fmu_digest(path)
@@ -182,6 +188,8 @@ def prune(root: Path | None = None, keep: int = KEEP) -> list[str]:
         The digests deleted.
     """
     root = cache_dir() if root is None else Path(root)
+    if fcntl is None:
+        return []
     try:
         locks = sorted(root.glob("*.lock"), key=lambda p: p.stat().st_mtime, reverse=True)
     except OSError:

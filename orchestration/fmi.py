@@ -229,6 +229,8 @@ class FmuSlave:
             Stop time of the experiment [s] (declared to the FMU).
         """
         md = self.model_description
+        if self._extraction is not None:  # initialized again without close: one use at a time
+            self._extraction.release()
         self._extraction = acquire_extraction(self.path)  # once per FMU content, shared
         self._unzipdir = self._extraction.directory
         try:
@@ -239,6 +241,8 @@ class FmuSlave:
                 instanceName=self.name,
             )
         except Exception as exc:
+            self._extraction.release()
+            self._extraction = self._unzipdir = None
             raise SimulationError(self.name, "load shared library", None, str(exc)) from exc
         callbacks = fmi2CallbackFunctions()
         callbacks.logger = _LOGGER
