@@ -18,6 +18,20 @@ settings.register_profile("ci", derandomize=True, print_blob=True)
 if os.environ.get("CI"):
     settings.load_profile("ci")
 
+_CACHE = None
+if "ADCOSIM_CACHE" not in os.environ:  # the FMU extraction cache: the tests' own, not the user's
+    import tempfile
+
+    _CACHE = tempfile.mkdtemp(prefix="adcosim-test-cache-")
+    os.environ["ADCOSIM_CACHE"] = _CACHE
+
+
+def pytest_sessionfinish(session, exitstatus):
+    if _CACHE is not None:
+        import shutil
+
+        shutil.rmtree(_CACHE, ignore_errors=True)
+
 
 @pytest.fixture(scope="session")
 def built_fmus(tmp_path_factory):
