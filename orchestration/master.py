@@ -37,7 +37,7 @@ from __future__ import annotations
 import ctypes
 import time as _time
 from dataclasses import dataclass, field
-from typing import Any, Callable, ClassVar, Sequence
+from typing import Any, Callable, ClassVar, Sequence, Union
 
 import numpy as np
 
@@ -51,6 +51,9 @@ __all__ = [
     "CoSimulationState",
     "GaussSeidel",
     "Jacobi",
+    "Operation",
+    "ReadOutputs",
+    "SetInputs",
     "ALGORITHMS",
     "algorithm_class",
 ]
@@ -86,18 +89,38 @@ class Connection:
         return f"{self.source} -> {self.target}"
 
 
+@dataclass(frozen=True)
+class ReadOutputs:
+    """Read ``outputs`` of ``instance`` into the frame: one ``fmi2GetReal`` per step."""
+
+    instance: str
+    outputs: tuple[str, ...]
+
+
+@dataclass(frozen=True)
+class SetInputs:
+    """Set every connected input of ``instance`` from the frame, through the connection
+    elements: one ``fmi2SetReal`` per step (nothing for an instance without inputs)."""
+
+    instance: str
+
+
+Operation = Union[ReadOutputs, SetInputs]
+"""One step of a schedule."""
+
+
 class Algorithm:
     """Base class of coupling algorithms.
 
     An algorithm turns the connection graph into a *schedule*: a list of operations
-    ``("read", instance, outputs)`` and ``("set", instance)`` executed in order at every
-    communication point. Implementers override :meth:`schedule`.
+    (:class:`ReadOutputs`, :class:`SetInputs`) executed in order at every communication
+    point. Implementers override :meth:`schedule`.
     """
 
     name: ClassVar[str] = "algorithm"
 
     def schedule(self, slaves: Sequence[Any], connections: Sequence[Connection],
-                 needed: dict[str, list[str]]) -> list[tuple]:  # pragma: no cover
+                 needed: dict[str, list[str]]) -> list[Operation]:  # pragma: no cover
         """Operations for one communication point.
 
         Parameters
@@ -111,7 +134,7 @@ class Algorithm:
         raise NotImplementedError
 
     def start_schedule(self, slaves: Sequence[Any], connections: Sequence[Connection],
-                       needed: dict[str, list[str]]) -> list[tuple] | None:
+                       needed: dict[str, list[str]]) -> list[Operation] | None:
         """Operations run once at the start time, after initialization (default: none).
 
         For propagating consistent initial values through the connections before the
@@ -148,11 +171,11 @@ class GaussSeidel(Algorithm):
                 first = not s.feedthrough.get(o) and any(
                     position[d] <= position[s.name] for d in consumers.get((s.name, o), ()))
                 (early if first else late).setdefault(s.name, []).append(o)
-        ops: list[tuple] = [("read", s.name, early[s.name]) for s in slaves if s.name in early]
+        ops: list[Operation] = [ReadOutputs(s.name, tuple(early[s.name])) for s in slaves if s.name in early]
         for name in order:
-            ops.append(("set", name))
+            ops.append(SetInputs(name))
             if name in late:
-                ops.append(("read", name, late[name]))
+                ops.append(ReadOutputs(name, tuple(late[name])))
         return ops
 
 
@@ -162,9 +185,9 @@ class Jacobi(Algorithm):
     name = "jacobi"
 
     def schedule(self, slaves, connections, needed):
-        ops: list[tuple] = [("read", s.name, list(needed[s.name]))
-                            for s in slaves if needed[s.name]]
-        ops += [("set", s.name) for s in slaves]
+        ops: list[Operation] = [ReadOutputs(s.name, tuple(needed[s.name]))
+                                for s in slaves if needed[s.name]]
+        ops += [SetInputs(s.name) for s in slaves]
         return ops
 
     def start_schedule(self, slaves, connections, needed):
@@ -335,11 +358,11 @@ class CoSimulation:
 
         # Frame layout: one contiguous block per read group and per input group.
         columns: list[str] = []
-        groups: list[tuple] = []
+        groups: list[tuple[str, tuple[str, ...], int]] = []
         for op in ops:
-            if op[0] == "read":
-                groups.append(("read", op[1], list(op[2]), len(columns)))
-                columns += [f"{op[1]}.{o}" for o in op[2]]
+            if isinstance(op, ReadOutputs):
+                groups.append((op.instance, op.outputs, len(columns)))
+                columns += [f"{op.instance}.{o}" for o in op.outputs]
         inputs_of: dict[str, list[Connection]] = {s.name: [] for s in self.slaves}
         for c in self.connections:
             inputs_of[c.edge[2]].append(c)
@@ -357,8 +380,8 @@ class CoSimulation:
             return (ctypes.c_double * n).from_buffer(frame, offset * 8)
 
         readers = {}
-        for _, name, outs, offset in groups:
-            readers[(name, tuple(outs))] = self._by_name[name].bind_outputs(
+        for name, outs, offset in groups:
+            readers[(name, outs)] = self._by_name[name].bind_outputs(
                 outs, block(offset, len(outs)))
         setters = {}
         for s in self.slaves:
@@ -373,7 +396,7 @@ class CoSimulation:
             setters[s.name] = _make_setter(frame, view, plain, shaped, write)
 
         def action(op, reader_of):
-            return reader_of(op[1], op[2]) if op[0] == "read" else setters.get(op[1])
+            return reader_of(op.instance, op.outputs) if isinstance(op, ReadOutputs) else setters.get(op.instance)
 
         def scattered_reader(name, outs):
             # a read group of another layout: read into its own buffer, copy into the frame

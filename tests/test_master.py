@@ -6,7 +6,7 @@ import pytest
 from mock_slaves import adder, counter, integrator, passthrough
 from orchestration.elements import Gain, make_element
 from orchestration.errors import AlgebraicLoopError, SimulationError
-from orchestration.master import Connection, CoSimulation, GaussSeidel
+from orchestration.master import Connection, CoSimulation, GaussSeidel, Jacobi, ReadOutputs, SetInputs
 
 
 def chain(log=None, algorithm="gauss-seidel", stop=1.0, step=0.1, elements=()):
@@ -20,6 +20,18 @@ def test_gauss_seidel_order_follows_feedthrough():
     sim = chain()
     order = GaussSeidel().order(sim.slaves, sim.connections)
     assert order.index("src") < order.index("mid") < order.index("sink")
+
+
+def test_schedules_are_typed_operations_in_coupling_order():
+    sim = chain()
+    needed = {"src": ["y"], "mid": ["y"], "sink": []}
+    assert GaussSeidel().schedule(sim.slaves, sim.connections, needed) == [
+        SetInputs("src"), ReadOutputs("src", ("y",)),  # consumed downstream only: read in its turn
+        SetInputs("mid"), ReadOutputs("mid", ("y",)),  # feeds through: read after its inputs
+        SetInputs("sink")]
+    assert Jacobi().schedule(sim.slaves, sim.connections, needed) == [
+        ReadOutputs("mid", ("y",)), ReadOutputs("src", ("y",)),
+        SetInputs("sink"), SetInputs("mid"), SetInputs("src")]
 
 
 def test_gauss_seidel_sets_inputs_before_reading_feedthrough_outputs():
