@@ -16,7 +16,6 @@ floats with :func:`repr` (which round-trips exactly), keys bare when they can be
 
 from __future__ import annotations
 
-import hashlib
 import json
 import math
 import platform
@@ -31,6 +30,7 @@ from typing import Any, Sequence
 from fmu_src.models import CATALOG
 
 from .build import FINGERPRINT_FILE
+from .extraction import fmu_digest
 from .model_description import core_parameters
 from .results import atomic_write_text, json_safe
 
@@ -158,14 +158,6 @@ def version_string() -> str:
     return f"adcosim {v['adcosim'] or 'unknown'} ({deps.replace('python', 'Python', 1)})"
 
 
-def _sha256(path: Path) -> str:
-    digest = hashlib.sha256()
-    with open(path, "rb") as stream:
-        for block in iter(lambda: stream.read(1 << 20), b""):
-            digest.update(block)
-    return digest.hexdigest()
-
-
 def fmu_fingerprints(scenario) -> dict[str, dict]:
     """Per component: the FMU file, its SHA-256, and the source fingerprint of its build.
 
@@ -179,7 +171,7 @@ def fmu_fingerprints(scenario) -> dict[str, dict]:
         out[c.name] = {
             "model_identifier": c.model_identifier,
             "fmu": str(path),
-            "sha256": _sha256(path),
+            "sha256": fmu_digest(path),
             "source_fingerprint": stamp.read_text().strip() if stamp.is_file() else None,
         }
     return out

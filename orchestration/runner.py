@@ -43,6 +43,7 @@ import numpy as np
 from . import plots, provenance
 from .errors import DivergenceError, ScenarioError, SimulationError
 from .execution import build_cosimulation
+from .extraction import fmu_digest
 from .model_description import model_description
 from .provenance import RUN_FILE, SCENARIO_FILE
 from .results import CsvStreamWriter, SimulationResult, atomic_write_text, json_safe
@@ -155,16 +156,8 @@ def clear_run_files(out_dir: Path, keep=()) -> None:
             path.unlink()
 
 
-def _sha256(path) -> str:
-    digest = hashlib.sha256()
-    with open(path, "rb") as stream:
-        for block in iter(lambda: stream.read(1 << 20), b""):
-            digest.update(block)
-    return digest.hexdigest()
-
-
 def _fingerprints(scenario) -> tuple[str, dict]:
-    fmus = {c.name: {"path": str(c.path), "sha256": _sha256(c.path),
+    fmus = {c.name: {"path": str(c.path), "sha256": fmu_digest(c.path),
                      "guid": model_description(c.path).guid} for c in scenario.components}
     return hashlib.sha256(repr(scenario).encode()).hexdigest(), fmus
 
