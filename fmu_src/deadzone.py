@@ -59,12 +59,13 @@ class DeadZoneChannel:
         require(self.b_r > 0, names["b_r"], self.b_r, f"{names['b_r']} > 0")
         require(self.k_l > 0, names["k_l"], self.k_l, f"{names['k_l']} > 0")
         require(self.k_r > 0, names["k_r"], self.k_r, f"{names['k_r']} > 0")
-        for field, brk in (("g_l", self.b_l), ("g_r", self.b_r)):
+        for field, brk, g in (("g_l", self.b_l, self._left), ("g_r", self.b_r, self._right)):
             text = getattr(self, field)
             if not text.strip():
                 continue
-            try:
-                g = compile_expression(text, ("v",))
+            try:  # the branch compiled once, in __post_init__
+                if getattr(g, "error", None) is not None:
+                    raise g.error
                 at_break = g(brk)
             except (ExpressionError, ArithmeticError, ValueError) as exc:
                 raise ParameterError(names[field], text, f"an expression of v ({exc})") from None
@@ -111,14 +112,18 @@ def _branch(text, slope, brk):
     if text and text.strip():
         try:
             return compile_expression(text, ("v",))
-        except ExpressionError:
-            return _refuse(text)
+        except ExpressionError as exc:
+            return _refuse(text, exc)
     return lambda v: slope * (v - brk)
 
 
-def _refuse(text):
+def _refuse(text, error):
+    """A branch that did not compile; :meth:`DeadZoneChannel.validate` reports its ``error``."""
+
     def branch(v):
         raise ExpressionError(f"dead-zone branch {text!r} did not compile; call validate() first")
+
+    branch.error = error
 
     return branch
 

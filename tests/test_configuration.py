@@ -279,8 +279,9 @@ def test_info_reads_a_missing_dependencies_attribute_as_all_inputs(tmp_path):
 
 
 @pytest.mark.fmu
-def test_each_expression_compiled_once_per_run(built_fmus, monkeypatch):
-    """Load + co-simulation + monolithic reference: every tau(t) text compiled once."""
+def test_each_expression_compiled_once_per_run(built_fmus, monkeypatch, tmp_path):
+    """Load + co-simulation + monolithic reference: every tau(t) text and every dead-zone
+    branch expression compiled once."""
     from orchestration.execution import run
     from orchestration.monolithic import run_monolithic
 
@@ -294,13 +295,23 @@ def test_each_expression_compiled_once_per_run(built_fmus, monkeypatch):
     monkeypatch.setattr(fmu_src.expressions, "compile_expression", counting)
     monkeypatch.setattr(fmu_src.deadzone, "compile_expression", counting)
     monkeypatch.setattr(orchestration.elements, "compile_expression", counting)
-    loaded = scenario.load_scenario("paper-external-delay", ["simulation.stop=0.05"],
-                                    fmus=built_fmus)
+    source = ROOT / "orchestration" / "scenarios" / "paper-external-delay.toml"
+    linear = '{type = "deadzone", b_l = -0.5, b_r = 0.5, k_l = 0.5, k_r = 1.5}'
+    branched = '{type = "deadzone", b_l = -0.5, b_r = 0.5, k_l = 0.5, k_r = 1.5, g_l = "0.5*(v + 0.5)"}'
+    text = source.read_text(encoding="utf-8")
+    assert text.count(linear) == 1
+    path = tmp_path / "paper-external-delay.toml"
+    path.write_text(text.replace(linear, branched), encoding="utf-8")
+    loaded = scenario.load_scenario(path, ["simulation.stop=0.05"], fmus=built_fmus)
     run(loaded)
     run_monolithic(loaded)
     texts = [e.parameter_dict["tau"] for c in loaded.connections for e in c.elements
              if e.type == "delay" and isinstance(e.parameter_dict["tau"], str)]
     assert len(texts) == 4
+    branches = [e.parameter_dict["g_l"] for c in loaded.connections for e in c.elements
+                if e.type == "deadzone" and e.parameter_dict.get("g_l")]
+    assert branches == ["0.5*(v + 0.5)"]
+    texts += branches
     assert sorted(compiled) == sorted(texts), compiled
 
 
