@@ -365,31 +365,71 @@ def run_study(study: Study, *, out_dir, fmus, workers: int | None = 1, scheduler
 
     formats = figure_formats(plot)
     out_dir = check_output_dir(out_dir)
-    source = scenario_path(study.scenario)
     base = load_scenario(study.scenario, overrides=list(study.fixed), fmus=fmus)
-    definition = _definition(study, source)
-    runs_path = out_dir / "runs.csv"
+    definition = _definition(study, scenario_path(study.scenario))
     header = _header(study.columns)
-
-    done: list[dict[str, str]] = []
-    if resume and runs_path.is_file():
-        old_header, done = read_runs(runs_path)
-        _check_resume(out_dir, definition, old_header, study.columns)
-    available = Counter(_key(r["controller"], [(c, r[c]) for c in study.columns]) for r in done)
-
+    done = _resumed_rows(out_dir, definition, study.columns) if resume else []
     default_controller = controller_name(base)
+    pending, order = _plan(study, default_controller, done)
+    specs = _case_specs(study, pending, default_controller, fmus,
+                        want_result=keep_traces or want_results, diverge_above=diverge_above)
+    files = _write_inputs(out_dir, definition, base, command, resume, header, done)
+
+    if progress is True or progress is None:
+        progress = StudyProgress(len(study.cases), len(study.cases) - len(pending),
+                                 enabled=None if progress else False)
+    scenarios = {(spec.run, spec.controller): spec.scenario for spec in specs if spec.scenario is not None}
+    overrides = {(spec.run, spec.controller): list(study.fixed) + [f"{k}={v}" for k, v in spec.params]
+                 for spec in specs}
+    new_rows, results, finished = _run_cases(
+        specs, out_dir, header, workers=workers, scheduler=scheduler, keep_traces=keep_traces,
+        want_results=want_results, scenarios=scenarios, overrides=overrides,
+        on_outcome=on_outcome, progress=progress)
+
+    rows = _plan_order(done + new_rows, order)
+    files.append(atomic_write_text(out_dir / "runs.csv", _csv_text(header, rows)))
+    controllers = list(dict.fromkeys(c for _, c in order))
+    summary = summarize(rows, controllers)
+    files.append(atomic_write_text(out_dir / "summary.json", json.dumps(json_safe(summary), indent=2) + "\n"))
+    finished_before = resume and not new_rows and all(
+        (out_dir / f"study_success.{fmt}").is_file() for fmt in formats)
+    if formats and rows and not finished_before:  # a finished study resumed returns at once
+        files += study_figures(rows, study.columns, controllers, out_dir, formats)
+    return StudyOutcome(out_dir, rows, summary, files, results, resumed=len(done), ran=len(new_rows),
+                        scenarios=scenarios, finished=finished)
+
+
+def _resumed_rows(out_dir: Path, definition: dict, columns) -> list[dict[str, str]]:
+    """The rows of an existing ``runs.csv`` of the same study (none if there is no table)."""
+    runs_path = out_dir / "runs.csv"
+    if not runs_path.is_file():
+        return []
+    old_header, done = read_runs(runs_path)
+    _check_resume(out_dir, definition, old_header, columns)
+    return done
+
+
+def _plan(study: Study, default_controller: str, done) -> tuple[list[PlannedCase], dict[tuple, int]]:
+    """The cases still to run (those without a row in ``done``), and each (run, controller)'s
+    position in the plan."""
+    available = Counter(_key(r["controller"], [(c, r[c]) for c in study.columns]) for r in done)
     pending: list[PlannedCase] = []
     order: dict[tuple, int] = {}
-    planned_keys = []
     for case in study.cases:
         controller = case.controller or default_controller
         key = _key(controller, case.params)
-        planned_keys.append(key)
         order.setdefault((case.run, controller), len(order))
         if available[key] > 0:
             available[key] -= 1
         else:
             pending.append(case)
+    return pending, order
+
+
+def _case_specs(study: Study, pending, default_controller: str, fmus, *, want_result: bool,
+                diverge_above: float) -> list[CaseSpec]:
+    """One :class:`CaseSpec` per pending case; a case that does not validate is recorded as
+    ``invalid`` (or raises, for ``strict`` studies)."""
     specs = []
     for case in pending:
         controller = case.controller or default_controller
@@ -402,8 +442,12 @@ def run_study(study: Study, *, out_dir, fmus, workers: int | None = 1, scheduler
                 raise
             scenario, invalid = None, f"invalid: {exc}"
         specs.append(CaseSpec(case.run, controller, tuple(case.params), scenario, invalid,
-                              want_result=keep_traces or want_results, diverge_above=diverge_above))
+                              want_result=want_result, diverge_above=diverge_above))
+    return specs
 
+
+def _write_inputs(out_dir: Path, definition: dict, base, command, resume: bool, header, done) -> list[Path]:
+    """``study.json``, the resolved scenario, ``command.txt`` and the table so far."""
     out_dir.mkdir(parents=True, exist_ok=True)
     files = [atomic_write_text(out_dir / "study.json", json.dumps(json_safe(definition), indent=2) + "\n")]
     if not (out_dir / "scenario.toml").exists() or not resume:  # the resolved scenario, re-runnable
@@ -414,18 +458,20 @@ def run_study(study: Study, *, out_dir, fmus, workers: int | None = 1, scheduler
     if command is not None:
         files.append(atomic_write_text(out_dir / "command.txt", shlex.join(list(command)) + "\n"))
     # the table so far (drops an unfinished line of an interrupted run), then append
-    atomic_write_text(runs_path, _csv_text(header, done))
+    atomic_write_text(out_dir / "runs.csv", _csv_text(header, done))
+    return files
 
-    if progress is True or progress is None:
-        progress = StudyProgress(len(study.cases), len(study.cases) - len(pending),
-                                 enabled=None if progress else False)
+
+def _run_cases(specs, out_dir: Path, header, *, workers, scheduler, keep_traces: bool,
+               want_results: bool, scenarios, overrides, on_outcome, progress):
+    """Run the cases, appending each row to ``runs.csv`` as it finishes.
+
+    Returns the new rows, the kept results and each case's finishing time (UTC).
+    """
     results: dict[tuple[int, str], SimulationResult] = {}
     finished: dict[tuple[int, str], str] = {}
     new_rows = []
-    scenarios = {(spec.run, spec.controller): spec.scenario for spec in specs if spec.scenario is not None}
-    overrides = {(spec.run, spec.controller): list(study.fixed) + [f"{k}={v}" for k, v in spec.params]
-                 for spec in specs}
-    with open(runs_path, "a", encoding="utf-8", newline="") as table, \
+    with open(out_dir / "runs.csv", "a", encoding="utf-8", newline="") as table, \
             contextlib.closing(execute(specs, workers=workers, scheduler=scheduler)) as outcomes:
         # closing: an interrupt stops the workers at once (the rows written so far stay)
         writer = csv.DictWriter(table, fieldnames=header, lineterminator="\n", extrasaction="ignore")
@@ -434,15 +480,15 @@ def run_study(study: Study, *, out_dir, fmus, workers: int | None = 1, scheduler
             writer.writerow({k: row.get(k, "") for k in header})
             table.flush()
             new_rows.append(row)
-            finished[(outcome.run, outcome.controller)] = outcome.finished_utc
+            key = (outcome.run, outcome.controller)
+            finished[key] = outcome.finished_utc
             if outcome.result is not None:
                 if keep_traces:  # results, metrics and the case's provenance (scenario.toml, run.json)
-                    key = (outcome.run, outcome.controller)
                     _export(outcome.result, out_dir / "cases" / f"run{outcome.run}-{outcome.controller}",
                             f"run {outcome.run} / {outcome.controller}", False, scenarios.get(key),
                             overrides.get(key, ()), outcome.finished_utc or None)
                 if want_results:
-                    results[(outcome.run, outcome.controller)] = outcome.result
+                    results[key] = outcome.result
                 outcome.result = None if not want_results else outcome.result
             if on_outcome is not None:
                 on_outcome(outcome)
@@ -450,18 +496,7 @@ def run_study(study: Study, *, out_dir, fmus, workers: int | None = 1, scheduler
                 progress.update(outcome)
     if progress:
         progress.close()
-
-    rows = _plan_order(done + new_rows, order)
-    files.append(atomic_write_text(runs_path, _csv_text(header, rows)))
-    controllers = list(dict.fromkeys(c for _, c in order))
-    summary = summarize(rows, controllers)
-    files.append(atomic_write_text(out_dir / "summary.json", json.dumps(json_safe(summary), indent=2) + "\n"))
-    finished_before = resume and not new_rows and all(
-        (out_dir / f"study_success.{fmt}").is_file() for fmt in formats)
-    if formats and rows and not finished_before:  # a finished study resumed returns at once
-        files += study_figures(rows, study.columns, controllers, out_dir, formats)
-    return StudyOutcome(out_dir, rows, summary, files, results, resumed=len(done), ran=len(new_rows),
-                        scenarios=scenarios, finished=finished)
+    return new_rows, results, finished
 
 
 def _plan_order(rows, order) -> list[dict[str, str]]:

@@ -151,9 +151,6 @@ LONG_FUNCTIONS = {
     "orchestration/studies.py sweep": "the sweep's argument checks, plan and outputs in one "
                                       "place (merged from the studies branch); to be split with "
                                       "compare, which shares its shape",
-    "orchestration/study.py run_study": "plan, resume bookkeeping, outputs and the progress of a "
-                                        "study (merged from the studies branch); to be split into "
-                                        "those steps",
 }
 """Functions over 80 lines, with why."""
 
