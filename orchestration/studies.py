@@ -245,20 +245,9 @@ def compare(name_or_path="paper", *, out_dir, controllers=tuple(CONTROLLER_LABEL
                   kind="compare")
     outcome = run_study(study, out_dir=out_dir, fmus=ensure_fmus(fmu_dir), workers=workers, scheduler=scheduler,
                         want_results=True, plot=False, command=command, progress=study_progress)
-    runs, metrics = StudyRuns(), {}
-    runs.failures, runs.study = {}, outcome
-    for row in outcome.rows:
-        c = row["controller"]
-        label = CONTROLLER_LABELS.get(c, c)
-        result = outcome.results.get((0, c))
-        if result is None:
-            runs.failures[label] = row["reason"] or row["status"]
-            metrics[label] = {"status": row["status"], "reason": row["reason"],
-                              "fail_time": float(row["fail_time"]) if row["fail_time"] else None}
-            continue
-        runs[label] = RunOutput(label, result, _export(result, out_dir / c, label, plot, outcome.scenarios.get((0, c)),
-                                                       overrides, outcome.finished.get((0, c))))
-        metrics[label] = result.metrics()
+    runs, metrics = _collect_runs(outcome, [
+        (row, CONTROLLER_LABELS.get(row["controller"], row["controller"]), out_dir / row["controller"], overrides)
+        for row in outcome.rows], plot, fail_time=True)
     results = {label: run.result for label, run in runs.items()}
     figures = _overlays(results, out_dir, "comparison", "Controller comparison", plot) if plot and results else []
     _write_metrics(metrics, out_dir / "metrics.json")
@@ -314,6 +303,54 @@ def _sweep_label(overrides: Sequence[str], fixed: Sequence[str]) -> str:
     return ", ".join(swept)
 
 
+def _collect_runs(outcome, cases, plot, fail_time=False) -> tuple[StudyRuns, dict]:
+    """The runs of a study and their metrics, exporting each finished case.
+
+    ``cases``: ``(row, label, folder, overrides)`` per row of ``runs.csv``. A finished case
+    is exported to ``folder`` (or, resumed, read back from its ``results.csv``); any other is
+    a failure, with its status and reason (and ``fail_time`` if asked) as its metrics.
+    """
+    runs, metrics = StudyRuns(), {}
+    runs.failures, runs.study = {}, outcome
+    for row, label, folder, overrides in cases:
+        key = (int(row["run"]), row["controller"])
+        result = outcome.results.get(key)
+        files = []
+        if result is not None:
+            files = _export(result, folder, label, plot, outcome.scenarios.get(key), overrides,
+                            outcome.finished.get(key))
+        elif row["status"] == "ok" and (folder / "results.csv").is_file():
+            result = SimulationResult.read_csv(folder / "results.csv")  # resumed
+        if result is None:
+            runs.failures[label] = row["reason"] or row["status"]
+            metrics[label] = {"status": row["status"], "reason": row["reason"]}
+            if fail_time:
+                metrics[label]["fail_time"] = float(row["fail_time"]) if row["fail_time"] else None
+            continue
+        runs[label] = RunOutput(label, result, files)
+        metrics[label] = result.metrics()
+    return runs, metrics
+
+
+def _sweep_plan(settings: Sequence[str], grid: bool, controller):
+    """The override sets of a sweep, the overrides they share, one case per set and the
+    swept keys (the columns of ``runs.csv``)."""
+    from .study import PlannedCase
+
+    sets = parse_sweep(settings, grid)
+    fixed = [s for s in settings if all(s in combo for combo in sets)]
+    cases, columns = [], []
+    for k, combo in enumerate(sets):
+        params = []
+        for text in [o for o in combo if o not in fixed]:
+            key, _, value = text.partition("=")
+            params.append((key.strip(), value.strip()))
+            if key.strip() not in columns:
+                columns.append(key.strip())
+        cases.append(PlannedCase(k, controller, tuple(params)))
+    return sets, fixed, cases, columns
+
+
 def sweep(name_or_path="paper", *, settings: Sequence[str], out_dir, controller=None, grid=False,
           fmu_dir="build/fmus", plot=True, progress: Progress | None = None, workers: int | None = 1,
           scheduler: str | None = None, resume=False, command: Sequence[str] | None = None,
@@ -344,49 +381,27 @@ def sweep(name_or_path="paper", *, settings: Sequence[str], out_dir, controller=
     -------
     (StudyRuns of label -> RunOutput, list of (caption, figure path))
     """
-    from .study import PlannedCase, Study, run_study
+    from .study import Study, run_study
 
     out_dir = Path(out_dir)
     started = provenance.utc_now()
     figure_formats(plot)
-    sets = parse_sweep(settings, grid)
-    fixed = [s for s in settings if all(s in combo for combo in sets)]
-    cases, columns = [], []
-    for k, combo in enumerate(sets):
-        params = []
-        for text in [o for o in combo if o not in fixed]:
-            key, _, value = text.partition("=")
-            params.append((key.strip(), value.strip()))
-            if key.strip() not in columns:
-                columns.append(key.strip())
-        cases.append(PlannedCase(k, controller, tuple(params)))
+    sets, fixed, cases, columns = _sweep_plan(settings, grid, controller)
     study = Study(str(name_or_path), tuple(fixed), cases, tuple(columns), kind="sweep",
                   definition={"grid": bool(grid), "settings": list(settings)})
     outcome = run_study(study, out_dir=out_dir, fmus=ensure_fmus(fmu_dir), workers=workers, scheduler=scheduler,
                         resume=resume, want_results=True, plot=plot, command=command, progress=study_progress,
                         diverge_above=diverge_above)
-    runs, metrics, labels = StudyRuns(), {}, {}
-    runs.failures, runs.study = {}, outcome
+    labels, taken, collected = {}, set(), []
     for row in outcome.rows:
         k = int(row["run"])
         label = _sweep_label(sets[k], fixed) if k < len(sets) else f"run {k}"
-        if label in runs or label in runs.failures:
+        if label in taken:
             label = f"{label} (run {k})"
+        taken.add(label)
         labels[f"run{k}"] = label
-        key = (k, row["controller"])
-        result = outcome.results.get(key)
-        files = []
-        if result is not None:
-            files = _export(result, out_dir / f"run{k}", label, plot, outcome.scenarios.get(key),
-                            sets[k] if k < len(sets) else (), outcome.finished.get(key))
-        elif row["status"] == "ok" and (out_dir / f"run{k}" / "results.csv").is_file():
-            result = SimulationResult.read_csv(out_dir / f"run{k}" / "results.csv")  # resumed
-        if result is None:
-            runs.failures[label] = row["reason"] or row["status"]
-            metrics[label] = {"status": row["status"], "reason": row["reason"]}
-            continue
-        runs[label] = RunOutput(label, result, files)
-        metrics[label] = result.metrics()
+        collected.append((row, label, out_dir / f"run{k}", sets[k] if k < len(sets) else ()))
+    runs, metrics = _collect_runs(outcome, collected, plot)
     results = {label: run.result for label, run in runs.items()}
     figures = _overlays(results, out_dir, "sweep", "Parameter sweep", plot) if plot and results else []
     finished_metrics = {label: metrics[label] for label in runs}

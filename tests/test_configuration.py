@@ -148,9 +148,6 @@ LONG_FUNCTIONS = {
     "orchestration/runner.py run_streamed": "the interruptible, checkpointed loop of a streamed "
                                             "run (merged from main); splitting it needs its signal "
                                             "and checkpoint state as an object, left to its owner",
-    "orchestration/studies.py sweep": "the sweep's argument checks, plan and outputs in one "
-                                      "place (merged from the studies branch); to be split with "
-                                      "compare, which shares its shape",
 }
 """Functions over 80 lines, with why."""
 
