@@ -190,22 +190,15 @@ def run_streamed(spec: RunSpec, out_dir, *, progress=None, _checkpoint: dict | N
     else:
         clear_run_files(out_dir, keep=[scenario.source])
     label = _label(scenario, spec)
-    if _checkpoint is None:
-        history = {"command": list(sys.argv), "start_utc": started, "resumes": []}
-    else:  # the run as first started, and every resume
-        history = dict(_checkpoint.get("provenance") or {"command": None, "start_utc": None, "resumes": []})
-        history["resumes"] = [*history.get("resumes", []), {
-            "command": list(sys.argv), "utc": started, "from_time": _checkpoint["time"]}]
+    history = _history(_checkpoint, started)
     cosim = build_cosimulation(scenario, output_interval=spec.output_interval)
     resume_at = None if _checkpoint is None else (_checkpoint["writer"]["rows"],
                                                   _checkpoint["writer"]["offset"])
     writer = CsvStreamWriter(out_dir / "results.csv", cosim.record, resume=resume_at)
     cosim.stream_to(writer, CHUNK_ROWS)
     flag = cosim.stop_flag
-    status, message, error = "completed", "", None
     wall_before = 0.0 if _checkpoint is None else _checkpoint["wall_time_s"]
     tic = _time.perf_counter()
-    n = cosim.n_steps
     every_k = None
     if spec.checkpoint_every:
         every_k = max(1, int(round(spec.checkpoint_every / cosim.step)))
@@ -220,81 +213,21 @@ def run_streamed(spec: RunSpec, out_dir, *, progress=None, _checkpoint: dict | N
     if _state["signal"] is not None:
         flag[0] = True
     try:
-        try:
-            cosim.initialize()
-            if _checkpoint is not None:
-                try:
-                    _restore(cosim, writer, _checkpoint)
-                except (KeyError, TypeError, ValueError, IndexError) as exc:
-                    raise ScenarioError(str(out_dir / CHECKPOINT), "", f"damaged checkpoint, cannot resume "
-                                        f"({type(exc).__name__}: {exc})") from None
-            while cosim.k < n:
-                k_end = n if every_k is None else min(n, (cosim.k // every_k + 1) * every_k)
-                cosim.advance(k_end, progress=progress)
-                if flag[0]:
-                    status = "interrupted"
-                    if every_k is not None:
-                        checkpoint()
-                    cosim.finish(partial=True)
-                    break
-                if every_k is not None and cosim.k < n:
-                    checkpoint()
-            if status == "completed":
-                cosim.finish()
-            cosim.flush()
-            cosim.terminate()
-        except SimulationError as exc:
-            error = exc
-            try:
-                cosim.flush()
-            except DivergenceError as first:
-                if exc.time is None or first.time <= exc.time:
-                    error = first
-            status, message = _describe_failure(error, cosim, scenario, spec)
-        finally:
-            cosim.close()
+        status, message = _simulate(cosim, writer, spec, scenario, out_dir, _checkpoint, every_k,
+                                    checkpoint, progress)
         wall = wall_before + _time.perf_counter() - tic
         if progress is not None and status != "completed":
             sys.stderr.write("\n")
-        files = [writer.finalize()]
-        if status == "completed":
-            (out_dir / CHECKPOINT).unlink(missing_ok=True)
-        last_t = writer.metrics.last_time
-        metrics = {
-            "status": status,
-            "time": last_t,
-            **({"message": message} if message else {}),
-            **writer.metrics.metrics(),
-            "wall_time_s": wall,
-            "steps": cosim.k,
-            "rows": writer.rows,
-            "output_interval": spec.output_interval,
-            **{k: v for k, v in cosim.metadata.items() if k not in ("joints", "controller")},
-        }
-        files.append(atomic_write_text(out_dir / "metrics.json",
-                                       json.dumps(json_safe(metrics), indent=2) + "\n"))
-        files.append(provenance.write_scenario(scenario, out_dir))
-        files.append(provenance.write_run_json(out_dir, provenance.run_record(
-            scenario, overrides=spec.overrides, start_utc=history.get("start_utc"), end_utc=provenance.utc_now(),
-            wall_time_s=wall, command=history.get("command") or sys.argv,
-            extra={"label": label, "status": status, "output_interval": spec.output_interval,
-                   **({"resumes": history["resumes"]} if history.get("resumes") else {})})))
+        files, metrics = _record(cosim, writer, spec, scenario, out_dir, status, message, wall,
+                                 label, history)
         if status == "interrupted":
             sig = _state["signal"] or signal.SIGINT
-            message = (f"interrupted by {signal.Signals(sig).name} at t = {last_t:.9g} s; "
+            message = (f"interrupted by {signal.Signals(sig).name} at t = {writer.metrics.last_time:.9g} s; "
                        f"results up to there in {out_dir}"
                        + (f" (continue with: adcosim resume {out_dir})" if every_k else ""))
         if status == "completed" and formats:
             _state["flag"] = previous_flag  # from here a signal interrupts the drawing itself
-            try:
-                if flag[0]:
-                    raise KeyboardInterrupt
-                files += _plots(writer.path, out_dir, label, scenario, formats)
-            except KeyboardInterrupt:
-                status = "interrupted"
-                sig = _state["signal"] or signal.SIGINT
-                message = (f"interrupted by {signal.Signals(sig).name} while drawing the figures; the run completed, "
-                           f"its results are in {out_dir} (figures incomplete)")
+            status, message = _draw(writer, out_dir, label, scenario, formats, flag, files, status, message)
     except BaseException:
         if _checkpoint is None:
             writer.discard()
@@ -304,6 +237,101 @@ def run_streamed(spec: RunSpec, out_dir, *, progress=None, _checkpoint: dict | N
     finally:
         _state["flag"] = previous_flag
     return RunOutcome(status, label, metrics, files, message, wall)
+
+
+def _history(checkpoint: dict | None, started: str) -> dict:
+    """The run's command and start, with every resume (from the checkpoint, if resuming)."""
+    if checkpoint is None:
+        return {"command": list(sys.argv), "start_utc": started, "resumes": []}
+    history = dict(checkpoint.get("provenance") or {"command": None, "start_utc": None, "resumes": []})
+    history["resumes"] = [*history.get("resumes", []), {
+        "command": list(sys.argv), "utc": started, "from_time": checkpoint["time"]}]
+    return history
+
+
+def _simulate(cosim, writer, spec, scenario, out_dir, checkpoint_data, every_k, checkpoint,
+              progress) -> tuple[str, str]:
+    """Initialize (and restore a checkpoint), step to the end or to an interrupt, checkpointing
+    every ``every_k`` steps; ``(status, message)``, the FMUs closed in any case."""
+    flag, n = cosim.stop_flag, cosim.n_steps
+    status, message = "completed", ""
+    try:
+        cosim.initialize()
+        if checkpoint_data is not None:
+            try:
+                _restore(cosim, writer, checkpoint_data)
+            except (KeyError, TypeError, ValueError, IndexError) as exc:
+                raise ScenarioError(str(out_dir / CHECKPOINT), "", f"damaged checkpoint, cannot resume "
+                                    f"({type(exc).__name__}: {exc})") from None
+        while cosim.k < n:
+            k_end = n if every_k is None else min(n, (cosim.k // every_k + 1) * every_k)
+            cosim.advance(k_end, progress=progress)
+            if flag[0]:
+                status = "interrupted"
+                if every_k is not None:
+                    checkpoint()
+                cosim.finish(partial=True)
+                break
+            if every_k is not None and cosim.k < n:
+                checkpoint()
+        if status == "completed":
+            cosim.finish()
+        cosim.flush()
+        cosim.terminate()
+    except SimulationError as exc:
+        error = exc
+        try:
+            cosim.flush()
+        except DivergenceError as first:
+            if exc.time is None or first.time <= exc.time:
+                error = first
+        status, message = _describe_failure(error, cosim, scenario, spec)
+    finally:
+        cosim.close()
+    return status, message
+
+
+def _record(cosim, writer, spec, scenario, out_dir, status, message, wall, label, history):
+    """Finish ``results.csv`` and write ``metrics.json``, the scenario and ``run.json``;
+    ``(files, metrics)``."""
+    files = [writer.finalize()]
+    if status == "completed":
+        (out_dir / CHECKPOINT).unlink(missing_ok=True)
+    metrics = {
+        "status": status,
+        "time": writer.metrics.last_time,
+        **({"message": message} if message else {}),
+        **writer.metrics.metrics(),
+        "wall_time_s": wall,
+        "steps": cosim.k,
+        "rows": writer.rows,
+        "output_interval": spec.output_interval,
+        **{k: v for k, v in cosim.metadata.items() if k not in ("joints", "controller")},
+    }
+    files.append(atomic_write_text(out_dir / "metrics.json",
+                                   json.dumps(json_safe(metrics), indent=2) + "\n"))
+    files.append(provenance.write_scenario(scenario, out_dir))
+    files.append(provenance.write_run_json(out_dir, provenance.run_record(
+        scenario, overrides=spec.overrides, start_utc=history.get("start_utc"), end_utc=provenance.utc_now(),
+        wall_time_s=wall, command=history.get("command") or sys.argv,
+        extra={"label": label, "status": status, "output_interval": spec.output_interval,
+               **({"resumes": history["resumes"]} if history.get("resumes") else {})})))
+    return files, metrics
+
+
+def _draw(writer, out_dir, label, scenario, formats, flag, files, status, message) -> tuple[str, str]:
+    """Draw the figures of a completed run (appended to ``files``); a signal meanwhile makes it
+    ``interrupted``, the results kept."""
+    try:
+        if flag[0]:
+            raise KeyboardInterrupt
+        files += _plots(writer.path, out_dir, label, scenario, formats)
+    except KeyboardInterrupt:
+        status = "interrupted"
+        sig = _state["signal"] or signal.SIGINT
+        message = (f"interrupted by {signal.Signals(sig).name} while drawing the figures; the run completed, "
+                   f"its results are in {out_dir} (figures incomplete)")
+    return status, message
 
 
 def _plots(csv_path: Path, out_dir: Path, label: str, scenario, formats, max_rows: int = 50001) -> list:

@@ -145,9 +145,6 @@ def test_every_function_local_import_of_a_project_module_has_a_reason():
 
 
 LONG_FUNCTIONS = {
-    "orchestration/runner.py run_streamed": "the interruptible, checkpointed loop of a streamed "
-                                            "run (merged from main); splitting it needs its signal "
-                                            "and checkpoint state as an object, left to its owner",
 }
 """Functions over 80 lines, with why."""
 
