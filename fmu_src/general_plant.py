@@ -24,11 +24,11 @@ With :func:`manipulator_as_general` this is the ``Manipulator`` ("physical" form
 import math
 from dataclasses import dataclass
 
-from .delay import DelayHistory
 from .errors import NonFiniteStateError, ParameterError, finite_real, require, require_finite
 from .expressions import Expression, ExpressionError
 from .general import MAX_CHANNELS, MAX_ORDER, reference_name, state_name, state_names
-from .integrate import rk4_step, substeps
+from .integrate import rk4_step
+from .stepping import SteppedPlant
 
 DELAY_SOURCES = ("internal", "external")
 
@@ -125,7 +125,7 @@ def _compile(name, text, variables):
         raise ParameterError(name, text, f"an expression of {', '.join(variables)}: {exc}") from None
 
 
-class GeneralPlant:
+class GeneralPlant(SteppedPlant):
     """The plant of :class:`GeneralPlantParams` as a stepping model with serializable state.
 
     Parameters
@@ -154,11 +154,17 @@ class GeneralPlant:
         self._tau_max = [float(d[f"tau{k}_max"]) for k in range(1, n + 1)]
         self._window = max(self._tau_max)
         self._external = d["delay_source"] == "external"
+        self._max_step = float(d["max_step"])
         used = set()
         for f in c["F"]:
             used |= f.used
         names = delayed_names(m, n)
         self._delayed_used = tuple(j for j, name in enumerate(names) if name in used)
+        self._accel = self._accelerations()
+        blocks = {}
+        for j in self._delayed_used:
+            blocks.setdefault(j // m, []).append(j)
+        self._delay_plan = tuple((k, self._tau[k], self._tau_max[k], tuple(js)) for k, js in sorted(blocks.items()))
         self.reset(t0)
         self._check_initial(d)
 
@@ -190,34 +196,6 @@ class GeneralPlant:
                 except (ArithmeticError, ValueError) as exc:
                     raise ParameterError(f"{group}{i}", d[f"{group}{i}"], f"defined at the initial state ({exc})") from None
                 require(math.isfinite(value), f"{group}{i}", d[f"{group}{i}"], "finite at the initial state")
-
-    def reset(self, t0=0.0):
-        self.t0 = float(t0)
-        self.state = self.params.initial_state
-        self.steps = 0
-        self.h = None
-        self.history = None
-
-    @property
-    def time(self):
-        return self.t0 if self.h is None else self.t0 + self.steps * self.h
-
-    @property
-    def outputs(self):
-        return self.state
-
-    def _substeps_for(self, step):
-        if self.h is None:
-            n = substeps(step, float(self.params.flat()["max_step"]))
-            self.h = step / n
-            if not self._external:
-                self.history = DelayHistory(self.state, self.t0, self.h, self._window)
-            return n
-        n = round(step / self.h)
-        if n < 1 or abs(n * self.h - step) > 1e-9 * step:
-            raise ValueError(f"communication step {step!r} s is not a multiple of the internal step {self.h!r} s"
-                             " fixed at the first step")
-        return n
 
     def _accelerations(self):
         """``accel(t, x, delayed, u) -> ẋ_n`` with the expressions bound."""
@@ -258,7 +236,7 @@ class GeneralPlant:
         for i, value in enumerate(u, start=1):
             if not math.isfinite(value):
                 raise NonFiniteStateError(self.time, f"u{i}", value, "input")
-        accel = self._accelerations()
+        accel = self._accel
         if self.history is None:
             if delayed is None:
                 raise ValueError("delay_source = 'external' needs the delayed states as inputs")
@@ -270,11 +248,7 @@ class GeneralPlant:
                 return list(x[m:]) + list(accel(values, held, u))
         else:
             locate = self.history.locate
-            taus, highs = self._tau, self._tau_max
-            blocks = {}
-            for j in self._delayed_used:
-                blocks.setdefault(j // m, []).append(j)
-            plan = tuple((k, taus[k], highs[k], tuple(js)) for k, js in sorted(blocks.items()))
+            plan = self._delay_plan
             zero = [0.0] * mn
 
             def rhs(t, x):
@@ -307,16 +281,6 @@ class GeneralPlant:
                 push(tuple(x))
         self.state = tuple(x)
         self.steps = k0 + count
-
-    def get_state(self):
-        return {"t0": self.t0, "steps": self.steps, "h": self.h, "state": list(self.state),
-                "history": None if self.history is None else self.history.get_state()}
-
-    def set_state(self, snapshot):
-        self.t0, self.steps, self.h = snapshot["t0"], snapshot["steps"], snapshot["h"]
-        self.state = tuple(snapshot["state"])
-        hist = snapshot["history"]
-        self.history = None if hist is None else DelayHistory.from_state(hist)
 
 
 def _cholesky(a):

@@ -19,9 +19,10 @@ interpolation (constant initial function before the start time).
 import math
 from dataclasses import dataclass
 
-from .delay import PAPER_TAU1, PAPER_TAU2, DelayHistory, DelayProfile
+from .delay import PAPER_TAU1, PAPER_TAU2, DelayProfile
 from .errors import NonFiniteStateError, merge_flat, require, require_finite, require_positive
-from .integrate import rk4_step, substeps
+from .integrate import rk4_step
+from .stepping import SteppedPlant
 
 DYNAMICS_FORMS = ("paper", "physical")
 DELAY_SOURCES = ("internal", "external")
@@ -174,7 +175,7 @@ def make_rhs(p):
     return accel
 
 
-class ManipulatorPlant:
+class ManipulatorPlant(SteppedPlant):
     """The delayed manipulator as a stepping model with explicit, serializable state.
 
     Parameters
@@ -193,44 +194,9 @@ class ManipulatorPlant:
         self._tau1 = params.tau1
         self._tau2 = params.tau2
         self._window = max(params.tau1.max_delay, params.tau2.max_delay)
+        self._max_step = params.max_step
+        self._external = params.delay_source == "external"
         self.reset(t0)
-
-    def reset(self, t0=0.0):
-        """Back to the initial state at time ``t0`` (s); the history is emptied."""
-        self.t0 = float(t0)
-        self.state = self.params.initial_state
-        self.steps = 0
-        self.h = None
-        self.history = None
-
-    @property
-    def time(self):
-        """Current time ``t0 + steps·h`` in s, from the internal step counter."""
-        return self.t0 if self.h is None else self.t0 + self.steps * self.h
-
-    @property
-    def outputs(self):
-        """``(q1, q2, qd1, qd2)``: rad, rad, rad/s, rad/s."""
-        return self.state
-
-    def _fix_grid(self, step):
-        """Choose the internal step from the first communication step."""
-        n = substeps(step, self.params.max_step)
-        self.h = step / n
-        if self.params.delay_source == "internal":
-            self.history = DelayHistory(self.state, self.t0, self.h, self._window)
-        return n
-
-    def _substeps_for(self, step):
-        if self.h is None:
-            return self._fix_grid(step)
-        n = round(step / self.h)
-        if n < 1 or abs(n * self.h - step) > 1e-9 * step:
-            raise ValueError(
-                f"communication step {step!r} s is not a multiple of the internal step {self.h!r} s"
-                " fixed at the first step"
-            )
-        return n
 
     def do_step(self, step, u, delayed=None):
         """Integrate over one communication step with the input held.
@@ -302,22 +268,6 @@ class ManipulatorPlant:
                 push(x)
         self.state = tuple(x)
         self.steps = k0 + n
-
-    def get_state(self):
-        """JSON-able snapshot of the full state (time grid, state, history)."""
-        return {
-            "t0": self.t0, "steps": self.steps, "h": self.h, "state": list(self.state),
-            "history": None if self.history is None else self.history.get_state(),
-        }
-
-    def set_state(self, snapshot):
-        """Restore a snapshot taken by :meth:`get_state`."""
-        self.t0 = snapshot["t0"]
-        self.steps = snapshot["steps"]
-        self.h = snapshot["h"]
-        self.state = tuple(snapshot["state"])
-        hist = snapshot["history"]
-        self.history = None if hist is None else DelayHistory.from_state(hist)
 
 
 def _check_finite(x, t):
