@@ -18,10 +18,11 @@ from fmu_src.general_plant import (
     initial_name,
 )
 
+from .plant import PlantSlave
 from .slave import AdcosimSlave
 
 
-class ShapedPlant(AdcosimSlave):
+class ShapedPlant(PlantSlave):
     """A delayed plant of the class, ``B(x)·y^(n) = F(x(t − τ)) + D(x, t) + u``, M channels, order N."""
 
     description = ("Uncertain MIMO plant of order n with time-varying state delays, "
@@ -73,23 +74,8 @@ class ShapedPlant(AdcosimSlave):
         self._delayed = self.block(delayed_names(m, n))
         self.plant = None
 
-    def _build(self, p):
-        params = GeneralPlantParams.from_flat(self.M, self.N, p)
-        self.plant = GeneralPlant(params, t0=self.time)
-        self._external = p["delay_source"] == "external"
-
-    def _outputs(self, t):
-        return self.plant.outputs
-
-    def _step(self, t, h):
-        store = self._store
-        self.plant.do_step(h, store[self._u], store[self._delayed] if self._external else None)
-
-    def _core_state(self):
-        return self.plant.get_state()
-
-    def _set_core_state(self, state):
-        self.plant.set_state(state)
+    def _make_plant(self, p):
+        return GeneralPlant(GeneralPlantParams.from_flat(self.M, self.N, p), t0=self.time)
 
 
 class ShapedReferenceSlave(AdcosimSlave):

@@ -6,7 +6,7 @@ Outputs ``q1 q2 qd1 qd2``, with no direct feed-through. The numerics are
 :class:`fmu_src.plant.ManipulatorPlant`; this slave only registers variables and delegates.
 """
 
-from fmu_shell import AdcosimSlave
+from fmu_shell.plant import PlantSlave
 from fmu_src.plant import ManipulatorParams, ManipulatorPlant
 
 _TAU = {
@@ -15,7 +15,7 @@ _TAU = {
 }
 
 
-class Manipulator(AdcosimSlave):
+class Manipulator(PlantSlave):
     """Delayed 2-DOF manipulator; RK4 with internal step H/ceil(H/max_step)."""
 
     description = ("2-DOF manipulator with time-varying state delay (Li, Chen, Fu, Sun), "
@@ -60,20 +60,5 @@ class Manipulator(AdcosimSlave):
         self._delayed = self.block(("q1_del", "q2_del", "qd1_del", "qd2_del"))
         self.plant = None
 
-    def _build(self, p):
-        params = ManipulatorParams.from_flat(p)
-        self.plant = ManipulatorPlant(params, t0=self.time)
-        self._external = params.delay_source == "external"
-
-    def _outputs(self, t):
-        return self.plant.outputs
-
-    def _step(self, t, h):
-        store = self._store
-        self.plant.do_step(h, store[self._u], store[self._delayed] if self._external else None)
-
-    def _core_state(self):
-        return self.plant.get_state()
-
-    def _set_core_state(self, state):
-        self.plant.set_state(state)
+    def _make_plant(self, p):
+        return ManipulatorPlant(ManipulatorParams.from_flat(p), t0=self.time)
