@@ -35,12 +35,20 @@ What the shell does, and the pythonfmu 0.7 behaviour it is built around:
   ``do_step`` into ``fmi2Discard``. Messages queued with :meth:`log` reach the FMI logger
   callback only if the instance was created with ``loggingOn``. On an exception the runtime
   also releases its references to the instance, its class and its log queue, and releases
-  them again in ``fmi2FreeInstance``; :func:`_keep_alive_through_runtime_cleanup` takes one
-  extra reference to each before raising, so the instance survives and is freed once.
+  them again in ``fmi2FreeInstance``; the methods it calls are wrapped by
+  :func:`_runtime_entry`, which takes one extra reference to each before the exception
+  leaves, so the instance survives and is freed once.
+- adcosim's loader (``orchestration/native/loader.c``) serves the hot calls itself: it takes
+  each new instance from ``_adcosim_loader.constructed`` (where ``__init__`` leaves it) and
+  calls :meth:`AdcosimSlave._get_real`, :meth:`AdcosimSlave._set_real` and
+  :meth:`AdcosimSlave._do_step` directly, with the runtime's statuses and logging rule.
 """
 
 import ctypes
+import functools
 import json
+import sys
+import threading
 from xml.etree.ElementTree import SubElement
 
 from pythonfmu import Fmi2Causality, Fmi2Slave, Fmi2Variability, Integer, Real, String
@@ -69,6 +77,26 @@ def _keep_alive_through_runtime_cleanup(slave):
     incref.restype = None
     for obj in (slave, type(slave), slave.log_queue):
         incref(obj)
+
+
+def _runtime_entry(method):
+    """Mark ``method`` as called by pythonfmu's runtime: on an exception, keep the instance.
+
+    Only the runtime drops references when a call raises (see
+    :func:`_keep_alive_through_runtime_cleanup`); adcosim's loader, which calls
+    :meth:`AdcosimSlave._get_real`, :meth:`AdcosimSlave._set_real` and
+    :meth:`AdcosimSlave._do_step` itself, drops none, so those are not wrapped.
+    """
+
+    @functools.wraps(method)
+    def entry(self, *args, **kwargs):
+        try:
+            return method(self, *args, **kwargs)
+        except BaseException:
+            _keep_alive_through_runtime_cleanup(self)
+            raise
+
+    return entry
 
 
 def _copy_json(value):
@@ -116,6 +144,9 @@ class AdcosimSlave(Fmi2Slave):
         self._t_base = 0.0
         self._h = None
         self._n = 0
+        loader = sys.modules.get("_adcosim_loader")
+        if loader is not None:  # adcosim's loader takes it and calls the hot methods itself
+            loader.constructed[threading.get_ident()] = self
 
     # -- registration -----------------------------------------------------------------------
 
@@ -240,12 +271,14 @@ class AdcosimSlave(Fmi2Slave):
 
     # -- FMI life cycle ------------------------------------------------------------------------
 
+    @_runtime_entry
     def setup_experiment(self, start_time, stop_time=None, tolerance=None):
         self._t_base = float(start_time)
         self._h = None
         self._n = 0
         self._dirty = True
 
+    @_runtime_entry
     def exit_initialization_mode(self):
         self._ensure_built()
         self._set_initialized(True)
@@ -272,21 +305,18 @@ class AdcosimSlave(Fmi2Slave):
             self._build(params)
         except ParameterError as exc:
             self.log(f"{self.modelName} '{self.instance_name}': {exc}", Fmi2Status.error)
-            _keep_alive_through_runtime_cleanup(self)
             raise
         except Exception as exc:
             self.log(f"{self.modelName} '{self.instance_name}': cannot build the model: {exc!r}",
                      Fmi2Status.error)
-            _keep_alive_through_runtime_cleanup(self)
             raise
         self._built_parameters = params
         self._dirty = True
 
-    def do_step(self, current_time, step_size):
+    def _do_step(self, current_time, step_size):
         if not self._initialized:
             self.log(f"do_step at t={current_time!r} before a successful exit_initialization_mode",
                      Fmi2Status.error)
-            _keep_alive_through_runtime_cleanup(self)
             raise RuntimeError(f"{self.modelName}: do_step before initialization")
         t = self.time
         if step_size != self._h or abs(current_time - t) > 0.5 * step_size:
@@ -302,7 +332,6 @@ class AdcosimSlave(Fmi2Slave):
             return False
         except Exception as exc:
             self.log(f"t={t!r}: step failed: {exc!r}", Fmi2Status.error)
-            _keep_alive_through_runtime_cleanup(self)
             raise
         self._n += 1
         self._dirty = True
@@ -317,7 +346,6 @@ class AdcosimSlave(Fmi2Slave):
             values = self._outputs(self.time)
         except Exception as exc:
             self.log(f"t={self.time!r}: cannot evaluate the outputs: {exc!r}", Fmi2Status.error)
-            _keep_alive_through_runtime_cleanup(self)
             raise
         store = self._store
         for vr, value in zip(self._output_vr_list, values):
@@ -329,10 +357,9 @@ class AdcosimSlave(Fmi2Slave):
         names = [self.vars[vr].name if vr in self.vars else f"#{vr}" for vr in bad]
         phase = "after initialization" if self._initialized else "now"
         self.log(f"cannot {what} {names} {phase}", Fmi2Status.error)
-        _keep_alive_through_runtime_cleanup(self)
         raise TypeError(f"{self.modelName}: cannot {what} value references {bad} ({names})")
 
-    def get_real(self, vrs):
+    def _get_real(self, vrs):
         if self._dirty and not self._output_vrs.isdisjoint(vrs):
             self._refresh_outputs()
         if not self._real_vrs.issuperset(vrs):
@@ -340,7 +367,7 @@ class AdcosimSlave(Fmi2Slave):
         store = self._store
         return [store[vr] for vr in vrs]
 
-    def set_real(self, vrs, values):
+    def _set_real(self, vrs, values):
         if not self._writable_real.issuperset(vrs):
             self._refuse(vrs, self._writable_real, "set as Real")
         store = self._store
@@ -348,12 +375,18 @@ class AdcosimSlave(Fmi2Slave):
             store[vr] = value
         self._dirty = True
 
+    do_step = _runtime_entry(_do_step)
+    get_real = _runtime_entry(_get_real)
+    set_real = _runtime_entry(_set_real)
+
+    @_runtime_entry
     def get_integer(self, vrs):
         if not self._integer_vrs.issuperset(vrs):
             self._refuse(vrs, self._integer_vrs, "get as Integer")
         store = self._store
         return [store[vr] for vr in vrs]
 
+    @_runtime_entry
     def set_integer(self, vrs, values):
         if not self._writable_integer.issuperset(vrs):
             self._refuse(vrs, self._writable_integer, "set as Integer")
@@ -362,12 +395,14 @@ class AdcosimSlave(Fmi2Slave):
             store[vr] = int(value)
         self._dirty = True
 
+    @_runtime_entry
     def get_string(self, vrs):
         if not self._string_vrs.issuperset(vrs):
             self._refuse(vrs, self._string_vrs, "get as String")
         store = self._store
         return [store[vr] for vr in vrs]
 
+    @_runtime_entry
     def set_string(self, vrs, values):
         if not self._writable_string.issuperset(vrs):
             self._refuse(vrs, self._writable_string, "set as String")
@@ -376,14 +411,17 @@ class AdcosimSlave(Fmi2Slave):
             store[vr] = str(value)
         self._dirty = True
 
+    @_runtime_entry
     def get_boolean(self, vrs):
         self._refuse(vrs, frozenset(), "get as Boolean")
 
+    @_runtime_entry
     def set_boolean(self, vrs, values):
         self._refuse(vrs, frozenset(), "set as Boolean")
 
     # -- FMU state ---------------------------------------------------------------------------
 
+    @_runtime_entry
     def _get_fmu_state(self):
         return {
             "format": STATE_FORMAT,
@@ -397,15 +435,14 @@ class AdcosimSlave(Fmi2Slave):
             "core": _copy_json(self._core_state()) if self._built_parameters is not None else None,
         }
 
+    @_runtime_entry
     def _set_fmu_state(self, state):
         if not isinstance(state, dict) or state.get("format") != STATE_FORMAT or state.get("model") != self.modelName:
             got = state.get("model") if isinstance(state, dict) else type(state).__name__
             self.log(f"not an FMU state of {self.modelName}: {got!r}", Fmi2Status.error)
-            _keep_alive_through_runtime_cleanup(self)
             raise ValueError(f"not an FMU state of {self.modelName}: {got!r}")
         values = state["values"]
         if len(values) != len(self._store):
-            _keep_alive_through_runtime_cleanup(self)
             raise ValueError(f"FMU state holds {len(values)} values, {self.modelName} has {len(self._store)}")
         self._store[:] = values
         self._t_base, self._h, self._n = state["t_base"], state["h"], state["n"]
@@ -418,7 +455,6 @@ class AdcosimSlave(Fmi2Slave):
                 self._set_core_state(_copy_json(state["core"]))
             except Exception as exc:
                 self.log(f"cannot restore the core state: {exc!r}", Fmi2Status.error)
-                _keep_alive_through_runtime_cleanup(self)
                 raise
         self._set_initialized(state["initialized"])
         self._dirty = True

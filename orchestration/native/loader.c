@@ -22,6 +22,10 @@
  *   fmi2Error. finalizePythonInterpreter is forwarded too (orchestration/fmi.py calls it).
  * - When Python cannot be found or started, fmi2Instantiate reports why through the host's
  *   logger callback (whatever loggingOn says), naming the variable to set, and returns NULL.
+ * - The hot calls (fmi2GetReal, fmi2SetReal, fmi2DoStep) of an adcosim slave skip the
+ *   runtime: the loader calls the slave's _get_real/_set_real/_do_step itself (one vectorcall,
+ *   value-reference tuples cached per instance, no format strings, the log queue looked at
+ *   by its length). Everything else goes to the runtime. See "The fast path" below.
  */
 #define _GNU_SOURCE
 #include <dlfcn.h>
@@ -72,6 +76,39 @@ static int (*py_GILStateEnsure)(void);
 static void (*py_SetPythonHome)(const wchar_t *);
 static wchar_t *(*py_DecodeLocale)(const char *, size_t *);
 
+typedef struct _object PyObject;
+typedef long py_ssize;
+static void (*py_GILStateRelease)(int);
+static PyObject *(*py_CallOneArg)(PyObject *, PyObject *);
+static PyObject *(*py_Vectorcall)(PyObject *, PyObject *const *, size_t, PyObject *);
+static void (*py_DecRef)(PyObject *);
+static void (*py_IncRef)(PyObject *);
+static PyObject *(*py_TupleNew)(py_ssize);
+static int (*py_TupleSetItem)(PyObject *, py_ssize, PyObject *);
+static PyObject *(*py_ListNew)(py_ssize);
+static int (*py_ListSetItem)(PyObject *, py_ssize, PyObject *);
+static PyObject *(*py_ListGetItem)(PyObject *, py_ssize);
+static py_ssize (*py_ListSize)(PyObject *);
+static int (*py_ListSetSlice)(PyObject *, py_ssize, py_ssize, PyObject *);
+static PyObject *(*py_FloatFromDouble)(double);
+static double (*py_FloatAsDouble)(PyObject *);
+static PyObject *(*py_LongFromUnsignedLong)(unsigned long);
+static long (*py_LongAsLong)(PyObject *);
+static int (*py_IsTrue)(PyObject *);
+static PyObject *(*py_GetAttrString)(PyObject *, const char *);
+static int (*py_SetAttrString)(PyObject *, const char *, PyObject *);
+static PyObject *(*py_ImportAddModule)(const char *);
+static PyObject *(*py_DictNew)(void);
+static PyObject *(*py_DictGetItemWithError)(PyObject *, PyObject *);
+static int (*py_DictDelItem)(PyObject *, PyObject *);
+static unsigned long (*py_ThreadIdent)(void);
+static PyObject *(*py_ErrOccurred)(void);
+static void (*py_ErrFetch)(PyObject **, PyObject **, PyObject **);
+static void (*py_ErrClear)(void);
+static PyObject *(*py_ObjectRepr)(PyObject *);
+static const char *(*py_UnicodeAsUTF8)(PyObject *);
+static PyObject *py_None;
+
 static pthread_mutex_t start_lock = PTHREAD_MUTEX_INITIALIZER;
 static void *runtime;          /* dlopen handle of <id>.pythonfmu.so */
 static int python_ready;       /* an interpreter runs and the Python symbols are resolved */
@@ -109,6 +146,31 @@ static int is_directory(const char *path)
 {
     struct stat st;
     return stat(path, &st) == 0 && S_ISDIR(st.st_mode);
+}
+
+/* The Python functions the fast path calls; fast_ready stays 0 if one is missing (then every
+ * call goes to the runtime, as without this loader). */
+static int fast_ready;
+
+static void resolve_fast_path(void *lib)
+{
+#define PY(var, name) var = (__typeof__(var))python_symbol(lib, name); ok = ok && var != NULL;
+    int ok = 1;
+    PY(py_GILStateRelease, "PyGILState_Release") PY(py_CallOneArg, "PyObject_CallOneArg")
+    PY(py_Vectorcall, "PyObject_Vectorcall") PY(py_DecRef, "Py_DecRef") PY(py_IncRef, "Py_IncRef")
+    PY(py_TupleNew, "PyTuple_New") PY(py_TupleSetItem, "PyTuple_SetItem") PY(py_ListNew, "PyList_New")
+    PY(py_ListSetItem, "PyList_SetItem") PY(py_ListGetItem, "PyList_GetItem") PY(py_ListSize, "PyList_Size")
+    PY(py_ListSetSlice, "PyList_SetSlice") PY(py_FloatFromDouble, "PyFloat_FromDouble")
+    PY(py_FloatAsDouble, "PyFloat_AsDouble") PY(py_LongFromUnsignedLong, "PyLong_FromUnsignedLong")
+    PY(py_LongAsLong, "PyLong_AsLong") PY(py_IsTrue, "PyObject_IsTrue")
+    PY(py_GetAttrString, "PyObject_GetAttrString") PY(py_SetAttrString, "PyObject_SetAttrString")
+    PY(py_ImportAddModule, "PyImport_AddModule") PY(py_DictNew, "PyDict_New")
+    PY(py_DictGetItemWithError, "PyDict_GetItemWithError") PY(py_DictDelItem, "PyDict_DelItem")
+    PY(py_ThreadIdent, "PyThread_get_thread_ident") PY(py_ErrOccurred, "PyErr_Occurred")
+    PY(py_ErrFetch, "PyErr_Fetch") PY(py_ErrClear, "PyErr_Clear") PY(py_ObjectRepr, "PyObject_Repr")
+    PY(py_UnicodeAsUTF8, "PyUnicode_AsUTF8") PY(py_None, "_Py_NoneStruct")
+#undef PY
+    fast_ready = ok && getenv("ADCOSIM_NO_FAST_PATH") == NULL;
 }
 
 /* Start Python if the process has none; 0 on success, else a message in err. */
@@ -172,6 +234,7 @@ static int start_python(char *err, size_t n)
         py_EvalSaveThread(); /* keep this thread's state, release the GIL */
         thread_ready = 1;
     }
+    resolve_fast_path(lib);
     python_ready = 1;
     return 0;
 }
@@ -218,9 +281,241 @@ static int load_runtime(char *err, size_t n)
     return 0;
 }
 
+/* ---- the fast path ------------------------------------------------------------------------
+ *
+ * The component handed to the host is an Instance wrapping the runtime's. For an adcosim
+ * slave (fmu_shell.slave.AdcosimSlave) it also holds the Python slave itself: its __init__
+ * leaves itself in the dict `constructed` of the module `_adcosim_loader` (which the loader
+ * creates), under the id of the thread constructing it, and the loader takes it from there
+ * right after the runtime's fmi2Instantiate (and fmi2Reset, which constructs a new one) in
+ * the same thread. fmi2GetReal/SetReal/DoStep then call the slave's _get_real, _set_real and
+ * _do_step directly, with what pythonfmu's runtime does around them: a Python exception
+ * becomes fmi2Fatal with the runtime's message, a false do_step fmi2Discard (and the
+ * fmi2LastSuccessfulTime / fmi2Terminated status answers), and the slave's log queue goes to
+ * the host's logger under the same loggingOn / categories rule, after each call. A slave that
+ * is not an adcosim slave (nothing left in `constructed`) is served by the runtime alone. */
+
+#define VR_SLOTS 4 /* value-reference groups cached per instance: a master reads/writes a few */
+
+typedef struct {
+    size_t n;
+    fmi2ValueReference *vr;
+    PyObject *tuple;
+} VrSlot;
+
+typedef struct {
+    fmi2Component inner; /* the runtime's instance */
+    PyObject *slave, *get_real, *set_real, *do_step, *queue; /* NULL: no fast path */
+    fmi2CallbackFunctions callbacks;
+    char *name;
+    int logging;
+    size_t n_categories;
+    char **categories;
+    double last_successful_time;
+    int terminated;
+    VrSlot slots[VR_SLOTS];
+    int next_slot;
+} Instance;
+
+static PyObject *constructed; /* _adcosim_loader.constructed: thread id -> slave being built */
+
+#define INNER(c) (((Instance *)(c))->inner)
+
+static void clear_python(Instance *in)
+{
+    PyObject **refs[] = {&in->slave, &in->get_real, &in->set_real, &in->do_step, &in->queue};
+    for (size_t i = 0; i < sizeof refs / sizeof *refs; i++)
+        if (*refs[i] != NULL) { py_DecRef(*refs[i]); *refs[i] = NULL; }
+    for (int i = 0; i < VR_SLOTS; i++) {
+        if (in->slots[i].tuple != NULL) py_DecRef(in->slots[i].tuple);
+        free(in->slots[i].vr);
+        in->slots[i] = (VrSlot){0, NULL, NULL};
+    }
+}
+
+/* The key of this thread in `constructed` (a new reference), creating the dict once. GIL held. */
+static PyObject *construction_key(void)
+{
+    if (constructed == NULL) {
+        PyObject *module = py_ImportAddModule("_adcosim_loader"); /* borrowed; shared by all loaders */
+        if (module == NULL) return NULL;
+        constructed = py_GetAttrString(module, "constructed");
+        if (constructed == NULL) {
+            py_ErrClear();
+            constructed = py_DictNew();
+            if (constructed == NULL || py_SetAttrString(module, "constructed", constructed) != 0) {
+                py_ErrClear();
+                return NULL;
+            }
+        }
+    }
+    return py_LongFromUnsignedLong(py_ThreadIdent());
+}
+
+/* Forget what a slave of this thread left (before the runtime constructs one). GIL held. */
+static void forget_constructed(void)
+{
+    PyObject *key = construction_key();
+    if (key == NULL) { py_ErrClear(); return; }
+    if (py_DictGetItemWithError(constructed, key) != NULL) py_DictDelItem(constructed, key);
+    py_ErrClear();
+    py_DecRef(key);
+}
+
+/* Take the slave this thread's runtime call just constructed, and its methods. GIL held. */
+static void adopt_constructed(Instance *in)
+{
+    clear_python(in);
+    PyObject *key = construction_key();
+    if (key == NULL) { py_ErrClear(); return; }
+    PyObject *slave = py_DictGetItemWithError(constructed, key); /* borrowed */
+    if (slave != NULL) {
+        py_IncRef(slave);
+        in->slave = slave;
+        in->get_real = py_GetAttrString(slave, "_get_real");
+        in->set_real = py_GetAttrString(slave, "_set_real");
+        in->do_step = py_GetAttrString(slave, "_do_step");
+        in->queue = py_GetAttrString(slave, "log_queue");
+        py_DictDelItem(constructed, key);
+    }
+    py_ErrClear();
+    py_DecRef(key);
+    if (!in->get_real || !in->set_real || !in->do_step || !in->queue) clear_python(in);
+}
+
+static int category_enabled(const Instance *in, const char *category)
+{
+    if (!in->logging) return 0;
+    if (in->n_categories == 0) return 1;
+    for (size_t i = 0; i < in->n_categories; i++)
+        if (strcmp(in->categories[i], category ? category : "") == 0) return 1;
+    return 0;
+}
+
+/* The message goes as the format string with every % doubled, not as "%s" and an argument:
+ * loggers written with ctypes (Python hosts) get the format only and print it as is. */
+static void host_log(const Instance *in, fmi2Status status, const char *category, const char *message)
+{
+    if (in->callbacks.logger == NULL || !category_enabled(in, category)) return;
+    if (strchr(message, '%') == NULL) {
+        in->callbacks.logger(in->callbacks.componentEnvironment, in->name, status, category, message);
+        return;
+    }
+    size_t n = strlen(message);
+    char *escaped = malloc(2 * n + 1);
+    if (escaped == NULL) return;
+    char *out = escaped;
+    for (const char *p = message; *p; p++) {
+        if (*p == '%') *out++ = '%';
+        *out++ = *p;
+    }
+    *out = '\0';
+    in->callbacks.logger(in->callbacks.componentEnvironment, in->name, status, category, escaped);
+    free(escaped);
+}
+
+/* Send the slave's queued messages to the host and empty the queue. GIL held. */
+static void drain_log(Instance *in)
+{
+    py_ssize n = py_ListSize(in->queue);
+    if (n <= 0) {
+        if (n < 0) py_ErrClear();
+        return;
+    }
+    for (py_ssize i = 0; i < n; i++) {
+        PyObject *message = py_ListGetItem(in->queue, i); /* borrowed */
+        PyObject *text = message ? py_GetAttrString(message, "msg") : NULL;
+        PyObject *category = message ? py_GetAttrString(message, "category") : NULL;
+        PyObject *status = message ? py_GetAttrString(message, "status") : NULL;
+        const char *ctext = text ? py_UnicodeAsUTF8(text) : NULL;
+        const char *ccategory = category && category != py_None ? py_UnicodeAsUTF8(category) : NULL;
+        long cstatus = status ? py_LongAsLong(status) : fmi2Error;
+        py_ErrClear();
+        host_log(in, (fmi2Status)cstatus, ccategory, ctext ? ctext : "");
+        if (text) py_DecRef(text);
+        if (category) py_DecRef(category);
+        if (status) py_DecRef(status);
+    }
+    py_ListSetSlice(in->queue, 0, n, NULL);
+    py_ErrClear();
+}
+
+/* The Python exception in flight as pythonfmu's runtime reports it: fmi2Fatal. GIL held. */
+static fmi2Status raised(Instance *in, const char *where)
+{
+    PyObject *type = NULL, *value = NULL, *traceback = NULL;
+    py_ErrFetch(&type, &value, &traceback);
+    PyObject *repr = value ? py_ObjectRepr(value) : NULL;
+    const char *text = repr ? py_UnicodeAsUTF8(repr) : NULL;
+    py_ErrClear();
+    char message[4096];
+    snprintf(message, sizeof message, "Fatal py exception encountered: %s\n%s", where,
+             text ? text : "unknown error");
+    drain_log(in); /* what the slave logged before raising comes first */
+    host_log(in, fmi2Fatal, NULL, message);
+    if (repr) py_DecRef(repr);
+    if (type) py_DecRef(type);
+    if (value) py_DecRef(value);
+    if (traceback) py_DecRef(traceback);
+    return fmi2Fatal;
+}
+
+/* The tuple of the value references vr[0..n-1] (borrowed; cached per instance). GIL held. */
+static PyObject *vr_tuple(Instance *in, const fmi2ValueReference *vr, size_t n)
+{
+    for (int i = 0; i < VR_SLOTS; i++) {
+        VrSlot *slot = &in->slots[i];
+        if (slot->tuple != NULL && slot->n == n && memcmp(slot->vr, vr, n * sizeof *vr) == 0)
+            return slot->tuple;
+    }
+    PyObject *tuple = py_TupleNew((py_ssize)n);
+    fmi2ValueReference *copy = malloc(n ? n * sizeof *vr : 1);
+    if (tuple == NULL || copy == NULL) {
+        if (tuple) py_DecRef(tuple);
+        free(copy);
+        return NULL;
+    }
+    for (size_t i = 0; i < n; i++) {
+        PyObject *item = py_LongFromUnsignedLong(vr[i]);
+        if (item == NULL || py_TupleSetItem(tuple, (py_ssize)i, item) != 0) {
+            py_DecRef(tuple);
+            free(copy);
+            return NULL;
+        }
+    }
+    memcpy(copy, vr, n * sizeof *vr);
+    VrSlot *slot = &in->slots[in->next_slot];
+    in->next_slot = (in->next_slot + 1) % VR_SLOTS;
+    if (slot->tuple != NULL) py_DecRef(slot->tuple);
+    free(slot->vr);
+    *slot = (VrSlot){n, copy, tuple};
+    return tuple;
+}
+
+static char *copy_string(const char *text)
+{
+    return text ? strdup(text) : NULL;
+}
+
+static void set_categories(Instance *in, size_t n, const fmi2String categories[])
+{
+    for (size_t i = 0; i < in->n_categories; i++) free(in->categories[i]);
+    free(in->categories);
+    in->categories = NULL;
+    in->n_categories = 0;
+    if (n == 0 || categories == NULL) return;
+    in->categories = calloc(n, sizeof *in->categories);
+    if (in->categories == NULL) return;
+    for (size_t i = 0; i < n; i++) in->categories[i] = copy_string(categories[i] ? categories[i] : "");
+    in->n_categories = n;
+}
+
 /* ---- exported FMI 2.0 functions --------------------------------------------------------- */
 EXPORT const char *fmi2GetTypesPlatform(void) { return "default"; }
 EXPORT const char *fmi2GetVersion(void) { return "2.0"; }
+
+typedef fmi2Component (*instantiate_f)(fmi2String, fmi2Type, fmi2String, fmi2String,
+                                       const fmi2CallbackFunctions *, fmi2Boolean, fmi2Boolean);
 
 EXPORT fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type fmuType, fmi2String guid,
                                      fmi2String resources, const fmi2CallbackFunctions *cb,
@@ -236,17 +531,50 @@ EXPORT fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type fmuType, 
         report(cb, instanceName, err);
         return NULL;
     }
+    Instance *in = calloc(1, sizeof *in);
+    if (in == NULL) {
+        report(cb, instanceName, "out of memory");
+        return NULL;
+    }
+    if (cb != NULL) in->callbacks = *cb;
+    in->name = copy_string(instanceName ? instanceName : "");
+    in->logging = loggingOn != 0;
+    in->last_successful_time = __builtin_nan("");
     enter();
-    return ((fmi2Component(*)(fmi2String, fmi2Type, fmi2String, fmi2String, const fmi2CallbackFunctions *,
-                              fmi2Boolean, fmi2Boolean))rt_fmi2Instantiate)(
-        instanceName, fmuType, guid, resources, cb, visible, loggingOn);
+    if (fast_ready) {
+        int gil = py_GILStateEnsure();
+        forget_constructed();
+        py_GILStateRelease(gil);
+    }
+    in->inner = ((instantiate_f)rt_fmi2Instantiate)(instanceName, fmuType, guid, resources, cb, visible,
+                                                     loggingOn);
+    if (in->inner == NULL) {
+        free(in->name);
+        free(in);
+        return NULL;
+    }
+    if (fast_ready) {
+        int gil = py_GILStateEnsure();
+        adopt_constructed(in);
+        py_GILStateRelease(gil);
+    }
+    return in;
 }
 
 EXPORT void fmi2FreeInstance(fmi2Component c)
 {
-    if (rt_fmi2FreeInstance == NULL || c == NULL) return;
+    if (c == NULL) return;
+    Instance *in = c;
     enter();
-    ((void (*)(fmi2Component))rt_fmi2FreeInstance)(c);
+    if (rt_fmi2FreeInstance != NULL) ((void (*)(fmi2Component))rt_fmi2FreeInstance)(in->inner);
+    if (fast_ready) {
+        int gil = py_GILStateEnsure();
+        clear_python(in);
+        py_GILStateRelease(gil);
+    }
+    set_categories(in, 0, NULL);
+    free(in->name);
+    free(in);
 }
 
 EXPORT void finalizePythonInterpreter(void)
@@ -256,49 +584,196 @@ EXPORT void finalizePythonInterpreter(void)
     ((void (*)(void))rt_finalizePythonInterpreter)();
 }
 
-/* A forwarder: enter, then call the runtime (fmi2Error if it lacks the function). */
+EXPORT fmi2Status fmi2GetReal(fmi2Component c, const fmi2ValueReference vr[], size_t n, fmi2Real v[])
+{
+    if (__builtin_expect(c == NULL || rt_fmi2GetReal == NULL, 0)) return fmi2Error;
+    Instance *in = c;
+    enter();
+    if (in->get_real == NULL)
+        return ((fmi2Status(*)(fmi2Component, const fmi2ValueReference *, size_t, fmi2Real *))rt_fmi2GetReal)(
+            in->inner, vr, n, v);
+    int gil = py_GILStateEnsure();
+    fmi2Status status = fmi2OK;
+    PyObject *vrs = vr_tuple(in, vr, n);
+    PyObject *values = vrs ? py_CallOneArg(in->get_real, vrs) : NULL;
+    if (values == NULL) {
+        status = raised(in, "[getReal]");
+    } else {
+        for (size_t i = 0; i < n; i++) {
+            PyObject *item = py_ListGetItem(values, (py_ssize)i);
+            double x = item ? py_FloatAsDouble(item) : -1.0;
+            if (x == -1.0 && py_ErrOccurred()) {
+                status = raised(in, "[getReal] value");
+                break;
+            }
+            v[i] = x;
+        }
+        py_DecRef(values);
+        if (status == fmi2OK) drain_log(in);
+    }
+    py_GILStateRelease(gil);
+    return status;
+}
+
+EXPORT fmi2Status fmi2SetReal(fmi2Component c, const fmi2ValueReference vr[], size_t n, const fmi2Real v[])
+{
+    if (__builtin_expect(c == NULL || rt_fmi2SetReal == NULL, 0)) return fmi2Error;
+    Instance *in = c;
+    enter();
+    if (in->set_real == NULL)
+        return ((fmi2Status(*)(fmi2Component, const fmi2ValueReference *, size_t, const fmi2Real *))rt_fmi2SetReal)(
+            in->inner, vr, n, v);
+    int gil = py_GILStateEnsure();
+    fmi2Status status = fmi2OK;
+    PyObject *vrs = vr_tuple(in, vr, n);
+    PyObject *values = vrs ? py_ListNew((py_ssize)n) : NULL;
+    for (size_t i = 0; values != NULL && i < n; i++) {
+        PyObject *x = py_FloatFromDouble(v[i]);
+        if (x == NULL || py_ListSetItem(values, (py_ssize)i, x) != 0) {
+            py_DecRef(values);
+            values = NULL;
+        }
+    }
+    PyObject *args[2] = {vrs, values};
+    PyObject *result = values ? py_Vectorcall(in->set_real, args, 2, NULL) : NULL;
+    if (values) py_DecRef(values);
+    if (result == NULL) {
+        status = raised(in, "[setReal]");
+    } else {
+        py_DecRef(result);
+        drain_log(in);
+    }
+    py_GILStateRelease(gil);
+    return status;
+}
+
+EXPORT fmi2Status fmi2DoStep(fmi2Component c, fmi2Real t, fmi2Real h, fmi2Boolean noPrior)
+{
+    if (__builtin_expect(c == NULL || rt_fmi2DoStep == NULL, 0)) return fmi2Error;
+    Instance *in = c;
+    enter();
+    if (in->do_step == NULL)
+        return ((fmi2Status(*)(fmi2Component, fmi2Real, fmi2Real, fmi2Boolean))rt_fmi2DoStep)(in->inner, t, h, noPrior);
+    int gil = py_GILStateEnsure();
+    fmi2Status status;
+    PyObject *args[2] = {py_FloatFromDouble(t), py_FloatFromDouble(h)};
+    PyObject *result = args[0] && args[1] ? py_Vectorcall(in->do_step, args, 2, NULL) : NULL;
+    if (args[0]) py_DecRef(args[0]);
+    if (args[1]) py_DecRef(args[1]);
+    int ok = result ? py_IsTrue(result) : -1;
+    if (result) py_DecRef(result);
+    if (ok < 0) {
+        status = raised(in, "[doStep]");
+    } else {
+        drain_log(in);
+        if (ok) {
+            in->last_successful_time = t + h;
+            status = fmi2OK;
+        } else {
+            in->last_successful_time = t;
+            in->terminated = 1;
+            status = fmi2Discard;
+        }
+    }
+    py_GILStateRelease(gil);
+    return status;
+}
+
+EXPORT fmi2Status fmi2Reset(fmi2Component c)
+{
+    if (c == NULL || rt_fmi2Reset == NULL) return fmi2Error;
+    Instance *in = c;
+    enter();
+    int fast = fast_ready && in->get_real != NULL;
+    if (fast) {
+        int gil = py_GILStateEnsure();
+        forget_constructed();
+        py_GILStateRelease(gil);
+    }
+    fmi2Status status = ((fmi2Status(*)(fmi2Component))rt_fmi2Reset)(in->inner);
+    if (fast) {
+        int gil = py_GILStateEnsure();
+        adopt_constructed(in); /* the runtime's reset constructs a new slave */
+        py_GILStateRelease(gil);
+        in->last_successful_time = __builtin_nan("");
+        in->terminated = 0;
+    }
+    return status;
+}
+
+EXPORT fmi2Status fmi2SetDebugLogging(fmi2Component c, fmi2Boolean on, size_t n, const fmi2String cat[])
+{
+    if (c == NULL || rt_fmi2SetDebugLogging == NULL) return fmi2Error;
+    Instance *in = c;
+    enter();
+    in->logging = on != 0;
+    set_categories(in, n, cat);
+    return ((fmi2Status(*)(fmi2Component, fmi2Boolean, size_t, const fmi2String *))rt_fmi2SetDebugLogging)(
+        in->inner, on, n, cat);
+}
+
+enum { fmi2LastSuccessfulTime = 2, fmi2Terminated = 3 };
+
+EXPORT fmi2Status fmi2GetRealStatus(fmi2Component c, const fmi2StatusKind s, fmi2Real *v)
+{
+    if (c == NULL || rt_fmi2GetRealStatus == NULL) return fmi2Error;
+    Instance *in = c;
+    if (in->do_step != NULL && s == fmi2LastSuccessfulTime) { /* the runtime never saw the steps */
+        *v = in->last_successful_time;
+        return fmi2OK;
+    }
+    enter();
+    return ((fmi2Status(*)(fmi2Component, fmi2StatusKind, fmi2Real *))rt_fmi2GetRealStatus)(in->inner, s, v);
+}
+
+EXPORT fmi2Status fmi2GetBooleanStatus(fmi2Component c, const fmi2StatusKind s, fmi2Boolean *v)
+{
+    if (c == NULL || rt_fmi2GetBooleanStatus == NULL) return fmi2Error;
+    Instance *in = c;
+    if (in->do_step != NULL && s == fmi2Terminated) {
+        *v = in->terminated;
+        return fmi2OK;
+    }
+    enter();
+    return ((fmi2Status(*)(fmi2Component, fmi2StatusKind, fmi2Boolean *))rt_fmi2GetBooleanStatus)(in->inner, s, v);
+}
+
+/* A forwarder: enter, then call the runtime with its own instance (fmi2Error if it lacks the function). */
 #define FORWARD(name, params, args)                                              \
     EXPORT fmi2Status name params                                                \
     {                                                                            \
-        if (__builtin_expect(rt_##name == NULL, 0)) return fmi2Error;            \
+        if (__builtin_expect(c == NULL || rt_##name == NULL, 0)) return fmi2Error; \
         enter();                                                                 \
         return ((fmi2Status(*) params)rt_##name)args;                            \
     }
 
-FORWARD(fmi2SetDebugLogging, (fmi2Component c, fmi2Boolean on, size_t n, const fmi2String cat[]), (c, on, n, cat))
 FORWARD(fmi2SetupExperiment, (fmi2Component c, fmi2Boolean tolDef, fmi2Real tol, fmi2Real start, fmi2Boolean stopDef, fmi2Real stop),
-        (c, tolDef, tol, start, stopDef, stop))
-FORWARD(fmi2EnterInitializationMode, (fmi2Component c), (c))
-FORWARD(fmi2ExitInitializationMode, (fmi2Component c), (c))
-FORWARD(fmi2Terminate, (fmi2Component c), (c))
-FORWARD(fmi2Reset, (fmi2Component c), (c))
-FORWARD(fmi2GetReal, (fmi2Component c, const fmi2ValueReference vr[], size_t n, fmi2Real v[]), (c, vr, n, v))
-FORWARD(fmi2GetInteger, (fmi2Component c, const fmi2ValueReference vr[], size_t n, fmi2Integer v[]), (c, vr, n, v))
-FORWARD(fmi2GetBoolean, (fmi2Component c, const fmi2ValueReference vr[], size_t n, fmi2Boolean v[]), (c, vr, n, v))
-FORWARD(fmi2GetString, (fmi2Component c, const fmi2ValueReference vr[], size_t n, fmi2String v[]), (c, vr, n, v))
-FORWARD(fmi2SetReal, (fmi2Component c, const fmi2ValueReference vr[], size_t n, const fmi2Real v[]), (c, vr, n, v))
-FORWARD(fmi2SetInteger, (fmi2Component c, const fmi2ValueReference vr[], size_t n, const fmi2Integer v[]), (c, vr, n, v))
-FORWARD(fmi2SetBoolean, (fmi2Component c, const fmi2ValueReference vr[], size_t n, const fmi2Boolean v[]), (c, vr, n, v))
-FORWARD(fmi2SetString, (fmi2Component c, const fmi2ValueReference vr[], size_t n, const fmi2String v[]), (c, vr, n, v))
-FORWARD(fmi2GetFMUstate, (fmi2Component c, fmi2FMUstate *s), (c, s))
-FORWARD(fmi2SetFMUstate, (fmi2Component c, fmi2FMUstate s), (c, s))
-FORWARD(fmi2FreeFMUstate, (fmi2Component c, fmi2FMUstate *s), (c, s))
-FORWARD(fmi2SerializedFMUstateSize, (fmi2Component c, fmi2FMUstate s, size_t *size), (c, s, size))
-FORWARD(fmi2SerializeFMUstate, (fmi2Component c, fmi2FMUstate s, fmi2Byte bytes[], size_t size), (c, s, bytes, size))
-FORWARD(fmi2DeSerializeFMUstate, (fmi2Component c, const fmi2Byte bytes[], size_t size, fmi2FMUstate *s), (c, bytes, size, s))
+        (INNER(c), tolDef, tol, start, stopDef, stop))
+FORWARD(fmi2EnterInitializationMode, (fmi2Component c), (INNER(c)))
+FORWARD(fmi2ExitInitializationMode, (fmi2Component c), (INNER(c)))
+FORWARD(fmi2Terminate, (fmi2Component c), (INNER(c)))
+FORWARD(fmi2GetInteger, (fmi2Component c, const fmi2ValueReference vr[], size_t n, fmi2Integer v[]), (INNER(c), vr, n, v))
+FORWARD(fmi2GetBoolean, (fmi2Component c, const fmi2ValueReference vr[], size_t n, fmi2Boolean v[]), (INNER(c), vr, n, v))
+FORWARD(fmi2GetString, (fmi2Component c, const fmi2ValueReference vr[], size_t n, fmi2String v[]), (INNER(c), vr, n, v))
+FORWARD(fmi2SetInteger, (fmi2Component c, const fmi2ValueReference vr[], size_t n, const fmi2Integer v[]), (INNER(c), vr, n, v))
+FORWARD(fmi2SetBoolean, (fmi2Component c, const fmi2ValueReference vr[], size_t n, const fmi2Boolean v[]), (INNER(c), vr, n, v))
+FORWARD(fmi2SetString, (fmi2Component c, const fmi2ValueReference vr[], size_t n, const fmi2String v[]), (INNER(c), vr, n, v))
+FORWARD(fmi2GetFMUstate, (fmi2Component c, fmi2FMUstate *s), (INNER(c), s))
+FORWARD(fmi2SetFMUstate, (fmi2Component c, fmi2FMUstate s), (INNER(c), s))
+FORWARD(fmi2FreeFMUstate, (fmi2Component c, fmi2FMUstate *s), (INNER(c), s))
+FORWARD(fmi2SerializedFMUstateSize, (fmi2Component c, fmi2FMUstate s, size_t *size), (INNER(c), s, size))
+FORWARD(fmi2SerializeFMUstate, (fmi2Component c, fmi2FMUstate s, fmi2Byte bytes[], size_t size), (INNER(c), s, bytes, size))
+FORWARD(fmi2DeSerializeFMUstate, (fmi2Component c, const fmi2Byte bytes[], size_t size, fmi2FMUstate *s), (INNER(c), bytes, size, s))
 FORWARD(fmi2GetDirectionalDerivative, (fmi2Component c, const fmi2ValueReference u[], size_t nu, const fmi2ValueReference z[],
-                                       size_t nz, const fmi2Real dv[], fmi2Real dz[]), (c, u, nu, z, nz, dv, dz))
+                                       size_t nz, const fmi2Real dv[], fmi2Real dz[]), (INNER(c), u, nu, z, nz, dv, dz))
 FORWARD(fmi2SetRealInputDerivatives, (fmi2Component c, const fmi2ValueReference vr[], size_t n, const fmi2Integer order[],
-                                      const fmi2Real v[]), (c, vr, n, order, v))
+                                      const fmi2Real v[]), (INNER(c), vr, n, order, v))
 FORWARD(fmi2GetRealOutputDerivatives, (fmi2Component c, const fmi2ValueReference vr[], size_t n, const fmi2Integer order[],
-                                       fmi2Real v[]), (c, vr, n, order, v))
-FORWARD(fmi2DoStep, (fmi2Component c, fmi2Real t, fmi2Real h, fmi2Boolean noPrior), (c, t, h, noPrior))
-FORWARD(fmi2CancelStep, (fmi2Component c), (c))
-FORWARD(fmi2GetStatus, (fmi2Component c, const fmi2StatusKind s, fmi2Status *v), (c, s, v))
-FORWARD(fmi2GetRealStatus, (fmi2Component c, const fmi2StatusKind s, fmi2Real *v), (c, s, v))
-FORWARD(fmi2GetIntegerStatus, (fmi2Component c, const fmi2StatusKind s, fmi2Integer *v), (c, s, v))
-FORWARD(fmi2GetBooleanStatus, (fmi2Component c, const fmi2StatusKind s, fmi2Boolean *v), (c, s, v))
-FORWARD(fmi2GetStringStatus, (fmi2Component c, const fmi2StatusKind s, fmi2String *v), (c, s, v))
+                                       fmi2Real v[]), (INNER(c), vr, n, order, v))
+FORWARD(fmi2CancelStep, (fmi2Component c), (INNER(c)))
+FORWARD(fmi2GetStatus, (fmi2Component c, const fmi2StatusKind s, fmi2Status *v), (INNER(c), s, v))
+FORWARD(fmi2GetIntegerStatus, (fmi2Component c, const fmi2StatusKind s, fmi2Integer *v), (INNER(c), s, v))
+FORWARD(fmi2GetStringStatus, (fmi2Component c, const fmi2StatusKind s, fmi2String *v), (INNER(c), s, v))
 
 /* Model Exchange: not provided by pythonfmu (the FMUs are co-simulation only). */
 #define NOT_PROVIDED(name, params) \
