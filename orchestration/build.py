@@ -397,6 +397,36 @@ def compile_loader(python: dict):
     return out, None
 
 
+def compile_step_runner(source: Path, target: Path) -> str | None:
+    """Compile the master's step runner (``native/steps.c``) to ``target``, atomically.
+
+    It is loaded into the running Python (:mod:`orchestration.native_steps`), whose C-API
+    functions it calls; nothing is linked. Returns None, or the reason it could not be built
+    (then the master's Python body runs).
+    """
+    import subprocess
+
+    compiler = find_c_compiler()
+    if compiler is None:
+        return "no C compiler (cc or gcc on PATH, or $CC)"
+    target.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(prefix=".steps-", suffix=".so", dir=target.parent)
+    os.close(fd)
+    cmd = [*compiler, "-O2", "-std=gnu11", "-shared", "-fPIC", "-Wall", "-o", tmp, str(source)]
+    try:
+        proc = subprocess.run(cmd, capture_output=True, text=True, timeout=120)
+        if proc.returncode != 0:
+            return f"the C compiler failed on {source.name}: " + \
+                (proc.stderr.strip().splitlines() or ["no output"])[0]
+        os.replace(tmp, target)
+        return None
+    except (OSError, subprocess.TimeoutExpired) as exc:
+        return f"the C compiler failed to run ({exc})"
+    finally:
+        if os.path.exists(tmp):
+            os.unlink(tmp)
+
+
 def glibc_required(data: bytes):
     """The highest ``GLIBC_x.y`` symbol version named in a Linux binary, as ``(x, y)``, or None."""
     import re

@@ -50,6 +50,7 @@ from .pythonfmu_runtime import release_pythonfmu_runtime
 __all__ = ["FmuSlave", "SimulationError", "fmpy_function", "fmpy_library", "set_log_sink"]
 
 _STATUS = ("OK", "Warning", "Discard", "Error", "Fatal", "Pending")
+_READABLE = ("output", "local", "parameter", "calculatedParameter", "input")
 _LOG_LENGTH = 50
 
 _logs: dict[str, collections.deque] = {}
@@ -421,8 +422,7 @@ class FmuSlave:
             ``read(t)``: one ``fmi2GetReal`` at communication time ``t`` [s] (used only
             in error messages).
         """
-        return self._bind_real("fmi2GetReal", names, buffer,
-                               ("output", "local", "parameter", "calculatedParameter", "input"))
+        return self._bind_real("fmi2GetReal", names, buffer, _READABLE)
 
     def bind_inputs(self, names, buffer) -> Callable[[float], None]:
         """Bind a group of Real inputs to be set from ``buffer`` in one call.
@@ -455,6 +455,41 @@ class FmuSlave:
                 status_of(function, t, status)
 
         return call
+
+    def native_call(self, function: str, names) -> tuple[int, int, ctypes.Array, Callable]:
+        """What :mod:`orchestration.native_steps` needs to call ``function`` on a group itself.
+
+        Parameters
+        ----------
+        function : {"fmi2GetReal", "fmi2SetReal"}
+        names : sequence of str
+            The group's variables (checked as :meth:`bind_outputs` / :meth:`bind_inputs` do).
+
+        Returns
+        -------
+        tuple
+            ``(function address, component address, value references, on_status)``;
+            ``on_status(t, status)`` is this choke point's handling of a non-OK status.
+        """
+        causalities = _READABLE if function == "fmi2GetReal" else ("input",)
+        vrs = self._value_references(names, causalities)
+        address = ctypes.cast(self._raw(function), c_void_p).value
+
+        def on_status(t: float, status: int) -> None:
+            self._status(function, t, status)
+
+        return address, self._component.value, vrs, on_status
+
+    def native_do_step(self) -> tuple[int, int, Callable] | None:
+        """``(fmi2DoStep address, component address, on_status)``, as :meth:`native_call`;
+        None while a log sink wants each step's time (:func:`set_log_sink`)."""
+        if _log_sink is not None:
+            return None
+
+        def on_status(t: float, status: int) -> None:
+            self._status("fmi2DoStep", t, status)
+
+        return ctypes.cast(self._raw("fmi2DoStep"), c_void_p).value, self._component.value, on_status
 
     def get_real(self, names, time: float | None = None) -> list[float]:
         """Read Real variables (slow path: diagnostics and tests)."""

@@ -29,7 +29,9 @@ Slave interface (what the master calls, in this order): ``name``, ``inputs``,
 stop)``, ``bind_outputs(names, buffer) -> read(t)``, ``bind_inputs(names, buffer) ->
 write(t)`` (``buffer`` a ctypes ``c_double`` array the master owns), ``do_step(t, h)``,
 ``get_state()``, ``set_state(state)``, ``free_state(state)``, ``terminate()``,
-``close()``.
+``close()``. Slaves that also offer ``native_call``/``native_do_step`` (FMUs) have the
+loop's body run in C by :mod:`orchestration.native_steps`: the same schedule, the same
+calls, without the Python between them.
 """
 
 from __future__ import annotations
@@ -43,6 +45,7 @@ import numpy as np
 
 from .errors import AlgebraicLoopError, DivergenceError, ElementError, SimulationError
 from .graph import gauss_seidel_order
+from .native_steps import NativeSteps, library as native_library
 from .results import SimulationResult
 
 __all__ = [
@@ -54,11 +57,30 @@ __all__ = [
     "Operation",
     "ReadOutputs",
     "SetInputs",
+    "StopFlag",
     "ALGORITHMS",
     "algorithm_class",
 ]
 
 Progress = Callable[[int, int], None]
+
+
+class StopFlag:
+    """``flag[0] = True`` (e.g. from a signal handler) stops the loop at the next communication
+    point; an ``int`` in C memory, so that the step runner in C reads it too."""
+
+    __slots__ = ("value",)
+
+    def __init__(self):
+        self.value = ctypes.c_int(0)
+
+    def __getitem__(self, index: int) -> bool:
+        return bool((self.value.value, )[index])
+
+    def __setitem__(self, index: int, stop) -> None:
+        if index != 0:
+            raise IndexError(index)
+        self.value.value = 1 if stop else 0
 
 
 @dataclass(frozen=True)
@@ -307,7 +329,7 @@ class CoSimulation:
         self._sink = None
         self._chunk_rows = 0
         self._base = self._fill = self._next_record = self.rows_sent = 0
-        self.stop_flag = [False]
+        self.stop_flag = StopFlag()
         """Set ``stop_flag[0] = True`` (e.g. from a signal handler) to make :meth:`advance`
         return at the next communication point, never inside an FMU call."""
 
@@ -355,21 +377,7 @@ class CoSimulation:
                               if o in wanted or f"{s.name}.{o}" in recorded]
         ops = self.algorithm.schedule(self.slaves, self.connections, needed)
         self.schedule = ops
-
-        # Frame layout: one contiguous block per read group and per input group.
-        columns: list[str] = []
-        groups: list[tuple[str, tuple[str, ...], int]] = []
-        for op in ops:
-            if isinstance(op, ReadOutputs):
-                groups.append((op.instance, op.outputs, len(columns)))
-                columns += [f"{op.instance}.{o}" for o in op.outputs]
-        inputs_of: dict[str, list[Connection]] = {s.name: [] for s in self.slaves}
-        for c in self.connections:
-            inputs_of[c.edge[2]].append(c)
-        input_offset: dict[str, int] = {}
-        for s in self.slaves:
-            input_offset[s.name] = len(columns)
-            columns += [c.target for c in inputs_of[s.name]]
+        columns, groups, inputs_of, input_offset = self._layout(ops)
         self.columns = columns
         index = {name: j for j, name in enumerate(columns)}
         self._frame = frame = np.zeros(max(1, len(columns)))
@@ -384,16 +392,18 @@ class CoSimulation:
             readers[(name, outs)] = self._by_name[name].bind_outputs(
                 outs, block(offset, len(outs)))
         setters = {}
+        writes = {}
         for s in self.slaves:
             conns = inputs_of[s.name]
             if not conns:
                 continue
-            write = s.bind_inputs(
-                [c.edge[3] for c in conns], block(input_offset[s.name], len(conns)))
+            names = [c.edge[3] for c in conns]
+            write = s.bind_inputs(names, block(input_offset[s.name], len(conns)))
             plain = [(index[c.source], index[c.target]) for c in conns if not c.elements]
             shaped = [(index[c.source], index[c.target], tuple(c.elements))
                       for c in conns if c.elements]
             setters[s.name] = _make_setter(frame, view, plain, shaped, write)
+            writes[s.name] = ("write", s, names, input_offset[s.name], plain, shaped)
 
         def action(op, reader_of):
             return reader_of(op.instance, op.outputs) if isinstance(op, ReadOutputs) else setters.get(op.instance)
@@ -422,6 +432,44 @@ class CoSimulation:
         self._elements = [e for c in self.connections for e in c.elements]
         self._record_index = np.array([index[name] for name in self.record], dtype=np.intp)
         self._allocate_rows(len(frame))
+        offsets = {(name, outs): offset for name, outs, offset in groups}
+        program = [("read", self._by_name[op.instance], op.outputs, offsets[(op.instance, op.outputs)])
+                   if isinstance(op, ReadOutputs) else writes.get(op.instance) for op in ops]
+        self._native = self._native_steps([p for p in program if p is not None])
+
+    def _layout(self, ops):
+        """The frame: one contiguous block per read group, then one per slave's inputs.
+
+        Returns ``(columns, groups, inputs_of, input_offset)``: the column names, the read
+        groups ``(instance, outputs, offset)``, each slave's incoming connections and the
+        offset of its input block.
+        """
+        columns: list[str] = []
+        groups: list[tuple[str, tuple[str, ...], int]] = []
+        for op in ops:
+            if isinstance(op, ReadOutputs):
+                groups.append((op.instance, op.outputs, len(columns)))
+                columns += [f"{op.instance}.{o}" for o in op.outputs]
+        inputs_of: dict[str, list[Connection]] = {s.name: [] for s in self.slaves}
+        for c in self.connections:
+            inputs_of[c.edge[2]].append(c)
+        input_offset: dict[str, int] = {}
+        for s in self.slaves:
+            input_offset[s.name] = len(columns)
+            columns += [c.target for c in inputs_of[s.name]]
+        return columns, groups, inputs_of, input_offset
+
+    def _native_steps(self, program) -> NativeSteps | None:
+        """The plan for the step runner in C, if every slave is an FMU and it is available."""
+        if not all(hasattr(s, "native_call") for s in self.slaves):
+            return None
+        if any(s.native_do_step() is None for s in self.slaves):
+            return None
+        lib = native_library()
+        if lib is None:
+            return None
+        return NativeSteps(lib, program, self.slaves, self._frame, self._data, start=self.start,
+                           step=self.step, every_row=self.output_interval, stop=self.stop_flag.value)
 
     def _allocate_rows(self, width: int) -> None:
         """The recording buffer: every row of the run, or one chunk of them when streaming."""
@@ -527,9 +575,13 @@ class CoSimulation:
         k = self.k
         fill, record_k = self._fill, self._next_record
         t = start + k * h
+        if self._native is not None:
+            self._advance_native(k_end, progress, next_report, every)
+            return
+        stop_value = stop_flag.value
         try:
             while k < k_end:
-                if stop_flag[0]:
+                if stop_value.value:
                     break
                 t = start + k * h
                 for act in actions:
@@ -553,6 +605,27 @@ class CoSimulation:
             self.k = k
             self._fill, self._next_record = fill, record_k
         if progress is not None and k == n and next_report - every < n:
+            progress(n, n)
+
+    def _advance_native(self, k_end: int, progress: Progress | None, next_report: int, every: int) -> None:
+        """:meth:`advance`'s body run by the step runner in C (:mod:`orchestration.native_steps`)."""
+        n = self.n_steps
+        plan = self._native.plan
+
+        def flush_full(fill: int) -> None:
+            self._fill = fill
+            self.flush()
+
+        report = (lambda k: progress(k, n)) if progress is not None else None
+        try:
+            self._native.run(self.k, k_end, self._fill, self._next_record, flush=flush_full,
+                             progress=report, next_report=next_report, report_every=every, n_steps=n)
+        except ElementError as exc:
+            raise SimulationError("connection element", "__call__", self.start + plan.k * self.step,
+                                  str(exc)) from exc
+        finally:
+            self.k, self._fill, self._next_record = plan.k, plan.fill, plan.record_k
+        if progress is not None and self.k == n and plan.next_report - every < n:
             progress(n, n)
 
     def finish(self, partial: bool = False) -> None:

@@ -118,6 +118,9 @@ LATE_IMPORTS = {
     "orchestration/cli.py": "each subcommand imports what it runs: 'adcosim --help' and "
                             "'--version' start without fmpy and matplotlib",
     "orchestration/studies.py: orchestration.libcosim_host": "libcosimpy is an optional extra",
+    "orchestration/native_steps.py: orchestration.build": "the step runner is compiled by build, "
+                                                          "once per source: build's imports stay off "
+                                                          "every run's start-up",
     "orchestration/studies.py: orchestration.runner": "the runner builds on studies (loading, "
                                                       "output checks); the clean-up of stale run "
                                                       "files is the runner's: a late import, not "
