@@ -182,6 +182,11 @@ class AdcosimSlave(Fmi2Slave):
         self._writable_integer = frozenset(self._writable[Integer])
         self._writable_string = frozenset(self._writable[String])
         self._output_vrs = frozenset(self._output_vr_list)
+        outs = self._output_vr_list
+        contiguous = bool(outs) and outs == list(range(outs[0], outs[0] + len(outs)))
+        self._output_block = slice(outs[0], outs[0] + len(outs)) if contiguous else None
+        self._checked_reads = None  # the last value-reference group read: checked already
+        self._checked_writes = None  # the same for writes (what is writable changes here)
 
     def _parameter(self, var_class, name, default, unit, description):
         vr = self._register(var_class, name, default, Fmi2Causality.parameter,
@@ -348,8 +353,12 @@ class AdcosimSlave(Fmi2Slave):
             self.log(f"t={self.time!r}: cannot evaluate the outputs: {exc!r}", Fmi2Status.error)
             raise
         store = self._store
-        for vr, value in zip(self._output_vr_list, values):
-            store[vr] = value
+        block = self._output_block
+        if block is not None and len(values) == block.stop - block.start:
+            store[block] = values
+        else:
+            for vr, value in zip(self._output_vr_list, values):
+                store[vr] = value
         self._dirty = False
 
     def _refuse(self, vrs, allowed, what):
@@ -360,19 +369,33 @@ class AdcosimSlave(Fmi2Slave):
         raise TypeError(f"{self.modelName}: cannot {what} value references {bad} ({names})")
 
     def _get_real(self, vrs):
-        if self._dirty and not self._output_vrs.isdisjoint(vrs):
+        if vrs is not self._checked_reads:  # the loader passes one cached tuple per group: checked once
+            if not self._real_vrs.issuperset(vrs):
+                self._refuse(vrs, self._real_vrs, "get as Real")
+            self._reads_outputs = not self._output_vrs.isdisjoint(vrs)
+            if type(vrs) is tuple:  # immutable, and held: its identity cannot be reused
+                self._checked_reads = vrs
+        if self._dirty and self._reads_outputs:
             self._refresh_outputs()
-        if not self._real_vrs.issuperset(vrs):
-            self._refuse(vrs, self._real_vrs, "get as Real")
         store = self._store
         return [store[vr] for vr in vrs]
 
     def _set_real(self, vrs, values):
-        if not self._writable_real.issuperset(vrs):
-            self._refuse(vrs, self._writable_real, "set as Real")
-        store = self._store
-        for vr, value in zip(vrs, values):
-            store[vr] = value
+        if vrs is not self._checked_writes:  # as in _get_real: one cached tuple per group
+            if not self._writable_real.issuperset(vrs):
+                self._refuse(vrs, self._writable_real, "set as Real")
+            first = vrs[0] if len(vrs) else 0
+            contiguous = list(vrs) == list(range(first, first + len(vrs)))
+            self._write_block = slice(first, first + len(vrs)) if contiguous else None
+            if type(vrs) is tuple:
+                self._checked_writes = vrs
+        block = self._write_block
+        if block is not None and len(values) == len(vrs):
+            self._store[block] = values
+        else:
+            store = self._store
+            for vr, value in zip(vrs, values):
+                store[vr] = value
         self._dirty = True
 
     do_step = _runtime_entry(_do_step)

@@ -328,3 +328,29 @@ def test_model_description_units_and_dependencies(tmp_path):
     assert deps[index["v1"]].split() == [index[n] for n in INPUTS]
     assert deps[index["e1"]].split() == [index["q1"], index["yd1"]]
     assert deps[index["W_hat1"]] == ""
+
+
+def test_a_checked_group_is_checked_again_when_what_is_writable_changes():
+    """The loader passes one cached tuple per group and the shell checks each tuple once;
+    leaving initialization makes parameters read-only even for a tuple checked before."""
+    slave = AdaptiveController(instance_name="groups")
+    slave.setup_experiment(0.0)
+    slave.enter_initialization_mode()
+    group = (slave.vr_of("lambda1"), slave.vr_of("q1"))
+    slave._set_real(group, [3.0, 0.25])
+    slave.exit_initialization_mode()
+    with pytest.raises(TypeError, match="cannot set as Real"):
+        slave._set_real(group, [4.0, 0.5])
+    inputs = tuple(slave.vr_of(n) for n in INPUTS)
+    slave._set_real(inputs, X)
+    outputs = tuple(slave._output_vr_list)
+    first = slave._get_real(outputs)
+    assert slave._get_real(outputs) == first
+    slave._set_real(inputs, [x + 0.1 for x in X])
+    assert slave._get_real(outputs) != first  # new inputs: the outputs are evaluated again
+    with pytest.raises(TypeError, match="cannot get as Real"):
+        slave._get_real((outputs[0], 10_000))
+    scattered = (outputs[3], outputs[0])  # not contiguous, reversed
+    assert slave._get_real(scattered) == [slave._get_real(outputs)[3], slave._get_real(outputs)[0]]
+    slave._set_real((inputs[2], inputs[0]), [0.7, 0.9])
+    assert slave._store[inputs[0]] == 0.9 and slave._store[inputs[2]] == 0.7
