@@ -446,8 +446,8 @@ def _make_hermetic(fmu: Path, name: str) -> None:
       script becomes ``<script>_<fp>.py`` (named in ``slavemodule.txt``). ``<fp>`` hashes the
       model identifier and everything in ``resources/``, so FMUs of other models or builds
       never share a module, whatever the host imported before. The package's ``__init__``
-      imports all bundled modules at once, so nothing is imported later from an extraction
-      directory the host may have removed.
+      imports at once every bundled module the slave script reaches (:func:`_import_closure`),
+      so nothing is imported later from an extraction directory the host may have removed.
     - On Linux, ``binaries/linux64/<id>.so`` becomes the native loader and pythonfmu's runtime
       moves to ``<id>.pythonfmu.so`` (plain pythonfmu binary, with a warning, when no loader
       can be compiled).
@@ -502,11 +502,56 @@ def _make_hermetic(fmu: Path, name: str) -> None:
             z.writestr(zi, out[path])
 
 
+def _import_closure(sources: dict, script: str, bundled: set) -> set:
+    """The bundled modules (dotted, e.g. ``fmu_src.plant``) the slave ``script`` imports, at any
+    depth, counting imports inside functions too: what its FMU imports eagerly at load.
+
+    ``sources`` maps the FMU's member paths (``resources/fmu_src/plant.py``) to their bytes.
+    A module of the bundle that nothing reaches stays in the zip (its sources travel along)
+    but is not imported.
+    """
+    import ast
+
+    def module_path(dotted):
+        for candidate in (f"resources/{dotted.replace('.', '/')}.py",
+                          f"resources/{dotted.replace('.', '/')}/__init__.py"):
+            if candidate in sources:
+                return candidate
+        return None
+
+    def imported(path, dotted):
+        package = dotted if path.endswith("__init__.py") else dotted.rpartition(".")[0]
+        for node in ast.walk(ast.parse(sources[path].decode("utf-8"), filename=path)):
+            if isinstance(node, ast.Import):
+                yield from (alias.name for alias in node.names)
+            elif isinstance(node, ast.ImportFrom):
+                base = node.module or ""
+                if node.level:
+                    parent = package.split(".")
+                    parent = parent[:len(parent) - (node.level - 1)]
+                    base = ".".join(parent + ([base] if base else []))
+                yield base
+                yield from (f"{base}.{alias.name}" for alias in node.names)
+
+    seen: set = set()
+    todo = [(script, "")]
+    while todo:
+        path, dotted = todo.pop()
+        for name in imported(path, dotted):
+            parts = name.split(".")
+            for i in range(1, len(parts) + 1):  # a module imports its packages' __init__ first
+                prefix = ".".join(parts[:i])
+                if prefix in bundled and prefix not in seen and module_path(prefix):
+                    seen.add(prefix)
+                    todo.append((module_path(prefix), prefix))
+    return seen
+
+
 def _rehome_resources(files: dict, name: str, module: str, package: str, slave_module: str,
                       fingerprint: str) -> dict:
     """The FMU's members with the bundled packages moved under ``resources/<package>/``, their
     imports rewritten, the slave script renamed ``<slave_module>.py`` and the package's
-    ``__init__`` importing every bundled module (see :func:`_make_hermetic`)."""
+    ``__init__`` importing every bundled module the script needs (see :func:`_make_hermetic`)."""
     out = {}
     bundled_modules = []
     for path, data in files.items():
@@ -531,7 +576,9 @@ def _rehome_resources(files: dict, name: str, module: str, package: str, slave_m
             out[path] = slave_module.encode()
         else:
             out[path] = data
-    imports = "".join(f"_import_module(__name__ + {m!r})\n" for m in ["." + x for x in sorted(bundled_modules)]
+    sources = {path: data for path, data in files.items() if path.endswith(".py")}
+    needed = _import_closure(sources, f"resources/{module}.py", set(bundled_modules))
+    imports = "".join(f"_import_module(__name__ + {m!r})\n" for m in ["." + x for x in sorted(needed)]
                       + [".pythonfmu"])
     out[f"resources/{package}/__init__.py"] = (
         f'"""The code FMU {name} carries (adcosim build {fingerprint}); see docs/ARCHITECTURE.md."""\n\n'
