@@ -162,3 +162,22 @@ def test_compare_records_when_each_run_ran_and_the_study(tmp_path, fmu_dir):
     assert study["start_utc"] <= runs[0]["start_utc"] <= runs[0]["end_utc"] <= runs[1]["start_utc"]
     assert runs[1]["end_utc"] <= study["end_utc"]
     assert tomllib.loads((out / "pd" / "scenario.toml").read_text())["component"][1]["fmu"] == "PDController"
+
+
+def test_versions_are_the_installed_distributions(tmp_path, monkeypatch):
+    """Read from the dist-info folder names, as importlib.metadata reads them (which it no
+    longer imports at start-up); an unusual layout falls back to importlib.metadata."""
+    from importlib import metadata
+
+    recorded = provenance.versions()
+    for name in provenance.PACKAGES:
+        try:
+            expected = metadata.version(name)
+        except metadata.PackageNotFoundError:
+            expected = None
+        assert recorded[name] == expected, name
+    fake = tmp_path / "site"
+    (fake / "Made_Up-2.5.1.dist-info").mkdir(parents=True)
+    monkeypatch.syspath_prepend(str(fake))
+    assert provenance._dist_info_version("made-up") == "2.5.1"
+    assert provenance._dist_info_version("made") is None
