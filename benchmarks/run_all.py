@@ -68,7 +68,10 @@ def loop_time(scenario):
 
 
 def _process(cmd):
-    return lambda: subprocess.run(cmd, check=True, cwd=ROOT, stdout=subprocess.DEVNULL)
+    """Run ``cmd`` as a process, with Python's bytecode cache on (an installed package has its
+    ``.pyc`` files; ``PYTHONDONTWRITEBYTECODE`` would compile every changed module each time)."""
+    env = {k: v for k, v in os.environ.items() if k != "PYTHONDONTWRITEBYTECODE"}
+    return lambda: subprocess.run(cmd, check=True, cwd=ROOT, stdout=subprocess.DEVNULL, env=env)
 
 
 class Suite:
@@ -105,7 +108,8 @@ class Suite:
                 "--stop", str(self.stop), "--fmus", str(self.fmus_dir), "--out", str(out)]
         theirs = [sys.executable, str(HERE / "monolithic_program.py"), "--stop", str(self.stop),
                   "--out", str(self.tmp / "mono.csv")]
-        _process(ours)()  # FMUs built and cached before timing
+        _process(ours)()  # FMUs built and cached, bytecode written, before timing
+        _process(theirs)()
         self.row(f"whole process `adcosim run paper --no-plots` / pure-Python program ({self.stop:g} s)",
                  f"adcosim run paper --no-plots --stop {self.stop:g}` vs `python benchmarks/monolithic_program.py --stop {self.stop:g}",
                  pairs(_process(ours), _process(theirs), self.repeat), None, target="<= 1.5 (goal 1.0)")
