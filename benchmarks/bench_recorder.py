@@ -129,7 +129,7 @@ def main(argv=None):
 
         result = run(scenario)
         w = writer_times(result, args.repeat)
-        print(f"CSV text of {len(result.time)} rows x {len(result.names) + 1} columns (same bytes):")
+        print(f"CSV text of {len(result.time)} rows x {len(result.names) + 1} columns (every double round-trips):")
         print(f"  numpy.savetxt %.17g {w['savetxt']:.3f} s, csv_rows {w['csv_rows']:.3f} s, "
               f"speed-up {w['savetxt'] / w['csv_rows']:.2f}x")
         if args.memory:
