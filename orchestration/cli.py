@@ -156,6 +156,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--no-crosscheck", dest="crosscheck", action="store_false",
                    help="skip the internal/interface delay cross-check")
     p.add_argument("--fmus", default=DEFAULT_FMU_DIR, metavar="DIR", help=f"FMU directory (default: {DEFAULT_FMU_DIR})")
+    p.add_argument("--workers", type=int, metavar="N", help="processes for the figures and cross-checks, "
+                   "beside this one's simulations (default: one per core; 1: all in this process)")
     p.set_defaults(func=cmd_reproduce)
 
     _inspection_commands(sub)
@@ -463,7 +465,7 @@ def cmd_reproduce(args) -> int:
     from .studies import reproduce
 
     report = reproduce(args.out, stop=args.stop, fmu_dir=args.fmus, crosscheck=args.crosscheck, progress=ProgressBar(),
-                       plot=_plot(args))
+                       plot=_plot(args), workers=args.workers)
     print(f"report: {report}")
     return EXIT_OK
 

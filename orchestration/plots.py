@@ -38,7 +38,7 @@ from .results import atomic_write
 __all__ = [
     "FIGURES", "check_formats", "save_figure", "run_colors", "pretty_label",
     "plot_errors", "plot_controls", "plot_weights", "plot_sliding", "plot_tracking",
-    "plot_overlay", "plot_run", "plot_deadzone", "plot_delays", "loop_nonlinearities",
+    "plot_overlay", "plot_run", "plot_run_figure", "warm_up", "plot_deadzone", "plot_delays", "loop_nonlinearities",
     "plot_sweep_metrics", "plot_mc_distribution", "plot_mc_against", "plot_mc_success", "plot_channels",
 ]
 
@@ -351,28 +351,53 @@ def plot_overlay(results: dict, figure: str, path, title: str = "", controllers:
 
 
 def plot_run(result, out_dir, label: str = "", controller: str | None = None,
-             formats=style.DEFAULT_FORMATS, loop: Mapping | None = None) -> list[Path]:
-    """Every figure of one run into ``out_dir``.
+             formats=style.DEFAULT_FORMATS, loop: Mapping | None = None,
+             figures: Sequence[str] = style.RUN_FIGURES) -> list[Path]:
+    """Every figure of one run into ``out_dir`` (or those of ``figures`` only).
 
     Parameters
     ----------
     loop : mapping, optional
         :func:`loop_nonlinearities` of the run's scenario: adds ``deadzone`` and ``delays``.
+    figures : sequence of str
+        Which of :data:`style.RUN_FIGURES` to draw (all by default), always in that order:
+        one figure per call lets worker processes share a run's figures
+        (:func:`plot_run_figure`).
     """
     out_dir = Path(out_dir)
     name = label or "run"
     controllers = {name: controller} if controller else None
     written = []
     for figure in FIGURES:
-        written += plot_overlay({name: result}, figure, out_dir / figure, title=pretty_label(label),
-                                controllers=controllers, formats=formats)
-    written += plot_tracking(result, out_dir / "tracking", formats, title=pretty_label(label))
+        if figure in figures:
+            written += plot_overlay({name: result}, figure, out_dir / figure, title=pretty_label(label),
+                                    controllers=controllers, formats=formats)
+    if "tracking" in figures:
+        written += plot_tracking(result, out_dir / "tracking", formats, title=pretty_label(label))
     if loop:
+        loop = {"deadzones": loop.get("deadzones", ()) if "deadzone" in figures else (),
+                "delays": loop.get("delays", ()) if "delays" in figures else ()}
         written += plot_deadzone(result, loop.get("deadzones", ()), out_dir / "deadzone", formats,
                                  title=pretty_label(label))
         written += plot_delays(loop.get("delays", ()), result.time, out_dir / "delays", formats,
                                title=pretty_label(label))
     return written
+
+
+def plot_run_figure(result, out_dir, figure: str, label: str = "", formats=style.DEFAULT_FORMATS,
+                    scenario=None) -> list[Path]:
+    """One figure of :func:`plot_run` (a stem of :data:`style.RUN_FIGURES`), from picklable
+    arguments: the loop's nonlinearities are taken from ``scenario`` here (their delay
+    functions cannot be sent to a worker process)."""
+    loop = loop_nonlinearities(scenario) if scenario is not None and figure in ("deadzone", "delays") else None
+    return plot_run(result, out_dir, label=label, formats=formats, loop=loop, figures=(figure,))
+
+
+def warm_up() -> None:
+    """Import matplotlib's figure and Agg canvas now (about 0.5 s), e.g. before forking
+    drawing workers, which then inherit the imported modules."""
+    import matplotlib.backends.backend_agg  # noqa: F401
+    import matplotlib.figure  # noqa: F401
 
 
 # -- the loop's nonlinearities -------------------------------------------------------------

@@ -13,6 +13,10 @@ from __future__ import annotations
 
 import itertools
 import json
+import os
+import signal
+import sys
+from concurrent.futures import Future
 from dataclasses import dataclass
 from datetime import datetime, timedelta
 from pathlib import Path
@@ -95,16 +99,20 @@ def figure_formats(plot) -> tuple[str, ...]:
 
 
 def _export(result: SimulationResult, out_dir: Path, label: str, plot, scenario: Scenario | None = None,
-            overrides: Sequence[str] = (), end_utc: str | None = None) -> list[Path]:
+            overrides: Sequence[str] = (), end_utc: str | None = None, pool=None) -> list[Path]:
     """Write a run's results, metrics, figures and provenance (``scenario.toml``, ``run.json``).
 
     ``end_utc`` is when the run finished (default: now, for a run exported as soon as it ends);
-    its start is that minus the run's wall time.
+    its start is that minus the run's wall time. ``pool``: a :class:`_Workers` that draws the
+    figures, one future per figure in the list (:func:`_resolved` turns them into paths).
     """
     end = end_utc or provenance.utc_now()
     files = list(result.export(out_dir).values())
     formats = figure_formats(plot)
-    if formats:
+    if formats and pool is not None:
+        files += [pool.submit(plots.plot_run_figure, result, out_dir, figure, label=label, formats=formats,
+                              scenario=scenario) for figure in style.RUN_FIGURES]
+    elif formats:
         loop = plots.loop_nonlinearities(scenario) if scenario is not None else None
         files += plots.plot_run(result, out_dir, label=label, formats=formats, loop=loop)
     if scenario is not None:
@@ -194,15 +202,42 @@ def _embeddable(paths: list[Path]) -> Path:
 
 
 def _overlays(results: dict[str, SimulationResult], out_dir: Path, prefix: str, title: str,
-              plot=True) -> list[tuple[str, Path]]:
-    figures = []
+              plot=True, pool=None) -> list[tuple[str, Path]]:
+    """The overlay figures of a study, as (caption, figure) for the report; with a ``pool``,
+    (caption, future of the files) to pass through :func:`_figures` later."""
+    pending = []
     formats = figure_formats(plot)
     for figure, caption in OVERLAY_CAPTIONS.items():
-        paths = plots.plot_overlay(results, figure, out_dir / f"{prefix}_{figure}", title=f"{title}: {caption}",
-                                   formats=formats)
+        args = (results, figure, out_dir / f"{prefix}_{figure}")
+        kwargs = dict(title=f"{title}: {caption}", formats=formats)
+        pending.append((f"{title}: {caption}", pool.submit(plots.plot_overlay, *args, **kwargs) if pool is not None
+                        else plots.plot_overlay(*args, **kwargs)))
+    return pending if pool is not None else _figures(pending)
+
+
+def _figures(pending) -> list[tuple[str, Path]]:
+    """(caption, file shown in the report) of the figures drawn, from (caption, files or a
+    future of them); a figure with nothing to draw has no entry."""
+    figures = []
+    for caption, paths in pending:
+        paths = _resolved([paths])
         if paths:
-            figures.append((f"{title}: {caption}", _embeddable(paths)))
+            figures.append((caption, _embeddable(paths)))
     return figures
+
+
+def _resolved(files) -> list[Path]:
+    """``files`` with every future of a list of files (a figure drawn by a worker) replaced
+    by that list, in order: waits for the drawing, raises its error."""
+    out = []
+    for item in files:
+        if isinstance(item, Future):
+            out += item.result()
+        elif isinstance(item, list):
+            out += item
+        else:
+            out.append(item)
+    return out
 
 
 def _write_metrics(metrics: dict, path: Path) -> Path:
@@ -222,7 +257,7 @@ class StudyRuns(dict):
 
 def compare(name_or_path="paper", *, out_dir, controllers=tuple(CONTROLLER_LABELS), overrides: Sequence[str] = (),
             fmu_dir="build/fmus", plot=True, progress: Progress | None = None, workers: int | None = 1,
-            scheduler: str | None = None, command: Sequence[str] | None = None, study_progress=False):
+            scheduler: str | None = None, command: Sequence[str] | None = None, study_progress=False, pool=None):
     """Run the scenario with each controller and overlay the results.
 
     Writes ``<out_dir>/<controller>/`` per finished run, ``comparison_*.png`` overlays of
@@ -230,7 +265,9 @@ def compare(name_or_path="paper", *, out_dir, controllers=tuple(CONTROLLER_LABEL
     ``status`` and ``reason`` there) and the study table ``runs.csv``/``summary.json``. All
     scenarios are validated before the first run starts; a controller that fails does not
     stop the others. ``workers``/``scheduler`` as in :func:`sweep`; ``study_progress``: one
-    bar for the study on a terminal (``progress``, per run, is no longer drawn).
+    bar for the study on a terminal (``progress``, per run, is no longer drawn). ``pool``
+    (:func:`reproduce`'s drawing workers): the figures are drawn there, the runs' ``files``
+    and the figures returned hold futures until :func:`_resolved`/:func:`_figures`.
 
     Returns
     -------
@@ -247,9 +284,9 @@ def compare(name_or_path="paper", *, out_dir, controllers=tuple(CONTROLLER_LABEL
                         want_results=True, plot=False, command=command, progress=study_progress)
     runs, metrics = _collect_runs(outcome, [
         (row, CONTROLLER_LABELS.get(row["controller"], row["controller"]), out_dir / row["controller"], overrides)
-        for row in outcome.rows], plot, fail_time=True)
+        for row in outcome.rows], plot, fail_time=True, pool=pool)
     results = {label: run.result for label, run in runs.items()}
-    figures = _overlays(results, out_dir, "comparison", "Controller comparison", plot) if plot and results else []
+    figures = _overlays(results, out_dir, "comparison", "Controller comparison", plot, pool) if plot and results else []
     _write_metrics(metrics, out_dir / "metrics.json")
     provenance.write_run_json(out_dir, provenance.study_record(
         overrides=overrides, start_utc=started, command=command, study="compare", scenario=str(name_or_path),
@@ -303,7 +340,7 @@ def _sweep_label(overrides: Sequence[str], fixed: Sequence[str]) -> str:
     return ", ".join(swept)
 
 
-def _collect_runs(outcome, cases, plot, fail_time=False) -> tuple[StudyRuns, dict]:
+def _collect_runs(outcome, cases, plot, fail_time=False, pool=None) -> tuple[StudyRuns, dict]:
     """The runs of a study and their metrics, exporting each finished case.
 
     ``cases``: ``(row, label, folder, overrides)`` per row of ``runs.csv``. A finished case
@@ -318,7 +355,7 @@ def _collect_runs(outcome, cases, plot, fail_time=False) -> tuple[StudyRuns, dic
         files = []
         if result is not None:
             files = _export(result, folder, label, plot, outcome.scenarios.get(key), overrides,
-                            outcome.finished.get(key))
+                            outcome.finished.get(key), pool=pool)
         elif row["status"] == "ok" and (folder / "results.csv").is_file():
             result = SimulationResult.read_csv(folder / "results.csv")  # resumed
         if result is None:
@@ -354,7 +391,7 @@ def _sweep_plan(settings: Sequence[str], grid: bool, controller):
 def sweep(name_or_path="paper", *, settings: Sequence[str], out_dir, controller=None, grid=False,
           fmu_dir="build/fmus", plot=True, progress: Progress | None = None, workers: int | None = 1,
           scheduler: str | None = None, resume=False, command: Sequence[str] | None = None,
-          study_progress=False, diverge_above=10.0):
+          study_progress=False, diverge_above=10.0, pool=None):
     """Run the scenario once per combination of the swept values and overlay the results.
 
     Every combination is a case, repeated values included. Writes ``<out_dir>/run<k>/`` per
@@ -376,6 +413,8 @@ def sweep(name_or_path="paper", *, settings: Sequence[str], out_dir, controller=
         (per run) is no longer drawn: the cases run in the workers.
     diverge_above : float
         A case whose ``|e|`` exceeds this bound [rad] counts as ``diverged``.
+    pool : optional
+        :func:`reproduce`'s drawing workers, as in :func:`compare`.
 
     Returns
     -------
@@ -401,15 +440,17 @@ def sweep(name_or_path="paper", *, settings: Sequence[str], out_dir, controller=
         taken.add(label)
         labels[f"run{k}"] = label
         collected.append((row, label, out_dir / f"run{k}", sets[k] if k < len(sets) else ()))
-    runs, metrics = _collect_runs(outcome, collected, plot)
+    runs, metrics = _collect_runs(outcome, collected, plot, pool=pool)
     results = {label: run.result for label, run in runs.items()}
-    figures = _overlays(results, out_dir, "sweep", "Parameter sweep", plot) if plot and results else []
+    figures = _overlays(results, out_dir, "sweep", "Parameter sweep", plot, pool) if plot and results else []
     finished_metrics = {label: metrics[label] for label in runs}
     if plot and finished_metrics:
-        paths = plots.plot_sweep_metrics(finished_metrics, out_dir / "sweep_metrics", figure_formats(plot),
-                                         title="Parameter sweep: errors per case")
-        if paths:
-            figures.append(("Parameter sweep: errors per case", _embeddable(paths)))
+        args = (finished_metrics, out_dir / "sweep_metrics", figure_formats(plot))
+        title = "Parameter sweep: errors per case"
+        if pool is not None:
+            figures.append((title, pool.submit(plots.plot_sweep_metrics, *args, title=title)))
+        else:
+            figures += _figures([(title, plots.plot_sweep_metrics(*args, title=title))])
     _write_metrics(metrics, out_dir / "metrics.json")
     provenance.write_run_json(out_dir, provenance.study_record(
         overrides=list(settings), start_utc=started, command=command, study="sweep", scenario=str(name_or_path),
@@ -418,12 +459,18 @@ def sweep(name_or_path="paper", *, settings: Sequence[str], out_dir, controller=
 
 
 def delay_crosscheck(*, steps=(1e-3, 5e-4), overrides: Sequence[str] = (), fmu_dir="build/fmus",
-                     progress: Progress | None = None) -> dict[float, float]:
+                     progress: Progress | None = None, known: Sequence[tuple] = ()) -> dict[float, float]:
     """Max ``|q_internal − q_external|`` over the run, per communication step.
 
     Runs ``paper`` (delays inside the plant) and ``paper-external-delay`` (delays as
     transport-delay elements on the plant's own feedback connections) at each step H; the
     difference is the coupling error of the interface delay and must shrink with H.
+
+    Parameters
+    ----------
+    known : sequence of (Scenario, SimulationResult)
+        Runs already done (e.g. the comparison's controller A run): one whose scenario is
+        equal to the ``paper`` run of a step is taken instead of running that again.
 
     Returns
     -------
@@ -433,8 +480,10 @@ def delay_crosscheck(*, steps=(1e-3, 5e-4), overrides: Sequence[str] = (), fmu_d
     out = {}
     for h in steps:
         sets = list(overrides) + [f"simulation.step={h!r}"]
-        internal = cosimulate(load("paper", overrides=sets, fmu_dir=fmu_dir),
-                              progress=progress(f"internal delay, H = {h:g} s") if progress else None)
+        scenario = load("paper", overrides=sets, fmu_dir=fmu_dir)
+        internal = next((result for done, result in known if done == scenario), None)
+        if internal is None:
+            internal = cosimulate(scenario, progress=progress(f"internal delay, H = {h:g} s") if progress else None)
         external = cosimulate(load("paper-external-delay", overrides=sets, fmu_dir=fmu_dir),
                               progress=progress(f"external delay, H = {h:g} s") if progress else None)
         diff = internal.max_abs_difference(external, ["plant.q1", "plant.q2"])
@@ -471,7 +520,7 @@ def libcosim_crosscheck(*, step=5e-4, overrides: Sequence[str] = (), fmu_dir="bu
 
 
 def reproduce(out_dir="results/paper", *, stop=None, fmu_dir="build/fmus", crosscheck=True,
-              progress: Progress | None = None, plot=True) -> Path:
+              progress: Progress | None = None, plot=True, workers: int | None = None) -> Path:
     """The paper's study: controller comparison, λ study, delay cross-check and ``report.md``.
 
     Parameters
@@ -484,6 +533,10 @@ def reproduce(out_dir="results/paper", *, stop=None, fmu_dir="build/fmus", cross
         Also run the internal-vs-interface delay cross-check at H = 1 ms and 0.5 ms.
     plot : bool or sequence of str
         Figure formats (True: PNG); the report shows PNG or SVG and links PDF.
+    workers : int, optional
+        Worker processes that draw the figures (each one once) while this process runs
+        the simulations, and run the cross-checks meanwhile (default: one per core; 1:
+        everything in this process, in order). The files are the same either way.
 
     Returns
     -------
@@ -494,15 +547,38 @@ def reproduce(out_dir="results/paper", *, stop=None, fmu_dir="build/fmus", cross
     started = provenance.utc_now()
     formats = figure_formats(plot) or style.DEFAULT_FORMATS
     base = [f"simulation.stop={stop!r}"] if stop is not None else []
-    comparison, comparison_figures = compare("paper", out_dir=out_dir / "comparison", overrides=base,
-                                             fmu_dir=fmu_dir, progress=progress, plot=formats)
-    lam_settings = base + [
-        "controller.lambda1=" + ",".join(f"{a:g}" for a, _ in PAPER_LAMBDAS),
-        "controller.lambda2=" + ",".join(f"{b:g}" for _, b in PAPER_LAMBDAS),
-    ]
-    lam_runs, lam_figures = sweep("paper", settings=lam_settings, out_dir=out_dir / "lambda",
-                                  fmu_dir=fmu_dir, progress=progress, plot=formats)
-    comparison_figures += _loop_figures(comparison, out_dir / "comparison")
+    with _Workers(workers) as pool:
+        # The cross-checks write nothing but their numbers: with workers, they run there from the
+        # start (while this process runs the studies), unless FMU log messages are wanted here.
+        early = crosscheck and pool.parallel and _no_fmu_log()
+        checks = {5e-4: pool.submit(delay_crosscheck, steps=(5e-4,), overrides=base, fmu_dir=fmu_dir),
+                  "host": pool.submit(libcosim_crosscheck, overrides=base, fmu_dir=fmu_dir)} if early else {}
+        comparison, comparison_figures = compare("paper", out_dir=out_dir / "comparison", overrides=base,
+                                                 fmu_dir=fmu_dir, progress=progress, plot=formats,
+                                                 pool=pool.drawing)
+        pool.check()
+        known = _known_runs(comparison)
+        if early:  # H = 1 ms: the comparison's controller A run is that cross-check's internal run
+            checks[1e-3] = pool.submit(delay_crosscheck, steps=(1e-3,), overrides=base, fmu_dir=fmu_dir, known=known)
+        lam_settings = base + [
+            "controller.lambda1=" + ",".join(f"{a:g}" for a, _ in PAPER_LAMBDAS),
+            "controller.lambda2=" + ",".join(f"{b:g}" for _, b in PAPER_LAMBDAS),
+        ]
+        lam_runs, lam_figures = sweep("paper", settings=lam_settings, out_dir=out_dir / "lambda",
+                                      fmu_dir=fmu_dir, progress=progress, plot=formats, pool=pool.drawing)
+        pool.check()
+        if crosscheck and not early:  # in this process, in the report's order, as always
+            checks = {"delays": pool.submit(delay_crosscheck, overrides=base, fmu_dir=fmu_dir, progress=progress,
+                                            known=known),
+                      "host": pool.submit(libcosim_crosscheck, overrides=base, fmu_dir=fmu_dir, progress=progress)}
+        for run in list(comparison.values()) + list(lam_runs.values()):
+            run.files = _resolved(run.files)
+        comparison_figures = _figures(comparison_figures) + _loop_figures(comparison, out_dir / "comparison")
+        lam_figures = _figures(lam_figures)
+        if crosscheck:
+            diffs = checks["delays"].result() if "delays" in checks else \
+                {**checks[1e-3].result(), **checks[5e-4].result()}
+            crosscheck_sections = _crosscheck_sections(out_dir, diffs, checks["host"].result())
     sections = [
         ("Controller comparison (paper's section 4)",
          "The paper's closed loop (Gauss-Seidel, H = 1 ms, internal time-varying delays, dead-zones on the "
@@ -524,7 +600,7 @@ def reproduce(out_dir="results/paper", *, stop=None, fmu_dir="build/fmus", cross
         intro += (f"\n\nShortened run: stop = {stop:g} s (the paper's is 20 s); the claims above refer to "
                   "the paper's 20 s run and need not hold on a shorter one.")
     if crosscheck:
-        sections += _crosscheck_sections(out_dir, base, fmu_dir, progress)
+        sections += crosscheck_sections
     summary = {CONTROLLERS[c].identifier: runs.result.metrics() for c, runs in
                ((c, comparison[CONTROLLER_LABELS[c]]) for c in CONTROLLER_LABELS if CONTROLLER_LABELS[c] in comparison)}
     lam_metrics = [lam_runs[label].result.metrics() for label in lam_runs]
@@ -536,11 +612,134 @@ def reproduce(out_dir="results/paper", *, stop=None, fmu_dir="build/fmus", cross
     return report
 
 
-def _crosscheck_sections(out_dir: Path, base, fmu_dir, progress) -> list[tuple]:
+class _Stopped(BaseException):
+    """Raised in a worker of :class:`_Workers` by SIGTERM: the job ends through its ``finally``
+    and ``except`` clauses (an atomic write removes its temporary file)."""
+
+
+_worker_state = {"in_job": False, "stop": False}
+
+
+def _worker_start() -> None:
+    """A worker leaves SIGINT to the adcosim process; SIGTERM (from :meth:`_Workers.__exit__`)
+    ends it: at once when idle, else once its job has unwound (:func:`_job`). Matplotlib is
+    imported now, before the first figure."""
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    signal.signal(signal.SIGTERM, _worker_stop)
+    plots.warm_up()
+
+
+def _worker_stop(signum, frame) -> None:
+    _worker_state["stop"] = True
+    if not _worker_state["in_job"]:  # idle: nothing to clean up
+        os._exit(128 + signum)
+    raise _Stopped
+
+
+def _job(fn, args, kwargs):
+    """Run a job in a worker. After SIGTERM the worker exits as soon as the job has unwound
+    (an atomic write has removed its temporary file), even if the job caught the exception
+    on its way (e.g. inside an FMU), and runs no further job."""
+    if _worker_state["stop"]:
+        os._exit(128 + signal.SIGTERM)
+    _worker_state["in_job"] = True
+    try:
+        return fn(*args, **kwargs)
+    finally:
+        _worker_state["in_job"] = False
+        if _worker_state["stop"]:
+            os._exit(128 + signal.SIGTERM)
+
+
+class _Workers:
+    """Worker processes for :func:`reproduce`: figures and cross-checks, each job once.
+
+    ``workers`` as in :func:`reproduce`; with one, :attr:`parallel` is False and nothing is
+    started (:attr:`drawing` is None: the studies draw in this process, as they always did).
+    The workers are started at once, while no FMU is loaded in this process (so a ``fork``
+    is safe, see :func:`orchestration.parallel._context`). Leaving the ``with`` block on an
+    error or an interrupt cancels the jobs not started and stops the running ones (SIGTERM:
+    their temporary files are removed), then waits for the workers.
+    """
+
+    def __init__(self, workers: int | None = None):
+        from .parallel import default_workers
+
+        n = default_workers() if workers is None else int(workers)
+        if n < 1:
+            raise ScenarioError("--workers", str(workers), "must be >= 1")
+        self.parallel = n > 1
+        self.drawing = self if self.parallel else None
+        self._futures: list[Future] = []
+        self._executor = None
+        if self.parallel:
+            from concurrent.futures import ProcessPoolExecutor
+
+            from .parallel import _context
+
+            plots.warm_up()  # the forked workers inherit matplotlib
+            sys.stdout.flush()
+            sys.stderr.flush()
+            self._executor = ProcessPoolExecutor(n, mp_context=_context(), initializer=_worker_start)
+            self.submit(int)  # with fork: starts every worker now
+
+    def submit(self, fn, /, *args, **kwargs) -> Future:
+        """Run ``fn(*args, **kwargs)`` in a worker (here and now without workers)."""
+        if not self.parallel:
+            future = Future()
+            future.set_result(fn(*args, **kwargs))
+            return future
+        future = self._executor.submit(_job, fn, args, kwargs)
+        self._futures.append(future)
+        return future
+
+    def check(self) -> None:
+        """Raise the error of the first job that failed so far (a figure that could not be
+        written stops the study as soon as it is known, as without workers)."""
+        for future in self._futures:
+            if future.done() and not future.cancelled() and future.exception() is not None:
+                raise future.exception()
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, exc_type, exc, tb) -> None:
+        if self._executor is None:
+            return
+        if exc_type is not None:
+            for future in self._futures:
+                future.cancel()
+            processes = list((getattr(self._executor, "_processes", None) or {}).values())
+            for process in processes:
+                if process.is_alive():
+                    process.terminate()
+            for process in processes:  # a job blocked in C (libcosim) does not see SIGTERM soon: it
+                process.join(timeout=2)  # writes no file (the figures' writes see it), so it is killed
+                if process.is_alive():
+                    process.kill()
+                    process.join()
+        self._executor.shutdown(wait=True, cancel_futures=True)
+
+
+def _no_fmu_log() -> bool:
+    """No FMU log sink is set (``--fmu-log``, ``--verbose``): runs may go to worker processes."""
+    from . import fmi
+
+    return fmi._log_sink is None
+
+
+def _known_runs(comparison: StudyRuns) -> list[tuple]:
+    """(scenario, result) of the comparison's controller A run, for :func:`delay_crosscheck`."""
+    run = comparison.get(CONTROLLER_LABELS["adaptive"])
+    scenarios = getattr(getattr(comparison, "study", None), "scenarios", None) or {}
+    scenario = next((sc for (_, c), sc in scenarios.items() if c == "adaptive"), None)
+    return [(scenario, run.result)] if run is not None and scenario is not None else []
+
+
+def _crosscheck_sections(out_dir: Path, diffs: dict, host: dict | None) -> list[tuple]:
     """The report's two cross-checks (internal against interface delay; adcosim's master
-    against libcosim), their metrics written beside the report."""
+    against libcosim) from their numbers, which are written beside the report."""
     sections = []
-    diffs = delay_crosscheck(overrides=base, fmu_dir=fmu_dir, progress=progress)
     rows = "\n".join(f"| {h * 1e3:g} ms | {d:.3e} |" for h, d in diffs.items())
     hs = sorted(diffs, reverse=True)
     ratio = diffs[hs[0]] / diffs[hs[-1]] if diffs[hs[-1]] > 0 else float("inf")
@@ -551,7 +750,6 @@ def _crosscheck_sections(out_dir: Path, base, fmu_dir, progress) -> list[tuple]:
             "| H | max abs Δq over the run [rad] |\n|---|---|\n" + rows + "\n")
     _write_metrics({f"{h:g}": d for h, d in diffs.items()}, out_dir / "delay_crosscheck.json")
     sections.append(("Cross-check: internal delay against interface delay", text, {}, []))
-    host = libcosim_crosscheck(overrides=base, fmu_dir=fmu_dir, progress=progress)
     if host is None:
         text = ("libcosimpy is not installed (`pip install '.[hosts]'`): the cross-check of our master "
                 "against libcosim was not run.")
