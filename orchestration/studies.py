@@ -633,6 +633,10 @@ def _worker_stop(signum, frame) -> None:
     _worker_state["stop"] = True
     if not _worker_state["in_job"]:  # idle: nothing to clean up
         os._exit(128 + signum)
+    # The exception may land anywhere, e.g. in a callback that Python reports as "ignored": the
+    # stopped worker says nothing more (the adcosim process reports the interrupt or the error).
+    devnull = os.open(os.devnull, os.O_WRONLY)
+    os.dup2(devnull, 2)
     raise _Stopped
 
 
@@ -707,9 +711,10 @@ class _Workers:
         if self._executor is None:
             return
         if exc_type is not None:
-            for future in self._futures:
-                future.cancel()
+            # The pool cancels the jobs not started (never future.cancel() here: Python 3.11's pool
+            # would then fail to mark a cancelled future broken when its workers stop, and hang).
             processes = list((getattr(self._executor, "_processes", None) or {}).values())
+            self._executor.shutdown(wait=False, cancel_futures=True)
             for process in processes:
                 if process.is_alive():
                     process.terminate()
