@@ -176,6 +176,8 @@ def test_interrupt_while_workers_draw_stops_them_and_leaves_no_half_written_file
     assert len(stderr.strip().splitlines()) == 1 and "interrupted" in stderr and "Traceback" not in stderr, stderr
     assert not [p for p in out.rglob(".*")]  # no half-written figure
     assert not (out / "report.md").exists()
+    # the figures queued behind the one drawn were not drawn: the comparison's overlays come last
+    assert not list((out / "comparison").glob("comparison_*"))
     assert not [pid for pid in children if Path(f"/proc/{pid}").exists() and _state(pid) != "Z"]
     assert list(tmp.iterdir()) == []
 
