@@ -125,6 +125,9 @@ LATE_IMPORTS = {
     "orchestration/studies.py: orchestration.study": "a study's cases run through parallel -> runner, "
                                                      "and the runner builds on studies: compare and "
                                                      "sweep reach the study engine late, not in a cycle",
+    "orchestration/studies.py: orchestration.parallel": "parallel -> runner -> studies: reproduce's "
+                                                        "workers reach parallel's core count and start "
+                                                        "method late, not in a cycle",
 }
 """The function-local imports of project modules outside the configuration path, with why."""
 
