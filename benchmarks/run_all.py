@@ -176,7 +176,7 @@ class Suite:
         per_step = {stop: statistics.median(v) for stop, v in samples.items()}
         for longer, shorter in zip(lengths[1:], lengths):
             self.row(f"master loop per step, {longer:g} s run / {shorter:g} s run (`paper`)",
-                     f"python benchmarks/run_all.py --only run_length",
+                     "python benchmarks/run_all.py --only run_length",
                      per_step[longer], per_step[shorter], "µs/step", "~1.0 (linear in run length)")
 
     def step_size(self):

@@ -42,6 +42,12 @@ def built_fmus(tmp_path_factory):
 
 
 @pytest.fixture(scope="session")
+def fmu_dir(built_fmus):
+    """The folder of the session's built FMUs (what ``--fmus`` takes)."""
+    return next(iter(built_fmus.values())).parent
+
+
+@pytest.fixture(scope="session")
 def c_host(tmp_path_factory):
     """``tests/c_host.c`` compiled with the system C compiler: a plain FMI 2.0 host."""
     import subprocess

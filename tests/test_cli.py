@@ -19,11 +19,6 @@ def adcosim(*args, cwd=None):
                           capture_output=True, text=True, timeout=600)
 
 
-@pytest.fixture(scope="module")
-def fmu_dir(built_fmus):
-    return next(iter(built_fmus.values())).parent
-
-
 @pytest.mark.parametrize("command", ["build", "run", "compare", "sweep", "reproduce", "info", "scenarios", "resume"])
 def test_help_of_every_subcommand(command, capsys):
     with pytest.raises(SystemExit) as info:

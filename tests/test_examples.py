@@ -11,11 +11,6 @@ EXAMPLES = Path(__file__).resolve().parent.parent / "examples"
 pytestmark = pytest.mark.fmu
 
 
-@pytest.fixture(scope="module")
-def fmu_dir(built_fmus):
-    return next(iter(built_fmus.values())).parent
-
-
 def test_api_end_to_end(tmp_path, fmu_dir):
     pytest.importorskip("pandas")
     out = tmp_path / "example"

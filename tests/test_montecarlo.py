@@ -102,11 +102,6 @@ def test_scenario_with_a_montecarlo_table_loads(tmp_path, built_fmus):
     assert load_scenario(path, fmus=built_fmus).name == "mc"
 
 
-@pytest.fixture(scope="module")
-def fmu_dir(built_fmus):
-    return next(iter(built_fmus.values())).parent
-
-
 VARY = ["plant.m2=uniform(2.5,3.5)", "plant.u1.deadzone.b_r=normal(0.5,0.4)", "plant.tau1_b=uniform(0.1,0.2)"]
 
 

@@ -20,11 +20,6 @@ def adcosim(*args):
                           capture_output=True, text=True, timeout=600)
 
 
-@pytest.fixture(scope="module")
-def fmu_dir(built_fmus):
-    return next(iter(built_fmus.values())).parent
-
-
 # -- the TOML writer, without FMUs ----------------------------------------------------------
 
 @pytest.mark.parametrize("text", ['plain', 'quote " and backslash \\ ', "new\nline\ttab\r", "unicode τ₁ ‖Ŵ‖",

@@ -24,11 +24,6 @@ from orchestration.scenario import load_scenario
 pytestmark = pytest.mark.fmu
 
 
-@pytest.fixture(scope="module")
-def fmu_dir(built_fmus):
-    return next(iter(built_fmus.values())).parent
-
-
 def _env(tmp_path):
     tmp = tmp_path / "tmp"
     tmp.mkdir(exist_ok=True)

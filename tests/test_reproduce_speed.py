@@ -4,7 +4,6 @@ process, every figure in the report, and interrupts that leave nothing half-writ
 The speed itself is measured by ``benchmarks/bench_reproduce.py``, not here.
 """
 
-import os
 import re
 import signal
 import subprocess
@@ -16,21 +15,11 @@ from pathlib import Path
 import pytest
 
 from orchestration import plots, studies, style
+from test_reliability import _env
 
 pytestmark = [pytest.mark.fmu, pytest.mark.external]  # the report's libcosim cross-check needs libcosimpy
 
 FIGURE_SUFFIXES = tuple(f".{f}" for f in style.FORMATS)
-
-
-@pytest.fixture(scope="module")
-def fmu_dir(built_fmus):
-    return next(iter(built_fmus.values())).parent
-
-
-def _env(tmp_path):
-    tmp = tmp_path / "tmp"
-    tmp.mkdir(exist_ok=True)
-    return {**os.environ, "TMPDIR": str(tmp)}, tmp
 
 
 def _adcosim(tmp_path, *args):

@@ -21,11 +21,6 @@ pytestmark = pytest.mark.fmu
 SHORT = "simulation.stop=0.3"
 
 
-@pytest.fixture(scope="module")
-def fmu_dir(built_fmus):
-    return next(iter(built_fmus.values())).parent
-
-
 def _spec(built_fmus, run, overrides, controller=None, **kw):
     scenario = load_scenario("paper", overrides=[SHORT, *overrides], controller=controller, fmus=built_fmus)
     kw.setdefault("want_result", True)
