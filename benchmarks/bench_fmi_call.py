@@ -4,7 +4,7 @@ The same FMU (Reference: its ``do_step`` does no work, so both numbers are the c
 crossing into the FMU's Python code) is called
 
 - from Python through fmpy's ctypes functions (the raw ``fmi2GetReal`` / ``fmi2DoStep``
-  with preallocated arrays, as ``orchestration/fmi.py`` does);
+  with preallocated arrays, as ``orchestration/cosim/fmi.py`` does);
 - from a plain C host (``tests/c_host.c bench``, compiled here) in ``env -i``, through the
   FMU's binary (adcosim's loader: one Python thread state kept per host thread);
 - from the same C host through pythonfmu's runtime alone, as a C host had to run it before
@@ -35,7 +35,7 @@ from fmpy import extract
 from fmpy.fmi2 import FMU2Slave
 
 from orchestration import build
-from orchestration.model_description import model_description
+from orchestration.cosim.model_description import model_description
 
 ROOT = Path(__file__).resolve().parent.parent
 

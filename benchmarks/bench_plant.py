@@ -68,7 +68,7 @@ def bench_slave(steps):
 def bench_fmu(steps, fmu_path):
     from fmpy import extract, read_model_description
     from fmpy.fmi2 import FMU2Slave, fmi2Real, fmi2ValueReference
-    from orchestration.pythonfmu_runtime import release_pythonfmu_runtime
+    from orchestration.cosim.pythonfmu_runtime import release_pythonfmu_runtime
 
     md = read_model_description(str(fmu_path))
     vr = {v.name: v.valueReference for v in md.modelVariables}

@@ -12,7 +12,7 @@ Prints side-by-side ratios:
   formatting included); ``--only-memory-loop`` runs the in-memory loop alone with the APIs of
   any version (to compare before and after a change from two checkouts);
 - the CSV text of a 20 s result: ``numpy.savetxt`` (the former writer) against
-  :func:`orchestration.results.csv_rows`;
+  :func:`orchestration.outputs.results.csv_rows`;
 - with ``--memory``: peak RSS of ``adcosim run paper --no-plots`` at 20 s and 200 s (the
   command's own process, ``ru_maxrss``).
 """
@@ -30,7 +30,7 @@ import time
 
 
 def loop_times(scenario, repeat, mode, tmp):
-    from orchestration.execution import build_cosimulation
+    from orchestration.cosim.execution import build_cosimulation
 
     times = []
     for i in range(repeat):
@@ -39,7 +39,7 @@ def loop_times(scenario, repeat, mode, tmp):
         if mode == "null":
             sim.stream_to(lambda t, v: None)
         elif mode == "csv":
-            from orchestration.results import CsvStreamWriter
+            from orchestration.outputs.results import CsvStreamWriter
 
             writer = CsvStreamWriter(os.path.join(tmp, f"r{i}.csv"), sim.record)
             sim.stream_to(writer)
@@ -59,7 +59,7 @@ def loop_times(scenario, repeat, mode, tmp):
 def writer_times(result, repeat):
     import numpy as np
 
-    from orchestration.results import csv_rows
+    from orchestration.outputs.results import csv_rows
 
     def savetxt():
         out = io.StringIO()
@@ -103,7 +103,7 @@ def main(argv=None):
                         help="time only the in-memory loop (works on older checkouts too)")
     args = parser.parse_args(argv)
 
-    from orchestration.studies import load
+    from orchestration.studies.commands import load
 
     scenario = load("paper", overrides=[f"simulation.stop={args.stop!r}"], fmu_dir=args.fmus)
     with tempfile.TemporaryDirectory() as tmp:
@@ -125,7 +125,7 @@ def main(argv=None):
         for mode, (t, _) in rows.items():
             print(f"  {labels[mode]:<34} {t:7.3f} {t / n * 1e6:8.2f} {t / base:6.2f}")
 
-        from orchestration.execution import run
+        from orchestration.cosim.execution import run
 
         result = run(scenario)
         w = writer_times(result, args.repeat)

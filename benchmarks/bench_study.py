@@ -3,7 +3,7 @@
 Three measurements on ``--cases`` cases of ``paper`` (``--stop`` s each, ``plant.m2`` varied),
 each repeated ``--repeat`` times (best wall time kept), ratios side by side:
 
-1. ``--workers 2`` against ``--workers 1`` (the whole :func:`orchestration.parallel.execute`,
+1. ``--workers 2`` against ``--workers 1`` (the whole :func:`orchestration.studies.parallel.execute`,
    worker start included), target >= 1.8x on 2 cores;
 2. the cost per case beyond its master loop: validation of the case in the parent
    (:func:`load_scenario`) plus, in the worker, slaves from the pool, ``fmi2Reset``,
@@ -29,9 +29,9 @@ import tempfile
 import time
 
 from orchestration.build import ensure_fmus
-from orchestration.execution import build_cosimulation
-from orchestration.parallel import CaseSpec, execute
-from orchestration.scenario import load_scenario
+from orchestration.cosim.execution import build_cosimulation
+from orchestration.studies.parallel import CaseSpec, execute
+from orchestration.scenario.load import load_scenario
 
 
 def _specs(fmus, cases, stop):

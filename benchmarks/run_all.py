@@ -35,9 +35,9 @@ import bench_recorder  # noqa: E402
 import fmpy_loop  # noqa: E402
 
 from orchestration.build import build_fmus  # noqa: E402
-from orchestration.execution import build_cosimulation  # noqa: E402
-from orchestration.monolithic import run_monolithic  # noqa: E402
-from orchestration.scenario import load_scenario  # noqa: E402
+from orchestration.cosim.execution import build_cosimulation  # noqa: E402
+from orchestration.cosim.monolithic import run_monolithic  # noqa: E402
+from orchestration.scenario.load import load_scenario  # noqa: E402
 
 
 def _timed(f):
@@ -124,7 +124,7 @@ class Suite:
 
     def libcosim(self):
         try:
-            from orchestration.libcosim_host import run_libcosim
+            from orchestration.cosim.libcosim_host import run_libcosim
         except ImportError:
             print("  libcosim: libcosimpy not installed, row skipped", file=sys.stderr)
             return

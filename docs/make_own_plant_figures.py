@@ -13,9 +13,9 @@ import numpy as np
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 
-from orchestration.execution import run  # noqa: E402
-from orchestration.plots import plot_channels  # noqa: E402
-from orchestration.studies import load  # noqa: E402
+from orchestration.cosim.execution import run  # noqa: E402
+from orchestration.outputs.plots import plot_channels  # noqa: E402
+from orchestration.studies.commands import load  # noqa: E402
 
 
 def main(fmu_dir="build/fmus"):

@@ -13,10 +13,10 @@ draws the tracking errors of both runs into one figure with adcosim's plotting m
 import argparse
 from pathlib import Path
 
-from orchestration import plots
+from orchestration.outputs import plots
 from orchestration.build import ensure_fmus
-from orchestration.execution import run
-from orchestration.scenario import load_scenario
+from orchestration.cosim.execution import run
+from orchestration.scenario.load import load_scenario
 
 
 def main(argv=None):

@@ -9,13 +9,13 @@ Typical use (what the CLI does)::
     result.export("out/")                  # results.csv, metrics.json
     reference = run_monolithic(scenario)   # the same loop without FMI
 
-Modules: :mod:`~orchestration.fmi` (the one place that calls FMUs), :mod:`~orchestration.master`
-(the master loop and coupling algorithms), :mod:`~orchestration.elements` (connection
-elements), :mod:`~orchestration.schema` (the scenario's frozen dataclasses),
-:mod:`~orchestration.scenario` (loading TOML scenarios), :mod:`~orchestration.model_description`
-(what an FMU declares), :mod:`~orchestration.execution`
-(scenario -> co-simulation), :mod:`~orchestration.monolithic` (reference loop),
-:mod:`~orchestration.results` (results and export).
+Modules: :mod:`~orchestration.cosim.fmi` (the one place that calls FMUs), :mod:`~orchestration.cosim.master`
+(the master loop and coupling algorithms), :mod:`~orchestration.cosim.elements` (connection
+elements), :mod:`~orchestration.scenario.schema` (the scenario's frozen dataclasses),
+:mod:`~orchestration.scenario.load` (loading TOML scenarios), :mod:`~orchestration.cosim.model_description`
+(what an FMU declares), :mod:`~orchestration.cosim.execution`
+(scenario -> co-simulation), :mod:`~orchestration.cosim.monolithic` (reference loop),
+:mod:`~orchestration.outputs.results` (results and export).
 """
 
 from .errors import ScenarioError, SimulationError
@@ -26,15 +26,15 @@ __all__ = ["ScenarioError", "SimulationError", "load_scenario", "run", "run_mono
 def __getattr__(name):
     # Lazy: importing the package must not load fmpy (the build step imports it early).
     if name == "load_scenario":
-        from .scenario import load_scenario
+        from .scenario.load import load_scenario
 
         return load_scenario
     if name == "run":
-        from .execution import run
+        from .cosim.execution import run
 
         return run
     if name == "run_monolithic":
-        from .monolithic import run_monolithic
+        from .cosim.monolithic import run_monolithic
 
         return run_monolithic
     raise AttributeError(f"module 'orchestration' has no attribute {name!r}")

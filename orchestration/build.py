@@ -228,7 +228,7 @@ HOST_INFO = "adcosim-host.json"
 """File in an FMU's ``resources/``: the Python it was built for and how its binary starts it
 (read by ``adcosim host-env``)."""
 
-LOADER_SOURCE = Path(__file__).resolve().parent / "native" / "loader.c"
+LOADER_SOURCE = Path(__file__).resolve().parent / "cosim" / "native" / "loader.c"
 RUNTIME_SUFFIX = ".pythonfmu.so"
 """pythonfmu's runtime library sits next to the loader as ``<id>.pythonfmu.so``."""
 
@@ -400,7 +400,7 @@ def compile_loader(python: dict):
 def compile_step_runner(source: Path, target: Path) -> str | None:
     """Compile the master's step runner (``native/steps.c``) to ``target``, atomically.
 
-    It is loaded into the running Python (:mod:`orchestration.native_steps`), whose C-API
+    It is loaded into the running Python (:mod:`orchestration.cosim.native_steps`), whose C-API
     functions it calls; nothing is linked. Returns None, or the reason it could not be built
     (then the master's Python body runs).
     """

@@ -1,6 +1,6 @@
 """The ``adcosim`` command line: build FMUs, co-simulate, compare, sweep, reproduce, inspect.
 
-Every subcommand is a thin wrapper over a plain library function (:mod:`orchestration.studies`,
+Every subcommand is a thin wrapper over a plain library function (:mod:`orchestration.studies.commands`,
 :mod:`orchestration.build`). Exit codes: 0 success, 1 simulation or build failure, 2 usage or
 input error. User mistakes get a one-line message naming the file, key and allowed values,
 never a traceback.
@@ -22,10 +22,10 @@ from fmu_src.models import CONTROLLERS, MODELS
 
 from .build import BuildError
 from .errors import ScenarioError, SimulationError
-from .master import ALGORITHMS
-from .model_description import feedthrough_of, model_description, variables
-from .schema import Override
-from .shapes import KINDS
+from .cosim.master import ALGORITHMS
+from .cosim.model_description import feedthrough_of, model_description, variables
+from .scenario.schema import Override
+from .scenario.shapes import KINDS
 
 EXIT_OK, EXIT_FAILURE, EXIT_USAGE = 0, 1, 2
 DEFAULT_FMU_DIR = "build/fmus"
@@ -216,13 +216,13 @@ def _export_command(sub) -> None:
 
 
 def cmd_export(args) -> int:
-    from .ssp import export_main
+    from .scenario.ssp import export_main
 
     return export_main(args, _simulation_overrides(args))
 
 
 def _format_list(text: str) -> list[str]:
-    from .style import FORMATS
+    from .outputs.style import FORMATS
 
     formats = [f.strip().lower() for f in text.split(",") if f.strip()]
     unknown = [f for f in formats if f not in FORMATS]
@@ -234,7 +234,7 @@ def _format_list(text: str) -> list[str]:
 def _output_options(parser, sub) -> None:
     """``--version`` and, on the main parser and every subcommand, ``--quiet``, ``--verbose``,
     ``--fmu-log``; ``--format`` on the commands that draw."""
-    from .provenance import version_string
+    from .outputs.provenance import version_string
 
     parser.add_argument("--version", action="version", version=version_string())
     for p, default in [(parser, None)] + [(p, argparse.SUPPRESS) for p in sub.choices.values()]:
@@ -303,7 +303,7 @@ def _add_montecarlo_parser(sub):
 
 
 def _workers(args):
-    from .parallel import default_workers
+    from .studies.parallel import default_workers
 
     return default_workers() if args.workers is None else args.workers
 
@@ -313,7 +313,7 @@ def _command(args):
 
 
 def cmd_montecarlo(args) -> int:
-    from .montecarlo import montecarlo
+    from .studies.montecarlo import montecarlo
 
     controllers = None
     if args.controllers is not None:
@@ -351,7 +351,7 @@ def cmd_build(args) -> int:
 
 
 def _build_shaped(kind, args) -> int:
-    from .shapes import ShapeError, ShapeSpec, build_shaped_fmu
+    from .scenario.shapes import ShapeError, ShapeSpec, build_shaped_fmu
 
     for option in ("channels", "order"):
         if getattr(args, option) is None:
@@ -374,7 +374,7 @@ def _print_metrics(label, metrics):
 
 def _finish_streamed(args, outcome, out) -> int:
     """Print the outcome of a streamed run; its exit code."""
-    from .runner import received_signal
+    from .studies.runner import received_signal
 
     command = args.command
     _print_files(args, outcome.files)
@@ -392,8 +392,8 @@ def _finish_streamed(args, outcome, out) -> int:
 
 
 def cmd_run(args) -> int:
-    from .scenario import scenario_path
-    from .studies import figure_formats, run_one
+    from .scenario.load import scenario_path
+    from .studies.commands import figure_formats, run_one
 
     out = args.out
     if out is None:
@@ -405,7 +405,7 @@ def cmd_run(args) -> int:
     if every is not None and not (every > 0 and every < float("inf")):
         raise ScenarioError("--checkpoint-every", repr(every), "must be a finite number of seconds > 0")
     if args.host == "adcosim":
-        from .runner import RunSpec, run_streamed
+        from .studies.runner import RunSpec, run_streamed
 
         scenario = args.scenario
         if Path(scenario).suffix == ".toml" or Path(scenario).is_file():
@@ -427,7 +427,7 @@ def cmd_run(args) -> int:
 
 
 def cmd_compare(args) -> int:
-    from .studies import CONTROLLER_LABELS, compare
+    from .studies.commands import CONTROLLER_LABELS, compare
 
     controllers = [c.strip() for c in args.controllers.split(",") if c.strip()]
     unknown = [c for c in controllers if c not in CONTROLLER_LABELS]
@@ -446,7 +446,7 @@ def cmd_compare(args) -> int:
 
 
 def cmd_sweep(args) -> int:
-    from .studies import sweep
+    from .studies.commands import sweep
 
     runs, _ = sweep(args.scenario, settings=_simulation_overrides(args), out_dir=args.out, controller=args.controller,
                     grid=args.grid, fmu_dir=args.fmus, plot=_plot(args), progress=ProgressBar(), workers=_workers(args),
@@ -462,7 +462,7 @@ def cmd_sweep(args) -> int:
 
 
 def cmd_reproduce(args) -> int:
-    from .studies import reproduce
+    from .studies.commands import reproduce
 
     report = reproduce(args.out, stop=args.stop, fmu_dir=args.fmus, crosscheck=args.crosscheck, progress=ProgressBar(),
                        plot=_plot(args), workers=args.workers)
@@ -531,9 +531,9 @@ def cmd_info(args) -> int:
 
 
 def cmd_resume(args) -> int:
-    from .runner import resume
+    from .studies.runner import resume
 
-    from .studies import figure_formats
+    from .studies.commands import figure_formats
 
     plot = None  # the formats the run was started with
     if args.plot is False:
@@ -545,7 +545,7 @@ def cmd_resume(args) -> int:
 
 
 def cmd_scenarios(args) -> int:
-    from .scenario import list_scenarios, scenario_path
+    from .scenario.load import list_scenarios, scenario_path
     import tomllib
 
     for name in list_scenarios():
@@ -582,7 +582,7 @@ def cmd_host_env(args) -> int:
 
 def main(argv=None) -> int:
     """Entry point of the ``adcosim`` command; returns the exit code."""
-    from .runner import install_signal_handlers, received_signal, restore_signal_handlers
+    from .studies.runner import install_signal_handlers, received_signal, restore_signal_handlers
 
     parser = build_parser()
     argv = list(sys.argv[1:] if argv is None else argv)
@@ -612,7 +612,7 @@ def main(argv=None) -> int:
 
 
 class _FmuLogSink:
-    """Receives every FMU log message (see :func:`orchestration.fmi.set_log_sink`): writes it to
+    """Receives every FMU log message (see :func:`orchestration.cosim.fmi.set_log_sink`): writes it to
     the ``--fmu-log`` file and, with ``--verbose``, to stderr."""
 
     def __init__(self, stream=None, echo=None):
@@ -636,7 +636,7 @@ def _fmu_log_sinks(args):
     if not path and not verbose:
         yield
         return
-    from . import fmi
+    from .cosim import fmi
 
     try:
         stream = open(path, "w", encoding="utf-8") if path else None

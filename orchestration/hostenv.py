@@ -3,7 +3,7 @@
 An adcosim FMU needs a Python interpreter in the host process (pythonfmu 0.7's runtime calls
 into it). A Python host (fmpy, PyFMI, libcosimpy) has one and needs nothing. For a C host
 (Simulink, Dymola, FMI Library tools, libcosim) the FMU's Linux binary is adcosim's loader
-(``orchestration/native/loader.c``): it starts the Python recorded at build time in
+(``orchestration/cosim/native/loader.c``): it starts the Python recorded at build time in
 ``resources/adcosim-host.json`` unless ``ADCOSIM_LIBPYTHON`` / ``ADCOSIM_PYTHONHOME`` name
 another. This module checks, on the machine it runs on, what that start needs: the Python
 version, the shared libpython, its standard library, and the glibc / libstdc++ symbol

@@ -1,7 +1,7 @@
 """Model-description-only FMUs (no binaries) for validating scenarios without a build.
 
 They declare the variables of the adcosim contract (docs/ARCHITECTURE.md) closely enough
-for :func:`orchestration.scenario.load_scenario`, which reads only model descriptions.
+for :func:`orchestration.scenario.load.load_scenario`, which reads only model descriptions.
 """
 
 from __future__ import annotations

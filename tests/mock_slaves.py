@@ -1,6 +1,6 @@
 """Mock slaves built from plain Python functions (no FMU), for algorithm tests.
 
-A :class:`MockSlave` implements the slave interface of :mod:`orchestration.master`:
+A :class:`MockSlave` implements the slave interface of :mod:`orchestration.cosim.master`:
 outputs are computed when read, from the state and the current inputs (like the
 controller FMUs); ``do_step`` advances the state with the inputs held.
 """

@@ -8,7 +8,7 @@ import pytest
 
 from orchestration import cli
 from orchestration.errors import ScenarioError
-from orchestration.studies import parse_sweep
+from orchestration.studies.commands import parse_sweep
 
 pytestmark = pytest.mark.fmu
 

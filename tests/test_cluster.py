@@ -3,7 +3,7 @@ processes on 127.0.0.1 only) gives the local results."""
 
 import pytest
 
-from orchestration.montecarlo import montecarlo
+from orchestration.studies.montecarlo import montecarlo
 
 pytestmark = pytest.mark.fmu
 
@@ -65,7 +65,7 @@ def test_dask_cluster_gives_the_local_results(tmp_path, built_fmus, cluster):
     kw = dict(samples=3, seed=4, vary=VARY, controllers=["adaptive", "pd"], overrides=["simulation.stop=0.3"],
               fmu_dir=fmu_dir, plot=False)
     local = montecarlo("paper", out_dir=tmp_path / "local", workers=1, **kw)
-    from orchestration import montecarlo as study_module  # where montecarlo() finds run_study
+    from orchestration.studies import montecarlo as study_module  # where montecarlo() finds run_study
 
     workers = []
     original = study_module.run_study
@@ -86,7 +86,7 @@ def test_dask_cluster_gives_the_local_results(tmp_path, built_fmus, cluster):
 
 def test_sweep_cli_on_the_cluster(tmp_path, built_fmus, cluster, capsys):
     from orchestration import cli
-    from orchestration.study import read_runs
+    from orchestration.studies.engine import read_runs
 
     fmu_dir = next(iter(built_fmus.values())).parent
     out = tmp_path / "sweep"

@@ -15,24 +15,26 @@ import pytest
 
 import fmu_src.deadzone
 import fmu_src.expressions
-import orchestration.elements
+import orchestration.cosim.elements
 from fake_fmus import _xml, make_fake_fmus
 from fmu_src.grid import GridError, communication_steps
 from fmu_src.models import CATALOG, CONTROLLERS, MODELS, PARAMETERS
-from orchestration import build, cli, scenario, studies
+from orchestration import build, cli
+from orchestration.scenario import load as scenario
+from orchestration.studies import commands as studies
 from orchestration.errors import ScenarioError
-from orchestration.master import ALGORITHMS
-from orchestration.schema import Override
+from orchestration.cosim.master import ALGORITHMS
+from orchestration.scenario.schema import Override
 
 ROOT = Path(__file__).resolve().parent.parent
 PACKAGES = ("fmu_src", "fmu_shell", "plant_fmu", "controller_fmu", "orchestration")
 CONFIGURATION_PATH = [
-    "orchestration/schema.py", "orchestration/scenario.py", "orchestration/model_description.py",
-    "orchestration/monolithic.py", "orchestration/execution.py", "orchestration/elements.py",
-    "orchestration/graph.py", "orchestration/errors.py", "orchestration/fmi.py",
-    "orchestration/pythonfmu_runtime.py", "fmu_src/models.py", "fmu_src/grid.py",
-    "fmu_src/errors.py", "orchestration/shapes.py", "orchestration/ssd.py", "orchestration/ssp.py",
-    "orchestration/plots.py", "orchestration/provenance.py",
+    "orchestration/scenario/schema.py", "orchestration/scenario/load.py", "orchestration/cosim/model_description.py",
+    "orchestration/cosim/monolithic.py", "orchestration/cosim/execution.py", "orchestration/cosim/elements.py",
+    "orchestration/cosim/graph.py", "orchestration/errors.py", "orchestration/cosim/fmi.py",
+    "orchestration/cosim/pythonfmu_runtime.py", "fmu_src/models.py", "fmu_src/grid.py",
+    "fmu_src/errors.py", "orchestration/scenario/shapes.py", "orchestration/scenario/ssd.py", "orchestration/scenario/ssp.py",
+    "orchestration/outputs/plots.py", "orchestration/outputs/provenance.py",
 ]
 """The modules of the configuration path (TOML -> checked scenario -> FMUs)."""
 
@@ -65,7 +67,7 @@ def _imports(path: Path):
 
 
 def _graph():
-    modules = {_module_name(p): p for pkg in PACKAGES for p in (ROOT / pkg).glob("*.py")}
+    modules = {_module_name(p): p for pkg in PACKAGES for p in (ROOT / pkg).rglob("*.py")}
     edges = {}
     for name, path in modules.items():
         edges[name] = {m for m, in_function in _imports(path) if m in modules and m != name
@@ -90,7 +92,7 @@ def test_no_import_cycle():
     for node in sorted(edges):
         if not state.get(node):
             visit(node, [node])
-    assert "orchestration.monolithic" not in _reachable(edges, "orchestration.scenario")
+    assert "orchestration.cosim.monolithic" not in _reachable(edges, "orchestration.scenario.load")
 
 
 def _reachable(edges, start):
@@ -117,18 +119,18 @@ LATE_IMPORTS = {
                                  "'import orchestration' loads no FMU machinery",
     "orchestration/cli.py": "each subcommand imports what it runs: 'adcosim --help' and "
                             "'--version' start without fmpy and matplotlib",
-    "orchestration/studies.py: orchestration.libcosim_host": "libcosimpy is an optional extra",
-    "orchestration/native_steps.py: orchestration.build": "the step runner is compiled by build, "
+    "orchestration/studies/commands.py: orchestration.cosim.libcosim_host": "libcosimpy is an optional extra",
+    "orchestration/cosim/native_steps.py: orchestration.build": "the step runner is compiled by build, "
                                                           "once per source: build's imports stay off "
                                                           "every run's start-up",
-    "orchestration/studies.py: orchestration.runner": "the runner builds on studies (loading, "
+    "orchestration/studies/commands.py: orchestration.studies.runner": "the runner builds on studies (loading, "
                                                       "output checks); the clean-up of stale run "
                                                       "files is the runner's: a late import, not "
                                                       "a cycle",
-    "orchestration/studies.py: orchestration.study": "a study's cases run through parallel -> runner, "
+    "orchestration/studies/commands.py: orchestration.studies.engine": "a study's cases run through parallel -> runner, "
                                                      "and the runner builds on studies: compare and "
                                                      "sweep reach the study engine late, not in a cycle",
-    "orchestration/studies.py: orchestration.parallel": "parallel -> runner -> studies: reproduce's "
+    "orchestration/studies/commands.py: orchestration.studies.parallel": "parallel -> runner -> studies: reproduce's "
                                                         "workers reach parallel's core count and start "
                                                         "method late, not in a cycle",
 }
@@ -136,7 +138,7 @@ LATE_IMPORTS = {
 
 
 def _project_modules():
-    return sorted(p for pkg in PACKAGES for p in (ROOT / pkg).glob("*.py"))
+    return sorted(p for pkg in PACKAGES for p in (ROOT / pkg).rglob("*.py"))
 
 
 def test_every_function_local_import_of_a_project_module_has_a_reason():
@@ -279,8 +281,8 @@ def test_info_reads_a_missing_dependencies_attribute_as_all_inputs(tmp_path):
 def test_each_expression_compiled_once_per_run(built_fmus, monkeypatch, tmp_path):
     """Load + co-simulation + monolithic reference: every tau(t) text and every dead-zone
     branch expression compiled once."""
-    from orchestration.execution import run
-    from orchestration.monolithic import run_monolithic
+    from orchestration.cosim.execution import run
+    from orchestration.cosim.monolithic import run_monolithic
 
     compiled: list[str] = []
     original = fmu_src.expressions.compile_expression
@@ -291,8 +293,8 @@ def test_each_expression_compiled_once_per_run(built_fmus, monkeypatch, tmp_path
 
     monkeypatch.setattr(fmu_src.expressions, "compile_expression", counting)
     monkeypatch.setattr(fmu_src.deadzone, "compile_expression", counting)
-    monkeypatch.setattr(orchestration.elements, "compile_expression", counting)
-    source = ROOT / "orchestration" / "scenarios" / "paper-external-delay.toml"
+    monkeypatch.setattr(orchestration.cosim.elements, "compile_expression", counting)
+    source = ROOT / "orchestration" / "scenario" / "builtin" / "paper-external-delay.toml"
     linear = '{type = "deadzone", b_l = -0.5, b_r = 0.5, k_l = 0.5, k_r = 1.5}'
     branched = '{type = "deadzone", b_l = -0.5, b_r = 0.5, k_l = 0.5, k_r = 1.5, g_l = "0.5*(v + 0.5)"}'
     text = source.read_text(encoding="utf-8")
@@ -317,7 +319,7 @@ def test_report_and_code_cite_only_the_shipped_specification():
     spec = (ROOT / "docs" / "MODEL.md").read_text(encoding="utf-8")
     for section in range(1, 9):
         assert f"\n## {section}. " in spec, section
-    for rel in ("orchestration/studies.py", "orchestration/report.py"):
+    for rel in ("orchestration/studies/commands.py", "orchestration/outputs/report.py"):
         text = (ROOT / rel).read_text(encoding="utf-8")
         for line in text.splitlines():
             if "MODEL.md" in line:
@@ -337,9 +339,9 @@ def test_a_loaded_scenario_pickles_and_its_elements_rebuild(fakes):
 
 
 def test_one_atomic_writer():
-    """Files are replaced atomically by ``orchestration.results`` (``atomic_write`` and the
+    """Files are replaced atomically by ``orchestration.outputs.results`` (``atomic_write`` and the
     streaming CSV writer) and by the FMU build (pythonfmu needs a file name to build into)."""
     replacing = sorted(p.relative_to(ROOT).as_posix() for p in _project_modules()
                        if "os.replace(" in p.read_text(encoding="utf-8")
                        or "mkstemp(" in p.read_text(encoding="utf-8"))
-    assert replacing == ["orchestration/build.py", "orchestration/results.py"]
+    assert replacing == ["orchestration/build.py", "orchestration/outputs/results.py"]

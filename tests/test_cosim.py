@@ -6,11 +6,11 @@ import numpy as np
 import pytest
 
 from orchestration.errors import ScenarioError, SimulationError
-from orchestration.execution import build_cosimulation, run
-from orchestration.fmi import FmuSlave
-from orchestration.monolithic import run_monolithic
-from orchestration.results import SimulationResult
-from orchestration.scenario import load_scenario
+from orchestration.cosim.execution import build_cosimulation, run
+from orchestration.cosim.fmi import FmuSlave
+from orchestration.cosim.monolithic import run_monolithic
+from orchestration.outputs.results import SimulationResult
+from orchestration.scenario.load import load_scenario
 
 pytestmark = pytest.mark.fmu
 

@@ -5,7 +5,7 @@ import math
 import numpy as np
 import pytest
 
-from orchestration.elements import (
+from orchestration.cosim.elements import (
     ELEMENTS, ConnectionElement, DeadZoneElement, Gain, Saturation, TransportDelay,
     element_class, element_parameters, make_element,
 )

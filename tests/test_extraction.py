@@ -7,9 +7,9 @@ import time
 
 import pytest
 
-from orchestration import extraction
-from orchestration.execution import build_cosimulation
-from orchestration.scenario import load_scenario
+from orchestration.cosim import extraction
+from orchestration.cosim.execution import build_cosimulation
+from orchestration.scenario.load import load_scenario
 
 pytestmark = pytest.mark.fmu
 
@@ -50,7 +50,7 @@ def test_prune_keeps_entries_in_use_by_another_process(cache, built_fmus, tmp_pa
     ready = tmp_path / "ready"
     holder = subprocess.Popen([sys.executable, "-c", textwrap.dedent(f"""
         import sys, time
-        from orchestration import extraction
+        from orchestration.cosim import extraction
         e = extraction.acquire({str(held)!r})
         open({str(ready)!r}, "w").close()
         sys.stdin.read()

@@ -1,5 +1,5 @@
 """The loader's fast path: fmi2GetReal/SetReal/DoStep call the adcosim slave without pythonfmu's
-runtime, through the FMU's C interface (``orchestration/native/loader.c``), and behave as the
+runtime, through the FMU's C interface (``orchestration/cosim/native/loader.c``), and behave as the
 runtime does: same numbers, same statuses, the slave's messages under the same logging rule."""
 
 import subprocess
@@ -84,8 +84,8 @@ def test_reset_hands_the_new_slave_over(built_fmus):
 
 RUN = """
 import sys
-from orchestration.execution import build_cosimulation
-from orchestration.scenario import load_scenario
+from orchestration.cosim.execution import build_cosimulation
+from orchestration.scenario.load import load_scenario
 sim = build_cosimulation(load_scenario("paper-deadzone-fmu", ["simulation.stop=0.5"], fmus=sys.argv[1]))
 sys.stdout.buffer.write(sim.run().values.tobytes())
 """

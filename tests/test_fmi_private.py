@@ -1,7 +1,7 @@
-"""fmpy's private attributes that ``orchestration.fmi`` relies on, checked by name.
+"""fmpy's private attributes that ``orchestration.cosim.fmi`` relies on, checked by name.
 
-:func:`orchestration.fmi.fmpy_function` reads ``FMU2Slave._functions`` (fmpy's ctypes wrappers
-with argument types) and :func:`orchestration.fmi.fmpy_library` reads ``FMU2Slave.dll`` (the
+:func:`orchestration.cosim.fmi.fmpy_function` reads ``FMU2Slave._functions`` (fmpy's ctypes wrappers
+with argument types) and :func:`orchestration.cosim.fmi.fmpy_library` reads ``FMU2Slave.dll`` (the
 loaded library, for the raw hot-path functions). If fmpy renames either, this test says so
 before anything else breaks in a less readable way.
 """
@@ -13,9 +13,9 @@ import pytest
 from fmpy import extract
 from fmpy.fmi2 import FMU2Slave
 
-from orchestration.fmi import fmpy_function, fmpy_library
-from orchestration.model_description import model_description
-from orchestration.pythonfmu_runtime import release_pythonfmu_runtime
+from orchestration.cosim.fmi import fmpy_function, fmpy_library
+from orchestration.cosim.model_description import model_description
+from orchestration.cosim.pythonfmu_runtime import release_pythonfmu_runtime
 
 pytestmark = pytest.mark.fmu
 
@@ -37,13 +37,13 @@ def test_fmpy_private_attributes_are_where_fmi_reads_them(built_fmus, tmp_path):
                 function = fmpy_function(fmu, name)
             except (AttributeError, KeyError, TypeError) as exc:
                 pytest.fail(f"fmpy {fmpy.__version__} changed FMU2Slave._functions "
-                            f"({exc!r}): update orchestration.fmi.fmpy_function")
+                            f"({exc!r}): update orchestration.cosim.fmi.fmpy_function")
             assert callable(function), name
         try:
             library = fmpy_library(fmu)
         except AttributeError as exc:
             pytest.fail(f"fmpy {fmpy.__version__} changed FMU2Slave.dll ({exc!r}): update "
-                        "orchestration.fmi.fmpy_library")
+                        "orchestration.cosim.fmi.fmpy_library")
         assert isinstance(library, ctypes.CDLL)
         assert callable(library["fmi2DoStep"]) and callable(library["fmi2GetReal"])
     finally:

@@ -28,7 +28,7 @@ from fmpy import calloc, free
 from fmpy.validation import validate_fmu
 
 from orchestration.build import FMU_SCRIPTS, build_fmus
-from orchestration.pythonfmu_runtime import release_pythonfmu_runtime
+from orchestration.cosim.pythonfmu_runtime import release_pythonfmu_runtime
 from plant_fmu.adcosim_manipulator import Manipulator
 
 pytestmark = pytest.mark.fmu

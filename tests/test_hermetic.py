@@ -21,7 +21,7 @@ from fmpy import extract, simulate_fmu
 from fmpy.fmi2 import FMU2Slave
 
 from orchestration import build
-from orchestration.model_description import model_description
+from orchestration.cosim.model_description import model_description
 
 pytestmark = pytest.mark.fmu
 

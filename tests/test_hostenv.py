@@ -7,7 +7,7 @@ from fmpy import extract
 
 from orchestration import hostenv
 from orchestration.cli import main
-from orchestration.model_description import model_description
+from orchestration.cosim.model_description import model_description
 
 pytestmark = pytest.mark.fmu
 

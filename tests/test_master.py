@@ -4,9 +4,9 @@ import numpy as np
 import pytest
 
 from mock_slaves import adder, counter, integrator, passthrough
-from orchestration.elements import Gain, make_element
+from orchestration.cosim.elements import Gain, make_element
 from orchestration.errors import AlgebraicLoopError, SimulationError
-from orchestration.master import Connection, CoSimulation, GaussSeidel, Jacobi, ReadOutputs, SetInputs
+from orchestration.cosim.master import Connection, CoSimulation, GaussSeidel, Jacobi, ReadOutputs, SetInputs
 
 
 def chain(log=None, algorithm="gauss-seidel", stop=1.0, step=0.1, elements=()):

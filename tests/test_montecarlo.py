@@ -8,9 +8,9 @@ import pytest
 
 from orchestration import cli
 from orchestration.errors import ScenarioError
-from orchestration.montecarlo import Distribution, draw, montecarlo, montecarlo_study, parse_distribution, read_table
-from orchestration.scenario import SCENARIO_DIR, load_scenario
-from orchestration.study import read_runs
+from orchestration.studies.montecarlo import Distribution, draw, montecarlo, montecarlo_study, parse_distribution, read_table
+from orchestration.scenario.load import SCENARIO_DIR, load_scenario
+from orchestration.studies.engine import read_runs
 
 
 @pytest.mark.parametrize("text, expected", [

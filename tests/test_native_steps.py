@@ -1,4 +1,4 @@
-"""The step runner in C (``orchestration/native/steps.c``) against the master loop's Python body:
+"""The step runner in C (``orchestration/cosim/native/steps.c``) against the master loop's Python body:
 the same schedule on the same FMUs gives the same rows bit for bit, the same errors, the same
 stops. The Python body is the reference: a plan of ``None`` makes ``advance`` run it."""
 
@@ -8,9 +8,9 @@ import numpy as np
 import pytest
 
 from orchestration.errors import ElementError, SimulationError
-from orchestration.execution import build_cosimulation
-from orchestration.native_steps import library, unavailable_reason
-from orchestration.scenario import load_scenario
+from orchestration.cosim.execution import build_cosimulation
+from orchestration.cosim.native_steps import library, unavailable_reason
+from orchestration.scenario.load import load_scenario
 
 pytestmark = [pytest.mark.fmu,
               pytest.mark.skipif(library() is None, reason=f"no step runner: {unavailable_reason()}")]

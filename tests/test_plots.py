@@ -2,7 +2,7 @@
 new figures (dead-zone, delays, sliding variables, sweeps, Monte Carlo tables), file formats.
 
 Figures are drawn from synthetic results; the drawn :class:`matplotlib.figure.Figure` is
-captured at :func:`orchestration.plots.save_figure` to inspect its axes.
+captured at :func:`orchestration.outputs.plots.save_figure` to inspect its axes.
 """
 
 import math
@@ -12,9 +12,9 @@ import pytest
 
 from fmu_src.deadzone import DeadZoneChannel
 from fmu_src.delay import PAPER_TAU1, PAPER_TAU2
-from orchestration import plots, style
-from orchestration.results import SimulationResult
-from orchestration.scenario import CONTROLLERS
+from orchestration.outputs import plots, style
+from orchestration.outputs.results import SimulationResult
+from orchestration.scenario.load import CONTROLLERS
 
 MAGIC = {".png": b"\x89PNG", ".svg": b"<?xml", ".pdf": b"%PDF"}
 
@@ -246,7 +246,7 @@ def paper_like():
 
 
 def test_claims_hold_on_paper_like_metrics_and_fail_when_the_numbers_say_so():
-    from orchestration.report import paper_claims
+    from orchestration.outputs.report import paper_claims
 
     lam = [metrics_of((0.02, 0.002), (0.025, 0.036), (0, 0)), metrics_of((0.05, 0.004), (0.046, 0.05), (0, 0))]
     assert [c.holds for c in paper_claims(paper_like(), lam)] == [True, True, True, True]
@@ -262,7 +262,7 @@ def test_claims_hold_on_paper_like_metrics_and_fail_when_the_numbers_say_so():
 
 
 def test_report_opens_with_the_summary_and_the_claims(tmp_path):
-    from orchestration.report import paper_claims, write_report
+    from orchestration.outputs.report import paper_claims, write_report
 
     figure = tmp_path / "comparison" / "f.pdf"
     report = write_report(tmp_path, [("Comparison", "text", {}, [("a PDF figure", figure)])], intro="intro",

@@ -10,9 +10,9 @@ import tomllib
 
 import pytest
 
-from orchestration import provenance
+from orchestration.outputs import provenance
 from orchestration.build import FINGERPRINT_FILE
-from orchestration.studies import run_one
+from orchestration.studies.commands import run_one
 
 
 def adcosim(*args):
@@ -146,7 +146,7 @@ def test_format_selects_the_figure_files(tmp_path, fmu_dir):
 
 @pytest.mark.fmu
 def test_compare_records_when_each_run_ran_and_the_study(tmp_path, fmu_dir):
-    from orchestration.studies import compare
+    from orchestration.studies.commands import compare
 
     out = tmp_path / "cmp"
     compare("paper", out_dir=out, controllers=("adaptive", "pd"), overrides=["simulation.stop=0.2"],

@@ -14,9 +14,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from orchestration.execution import run
-from orchestration.monolithic import run_monolithic
-from orchestration.scenario import load_scenario
+from orchestration.cosim.execution import run
+from orchestration.cosim.monolithic import run_monolithic
+from orchestration.scenario.load import load_scenario
 
 REFERENCE = Path(__file__).resolve().parent / "reference"
 SETTINGS = json.loads((REFERENCE / "tolerances.json").read_text())

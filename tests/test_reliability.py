@@ -16,10 +16,10 @@ import numpy as np
 import pytest
 
 from orchestration.errors import ScenarioError
-from orchestration.execution import build_cosimulation, run
-from orchestration.fmi import FmuSlave
-from orchestration.results import CsvStreamWriter, SimulationResult
-from orchestration.scenario import load_scenario
+from orchestration.cosim.execution import build_cosimulation, run
+from orchestration.cosim.fmi import FmuSlave
+from orchestration.outputs.results import CsvStreamWriter, SimulationResult
+from orchestration.scenario.load import load_scenario
 
 pytestmark = pytest.mark.fmu
 
@@ -145,7 +145,7 @@ def test_jacobi_with_an_fmu_on_the_torque_path_hints_at_a_smaller_step(tmp_path,
 
 def test_a_failure_that_is_not_a_divergence_is_status_failed(built_fmus):
     from orchestration.errors import SimulationError
-    from orchestration.runner import RunSpec, _describe_failure
+    from orchestration.studies.runner import RunSpec, _describe_failure
 
     sc = load_scenario("paper", ["simulation.stop=0.1"], fmus=built_fmus)
     sim = build_cosimulation(sc)
@@ -186,7 +186,7 @@ def test_resume_after_kill_9_gives_the_uninterrupted_file_bit_for_bit(tmp_path, 
     assert proc.returncode == 0, proc.stderr
     assert (out / "results.csv").read_bytes() == (ref / "results.csv").read_bytes()
     # the figures in the run's own formats, and the provenance of the whole run
-    from orchestration.style import RUN_FIGURES
+    from orchestration.outputs.style import RUN_FIGURES
 
     figures = sorted(f"{stem}.svg" for stem in RUN_FIGURES)
     assert sorted(p.name for p in out.iterdir()) == sorted(["metrics.json", "results.csv", "run.json",
@@ -280,7 +280,7 @@ def test_streamed_rows_equal_in_memory_rows_with_a_bounded_buffer(tmp_path, buil
 
 def test_metrics_state_round_trips_through_json_past_several_blocks():
     """A checkpoint after more than one block of rows (the final window then holds blocks)."""
-    from orchestration.results import TrackingAccumulator
+    from orchestration.outputs.results import TrackingAccumulator
 
     names = ("controller.e1", "controller.v1", "controller.e2", "controller.v2", "plant.q1")
     rng = np.random.default_rng(8)
@@ -343,7 +343,7 @@ def test_no_plots_removes_stale_figures_and_default_folder_is_not_reproduces(tmp
                    "--format", "png,svg,pdf", cwd=tmp_path)
     assert proc.returncode == 0, proc.stderr
     out = tmp_path / "results" / "run-paper-external-delay"
-    from orchestration.style import RUN_FIGURES
+    from orchestration.outputs.style import RUN_FIGURES
 
     drawn = {p.name for p in out.iterdir() if p.suffix in (".png", ".svg", ".pdf")}
     assert {"tracking.png", "delays.svg", "sliding.pdf"} <= drawn
@@ -405,7 +405,7 @@ def test_fmu_without_resources_is_refused_before_loading(tmp_path, built_fmus):
         FmuSlave(broken, "reference")
     # through the command line, from a scenario that names the file: one line, exit 2, no crash
     scenario = tmp_path / "s.toml"
-    from orchestration.scenario import scenario_path
+    from orchestration.scenario.load import scenario_path
 
     text = scenario_path("paper").read_text()
     assert 'fmu = "Reference"' in text

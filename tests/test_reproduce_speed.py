@@ -14,7 +14,9 @@ from pathlib import Path
 
 import pytest
 
-from orchestration import plots, studies, style
+from orchestration.outputs import plots, style
+
+from orchestration.studies import commands as studies
 from test_reliability import _env
 
 pytestmark = [pytest.mark.fmu, pytest.mark.external]  # the report's libcosim cross-check needs libcosimpy

@@ -6,7 +6,7 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from orchestration.results import SimulationResult, csv_rows
+from orchestration.outputs.results import SimulationResult, csv_rows
 
 EXTREMES = [0.0, -0.0, 5e-324, -5e-324, 2.2250738585072014e-308, 1e-300, 1e-7, 1e-5, 0.1,
             1 / 3, 1.0, 2.0 ** 53 + 2, 1e16, 1e22, 1.7976931348623157e308, -1.7976931348623157e308]

@@ -10,7 +10,7 @@ import pytest
 
 from fake_fmus import make_fake_fmus
 from orchestration.errors import ScenarioError
-from orchestration.scenario import (
+from orchestration.scenario.load import (
     list_scenarios, load_scenario, parse_override, parse_value,
 )
 

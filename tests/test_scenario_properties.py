@@ -15,9 +15,9 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 from fake_fmus import make_fake_fmus
-from orchestration import scenario
+from orchestration.scenario import load as scenario
 from orchestration.errors import ScenarioError
-from orchestration.schema import Scenario
+from orchestration.scenario.schema import Scenario
 
 NAMES = scenario.list_scenarios()
 RAW = {name: tomllib.loads(scenario.scenario_path(name).read_text()) for name in NAMES}

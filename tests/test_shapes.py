@@ -18,9 +18,9 @@ from fmpy.fmi2 import FMU2Slave
 from fmu_src.controllers import AdaptiveParams
 from fmu_src.general_plant import manipulator_as_general
 from fmu_src.plant import ManipulatorParams
-from orchestration.execution import run
-from orchestration.scenario import SCENARIO_DIR, load_scenario
-from orchestration.shapes import ShapeSpec, resolve_shaped_fmu, shaped_script
+from orchestration.cosim.execution import run
+from orchestration.scenario.load import SCENARIO_DIR, load_scenario
+from orchestration.scenario.shapes import ShapeSpec, resolve_shaped_fmu, shaped_script
 
 pytestmark = pytest.mark.fmu
 
@@ -232,7 +232,7 @@ def test_refused_lambda_logged(three_channel_controller):
 def test_generated_script_names_the_shape():
     text = shaped_script(ShapeSpec("pd", 4, 3))
     assert "class PDController_m4_n3(ShapedPDController):" in text and "M = 4" in text and "N = 3" in text
-    assert "def __init__" in text     # keeps the script namespace referenced (see orchestration.shapes)
+    assert "def __init__" in text     # keeps the script namespace referenced (see orchestration.scenario.shapes)
 
 
 # ---------------------------------------------------------------- the command line

@@ -10,11 +10,11 @@ import numpy as np
 import pytest
 
 from orchestration.errors import ScenarioError
-from orchestration.execution import run
-from orchestration.monolithic import run_monolithic
-from orchestration.model_description import model_description
-from orchestration.scenario import SCENARIO_DIR, load_scenario
-from orchestration.ssp import export_osp, export_ssp, load_ssp
+from orchestration.cosim.execution import run
+from orchestration.cosim.monolithic import run_monolithic
+from orchestration.cosim.model_description import model_description
+from orchestration.scenario.load import SCENARIO_DIR, load_scenario
+from orchestration.scenario.ssp import export_osp, export_ssp, load_ssp
 
 pytestmark = pytest.mark.fmu
 
@@ -229,7 +229,7 @@ def test_libcosim_runs_the_exported_ssp_and_osp_like_adcosim_run(built_fmus, exp
     from libcosimpy.CosimExecution import CosimExecution
     from libcosimpy.CosimLogging import CosimLogLevel, log_output_level
 
-    from orchestration.pythonfmu_runtime import release_all_pythonfmu_runtimes
+    from orchestration.cosim.pythonfmu_runtime import release_all_pythonfmu_runtimes
 
     log_output_level(CosimLogLevel.ERROR)
     _, ssp, osp = exported[name, "jacobi"]
@@ -328,7 +328,7 @@ def test_libcosim_applies_the_exported_gain_like_adcosim(built_fmus, tmp_path):
     from libcosimpy.CosimExecution import CosimExecution
     from libcosimpy.CosimLogging import CosimLogLevel, log_output_level
 
-    from orchestration.pythonfmu_runtime import release_all_pythonfmu_runtimes
+    from orchestration.cosim.pythonfmu_runtime import release_all_pythonfmu_runtimes
 
     log_output_level(CosimLogLevel.ERROR)
     text = (SCENARIO_DIR / "paper-deadzone-fmu.toml").read_text()

@@ -9,12 +9,12 @@ import pytest
 
 from orchestration import cli
 from orchestration.errors import ScenarioError
-from orchestration.execution import run as cosimulate
-from orchestration.parallel import CaseSpec, SlavePool, execute, run_case
-from orchestration.scenario import load_scenario
-from orchestration.study import (METRIC_COLUMNS, PlannedCase, Study, StudyProgress, read_runs, run_study,
+from orchestration.cosim.execution import run as cosimulate
+from orchestration.studies.parallel import CaseSpec, SlavePool, execute, run_case
+from orchestration.scenario.load import load_scenario
+from orchestration.studies.engine import (METRIC_COLUMNS, PlannedCase, Study, StudyProgress, read_runs, run_study,
                                  summarize)
-from orchestration.studies import compare, sweep
+from orchestration.studies.commands import compare, sweep
 
 pytestmark = pytest.mark.fmu
 
@@ -47,7 +47,7 @@ def test_failed_case_discards_its_instances_and_the_next_case_runs(built_fmus):
         bad = run_case(_spec(built_fmus, 0, ["controller.lambda1=1e6"]), pool)
         good = run_case(_spec(built_fmus, 1, []), pool)
         assert pool.loads == 4  # the failed case's three instances, then a new controller
-    # an overflow is a divergence, worded as `adcosim run` words it (orchestration.runner)
+    # an overflow is a divergence, worded as `adcosim run` words it (orchestration.studies.runner)
     assert bad.status == "diverged" and bad.reason.startswith("diverged at t = 0.004 s in controller (fmi2GetReal)")
     assert "OverflowError" in bad.reason and "; hint: " in bad.reason
     assert bad.fail_time == pytest.approx(0.004)
@@ -180,7 +180,7 @@ def test_a_lost_worker_makes_its_case_a_failed_row():
     from concurrent.futures import Future
     from concurrent.futures.process import BrokenProcessPool
 
-    from orchestration.parallel import _result_or_failure
+    from orchestration.studies.parallel import _result_or_failure
 
     future = Future()
     future.set_exception(BrokenProcessPool("A process in the process pool was terminated abruptly"))
@@ -190,7 +190,7 @@ def test_a_lost_worker_makes_its_case_a_failed_row():
 
 
 def test_a_warm_start_logs_at_its_own_start_time(built_fmus):
-    from orchestration import fmi
+    from orchestration.cosim import fmi
 
     previous = fmi.set_log_sink(lambda *message: None)  # --fmu-log / --verbose: the times are tracked
     try:

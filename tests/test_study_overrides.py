@@ -3,9 +3,9 @@
 import pytest
 
 from orchestration.errors import ScenarioError
-from orchestration.overrides import apply_element_override
-from orchestration.scenario import SCENARIO_DIR, load_scenario
-from orchestration.studies import sweep
+from orchestration.scenario.overrides import apply_element_override
+from orchestration.scenario.load import SCENARIO_DIR, load_scenario
+from orchestration.studies.commands import sweep
 
 pytestmark = pytest.mark.fmu
 

@@ -18,10 +18,10 @@ from hypothesis import strategies as st
 from fmu_src.delay import MAX_SLOTS, DelayHistory, DelayLine, DelayOutOfRange, RingBuffer
 from fmu_src.errors import ParameterError
 from fmu_src.transport_delay import CHANNELS, TransportDelayBank, TransportDelayParams
-from orchestration.elements import TransportDelay
+from orchestration.cosim.elements import TransportDelay
 from orchestration.errors import ScenarioError
-from orchestration.execution import run
-from orchestration.scenario import SCENARIO_DIR, load_scenario
+from orchestration.cosim.execution import run
+from orchestration.scenario.load import SCENARIO_DIR, load_scenario
 
 
 # ---------------------------------------------------------------- core

@@ -24,9 +24,9 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parent.parent
 CORE_TESTS = ["tests/test_core.py", "tests/test_slaves.py", "tests/test_elements.py"]
 TARGETS = {
-    "orchestration/elements.py": ["tests/test_elements.py", "tests/test_master.py",
+    "orchestration/cosim/elements.py": ["tests/test_elements.py", "tests/test_master.py",
                                   "tests/test_scenario.py"],
-    "orchestration/master.py": ["tests/test_master.py"],
+    "orchestration/cosim/master.py": ["tests/test_master.py"],
     "fmu_src/grid.py": ["tests/test_configuration.py", "tests/test_scenario.py"],
     "fmu_src/errors.py": CORE_TESTS + ["tests/test_scenario.py"],
     **{f"fmu_src/{name}.py": CORE_TESTS for name in (

@@ -52,8 +52,8 @@ def decimated(result) -> tuple[np.ndarray, np.ndarray]:
 
 
 def simulate(controller: str, fmus):
-    from orchestration.execution import run
-    from orchestration.scenario import load_scenario
+    from orchestration.cosim.execution import run
+    from orchestration.scenario.load import load_scenario
 
     scenario = load_scenario("paper", [f"simulation.stop={STOP!r}"], controller, fmus=fmus)
     return run(scenario)

@@ -1,0 +1,540 @@
+"""The one place that calls FMUs: :class:`FmuSlave`, an FMI 2.0 co-simulation instance.
+
+Every FMI function of every FMU in a co-simulation is called from this module and its
+status is checked here, nowhere else: a status of Discard, Error or Fatal raises
+:class:`~orchestration.errors.SimulationError` naming the instance, the FMI function, the
+communication time and the last messages the FMU logged. Warnings are kept in the
+instance's log.
+
+The hot path (reading outputs, setting inputs, ``fmi2DoStep``) calls the raw ctypes
+functions of the shared library with preallocated ctypes arrays of value references and
+values, one pair per *connection group* bound once before the run
+(:meth:`FmuSlave.bind_outputs`, :meth:`FmuSlave.bind_inputs`); fmpy's convenience wrappers
+(which build new ctypes arrays on every call) are not used in the loop. fmpy's private
+attributes are read by :func:`fmpy_function` and :func:`fmpy_library` only. What an FMU
+declares is read by :mod:`orchestration.cosim.model_description`; the pythonfmu runtime's exit
+workaround lives in :mod:`orchestration.cosim.pythonfmu_runtime`.
+
+The slave interface the master relies on (any object providing it works, see
+:mod:`orchestration.cosim.master`): ``name``, ``inputs``, ``outputs``, ``feedthrough``,
+``initialize(start, stop)``, ``bind_outputs(names, buffer)``, ``bind_inputs(names,
+buffer)``, ``do_step(t, h)``, ``get_state()``, ``set_state(state)``,
+``free_state(state)``, ``terminate()``, ``close()``.
+"""
+
+from __future__ import annotations
+
+import collections
+import ctypes
+import sys
+import zipfile
+from ctypes import byref, c_char_p, c_double, c_int, c_size_t, c_uint, c_void_p
+from pathlib import Path
+from typing import Any, Callable, Mapping
+
+from fmpy import calloc, free
+from fmpy.fmi2 import (
+    FMU2Slave,
+    fmi2CallbackFreeMemoryTYPE,
+    fmi2CallbackAllocateMemoryTYPE,
+    fmi2CallbackFunctions,
+    fmi2CallbackLoggerTYPE,
+    fmi2CoSimulation,
+)
+
+from ..errors import ScenarioError, SimulationError
+from .extraction import acquire as acquire_extraction
+from .model_description import coerce_start_value, feedthrough_of, model_description, variables
+from .pythonfmu_runtime import release_pythonfmu_runtime
+
+__all__ = ["FmuSlave", "SimulationError", "fmpy_function", "fmpy_library", "set_log_sink"]
+
+_STATUS = ("OK", "Warning", "Discard", "Error", "Fatal", "Pending")
+_READABLE = ("output", "local", "parameter", "calculatedParameter", "input")
+_LOG_LENGTH = 50
+
+_logs: dict[str, collections.deque] = {}
+"""Instance name -> its log. fmpy's native logger proxy (which formats the variadic
+messages) keeps one Python callback for the whole process, so a single callback
+dispatches every message by instance name."""
+
+
+_log_sink: Callable[[float | None, str, str, str, str], None] | None = None
+_log_time: dict[str, float] = {}
+"""Instance name -> communication time of its FMI call in progress (tracked for the sink only)."""
+
+
+def set_log_sink(sink):
+    """Also send every FMU log message to ``sink(time, instance, status, category, message)``.
+
+    ``time`` [s] is the communication time of the FMI call that logged (the step's start
+    for ``fmi2DoStep``), None before the instance is initialized. Returns the previous sink;
+    ``None`` removes it. Instances initialized while a sink is set track their time.
+    """
+    global _log_sink
+    previous, _log_sink = _log_sink, sink
+    return previous
+
+
+def _dispatch_log(env, instance_name, status, category, message) -> None:
+    name = instance_name.decode("utf-8", "replace") if instance_name else ""
+    text = message.decode("utf-8", "replace") if message else ""
+    label = _STATUS[status] if 0 <= status < len(_STATUS) else str(status)
+    log = _logs.get(name)
+    if log is not None:
+        log.append((label, text))
+    if _log_sink is not None:
+        _log_sink(_log_time.get(name), name, label,
+                  category.decode("utf-8", "replace") if category else "", text)
+
+
+_LOGGER = fmi2CallbackLoggerTYPE(_dispatch_log)
+
+
+def fmpy_function(fmu: FMU2Slave, function: str) -> Callable:
+    """fmpy's ctypes wrapper of an FMI function, with argument types (private ``_functions``).
+
+    fmpy 0.3 keeps its wrappers in ``FMU2Slave._functions``; this and :func:`fmpy_library`
+    are the only readers of fmpy's private attributes (``tests/test_fmi_private.py`` fails
+    with a clear message when fmpy renames them).
+    """
+    return fmu._functions[function]
+
+
+def fmpy_library(fmu: FMU2Slave) -> ctypes.CDLL:
+    """The FMU's loaded shared library (fmpy's ``FMU2Slave.dll``)."""
+    return fmu.dll
+
+
+def check_loadable(path, md) -> None:
+    """Refuse, before any of its code runs, an FMU that would crash the process when loaded.
+
+    A pythonfmu FMU keeps its Python slave in ``resources/`` (named by
+    ``resources/slavemodule.txt``); pythonfmu 0.7's runtime dereferences a missing one and
+    the process dies with a segmentation fault (exit 139). Also refused: no binary for
+    this platform.
+
+    Raises
+    ------
+    ScenarioError
+        Naming the file and what is missing.
+    """
+    try:
+        with zipfile.ZipFile(path) as archive:
+            names = set(archive.namelist())
+    except (OSError, zipfile.BadZipFile) as exc:
+        raise ScenarioError(str(path), "", f"not a readable FMU (zip) file: {exc}") from None
+    identifier = md.coSimulation.modelIdentifier
+    if sys.platform.startswith("linux") and f"binaries/linux64/{identifier}.so" not in names:
+        raise ScenarioError(str(path), "", f"has no binaries/linux64/{identifier}.so for this platform")
+    if "PythonFMU" in (md.generationTool or "") and "resources/slavemodule.txt" not in names:
+        raise ScenarioError(str(path), "", "is a pythonfmu FMU without resources/slavemodule.txt "
+                            "(its Python slave): refused, its runtime would crash the process")
+
+
+class FmuSlave:
+    """One instance of an FMI 2.0 co-simulation FMU, loaded through fmpy.
+
+    Parameters
+    ----------
+    path : str or pathlib.Path
+        The ``.fmu`` file.
+    name : str
+        Instance name (used in every error message).
+    parameters : mapping of str to value, optional
+        Start values set after instantiation, before initialization. Checked here
+        against the model description (unknown names and type mismatches raise
+        ``KeyError`` / ``TypeError``).
+    logging_on : bool, optional
+        Passed to ``fmi2Instantiate``; the messages are kept in :attr:`log`.
+
+    Notes
+    -----
+    Lifecycle, in order: construction (reads the model description, no FMU code runs),
+    :meth:`initialize` (extract, load, instantiate, set parameters, initialize),
+    :meth:`bind_outputs` / :meth:`bind_inputs`, then any number of :meth:`do_step`,
+    then :meth:`terminate` and :meth:`close` (always; also after an error).
+    """
+
+    def __init__(self, path, name: str, parameters: Mapping[str, Any] | None = None,
+                 *, logging_on: bool = True):
+        self.path = Path(path)
+        self.name = name
+        self.model_description = md = model_description(self.path)
+        if md.coSimulation is None:
+            raise TypeError(f"{self.path} does not support FMI 2.0 co-simulation")
+        self.model_identifier = md.coSimulation.modelIdentifier
+        check_loadable(self.path, md)
+        self.variables = {v.name: v for v in md.modelVariables}
+        self.inputs = tuple(variables(md, "input"))
+        self.outputs = tuple(variables(md, "output"))
+        self.feedthrough = feedthrough_of(md)
+        self.parameters = {}
+        for key, value in (parameters or {}).items():
+            self.parameters[key] = self._check_parameter(key, value)
+        self.log: collections.deque = collections.deque(maxlen=_LOG_LENGTH)
+        self._logging_on = logging_on
+        self._unzipdir: str | None = None
+        self._extraction = None  # orchestration.cosim.extraction.Extraction: the cached unzip in use
+        self._fmu: FMU2Slave | None = None
+        self._component: c_void_p | None = None
+        self._initialized = False
+        self._states: list[c_void_p] = []
+
+    # -- parameters ---------------------------------------------------------------------
+
+    def _check_parameter(self, key: str, value):
+        variable = self.variables.get(key)
+        if variable is None or variable.causality != "parameter":
+            allowed = ", ".join(variables(self.model_description, "parameter"))
+            raise KeyError(
+                f"{self.model_identifier} has no parameter {key!r}; parameters are: {allowed}"
+            )
+        try:
+            return coerce_start_value(variable, value)
+        except TypeError as exc:
+            raise TypeError(f"parameter {key!r} of {self.model_identifier} {exc}") from None
+        except ValueError as exc:
+            raise ValueError(f"parameter {key!r} of {self.model_identifier}: {exc}") from None
+
+    # -- the choke point ----------------------------------------------------------------
+
+    def _status(self, function: str, time: float | None, status: int) -> None:
+        """Handle a non-OK status: keep warnings, raise for anything worse."""
+        if status == 1:
+            self.log.append(("Warning", f"{function} returned Warning"))
+            return
+        label = _STATUS[status] if 0 <= status < len(_STATUS) else f"illegal status {status}"
+        errors = [m for s, m in self.log if s in ("Error", "Fatal", "Discard", "Warning")]
+        detail = f"status {label}"
+        if errors:
+            detail += "; FMU log: " + " | ".join(errors[-3:])
+        raise SimulationError(self.name, function, time, detail)
+
+    def _call(self, function: str, time: float | None, *args) -> None:
+        """Call one FMI function (lifecycle, not the hot path) and check its status."""
+        status = fmpy_function(self._fmu, function)(*args)
+        if status:
+            self._status(function, time, status)
+
+    # -- lifecycle ----------------------------------------------------------------------
+
+    def initialize(self, start: float, stop: float | None = None) -> None:
+        """Instantiate the FMU, set its parameters and run its initialization.
+
+        Parameters
+        ----------
+        start : float
+            Start time of the experiment [s].
+        stop : float, optional
+            Stop time of the experiment [s] (declared to the FMU).
+        """
+        md = self.model_description
+        if self._extraction is not None:  # initialized again without close: one use at a time
+            self._extraction.release()
+        self._extraction = acquire_extraction(self.path)  # once per FMU content, shared
+        self._unzipdir = self._extraction.directory
+        try:
+            self._fmu = FMU2Slave(
+                guid=md.guid,
+                unzipDirectory=self._unzipdir,
+                modelIdentifier=self.model_identifier,
+                instanceName=self.name,
+            )
+        except Exception as exc:
+            self._extraction.release()
+            self._extraction = self._unzipdir = None
+            raise SimulationError(self.name, "load shared library", None, str(exc)) from exc
+        callbacks = fmi2CallbackFunctions()
+        callbacks.logger = _LOGGER
+        _logs[self.name] = self.log
+        _log_time[self.name] = start
+        from fmpy.logging import addLoggerProxy  # loads a native helper: import late
+
+        callbacks.allocateMemory = fmi2CallbackAllocateMemoryTYPE(calloc)
+        callbacks.freeMemory = fmi2CallbackFreeMemoryTYPE(free)
+        addLoggerProxy(byref(callbacks))
+        self._callbacks = callbacks
+        resources = Path(self._unzipdir, "resources").as_uri()
+        ptr = fmpy_function(self._fmu, "fmi2Instantiate")(
+            self.name.encode(), fmi2CoSimulation, md.guid.encode(), resources.encode(),
+            byref(callbacks), 0, 1 if self._logging_on else 0,
+        )
+        if not ptr:
+            raise SimulationError(self.name, "fmi2Instantiate", None,
+                                  "returned NULL" + self._log_tail())
+        self._component = c = c_void_p(ptr)
+        self._fmu.component = c
+        self._enter_initialization(start, stop)
+
+    def _enter_initialization(self, start: float, stop: float | None) -> None:
+        """Parameters, ``fmi2SetupExperiment`` and initialization of an instantiated FMU."""
+        c = self._component
+        _log_time[self.name] = start  # a warm start (after reset) logs at its own start time
+        self._set_start_values(start)
+        self._call("fmi2SetupExperiment", start, c, 0, 0.0, start,
+                   0 if stop is None else 1, 0.0 if stop is None else float(stop))
+        self._call("fmi2EnterInitializationMode", start, c)
+        self._call("fmi2ExitInitializationMode", start, c)
+        self._initialized = True
+        self._bind_do_step()
+
+    def reset(self) -> None:
+        """Return the loaded instance to its just-instantiated state (``fmi2Reset``).
+
+        The library stays loaded and the instance allocated: :meth:`initialize` then only
+        sets :attr:`parameters` and runs the initialization again (a warm start, used by the
+        study workers, :mod:`orchestration.studies.parallel`). Allowed after :meth:`terminate` or
+        after a step; an instance that returned Fatal must be closed instead.
+
+        Raises
+        ------
+        SimulationError
+            If the instance was never instantiated, or ``fmi2Reset`` fails.
+        """
+        if self._component is None or self._fmu is None:
+            raise SimulationError(self.name, "fmi2Reset", None, "instance not instantiated")
+        self._initialized = False
+        _logs[self.name] = self.log  # the log dispatch follows the instance in use
+        self._call("fmi2Reset", None, self._component)
+
+    def _log_tail(self) -> str:
+        return ("; FMU log: " + " | ".join(m for _, m in list(self.log)[-3:])) if self.log else ""
+
+    def _set_start_values(self, time: float) -> None:
+        c = self._component
+        for key, value in self.parameters.items():
+            variable = self.variables[key]
+            vr = (c_uint * 1)(variable.valueReference)
+            kind = variable.type
+            if kind == "Real":
+                self._call("fmi2SetReal", time, c, vr, 1, (c_double * 1)(value))
+            elif kind in ("Integer", "Enumeration"):
+                self._call("fmi2SetInteger", time, c, vr, 1, (c_int * 1)(value))
+            elif kind == "Boolean":
+                self._call("fmi2SetBoolean", time, c, vr, 1, (c_int * 1)(1 if value else 0))
+            else:
+                self._call("fmi2SetString", time, c, vr, 1, (c_char_p * 1)(value.encode()))
+
+    def _raw(self, function: str):
+        """A fresh ctypes pointer to ``function`` without argument conversion.
+
+        fmpy's function objects carry ``argtypes``, whose per-call conversion of arrays
+        costs about 0.6 us; the hot path passes ready ctypes objects instead.
+        """
+        raw = fmpy_library(self._fmu)[function]
+        raw.argtypes = None
+        raw.restype = c_int
+        return raw
+
+    def _bind_do_step(self) -> None:
+        raw = self._raw("fmi2DoStep")
+        c = self._component
+        status_of = self._status
+        real = c_double
+        no_set_prior = c_int(1)
+
+        def do_step(t: float, h: float) -> None:
+            status = raw(c, real(t), real(h), no_set_prior)
+            if status:
+                status_of("fmi2DoStep", t, status)
+
+        if _log_sink is not None:  # the sink wants the time: track it (not on the plain hot path)
+            untimed, name = do_step, self.name
+
+            def do_step(t: float, h: float) -> None:
+                _log_time[name] = t
+                untimed(t, h)
+
+        self.do_step = do_step
+
+    def do_step(self, t: float, h: float) -> None:  # replaced per instance by _bind_do_step
+        """Advance the FMU from ``t`` to ``t + h`` [s] (``fmi2DoStep``)."""
+        raise SimulationError(self.name, "fmi2DoStep", t, "instance not initialized")
+
+    def terminate(self) -> None:
+        """Call ``fmi2Terminate`` (once, if initialized)."""
+        if self._initialized:
+            self._initialized = False
+            self._call("fmi2Terminate", None, self._component)
+
+    def close(self) -> None:
+        """Free the instance and its states, unload the library, release the extraction."""
+        fmu = self._fmu
+        if fmu is not None:
+            self._fmu = None
+            try:
+                if self._component is not None:
+                    for state in self._states:
+                        fmpy_function(fmu, "fmi2FreeFMUstate")(self._component, byref(state))
+                    self._states.clear()
+                    fmpy_function(fmu, "fmi2FreeInstance")(self._component)
+                    self._component = None
+                release_pythonfmu_runtime(fmpy_library(fmu))
+                fmu.freeLibrary()
+            except Exception:  # pragma: no cover - best effort clean-up
+                pass
+        if _logs.get(self.name) is self.log:
+            del _logs[self.name]
+        if self._extraction is not None:
+            self._extraction.release()  # the cache entry stays for the next run
+            self._extraction = None
+        self._unzipdir = None
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc) -> None:
+        try:
+            if exc[0] is None:
+                self.terminate()
+        finally:
+            self.close()
+
+    # -- connection groups (hot path) ---------------------------------------------------
+
+    def _value_references(self, names, causalities) -> ctypes.Array:
+        refs = []
+        for name in names:
+            variable = self.variables.get(name)
+            if variable is None or variable.causality not in causalities:
+                raise KeyError(f"{self.name} ({self.model_identifier}) has no "
+                               f"{'/'.join(causalities)} {name!r}")
+            if variable.type != "Real":
+                raise TypeError(f"{self.name}.{name} is {variable.type}; only Real "
+                                "variables can be connected")
+            refs.append(variable.valueReference)
+        return (c_uint * len(refs))(*refs)
+
+    def bind_outputs(self, names, buffer) -> Callable[[float], None]:
+        """Bind a group of Real variables to read into ``buffer`` in one call.
+
+        Parameters
+        ----------
+        names : sequence of str
+            Output (or other readable Real) variable names.
+        buffer : ctypes array of c_double
+            Preallocated, ``len(names)`` long; filled in place by each call.
+
+        Returns
+        -------
+        callable
+            ``read(t)``: one ``fmi2GetReal`` at communication time ``t`` [s] (used only
+            in error messages).
+        """
+        return self._bind_real("fmi2GetReal", names, buffer, _READABLE)
+
+    def bind_inputs(self, names, buffer) -> Callable[[float], None]:
+        """Bind a group of Real inputs to be set from ``buffer`` in one call.
+
+        Parameters
+        ----------
+        names : sequence of str
+            Input variable names.
+        buffer : ctypes array of c_double
+            Preallocated, ``len(names)`` long; the master fills it before each call.
+
+        Returns
+        -------
+        callable
+            ``write(t)``: one ``fmi2SetReal`` at communication time ``t`` [s].
+        """
+        return self._bind_real("fmi2SetReal", names, buffer, ("input",))
+
+    def _bind_real(self, function, names, buffer, causalities) -> Callable[[float], None]:
+        """``call(t)``: one ``function`` (``fmi2GetReal``/``fmi2SetReal``) on ``buffer``, status checked."""
+        n = c_size_t(len(names))
+        vrs = self._value_references(names, causalities)
+        raw = self._raw(function)
+        c = self._component
+        status_of = self._status
+
+        def call(t: float) -> None:
+            status = raw(c, vrs, n, buffer)
+            if status:
+                status_of(function, t, status)
+
+        return call
+
+    def native_call(self, function: str, names) -> tuple[int, int, ctypes.Array, Callable]:
+        """What :mod:`orchestration.cosim.native_steps` needs to call ``function`` on a group itself.
+
+        Parameters
+        ----------
+        function : {"fmi2GetReal", "fmi2SetReal"}
+        names : sequence of str
+            The group's variables (checked as :meth:`bind_outputs` / :meth:`bind_inputs` do).
+
+        Returns
+        -------
+        tuple
+            ``(function address, component address, value references, on_status)``;
+            ``on_status(t, status)`` is this choke point's handling of a non-OK status.
+        """
+        causalities = _READABLE if function == "fmi2GetReal" else ("input",)
+        vrs = self._value_references(names, causalities)
+        address = ctypes.cast(self._raw(function), c_void_p).value
+
+        def on_status(t: float, status: int) -> None:
+            self._status(function, t, status)
+
+        return address, self._component.value, vrs, on_status
+
+    def native_do_step(self) -> tuple[int, int, Callable] | None:
+        """``(fmi2DoStep address, component address, on_status)``, as :meth:`native_call`;
+        None while a log sink wants each step's time (:func:`set_log_sink`)."""
+        if _log_sink is not None:
+            return None
+
+        def on_status(t: float, status: int) -> None:
+            self._status("fmi2DoStep", t, status)
+
+        return ctypes.cast(self._raw("fmi2DoStep"), c_void_p).value, self._component.value, on_status
+
+    def get_real(self, names, time: float | None = None) -> list[float]:
+        """Read Real variables (slow path: diagnostics and tests)."""
+        buffer = (c_double * len(names))()
+        self.bind_outputs(names, buffer)(time)
+        return list(buffer)
+
+    # -- FMU state ----------------------------------------------------------------------
+
+    def get_state(self) -> c_void_p:
+        """Save the FMU state (``fmi2GetFMUstate``); free it with :meth:`free_state`."""
+        state = c_void_p()
+        self._call("fmi2GetFMUstate", None, self._component, byref(state))
+        self._states.append(state)
+        return state
+
+    def set_state(self, state: c_void_p) -> None:
+        """Restore a state saved by :meth:`get_state` (``fmi2SetFMUstate``)."""
+        self._call("fmi2SetFMUstate", None, self._component, state)
+
+    def free_state(self, state: c_void_p) -> None:
+        """Release a state saved by :meth:`get_state` (``fmi2FreeFMUstate``)."""
+        for i, held in enumerate(self._states):
+            if held is state:
+                del self._states[i]
+                self._call("fmi2FreeFMUstate", None, self._component, byref(state))
+                return
+
+    def serialize_state(self, state: c_void_p) -> bytes:
+        """Serialize a saved state to bytes (``fmi2SerializeFMUstate``)."""
+        size = c_size_t()
+        c = self._component
+        self._call("fmi2SerializedFMUstateSize", None, c, state, byref(size))
+        data = ctypes.create_string_buffer(size.value)
+        self._call("fmi2SerializeFMUstate", None, c, state, data, size)
+        return data.raw
+
+    def deserialize_state(self, data: bytes) -> c_void_p:
+        """Turn bytes from :meth:`serialize_state` into a state for :meth:`set_state`."""
+        state = c_void_p()
+        buffer = ctypes.create_string_buffer(data, len(data))
+        self._call("fmi2DeSerializeFMUstate", None, self._component, buffer, len(data),
+                   byref(state))
+        self._states.append(state)
+        return state
+
+    def __repr__(self) -> str:
+        return f"FmuSlave({self.name!r}, {self.model_identifier}, {str(self.path)!r})"

@@ -1,0 +1,166 @@
+"""What an FMU declares, read from its ``modelDescription.xml``: no FMU code runs here.
+
+The scenario loader, the master's slaves (:class:`orchestration.cosim.fmi.FmuSlave`), the monolithic
+reference and ``adcosim info`` read model descriptions through this module: the cached
+description (:func:`model_description`), the variables of one causality (:func:`variables`),
+direct feed-through (:func:`feedthrough_of`), parameter start values (:func:`start_values`) and
+the one check of a start value against its declared FMI type (:func:`coerce_start_value`).
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any
+
+from fmpy import read_model_description
+
+from fmu_src.errors import ParameterError, finite_real
+
+__all__ = [
+    "INTEGER_RANGE",
+    "coerce_start_value",
+    "core_parameters",
+    "feedthrough_of",
+    "model_description",
+    "start_values",
+    "variables",
+]
+
+INTEGER_RANGE = (-2**31, 2**31 - 1)
+"""``fmi2Integer`` is a C ``int`` (32 bits): larger values would wrap silently."""
+
+_cache: dict[Path, Any] = {}
+
+
+def model_description(path) -> Any:
+    """Read (and cache) the model description of an FMU.
+
+    Parameters
+    ----------
+    path : str or pathlib.Path
+        The ``.fmu`` file.
+
+    Returns
+    -------
+    fmpy.model_description.ModelDescription
+    """
+    key = Path(path).resolve()
+    md = _cache.get(key)
+    if md is None:
+        md = read_model_description(str(key), validate=False)
+        _cache[key] = md
+    return md
+
+
+def variables(md, causality: str) -> dict[str, Any]:
+    """Name -> model variable of every variable of ``causality`` (e.g. ``"output"``), in order."""
+    return {v.name: v for v in md.modelVariables if v.causality == causality}
+
+
+def feedthrough_of(md) -> dict[str, tuple[str, ...]]:
+    """Direct feed-through of every output, from ``ModelStructure/Outputs``.
+
+    Parameters
+    ----------
+    md : fmpy.model_description.ModelDescription
+
+    Returns
+    -------
+    dict of str to tuple of str
+        Output name -> names of the inputs it depends on directly. An output whose
+        ``dependencies`` attribute is absent depends on every input (FMI 2.0, 5.2.4);
+        an empty attribute means no direct feed-through.
+    """
+    inputs = tuple(variables(md, "input"))
+    result = {name: inputs for name in variables(md, "output")}
+    for unknown in md.outputs:
+        deps = unknown.dependencies
+        if deps is not None:
+            result[unknown.variable.name] = tuple(
+                d.name for d in deps if d.causality == "input"
+            )
+    return result
+
+
+def start_values(md) -> dict[str, Any]:
+    """Parameter name -> declared start value, converted to the Python type of its FMI type."""
+    values = {}
+    for v in variables(md, "parameter").values():
+        if v.start is None:
+            continue
+        if v.type == "Real":
+            values[v.name] = float(v.start)
+        elif v.type in ("Integer", "Enumeration"):
+            values[v.name] = int(v.start)
+        elif v.type == "Boolean":
+            values[v.name] = v.start in ("true", "1", True)
+        else:
+            values[v.name] = str(v.start)
+    return values
+
+
+def core_parameters(component) -> dict[str, Any]:
+    """A component's parameters: its model description's start values, then the scenario's.
+
+    Parameters
+    ----------
+    component : orchestration.scenario.schema.ComponentSpec
+
+    Returns
+    -------
+    dict
+        Parameter name -> value (float, int, bool or str, by FMI type), exactly what the FMU
+        holds after its parameters were set.
+    """
+    values = start_values(model_description(component.path))
+    values.update(component.parameter_dict)
+    return values
+
+
+def coerce_start_value(variable, value):
+    """Check a parameter value against its declared FMI type and convert it.
+
+    Parameters
+    ----------
+    variable : fmpy.model_description.ModelVariable
+        The variable (its ``type`` is Real, Integer, Boolean, String or Enumeration).
+    value : float, int, bool or str
+        The value from a scenario file or an override.
+
+    Returns
+    -------
+    float, int, bool or str
+        The value converted to the Python type of the FMI type.
+
+    Raises
+    ------
+    TypeError
+        If the value does not fit the type (e.g. a string for a Real, a non-finite
+        number, a float for an Integer).
+    ValueError
+        An Integer outside :data:`INTEGER_RANGE`.
+    """
+    kind = variable.type
+    if kind == "Real":
+        try:
+            return finite_real(variable.name, value)
+        except ParameterError:
+            raise TypeError(f"expects a finite Real (a number), got {value!r}") from None
+    if kind in ("Integer", "Enumeration"):
+        if isinstance(value, float) and value.is_integer():
+            value = int(value)
+        if isinstance(value, bool) or not isinstance(value, int):
+            raise TypeError(f"expects an {kind} (a whole number), got {value!r}")
+        low, high = INTEGER_RANGE
+        if not low <= value <= high:
+            raise ValueError(f"{value!r} is out of range: an {kind} is within [{low}, {high}]")
+        return value
+    if kind == "Boolean":
+        if not isinstance(value, bool):
+            raise TypeError(f"expects a Boolean (true or false), got {value!r}")
+        return value
+    if kind == "String":
+        if not isinstance(value, str):
+            raise TypeError(f"expects a String, got {value!r}")
+        return value
+    raise TypeError(f"has type {kind}, which cannot be set")

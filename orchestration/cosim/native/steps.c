@@ -1,0 +1,179 @@
+/*
+ * adcosim's step runner: the master loop's body for FMUs, in C.
+ *
+ * CoSimulation.advance (orchestration/cosim/master.py) is the one master loop. For a schedule of
+ * FMUs it hands the steps k .. k_end - 1 to adcosim_steps(), which does per step exactly
+ * what the loop's Python body does, in the same order:
+ *
+ *   stop flag set?  -> return
+ *   t = start + k * h
+ *   the schedule's operations, in order:
+ *     READ   fmi2GetReal(component, vrs, n, frame + offset)
+ *     COPY   frame[dst[i]] = frame[src[i]]             (connections without elements)
+ *     CHAIN  frame[j] = e_m(t, ... e_1(t, frame[i]))   (a connection's elements, Python)
+ *     WRITE  fmi2SetReal(component, vrs, n, frame + offset)
+ *   record the frame when k is a recorded point (calling flush() first if the buffer is full)
+ *   fmi2DoStep(component, t, h, fmi2True) for every FMU, in declaration order
+ *   k += 1; progress(k) at the report points
+ *
+ * The FMI functions are the FMUs' own, called through their C interface, as fmpy's ctypes
+ * calls do: only the Python between the calls is gone. A status other than fmi2OK goes to
+ * that call's Python handler (FmuSlave's choke point), which logs a warning and returns, or
+ * raises; an exception (there, in an element or in a callback) stops the run with the
+ * exception set: the library is loaded as ctypes.PyDLL, which raises it. The GIL is held
+ * throughout (PyDLL), and the FMUs' PyGILState_Ensure/Release pairs nest.
+ *
+ * No Python headers are needed: the few C-API functions used are declared here and resolved
+ * from the running interpreter when the library is loaded.
+ */
+#include <stddef.h>
+#include <string.h>
+
+typedef struct _object PyObject;
+extern PyObject *PyObject_Vectorcall(PyObject *, PyObject *const *, size_t, PyObject *);
+extern PyObject *PyFloat_FromDouble(double);
+extern double PyFloat_AsDouble(PyObject *);
+extern PyObject *PyLong_FromLong(long);
+extern PyObject *PyErr_Occurred(void);
+extern void Py_DecRef(PyObject *);
+extern long PyTuple_Size(PyObject *);
+extern PyObject *PyTuple_GetItem(PyObject *, long);
+
+typedef int (*get_real_f)(void *, const unsigned int *, size_t, double *);
+typedef int (*set_real_f)(void *, const unsigned int *, size_t, const double *);
+typedef int (*do_step_f)(void *, double, double, int);
+
+enum { READ = 0, WRITE = 1, COPY = 2, CHAIN = 3 };
+enum { DONE = 0, STOPPED = 1, FAILED = -1 };
+
+typedef struct {
+    int kind;
+    void *function;        /* READ: fmi2GetReal, WRITE: fmi2SetReal */
+    void *component;
+    const unsigned int *vrs;
+    size_t n;              /* READ/WRITE: values; COPY: pairs */
+    long offset;           /* READ/WRITE: frame index of the block; CHAIN: target index */
+    const long *src, *dst; /* COPY: frame indices */
+    long source;           /* CHAIN: source index */
+    PyObject *chain;       /* CHAIN: tuple of elements, e(t, value) -> value */
+    PyObject *on_status;   /* READ/WRITE: handler(t, status) */
+} Op;
+
+typedef struct {
+    void *do_step;
+    void *component;
+    PyObject *on_status;
+} Stepper;
+
+typedef struct {
+    Op *ops;
+    long n_ops;
+    Stepper *steppers;
+    long n_steppers;
+    double *frame;
+    long width;            /* frame length */
+    double *rows;          /* recording buffer, capacity x width */
+    long capacity;
+    double start, h;
+    long k, k_end;         /* in: first step, end; out: the next step */
+    long fill, record_k, every_row;
+    long report_every, next_report, n_steps;
+    volatile int *stop;
+    PyObject *flush;       /* flush(fill): empties the buffer (fill is then 0) */
+    PyObject *progress;    /* progress(k) */
+} Plan;
+
+/* handler(t, status): 0 if it returned, -1 if it raised. */
+static int status_of(PyObject *handler, double t, int status)
+{
+    PyObject *args[2] = {PyFloat_FromDouble(t), PyLong_FromLong(status)};
+    PyObject *result = args[0] && args[1] ? PyObject_Vectorcall(handler, args, 2, NULL) : NULL;
+    if (args[0]) Py_DecRef(args[0]);
+    if (args[1]) Py_DecRef(args[1]);
+    if (result == NULL) return -1;
+    Py_DecRef(result);
+    return 0;
+}
+
+static int call_long(PyObject *callable, long value)
+{
+    PyObject *arg = PyLong_FromLong(value);
+    PyObject *result = arg ? PyObject_Vectorcall(callable, &arg, 1, NULL) : NULL;
+    if (arg) Py_DecRef(arg);
+    if (result == NULL) return -1;
+    Py_DecRef(result);
+    return 0;
+}
+
+/* One connection's element chain at time t; -1 with the exception set on failure. */
+static int chain(const Op *op, double t, double *frame)
+{
+    double value = frame[op->source];
+    long n = PyTuple_Size(op->chain);
+    for (long i = 0; i < n; i++) {
+        PyObject *args[2] = {PyFloat_FromDouble(t), PyFloat_FromDouble(value)};
+        PyObject *result = args[0] && args[1]
+            ? PyObject_Vectorcall(PyTuple_GetItem(op->chain, i), args, 2, NULL) : NULL;
+        if (args[0]) Py_DecRef(args[0]);
+        if (args[1]) Py_DecRef(args[1]);
+        if (result == NULL) return -1;
+        value = PyFloat_AsDouble(result);
+        Py_DecRef(result);
+        if (value == -1.0 && PyErr_Occurred()) return -1;
+    }
+    frame[op->offset] = value;
+    return 0;
+}
+
+static int run_op(const Op *op, double t, double *frame)
+{
+    int status;
+    switch (op->kind) {
+    case READ:
+        status = ((get_real_f)op->function)(op->component, op->vrs, op->n, frame + op->offset);
+        return status && status_of(op->on_status, t, status) ? -1 : 0;
+    case WRITE:
+        status = ((set_real_f)op->function)(op->component, op->vrs, op->n, frame + op->offset);
+        return status && status_of(op->on_status, t, status) ? -1 : 0;
+    case COPY:
+        for (size_t i = 0; i < op->n; i++) frame[op->dst[i]] = frame[op->src[i]];
+        return 0;
+    default:
+        return chain(op, t, frame);
+    }
+}
+
+/* Steps p->k .. p->k_end - 1; DONE, STOPPED (stop flag seen) or FAILED (exception set).
+ * p->k, p->fill and p->record_k are kept current, also on failure. */
+__attribute__((visibility("default"))) int adcosim_steps(Plan *p)
+{
+    double *frame = p->frame;
+    const size_t row_bytes = (size_t)p->width * sizeof(double);
+    while (p->k < p->k_end) {
+        if (*p->stop) return STOPPED;
+        const double t = p->start + (double)p->k * p->h;
+        for (long i = 0; i < p->n_ops; i++)
+            if (run_op(&p->ops[i], t, frame)) return FAILED;
+        if (p->k == p->record_k) {
+            if (p->fill == p->capacity) {
+                long full = p->fill;
+                p->fill = 0; /* as the Python body: empty even if flush() raises */
+                if (call_long(p->flush, full)) return FAILED;
+            }
+            memcpy(p->rows + (size_t)p->fill * (size_t)p->width, frame, row_bytes);
+            p->fill += 1;
+            p->record_k += p->every_row;
+        }
+        for (long i = 0; i < p->n_steppers; i++) {
+            const Stepper *s = &p->steppers[i];
+            int status = ((do_step_f)s->do_step)(s->component, t, p->h, 1);
+            if (status && status_of(s->on_status, t, status)) return FAILED;
+        }
+        p->k += 1;
+        if (p->k >= p->next_report) {
+            if (p->progress != NULL && call_long(p->progress, p->k)) return FAILED;
+            p->next_report += p->report_every;
+        }
+    }
+    return DONE;
+}

@@ -1,0 +1,187 @@
+"""The master loop's body for FMUs in C (``native/steps.c``): what runs between the FMI calls.
+
+:meth:`orchestration.cosim.master.CoSimulation.advance` is the one master loop. When every slave
+is an FMU (:class:`orchestration.cosim.fmi.FmuSlave`), it hands its steps to
+:class:`NativeSteps`, which runs the same schedule through ``adcosim_steps`` in
+``native/steps.c``: the FMUs' own ``fmi2GetReal``/``fmi2SetReal``/``fmi2DoStep``, called
+through their C interface with the master's frame, the connections copied, each
+connection's elements called (they stay Python objects), rows recorded, in the order of the
+Python body (``tests/test_native_steps.py`` checks both agree bit for bit on every scenario
+kind). What goes is the Python between the calls: ctypes' argument handling, one closure
+per operation, numpy's fancy indexing.
+
+Every non-OK status still goes to the slave's choke point (``FmuSlave._status``), every
+exception (an element's, a status's, a sink's) leaves the loop as the same exception, and
+the stop flag is read at each communication point.
+
+The library is compiled once per source and Python ABI with the system C compiler
+into ``<cache>-native/`` (beside the FMU extraction cache) and loaded as
+:class:`ctypes.PyDLL` (the GIL stays held; the Python C-API functions it calls resolve from
+the running interpreter). No compiler, or ``ADCOSIM_NATIVE_STEPS=0``: the Python body runs.
+"""
+
+from __future__ import annotations
+
+import ctypes
+import hashlib
+import os
+import sys
+import sysconfig
+from ctypes import POINTER, Structure, c_double, c_int, c_long, c_size_t, c_uint, c_void_p
+from pathlib import Path
+
+from .extraction import cache_dir
+
+__all__ = ["NativeSteps", "library", "unavailable_reason"]
+
+SOURCE = Path(__file__).resolve().parent / "native" / "steps.c"
+READ, WRITE, COPY, CHAIN = 0, 1, 2, 3
+DONE, STOPPED = 0, 1
+
+
+class _Op(Structure):
+    _fields_ = [("kind", c_int), ("function", c_void_p), ("component", c_void_p),
+                ("vrs", POINTER(c_uint)), ("n", c_size_t), ("offset", c_long),
+                ("src", POINTER(c_long)), ("dst", POINTER(c_long)), ("source", c_long),
+                ("chain", c_void_p), ("on_status", c_void_p)]
+
+
+class _Stepper(Structure):
+    _fields_ = [("do_step", c_void_p), ("component", c_void_p), ("on_status", c_void_p)]
+
+
+class _Plan(Structure):
+    _fields_ = [("ops", POINTER(_Op)), ("n_ops", c_long), ("steppers", POINTER(_Stepper)),
+                ("n_steppers", c_long), ("frame", c_void_p), ("width", c_long), ("rows", c_void_p),
+                ("capacity", c_long), ("start", c_double), ("h", c_double), ("k", c_long),
+                ("k_end", c_long), ("fill", c_long), ("record_k", c_long), ("every_row", c_long),
+                ("report_every", c_long), ("next_report", c_long), ("n_steps", c_long),
+                ("stop", c_void_p), ("flush", c_void_p), ("progress", c_void_p)]
+
+
+_library: ctypes.PyDLL | None = None
+_reason: str | None = None
+
+
+def _library_dir() -> Path:
+    fmus = Path(cache_dir())
+    return fmus.with_name(fmus.name + "-native")
+
+
+def library() -> ctypes.PyDLL | None:
+    """The compiled step runner (compiled on first use), or None: see :func:`unavailable_reason`."""
+    global _library, _reason
+    if _library is not None or _reason is not None:
+        return _library
+    if os.environ.get("ADCOSIM_NATIVE_STEPS", "1") == "0":
+        _reason = "ADCOSIM_NATIVE_STEPS=0"
+        return None
+    if not sys.platform.startswith("linux"):
+        _reason = f"the step runner is built on Linux only (this is {sys.platform})"
+        return None
+    key = hashlib.sha256(SOURCE.read_bytes() + sysconfig.get_config_var("SOABI").encode()).hexdigest()[:16]
+    try:
+        target = _library_dir() / f"steps-{key}.so"
+        if not target.is_file():
+            from ..build import compile_step_runner  # only to compile, once per source: not at start-up
+
+            _reason = compile_step_runner(SOURCE, target)
+    except OSError as exc:
+        _reason = f"cannot write the step runner: {exc}"
+    if _reason is None:
+        try:
+            lib = ctypes.PyDLL(str(target))
+            lib.adcosim_steps.argtypes = (POINTER(_Plan),)
+            lib.adcosim_steps.restype = c_int
+            _library = lib
+        except (OSError, AttributeError) as exc:
+            _reason = f"cannot load the step runner: {exc}"
+    return _library
+
+
+def unavailable_reason() -> str | None:
+    """Why the Python body runs instead (None when the step runner is available)."""
+    library()
+    return _reason
+
+
+class NativeSteps:
+    """One co-simulation's schedule as a plan for ``adcosim_steps``.
+
+    Parameters
+    ----------
+    lib : ctypes.PyDLL
+        From :func:`library`.
+    program : list of tuple
+        The schedule, in order: ``("read", slave, names, offset)`` and
+        ``("write", slave, names, offset, plain, shaped)`` with ``plain`` the frame index
+        pairs ``(source, target)`` copied as they are and ``shaped`` the triples
+        ``(source, target, elements)``.
+    slaves : sequence of FmuSlave
+        Stepped in this order.
+    frame, rows : numpy.ndarray
+        The master's frame and recording buffer (``float64``, C order).
+    start, step : float
+        ``t_k = start + k * step`` [s].
+    every_row : int
+        Record every n-th point.
+    stop : ctypes.c_int
+        The stop flag (non-zero: stop at the next communication point).
+    """
+
+    def __init__(self, lib, program, slaves, frame, rows, *, start, step, every_row, stop):
+        self._lib = lib
+        keep = []  # every object the C side points to (by id(): its address in CPython) lives here
+        ops = []
+        for entry in program:
+            kind, slave, names, offset = entry[:4]
+            if kind == "write":
+                plain, shaped = entry[4], entry[5]
+                if plain:
+                    src = (c_long * len(plain))(*(i for i, _ in plain))
+                    dst = (c_long * len(plain))(*(j for _, j in plain))
+                    keep += [src, dst]
+                    ops.append(_Op(kind=COPY, n=len(plain), src=src, dst=dst))
+                for i, j, chain in shaped:
+                    chain = tuple(chain)
+                    keep.append(chain)
+                    ops.append(_Op(kind=CHAIN, source=i, offset=j, chain=id(chain)))
+            function = "fmi2GetReal" if kind == "read" else "fmi2SetReal"
+            address, component, vrs, on_status = slave.native_call(function, names)
+            keep += [vrs, on_status]
+            ops.append(_Op(kind=READ if kind == "read" else WRITE, function=address, component=component,
+                           vrs=vrs, n=len(names), offset=offset, on_status=id(on_status)))
+        steppers = []
+        for slave in slaves:
+            address, component, on_status = slave.native_do_step()
+            keep.append(on_status)
+            steppers.append(_Stepper(do_step=address, component=component, on_status=id(on_status)))
+        self._ops = (_Op * max(1, len(ops)))(*ops)
+        self._steppers = (_Stepper * max(1, len(steppers)))(*steppers)
+        self._keep = keep
+        self._frame, self._rows = frame, rows
+        self.plan = _Plan(ops=self._ops, n_ops=len(ops), steppers=self._steppers, n_steppers=len(steppers),
+                          frame=frame.ctypes.data, width=frame.shape[0], rows=rows.ctypes.data,
+                          capacity=rows.shape[0], start=start, h=step, every_row=every_row,
+                          stop=ctypes.addressof(stop))
+        self._stop = stop
+
+    def run(self, k: int, k_end: int, fill: int, record_k: int, *, flush, progress=None,
+            next_report: int, report_every: int, n_steps: int) -> tuple[int, int, int, bool]:
+        """Steps ``k .. k_end - 1``; ``(k, fill, record_k, stopped)`` after them.
+
+        ``flush(fill)`` is called when the recording buffer is full (it empties it);
+        ``progress(k)`` at ``next_report``, then every ``report_every`` steps. Exceptions
+        raised by a status handler, an element or a callback propagate; ``k``, ``fill`` and
+        ``record_k`` are then those of the step that failed (read them from :attr:`plan`).
+        """
+        p = self.plan
+        p.k, p.k_end, p.fill, p.record_k = k, k_end, fill, record_k
+        p.next_report, p.report_every, p.n_steps = next_report, report_every, n_steps
+        callbacks = (flush, progress)
+        p.flush = id(flush)
+        p.progress = id(progress) if progress is not None else None
+        code = self._lib.adcosim_steps(ctypes.byref(p))
+        del callbacks
+        return p.k, p.fill, p.record_k, code == STOPPED
+

@@ -1,0 +1,1 @@
+"""The outputs: results and their CSV/JSON export, figures and their style, the report, provenance."""

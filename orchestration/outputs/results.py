@@ -1,0 +1,445 @@
+"""Simulation results and their export (CSV, JSON metrics), with atomic file writes.
+
+A :class:`SimulationResult` is the time grid plus named columns ``"instance.variable"``
+(numpy arrays); it writes itself (:meth:`SimulationResult.write_csv`,
+:meth:`SimulationResult.write_metrics`, :meth:`SimulationResult.export`). Plotting lives
+in :mod:`orchestration.outputs.plots`, not here.
+"""
+
+from __future__ import annotations
+
+import copy
+import io
+import json
+import math
+import os
+import tempfile
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, BinaryIO, Callable
+
+import numpy as np
+import orjson
+
+__all__ = ["SimulationResult", "CsvStreamWriter", "TrackingAccumulator", "atomic_write", "atomic_write_text",
+           "csv_rows", "file_mode", "json_safe", "tracking_metrics"]
+
+
+def file_mode() -> int:
+    """The mode a new file gets under the current umask (``0o666 & ~umask``)."""
+    mask = os.umask(0o022)
+    os.umask(mask)
+    return 0o666 & ~mask
+
+
+def atomic_write(path, fill: Callable[[BinaryIO], Any]) -> Path:
+    """Write ``path`` through a temporary file beside it and :func:`os.replace`: the one
+    atomic writer of the project (results, metrics, provenance, figures, SSP/OSP files).
+
+    ``fill(stream)`` writes the content to a binary stream. A reader never sees a
+    half-written file: on any error the temporary file (``.<name>.<random>.tmp``) is removed
+    and ``path`` keeps its previous content (or stays absent). The file's mode follows the
+    umask (:func:`file_mode`), as a plain :func:`open` would create it.
+    """
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
+    try:
+        os.fchmod(fd, file_mode())  # mkstemp makes 0600; result files follow the umask
+        with os.fdopen(fd, "wb") as stream:
+            fill(stream)
+            stream.flush()
+            os.fsync(stream.fileno())
+        os.replace(tmp, path)
+    except BaseException:
+        try:
+            os.unlink(tmp)
+        except FileNotFoundError:
+            pass
+        raise
+    return path
+
+
+def atomic_write_text(path, text: str) -> Path:
+    """:func:`atomic_write` of ``text`` in UTF-8 with ``\\n`` line ends."""
+    data = text.encode("utf-8")
+    return atomic_write(path, lambda stream: stream.write(data))
+
+
+def csv_rows(time: np.ndarray, values: np.ndarray) -> str:
+    """CSV lines ``time,value,...`` of a block of rows; every float round-trips exactly.
+
+    Finite blocks are formatted by :mod:`orjson` (Ryu: the shortest text that reads back
+    as the same double, e.g. ``0.001``, ``1e-7``, ``1e+22``), about 5x faster than ``%``
+    formatting with ``%.17g``; numpy, pandas and fmpy read either. A block holding NaN or
+    infinity (JSON has no text for them) is written with ``%.17g`` (``nan``, ``inf``).
+    """
+    table = np.column_stack((time, values)) if values.size or len(time) else np.zeros((0, 1))
+    n, m = table.shape
+    if n == 0:
+        return ""
+    table = np.ascontiguousarray(table, dtype=np.float64)
+    if not np.isfinite(table).all():
+        line = ",".join(("%.17g",) * m) + "\n"
+        return (line * n) % tuple(table.ravel().tolist())
+    text = orjson.dumps(table, option=orjson.OPT_SERIALIZE_NUMPY)
+    return text[2:-2].replace(b"],[", b"\n").decode("ascii") + "\n"
+
+
+def tracking_metrics(time: np.ndarray, e: np.ndarray, v: np.ndarray,
+                     last: float = 5.0) -> dict[str, float]:
+    """Tracking metrics of one joint.
+
+    Parameters
+    ----------
+    time : ndarray
+        Communication points [s].
+    e : ndarray
+        Tracking error ``q - yd`` [rad].
+    v : ndarray
+        Controller output (before the dead-zone) [N.m].
+    last : float, optional
+        Length of the final window for ``max_abs_e_last`` [s].
+
+    Returns
+    -------
+    dict
+        ``rms_e`` [rad] over the whole run; ``max_abs_e_last`` [rad] over
+        ``t >= t_end - last``; ``window_s`` [s], the window actually used (shorter than
+        ``last`` when the run is); ``max_abs_v`` [N.m]; ``chattering`` [N.m/s], the total
+        variation of ``v`` divided by the duration.
+    """
+    duration = float(time[-1] - time[0])
+    window = time >= time[-1] - last - 1e-12
+    return {
+        "rms_e": float(np.sqrt(np.mean(e * e))),
+        "max_abs_e_last": float(np.max(np.abs(e[window]))),
+        "window_s": min(float(last), duration),
+        "max_abs_v": float(np.max(np.abs(v))),
+        "chattering": float(np.sum(np.abs(np.diff(v))) / duration) if duration > 0 else 0.0,
+    }
+
+
+def json_safe(value):
+    """``value`` with non-finite floats replaced by None (JSON has no NaN), recursively."""
+    if isinstance(value, float) and not math.isfinite(value):
+        return None
+    if isinstance(value, dict):
+        return {k: json_safe(v) for k, v in value.items()}
+    if isinstance(value, (list, tuple)):
+        return [json_safe(v) for v in value]
+    return value
+
+
+@dataclass
+class SimulationResult:
+    """Time series of a (co-)simulation run.
+
+    Parameters
+    ----------
+    time : ndarray, shape (n,)
+        Communication points ``start + k*H`` [s].
+    names : tuple of str
+        Column names ``"instance.variable"``.
+    values : ndarray, shape (n, len(names))
+        Column ``j`` holds the values of ``names[j]`` at ``time`` (SI units).
+    wall_time : float
+        Wall-clock duration of the run [s].
+    metadata : dict
+        Free-form description (scenario, master, step, ...), exported to the metrics.
+    """
+
+    time: np.ndarray
+    names: tuple[str, ...]
+    values: np.ndarray
+    wall_time: float = 0.0
+    metadata: dict[str, Any] = field(default_factory=dict)
+
+    def __post_init__(self):
+        self.names = tuple(self.names)
+        self._index = {name: j for j, name in enumerate(self.names)}
+        if self.values.shape != (len(self.time), len(self.names)):
+            raise ValueError(f"values has shape {self.values.shape}, expected "
+                             f"{(len(self.time), len(self.names))}")
+
+    def __getitem__(self, name: str) -> np.ndarray:
+        """The column ``name`` (``"time"`` gives the time grid)."""
+        if name == "time":
+            return self.time
+        try:
+            return self.values[:, self._index[name]]
+        except KeyError:
+            raise KeyError(f"no column {name!r}; columns: {', '.join(self.names)}") from None
+
+    def __contains__(self, name: str) -> bool:
+        return name == "time" or name in self._index
+
+    def columns(self) -> dict[str, np.ndarray]:
+        """All columns by name (``time`` first)."""
+        return {"time": self.time, **{n: self[n] for n in self.names}}
+
+    def to_pandas(self):
+        """A :class:`pandas.DataFrame` with ``time`` and every column."""
+        import pandas as pd
+
+        return pd.DataFrame(self.columns())
+
+    # -- CSV -----------------------------------------------------------------------------
+
+    def to_csv_text(self) -> str:
+        """CSV with header ``time,instance.variable,...``; floats round-trip exactly."""
+        out = io.StringIO()
+        out.write(",".join(("time",) + self.names) + "\n")
+        for i in range(0, len(self.time), 4096):
+            out.write(csv_rows(self.time[i:i + 4096], self.values[i:i + 4096]))
+        return out.getvalue()
+
+    def write_csv(self, path) -> Path:
+        """Write :meth:`to_csv_text` atomically to ``path`` (e.g. ``results.csv``)."""
+        return atomic_write_text(path, self.to_csv_text())
+
+    @classmethod
+    def read_csv(cls, path) -> "SimulationResult":
+        """Read a file written by :meth:`write_csv`."""
+        with open(path, encoding="utf-8") as stream:
+            header = stream.readline().strip().split(",")
+        table = np.loadtxt(path, delimiter=",", skiprows=1, ndmin=2)
+        return cls(table[:, 0].copy(), tuple(header[1:]), table[:, 1:].copy())
+
+    # -- metrics -------------------------------------------------------------------------
+
+    def controller_instance(self) -> str | None:
+        """The instance whose columns include ``e1`` and ``v1`` (the controller)."""
+        candidates = sorted({n.rsplit(".", 1)[0] for n in self.names if n.endswith(".e1")}
+                            & {n.rsplit(".", 1)[0] for n in self.names if n.endswith(".v1")})
+        return candidates[0] if candidates else None
+
+    def metrics(self, controller: str | None = None, last: float = 5.0) -> dict[str, Any]:
+        """Per-joint tracking metrics (see :func:`tracking_metrics`) and the wall time.
+
+        Parameters
+        ----------
+        controller : str, optional
+            Instance providing ``e1, e2, v1, v2`` (default: found from the columns).
+        last : float, optional
+            Final window for the maximum error [s].
+        """
+        controller = controller or self.controller_instance()
+        joints: dict[str, Any] = {}
+        if controller is not None:
+            for i in (1, 2):
+                e, v = f"{controller}.e{i}", f"{controller}.v{i}"
+                if e in self and v in self:
+                    joints[f"joint{i}"] = tracking_metrics(self.time, self[e], self[v], last)
+        return {
+            "controller": controller,
+            "joints": joints,
+            "wall_time_s": self.wall_time,
+            "steps": len(self.time) - 1,
+            **{k: v for k, v in self.metadata.items() if k not in ("joints", "controller")},
+        }
+
+    def write_metrics(self, path, **kwargs) -> Path:
+        """Write :meth:`metrics` as JSON atomically to ``path`` (e.g. ``metrics.json``)."""
+        text = json.dumps(json_safe(self.metrics(**kwargs)), indent=2, sort_keys=False)
+        return atomic_write_text(path, text + "\n")
+
+    def export(self, directory) -> dict[str, Path]:
+        """Write ``results.csv`` and ``metrics.json`` into ``directory``."""
+        directory = Path(directory)
+        return {
+            "results.csv": self.write_csv(directory / "results.csv"),
+            "metrics.json": self.write_metrics(directory / "metrics.json"),
+        }
+
+    def max_abs_difference(self, other: "SimulationResult", names=None) -> dict[str, float]:
+        """``max |self - other|`` per common column (same time grid required)."""
+        if len(self.time) != len(other.time) or np.max(np.abs(self.time - other.time)) > 1e-9:
+            raise ValueError("results are on different time grids")
+        names = names or [n for n in self.names if n in other]
+        return {n: float(np.max(np.abs(self[n] - other[n]))) for n in names}
+
+
+class TrackingAccumulator:
+    """The metrics of :func:`tracking_metrics`, accumulated block by block.
+
+    Rows are summed in blocks of :attr:`BLOCK` rows counted from the first row, whatever
+    blocks they arrive in: the metrics of a run do not depend on where it was flushed,
+    checkpointed or resumed. Memory is bounded by the final window (``last`` seconds of
+    rows) and one block, not by the run length.
+
+    Parameters
+    ----------
+    names : sequence of str
+        The recorded columns (without ``time``).
+    last : float
+        Final window for the maximum error [s].
+    """
+
+    BLOCK = 4096
+
+    def __init__(self, names, last: float = 5.0):
+        names = tuple(names)
+        probe = SimulationResult(np.zeros(0), names, np.zeros((0, len(names))))
+        self.controller = probe.controller_instance()
+        self.last = float(last)
+        self.joints: dict[str, tuple[int, int]] = {}
+        if self.controller is not None:
+            for i in (1, 2):
+                e, v = f"{self.controller}.e{i}", f"{self.controller}.v{i}"
+                if e in names and v in names:
+                    self.joints[f"joint{i}"] = (names.index(e), names.index(v))
+        self._columns = [j for pair in self.joints.values() for j in pair]
+        self.rows = 0
+        self.t0 = self.t_end = None
+        self.sum_sq = {j: 0.0 for j in self.joints}
+        self.max_v = {j: 0.0 for j in self.joints}
+        self.variation = {j: 0.0 for j in self.joints}
+        self.last_v = {j: None for j in self.joints}
+        self.tail: list[np.ndarray] = []  # blocks (time, |e| per joint) of the final window
+        self.pending = np.zeros((0, 1 + len(self._columns)))
+        self.last_time: float | None = None
+        """Time of the last row taken [s]."""
+
+    def add(self, time: np.ndarray, values: np.ndarray) -> None:
+        """Take a block of rows (``time`` [s], ``values`` in the column order)."""
+        if not len(time):
+            return
+        self.last_time = float(time[-1])
+        block = np.column_stack((time, values[:, self._columns])) if self._columns else \
+            np.asarray(time, dtype=float)[:, None]
+        self.pending = np.concatenate((self.pending, block))
+        while len(self.pending) >= self.BLOCK:
+            self._process(self.pending[:self.BLOCK])
+            self.pending = self.pending[self.BLOCK:]
+
+    def _process(self, block: np.ndarray) -> None:
+        time = block[:, 0]
+        if self.t0 is None:
+            self.t0 = float(time[0])
+        self.t_end = float(time[-1])
+        self.rows += len(block)
+        tail = [time]
+        with np.errstate(over="ignore", invalid="ignore"):
+            for n, joint in enumerate(self.joints):
+                e, v = block[:, 1 + 2 * n], block[:, 2 + 2 * n]
+                self.sum_sq[joint] += float(np.dot(e, e))
+                self.max_v[joint] = max(self.max_v[joint], float(np.max(np.abs(v))))
+                tv = float(np.sum(np.abs(np.diff(v))))
+                if self.last_v[joint] is not None:
+                    tv += abs(float(v[0]) - self.last_v[joint])
+                self.variation[joint] += tv
+                self.last_v[joint] = float(v[-1])
+                tail.append(np.abs(e))
+        self.tail.append(np.column_stack(tail))
+        edge = self.t_end - self.last - 1e-12
+        while len(self.tail) > 1 and self.tail[1][0, 0] <= edge:
+            del self.tail[0]
+
+    def metrics(self) -> dict[str, Any]:
+        """``{"controller": ..., "joints": {joint: metrics}}`` as :meth:`SimulationResult.metrics`."""
+        done = copy.deepcopy(self)
+        if len(done.pending):
+            done._process(done.pending)
+        joints = {}
+        if done.rows:
+            duration = done.t_end - done.t0
+            tail = np.concatenate(done.tail)
+            window = tail[:, 0] >= done.t_end - done.last - 1e-12
+            for n, joint in enumerate(done.joints):
+                joints[joint] = {
+                    "rms_e": float(np.sqrt(done.sum_sq[joint] / done.rows)),
+                    "max_abs_e_last": float(np.max(tail[window, 1 + n])),
+                    "window_s": min(done.last, duration),
+                    "max_abs_v": done.max_v[joint],
+                    "chattering": done.variation[joint] / duration if duration > 0 else 0.0,
+                }
+        return {"controller": self.controller, "joints": joints}
+
+    def get_state(self) -> dict:
+        """A JSON-able copy of the accumulated state (floats round-trip exactly)."""
+        return {"rows": self.rows, "t0": self.t0, "t_end": self.t_end, "sum_sq": self.sum_sq,
+                "max_v": self.max_v, "variation": self.variation, "last_v": self.last_v,
+                "tail": [t.tolist() for t in self.tail], "pending": self.pending.tolist(),
+                "last_time": self.last_time}
+
+    def set_state(self, state: dict) -> None:
+        """Restore a state from :meth:`get_state`."""
+        self.rows, self.t0, self.t_end = state["rows"], state["t0"], state["t_end"]
+        self.sum_sq, self.max_v = dict(state["sum_sq"]), dict(state["max_v"])
+        self.variation, self.last_v = dict(state["variation"]), dict(state["last_v"])
+        # tail blocks: time, |e| per joint; pending rows: time, (e, v) per joint
+        self.tail = [np.array(t, dtype=float).reshape(-1, 1 + len(self.joints)) for t in state["tail"]]
+        self.pending = np.array(state["pending"], dtype=float).reshape(-1, 1 + len(self._columns))
+        self.last_time = state["last_time"]
+
+
+class CsvStreamWriter:
+    """Write rows to ``results.csv`` as the run goes, through ``results.csv.part``.
+
+    The rows go to ``<name>.part`` in blocks (a sink for
+    :meth:`orchestration.cosim.master.CoSimulation.stream_to`); :meth:`finalize` renames it to
+    ``<name>`` (a reader never sees a half-written ``results.csv``), :meth:`discard`
+    removes it. Metrics accumulate on the way (:attr:`metrics`).
+
+    Parameters
+    ----------
+    path : path-like
+        The final file, e.g. ``out/results.csv``.
+    names : sequence of str
+        Column names (``time`` is added first).
+    resume : (int, int), optional
+        ``(rows, offset)`` from :meth:`position`: reopen an existing ``.part`` (or the
+        finished file) and continue after ``rows`` rows, at byte ``offset``.
+    """
+
+    def __init__(self, path, names, *, resume: tuple[int, int] | None = None):
+        self.path = Path(path)
+        self.part = self.path.with_name(self.path.name + ".part")
+        self.names = tuple(names)
+        self.metrics = TrackingAccumulator(self.names)
+        if resume is None:
+            self.path.parent.mkdir(parents=True, exist_ok=True)
+            self._stream = open(self.part, "w", encoding="utf-8", newline="\n")
+            self._stream.write(",".join(("time",) + self.names) + "\n")
+            self.rows = 0
+        else:
+            if not self.part.exists() and self.path.exists():
+                os.replace(self.path, self.part)
+            self._stream = open(self.part, "r+", encoding="utf-8", newline="\n")
+            self._stream.seek(resume[1])
+            self._stream.truncate()
+            self.rows = resume[0]
+
+    def __call__(self, time: np.ndarray, values: np.ndarray) -> None:
+        """Append a block of rows."""
+        self._stream.write(csv_rows(time, values))
+        self.rows += len(time)
+        self.metrics.add(time, values)
+
+    def position(self) -> tuple[int, int]:
+        """``(rows, byte offset)`` after flushing everything to disk (``fsync``)."""
+        self._stream.flush()
+        os.fsync(self._stream.fileno())
+        return self.rows, self._stream.tell()
+
+    def finalize(self) -> Path:
+        """Flush, close and rename the part file to :attr:`path`."""
+        if not self._stream.closed:
+            self.position()
+            self._stream.close()
+        os.replace(self.part, self.path)
+        return self.path
+
+    def close(self) -> None:
+        """Close the part file, keep it (e.g. for ``adcosim resume``)."""
+        if not self._stream.closed:
+            self._stream.close()
+
+    def discard(self) -> None:
+        """Close and delete the part file."""
+        self.close()
+        try:
+            os.unlink(self.part)
+        except FileNotFoundError:
+            pass

@@ -1,0 +1,625 @@
+"""Loading scenarios: TOML file (+ overrides) -> a checked :class:`~orchestration.scenario.schema.Scenario`.
+
+A scenario names the FMU instances, their parameters, the connections (with connection
+elements) and what to record::
+
+    description = "..."                      # optional
+    [simulation]
+    start = 0.0                              # s, optional (default 0)
+    stop = 20.0                              # s
+    step = 1e-3                              # s, the communication step H
+    master = "gauss-seidel"                  # or "jacobi" (optional)
+
+    [[component]]
+    name = "plant"
+    fmu = "Manipulator"                      # a model identifier, or a path to an .fmu
+    [component.parameters]
+    m1 = 6.0
+
+    [[connection]]
+    from = "controller.v1"
+    to = "plant.u1"
+    elements = [{type = "deadzone", b_l = -0.5, b_r = 0.5, k_l = 0.5, k_r = 1.5}]
+
+    [output]
+    variables = ["plant.q1", "controller.e1"] # optional; default: every output of every
+                                              # component and every connected input
+
+:func:`load_scenario` returns a frozen :class:`Scenario`; any problem raises
+:class:`~orchestration.errors.ScenarioError` naming the file (or ``--set``), the key (e.g.
+``component[plant].parameters.m1``, ``connection[2].to``; connections and elements are
+counted from 1) and what is allowed. Nothing is evaluated as code: numbers in overrides are
+parsed, expressions (``tau``, dead-zone branches) are compiled by the core's safe
+evaluator.
+
+Loading runs in small steps, each checking one table with the owner of the facts it checks:
+:func:`_simulation` (the grid, :func:`fmu_src.grid.communication_steps`), :func:`_components`
+(model descriptions, :func:`~orchestration.cosim.model_description.coerce_start_value` for types,
+the core's ``validate`` through :func:`fmu_src.models.parameters_of` for ranges),
+:func:`_connections` (variables, and each element built once by its own class, then
+:meth:`~orchestration.cosim.elements.ConnectionElement.check_on_grid`), :func:`_order` (algebraic
+loops) and :func:`_outputs`. The schema lives in :mod:`orchestration.scenario.schema`; this module
+re-exports its names. An SSP archive (``FILE.ssp``) is read into the same document by
+:func:`orchestration.scenario.ssd.read_ssp`; :func:`load_document` runs the steps on any document. A
+component's ``fmu = {shape = ...}`` table names a shaped FMU (:mod:`orchestration.scenario.shapes`).
+"""
+
+from __future__ import annotations
+
+import re
+import tomllib
+from pathlib import Path
+from typing import Any, Iterable, Mapping, Sequence
+
+from fmu_src.errors import ParameterError, finite_real
+from fmu_src.expressions import ExpressionError
+from fmu_src.grid import GridError, communication_steps
+from fmu_src.models import CATALOG, CONTROLLERS as CONTROLLER_MODELS, parameters_of
+
+from ..cosim.elements import ELEMENTS, element_parameters, make_element
+from ..errors import AlgebraicLoopError, ElementError, ScenarioError
+from ..cosim.graph import gauss_seidel_order
+from .overrides import apply_element_override
+from ..cosim.master import ALGORITHMS
+from ..cosim.model_description import (
+    coerce_start_value, feedthrough_of, model_description, start_values, variables,
+)
+from .shapes import ShapeError, check_shaped_parameters, resolve_shaped_fmu
+from .ssd import read_ssp
+from .schema import (
+    ComponentSpec, ConnectionSpec, ElementSpec, Override, Scenario, SimulationSettings,
+    origin_of, parse_override, parse_value,
+)
+
+__all__ = [
+    "BUILTIN_FMUS",
+    "CONTROLLERS",
+    "MASTERS",
+    "SimulationSettings",
+    "ComponentSpec",
+    "ElementSpec",
+    "ConnectionSpec",
+    "Scenario",
+    "Override",
+    "origin_of",
+    "load_scenario",
+    "load_document",
+    "list_scenarios",
+    "scenario_path",
+    "parse_override",
+    "parse_value",
+    "find_fmus",
+    "DEFAULT_FMU_DIR",
+]
+
+SCENARIO_DIR = Path(__file__).resolve().parent / "builtin"
+DEFAULT_FMU_DIR = Path("build") / "fmus"
+BUILTIN_FMUS = tuple(CATALOG)
+"""Model identifiers of the adcosim FMUs (from the catalog, :data:`fmu_src.models.MODELS`)."""
+CONTROLLERS = {name: model.identifier for name, model in CONTROLLER_MODELS.items()}
+"""``--controller`` choice -> model identifier."""
+MASTERS = tuple(ALGORITHMS)
+"""The coupling algorithms of the master."""
+_NAME = re.compile(r"^[A-Za-z_][A-Za-z0-9_]*$")
+_GRID_KEYS = ("simulation.stop", "simulation.step", "simulation.start")
+
+
+# -- built-in scenarios and FMU look-up --------------------------------------------------
+
+def list_scenarios() -> list[str]:
+    """Names of the built-in scenarios (files in ``orchestration/scenario/builtin/``)."""
+    return sorted(p.stem for p in SCENARIO_DIR.glob("*.toml"))
+
+
+def scenario_path(name_or_path) -> Path:
+    """Resolve a built-in scenario name or a path to a scenario file."""
+    text = str(name_or_path)
+    builtin = SCENARIO_DIR / f"{text}.toml"
+    if "/" not in text and not text.endswith(".toml") and builtin.is_file():
+        return builtin
+    path = Path(text)
+    if path.is_file():
+        return path
+    raise ScenarioError(text, "", "no such scenario file, and not a built-in scenario; "
+                        f"built-in: {', '.join(list_scenarios())}")
+
+
+def find_fmus(directory=DEFAULT_FMU_DIR) -> dict[str, Path]:
+    """Model identifier -> path of every ``<identifier>.fmu`` in ``directory``."""
+    directory = Path(directory)
+    return {p.stem: p for p in sorted(directory.glob("*.fmu"))} if directory.is_dir() else {}
+
+
+# -- where a value came from -------------------------------------------------------------
+
+class _Context:
+    """Where a value came from: the file, or the option (``--set``, ``--stop``...) that set it."""
+
+    def __init__(self, source: str):
+        self.source = source
+        self.overridden: dict[str, str] = {}
+
+    def error(self, key: str, problem: str) -> ScenarioError:
+        return ScenarioError(self.overridden.get(key, self.source), key, problem)
+
+
+def _number(ctx: _Context, key: str, value) -> float:
+    try:
+        return finite_real(key, value)
+    except ParameterError:
+        raise ctx.error(key, f"must be a finite number, got {value!r}") from None
+
+
+def _text(ctx: _Context, key: str, value) -> str:
+    if not isinstance(value, str):
+        raise ctx.error(key, f"must be a string, got {value!r}")
+    return value
+
+
+def _table(ctx: _Context, key: str, value, allowed: Iterable[str], required=()) -> dict:
+    if not isinstance(value, dict):
+        raise ctx.error(key, f"must be a table, got {value!r}")
+    allowed = tuple(allowed)
+    for k in value:
+        if k not in allowed:
+            raise ctx.error(f"{key}.{k}" if key else k,
+                            f"unknown key; allowed: {', '.join(allowed)}")
+    for k in required:
+        if k not in value:
+            raise ctx.error(f"{key}.{k}" if key else k, "missing (required)")
+    return value
+
+
+def _array(ctx: _Context, key: str, value, what: str) -> list:
+    if not isinstance(value, list):
+        raise ctx.error(key, f"must be an array of {what}")
+    return value
+
+
+def _check_finite_tree(ctx: _Context, key: str, value) -> None:
+    """Refuse inf/nan anywhere (TOML allows them)."""
+    if isinstance(value, float):
+        _number(ctx, key, value)
+    if isinstance(value, dict):
+        for k, v in value.items():
+            _check_finite_tree(ctx, f"{key}.{k}" if key else k, v)
+    elif isinstance(value, list):
+        for i, v in enumerate(value, start=1):
+            label = v.get("name") if key == "component" and isinstance(v, dict) else None
+            _check_finite_tree(ctx, f"{key}[{label if isinstance(label, str) else i}]", v)
+
+
+def _range_problem(exc: ParameterError) -> str:
+    """The message of a core range check (an expression text is named as such)."""
+    if isinstance(exc.value, str):
+        return f"unsafe or invalid expression {exc.value!r}: allowed {exc.allowed}"
+    return f"{exc.value!r} is out of range: allowed {exc.allowed}"
+
+
+# -- the entry point ---------------------------------------------------------------------
+
+def load_scenario(name_or_path, overrides: Sequence[str] = (), controller: str | None = None,
+                  fmus: Mapping[str, Path] | str | Path | None = None) -> Scenario:
+    """Read, modify and validate a scenario.
+
+    Parameters
+    ----------
+    name_or_path : str or pathlib.Path
+        A built-in scenario name (:func:`list_scenarios`), a TOML file, or an SSP archive
+        (``.ssp``, read by :func:`orchestration.scenario.ssd.read_ssp`).
+    overrides : sequence of str
+        ``"instance.param=value"`` (``--set``), applied after the file; ``simulation.stop``
+        and friends are accepted too. An :class:`~orchestration.scenario.schema.Override` names the
+        option it came from (e.g. ``--stop``) in error messages.
+    controller : {"adaptive", "pd", "neural"}, optional
+        Replace the controller component's FMU (its parameters from the file are
+        dropped, connections kept; recorded outputs it lacks are dropped).
+    fmus : mapping or directory, optional
+        Model identifier -> ``.fmu`` path, or a directory holding ``<identifier>.fmu``
+        (default ``build/fmus``).
+
+    Returns
+    -------
+    Scenario
+
+    Raises
+    ------
+    ScenarioError
+        For any problem, naming the file (or the option), the key and what is allowed,
+        parameter ranges of the adcosim FMUs included (checked by the core's validators).
+    """
+    if str(name_or_path).endswith(".ssp"):  # an SSP archive (orchestration.scenario.ssd reads it)
+        path = Path(name_or_path)
+        document = read_ssp(path, overrides)
+    else:
+        path = scenario_path(name_or_path)
+        document = _read(path)
+    return load_document(document, path, overrides, controller, fmus)
+
+
+def load_document(raw: dict, path: Path, overrides: Sequence[str] = (), controller: str | None = None,
+                  fmus: Mapping[str, Path] | str | Path | None = None) -> Scenario:
+    """Modify and validate a scenario document: the dict a TOML file (or an SSP archive) gives.
+
+    ``path`` is the file it came from (errors name it; relative FMU paths are relative to it);
+    the other parameters are those of :func:`load_scenario`. ``raw`` is modified in place.
+    """
+    ctx = _Context(str(path))
+    if fmus is None or isinstance(fmus, (str, Path)):
+        fmus = find_fmus(DEFAULT_FMU_DIR if fmus is None else fmus)
+    _check_document(ctx, raw)
+    swapped = _swap_controller(ctx, raw, controller) if controller is not None else None
+    for text in overrides:
+        _apply_override(ctx, raw, text)
+    settings = _simulation(ctx, raw)
+    description = raw.get("description", "")
+    if not isinstance(description, str):
+        raise ctx.error("description", "must be a string")
+    components, descriptions = _components(ctx, raw, path, fmus)
+    connections = _connections(ctx, raw, descriptions, settings)
+    order = _order(ctx, components, descriptions, connections)
+    outputs = _outputs(ctx, raw, descriptions, connections, swapped)
+    return Scenario(name=path.stem, source=str(path), description=description,
+                    simulation=settings, components=components, connections=connections,
+                    outputs=outputs, order=order)
+
+
+def _read(path: Path) -> dict:
+    try:
+        with open(path, "rb") as stream:
+            return tomllib.load(stream)
+    except tomllib.TOMLDecodeError as exc:
+        raise ScenarioError(str(path), "", f"not valid TOML: {exc}") from None
+    except (OSError, UnicodeDecodeError) as exc:
+        raise ScenarioError(str(path), "", f"cannot be read: {exc}") from None
+
+
+def _check_document(ctx: _Context, raw: dict) -> None:
+    _table(ctx, "", raw, ("description", "simulation", "component", "connection", "output",
+                          "montecarlo"),  # [montecarlo]: read by orchestration.studies.montecarlo
+           ("simulation", "component"))
+    _check_finite_tree(ctx, "", raw)
+    components = raw.get("component")
+    if not isinstance(components, list) or not components:
+        raise ctx.error("component", "must be a non-empty array of tables ([[component]])")
+
+
+# -- modifications: --controller and overrides -------------------------------------------
+
+def _swap_controller(ctx: _Context, raw: dict, controller: str) -> str | None:
+    """Put ``controller``'s FMU into the one controller component; its name if it changed."""
+    if controller not in CONTROLLERS:
+        raise ScenarioError("--controller", "", f"unknown controller {controller!r}; "
+                            f"allowed: {', '.join(CONTROLLERS)}")
+    ids = set(CONTROLLERS.values())
+    found = [c for c in raw["component"] if isinstance(c, dict) and
+             isinstance(c.get("fmu"), str) and (c["fmu"] in ids or Path(c["fmu"]).stem in ids)]
+    if len(found) != 1:
+        raise ScenarioError("--controller", "", f"{ctx.source} has {len(found)} controller "
+                            "components; --controller needs exactly one")
+    comp = found[0]
+    old = comp.get("fmu")
+    comp["fmu"] = CONTROLLERS[controller]
+    if old == comp["fmu"]:
+        return None
+    comp.pop("parameters", None)
+    return comp.get("name")
+
+
+def _apply_override(ctx: _Context, raw: dict, text: str) -> None:
+    origin = origin_of(text)
+    element_key = apply_element_override(raw, text)  # plant.u1.deadzone.b_r=0.6
+    if element_key is not None:
+        ctx.overridden[element_key] = origin
+        return
+    instance, param, value = parse_override(text)
+    if instance == "simulation":
+        sim = raw.setdefault("simulation", {})
+        if not isinstance(sim, dict):
+            raise ctx.error("simulation", "must be a table")
+        sim[param] = value
+        ctx.overridden[f"simulation.{param}"] = origin
+        return
+    for comp in raw["component"]:
+        if isinstance(comp, dict) and comp.get("name") == instance:
+            params = comp.setdefault("parameters", {})
+            if not isinstance(params, dict):
+                raise ctx.error(f"component[{instance}].parameters", "must be a table")
+            params[param] = value
+            ctx.overridden[f"component[{instance}].parameters.{param}"] = origin
+            return
+    names = [c.get("name") for c in raw["component"] if isinstance(c, dict)]
+    raise ScenarioError(origin, text, f"unknown component {instance!r}; components: "
+                        f"{', '.join(map(str, names))} (or 'simulation')")
+
+
+# -- [simulation] ------------------------------------------------------------------------
+
+def _simulation(ctx: _Context, raw: dict) -> SimulationSettings:
+    sim = _table(ctx, "simulation", raw["simulation"], ("start", "stop", "step", "master"),
+                 ("stop", "step"))
+    start = _number(ctx, "simulation.start", sim.get("start", 0.0))
+    stop = _number(ctx, "simulation.stop", sim["stop"])
+    step = _number(ctx, "simulation.step", sim["step"])
+    try:
+        communication_steps(start, stop, step)
+    except GridError as exc:
+        key = f"simulation.{exc.name}"
+        if key not in ctx.overridden:  # blame the option that moved the grid, if any
+            key = next((k for k in _GRID_KEYS if k in ctx.overridden), key)
+        raise ctx.error(key, exc.problem) from None
+    master = sim.get("master", "gauss-seidel")
+    if master not in MASTERS:
+        raise ctx.error("simulation.master", f"unknown master {master!r}; allowed: "
+                        f"{', '.join(MASTERS)}")
+    return SimulationSettings(stop=stop, step=step, start=start, master=master)
+
+
+# -- [[component]] -----------------------------------------------------------------------
+
+def _components(ctx: _Context, raw: dict, path: Path, fmus: Mapping[str, Path],
+                ) -> tuple[tuple[ComponentSpec, ...], dict[str, Any]]:
+    """The components and their model descriptions (instance name -> description)."""
+    specs: list[ComponentSpec] = []
+    descriptions: dict[str, Any] = {}
+    for i, comp in enumerate(raw["component"], start=1):
+        spec, md = _component(ctx, f"component[{i}]", comp, path, fmus, descriptions)
+        specs.append(spec)
+        descriptions[spec.name] = md
+    return tuple(specs), descriptions
+
+
+def _component(ctx: _Context, key: str, comp, path: Path, fmus: Mapping[str, Path],
+               declared: Mapping[str, Any]) -> tuple[ComponentSpec, Any]:
+    _table(ctx, key, comp, ("name", "fmu", "parameters"), ("name", "fmu"))
+    name = _text(ctx, f"{key}.name", comp["name"])
+    if not _NAME.match(name) or name == "simulation":
+        raise ctx.error(f"{key}.name", f"{name!r} is not a valid instance name "
+                        "(letters, digits, _; not 'simulation')")
+    if name in declared:
+        raise ctx.error(f"{key}.name", f"component {name!r} is declared twice")
+    key = f"component[{name}]"
+    if isinstance(comp["fmu"], dict):  # {shape = ...}: a shaped FMU (orchestration.scenario.shapes)
+        fmu, fmu_path = _shaped_fmu(ctx, key, comp["fmu"], comp.get("parameters", {}), fmus)
+    else:
+        fmu = _text(ctx, f"{key}.fmu", comp["fmu"])
+        fmu_path = _resolve_fmu(ctx, f"{key}.fmu", fmu, path, fmus)
+    md = _description(ctx, f"{key}.fmu", fmu_path)
+    identifier = md.coSimulation.modelIdentifier
+    values = _parameters(ctx, f"{key}.parameters", md, comp.get("parameters", {}))
+    if identifier in CATALOG:
+        _check_ranges(ctx, f"{key}.parameters", identifier, {**start_values(md), **values})
+    return ComponentSpec(name, fmu, fmu_path, identifier, tuple(values.items())), md
+
+
+def _resolve_fmu(ctx: _Context, key: str, fmu: str, scenario: Path,
+                 fmus: Mapping[str, Path]) -> Path:
+    if fmu in BUILTIN_FMUS:
+        found = fmus.get(fmu)
+        if found is None or not Path(found).is_file():
+            raise ctx.error(key, f"FMU {fmu!r} is not built (looked in the FMU directory, "
+                            f"default {DEFAULT_FMU_DIR}); build it first (adcosim build)")
+        return Path(found)
+    if not fmu.endswith(".fmu"):
+        raise ctx.error(key, f"unknown FMU {fmu!r}; allowed: {', '.join(BUILTIN_FMUS)} or a "
+                        "path to an .fmu file")
+    candidate = Path(fmu)
+    if not candidate.is_absolute():
+        candidate = scenario.parent / candidate
+    if not candidate.is_file():
+        raise ctx.error(key, f"no such FMU file: {candidate}")
+    return candidate
+
+
+def _shaped_fmu(ctx: _Context, key: str, table: dict, params, fmus: Mapping[str, Path]) -> tuple[str, Path]:
+    """``fmu = {shape = "adaptive", channels = 3, order = 2, ...}``: the shaped FMU, built
+    once beside the other FMUs, its parameters checked as it will check them (see
+    :mod:`orchestration.scenario.shapes`)."""
+    directory = Path(next(iter(fmus.values()))).parent if fmus else DEFAULT_FMU_DIR
+    try:
+        if isinstance(params, dict):
+            check_shaped_parameters(table, params)
+        path = resolve_shaped_fmu(table, directory)
+    except ShapeError as exc:
+        raise ctx.error(f"{key}.fmu.{exc.key}", str(exc).split(": ", 1)[-1]) from None
+    except ParameterError as exc:
+        raise ctx.error(f"{key}.parameters.{exc.name}", f"{exc.value!r} is out of range: allowed {exc.allowed}") from None
+    return path.stem, path
+
+
+def _description(ctx: _Context, key: str, fmu_path: Path):
+    try:
+        md = model_description(fmu_path)
+    except Exception as exc:  # fmpy raises anything from zipfile, lxml, its own checks
+        raise ctx.error(key, f"cannot read the model description of {fmu_path}: "
+                        f"{exc}") from None
+    if md.coSimulation is None:
+        raise ctx.error(key, f"{fmu_path} is not an FMI 2.0 co-simulation FMU")
+    return md
+
+
+def _parameters(ctx: _Context, key: str, md, params) -> dict[str, Any]:
+    """The scenario's start values, each checked against its declared type (the one type check)."""
+    if not isinstance(params, dict):
+        raise ctx.error(key, "must be a table")
+    declared = variables(md, "parameter")
+    values = {}
+    for pname, value in params.items():
+        pkey = f"{key}.{pname}"
+        var = declared.get(pname)
+        if var is None:
+            raise ctx.error(pkey, f"unknown parameter of {md.coSimulation.modelIdentifier}"
+                            f"; parameters: {', '.join(declared)}")
+        try:
+            values[pname] = coerce_start_value(var, value)
+        except TypeError as exc:
+            raise ctx.error(pkey, f"type mismatch: {var.name} {exc}") from None
+        except ValueError as exc:
+            raise ctx.error(pkey, str(exc)) from None
+    return values
+
+
+def _check_ranges(ctx: _Context, key: str, identifier: str, values: dict) -> None:
+    """The core's own range checks (the one range check), as the FMU runs them at init."""
+    try:
+        parameters_of(identifier, values)
+    except ParameterError as exc:
+        raise ctx.error(f"{key}.{exc.name}", _range_problem(exc)) from None
+    except RecursionError:
+        raise ctx.error(key, "an expression is nested too deeply") from None
+
+
+# -- [[connection]] ----------------------------------------------------------------------
+
+def _connections(ctx: _Context, raw: dict, descriptions: Mapping[str, Any],
+                 settings: SimulationSettings) -> tuple[ConnectionSpec, ...]:
+    outputs = {n: variables(md, "output") for n, md in descriptions.items()}
+    inputs = {n: variables(md, "input") for n, md in descriptions.items()}
+    specs: list[ConnectionSpec] = []
+    targets: dict[str, int] = {}
+    raw_conns = _array(ctx, "connection", raw.get("connection", []),
+                       "tables ([[connection]])")
+    for i, conn in enumerate(raw_conns, start=1):
+        key = f"connection[{i}]"
+        _table(ctx, key, conn, ("from", "to", "elements"), ("from", "to"))
+        source, out_var = _variable(ctx, f"{key}.from", conn["from"], outputs, "output",
+                                    descriptions)
+        target, in_var = _variable(ctx, f"{key}.to", conn["to"], inputs, "input", descriptions)
+        if out_var.type != in_var.type or out_var.type != "Real":
+            raise ctx.error(key, f"type mismatch: {source} is {out_var.type}, {target} is "
+                            f"{in_var.type}; only Real -> Real connections are supported")
+        if target in targets:
+            raise ctx.error(f"{key}.to", f"input {target} is already connected by "
+                            f"connection[{targets[target]}]; an input takes one connection")
+        targets[target] = i
+        label = f"{source} -> {target}"
+        elements = _array(ctx, f"{key}.elements", conn.get("elements", []), "tables")
+        specs.append(ConnectionSpec(source, target, tuple(
+            _element(ctx, f"{key}.elements[{j}]", el, settings, label)
+            for j, el in enumerate(elements, start=1))))
+    return tuple(specs)
+
+
+def _variable(ctx: _Context, key: str, ref, table: Mapping[str, Mapping[str, Any]], kind: str,
+              descriptions: Mapping[str, Any]):
+    ref = _text(ctx, key, ref)
+    inst, dot, var = ref.partition(".")
+    if not dot:
+        raise ctx.error(key, f"{ref!r} must be 'instance.variable'")
+    if inst not in table:
+        raise ctx.error(key, f"unknown component {inst!r} in {ref!r}; components: "
+                        f"{', '.join(table)}")
+    if var not in table[inst]:
+        raise ctx.error(key, f"unknown variable {var!r}: {inst} "
+                        f"({descriptions[inst].coSimulation.modelIdentifier}) has the {kind}s "
+                        f"{', '.join(table[inst]) or '(none)'}")
+    return ref, table[inst][var]
+
+
+def _element(ctx: _Context, key: str, raw, settings: SimulationSettings,
+             label: str) -> ElementSpec:
+    """Build the element once (its class checks it), then run it over the grid."""
+    params = _element_table(ctx, key, raw)
+    kind = raw["type"]
+    try:
+        element = make_element(kind, params, start=settings.start, step=settings.step,
+                               label=label)
+        element.check_on_grid(settings.start, settings.step, settings.n_steps)
+    except (TypeError, ValueError, KeyError, ArithmeticError, MemoryError,
+            RecursionError) as exc:
+        name = None if isinstance(exc, MemoryError) else _element_parameter(params, exc)
+        raise ctx.error(f"{key}.{name}" if name else key,
+                        _element_problem(exc, params.get(name))) from None
+    return ElementSpec(kind, tuple(params.items()), element)
+
+
+def _element_table(ctx: _Context, key: str, raw) -> dict:
+    """The element's parameters, with known names only and the required ones present."""
+    if not isinstance(raw, dict):
+        raise ctx.error(key, "must be a table like {type = \"delay\", ...}")
+    allowed_types = ", ".join(sorted(ELEMENTS))
+    if "type" not in raw:
+        raise ctx.error(f"{key}.type", f"missing (required); allowed: {allowed_types}")
+    kind = raw["type"]
+    if not isinstance(kind, str) or kind not in ELEMENTS:
+        raise ctx.error(f"{key}.type", f"unknown element type {kind!r}; allowed: "
+                        f"{allowed_types}")
+    params = {k: v for k, v in raw.items() if k != "type"}
+    optional, required = element_parameters(kind)
+    allowed = list(required) + list(optional)
+    for p in params:
+        if p not in allowed:
+            raise ctx.error(f"{key}.{p}", f"unknown parameter of element {kind!r}; "
+                            f"allowed: {', '.join(allowed)}")
+    for p in required:
+        if p not in params:
+            raise ctx.error(f"{key}.{p}", f"missing (required by element {kind!r})")
+    return params
+
+
+def _element_parameter(params: Mapping[str, Any], exc: BaseException) -> str | None:
+    """The parameter an element's error is about: the one it names, else the element's one
+    expression (text) parameter, else None (the element as a whole)."""
+    name = getattr(exc, "name", None)
+    if isinstance(name, str) and name in params:
+        return name
+    message = str(exc)
+    named = [p for p in params if message.startswith(f"{p} ")]
+    if not named:
+        named = [p for p, v in params.items() if isinstance(v, str) and v.strip()]
+    return named[0] if len(named) == 1 else None
+
+
+def _element_problem(exc: BaseException, value) -> str:
+    if isinstance(exc, ParameterError):
+        return _range_problem(exc)
+    if isinstance(exc, ExpressionError):
+        return f"unsafe or invalid expression: {exc}"
+    if isinstance(exc, MemoryError):
+        return "too large: its history does not fit in memory"
+    if isinstance(exc, RecursionError):
+        return f"expression {value!r} is nested too deeply" if isinstance(value, str) else \
+            "nested too deeply"
+    if isinstance(exc, KeyError) and exc.args:
+        return str(exc.args[0])
+    text = str(exc) or type(exc).__name__
+    if isinstance(value, str) and not isinstance(exc, ElementError):
+        return f"invalid expression {value!r}: {text}"
+    return text
+
+
+# -- algebraic loops and [output] --------------------------------------------------------
+
+def _order(ctx: _Context, components: Sequence[ComponentSpec], descriptions: Mapping[str, Any],
+           connections: Sequence[ConnectionSpec]) -> tuple[str, ...]:
+    feedthrough = {n: feedthrough_of(md) for n, md in descriptions.items()}
+    edges = [(*c.source.split(".", 1), *c.target.split(".", 1)) for c in connections]
+    try:
+        return tuple(gauss_seidel_order([c.name for c in components], feedthrough, edges))
+    except AlgebraicLoopError as exc:
+        raise ctx.error("connection", f"{exc}; break the loop with a component without direct "
+                        "feed-through on it") from None
+
+
+def _outputs(ctx: _Context, raw: dict, descriptions: Mapping[str, Any],
+             connections: Sequence[ConnectionSpec], swapped: str | None) -> tuple[str, ...]:
+    outputs_of = {n: tuple(variables(md, "output")) for n, md in descriptions.items()}
+    default = [f"{n}.{o}" for n, outs in outputs_of.items() for o in outs] + \
+        [c.target for c in connections]
+    out = _table(ctx, "output", raw.get("output", {}), ("variables",))
+    if "variables" not in out:
+        return tuple(dict.fromkeys(default))
+    names = _array(ctx, "output.variables", out["variables"], "'instance.variable'")
+    recorded = []
+    for j, ref in enumerate(names, start=1):
+        okey = f"output.variables[{j}]"
+        ref = _text(ctx, okey, ref)
+        if swapped and ref.startswith(f"{swapped}."):
+            # --controller: record every output of the swapped-in controller instead
+            recorded += [f"{swapped}.{o}" for o in outputs_of[swapped]]
+        elif ref in default:
+            recorded.append(ref)
+        else:
+            raise ctx.error(okey, f"cannot record {ref!r}: allowed are the outputs of "
+                            "the components and the connected inputs")
+    return tuple(dict.fromkeys(recorded))

@@ -1,0 +1,238 @@
+"""Shaped FMUs: the general controllers, plant and reference built for m channels of order n.
+
+A shaped FMU is an ordinary pythonfmu FMU. Its slave script is generated here — a subclass of
+one of the shaped slave classes with the shape as class constants::
+
+    from fmu_shell.law import ShapedAdaptiveController
+
+    class AdaptiveController_m3_n2(ShapedAdaptiveController):
+        M = 3
+        N = 2
+        REGRESSOR = ('1', '1', '1')
+
+        def __init__(self, **kwargs):
+            super().__init__(**kwargs)
+
+— written into a temporary directory and built by the one build path,
+:func:`orchestration.build.build_script_fmu`. The model identifier names the kind and the
+shape (``AdaptiveController_m3_n2``, ``PDController_m3_n2``, ``DelayedPlant_m3_n2``,
+``ShapedReference_m3_n2``; ``…_l2x1x1`` when a regressor has more than one component).
+
+A scenario refers to a shaped FMU by an inline table in place of a model identifier::
+
+    [[component]]
+    name = "controller"
+    fmu = {shape = "adaptive", channels = 3, order = 2, regressor = ["1", "1", "1"]}
+
+The ``__init__`` is not decoration: pythonfmu 0.7's runtime drops one reference too many to
+the script module's namespace when its state is released
+(:func:`orchestration.cosim.pythonfmu_runtime.release_pythonfmu_runtime`); a script whose namespace no function
+refers to then has it freed under the live module, and the process crashes at exit (measured:
+a segmentation fault in the final garbage collection, the module ``AdaptiveController_m2_n2``
+pointing to a freed dict). A method keeps a reference (its ``__globals__``).
+
+(:func:`resolve_shaped_fmu`: built once into ``<FMU directory>/shaped/<fingerprint>/``, reused
+while the sources and the shape are unchanged).
+"""
+
+from __future__ import annotations
+
+import hashlib
+import tempfile
+from dataclasses import dataclass
+from pathlib import Path
+
+from fmu_src.errors import ParameterError
+from fmu_src.general import (
+    MAX_CHANNELS, MAX_ORDER, MAX_REGRESSOR, GeneralAdaptiveParams, GeneralPDParams, Shape, split_regressor,
+)
+from fmu_src.general_plant import GeneralPlant, GeneralPlantParams, ShapedReferenceParams
+
+from ..build import build_script_fmu, source_fingerprint
+
+__all__ = ["KINDS", "ShapeSpec", "ShapeError", "shaped_script", "build_shaped_fmu", "resolve_shaped_fmu",
+           "shape_from_table"]
+
+KINDS = {
+    "adaptive": ("fmu_shell.law", "ShapedAdaptiveController", "AdaptiveController"),
+    "pd": ("fmu_shell.law", "ShapedPDController", "PDController"),
+    "plant": ("fmu_shell.shaped", "ShapedPlant", "DelayedPlant"),
+    "reference": ("fmu_shell.shaped", "ShapedReferenceSlave", "ShapedReference"),
+}
+"""Kind -> (module of the slave class, slave class, stem of the model identifier)."""
+
+_OPTIONS = {"plant": {"canHandleVariableCommunicationStepSize": False}}
+"""pythonfmu options per kind: the plant fixes its RK4 grid at the first step (as Manipulator)."""
+
+
+class ShapeError(ValueError):
+    """A shape that cannot be built; the message names the key and the allowed values."""
+
+    def __init__(self, key, problem):
+        self.key = key
+        super().__init__(f"{key}: {problem}")
+
+
+@dataclass(frozen=True)
+class ShapeSpec:
+    """What to build.
+
+    Parameters
+    ----------
+    kind : str
+        A key of :data:`KINDS`.
+    channels, order : int
+        m and n.
+    regressor : tuple of str, optional
+        Controller A only: the default regressor of each channel, ``"expr; expr"``; its
+        component counts are the FMU's regressor lengths (fixed at build time).
+    """
+
+    kind: str
+    channels: int
+    order: int
+    regressor: tuple = ()
+
+    def validate(self):
+        if not isinstance(self.kind, str) or self.kind not in KINDS:  # a TOML list is unhashable
+            raise ShapeError("kind", f"unknown {self.kind!r}; allowed: {', '.join(KINDS)}")
+        for key, value, high in (("channels", self.channels, MAX_CHANNELS), ("order", self.order, MAX_ORDER)):
+            low = 1 if key == "channels" else (1 if self.kind == "reference" else 2)
+            if isinstance(value, bool) or not isinstance(value, int) or not low <= value <= high:
+                raise ShapeError(key, f"must be an integer {low} .. {high}, got {value!r}")
+        if self.regressor:
+            if self.kind != "adaptive":
+                raise ShapeError("regressor", "only controller A (adaptive) has a regressor")
+            if len(self.regressor) != self.channels:
+                raise ShapeError("regressor", f"one text per channel: {self.channels} expected, got "
+                                 f"{len(self.regressor)} (mismatched length)")
+            for i, text in enumerate(self.regressor, start=1):
+                if not isinstance(text, str) or not all(split_regressor(text)):
+                    raise ShapeError("regressor", f"channel {i}: {text!r} must be expressions separated by ';'")
+                if len(split_regressor(text)) > MAX_REGRESSOR:
+                    raise ShapeError("regressor", f"channel {i}: at most {MAX_REGRESSOR} components")
+            self._check_regressor()
+        return self
+
+    def _check_regressor(self):
+        """Compile the default regressor now, so that a bad one fails the build, not the FMU."""
+        lengths = tuple(len(split_regressor(t)) for t in self.regressor)
+        try:
+            GeneralAdaptiveParams(Shape(self.channels, self.order, lengths), regressor=self.regressor).validate()
+        except ParameterError as exc:
+            raise ShapeError("regressor", str(exc)) from None
+
+    @property
+    def lengths(self):
+        return tuple(len(split_regressor(t)) for t in self.regressor) if self.regressor else (1,) * self.channels
+
+    @property
+    def model_identifier(self):
+        stem = KINDS[self.kind][2]
+        name = f"{stem}_m{self.channels}_n{self.order}"
+        if any(l != 1 for l in self.lengths):
+            name += "_l" + "x".join(map(str, self.lengths))
+        return name
+
+
+def shaped_script(spec: ShapeSpec) -> str:
+    """The slave script of a shaped FMU (a subclass with the shape as class constants)."""
+    spec.validate()
+    module, base, _ = KINDS[spec.kind]
+    lines = [f'"""Shaped FMU {spec.model_identifier}: {base} for {spec.channels} channel(s) of order '
+             f'{spec.order}; generated by adcosim (orchestration/scenario/shapes.py)."""', "",
+             f"from {module} import {base}", "", "",
+             f"class {spec.model_identifier}({base}):", f"    M = {spec.channels}", f"    N = {spec.order}"]
+    if spec.regressor:
+        lines.append(f"    REGRESSOR = {tuple(spec.regressor)!r}")
+    lines += ["", "    def __init__(self, **kwargs):", "        super().__init__(**kwargs)"]
+    return "\n".join(lines) + "\n"
+
+
+def build_shaped_fmu(spec: ShapeSpec, out_dir) -> Path:
+    """Build and validate the FMU of ``spec`` into ``out_dir/<model identifier>.fmu``.
+
+    Raises
+    ------
+    ShapeError
+        For a shape out of range.
+    orchestration.build.BuildError
+        If pythonfmu or the validation fails.
+    """
+    script_text = shaped_script(spec)
+    name = spec.model_identifier
+    with tempfile.TemporaryDirectory(prefix="adcosim-shape-") as tmp:
+        script = Path(tmp) / f"{name}.py"
+        script.write_text(script_text)
+        return build_script_fmu(script, name, out_dir, _OPTIONS.get(spec.kind, {}))
+
+
+_TABLE_KEYS = ("shape", "channels", "order", "regressor")
+
+
+def shape_from_table(table) -> ShapeSpec:
+    """A :class:`ShapeSpec` from a scenario's inline table ``{shape = "adaptive", channels = 3, …}``.
+
+    Raises
+    ------
+    ShapeError
+        Naming the key.
+    """
+    unknown = [k for k in table if k not in _TABLE_KEYS]
+    if unknown:
+        raise ShapeError(unknown[0], f"unknown key; allowed: {', '.join(_TABLE_KEYS)}")
+    for key in ("shape", "channels", "order"):
+        if key not in table:
+            raise ShapeError(key, "missing (required)")
+    regressor = table.get("regressor", ())
+    if isinstance(regressor, str) or not isinstance(regressor, (list, tuple)):
+        raise ShapeError("regressor", "must be an array of texts, one per channel")
+    return ShapeSpec(table["shape"], table["channels"], table["order"], tuple(regressor)).validate()
+
+
+def resolve_shaped_fmu(table, fmu_dir) -> Path:
+    """The ``.fmu`` of a scenario's shape table, built once into ``fmu_dir/shaped/<fingerprint>/``.
+
+    The fingerprint covers the shape and the sources the FMU carries, so a changed source or
+    shape builds anew and an unchanged one is reused.
+    """
+    spec = shape_from_table(table)
+    digest = hashlib.sha256((source_fingerprint() + shaped_script(spec)).encode()).hexdigest()[:16]
+    directory = Path(fmu_dir) / "shaped" / digest
+    path = directory / f"{spec.model_identifier}.fmu"
+    if not path.is_file():
+        build_shaped_fmu(spec, directory)
+    return path
+
+
+def check_shaped_parameters(table, values) -> None:
+    """Validate a shaped component's parameters at load time, as its FMU will at initialization.
+
+    Parameters
+    ----------
+    table : dict
+        The component's ``fmu = {shape = ...}`` table.
+    values : dict
+        Its parameters (file and ``--set``). Names the shape does not have, and values of the
+        wrong type, are left to the scenario's own checks.
+
+    Raises
+    ------
+    fmu_src.errors.ParameterError
+        Naming the parameter, for a value out of range or an expression that is refused.
+    """
+    spec = shape_from_table(table)
+    m, n = spec.channels, spec.order
+    try:
+        if spec.kind == "adaptive":
+            merged = {f"Phi{i}": text for i, text in enumerate(spec.regressor, start=1)}
+            merged.update(values)
+            GeneralAdaptiveParams.from_flat(Shape(m, n, spec.lengths), merged).validate()
+        elif spec.kind == "pd":
+            GeneralPDParams.from_flat(Shape(m, n), values).validate()
+        elif spec.kind == "plant":
+            GeneralPlant(GeneralPlantParams.from_flat(m, n, values))
+        else:
+            ShapedReferenceParams.from_flat(m, n, values).validate()
+    except (KeyError, TypeError):
+        return

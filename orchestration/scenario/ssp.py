@@ -1,0 +1,370 @@
+"""SSP 1.0 and OSP out and in: a scenario as a system any FMI host can run, and back.
+
+:func:`export_ssp` writes a zipped SSP 1.0 archive: ``SystemStructure.ssd`` (valid against
+the SSP 1.0 schema) and the FMUs under ``resources/``. Component names are the scenario's
+instance names, parameter values are inline parameter bindings, the start and stop time are
+the default experiment, and the communication step is the OSP annotation
+``osp:FixedStepAlgorithm baseStepSize`` that libcosim reads. :func:`export_osp` writes the same
+system as libcosim's ``OspSystemStructure.xml`` beside copies of the FMUs.
+
+SSP has no delay and no dead-zone on connections (only linear, Boolean, integer and
+enumeration mappings), so every connection element becomes something the standard has:
+
+- ``deadzone`` -> a ``DeadZone`` FMU instance (channel 1: ``v1 -> u1``);
+- ``delay`` -> a ``TransportDelay`` FMU instance (channel 1: ``u1 -> y1``);
+- ``gain`` -> ``ssc:LinearTransformation factor = k`` on the connection (OSP: a
+  ``LinearTransformation`` function);
+- ``saturation`` -> refused (no FMU for it yet: one line, exit 2).
+
+The inserted instances are named ``<target instance>_<target variable>_<type><n>`` and carry
+an ``adcosim.connection-element`` annotation (the element's type, parameters, and its place in
+the original connection); the system carries an ``adcosim.scenario`` annotation (master,
+recorded outputs, description). Other tools ignore both.
+
+:func:`load_ssp` reads a flat SSP system into the same :class:`~orchestration.scenario.load.Scenario`
+as a TOML file: components, typed connectors, connections, ``ssc:LinearTransformation``
+(``offset = 0``: a ``gain`` element), inline or ``.ssv`` parameter bindings, the default
+experiment and the OSP step annotation. By default it runs what the file says (the inserted
+FMUs stay FMUs, so adcosim and libcosim run the same system); ``restore_elements=True`` turns
+the annotated FMUs back into the connection elements they replaced. What it cannot represent
+(nested systems, signal dictionaries, parameter mappings, system connectors, other
+transformations, FMUs outside the archive) is refused with one line naming the file and the
+element.
+"""
+
+from __future__ import annotations
+
+import json
+import xml.etree.ElementTree as ET
+import zipfile
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Sequence
+
+from ..build import ensure_fmus
+from ..errors import ScenarioError
+from ..cosim.model_description import model_description
+from ..outputs.results import atomic_write
+from .load import load_document, load_scenario
+from .schema import Scenario
+from .ssd import (
+    ADCOSIM, ELEMENT_ANNOTATION, FMU_TYPE, OSP, OSP_ANNOTATION, OSP_CONFIG, SCENARIO_ANNOTATION, SSC, SSD,
+    SSD_NAMESPACES, SSV, qname as _q, read_ssp,
+)
+
+__all__ = ["export_ssp", "export_osp", "load_ssp", "flat_system", "FlatSystem", "SSD_NAMESPACES"]
+
+
+_ELEMENT_FMUS = {
+    # element type -> (model identifier, input, output, element parameter -> FMU parameter)
+    "deadzone": ("DeadZone", "v1", "u1",
+                 {"b_l": "b1l", "b_r": "b1r", "k_l": "k1l", "k_r": "k1r", "g_l": "g1l", "g_r": "g1r"}),
+    "delay": ("TransportDelay", "u1", "y1", {"tau": "tau1", "max_delay": "max_delay1", "initial": "initial1"}),
+}
+
+
+# -- the flat system both formats write ---------------------------------------------------
+
+@dataclass
+class FlatComponent:
+    """One FMU instance of the exported system."""
+
+    name: str
+    path: Path
+    parameters: list[tuple[str, str, Any]] = field(default_factory=list)  # (name, FMI type, value)
+    element: dict | None = None  # the connection element it replaces
+
+
+@dataclass
+class FlatSystem:
+    """A scenario with its connection elements replaced by FMUs and linear transformations."""
+
+    name: str
+    start: float
+    stop: float
+    step: float
+    master: str
+    outputs: tuple[str, ...]
+    description: str
+    components: list[FlatComponent]
+    connections: list[tuple[str, str, float | None]]  # (source, target, gain factor)
+
+
+def _fmi_types(path: Path) -> dict[str, str]:
+    return {v.name: v.type for v in model_description(path).modelVariables}
+
+
+def _element_component(kind: str, params: dict, name: str, fmus, where: dict) -> FlatComponent:
+    identifier, _, _, names = _ELEMENT_FMUS[kind]
+    path = Path(fmus[identifier])
+    values = []
+    for key, value in params.items():
+        if kind == "delay" and key == "tau":
+            value = value if isinstance(value, str) else repr(float(value))
+        elif kind == "delay" and key == "initial":
+            value = repr(float(value))
+        values.append((names[key], "String" if isinstance(value, str) else "Real",
+                       value if isinstance(value, str) else float(value)))
+    return FlatComponent(name, path, values, {"type": kind, "parameters": params, **where})
+
+
+def flat_system(scenario: Scenario, fmus) -> FlatSystem:
+    """Replace every connection element of ``scenario`` by FMUs or linear transformations.
+
+    Parameters
+    ----------
+    scenario : Scenario
+    fmus : mapping
+        Model identifier -> ``.fmu`` path; needs ``DeadZone`` and ``TransportDelay`` when the
+        scenario has such elements.
+
+    Raises
+    ------
+    ScenarioError
+        For an element SSP cannot represent (saturation, two gains in a row).
+    """
+    components = []
+    for c in scenario.components:
+        types = _fmi_types(c.path)
+        components.append(FlatComponent(c.name, Path(c.path), [(n, types[n], v) for n, v in c.parameters]))
+    taken = {c.name for c in components}
+    connections = []
+    for i, conn in enumerate(scenario.connections, start=1):
+        source, factor = conn.source, None
+        target_inst, _, target_var = conn.target.partition(".")
+        for j, element in enumerate(conn.elements, start=1):
+            key = f"connection[{i}].elements[{j}]"
+            params = element.parameter_dict
+            if element.type == "gain":
+                if factor is not None:
+                    raise ScenarioError(scenario.source, key, "two gains in a row cannot be one SSP linear "
+                                        "transformation without changing the rounding; merge them into one gain")
+                factor = float(params["k"])
+                continue
+            if element.type not in _ELEMENT_FMUS:
+                raise ScenarioError(scenario.source, key, f"element {element.type!r} has no SSP equivalent "
+                                    f"(exported: {', '.join(sorted([*_ELEMENT_FMUS, 'gain']))}); remove it to export")
+            name = base = f"{target_inst}_{target_var}_{element.type}{j}"
+            n = 2
+            while name in taken:
+                name, n = f"{base}_{n}", n + 1
+            taken.add(name)
+            identifier, fmu_in, fmu_out, _ = _ELEMENT_FMUS[element.type]
+            if identifier not in fmus:
+                raise ScenarioError(scenario.source, key, f"the {identifier} FMU is not built (adcosim build)")
+            components.append(_element_component(element.type, params, name, fmus,
+                                                 {"connection": i, "position": j, "source": conn.source,
+                                                  "target": conn.target}))
+            connections.append((source, f"{name}.{fmu_in}", factor))
+            source, factor = f"{name}.{fmu_out}", None
+        connections.append((source, conn.target, factor))
+    sim = scenario.simulation
+    return FlatSystem(scenario.name, sim.start, sim.stop, sim.step, sim.master, scenario.outputs,
+                      scenario.description, components, connections)
+
+
+def _resources(system: FlatSystem) -> dict[Path, str]:
+    """FMU file -> its name in the archive (``<identifier>.fmu``, made unique)."""
+    names: dict[Path, str] = {}
+    used: set[str] = set()
+    for c in system.components:
+        path = c.path.resolve()
+        if path in names:
+            continue
+        name, n = path.name, 2
+        while name in used:
+            name, n = f"{path.stem}-{n}{path.suffix}", n + 1
+        used.add(name)
+        names[path] = name
+    return names
+
+
+def _value_text(kind: str, value) -> str:
+    if kind == "Real":
+        return repr(float(value))
+    if kind == "Boolean":
+        return "true" if value else "false"
+    return str(int(value)) if kind == "Integer" else str(value)
+
+
+def _sub(parent, ns, tag, **attrib):
+    return ET.SubElement(parent, _q(ns, tag), {k: str(v) for k, v in attrib.items()})
+
+
+def _annotation(parent, kind: str):
+    annotations = _sub(parent, SSD, "Annotations")
+    return _sub(annotations, SSC, "Annotation", type=kind)
+
+
+def ssd_document(system: FlatSystem, resources: dict[Path, str]) -> ET.Element:
+    """The ``SystemStructure.ssd`` of ``system`` (FMUs as ``resources/<name>``)."""
+    root = ET.Element(_q(SSD, "SystemStructureDescription"), {"version": "1.0", "name": system.name,
+                                                              "generationTool": "adcosim"})
+    ssd_system = _sub(root, SSD, "System", name=system.name, description=" ".join(system.description.split()))
+    elements = _sub(ssd_system, SSD, "Elements")
+    used = {}
+    for source, target, _ in system.connections:
+        for ref, kind in ((source, "output"), (target, "input")):
+            inst, _, var = ref.partition(".")
+            used.setdefault(inst, {})[var] = kind
+    for c in system.components:
+        comp = _sub(elements, SSD, "Component", name=c.name, type=FMU_TYPE,
+                    source=f"resources/{resources[c.path.resolve()]}")
+        md = model_description(c.path)
+        connectors = _sub(comp, SSD, "Connectors")
+        for v in md.modelVariables:
+            if v.causality in ("input", "output"):
+                connector = _sub(connectors, SSD, "Connector", name=v.name, kind=v.causality)
+                _sub(connector, SSC, v.type)
+        if c.parameters:
+            binding = _sub(_sub(comp, SSD, "ParameterBindings"), SSD, "ParameterBinding")
+            pset = _sub(_sub(binding, SSD, "ParameterValues"), SSV, "ParameterSet", version="1.0", name=c.name)
+            params = _sub(pset, SSV, "Parameters")
+            for name, kind, value in c.parameters:
+                _sub(_sub(params, SSV, "Parameter", name=name), SSV, kind, value=_value_text(kind, value))
+        if c.element is not None:
+            _sub(_annotation(comp, ELEMENT_ANNOTATION), ADCOSIM, "ConnectionElement",
+                 type=c.element["type"], connection=c.element["connection"], position=c.element["position"],
+                 source=c.element["source"], target=c.element["target"],
+                 parameters=json.dumps(c.element["parameters"]))
+    connections = _sub(ssd_system, SSD, "Connections")
+    for source, target, factor in system.connections:
+        s_inst, _, s_var = source.partition(".")
+        t_inst, _, t_var = target.partition(".")
+        conn = _sub(connections, SSD, "Connection", startElement=s_inst, startConnector=s_var,
+                    endElement=t_inst, endConnector=t_var)
+        if factor is not None:
+            _sub(conn, SSC, "LinearTransformation", factor=repr(factor), offset="0")
+    _sub(_annotation(ssd_system, SCENARIO_ANNOTATION), ADCOSIM, "Scenario", master=system.master,
+         outputs=" ".join(system.outputs))
+    experiment = _sub(root, SSD, "DefaultExperiment", startTime=repr(system.start), stopTime=repr(system.stop))
+    algorithm = _sub(_annotation(experiment, OSP_ANNOTATION), OSP, "Algorithm")
+    _sub(algorithm, OSP, "FixedStepAlgorithm", baseStepSize=repr(system.step))
+    ET.indent(root)
+    return root
+
+
+def _atomic_zip(target: Path, members: dict[str, bytes | Path]) -> None:
+    def fill(stream) -> None:
+        with zipfile.ZipFile(stream, "w", zipfile.ZIP_DEFLATED) as archive:
+            for name, content in members.items():
+                if isinstance(content, Path):
+                    archive.write(content, name)
+                else:
+                    archive.writestr(name, content)
+
+    atomic_write(target, fill)
+
+
+def export_ssp(scenario: Scenario, fmus, target) -> Path:
+    """Write ``scenario`` as a zipped SSP 1.0 archive at ``target`` (atomically); returns the path."""
+    system = flat_system(scenario, fmus)
+    resources = _resources(system)
+    document = ET.tostring(ssd_document(system, resources), encoding="utf-8", xml_declaration=True)
+    members: dict[str, bytes | Path] = {"SystemStructure.ssd": document}
+    members.update({f"resources/{name}": path for path, name in resources.items()})
+    target = Path(target)
+    _atomic_zip(target, members)
+    return target
+
+
+def osp_document(system: FlatSystem, resources: dict[Path, str]) -> ET.Element:
+    """libcosim's ``OspSystemStructure.xml`` of ``system`` (FMUs beside it)."""
+    def sub(parent, tag, text=None, **attrib):
+        element = ET.SubElement(parent, tag, {k: str(v) for k, v in attrib.items()})
+        if text is not None:
+            element.text = text
+        return element
+
+    # plain tags under a default namespace declared once on the root
+    root = ET.Element("OspSystemStructure", {"xmlns": OSP_CONFIG, "version": "0.1"})
+    sub(root, "StartTime", repr(system.start))
+    sub(root, "BaseStepSize", repr(system.step))
+    sub(root, "Algorithm", "fixedStep")
+    simulators = sub(root, "Simulators")
+    for c in system.components:
+        simulator = sub(simulators, "Simulator", name=c.name, source=resources[c.path.resolve()])
+        if c.parameters:
+            initial = sub(simulator, "InitialValues")
+            for name, kind, value in c.parameters:
+                sub(sub(initial, "InitialValue", variable=name), kind, value=_value_text(kind, value))
+    gains = [(f"gain{n}", conn) for n, conn in enumerate((c for c in system.connections if c[2] is not None), start=1)]
+    if gains:
+        functions = sub(root, "Functions")
+        for name, (_, _, factor) in gains:
+            sub(functions, "LinearTransformation", name=name, factor=repr(factor), offset="0")
+    connections = sub(root, "Connections")
+    for source, target, factor in system.connections:
+        if factor is None:
+            connection = sub(connections, "VariableConnection")
+            for ref in (source, target):
+                inst, _, var = ref.partition(".")
+                sub(connection, "Variable", simulator=inst, name=var)
+    for name, (source, target, _) in gains:
+        for ref, signal in ((source, "in"), (target, "out")):
+            inst, _, var = ref.partition(".")
+            connection = sub(connections, "SignalConnection")
+            sub(connection, "Variable", simulator=inst, name=var)
+            sub(connection, "Signal", function=name, name=signal)
+    ET.indent(root)
+    return root
+
+
+def export_osp(scenario: Scenario, fmus, directory) -> Path:
+    """Write ``OspSystemStructure.xml`` and the FMUs into ``directory``; returns the XML's path."""
+    system = flat_system(scenario, fmus)
+    resources = _resources(system)
+    directory = Path(directory)
+    directory.mkdir(parents=True, exist_ok=True)
+    for path, name in resources.items():
+        _atomic_write(directory / name, path.read_bytes())
+    target = directory / "OspSystemStructure.xml"
+    _atomic_write(target, ET.tostring(osp_document(system, resources), encoding="utf-8", xml_declaration=True))
+    return target
+
+
+def _atomic_write(target: Path, data: bytes) -> None:
+    atomic_write(target, lambda stream: stream.write(data))
+
+
+def load_ssp(path, overrides: Sequence[str] = (), controller: str | None = None, fmus=None, *,
+             restore_elements: bool = False) -> Scenario:
+    """Read a flat SSP 1.0 archive as a :class:`Scenario` (see :mod:`orchestration.scenario.ssd`).
+
+    Parameters
+    ----------
+    path : path-like
+        The ``.ssp`` file.
+    overrides, controller, fmus
+        As for :func:`~orchestration.scenario.load.load_scenario` (``--set`` names the SSP's
+        component names).
+    restore_elements : bool
+        Turn the FMUs adcosim inserted for connection elements back into those elements.
+
+    Raises
+    ------
+    ScenarioError
+        One line naming the file and what it cannot represent.
+    """
+    document = read_ssp(path, overrides, restore_elements)
+    return load_document(document, Path(path), overrides, controller, fmus)
+
+
+
+def export_main(args, overrides: Sequence[str]) -> int:
+    """``adcosim export``: load the scenario, write ``--ssp`` and/or ``--osp``; the exit code."""
+    if not args.ssp and not args.osp:
+        raise ScenarioError("adcosim export", "", "give --ssp FILE.ssp and/or --osp DIR")
+    if args.ssp and not str(args.ssp).endswith(".ssp"):
+        raise ScenarioError("--ssp", str(args.ssp), "the archive's name must end in .ssp")
+    for option, target in (("--ssp", args.ssp), ("--osp", args.osp)):
+        if target and Path(target).exists() and (Path(target).is_dir() != (option == "--osp")):
+            raise ScenarioError(option, str(target), "exists and is a " + ("file" if option == "--osp" else "folder"))
+    fmus = ensure_fmus(args.fmus)
+    scenario = load_scenario(args.scenario, overrides, fmus=fmus)
+    system_fmus = {**fmus}
+    if args.ssp:
+        print(f"wrote {export_ssp(scenario, system_fmus, args.ssp)}")
+    if args.osp:
+        print(f"wrote {export_osp(scenario, system_fmus, args.osp)}")
+    return 0

@@ -1,0 +1,508 @@
+"""A long run from the command line: streamed to disk, interruptible, checkpointed, resumable.
+
+:func:`run_streamed` is what ``adcosim run`` (host adcosim) and ``adcosim resume`` call. Its
+guarantees:
+
+- rows go to ``results.csv.part`` as the run goes (memory bounded by one chunk, whatever the
+  run length) and the file is renamed to ``results.csv`` when the run ends, however it ends;
+- SIGINT and SIGTERM (:func:`install_signal_handlers`) only set a flag that the master loop
+  checks between two communication points: the run stops at the next point, never inside an
+  FMU call, keeps its results and marks ``metrics.json`` ``"status": "interrupted"``;
+- a divergence (a non-finite or overflowing state or output) or an FMU failure keeps the rows
+  up to the last good point and gives ``"status": "diverged"`` / ``"failed"`` with a one-line
+  message naming the time, the instance and the variable, and a hint where one is known;
+- ``--out`` holds only this run's files: those of an earlier run are removed first;
+- however it ends, the folder also holds the run's provenance (``scenario.toml`` and
+  ``run.json``, :mod:`orchestration.outputs.provenance`) and, for a completed run, its figures;
+- with ``checkpoint_every`` a whole-co-simulation checkpoint (serialized FMU states, element
+  states, the step counter, the writer's position and metrics) is written atomically to
+  ``checkpoint.json``; :func:`resume` continues from it and gives the same ``results.csv``
+  byte for byte as an uninterrupted run. A checkpoint of other FMU files or another scenario
+  is refused.
+
+Checkpoints are JSON (FMU states base64-encoded): loading one evaluates nothing.
+"""
+
+from __future__ import annotations
+
+import base64
+import hashlib
+import json
+import math
+import re
+import signal
+import sys
+import time as _time
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+from types import SimpleNamespace
+from typing import Sequence
+
+import numpy as np
+
+from ..outputs import plots, provenance
+from ..errors import DivergenceError, ScenarioError, SimulationError
+from ..cosim.execution import build_cosimulation
+from ..cosim.extraction import fmu_digest
+from ..cosim.model_description import model_description
+from ..outputs.provenance import RUN_FILE, SCENARIO_FILE
+from ..outputs.results import CsvStreamWriter, SimulationResult, atomic_write_text, json_safe
+from .commands import CONTROLLER_LABELS, check_output_dir, figure_formats, load
+from ..outputs.style import FORMATS as FIGURE_FORMATS
+from ..outputs.style import RUN_FIGURES as RUN_FIGURE_STEMS
+
+__all__ = ["RunSpec", "RunOutcome", "run_streamed", "resume", "install_signal_handlers",
+           "clear_run_files", "CHECKPOINT", "received_signal", "describe_failure"]
+
+CHECKPOINT = "checkpoint.json"
+CHECKPOINT_FORMAT = "adcosim-checkpoint-1"
+RUN_FILES = ("results.csv", "results.csv.part", "metrics.json", CHECKPOINT)
+"""Files a run writes into its folder (besides its figures and provenance files)."""
+
+CHUNK_ROWS = 4096
+
+_state = {"signal": None, "flag": None}
+
+
+def _handler(signum, frame) -> None:
+    _state["signal"] = signum
+    flag = _state["flag"]
+    if flag is not None:
+        flag[0] = True  # the master loop stops at the next communication point
+    else:
+        raise KeyboardInterrupt
+
+
+def install_signal_handlers() -> dict:
+    """SIGINT and SIGTERM: stop a running master loop at its next point, else interrupt.
+
+    Returns
+    -------
+    dict
+        The previous handlers (for :func:`restore_signal_handlers`); empty when not called
+        from the main thread (where Python allows no handler).
+    """
+    previous = {}
+    try:
+        for sig in (signal.SIGINT, signal.SIGTERM):
+            previous[sig] = signal.signal(sig, _handler)
+    except ValueError:  # not the main thread
+        pass
+    _state["signal"] = None
+    return previous
+
+
+def restore_signal_handlers(previous: dict) -> None:
+    """Put back the handlers :func:`install_signal_handlers` replaced."""
+    for sig, handler in previous.items():
+        signal.signal(sig, handler)
+
+
+def received_signal() -> int | None:
+    """The number of the last SIGINT/SIGTERM received (None if none)."""
+    return _state["signal"]
+
+
+@dataclass
+class RunSpec:
+    """What a run was asked to do: enough to rebuild it from a checkpoint."""
+
+    scenario: str
+    controller: str | None = None
+    overrides: list = field(default_factory=list)
+    fmu_dir: str = "build/fmus"
+    output_interval: int = 1
+    checkpoint_every: float | None = None
+    plot: list | bool = field(default_factory=lambda: ["png"])
+    """The figure formats (e.g. ``["png", "svg"]``); empty or False: no figures, True: PNG."""
+
+
+@dataclass
+class RunOutcome:
+    """How a streamed run ended."""
+
+    status: str
+    """completed, interrupted, diverged or failed; also interrupted when a signal came after a
+    completed simulation, while its figures were drawn (``metrics["status"]`` is then
+    ``"completed"``: the results are whole)."""
+    label: str
+    metrics: dict
+    files: list
+    message: str = ""
+    wall_time: float = 0.0
+
+
+def run_file_names() -> frozenset[str]:
+    """Every file name a run can write into its folder: :data:`RUN_FILES`, the provenance
+    files and each figure of :func:`orchestration.outputs.plots.plot_run` in each format."""
+    return frozenset((*RUN_FILES, SCENARIO_FILE, RUN_FILE,
+                      *(f"{stem}.{fmt}" for stem in RUN_FIGURE_STEMS for fmt in FIGURE_FORMATS)))
+
+
+def clear_run_files(out_dir: Path, keep=()) -> None:
+    """Remove what an earlier run left in ``out_dir``: results, metrics, checkpoint, figures,
+    provenance files and temporary files (:func:`run_file_names`, ``.*.tmp``); never a file in
+    ``keep`` (e.g. the scenario itself) and no other file."""
+    if not out_dir.is_dir():
+        return
+    keep = {Path(k).resolve() for k in keep}
+    names = run_file_names()
+    for path in out_dir.iterdir():
+        name = path.name
+        temporary = name.startswith(".") and (name.endswith(".tmp") or (  # atomic writes cut short
+            name.split(".")[1] in RUN_FIGURE_STEMS and name.rpartition(".")[2] in FIGURE_FORMATS))
+        stale = name in names or temporary
+        if stale and path.is_file() and path.resolve() not in keep:
+            path.unlink()
+
+
+def _fingerprints(scenario) -> tuple[str, dict]:
+    fmus = {c.name: {"path": str(c.path), "sha256": fmu_digest(c.path),
+                     "guid": model_description(c.path).guid} for c in scenario.components}
+    return hashlib.sha256(repr(scenario).encode()).hexdigest(), fmus
+
+
+def _load(spec: RunSpec):
+    return load(spec.scenario, controller=spec.controller, overrides=spec.overrides,
+                fmu_dir=spec.fmu_dir)
+
+
+def _label(scenario, spec: RunSpec) -> str:
+    return scenario.name if spec.controller is None else \
+        f"{scenario.name} / {CONTROLLER_LABELS[spec.controller]}"
+
+
+def run_streamed(spec: RunSpec, out_dir, *, progress=None, _checkpoint: dict | None = None) -> RunOutcome:
+    """Co-simulate ``spec`` into ``out_dir`` (see the module docstring for the guarantees).
+
+    Raises
+    ------
+    ScenarioError
+        Bad input (before anything in ``out_dir`` is touched).
+    """
+    started = provenance.utc_now()
+    scenario = _load(spec)
+    formats = figure_formats(spec.plot)
+    out_dir = check_output_dir(out_dir)
+    scenario_fp, fmus = _fingerprints(scenario)
+    if _checkpoint is not None:
+        _check_compatible(_checkpoint, out_dir, scenario_fp, fmus)
+    else:
+        clear_run_files(out_dir, keep=[scenario.source])
+    label = _label(scenario, spec)
+    history = _history(_checkpoint, started)
+    cosim = build_cosimulation(scenario, output_interval=spec.output_interval)
+    resume_at = None if _checkpoint is None else (_checkpoint["writer"]["rows"],
+                                                  _checkpoint["writer"]["offset"])
+    writer = CsvStreamWriter(out_dir / "results.csv", cosim.record, resume=resume_at)
+    cosim.stream_to(writer, CHUNK_ROWS)
+    flag = cosim.stop_flag
+    wall_before = 0.0 if _checkpoint is None else _checkpoint["wall_time_s"]
+    tic = _time.perf_counter()
+    every_k = None
+    if spec.checkpoint_every:
+        every_k = max(1, int(round(spec.checkpoint_every / cosim.step)))
+
+    def checkpoint() -> None:
+        cosim.flush()
+        _write_checkpoint(out_dir, spec, cosim, writer, scenario_fp, fmus,
+                          wall_before + _time.perf_counter() - tic, history)
+
+    previous_flag = _state["flag"]
+    _state["flag"] = flag
+    if _state["signal"] is not None:
+        flag[0] = True
+    try:
+        status, message = _simulate(cosim, writer, spec, scenario, out_dir, _checkpoint, every_k,
+                                    checkpoint, progress)
+        wall = wall_before + _time.perf_counter() - tic
+        if progress is not None and status != "completed":
+            sys.stderr.write("\n")
+        files, metrics = _record(cosim, writer, spec, scenario, out_dir, status, message, wall,
+                                 label, history)
+        if status == "interrupted":
+            sig = _state["signal"] or signal.SIGINT
+            message = (f"interrupted by {signal.Signals(sig).name} at t = {writer.metrics.last_time:.9g} s; "
+                       f"results up to there in {out_dir}"
+                       + (f" (continue with: adcosim resume {out_dir})" if every_k else ""))
+        if status == "completed" and formats:
+            _state["flag"] = previous_flag  # from here a signal interrupts the drawing itself
+            status, message = _draw(writer, out_dir, label, scenario, formats, flag, files, status, message)
+    except BaseException:
+        if _checkpoint is None:
+            writer.discard()
+        else:  # a failed resume keeps the rows it resumes from (and the checkpoint)
+            writer.close()
+        raise
+    finally:
+        _state["flag"] = previous_flag
+    return RunOutcome(status, label, metrics, files, message, wall)
+
+
+def _history(checkpoint: dict | None, started: str) -> dict:
+    """The run's command and start, with every resume (from the checkpoint, if resuming)."""
+    if checkpoint is None:
+        return {"command": list(sys.argv), "start_utc": started, "resumes": []}
+    history = dict(checkpoint.get("provenance") or {"command": None, "start_utc": None, "resumes": []})
+    history["resumes"] = [*history.get("resumes", []), {
+        "command": list(sys.argv), "utc": started, "from_time": checkpoint["time"]}]
+    return history
+
+
+def _simulate(cosim, writer, spec, scenario, out_dir, checkpoint_data, every_k, checkpoint,
+              progress) -> tuple[str, str]:
+    """Initialize (and restore a checkpoint), step to the end or to an interrupt, checkpointing
+    every ``every_k`` steps; ``(status, message)``, the FMUs closed in any case."""
+    flag, n = cosim.stop_flag, cosim.n_steps
+    status, message = "completed", ""
+    try:
+        cosim.initialize()
+        if checkpoint_data is not None:
+            try:
+                _restore(cosim, writer, checkpoint_data)
+            except (KeyError, TypeError, ValueError, IndexError) as exc:
+                raise ScenarioError(str(out_dir / CHECKPOINT), "", f"damaged checkpoint, cannot resume "
+                                    f"({type(exc).__name__}: {exc})") from None
+        while cosim.k < n:
+            k_end = n if every_k is None else min(n, (cosim.k // every_k + 1) * every_k)
+            cosim.advance(k_end, progress=progress)
+            if flag[0]:
+                status = "interrupted"
+                if every_k is not None:
+                    checkpoint()
+                cosim.finish(partial=True)
+                break
+            if every_k is not None and cosim.k < n:
+                checkpoint()
+        if status == "completed":
+            cosim.finish()
+        cosim.flush()
+        cosim.terminate()
+    except SimulationError as exc:
+        error = exc
+        try:
+            cosim.flush()
+        except DivergenceError as first:
+            if exc.time is None or first.time <= exc.time:
+                error = first
+        status, message = _describe_failure(error, cosim, scenario, spec)
+    finally:
+        cosim.close()
+    return status, message
+
+
+def _record(cosim, writer, spec, scenario, out_dir, status, message, wall, label, history):
+    """Finish ``results.csv`` and write ``metrics.json``, the scenario and ``run.json``;
+    ``(files, metrics)``."""
+    files = [writer.finalize()]
+    if status == "completed":
+        (out_dir / CHECKPOINT).unlink(missing_ok=True)
+    metrics = {
+        "status": status,
+        "time": writer.metrics.last_time,
+        **({"message": message} if message else {}),
+        **writer.metrics.metrics(),
+        "wall_time_s": wall,
+        "steps": cosim.k,
+        "rows": writer.rows,
+        "output_interval": spec.output_interval,
+        **{k: v for k, v in cosim.metadata.items() if k not in ("joints", "controller")},
+    }
+    files.append(atomic_write_text(out_dir / "metrics.json",
+                                   json.dumps(json_safe(metrics), indent=2) + "\n"))
+    files.append(provenance.write_scenario(scenario, out_dir))
+    files.append(provenance.write_run_json(out_dir, provenance.run_record(
+        scenario, overrides=spec.overrides, start_utc=history.get("start_utc"), end_utc=provenance.utc_now(),
+        wall_time_s=wall, command=history.get("command") or sys.argv,
+        extra={"label": label, "status": status, "output_interval": spec.output_interval,
+               **({"resumes": history["resumes"]} if history.get("resumes") else {})})))
+    return files, metrics
+
+
+def _draw(writer, out_dir, label, scenario, formats, flag, files, status, message) -> tuple[str, str]:
+    """Draw the figures of a completed run (appended to ``files``); a signal meanwhile makes it
+    ``interrupted``, the results kept."""
+    try:
+        if flag[0]:
+            raise KeyboardInterrupt
+        files += _plots(writer.path, out_dir, label, scenario, formats)
+    except KeyboardInterrupt:
+        status = "interrupted"
+        sig = _state["signal"] or signal.SIGINT
+        message = (f"interrupted by {signal.Signals(sig).name} while drawing the figures; the run completed, "
+                   f"its results are in {out_dir} (figures incomplete)")
+    return status, message
+
+
+def _plots(csv_path: Path, out_dir: Path, label: str, scenario, formats, max_rows: int = 50001) -> list:
+    """The run's figures (those of :func:`orchestration.outputs.plots.plot_run`, dead-zones and delays
+    of ``scenario`` included) in ``formats``, from its CSV (every m-th row when it holds more
+    than ``max_rows``)."""
+    with open(csv_path, encoding="utf-8") as stream:
+        header = stream.readline().strip().split(",")
+        rows = sum(1 for _ in stream)
+    stride = max(1, math.ceil(rows / max_rows))
+    with open(csv_path, encoding="utf-8") as stream:
+        stream.readline()
+        lines = (line for i, line in enumerate(stream) if i % stride == 0)
+        table = np.loadtxt(lines, delimiter=",", ndmin=2)
+    result = SimulationResult(table[:, 0].copy(), tuple(header[1:]), table[:, 1:].copy())
+    return plots.plot_run(result, out_dir, label=label, formats=formats,
+                          loop=plots.loop_nonlinearities(scenario))
+
+
+# -- failures ------------------------------------------------------------------------------
+
+_DIVERGED = re.compile(r"non-finite|overflow|\binf\b|\bnan\b|out of range", re.IGNORECASE)
+
+
+def _describe_failure(exc: SimulationError, cosim, scenario, spec: RunSpec) -> tuple[str, str]:
+    """``(status, one-line message)`` of a failed run."""
+    detail = " ".join(str(exc.detail).split())
+    frame = dict(zip(cosim.columns, cosim._frame.tolist())) if hasattr(cosim, "columns") else {}
+    variable, value = getattr(exc, "variable", ""), getattr(exc, "value", None)
+    named = re.search(r"variable (\w+)", detail)
+    if not variable and named:
+        variable = f"{exc.instance}.{named.group(1)}"
+        value = frame.get(variable)
+    bad = [(name, v) for name, v in frame.items() if not math.isfinite(v)]
+    diverged = isinstance(exc, DivergenceError) or bool(bad) or bool(_DIVERGED.search(detail))
+    if diverged and not variable:
+        if bad:
+            variable, value = bad[0]
+        elif frame:
+            variable, value = max(frame.items(), key=lambda item: abs(item[1]))
+    when = "before initialization" if exc.time is None else f"at t = {exc.time:.9g} s"
+    what = f"{variable} = {value:.6g}" if variable and value is not None else variable
+    if diverged:
+        if isinstance(exc, DivergenceError):
+            text = f"diverged {when}: {what} (not finite)"
+        else:
+            cause = detail.split("; FMU log:")[-1].split(" | ")[0].strip()
+            text = f"diverged {when} in {exc.instance} ({exc.function})" + (f": {what}" if what else "")
+            if cause:
+                text += f" ({cause[:200]})"
+        hint = _hint(scenario, spec)
+        return "diverged", text + (f"; hint: {hint}" if hint else "")
+    return "failed", " ".join(str(exc).split())
+
+
+def describe_failure(exc: SimulationError, cosim, scenario, overrides: Sequence[str] = ()) -> tuple[str, str]:
+    """``("diverged" | "failed", one-line reason)`` of a co-simulation that raised ``exc``,
+    worded as ``adcosim run`` words it (the studies' rows use it: :mod:`orchestration.studies.parallel`).
+
+    ``overrides``: the ``--set`` values of the run (named in the hint of a diverging loop).
+    """
+    return _describe_failure(exc, cosim, scenario, SimpleNamespace(overrides=list(overrides)))
+
+
+def _hint(scenario, spec: RunSpec) -> str:
+    """Advice for a diverging loop, where the cause is known."""
+    sim = scenario.simulation
+    names = {c.name: c.model_identifier for c in scenario.components}
+    controller = next((c.name for c in scenario.components if "Controller" in c.model_identifier), None)
+    plant = next((c.name for c in scenario.components if c.model_identifier == "Manipulator"), None)
+    fed_by_controller = {c.target.partition(".")[0] for c in scenario.connections
+                         if c.source.partition(".")[0] == controller}
+    feeding_plant = {c.source.partition(".")[0] for c in scenario.connections
+                     if c.target.partition(".")[0] == plant}
+    between = sorted((fed_by_controller & feeding_plant) - {controller, plant})
+    if sim.master == "jacobi" and between:
+        extra = ", ".join(f"{b} ({names[b]})" for b in between)
+        return (f"a Jacobi master delays the torque by one step per FMU on its path ({extra}); "
+                f"try a smaller step (e.g. --step {sim.step / 2:g}) or --master gauss-seidel")
+    sets = [o for o in spec.overrides if not o.startswith("simulation.")]
+    if sets:
+        return f"the loop is unstable with {' '.join(sets)}: try milder values or a smaller --step"
+    return f"try a smaller step (e.g. --step {sim.step / 2:g})"
+
+
+# -- checkpoints ---------------------------------------------------------------------------
+
+def _write_checkpoint(out_dir: Path, spec: RunSpec, cosim, writer, scenario_fp, fmus, wall, history) -> None:
+    rows, offset = writer.position()
+    states = {}
+    for s in cosim.slaves:
+        state = s.get_state()
+        try:
+            states[s.name] = base64.b64encode(s.serialize_state(state)).decode("ascii")
+        finally:
+            s.free_state(state)
+    data = {
+        "format": CHECKPOINT_FORMAT,
+        "spec": asdict(spec),
+        "scenario_fingerprint": scenario_fp,
+        "fmus": fmus,
+        "k": cosim.k,
+        "time": cosim.start + cosim.k * cosim.step,
+        "frame": cosim._frame.tolist(),
+        "slaves": states,
+        "elements": [e.get_state() for e in cosim._elements],
+        "writer": {"rows": rows, "offset": offset},
+        "metrics": writer.metrics.get_state(),
+        "wall_time_s": wall,
+        "provenance": history,
+    }
+    atomic_write_text(out_dir / CHECKPOINT, json.dumps(data) + "\n")
+
+
+def _restore(cosim, writer, data: dict) -> None:
+    for s in cosim.slaves:
+        state = s.deserialize_state(base64.b64decode(data["slaves"][s.name]))
+        try:
+            s.set_state(state)
+        finally:
+            s.free_state(state)
+    for e, es in zip(cosim._elements, data["elements"]):
+        e.set_state(es)
+    cosim._frame[:] = data["frame"]
+    cosim.set_position(data["k"])
+    writer.metrics.set_state(data["metrics"])
+
+
+def read_checkpoint(out_dir) -> dict:
+    """The checkpoint in ``out_dir`` (:class:`ScenarioError` if absent or not one)."""
+    path = Path(out_dir) / CHECKPOINT
+    try:
+        data = json.loads(path.read_text(encoding="utf-8"))
+    except FileNotFoundError:
+        raise ScenarioError(str(out_dir), "", f"no {CHECKPOINT}: nothing to resume "
+                            "(run with --checkpoint-every SECONDS)") from None
+    except (OSError, UnicodeDecodeError, ValueError) as exc:
+        raise ScenarioError(str(path), "", f"not a readable checkpoint ({exc})") from None
+    if not isinstance(data, dict) or data.get("format") != CHECKPOINT_FORMAT:
+        raise ScenarioError(str(path), "format", f"not an adcosim checkpoint (expected {CHECKPOINT_FORMAT})")
+    return data
+
+
+def _check_compatible(data: dict, out_dir: Path, scenario_fp: str, fmus: dict) -> None:
+    path = out_dir / CHECKPOINT
+    for name, now in fmus.items():
+        then = data["fmus"].get(name)
+        if then is None or then["guid"] != now["guid"] or then["sha256"] != now["sha256"]:
+            raise ScenarioError(str(path), f"fmus.{name}",
+                                f"was written with another build of {Path(now['path']).name} "
+                                f"(guid or content differs); cannot resume")
+    if set(data["fmus"]) != set(fmus) or data["scenario_fingerprint"] != scenario_fp:
+        raise ScenarioError(str(path), "scenario_fingerprint",
+                            "was written for another scenario (file, overrides or FMU paths changed); cannot resume")
+    part = out_dir / "results.csv.part"
+    final = out_dir / "results.csv"
+    have = part if part.exists() else final
+    if not have.exists() or have.stat().st_size < data["writer"]["offset"]:
+        raise ScenarioError(str(out_dir), "", "results.csv(.part) is missing or shorter than the checkpoint")
+
+
+def resume(out_dir, *, progress=None, plot=None) -> RunOutcome:
+    """Continue the run whose checkpoint is in ``out_dir`` (same files, same numbers).
+
+    ``plot``: the figure formats (as :attr:`RunSpec.plot`); None keeps the run's own.
+    """
+    data = read_checkpoint(out_dir)
+    try:
+        spec = RunSpec(**data["spec"])
+    except TypeError as exc:
+        raise ScenarioError(str(Path(out_dir) / CHECKPOINT), "spec", str(exc)) from None
+    if plot is not None:
+        spec.plot = plot
+    return run_streamed(spec, out_dir, progress=progress, _checkpoint=data)
