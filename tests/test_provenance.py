@@ -91,6 +91,10 @@ def test_run_json_records_command_overrides_parameters_versions_fmus_times_host(
         assert fmu["source_fingerprint"] == (fmu_dir / FINGERPRINT_FILE).read_text().strip()
     assert record["start_utc"] <= record["end_utc"] and record["wall_time_s"] > 0
     assert record["host"] and record["command"]
+    from orchestration.cosim.native_steps import unavailable_reason
+
+    reason = unavailable_reason()
+    assert record["master_loop"] == ("C step runner" if reason is None else f"Python body: {reason}")
     assert (out / "scenario.toml").is_file()
 
 
@@ -117,6 +121,8 @@ def test_fmu_log_records_every_message_with_time_instance_and_category(tmp_path,
     assert 0 < float(time) < 2 and category and message
     # the time is the step the plant refused, as the error message says
     assert f"at t = {float(time):g}" in proc.stderr or f"t = {time}" in proc.stderr or time in proc.stderr
+    record = json.loads((tmp_path / "out" / "run.json").read_text())
+    assert record["master_loop"] == "Python body: the FMU log tracks each step's time"
 
 
 @pytest.mark.fmu

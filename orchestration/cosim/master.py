@@ -45,7 +45,7 @@ import numpy as np
 
 from ..errors import AlgebraicLoopError, DivergenceError, ElementError, SimulationError
 from .graph import gauss_seidel_order
-from .native_steps import NativeSteps, library as native_library
+from .native_steps import NativeSteps, library as native_library, unavailable_reason
 from ..outputs.results import SimulationResult
 
 __all__ = [
@@ -329,6 +329,8 @@ class CoSimulation:
         self._sink = None
         self._chunk_rows = 0
         self._base = self._fill = self._next_record = self.rows_sent = 0
+        self.loop = "not initialized"
+        """Which body of the master loop runs the steps (``"C step runner"`` or ``"Python body: <why>"``)."""
         self.stop_flag = StopFlag()
         """Set ``stop_flag[0] = True`` (e.g. from a signal handler) to make :meth:`advance`
         return at the next communication point, never inside an FMU call."""
@@ -460,14 +462,19 @@ class CoSimulation:
         return columns, groups, inputs_of, input_offset
 
     def _native_steps(self, program) -> NativeSteps | None:
-        """The plan for the step runner in C, if every slave is an FMU and it is available."""
+        """The plan for the step runner in C, if every slave is an FMU and it is available;
+        :attr:`loop` says which body runs, and why."""
+        self.loop = "Python body: not every slave is an FMU"
         if not all(hasattr(s, "native_call") for s in self.slaves):
             return None
+        self.loop = "Python body: the FMU log tracks each step's time"
         if any(s.native_do_step() is None for s in self.slaves):
             return None
         lib = native_library()
         if lib is None:
+            self.loop = f"Python body: {unavailable_reason()}"
             return None
+        self.loop = "C step runner"
         return NativeSteps(lib, program, self.slaves, self._frame, self._data, start=self.start,
                            step=self.step, every_row=self.output_interval, stop=self.stop_flag.value)
 
@@ -663,7 +670,7 @@ class CoSimulation:
         time = self.start + ks * self.step
         values = self._data[:rows][:, self._record_index]
         return SimulationResult(time, tuple(self.record), np.ascontiguousarray(values),
-                                wall_time, dict(self.metadata))
+                                wall_time, dict(self.metadata), loop=self.loop)
 
     def run(self, progress: Progress | None = None) -> SimulationResult:
         """Initialize, simulate ``start .. stop``, terminate and close; return the result."""

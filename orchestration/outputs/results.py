@@ -147,6 +147,9 @@ class SimulationResult:
         Wall-clock duration of the run [s].
     metadata : dict
         Free-form description (scenario, master, step, ...), exported to the metrics.
+    loop : str
+        Which body of adcosim's master loop ran (``"C step runner"`` or ``"Python body: <why>"``;
+        empty for other hosts), recorded in ``run.json``.
     """
 
     time: np.ndarray
@@ -154,6 +157,7 @@ class SimulationResult:
     values: np.ndarray
     wall_time: float = 0.0
     metadata: dict[str, Any] = field(default_factory=dict)
+    loop: str = ""
 
     def __post_init__(self):
         self.names = tuple(self.names)

@@ -122,7 +122,8 @@ def _export(result: SimulationResult, out_dir: Path, label: str, plot, scenario:
         files.append(provenance.write_scenario(scenario, out_dir))
         files.append(provenance.write_run_json(out_dir, provenance.run_record(
             scenario, overrides=overrides, start_utc=start.isoformat(timespec="microseconds"), end_utc=end,
-            wall_time_s=result.wall_time, extra={"label": label})))
+            wall_time_s=result.wall_time,
+            extra={"label": label, **({"master_loop": result.loop} if result.loop else {})})))
     return files
 
 

@@ -314,7 +314,7 @@ def _record(cosim, writer, spec, scenario, out_dir, status, message, wall, label
     files.append(provenance.write_run_json(out_dir, provenance.run_record(
         scenario, overrides=spec.overrides, start_utc=history.get("start_utc"), end_utc=provenance.utc_now(),
         wall_time_s=wall, command=history.get("command") or sys.argv,
-        extra={"label": label, "status": status, "output_interval": spec.output_interval,
+        extra={"label": label, "status": status, "output_interval": spec.output_interval, "master_loop": cosim.loop,
                **({"resumes": history["resumes"]} if history.get("resumes") else {})})))
     return files, metrics
 
