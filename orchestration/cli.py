@@ -593,22 +593,34 @@ def main(argv=None) -> int:
         with _fmu_log_sinks(args), _quiet(args):
             return args.func(args)
     except KeyboardInterrupt:
-        print(f"adcosim {args.command}: interrupted", file=sys.stderr)
-        return 128 + (received_signal() or 2)
+        return _interrupted(args, previous)
     except (ScenarioError, ParameterError) as exc:
         if received_signal():
-            print(f"adcosim {args.command}: interrupted", file=sys.stderr)
-            return 128 + received_signal()
+            return _interrupted(args, previous)
         print(f"adcosim {args.command}: error: {_one_line(exc)}", file=sys.stderr)
         return EXIT_USAGE
     except (SimulationError, BuildError, OSError) as exc:
         if received_signal():
-            print(f"adcosim {args.command}: interrupted", file=sys.stderr)
-            return 128 + received_signal()
+            return _interrupted(args, previous)
         print(f"adcosim {args.command}: failed: {_one_line(exc)}", file=sys.stderr)
         return EXIT_FAILURE
     finally:
         restore_signal_handlers(previous)
+
+
+def _interrupted(args, previous: dict) -> int:
+    """Report an interrupt in one line; its exit code (128 + the signal). From here to the
+    process's end (worker pools shutting down, interpreter finalization) a further SIGINT or
+    SIGTERM is ignored: the interrupt is being honoured, and Python's finalization would
+    otherwise leave the signal's default action (death by the signal, not this exit code)."""
+    import signal
+
+    from .studies.runner import received_signal
+
+    print(f"adcosim {args.command}: interrupted", file=sys.stderr)
+    for sig in previous:
+        previous[sig] = signal.SIG_IGN
+    return 128 + (received_signal() or 2)
 
 
 class _FmuLogSink:
