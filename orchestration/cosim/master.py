@@ -468,14 +468,15 @@ class CoSimulation:
         if not all(hasattr(s, "native_call") for s in self.slaves):
             return None
         self.loop = "Python body: the FMU log tracks each step's time"
-        if any(s.native_do_step() is None for s in self.slaves):
+        steppers = [s.native_do_step() for s in self.slaves]
+        if None in steppers:
             return None
         lib = native_library()
         if lib is None:
             self.loop = f"Python body: {unavailable_reason()}"
             return None
         self.loop = "C step runner"
-        return NativeSteps(lib, program, self.slaves, self._frame, self._data, start=self.start,
+        return NativeSteps(lib, program, steppers, self._frame, self._data, start=self.start,
                            step=self.step, every_row=self.output_interval, stop=self.stop_flag.value)
 
     def _allocate_rows(self, width: int) -> None:
@@ -626,7 +627,7 @@ class CoSimulation:
         report = (lambda k: progress(k, n)) if progress is not None else None
         try:
             self._native.run(self.k, k_end, self._fill, self._next_record, flush=flush_full,
-                             progress=report, next_report=next_report, report_every=every, n_steps=n)
+                             progress=report, next_report=next_report, report_every=every)
         except ElementError as exc:
             raise SimulationError("connection element", "__call__", self.start + plan.k * self.step,
                                   str(exc)) from exc
@@ -770,20 +771,11 @@ def _make_setter(frame: np.ndarray, view, plain: list[tuple[int, int]], shaped: 
 
         return set_plain
 
-    if not plain:
-
-        def set_shaped(t: float) -> None:
-            for i, j, chain in shaped:
-                value = view[i]
-                for element in chain:
-                    value = element(t, value)
-                view[j] = value
-            write(t)
-
-        return set_shaped
+    copy = bool(plain)
 
     def set_inputs(t: float) -> None:
-        frame[dst] = frame[src]
+        if copy:
+            frame[dst] = frame[src]
         for i, j, chain in shaped:
             value = view[i]
             for element in chain:

@@ -55,7 +55,7 @@ class _Plan(Structure):
                 ("n_steppers", c_long), ("frame", c_void_p), ("width", c_long), ("rows", c_void_p),
                 ("capacity", c_long), ("start", c_double), ("h", c_double), ("k", c_long),
                 ("k_end", c_long), ("fill", c_long), ("record_k", c_long), ("every_row", c_long),
-                ("report_every", c_long), ("next_report", c_long), ("n_steps", c_long),
+                ("report_every", c_long), ("next_report", c_long),
                 ("stop", c_void_p), ("flush", c_void_p), ("progress", c_void_p)]
 
 
@@ -117,8 +117,8 @@ class NativeSteps:
         ``("write", slave, names, offset, plain, shaped)`` with ``plain`` the frame index
         pairs ``(source, target)`` copied as they are and ``shaped`` the triples
         ``(source, target, elements)``.
-    slaves : sequence of FmuSlave
-        Stepped in this order.
+    steppers : sequence of tuple
+        :meth:`~orchestration.cosim.fmi.FmuSlave.native_do_step` of each FMU, stepped in this order.
     frame, rows : numpy.ndarray
         The master's frame and recording buffer (``float64``, C order).
     start, step : float
@@ -129,7 +129,7 @@ class NativeSteps:
         The stop flag (non-zero: stop at the next communication point).
     """
 
-    def __init__(self, lib, program, slaves, frame, rows, *, start, step, every_row, stop):
+    def __init__(self, lib, program, steppers, frame, rows, *, start, step, every_row, stop):
         self._lib = lib
         keep = []  # every object the C side points to (by id(): its address in CPython) lives here
         ops = []
@@ -151,11 +151,9 @@ class NativeSteps:
             keep += [vrs, on_status]
             ops.append(_Op(kind=READ if kind == "read" else WRITE, function=address, component=component,
                            vrs=vrs, n=len(names), offset=offset, on_status=id(on_status)))
-        steppers = []
-        for slave in slaves:
-            address, component, on_status = slave.native_do_step()
-            keep.append(on_status)
-            steppers.append(_Stepper(do_step=address, component=component, on_status=id(on_status)))
+        keep += [on_status for _, _, on_status in steppers]
+        steppers = [_Stepper(do_step=address, component=component, on_status=id(on_status))
+                    for address, component, on_status in steppers]
         self._ops = (_Op * max(1, len(ops)))(*ops)
         self._steppers = (_Stepper * max(1, len(steppers)))(*steppers)
         self._keep = keep
@@ -167,7 +165,7 @@ class NativeSteps:
         self._stop = stop
 
     def run(self, k: int, k_end: int, fill: int, record_k: int, *, flush, progress=None,
-            next_report: int, report_every: int, n_steps: int) -> tuple[int, int, int, bool]:
+            next_report: int, report_every: int) -> tuple[int, int, int, bool]:
         """Steps ``k .. k_end - 1``; ``(k, fill, record_k, stopped)`` after them.
 
         ``flush(fill)`` is called when the recording buffer is full (it empties it);
@@ -177,11 +175,9 @@ class NativeSteps:
         """
         p = self.plan
         p.k, p.k_end, p.fill, p.record_k = k, k_end, fill, record_k
-        p.next_report, p.report_every, p.n_steps = next_report, report_every, n_steps
-        callbacks = (flush, progress)
-        p.flush = id(flush)
+        p.next_report, p.report_every = next_report, report_every
+        p.flush = id(flush)  # both held by this frame for the call
         p.progress = id(progress) if progress is not None else None
         code = self._lib.adcosim_steps(ctypes.byref(p))
-        del callbacks
         return p.k, p.fill, p.record_k, code == STOPPED
 

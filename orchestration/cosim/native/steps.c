@@ -77,7 +77,7 @@ typedef struct {
     double start, h;
     long k, k_end;         /* in: first step, end; out: the next step */
     long fill, record_k, every_row;
-    long report_every, next_report, n_steps;
+    long report_every, next_report;
     volatile int *stop;
     PyObject *flush;       /* flush(fill): empties the buffer (fill is then 0) */
     PyObject *progress;    /* progress(k) */
