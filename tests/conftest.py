@@ -61,3 +61,21 @@ def c_host(tmp_path_factory):
     source = Path(__file__).resolve().parent / "c_host.c"
     subprocess.run([*compiler, "-O2", "-o", str(exe), str(source), "-ldl"], check=True)
     return exe
+
+
+FMI_HOSTS = os.environ.get("ADCOSIM_FMI_HOSTS") or os.path.join(
+    os.path.dirname(os.path.abspath(__file__)), "..", "..", "shared", "tools", "fmi-hosts")
+"""Other tools' FMI hosts and the Reference FMUs (fmusim, fmuCheck, OMSimulator): the
+project's shared tools beside the checkout, or ``$ADCOSIM_FMI_HOSTS``; a user's clone has none."""
+
+
+@pytest.fixture(scope="session")
+def fmi_hosts():
+    """The folder of the other tools' FMI hosts (``pathlib.Path``); skips where it is absent."""
+    from pathlib import Path
+
+    folder = Path(FMI_HOSTS).resolve()
+    if not (folder / "fmusim").is_file():
+        pytest.skip(f"no FMI hosts at {folder} (fmusim, OMSimulator, the Reference FMUs; "
+                    "set ADCOSIM_FMI_HOSTS)")
+    return folder

@@ -47,11 +47,63 @@ from .extraction import acquire as acquire_extraction
 from .model_description import coerce_start_value, feedthrough_of, model_description, variables
 from .pythonfmu_runtime import release_pythonfmu_runtime
 
-__all__ = ["FmuSlave", "SimulationError", "fmpy_function", "fmpy_library", "set_log_sink"]
+__all__ = ["FmuSlave", "SimulationError", "fmpy_function", "fmpy_library", "set_log_sink",
+           "string_key", "string_text"]
 
 _STATUS = ("OK", "Warning", "Discard", "Error", "Fatal", "Pending")
 _READABLE = ("output", "local", "parameter", "calculatedParameter", "input")
 _LOG_LENGTH = 50
+
+
+class _StringTable:
+    """Strings held as doubles in the master's frame: each distinct text gets a key.
+
+    The frame is one array of doubles; a String variable's value is held there as the key
+    of its text, so that a String output connects to a String input (the key is copied)
+    and the master loop stays one loop. Keys are never reused; the table grows with the
+    distinct texts seen in the process.
+    """
+
+    def __init__(self):
+        self._keys: dict[bytes, float] = {}
+        self._texts: list[bytes] = []
+
+    def key(self, text: bytes | None) -> float:
+        text = text or b""
+        key = self._keys.get(text)
+        if key is None:
+            key = self._keys[text] = float(len(self._texts))
+            self._texts.append(text)
+        return key
+
+    def text(self, key: float) -> bytes:
+        return self._texts[int(key)] if 0 <= key < len(self._texts) else b""
+
+
+_strings = _StringTable()
+
+
+def string_key(text: str) -> float:
+    """The double a String value ``text`` is held as in the master's frame."""
+    return _strings.key(text.encode("utf-8"))
+
+
+def string_text(key: float) -> str:
+    """The String value a frame double :func:`string_key` gave stands for."""
+    return _strings.text(key).decode("utf-8", "replace")
+
+
+_TYPED = {
+    "Real": (c_double, float, float),
+    "Integer": (c_int, float, int),
+    "Enumeration": (c_int, float, int),
+    "Boolean": (c_int, lambda v: 1.0 if v else 0.0, lambda v: 1 if v else 0),
+    "String": (c_char_p, _strings.key, _strings.text),
+}
+"""FMI 2.0 type -> (C type of its value array, to the frame's double, from it)."""
+
+_FUNCTION_TYPE = {"Real": "Real", "Integer": "Integer", "Enumeration": "Integer",
+                  "Boolean": "Boolean", "String": "String"}
 
 _logs: dict[str, collections.deque] = {}
 """Instance name -> its log. fmpy's native logger proxy (which formats the variadic
@@ -169,6 +221,8 @@ class FmuSlave:
         self.inputs = tuple(variables(md, "input"))
         self.outputs = tuple(variables(md, "output"))
         self.feedthrough = feedthrough_of(md)
+        self.texts = frozenset(v.name for v in md.modelVariables if v.type == "String")
+        """The String variables: connected as keys, not recorded by default."""
         self.parameters = {}
         for key, value in (parameters or {}).items():
             self.parameters[key] = self._check_parameter(key, value)
@@ -400,46 +454,58 @@ class FmuSlave:
             if variable is None or variable.causality not in causalities:
                 raise KeyError(f"{self.name} ({self.model_identifier}) has no "
                                f"{'/'.join(causalities)} {name!r}")
-            if variable.type != "Real":
-                raise TypeError(f"{self.name}.{name} is {variable.type}; only Real "
-                                "variables can be connected")
+            if variable.type not in _TYPED:
+                raise TypeError(f"{self.name}.{name} is {variable.type}, which cannot be connected")
             refs.append(variable.valueReference)
         return (c_uint * len(refs))(*refs)
 
+    def real_only(self, names) -> bool:
+        """Whether every variable of ``names`` is a Real (the hot path, and the step runner in C)."""
+        return all(self.variables[name].type == "Real" for name in names)
+
     def bind_outputs(self, names, buffer) -> Callable[[float], None]:
-        """Bind a group of Real variables to read into ``buffer`` in one call.
+        """Bind a group of variables to read into ``buffer`` in one call per FMI type.
 
         Parameters
         ----------
         names : sequence of str
-            Output (or other readable Real) variable names.
+            Output (or other readable) variable names.
         buffer : ctypes array of c_double
-            Preallocated, ``len(names)`` long; filled in place by each call.
+            Preallocated, ``len(names)`` long; filled in place by each call. Integer,
+            Enumeration and Boolean values are held as exact doubles, a String as its key
+            in the process's string table (:func:`string_key`).
 
         Returns
         -------
         callable
-            ``read(t)``: one ``fmi2GetReal`` at communication time ``t`` [s] (used only
-            in error messages).
+            ``read(t)``: one ``fmi2GetReal`` (and one ``fmi2GetInteger``/``Boolean``/``String``
+            per other type present) at communication time ``t`` [s] (used only in error
+            messages).
         """
-        return self._bind_real("fmi2GetReal", names, buffer, _READABLE)
+        if self.real_only(names):
+            return self._bind_real("fmi2GetReal", names, buffer, _READABLE)
+        return self._bind_typed("Get", names, buffer, _READABLE)
 
     def bind_inputs(self, names, buffer) -> Callable[[float], None]:
-        """Bind a group of Real inputs to be set from ``buffer`` in one call.
+        """Bind a group of inputs to be set from ``buffer`` in one call per FMI type.
 
         Parameters
         ----------
         names : sequence of str
             Input variable names.
         buffer : ctypes array of c_double
-            Preallocated, ``len(names)`` long; the master fills it before each call.
+            Preallocated, ``len(names)`` long; the master fills it before each call (the
+            values as :meth:`bind_outputs` holds them).
 
         Returns
         -------
         callable
-            ``write(t)``: one ``fmi2SetReal`` at communication time ``t`` [s].
+            ``write(t)``: one ``fmi2SetReal`` (and one per other type present) at
+            communication time ``t`` [s].
         """
-        return self._bind_real("fmi2SetReal", names, buffer, ("input",))
+        if self.real_only(names):
+            return self._bind_real("fmi2SetReal", names, buffer, ("input",))
+        return self._bind_typed("Set", names, buffer, ("input",))
 
     def _bind_real(self, function, names, buffer, causalities) -> Callable[[float], None]:
         """``call(t)``: one ``function`` (``fmi2GetReal``/``fmi2SetReal``) on ``buffer``, status checked."""
@@ -455,6 +521,41 @@ class FmuSlave:
                 status_of(function, t, status)
 
         return call
+
+    def _bind_typed(self, direction: str, names, buffer, causalities) -> Callable[[float], None]:
+        """The general path: one ``fmi2<direction><Type>`` per FMI type in the group, each
+        value converted between its C type and the double it is held as in ``buffer``."""
+        self._value_references(names, causalities)  # checks names and causalities
+        calls = []
+        for kind, (ctype, to_double, from_double) in _TYPED.items():
+            positions = [i for i, name in enumerate(names) if self.variables[name].type == kind]
+            if not positions:
+                continue
+            function = f"fmi2{direction}{_FUNCTION_TYPE[kind]}"
+            vrs = (c_uint * len(positions))(*(self.variables[names[i]].valueReference
+                                              for i in positions))
+            calls.append((function, self._raw(function), vrs, c_size_t(len(positions)),
+                          (ctype * len(positions))(), positions, to_double, from_double))
+        c = self._component
+        status_of = self._status
+
+        def get(t: float) -> None:
+            for function, raw, vrs, n, values, positions, to_double, _ in calls:
+                status = raw(c, vrs, n, values)
+                if status:
+                    status_of(function, t, status)
+                for i, value in zip(positions, values):
+                    buffer[i] = to_double(value)
+
+        def set_(t: float) -> None:
+            for function, raw, vrs, n, values, positions, _, from_double in calls:
+                for j, i in enumerate(positions):
+                    values[j] = from_double(buffer[i])
+                status = raw(c, vrs, n, values)
+                if status:
+                    status_of(function, t, status)
+
+        return get if direction == "Get" else set_
 
     def native_call(self, function: str, names) -> tuple[int, int, ctypes.Array, Callable]:
         """What :mod:`orchestration.cosim.native_steps` needs to call ``function`` on a group itself.
@@ -472,6 +573,8 @@ class FmuSlave:
             ``on_status(t, status)`` is this choke point's handling of a non-OK status.
         """
         causalities = _READABLE if function == "fmi2GetReal" else ("input",)
+        if not self.real_only(names):
+            raise TypeError(f"{self.name}: the step runner calls {function} on Real groups only")
         vrs = self._value_references(names, causalities)
         address = ctypes.cast(self._raw(function), c_void_p).value
 

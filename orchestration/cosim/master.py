@@ -275,7 +275,8 @@ class CoSimulation:
     record : sequence of str, optional
         Columns to record, ``"instance.variable"``: outputs, or connected inputs (the
         value delivered by the connection). Default: every output of every slave and
-        every connected input.
+        every connected input, without the String variables a slave lists in its optional
+        ``texts`` (a String is held in the frame as a key, see :func:`orchestration.cosim.fmi.string_key`).
     output_interval : int, optional
         Record every n-th communication point (``k = 0, n, 2n, ...``); the final point
         ``t_N`` is always recorded. Default 1: every point.
@@ -311,7 +312,9 @@ class CoSimulation:
         self._check_connections()
         connected = [c.target for c in self.connections]
         if record is None:
-            record = [f"{s.name}.{o}" for s in self.slaves for o in s.outputs] + connected
+            texts = {f"{s.name}.{v}" for s in self.slaves for v in getattr(s, "texts", ())}
+            record = [n for n in [f"{s.name}.{o}" for s in self.slaves for o in s.outputs] + connected
+                      if n not in texts]
         self.record = list(dict.fromkeys(record))
         for name in self.record:
             inst, _, var = name.partition(".")
@@ -466,6 +469,9 @@ class CoSimulation:
         :attr:`loop` says which body runs, and why."""
         self.loop = "Python body: not every slave is an FMU"
         if not all(hasattr(s, "native_call") for s in self.slaves):
+            return None
+        self.loop = "Python body: variables other than Real are connected or recorded"
+        if not all(entry[1].real_only(entry[2]) for entry in program):
             return None
         self.loop = "Python body: the FMU log tracks each step's time"
         steppers = [s.native_do_step() for s in self.slaves]

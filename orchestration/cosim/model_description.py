@@ -19,6 +19,7 @@ from fmu_src.errors import ParameterError, finite_real
 __all__ = [
     "INTEGER_RANGE",
     "coerce_start_value",
+    "connectable_type",
     "core_parameters",
     "feedthrough_of",
     "model_description",
@@ -115,6 +116,19 @@ def core_parameters(component) -> dict[str, Any]:
     values = start_values(model_description(component.path))
     values.update(component.parameter_dict)
     return values
+
+
+_SAME_TYPE = {"Real": "Float64", "Integer": "Int32"}
+"""FMI 2.0 type -> the FMI 3.0 type it is the same as (a Real connects to a Float64)."""
+
+
+def connectable_type(variable) -> str:
+    """What a variable connects to: variables of the same value of this (FMI 2.0 and 3.0
+    names of one type agree; an Enumeration connects to the same enumeration type only)."""
+    kind = _SAME_TYPE.get(variable.type, variable.type)
+    if kind == "Enumeration" and variable.declaredType is not None:
+        kind += f" {variable.declaredType.name}"
+    return kind
 
 
 def coerce_start_value(variable, value):

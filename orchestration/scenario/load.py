@@ -62,6 +62,7 @@ from ..cosim.graph import gauss_seidel_order
 from .overrides import apply_element_override
 from ..cosim.master import ALGORITHMS
 from ..cosim.model_description import (
+    connectable_type,
     coerce_start_value, feedthrough_of, model_description, start_values, variables,
 )
 from .shapes import ShapeError, check_shaped_parameters, resolve_shaped_fmu
@@ -485,15 +486,18 @@ def _connections(ctx: _Context, raw: dict, descriptions: Mapping[str, Any],
         source, out_var = _variable(ctx, f"{key}.from", conn["from"], outputs, "output",
                                     descriptions)
         target, in_var = _variable(ctx, f"{key}.to", conn["to"], inputs, "input", descriptions)
-        if out_var.type != in_var.type or out_var.type != "Real":
+        if connectable_type(out_var) != connectable_type(in_var):
             raise ctx.error(key, f"type mismatch: {source} is {out_var.type}, {target} is "
-                            f"{in_var.type}; only Real -> Real connections are supported")
+                            f"{in_var.type}; a connection joins variables of the same type")
         if target in targets:
             raise ctx.error(f"{key}.to", f"input {target} is already connected by "
                             f"connection[{targets[target]}]; an input takes one connection")
         targets[target] = i
         label = f"{source} -> {target}"
         elements = _array(ctx, f"{key}.elements", conn.get("elements", []), "tables")
+        if elements and out_var.type != "Real":
+            raise ctx.error(f"{key}.elements", f"{source} is {out_var.type}; connection "
+                            "elements act on Real connections only")
         specs.append(ConnectionSpec(source, target, tuple(
             _element(ctx, f"{key}.elements[{j}]", el, settings, label)
             for j, el in enumerate(elements, start=1))))
@@ -603,9 +607,10 @@ def _order(ctx: _Context, components: Sequence[ComponentSpec], descriptions: Map
 
 def _outputs(ctx: _Context, raw: dict, descriptions: Mapping[str, Any],
              connections: Sequence[ConnectionSpec], swapped: str | None) -> tuple[str, ...]:
-    outputs_of = {n: tuple(variables(md, "output")) for n, md in descriptions.items()}
+    outputs_of = {n: tuple(o for o, v in variables(md, "output").items() if v.type != "String")
+                  for n, md in descriptions.items()}
     default = [f"{n}.{o}" for n, outs in outputs_of.items() for o in outs] + \
-        [c.target for c in connections]
+        [c.target for c in connections if c.target not in _strings(connections, descriptions)]
     out = _table(ctx, "output", raw.get("output", {}), ("variables",))
     if "variables" not in out:
         return tuple(dict.fromkeys(default))
@@ -619,7 +624,22 @@ def _outputs(ctx: _Context, raw: dict, descriptions: Mapping[str, Any],
             recorded += [f"{swapped}.{o}" for o in outputs_of[swapped]]
         elif ref in default:
             recorded.append(ref)
+        elif _is_string(ref, descriptions):
+            raise ctx.error(okey, f"cannot record {ref!r}: a String is not recorded "
+                            "(results.csv holds numbers); it can be connected")
         else:
             raise ctx.error(okey, f"cannot record {ref!r}: allowed are the outputs of "
                             "the components and the connected inputs")
     return tuple(dict.fromkeys(recorded))
+
+
+def _is_string(ref: str, descriptions: Mapping[str, Any]) -> bool:
+    inst, _, var = ref.partition(".")
+    md = descriptions.get(inst)
+    variable = next((v for v in md.modelVariables if v.name == var), None) if md else None
+    return variable is not None and variable.type == "String"
+
+
+def _strings(connections: Sequence[ConnectionSpec], descriptions: Mapping[str, Any]) -> set[str]:
+    """The connected inputs that are Strings (not recorded)."""
+    return {c.target for c in connections if _is_string(c.target, descriptions)}
