@@ -229,7 +229,7 @@ class GeneralPlant(SteppedPlant):
         """Integrate over one communication step with ``u`` (and, external, the delayed states) held."""
         if not step > 0:
             raise ValueError(f"communication step must be > 0, got {step!r}")
-        count = self._substeps_for(step)
+        count, tail = self._substeps_for(step)
         m, n, h = self.m, self.n, self.h
         mn = m * n
         u = tuple(float(v) for v in u)
@@ -266,21 +266,22 @@ class GeneralPlant(SteppedPlant):
         x = self.state
         k0, t0 = self.steps, self.t0
         push = None if self.history is None else self.history.push
-        for s in range(count):
+        for s in range(count + (1 if tail else 0)):
             t = t0 + (k0 + s) * h
+            hs = h if s < count else tail
             try:
-                x = rk4_step(rhs, t, x, h)
+                x = rk4_step(rhs, t, x, hs)
             except (ValueError, OverflowError, ZeroDivisionError) as exc:
                 worst = max(range(mn), key=lambda j: abs(x[j]))
                 raise NonFiniteStateError(t, state_names(m, n)[worst], x[worst],
                                           f"the state diverged ({exc}) in the step from this time") from None
             for j, value in enumerate(x):
                 if not math.isfinite(value):
-                    raise NonFiniteStateError(t + h, state_names(m, n)[j], value)
-            if push is not None:
+                    raise NonFiniteStateError(t + hs, state_names(m, n)[j], value)
+            if push is not None and s < count:
                 push(tuple(x))
         self.state = tuple(x)
-        self.steps = k0 + count
+        self._advanced(k0, count, tail)
 
 
 def _cholesky(a):

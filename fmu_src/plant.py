@@ -219,7 +219,7 @@ class ManipulatorPlant(SteppedPlant):
         """
         if not step > 0:
             raise ValueError(f"communication step must be > 0, got {step!r}")
-        n = self._substeps_for(step)
+        n, tail = self._substeps_for(step)
         h = self.h
         accel = self._accel
         u = (float(u[0]), float(u[1]))
@@ -254,20 +254,21 @@ class ManipulatorPlant(SteppedPlant):
                 return (x[2], x[3], a1, a2)
 
             push = history.push
-        for i in range(n):
+        for i in range(n + (1 if tail else 0)):
             t = t0 + (k0 + i) * h
+            hi = h if i < n else tail
             try:
-                x = rk4_step(rhs, t, x, h)
+                x = rk4_step(rhs, t, x, hi)
             except (ValueError, OverflowError, ZeroDivisionError) as exc:
                 name = max(zip(x, STATE_NAMES), key=lambda pair: abs(pair[0]))[1]
                 raise NonFiniteStateError(t, name, x[STATE_NAMES.index(name)],
                                           f"the state diverged ({exc}) in the step from this time;"
                                           " the largest component is named") from None
-            _check_finite(x, t + h)
-            if push is not None:
+            _check_finite(x, t + hi)
+            if push is not None and i < n:
                 push(x)
         self.state = tuple(x)
-        self.steps = k0 + n
+        self._advanced(k0, n, tail)
 
 
 def _check_finite(x, t):

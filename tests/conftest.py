@@ -79,3 +79,16 @@ def fmi_hosts():
         pytest.skip(f"no FMI hosts at {folder} (fmusim, OMSimulator, the Reference FMUs; "
                     "set ADCOSIM_FMI_HOSTS)")
     return folder
+
+
+@pytest.fixture(scope="session")
+def omsimulator(fmi_hosts):
+    """``(command line, environment for its Python API)`` of the shared OMSimulator; skips
+    where it is absent."""
+    root = fmi_hosts / "omsimulator"
+    lib = root / "lib" / "x86_64-linux-gnu"
+    if not (root / "bin" / "OMSimulator").is_file() or not (lib / "OMSimulator").is_dir():
+        pytest.skip(f"no OMSimulator in {root}")
+    env = dict(os.environ, PYTHONPATH=os.pathsep.join([str(lib), os.environ.get("PYTHONPATH", "")]),
+               LD_LIBRARY_PATH=str(lib))
+    return root / "bin" / "OMSimulator", env

@@ -247,8 +247,12 @@ def test_plant_substeps_and_step_checks():
     assert plant.h == pytest.approx(1e-3 / 3) and plant.steps == 3
     plant.do_step(2e-3, (0.0, 0.0))
     assert plant.steps == 9
-    with pytest.raises(ValueError, match="not a multiple"):
-        plant.do_step(1.5e-4, (0.0, 0.0))
+    plant.do_step(2e-3 * (1 + 1e-12), (0.0, 0.0))  # a multiple up to round-off: on the grid
+    assert plant.steps == 15 and plant.tail == 0.0
+    plant.do_step(1.5e-4, (0.0, 0.0))  # shorter than h: a final step, off the grid
+    assert plant.steps == 15 and plant.tail == 1.5e-4 and plant.history.newest == 15
+    with pytest.raises(ValueError, match="must be the last one"):
+        plant.do_step(1e-3, (0.0, 0.0))
 
 
 def test_plant_non_finite_state_is_reported():
@@ -529,3 +533,30 @@ def test_external_plant_reads_each_delayed_input_at_its_place():
 
     expected = rk4_step(f, 0.0, list(p.initial_state), 1e-3)
     assert list(plant.outputs) == pytest.approx(expected, rel=1e-13, abs=1e-15)
+
+
+@pytest.mark.parametrize("tail", [1.0946799022804043e-13, 2.5e-4])
+def test_a_final_step_off_the_grid_is_integrated_exactly(tail):
+    """A master that sums t += H ends with a step of ~1e-13 s (OMSimulator to 2 s): it is one RK4
+    step of exactly that length from the grid point, and the history keeps its grid."""
+    params = ManipulatorParams()
+    plant = ManipulatorPlant(params)
+    for _ in range(50):
+        plant.do_step(1e-3, (1.0, -0.5))
+    before, steps, newest = plant.state, plant.steps, plant.history.newest
+    slots = list(plant.history.buffer)
+    history = plant.history
+    rhs_time = plant.time
+    plant.do_step(tail, (1.0, -0.5))
+    assert plant.steps == steps and plant.history.newest == newest and plant.history.buffer == slots
+    assert plant.time == rhs_time + tail
+
+    def rhs(t, x):  # the plant's own right-hand side with its history, as in do_step
+        p, n, f = history.locate(t - plant._tau1(t))
+        q2_del = p[1] + f * (n[1] - p[1])
+        p, n, f = history.locate(t - plant._tau2(t))
+        a1, a2 = plant._accel(x, q2_del, p[2] + f * (n[2] - p[2]), p[3] + f * (n[3] - p[3]), (1.0, -0.5))
+        return (x[2], x[3], a1, a2)
+
+    assert plant.state == tuple(rk4_step(rhs, rhs_time, before, tail))
+    assert plant.state != before

@@ -1,0 +1,95 @@
+"""What every plant of adcosim shares: its state, time from an integer step counter, the
+internal RK4 grid fixed at the first communication step, and the delay history on that grid.
+
+Standard library only (it runs inside the FMUs).
+"""
+
+from .delay import DelayHistory
+from .grid import GRID_TOLERANCE
+from .integrate import substeps
+
+__all__ = ["STEP_TOLERANCE", "SteppedPlant"]
+
+STEP_TOLERANCE = GRID_TOLERANCE
+"""Relative round-off up to which a communication step is a multiple of the internal step
+(the communication grid's tolerance, :data:`fmu_src.grid.GRID_TOLERANCE`)."""
+
+
+class SteppedPlant:
+    """Base of the plants: the bookkeeping around their ``do_step``.
+
+    A subclass sets ``params`` (with ``initial_state``), ``_max_step`` (s, bound of the
+    internal step), ``_window`` (s, the longest delay the history must cover) and
+    ``_external`` (delayed values come from inputs, no history kept), then calls
+    :meth:`reset`. Its ``do_step`` takes the number of internal steps (and a final piece off
+    the grid) from :meth:`_substeps_for`, integrates on the grid ``t0 + k·h`` (the piece
+    after it, not pushed into the history) and records them with :meth:`_advanced`.
+    """
+
+    def reset(self, t0=0.0):
+        """Back to the initial state at time ``t0`` (s); the history is emptied."""
+        self.t0 = float(t0)
+        self.state = self.params.initial_state
+        self.steps = 0
+        self.h = None
+        self.tail = 0.0
+        self.history = None
+
+    @property
+    def time(self):
+        """Current time ``t0 + steps·h + tail`` in s, from the internal step counter."""
+        return self.t0 if self.h is None else self.t0 + self.steps * self.h + self.tail
+
+    @property
+    def outputs(self):
+        """The state, in the order of the plant's outputs."""
+        return self.state
+
+    def _substeps_for(self, step):
+        """The internal steps of the communication step ``step`` (s): ``(n, tail)``.
+
+        The first step fixes the grid ``t0 + k·h``. A step is ``n`` internal steps of ``h``
+        when it is a multiple of ``h`` up to the relative round-off :data:`STEP_TOLERANCE`
+        (``tail = 0``), else ``n = floor(step / h)`` steps and then one RK4 step of
+        ``tail = step - n·h`` (s), which ends off the grid: a final step that the stop time
+        demands (a master that sums ``t += H`` ends with a step of about 1e-13 s), integrated
+        exactly. Its end is kept out of the history, so the history stays on its grid.
+
+        Raises
+        ------
+        ValueError
+            If a step follows a step that ended off the grid.
+        """
+        if self.h is None:
+            n = substeps(step, self._max_step)
+            self.h = step / n
+            if not self._external:
+                self.history = DelayHistory(self.state, self.t0, self.h, self._window)
+            return n, 0.0
+        if self.tail:
+            raise ValueError(f"communication step {step!r} s after a step that ended off the internal grid "
+                             f"(h = {self.h!r} s, fixed at the first step): a step that is not a multiple of "
+                             "h must be the last one")
+        n = round(step / self.h)
+        if n >= 1 and abs(n * self.h - step) <= STEP_TOLERANCE * step:
+            return n, 0.0
+        n = int(step // self.h)
+        raise ValueError(f"communication step {step!r} s is not a multiple")
+
+    def _advanced(self, k0, n, tail):
+        """Record that a step of ``n`` internal steps from step ``k0`` and a ``tail`` (s) ran."""
+        self.steps = k0 + n
+        self.tail = tail
+
+    def get_state(self):
+        """JSON-able snapshot of the full state (time grid, state, history)."""
+        return {"t0": self.t0, "steps": self.steps, "h": self.h, "tail": self.tail, "state": list(self.state),
+                "history": None if self.history is None else self.history.get_state()}
+
+    def set_state(self, snapshot):
+        """Restore a snapshot taken by :meth:`get_state`."""
+        self.t0, self.steps, self.h = snapshot["t0"], snapshot["steps"], snapshot["h"]
+        self.tail = snapshot.get("tail", 0.0)
+        self.state = tuple(snapshot["state"])
+        hist = snapshot["history"]
+        self.history = None if hist is None else DelayHistory.from_state(hist)

@@ -1,0 +1,94 @@
+"""adcosim's FMUs under other tools' masters: OMSimulator (t += H) and fmusim.
+
+OMSimulator sums its communication time, ``t += H``: to a stop time of 2 s with H = 1 ms the
+last step is 1.09e-13 s. The plant takes it as a final step off its internal grid, integrated
+exactly (``fmu_src.stepping``); the loop then gives adcosim's numbers.
+"""
+
+import csv
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+from orchestration.cosim.execution import run
+from orchestration.scenario.load import load_scenario
+
+pytestmark = [pytest.mark.fmu, pytest.mark.external]
+
+BY_HAND = '''
+import sys
+from OMSimulator import Capi as oms
+stop, h, result, folder = float(sys.argv[1]), float(sys.argv[2]), sys.argv[3], sys.argv[4]
+oms.newModel("m"); oms.addSystem("m.root", 1)
+for name, model in [("reference", "Reference"), ("controller", "AdaptiveController"),
+                    ("deadzone", "DeadZone"), ("plant", "Manipulator")]:
+    oms.addSubModel(f"m.root.{name}", f"{folder}/{model}.fmu")
+links = [("reference." + s, "controller." + s) for s in ("yd1", "yd2", "yd1_dot", "yd2_dot", "yd1_ddot", "yd2_ddot")]
+links += [("plant." + s, "controller." + s) for s in ("q1", "q2", "qd1", "qd2")]
+links += [("controller.v1", "deadzone.v1"), ("controller.v2", "deadzone.v2"),
+          ("deadzone.u1", "plant.u1"), ("deadzone.u2", "plant.u2")]
+for a, b in links:
+    oms.addConnection(f"m.root.{a}", f"m.root.{b}")
+oms.setResultFile("m", result); oms.setStopTime("m", stop)
+oms.setFixedStepSize("m.root", h); oms.setLoggingInterval("m", h)
+oms.instantiate("m"); oms.initialize("m")
+status = oms.simulate("m")
+oms.terminate("m"); oms.delete("m")
+print("simulate", status)
+'''
+
+
+def read_omsimulator_csv(path) -> tuple[np.ndarray, dict[str, np.ndarray]]:
+    """OMSimulator's result file: time and columns by name without the ``model.root.`` prefix."""
+    with open(path, newline="") as stream:
+        rows = list(csv.reader(stream))
+    header = [h.strip() for h in rows[0]]
+    data = np.array([[float(x) for x in row] for row in rows[1:]])
+    return data[:, 0], {name.split(".", 2)[-1]: data[:, j] for j, name in enumerate(header)}
+
+
+def at_times(time, column, grid) -> np.ndarray:
+    """``column`` at the points of ``grid`` (OMSimulator writes some rows twice)."""
+    return column[np.searchsorted(time, grid - 1e-9)]
+
+
+def test_omsimulator_sums_its_time_and_the_plant_takes_the_last_short_step(omsimulator, fmu_dir, tmp_path):
+    script = tmp_path / "by_hand.py"
+    script.write_text(BY_HAND)
+    proc = subprocess.run([sys.executable, str(script), "2.0", "1e-3", str(tmp_path / "oms.csv"), str(fmu_dir)],
+                          env=omsimulator[1], capture_output=True, text=True, timeout=300)
+    assert proc.returncode == 0 and "not a multiple" not in proc.stdout + proc.stderr, proc.stdout + proc.stderr
+    assert "simulate Status.ok" in proc.stdout, proc.stdout[-2000:]
+    ours = run(load_scenario("paper-deadzone-fmu", ["simulation.stop=2.0"], fmus=_fmus(fmu_dir)))
+    time, theirs = read_omsimulator_csv(tmp_path / "oms.csv")
+    assert time[-1] == 2.0
+    for name in ("plant.q1", "plant.q2", "plant.qd1", "plant.qd2"):
+        # OMSimulator writes 12 significant digits
+        np.testing.assert_allclose(at_times(time, theirs[name], ours.time), ours[name], rtol=0, atol=1e-10,
+                                   err_msg=name)
+
+
+def test_fmusim_runs_the_plant_on_its_grid(fmi_hosts, fmu_dir, tmp_path):
+    from fmu_src.plant import ManipulatorParams, ManipulatorPlant
+
+    out = tmp_path / "fmusim.csv"
+    subprocess.run([str(fmi_hosts / "fmusim"), "--interface-type", "cs", "--stop-time", "2",
+                    "--output-interval", "1e-3", "--output-file", str(out), str(fmu_dir / "Manipulator.fmu")],
+                   check=True, capture_output=True, timeout=120)
+    table = np.loadtxt(out, delimiter=",", skiprows=1)
+    plant = ManipulatorPlant(ManipulatorParams())
+    states = [plant.state]
+    for _ in range(2000):
+        plant.do_step(1e-3, (0.0, 0.0))
+        states.append(plant.state)
+    # fmusim writes 16 significant digits
+    np.testing.assert_allclose(table[:, 1:5], np.array(states), rtol=2e-16 * 10, atol=0)
+    np.testing.assert_allclose(table[:, 0], 1e-3 * np.arange(2001), rtol=0, atol=1e-15)
+
+
+def _fmus(folder):
+    from orchestration.scenario.load import find_fmus
+
+    return find_fmus(folder)
