@@ -332,7 +332,9 @@ class AdcosimSlave(Fmi2Slave):
         except NonFiniteStateError as exc:
             detail = getattr(exc, "detail", "")
             self.log(f"t={exc.time!r}, variable {exc.variable}, value {exc.value!r}"
-                     + (f" ({detail})" if detail else ""), Fmi2Status.error)
+                     + (f" ({detail})" if detail else "")
+                     + "; the step is refused (fmi2Discard): the FMU cannot continue from this state",
+                     Fmi2Status.discard)
             self._dirty = True
             return False
         except Exception as exc:

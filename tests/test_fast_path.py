@@ -58,7 +58,7 @@ def test_debug_logging_categories_filter_the_slave_messages(built_fmus):
     plant.fmu.setReal([plant.vr["u1"]], [float("nan")])
     with pytest.raises(FMICallException):
         plant.fmu.doStep(0.0, H)
-    assert [m for s, m in plant.messages if s == 3] == []
+    assert [m for s, m in plant.messages if s == 2] == []
     plant.fmu.setDebugLogging(False, [])
     plant.close()
     plant = Loaded(built_fmus["Manipulator"], "cats2").initialize()
@@ -66,7 +66,7 @@ def test_debug_logging_categories_filter_the_slave_messages(built_fmus):
     plant.fmu.setReal([plant.vr["u1"]], [float("nan")])
     with pytest.raises(FMICallException):
         plant.fmu.doStep(0.0, H)
-    assert [m for s, m in plant.messages if s == 3][0].startswith("t=0.0, variable ")
+    assert [m for s, m in plant.messages if s == 2][0].startswith("t=0.0, variable ")
     plant.close()
 
 

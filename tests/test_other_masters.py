@@ -92,3 +92,20 @@ def _fmus(folder):
     from orchestration.scenario.load import find_fmus
 
     return find_fmus(folder)
+
+
+def test_a_diverging_plant_tells_hosts_that_only_read_the_logger_why_it_discards(fmi_hosts, fmu_dir, tmp_path):
+    """doStep returns fmi2Discard; the reason goes to the logger as a Discard, with logging off too."""
+    inputs = tmp_path / "torques.csv"
+    inputs.write_text('"time","u1","u2"\n0,1e308,1e308\n1,1e308,1e308\n')
+    proc = subprocess.run([str(fmi_hosts / "fmusim"), "--interface-type", "cs", "--stop-time", "0.1",
+                           "--output-interval", "1e-3", "--input-file", str(inputs), "--output-file",
+                           str(tmp_path / "out.csv"), str(fmu_dir / "Manipulator.fmu")],
+                          capture_output=True, text=True, timeout=120)
+    said = proc.stdout + proc.stderr
+    assert "[Discard] t=0.0, variable q" in said and "the step is refused (fmi2Discard)" in said, said
+    assert "[Error]" not in said
+    check = subprocess.run([str(fmi_hosts / "fmuCheck.linux64"), "-h", "1e-3", "-s", "0.1", "-i", str(inputs),
+                            "-o", str(tmp_path / "check.csv"), str(fmu_dir / "Manipulator.fmu")],
+                           capture_output=True, text=True, timeout=120)
+    assert "[logStatusDiscard][FMU status:Discard] t=0.0" in check.stdout + check.stderr

@@ -258,8 +258,10 @@ def test_non_finite_state_refuses_the_step_and_logs_time_variable_value():
         if not ok:
             break
     assert not ok
-    [message] = [m for m in slave.log_queue if m.status == Fmi2Status.error]
+    [message] = [m for m in slave.log_queue if m.status != Fmi2Status.ok]
+    assert message.status == Fmi2Status.discard and message.category == "logStatusDiscard"  # as do_step returns
     assert message.msg.startswith("t=") and ", variable " in message.msg and ", value " in message.msg
+    assert "refused (fmi2Discard)" in message.msg
 
 
 def test_parameters_are_fixed_after_initialization():

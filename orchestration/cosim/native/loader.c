@@ -383,9 +383,12 @@ static void adopt_constructed(Instance *in)
     if (!in->get_real || !in->set_real || !in->do_step || !in->queue) clear_python(in);
 }
 
-static int category_enabled(const Instance *in, const char *category)
+/* With loggingOn, the host's categories (all when it set none); without, a message of status
+ * Discard or worse still goes: it is the reason of the status the host gets (the Reference
+ * FMUs log errors whatever loggingOn says), and a host that only reads its logger sees it. */
+static int category_enabled(const Instance *in, fmi2Status status, const char *category)
 {
-    if (!in->logging) return 0;
+    if (!in->logging) return status >= fmi2Discard;
     if (in->n_categories == 0) return 1;
     for (size_t i = 0; i < in->n_categories; i++)
         if (strcmp(in->categories[i], category ? category : "") == 0) return 1;
@@ -396,7 +399,7 @@ static int category_enabled(const Instance *in, const char *category)
  * loggers written with ctypes (Python hosts) get the format only and print it as is. */
 static void host_log(const Instance *in, fmi2Status status, const char *category, const char *message)
 {
-    if (in->callbacks.logger == NULL || !category_enabled(in, category)) return;
+    if (in->callbacks.logger == NULL || !category_enabled(in, status, category)) return;
     if (strchr(message, '%') == NULL) {
         in->callbacks.logger(in->callbacks.componentEnvironment, in->name, status, category, message);
         return;
