@@ -191,7 +191,8 @@ def _inspection_commands(sub) -> None:
                        description="Print what a C host (Simulink, Dymola, FMI Library, libcosim) needs to run "
                                    "the FMU: nothing, or the exact environment lines; checks the Python version, "
                                    "libpython and glibc on this machine. Exit 0 if it can run, 1 if not.")
-    p.add_argument("fmu", help="path to an .fmu built by adcosim")
+    p.add_argument("fmu", help="path to an .fmu built by adcosim, or a model identifier in --fmus (e.g. Manipulator)")
+    p.add_argument("--fmus", default=DEFAULT_FMU_DIR, metavar="DIR", help=f"FMU directory (default: {DEFAULT_FMU_DIR})")
     p.set_defaults(func=cmd_host_env)
 
 
@@ -515,7 +516,8 @@ def describe_fmu(path) -> str:
     return "\n".join(lines)
 
 
-def cmd_info(args) -> int:
+def _fmu_path(args) -> Path:
+    """``args.fmu``: a path to an .fmu, or a model identifier in ``args.fmus`` (built if missing)."""
     path = Path(args.fmu)
     if not path.is_file():
         candidate = Path(args.fmus) / f"{args.fmu}.fmu"
@@ -526,7 +528,11 @@ def cmd_info(args) -> int:
                 raise ScenarioError(args.fmu, "", f"no such FMU file, and not a model identifier ({', '.join(FMU_SCRIPTS)})")
             candidate = ensure_fmus(args.fmus)[args.fmu]
         path = candidate
-    print(describe_fmu(path))
+    return path
+
+
+def cmd_info(args) -> int:
+    print(describe_fmu(_fmu_path(args)))
     return EXIT_OK
 
 
@@ -577,7 +583,7 @@ def _one_line(exc) -> str:
 def cmd_host_env(args) -> int:
     from .hostenv import main_host_env
 
-    return main_host_env(args.fmu)
+    return main_host_env(_fmu_path(args))
 
 
 def main(argv=None) -> int:

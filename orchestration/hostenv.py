@@ -85,6 +85,30 @@ def _python_of(version: str):
     return (out[0], out[1]) if len(out) == 2 and out[0] else None
 
 
+_LOAD = ("import ctypes, sys\n"
+         "lib = ctypes.CDLL(sys.argv[1])\n"
+         "lib.Py_GetVersion.restype = ctypes.c_char_p\n"
+         "print(lib.Py_GetVersion().decode().split()[0])\n")
+
+
+def _loads(libpython: str) -> tuple[str | None, str]:
+    """Load ``libpython`` in a child process, as a C host would: ``(its Python version, "")``,
+    or ``(None, why it does not load)``. Nothing is initialized (``Py_GetVersion`` only)."""
+    try:
+        proc = subprocess.run([sys.executable, "-c", _LOAD, libpython], capture_output=True, text=True,
+                              timeout=60)
+    except (OSError, subprocess.TimeoutExpired) as exc:
+        return None, str(exc)
+    if proc.returncode != 0:
+        lines = (proc.stderr or "").strip().splitlines()
+        return None, lines[-1].removeprefix("OSError: ") if lines else f"exit code {proc.returncode}"
+    return proc.stdout.strip(), ""
+
+
+def _minor(version: str) -> str:
+    return ".".join(version.split(".")[:2])
+
+
 def _glibc_version():
     try:
         text = os.confstr("CS_GNU_LIBC_VERSION") or ""
@@ -149,28 +173,14 @@ def check_host(path, environ=None) -> HostCheck:
     libpython = environ.get("ADCOSIM_LIBPYTHON") or info["libpython"]
     home = environ.get("ADCOSIM_PYTHONHOME") or info["home"]
     source = "ADCOSIM_LIBPYTHON" if environ.get("ADCOSIM_LIBPYTHON") else "recorded at build"
-    lib_ok = bool(libpython) and Path(libpython).is_file()
+    lib_ok, lib_line = _library_line(libpython, version)
+    home_ok = _home_ok(home, version)
     stdlib = Path(home or "/nonexistent") / "lib" / f"python{version}"
-    home_ok = (stdlib / "os.py").is_file() and (stdlib / "lib-dynload").is_dir()
-    result.lines.append(f"Python {version} library ({source}): {libpython or 'none'}  "
-                        + ("ok" if lib_ok else "MISSING"))
+    result.lines.append(f"Python {version} library ({source}): {libpython or 'none'}  {lib_line}")
     result.lines.append(f"Python {version} home: {home}  "
                         + ("ok (standard library found)" if home_ok else f"MISSING ({stdlib} has no os.py or lib-dynload)"))
-    if libpython and lib_ok and f"python{version}" not in Path(libpython).name:
-        result.lines.append(f"  {Path(libpython).name} is not a Python {version} library  WRONG VERSION")
-        lib_ok = False
     if not (lib_ok and home_ok):
-        other = _python_of(version)
-        if other is None:
-            result.runnable = False
-            result.lines.append(f"no python{version} with a shared libpython on PATH: install Python {version} "
-                                "(with --enable-shared) and set the lines below to it")
-            other = (f"<path of libpython{version}.so.1.0>", "<that Python's sys.base_prefix>")
-        lib, prefix = other
-        if loader:
-            result.settings += [f"export ADCOSIM_LIBPYTHON={lib}", f"export ADCOSIM_PYTHONHOME={prefix}"]
-        else:
-            result.settings += [f"export LD_PRELOAD={lib}", f"export PYTHONHOME={prefix}"]
+        _settings_for(result, version, loader, home if home_ok else None)
     elif not loader:
         result.settings += [f"export LD_PRELOAD={libpython}", f"export PYTHONHOME={home}"]
 
@@ -190,6 +200,48 @@ def check_host(path, environ=None) -> HostCheck:
         result.lines.append(f"libstdc++ GLIBCXX_{_dotted(have_cxx) if have_cxx else '(not found)'}, pythonfmu's "
                             f"runtime needs GLIBCXX_{_dotted(need_cxx)}  " + ("ok" if ok else "TOO OLD"))
     return result
+
+
+def _library_line(libpython: str, version: str) -> tuple[bool, str]:
+    """Whether ``libpython`` loads and is Python ``version``, and the report's verdict."""
+    if not libpython or not Path(libpython).is_file():
+        return False, "MISSING"
+    loaded, problem = _loads(libpython)
+    if loaded is None:
+        return False, f"DOES NOT LOAD ({problem})"
+    if _minor(loaded) != version:
+        return False, (f"VERSIONS DIFFER: it is Python {loaded}, the FMU was built for Python {version} "
+                       f"(its loader checks lib/python{version} under the home)")
+    return True, f"ok (loads: Python {loaded})"
+
+
+def _home_ok(home, version: str) -> bool:
+    stdlib = Path(home or "/nonexistent") / "lib" / f"python{version}"
+    return (stdlib / "os.py").is_file() and (stdlib / "lib-dynload").is_dir()
+
+
+def _settings_for(result: HostCheck, version: str, loader: bool, home_set: str | None) -> None:
+    """The lines that name a Python ``version`` found on this machine (loaded first), without
+    the home line when ``home_set`` is already that Python's home."""
+    other = _python_of(version)
+    if other is not None:
+        loaded, problem = _loads(other[0])
+        if loaded is None or _minor(loaded) != version:
+            result.lines.append(f"python{version} on PATH names {other[0]}, which "
+                                + (f"does not load ({problem})" if loaded is None else f"is Python {loaded}"))
+            other = None
+    if other is None:
+        result.runnable = False
+        result.lines.append(f"no python{version} with a shared libpython that loads: install Python {version} "
+                            "(with --enable-shared) and set the lines below to it")
+        other = (f"<path of libpython{version}.so.1.0>", "<that Python's sys.base_prefix>")
+    lib, prefix = other
+    if loader:
+        result.settings.append(f"export ADCOSIM_LIBPYTHON={lib}")
+        if home_set is None or Path(home_set).resolve() != Path(prefix).resolve():
+            result.settings.append(f"export ADCOSIM_PYTHONHOME={prefix}")
+    else:
+        result.settings += [f"export LD_PRELOAD={lib}", f"export PYTHONHOME={prefix}"]
 
 
 def main_host_env(fmu) -> int:
