@@ -28,7 +28,8 @@ import collections
 import ctypes
 import sys
 import zipfile
-from ctypes import byref, c_char_p, c_double, c_int, c_size_t, c_uint, c_void_p
+from ctypes import (byref, c_bool, c_char_p, c_double, c_float, c_int, c_int8, c_int16, c_int32, c_int64,
+                    c_size_t, c_uint, c_uint8, c_uint16, c_uint32, c_uint64, c_void_p)
 from pathlib import Path
 from typing import Any, Callable, Mapping
 
@@ -42,12 +43,14 @@ from fmpy.fmi2 import (
     fmi2CoSimulation,
 )
 
+from fmpy.fmi3 import FMU3Slave, fmi3IntermediateUpdateCallback, fmi3LogMessageCallback
+
 from ..errors import ScenarioError, SimulationError
 from .extraction import acquire as acquire_extraction
-from .model_description import coerce_start_value, feedthrough_of, model_description, variables
+from .model_description import RECORDED_TYPES, coerce_start_value, feedthrough_of, model_description, variables
 from .pythonfmu_runtime import release_pythonfmu_runtime
 
-__all__ = ["FmuSlave", "SimulationError", "fmpy_function", "fmpy_library", "set_log_sink",
+__all__ = ["FmuSlave", "Fmu3Slave", "SimulationError", "fmpy_function", "fmpy_library", "set_log_sink",
            "string_key", "string_text"]
 
 _STATUS = ("OK", "Warning", "Discard", "Error", "Fatal", "Pending")
@@ -93,17 +96,33 @@ def string_text(key: float) -> str:
     return _strings.text(key).decode("utf-8", "replace")
 
 
-_TYPED = {
-    "Real": (c_double, float, float),
-    "Integer": (c_int, float, int),
-    "Enumeration": (c_int, float, int),
-    "Boolean": (c_int, lambda v: 1.0 if v else 0.0, lambda v: 1 if v else 0),
-    "String": (c_char_p, _strings.key, _strings.text),
-}
-"""FMI 2.0 type -> (C type of its value array, to the frame's double, from it)."""
+def _integer(value) -> int:
+    return int(value)
 
-_FUNCTION_TYPE = {"Real": "Real", "Integer": "Integer", "Enumeration": "Integer",
-                  "Boolean": "Boolean", "String": "String"}
+
+_TYPED = {
+    "Real": (c_double, float, float, "Real"),
+    "Integer": (c_int, float, _integer, "Integer"),
+    "Enumeration": (c_int, float, _integer, "Integer"),
+    "Boolean": (c_int, lambda v: 1.0 if v else 0.0, lambda v: 1 if v else 0, "Boolean"),
+    "String": (c_char_p, _strings.key, _strings.text, "String"),
+}
+"""FMI 2.0 type -> (C type of its value array, to the frame's double, from it, the type in the
+function names: ``fmi2Get<that>``)."""
+
+_TYPED3 = {
+    "Float64": (c_double, float, float, "Float64"),
+    "Float32": (c_float, float, float, "Float32"),
+    **{f"{sign}Int{bits}": (ctype, float, _integer, f"{sign}Int{bits}")
+       for (sign, bits), ctype in {("", 8): c_int8, ("U", 8): c_uint8, ("", 16): c_int16, ("U", 16): c_uint16,
+                                   ("", 32): c_int32, ("U", 32): c_uint32, ("", 64): c_int64,
+                                   ("U", 64): c_uint64}.items()},
+    "Enumeration": (c_int64, float, _integer, "Int64"),
+    "Boolean": (c_bool, lambda v: 1.0 if v else 0.0, bool, "Boolean"),
+    "String": (c_char_p, _strings.key, _strings.text, "String"),
+}
+"""FMI 3.0 type -> the same as :data:`_TYPED` (64-bit integers beyond 2**53 are not exact as doubles)."""
+
 
 _logs: dict[str, collections.deque] = {}
 """Instance name -> its log. fmpy's native logger proxy (which formats the variadic
@@ -142,6 +161,16 @@ def _dispatch_log(env, instance_name, status, category, message) -> None:
 
 _LOGGER = fmi2CallbackLoggerTYPE(_dispatch_log)
 
+_environments: dict[int, bytes] = {}
+"""FMI 3.0: instance environment (a number) -> instance name; its logger gets no name."""
+
+
+def _dispatch_log3(env, status, category, message) -> None:
+    _dispatch_log(None, _environments.get(env or 0, b""), status, category, message)
+
+
+_LOGGER3 = fmi3LogMessageCallback(_dispatch_log3)
+
 
 def fmpy_function(fmu: FMU2Slave, function: str) -> Callable:
     """fmpy's ctypes wrapper of an FMI function, with argument types (private ``_functions``).
@@ -177,8 +206,9 @@ def check_loadable(path, md) -> None:
     except (OSError, zipfile.BadZipFile) as exc:
         raise ScenarioError(str(path), "", f"not a readable FMU (zip) file: {exc}") from None
     identifier = md.coSimulation.modelIdentifier
-    if sys.platform.startswith("linux") and f"binaries/linux64/{identifier}.so" not in names:
-        raise ScenarioError(str(path), "", f"has no binaries/linux64/{identifier}.so for this platform")
+    platform = "x86_64-linux" if md.fmiVersion.startswith("3.") else "linux64"  # FMI 3.0 names it so
+    if sys.platform.startswith("linux") and f"binaries/{platform}/{identifier}.so" not in names:
+        raise ScenarioError(str(path), "", f"has no binaries/{platform}/{identifier}.so for this platform")
     if "PythonFMU" in (md.generationTool or "") and "resources/slavemodule.txt" not in names:
         raise ScenarioError(str(path), "", "is a pythonfmu FMU without resources/slavemodule.txt "
                             "(its Python slave): refused, its runtime would crash the process")
@@ -208,21 +238,36 @@ class FmuSlave:
     then :meth:`terminate` and :meth:`close` (always; also after an error).
     """
 
+    _PREFIX = "fmi2"
+    _TYPES = _TYPED
+    _REAL = "Real"
+    _SIZED = False
+    """Whether the get/set functions take the number of values after the values (FMI 3.0)."""
+    _NAMES: dict[str, str] = {}
+    """FMI 2.0 function name -> this version's, for the calls whose arguments agree."""
+
+    def __new__(cls, path, *args, **kwargs):
+        """An FMI 3.0 FMU gets an :class:`Fmu3Slave` (the same interface)."""
+        if cls is FmuSlave and model_description(path).fmiVersion.startswith("3."):
+            cls = Fmu3Slave
+        return super().__new__(cls)
+
     def __init__(self, path, name: str, parameters: Mapping[str, Any] | None = None,
                  *, logging_on: bool = True):
         self.path = Path(path)
         self.name = name
         self.model_description = md = model_description(self.path)
         if md.coSimulation is None:
-            raise TypeError(f"{self.path} does not support FMI 2.0 co-simulation")
+            raise TypeError(f"{self.path} does not support co-simulation")
         self.model_identifier = md.coSimulation.modelIdentifier
         check_loadable(self.path, md)
         self.variables = {v.name: v for v in md.modelVariables}
         self.inputs = tuple(variables(md, "input"))
         self.outputs = tuple(variables(md, "output"))
         self.feedthrough = feedthrough_of(md)
-        self.texts = frozenset(v.name for v in md.modelVariables if v.type == "String")
-        """The String variables: connected as keys, not recorded by default."""
+        self.texts = frozenset(v.name for v in md.modelVariables
+                               if v.type not in RECORDED_TYPES or getattr(v, "dimensions", None))
+        """The variables not recorded by default (Strings: connected as keys; FMI 3.0 Binary, Clock, arrays)."""
         self.parameters = {}
         for key, value in (parameters or {}).items():
             self.parameters[key] = self._check_parameter(key, value)
@@ -267,6 +312,7 @@ class FmuSlave:
 
     def _call(self, function: str, time: float | None, *args) -> None:
         """Call one FMI function (lifecycle, not the hot path) and check its status."""
+        function = self._NAMES.get(function, function)
         status = fmpy_function(self._fmu, function)(*args)
         if status:
             self._status(function, time, status)
@@ -419,10 +465,12 @@ class FmuSlave:
             self._fmu = None
             try:
                 if self._component is not None:
+                    names = self._NAMES
                     for state in self._states:
-                        fmpy_function(fmu, "fmi2FreeFMUstate")(self._component, byref(state))
+                        fmpy_function(fmu, names.get("fmi2FreeFMUstate", "fmi2FreeFMUstate"))(
+                            self._component, byref(state))
                     self._states.clear()
-                    fmpy_function(fmu, "fmi2FreeInstance")(self._component)
+                    fmpy_function(fmu, names.get("fmi2FreeInstance", "fmi2FreeInstance"))(self._component)
                     self._component = None
                 release_pythonfmu_runtime(fmpy_library(fmu))
                 fmu.freeLibrary()
@@ -454,14 +502,16 @@ class FmuSlave:
             if variable is None or variable.causality not in causalities:
                 raise KeyError(f"{self.name} ({self.model_identifier}) has no "
                                f"{'/'.join(causalities)} {name!r}")
-            if variable.type not in _TYPED:
-                raise TypeError(f"{self.name}.{name} is {variable.type}, which cannot be connected")
+            if variable.type not in self._TYPES or getattr(variable, "dimensions", None):
+                raise TypeError(f"{self.name}.{name} is {variable.type}"
+                                f"{' (an array)' if getattr(variable, 'dimensions', None) else ''}, "
+                                "which cannot be connected")
             refs.append(variable.valueReference)
         return (c_uint * len(refs))(*refs)
 
     def real_only(self, names) -> bool:
         """Whether every variable of ``names`` is a Real (the hot path, and the step runner in C)."""
-        return all(self.variables[name].type == "Real" for name in names)
+        return all(self.variables[name].type == self._REAL for name in names)
 
     def bind_outputs(self, names, buffer) -> Callable[[float], None]:
         """Bind a group of variables to read into ``buffer`` in one call per FMI type.
@@ -483,7 +533,7 @@ class FmuSlave:
             messages).
         """
         if self.real_only(names):
-            return self._bind_real("fmi2GetReal", names, buffer, _READABLE)
+            return self._bind_real(f"{self._PREFIX}Get{self._REAL}", names, buffer, _READABLE)
         return self._bind_typed("Get", names, buffer, _READABLE)
 
     def bind_inputs(self, names, buffer) -> Callable[[float], None]:
@@ -504,7 +554,7 @@ class FmuSlave:
             communication time ``t`` [s].
         """
         if self.real_only(names):
-            return self._bind_real("fmi2SetReal", names, buffer, ("input",))
+            return self._bind_real(f"{self._PREFIX}Set{self._REAL}", names, buffer, ("input",))
         return self._bind_typed("Set", names, buffer, ("input",))
 
     def _bind_real(self, function, names, buffer, causalities) -> Callable[[float], None]:
@@ -514,6 +564,14 @@ class FmuSlave:
         raw = self._raw(function)
         c = self._component
         status_of = self._status
+
+        if self._SIZED:
+            def call(t: float) -> None:
+                status = raw(c, vrs, n, buffer, n)
+                if status:
+                    status_of(function, t, status)
+
+            return call
 
         def call(t: float) -> None:
             status = raw(c, vrs, n, buffer)
@@ -527,17 +585,20 @@ class FmuSlave:
         value converted between its C type and the double it is held as in ``buffer``."""
         self._value_references(names, causalities)  # checks names and causalities
         calls = []
-        for kind, (ctype, to_double, from_double) in _TYPED.items():
+        for kind, (ctype, to_double, from_double, typename) in self._TYPES.items():
             positions = [i for i, name in enumerate(names) if self.variables[name].type == kind]
             if not positions:
                 continue
-            function = f"fmi2{direction}{_FUNCTION_TYPE[kind]}"
+            function = f"{self._PREFIX}{direction}{typename}"
             vrs = (c_uint * len(positions))(*(self.variables[names[i]].valueReference
                                               for i in positions))
             calls.append((function, self._raw(function), vrs, c_size_t(len(positions)),
                           (ctype * len(positions))(), positions, to_double, from_double))
         c = self._component
         status_of = self._status
+        if self._SIZED:  # (instance, vrs, nvr, values, nValues): scalars only, nValues = nvr
+            calls = [(f, lambda c, vrs, n, values, raw=raw: raw(c, vrs, n, values, n), *rest)
+                     for f, raw, *rest in calls]
 
         def get(t: float) -> None:
             for function, raw, vrs, n, values, positions, to_double, _ in calls:
@@ -627,17 +688,123 @@ class FmuSlave:
         c = self._component
         self._call("fmi2SerializedFMUstateSize", None, c, state, byref(size))
         data = ctypes.create_string_buffer(size.value)
-        self._call("fmi2SerializeFMUstate", None, c, state, data, size)
+        self._call("fmi2SerializeFMUstate", None, c, state, self._bytes(data), size)
         return data.raw
 
     def deserialize_state(self, data: bytes) -> c_void_p:
         """Turn bytes from :meth:`serialize_state` into a state for :meth:`set_state`."""
         state = c_void_p()
         buffer = ctypes.create_string_buffer(data, len(data))
-        self._call("fmi2DeSerializeFMUstate", None, self._component, buffer, len(data),
+        self._call("fmi2DeSerializeFMUstate", None, self._component, self._bytes(buffer), len(data),
                    byref(state))
         self._states.append(state)
         return state
 
+    @staticmethod
+    def _bytes(buffer):
+        """A byte buffer as the serialization functions take it (FMI 2.0: ``fmi2Byte*``, a char array)."""
+        return buffer
+
     def __repr__(self) -> str:
         return f"FmuSlave({self.name!r}, {self.model_identifier}, {str(self.path)!r})"
+
+
+class Fmu3Slave(FmuSlave):
+    """One instance of an FMI 3.0 co-simulation FMU, loaded through fmpy's FMI 3.0 interface.
+
+    ``FmuSlave(path, ...)`` gives one for an FMI 3.0 FMU; the interface, the lifecycle and the
+    choke point are :class:`FmuSlave`'s. Instantiated with ``eventModeUsed`` and
+    ``earlyReturnAllowed`` off (no event mode: a step runs to its end), Float64/Float32, the
+    integer types, Boolean, String and Enumeration variables (scalars); a step after which the
+    FMU asks to terminate raises like a Discard. Its loop body is the Python one (the step runner
+    in C calls FMI 2.0 signatures).
+    """
+
+    _PREFIX = "fmi3"
+    _TYPES = _TYPED3
+    _REAL = "Float64"
+    _SIZED = True
+    _NAMES = {"fmi2Terminate": "fmi3Terminate", "fmi2Reset": "fmi3Reset", "fmi2FreeInstance": "fmi3FreeInstance",
+              "fmi2GetFMUstate": "fmi3GetFMUState", "fmi2SetFMUstate": "fmi3SetFMUState",
+              "fmi2FreeFMUstate": "fmi3FreeFMUState", "fmi2SerializedFMUstateSize": "fmi3SerializedFMUStateSize",
+              "fmi2SerializeFMUstate": "fmi3SerializeFMUState", "fmi2DeSerializeFMUstate": "fmi3DeserializeFMUState"}
+    native_call = None  # the Python body runs (see the class docstring)
+
+    def initialize(self, start: float, stop: float | None = None) -> None:
+        """Instantiate (``fmi3InstantiateCoSimulation``), set the parameters, initialize."""
+        md = self.model_description
+        if self._extraction is not None:
+            self._extraction.release()
+        self._extraction = acquire_extraction(self.path)
+        self._unzipdir = self._extraction.directory
+        try:
+            self._fmu = FMU3Slave(guid=md.guid, unzipDirectory=self._unzipdir,
+                                  modelIdentifier=self.model_identifier, instanceName=self.name)
+        except Exception as exc:
+            self._extraction.release()
+            self._extraction = self._unzipdir = None
+            raise SimulationError(self.name, "load shared library", None, str(exc)) from exc
+        _logs[self.name] = self.log
+        _log_time[self.name] = start
+        env = id(self)
+        _environments[env] = self.name.encode()
+        self._no_update = fmi3IntermediateUpdateCallback()
+        resources = str(Path(self._unzipdir, "resources")) + "/"
+        ptr = fmpy_function(self._fmu, "fmi3InstantiateCoSimulation")(
+            self.name.encode(), md.guid.encode(), resources.encode(), False, self._logging_on,
+            False, False, None, 0, c_void_p(env), _LOGGER3, self._no_update)
+        if not ptr:
+            raise SimulationError(self.name, "fmi3InstantiateCoSimulation", None, "returned NULL" + self._log_tail())
+        self._component = c = c_void_p(ptr)
+        self._fmu.component = c
+        self._enter_initialization(start, stop)
+
+    def _enter_initialization(self, start: float, stop: float | None) -> None:
+        _log_time[self.name] = start
+        self._set_start_values(start)
+        self._call("fmi3EnterInitializationMode", start, self._component, False, 0.0, start,
+                   stop is not None, 0.0 if stop is None else float(stop))
+        self._call("fmi3ExitInitializationMode", start, self._component)
+        self._initialized = True
+        self._bind_do_step()
+
+    def _set_start_values(self, time: float) -> None:
+        c = self._component
+        for key, value in self.parameters.items():
+            variable = self.variables[key]
+            ctype, _, from_value, typename = self._TYPES[variable.type]
+            value = value.encode() if isinstance(value, str) else from_value(value)
+            self._call(f"fmi3Set{typename}", time, c, (c_uint * 1)(variable.valueReference), 1,
+                       (ctype * 1)(value), 1)
+
+    def _bind_do_step(self) -> None:
+        raw = self._raw("fmi3DoStep")
+        c = self._component
+        status_of = self._status
+        real, no_set_prior = c_double, c_bool(True)
+        event, terminate, early, last = c_bool(), c_bool(), c_bool(), c_double()
+        refs = byref(event), byref(terminate), byref(early), byref(last)
+        name = self.name
+
+        def do_step(t: float, h: float) -> None:
+            if _log_sink is not None:
+                _log_time[name] = t
+            status = raw(c, real(t), real(h), no_set_prior, *refs)
+            if status:
+                status_of("fmi3DoStep", t, status)
+            if terminate.value:
+                raise SimulationError(name, "fmi3DoStep", t, "the FMU asked to terminate the simulation"
+                                      + self._log_tail())
+
+        self.do_step = do_step
+
+    def native_do_step(self):
+        return None
+
+    @staticmethod
+    def _bytes(buffer):
+        return ctypes.cast(buffer, ctypes.POINTER(c_uint8))  # fmi3Byte*
+
+    def close(self) -> None:
+        super().close()
+        _environments.pop(id(self), None)

@@ -467,8 +467,8 @@ class CoSimulation:
     def _native_steps(self, program) -> NativeSteps | None:
         """The plan for the step runner in C, if every slave is an FMU and it is available;
         :attr:`loop` says which body runs, and why."""
-        self.loop = "Python body: not every slave is an FMU"
-        if not all(hasattr(s, "native_call") for s in self.slaves):
+        self.loop = "Python body: not every slave is an FMI 2.0 FMU"
+        if not all(getattr(s, "native_call", None) for s in self.slaves):
             return None
         self.loop = "Python body: variables other than Real are connected or recorded"
         if not all(entry[1].real_only(entry[2]) for entry in program):

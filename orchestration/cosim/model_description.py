@@ -18,6 +18,9 @@ from fmu_src.errors import ParameterError, finite_real
 
 __all__ = [
     "INTEGER_RANGE",
+    "INTEGER_RANGES",
+    "CONNECTED_TYPES",
+    "RECORDED_TYPES",
     "coerce_start_value",
     "connectable_type",
     "core_parameters",
@@ -29,6 +32,14 @@ __all__ = [
 
 INTEGER_RANGE = (-2**31, 2**31 - 1)
 """``fmi2Integer`` is a C ``int`` (32 bits): larger values would wrap silently."""
+
+INTEGER_RANGES = {"Integer": INTEGER_RANGE, "Enumeration": INTEGER_RANGE,
+                  **{f"Int{b}": (-2**(b - 1), 2**(b - 1) - 1) for b in (8, 16, 32, 64)},
+                  **{f"UInt{b}": (0, 2**b - 1) for b in (8, 16, 32, 64)}}
+"""Integer type (FMI 2.0 and 3.0) -> its range (an FMI 3.0 Enumeration is an Int64, checked as
+an FMI 2.0 one: within 32 bits)."""
+
+_FLOATS = ("Real", "Float64", "Float32")
 
 _cache: dict[Path, Any] = {}
 
@@ -89,9 +100,9 @@ def start_values(md) -> dict[str, Any]:
     for v in variables(md, "parameter").values():
         if v.start is None:
             continue
-        if v.type == "Real":
+        if v.type in _FLOATS:
             values[v.name] = float(v.start)
-        elif v.type in ("Integer", "Enumeration"):
+        elif v.type in INTEGER_RANGES:
             values[v.name] = int(v.start)
         elif v.type == "Boolean":
             values[v.name] = v.start in ("true", "1", True)
@@ -117,6 +128,12 @@ def core_parameters(component) -> dict[str, Any]:
     values.update(component.parameter_dict)
     return values
 
+
+RECORDED_TYPES = frozenset(("Real", "Integer", "Enumeration", "Boolean", *_FLOATS, *INTEGER_RANGES))
+"""Types the master records (as numbers); a String is connected, not recorded."""
+
+CONNECTED_TYPES = RECORDED_TYPES | {"String"}
+"""Types the master connects (an FMI 3.0 Binary or Clock is neither connected nor recorded)."""
 
 _SAME_TYPE = {"Real": "Float64", "Integer": "Int32"}
 """FMI 2.0 type -> the FMI 3.0 type it is the same as (a Real connects to a Float64)."""
@@ -155,17 +172,17 @@ def coerce_start_value(variable, value):
         An Integer outside :data:`INTEGER_RANGE`.
     """
     kind = variable.type
-    if kind == "Real":
+    if kind in _FLOATS:
         try:
             return finite_real(variable.name, value)
         except ParameterError:
-            raise TypeError(f"expects a finite Real (a number), got {value!r}") from None
-    if kind in ("Integer", "Enumeration"):
+            raise TypeError(f"expects a finite {kind} (a number), got {value!r}") from None
+    if kind in INTEGER_RANGES:
         if isinstance(value, float) and value.is_integer():
             value = int(value)
         if isinstance(value, bool) or not isinstance(value, int):
             raise TypeError(f"expects an {kind} (a whole number), got {value!r}")
-        low, high = INTEGER_RANGE
+        low, high = INTEGER_RANGES[kind]
         if not low <= value <= high:
             raise ValueError(f"{value!r} is out of range: an {kind} is within [{low}, {high}]")
         return value

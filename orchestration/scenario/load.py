@@ -62,7 +62,7 @@ from ..cosim.graph import gauss_seidel_order
 from .overrides import apply_element_override
 from ..cosim.master import ALGORITHMS
 from ..cosim.model_description import (
-    connectable_type,
+    CONNECTED_TYPES, RECORDED_TYPES, connectable_type,
     coerce_start_value, feedthrough_of, model_description, start_values, variables,
 )
 from .shapes import ShapeError, check_shaped_parameters, resolve_shaped_fmu
@@ -435,7 +435,7 @@ def _description(ctx: _Context, key: str, fmu_path: Path):
         raise ctx.error(key, f"cannot read the model description of {fmu_path}: "
                         f"{exc}") from None
     if md.coSimulation is None:
-        raise ctx.error(key, f"{fmu_path} is not an FMI 2.0 co-simulation FMU")
+        raise ctx.error(key, f"{fmu_path} is not a co-simulation FMU (FMI 2.0 or 3.0)")
     return md
 
 
@@ -486,6 +486,10 @@ def _connections(ctx: _Context, raw: dict, descriptions: Mapping[str, Any],
         source, out_var = _variable(ctx, f"{key}.from", conn["from"], outputs, "output",
                                     descriptions)
         target, in_var = _variable(ctx, f"{key}.to", conn["to"], inputs, "input", descriptions)
+        if out_var.type not in CONNECTED_TYPES or getattr(out_var, "dimensions", None):
+            raise ctx.error(f"{key}.from", f"{source} is {out_var.type}"
+                            f"{' (an array)' if getattr(out_var, 'dimensions', None) else ''}, which is not "
+                            f"connected; connected are scalars of {', '.join(sorted(CONNECTED_TYPES))}")
         if connectable_type(out_var) != connectable_type(in_var):
             raise ctx.error(key, f"type mismatch: {source} is {out_var.type}, {target} is "
                             f"{in_var.type}; a connection joins variables of the same type")
@@ -607,7 +611,8 @@ def _order(ctx: _Context, components: Sequence[ComponentSpec], descriptions: Map
 
 def _outputs(ctx: _Context, raw: dict, descriptions: Mapping[str, Any],
              connections: Sequence[ConnectionSpec], swapped: str | None) -> tuple[str, ...]:
-    outputs_of = {n: tuple(o for o, v in variables(md, "output").items() if v.type != "String")
+    outputs_of = {n: tuple(o for o, v in variables(md, "output").items()
+                           if v.type in RECORDED_TYPES and not getattr(v, "dimensions", None))
                   for n, md in descriptions.items()}
     default = [f"{n}.{o}" for n, outs in outputs_of.items() for o in outs] + \
         [c.target for c in connections if c.target not in _strings(connections, descriptions)]
@@ -624,22 +629,27 @@ def _outputs(ctx: _Context, raw: dict, descriptions: Mapping[str, Any],
             recorded += [f"{swapped}.{o}" for o in outputs_of[swapped]]
         elif ref in default:
             recorded.append(ref)
-        elif _is_string(ref, descriptions):
-            raise ctx.error(okey, f"cannot record {ref!r}: a String is not recorded "
-                            "(results.csv holds numbers); it can be connected")
+        elif _unrecorded_type(ref, descriptions):
+            raise ctx.error(okey, f"cannot record {ref!r}: a {_unrecorded_type(ref, descriptions)} is not "
+                            "recorded (results.csv holds numbers)")
         else:
             raise ctx.error(okey, f"cannot record {ref!r}: allowed are the outputs of "
                             "the components and the connected inputs")
     return tuple(dict.fromkeys(recorded))
 
 
-def _is_string(ref: str, descriptions: Mapping[str, Any]) -> bool:
+def _unrecorded_type(ref: str, descriptions: Mapping[str, Any]) -> str | None:
+    """The type of the variable ``ref`` if the master does not record it (a String, ...)."""
     inst, _, var = ref.partition(".")
     md = descriptions.get(inst)
     variable = next((v for v in md.modelVariables if v.name == var), None) if md else None
-    return variable is not None and variable.type == "String"
+    if variable is None:
+        return None
+    if getattr(variable, "dimensions", None):
+        return f"{variable.type} array"
+    return None if variable.type in RECORDED_TYPES else variable.type
 
 
 def _strings(connections: Sequence[ConnectionSpec], descriptions: Mapping[str, Any]) -> set[str]:
-    """The connected inputs that are Strings (not recorded)."""
-    return {c.target for c in connections if _is_string(c.target, descriptions)}
+    """The connected inputs the master does not record (Strings)."""
+    return {c.target for c in connections if _unrecorded_type(c.target, descriptions)}
