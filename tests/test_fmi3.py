@@ -112,3 +112,44 @@ def test_fmi3_state_get_set_and_serialize(fmi_hosts, tmp_path):
         slave.set_state(slave.deserialize_state(data))
         assert slave.get_real(["x0"]) == [first[10]]
         saved.free()
+
+
+def test_ssp_export_and_import_carry_fmi2_and_fmi3_components(fmi_hosts, tmp_path):
+    import zipfile
+
+    from orchestration.scenario.ssp import export_ssp, load_ssp
+    from test_ssp import _schema
+
+    text = f"""
+[simulation]
+stop = 2.0
+step = 0.1
+[[component]]
+name = "stair"
+fmu = "{_fmu(fmi_hosts, "2.0", "Stair")}"
+[[component]]
+name = "ft"
+fmu = "{_fmu(fmi_hosts, "3.0", "Feedthrough")}"
+[component.parameters]
+Float64_fixed_parameter = 2.5
+[[component]]
+name = "vdp"
+fmu = "{_fmu(fmi_hosts, "2.0", "VanDerPol")}"
+[[connection]]
+from = "stair.counter"
+to = "ft.Int32_input"
+[[connection]]
+from = "vdp.x0"
+to = "ft.Float64_continuous_input"
+"""
+    scenario = load_scenario(_scenario(tmp_path / "mixed.toml", text))
+    archive = export_ssp(scenario, {}, tmp_path / "mixed.ssp")
+    lxml, schema = _schema()
+    document = lxml.fromstring(zipfile.ZipFile(archive).read("SystemStructure.ssd"))
+    assert schema.validate(document), schema.error_log
+    back = load_ssp(archive)
+    assert [c.model_identifier for c in back.components] == ["Stair", "Feedthrough", "VanDerPol"]
+    assert dict(back.components[1].parameters) == {"Float64_fixed_parameter": 2.5}
+    ours, theirs = run(scenario), run(back)
+    assert ours.names == theirs.names
+    np.testing.assert_array_equal(ours.values, theirs.values)

@@ -90,8 +90,21 @@ class FlatSystem:
     connections: list[tuple[str, str, float | None]]  # (source, target, gain factor)
 
 
+_SSP_TYPES = {"Float64": "Real", "Float32": "Real",
+              **{f"{sign}Int{bits}": "Integer" for sign in ("", "U") for bits in (8, 16, 32, 64)}}
+"""FMI 3.0 type -> the SSP 1.0 type element (``ssc:Real``, ...) it is written as; the FMI 2.0
+types are SSP's own names."""
+
+
+def ssp_type(fmi_type: str) -> str | None:
+    """The SSP 1.0 connector / parameter type of an FMI 2.0 or 3.0 type (None: a Clock)."""
+    if fmi_type == "Clock":
+        return None
+    return _SSP_TYPES.get(fmi_type, fmi_type)
+
+
 def _fmi_types(path: Path) -> dict[str, str]:
-    return {v.name: v.type for v in model_description(path).modelVariables}
+    return {v.name: ssp_type(v.type) for v in model_description(path).modelVariables}
 
 
 def _element_component(kind: str, params: dict, name: str, fmus, where: dict) -> FlatComponent:
@@ -213,9 +226,11 @@ def ssd_document(system: FlatSystem, resources: dict[Path, str]) -> ET.Element:
         md = model_description(c.path)
         connectors = _sub(comp, SSD, "Connectors")
         for v in md.modelVariables:
-            if v.causality in ("input", "output"):
+            if v.causality in ("input", "output") and ssp_type(v.type) is not None:
                 connector = _sub(connectors, SSD, "Connector", name=v.name, kind=v.causality)
-                _sub(connector, SSC, v.type)
+                typed = _sub(connector, SSC, ssp_type(v.type))
+                if v.type == "Enumeration":  # SSP names the enumeration type
+                    typed.set("name", v.declaredType.name if v.declaredType is not None else v.name)
         if c.parameters:
             binding = _sub(_sub(comp, SSD, "ParameterBindings"), SSD, "ParameterBinding")
             pset = _sub(_sub(binding, SSD, "ParameterValues"), SSV, "ParameterSet", version="1.0", name=c.name)
