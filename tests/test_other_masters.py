@@ -41,17 +41,18 @@ print("simulate", status)
 
 
 def read_omsimulator_csv(path) -> tuple[np.ndarray, dict[str, np.ndarray]]:
-    """OMSimulator's result file: time and columns by name without the ``model.root.`` prefix."""
+    """OMSimulator's result file: time and columns by ``instance.variable`` (without its system prefixes)."""
     with open(path, newline="") as stream:
         rows = list(csv.reader(stream))
     header = [h.strip() for h in rows[0]]
     data = np.array([[float(x) for x in row] for row in rows[1:]])
-    return data[:, 0], {name.split(".", 2)[-1]: data[:, j] for j, name in enumerate(header)}
+    return data[:, 0], {".".join(name.split(".")[-2:]): data[:, j] for j, name in enumerate(header)}
 
 
 def at_times(time, column, grid) -> np.ndarray:
-    """``column`` at the points of ``grid`` (OMSimulator writes some rows twice)."""
-    return column[np.searchsorted(time, grid - 1e-9)]
+    """``column`` at the points of ``grid``: OMSimulator writes each point twice, before and
+    after it sets the inputs of that point; the second row is the point's."""
+    return column[np.searchsorted(time, grid + 1e-9) - 1]
 
 
 def test_omsimulator_sums_its_time_and_the_plant_takes_the_last_short_step(omsimulator, fmu_dir, tmp_path):
@@ -109,3 +110,63 @@ def test_a_diverging_plant_tells_hosts_that_only_read_the_logger_why_it_discards
                             "-o", str(tmp_path / "check.csv"), str(fmu_dir / "Manipulator.fmu")],
                            capture_output=True, text=True, timeout=120)
     assert "[logStatusDiscard][FMU status:Discard] t=0.0" in check.stdout + check.stderr
+
+
+RUN_SSP = '''
+import sys
+from OMSimulator import SSP
+path, stop, result = sys.argv[1], float(sys.argv[2]), sys.argv[3]
+model = SSP(path)
+instance = model.instantiate()
+instance.setResultFile(result)
+instance.setStopTime(stop)
+instance.initialize()
+instance.simulate()
+instance.terminate()
+instance.delete()
+print("simulated")
+'''
+
+
+@pytest.fixture(scope="module")
+def paper_ssp(fmu_dir, tmp_path_factory):
+    """``paper-deadzone-fmu`` to 2 s exported as SSP, and adcosim's run of that archive."""
+    from orchestration.scenario.ssp import export_ssp, load_ssp
+
+    scenario = load_scenario("paper-deadzone-fmu", ["simulation.stop=2.0"], fmus=_fmus(fmu_dir))
+    archive = export_ssp(scenario, _fmus(fmu_dir), tmp_path_factory.mktemp("ssp") / "paper-deadzone-fmu.ssp")
+    return archive, run(load_ssp(archive))
+
+
+def _same_loop(result_csv, ours) -> None:
+    time, theirs = read_omsimulator_csv(result_csv)
+    assert time[-1] == 2.0 and len(np.unique(time)) == len(ours.time)
+    for name in ("plant.q1", "plant.q2", "plant.qd1", "plant.qd2", "plant.u1"):
+        # 12 significant digits in OMSimulator's CSV; its own master, the same step. At t = 0 it
+        # solves the start values iteratively (u1 within 1e-7 relative), from the first step on
+        # it computes what adcosim does.
+        first = 1 if name == "plant.u1" else 0
+        np.testing.assert_allclose(at_times(time, theirs[name], ours.time)[first:], ours[name][first:],
+                                   rtol=1e-10, atol=1e-10, err_msg=name)
+
+
+def test_omsimulator_command_line_runs_our_ssp_like_adcosim(omsimulator, paper_ssp, tmp_path):
+    archive, ours = paper_ssp
+    out = tmp_path / "oms.csv"
+    # the step comes from the archive (oms:FixedStepMaster); the command line sets the stop
+    # time of an SSP itself (default 1 s), whatever the DefaultExperiment says
+    proc = subprocess.run([str(omsimulator[0]), str(archive), "--stopTime=2", f"--resultFile={out}"],
+                          cwd=tmp_path, capture_output=True, text=True, timeout=300)
+    said = proc.stdout + proc.stderr
+    assert proc.returncode == 0 and "error:" not in said and "info:    0 errors" in said, said[-3000:]
+    _same_loop(out, ours)
+
+
+def test_omsimulator_python_api_runs_our_ssp_like_adcosim(omsimulator, paper_ssp, tmp_path):
+    archive, ours = paper_ssp
+    script = tmp_path / "run_ssp.py"
+    script.write_text(RUN_SSP)
+    proc = subprocess.run([sys.executable, str(script), str(archive), "2.0", str(tmp_path / "api.csv")],
+                          env=omsimulator[1], cwd=tmp_path, capture_output=True, text=True, timeout=300)
+    assert proc.returncode == 0 and "simulated" in proc.stdout, (proc.stdout + proc.stderr)[-3000:]
+    _same_loop(tmp_path / "api.csv", ours)

@@ -27,8 +27,8 @@ from typing import Any, Sequence
 
 from ..errors import ScenarioError
 
-__all__ = ["read_ssp", "qname", "SSD_NAMESPACES", "SSD", "SSC", "SSV", "OSP", "ADCOSIM", "OSP_CONFIG",
-           "ELEMENT_ANNOTATION", "SCENARIO_ANNOTATION", "OSP_ANNOTATION", "FMU_TYPE"]
+__all__ = ["read_ssp", "qname", "SSD_NAMESPACES", "SSD", "SSC", "SSV", "OSP", "ADCOSIM", "OMS", "OSP_CONFIG",
+           "ELEMENT_ANNOTATION", "SCENARIO_ANNOTATION", "OSP_ANNOTATION", "OMS_ANNOTATION", "FMU_TYPE"]
 
 SSD = "http://ssp-standard.org/SSP1/SystemStructureDescription"
 SSC = "http://ssp-standard.org/SSP1/SystemStructureCommon"
@@ -36,13 +36,16 @@ SSV = "http://ssp-standard.org/SSP1/SystemStructureParameterValues"
 OSP = "http://opensimulationplatform.com/SSP/OSPAnnotations"
 ADCOSIM = "urn:x-adcosim:ssp-annotations:1"
 OSP_CONFIG = "http://opensimulationplatform.com/MSMI/OSPSystemStructure"
-SSD_NAMESPACES = {"ssd": SSD, "ssc": SSC, "ssv": SSV, "osp": OSP, "adcosim": ADCOSIM}
+OMS = "https://raw.githubusercontent.com/OpenModelica/OMSimulator/master/schema/oms.xsd"
+"""OMSimulator's annotations (its reader matches the prefix ``oms:`` literally)."""
+SSD_NAMESPACES = {"ssd": SSD, "ssc": SSC, "ssv": SSV, "osp": OSP, "adcosim": ADCOSIM, "oms": OMS}
 for _prefix, _uri in SSD_NAMESPACES.items():
     ET.register_namespace(_prefix, _uri)
 
 ELEMENT_ANNOTATION = "adcosim.connection-element"
 SCENARIO_ANNOTATION = "adcosim.scenario"
 OSP_ANNOTATION = "com.opensimulationplatform"
+OMS_ANNOTATION = "org.openmodelica"
 FMU_TYPE = "application/x-fmu-sharedlibrary"
 
 

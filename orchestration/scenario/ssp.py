@@ -4,7 +4,12 @@
 the SSP 1.0 schema) and the FMUs under ``resources/``. Component names are the scenario's
 instance names, parameter values are inline parameter bindings, the start and stop time are
 the default experiment, and the communication step is the OSP annotation
-``osp:FixedStepAlgorithm baseStepSize`` that libcosim reads. :func:`export_osp` writes the same
+``osp:FixedStepAlgorithm baseStepSize`` that libcosim reads and OMSimulator's
+``oms:SimulationInformation`` (a fixed-step master, ``oms:FixedStepMaster stepSize``) that its
+command line needs to open the archive at all. The system's name is made an identifier
+(``paper-deadzone-fmu`` -> ``paper_deadzone_fmu``: OMSimulator refuses others). FMI 3.0
+components are written with SSP 1.0's types (Float64 as ``ssc:Real``, the integer types as
+``ssc:Integer``). :func:`export_osp` writes the same
 system as libcosim's ``OspSystemStructure.xml`` beside copies of the FMUs.
 
 SSP has no delay and no dead-zone on connections (only linear, Boolean, integer and
@@ -35,6 +40,7 @@ element.
 from __future__ import annotations
 
 import json
+import re
 import xml.etree.ElementTree as ET
 import zipfile
 from dataclasses import dataclass, field
@@ -48,7 +54,8 @@ from ..outputs.results import atomic_write
 from .load import load_document, load_scenario
 from .schema import Scenario
 from .ssd import (
-    ADCOSIM, ELEMENT_ANNOTATION, FMU_TYPE, OSP, OSP_ANNOTATION, OSP_CONFIG, SCENARIO_ANNOTATION, SSC, SSD,
+    ADCOSIM, ELEMENT_ANNOTATION, FMU_TYPE, OMS, OMS_ANNOTATION, OSP, OSP_ANNOTATION, OSP_CONFIG,
+    SCENARIO_ANNOTATION, SSC, SSD,
     SSD_NAMESPACES, SSV, qname as _q, read_ssp,
 )
 
@@ -205,15 +212,29 @@ def _sub(parent, ns, tag, **attrib):
 
 
 def _annotation(parent, kind: str):
-    annotations = _sub(parent, SSD, "Annotations")
+    annotations = parent.find(_q(SSD, "Annotations"))  # one Annotations element per parent
+    if annotations is None:
+        annotations = _sub(parent, SSD, "Annotations")
     return _sub(annotations, SSC, "Annotation", type=kind)
+
+
+def _omsimulator_annotation(ssd_system, step: float) -> None:
+    """OMSimulator's system simulation information: a weakly coupled system (co-simulation) with
+    its fixed-step master at ``step`` (s). Its reader takes the system type from the first
+    ``ssc:Annotation`` of the system, so this goes first; without it the command line fails
+    with ``[NewSystem] internal error``."""
+    info = _sub(_sub(_annotation(ssd_system, OMS_ANNOTATION), OMS, "Annotations"), OMS, "SimulationInformation")
+    _sub(info, OMS, "FixedStepMaster", description="oms-ma", stepSize=repr(step), relativeTolerance="0.0001")
 
 
 def ssd_document(system: FlatSystem, resources: dict[Path, str]) -> ET.Element:
     """The ``SystemStructure.ssd`` of ``system`` (FMUs as ``resources/<name>``)."""
-    root = ET.Element(_q(SSD, "SystemStructureDescription"), {"version": "1.0", "name": system.name,
+    name = re.sub(r"\W", "_", system.name, flags=re.ASCII)  # an identifier: OMSimulator refuses others
+    if not name or name[0].isdigit():
+        name = f"_{name}"
+    root = ET.Element(_q(SSD, "SystemStructureDescription"), {"version": "1.0", "name": name,
                                                               "generationTool": "adcosim"})
-    ssd_system = _sub(root, SSD, "System", name=system.name, description=" ".join(system.description.split()))
+    ssd_system = _sub(root, SSD, "System", name=name, description=" ".join(system.description.split()))
     elements = _sub(ssd_system, SSD, "Elements")
     used = {}
     for source, target, _ in system.connections:
@@ -243,6 +264,7 @@ def ssd_document(system: FlatSystem, resources: dict[Path, str]) -> ET.Element:
                  source=c.element["source"], target=c.element["target"],
                  parameters=json.dumps(c.element["parameters"]))
     connections = _sub(ssd_system, SSD, "Connections")
+    _omsimulator_annotation(ssd_system, system.step)
     for source, target, factor in system.connections:
         s_inst, _, s_var = source.partition(".")
         t_inst, _, t_var = target.partition(".")
