@@ -15,6 +15,7 @@ import math
 from dataclasses import dataclass
 
 from .delay import DelayLine
+from .stepping import STEP_TOLERANCE
 from .errors import ParameterError, merge_flat, require, require_finite
 from .expressions import ExpressionError, compile_expression
 
@@ -112,6 +113,7 @@ class TransportDelayBank:
         self.initials = tuple(c.initial_value(str(i)) for i, c in enumerate(params.channels, start=1))
         self.lines = None
         self.grid = None
+        self.ended = False  # a final step shorter than the grid's has run
 
     def _fix_grid(self, start, step):
         self.grid = (float(start), float(step))
@@ -138,17 +140,24 @@ class TransportDelayBank:
     def step(self, t, h, u):
         """Record the inputs ``u`` held over ``[t, t + h]`` (the grid is fixed at the first call).
 
+        A step shorter than the first is taken as the final one that a stop time demands (a
+        master that sums ``t += H`` ends with a step of about 1e-13 s); a step after it is refused.
+
         Raises
         ------
         ValueError
-            ``h`` differs from the first step (the grid is fixed), or a channel's buffer would
-            exceed :data:`fmu_src.delay.MAX_SLOTS` (a :class:`ParameterError`).
+            ``h`` differs from the first step (the grid is fixed) other than by a shorter final
+            step, or a channel's buffer would exceed :data:`fmu_src.delay.MAX_SLOTS` (a
+            :class:`ParameterError`).
         """
         if self.lines is None:
             self._fix_grid(t, h)
-        elif abs(h - self.grid[1]) > 1e-9 * self.grid[1]:
+        elif self.ended or (abs(h - self.grid[1]) > STEP_TOLERANCE * self.grid[1] and not h < self.grid[1]):
             raise ValueError(f"communication step {h!r} s differs from the first step {self.grid[1]!r} s; "
-                             "the transport delay's grid is fixed at the first step")
+                             "the transport delay's grid is fixed at the first step"
+                             + (" and a shorter final step has run" if self.ended else ""))
+        elif abs(h - self.grid[1]) > STEP_TOLERANCE * self.grid[1]:
+            self.ended = True
         for line, x in zip(self.lines, u):
             line(t, x)
 
@@ -156,13 +165,15 @@ class TransportDelayBank:
         """JSON-able state: the grid (or None before the first step) and each channel's line."""
         if self.lines is None:
             return None
-        return {"grid": list(self.grid), "lines": [line.get_state() for line in self.lines]}
+        return {"grid": list(self.grid), "ended": self.ended, "lines": [line.get_state() for line in self.lines]}
 
     def set_state(self, state):
         """Restore :meth:`get_state` output."""
         if state is None:
             self.lines = self.grid = None
+            self.ended = False
             return
         self._fix_grid(*state["grid"])
+        self.ended = state.get("ended", False)
         for line, s in zip(self.lines, state["lines"]):
             line.set_state(s)

@@ -108,6 +108,21 @@ def test_bank_state_round_trips_through_json_bit_for_bit():
         other.step(300 * h, 2 * h, [0.0] * 4)
 
 
+def test_bank_takes_a_final_shorter_step_and_refuses_a_step_after_it():
+    """A master that sums t += H ends a 2 s run at 1 ms with a step of 1.09e-13 s."""
+    bank = TransportDelayBank(TransportDelayParams.from_flat({"tau1": "0.002"}).validate())
+    h, t = 1e-3, 0.0
+    for k in range(2000):
+        bank.step(t, h, [k * h, 0.0, 0.0, 0.0])
+        t += h
+    assert 2.0 - t == 1.0946799022804043e-13
+    bank.step(t, 2.0 - t, [2.0, 0.0, 0.0, 0.0])
+    assert bank.ended and json.loads(json.dumps(bank.get_state()))["ended"] is True
+    assert bank.outputs(2.0, [2.0, 0.0, 0.0, 0.0])[0] == pytest.approx(1.998, abs=1e-12)
+    with pytest.raises(ValueError, match="a shorter final step has run"):
+        bank.step(2.0, h, [0.0] * 4)
+
+
 # ---------------------------------------------------------------- scenario checks
 
 def test_huge_max_delay_is_refused_at_load_with_one_line(built_fmus, tmp_path):
