@@ -153,3 +153,17 @@ to = "ft.Float64_continuous_input"
     ours, theirs = run(scenario), run(back)
     assert ours.names == theirs.names
     np.testing.assert_array_equal(ours.values, theirs.values)
+
+
+def test_a_warm_started_study_slave_runs_fmi3_fmus(fmi_hosts, tmp_path):
+    """The study workers' pool (a subclass of FmuSlave) resets and reinitializes FMI 3.0 FMUs too."""
+    from orchestration.studies.parallel import ReusableSlave, SlavePool
+
+    scenario = load_scenario(_single(tmp_path, _fmu(fmi_hosts, "3.0", "VanDerPol"), 2.0, 0.1))
+    pool = SlavePool()
+    first = build_cosimulation(scenario, slave_factory=pool).run()
+    second = build_cosimulation(scenario, slave_factory=pool).run()
+    [slave] = pool._slaves.values()
+    assert isinstance(slave, ReusableSlave) and isinstance(slave, Fmu3Slave) and slave.warm_starts == 1
+    np.testing.assert_array_equal(first.values, second.values)
+    pool.close()

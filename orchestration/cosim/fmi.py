@@ -247,9 +247,10 @@ class FmuSlave:
     """FMI 2.0 function name -> this version's, for the calls whose arguments agree."""
 
     def __new__(cls, path, *args, **kwargs):
-        """An FMI 3.0 FMU gets an :class:`Fmu3Slave` (the same interface)."""
-        if cls is FmuSlave and model_description(path).fmiVersion.startswith("3."):
-            cls = Fmu3Slave
+        """An FMI 3.0 FMU gets an :class:`Fmu3Slave` (the same interface); a subclass of
+        :class:`FmuSlave` (e.g. a warm-starting one) gets itself on top of :class:`Fmu3Slave`."""
+        if not issubclass(cls, Fmu3Slave) and model_description(path).fmiVersion.startswith("3."):
+            cls = _on_fmi3(cls)
         return super().__new__(cls)
 
     def __init__(self, path, name: str, parameters: Mapping[str, Any] | None = None,
@@ -808,3 +809,17 @@ class Fmu3Slave(FmuSlave):
     def close(self) -> None:
         super().close()
         _environments.pop(id(self), None)
+
+
+_FMI3_CLASSES: dict[type, type] = {}
+
+
+def _on_fmi3(cls: type) -> type:
+    """``cls`` (FmuSlave or a subclass) for an FMI 3.0 FMU: its own methods first, then
+    :class:`Fmu3Slave`'s, then :class:`FmuSlave`'s (one class per ``cls``)."""
+    if cls is FmuSlave:
+        return Fmu3Slave
+    if cls not in _FMI3_CLASSES:
+        _FMI3_CLASSES[cls] = type(cls.__name__, (cls, Fmu3Slave),
+                                  {"__module__": cls.__module__, "__doc__": cls.__doc__})
+    return _FMI3_CLASSES[cls]
