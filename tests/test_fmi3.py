@@ -167,3 +167,18 @@ def test_a_warm_started_study_slave_runs_fmi3_fmus(fmi_hosts, tmp_path):
     assert isinstance(slave, ReusableSlave) and isinstance(slave, Fmu3Slave) and slave.warm_starts == 1
     np.testing.assert_array_equal(first.values, second.values)
     pool.close()
+
+
+def test_an_fmi3_error_names_the_fmus_own_message(fmi_hosts):
+    """FMI 3.0's logger gets no instance name: the messages reach the instance by its environment."""
+    from ctypes import c_double, c_uint
+
+    from orchestration.errors import SimulationError
+
+    slave = FmuSlave(_fmu(fmi_hosts, "3.0", "Feedthrough"), "ft3")
+    slave.initialize(0.0, 1.0)
+    try:
+        with pytest.raises(SimulationError, match="ft3: fmi3SetFloat64 .* status Error; FMU log: .*9999"):
+            slave._call("fmi3SetFloat64", 0.0, slave._component, (c_uint * 1)(9999), 1, (c_double * 1)(2.0), 1)
+    finally:
+        slave.close()
