@@ -1,4 +1,5 @@
-"""The one place that calls FMUs: :class:`FmuSlave`, an FMI 2.0 co-simulation instance.
+"""The one place that calls FMUs: :class:`FmuSlave`, an FMI 2.0 co-simulation instance, and
+:class:`Fmu3Slave`, the same for FMI 3.0 (``FmuSlave(path)`` gives it for an FMI 3.0 FMU).
 
 Every FMI function of every FMU in a co-simulation is called from this module and its
 status is checked here, nowhere else: a status of Discard, Error or Fatal raises
