@@ -59,7 +59,7 @@ def test_omsimulator_sums_its_time_and_the_plant_takes_the_last_short_step(omsim
     script = tmp_path / "by_hand.py"
     script.write_text(BY_HAND)
     proc = subprocess.run([sys.executable, str(script), "2.0", "1e-3", str(tmp_path / "oms.csv"), str(fmu_dir)],
-                          env=omsimulator[1], capture_output=True, text=True, timeout=300)
+                          env=omsimulator[1], cwd=tmp_path, capture_output=True, text=True, timeout=300)
     assert proc.returncode == 0 and "not a multiple" not in proc.stdout + proc.stderr, proc.stdout + proc.stderr
     assert "simulate Status.ok" in proc.stdout, proc.stdout[-2000:]
     ours = run(load_scenario("paper-deadzone-fmu", ["simulation.stop=2.0"], fmus=_fmus(fmu_dir)))
