@@ -1,0 +1,1 @@
+"""Standalone FMUs: the models as C, compiled into shared libraries that need only the C library."""
