@@ -15,9 +15,17 @@
  *     fmi2Instantiate only (loggingOn = 0): prints the logger's messages, exits 1 on NULL.
  *
  * DIR is the extracted FMU directory; the binary is DIR/binaries/linux64/ID.so.
+ *
+ * Cross-compiled with MinGW-w64 (_WIN32) it is the Windows host of tests/test_standalone_hosts.py:
+ * LoadLibraryA of DIR/binaries/win64/ID.dll, run under Wine. A DIR starting with '/' is taken
+ * on Wine's drive Z: (the Unix root).
  */
 #define _GNU_SOURCE
+#ifdef _WIN32
+#include <windows.h>
+#else
 #include <dlfcn.h>
+#endif
 #include <stdarg.h>
 #include <stdio.h>
 #include <stdlib.h>
@@ -44,9 +52,32 @@ typedef fmi2Status (*SetReal)(fmi2Component, const fmi2ValueReference *, size_t,
 typedef fmi2Status (*DoStep)(fmi2Component, double, double, int);
 typedef void (*FreeInstance)(fmi2Component);
 
+#ifdef _WIN32
+typedef HMODULE Library;
+static Library open_library(const char *path) { return LoadLibraryA(path); }
+static void *library_symbol(Library lib, const char *name) { return (void *)GetProcAddress(lib, name); }
+static const char *library_error(void)
+{
+    static char message[64];
+    snprintf(message, sizeof message, "LoadLibraryA failed, error %lu", (unsigned long)GetLastError());
+    return message;
+}
+#define PLATFORM_DIR "win64"
+#define LIBRARY_SUFFIX ".dll"
+#define DRIVE "Z:"
+#else
+typedef void *Library;
+static Library open_library(const char *path) { return dlopen(path, RTLD_NOW | RTLD_LOCAL); }
+static void *library_symbol(Library lib, const char *name) { return dlsym(lib, name); }
+static const char *library_error(void) { return dlerror(); }
+#define PLATFORM_DIR "linux64"
+#define LIBRARY_SUFFIX ".so"
+#define DRIVE ""
+#endif
+
 typedef struct {
     char name[64];
-    void *lib;
+    Library lib;
     fmi2Component c;
     Instantiate instantiate;
     SetupExperiment setup;
@@ -70,9 +101,9 @@ static void logger(void *env, const char *instance, fmi2Status status, const cha
 
 static const fmi2CallbackFunctions callbacks = {logger, calloc, free, NULL, NULL};
 
-static void *symbol(void *lib, const char *name)
+static void *symbol(Library lib, const char *name)
 {
-    void *f = dlsym(lib, name);
+    void *f = library_symbol(lib, name);
     if (f == NULL) {
         fprintf(stderr, "missing %s\n", name);
         exit(3);
@@ -106,10 +137,11 @@ static void open_fmu(Fmu *f, const char *spec, int logging)
         exit(2);
     }
     if (eq == NULL) strncpy(f->name, id, sizeof f->name - 1);
-    snprintf(path, sizeof path, "%s/binaries/linux64/%s.so", dir, id);
-    f->lib = dlopen(path, RTLD_NOW | RTLD_LOCAL);
+    const char *drive = dir[0] == '/' ? DRIVE : "";
+    snprintf(path, sizeof path, "%s%s/binaries/" PLATFORM_DIR "/%s" LIBRARY_SUFFIX, drive, dir, id);
+    f->lib = open_library(path);
     if (f->lib == NULL) {
-        fprintf(stderr, "dlopen: %s\n", dlerror());
+        fprintf(stderr, "dlopen: %s\n", library_error());
         exit(5);
     }
     f->instantiate = (Instantiate)symbol(f->lib, "fmi2Instantiate");
@@ -121,7 +153,7 @@ static void open_fmu(Fmu *f, const char *spec, int logging)
     f->set_real = (SetReal)symbol(f->lib, "fmi2SetReal");
     f->do_step = (DoStep)symbol(f->lib, "fmi2DoStep");
     f->free_instance = (FreeInstance)symbol(f->lib, "fmi2FreeInstance");
-    snprintf(uri, sizeof uri, "file://%s/resources", dir);
+    snprintf(uri, sizeof uri, "file://%s%s%s/resources", drive[0] ? "/" : "", drive, dir);
     f->c = f->instantiate(f->name, 1, guid, uri, &callbacks, 0, logging);
     if (f->c == NULL) {
         fprintf(stderr, "fmi2Instantiate of %s returned NULL\n", f->name);
@@ -131,6 +163,12 @@ static void open_fmu(Fmu *f, const char *spec, int logging)
 
 static double now(void)
 {
+#ifdef _WIN32
+    LARGE_INTEGER count, frequency;
+    QueryPerformanceCounter(&count);
+    QueryPerformanceFrequency(&frequency);
+    return (double)count.QuadPart / (double)frequency.QuadPart;
+#endif
     struct timespec ts;
     clock_gettime(CLOCK_MONOTONIC, &ts);
     return ts.tv_sec + 1e-9 * ts.tv_nsec;

@@ -1,0 +1,293 @@
+"""Standalone FMUs in other tools' hosts, with no Python on the machine and on Windows.
+
+Three harnesses, each proven here on a tiny standalone FMU of the tests' own
+(``tests/tiny_fmu.c``, built through :mod:`orchestration.standalone.toolchain`), whose numbers a
+few lines of Python reproduce bit for bit:
+
+- **no Python** (``tests/hidden_python.py``): the host runs under ``env -i`` in a mount namespace
+  where every Python installation is covered by an empty tmpfs or file. A pythonfmu FMU fails
+  there (the positive control); a standalone FMU runs.
+- **Windows**: ``tests/c_host.c`` cross-compiled with MinGW-w64 loads ``binaries/win64/<id>.dll``
+  with ``LoadLibraryA`` under Wine (a private ``WINEPREFIX``). MinGW's libm is not glibc's: the
+  results of ``sin``/``exp``/``tanh`` differ in the last bit for some inputs, so outputs through
+  them agree to round-off and everything else bit for bit.
+- **other tools**: the FMU Compliance Checker and fmusim from ``../shared/tools/fmi-hosts``.
+
+Each test skips, with its reason, where its tool is missing.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+import shutil
+import subprocess
+import zipfile
+from pathlib import Path
+
+import fmpy
+import numpy as np
+import pytest
+
+import hidden_python
+from orchestration.standalone import toolchain
+
+HERE = Path(__file__).resolve().parent
+FMI_HEADERS = Path(fmpy.__file__).parent / "c-code"
+FMI_HOSTS = HERE.parent.parent / "shared" / "tools" / "fmi-hosts"
+"""The other tools' FMI hosts (absent in a user's clone: the tests then skip)."""
+
+TINY_GUID = "{6c0e3d2a-16b0-4e6f-9a1b-7d1e2f3a4b5c}"
+TINY_ID = "TinyOscillator"
+STEP, STOP = 1e-3, 20.0
+
+needs_no_python_harness = pytest.mark.skipif(hidden_python.unavailable() is not None,
+                                             reason=f"no-Python harness: {hidden_python.unavailable()}")
+needs_mingw = pytest.mark.skipif(shutil.which(toolchain.MINGW) is None,
+                                 reason="no MinGW-w64 cross-compiler (Debian: gcc-mingw-w64-x86-64)")
+needs_wine = pytest.mark.skipif(shutil.which("wine") is None, reason="no wine (Debian: wine64)")
+
+
+def _host_tool(name):
+    path = FMI_HOSTS / name
+    if not os.access(path, os.X_OK):
+        pytest.skip(f"{name} not found in {FMI_HOSTS} (the shared FMI hosts)")
+    return path
+
+
+# -- the tiny standalone FMU and its Python twin ---------------------------------------------
+
+TINY_DESCRIPTION = f"""<?xml version="1.0" encoding="UTF-8"?>
+<fmiModelDescription fmiVersion="2.0" modelName="{TINY_ID}" guid="{TINY_GUID}"
+  description="A damped oscillator (the standalone hosts' test FMU)" generationTool="adcosim tests"
+  variableNamingConvention="flat" numberOfEventIndicators="0">
+  <CoSimulation modelIdentifier="{TINY_ID}" needsExecutionTool="false" canHandleVariableCommunicationStepSize="true"
+    canBeInstantiatedOnlyOncePerProcess="false" canNotUseMemoryManagementFunctions="false">
+    <SourceFiles><File name="tiny_fmu.c"/></SourceFiles>
+  </CoSimulation>
+  <DefaultExperiment startTime="0" stopTime="2" stepSize="0.001"/>
+  <ModelVariables>
+    <ScalarVariable name="u" valueReference="0" causality="input" variability="continuous"><Real start="0"/></ScalarVariable>
+    <ScalarVariable name="x" valueReference="1" causality="output" variability="continuous" initial="exact"><Real start="1"/></ScalarVariable>
+    <ScalarVariable name="v" valueReference="2" causality="output" variability="continuous" initial="exact"><Real start="0"/></ScalarVariable>
+    <ScalarVariable name="y" valueReference="3" causality="output" variability="continuous" initial="calculated"><Real/></ScalarVariable>
+    <ScalarVariable name="k" valueReference="4" causality="parameter" variability="fixed" initial="exact"><Real start="2"/></ScalarVariable>
+  </ModelVariables>
+  <ModelStructure>
+    <Outputs><Unknown index="2" dependencies=""/><Unknown index="3" dependencies=""/><Unknown index="4" dependencies=""/></Outputs>
+    <InitialUnknowns><Unknown index="4" dependencies=""/></InitialUnknowns>
+  </ModelStructure>
+</fmiModelDescription>
+"""
+
+
+@pytest.fixture(scope="session")
+def tiny_fmu(tmp_path_factory):
+    """``(fmu file, extracted folder)`` of the tiny FMU: linux64 always, win64 where MinGW is."""
+    root = tmp_path_factory.mktemp("tiny")
+    folder = root / TINY_ID
+    toolchain.compile_shared_library([HERE / "tiny_fmu.c"], [FMI_HEADERS],
+                                     folder / "binaries" / "linux64" / f"{TINY_ID}.so")
+    if shutil.which(toolchain.MINGW):
+        toolchain.compile_shared_library([HERE / "tiny_fmu.c"], [FMI_HEADERS],
+                                         folder / "binaries" / "win64" / f"{TINY_ID}.dll", "win64")
+    (folder / "sources").mkdir()
+    shutil.copy(HERE / "tiny_fmu.c", folder / "sources" / "tiny_fmu.c")
+    (folder / "modelDescription.xml").write_text(TINY_DESCRIPTION)
+    fmu = root / f"{TINY_ID}.fmu"
+    with zipfile.ZipFile(fmu, "w", zipfile.ZIP_DEFLATED) as z:
+        for path in sorted(folder.rglob("*")):
+            if path.is_file():
+                z.write(path, path.relative_to(folder).as_posix())
+    return fmu, folder
+
+
+def tiny_twin(stop=STOP, step=STEP, coupled=True):
+    """The tiny FMU's numbers in Python: rows ``(t, a.x, a.v, a.y, b.y)`` of two instances
+    coupled as :data:`COUPLED_WIRING` says (``a.u <- b.x``, ``b.u <- a.v``), or, with
+    ``coupled=False``, rows ``(t, x, v, y)`` of one instance with ``u = 0``."""
+    def output(s):
+        return math.sin(s["x"]) * math.exp(-0.1 * s["t"]) + math.tanh(s["v"])
+
+    def do_step(s, t, h):
+        dt = h / 10
+        for _ in range(10):
+            acc = -s["k"] * s["x"] - 0.3 * s["v"] + s["u"]
+            s["x"] = s["x"] + dt * s["v"]
+            s["v"] = s["v"] + dt * acc
+        s["t"] = t + h
+
+    fmus = [{"u": 0.0, "x": 1.0, "v": 0.0, "k": 2.0, "t": 0.0} for _ in range(2 if coupled else 1)]
+    rows, n = [], round(stop / step)
+    for k in range(n + 1):
+        t = k * step
+        if coupled:
+            fmus[0]["u"] = fmus[1]["x"]
+            fmus[1]["u"] = fmus[0]["v"]
+            rows.append((t, fmus[0]["x"], fmus[0]["v"], output(fmus[0]), output(fmus[1])))
+        else:
+            rows.append((t, fmus[0]["x"], fmus[0]["v"], output(fmus[0])))
+        if k == n:
+            break
+        for s in fmus:
+            do_step(s, t, step)
+    return np.array(rows)
+
+
+COUPLED_WIRING = "0 0 1 1\n1 0 0 2\nrecord 0 1 a.x\nrecord 0 2 a.v\nrecord 0 3 a.y\nrecord 1 3 b.y\n"
+"""``tests/c_host.c`` wiring of two tiny instances: a.u <- b.x, b.u <- a.v; four columns."""
+
+
+def _loop_args(tmp_path, folder, out, stop=STOP):
+    wiring = tmp_path / "wiring.txt"
+    wiring.write_text(COUPLED_WIRING)
+    spec = f"{TINY_ID}:{folder}:{TINY_GUID}"
+    return ["loop", repr(STEP), repr(stop), str(out), str(wiring), f"a={spec}", f"b={spec}"]
+
+
+# -- the hosts -----------------------------------------------------------------------------
+
+@pytest.fixture(scope="session")
+def win_host(tmp_path_factory):
+    """``tests/c_host.c`` cross-compiled for Windows (``c_host.exe``; needs only Windows DLLs)."""
+    if shutil.which(toolchain.MINGW) is None:
+        pytest.skip("no MinGW-w64 cross-compiler (Debian: gcc-mingw-w64-x86-64)")
+    exe = tmp_path_factory.mktemp("win_host") / "c_host.exe"
+    subprocess.run([*toolchain.compiler_for("win64"), *toolchain.IEEE_FLAGS, "-static-libgcc",
+                    "-D__USE_MINGW_ANSI_STDIO=1", "-o", str(exe), str(HERE / "c_host.c")],
+                   check=True, capture_output=True, text=True)
+    assert {d.lower() for d in toolchain.linked_libraries(exe, "win64")} <= {"kernel32.dll", "msvcrt.dll"}
+    return exe
+
+
+@pytest.fixture(scope="session")
+def wine(tmp_path_factory):
+    """``run(args, hidden=False)``: run a Windows program under Wine in a private prefix (made
+    once, ~5 s), optionally inside the no-Python harness; the completed process."""
+    if shutil.which("wine") is None:
+        pytest.skip("no wine (Debian: wine64)")
+    env = {"WINEPREFIX": str(tmp_path_factory.mktemp("wineprefix")), "WINEDEBUG": "-all"}
+
+    def run(args, hidden=False, timeout=300):
+        if hidden:
+            return hidden_python.run_without_python(["wine", *map(str, args)], env=env, timeout=timeout)
+        return subprocess.run(["env", "-i", f"PATH={hidden_python.BARE_PATH}", *(f"{k}={v}" for k, v in env.items()),
+                               "wine", *map(str, args)], capture_output=True, text=True, timeout=timeout)
+
+    run([shutil.which("true") or "/bin/true"])  # creates the prefix (a Unix path: wine just reports it)
+    yield run
+    subprocess.run(["wineserver", "-k"], env={**os.environ, **env}, capture_output=True)
+
+
+# -- the harness itself ----------------------------------------------------------------------
+
+@needs_no_python_harness
+def test_the_harness_hides_every_python():
+    folders, files = hidden_python.python_installations()
+    import sys
+    assert any(Path(sys.base_prefix) == Path(f) or Path(f) in Path(sys.base_prefix).parents for f in folders)
+    names = " ".join(("python", "python3", *(Path(f).name for f in files if "/bin/" in f)))
+    script = (f"for p in {names}; do command -v $p && exit 11; done; "
+              + "".join(f"[ -z \"$(ls -A '{f}')\" ] || exit 12; " for f in folders)
+              + "".join(f"[ -s '{f}' ] && exit 13; " for f in files)
+              + "[ -z \"$(env | grep -v '^PATH=\\|^PWD=\\|^SHLVL=\\|^_=')\" ] || exit 14; echo hidden")
+    proc = hidden_python.run_without_python(["sh", "-c", script])
+    assert proc.returncode == 0 and proc.stdout.strip() == "hidden", (proc.returncode, proc.stdout, proc.stderr)
+
+
+@needs_no_python_harness
+@pytest.mark.fmu
+def test_a_pythonfmu_fmu_fails_where_python_is_hidden(c_host, tmp_path):
+    """The positive control: the harness really takes Python away from a C host."""
+    from fmpy import extract
+
+    from orchestration.build import build_fmu
+    from orchestration.cosim.model_description import model_description
+
+    path = build_fmu("Reference", tmp_path)
+    spec = f"reference=Reference:{extract(str(path))}:{model_description(path).guid}"
+    seen = subprocess.run(["env", "-i", f"PATH={hidden_python.BARE_PATH}", str(c_host), "instantiate", spec],
+                          capture_output=True, text=True, timeout=120)
+    assert seen.returncode == 0 and "instantiated" in seen.stdout, seen.stderr
+    hidden = hidden_python.run_without_python([c_host, "instantiate", spec], timeout=120)
+    assert hidden.returncode != 0 and "instantiated" not in hidden.stdout
+    assert "libpython" in hidden.stderr.lower() or "python" in hidden.stderr.lower(), hidden.stderr
+
+
+# -- the tiny FMU in every host ----------------------------------------------------------------
+
+def test_tiny_fmu_is_standalone(tiny_fmu):
+    _, folder = tiny_fmu
+    so = folder / "binaries" / "linux64" / f"{TINY_ID}.so"
+    assert set(toolchain.linked_libraries(so, "linux64")) <= {"libc.so.6", "libm.so.6"}
+    assert all(name.startswith("fmi2") for name in toolchain.exported_symbols(so, "linux64"))
+
+
+@needs_no_python_harness
+def test_bare_c_host_without_python_gives_the_python_numbers(c_host, tiny_fmu, tmp_path):
+    _, folder = tiny_fmu
+    out = tmp_path / "linux.csv"
+    proc = hidden_python.run_without_python([c_host, *_loop_args(tmp_path, folder, out)])
+    assert proc.returncode == 0, proc.stderr
+    rows = np.loadtxt(out, delimiter=",", skiprows=1)
+    np.testing.assert_array_equal(rows, tiny_twin())
+    assert np.ptp(rows[:, 1]) > 0.5  # it oscillated
+
+
+@needs_mingw
+@needs_wine
+def test_windows_dll_under_wine_gives_the_linux_numbers(c_host, win_host, wine, tiny_fmu, tmp_path):
+    """The DLL and the host cross-compiled with MinGW, run under Wine (with Python hidden where
+    the harness can run): the arithmetic is bit for bit that of Linux; outputs through
+    sin/exp/tanh differ by MinGW's libm, at most a few units in the last place."""
+    _, folder = tiny_fmu
+    linux, windows = tmp_path / "linux.csv", tmp_path / "windows.csv"
+    subprocess.run([c_host, *_loop_args(tmp_path, folder, linux)], check=True, capture_output=True, timeout=300)
+    proc = wine([win_host, *_loop_args(tmp_path, folder, windows)], hidden=hidden_python.unavailable() is None)
+    assert proc.returncode == 0, proc.stderr
+    a = np.loadtxt(linux, delimiter=",", skiprows=1)
+    b = np.loadtxt(windows, delimiter=",", skiprows=1)
+    assert a.shape == b.shape == (round(STOP / STEP) + 1, 5)
+    np.testing.assert_array_equal(b[:, :3], a[:, :3])   # time, x, v: + and * only
+    for j in (3, 4):  # y = sin(x) exp(-0.1 t) + tanh(v): terms of order 1, a few ulp of 1 (2.8e-16 measured)
+        assert np.max(np.abs(b[:, j] - a[:, j])) <= 4 * np.finfo(float).eps, j
+    assert (b[:, 3] != a[:, 3]).any(), "MinGW's libm agreed everywhere: update this test's docstring"
+
+
+@needs_mingw
+@needs_wine
+def test_windows_host_refuses_a_missing_dll_in_one_line(win_host, wine, tiny_fmu, tmp_path):
+    _, folder = tiny_fmu
+    proc = wine([win_host, "instantiate", f"Missing:{folder}:{TINY_GUID}"])
+    assert proc.returncode == 5 and "LoadLibraryA failed" in proc.stderr
+
+
+@needs_no_python_harness
+def test_fmucheck_without_python_finds_no_error(tiny_fmu, tmp_path):
+    checker = _host_tool("fmuCheck.linux64")
+    fmu, _ = tiny_fmu
+    out, log = tmp_path / "out.csv", tmp_path / "log.txt"
+    proc = hidden_python.run_without_python([checker, "-h", "1e-3", "-s", "2", "-o", out, "-e", log, fmu],
+                                            cwd=tmp_path)
+    text = log.read_text() + proc.stdout + proc.stderr
+    assert proc.returncode == 0, text
+    assert "0 Error(s)" in text and "0 Warning(s)" in text, text
+    rows = np.genfromtxt(out, delimiter=",", names=True)
+    assert abs(rows["x"][-1] - tiny_twin(2.0, 1e-3, coupled=False)[-1, 1]) < 1e-12
+
+
+@needs_no_python_harness
+def test_fmusim_without_python_gives_the_python_numbers(tiny_fmu, tmp_path):
+    fmusim = _host_tool("fmusim")
+    fmu, _ = tiny_fmu
+    out = tmp_path / "fmusim.csv"
+    proc = hidden_python.run_without_python([fmusim, "--interface-type", "cs", "--stop-time", "2",
+                                             "--output-interval", "1e-3", "--output-file", out, fmu], cwd=tmp_path)
+    assert proc.returncode == 0, proc.stdout + proc.stderr
+    rows = np.genfromtxt(out, delimiter=",", names=True)
+    twin = tiny_twin(2.0, 1e-3, coupled=False)
+    assert len(rows) == len(twin)
+    # fmusim's clock is not start + k*H (its times differ from k*H in the last bit in about 10 %
+    # of the rows) and its CSV has 16 digits: the state agrees to round-off (3e-15 measured)
+    for name, j in (("x", 1), ("v", 2), ("y", 3)):
+        np.testing.assert_allclose(rows[name], twin[:, j], rtol=0, atol=1e-13, err_msg=name)
