@@ -1,0 +1,166 @@
+"""Building standalone FMUs: the generated model part, the FMI layer written once, a compiled
+library per platform, the sources, and a model description derived from the Python FMU's.
+
+A standalone FMU is the second build of a model whose first build is the pythonfmu FMU: the
+same slave class gives both (:mod:`orchestration.standalone.generate` traces it into C, and its
+``to_xml`` gives the model description, with the same variables, value references, units,
+start values, descriptions and model structure). The description then says what differs:
+``needsExecutionTool="false"``, the ``<SourceFiles>`` of ``sources/``, and on each String
+parameter that the build fixed its value.
+
+The FMU is assembled in a temporary folder and moved into place at the end (``os.replace``),
+so a failed build (a model that cannot be generated, no compiler, a platform not supported)
+leaves nothing half-written.
+"""
+
+import hashlib
+import os
+import shutil
+import tempfile
+import zipfile
+from pathlib import Path
+from xml.etree.ElementTree import SubElement, indent, tostring
+
+from fmu_src.models import CATALOG
+
+from ..build import BUILD_OPTIONS, FMU_OPTIONS, _ROOT
+from ..errors import ScenarioError
+from .generate import TraceError, generate_model, load_slave_class
+from .toolchain import PLATFORMS, compile_shared_library
+
+__all__ = ["STANDALONE_MODELS", "DEFAULT_OUT", "build_standalone", "build_standalone_fmus", "StandaloneError",
+           "RUNTIME_SOURCES"]
+
+C_DIR = Path(__file__).resolve().parent / "c"
+RUNTIME_SOURCES = ("adcosim_runtime.c", "adcosim_model.h", "fmi2Functions.h", "fmi2FunctionTypes.h",
+                   "fmi2TypesPlatform.h")
+"""The C written once (the FMI layer and its interface to the model) and the FMI headers."""
+
+STANDALONE_MODELS = ("Reference", "AdaptiveController", "PDController", "Manipulator", "DeadZone")
+"""Catalog models with a standalone build. ``NeuralController`` stays Python-only (its law
+draws random initial weights and keeps 2 x 6 x n_hidden of them; not generated yet);
+``TransportDelay`` needs the sampled delay line in C (not yet)."""
+
+DEFAULT_OUT = "build/standalone"
+"""Where ``adcosim build --standalone`` writes, beside ``build/fmus``."""
+
+GENERATOR_FILES = ("trace.py", "emit.py", "generate.py", "build.py", "toolchain.py")
+
+
+class StandaloneError(ScenarioError):
+    """A model that has no standalone build, or whose Python cannot be generated as C."""
+
+    def __init__(self, what, problem):
+        super().__init__(what, "", problem)
+
+
+def _model_description(slave, identifier, options, strings, sources, platforms):
+    root = slave.to_xml(options)
+    root.set("generationTool", "adcosim standalone C (generated from the Python model)")
+    root.set("description", root.get("description", "") + "; standalone C build (no Python needed)")
+    cs = root.find("CoSimulation")
+    cs.set("needsExecutionTool", "false")
+    cs.set("canBeInstantiatedOnlyOncePerProcess", "false")
+    cs.set("canNotUseMemoryManagementFunctions", "true")
+    for key in ("canGetAndSetFMUstate", "canSerializeFMUstate"):
+        cs.set(key, "true")
+    files = SubElement(cs, "SourceFiles")
+    for name in sources:
+        if name.endswith(".c"):
+            SubElement(files, "File", name=name)
+    variables = root.find("ModelVariables")
+    for element in variables:
+        if element.find("String") is not None and element.get("causality") == "parameter":
+            name = element.get("name")
+            values = sorted({v[name] for v in strings})
+            shown = " or ".join(repr(v) for v in values)
+            element.set("description", element.get("description", "")
+                        + f" [standalone build: fixed to {shown}; another value is refused at initialization,"
+                          " build again to change it]")
+    indent(root)
+    return root
+
+
+def build_standalone(identifier, out_dir=DEFAULT_OUT, platforms=("linux64",), slave_cls=None, name=None):
+    """Build the standalone FMU of ``identifier`` into ``out_dir``; its path.
+
+    Parameters
+    ----------
+    identifier : str
+        A model of :data:`STANDALONE_MODELS`, or any identifier with ``slave_cls`` (a shaped FMU).
+    out_dir : path-like
+        Output folder (created).
+    platforms : sequence of str
+        Of :data:`orchestration.standalone.toolchain.PLATFORMS`.
+    slave_cls : type, optional
+        The slave class (default: the catalog's slave script).
+    name : str, optional
+        File name of the FMU without ``.fmu`` (default ``identifier``).
+
+    Raises
+    ------
+    StandaloneError
+        The model has no standalone build or cannot be generated.
+    orchestration.standalone.toolchain.ToolchainError
+        No compiler, or a platform not supported.
+    """
+    if slave_cls is None:
+        if identifier not in STANDALONE_MODELS:
+            why = ("its law stays Python-only" if identifier == "NeuralController"
+                   else "it has no standalone build yet")
+            raise StandaloneError(identifier, f"{identifier} is not available as a standalone FMU ({why}); "
+                                  f"standalone models: {', '.join(STANDALONE_MODELS)}")
+        slave_cls = load_slave_class(CATALOG[identifier].script, identifier)
+    try:
+        generated = generate_model(slave_cls, identifier)
+    except TraceError as exc:
+        raise StandaloneError(identifier, f"cannot generate C for {identifier}: {exc}") from None
+    probe = slave_cls(instance_name="adcosim-standalone")
+    options = dict(BUILD_OPTIONS, **FMU_OPTIONS.get(identifier, {}))
+    sources = ["model.c", "adcosim_config.h", *RUNTIME_SOURCES]
+    root = _model_description(probe, identifier, options, generated.variants, sources, platforms)
+    guid = "{" + hashlib.sha256(generated.source.encode() + identifier.encode()).hexdigest()[:32] + "}"
+    root.set("guid", guid)
+    out_dir = Path(out_dir)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    target = out_dir / f"{name or identifier}.fmu"
+    with tempfile.TemporaryDirectory(prefix=f".{identifier}-", dir=out_dir) as tmp:
+        tree = Path(tmp) / "fmu"
+        src = tree / "sources"
+        src.mkdir(parents=True)
+        (src / "model.c").write_text(generated.source + f'\nconst char *const ADC_GUID = "{guid}";\n')
+        (src / "adcosim_config.h").write_text(generated.config)
+        for file in RUNTIME_SOURCES:
+            shutil.copyfile(C_DIR / file, src / file)
+        shutil.copyfile(C_DIR / "LICENSE-fmi-headers.txt", tree / "sources" / "LICENSE-fmi-headers.txt")
+        (tree / "modelDescription.xml").write_bytes(b'<?xml version="1.0" encoding="UTF-8"?>\n'
+                                                    + tostring(root, encoding="utf-8"))
+        suffix = {"linux64": ".so", "win64": ".dll"}
+        for platform in platforms:
+            compile_shared_library([src / "model.c", src / "adcosim_runtime.c"], [src],
+                                   tree / "binaries" / platform / f"{identifier}{suffix[platform]}", platform)
+        archive = Path(tmp) / "out.fmu"
+        with zipfile.ZipFile(archive, "w", zipfile.ZIP_DEFLATED) as z:
+            for path in sorted(tree.rglob("*")):
+                if path.is_file():
+                    z.write(path, path.relative_to(tree).as_posix())
+        os.replace(archive, target)
+    return target
+
+
+def build_standalone_fmus(out_dir=DEFAULT_OUT, names=None, platforms=("linux64",)):
+    """Build the standalone FMUs (default: all of :data:`STANDALONE_MODELS`); ``{name: path}``."""
+    return {name: build_standalone(name, out_dir, platforms) for name in (names or STANDALONE_MODELS)}
+
+
+def generator_fingerprint():
+    """SHA-256 over the generator, the C written once and the core: a standalone build is
+    current while this is unchanged."""
+    digest = hashlib.sha256()
+    files = [Path(__file__).parent / f for f in GENERATOR_FILES] + sorted(C_DIR.iterdir())
+    for package in ("fmu_src", "fmu_shell", "plant_fmu", "controller_fmu"):
+        files += sorted((_ROOT / package).rglob("*.py"))
+    for path in files:
+        digest.update(path.as_posix().encode())
+        digest.update(path.read_bytes())
+    return digest.hexdigest()[:16]

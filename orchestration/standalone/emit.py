@@ -1,0 +1,166 @@
+"""Writing a traced decision tree (:mod:`orchestration.standalone.trace`) as a C function.
+
+Every node becomes one ``const double vN = …;`` (or ``int`` for a comparison), defined once
+per scope, just before its first use; a decision becomes ``if (vN) { … } else { … }``; a
+leaf assigns its results (all values are computed before the first assignment, so a result
+may overwrite an input of the same kernel) or reports its error through ``adc_fail`` with the
+message's traced values printed at run time. Constants are written with ``repr`` (the
+shortest decimal that reads back as the same double; C compilers round decimal literals
+correctly), so the C sees the same doubles Python computed.
+"""
+
+import math
+
+from .trace import MARKER, Branch, Leaf
+
+_INFIX = {"add": "+", "sub": "-", "mul": "*", "div": "/", "lt": "<", "le": "<=", "gt": ">", "ge": ">=",
+          "eq": "==", "ne": "!="}
+_INT_OPS = ("lt", "le", "gt", "ge", "eq", "ne", "isfinite")
+_CALLS = {"pow": "pow", "pymod": "adc_pymod", "copysign": "copysign", "atan2": "atan2", "hypot": "hypot"}
+
+
+def c_double(value):
+    """A C literal of the double ``value`` (exact)."""
+    value = float(value)
+    if math.isnan(value):
+        return "NAN"
+    if math.isinf(value):
+        return "INFINITY" if value > 0 else "(-INFINITY)"
+    text = repr(value)
+    return f"({text})" if text.startswith("-") else text
+
+
+def c_string(text):
+    """``text`` as a C string literal (UTF-8, escaped)."""
+    out = []
+    for byte in text.encode("utf-8"):
+        ch = chr(byte)
+        if ch in '"\\':
+            out.append("\\" + ch)
+        elif 32 <= byte < 127:
+            out.append(ch)
+        else:
+            out.append(f"\\{byte:03o}")
+    return '"' + "".join(out) + '"'
+
+
+class Emitter:
+    """C for the nodes of one tracer; ``resolve(node_id)`` may give a C expression for a node
+    that is not computed locally (an input, or a constant kept in the instance)."""
+
+    def __init__(self, tracer, resolve):
+        self.tracer = tracer
+        self.resolve = resolve
+
+    def operand(self, arg):
+        if isinstance(arg, tuple):
+            return c_double(arg[1])
+        return self.name(arg)
+
+    def name(self, node_id):
+        outside = self.resolve(node_id)
+        return outside if outside is not None else f"v{node_id}"
+
+    def define(self, node_id, scope, lines, indent):
+        """Lines defining ``node_id`` and what it needs, unless already in ``scope``."""
+        stack = [(node_id, False)]
+        while stack:
+            nid, ready = stack.pop()
+            if nid in scope or self.resolve(nid) is not None:
+                continue
+            op, args = self.tracer.nodes[nid]
+            deps = [a for a in args if not isinstance(a, tuple)]
+            if op in ("lp", "lq", "lf"):
+                deps = [args[0]]
+            if not ready:
+                stack.append((nid, True))
+                stack.extend((d, False) for d in deps if d not in scope)
+                continue
+            scope.add(nid)
+            lines.append(indent + self.statement(nid, op, args))
+
+    def statement(self, nid, op, args):
+        o = [self.operand(a) if not (op in ("lp", "lq") and i == 1) else None for i, a in enumerate(args)]
+        if op == "locate":
+            return (f"double v{nid}_p[ADC_NSTATE], v{nid}_q[ADC_NSTATE], v{nid}_f; "
+                    f"adc_locate(m, {o[0]}, v{nid}_p, v{nid}_q, &v{nid}_f);")
+        if op in ("lp", "lq"):
+            return f"const double v{nid} = v{args[0]}_{op[1]}[{int(args[1][1])}];"
+        if op == "lf":
+            return f"const double v{nid} = v{args[0]}_f;"
+        kind = "int" if op in _INT_OPS else "double"
+        if op in _INFIX:
+            expr = f"{o[0]} {_INFIX[op]} {o[1]}"
+        elif op == "neg":
+            expr = f"-{o[0]}"
+        elif op == "select":
+            expr = f"{o[0]} ? {o[1]} : {o[2]}"
+        elif op in _CALLS:
+            expr = f"{_CALLS[op]}({o[0]}, {o[1]})"
+        elif op == "isfinite":
+            expr = f"isfinite({o[0]}) != 0"
+        elif op == "in":
+            raise AssertionError(f"input {args[0]!r} has no C expression")
+        else:
+            expr = f"{op}({o[0]})"
+        return f"const {kind} v{nid} = {expr};"
+
+    def value(self, value):
+        if isinstance(value, float) and not hasattr(value, "id") or isinstance(value, int):
+            return c_double(value)
+        return self.name(value.id)
+
+    def tree(self, tree, on_results, scope=None, indent="    "):
+        """The C lines of ``tree``; ``on_results(leaf) -> [(lvalue, value)]`` for a leaf.
+
+        A decision with an error on one side is a check (``if (…) return adc_fail(…);``) and
+        the code goes on unnested after it.
+        """
+        scope = set() if scope is None else scope
+        lines = []
+        while isinstance(tree, Branch):
+            self.define(tree.condition, scope, lines, indent)
+            check = None
+            for fails, rest, test in ((tree.yes, tree.no, ""), (tree.no, tree.yes, "!")):
+                if isinstance(fails, Leaf) and fails.error is not None:
+                    check = (fails, rest, test)
+                    break
+            if check is None:
+                lines.append(f"{indent}if ({self.name(tree.condition)}) {{")
+                lines += self.tree(tree.yes, on_results, set(scope), indent + "    ")
+                lines.append(f"{indent}}} else {{")
+                lines += self.tree(tree.no, on_results, set(scope), indent + "    ")
+                lines.append(f"{indent}}}")
+                return lines
+            condition = tree.condition
+            fails, tree, test = check
+            lines.append(f"{indent}if ({test}{self.name(condition)}) {{")
+            lines += self.tree(fails, on_results, set(scope), indent + "    ")
+            lines.append(f"{indent}}}")
+        return lines + self.leaf(tree, on_results, scope, indent)
+
+    def leaf(self, tree, on_results, scope, indent):
+        lines = []
+        if tree.error is not None:
+            parts = MARKER.split(tree.error)
+            fmt, args = [], []
+            for i, part in enumerate(parts):
+                if i % 2:
+                    nid = int(part)
+                    self.define(nid, scope, lines, indent)
+                    fmt.append("%.17g")
+                    args.append(self.name(nid))
+                else:
+                    fmt.append(part.replace("%", "%%"))
+            status = "ADC_DISCARD" if tree.status == "discard" else "ADC_ERROR"
+            lines.append(f"{indent}return adc_fail(m, {status}, {c_string(''.join(fmt))}"
+                         + "".join(f", {a}" for a in args) + ");")
+            return lines
+        pairs = on_results(tree)
+        for _, value in pairs:
+            if hasattr(value, "id"):
+                self.define(value.id, scope, lines, indent)
+        for lvalue, value in pairs:
+            lines.append(f"{indent}{lvalue} = {self.value(value)};")
+        lines.append(f"{indent}return ADC_OK;")
+        return lines
