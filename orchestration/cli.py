@@ -70,6 +70,20 @@ def _scenario_arguments(p, sets_help="override a parameter, e.g. plant.m1=6 (rep
     p.add_argument("--fmus", default=DEFAULT_FMU_DIR, metavar="DIR",
                    help=f"directory of the built FMUs, built there if missing or stale (default: {DEFAULT_FMU_DIR})")
     p.add_argument("--no-plots", dest="plot", action="store_false", help="write results and metrics only")
+    _standalone_argument(p)
+
+
+def _standalone_argument(p):
+    p.add_argument("--standalone", action="store_true",
+                   help="use the standalone (C, no Python) build of every model that has one, built on first use "
+                        "beside --fmus (DIR/../standalone); NeuralController and TransportDelay stay Python")
+
+
+def _fmu_source(args):
+    """``--fmus`` with the build ``--standalone`` chose (what the commands take as ``fmu_dir``)."""
+    from .standalone.build import FmuSource
+
+    return FmuSource(args.fmus, getattr(args, "standalone", False))
 
 
 def _shape_arguments(p):
@@ -108,7 +122,14 @@ def build_parser() -> argparse.ArgumentParser:
                        description=f"Build {', '.join(m.identifier for m in MODELS)} with pythonfmu and "
                                    "validate them with fmpy. With --controller, --plant or --reference: "
                                    "build one FMU for M channels of order N instead (docs/OWN_PLANT.md).")
-    p.add_argument("--out", default=DEFAULT_FMU_DIR, metavar="DIR", help=f"output directory (default: {DEFAULT_FMU_DIR})")
+    p.add_argument("--out", default=None, metavar="DIR",
+                   help=f"output directory (default: {DEFAULT_FMU_DIR}; with --standalone: build/standalone)")
+    p.add_argument("--standalone", action="store_true",
+                   help="build standalone FMUs instead: C generated from the same models, compiled into a library "
+                        "that needs only the C library, sources inside (Reference, AdaptiveController, PDController, "
+                        "Manipulator, DeadZone; NeuralController and TransportDelay stay Python-only)")
+    p.add_argument("--platform", default="linux64", metavar="linux64|win64|linux64,win64",
+                   help="with --standalone: the binaries to build (win64 needs MinGW-w64; default linux64)")
     _shape_arguments(p)
     p.set_defaults(func=cmd_build)
 
@@ -158,6 +179,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--fmus", default=DEFAULT_FMU_DIR, metavar="DIR", help=f"FMU directory (default: {DEFAULT_FMU_DIR})")
     p.add_argument("--workers", type=int, metavar="N", help="processes for the figures and cross-checks, "
                    "beside this one's simulations (default: one per core; 1: all in this process)")
+    _standalone_argument(p)
     p.set_defaults(func=cmd_reproduce)
 
     _inspection_commands(sub)
@@ -212,6 +234,7 @@ def _export_command(sub) -> None:
                    help=f"directory of the built FMUs, built there if missing or stale (default: {DEFAULT_FMU_DIR})")
     p.add_argument("--ssp", metavar="FILE.ssp", help="write an SSP 1.0 archive")
     p.add_argument("--osp", metavar="DIR", help="write OspSystemStructure.xml and the FMUs into DIR")
+    _standalone_argument(p)
     p.set_defaults(func=cmd_export)
 
 
@@ -320,7 +343,7 @@ def cmd_montecarlo(args) -> int:
         controllers = [c.strip() for c in args.controllers.split(",") if c.strip()]
     outcome = montecarlo(args.scenario, out_dir=args.out, samples=args.samples, seed=args.seed, vary=args.vary,
                          lhs=args.lhs, controllers=controllers, overrides=_simulation_overrides(args),
-                         fmu_dir=args.fmus, workers=_workers(args), scheduler=args.scheduler, resume=args.resume,
+                         fmu_dir=_fmu_source(args), workers=_workers(args), scheduler=args.scheduler, resume=args.resume,
                          keep_traces=args.keep_traces, plot=_plot(args), command=_command(args), progress=True,
                          diverge_above=args.diverge_above)
     for controller, s in outcome.summary.items():
@@ -345,7 +368,17 @@ def cmd_build(args) -> int:
             raise ScenarioError(f"--{option}", "", "needs --controller, --plant or --reference")
     if args.regressor:
         raise ScenarioError("--regressor", "", "needs --controller adaptive")
-    for name, path in build_fmus(args.out).items():
+    if args.standalone:
+        from .standalone.build import DEFAULT_OUT, build_standalone_fmus
+        from .standalone.toolchain import parse_platforms
+
+        platforms = parse_platforms(args.platform)
+        for name, path in build_standalone_fmus(args.out or DEFAULT_OUT, platforms=platforms).items():
+            print(f"{name}: {path}")
+        return EXIT_OK
+    if args.platform != "linux64":
+        raise ScenarioError("--platform", args.platform, "needs --standalone (the Python FMUs carry linux64 only)")
+    for name, path in build_fmus(args.out or DEFAULT_FMU_DIR).items():
         print(f"{name}: {path}")
     return EXIT_OK
 
@@ -411,7 +444,8 @@ def cmd_run(args) -> int:
         if Path(scenario).suffix == ".toml" or Path(scenario).is_file():
             scenario = str(Path(scenario).resolve())
         spec = RunSpec(scenario=scenario, controller=args.controller, overrides=_simulation_overrides(args),
-                       fmu_dir=str(Path(args.fmus).resolve()), output_interval=args.output_interval,
+                       fmu_dir=str(Path(args.fmus).resolve()), standalone=args.standalone,
+                       output_interval=args.output_interval,
                        checkpoint_every=every, plot=list(figure_formats(_plot(args))))
         outcome = run_streamed(spec, out, progress=ProgressBar()(spec.scenario if args.controller is None
                                                                   else f"{spec.scenario} / {args.controller}"))
@@ -419,7 +453,7 @@ def cmd_run(args) -> int:
     if args.output_interval != 1 or every is not None:
         raise ScenarioError("--host", args.host, "--output-interval and --checkpoint-every need --host adcosim")
     run = run_one(args.scenario, controller=args.controller, overrides=_simulation_overrides(args), out_dir=out,
-                  fmu_dir=args.fmus, plot=_plot(args), progress=ProgressBar(), host=args.host)
+                  fmu_dir=_fmu_source(args), plot=_plot(args), progress=ProgressBar(), host=args.host)
     _print_metrics(run.label, run.result.metrics())
     _print_files(args, run.files)
     print(f"wall time {run.result.wall_time:.2f} s; wrote {len(run.files)} files to {out}")
@@ -434,7 +468,7 @@ def cmd_compare(args) -> int:
     if unknown or not controllers:
         raise ScenarioError("--controllers", "", f"unknown controller(s) {unknown}; allowed: {', '.join(CONTROLLER_LABELS)}")
     runs, _ = compare(args.scenario, out_dir=args.out, controllers=controllers, overrides=_simulation_overrides(args),
-                      fmu_dir=args.fmus, plot=_plot(args), progress=ProgressBar(), workers=_workers(args),
+                      fmu_dir=_fmu_source(args), plot=_plot(args), progress=ProgressBar(), workers=_workers(args),
                       scheduler=args.scheduler, command=_command(args), study_progress=True)
     for label, run in runs.items():
         _print_metrics(label, run.result.metrics())
@@ -449,7 +483,7 @@ def cmd_sweep(args) -> int:
     from .studies.commands import sweep
 
     runs, _ = sweep(args.scenario, settings=_simulation_overrides(args), out_dir=args.out, controller=args.controller,
-                    grid=args.grid, fmu_dir=args.fmus, plot=_plot(args), progress=ProgressBar(), workers=_workers(args),
+                    grid=args.grid, fmu_dir=_fmu_source(args), plot=_plot(args), progress=ProgressBar(), workers=_workers(args),
                     scheduler=args.scheduler, resume=args.resume, command=_command(args), study_progress=True,
                     diverge_above=10.0 if args.diverge_above is None else args.diverge_above)
     for label, run in runs.items():
@@ -464,7 +498,7 @@ def cmd_sweep(args) -> int:
 def cmd_reproduce(args) -> int:
     from .studies.commands import reproduce
 
-    report = reproduce(args.out, stop=args.stop, fmu_dir=args.fmus, crosscheck=args.crosscheck, progress=ProgressBar(),
+    report = reproduce(args.out, stop=args.stop, fmu_dir=_fmu_source(args), crosscheck=args.crosscheck, progress=ProgressBar(),
                        plot=_plot(args), workers=args.workers)
     print(f"report: {report}")
     return EXIT_OK

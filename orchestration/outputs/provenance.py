@@ -33,6 +33,7 @@ from ..build import FINGERPRINT_FILE
 from ..cosim.extraction import fmu_digest
 from ..cosim.model_description import core_parameters
 from .results import atomic_write_text, json_safe
+from ..standalone.build import build_kind
 
 __all__ = [
     "SCENARIO_FILE", "RUN_FILE", "scenario_to_toml", "write_scenario", "versions",
@@ -181,7 +182,8 @@ def version_string() -> str:
 def fmu_fingerprints(scenario) -> dict[str, dict]:
     """Per component: the FMU file, its SHA-256, and the source fingerprint of its build.
 
-    The source fingerprint is the content of :data:`orchestration.build.FINGERPRINT_FILE`
+    ``build`` says which build ran: ``"standalone"`` (C, ``--standalone``), ``"python"``
+    (pythonfmu), or None for an FMU made elsewhere. The source fingerprint is the content of :data:`orchestration.build.FINGERPRINT_FILE`
     beside the FMU (written by ``adcosim build``), None for FMUs built elsewhere.
     """
     out = {}
@@ -190,6 +192,7 @@ def fmu_fingerprints(scenario) -> dict[str, dict]:
         stamp = path.parent / FINGERPRINT_FILE
         out[c.name] = {
             "model_identifier": c.model_identifier,
+            "build": build_kind(path),
             "fmu": str(path),
             "sha256": fmu_digest(path),
             "source_fingerprint": stamp.read_text().strip() if stamp.is_file() else None,

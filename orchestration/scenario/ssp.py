@@ -41,7 +41,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Sequence
 
-from ..build import ensure_fmus
+from ..standalone.build import select_fmus
 from ..errors import ScenarioError
 from ..cosim.model_description import model_description
 from ..outputs.results import atomic_write
@@ -360,7 +360,7 @@ def export_main(args, overrides: Sequence[str]) -> int:
     for option, target in (("--ssp", args.ssp), ("--osp", args.osp)):
         if target and Path(target).exists() and (Path(target).is_dir() != (option == "--osp")):
             raise ScenarioError(option, str(target), "exists and is a " + ("file" if option == "--osp" else "folder"))
-    fmus = ensure_fmus(args.fmus)
+    fmus = select_fmus(args.fmus, getattr(args, "standalone", False))
     scenario = load_scenario(args.scenario, overrides, fmus=fmus)
     system_fmus = {**fmus}
     if args.ssp:

@@ -23,13 +23,14 @@ from xml.etree.ElementTree import SubElement, indent, tostring
 
 from fmu_src.models import CATALOG
 
-from ..build import BUILD_OPTIONS, FMU_OPTIONS, _ROOT
+from ..build import BUILD_OPTIONS, FINGERPRINT_FILE, FMU_OPTIONS, _ROOT, ensure_fmus
 from ..errors import ScenarioError
+from ..outputs.results import atomic_write_text
 from .generate import TraceError, generate_model, load_slave_class
 from .toolchain import PLATFORMS, compile_shared_library
 
 __all__ = ["STANDALONE_MODELS", "DEFAULT_OUT", "build_standalone", "build_standalone_fmus", "StandaloneError",
-           "RUNTIME_SOURCES"]
+           "RUNTIME_SOURCES", "ensure_standalone", "select_fmus", "FmuSource", "standalone_dir", "build_kind"]
 
 C_DIR = Path(__file__).resolve().parent / "c"
 RUNTIME_SOURCES = ("adcosim_runtime.c", "adcosim_model.h", "fmi2Functions.h", "fmi2FunctionTypes.h",
@@ -151,6 +152,64 @@ def build_standalone(identifier, out_dir=DEFAULT_OUT, platforms=("linux64",), sl
 def build_standalone_fmus(out_dir=DEFAULT_OUT, names=None, platforms=("linux64",)):
     """Build the standalone FMUs (default: all of :data:`STANDALONE_MODELS`); ``{name: path}``."""
     return {name: build_standalone(name, out_dir, platforms) for name in (names or STANDALONE_MODELS)}
+
+
+def standalone_dir(fmu_dir):
+    """The standalone builds that go with the Python FMUs in ``fmu_dir``: ``standalone/`` beside
+    it (``build/fmus`` -> ``build/standalone``)."""
+    return Path(fmu_dir).resolve().parent / "standalone"
+
+
+def ensure_standalone(out_dir=DEFAULT_OUT):
+    """The standalone FMUs in ``out_dir``, built first if any is missing or the generator, the
+    C layer or the core changed since; ``{model identifier: path}``."""
+    out_dir = Path(out_dir)
+    stamp = out_dir / FINGERPRINT_FILE
+    fingerprint = generator_fingerprint()
+    paths = {name: out_dir / f"{name}.fmu" for name in STANDALONE_MODELS}
+    if stamp.is_file() and stamp.read_text().strip() == fingerprint and all(p.is_file() for p in paths.values()):
+        return paths
+    built = build_standalone_fmus(out_dir)
+    atomic_write_text(stamp, fingerprint + "\n")
+    return built
+
+
+class FmuSource(str):
+    """An FMU folder (what ``--fmus`` names) that also says which build of the models to use.
+
+    A ``str`` (every command passes its ``fmu_dir`` down unchanged), with ``standalone``:
+    :func:`select_fmus` then takes the standalone build of every model that has one.
+    """
+
+    def __new__(cls, path, standalone=False):
+        self = super().__new__(cls, str(path))
+        self.standalone = bool(standalone)
+        return self
+
+
+def select_fmus(fmu_dir="build/fmus", standalone=None):
+    """The FMU of every built-in model: the Python FMUs of ``fmu_dir`` (built if needed) and,
+    with ``standalone`` (default: ``fmu_dir.standalone`` of a :class:`FmuSource`), the
+    standalone build of every model that has one (built on first use into
+    :func:`standalone_dir`). The one place where a command chooses its FMUs."""
+    if standalone is None:
+        standalone = getattr(fmu_dir, "standalone", False)
+    fmus = ensure_fmus(str(fmu_dir))
+    if standalone:
+        fmus = {**fmus, **ensure_standalone(standalone_dir(fmu_dir))}
+    return fmus
+
+
+def build_kind(path):
+    """``"standalone"`` for an FMU this module built, ``"python"`` for a pythonfmu FMU, else None."""
+    try:
+        with zipfile.ZipFile(path) as z:
+            head = z.read("modelDescription.xml")[:2000]
+    except (OSError, KeyError, zipfile.BadZipFile):
+        return None
+    if b'generationTool="adcosim standalone' in head:
+        return "standalone"
+    return "python" if b'generationTool="PythonFMU' in head else None
 
 
 def generator_fingerprint():

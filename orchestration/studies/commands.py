@@ -27,7 +27,7 @@ from fmu_src.models import CONTROLLERS
 from ..cosim import fmi
 
 from ..outputs import plots, provenance, style
-from ..build import ensure_fmus
+from ..standalone.build import select_fmus
 from ..errors import ScenarioError
 from ..cosim.execution import run as cosimulate
 from ..outputs.report import paper_claims, write_report
@@ -60,7 +60,7 @@ class RunOutput:
 
 def load(name_or_path, *, controller=None, overrides: Sequence[str] = (), fmu_dir="build/fmus") -> Scenario:
     """Build the FMUs if needed, then load, modify and validate a scenario."""
-    fmus = ensure_fmus(fmu_dir)
+    fmus = select_fmus(fmu_dir)
     return load_scenario(name_or_path, overrides=list(overrides), controller=controller, fmus=fmus)
 
 
@@ -283,7 +283,7 @@ def compare(name_or_path="paper", *, out_dir, controllers=tuple(CONTROLLER_LABEL
     figure_formats(plot)
     study = Study(str(name_or_path), tuple(overrides), [PlannedCase(0, c) for c in controllers], (),
                   kind="compare")
-    outcome = run_study(study, out_dir=out_dir, fmus=ensure_fmus(fmu_dir), workers=workers, scheduler=scheduler,
+    outcome = run_study(study, out_dir=out_dir, fmus=select_fmus(fmu_dir), workers=workers, scheduler=scheduler,
                         want_results=True, plot=False, command=command, progress=study_progress)
     runs, metrics = _collect_runs(outcome, [
         (row, CONTROLLER_LABELS.get(row["controller"], row["controller"]), out_dir / row["controller"], overrides)
@@ -431,7 +431,7 @@ def sweep(name_or_path="paper", *, settings: Sequence[str], out_dir, controller=
     sets, fixed, cases, columns = _sweep_plan(settings, grid, controller)
     study = Study(str(name_or_path), tuple(fixed), cases, tuple(columns), kind="sweep",
                   definition={"grid": bool(grid), "settings": list(settings)})
-    outcome = run_study(study, out_dir=out_dir, fmus=ensure_fmus(fmu_dir), workers=workers, scheduler=scheduler,
+    outcome = run_study(study, out_dir=out_dir, fmus=select_fmus(fmu_dir), workers=workers, scheduler=scheduler,
                         resume=resume, want_results=True, plot=plot, command=command, progress=study_progress,
                         diverge_above=diverge_above)
     labels, taken, collected = {}, set(), []

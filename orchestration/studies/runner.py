@@ -48,6 +48,7 @@ from ..cosim.model_description import model_description
 from ..outputs.provenance import RUN_FILE, SCENARIO_FILE
 from ..outputs.results import CsvStreamWriter, SimulationResult, atomic_write_text, json_safe
 from .commands import CONTROLLER_LABELS, check_output_dir, figure_formats, load
+from ..standalone.build import FmuSource
 from ..outputs.style import FORMATS as FIGURE_FORMATS
 from ..outputs.style import RUN_FIGURES as RUN_FIGURE_STEMS
 
@@ -111,6 +112,8 @@ class RunSpec:
     controller: str | None = None
     overrides: list = field(default_factory=list)
     fmu_dir: str = "build/fmus"
+    standalone: bool = False
+    """Run the standalone build of every model that has one (``--standalone``)."""
     output_interval: int = 1
     checkpoint_every: float | None = None
     plot: list | bool = field(default_factory=lambda: ["png"])
@@ -164,7 +167,7 @@ def _fingerprints(scenario) -> tuple[str, dict]:
 
 def _load(spec: RunSpec):
     return load(spec.scenario, controller=spec.controller, overrides=spec.overrides,
-                fmu_dir=spec.fmu_dir)
+                fmu_dir=FmuSource(spec.fmu_dir, spec.standalone))
 
 
 def _label(scenario, spec: RunSpec) -> str:
