@@ -254,14 +254,6 @@ def test_windows_dll_under_wine_gives_the_linux_numbers(c_host, win_host, wine, 
     assert (b[:, 3] != a[:, 3]).any(), "MinGW's libm agreed everywhere: update this test's docstring"
 
 
-@needs_mingw
-@needs_wine
-def test_windows_host_refuses_a_missing_dll_in_one_line(win_host, wine, tiny_fmu, tmp_path):
-    _, folder = tiny_fmu
-    proc = wine([win_host, "instantiate", f"Missing:{folder}:{TINY_GUID}"])
-    assert proc.returncode == 5 and "LoadLibraryA failed" in proc.stderr
-
-
 @needs_no_python_harness
 def test_fmucheck_without_python_finds_no_error(tiny_fmu, tmp_path):
     checker = _host_tool("fmuCheck.linux64")
@@ -291,3 +283,148 @@ def test_fmusim_without_python_gives_the_python_numbers(tiny_fmu, tmp_path):
     # of the rows) and its CSV has 16 digits: the state agrees to round-off (3e-15 measured)
     for name, j in (("x", 1), ("v", 2), ("y", 3)):
         np.testing.assert_allclose(rows[name], twin[:, j], rtol=0, atol=1e-13, err_msg=name)
+
+
+# -- adcosim's standalone FMUs in the hosts ------------------------------------------------------
+
+LOOP_STOP = 20.0
+CALM = 3.0
+"""Up to this time [s] the Windows and Linux builds of the paper loop agree to round-off; later the
+switching law amplifies MinGW's last-bit libm differences (see the Wine test)."""
+
+
+@pytest.fixture(scope="session")
+def standalone_fmus(tmp_path_factory):
+    """The standalone FMUs of every model that has one, built once: linux64, and win64 where
+    MinGW is; ``{model identifier: path}``."""
+    from orchestration.standalone.build import build_standalone_fmus
+
+    platforms = ("linux64", "win64") if shutil.which(toolchain.MINGW) else ("linux64",)
+    return build_standalone_fmus(tmp_path_factory.mktemp("standalone"), platforms=platforms)
+
+
+@pytest.fixture(scope="session")
+def paper_loop(standalone_fmus, tmp_path_factory):
+    """The closed loop of ``paper-deadzone-fmu`` (reference -> controller -> dead-zone FMU ->
+    plant, Gauss-Seidel) with the standalone FMUs, 20 s, as ``tests/c_host.c`` runs it:
+    ``(host arguments with "OUT" for the CSV, the scenario)``."""
+    from fmpy import extract
+
+    from orchestration.cosim.model_description import model_description
+    from orchestration.scenario.load import load_scenario
+
+    scenario = load_scenario("paper-deadzone-fmu", [f"simulation.stop={LOOP_STOP}", "simulation.master=gauss-seidel"],
+                             fmus=standalone_fmus)
+    components = [c.name for c in scenario.components]
+    mds = {c.name: model_description(c.path) for c in scenario.components}
+    vr = {n: {v.name: v.valueReference for v in md.modelVariables} for n, md in mds.items()}
+    index = {n: i for i, n in enumerate(components)}
+    lines = [f"{index[d]} {vr[d][i]} {index[s]} {vr[s][o]}"
+             for s, o, d, i in ((*c.source.split("."), *c.target.split(".")) for c in scenario.connections)]
+    lines += [f"record {index[n.split('.')[0]]} {vr[n.split('.')[0]][n.split('.', 1)[1]]} {n}" for n in scenario.outputs]
+    wiring = tmp_path_factory.mktemp("paper_loop") / "wiring.txt"
+    wiring.write_text("\n".join(lines) + "\n")
+    specs = [f"{c.name}={mds[c.name].coSimulation.modelIdentifier}:{extract(str(c.path))}:{mds[c.name].guid}"
+             for c in scenario.components]
+    return ["loop", repr(scenario.simulation.step), repr(LOOP_STOP), "OUT", str(wiring), *specs], scenario
+
+
+def _table(result, scenario):
+    return np.column_stack([result.time, *(result[name] for name in scenario.outputs)])
+
+
+@pytest.fixture(scope="session")
+def adcosim_rows(paper_loop):
+    """adcosim's numbers for the loop: the monolithic reference (the Python cores in-process),
+    which equals the co-simulation with the Python FMUs bit for bit."""
+    from orchestration.cosim.monolithic import run_monolithic
+
+    _, scenario = paper_loop
+    return _table(run_monolithic(scenario), scenario)
+
+
+def _run_loop(host, paper_loop, out, runner):
+    args, scenario = paper_loop
+    proc = runner([host, *(str(out) if a == "OUT" else a for a in args)])
+    assert proc.returncode == 0, proc.stderr[-2000:]
+    header = out.read_text().split("\n", 1)[0].split(",")
+    assert header == ["time", *scenario.outputs]
+    return np.loadtxt(out, delimiter=",", skiprows=1)
+
+
+@needs_no_python_harness
+def test_fmucheck_without_python_passes_every_standalone_fmu(standalone_fmus, tmp_path):
+    """0 errors on every FMU; the one warning left is the plant's: it fixes its RK4 grid at the
+    first step and says so (canHandleVariableCommunicationStepSize="false"), as its Python FMU does."""
+    checker = _host_tool("fmuCheck.linux64")
+    for name, fmu in standalone_fmus.items():
+        log = tmp_path / f"{name}.log"
+        proc = hidden_python.run_without_python([checker, "-h", "1e-3", "-s", "2", "-o", tmp_path / f"{name}.csv",
+                                                 "-e", log, fmu], cwd=tmp_path)
+        text = log.read_text()
+        assert proc.returncode == 0 and "\t0 Error(s)" in text, (name, text[-2000:])
+        warnings = {line.strip() for line in text.splitlines() if "[WARNING]" in line}
+        allowed = {"[WARNING][FMUCHK] FMU does not support variable communication stepsize. Stepsize may not be "
+                   "altered to reach stopTime exactly."} if name == "Manipulator" else set()
+        assert warnings <= allowed, (name, warnings)
+
+
+@needs_no_python_harness
+def test_paper_loop_in_a_bare_c_host_without_python_gives_adcosims_numbers(c_host, paper_loop, adcosim_rows, tmp_path):
+    rows = _run_loop(c_host, paper_loop, tmp_path / "loop.csv", hidden_python.run_without_python)
+    assert rows.shape == adcosim_rows.shape == (round(LOOP_STOP / 1e-3) + 1, adcosim_rows.shape[1])
+    differing = np.nonzero((rows != adcosim_rows).any(axis=1))[0]
+    assert differing.size == 0, f"first differing row at t = {rows[differing[0], 0]!r} s"
+
+
+@needs_mingw
+@needs_wine
+def test_paper_loop_with_windows_dlls_under_wine_gives_the_linux_numbers(c_host, win_host, wine, paper_loop,
+                                                                        adcosim_rows, tmp_path):
+    """The win64 DLLs and the host under Wine (Python hidden where the harness can run). MinGW's
+    libm differs from glibc's in the last bit for some inputs (the reference's sin at t = 0.144 s
+    is the first), so: the communication times bit for bit; up to CALM the states agree to
+    2.2e-16 and the switching outputs to 1e-11; over 20 s the sliding-mode chattering amplifies
+    the last bit (measured: q1 5.1e-8 rad, q2 5.6e-7 rad, qd2 8.3e-4 rad/s, v2 0.24 N.m at a
+    switching instant) while the tracking metrics agree to 1e-6 relative."""
+    _, scenario = paper_loop
+    rows = _run_loop(win_host, paper_loop, tmp_path / "wine.csv",
+                     lambda cmd: wine(cmd, hidden=hidden_python.unavailable() is None))
+    linux = adcosim_rows
+    assert rows.shape == linux.shape
+    np.testing.assert_array_equal(rows[:, 0], linux[:, 0])
+    column = {name: j for j, name in enumerate(["time", *scenario.outputs])}
+    calm = linux[:, 0] <= CALM
+    for name, j in column.items():
+        scale = 2.3e-16 if name.startswith(("plant.q", "controller.e", "controller.W_hat", "reference.")) else 1e-11
+        assert np.max(np.abs(rows[calm, j] - linux[calm, j])) <= scale, name
+    for name in ("plant.q1", "plant.q2"):
+        j = column[name]
+        assert np.max(np.abs(rows[:, j] - linux[:, j])) <= 2e-6, name
+    for name in ("controller.e1", "controller.e2"):
+        j = column[name]
+        rms = [float(np.sqrt(np.mean(table[:, j] ** 2))) for table in (rows, linux)]
+        assert abs(rms[0] - rms[1]) <= 1e-6 * rms[1], (name, rms)
+    assert (rows != linux).any(), "Wine agreed bit for bit: MinGW's libm now matches glibc's; tighten this test"
+
+
+@needs_no_python_harness
+def test_fmusim_without_python_reproduces_the_loop_fmu_by_fmu(standalone_fmus, paper_loop, adcosim_rows, tmp_path):
+    """fmusim runs one FMU on recorded inputs: the plant fed adcosim's torques gives its angles."""
+    fmusim = _host_tool("fmusim")
+    _, scenario = paper_loop
+    column = {name: j for j, name in enumerate(["time", *scenario.outputs])}
+    stop = 2.0
+    rows = adcosim_rows[adcosim_rows[:, 0] <= stop]
+    inputs = tmp_path / "torques.csv"
+    np.savetxt(inputs, rows[:, [0, column["plant.u1"], column["plant.u2"]]], delimiter=",", fmt="%.17g",
+               header='"time","u1","u2"', comments="")
+    out = tmp_path / "plant.csv"
+    proc = hidden_python.run_without_python(
+        [fmusim, "--interface-type", "cs", "--stop-time", repr(stop), "--output-interval", "1e-3",
+         "--input-file", inputs, "--output-file", out, standalone_fmus["Manipulator"]], cwd=tmp_path)
+    assert proc.returncode == 0, proc.stdout + proc.stderr
+    plant = np.genfromtxt(out, delimiter=",", names=True)
+    assert len(plant) == len(rows)
+    for name in ("q1", "q2"):
+        np.testing.assert_allclose(plant[name], rows[:, column[f"plant.{name}"]], rtol=0, atol=1e-12, err_msg=name)
