@@ -8,7 +8,7 @@ Each row times two things *interleaved* (A, B, A, B, ...: the machine is shared 
 and prints the median of A, the median of B and the median of the per-pair ratios A / B,
 with the command that reproduces the row and the issue's target where it has one. The rows
 reuse the single-purpose scripts beside this one (``bench_cosim.py``, ``bench_fmi_call.py``,
-``bench_recorder.py``, ``monolithic_program.py``, ``fmpy_loop.py``). ``--quick`` shortens
+``bench_recorder.py``, ``monolithic_program.py``, ``fmpy_loop.py``, ``monolithic_c/``). ``--quick`` shortens
 every run (a smoke run of the suite, ratios less exact). The table is Markdown: the README's
 performance table is its output.
 
@@ -33,6 +33,7 @@ sys.path.insert(0, str(ROOT))
 
 import bench_recorder  # noqa: E402
 import fmpy_loop  # noqa: E402
+import monolithic_c  # noqa: E402
 
 from orchestration.build import build_fmus  # noqa: E402
 from orchestration.cosim.execution import build_cosimulation  # noqa: E402
@@ -52,6 +53,15 @@ def pairs(a, b, repeat):
     for _ in range(repeat):
         ta.append(_timed(a))
         tb.append(_timed(b))
+    return statistics.median(ta), statistics.median(tb), statistics.median(x / y for x, y in zip(ta, tb))
+
+
+def measured_pairs(a, b, repeat):
+    """:func:`pairs` for functions that return their own measured time [s] (e.g. a loop alone)."""
+    ta, tb = [], []
+    for _ in range(repeat):
+        ta.append(a())
+        tb.append(b())
     return statistics.median(ta), statistics.median(tb), statistics.median(x / y for x, y in zip(ta, tb))
 
 
@@ -84,9 +94,15 @@ class Suite:
         self.tmp = Path(tempfile.mkdtemp(prefix="adcosim-suite-"))
         self.rows = []
 
-    def scenario(self, name="paper", stop=None, step=1e-3, extra=(), controller=None):
+    def scenario(self, name="paper", stop=None, step=1e-3, extra=(), controller=None, fmus=None):
         overrides = [f"simulation.stop={stop or self.stop!r}", f"simulation.step={step!r}", *extra]
-        return load_scenario(name, overrides, controller=controller, fmus=self.fmus)
+        return load_scenario(name, overrides, controller=controller, fmus=fmus or self.fmus)
+
+    def standalone_fmus(self):
+        """The FMUs with the standalone build of every model that has one (built on first use)."""
+        from orchestration.standalone.build import FmuSource, select_fmus
+
+        return select_fmus(FmuSource(self.fmus_dir, standalone=True))
 
     def row(self, what, command, a, b, unit="s", target=""):
         """One table row; ``a`` is either A's value (then ``b`` is B's) or ``pairs(...)``."""
@@ -207,8 +223,44 @@ class Suite:
         self.row(f"peak RSS, `adcosim run paper --no-plots` {long} s / {short} s",
                  "python benchmarks/bench_recorder.py --memory", a, b, "MB", "~1.0 (memory flat)")
 
+    def standalone(self):
+        """The paper loop with standalone FMUs against the Python FMUs and against the monolithic
+        C program (``benchmarks/monolithic_c``): the master loop alone (``advance``, recording
+        included) against the C program's loop (recording its rows in memory included). The
+        dead-zone of ``paper`` is a connection element, evaluated in Python each step; in
+        ``paper-deadzone-fmu`` it is the standalone DeadZone FMU and the whole loop runs in C."""
+        fmus = self.standalone_fmus()
+        python, native = self.scenario(), self.scenario(fmus=fmus)
+        self.row(f"paper loop, Python FMUs / standalone FMUs (master loop, {self.stop:g} s)",
+                 f"adcosim run paper --no-plots --standalone --stop {self.stop:g}",
+                 measured_pairs(lambda: loop_time(python), lambda: loop_time(native), self.repeat), None,
+                 target=">= 10")
+        binary = monolithic_c.build()
+        c_loop = lambda: monolithic_c.run(self.stop, 1e-3, binary=binary)[0]  # noqa: E731
+        for name in ("paper", "paper-deadzone-fmu"):
+            s = self.scenario(name, fmus=fmus)
+            self.row(f"`{name}` loop, standalone FMUs / monolithic C program (recording included, {self.stop:g} s)",
+                     f"python benchmarks/monolithic_c --stop {self.stop:g}",
+                     measured_pairs(lambda: loop_time(s), c_loop, self.repeat), None, target="<= 3")
+
+    def montecarlo_standalone(self):
+        """A Monte Carlo study of ``paper`` (adaptive controller, the plant's m2 varied) with the
+        standalone FMUs on 2 worker processes, as a whole process; the issue's target is 1000
+        samples at 20 s under a minute (``--quick``: 100 samples at 5 s)."""
+        samples = 100 if self.quick else 1000
+        self.standalone_fmus()  # built before timing
+        cmd = [sys.executable, "-m", "orchestration", "montecarlo", "paper", "--standalone", "--samples", str(samples),
+               "--workers", "2", "--controllers", "adaptive", "--vary", "plant.m2=uniform(2.5,3.5)", "--stop",
+               str(self.stop), "--no-plots", "--quiet", "--fmus", str(self.fmus_dir)]
+        wall = _timed(_process([*cmd, "--out", str(self.tmp / f"mc-{samples}")]))
+        self.row(f"Monte Carlo of `paper`, {samples} samples at {self.stop:g} s, 2 workers, standalone: wall time / 60 s",
+                 f"adcosim montecarlo paper --standalone --samples {samples} --workers 2 --controllers adaptive "
+                 f"--vary plant.m2=uniform(2.5,3.5) --stop {self.stop:g}", wall, 60.0, "s",
+                 "< 1 (1000 samples at 20 s)")
+
     ALL = ("cosim_vs_monolithic", "whole_process", "master_vs_fmpy", "libcosim", "gauss_seidel_vs_jacobi",
-           "fmi_call", "neural_vs_adaptive", "run_length", "step_size", "csv_writer", "memory")
+           "fmi_call", "neural_vs_adaptive", "run_length", "step_size", "csv_writer", "memory", "standalone",
+           "montecarlo_standalone")
 
     def table(self):
         lines = ["| ratio | command | A | B | A / B | target |", "|---|---|---|---|---|---|"]
