@@ -43,6 +43,7 @@ from pathlib import Path
 
 from ..build import find_c_compiler
 from ..errors import ScenarioError
+from ..outputs.results import atomic_write
 
 __all__ = ["PLATFORMS", "IEEE_FLAGS", "LIBM_CALLS", "ToolchainError", "compile_shared_library", "compiler_for",
            "compile_command", "parse_platforms", "linked_libraries", "exported_symbols"]
@@ -174,9 +175,10 @@ def compile_command(sources, include_dirs, output, platform: str = "linux64", de
 def compile_shared_library(sources, include_dirs, output, platform: str = "linux64", defines=()) -> Path:
     """Compile C sources into one platform's FMU library, atomically.
 
-    The library is built under a temporary name beside ``output``, checked (it needs only the
-    libraries of :data:`ALLOWED_LIBRARIES` and exports only ``fmi2*`` functions) and then
-    renamed to ``output``: a failure leaves nothing behind and an existing ``output`` untouched.
+    The library is built in a temporary folder, checked (it needs only the libraries of
+    :data:`ALLOWED_LIBRARIES` and exports only ``fmi2*`` functions) and then written to
+    ``output`` by :func:`orchestration.outputs.results.atomic_write`: a failure leaves nothing
+    behind and an existing ``output`` untouched.
 
     Parameters
     ----------
@@ -210,8 +212,7 @@ def compile_shared_library(sources, include_dirs, output, platform: str = "linux
         if not source.is_file():
             raise ToolchainError(str(source), "no such C source file")
     output = Path(output)
-    output.parent.mkdir(parents=True, exist_ok=True)
-    work = Path(tempfile.mkdtemp(prefix=f".{output.name}-", dir=output.parent))
+    work = Path(tempfile.mkdtemp(prefix=f"adcosim-{output.name}-"))
     try:
         script = work / "exports.map"
         script.write_text(f"{{\n  global: {EXPORTED}*;\n  local: *;\n}};\n")
@@ -219,8 +220,8 @@ def compile_shared_library(sources, include_dirs, output, platform: str = "linux
         command = compile_command(sources, include_dirs, tmp, platform, defines, script)
         _run_compiler(command, sources)
         _check_library(tmp, platform)
-        os.chmod(tmp, 0o755)
-        os.replace(tmp, output)
+        data = tmp.read_bytes()
+        atomic_write(output, lambda stream: stream.write(data))
     finally:
         shutil.rmtree(work, ignore_errors=True)
     return output
