@@ -15,8 +15,17 @@
 #define ADC_MAX_SLOTS 10000000L
 
 static void adc_log(Instance *m, fmi2Status status, const char *category, const char *text) {
-    if (m->cb.logger != NULL)
-        m->cb.logger(m->cb.componentEnvironment, m->name, status, category, "%s", text);
+    /* the message is the format (as Reference-FMUs do: hosts such as fmpy print it as it is),
+       with '%' doubled so that a host that formats it prints the text */
+    char escaped[4096];
+    size_t i = 0;
+    if (m->cb.logger == NULL) return;
+    for (; *text && i + 2 < sizeof escaped; text++) {
+        if (*text == '%') escaped[i++] = '%';
+        escaped[i++] = *text;
+    }
+    escaped[i] = 0;
+    m->cb.logger(m->cb.componentEnvironment, m->name, status, category, escaped);
 }
 
 int adc_fail(Instance *m, int status, const char *format, ...) {

@@ -1,0 +1,212 @@
+"""Standalone FMUs (issue 16): C generated from the Python models, against the Python FMUs.
+
+The Python core is the reference. Each standalone FMU is driven through fmpy beside its
+pythonfmu FMU on the same inputs and must give the same outputs bit for bit, also after
+saving, serializing and restoring its state; the paper loop with every standalone FMU must
+write the same ``results.csv``. These are the tests that fail the moment the generator (the
+tracer, the C it writes, the FMI layer) and the Python core disagree: change an operation of
+the core and the C follows it, break the generator and these go red.
+"""
+
+import csv
+import json
+import random
+import re
+import subprocess
+import zipfile
+from pathlib import Path
+
+import pytest
+from fmpy import read_model_description
+from fmpy.fmi1 import FMICallException
+from fmpy.validation import validate_fmu
+
+from orchestration.standalone.build import STANDALONE_MODELS, build_kind, build_standalone_fmus
+from tests.test_fmus import Loaded
+
+pytestmark = pytest.mark.fmu
+
+H = 1e-3
+
+
+@pytest.fixture(scope="session")
+def standalone_fmus(tmp_path_factory):
+    """The standalone FMUs, built once per session; ``{name: path}``."""
+    return build_standalone_fmus(tmp_path_factory.mktemp("standalone"))
+
+
+def _pair(built_fmus, standalone_fmus, name, **params):
+    py = Loaded(built_fmus[name], "python").initialize(**params)
+    c = Loaded(standalone_fmus[name], "standalone").initialize(**params)
+    return py, c
+
+
+def _drive(fmus, rng, steps, h=H, k0=0, scale=3.0):
+    """Random inputs each step; the outputs of every FMU at every point."""
+    traces = [[] for _ in fmus]
+    for k in range(k0, k0 + steps):
+        u = [rng.uniform(-scale, scale) for _ in fmus[0].inputs]
+        for f, trace in zip(fmus, traces):
+            if u:
+                f.fmu.setReal([f.vr[n] for n in f.inputs], u)
+            trace.append(f.read())
+            f.fmu.doStep(k * h, h)
+    return traces
+
+
+CASES = [
+    ("Reference", {}),
+    ("Reference", {"A1": 0.7, "omega2": 2.5, "phi1": 0.3, "offset2": -0.2}),
+    ("AdaptiveController", {}),
+    ("AdaptiveController", {"c_rho1": 0.0, "lambda2": 2.5, "gamma2": 0.0, "beta2": 0.25}),
+    ("PDController", {"Kp1": 30.0, "Kd2": 4.0}),
+    ("DeadZone", {"b1l": -0.3, "k2r": 0.7}),
+    ("Manipulator", {}),
+    ("Manipulator", {"dynamics_form": "physical", "max_step": 2.5e-4, "tau2_b": 0.1}),
+    ("Manipulator", {"delay_source": "external", "m2": 2.0}),
+    ("Manipulator", {"delay_source": "external", "dynamics_form": "physical"}),
+]
+
+
+@pytest.mark.parametrize("name, params", CASES, ids=[f"{n}-{i}" for i, (n, _) in enumerate(CASES)])
+def test_same_outputs_as_the_python_fmu_bit_for_bit_also_across_a_restored_state(
+        built_fmus, standalone_fmus, name, params):
+    rng = random.Random(hash(name) % 1000)
+    py, c = _pair(built_fmus, standalone_fmus, name, **params)
+    try:
+        scale = 0.5 if name == "Manipulator" else 3.0
+        first = _drive([py, c], rng, 700, scale=scale)
+        assert first[1] == first[0]
+        states = [f.fmu.getFMUstate() for f in (py, c)]
+        blob = c.fmu.serializeFMUstate(states[1])
+        state = random.getstate(), rng.getstate()
+        ahead = _drive([py, c], rng, 300, k0=700, scale=scale)
+        assert ahead[1] == ahead[0]
+        rng.setstate(state[1])
+        restored = c.fmu.deSerializeFMUstate(blob)
+        c.fmu.setFMUstate(restored)
+        py.fmu.setFMUstate(states[0])
+        again = _drive([py, c], rng, 300, k0=700, scale=scale)
+        assert again[1] == ahead[1] and again[0] == ahead[0]
+        for f, s in zip((py, c), states):
+            f.fmu.freeFMUstate(s)
+        c.fmu.freeFMUstate(restored)
+    finally:
+        py.free()
+        c.free()
+
+
+def _variables(path):
+    md = read_model_description(str(path))
+    return [(v.name, v.valueReference, v.type, v.causality, v.variability, v.initial, v.start, v.unit,
+             v.description.split(" [standalone build:")[0] if v.description else v.description)
+            for v in md.modelVariables], md
+
+
+@pytest.mark.parametrize("name", STANDALONE_MODELS)
+def test_a_drop_in_replacement_with_its_sources_and_no_python(built_fmus, standalone_fmus, name):
+    path = standalone_fmus[name]
+    assert validate_fmu(str(path)) == []
+    ours, md = _variables(path)
+    theirs, py = _variables(built_fmus[name])
+    assert ours == theirs
+    assert md.coSimulation.modelIdentifier == py.coSimulation.modelIdentifier == name
+    assert [(u.variable.name, [d.name for d in u.dependencies or []]) for u in md.outputs] == \
+        [(u.variable.name, [d.name for d in u.dependencies or []]) for u in py.outputs]
+    assert not md.coSimulation.needsExecutionTool
+    assert md.coSimulation.canGetAndSetFMUstate and md.coSimulation.canSerializeFMUstate
+    with zipfile.ZipFile(path) as z:
+        names = z.namelist()
+        xml = z.read("modelDescription.xml").decode()
+    sources = sorted(n[len("sources/"):] for n in names if n.startswith("sources/") and n.endswith(".c"))
+    assert sources == sorted(re.findall(r'<File name="([^"]+)"', xml)) and "adcosim_runtime.c" in sources
+    for header in ("fmi2Functions.h", "fmi2FunctionTypes.h", "fmi2TypesPlatform.h", "adcosim_config.h"):
+        assert f"sources/{header}" in names
+    assert f"binaries/linux64/{name}.so" in names and not any(n.startswith("resources/") for n in names)
+    assert 'generationTool="adcosim standalone' in xml
+    assert build_kind(path) == "standalone" and build_kind(built_fmus[name]) == "python"
+
+
+def test_the_library_needs_only_the_c_library(standalone_fmus, tmp_path):
+    with zipfile.ZipFile(standalone_fmus["Manipulator"]) as z:
+        z.extract("binaries/linux64/Manipulator.so", tmp_path)
+    lib = tmp_path / "binaries/linux64/Manipulator.so"
+    dynamic = subprocess.run(["readelf", "-d", str(lib)], capture_output=True, text=True, check=True).stdout
+    needed = sorted(line.split("[")[1].rstrip("]") for line in dynamic.splitlines() if "(NEEDED)" in line)
+    assert set(needed) <= {"libc.so.6", "libm.so.6"}, needed
+    symbols = subprocess.run(["nm", "-D", str(lib)], capture_output=True, text=True, check=True).stdout
+    assert "Py" not in symbols
+
+
+@pytest.mark.parametrize("name, params, fragment", [
+    ("AdaptiveController", {"beta1": -1.0}, "'beta1'"),
+    ("AdaptiveController", {"gamma2": 0.5}, "'gamma2'"),
+    ("Manipulator", {"tau1_b": 0.5}, "'tau1_b'"),
+    ("DeadZone", {"b2r": -1.0}, "'b2r'"),
+])
+def test_parameter_checks_are_the_python_ones(built_fmus, standalone_fmus, name, params, fragment):
+    for path in (built_fmus[name], standalone_fmus[name]):
+        f = Loaded(path, "check")
+        f.fmu.setupExperiment(startTime=0.0)
+        f.fmu.enterInitializationMode()
+        f.set(**params)
+        with pytest.raises(Exception):
+            f.fmu.exitInitializationMode()
+        assert any(fragment in message for _, message in f.messages), f.messages
+        f.free()
+
+
+def test_a_string_fixed_by_the_build_is_refused_at_initialization(standalone_fmus):
+    f = Loaded(standalone_fmus["DeadZone"], "strings")
+    f.fmu.setupExperiment(startTime=0.0)
+    f.fmu.enterInitializationMode()
+    f.set(g1r="1.5*(v - 0.5)")
+    with pytest.raises(Exception):
+        f.fmu.exitInitializationMode()
+    assert any("'g1r'" in m and "fixed by this standalone build" in m for _, m in f.messages), f.messages
+    f.free()
+    md = read_model_description(str(standalone_fmus["DeadZone"]))
+    g1r = next(v for v in md.modelVariables if v.name == "g1r")
+    assert "fixed to ''" in g1r.description
+
+
+def test_a_diverging_plant_discards_the_step_in_both_builds_and_logs_why(built_fmus, standalone_fmus):
+    refused = []
+    for path in (built_fmus["Manipulator"], standalone_fmus["Manipulator"]):
+        f = Loaded(path, "diverge").initialize()
+        f.set(u1=1e307, u2=-1e307)
+        for k in range(50):
+            try:
+                f.fmu.doStep(k * H, H)
+            except FMICallException as exc:
+                refused.append((k, exc.status, f.read()))
+                break
+        assert any(re.search(r"\b(q|qd)[12]\b", m) for _, m in f.messages), f.messages
+        f.free()
+    assert len(refused) == 2 and refused[0] == refused[1] and refused[0][1] == 2  # fmi2Discard, same step
+
+
+def _run(tmp_path, fmu_dir, label, scenario, *extra):
+    out = tmp_path / label
+    subprocess.run(["python", "-m", "orchestration", "run", scenario, "--no-plots", "--quiet", "--fmus", str(fmu_dir),
+                    "--out", str(out), *extra], check=True, cwd=Path(__file__).resolve().parent.parent)
+    with open(out / "results.csv") as handle:
+        return list(csv.reader(handle)), json.loads((out / "run.json").read_text())
+
+
+def test_the_paper_loop_with_standalone_fmus_writes_the_same_results(fmu_dir, tmp_path):
+    """``run paper --standalone`` builds the standalone FMUs beside --fmus on first use and
+    writes, over 20 s, the rows the Python FMUs write, bit for bit."""
+    fmus = tmp_path / "build" / "fmus"
+    fmus.mkdir(parents=True)
+    for path in Path(fmu_dir).glob("*.fmu"):
+        (fmus / path.name).symlink_to(path)
+    stamp = Path(fmu_dir) / ".adcosim-source"
+    (fmus / stamp.name).write_text(stamp.read_text())
+    python_rows, python_run = _run(tmp_path, fmus, "python", "paper")
+    rows, run = _run(tmp_path, fmus, "standalone", "paper", "--standalone")
+    assert len(rows) == 20002 and rows == python_rows
+    assert {k: v["build"] for k, v in run["fmus"].items()} == {
+        "reference": "standalone", "controller": "standalone", "plant": "standalone"}
+    assert {v["build"] for v in python_run["fmus"].values()} == {"python"}
+    assert (tmp_path / "build" / "standalone" / "Manipulator.fmu").is_file()
