@@ -8,13 +8,12 @@ start values, descriptions and model structure). The description then says what 
 ``needsExecutionTool="false"``, the ``<SourceFiles>`` of ``sources/``, and on each String
 parameter that the build fixed its value.
 
-The FMU is assembled in a temporary folder and moved into place at the end (``os.replace``),
+The FMU is assembled in a temporary folder and written into place atomically at the end,
 so a failed build (a model that cannot be generated, no compiler, a platform not supported)
 leaves nothing half-written.
 """
 
 import hashlib
-import os
 import shutil
 import tempfile
 import zipfile
@@ -25,7 +24,7 @@ from fmu_src.models import CATALOG
 
 from ..build import BUILD_OPTIONS, FINGERPRINT_FILE, FMU_OPTIONS, _ROOT, ensure_fmus
 from ..errors import ScenarioError
-from ..outputs.results import atomic_write_text
+from ..outputs.results import atomic_write, atomic_write_text
 from .generate import TraceError, generate_model, load_slave_class
 from .toolchain import PLATFORMS, compile_shared_library
 
@@ -140,12 +139,14 @@ def build_standalone(identifier, out_dir=DEFAULT_OUT, platforms=("linux64",), sl
         for platform in platforms:
             compile_shared_library([src / "model.c", src / "adcosim_runtime.c"], [src],
                                    tree / "binaries" / platform / f"{identifier}{suffix[platform]}", platform)
-        archive = Path(tmp) / "out.fmu"
-        with zipfile.ZipFile(archive, "w", zipfile.ZIP_DEFLATED) as z:
-            for path in sorted(tree.rglob("*")):
-                if path.is_file():
+        files = sorted(path for path in tree.rglob("*") if path.is_file())
+
+        def fill(stream):
+            with zipfile.ZipFile(stream, "w", zipfile.ZIP_DEFLATED) as z:
+                for path in files:
                     z.write(path, path.relative_to(tree).as_posix())
-        os.replace(archive, target)
+
+        atomic_write(target, fill)
     return target
 
 

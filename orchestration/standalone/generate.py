@@ -24,16 +24,16 @@ values). Strings are fixed by the build: another value is refused at initializat
 """
 
 import importlib
-import math
+import sys
 from dataclasses import dataclass, field
 
 from fmu_src.delay import DelayOutOfRange
 from fmu_src.errors import NonFiniteStateError, ParameterError
 from fmu_src.expressions import ExpressionError
-from pythonfmu import Integer, Real, String
+from fmu_src.plant import DELAY_SOURCES, DYNAMICS_FORMS
 
 from .emit import Emitter, c_double, c_string
-from .trace import Leaf, TraceError, Tracer, patched, trace_paths
+from .trace import Leaf, Sym, TraceError, Tracer, _arg, patched, trace_paths
 
 __all__ = ["GeneratedModel", "generate_model", "load_slave_class", "TraceError"]
 
@@ -60,8 +60,6 @@ def load_slave_class(script, identifier, package=None):
 
 
 def _core_modules():
-    import sys
-
     return [mod for name, mod in sorted(sys.modules.items())
             if mod is not None and (name.startswith("fmu_src.") or name.startswith("fmu_shell."))]
 
@@ -96,8 +94,6 @@ def _string_variants(slave):
     names = [slave.vars[vr].name for vr in sorted(slave._string_vrs)]
     base = {name: slave._store[slave.vr_of(name)] for name in names}
     if set(names) == {"dynamics_form", "delay_source"}:
-        from fmu_src.plant import DELAY_SOURCES, DYNAMICS_FORMS
-
         return [dict(base, dynamics_form=f, delay_source=s) for f in DYNAMICS_FORMS for s in DELAY_SOURCES]
     return [base]
 
@@ -109,8 +105,6 @@ class _History:
         self.tracer, self.size = tracer, size
 
     def locate(self, t):
-        from .trace import _arg
-
         node = self.tracer.node("locate", (_arg(t),))
         p = tuple(self.tracer.node("lp", (node.id, ("k", float(j)))) for j in range(self.size))
         q = tuple(self.tracer.node("lq", (node.id, ("k", float(j)))) for j in range(self.size))
@@ -313,8 +307,6 @@ def _kernels(slave, family, core, tracer):
 
 
 def _sym(tracer, nid):
-    from .trace import Sym
-
     return Sym(tracer, nid)
 
 

@@ -33,6 +33,8 @@ import math
 import re
 import warnings
 
+from fmu_src import expressions
+
 __all__ = ["Sym", "Tracer", "TraceError", "trace_paths", "traced_math"]
 
 
@@ -250,8 +252,6 @@ traced_min = _select_extreme(False)
 def patched(modules):
     """Within: ``math``, ``max``, ``min`` of ``modules`` are the traced versions; the expression
     compiler's function table too (the closures it builds call them)."""
-    from fmu_src import expressions
-
     saved = []
     for module in modules:
         for name, value in (("math", traced_math), ("max", traced_max), ("min", traced_min),
