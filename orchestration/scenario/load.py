@@ -64,7 +64,7 @@ from ..cosim.master import ALGORITHMS
 from ..cosim.model_description import (
     coerce_start_value, feedthrough_of, model_description, start_values, variables,
 )
-from .shapes import ShapeError, check_shaped_parameters, resolve_shaped_fmu
+from .shapes import ShapeError, check_shaped_parameters, resolve_shaped_fmu, resolve_standalone_shaped
 from .ssd import read_ssp
 from .schema import (
     ComponentSpec, ConnectionSpec, ElementSpec, Override, Scenario, SimulationSettings,
@@ -419,7 +419,11 @@ def _shaped_fmu(ctx: _Context, key: str, table: dict, params, fmus: Mapping[str,
     try:
         if isinstance(params, dict):
             check_shaped_parameters(table, params)
-        path = resolve_shaped_fmu(table, directory)
+        if getattr(fmus, "standalone", False):
+            strings = {k: v for k, v in params.items() if isinstance(v, str)} if isinstance(params, dict) else {}
+            path = resolve_standalone_shaped(table, strings, directory)
+        else:
+            path = resolve_shaped_fmu(table, directory)
     except ShapeError as exc:
         raise ctx.error(f"{key}.fmu.{exc.key}", str(exc).split(": ", 1)[-1]) from None
     except ParameterError as exc:

@@ -38,6 +38,8 @@ while the sources and the shape are unchanged).
 from __future__ import annotations
 
 import hashlib
+import importlib
+import json
 import tempfile
 from dataclasses import dataclass
 from pathlib import Path
@@ -49,6 +51,7 @@ from fmu_src.general import (
 from fmu_src.general_plant import GeneralPlant, GeneralPlantParams, ShapedReferenceParams
 
 from ..build import build_script_fmu, source_fingerprint
+from ..standalone.build import build_standalone, generator_fingerprint
 
 __all__ = ["KINDS", "ShapeSpec", "ShapeError", "shaped_script", "build_shaped_fmu", "resolve_shaped_fmu",
            "shape_from_table"]
@@ -202,6 +205,55 @@ def resolve_shaped_fmu(table, fmu_dir) -> Path:
     path = directory / f"{spec.model_identifier}.fmu"
     if not path.is_file():
         build_shaped_fmu(spec, directory)
+    return path
+
+
+def shaped_slave_class(spec: ShapeSpec, strings=None) -> type:
+    """The slave class of ``spec`` (what :func:`shaped_script` writes), with ``strings`` (String
+    parameter name -> text) as its start values: the values a standalone build fixes."""
+    spec.validate()
+    module, base, _ = KINDS[spec.kind]
+    base_class = getattr(importlib.import_module(module), base)
+    fixed = dict(strings or {})
+
+    def __init__(self, **kwargs):
+        base_class.__init__(self, **kwargs)
+        for name, text in fixed.items():
+            self._store[self.vr_of(name)] = text
+
+    attrs = {"M": spec.channels, "N": spec.order, "__init__": __init__, "__module__": __name__}
+    if spec.regressor:
+        attrs["REGRESSOR"] = tuple(spec.regressor)
+    return type(spec.model_identifier, (base_class,), attrs)
+
+
+def build_standalone_shaped(spec: ShapeSpec, out_dir, strings=None, platforms=("linux64",)) -> Path:
+    """The standalone FMU of ``spec`` with the expressions ``strings`` compiled into its C
+    (defaults: the shape's), into ``out_dir/<model identifier>.fmu``.
+
+    Raises
+    ------
+    ShapeError
+        For a shape out of range.
+    orchestration.standalone.build.StandaloneError, orchestration.standalone.toolchain.ToolchainError
+        The expressions cannot be generated, or no compiler.
+    """
+    cls = shaped_slave_class(spec, strings)
+    return build_standalone(spec.model_identifier, out_dir, platforms, slave_cls=cls,
+                            options=_OPTIONS.get(spec.kind, {}))
+
+
+def resolve_standalone_shaped(table, strings, fmu_dir) -> Path:
+    """The standalone ``.fmu`` of a shape table with the component's String parameters fixed,
+    built once into ``fmu_dir/shaped/<fingerprint>/`` (the fingerprint covers the generator,
+    the core, the shape and the expressions)."""
+    spec = shape_from_table(table)
+    key = json.dumps(sorted((k, v) for k, v in strings.items()))
+    digest = hashlib.sha256((generator_fingerprint() + shaped_script(spec) + key).encode()).hexdigest()[:16]
+    directory = Path(fmu_dir) / "shaped" / digest
+    path = directory / f"{spec.model_identifier}.fmu"
+    if not path.is_file():
+        build_standalone_shaped(spec, directory, strings)
     return path
 
 

@@ -81,7 +81,8 @@ def _model_description(slave, identifier, options, strings, sources, platforms):
     return root
 
 
-def build_standalone(identifier, out_dir=DEFAULT_OUT, platforms=("linux64",), slave_cls=None, name=None):
+def build_standalone(identifier, out_dir=DEFAULT_OUT, platforms=("linux64",), slave_cls=None, name=None,
+                     options=None):
     """Build the standalone FMU of ``identifier`` into ``out_dir``; its path.
 
     Parameters
@@ -96,6 +97,8 @@ def build_standalone(identifier, out_dir=DEFAULT_OUT, platforms=("linux64",), sl
         The slave class (default: the catalog's slave script).
     name : str, optional
         File name of the FMU without ``.fmu`` (default ``identifier``).
+    options : dict, optional
+        Model-description options (default: those of the catalog model's Python FMU).
 
     Raises
     ------
@@ -116,7 +119,7 @@ def build_standalone(identifier, out_dir=DEFAULT_OUT, platforms=("linux64",), sl
     except TraceError as exc:
         raise StandaloneError(identifier, f"cannot generate C for {identifier}: {exc}") from None
     probe = slave_cls(instance_name="adcosim-standalone")
-    options = dict(BUILD_OPTIONS, **FMU_OPTIONS.get(identifier, {}))
+    options = dict(BUILD_OPTIONS, **(FMU_OPTIONS.get(identifier, {}) if options is None else options))
     sources = ["model.c", "adcosim_config.h", *RUNTIME_SOURCES]
     root = _model_description(probe, identifier, options, generated.variants, sources, platforms)
     guid = "{" + hashlib.sha256(generated.source.encode() + identifier.encode()).hexdigest()[:32] + "}"
@@ -197,8 +200,15 @@ def select_fmus(fmu_dir="build/fmus", standalone=None):
         standalone = getattr(fmu_dir, "standalone", False)
     fmus = ensure_fmus(str(fmu_dir))
     if standalone:
-        fmus = {**fmus, **ensure_standalone(standalone_dir(fmu_dir))}
+        fmus = FmuSelection({**fmus, **ensure_standalone(standalone_dir(fmu_dir))})
     return fmus
+
+
+class FmuSelection(dict):
+    """``{model identifier: .fmu}`` of a standalone selection: the scenario loader then also
+    builds the shaped FMUs (``fmu = {shape = ...}``) standalone, with their expressions."""
+
+    standalone = True
 
 
 def build_kind(path):
