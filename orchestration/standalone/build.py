@@ -8,13 +8,12 @@ start values, descriptions and model structure). The description then says what 
 ``needsExecutionTool="false"``, the ``<SourceFiles>`` of ``sources/``, and on each String
 parameter that the build fixed its value.
 
-The FMU is assembled in a temporary folder and moved into place at the end (``os.replace``),
+The FMU is assembled in a temporary folder and written into place atomically at the end,
 so a failed build (a model that cannot be generated, no compiler, a platform not supported)
 leaves nothing half-written.
 """
 
 import hashlib
-import os
 import shutil
 import tempfile
 import zipfile
@@ -25,7 +24,7 @@ from fmu_src.models import CATALOG
 
 from ..build import BUILD_OPTIONS, FINGERPRINT_FILE, FMU_OPTIONS, _ROOT, ensure_fmus
 from ..errors import ScenarioError
-from ..outputs.results import atomic_write_text
+from ..outputs.results import atomic_write, atomic_write_text
 from .generate import TraceError, generate_model, load_slave_class
 from .toolchain import PLATFORMS, compile_shared_library
 
@@ -82,7 +81,8 @@ def _model_description(slave, identifier, options, strings, sources, platforms):
     return root
 
 
-def build_standalone(identifier, out_dir=DEFAULT_OUT, platforms=("linux64",), slave_cls=None, name=None):
+def build_standalone(identifier, out_dir=DEFAULT_OUT, platforms=("linux64",), slave_cls=None, name=None,
+                     options=None):
     """Build the standalone FMU of ``identifier`` into ``out_dir``; its path.
 
     Parameters
@@ -97,6 +97,8 @@ def build_standalone(identifier, out_dir=DEFAULT_OUT, platforms=("linux64",), sl
         The slave class (default: the catalog's slave script).
     name : str, optional
         File name of the FMU without ``.fmu`` (default ``identifier``).
+    options : dict, optional
+        Model-description options (default: those of the catalog model's Python FMU).
 
     Raises
     ------
@@ -117,7 +119,7 @@ def build_standalone(identifier, out_dir=DEFAULT_OUT, platforms=("linux64",), sl
     except TraceError as exc:
         raise StandaloneError(identifier, f"cannot generate C for {identifier}: {exc}") from None
     probe = slave_cls(instance_name="adcosim-standalone")
-    options = dict(BUILD_OPTIONS, **FMU_OPTIONS.get(identifier, {}))
+    options = dict(BUILD_OPTIONS, **(FMU_OPTIONS.get(identifier, {}) if options is None else options))
     sources = ["model.c", "adcosim_config.h", *RUNTIME_SOURCES]
     root = _model_description(probe, identifier, options, generated.variants, sources, platforms)
     guid = "{" + hashlib.sha256(generated.source.encode() + identifier.encode()).hexdigest()[:32] + "}"
@@ -140,12 +142,14 @@ def build_standalone(identifier, out_dir=DEFAULT_OUT, platforms=("linux64",), sl
         for platform in platforms:
             compile_shared_library([src / "model.c", src / "adcosim_runtime.c"], [src],
                                    tree / "binaries" / platform / f"{identifier}{suffix[platform]}", platform)
-        archive = Path(tmp) / "out.fmu"
-        with zipfile.ZipFile(archive, "w", zipfile.ZIP_DEFLATED) as z:
-            for path in sorted(tree.rglob("*")):
-                if path.is_file():
+        files = sorted(path for path in tree.rglob("*") if path.is_file())
+
+        def fill(stream):
+            with zipfile.ZipFile(stream, "w", zipfile.ZIP_DEFLATED) as z:
+                for path in files:
                     z.write(path, path.relative_to(tree).as_posix())
-        os.replace(archive, target)
+
+        atomic_write(target, fill)
     return target
 
 
@@ -196,8 +200,15 @@ def select_fmus(fmu_dir="build/fmus", standalone=None):
         standalone = getattr(fmu_dir, "standalone", False)
     fmus = ensure_fmus(str(fmu_dir))
     if standalone:
-        fmus = {**fmus, **ensure_standalone(standalone_dir(fmu_dir))}
+        fmus = FmuSelection({**fmus, **ensure_standalone(standalone_dir(fmu_dir))})
     return fmus
+
+
+class FmuSelection(dict):
+    """``{model identifier: .fmu}`` of a standalone selection: the scenario loader then also
+    builds the shaped FMUs (``fmu = {shape = ...}``) standalone, with their expressions."""
+
+    standalone = True
 
 
 def build_kind(path):
