@@ -428,3 +428,31 @@ def test_fmusim_without_python_reproduces_the_loop_fmu_by_fmu(standalone_fmus, p
     assert len(plant) == len(rows)
     for name in ("q1", "q2"):
         np.testing.assert_allclose(plant[name], rows[:, column[f"plant.{name}"]], rtol=0, atol=1e-12, err_msg=name)
+
+
+SOURCES_RECIPE = ("-shared", "-fPIC", "-O2", "-ffp-contract=off", "-fno-fast-math", "-fno-builtin")
+"""What the README tells a user on another platform (macOS: ``-dynamiclib`` for ``-shared``) to
+compile an FMU's ``sources/`` with: the sources are complete, and these flags keep IEEE semantics."""
+
+
+def test_sources_compile_on_their_own_to_the_same_numbers(c_host, paper_loop, adcosim_rows, tmp_path):
+    """The controller's library rebuilt from its ``sources/`` alone with the README's recipe."""
+    from orchestration.build import find_c_compiler
+
+    args, scenario = paper_loop
+    spec = next(a for a in args if a.startswith("controller="))
+    identifier, folder, _ = spec.split("=", 1)[1].split(":")
+    copy = tmp_path / "controller"
+    shutil.copytree(folder, copy)
+    shutil.rmtree(copy / "binaries")
+    library = copy / "binaries" / "linux64" / f"{identifier}.so"
+    library.parent.mkdir(parents=True)
+    sources = sorted(str(p) for p in (copy / "sources").glob("*.c"))
+    subprocess.run([*find_c_compiler(), *SOURCES_RECIPE, f"-I{copy / 'sources'}", "-o", str(library), *sources, "-lm"],
+                   check=True, capture_output=True, timeout=600)
+    moved = (paper_loop[0][:args.index(spec)] + [spec.replace(folder, str(copy))]
+             + paper_loop[0][args.index(spec) + 1:], scenario)
+    rows = _run_loop(c_host, moved, tmp_path / "loop.csv",
+                     lambda cmd: subprocess.run(cmd, capture_output=True, text=True, timeout=300))
+    differing = np.nonzero((rows != adcosim_rows).any(axis=1))[0]
+    assert differing.size == 0, f"first differing row at t = {rows[differing[0], 0]!r} s"
