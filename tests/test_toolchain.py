@@ -165,3 +165,34 @@ def test_win64_dll_without_dllexport_is_refused(tmp_path):
     with pytest.raises(ToolchainError, match="exports helper"):
         compile_shared_library([source], [], tmp_path / "plain.dll", "win64")
     assert not (tmp_path / "plain.dll").exists()
+
+
+def _adcosim(args, env=None, cwd=None):
+    import sys
+
+    root = Path(__file__).resolve().parent.parent
+    env = {**os.environ, "PYTHONPATH": str(root), **(env or {})}
+    return subprocess.run([sys.executable, "-m", "orchestration", *args], capture_output=True, text=True,
+                          env=env, cwd=cwd, timeout=600)
+
+
+def test_cli_build_refuses_a_platform_it_cannot_build_in_one_line(tmp_path):
+    """``adcosim build --standalone --platform``: an unknown platform, or win64 without MinGW,
+    is one line naming the fix, exit 2, nothing written."""
+    out = tmp_path / "out"
+    unknown = _adcosim(["build", "--standalone", "--platform", "linux64,darwin64", "--out", str(out)])
+    assert unknown.returncode == 2
+    assert unknown.stderr.strip() == ("adcosim build: error: --platform: unknown platform 'darwin64'; "
+                                      "allowed: linux64, win64 (comma-separated)")
+    bin_dir = tmp_path / "bin"  # a PATH with the C compiler but without MinGW
+    bin_dir.mkdir()
+    for tool in ("cc", "gcc", "readelf", "as", "ld"):
+        if shutil.which(tool):
+            os.symlink(shutil.which(tool), bin_dir / tool)
+    no_mingw = _adcosim(["build", "--standalone", "--platform", "linux64,win64", "--out", str(out)],
+                        env={"PATH": str(bin_dir)})
+    assert no_mingw.returncode == 2, no_mingw.stderr
+    lines = no_mingw.stderr.strip().splitlines()
+    assert len(lines) == 1 and "x86_64-w64-mingw32-gcc: not found on PATH" in lines[0]
+    assert "apt-get install gcc-mingw-w64-x86-64" in lines[0]
+    assert not out.exists() or not any(out.rglob("*.fmu"))
