@@ -456,3 +456,61 @@ def test_sources_compile_on_their_own_to_the_same_numbers(c_host, paper_loop, ad
                      lambda cmd: subprocess.run(cmd, capture_output=True, text=True, timeout=300))
     differing = np.nonzero((rows != adcosim_rows).any(axis=1))[0]
     assert differing.size == 0, f"first differing row at t = {rows[differing[0], 0]!r} s"
+
+
+OMS_LOOP = """oms_setTempDirectory("{tmp}")
+oms_newModel("m")
+oms_addSystem("m.root", oms_system_wc)
+{submodels}
+{connections}
+oms_setResultFile("m", "{out}")
+oms_setStopTime("m", {stop!r})
+oms_setFixedStepSize("m.root", {step!r})
+oms_setLoggingInterval("m", {step!r})
+oms_instantiate("m")
+oms_initialize("m")
+oms_simulate("m")
+oms_terminate("m")
+oms_delete("m")
+"""
+"""The loop as an OMSimulator Lua script: its command line runs it with no Python."""
+
+
+@needs_no_python_harness
+def test_omsimulator_without_python_runs_the_paper_loop_to_adcosims_numbers(paper_loop, adcosim_rows, tmp_path):
+    """OMSimulator's command line (a Lua script, no Python) on the standalone FMUs. It adds the
+    step to its clock (so the stop time is the summed one, else the plant refuses a last step of
+    1e-13 s), solves the loop through the dead-zone as an algebraic loop each step (its CSV holds
+    a row before and one after; the last is the step's result) and writes 12 digits: q and the
+    weights agree to 1e-10 up to CALM (5e-12 measured), then the chattering amplifies round-off
+    as in the Wine test (q to 2e-6; 4.6e-7 measured over 20 s). 5 s of the loop (20 s take 8 s)."""
+    oms = FMI_HOSTS / "omsimulator"
+    _host_tool("omsimulator/bin/OMSimulator")
+    _, scenario = paper_loop
+    step = scenario.simulation.step
+    stop = 5.0
+    summed = 0.0
+    for _ in range(round(stop / step)):
+        summed += step
+    submodels = "\n".join(f'oms_addSubModel("m.root.{c.name}", "{c.path}")' for c in scenario.components)
+    connections = "\n".join(f'oms_addConnection("m.root.{c.source}", "m.root.{c.target}")' for c in scenario.connections)
+    out = tmp_path / "oms.csv"
+    script = tmp_path / "loop.lua"
+    (tmp_path / "tmp").mkdir()
+    script.write_text(OMS_LOOP.format(tmp=tmp_path / "tmp", submodels=submodels, connections=connections, out=out,
+                                      stop=summed, step=step))
+    proc = hidden_python.run_without_python([oms / "bin" / "OMSimulator", script], cwd=tmp_path,
+                                            env={"LD_LIBRARY_PATH": str(oms / "lib" / "x86_64-linux-gnu")})
+    assert proc.returncode == 0 and "error:" not in proc.stdout, proc.stdout[-3000:]
+    table = np.genfromtxt(out, delimiter=",", names=True)
+    rows = table[np.r_[np.diff(table["time"]) > 0, True]]  # the last row of each communication point
+    expected = adcosim_rows[adcosim_rows[:, 0] <= stop]
+    assert len(rows) == len(expected)
+    column = {name: j for j, name in enumerate(["time", *scenario.outputs])}
+    calm = expected[:, 0] <= CALM
+    for name in ("plant.q1", "plant.q2", "controller.W_hat1", "controller.W_hat2"):
+        ours = expected[:, column[name]]
+        theirs = rows["mroot" + name.replace(".", "")]
+        assert np.max(np.abs(theirs[calm] - ours[calm])) <= 1e-10, name
+        if name.startswith("plant"):
+            assert np.max(np.abs(theirs - ours)) <= 2e-6, name
