@@ -21,7 +21,9 @@ from fmpy import read_model_description
 from fmpy.fmi1 import FMICallException
 from fmpy.validation import validate_fmu
 
-from orchestration.standalone.build import STANDALONE_MODELS, build_kind, build_standalone_fmus
+from orchestration.cosim.execution import run as cosimulate
+from orchestration.standalone.build import STANDALONE_MODELS, FmuSource, build_kind, build_standalone_fmus
+from orchestration.studies.commands import load
 from tests.test_fmus import Loaded
 
 pytestmark = pytest.mark.fmu
@@ -194,19 +196,46 @@ def _run(tmp_path, fmu_dir, label, scenario, *extra):
         return list(csv.reader(handle)), json.loads((out / "run.json").read_text())
 
 
-def test_the_paper_loop_with_standalone_fmus_writes_the_same_results(fmu_dir, tmp_path):
-    """``run paper --standalone`` builds the standalone FMUs beside --fmus on first use and
-    writes, over 20 s, the rows the Python FMUs write, bit for bit."""
-    fmus = tmp_path / "build" / "fmus"
+@pytest.fixture(scope="module")
+def linked_fmus(fmu_dir, tmp_path_factory):
+    """``build/fmus`` of a fresh folder holding the session's Python FMUs (links): its
+    ``build/standalone`` is empty until a command asks for ``--standalone``."""
+    fmus = tmp_path_factory.mktemp("linked") / "build" / "fmus"
     fmus.mkdir(parents=True)
     for path in Path(fmu_dir).glob("*.fmu"):
         (fmus / path.name).symlink_to(path)
     stamp = Path(fmu_dir) / ".adcosim-source"
     (fmus / stamp.name).write_text(stamp.read_text())
-    python_rows, python_run = _run(tmp_path, fmus, "python", "paper")
-    rows, run = _run(tmp_path, fmus, "standalone", "paper", "--standalone")
+    return fmus
+
+
+def test_the_paper_loop_with_standalone_fmus_writes_the_same_results(linked_fmus, tmp_path):
+    """``run paper --standalone`` builds the standalone FMUs beside --fmus on first use and
+    writes, over 20 s, the rows the Python FMUs write, bit for bit."""
+    python_rows, python_run = _run(tmp_path, linked_fmus, "python", "paper")
+    rows, run = _run(tmp_path, linked_fmus, "standalone", "paper", "--standalone")
     assert len(rows) == 20002 and rows == python_rows
     assert {k: v["build"] for k, v in run["fmus"].items()} == {
         "reference": "standalone", "controller": "standalone", "plant": "standalone"}
     assert {v["build"] for v in python_run["fmus"].values()} == {"python"}
-    assert (tmp_path / "build" / "standalone" / "Manipulator.fmu").is_file()
+    assert (linked_fmus.parent / "standalone" / "Manipulator.fmu").is_file()
+
+
+def _rows(result):
+    return result.time.tolist(), result.values.tolist()
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("scenario", ["paper-external-delay", "paper-deadzone-fmu", "three-axes", "chain3"])
+def test_the_scenarios_with_standalone_fmus_give_the_python_numbers_over_20_s(linked_fmus, scenario):
+    """Every FMU standalone, the shaped ones (three-axes, chain3) built standalone with their
+    scenario's expressions: the rows of the Python FMUs, bit for bit, with no chattering
+    caveat (the same operations in the same order, the same libm)."""
+    python = load(scenario, fmu_dir=str(linked_fmus))
+    standalone = load(scenario, fmu_dir=FmuSource(linked_fmus, standalone=True))
+    assert {build_kind(c.path) for c in standalone.components} == {"standalone"}
+    assert {build_kind(c.path) for c in python.components} == {"python"}
+    ours, theirs = cosimulate(standalone), cosimulate(python)
+    assert ours.time[-1] == theirs.time[-1] == 20.0
+    assert ours.names == theirs.names
+    assert _rows(ours) == _rows(theirs)
