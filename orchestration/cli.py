@@ -393,7 +393,16 @@ def _build_shaped(kind, args) -> int:
         spec = ShapeSpec(kind, args.channels, args.order, tuple(args.regressor)).validate()
     except ShapeError as exc:
         raise ScenarioError(f"--{exc.key}", "", str(exc).split(": ", 1)[-1]) from None
-    path = build_shaped_fmu(spec, args.out)
+    if args.standalone:
+        from .scenario.shapes import build_standalone_shaped
+        from .standalone.build import DEFAULT_OUT
+        from .standalone.toolchain import parse_platforms
+
+        path = build_standalone_shaped(spec, args.out or DEFAULT_OUT, platforms=parse_platforms(args.platform))
+    else:
+        if args.platform != "linux64":
+            raise ScenarioError("--platform", args.platform, "needs --standalone (the Python FMUs carry linux64 only)")
+        path = build_shaped_fmu(spec, args.out or DEFAULT_FMU_DIR)
     print(f"{spec.model_identifier}: {path}")
     return EXIT_OK
 
