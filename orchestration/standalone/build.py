@@ -26,7 +26,7 @@ from ..build import BUILD_OPTIONS, FINGERPRINT_FILE, FMU_OPTIONS, _ROOT, ensure_
 from ..errors import ScenarioError
 from ..outputs.results import atomic_write, atomic_write_text
 from .generate import TraceError, generate_model, load_slave_class
-from .toolchain import PLATFORMS, compile_shared_library
+from .toolchain import compile_shared_library, compiler_for
 
 __all__ = ["STANDALONE_MODELS", "DEFAULT_OUT", "build_standalone", "build_standalone_fmus", "StandaloneError",
            "RUNTIME_SOURCES", "ensure_standalone", "select_fmus", "FmuSource", "standalone_dir", "build_kind"]
@@ -107,6 +107,8 @@ def build_standalone(identifier, out_dir=DEFAULT_OUT, platforms=("linux64",), sl
     orchestration.standalone.toolchain.ToolchainError
         No compiler, or a platform not supported.
     """
+    for platform in platforms:
+        compiler_for(platform)  # no compiler: refuse before anything is generated or written
     if slave_cls is None:
         if identifier not in STANDALONE_MODELS:
             why = ("its law stays Python-only" if identifier == "NeuralController"
@@ -116,7 +118,7 @@ def build_standalone(identifier, out_dir=DEFAULT_OUT, platforms=("linux64",), sl
         slave_cls = load_slave_class(CATALOG[identifier].script, identifier)
     try:
         generated = generate_model(slave_cls, identifier)
-    except TraceError as exc:
+    except (TraceError, ArithmeticError, ValueError) as exc:  # e.g. a constant log(-1) in an expression
         raise StandaloneError(identifier, f"cannot generate C for {identifier}: {exc}") from None
     probe = slave_cls(instance_name="adcosim-standalone")
     options = dict(BUILD_OPTIONS, **(FMU_OPTIONS.get(identifier, {}) if options is None else options))
@@ -155,6 +157,8 @@ def build_standalone(identifier, out_dir=DEFAULT_OUT, platforms=("linux64",), sl
 
 def build_standalone_fmus(out_dir=DEFAULT_OUT, names=None, platforms=("linux64",)):
     """Build the standalone FMUs (default: all of :data:`STANDALONE_MODELS`); ``{name: path}``."""
+    for platform in platforms:
+        compiler_for(platform)
     return {name: build_standalone(name, out_dir, platforms) for name in (names or STANDALONE_MODELS)}
 
 

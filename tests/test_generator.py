@@ -1,0 +1,119 @@
+"""The generator on its own: random user expressions traced into C, compiled with the
+standalone flags, called through ctypes on random inputs, against the Python evaluator.
+
+This is the test that fails the moment the C the generator writes and the Python it traces
+disagree on the expression grammar (every operator and function, constants, nesting, exact
+derivatives with their ``sign`` and ``min``/``max`` picks): bit for bit wherever Python
+returns a number (where Python raises — ``log(-1)``, ``1/0``, an overflow — C returns NaN or
+an infinity, and the case is skipped: the core turns those into an error or a discard).
+"""
+
+import ctypes
+import math
+import random
+import struct
+import subprocess
+
+import pytest
+
+from fmu_src import expressions
+from fmu_src.expressions import Expression
+from orchestration.standalone.emit import Emitter
+from orchestration.standalone.toolchain import IEEE_FLAGS, compiler_for
+from orchestration.standalone.trace import TraceError, Tracer, patched, trace_paths, traced_math
+
+VARIABLES = ("a", "b", "c")
+UNARY = ("sin", "cos", "tan", "atan", "tanh", "exp", "log", "sqrt", "abs")
+
+
+def _expression(rng, depth):
+    if depth == 0 or rng.random() < 0.2:
+        roll = rng.random()
+        if roll < 0.5:
+            return rng.choice(VARIABLES)
+        if roll < 0.7:
+            return repr(rng.choice([0.5, 2, 3, 0.1, 1e-3, 7.25, 1]))
+        return repr(round(rng.uniform(-5, 5), rng.randint(0, 17)))
+    roll = rng.random()
+    if roll < 0.45:
+        op = rng.choice(["+", "-", "*", "/", "**", "+", "*"])
+        right = _expression(rng, depth - 1) if op != "**" else rng.choice(["2", "3", "0.5", "b", "-1"])
+        return f"({_expression(rng, depth - 1)} {op} {right})"
+    if roll < 0.55:
+        return f"-{_expression(rng, depth - 1)}"
+    if roll < 0.9:
+        return f"{rng.choice(UNARY)}({_expression(rng, depth - 1)})"
+    args = ", ".join(_expression(rng, depth - 1) for _ in range(rng.randint(2, 3)))
+    return f"{rng.choice(['min', 'max'])}({args})"
+
+
+def _c_function(index, expression):
+    """The C of ``expression.at`` traced: ``int e<index>(const double *x, double *out)``."""
+    tracer = Tracer()
+    inputs = [tracer.input(f"x[{i}]") for i in range(len(VARIABLES))]
+    tree = trace_paths(tracer, lambda: {"*out": expression.at(inputs)})
+    emitter = Emitter(tracer, lambda nid: tracer.nodes[nid][1][0] if tracer.nodes[nid][0] == "in" else None)
+    lines = emitter.tree(tree, lambda leaf: list(leaf.results.items()))
+    return "\n".join([f"int e{index}(const double *x, double *out) {{", *lines, "}"])
+
+
+def _bits(value):
+    return "nan" if value != value else struct.pack("<d", value)
+
+
+@pytest.fixture(scope="module")
+def cases(tmp_path_factory):
+    rng = random.Random(16)
+    texts, functions = [], []
+    with patched([expressions]):
+        for _ in range(300):
+            text = _expression(rng, rng.randint(1, 4))
+            try:
+                expression = Expression(text, VARIABLES)
+            except ValueError:
+                continue
+            derivative = expression.time_derivative({"a": "b", "b": "c"})
+            for compiled in (expression, derivative):
+                try:
+                    functions.append(_c_function(len(texts), compiled))
+                except (ValueError, ZeroDivisionError, OverflowError):
+                    continue  # a constant part that Python refuses (log(-1)): the core refuses it too
+                texts.append(compiled)
+    source = "\n".join(["#include <math.h>", "enum { ADC_OK = 0 };", *functions, ""])
+    folder = tmp_path_factory.mktemp("expressions")
+    (folder / "e.c").write_text(source)
+    subprocess.run([*compiler_for("linux64"), *IEEE_FLAGS, "-shared", "-fPIC", "-o", str(folder / "e.so"),
+                    str(folder / "e.c"), "-lm"], check=True)
+    library = ctypes.CDLL(str(folder / "e.so"))
+    compiled = [Expression(e.text, VARIABLES, tree=e.tree) for e in texts]  # fresh: plain math
+    return compiled, library
+
+
+def test_random_expressions_and_their_derivatives_are_the_same_in_c(cases):
+    expressions, library = cases
+    rng = random.Random(1)
+    values = (ctypes.c_double * 3)()
+    out = ctypes.c_double()
+    compared = 0
+    for index, expression in enumerate(expressions):
+        function = getattr(library, f"e{index}")
+        for _ in range(40):
+            x = [rng.choice([rng.uniform(-3, 3), rng.uniform(-50, 50), rng.uniform(0, 1e-3), 0.0, -0.0, 1.0])
+                 for _ in VARIABLES]
+            try:
+                expected = expression.at(x)
+            except (ValueError, ZeroDivisionError, OverflowError):
+                continue
+            values[:] = x
+            function(values, ctypes.byref(out))
+            assert _bits(out.value) == _bits(expected), (expression.text, x, out.value, expected)
+            compared += 1
+    assert compared > 10000
+
+
+def test_a_value_the_c_cannot_keep_is_refused():
+    tracer = Tracer()
+    x = tracer.input("x[0]")
+    for convert in (int, round, math.floor, lambda v: v // 2, traced_math.floor, traced_math.fsum):
+        with pytest.raises(TraceError):
+            convert(x) if convert is not traced_math.fsum else convert([x, 1.0])
