@@ -239,3 +239,26 @@ def test_the_scenarios_with_standalone_fmus_give_the_python_numbers_over_20_s(li
     assert ours.time[-1] == theirs.time[-1] == 20.0
     assert ours.names == theirs.names
     assert _rows(ours) == _rows(theirs)
+
+
+def _cli(*args, env=None, cwd=None):
+    import os
+
+    return subprocess.run(["python", "-m", "orchestration", *args], capture_output=True, text=True,
+                          cwd=cwd, env={**os.environ, **(env or {})})
+
+
+@pytest.mark.parametrize("args, env, fragment", [
+    (("build", "--standalone", "--platform", "mac"), {}, "--platform: unknown platform 'mac'"),
+    (("build", "--platform", "win64"), {}, "needs --standalone"),
+    (("build", "--standalone"), {"CC": "/nonexistent/cc"}, "no C compiler"),
+    (("build", "--standalone", "--controller", "adaptive", "--channels", "2", "--order", "2",
+      "--regressor", "cos(y2", "--regressor", "1"), {}, "'Phi1'"),
+])
+def test_bad_input_is_one_line_exit_2_and_writes_nothing(tmp_path, args, env, fragment):
+    out = tmp_path / "out"
+    done = _cli(*args, "--out", str(out), env=env, cwd=Path(__file__).resolve().parent.parent)
+    assert done.returncode == 2, done.stderr
+    lines = done.stderr.strip().splitlines()
+    assert len(lines) == 1 and fragment in lines[0], done.stderr
+    assert not out.exists()
