@@ -27,7 +27,7 @@ import sys
 import tempfile
 from pathlib import Path
 
-__all__ = ["python_installations", "unavailable", "run_without_python", "BARE_PATH"]
+__all__ = ["python_installations", "is_hidden", "unavailable", "run_without_python", "BARE_PATH"]
 
 BARE_PATH = "/usr/bin:/bin"
 """``PATH`` inside the harness (``env -i``: nothing else is set unless given)."""
@@ -72,6 +72,14 @@ def python_installations() -> tuple[tuple[str, ...], tuple[str, ...]]:
             outer.append(folder)
     covered = [f for f in sorted(files) if os.path.exists(f) and not any(f.startswith(o + "/") for o in outer)]
     return tuple(outer), tuple(covered)
+
+
+def is_hidden(path) -> bool:
+    """True if the harness covers ``path`` (a file or folder, symlinks resolved)."""
+    real = os.path.realpath(path)
+    folders, files = python_installations()
+    return real in {os.path.realpath(f) for f in files} or any(
+        real == os.path.realpath(f) or real.startswith(os.path.realpath(f).rstrip("/") + "/") for f in folders)
 
 
 def _scan_folder(folder, folders, files):

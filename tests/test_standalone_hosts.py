@@ -183,9 +183,13 @@ def wine(tmp_path_factory):
 
 @needs_no_python_harness
 def test_the_harness_hides_every_python():
-    folders, files = hidden_python.python_installations()
     import sys
-    assert any(Path(sys.base_prefix) == Path(f) or Path(f) in Path(sys.base_prefix).parents for f in folders)
+    import sysconfig
+
+    folders, files = hidden_python.python_installations()
+    assert hidden_python.is_hidden(sys.executable) and hidden_python.is_hidden(os.__file__)
+    library = Path(sysconfig.get_config_var("LIBDIR") or "/nonexistent") / (sysconfig.get_config_var("INSTSONAME") or "-")
+    assert not library.exists() or hidden_python.is_hidden(library)
     names = " ".join(("python", "python3", *(Path(f).name for f in files if "/bin/" in f)))
     script = (f"for p in {names}; do command -v $p && exit 11; done; "
               + "".join(f"[ -z \"$(ls -A '{f}')\" ] || exit 12; " for f in folders)
