@@ -252,11 +252,18 @@ class Suite:
         cmd = [sys.executable, "-m", "orchestration", "montecarlo", "paper", "--standalone", "--samples", str(samples),
                "--workers", "2", "--controllers", "adaptive", "--vary", "plant.m2=uniform(2.5,3.5)", "--stop",
                str(self.stop), "--no-plots", "--quiet", "--fmus", str(self.fmus_dir)]
+        import resource
+
+        before = resource.getrusage(resource.RUSAGE_CHILDREN)
         wall = _timed(_process([*cmd, "--out", str(self.tmp / f"mc-{samples}")]))
-        self.row(f"Monte Carlo of `paper`, {samples} samples at {self.stop:g} s, 2 workers, standalone: wall time / 60 s",
-                 f"adcosim montecarlo paper --standalone --samples {samples} --workers 2 --controllers adaptive "
-                 f"--vary plant.m2=uniform(2.5,3.5) --stop {self.stop:g}", wall, 60.0, "s",
-                 "< 1 (1000 samples at 20 s)")
+        after = resource.getrusage(resource.RUSAGE_CHILDREN)
+        cpu = (after.ru_utime - before.ru_utime) + (after.ru_stime - before.ru_stime)
+        command = (f"adcosim montecarlo paper --standalone --samples {samples} --workers 2 --controllers adaptive "
+                   f"--vary plant.m2=uniform(2.5,3.5) --stop {self.stop:g}")
+        what = f"Monte Carlo of `paper`, {samples} samples at {self.stop:g} s, 2 workers, standalone"
+        self.row(f"{what}: wall time / 60 s", command, wall, 60.0, "s", "< 1 (1000 samples at 20 s)")
+        # the CPU time of all its processes over 2 cores: what 2 idle cores take, whatever the load
+        self.row(f"{what}: CPU time / 2 cores / 60 s", command, cpu / 2, 60.0, "s", "< 1 (1000 samples at 20 s)")
 
     ALL = ("cosim_vs_monolithic", "whole_process", "master_vs_fmpy", "libcosim", "gauss_seidel_vs_jacobi",
            "fmi_call", "neural_vs_adaptive", "run_length", "step_size", "csv_writer", "memory", "standalone",
