@@ -61,3 +61,16 @@ def c_host(tmp_path_factory):
     source = Path(__file__).resolve().parent / "c_host.c"
     subprocess.run([*compiler, "-O2", "-o", str(exe), str(source), "-ldl"], check=True)
     return exe
+
+
+@pytest.fixture(scope="session")
+def standalone_fmus(tmp_path_factory):
+    """The standalone FMUs of every model that has one, built once per session: linux64, and
+    win64 where MinGW-w64 is (the Windows tests need it); ``{model identifier: path}``."""
+    import shutil
+
+    from orchestration.standalone.build import build_standalone_fmus
+    from orchestration.standalone.toolchain import MINGW
+
+    platforms = ("linux64", "win64") if shutil.which(MINGW) else ("linux64",)
+    return build_standalone_fmus(tmp_path_factory.mktemp("standalone"), platforms=platforms)

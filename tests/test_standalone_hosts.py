@@ -298,16 +298,6 @@ switching law amplifies MinGW's last-bit libm differences (see the Wine test).""
 
 
 @pytest.fixture(scope="session")
-def standalone_fmus(tmp_path_factory):
-    """The standalone FMUs of every model that has one, built once: linux64, and win64 where
-    MinGW is; ``{model identifier: path}``."""
-    from orchestration.standalone.build import build_standalone_fmus
-
-    platforms = ("linux64", "win64") if shutil.which(toolchain.MINGW) else ("linux64",)
-    return build_standalone_fmus(tmp_path_factory.mktemp("standalone"), platforms=platforms)
-
-
-@pytest.fixture(scope="session")
 def paper_loop(standalone_fmus, tmp_path_factory):
     """The closed loop of ``paper-deadzone-fmu`` (reference -> controller -> dead-zone FMU ->
     plant, Gauss-Seidel) with the standalone FMUs, 20 s, as ``tests/c_host.c`` runs it:
