@@ -22,7 +22,8 @@ from fmpy.fmi1 import FMICallException
 from fmpy.validation import validate_fmu
 
 from orchestration.cosim.execution import run as cosimulate
-from orchestration.standalone.build import STANDALONE_MODELS, FmuSource, build_kind, build_standalone_fmus
+from orchestration.standalone.build import (
+    STANDALONE_MODELS, FmuSource, build_kind, build_standalone_fmus, resolve_standalone_variant)
 from orchestration.studies.commands import load
 from tests.test_fmus import Loaded
 
@@ -93,6 +94,35 @@ def test_same_outputs_as_the_python_fmu_bit_for_bit_also_across_a_restored_state
         for f, s in zip((py, c), states):
             f.fmu.freeFMUstate(s)
         c.fmu.freeFMUstate(restored)
+    finally:
+        py.free()
+        c.free()
+
+
+def test_the_transport_delay_built_with_its_expressions_gives_the_python_numbers(built_fmus, tmp_path):
+    """The ``TransportDelay`` with ``tau_i`` and ``initial_i`` compiled in (the build with
+    these Strings, as ``run --standalone`` makes for such a component): the Python FMU's
+    delayed values bit for bit, also across a serialized and restored state."""
+    strings = {"tau1": "0.2*(1.1 + sin(t))", "tau2": "1 - 0.5*cos(t)", "tau3": "0", "tau4": "0.0105",
+               "initial1": "0.25"}
+    path = resolve_standalone_variant("TransportDelay", strings, tmp_path)
+    assert path.parent.parent.name == "variants" and build_kind(path) == "standalone"
+    params = dict(strings, max_delay1=0.42, max_delay2=1.5, max_delay4=0.02)
+    py = Loaded(built_fmus["TransportDelay"], "python").initialize(**params)
+    c = Loaded(path, "standalone").initialize(**params)
+    rng = random.Random(5)
+    try:
+        first = _drive([py, c], rng, 1200, scale=1.0)
+        assert first[1] == first[0]
+        states = [f.fmu.getFMUstate() for f in (py, c)]
+        restored = c.fmu.deSerializeFMUstate(c.fmu.serializeFMUstate(states[1]))
+        saved = rng.getstate()
+        ahead = _drive([py, c], rng, 300, k0=1200, scale=1.0)
+        assert ahead[1] == ahead[0]
+        rng.setstate(saved)
+        c.fmu.setFMUstate(restored)
+        py.fmu.setFMUstate(states[0])
+        assert _drive([py, c], rng, 300, k0=1200, scale=1.0) == ahead
     finally:
         py.free()
         c.free()

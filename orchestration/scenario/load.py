@@ -64,6 +64,7 @@ from ..cosim.master import ALGORITHMS
 from ..cosim.model_description import (
     coerce_start_value, feedthrough_of, model_description, start_values, variables,
 )
+from ..standalone.build import STANDALONE_MODELS, resolve_standalone_variant
 from .shapes import ShapeError, check_shaped_parameters, resolve_shaped_fmu, resolve_standalone_shaped
 from .ssd import read_ssp
 from .schema import (
@@ -389,6 +390,9 @@ def _component(ctx: _Context, key: str, comp, path: Path, fmus: Mapping[str, Pat
     values = _parameters(ctx, f"{key}.parameters", md, comp.get("parameters", {}))
     if identifier in CATALOG:
         _check_ranges(ctx, f"{key}.parameters", identifier, {**start_values(md), **values})
+    if getattr(fmus, "standalone", False) and fmu in STANDALONE_MODELS:  # the Strings compiled in
+        strings = {k: v for k, v in values.items() if isinstance(v, str)}
+        fmu_path = resolve_standalone_variant(fmu, strings, fmus.directory)
     return ComponentSpec(name, fmu, fmu_path, identifier, tuple(values.items())), md
 
 

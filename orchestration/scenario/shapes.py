@@ -51,7 +51,7 @@ from fmu_src.general import (
 from fmu_src.general_plant import GeneralPlant, GeneralPlantParams, ShapedReferenceParams
 
 from ..build import build_script_fmu, source_fingerprint
-from ..standalone.build import build_standalone, generator_fingerprint
+from ..standalone.build import build_standalone, generator_fingerprint, with_strings
 
 __all__ = ["KINDS", "ShapeSpec", "ShapeError", "shaped_script", "build_shaped_fmu", "resolve_shaped_fmu",
            "shape_from_table"]
@@ -214,17 +214,10 @@ def shaped_slave_class(spec: ShapeSpec, strings=None) -> type:
     spec.validate()
     module, base, _ = KINDS[spec.kind]
     base_class = getattr(importlib.import_module(module), base)
-    fixed = dict(strings or {})
-
-    def __init__(self, **kwargs):
-        base_class.__init__(self, **kwargs)
-        for name, text in fixed.items():
-            self._store[self.vr_of(name)] = text
-
-    attrs = {"M": spec.channels, "N": spec.order, "__init__": __init__, "__module__": __name__}
+    attrs = {"M": spec.channels, "N": spec.order, "__module__": __name__}
     if spec.regressor:
         attrs["REGRESSOR"] = tuple(spec.regressor)
-    return type(spec.model_identifier, (base_class,), attrs)
+    return with_strings(type(spec.model_identifier, (base_class,), attrs), strings)
 
 
 def build_standalone_shaped(spec: ShapeSpec, out_dir, strings=None, platforms=("linux64",)) -> Path:

@@ -43,7 +43,7 @@ from typing import Any, Sequence
 
 from ..standalone.build import select_fmus
 from ..errors import ScenarioError
-from ..cosim.model_description import model_description
+from ..cosim.model_description import model_description, start_values
 from ..outputs.results import atomic_write
 from .load import load_document, load_scenario
 from .schema import Scenario
@@ -105,6 +105,9 @@ def _element_component(kind: str, params: dict, name: str, fmus, where: dict) ->
             value = repr(float(value))
         values.append((names[key], "String" if isinstance(value, str) else "Real",
                        value if isinstance(value, str) else float(value)))
+    starts = start_values(model_description(path))
+    if getattr(fmus, "standalone", False) and any(kind == "String" and starts.get(n) != v for n, kind, v in values):
+        path = Path(fmus.python[identifier])  # expressions a standalone build would fix: the Python FMU
     return FlatComponent(name, path, values, {"type": kind, "parameters": params, **where})
 
 

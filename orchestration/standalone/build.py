@@ -14,6 +14,7 @@ leaves nothing half-written.
 """
 
 import hashlib
+import json
 import shutil
 import tempfile
 import zipfile
@@ -29,17 +30,17 @@ from .generate import TraceError, generate_model, load_slave_class
 from .toolchain import compile_shared_library, compiler_for
 
 __all__ = ["STANDALONE_MODELS", "DEFAULT_OUT", "build_standalone", "build_standalone_fmus", "StandaloneError",
-           "RUNTIME_SOURCES", "ensure_standalone", "select_fmus", "FmuSource", "standalone_dir", "build_kind"]
+           "RUNTIME_SOURCES", "with_strings", "resolve_standalone_variant", "ensure_standalone", "select_fmus", "FmuSource", "standalone_dir", "build_kind"]
 
 C_DIR = Path(__file__).resolve().parent / "c"
 RUNTIME_SOURCES = ("adcosim_runtime.c", "adcosim_model.h", "fmi2Functions.h", "fmi2FunctionTypes.h",
                    "fmi2TypesPlatform.h")
 """The C written once (the FMI layer and its interface to the model) and the FMI headers."""
 
-STANDALONE_MODELS = ("Reference", "AdaptiveController", "PDController", "Manipulator", "DeadZone")
-"""Catalog models with a standalone build. ``NeuralController`` stays Python-only (its law
-draws random initial weights and keeps 2 x 6 x n_hidden of them; not generated yet);
-``TransportDelay`` needs the sampled delay line in C (not yet)."""
+STANDALONE_MODELS = ("Reference", "AdaptiveController", "PDController", "Manipulator", "DeadZone", "TransportDelay")
+"""Catalog models with a standalone build. ``NeuralController`` stays Python-only: its
+initial weights come from Python's random generator seeded by Integer parameters, and its
+sigmoids branch per hidden node (2^20 ways through one output evaluation for the tracer)."""
 
 DEFAULT_OUT = "build/standalone"
 """Where ``adcosim build --standalone`` writes, beside ``build/fmus``."""
@@ -79,6 +80,43 @@ def _model_description(slave, identifier, options, strings, sources, platforms):
                           " build again to change it]")
     indent(root)
     return root
+
+
+def with_strings(slave_cls, strings):
+    """``slave_cls`` with ``strings`` (String parameter name -> text) as its start values: the
+    values a standalone build fixes (the class keeps its name: the model identifier)."""
+    fixed = dict(strings or {})
+    if not fixed:
+        return slave_cls
+
+    def __init__(self, **kwargs):
+        slave_cls.__init__(self, **kwargs)
+        for name, text in fixed.items():
+            self._store[self.vr_of(name)] = text
+
+    return type(slave_cls.__name__, (slave_cls,), {"__init__": __init__, "__module__": slave_cls.__module__})
+
+
+ENUMERATED_STRINGS = {"Manipulator": ("dynamics_form", "delay_source")}
+"""String parameters whose every allowed value is built (variants), per model."""
+
+
+def resolve_standalone_variant(identifier, strings, fmu_dir):
+    """The standalone FMU of a catalog model with its String parameters fixed to ``strings``:
+    the plain build of :func:`ensure_standalone` when they are its own (or enumerated),
+    else one built once into ``fmu_dir/variants/<fingerprint>/``."""
+    fixed = {k: v for k, v in strings.items() if k not in ENUMERATED_STRINGS.get(identifier, ())}
+    plain = Path(fmu_dir) / f"{identifier}.fmu"
+    slave_cls = load_slave_class(CATALOG[identifier].script, identifier)
+    probe = slave_cls(instance_name="adcosim-standalone")
+    if all(probe._store[probe.vr_of(k)] == v for k, v in fixed.items()):
+        return plain
+    key = json.dumps(sorted(fixed.items()))
+    digest = hashlib.sha256((generator_fingerprint() + identifier + key).encode()).hexdigest()[:16]
+    path = Path(fmu_dir) / "variants" / digest / f"{identifier}.fmu"
+    if not path.is_file():
+        build_standalone(identifier, path.parent, slave_cls=with_strings(slave_cls, fixed))
+    return path
 
 
 def build_standalone(identifier, out_dir=DEFAULT_OUT, platforms=("linux64",), slave_cls=None, name=None,
@@ -203,16 +241,31 @@ def select_fmus(fmu_dir="build/fmus", standalone=None):
     if standalone is None:
         standalone = getattr(fmu_dir, "standalone", False)
     fmus = ensure_fmus(str(fmu_dir))
-    if standalone:
-        fmus = FmuSelection({**fmus, **ensure_standalone(standalone_dir(fmu_dir))})
-    return fmus
+    if not standalone:
+        return fmus
+    directory = standalone_dir(fmu_dir)
+    built = ensure_standalone(directory)
+    selection = FmuSelection({**fmus, **{k: v for k, v in built.items() if k not in PYTHON_ELEMENTS}})
+    selection.python, selection.directory = fmus, directory
+    return selection
+
+
+PYTHON_ELEMENTS = ("TransportDelay",)
+"""Standalone models a standalone selection does not put in place of the Python FMU: a
+``TransportDelay`` is mostly an exported connection element, whose ``tau`` expression the
+standalone build would fix (a component ``fmu = "TransportDelay"`` gets a build with its
+expressions, :func:`resolve_standalone_variant`)."""
 
 
 class FmuSelection(dict):
     """``{model identifier: .fmu}`` of a standalone selection: the scenario loader then also
-    builds the shaped FMUs (``fmu = {shape = ...}``) standalone, with their expressions."""
+    builds the shaped FMUs (``fmu = {shape = ...}``) and catalog FMUs with other String values
+    standalone, with their expressions. ``python``: the Python FMUs; ``directory``: the
+    standalone builds' folder."""
 
     standalone = True
+    python = {}
+    directory = None
 
 
 def build_kind(path):

@@ -21,6 +21,21 @@ typedef struct {
     double initial[ADC_NSTATE];
 } AdcPlant;
 
+/* A transport delay's channels (fmu_src/delay.py DelayLine, fmu_src/transport_delay.py
+ * TransportDelayBank): the grid fixed at the first step, one ring buffer per channel. */
+#ifndef ADC_NLINES
+#define ADC_NLINES 1
+#endif
+typedef struct {
+    int grid;
+    double start, step;
+    double tau[ADC_NLINES], max_delay[ADC_NLINES], initial[ADC_NLINES];
+    int has_initial[ADC_NLINES], has_phi[ADC_NLINES];
+    double phi[ADC_NLINES];
+    long capacity[ADC_NLINES], first[ADC_NLINES], last[ADC_NLINES];
+    double *buf[ADC_NLINES];
+} AdcDelay;
+
 typedef struct Instance {
     fmi2CallbackFunctions cb;
     char *name;
@@ -33,6 +48,7 @@ typedef struct Instance {
     double c[ADC_NCONST];                  /* constants derived from the parameters */
     double st[ADC_NSTATE];                 /* the core state */
     AdcPlant p;
+    AdcDelay d;
 } Instance;
 
 typedef int (*AdcBuild)(Instance *m);

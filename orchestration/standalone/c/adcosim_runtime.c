@@ -83,6 +83,12 @@ static double adc_time(const Instance *m) {
     return m->has_h ? m->t_base + (double)m->n * m->h : m->t_base;
 }
 
+static void adc_free_lines(Instance *m) {
+    int i;
+    for (i = 0; i < ADC_NLINES; i++) free(m->d.buf[i]);
+    memset(&m->d, 0, sizeof m->d);
+}
+
 static void adc_free_values(Instance *m) {
     int vr;
     if (m->s) for (vr = 0; vr < ADC_NVR; vr++) free(m->s[vr]);
@@ -91,6 +97,7 @@ static void adc_free_values(Instance *m) {
     free(m->p.hist);
     m->r = NULL; m->iv = NULL; m->s = NULL; m->built_r = NULL; m->built_iv = NULL; m->built_s = NULL;
     m->p.hist = NULL;
+    adc_free_lines(m);
 }
 
 static int adc_start_values(Instance *m) {
@@ -113,6 +120,7 @@ static int adc_start_values(Instance *m) {
     m->t_base = 0.0;
     m->n = 0;
     memset(&m->p, 0, sizeof m->p);
+    memset(&m->d, 0, sizeof m->d);
     return 1;
 }
 
@@ -154,6 +162,7 @@ static int adc_ensure_built(Instance *m) {
     m->built = 0;
     free(m->p.hist);
     memset(&m->p, 0, sizeof m->p);
+    adc_free_lines(m);
     m->p.t0 = adc_time(m);
     {
         int status = ADC_BUILD[v](m);
@@ -173,10 +182,110 @@ static int adc_ensure_built(Instance *m) {
     return ADC_OK;
 }
 
+#if ADC_DELAY
+static long adc_pyrem(long a, long b) { long r = a % b; return (r != 0 && ((r < 0) != (b < 0))) ? r + b : r; }
+
+/* the i-th input and output value references (the channels' u_i and y_i, in order) */
+static int adc_channel_vr(int causality, int i) {
+    int vr, k = 0;
+    for (vr = 0; vr < ADC_NVR; vr++)
+        if (ADC_CAUSALITY[vr] == causality && ADC_TYPE[vr] == 'R' && k++ == i) return vr;
+    return -1;
+}
+
+static int adc_delay_bounds(Instance *m, double t, double tau, double max_delay) {
+    /* DelayLine.check_bounds (1e-12 relative slack) */
+    if (!(0.0 <= tau && tau <= max_delay * (1.0 + 1e-12)))
+        return adc_fail(m, ADC_ERROR, "tau(t) = %.17g s at t = %.9g s is outside [0, max_delay = %.17g s]",
+                        tau, t, max_delay);
+    return ADC_OK;
+}
+
+/* DelayLine.__call__: deliver value at the communication point t; the delayed value there */
+static int adc_line(Instance *m, int i, double t, double value, double *out) {
+    AdcDelay *d = &m->d;
+    long k = (long)((t - d->start) / d->step + 0.5), cap = d->capacity[i], j;
+    double tau, s, frac, x0;
+    int status;
+    if (d->last[i] < 0) {
+        d->first[i] = k;
+        if (!d->has_phi[i]) { d->phi[i] = value; d->has_phi[i] = 1; }
+    } else if (k != d->last[i] + 1 && k != d->last[i]) {
+        return adc_fail(m, ADC_ERROR, "called at grid index %ld after %ld; communication points must be consecutive",
+                        k, d->last[i]);
+    }
+    d->buf[i][adc_pyrem(k, cap)] = value;
+    d->last[i] = k;
+    tau = d->tau[i];
+    if (!(0.0 <= tau && tau <= d->max_delay[i]) && (status = adc_delay_bounds(m, t, tau, d->max_delay[i])) != ADC_OK)
+        return status;
+    s = (double)k - tau / d->step;
+    j = (long)floor(s);
+    if (j < d->first[i]) { *out = d->phi[i]; return ADC_OK; }
+    x0 = d->buf[i][adc_pyrem(j, cap)];
+    frac = s - (double)j;
+    if (frac == 0.0) { *out = x0; return ADC_OK; }
+    *out = x0 + frac * (d->buf[i][adc_pyrem(j + 1, cap)] - x0);
+    return ADC_OK;
+}
+
+/* TransportDelayBank.outputs */
+static int adc_delay_outputs(Instance *m, double t) {
+    int i, status = ADC_OUTPUTS[m->variant](m, t);  /* the generated part: tau_i(t) into m->d.tau */
+    if (status != ADC_OK) return status;
+    for (i = 0; i < ADC_NLINES; i++) {
+        double u = m->r[adc_channel_vr(1, i)], *y = &m->r[adc_channel_vr(2, i)];
+        if (!m->d.grid) {
+            if ((status = adc_delay_bounds(m, t, m->d.tau[i], m->d.max_delay[i])) != ADC_OK) return status;
+            *y = (m->d.tau[i] == 0.0 || !m->d.has_initial[i]) ? u : m->d.initial[i];
+        } else if ((status = adc_line(m, i, t, u, y)) != ADC_OK) {
+            return status;
+        }
+    }
+    return ADC_OK;
+}
+
+/* TransportDelayBank.step: the grid fixed at the first step (ring_slots: ceil(max/h - 1e-9) + 2) */
+static int adc_delay_step(Instance *m, double t, double h) {
+    AdcDelay *d = &m->d;
+    int i, status;
+    double ignored;
+    if (!d->grid) {
+        if (!(h > 0.0)) return adc_fail(m, ADC_ERROR, "parameter 'step' = %.17g is out of range: allowed step > 0", h);
+        for (i = 0; i < ADC_NLINES; i++) {
+            double ratio = d->max_delay[i] / h;
+            if (!(ratio <= 10000000.0))
+                return adc_fail(m, ADC_ERROR, "parameter 'max_delay' = %.17g is out of range: allowed max_delay / step "
+                                "<= 10000000 (here step = %.17g s)", d->max_delay[i], h);
+            d->capacity[i] = (long)ceil(ratio - 1e-9) + 2;
+            d->buf[i] = calloc((size_t)d->capacity[i], sizeof(double));
+            if (d->buf[i] == NULL) return adc_fail(m, ADC_ERROR, "out of memory");
+            d->first[i] = d->last[i] = -1;
+            d->has_phi[i] = d->has_initial[i];
+            d->phi[i] = d->initial[i];
+        }
+        d->grid = 1;
+        d->start = t;
+        d->step = h;
+    } else if (fabs(h - d->step) > 1e-9 * d->step) {
+        return adc_fail(m, ADC_ERROR, "communication step %.17g s differs from the first step %.17g s; "
+                        "the transport delay's grid is fixed at the first step", h, d->step);
+    }
+    if ((status = ADC_OUTPUTS[m->variant](m, t)) != ADC_OK) return status;
+    for (i = 0; i < ADC_NLINES; i++)
+        if ((status = adc_line(m, i, t, m->r[adc_channel_vr(1, i)], &ignored)) != ADC_OK) return status;
+    return ADC_OK;
+}
+#endif
+
 static int adc_refresh_outputs(Instance *m) {
     int status;
     if (!m->initialized && (status = adc_ensure_built(m)) != ADC_OK) return status;
+#if ADC_DELAY
+    status = adc_delay_outputs(m, adc_time(m));
+#else
     status = ADC_OUTPUTS[m->variant](m, adc_time(m));
+#endif
     if (status == ADC_OK) m->dirty = 0;
     return status;
 }
@@ -234,6 +343,10 @@ static int adc_step(Instance *m, double t, double step) {
     }
     a->steps += (double)n;
     return ADC_OK;
+}
+#elif ADC_DELAY
+static int adc_step(Instance *m, double t, double h) {
+    return adc_delay_step(m, t, h);
 }
 #else
 static int adc_step(Instance *m, double t, double h) {
@@ -529,6 +642,9 @@ static int adc_serialize(Instance *m, AdcBuffer *b) {
     ok = ok && adc_put(b, m->c, sizeof m->c) && adc_put(b, m->st, sizeof m->st);
     ok = ok && adc_put(b, &m->p, sizeof m->p) && adc_put(b, &hist, sizeof hist);
     if (hist) ok = ok && adc_put(b, m->p.hist, hist * sizeof(double));
+    ok = ok && adc_put(b, &m->d, sizeof m->d);
+    for (vr = 0; vr < ADC_NLINES && ok; vr++)
+        if (m->d.buf[vr]) ok = adc_put(b, m->d.buf[vr], (size_t)m->d.capacity[vr] * sizeof(double));
     return ok;
 }
 
@@ -571,6 +687,7 @@ static int adc_deserialize(Instance *m, const unsigned char *data, size_t size) 
     t.built_r = malloc(ADC_NVR * sizeof(double)); t.built_iv = malloc(ADC_NVR * sizeof(int));
     t.s = calloc(ADC_NVR, sizeof(char *)); t.built_s = calloc(ADC_NVR, sizeof(char *));
     t.p.hist = NULL;
+    memset(&t.d, 0, sizeof t.d);
     ok = t.r && t.iv && t.built_r && t.built_iv && t.s && t.built_s;
     ok = ok && adc_get(&r, &t.initialized, sizeof t.initialized) && adc_get(&r, &t.built, sizeof t.built);
     ok = ok && adc_get(&r, &t.variant, sizeof t.variant) && adc_get(&r, &t.has_h, sizeof t.has_h);
@@ -588,6 +705,22 @@ static int adc_deserialize(Instance *m, const unsigned char *data, size_t size) 
             ok = hist == (size_t)t.p.size * ADC_NSTATE && hist <= (r.size - r.at) / sizeof(double)
                  && (t.p.hist = malloc(hist * sizeof(double))) != NULL && adc_get(&r, t.p.hist, hist * sizeof(double));
         }
+    }
+    if (ok) {
+        int i, lines = adc_get(&r, &t.d, sizeof t.d);
+        ok = lines;
+        for (i = 0; i < ADC_NLINES; i++) {
+            int present = ok && t.d.buf[i] != NULL;
+            t.d.buf[i] = NULL;
+            if (present) {
+                size_t n = (size_t)t.d.capacity[i];
+                ok = t.d.capacity[i] > 0 && n <= (r.size - r.at) / sizeof(double)
+                     && (t.d.buf[i] = malloc(n * sizeof(double))) != NULL && adc_get(&r, t.d.buf[i], n * sizeof(double));
+            }
+        }
+        if (!lines) memset(&t.d, 0, sizeof t.d);
+    } else {
+        memset(&t.d, 0, sizeof t.d);
     }
     ok = ok && t.variant >= 0 && r.at == r.size;
     if (!ok) {
@@ -650,6 +783,7 @@ fmi2Status fmi2DeSerializeFMUstate(fmi2Component c, const fmi2Byte serializedSta
     /* check it reads as a state of this model before handing it out */
     probe.r = NULL; probe.iv = NULL; probe.s = NULL; probe.built_r = NULL; probe.built_iv = NULL; probe.built_s = NULL;
     probe.p.hist = NULL;
+    memset(&probe.d, 0, sizeof probe.d);
     if (!adc_deserialize(&probe, (const unsigned char *)serializedState, size)) return fmi2Error;
     adc_free_values(&probe);
     s = malloc(sizeof(AdcState) + size);
