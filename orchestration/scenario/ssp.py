@@ -4,7 +4,12 @@
 the SSP 1.0 schema) and the FMUs under ``resources/``. Component names are the scenario's
 instance names, parameter values are inline parameter bindings, the start and stop time are
 the default experiment, and the communication step is the OSP annotation
-``osp:FixedStepAlgorithm baseStepSize`` that libcosim reads. :func:`export_osp` writes the same
+``osp:FixedStepAlgorithm baseStepSize`` that libcosim reads and OMSimulator's
+``oms:SimulationInformation`` (a fixed-step master, ``oms:FixedStepMaster stepSize``) that its
+command line needs to open the archive at all. The system's name is made an identifier
+(``paper-deadzone-fmu`` -> ``paper_deadzone_fmu``: OMSimulator refuses others). FMI 3.0
+components are written with SSP 1.0's types (Float64 as ``ssc:Real``, the integer types as
+``ssc:Integer``). :func:`export_osp` writes the same
 system as libcosim's ``OspSystemStructure.xml`` beside copies of the FMUs.
 
 SSP has no delay and no dead-zone on connections (only linear, Boolean, integer and
@@ -35,6 +40,7 @@ element.
 from __future__ import annotations
 
 import json
+import re
 import xml.etree.ElementTree as ET
 import zipfile
 from dataclasses import dataclass, field
@@ -48,7 +54,8 @@ from ..outputs.results import atomic_write
 from .load import load_document, load_scenario
 from .schema import Scenario
 from .ssd import (
-    ADCOSIM, ELEMENT_ANNOTATION, FMU_TYPE, OSP, OSP_ANNOTATION, OSP_CONFIG, SCENARIO_ANNOTATION, SSC, SSD,
+    ADCOSIM, ELEMENT_ANNOTATION, FMU_TYPE, OMS, OMS_ANNOTATION, OSP, OSP_ANNOTATION, OSP_CONFIG,
+    SCENARIO_ANNOTATION, SSC, SSD,
     SSD_NAMESPACES, SSV, qname as _q, read_ssp,
 )
 
@@ -90,8 +97,21 @@ class FlatSystem:
     connections: list[tuple[str, str, float | None]]  # (source, target, gain factor)
 
 
+_SSP_TYPES = {"Float64": "Real", "Float32": "Real",
+              **{f"{sign}Int{bits}": "Integer" for sign in ("", "U") for bits in (8, 16, 32, 64)}}
+"""FMI 3.0 type -> the SSP 1.0 type element (``ssc:Real``, ...) it is written as; the FMI 2.0
+types are SSP's own names."""
+
+
+def ssp_type(fmi_type: str) -> str | None:
+    """The SSP 1.0 connector / parameter type of an FMI 2.0 or 3.0 type (None: a Clock)."""
+    if fmi_type == "Clock":
+        return None
+    return _SSP_TYPES.get(fmi_type, fmi_type)
+
+
 def _fmi_types(path: Path) -> dict[str, str]:
-    return {v.name: v.type for v in model_description(path).modelVariables}
+    return {v.name: ssp_type(v.type) for v in model_description(path).modelVariables}
 
 
 def _element_component(kind: str, params: dict, name: str, fmus, where: dict) -> FlatComponent:
@@ -195,15 +215,29 @@ def _sub(parent, ns, tag, **attrib):
 
 
 def _annotation(parent, kind: str):
-    annotations = _sub(parent, SSD, "Annotations")
+    annotations = parent.find(_q(SSD, "Annotations"))  # one Annotations element per parent
+    if annotations is None:
+        annotations = _sub(parent, SSD, "Annotations")
     return _sub(annotations, SSC, "Annotation", type=kind)
+
+
+def _omsimulator_annotation(ssd_system, step: float) -> None:
+    """OMSimulator's system simulation information: a weakly coupled system (co-simulation) with
+    its fixed-step master at ``step`` (s). Its reader takes the system type from the first
+    ``ssc:Annotation`` of the system, so this goes first; without it the command line fails
+    with ``[NewSystem] internal error``."""
+    info = _sub(_sub(_annotation(ssd_system, OMS_ANNOTATION), OMS, "Annotations"), OMS, "SimulationInformation")
+    _sub(info, OMS, "FixedStepMaster", description="oms-ma", stepSize=repr(step), relativeTolerance="0.0001")
 
 
 def ssd_document(system: FlatSystem, resources: dict[Path, str]) -> ET.Element:
     """The ``SystemStructure.ssd`` of ``system`` (FMUs as ``resources/<name>``)."""
-    root = ET.Element(_q(SSD, "SystemStructureDescription"), {"version": "1.0", "name": system.name,
+    name = re.sub(r"\W", "_", system.name, flags=re.ASCII)  # an identifier: OMSimulator refuses others
+    if not name or name[0].isdigit():
+        name = f"_{name}"
+    root = ET.Element(_q(SSD, "SystemStructureDescription"), {"version": "1.0", "name": name,
                                                               "generationTool": "adcosim"})
-    ssd_system = _sub(root, SSD, "System", name=system.name, description=" ".join(system.description.split()))
+    ssd_system = _sub(root, SSD, "System", name=name, description=" ".join(system.description.split()))
     elements = _sub(ssd_system, SSD, "Elements")
     used = {}
     for source, target, _ in system.connections:
@@ -216,9 +250,11 @@ def ssd_document(system: FlatSystem, resources: dict[Path, str]) -> ET.Element:
         md = model_description(c.path)
         connectors = _sub(comp, SSD, "Connectors")
         for v in md.modelVariables:
-            if v.causality in ("input", "output"):
+            if v.causality in ("input", "output") and ssp_type(v.type) is not None:
                 connector = _sub(connectors, SSD, "Connector", name=v.name, kind=v.causality)
-                _sub(connector, SSC, v.type)
+                typed = _sub(connector, SSC, ssp_type(v.type))
+                if v.type == "Enumeration":  # SSP names the enumeration type
+                    typed.set("name", v.declaredType.name if v.declaredType is not None else v.name)
         if c.parameters:
             binding = _sub(_sub(comp, SSD, "ParameterBindings"), SSD, "ParameterBinding")
             pset = _sub(_sub(binding, SSD, "ParameterValues"), SSV, "ParameterSet", version="1.0", name=c.name)
@@ -231,6 +267,7 @@ def ssd_document(system: FlatSystem, resources: dict[Path, str]) -> ET.Element:
                  source=c.element["source"], target=c.element["target"],
                  parameters=json.dumps(c.element["parameters"]))
     connections = _sub(ssd_system, SSD, "Connections")
+    _omsimulator_annotation(ssd_system, system.step)
     for source, target, factor in system.connections:
         s_inst, _, s_var = source.partition(".")
         t_inst, _, t_var = target.partition(".")
