@@ -128,6 +128,31 @@ def test_the_transport_delay_built_with_its_expressions_gives_the_python_numbers
         c.free()
 
 
+@pytest.mark.parametrize("params", [{}, {"max_step": 2.5e-4}, {"delay_source": "external"}])
+def test_a_final_step_off_the_plant_grid_is_the_same_and_ends_the_run(built_fmus, standalone_fmus, params):
+    """A step that is not a multiple of the internal step is whole internal steps and then one
+    RK4 step of the rest (a master that sums ``t += H`` ends with about 1e-13 s): the same
+    state in both builds; a step after it is refused by both."""
+    fmus = [Loaded(p, "tail").initialize(**params) for p in (built_fmus["Manipulator"], standalone_fmus["Manipulator"])]
+    try:
+        rng = random.Random(7)
+        _drive(fmus, rng, 50, scale=0.5)
+        for last in (1.0900000000000002e-13, 7.3e-4):
+            states = [f.fmu.getFMUstate() for f in fmus]
+            for f in fmus:
+                f.fmu.doStep(50 * H, last)
+            assert fmus[0].read() == fmus[1].read()
+            for f in fmus:
+                with pytest.raises(FMICallException):
+                    f.fmu.doStep(50 * H + last, H)
+            for f, state in zip(fmus, states):
+                f.fmu.setFMUstate(state)
+                f.fmu.freeFMUstate(state)
+    finally:
+        for f in fmus:
+            f.free()
+
+
 def _variables(path):
     md = read_model_description(str(path))
     return [(v.name, v.valueReference, v.type, v.causality, v.variability, v.initial, v.start, v.unit,

@@ -275,7 +275,7 @@ def _kernels(slave, family, core, tracer):
 
         def step():
             set_state()
-            plant._substeps_for = lambda step: 1
+            plant._substeps_for = lambda step: (0, tracer.input("m->p.hs"))  # one RK4 step of hs
             plant.h = tracer.input("m->p.h")
             plant.steps = tracer.input("k")
             plant.t0 = tracer.input("m->p.t0")

@@ -15,6 +15,8 @@ enum { ADC_OK = 0, ADC_DISCARD = 1, ADC_ERROR = 2 };
  * (fmu_src/stepping.py SteppedPlant, fmu_src/delay.py DelayHistory). */
 typedef struct {
     double t0, h, steps, window, max_step;
+    double tail;                   /* a final step that ended off the grid (s), else 0 */
+    double hs;                     /* the step of the sub-step being taken (h, or the tail) */
     int grid, internal;
     long size, newest;
     double *hist;                  /* size * ADC_NSTATE values, slot k % size */
@@ -27,7 +29,7 @@ typedef struct {
 #define ADC_NLINES 1
 #endif
 typedef struct {
-    int grid;
+    int grid, ended;                /* ended: a final step shorter than the grid's has run */
     double start, step;
     double tau[ADC_NLINES], max_delay[ADC_NLINES], initial[ADC_NLINES];
     int has_initial[ADC_NLINES], has_phi[ADC_NLINES];

@@ -267,9 +267,12 @@ static int adc_delay_step(Instance *m, double t, double h) {
         d->grid = 1;
         d->start = t;
         d->step = h;
-    } else if (fabs(h - d->step) > 1e-9 * d->step) {
+    } else if (d->ended || (fabs(h - d->step) > 1e-9 * d->step && !(h < d->step))) {
         return adc_fail(m, ADC_ERROR, "communication step %.17g s differs from the first step %.17g s; "
-                        "the transport delay's grid is fixed at the first step", h, d->step);
+                        "the transport delay's grid is fixed at the first step%s", h, d->step,
+                        d->ended ? " and a shorter final step has run" : "");
+    } else if (fabs(h - d->step) > 1e-9 * d->step) {
+        d->ended = 1;  /* the final step a stop time demands (a master summing t += H) */
     }
     if ((status = ADC_OUTPUTS[m->variant](m, t)) != ADC_OK) return status;
     for (i = 0; i < ADC_NLINES; i++)
@@ -309,10 +312,28 @@ static int adc_plant_history(Instance *m) {
     return ADC_OK;
 }
 
-/* SteppedPlant._substeps_for and the loop of do_step: RK4 sub-steps on the grid t0 + k*h */
+/* CPython's float floor division (float_floor_div / _float_div_mod) */
+static double adc_pyfloordiv(double vx, double wx) {
+    double mod = fmod(vx, wx), div = (vx - mod) / wx, floordiv;
+    if (mod != 0.0) {
+        if ((wx < 0) != (mod < 0)) div -= 1.0;
+    }
+    if (div != 0.0) {
+        floordiv = floor(div);
+        if (div - floordiv > 0.5) floordiv += 1.0;
+    } else {
+        floordiv = copysign(0.0, vx / wx);
+    }
+    return floordiv;
+}
+
+#define ADC_STEP_TOLERANCE 1e-9  /* fmu_src.stepping.STEP_TOLERANCE = fmu_src.grid.GRID_TOLERANCE */
+
+/* SteppedPlant._substeps_for and the loop of do_step: RK4 sub-steps on the grid t0 + k*h, and
+   a final piece off the grid when the step is not a multiple of h (kept out of the history) */
 static int adc_step(Instance *m, double t, double step) {
     AdcPlant *a = &m->p;
-    double saved[ADC_NSTATE];
+    double saved[ADC_NSTATE], tail = 0.0;
     long n, i;
     int j, status;
     if (!(step > 0)) return adc_fail(m, ADC_ERROR, "communication step must be > 0, got %.17g", step);
@@ -323,25 +344,33 @@ static int adc_step(Instance *m, double t, double step) {
         a->grid = 1;
         if (a->internal && (status = adc_plant_history(m)) != ADC_OK) return status;
     } else {
-        double ratio = nearbyint(step / a->h);  /* Python's round: half to even */
+        double ratio;
+        if (a->tail != 0.0)
+            return adc_fail(m, ADC_ERROR, "communication step %.17g s after a step that ended off the internal grid "
+                            "(h = %.17g s, fixed at the first step): a step that is not a multiple of h must be the "
+                            "last one", step, a->h);
+        ratio = nearbyint(step / a->h);  /* Python's round: half to even */
         n = (long)ratio;
-        if (n < 1 || fabs((double)n * a->h - step) > 1e-9 * step)
-            return adc_fail(m, ADC_ERROR, "communication step %.17g s is not a multiple of the internal step "
-                            "%.17g s fixed at the first step", step, a->h);
+        if (!(n >= 1 && fabs((double)n * a->h - step) <= ADC_STEP_TOLERANCE * step)) {
+            n = (long)adc_pyfloordiv(step, a->h);
+            tail = step - (double)n * a->h;
+        }
     }
     for (j = 0; j < ADC_NSTATE; j++) saved[j] = m->st[j];
-    for (i = 0; i < n; i++) {
+    for (i = 0; i < n + (tail != 0.0 ? 1 : 0); i++) {
+        a->hs = i < n ? a->h : tail;
         status = ADC_STEP[m->variant](m, t, a->steps + (double)i);
         if (status != ADC_OK) {  /* the state stays that of the step's start, as in Python */
             for (j = 0; j < ADC_NSTATE; j++) m->st[j] = saved[j];
             return status;
         }
-        if (a->hist != NULL) {
+        if (a->hist != NULL && i < n) {
             a->newest += 1;
             for (j = 0; j < ADC_NSTATE; j++) a->hist[(a->newest % a->size) * ADC_NSTATE + j] = m->st[j];
         }
     }
     a->steps += (double)n;
+    a->tail = tail;
     return ADC_OK;
 }
 #elif ADC_DELAY
