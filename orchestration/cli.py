@@ -76,7 +76,8 @@ def _scenario_arguments(p, sets_help="override a parameter, e.g. plant.m1=6 (rep
 def _standalone_argument(p):
     p.add_argument("--standalone", action="store_true",
                    help="use the standalone (C, no Python) build of every model that has one, built on first use "
-                        "beside --fmus (DIR/../standalone); NeuralController and TransportDelay stay Python")
+                        "beside --fmus (DIR/../standalone), shaped FMUs and String parameters compiled in; "
+                        "NeuralController stays Python-only")
 
 
 def _fmu_source(args):
@@ -127,7 +128,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--standalone", action="store_true",
                    help="build standalone FMUs instead: C generated from the same models, compiled into a library "
                         "that needs only the C library, sources inside (Reference, AdaptiveController, PDController, "
-                        "Manipulator, DeadZone; NeuralController and TransportDelay stay Python-only)")
+                        "Manipulator, DeadZone, TransportDelay; NeuralController stays Python-only)")
     p.add_argument("--platform", default="linux64", metavar="linux64|win64|linux64,win64",
                    help="with --standalone: the binaries to build (win64 needs MinGW-w64; default linux64)")
     _shape_arguments(p)
