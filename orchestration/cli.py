@@ -76,7 +76,8 @@ def _scenario_arguments(p, sets_help="override a parameter, e.g. plant.m1=6 (rep
 def _standalone_argument(p):
     p.add_argument("--standalone", action="store_true",
                    help="use the standalone (C, no Python) build of every model that has one, built on first use "
-                        "beside --fmus (DIR/../standalone); NeuralController and TransportDelay stay Python")
+                        "beside --fmus (DIR/../standalone), shaped FMUs and String parameters compiled in; "
+                        "NeuralController stays Python-only")
 
 
 def _fmu_source(args):
@@ -127,7 +128,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--standalone", action="store_true",
                    help="build standalone FMUs instead: C generated from the same models, compiled into a library "
                         "that needs only the C library, sources inside (Reference, AdaptiveController, PDController, "
-                        "Manipulator, DeadZone; NeuralController and TransportDelay stay Python-only)")
+                        "Manipulator, DeadZone, TransportDelay; NeuralController stays Python-only)")
     p.add_argument("--platform", default="linux64", metavar="linux64|win64|linux64,win64",
                    help="with --standalone: the binaries to build (win64 needs MinGW-w64; default linux64)")
     _shape_arguments(p)
@@ -213,7 +214,8 @@ def _inspection_commands(sub) -> None:
                        description="Print what a C host (Simulink, Dymola, FMI Library, libcosim) needs to run "
                                    "the FMU: nothing, or the exact environment lines; checks the Python version, "
                                    "libpython and glibc on this machine. Exit 0 if it can run, 1 if not.")
-    p.add_argument("fmu", help="path to an .fmu built by adcosim")
+    p.add_argument("fmu", help="path to an .fmu built by adcosim, or a model identifier in --fmus (e.g. Manipulator)")
+    p.add_argument("--fmus", default=DEFAULT_FMU_DIR, metavar="DIR", help=f"FMU directory (default: {DEFAULT_FMU_DIR})")
     p.set_defaults(func=cmd_host_env)
 
 
@@ -558,7 +560,8 @@ def describe_fmu(path) -> str:
     return "\n".join(lines)
 
 
-def cmd_info(args) -> int:
+def _fmu_path(args) -> Path:
+    """``args.fmu``: a path to an .fmu, or a model identifier in ``args.fmus`` (built if missing)."""
     path = Path(args.fmu)
     if not path.is_file():
         candidate = Path(args.fmus) / f"{args.fmu}.fmu"
@@ -569,7 +572,11 @@ def cmd_info(args) -> int:
                 raise ScenarioError(args.fmu, "", f"no such FMU file, and not a model identifier ({', '.join(FMU_SCRIPTS)})")
             candidate = ensure_fmus(args.fmus)[args.fmu]
         path = candidate
-    print(describe_fmu(path))
+    return path
+
+
+def cmd_info(args) -> int:
+    print(describe_fmu(_fmu_path(args)))
     return EXIT_OK
 
 
@@ -620,7 +627,7 @@ def _one_line(exc) -> str:
 def cmd_host_env(args) -> int:
     from .hostenv import main_host_env
 
-    return main_host_env(args.fmu)
+    return main_host_env(_fmu_path(args))
 
 
 def main(argv=None) -> int:

@@ -63,6 +63,37 @@ def c_host(tmp_path_factory):
     return exe
 
 
+FMI_HOSTS = os.environ.get("ADCOSIM_FMI_HOSTS") or os.path.join(
+    os.path.dirname(os.path.abspath(__file__)), "..", "..", "shared", "tools", "fmi-hosts")
+"""Other tools' FMI hosts and the Reference FMUs (fmusim, fmuCheck, OMSimulator): the
+project's shared tools beside the checkout, or ``$ADCOSIM_FMI_HOSTS``; a user's clone has none."""
+
+
+@pytest.fixture(scope="session")
+def fmi_hosts():
+    """The folder of the other tools' FMI hosts (``pathlib.Path``); skips where it is absent."""
+    from pathlib import Path
+
+    folder = Path(FMI_HOSTS).resolve()
+    if not (folder / "fmusim").is_file():
+        pytest.skip(f"no FMI hosts at {folder} (fmusim, OMSimulator, the Reference FMUs; "
+                    "set ADCOSIM_FMI_HOSTS)")
+    return folder
+
+
+@pytest.fixture(scope="session")
+def omsimulator(fmi_hosts):
+    """``(command line, environment for its Python API)`` of the shared OMSimulator; skips
+    where it is absent."""
+    root = fmi_hosts / "omsimulator"
+    lib = root / "lib" / "x86_64-linux-gnu"
+    if not (root / "bin" / "OMSimulator").is_file() or not (lib / "OMSimulator").is_dir():
+        pytest.skip(f"no OMSimulator in {root}")
+    env = dict(os.environ, PYTHONPATH=os.pathsep.join([str(lib), os.environ.get("PYTHONPATH", "")]),
+               LD_LIBRARY_PATH=str(lib))
+    return root / "bin" / "OMSimulator", env
+
+
 @pytest.fixture(scope="session")
 def standalone_fmus(tmp_path_factory):
     """The standalone FMUs of every model that has one, built once per session: linux64, and

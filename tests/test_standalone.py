@@ -22,7 +22,8 @@ from fmpy.fmi1 import FMICallException
 from fmpy.validation import validate_fmu
 
 from orchestration.cosim.execution import run as cosimulate
-from orchestration.standalone.build import STANDALONE_MODELS, FmuSource, build_kind, build_standalone_fmus
+from orchestration.standalone.build import (
+    STANDALONE_MODELS, FmuSource, build_kind, build_standalone_fmus, resolve_standalone_variant)
 from orchestration.studies.commands import load
 from tests.test_fmus import Loaded
 
@@ -96,6 +97,60 @@ def test_same_outputs_as_the_python_fmu_bit_for_bit_also_across_a_restored_state
     finally:
         py.free()
         c.free()
+
+
+def test_the_transport_delay_built_with_its_expressions_gives_the_python_numbers(built_fmus, tmp_path):
+    """The ``TransportDelay`` with ``tau_i`` and ``initial_i`` compiled in (the build with
+    these Strings, as ``run --standalone`` makes for such a component): the Python FMU's
+    delayed values bit for bit, also across a serialized and restored state."""
+    strings = {"tau1": "0.2*(1.1 + sin(t))", "tau2": "1 - 0.5*cos(t)", "tau3": "0", "tau4": "0.0105",
+               "initial1": "0.25"}
+    path = resolve_standalone_variant("TransportDelay", strings, tmp_path)
+    assert path.parent.parent.name == "variants" and build_kind(path) == "standalone"
+    params = dict(strings, max_delay1=0.42, max_delay2=1.5, max_delay4=0.02)
+    py = Loaded(built_fmus["TransportDelay"], "python").initialize(**params)
+    c = Loaded(path, "standalone").initialize(**params)
+    rng = random.Random(5)
+    try:
+        first = _drive([py, c], rng, 1200, scale=1.0)
+        assert first[1] == first[0]
+        states = [f.fmu.getFMUstate() for f in (py, c)]
+        restored = c.fmu.deSerializeFMUstate(c.fmu.serializeFMUstate(states[1]))
+        saved = rng.getstate()
+        ahead = _drive([py, c], rng, 300, k0=1200, scale=1.0)
+        assert ahead[1] == ahead[0]
+        rng.setstate(saved)
+        c.fmu.setFMUstate(restored)
+        py.fmu.setFMUstate(states[0])
+        assert _drive([py, c], rng, 300, k0=1200, scale=1.0) == ahead
+    finally:
+        py.free()
+        c.free()
+
+
+@pytest.mark.parametrize("params", [{}, {"max_step": 2.5e-4}, {"delay_source": "external"}])
+def test_a_final_step_off_the_plant_grid_is_the_same_and_ends_the_run(built_fmus, standalone_fmus, params):
+    """A step that is not a multiple of the internal step is whole internal steps and then one
+    RK4 step of the rest (a master that sums ``t += H`` ends with about 1e-13 s): the same
+    state in both builds; a step after it is refused by both."""
+    fmus = [Loaded(p, "tail").initialize(**params) for p in (built_fmus["Manipulator"], standalone_fmus["Manipulator"])]
+    try:
+        rng = random.Random(7)
+        _drive(fmus, rng, 50, scale=0.5)
+        for last in (1.0900000000000002e-13, 7.3e-4):
+            states = [f.fmu.getFMUstate() for f in fmus]
+            for f in fmus:
+                f.fmu.doStep(50 * H, last)
+            assert fmus[0].read() == fmus[1].read()
+            for f in fmus:
+                with pytest.raises(FMICallException):
+                    f.fmu.doStep(50 * H + last, H)
+            for f, state in zip(fmus, states):
+                f.fmu.setFMUstate(state)
+                f.fmu.freeFMUstate(state)
+    finally:
+        for f in fmus:
+            f.free()
 
 
 def _variables(path):

@@ -34,8 +34,6 @@ from orchestration.standalone import toolchain
 
 HERE = Path(__file__).resolve().parent
 FMI_HEADERS = Path(fmpy.__file__).parent / "c-code"
-FMI_HOSTS = HERE.parent.parent / "shared" / "tools" / "fmi-hosts"
-"""The other tools' FMI hosts (absent in a user's clone: the tests then skip)."""
 
 TINY_GUID = "{6c0e3d2a-16b0-4e6f-9a1b-7d1e2f3a4b5c}"
 TINY_ID = "TinyOscillator"
@@ -48,10 +46,11 @@ needs_mingw = pytest.mark.skipif(shutil.which(toolchain.MINGW) is None,
 needs_wine = pytest.mark.skipif(shutil.which("wine") is None, reason="no wine (Debian: wine64)")
 
 
-def _host_tool(name):
-    path = FMI_HOSTS / name
+def _host_tool(fmi_hosts, name):
+    """A program of the shared FMI hosts (the ``fmi_hosts`` fixture's folder); skips without it."""
+    path = fmi_hosts / name
     if not os.access(path, os.X_OK):
-        pytest.skip(f"{name} not found in {FMI_HOSTS} (the shared FMI hosts)")
+        pytest.skip(f"{name} not found in {fmi_hosts} (the shared FMI hosts)")
     return path
 
 
@@ -259,8 +258,8 @@ def test_windows_dll_under_wine_gives_the_linux_numbers(c_host, win_host, wine, 
 
 
 @needs_no_python_harness
-def test_fmucheck_without_python_finds_no_error(tiny_fmu, tmp_path):
-    checker = _host_tool("fmuCheck.linux64")
+def test_fmucheck_without_python_finds_no_error(fmi_hosts, tiny_fmu, tmp_path):
+    checker = _host_tool(fmi_hosts, "fmuCheck.linux64")
     fmu, _ = tiny_fmu
     out, log = tmp_path / "out.csv", tmp_path / "log.txt"
     proc = hidden_python.run_without_python([checker, "-h", "1e-3", "-s", "2", "-o", out, "-e", log, fmu],
@@ -273,8 +272,8 @@ def test_fmucheck_without_python_finds_no_error(tiny_fmu, tmp_path):
 
 
 @needs_no_python_harness
-def test_fmusim_without_python_gives_the_python_numbers(tiny_fmu, tmp_path):
-    fmusim = _host_tool("fmusim")
+def test_fmusim_without_python_gives_the_python_numbers(fmi_hosts, tiny_fmu, tmp_path):
+    fmusim = _host_tool(fmi_hosts, "fmusim")
     fmu, _ = tiny_fmu
     out = tmp_path / "fmusim.csv"
     proc = hidden_python.run_without_python([fmusim, "--interface-type", "cs", "--stop-time", "2",
@@ -347,10 +346,10 @@ def _run_loop(host, paper_loop, out, runner):
 
 
 @needs_no_python_harness
-def test_fmucheck_without_python_passes_every_standalone_fmu(standalone_fmus, tmp_path):
+def test_fmucheck_without_python_passes_every_standalone_fmu(fmi_hosts, standalone_fmus, tmp_path):
     """0 errors on every FMU; the one warning left is the plant's: it fixes its RK4 grid at the
     first step and says so (canHandleVariableCommunicationStepSize="false"), as its Python FMU does."""
-    checker = _host_tool("fmuCheck.linux64")
+    checker = _host_tool(fmi_hosts, "fmuCheck.linux64")
     for name, fmu in standalone_fmus.items():
         log = tmp_path / f"{name}.log"
         proc = hidden_python.run_without_python([checker, "-h", "1e-3", "-s", "2", "-o", tmp_path / f"{name}.csv",
@@ -403,9 +402,9 @@ def test_paper_loop_with_windows_dlls_under_wine_gives_the_linux_numbers(c_host,
 
 
 @needs_no_python_harness
-def test_fmusim_without_python_reproduces_the_loop_fmu_by_fmu(standalone_fmus, paper_loop, adcosim_rows, tmp_path):
+def test_fmusim_without_python_reproduces_the_loop_fmu_by_fmu(fmi_hosts, standalone_fmus, paper_loop, adcosim_rows, tmp_path):
     """fmusim runs one FMU on recorded inputs: the plant fed adcosim's torques gives its angles."""
-    fmusim = _host_tool("fmusim")
+    fmusim = _host_tool(fmi_hosts, "fmusim")
     _, scenario = paper_loop
     column = {name: j for j, name in enumerate(["time", *scenario.outputs])}
     stop = 2.0
@@ -471,15 +470,15 @@ oms_delete("m")
 
 
 @needs_no_python_harness
-def test_omsimulator_without_python_runs_the_paper_loop_to_adcosims_numbers(paper_loop, adcosim_rows, tmp_path):
+def test_omsimulator_without_python_runs_the_paper_loop_to_adcosims_numbers(fmi_hosts, paper_loop, adcosim_rows, tmp_path):
     """OMSimulator's command line (a Lua script, no Python) on the standalone FMUs. It adds the
-    step to its clock (so the stop time is the summed one, else the plant refuses a last step of
-    1e-13 s), solves the loop through the dead-zone as an algebraic loop each step (its CSV holds
+    step to its clock (the stop time given is the summed one, so that every step is a whole one
+    and the rows fall on adcosim's points), solves the loop through the dead-zone as an algebraic loop each step (its CSV holds
     a row before and one after; the last is the step's result) and writes 12 digits: q and the
     weights agree to 1e-10 up to CALM (5e-12 measured), then the chattering amplifies round-off
     as in the Wine test (q to 2e-6; 4.6e-7 measured over 20 s). 5 s of the loop (20 s take 8 s)."""
-    oms = FMI_HOSTS / "omsimulator"
-    _host_tool("omsimulator/bin/OMSimulator")
+    oms = fmi_hosts / "omsimulator"
+    _host_tool(fmi_hosts, "omsimulator/bin/OMSimulator")
     _, scenario = paper_loop
     step = scenario.simulation.step
     stop = 5.0

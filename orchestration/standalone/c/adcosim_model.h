@@ -15,11 +15,28 @@ enum { ADC_OK = 0, ADC_DISCARD = 1, ADC_ERROR = 2 };
  * (fmu_src/stepping.py SteppedPlant, fmu_src/delay.py DelayHistory). */
 typedef struct {
     double t0, h, steps, window, max_step;
+    double tail;                   /* a final step that ended off the grid (s), else 0 */
+    double hs;                     /* the step of the sub-step being taken (h, or the tail) */
     int grid, internal;
     long size, newest;
     double *hist;                  /* size * ADC_NSTATE values, slot k % size */
     double initial[ADC_NSTATE];
 } AdcPlant;
+
+/* A transport delay's channels (fmu_src/delay.py DelayLine, fmu_src/transport_delay.py
+ * TransportDelayBank): the grid fixed at the first step, one ring buffer per channel. */
+#ifndef ADC_NLINES
+#define ADC_NLINES 1
+#endif
+typedef struct {
+    int grid, ended;                /* ended: a final step shorter than the grid's has run */
+    double start, step;
+    double tau[ADC_NLINES], max_delay[ADC_NLINES], initial[ADC_NLINES];
+    int has_initial[ADC_NLINES], has_phi[ADC_NLINES];
+    double phi[ADC_NLINES];
+    long capacity[ADC_NLINES], first[ADC_NLINES], last[ADC_NLINES];
+    double *buf[ADC_NLINES];
+} AdcDelay;
 
 typedef struct Instance {
     fmi2CallbackFunctions cb;
@@ -33,6 +50,7 @@ typedef struct Instance {
     double c[ADC_NCONST];                  /* constants derived from the parameters */
     double st[ADC_NSTATE];                 /* the core state */
     AdcPlant p;
+    AdcDelay d;
 } Instance;
 
 typedef int (*AdcBuild)(Instance *m);
