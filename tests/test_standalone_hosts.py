@@ -347,8 +347,13 @@ def _run_loop(host, paper_loop, out, runner):
 
 @needs_no_python_harness
 def test_fmucheck_without_python_passes_every_standalone_fmu(fmi_hosts, standalone_fmus, tmp_path):
-    """0 errors on every FMU; the one warning left is the plant's: it fixes its RK4 grid at the
-    first step and says so (canHandleVariableCommunicationStepSize="false"), as its Python FMU does."""
+    """0 errors on every FMU; the one warning left is the fixed-step FMUs' (the plant fixes its
+    RK4 grid at the first step, the transport delay its sampling grid), which say so
+    (canHandleVariableCommunicationStepSize="false"), as their Python FMUs do."""
+    from orchestration.build import FMU_OPTIONS
+
+    fixed_step = {name for name, options in FMU_OPTIONS.items()
+                  if options.get("canHandleVariableCommunicationStepSize") is False}
     checker = _host_tool(fmi_hosts, "fmuCheck.linux64")
     for name, fmu in standalone_fmus.items():
         log = tmp_path / f"{name}.log"
@@ -358,7 +363,7 @@ def test_fmucheck_without_python_passes_every_standalone_fmu(fmi_hosts, standalo
         assert proc.returncode == 0 and "\t0 Error(s)" in text, (name, text[-2000:])
         warnings = {line.strip() for line in text.splitlines() if "[WARNING]" in line}
         allowed = {"[WARNING][FMUCHK] FMU does not support variable communication stepsize. Stepsize may not be "
-                   "altered to reach stopTime exactly."} if name == "Manipulator" else set()
+                   "altered to reach stopTime exactly."} if name in fixed_step else set()
         assert warnings <= allowed, (name, warnings)
 
 
