@@ -512,3 +512,28 @@ def test_omsimulator_without_python_runs_the_paper_loop_to_adcosims_numbers(fmi_
         assert np.max(np.abs(theirs[calm] - ours[calm])) <= 1e-10, name
         if name.startswith("plant"):
             assert np.max(np.abs(theirs - ours)) <= 2e-6, name
+
+
+def test_every_standalone_binary_needs_only_system_libraries_and_exports_fmi2_only(standalone_fmus, tmp_path):
+    """Each platform's library of each standalone FMU: the C library and libm (linux64) or
+    Windows system DLLs (win64) only; exported: the FMI 2.0 functions of co-simulation (the
+    common ones and the CS ones, not Model Exchange's) and nothing else."""
+    from fmpy import extract
+
+    from tests.test_c_host import FMI2_FUNCTIONS
+
+    model_exchange = {"fmi2EnterEventMode", "fmi2NewDiscreteStates", "fmi2EnterContinuousTimeMode",
+                      "fmi2CompletedIntegratorStep", "fmi2SetTime", "fmi2SetContinuousStates", "fmi2GetDerivatives",
+                      "fmi2GetEventIndicators", "fmi2GetContinuousStates", "fmi2GetNominalsOfContinuousStates"}
+    co_simulation = sorted(set(FMI2_FUNCTIONS) - model_exchange)
+
+    allowed = {"linux64": {"libc.so.6", "libm.so.6"}, "win64": {"kernel32.dll", "msvcrt.dll"}}
+    suffix = {"linux64": ".so", "win64": ".dll"}
+    platforms = ("linux64", "win64") if shutil.which(toolchain.MINGW) else ("linux64",)
+    for name, fmu in standalone_fmus.items():
+        folder = Path(extract(str(fmu), str(tmp_path / name)))
+        for platform in platforms:
+            library = folder / "binaries" / platform / f"{name}{suffix[platform]}"
+            needed = {n.lower() for n in toolchain.linked_libraries(library, platform)}
+            assert needed and needed <= allowed[platform], (name, platform, needed)
+            assert sorted(toolchain.exported_symbols(library, platform)) == co_simulation, (name, platform)
