@@ -82,7 +82,7 @@ ALLOWED_LIBRARIES = {
 _INSPECTORS = {"linux64": ("readelf", "binutils"), "win64": ("x86_64-w64-mingw32-objdump", "binutils-mingw-w64-x86-64")}
 """Per platform, the binutils tool that reads a library's imports and exports, and its Debian package."""
 
-_TIMEOUT = 300  # s: one compile of a generated FMU takes well under a second
+_TIMEOUT = 300  # s: the largest generated model (the adaptive controller, ~0.8 MB of C) compiles in seconds
 
 
 class ToolchainError(ScenarioError):
