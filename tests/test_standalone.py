@@ -264,6 +264,7 @@ def linked_fmus(fmu_dir, tmp_path_factory):
     return fmus
 
 
+@pytest.mark.slow
 def test_the_paper_loop_with_standalone_fmus_writes_the_same_results(linked_fmus, tmp_path):
     """``run paper --standalone`` builds the standalone FMUs beside --fmus on first use and
     writes, over 20 s, the rows the Python FMUs write, bit for bit."""
