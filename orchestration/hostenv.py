@@ -25,6 +25,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from .build import HOST_INFO, RUNTIME_SUFFIX, glibc_required
+from .standalone.build import build_kind
 
 __all__ = ["HostCheck", "check_host", "main_host_env"]
 
@@ -246,6 +247,11 @@ def _settings_for(result: HostCheck, version: str, loader: bool, home_set: str |
 
 def main_host_env(fmu) -> int:
     """CLI entry: print the report and what to set; 0 if the host can run the FMU, else 1."""
+    if build_kind(fmu) == "standalone":
+        print(f"{fmu}: a standalone FMU (C, no Python): its binaries need only the C library "
+              "(libc, libm); sources/ has the C to compile it for another platform")
+        print("A C host needs: nothing to set")
+        return 0
     try:
         check = check_host(fmu)
     except HostEnvError as exc:

@@ -318,3 +318,11 @@ def test_bad_input_is_one_line_exit_2_and_writes_nothing(tmp_path, args, env, fr
     lines = done.stderr.strip().splitlines()
     assert len(lines) == 1 and fragment in lines[0], done.stderr
     assert not out.exists()
+
+
+def test_host_env_says_a_standalone_fmu_needs_nothing(standalone_fmus, capsys):
+    from orchestration.hostenv import main_host_env
+
+    assert main_host_env(standalone_fmus["AdaptiveController"]) == 0
+    out = capsys.readouterr().out
+    assert "standalone FMU" in out and "needs: nothing" in out
