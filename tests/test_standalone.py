@@ -264,6 +264,7 @@ def linked_fmus(fmu_dir, tmp_path_factory):
     return fmus
 
 
+@pytest.mark.slow
 def test_the_paper_loop_with_standalone_fmus_writes_the_same_results(linked_fmus, tmp_path):
     """``run paper --standalone`` builds the standalone FMUs beside --fmus on first use and
     writes, over 20 s, the rows the Python FMUs write, bit for bit."""
@@ -317,3 +318,11 @@ def test_bad_input_is_one_line_exit_2_and_writes_nothing(tmp_path, args, env, fr
     lines = done.stderr.strip().splitlines()
     assert len(lines) == 1 and fragment in lines[0], done.stderr
     assert not out.exists()
+
+
+def test_host_env_says_a_standalone_fmu_needs_nothing(standalone_fmus, capsys):
+    from orchestration.hostenv import main_host_env
+
+    assert main_host_env(standalone_fmus["AdaptiveController"]) == 0
+    out = capsys.readouterr().out
+    assert "standalone FMU" in out and "needs: nothing" in out
