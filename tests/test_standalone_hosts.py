@@ -537,3 +537,24 @@ def test_every_standalone_binary_needs_only_system_libraries_and_exports_fmi2_on
             needed = {n.lower() for n in toolchain.linked_libraries(library, platform)}
             assert needed and needed <= allowed[platform], (name, platform, needed)
             assert sorted(toolchain.exported_symbols(library, platform)) == co_simulation, (name, platform)
+
+
+@pytest.mark.external
+@pytest.mark.fmu
+def test_libcosim_runs_the_standalone_fmus_to_the_python_fmus_numbers(built_fmus, standalone_fmus):
+    """libcosim (its own FMI library, Jacobi) on the standalone FMUs and on the Python FMUs: the
+    same numbers bit for bit (both builds see libcosim's clock alike)."""
+    pytest.importorskip("libcosimpy", reason="install the test extra: pip install '.[test]'")
+    from orchestration.cosim.libcosim_host import run_libcosim
+    from orchestration.scenario.load import load_scenario
+    from orchestration.standalone.build import build_kind
+
+    sets = ["simulation.stop=1.0", "simulation.step=0.0005", "simulation.master=jacobi"]
+    python = run_libcosim(load_scenario("paper-deadzone-fmu", sets, fmus=built_fmus))
+    scenario = load_scenario("paper-deadzone-fmu", sets, fmus={**built_fmus, **standalone_fmus})
+    assert {build_kind(c.path) for c in scenario.components} == {"standalone"}
+    standalone = run_libcosim(scenario)
+    assert python.names == standalone.names and len(python.time) == 2001
+    for name in python.names:
+        np.testing.assert_array_equal(standalone[name], python[name], err_msg=name)
+    assert np.ptp(standalone["plant.q1"]) > 0.01
