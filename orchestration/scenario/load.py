@@ -65,7 +65,8 @@ from ..cosim.model_description import (
     CONNECTED_TYPES, RECORDED_TYPES, connectable_type,
     coerce_start_value, feedthrough_of, model_description, start_values, variables,
 )
-from .shapes import ShapeError, check_shaped_parameters, resolve_shaped_fmu
+from ..standalone.build import STANDALONE_MODELS, resolve_standalone_variant
+from .shapes import ShapeError, check_shaped_parameters, resolve_shaped_fmu, resolve_standalone_shaped
 from .ssd import read_ssp
 from .schema import (
     ComponentSpec, ConnectionSpec, ElementSpec, Override, Scenario, SimulationSettings,
@@ -390,6 +391,9 @@ def _component(ctx: _Context, key: str, comp, path: Path, fmus: Mapping[str, Pat
     values = _parameters(ctx, f"{key}.parameters", md, comp.get("parameters", {}))
     if identifier in CATALOG:
         _check_ranges(ctx, f"{key}.parameters", identifier, {**start_values(md), **values})
+    if getattr(fmus, "standalone", False) and fmu in STANDALONE_MODELS:  # the Strings compiled in
+        strings = {k: v for k, v in values.items() if isinstance(v, str)}
+        fmu_path = resolve_standalone_variant(fmu, strings, fmus.directory)
     return ComponentSpec(name, fmu, fmu_path, identifier, tuple(values.items())), md
 
 
@@ -420,7 +424,11 @@ def _shaped_fmu(ctx: _Context, key: str, table: dict, params, fmus: Mapping[str,
     try:
         if isinstance(params, dict):
             check_shaped_parameters(table, params)
-        path = resolve_shaped_fmu(table, directory)
+        if getattr(fmus, "standalone", False):
+            strings = {k: v for k, v in params.items() if isinstance(v, str)} if isinstance(params, dict) else {}
+            path = resolve_standalone_shaped(table, strings, directory)
+        else:
+            path = resolve_shaped_fmu(table, directory)
     except ShapeError as exc:
         raise ctx.error(f"{key}.fmu.{exc.key}", str(exc).split(": ", 1)[-1]) from None
     except ParameterError as exc:

@@ -47,9 +47,9 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Sequence
 
-from ..build import ensure_fmus
+from ..standalone.build import select_fmus
 from ..errors import ScenarioError
-from ..cosim.model_description import model_description
+from ..cosim.model_description import model_description, start_values
 from ..outputs.results import atomic_write
 from .load import load_document, load_scenario
 from .schema import Scenario
@@ -125,6 +125,9 @@ def _element_component(kind: str, params: dict, name: str, fmus, where: dict) ->
             value = repr(float(value))
         values.append((names[key], "String" if isinstance(value, str) else "Real",
                        value if isinstance(value, str) else float(value)))
+    starts = start_values(model_description(path))
+    if getattr(fmus, "standalone", False) and any(kind == "String" and starts.get(n) != v for n, kind, v in values):
+        path = Path(fmus.python[identifier])  # expressions a standalone build would fix: the Python FMU
     return FlatComponent(name, path, values, {"type": kind, "parameters": params, **where})
 
 
@@ -397,7 +400,7 @@ def export_main(args, overrides: Sequence[str]) -> int:
     for option, target in (("--ssp", args.ssp), ("--osp", args.osp)):
         if target and Path(target).exists() and (Path(target).is_dir() != (option == "--osp")):
             raise ScenarioError(option, str(target), "exists and is a " + ("file" if option == "--osp" else "folder"))
-    fmus = ensure_fmus(args.fmus)
+    fmus = select_fmus(args.fmus, getattr(args, "standalone", False))
     scenario = load_scenario(args.scenario, overrides, fmus=fmus)
     system_fmus = {**fmus}
     if args.ssp:
