@@ -326,3 +326,20 @@ def test_host_env_says_a_standalone_fmu_needs_nothing(standalone_fmus, capsys):
     assert main_host_env(standalone_fmus["AdaptiveController"]) == 0
     out = capsys.readouterr().out
     assert "standalone FMU" in out and "needs: nothing" in out
+
+
+def test_reset_gives_a_fresh_instance(standalone_fmus):
+    """``fmi2Reset`` (the studies' warm starts) brings back the instantiated state: the same
+    run again, also after other parameter values."""
+    f = Loaded(standalone_fmus["AdaptiveController"], "reset").initialize()
+    rng = random.Random(9)
+    state = rng.getstate()
+    first = _drive([f], rng, 200)[0]
+    f.fmu.reset()
+    f.initialize(lambda1=3.0)
+    _drive([f], rng, 50)
+    f.fmu.reset()
+    f.initialize()
+    rng.setstate(state)
+    assert _drive([f], rng, 200)[0] == first
+    f.free()
