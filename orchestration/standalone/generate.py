@@ -207,10 +207,11 @@ def _trace_variant(slave_cls, family, index, strings, first):
             return None
 
         kernel = Emitter(tracer, resolve_kernel)
-        text += [f"static int adc_outputs_{variant}(Instance *m, double t) {{"]
+        text += [f"static int adc_outputs_{variant}(Instance *m, double t) {{", "    (void)t;"]
         text += kernel.tree(out_tree, lambda leaf: list(leaf.results.items())) + ["}", ""]
         args = "double t, double k" if family == "plant" else "double t, double h"
-        text += [f"static int adc_step_{variant}(Instance *m, {args}) {{", "    (void)t;"]
+        text += [f"static int adc_step_{variant}(Instance *m, {args}) {{", "    (void)m; (void)t; (void)"
+                 + args.split()[-1] + ";"]
         text += kernel.tree(step_tree, lambda leaf: list(leaf.results.items())) + ["}", ""]
         leaf.results = {}
         slots_of[id(leaf)] = (variant, consts, initial, extra)
