@@ -19,7 +19,7 @@ import pytest
 from fmu_src import expressions
 from fmu_src.expressions import Expression
 from orchestration.standalone.emit import Emitter
-from orchestration.standalone.toolchain import IEEE_FLAGS, compiler_for
+from orchestration.standalone.toolchain import IEEE_FLAGS, ToolchainError, compiler_for
 from orchestration.standalone.trace import TraceError, Tracer, patched, trace_paths, traced_math
 
 VARIABLES = ("a", "b", "c")
@@ -63,6 +63,10 @@ def _bits(value):
 
 @pytest.fixture(scope="module")
 def cases(tmp_path_factory):
+    try:
+        compiler = compiler_for("linux64")
+    except ToolchainError as exc:
+        pytest.skip(f"needs a C compiler: {exc}")
     rng = random.Random(16)
     texts, functions = [], []
     with patched([expressions]):
@@ -82,7 +86,7 @@ def cases(tmp_path_factory):
     source = "\n".join(["#include <math.h>", "enum { ADC_OK = 0 };", *functions, ""])
     folder = tmp_path_factory.mktemp("expressions")
     (folder / "e.c").write_text(source)
-    subprocess.run([*compiler_for("linux64"), *IEEE_FLAGS, "-shared", "-fPIC", "-o", str(folder / "e.so"),
+    subprocess.run([*compiler, *IEEE_FLAGS, "-shared", "-fPIC", "-o", str(folder / "e.so"),
                     str(folder / "e.c"), "-lm"], check=True)
     library = ctypes.CDLL(str(folder / "e.so"))
     compiled = [Expression(e.text, VARIABLES, tree=e.tree) for e in texts]  # fresh: plain math

@@ -12,6 +12,7 @@ import csv
 import json
 import random
 import re
+import shutil
 import subprocess
 import zipfile
 from pathlib import Path
@@ -24,6 +25,7 @@ from fmpy.validation import validate_fmu
 from orchestration.cosim.execution import run as cosimulate
 from orchestration.standalone.build import (
     STANDALONE_MODELS, FmuSource, build_kind, build_standalone_fmus, resolve_standalone_variant)
+from orchestration.standalone.toolchain import ToolchainError, compiler_for
 from orchestration.studies.commands import load
 from tests.test_fmus import Loaded
 
@@ -34,7 +36,11 @@ H = 1e-3
 
 @pytest.fixture(scope="session")
 def standalone_fmus(tmp_path_factory):
-    """The standalone FMUs, built once per session; ``{name: path}``."""
+    """The standalone FMUs, built once per session; ``{name: path}`` (skip: no C compiler)."""
+    try:
+        compiler_for("linux64")
+    except ToolchainError as exc:
+        pytest.skip(f"standalone FMUs need a C compiler: {exc}")
     return build_standalone_fmus(tmp_path_factory.mktemp("standalone"))
 
 
@@ -184,6 +190,7 @@ def test_a_drop_in_replacement_with_its_sources_and_no_python(built_fmus, standa
     assert build_kind(path) == "standalone" and build_kind(built_fmus[name]) == "python"
 
 
+@pytest.mark.skipif(not (shutil.which("readelf") and shutil.which("nm")), reason="needs readelf and nm (binutils)")
 def test_the_library_needs_only_the_c_library(standalone_fmus, tmp_path):
     with zipfile.ZipFile(standalone_fmus["Manipulator"]) as z:
         z.extract("binaries/linux64/Manipulator.so", tmp_path)
