@@ -267,15 +267,15 @@ def _kernels(slave, family, core, tracer):
         nstate = len(initial)
         external = plant._external
 
-        def set_state():
+        def set_plant_state():
             plant.state = tuple(tracer.input(f"m->st[{j}]") for j in range(nstate))
 
         def outputs():
-            set_state()
+            set_plant_state()
             return dict(zip((f"m->r[{vr}]" for vr in slave._output_vr_list), slave._outputs(tracer.input("t"))))
 
         def step():
-            set_state()
+            set_plant_state()
             plant._substeps_for = lambda step: (0, tracer.input("m->p.hs"))  # one RK4 step of hs
             plant.h = tracer.input("m->p.h")
             plant.steps = tracer.input("k")
