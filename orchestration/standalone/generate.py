@@ -207,10 +207,11 @@ def _trace_variant(slave_cls, family, index, strings, first):
             return None
 
         kernel = Emitter(tracer, resolve_kernel)
-        text += [f"static int adc_outputs_{variant}(Instance *m, double t) {{"]
+        text += [f"static int adc_outputs_{variant}(Instance *m, double t) {{", "    (void)t;"]
         text += kernel.tree(out_tree, lambda leaf: list(leaf.results.items())) + ["}", ""]
         args = "double t, double k" if family == "plant" else "double t, double h"
-        text += [f"static int adc_step_{variant}(Instance *m, {args}) {{", "    (void)t;"]
+        text += [f"static int adc_step_{variant}(Instance *m, {args}) {{", "    (void)m; (void)t; (void)"
+                 + args.split()[-1] + ";"]
         text += kernel.tree(step_tree, lambda leaf: list(leaf.results.items())) + ["}", ""]
         leaf.results = {}
         slots_of[id(leaf)] = (variant, consts, initial, extra)
@@ -266,15 +267,15 @@ def _kernels(slave, family, core, tracer):
         nstate = len(initial)
         external = plant._external
 
-        def set_state():
+        def set_plant_state():
             plant.state = tuple(tracer.input(f"m->st[{j}]") for j in range(nstate))
 
         def outputs():
-            set_state()
+            set_plant_state()
             return dict(zip((f"m->r[{vr}]" for vr in slave._output_vr_list), slave._outputs(tracer.input("t"))))
 
         def step():
-            set_state()
+            set_plant_state()
             plant._substeps_for = lambda step: (0, tracer.input("m->p.hs"))  # one RK4 step of hs
             plant.h = tracer.input("m->p.h")
             plant.steps = tracer.input("k")
