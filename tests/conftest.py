@@ -101,7 +101,11 @@ def standalone_fmus(tmp_path_factory):
     import shutil
 
     from orchestration.standalone.build import build_standalone_fmus
-    from orchestration.standalone.toolchain import MINGW
+    from orchestration.standalone.toolchain import MINGW, ToolchainError, compiler_for
 
+    try:
+        compiler_for("linux64")
+    except ToolchainError as exc:
+        pytest.skip(f"standalone FMUs need a C compiler: {exc}")
     platforms = ("linux64", "win64") if shutil.which(MINGW) else ("linux64",)
     return build_standalone_fmus(tmp_path_factory.mktemp("standalone"), platforms=platforms)
