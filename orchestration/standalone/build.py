@@ -120,7 +120,7 @@ def resolve_standalone_variant(identifier, strings, fmu_dir):
 
 
 def build_standalone(identifier, out_dir=DEFAULT_OUT, platforms=("linux64",), slave_cls=None, name=None,
-                     options=None):
+                     options=None, fmi_version="2.0"):
     """Build the standalone FMU of ``identifier`` into ``out_dir``; its path.
 
     Parameters
@@ -137,6 +137,8 @@ def build_standalone(identifier, out_dir=DEFAULT_OUT, platforms=("linux64",), sl
         File name of the FMU without ``.fmu`` (default ``identifier``).
     options : dict, optional
         Model-description options (default: those of the catalog model's Python FMU).
+    fmi_version : {"2.0", "3.0"}
+        The FMI version of the one FMI layer's build (:mod:`orchestration.standalone.fmi3`).
 
     Raises
     ------
@@ -164,6 +166,7 @@ def build_standalone(identifier, out_dir=DEFAULT_OUT, platforms=("linux64",), sl
     root = _model_description(probe, identifier, options, generated.variants, sources, platforms)
     guid = "{" + hashlib.sha256(generated.source.encode() + identifier.encode()).hexdigest()[:32] + "}"
     root.set("guid", guid)
+    fmi3 = _fmi3_build(fmi_version, root, identifier)  # FMI 3.0: its description, sources, exports
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
     target = out_dir / f"{name or identifier}.fmu"
@@ -179,9 +182,13 @@ def build_standalone(identifier, out_dir=DEFAULT_OUT, platforms=("linux64",), sl
         (tree / "modelDescription.xml").write_bytes(b'<?xml version="1.0" encoding="UTF-8"?>\n'
                                                     + tostring(root, encoding="utf-8"))
         suffix = {"linux64": ".so", "win64": ".dll"}
+        compiled, folders, exported = ["model.c", "adcosim_runtime.c"], dict(zip(platforms, platforms)), "fmi2"
+        if fmi3 is not None:
+            compiled, folders, exported = fmi3.write(tree, src, platforms)
         for platform in platforms:
-            compile_shared_library([src / "model.c", src / "adcosim_runtime.c"], [src],
-                                   tree / "binaries" / platform / f"{identifier}{suffix[platform]}", platform)
+            compile_shared_library([src / f for f in compiled], [src],
+                                   tree / "binaries" / folders[platform] / f"{identifier}{suffix[platform]}", platform,
+                                   exported=exported)
         files = sorted(path for path in tree.rglob("*") if path.is_file())
 
         def fill(stream):
@@ -193,11 +200,22 @@ def build_standalone(identifier, out_dir=DEFAULT_OUT, platforms=("linux64",), sl
     return target
 
 
-def build_standalone_fmus(out_dir=DEFAULT_OUT, names=None, platforms=("linux64",)):
-    """Build the standalone FMUs (default: all of :data:`STANDALONE_MODELS`); ``{name: path}``."""
+def build_standalone_fmus(out_dir=DEFAULT_OUT, names=None, platforms=("linux64",), fmi_version="2.0"):
+    """Build the standalone FMUs (default: all of :data:`STANDALONE_MODELS`) for FMI
+    ``fmi_version`` ("2.0" or "3.0"); ``{name: path}``."""
     for platform in platforms:
         compiler_for(platform)
-    return {name: build_standalone(name, out_dir, platforms) for name in (names or STANDALONE_MODELS)}
+    return {name: build_standalone(name, out_dir, platforms, fmi_version=fmi_version)
+            for name in (names or STANDALONE_MODELS)}
+
+
+def _fmi3_build(fmi_version, root, identifier):
+    """The FMI 3.0 part of a build (:class:`orchestration.standalone.fmi3.Fmi3Build`), None for FMI 2.0."""
+    if fmi_version == "2.0":
+        return None
+    from .fmi3 import Fmi3Build
+
+    return Fmi3Build(fmi_version, root, identifier)
 
 
 def standalone_dir(fmu_dir):

@@ -171,7 +171,8 @@ def compile_command(sources, include_dirs, output, platform: str = "linux64", de
     return command
 
 
-def compile_shared_library(sources, include_dirs, output, platform: str = "linux64", defines=()) -> Path:
+def compile_shared_library(sources, include_dirs, output, platform: str = "linux64", defines=(),
+                           exported: str = EXPORTED) -> Path:
     """Compile C sources into one platform's FMU library, atomically.
 
     The library is built under a temporary name beside ``output``, checked (it needs only the
@@ -190,6 +191,8 @@ def compile_shared_library(sources, include_dirs, output, platform: str = "linux
         One of :data:`PLATFORMS`.
     defines : sequence of str
         Preprocessor definitions, ``"NAME"`` or ``"NAME=VALUE"``.
+    exported : str
+        The prefix of the only exported functions (``"fmi3"`` for an FMI 3.0 build).
 
     Returns
     -------
@@ -214,11 +217,11 @@ def compile_shared_library(sources, include_dirs, output, platform: str = "linux
     work = Path(tempfile.mkdtemp(prefix=f".{output.name}-", dir=output.parent))
     try:
         script = work / "exports.map"
-        script.write_text(f"{{\n  global: {EXPORTED}*;\n  local: *;\n}};\n")
+        script.write_text(f"{{\n  global: {exported}*;\n  local: *;\n}};\n")
         tmp = work / output.name
         command = compile_command(sources, include_dirs, tmp, platform, defines, script)
         _run_compiler(command, sources)
-        _check_library(tmp, platform)
+        _check_library(tmp, platform, exported)
         os.chmod(tmp, 0o755)
         os.replace(tmp, output)
     finally:
@@ -300,7 +303,7 @@ def _run_compiler(command: list[str], sources: list[Path]) -> None:
         raise ToolchainError(os.path.basename(command[0]), f"compiling {names} failed (exit {proc.returncode}): {first}")
 
 
-def _check_library(path: Path, platform: str) -> None:
+def _check_library(path: Path, platform: str, exported: str = EXPORTED) -> None:
     """Refuse a built library that needs more than the platform's system libraries or exports
     more than ``fmi2*``; a missing binutils tool skips the check (the compiler then had none
     to link with either, so it is not GNU's)."""
@@ -312,9 +315,9 @@ def _check_library(path: Path, platform: str) -> None:
     if extra:
         raise ToolchainError(path.name, f"links {', '.join(extra)}: a standalone FMU may need only the "
                              "C library and libm (remove the dependency from the sources)")
-    foreign = [name for name in exports if not name.startswith(EXPORTED)]
+    foreign = [name for name in exports if not name.startswith(exported)]
     if foreign:
-        raise ToolchainError(path.name, f"exports {', '.join(foreign[:5])}: only {EXPORTED}* functions may be "
+        raise ToolchainError(path.name, f"exports {', '.join(foreign[:5])}: only {exported}* functions may be "
                              "exported (declare the others static, or the fmi2 functions with FMI2_Export)")
 
 
