@@ -130,6 +130,9 @@ def build_parser() -> argparse.ArgumentParser:
                         "Manipulator, DeadZone; NeuralController and TransportDelay stay Python-only)")
     p.add_argument("--platform", default="linux64", metavar="linux64|win64|linux64,win64",
                    help="with --standalone: the binaries to build (win64 needs MinGW-w64; default linux64)")
+    p.add_argument("--fmi", default="2", metavar="2|3",
+                   help="with --standalone: the FMI version, 2 (FMI 2.0, default) or 3 (FMI 3.0 co-simulation, "
+                        "binaries/x86_64-linux, x86_64-windows), from the same generated C")
     _shape_arguments(p)
     p.set_defaults(func=cmd_build)
 
@@ -374,14 +377,27 @@ def cmd_build(args) -> int:
         from .standalone.toolchain import parse_platforms
 
         platforms = parse_platforms(args.platform)
-        for name, path in build_standalone_fmus(args.out or DEFAULT_OUT, platforms=platforms).items():
+        fmi_version = _fmi_version(args)
+        for name, path in build_standalone_fmus(args.out or DEFAULT_OUT, platforms=platforms,
+                                                fmi_version=fmi_version).items():
             print(f"{name}: {path}")
         return EXIT_OK
     if args.platform != "linux64":
         raise ScenarioError("--platform", args.platform, "needs --standalone (the Python FMUs carry linux64 only)")
+    _fmi_version(args)
     for name, path in build_fmus(args.out or DEFAULT_FMU_DIR).items():
         print(f"{name}: {path}")
     return EXIT_OK
+
+
+def _fmi_version(args) -> str:
+    """``--fmi`` of ``build`` as "2.0" or "3.0"; FMI 3.0 only with ``--standalone``."""
+    from .standalone.fmi3 import parse_fmi_version
+
+    version = parse_fmi_version(args.fmi)
+    if version != "2.0" and not args.standalone:
+        raise ScenarioError("--fmi", args.fmi, "needs --standalone (the Python FMUs are FMI 2.0)")
+    return version
 
 
 def _build_shaped(kind, args) -> int:
@@ -399,10 +415,12 @@ def _build_shaped(kind, args) -> int:
         from .standalone.build import DEFAULT_OUT
         from .standalone.toolchain import parse_platforms
 
-        path = build_standalone_shaped(spec, args.out or DEFAULT_OUT, platforms=parse_platforms(args.platform))
+        path = build_standalone_shaped(spec, args.out or DEFAULT_OUT, platforms=parse_platforms(args.platform),
+                                       fmi_version=_fmi_version(args))
     else:
         if args.platform != "linux64":
             raise ScenarioError("--platform", args.platform, "needs --standalone (the Python FMUs carry linux64 only)")
+        _fmi_version(args)
         path = build_shaped_fmu(spec, args.out or DEFAULT_FMU_DIR)
     print(f"{spec.model_identifier}: {path}")
     return EXIT_OK

@@ -507,7 +507,7 @@ def _connections(ctx: _Context, raw: dict, descriptions: Mapping[str, Any],
         targets[target] = i
         label = f"{source} -> {target}"
         elements = _array(ctx, f"{key}.elements", conn.get("elements", []), "tables")
-        if elements and out_var.type != "Real":
+        if elements and out_var.type not in ("Real", "Float64"):  # a Float64 is a Real (FMI 3.0)
             raise ctx.error(f"{key}.elements", f"{source} is {out_var.type}; connection "
                             "elements act on Real connections only")
         specs.append(ConnectionSpec(source, target, tuple(

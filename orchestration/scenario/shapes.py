@@ -220,9 +220,11 @@ def shaped_slave_class(spec: ShapeSpec, strings=None) -> type:
     return with_strings(type(spec.model_identifier, (base_class,), attrs), strings)
 
 
-def build_standalone_shaped(spec: ShapeSpec, out_dir, strings=None, platforms=("linux64",)) -> Path:
+def build_standalone_shaped(spec: ShapeSpec, out_dir, strings=None, platforms=("linux64",),
+                            fmi_version="2.0") -> Path:
     """The standalone FMU of ``spec`` with the expressions ``strings`` compiled into its C
-    (defaults: the shape's), into ``out_dir/<model identifier>.fmu``.
+    (defaults: the shape's), into ``out_dir/<model identifier>.fmu``, for FMI ``fmi_version``
+    ("2.0" or "3.0").
 
     Raises
     ------
@@ -233,7 +235,7 @@ def build_standalone_shaped(spec: ShapeSpec, out_dir, strings=None, platforms=("
     """
     cls = shaped_slave_class(spec, strings)
     return build_standalone(spec.model_identifier, out_dir, platforms, slave_cls=cls,
-                            options=_OPTIONS.get(spec.kind, {}))
+                            options=_OPTIONS.get(spec.kind, {}), fmi_version=fmi_version)
 
 
 def resolve_standalone_shaped(table, strings, fmu_dir) -> Path:

@@ -366,8 +366,23 @@ fmi3Status fmi3SetFMUState(fmi3Instance instance, fmi3FMUState FMUState) {
     return ADC3_STATUS(fmi2SetFMUstate(a->c, FMUState));
 }
 
+/* An FMU state is an AdcState (adcosim_runtime.c) whose data begin with ADC_STATE_MAGIC.
+ * fmusim 0.0.39 passes the state itself where FMI 3.0 passes a pointer to it
+ * (FMISaveFMUStateToFile: fmi3FreeFMUState(instance, FMUState)); such a state is recognized
+ * by its magic and freed, instead of freeing whatever its first bytes are. */
+static int adc3_is_state(const void *p) {
+    const AdcState *s = p;
+    return p != NULL && s->size >= sizeof ADC_STATE_MAGIC
+           && memcmp(s->data, ADC_STATE_MAGIC, sizeof ADC_STATE_MAGIC) == 0;
+}
+
 fmi3Status fmi3FreeFMUState(fmi3Instance instance, fmi3FMUState *FMUState) {
     ADC3;
+    if (FMUState == NULL) return fmi3OK;
+    if (adc3_is_state(FMUState)) {
+        free(FMUState);  /* the state itself, not a pointer to it */
+        return fmi3OK;
+    }
     return ADC3_STATUS(fmi2FreeFMUstate(a->c, FMUState));
 }
 
