@@ -12,6 +12,7 @@ import csv
 import json
 import random
 import re
+import shutil
 import subprocess
 import zipfile
 from pathlib import Path
@@ -178,6 +179,7 @@ def test_a_drop_in_replacement_with_its_sources_and_no_python(built_fmus, standa
     assert build_kind(path) == "standalone" and build_kind(built_fmus[name]) == "python"
 
 
+@pytest.mark.skipif(not (shutil.which("readelf") and shutil.which("nm")), reason="needs readelf and nm (binutils)")
 def test_the_library_needs_only_the_c_library(standalone_fmus, tmp_path):
     with zipfile.ZipFile(standalone_fmus["Manipulator"]) as z:
         z.extract("binaries/linux64/Manipulator.so", tmp_path)
@@ -258,6 +260,7 @@ def linked_fmus(fmu_dir, tmp_path_factory):
     return fmus
 
 
+@pytest.mark.slow
 def test_the_paper_loop_with_standalone_fmus_writes_the_same_results(linked_fmus, tmp_path):
     """``run paper --standalone`` builds the standalone FMUs beside --fmus on first use and
     writes, over 20 s, the rows the Python FMUs write, bit for bit."""
@@ -311,3 +314,28 @@ def test_bad_input_is_one_line_exit_2_and_writes_nothing(tmp_path, args, env, fr
     lines = done.stderr.strip().splitlines()
     assert len(lines) == 1 and fragment in lines[0], done.stderr
     assert not out.exists()
+
+
+def test_host_env_says_a_standalone_fmu_needs_nothing(standalone_fmus, capsys):
+    from orchestration.hostenv import main_host_env
+
+    assert main_host_env(standalone_fmus["AdaptiveController"]) == 0
+    out = capsys.readouterr().out
+    assert "standalone FMU" in out and "needs: nothing" in out
+
+
+def test_reset_gives_a_fresh_instance(standalone_fmus):
+    """``fmi2Reset`` (the studies' warm starts) brings back the instantiated state: the same
+    run again, also after other parameter values."""
+    f = Loaded(standalone_fmus["AdaptiveController"], "reset").initialize()
+    rng = random.Random(9)
+    state = rng.getstate()
+    first = _drive([f], rng, 200)[0]
+    f.fmu.reset()
+    f.initialize(lambda1=3.0)
+    _drive([f], rng, 50)
+    f.fmu.reset()
+    f.initialize()
+    rng.setstate(state)
+    assert _drive([f], rng, 200)[0] == first
+    f.free()

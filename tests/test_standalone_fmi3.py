@@ -24,7 +24,7 @@ from fmpy.validation import validate_fmu
 from orchestration.cosim.execution import run as cosimulate
 from orchestration.scenario.load import load_scenario
 from orchestration.standalone.build import STANDALONE_MODELS, build_standalone_fmus
-from orchestration.standalone.toolchain import exported_symbols, linked_libraries
+from orchestration.standalone.toolchain import ToolchainError, compiler_for, exported_symbols, linked_libraries
 from orchestration.studies.commands import load
 
 pytestmark = pytest.mark.fmu
@@ -35,7 +35,11 @@ ROOT = Path(__file__).resolve().parent.parent
 
 @pytest.fixture(scope="module")
 def fmi3_fmus(tmp_path_factory):
-    """The standalone FMI 3.0 FMUs, built once; ``{name: path}``."""
+    """The standalone FMI 3.0 FMUs, built once; ``{name: path}`` (skip: no C compiler)."""
+    try:
+        compiler_for("linux64")
+    except ToolchainError as exc:
+        pytest.skip(f"standalone FMUs need a C compiler: {exc}")
     return build_standalone_fmus(tmp_path_factory.mktemp("standalone3"), fmi_version="3.0")
 
 
