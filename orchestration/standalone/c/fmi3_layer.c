@@ -24,39 +24,73 @@
 #undef FMI2_Export
 #define FMI2_Export
 #define ADC_FMI2_INTERNAL(name) adc_##name
+#undef fmi2GetTypesPlatform
 #define fmi2GetTypesPlatform ADC_FMI2_INTERNAL(fmi2GetTypesPlatform)
+#undef fmi2GetVersion
 #define fmi2GetVersion ADC_FMI2_INTERNAL(fmi2GetVersion)
+#undef fmi2Instantiate
 #define fmi2Instantiate ADC_FMI2_INTERNAL(fmi2Instantiate)
+#undef fmi2FreeInstance
 #define fmi2FreeInstance ADC_FMI2_INTERNAL(fmi2FreeInstance)
+#undef fmi2SetDebugLogging
 #define fmi2SetDebugLogging ADC_FMI2_INTERNAL(fmi2SetDebugLogging)
+#undef fmi2SetupExperiment
 #define fmi2SetupExperiment ADC_FMI2_INTERNAL(fmi2SetupExperiment)
+#undef fmi2EnterInitializationMode
 #define fmi2EnterInitializationMode ADC_FMI2_INTERNAL(fmi2EnterInitializationMode)
+#undef fmi2ExitInitializationMode
 #define fmi2ExitInitializationMode ADC_FMI2_INTERNAL(fmi2ExitInitializationMode)
+#undef fmi2Terminate
 #define fmi2Terminate ADC_FMI2_INTERNAL(fmi2Terminate)
+#undef fmi2Reset
 #define fmi2Reset ADC_FMI2_INTERNAL(fmi2Reset)
+#undef fmi2GetReal
 #define fmi2GetReal ADC_FMI2_INTERNAL(fmi2GetReal)
+#undef fmi2SetReal
 #define fmi2SetReal ADC_FMI2_INTERNAL(fmi2SetReal)
+#undef fmi2GetInteger
 #define fmi2GetInteger ADC_FMI2_INTERNAL(fmi2GetInteger)
+#undef fmi2SetInteger
 #define fmi2SetInteger ADC_FMI2_INTERNAL(fmi2SetInteger)
+#undef fmi2GetBoolean
 #define fmi2GetBoolean ADC_FMI2_INTERNAL(fmi2GetBoolean)
+#undef fmi2SetBoolean
 #define fmi2SetBoolean ADC_FMI2_INTERNAL(fmi2SetBoolean)
+#undef fmi2GetString
 #define fmi2GetString ADC_FMI2_INTERNAL(fmi2GetString)
+#undef fmi2SetString
 #define fmi2SetString ADC_FMI2_INTERNAL(fmi2SetString)
+#undef fmi2DoStep
 #define fmi2DoStep ADC_FMI2_INTERNAL(fmi2DoStep)
+#undef fmi2CancelStep
 #define fmi2CancelStep ADC_FMI2_INTERNAL(fmi2CancelStep)
+#undef fmi2GetStatus
 #define fmi2GetStatus ADC_FMI2_INTERNAL(fmi2GetStatus)
+#undef fmi2GetRealStatus
 #define fmi2GetRealStatus ADC_FMI2_INTERNAL(fmi2GetRealStatus)
+#undef fmi2GetIntegerStatus
 #define fmi2GetIntegerStatus ADC_FMI2_INTERNAL(fmi2GetIntegerStatus)
+#undef fmi2GetBooleanStatus
 #define fmi2GetBooleanStatus ADC_FMI2_INTERNAL(fmi2GetBooleanStatus)
+#undef fmi2GetStringStatus
 #define fmi2GetStringStatus ADC_FMI2_INTERNAL(fmi2GetStringStatus)
+#undef fmi2SetRealInputDerivatives
 #define fmi2SetRealInputDerivatives ADC_FMI2_INTERNAL(fmi2SetRealInputDerivatives)
+#undef fmi2GetRealOutputDerivatives
 #define fmi2GetRealOutputDerivatives ADC_FMI2_INTERNAL(fmi2GetRealOutputDerivatives)
+#undef fmi2GetDirectionalDerivative
 #define fmi2GetDirectionalDerivative ADC_FMI2_INTERNAL(fmi2GetDirectionalDerivative)
+#undef fmi2GetFMUstate
 #define fmi2GetFMUstate ADC_FMI2_INTERNAL(fmi2GetFMUstate)
+#undef fmi2SetFMUstate
 #define fmi2SetFMUstate ADC_FMI2_INTERNAL(fmi2SetFMUstate)
+#undef fmi2FreeFMUstate
 #define fmi2FreeFMUstate ADC_FMI2_INTERNAL(fmi2FreeFMUstate)
+#undef fmi2SerializedFMUstateSize
 #define fmi2SerializedFMUstateSize ADC_FMI2_INTERNAL(fmi2SerializedFMUstateSize)
+#undef fmi2SerializeFMUstate
 #define fmi2SerializeFMUstate ADC_FMI2_INTERNAL(fmi2SerializeFMUstate)
+#undef fmi2DeSerializeFMUstate
 #define fmi2DeSerializeFMUstate ADC_FMI2_INTERNAL(fmi2DeSerializeFMUstate)
 
 /* their prototypes, so the definitions below are checked against the FMI 2.0 types */
