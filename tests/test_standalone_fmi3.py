@@ -282,3 +282,20 @@ def test_a_bad_fmi_version_is_one_line_exit_2_and_writes_nothing(tmp_path, args,
     proc = _cli("build", "--out", str(out), *args)
     assert proc.returncode == 2 and fragment in proc.stderr and len(proc.stderr.strip().splitlines()) == 1
     assert "Traceback" not in proc.stderr and not out.exists()
+
+
+def test_win64_builds_an_x86_64_windows_dll_exporting_only_fmi3(tmp_path):
+    """``--platform linux64,win64 --fmi 3``: ``binaries/x86_64-windows/<id>.dll`` (MinGW-w64)
+    beside the Linux library, exporting the FMI 3.0 functions and none of the internal fmi2 ones."""
+    try:
+        compiler_for("win64")
+    except ToolchainError as exc:
+        pytest.skip(f"win64 needs MinGW-w64: {exc}")
+    path = build_standalone_fmus(tmp_path, names=["DeadZone"], platforms=("linux64", "win64"),
+                                 fmi_version="3.0")["DeadZone"]
+    with zipfile.ZipFile(path) as z:
+        assert {"binaries/x86_64-linux/DeadZone.so", "binaries/x86_64-windows/DeadZone.dll"} <= set(z.namelist())
+        z.extractall(tmp_path / "fmu")
+    if shutil.which("x86_64-w64-mingw32-objdump"):
+        exported = exported_symbols(tmp_path / "fmu" / "binaries" / "x86_64-windows" / "DeadZone.dll", "win64")
+        assert "fmi3InstantiateCoSimulation" in exported and all(s.startswith("fmi3") for s in exported)
