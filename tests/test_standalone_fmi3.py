@@ -26,6 +26,7 @@ from orchestration.scenario.load import load_scenario
 from orchestration.standalone.build import STANDALONE_MODELS, build_standalone_fmus
 from orchestration.standalone.toolchain import ToolchainError, compiler_for, exported_symbols, linked_libraries
 from orchestration.studies.commands import load
+from tests.test_fmus import Loaded
 
 pytestmark = pytest.mark.fmu
 
@@ -299,3 +300,30 @@ def test_win64_builds_an_x86_64_windows_dll_exporting_only_fmi3(tmp_path):
     if shutil.which("x86_64-w64-mingw32-objdump"):
         exported = exported_symbols(tmp_path / "fmu" / "binaries" / "x86_64-windows" / "DeadZone.dll", "win64")
         assert "fmi3InstantiateCoSimulation" in exported and all(s.startswith("fmi3") for s in exported)
+
+
+@pytest.mark.parametrize("name, params", [
+    ("AdaptiveController", {"beta1": -1.0}),
+    ("Manipulator", {"tau1_b": 0.5}),
+    ("DeadZone", {"b2r": -1.0}),
+    ("Manipulator", {"dynamics_form": "other"}),
+])
+def test_a_refused_parameter_reaches_the_fmi3_logger_with_the_fmi2_message(standalone_fmus, fmi3_fmus, name, params):
+    """The layer's messages reach the FMI 3.0 host's ``logMessage``, with the FMI 2.0 build's
+    status and text (the parameter checks of the Python core; a String fixed by the build)."""
+    two = Loaded(standalone_fmus[name], "check")
+    three = Slave(fmi3_fmus[name], "check")
+    try:
+        two.fmu.setupExperiment(startTime=0.0)
+        two.fmu.enterInitializationMode()
+        two.set(**params)
+        with pytest.raises(Exception):
+            two.fmu.exitInitializationMode()
+        with pytest.raises(Exception):
+            three.initialize(**params)
+        assert two.messages and three.messages == two.messages
+        assert all(status == 3 for status, _ in three.messages)  # fmi3Error
+    finally:
+        two.free()
+        three.fmu.freeInstance()
+        shutil.rmtree(three.unzipdir, ignore_errors=True)
