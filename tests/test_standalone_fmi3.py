@@ -327,3 +327,21 @@ def test_a_refused_parameter_reaches_the_fmi3_logger_with_the_fmi2_message(stand
         two.free()
         three.fmu.freeInstance()
         shutil.rmtree(three.unzipdir, ignore_errors=True)
+
+
+@pytest.mark.external
+def test_omsimulator_runs_the_fmi3_plant_as_the_fmi2_build(omsimulator, standalone_fmus, fmi3_fmus, tmp_path):
+    """OMSimulator's command line loads the FMI 3.0 build and writes the rows it writes for
+    the FMI 2.0 build (1 s, its default inputs; it also records the FMU's ``time``)."""
+    rows = {}
+    for label, fmu in (("three", fmi3_fmus["Manipulator"]), ("two", standalone_fmus["Manipulator"])):
+        out = tmp_path / f"{label}.csv"
+        proc = subprocess.run([str(omsimulator[0]), str(fmu), "--stopTime=1", "--stepSize=0.001",
+                               f"--resultFile={out}"], cwd=tmp_path, capture_output=True, text=True, timeout=300)
+        said = proc.stdout + proc.stderr
+        assert proc.returncode == 0 and "error:" not in said, said[-3000:]
+        rows[label] = out.read_text().splitlines()
+    header = rows["three"][0].split(",")
+    assert header[:2] == ['"time"', '"time"']  # the master's time, then the FMU's independent variable
+    three = [", ".join(row.split(", ")[:1] + row.split(", ")[2:]) for row in rows["three"][1:]]
+    assert len(three) > 1000 and three == rows["two"][1:]
