@@ -345,3 +345,33 @@ def test_omsimulator_runs_the_fmi3_plant_as_the_fmi2_build(omsimulator, standalo
     assert header[:2] == ['"time"', '"time"']  # the master's time, then the FMU's independent variable
     three = [", ".join(row.split(", ")[:1] + row.split(", ")[2:]) for row in rows["three"][1:]]
     assert len(three) > 1000 and three == rows["two"][1:]
+
+
+def test_a_shaped_controller_in_fmi3_gives_its_fmi2_build_numbers(tmp_path):
+    """``build --standalone --fmi 3 --controller adaptive --channels 1 --order 2``: the shaped
+    FMU in FMI 3.0 gives the FMI 2.0 build's outputs bit for bit, also across a restored state."""
+    from orchestration.scenario.shapes import ShapeSpec, build_standalone_shaped
+
+    try:
+        compiler_for("linux64")
+    except ToolchainError as exc:
+        pytest.skip(f"standalone FMUs need a C compiler: {exc}")
+    spec = ShapeSpec("adaptive", 1, 2, ()).validate()
+    paths = [build_standalone_shaped(spec, tmp_path / v, fmi_version=v) for v in ("2.0", "3.0")]
+    assert read_model_description(str(paths[1]), validate=True).fmiVersion == "3.0"
+    two, three = (Slave(p).initialize() for p in paths)
+    rng = random.Random(3)
+    try:
+        first = _drive([two, three], rng, 300)
+        assert first[1] == first[0]
+        states = [two.save(), three.deserialize(three.serialize(three.save()))]
+        saved = rng.getstate()
+        ahead = _drive([two, three], rng, 100, k0=300)
+        assert ahead[1] == ahead[0]
+        rng.setstate(saved)
+        two.restore(states[0])
+        three.restore(states[1])
+        assert _drive([two, three], rng, 100, k0=300) == ahead
+    finally:
+        two.free()
+        three.free()
