@@ -106,3 +106,16 @@ def omsimulator(fmi_hosts):
     env = dict(os.environ, PYTHONPATH=os.pathsep.join([str(lib), os.environ.get("PYTHONPATH", "")]),
                LD_LIBRARY_PATH=str(lib))
     return root / "bin" / "OMSimulator", env
+
+
+@pytest.fixture(scope="session")
+def standalone_fmus(tmp_path_factory):
+    """The standalone FMUs of every model that has one, built once per session: linux64, and
+    win64 where MinGW-w64 is (the Windows tests need it); ``{model identifier: path}``."""
+    import shutil
+
+    from orchestration.standalone.build import build_standalone_fmus
+    from orchestration.standalone.toolchain import MINGW
+
+    platforms = ("linux64", "win64") if shutil.which(MINGW) else ("linux64",)
+    return build_standalone_fmus(tmp_path_factory.mktemp("standalone"), platforms=platforms)
