@@ -48,20 +48,6 @@ def fmu_dir(built_fmus):
 
 
 @pytest.fixture(scope="session")
-def standalone_fmus(tmp_path_factory):
-    """The standalone FMI 2.0 FMUs, built once per session (test_standalone, and the FMI 3.0
-    builds' comparisons); ``{name: path}`` (skip: no C compiler)."""
-    from orchestration.standalone.build import build_standalone_fmus
-    from orchestration.standalone.toolchain import ToolchainError, compiler_for
-
-    try:
-        compiler_for("linux64")
-    except ToolchainError as exc:
-        pytest.skip(f"standalone FMUs need a C compiler: {exc}")
-    return build_standalone_fmus(tmp_path_factory.mktemp("standalone"))
-
-
-@pytest.fixture(scope="session")
 def c_host(tmp_path_factory):
     """``tests/c_host.c`` compiled with the system C compiler: a plain FMI 2.0 host."""
     import subprocess
