@@ -24,13 +24,24 @@ from fmpy.validation import validate_fmu
 
 from orchestration.cosim.execution import run as cosimulate
 from orchestration.standalone.build import (
-    STANDALONE_MODELS, FmuSource, build_kind, resolve_standalone_variant)
+    STANDALONE_MODELS, FmuSource, build_kind, build_standalone_fmus, resolve_standalone_variant)
+from orchestration.standalone.toolchain import ToolchainError, compiler_for
 from orchestration.studies.commands import load
 from tests.test_fmus import Loaded
 
 pytestmark = pytest.mark.fmu
 
 H = 1e-3
+
+
+@pytest.fixture(scope="session")
+def standalone_fmus(tmp_path_factory):
+    """The standalone FMUs, built once per session; ``{name: path}`` (skip: no C compiler)."""
+    try:
+        compiler_for("linux64")
+    except ToolchainError as exc:
+        pytest.skip(f"standalone FMUs need a C compiler: {exc}")
+    return build_standalone_fmus(tmp_path_factory.mktemp("standalone"))
 
 
 def _pair(built_fmus, standalone_fmus, name, **params):
