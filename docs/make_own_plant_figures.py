@@ -15,7 +15,7 @@ sys.path.insert(0, str(ROOT))
 
 from orchestration.cosim.execution import run  # noqa: E402
 from orchestration.outputs.plots import plot_channels  # noqa: E402
-from orchestration.studies.commands import load  # noqa: E402
+from orchestration.studies.export import load  # noqa: E402
 
 
 def main(fmu_dir="build/fmus"):

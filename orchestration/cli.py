@@ -393,7 +393,8 @@ def _finish_streamed(args, outcome, out) -> int:
 
 def cmd_run(args) -> int:
     from .scenario.load import scenario_path
-    from .studies.commands import figure_formats, run_one
+    from .studies.commands import run_one
+    from .studies.export import figure_formats
 
     out = args.out
     if out is None:
@@ -427,7 +428,8 @@ def cmd_run(args) -> int:
 
 
 def cmd_compare(args) -> int:
-    from .studies.commands import CONTROLLER_LABELS, compare
+    from .studies.commands import compare
+    from .studies.export import CONTROLLER_LABELS
 
     controllers = [c.strip() for c in args.controllers.split(",") if c.strip()]
     unknown = [c for c in controllers if c not in CONTROLLER_LABELS]
@@ -533,7 +535,7 @@ def cmd_info(args) -> int:
 def cmd_resume(args) -> int:
     from .studies.runner import resume
 
-    from .studies.commands import figure_formats
+    from .studies.export import figure_formats
 
     plot = None  # the formats the run was started with
     if args.plot is False:

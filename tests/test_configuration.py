@@ -21,7 +21,7 @@ from fmu_src.grid import GridError, communication_steps
 from fmu_src.models import CATALOG, CONTROLLERS, MODELS, PARAMETERS
 from orchestration import build, cli
 from orchestration.scenario import load as scenario
-from orchestration.studies import commands as studies
+from orchestration.studies import export as studies
 from orchestration.errors import ScenarioError
 from orchestration.cosim.master import ALGORITHMS
 from orchestration.scenario.schema import Override
@@ -66,17 +66,20 @@ def _imports(path: Path):
                 yield name, id(node) in local
 
 
-def _graph():
+def _graph(late=False):
+    """Module -> the project modules it imports (``late``: function-local imports too)."""
     modules = {_module_name(p): p for pkg in PACKAGES for p in (ROOT / pkg).rglob("*.py")}
     edges = {}
     for name, path in modules.items():
         edges[name] = {m for m, in_function in _imports(path) if m in modules and m != name
-                       and not in_function}
+                       and (late or not in_function)}
     return edges
 
 
 def test_no_import_cycle():
-    edges = _graph()
+    """Not even through a function-local import: a late import is for start-up time or an
+    optional extra, never a way around a circle (imports flow one way)."""
+    edges = _graph(late=True)
     state: dict[str, int] = {}
 
     def visit(node, path):
@@ -92,7 +95,7 @@ def test_no_import_cycle():
     for node in sorted(edges):
         if not state.get(node):
             visit(node, [node])
-    assert "orchestration.cosim.monolithic" not in _reachable(edges, "orchestration.scenario.load")
+    assert "orchestration.cosim.monolithic" not in _reachable(_graph(), "orchestration.scenario.load")
 
 
 def _reachable(edges, start):
@@ -123,16 +126,6 @@ LATE_IMPORTS = {
     "orchestration/cosim/native_steps.py: orchestration.build": "the step runner is compiled by build, "
                                                           "once per source: build's imports stay off "
                                                           "every run's start-up",
-    "orchestration/studies/commands.py: orchestration.studies.runner": "the runner builds on studies (loading, "
-                                                      "output checks); the clean-up of stale run "
-                                                      "files is the runner's: a late import, not "
-                                                      "a cycle",
-    "orchestration/studies/commands.py: orchestration.studies.engine": "a study's cases run through parallel -> runner, "
-                                                     "and the runner builds on studies: compare and "
-                                                     "sweep reach the study engine late, not in a cycle",
-    "orchestration/studies/commands.py: orchestration.studies.parallel": "parallel -> runner -> studies: reproduce's "
-                                                        "workers reach parallel's core count and start "
-                                                        "method late, not in a cycle",
 }
 """The function-local imports of project modules outside the configuration path, with why."""
 

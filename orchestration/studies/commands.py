@@ -18,7 +18,6 @@ import signal
 import sys
 from concurrent.futures import Future
 from dataclasses import dataclass
-from datetime import datetime, timedelta
 from pathlib import Path
 from typing import Callable, Sequence
 
@@ -32,15 +31,15 @@ from ..errors import ScenarioError
 from ..cosim.execution import run as cosimulate
 from ..outputs.report import paper_claims, write_report
 from ..outputs.results import SimulationResult, atomic_write_text, json_safe
-from ..scenario.load import Scenario, load_scenario
+from .engine import PlannedCase, Study, run_study
+from .export import CONTROLLER_LABELS, check_output_dir, export_run, figure_formats, load
+from .parallel import _context, default_workers
+from .runner import clear_run_files
 
 __all__ = [
-    "CONTROLLER_LABELS", "HOSTS", "PAPER_LAMBDAS", "RunOutput", "run_one",
+    "HOSTS", "PAPER_LAMBDAS", "RunOutput", "run_one",
     "compare", "parse_sweep", "sweep", "delay_crosscheck", "reproduce",
 ]
-
-CONTROLLER_LABELS = {name: model.label for name, model in CONTROLLERS.items()}
-"""Legend labels of the controllers (from the catalog, :data:`fmu_src.models.MODELS`)."""
 
 PAPER_LAMBDAS = ((10.0, 5.0), (5.0, 2.5), (2.5, 1.25))
 """The λ cases of the paper's parameter study (docs/MODEL.md §4)."""
@@ -56,75 +55,6 @@ class RunOutput:
     label: str
     result: SimulationResult
     files: list[Path]
-
-
-def load(name_or_path, *, controller=None, overrides: Sequence[str] = (), fmu_dir="build/fmus") -> Scenario:
-    """Build the FMUs if needed, then load, modify and validate a scenario."""
-    fmus = ensure_fmus(fmu_dir)
-    return load_scenario(name_or_path, overrides=list(overrides), controller=controller, fmus=fmus)
-
-
-def check_output_dir(out_dir, option="--out") -> Path:
-    """Refuse an output folder that cannot be written, before anything runs; create nothing.
-
-    Raises
-    ------
-    ScenarioError
-        If ``out_dir`` is an existing file, or its nearest existing ancestor is not a writable
-        folder.
-    """
-    import os
-
-    if not str(out_dir).strip():
-        raise ScenarioError(option, repr(str(out_dir)), "is empty (give a folder; '.' for the current one)")
-    out_dir = Path(out_dir)
-    if out_dir.exists() and not out_dir.is_dir():
-        raise ScenarioError(option, str(out_dir), "exists and is not a folder")
-    probe = out_dir
-    while not probe.exists():
-        probe = probe.parent
-    if not probe.is_dir() or not os.access(probe, os.W_OK | os.X_OK):
-        raise ScenarioError(option, str(out_dir), f"cannot be written ({probe} is not a writable folder)")
-    return out_dir
-
-
-def figure_formats(plot) -> tuple[str, ...]:
-    """The figure formats a ``plot`` argument asks for: False -> none, True -> PNG, or the formats given."""
-    if not plot:
-        return ()
-    if plot is True:
-        return style.DEFAULT_FORMATS
-    try:
-        return plots.check_formats([plot] if isinstance(plot, str) else plot)
-    except ValueError as exc:
-        raise ScenarioError("--format", ",".join(map(str, plot)), str(exc)) from None
-
-
-def _export(result: SimulationResult, out_dir: Path, label: str, plot, scenario: Scenario | None = None,
-            overrides: Sequence[str] = (), end_utc: str | None = None, pool=None) -> list[Path]:
-    """Write a run's results, metrics, figures and provenance (``scenario.toml``, ``run.json``).
-
-    ``end_utc`` is when the run finished (default: now, for a run exported as soon as it ends);
-    its start is that minus the run's wall time. ``pool``: a :class:`_Workers` that draws the
-    figures, one future per figure in the list (:func:`_resolved` turns them into paths).
-    """
-    end = end_utc or provenance.utc_now()
-    files = list(result.export(out_dir).values())
-    formats = figure_formats(plot)
-    if formats and pool is not None:
-        files += [pool.submit(plots.plot_run_figure, result, out_dir, figure, label=label, formats=formats,
-                              scenario=scenario) for figure in style.RUN_FIGURES]
-    elif formats:
-        loop = plots.loop_nonlinearities(scenario) if scenario is not None else None
-        files += plots.plot_run(result, out_dir, label=label, formats=formats, loop=loop)
-    if scenario is not None:
-        start = datetime.fromisoformat(end) - timedelta(seconds=result.wall_time)
-        files.append(provenance.write_scenario(scenario, out_dir))
-        files.append(provenance.write_run_json(out_dir, provenance.run_record(
-            scenario, overrides=overrides, start_utc=start.isoformat(timespec="microseconds"), end_utc=end,
-            wall_time_s=result.wall_time,
-            extra={"label": label, **({"master_loop": result.loop} if result.loop else {})})))
-    return files
 
 
 HOSTS = ("adcosim", "libcosim")
@@ -179,10 +109,8 @@ def run_one(name_or_path="paper", *, controller=None, overrides: Sequence[str] =
         label += f" ({host})"
     result = runner(scenario, progress=progress(label) if progress else None)
     if out_dir is not None:
-        from .runner import clear_run_files
-
         clear_run_files(Path(out_dir), keep=[scenario.source])  # nothing stale: only this run's files
-    files = _export(result, Path(out_dir), label, plot, scenario, overrides) if out_dir is not None else []
+    files = export_run(result, Path(out_dir), label, plot, scenario, overrides) if out_dir is not None else []
     return RunOutput(label, result, files)
 
 
@@ -276,8 +204,6 @@ def compare(name_or_path="paper", *, out_dir, controllers=tuple(CONTROLLER_LABEL
     -------
     (StudyRuns of label -> RunOutput, list of (caption, figure path))
     """
-    from .engine import PlannedCase, Study, run_study
-
     out_dir = Path(out_dir)
     started = provenance.utc_now()
     figure_formats(plot)
@@ -357,7 +283,7 @@ def _collect_runs(outcome, cases, plot, fail_time=False, pool=None) -> tuple[Stu
         result = outcome.results.get(key)
         files = []
         if result is not None:
-            files = _export(result, folder, label, plot, outcome.scenarios.get(key), overrides,
+            files = export_run(result, folder, label, plot, outcome.scenarios.get(key), overrides,
                             outcome.finished.get(key), pool=pool)
         elif row["status"] == "ok" and (folder / "results.csv").is_file():
             result = SimulationResult.read_csv(folder / "results.csv")  # resumed
@@ -375,8 +301,6 @@ def _collect_runs(outcome, cases, plot, fail_time=False, pool=None) -> tuple[Stu
 def _sweep_plan(settings: Sequence[str], grid: bool, controller):
     """The override sets of a sweep, the overrides they share, one case per set and the
     swept keys (the columns of ``runs.csv``)."""
-    from .engine import PlannedCase
-
     sets = parse_sweep(settings, grid)
     fixed = [s for s in settings if all(s in combo for combo in sets)]
     cases, columns = [], []
@@ -423,8 +347,6 @@ def sweep(name_or_path="paper", *, settings: Sequence[str], out_dir, controller=
     -------
     (StudyRuns of label -> RunOutput, list of (caption, figure path))
     """
-    from .engine import Study, run_study
-
     out_dir = Path(out_dir)
     started = provenance.utc_now()
     figure_formats(plot)
@@ -679,8 +601,6 @@ class _Workers:
     """
 
     def __init__(self, workers: int | None = None):
-        from .parallel import default_workers
-
         n = default_workers() if workers is None else int(workers)
         if n < 1:
             raise ScenarioError("--workers", str(workers), "must be >= 1")
@@ -690,8 +610,6 @@ class _Workers:
         self._executor = None
         if self.parallel:
             from concurrent.futures import ProcessPoolExecutor
-
-            from .parallel import _context
 
             plots.warm_up()  # the forked workers inherit matplotlib
             sys.stdout.flush()

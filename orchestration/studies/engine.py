@@ -19,7 +19,7 @@ process, worker processes, or a Dask cluster) and writes, into the output folder
     fixed overrides, and the command line.
 ``cases/run<k>-<controller>/``
     ``results.csv``, ``metrics.json``, ``scenario.toml`` and ``run.json`` of each case
-    (:func:`orchestration.studies.commands._export`: with its provenance), only with ``keep_traces``.
+    (:func:`orchestration.studies.export.export_run`: with its provenance), only with ``keep_traces``.
 figures
     :func:`study_figures` in the ``--format`` formats (distribution of max|e| per controller, max|e| against each
     varied parameter, success rate).
@@ -53,7 +53,7 @@ from .parallel import METRIC_NAMES, CaseOutcome, CaseSpec, STATUSES, execute
 from ..outputs.provenance import write_scenario
 from ..outputs.results import SimulationResult, atomic_write_text, json_safe
 from ..scenario.load import CONTROLLERS, Scenario, load_scenario, scenario_path
-from .commands import _export, check_output_dir, figure_formats
+from .export import check_output_dir, export_run, figure_formats
 
 __all__ = ["PlannedCase", "Study", "StudyOutcome", "StudyProgress", "run_study", "read_runs",
            "summarize", "study_figures", "STUDY_FIGURES", "METRIC_COLUMNS", "controller_name"]
@@ -484,7 +484,7 @@ def _run_cases(specs, out_dir: Path, header, *, workers, scheduler, keep_traces:
             finished[key] = outcome.finished_utc
             if outcome.result is not None:
                 if keep_traces:  # results, metrics and the case's provenance (scenario.toml, run.json)
-                    _export(outcome.result, out_dir / "cases" / f"run{outcome.run}-{outcome.controller}",
+                    export_run(outcome.result, out_dir / "cases" / f"run{outcome.run}-{outcome.controller}",
                             f"run {outcome.run} / {outcome.controller}", False, scenarios.get(key),
                             overrides.get(key, ()), outcome.finished_utc or None)
                 if want_results:

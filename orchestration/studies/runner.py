@@ -47,7 +47,7 @@ from ..cosim.extraction import fmu_digest
 from ..cosim.model_description import model_description
 from ..outputs.provenance import RUN_FILE, SCENARIO_FILE
 from ..outputs.results import CsvStreamWriter, SimulationResult, atomic_write_text, json_safe
-from .commands import CONTROLLER_LABELS, check_output_dir, figure_formats, load
+from .export import CONTROLLER_LABELS, check_output_dir, figure_formats, load
 from ..outputs.style import FORMATS as FIGURE_FORMATS
 from ..outputs.style import RUN_FIGURES as RUN_FIGURE_STEMS
 
