@@ -130,22 +130,28 @@ def _check_lengths(name, value, count, what):
         raise ParameterError(name, value, f"{count} {what} (mismatched length)")
 
 
+def is_hurwitz(coefficients) -> bool:
+    """Routh's test: are all roots of ``c_0 p^d + c_1 p^(d−1) + … + c_d`` (``c_0 > 0``) in the
+    open left half-plane? The one test of the project (λ of s_i, the PD gains)."""
+    coefficients = [float(c) for c in coefficients]
+    if coefficients[0] <= 0 or any(c <= 0 for c in coefficients):
+        return False
+    rows = [coefficients[0::2], coefficients[1::2]]
+    while len(rows) < len(coefficients):
+        upper, lower = rows[-2], rows[-1]
+        if not lower or lower[0] <= 0:
+            return False
+        rows.append([(lower[0] * upper[j + 1] - upper[0] * (lower[j + 1] if j + 1 < len(lower) else 0.0)) / lower[0]
+                     for j in range(len(upper) - 1)])
+    return all(row and row[0] > 0 for row in rows)
+
+
 def _check_hurwitz(i, lambdas):
     """``p^(n−1) + λ_1 p^(n−2) + … + λ_(n−1)`` must be Hurwitz (Routh's test); names ``lambda{i}_k``."""
     for k, lam in enumerate(lambdas, start=1):
         require_finite(f"lambda{i}_{k}", lam)
         require(lam > 0, f"lambda{i}_{k}", lam, f"lambda{i}_{k} > 0 (s_i must be a Hurwitz combination)")
-    coefficients = [1.0, *lambdas]
-    rows = [coefficients[0::2], coefficients[1::2]]
-    hurwitz = True
-    while hurwitz and len(rows) < len(coefficients):
-        upper, lower = rows[-2], rows[-1]
-        if not lower or lower[0] <= 0:
-            hurwitz = False
-            break
-        rows.append([(lower[0] * upper[j + 1] - upper[0] * (lower[j + 1] if j + 1 < len(lower) else 0.0)) / lower[0]
-                     for j in range(len(upper) - 1)])
-    if not hurwitz or any(not row or row[0] <= 0 for row in rows):
+    if not is_hurwitz([1.0, *lambdas]):
         raise ParameterError(f"lambda{i}_1", tuple(lambdas),
                              f"lambda{i}_1 .. lambda{i}_{len(lambdas)} the coefficients of a Hurwitz polynomial "
                              "p^(n-1) + lambda_1 p^(n-2) + ... (Routh's test fails)")
@@ -584,6 +590,25 @@ def _channel_signals(ys, yds, lambdas, phis, phids, bounds, scale, eps_Y2, scala
 
 # -- controller B, general -----------------------------------------------------------------------
 
+def default_pd_gains(order: int) -> tuple[float, ...]:
+    """The default PD gains ``Kp_0 .. Kp_(n−1)`` for order n [ours].
+
+    n = 2: (45, 10), the paper's joint-1 PD gains (p² + 10p + 45 is Hurwitz). n ≥ 3: the
+    coefficients of (p + 5)^n, Kp_k = C(n, k)·5^(n−k) — Hurwitz by construction (all roots at
+    −5), and checked by :func:`is_hurwitz` in the tests for every n. (The earlier 45, 10, 1, …
+    failed Routh's test from n = 3: p³ + p² + 10p + 45.)
+    """
+    if order == 2:
+        return (45.0, 10.0)
+    return tuple(float(math.comb(order, k) * 5 ** (order - k)) for k in range(order))
+
+
+def pd_polynomial(gains) -> list[float]:
+    """``[1, Kp_(n−1), …, Kp_0]``: the closed loop p^n + Kp_(n−1) p^(n−1) + … + Kp_0 of PD on a
+    unit-gain channel of order n, for :func:`is_hurwitz`."""
+    return [1.0, *reversed([float(g) for g in gains])]
+
+
 @dataclass(frozen=True)
 class GeneralPDParams:
     """``v_i = −Σ_k Kp_ik·e_i^(k)``, k = 0..n−1.
@@ -593,7 +618,8 @@ class GeneralPDParams:
     shape : Shape
     gains : tuple of tuple of float
         Per channel ``Kp_i0 .. Kp_i,n−1`` (>= 0); FMU names ``Kp{i}_{k}``. Default
-        ``(45, 10, 1, 1, …)`` [ours; 45 and 10 are the paper's joint-1 PD gains].
+        :func:`default_pd_gains` [ours]: the closed loop of a unit-gain channel,
+        p^n + Kp_i,n−1 p^(n−1) + … + Kp_i0, is Hurwitz for every n.
     """
 
     shape: Shape
@@ -601,7 +627,7 @@ class GeneralPDParams:
 
     def __post_init__(self):
         if self.gains == () and isinstance(self.shape, Shape) and isinstance(self.shape.order, int):
-            row = tuple([45.0, 10.0] + [1.0] * max(self.shape.order - 2, 0))
+            row = default_pd_gains(self.shape.order)
             object.__setattr__(self, "gains", (row,) * self.shape.channels)
 
     def flat(self):

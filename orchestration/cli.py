@@ -324,8 +324,11 @@ def cmd_montecarlo(args) -> int:
                          keep_traces=args.keep_traces, plot=_plot(args), command=_command(args), progress=True,
                          diverge_above=args.diverge_above)
     for controller, s in outcome.summary.items():
-        e = s["metrics"].get("joint1.max_abs_e_last", {})
-        median = f", median max|e1| = {e['median']:.4f} rad, p95 = {e['p95']:.4f} rad" if e else ""
+        column = next((k for k in s["metrics"] if k.endswith(".max_abs_e_last")), None)
+        e = s["metrics"].get(column, {})
+        unit = f" {e['unit']}" if e.get("unit") else ""
+        median = (f", median max|e| of {column.rpartition('.')[0]} = {e['median']:.4f}{unit}, "
+                  f"p95 = {e['p95']:.4f}{unit}") if e else ""
         print(f"{controller or 'scenario':<10} {s['ok']}/{s['cases']} ok, {s['failed']} failed, "
               f"{s['diverged']} diverged{median}")
     print(f"{outcome.line()}; wrote {args.out}")
@@ -366,10 +369,12 @@ def _build_shaped(kind, args) -> int:
 
 
 def _print_metrics(label, metrics):
-    for joint, m in metrics.get("joints", {}).items():
-        window = m.get("window_s", 5.0)
-        print(f"{label:<28} {joint}: RMS e = {m['rms_e']:.4f} rad, max |e| (last {window:g} s) = "
-              f"{m['max_abs_e_last']:.4f} rad, max |v| = {m['max_abs_v']:.1f} N.m")
+    """One line per channel, with the units the model descriptions declare (none where none is)."""
+    for name, m in metrics.get("channels", {}).items():
+        e = f" {m['e_unit']}" if m.get("e_unit") else ""
+        v = f" {m['v_unit']}" if m.get("v_unit") else ""
+        print(f"{label:<28} {name}: RMS e = {m['rms_e']:.4f}{e}, max |e| (last {m['window_s']:g} s) = "
+              f"{m['max_abs_e_last']:.4f}{e}, max |v| = {m['max_abs_v']:.1f}{v}")
 
 
 def _finish_streamed(args, outcome, out) -> int:

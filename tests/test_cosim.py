@@ -169,9 +169,10 @@ def test_results_export_loads_in_pandas_and_fmpy(built_fmus, tmp_path):
     back = SimulationResult.read_csv(files["results.csv"])
     np.testing.assert_array_equal(back.values, res.values)
     metrics = json.loads(files["metrics.json"].read_text())
-    assert set(metrics["joints"]) == {"joint1", "joint2"}
-    assert set(metrics["joints"]["joint1"]) == {"rms_e", "max_abs_e_last", "window_s", "max_abs_v",
-                                                "chattering"}
+    assert set(metrics["channels"]) == {"joint1", "joint2"}
+    assert set(metrics["channels"]["joint1"]) == {"rms_e", "max_abs_e_last", "window_s", "max_abs_v",
+                                                  "chattering", "e_unit", "v_unit"}
+    assert (metrics["channels"]["joint1"]["e_unit"], metrics["channels"]["joint1"]["v_unit"]) == ("rad", "N.m")
     assert metrics["wall_time_s"] > 0 and metrics["scenario"] == "paper"
     assert not list(tmp_path.glob("*.tmp"))
 

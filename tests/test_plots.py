@@ -100,7 +100,7 @@ def test_errors_linear_beside_log_with_symbols_units_and_legend_off_the_data(tmp
     assert axes[0].get_ylabel() == "tracking error $e_{1}$ [rad]"
     assert axes[1].get_ylabel() == "tracking error $|e_{1}|$ [rad]"
     assert all(ax.get_legend() is None for ax in axes) and len(fig.legends) == 1
-    assert "the metrics' window" in axes[1].get_title(loc="left")  # 10 s run: the last 5 s are shaded
+    assert "the metrics' last 5 s" in axes[1].get_title(loc="left")  # 10 s run: the last 5 s are shaded
     # the small error is resolved on the log panel: its lower y-limit is below A's final error
     assert axes[1].get_ylim()[0] < 0.02
 
@@ -157,7 +157,7 @@ def test_unknown_format_is_refused():
 def test_deadzone_figure_shows_breakpoints_slopes_and_visited_points(tmp_path, captured):
     result = synthetic("AdaptiveController")
     channel = DeadZoneChannel(b_l=-0.5, b_r=0.5, k_l=0.5, k_r=1.5)
-    zones = [("controller.v1 → plant.u1", 1, channel, "controller.v1", "plant.u1")]
+    zones = [("controller.v1 → plant.u1", 1, channel, "controller.v1", "plant.u1", "N.m")]
     assert plots.plot_deadzone(result, zones, tmp_path / "deadzone") == [tmp_path / "deadzone.png"]
     zoom, full = captured[0].axes
     vertical = sorted(line.get_xdata()[0] for line in zoom.get_lines() if line.get_linestyle() == ":")
@@ -185,7 +185,7 @@ def test_run_figures_skip_what_the_run_does_not_have(tmp_path):
 
 
 def test_sweep_metrics_figure(tmp_path, captured):
-    metrics = {f"lambda1={k:g}": {"joints": {f"joint{i}": {"max_abs_e_last": 0.01 * k * i, "rms_e": 0.02 * k}
+    metrics = {f"lambda1={k:g}": {"channels": {f"joint{i}": {"max_abs_e_last": 0.01 * k * i, "rms_e": 0.02 * k}
                                              for i in (1, 2)}} for k in (10, 5, 2.5)}
     assert plots.plot_sweep_metrics(metrics, tmp_path / "sweep_metrics")
     ax = captured[0].axes[0]
@@ -234,9 +234,10 @@ def test_monte_carlo_figures_from_a_table(tmp_path, captured, shape):
 
 # -- report.md: summary and the paper's claims, decided from the metrics -------------------
 
-def metrics_of(e_last, rms, chattering, v=100.0):
-    return {"joints": {f"joint{i}": {"max_abs_e_last": e_last[i - 1], "rms_e": rms[i - 1],
-                                     "chattering": chattering[i - 1], "max_abs_v": v} for i in (1, 2)}}
+def metrics_of(e_last, rms, chattering, v=100.0, window=5.0):
+    return {"channels": {f"joint{i}": {"max_abs_e_last": e_last[i - 1], "rms_e": rms[i - 1],
+                                       "chattering": chattering[i - 1], "max_abs_v": v, "window_s": window,
+                                       "e_unit": "rad", "v_unit": "N.m"} for i in (1, 2)}}
 
 
 def paper_like():
@@ -259,6 +260,17 @@ def test_claims_hold_on_paper_like_metrics_and_fail_when_the_numbers_say_so():
     del missing["PDController"]
     claims = paper_claims(missing)
     assert claims[1].holds is None and claims[0].holds is True
+
+
+def test_claims_of_a_run_shorter_than_the_papers_window_are_too_short_to_judge():
+    from orchestration.outputs.report import claims_table, paper_claims
+
+    short = {k: {"channels": {n: {**c, "window_s": 2.0} for n, c in m["channels"].items()}}
+             for k, m in paper_like().items()}
+    claims = paper_claims(short)
+    assert [c.holds for c in claims] == [None, None, None] and all(c.short for c in claims)
+    table = claims_table(claims)
+    assert "too short to judge" in table and "does not hold" not in table and "window 2 s" in table
 
 
 def test_report_opens_with_the_summary_and_the_claims(tmp_path):

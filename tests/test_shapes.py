@@ -319,7 +319,16 @@ def test_bad_shape_tables_are_scenario_errors(built_fmus, tmp_path, table, key):
     assert info.value.key == key, str(info.value)
 
 
-def test_cli_controller_swap_refuses_shaped_scenarios(built_fmus, tmp_path):
-    done = cli("run", "chain3", "--controller", "pd", "--fmus", str(next(iter(built_fmus.values())).parent),
+def test_cli_controller_swap_on_a_shaped_scenario(built_fmus, tmp_path):
+    """chain3 (m = 2, n = 3) runs under the shaped PD of its shape (default gains: Hurwitz for
+    n = 3, so it tracks, if loosely); the neural controller, which exists for the arm only, is
+    refused in one line naming the component."""
+    fmus = str(next(iter(built_fmus.values())).parent)
+    done = cli("run", "chain3", "--controller", "pd", "--fmus", fmus, "--stop", "1",
                "--out", str(tmp_path / "out"), "--no-plots")
-    assert done.returncode == 2 and "--controller" in done.stderr and "Traceback" not in done.stderr
+    assert done.returncode == 0, done.stderr
+    metrics = json.loads((tmp_path / "out" / "metrics.json").read_text())
+    assert metrics["components"]["controller"] == "PDController_m2_n3" and set(metrics["channels"]) == {"y1", "y2"}
+    done = cli("run", "chain3", "--controller", "neural", "--fmus", fmus, "--out", str(tmp_path / "n"))
+    assert done.returncode == 2 and "Traceback" not in done.stderr
+    assert "component[controller].fmu" in done.stderr and "arm only" in done.stderr and not (tmp_path / "n").exists()

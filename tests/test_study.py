@@ -12,7 +12,9 @@ from orchestration.errors import ScenarioError
 from orchestration.cosim.execution import run as cosimulate
 from orchestration.studies.parallel import CaseSpec, SlavePool, execute, run_case
 from orchestration.scenario.load import load_scenario
-from orchestration.studies.engine import (METRIC_COLUMNS, PlannedCase, Study, StudyProgress, read_runs, run_study,
+from orchestration.scenario.channels import ARM_CHANNELS
+from orchestration.studies.parallel import metric_columns
+from orchestration.studies.engine import (PlannedCase, Study, StudyProgress, read_runs, run_study,
                                  summarize)
 from orchestration.studies.commands import compare, sweep
 
@@ -136,7 +138,7 @@ def test_compare_keeps_the_controllers_that_finished(tmp_path, fmu_dir, capsys):
     assert "direct adaptive (A)          FAILED" in stdout
     metrics = json.loads((out / "metrics.json").read_text())
     assert metrics["direct adaptive (A)"]["status"] == "diverged"
-    assert "joints" in metrics["adaptive neural (C)"]
+    assert "channels" in metrics["adaptive neural (C)"]
     assert (out / "neural" / "results.csv").is_file() and not (out / "adaptive").exists()
     assert (out / "comparison_tracking_error.png").is_file()
 
@@ -155,11 +157,12 @@ def test_study_figures_and_summary(tmp_path, built_fmus):
     names = {p.name for p in outcome.files}
     assert {"study_max_e.png", "study_max_e_vs_plant.m2.png", "study_success.png", "runs.csv",
             "summary.json"} <= names
-    summary = summarize(outcome.rows, ["adaptive", "pd"])
+    summary = summarize(outcome.rows, ["adaptive", "pd"], outcome.channels)
     values = sorted(float(r["joint1.rms_e"]) for r in outcome.rows if r["controller"] == "pd")
     assert summary["pd"]["metrics"]["joint1.rms_e"]["median"] == pytest.approx(sum(values) / 2)
     assert summary["pd"]["metrics"]["joint1.rms_e"]["p95"] == pytest.approx(values[0] + 0.95 * (values[1] - values[0]))
-    assert set(METRIC_COLUMNS) <= set(outcome.rows[0])
+    assert set(metric_columns(ARM_CHANNELS)) <= set(outcome.rows[0])
+    assert summary["pd"]["metrics"]["joint1.rms_e"]["unit"] == "rad"
 
 
 def test_progress_line_counts_cases_failures_and_eta():

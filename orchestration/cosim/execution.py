@@ -45,14 +45,7 @@ def build_cosimulation(scenario: Scenario, *, logging_on: bool = True,
               for c in scenario.components]
     connections = [Connection(c.source, c.target, c.build_elements(sim.start, sim.step))
                    for c in scenario.connections]
-    metadata = {
-        "scenario": scenario.name,
-        "master": sim.master,
-        "start": sim.start,
-        "stop": sim.stop,
-        "step": sim.step,
-        "components": {c.name: c.model_identifier for c in scenario.components},
-    }
+    metadata = scenario.run_metadata(sim.master)
     return CoSimulation(slaves, connections, start=sim.start, stop=sim.stop, step=sim.step,
                         algorithm=sim.master, record=list(scenario.outputs),
                         metadata=metadata, output_interval=output_interval)

@@ -126,9 +126,7 @@ def run_libcosim(scenario: Scenario) -> SimulationResult:
     release_all_pythonfmu_runtimes()
     if np.isnan(values).any():
         raise SimulationError("libcosim", "time series observer", None, "samples missing")
-    metadata = {"scenario": scenario.name, "master": "libcosim fixed-step", "start": sim.start,
-                "stop": sim.stop, "step": sim.step,
-                "components": {c.name: c.model_identifier for c in scenario.components}}
+    metadata = scenario.run_metadata("libcosim fixed-step")
     result = SimulationResult(sim.start + np.arange(n + 1) * sim.step, tuple(outputs), values, wall,
                               metadata)
     del keep, execution

@@ -235,7 +235,5 @@ def run_monolithic(scenario: Scenario, progress: Callable[[int, int], None] | No
         if progress is not None and (k + 1) % every == 0:
             progress(k + 1, n)
     time = start + np.arange(n + 1) * h
-    metadata = {"scenario": scenario.name, "master": "monolithic", "start": start,
-                "stop": sim.stop, "step": h,
-                "components": {c.name: c.model_identifier for c in scenario.components}}
+    metadata = scenario.run_metadata("monolithic")
     return SimulationResult(time, scenario.outputs, data, _time.perf_counter() - tic, metadata)

@@ -11,10 +11,13 @@ written, empty when the runs hold nothing to draw (e.g. PD has no adaptive weigh
 
 Layouts, chosen for errors that differ by orders of magnitude between controllers:
 
-- tracking errors and sliding variables: per joint, ``e_i(t)`` on a linear axis beside
+- tracking errors and sliding variables: per channel, ``e_i(t)`` on a linear axis beside
   ``|e_i(t)|`` on a log axis, with the metrics' final window shaded;
-- controller outputs: per joint, the start-up transient beside the rest of the run, each
+- controller outputs: per channel, the start-up transient beside the rest of the run, each
   on its own scale;
+- one row (or column) of panels per channel of the loop, any number m (one for m = 1),
+  titled and labelled after the channel, with the units its model descriptions declare
+  (:mod:`orchestration.scenario.channels`; the arm's: joint, rad, N·m);
 - adaptive weights: A's scalar ``Ŵ_i`` and the neural controller's ``‖Ŵ_i‖`` in separate
   columns, each labelled;
 - one legend per figure, outside the axes, below the panels.
@@ -33,16 +36,15 @@ from fmu_src.models import CONTROLLERS, parameters_of
 
 from . import style
 from ..cosim.model_description import core_parameters
-from .results import atomic_write
+from ..scenario.channels import ARM_CHANNELS, Channel, unit_text
+from .results import atomic_write, metrics_window
 
 __all__ = [
     "FIGURES", "check_formats", "save_figure", "run_colors", "pretty_label",
     "plot_errors", "plot_controls", "plot_weights", "plot_sliding", "plot_tracking",
     "plot_overlay", "plot_run", "plot_run_figure", "warm_up", "plot_deadzone", "plot_delays", "loop_nonlinearities",
-    "plot_sweep_metrics", "plot_mc_distribution", "plot_mc_against", "plot_mc_success", "plot_channels",
+    "plot_sweep_metrics", "plot_mc_distribution", "plot_mc_against", "plot_mc_success",
 ]
-
-JOINTS = (1, 2)
 
 
 # -- files ---------------------------------------------------------------------------------
@@ -143,6 +145,8 @@ def _controller(result, controller: str | None = None) -> tuple[str | None, str 
     """(controller instance, its model identifier) of a result."""
     instance = controller or result.controller_instance()
     model = result.metadata.get("components", {}).get(instance) if instance else None
+    if model and model not in style.CONTROLLER_COLORS:  # a shaped controller takes its law's colour
+        model = next((m for m in style.CONTROLLER_COLORS if model.startswith(f"{m}_m")), model)
     return instance, model
 
 
@@ -215,35 +219,60 @@ def _log_abs(values: np.ndarray) -> np.ndarray:
     return np.maximum(np.abs(values), style.LOG_FLOOR)
 
 
-def _shade_final_window(ax, t_end: float) -> None:
-    ax.axvspan(t_end - style.STEADY_WINDOW, t_end, color="0.85", alpha=0.5, lw=0, zorder=0)
+def _shade_final_window(ax, t_start: float, t_end: float) -> None:
+    ax.axvspan(t_end - metrics_window(t_end - t_start), t_end, color="0.85", alpha=0.5, lw=0, zorder=0)
+
+
+def _channels(results, controllers=None) -> tuple[Channel, ...]:
+    """The channels of the runs: those of the run with the most channels (they share a loop)."""
+    best: tuple[Channel, ...] = ()
+    for label, result in results.items():
+        instance, _ = _controller(result, (controllers or {}).get(label))
+        if instance is not None:
+            found = result.channels(instance)
+            if len(found) > len(best):
+                best = found
+    return best
+
+
+def _rows_height(m: int) -> float:
+    """Figure height [in] for m rows of panels (the two-joint figure keeps its size)."""
+    return style.FIGURE_SIZE[1] / 2 * max(m, 1) + (0.8 if m == 1 else 0.0)
+
+
+def _axis_label(quantity, channel: Channel, key: str, *, absolute: bool = False) -> str:
+    """Axis label of ``quantity`` on ``channel``, with the channel's declared unit of ``key``."""
+    return quantity.label(channel.index, absolute=absolute, unit=unit_text(channel.unit(key)))
 
 
 # -- the paper's figures -------------------------------------------------------------------
 
 def _linear_and_log(results, path, formats, title, controllers, key: str, note: str) -> list[Path]:
-    """Per joint: ``x_i(t)`` linear beside ``|x_i(t)|`` on a log axis."""
+    """Per channel: ``x_i(t)`` linear beside ``|x_i(t)|`` on a log axis."""
     quantity = style.QUANTITIES[key]
     colors = run_colors(results, controllers)
-    fig, axes = _figure(len(JOINTS), 2)
-    drawn, t_end = False, 0.0
-    for row, i in enumerate(JOINTS):
+    channels = _channels(results, controllers)
+    if not channels:
+        return []
+    fig, axes = _figure(len(channels), 2, height=_rows_height(len(channels)))
+    drawn, t_start, t_end = False, math.inf, 0.0
+    for row, channel in enumerate(channels):
         lin, log = axes[row]
-        for label, t, x, _ in _series(results, controllers, f"{key}{i}"):
+        for label, t, x, _ in _series(results, controllers, f"{key}{channel.index}"):
             kw = dict(color=colors[label], lw=style.LINE_WIDTH, label=pretty_label(label))
             lin.plot(t, x, **kw)
             log.semilogy(t, _log_abs(x), **kw)
-            drawn, t_end = True, max(t_end, float(t[-1]))
-        lin.set_ylabel(quantity.label(i), fontsize=style.FONT_SIZE)
-        log.set_ylabel(quantity.label(i, absolute=True), fontsize=style.FONT_SIZE)
-        lin.set_title(f"joint {i}", fontsize=style.FONT_SIZE, loc="left")
+            drawn, t_start, t_end = True, min(t_start, float(t[0])), max(t_end, float(t[-1]))
+        lin.set_ylabel(_axis_label(quantity, channel, key), fontsize=style.FONT_SIZE)
+        log.set_ylabel(_axis_label(quantity, channel, key, absolute=True), fontsize=style.FONT_SIZE)
+        lin.set_title(channel.label, fontsize=style.FONT_SIZE, loc="left")
     if not drawn:
         return []
-    shade = bool(note) and t_end > style.STEADY_WINDOW
-    for i, ax in zip(JOINTS, axes[:, 1]):
-        ax.set_title(f"joint {i}, log scale{note if shade else ''}", fontsize=style.FONT_SIZE, loc="left")
-        if shade:
-            _shade_final_window(ax, t_end)
+    for channel, ax in zip(channels, axes[:, 1]):
+        ax.set_title(f"{channel.label}, log scale{note.format(window=metrics_window(t_end - t_start)) if note else ''}",
+                     fontsize=style.FONT_SIZE, loc="left")
+        if note:
+            _shade_final_window(ax, t_start, t_end)
     for ax in axes[-1]:
         ax.set_xlabel(style.TIME_LABEL, fontsize=style.FONT_SIZE)
     _legend(fig, axes, title)
@@ -251,9 +280,9 @@ def _linear_and_log(results, path, formats, title, controllers, key: str, note: 
 
 
 def plot_errors(results, path, formats=style.DEFAULT_FORMATS, title="", controllers=None) -> list[Path]:
-    """Tracking errors ``e_i = q_i - y_di``: linear beside log ``|e_i|`` (last 5 s shaded)."""
+    """Tracking errors ``e_i = y_i - y_di``: linear beside log ``|e_i|`` (the metrics' window shaded)."""
     return _linear_and_log(results, path, formats, title, controllers, "e",
-                           f" (shaded: last {style.STEADY_WINDOW:g} s, the metrics' window)")
+                           " (shaded: the metrics' last {window:g} s)")
 
 
 def plot_sliding(results, path, formats=style.DEFAULT_FORMATS, title="", controllers=None) -> list[Path]:
@@ -265,21 +294,24 @@ def plot_controls(results, path, formats=style.DEFAULT_FORMATS, title="", contro
     """Controller outputs ``v_i``: the start-up transient beside the rest of the run."""
     quantity = style.QUANTITIES["v"]
     colors = run_colors(results, controllers)
+    channels = _channels(results, controllers)
+    if not channels:
+        return []
     t_ends = [float(r.time[-1] - r.time[0]) for r in results.values()]
     window = min(style.STARTUP_WINDOW, 0.2 * min(t_ends)) if t_ends else style.STARTUP_WINDOW
-    fig, axes = _figure(len(JOINTS), 2, width_ratios=(1, 3), sharex="col")
+    fig, axes = _figure(len(channels), 2, width_ratios=(1, 3), sharex="col", height=_rows_height(len(channels)))
     drawn = False
-    for row, i in enumerate(JOINTS):
+    for row, channel in enumerate(channels):
         start_ax, rest_ax = axes[row]
-        for label, t, v, _ in _series(results, controllers, f"v{i}"):
+        for label, t, v, _ in _series(results, controllers, f"v{channel.index}"):
             early = t <= t[0] + window
             kw = dict(color=colors[label], lw=style.LINE_WIDTH, label=pretty_label(label))
             start_ax.plot(t[early], v[early], **kw)
             rest_ax.plot(t[~early], v[~early], **kw)
             drawn = True
-        start_ax.set_ylabel(quantity.label(i), fontsize=style.FONT_SIZE)
-        start_ax.set_title(f"joint {i}: start-up, first {window:g} s", fontsize=style.FONT_SIZE, loc="left")
-        rest_ax.set_title(f"joint {i}: after start-up (own scale)", fontsize=style.FONT_SIZE, loc="left")
+        start_ax.set_ylabel(_axis_label(quantity, channel, "v"), fontsize=style.FONT_SIZE)
+        start_ax.set_title(f"{channel.label}: start-up, first {window:g} s", fontsize=style.FONT_SIZE, loc="left")
+        rest_ax.set_title(f"{channel.label}: after start-up (own scale)", fontsize=style.FONT_SIZE, loc="left")
     if not drawn:
         return []
     for ax in axes[-1]:
@@ -288,48 +320,71 @@ def plot_controls(results, path, formats=style.DEFAULT_FORMATS, title="", contro
     return save_figure(fig, path, formats)
 
 
+def _weight_series(results, controllers, i: int):
+    """(label, time, values, model, component) of channel i's weights: ``W_hat{i}`` (one
+    weight, or the neural norm) or ``W_hat{i}_{j}`` (a shaped controller's l_i weights)."""
+    for label, t, w, model in _series(results, controllers, f"W_hat{i}"):
+        yield label, t, w, model, None
+    for label, result in results.items():
+        instance, model = _controller(result, (controllers or {}).get(label))
+        j = 1
+        while instance is not None and f"{instance}.W_hat{i}_{j}" in result:
+            yield label, result.time, result[f"{instance}.W_hat{i}_{j}"], model, j
+            j += 1
+
+
 def plot_weights(results, path, formats=style.DEFAULT_FORMATS, title="", controllers=None) -> list[Path]:
-    """Adaptive weights: A's scalar ``Ŵ_i`` and the neural ``‖Ŵ_i‖`` in separate, labelled columns."""
+    """Adaptive weights: A's ``Ŵ_i`` (or its components ``Ŵ_i,j``) and the neural ``‖Ŵ_i‖`` in
+    separate, labelled columns, a row per channel."""
     colors = run_colors(results, controllers)
+    channels = _channels(results, controllers)
     kinds = []
-    for _, _, _, model in _series(results, controllers, "W_hat1"):
-        kind = style.WEIGHT_QUANTITY.get(model, "W_hat")
-        if kind not in kinds:
-            kinds.append(kind)
+    for channel in channels:
+        for _, _, _, model, _ in _weight_series(results, controllers, channel.index):
+            kind = style.WEIGHT_QUANTITY.get(model, "W_hat")
+            if kind not in kinds:
+                kinds.append(kind)
     if not kinds:
         return []
-    fig, axes = _figure(len(JOINTS), len(kinds), sharex=True)
-    for row, i in enumerate(JOINTS):
+    fig, axes = _figure(len(channels), len(kinds), sharex=True, height=_rows_height(len(channels)))
+    styles = ("-", "--", ":", "-.")
+    for row, channel in enumerate(channels):
         for col, kind in enumerate(kinds):
             ax = axes[row, col]
-            for label, t, w, model in _series(results, controllers, f"W_hat{i}"):
+            for label, t, w, model, j in _weight_series(results, controllers, channel.index):
                 if style.WEIGHT_QUANTITY.get(model, "W_hat") == kind:
-                    ax.plot(t, w, color=colors[label], lw=style.LINE_WIDTH, label=pretty_label(label))
-            ax.set_ylabel(style.QUANTITIES[kind].label(i), fontsize=style.FONT_SIZE)
-            ax.set_title(f"joint {i}", fontsize=style.FONT_SIZE, loc="left")
+                    name = pretty_label(label) if j is None else f"{pretty_label(label)}, weight {j}"
+                    ax.plot(t, w, color=colors[label], lw=style.LINE_WIDTH, label=name,
+                            ls="-" if j is None else styles[(j - 1) % len(styles)])
+            ax.set_ylabel(style.QUANTITIES[kind].label(channel.index), fontsize=style.FONT_SIZE)
+            ax.set_title(channel.label, fontsize=style.FONT_SIZE, loc="left")
     for ax in axes[-1]:
         ax.set_xlabel(style.TIME_LABEL, fontsize=style.FONT_SIZE)
     _legend(fig, axes, title)
     return save_figure(fig, path, formats)
 
 
-def plot_tracking(result, path, formats=style.DEFAULT_FORMATS, plant: str = "plant",
-                  reference: str = "reference", title: str = "") -> list[Path]:
-    """Joint angles ``q_i`` against the reference ``y_di``, one panel per joint."""
-    if any(f"{plant}.q{i}" not in result for i in JOINTS):
+def plot_tracking(result, path, formats=style.DEFAULT_FORMATS, title: str = "") -> list[Path]:
+    """Each channel's output ``y_i`` (the arm: ``q_i``) against its reference ``y_di``, a panel
+    per channel."""
+    channels = [c for c in _channels({"run": result}) if c.measured and c.measured in result]
+    if not channels:
         return []
     _, model = _controller(result)
     color = style.CONTROLLER_COLORS.get(model, style.FALLBACK_COLORS[0])
-    fig, axes = _figure(len(JOINTS), 1)
-    for row, i in enumerate(JOINTS):
+    fig, axes = _figure(len(channels), 1, height=_rows_height(len(channels)))
+    for row, channel in enumerate(channels):
         ax = axes[row, 0]
-        ax.plot(result.time, result[f"{plant}.q{i}"], color=color, lw=style.LINE_WIDTH,
-                label=f"joint angle {style.QUANTITIES['q'].symbol_of('i')}")
-        if f"{reference}.yd{i}" in result:
-            ax.plot(result.time, result[f"{reference}.yd{i}"], "--", color="0.2", lw=style.LINE_WIDTH,
+        arm = channel.name.startswith("joint")
+        output = style.QUANTITIES["q"] if arm else style.QUANTITIES["y"]
+        ax.plot(result.time, result[channel.measured], color=color, lw=style.LINE_WIDTH,
+                label=f"{output.name} {output.symbol_of('i')}")
+        if channel.reference in result:
+            ax.plot(result.time, result[channel.reference], "--", color="0.2", lw=style.LINE_WIDTH,
                     label=f"reference {style.QUANTITIES['yd'].symbol_of('i')}")
-        ax.set_ylabel(f"joint {i}: {style.QUANTITIES['q'].symbol_of(i)}, "
-                      f"{style.QUANTITIES['yd'].symbol_of(i)} [rad]", fontsize=style.FONT_SIZE)
+        ax.set_ylabel(f"{channel.label}: {output.symbol_of(channel.index)}, "
+                      f"{style.QUANTITIES['yd'].symbol_of(channel.index)}{unit_text(channel.y_unit, brackets=True)}",
+                      fontsize=style.FONT_SIZE)
     axes[-1, 0].set_xlabel(style.TIME_LABEL, fontsize=style.FONT_SIZE)
     _legend(fig, axes, title)
     return save_figure(fig, path, formats)
@@ -408,20 +463,22 @@ def loop_nonlinearities(scenario) -> dict:
     Returns
     -------
     dict
-        ``deadzones``: list of ``(title, joint, channel, v column, u column)``, ``channel`` a
-        :class:`fmu_src.deadzone.DeadZoneChannel` (``u column`` None when the connection also
-        transforms the signal otherwise, so u(v) is not pointwise); ``delays``: list of
+        ``deadzones``: list of ``(title, i, channel, v column, u column, unit)``: the loop's
+        channel number i (None if unknown), ``channel`` a :class:`fmu_src.deadzone.DeadZoneChannel`
+        (``u column`` None when the connection also transforms the signal otherwise, so u(v) is
+        not pointwise), the declared unit of v_i ("" for none); ``delays``: list of
         ``(label, tau)``, ``tau`` a function of time [s] -> delay [s]: the plant's internal
         τ₁, τ₂ (``delay_source = "internal"``) and every ``delay`` connection element.
     """
     deadzones, delays = [], []
     sim = scenario.simulation
+    units = {c.index: c.v_unit for c in scenario.channels} or {c.index: c.v_unit for c in ARM_CHANNELS}
     for c in scenario.components:
         if c.model_identifier == "DeadZone":
             zone = parameters_of("DeadZone", core_parameters(c))
-            for i, channel in zip(JOINTS, zone.channels):
+            for i, channel in enumerate(zone.channels, start=1):
                 deadzones.append((f"DeadZone FMU {c.name}, channel {i}", i, channel,
-                                  f"{c.name}.v{i}", f"{c.name}.u{i}"))
+                                  f"{c.name}.v{i}", f"{c.name}.u{i}", units.get(i, "")))
         elif c.model_identifier == "Manipulator":
             values = core_parameters(c)
             if values.get("delay_source", "internal") == "internal":
@@ -430,11 +487,13 @@ def loop_nonlinearities(scenario) -> dict:
                     delays.append((f"{style.QUANTITIES['tau'].symbol_of(i)}(t) = {tau.a:g} + {tau.b:g}·sin({tau.omega:g}t"
                                    f" {'+' if tau.phi >= 0 else '−'} {abs(tau.phi):.4g}), {what} delay in {c.name}", tau))
     for conn in scenario.connections:
-        joint = int(conn.target[-1]) if conn.target[-1] in "12" else None
+        number = re.search(r"(\d+)$", conn.source)
+        i = int(number[1]) if number else None
         for e, element in zip(conn.elements, conn.build_elements(sim.start, sim.step)):
             if e.type == "deadzone":
                 u_column = conn.target if len(conn.elements) == 1 else None
-                deadzones.append((f"{conn.source} → {conn.target}", joint, element.channel, conn.source, u_column))
+                deadzones.append((f"{conn.source} → {conn.target}", i, element.channel, conn.source, u_column,
+                                  units.get(i, "")))
             elif e.type == "delay":
                 tau = e.parameter_dict.get("tau")
                 delays.append((f"τ(t) = {tau} on {conn.source} → {conn.target}", element.tau))
@@ -453,8 +512,8 @@ def plot_deadzone(result, deadzones: Iterable, path, formats=style.DEFAULT_FORMA
     _, model = _controller(result)
     color = style.CONTROLLER_COLORS.get(model, style.FALLBACK_COLORS[0])
     fig, axes = _figure(len(deadzones), 2, height=max(style.PANEL_HEIGHT * len(deadzones), 4.0), sharex=False)
-    for row, (name, joint, channel, v_col, u_col) in enumerate(deadzones):
-        i = joint or "i"
+    for row, (name, number, channel, v_col, u_col, unit) in enumerate(deadzones):
+        i = number or "i"
         v_run = result[v_col] if v_col in result else np.zeros(0)
         u_run = result[u_col] if u_col and u_col in result else None
         width = 3.0 * max(abs(channel.b_l), abs(channel.b_r))
@@ -471,8 +530,8 @@ def plot_deadzone(result, deadzones: Iterable, path, formats=style.DEFAULT_FORMA
             for brk, side in ((channel.b_l, "l"), (channel.b_r, "r")):
                 ax.axvline(brk, color="0.5", ls=":", lw=1)
             ax.set_xlim(a, b)
-            ax.set_xlabel(style.QUANTITIES["v"].label(i), fontsize=style.FONT_SIZE)
-            ax.set_ylabel(style.QUANTITIES["u"].label(i), fontsize=style.FONT_SIZE)
+            ax.set_xlabel(style.QUANTITIES["v"].label(i, unit=unit_text(unit)), fontsize=style.FONT_SIZE)
+            ax.set_ylabel(style.QUANTITIES["u"].label(i, unit=unit_text(unit)), fontsize=style.FONT_SIZE)
         zoom = axes[row, 0]
         left = f"$g_l$: {channel.g_l}" if channel.g_l.strip() else f"$k_l$ = {channel.k_l:g}"
         right = f"$g_r$: {channel.g_r}" if channel.g_r.strip() else f"$k_r$ = {channel.k_r:g}"
@@ -506,30 +565,47 @@ def plot_delays(delays: Iterable, time: np.ndarray, path, formats=style.DEFAULT_
 
 # -- sweeps --------------------------------------------------------------------------------
 
+def _metric_channels(names) -> tuple[Channel, ...]:
+    """The channels a table of metrics names, in order (``joint1``, ``y3`` ...), from the
+    channel facts of its runs where given (``channels``), else the arm's."""
+    names = list(dict.fromkeys(names))
+    known = {c.name: c for c in ARM_CHANNELS}
+    return tuple(known.get(n) or Channel(k, n, n) for k, n in enumerate(names, start=1))
+
+
 def plot_sweep_metrics(metrics: Mapping[str, Mapping], path, formats=style.DEFAULT_FORMATS, title: str = "") -> list[Path]:
-    """Per case of a sweep: max |e_i| over the last 5 s and RMS e_i, per joint, on a log axis.
+    """Per case of a sweep: max |e_i| over the final window and RMS e_i, a panel per channel,
+    on a log axis.
 
     Parameters
     ----------
     metrics : mapping of label -> ``SimulationResult.metrics()`` dict
         In the sweep's order.
     """
-    labels = [label for label, m in metrics.items() if m.get("joints")]
+    labels = [label for label, m in metrics.items() if m.get("channels")]
     if not labels:
         return []
-    fig, axes = _figure(1, len(JOINTS), height=3.8, sharex=True)
+    names = [n for label in labels for n in metrics[label]["channels"]]
+    channels = _metric_channels(names)
+    fig, axes = _figure(1, len(channels), height=3.8, sharex=True)
     x = np.arange(len(labels))
-    for col, i in enumerate(JOINTS):
+    for col, channel in enumerate(channels):
         ax = axes[0, col]
+        unit = next((m["channels"][channel.name].get("e_unit") for m in metrics.values()
+                     if channel.name in m.get("channels", {})), None)
+        windows = sorted({m["channels"][channel.name].get("window_s") for m in metrics.values()
+                          if channel.name in m.get("channels", {})} - {None})
+        window = f"{windows[0]:g} s" if len(windows) == 1 else "final window"
         for key, marker, color, name in (
-                ("max_abs_e_last", "o", style.FALLBACK_COLORS[0], f"max |$e_i$| over the last {style.STEADY_WINDOW:g} s"),
+                ("max_abs_e_last", "o", style.FALLBACK_COLORS[0], f"max |$e_i$| over the last {window}"),
                 ("rms_e", "s", style.FALLBACK_COLORS[1], "RMS $e_i$ over the run")):
-            y = [metrics[label]["joints"].get(f"joint{i}", {}).get(key, math.nan) for label in labels]
+            y = [metrics[label]["channels"].get(channel.name, {}).get(key, math.nan) for label in labels]
             ax.semilogy(x, np.maximum(np.asarray(y, float), style.LOG_FLOOR), marker=marker, lw=1, color=color,
                         label=name)
         ax.set_xticks(x, [pretty_label(label).replace(", ", "\n") for label in labels], fontsize=style.LEGEND_FONT_SIZE)
-        ax.set_ylabel(f"{style.QUANTITIES['e'].label(i)}", fontsize=style.FONT_SIZE)
-        ax.set_title(f"joint {i}", fontsize=style.FONT_SIZE, loc="left")
+        ax.set_ylabel(style.QUANTITIES["e"].label(channel.index, unit=None if unit is None else unit_text(unit)),
+                      fontsize=style.FONT_SIZE)
+        ax.set_title(channel.label, fontsize=style.FONT_SIZE, loc="left")
     _legend(fig, axes, title)
     return save_figure(fig, path, formats)
 
@@ -566,24 +642,39 @@ def _ok(row) -> bool:
     return str(row.get("status", "ok")) == "ok"
 
 
+def _table_channels(rows, metric: str, channels) -> tuple[Channel, ...]:
+    """The channels of a study table: ``channels`` if given, else those its columns
+    ``<channel>.<metric>`` name."""
+    if channels:
+        return tuple(channels)
+    suffix = f".{metric}"
+    return _metric_channels(k[: -len(suffix)] for row in rows[:1] for k in row if k.endswith(suffix))
+
+
 def plot_mc_distribution(table, path, formats=style.DEFAULT_FORMATS, metric: str = "max_abs_e_last",
-                         title: str = "") -> list[Path]:
-    """Distribution of a metric per controller (box plot, log axis), one panel per joint.
+                         title: str = "", channels=()) -> list[Path]:
+    """Distribution of a metric per controller (box plot, log axis), one panel per channel.
 
     Parameters
     ----------
     table : DataFrame, mapping of columns, or sequence of rows
         One row per run with ``controller``, ``status`` (only ``ok`` rows are drawn) and
-        ``joint{i}.<metric>`` columns (issue 9's ``runs.csv``).
+        ``<channel>.<metric>`` columns (``runs.csv``).
+    channels : sequence of Channel, optional
+        The loop's channels (names, units); default: from the columns.
     """
-    groups = _by_controller(_rows(table))
-    fig, axes = _figure(1, len(JOINTS), height=3.8, sharex=True)
+    rows = _rows(table)
+    groups = _by_controller(rows)
+    channels = _table_channels(rows, metric, channels)
+    if not channels:
+        return []
+    fig, axes = _figure(1, len(channels), height=3.8, sharex=True)
     drawn = False
-    for col, i in enumerate(JOINTS):
+    for col, channel in enumerate(channels):
         ax = axes[0, col]
         names, data = [], []
-        for name, rows in groups.items():
-            values = _finite(r.get(f"joint{i}.{metric}") for r in rows if _ok(r))
+        for name, mine in groups.items():
+            values = _finite(r.get(f"{channel.name}.{metric}") for r in mine if _ok(r))
             if values.size:
                 names.append(name)
                 data.append(np.maximum(values, style.LOG_FLOOR))
@@ -598,8 +689,8 @@ def plot_mc_distribution(table, path, formats=style.DEFAULT_FORMATS, metric: str
             ax.plot(k + jitter, values, ".", ms=3, color="0.2", alpha=0.5)
         ax.set_yscale("log")
         ax.set_xticks(range(1, len(names) + 1), names, fontsize=style.FONT_SIZE)
-        ax.set_ylabel(_metric_label(metric, i), fontsize=style.FONT_SIZE)
-        ax.set_title(f"joint {i}", fontsize=style.FONT_SIZE, loc="left")
+        ax.set_ylabel(_metric_label(metric, channel), fontsize=style.FONT_SIZE)
+        ax.set_title(channel.label, fontsize=style.FONT_SIZE, loc="left")
         drawn = True
     if not drawn:
         return []
@@ -607,44 +698,51 @@ def plot_mc_distribution(table, path, formats=style.DEFAULT_FORMATS, metric: str
     return save_figure(fig, path, formats)
 
 
-def _metric_label(metric: str, i) -> str:
+def _metric_label(metric: str, channel: Channel) -> str:
+    i = channel.index
+    e, v = unit_text(channel.e_unit, brackets=True), unit_text(channel.v_unit, brackets=True)
+    rate = f" [{unit_text(channel.v_unit)}/s]" if channel.v_unit else ""
     labels = {
-        "max_abs_e_last": f"max |$e_{{{i}}}$|, last {style.STEADY_WINDOW:g} s [rad]",
-        "rms_e": f"RMS $e_{{{i}}}$ [rad]",
-        "max_abs_v": f"max |$v_{{{i}}}$| [N·m]",
-        "chattering": f"TV($v_{{{i}}}$)/T [N·m/s]",
+        "max_abs_e_last": f"max |$e_{{{i}}}$|, final window{e}",
+        "rms_e": f"RMS $e_{{{i}}}${e}",
+        "max_abs_v": f"max |$v_{{{i}}}$|{v}",
+        "chattering": f"TV($v_{{{i}}}$)/T{rate}",
     }
-    return labels.get(metric, f"joint {i} {metric}")
+    return labels.get(metric, f"{channel.label} {metric}")
 
 
 def plot_mc_against(table, parameter: str, path, formats=style.DEFAULT_FORMATS, metric: str = "max_abs_e_last",
-                    title: str = "") -> list[Path]:
-    """A metric against one varied parameter, per controller (log axis), one panel per joint.
+                    title: str = "", channels=()) -> list[Path]:
+    """A metric against one varied parameter, per controller (log axis), one panel per channel.
 
     Failed runs are marked at the bottom of the axis with a cross at their parameter value.
     """
-    groups = _by_controller(_rows(table))
-    fig, axes = _figure(1, len(JOINTS), height=3.8, sharex=True)
+    rows = _rows(table)
+    groups = _by_controller(rows)
+    channels = _table_channels(rows, metric, channels)
+    if not channels:
+        return []
+    fig, axes = _figure(1, len(channels), height=3.8, sharex=True)
     drawn = False
-    for col, i in enumerate(JOINTS):
+    for col, channel in enumerate(channels):
         ax = axes[0, col]
-        for k, (name, rows) in enumerate(groups.items()):
-            ok = [r for r in rows if _ok(r) and r.get(parameter) not in (None, "")]
+        for k, (name, mine) in enumerate(groups.items()):
+            ok = [r for r in mine if _ok(r) and r.get(parameter) not in (None, "")]
             x = np.asarray([float(r[parameter]) for r in ok], float)
-            y = np.asarray([float(r.get(f"joint{i}.{metric}", math.nan)) for r in ok], float)
+            y = np.asarray([float(r.get(f"{channel.name}.{metric}") or math.nan) for r in ok], float)
             keep = np.isfinite(x) & np.isfinite(y)
             if keep.any():
                 ax.semilogy(x[keep], np.maximum(y[keep], style.LOG_FLOOR), "o", ms=3.5, alpha=0.7,
                             color=_controller_color(name, k), label=name)
                 drawn = True
-            failed = [float(r[parameter]) for r in rows if not _ok(r) and r.get(parameter) not in (None, "")]
+            failed = [float(r[parameter]) for r in mine if not _ok(r) and r.get(parameter) not in (None, "")]
             if failed:
                 ax.plot(failed, np.full(len(failed), style.LOG_FLOOR), "x", color=_controller_color(name, k),
                         label=f"{name}: failed")
         ax.set_xlabel(pretty_label(f"{parameter}=").rstrip(" =") if "." not in parameter else parameter,
                       fontsize=style.FONT_SIZE)
-        ax.set_ylabel(_metric_label(metric, i), fontsize=style.FONT_SIZE)
-        ax.set_title(f"joint {i}", fontsize=style.FONT_SIZE, loc="left")
+        ax.set_ylabel(_metric_label(metric, channel), fontsize=style.FONT_SIZE)
+        ax.set_title(channel.label, fontsize=style.FONT_SIZE, loc="left")
     if not drawn:
         return []
     _legend(fig, axes, title)
@@ -670,29 +768,4 @@ def plot_mc_success(table, path, formats=style.DEFAULT_FORMATS, title: str = "")
     ax.set_ylim(0, 110)
     ax.set_ylabel("runs that finished [%]", fontsize=style.FONT_SIZE)
     _legend(fig, axes, title)
-    return save_figure(fig, path, formats)
-
-
-def plot_channels(results: dict, path, channels: int, variable: str = "e", ylabel: str = "tracking error $e_{i}$",
-                  title: str = "", controller: str = "controller",
-                  formats: Sequence[str] = style.DEFAULT_FORMATS) -> list[Path]:
-    """``controller.<variable><i>`` of every run overlaid, one panel per channel (m channels).
-
-    For the shaped FMUs of any number of channels (docs/OWN_PLANT.md); units are the plant's.
-    """
-    from matplotlib.figure import Figure
-
-    fig = Figure(figsize=(8, 1.9 * channels + 1.2), layout="constrained")
-    axes = fig.subplots(channels, 1, sharex=True, squeeze=False)[:, 0]
-    for label, result in results.items():
-        for i, ax in enumerate(axes, start=1):
-            ax.plot(result.time, result[f"{controller}.{variable}{i}"], label=label, linewidth=0.9)
-    for i, ax in enumerate(axes, start=1):
-        ax.set_ylabel(ylabel.format(i=i))
-        ax.grid(True, alpha=0.3)
-        ax.set_title(f"channel {i}", fontsize=9, loc="left")
-    axes[0].legend(loc="upper right", fontsize=8)
-    axes[-1].set_xlabel("time [s]")
-    if title:
-        fig.suptitle(title)
     return save_figure(fig, path, formats)

@@ -16,22 +16,26 @@ from typing import Mapping, Sequence
 
 from .results import atomic_write_text
 
-__all__ = ["Claim", "TRACKING_BOUND", "NO_CONVERGENCE_BOUND", "metrics_table", "summary_table",
+__all__ = ["Claim", "PAPER_WINDOW", "TRACKING_BOUND", "NO_CONVERGENCE_BOUND", "metrics_table", "summary_table",
            "paper_claims", "claims_table", "write_report"]
 
 _COLUMNS = (
-    ("rms_e", "RMS e [rad]", "{:.4f}"),
-    ("max_abs_e_last", "max abs e, last 5 s [rad]", "{:.4f}"),
-    ("max_abs_v", "max abs v [N·m]", "{:.1f}"),
-    ("chattering", "TV(v)/T [N·m/s]", "{:.0f}"),
+    ("rms_e", "RMS e{e}", "{:.4f}"),
+    ("max_abs_e_last", "max abs e, last {window}{e}", "{:.4f}"),
+    ("max_abs_v", "max abs v{v}", "{:.1f}"),
+    ("chattering", "TV(v)/T{rate}", "{:.0f}"),
 )
 
 _SUMMARY = (
-    ("max_abs_e_last", "max \\|e\\|, last 5 s [rad]", "{:.3g}"),
-    ("rms_e", "RMS e [rad]", "{:.3g}"),
-    ("chattering", "chattering TV(v)/T [N·m/s]", "{:.3g}"),
-    ("max_abs_v", "max \\|v\\| [N·m]", "{:.4g}"),
+    ("max_abs_e_last", "max \\|e\\|, last {window}{e}", "{:.3g}"),
+    ("rms_e", "RMS e{e}", "{:.3g}"),
+    ("chattering", "chattering TV(v)/T{rate}", "{:.3g}"),
+    ("max_abs_v", "max \\|v\\|{v}", "{:.4g}"),
 )
+
+PAPER_WINDOW = 5.0
+"""s: the final window of the paper's claims; a run whose metrics window is shorter (a run
+under 10 s, see :func:`orchestration.outputs.results.metrics_window`) is too short to judge them."""
 
 TRACKING_BOUND = 0.05
 """rad: "A tracks" means max |e_i| over the last 5 s below this on both joints ("a few
@@ -49,11 +53,33 @@ class Claim:
     claim: str
     criterion: str
     measured: str
-    holds: bool | None  # None: cannot be decided (a run is missing)
+    holds: bool | None  # None: cannot be decided (a run is missing, or too short)
+    short: bool = False  # the runs are shorter than the paper's window: too short to judge
 
 
-def _value(m: Mapping, joint: int, key: str) -> float | None:
-    return m.get("joints", {}).get(f"joint{joint}", {}).get(key)
+def _channels(m: Mapping) -> list[Mapping]:
+    """A run's per-channel metrics, in channel order."""
+    return list(m.get("channels", {}).values())
+
+
+def _value(m: Mapping, channel: int, key: str) -> float | None:
+    """Metric ``key`` of the ``channel``-th channel (1-based) of a run, None if absent."""
+    channels = _channels(m)
+    return channels[channel - 1].get(key) if 0 < channel <= len(channels) else None
+
+
+def _units(metrics: Mapping[str, Mapping]) -> dict[str, str]:
+    """The header texts of the units and window of a set of runs: `` [rad]`` or "" (none declared)."""
+    first = next((c for m in metrics.values() for c in _channels(m)), {})
+    e, v = first.get("e_unit", ""), first.get("v_unit", "")
+    windows = sorted({c.get("window_s") for m in metrics.values() for c in _channels(m)} - {None})
+    return {"e": f" [{_unit(e)}]" if e else "", "v": f" [{_unit(v)}]" if v else "",
+            "rate": f" [{_unit(v)}/s]" if v else "",
+            "window": f"{windows[0]:g} s" if len(windows) == 1 else "final window"}
+
+
+def _unit(text: str) -> str:
+    return text.replace("N.m", "N·m")
 
 
 def _fmt(x) -> str:
@@ -61,36 +87,40 @@ def _fmt(x) -> str:
 
 
 def metrics_table(metrics: dict[str, dict]) -> str:
-    """A markdown table, one row per run and joint, from ``SimulationResult.metrics()`` dicts.
+    """A markdown table, one row per run and channel, from ``SimulationResult.metrics()`` dicts.
 
     Empty when there are no metrics.
     """
     if not metrics:
         return ""
-    head = "| run | joint | " + " | ".join(title for _, title, _ in _COLUMNS) + " | wall time [s] |"
+    units = _units(metrics)
+    head = "| run | channel | " + " | ".join(title.format(**units) for _, title, _ in _COLUMNS) + " | wall time [s] |"
     rule = "|" + "---|" * (len(_COLUMNS) + 3)
     rows = [head, rule]
     for label, m in metrics.items():
-        for joint, values in m.get("joints", {}).items():
+        for name, values in m.get("channels", {}).items():
             cells = [fmt.format(values[key]) if values.get(key) is not None else "n/a"
                      for key, _, fmt in _COLUMNS]
-            rows.append(f"| {label} | {joint[-1]} | " + " | ".join(cells) + f" | {m.get('wall_time_s', 0.0):.2f} |")
+            rows.append(f"| {label} | {name} | " + " | ".join(cells) + f" | {m.get('wall_time_s', 0.0):.2f} |")
     return "\n".join(rows) + "\n"
 
 
 def summary_table(metrics: Mapping[str, Mapping], labels: Mapping[str, str] | None = None) -> str:
-    """Controller × (max |e| last 5 s, RMS e, chattering, max |v|), each cell "joint 1 / joint 2"."""
+    """Controller × (max |e| over the final window, RMS e, chattering, max |v|), each cell the
+    channels' values in order ("joint 1 / joint 2")."""
     if not metrics:
         return ""
-    head = "| controller | " + " | ".join(title for _, title, _ in _SUMMARY) + " |"
+    units = _units(metrics)
+    names = list(dict.fromkeys(n for m in metrics.values() for n in m.get("channels", {})))
+    head = "| controller | " + " | ".join(title.format(**units) for _, title, _ in _SUMMARY) + " |"
     rows = [head, "|---" * (len(_SUMMARY) + 1) + "|"]
     for key, m in metrics.items():
         cells = []
         for metric, _, fmt in _SUMMARY:
-            values = [_value(m, j, metric) for j in (1, 2)]
+            values = [m.get("channels", {}).get(n, {}).get(metric) for n in names]
             cells.append(" / ".join("n/a" if v is None else fmt.format(v) for v in values))
         rows.append(f"| {(labels or {}).get(key, key)} | " + " | ".join(cells) + " |")
-    return "\n".join(rows) + "\n\nEach cell: joint 1 / joint 2. Chattering: total variation of v per second.\n"
+    return "\n".join(rows) + f"\n\nEach cell: {' / '.join(names)}. Chattering: total variation of v per second.\n"
 
 
 def paper_claims(by_model: Mapping[str, Mapping], lambda_runs: Sequence[Mapping] = ()) -> list[Claim]:
@@ -110,6 +140,16 @@ def paper_claims(by_model: Mapping[str, Mapping], lambda_runs: Sequence[Mapping]
         less tightly (when ``lambda_runs`` is given).
     """
     a, pd, nn = (by_model.get(k) for k in ("AdaptiveController", "PDController", "NeuralController"))
+    claims = _paper_claims(a, pd, nn, lambda_runs)
+    windows = [c.get("window_s") for m in [*by_model.values(), *lambda_runs] for c in _channels(m)]
+    shortest = min((w for w in windows if w is not None), default=None)
+    if shortest is not None and shortest < PAPER_WINDOW - 1e-9:
+        return [Claim(c.claim, c.criterion, c.measured + f" (window {shortest:g} s)", None, short=True)
+                for c in claims]
+    return claims
+
+
+def _paper_claims(a, pd, nn, lambda_runs) -> list[Claim]:
     claims = []
 
     if a is None:
@@ -171,7 +211,9 @@ def claims_table(claims: Sequence[Claim]) -> str:
     verdict = {True: "**holds**", False: "**does not hold**", None: "not decided"}
     rows = ["| paper's claim | criterion | measured (joint 1 / joint 2) | verdict |", "|---|---|---|---|"]
     cell = lambda text: text.replace("|", "\\|")  # noqa: E731
-    rows += [f"| {cell(c.claim)} | {cell(c.criterion)} | {cell(c.measured)} | {verdict[c.holds]} |" for c in claims]
+    rows += [f"| {cell(c.claim)} | {cell(c.criterion)} | {cell(c.measured)} | "
+             f"{f'too short to judge (the paper judges the last {PAPER_WINDOW:g} s of 20 s)' if c.short else verdict[c.holds]} |"
+             for c in claims]
     return "\n".join(rows) + "\n"
 
 

@@ -21,8 +21,10 @@ from typing import Any, BinaryIO, Callable
 import numpy as np
 import orjson
 
+from ..scenario.channels import channels_from_metadata
+
 __all__ = ["SimulationResult", "CsvStreamWriter", "TrackingAccumulator", "atomic_write", "atomic_write_text",
-           "csv_rows", "file_mode", "json_safe", "tracking_metrics"]
+           "csv_rows", "file_mode", "json_safe", "metrics_window", "tracking_metrics", "METRICS_OWN_KEYS"]
 
 
 def file_mode() -> int:
@@ -86,35 +88,41 @@ def csv_rows(time: np.ndarray, values: np.ndarray) -> str:
     return text[2:-2].replace(b"],[", b"\n").decode("ascii") + "\n"
 
 
+def metrics_window(duration: float, last: float = 5.0) -> float:
+    """The final window of the metrics [s]: ``min(last, duration / 2)``, so a short run is not
+    judged by its start-up (a 4 s run: the last 2 s)."""
+    return min(float(last), 0.5 * float(duration))
+
+
 def tracking_metrics(time: np.ndarray, e: np.ndarray, v: np.ndarray,
                      last: float = 5.0) -> dict[str, float]:
-    """Tracking metrics of one joint.
+    """Tracking metrics of one channel.
 
     Parameters
     ----------
     time : ndarray
         Communication points [s].
     e : ndarray
-        Tracking error ``q - yd`` [rad].
+        Tracking error ``y - yd`` (the arm: [rad]).
     v : ndarray
-        Controller output (before the dead-zone) [N.m].
+        Controller output before the dead-zone (the arm: [N.m]).
     last : float, optional
-        Length of the final window for ``max_abs_e_last`` [s].
+        Longest final window for ``max_abs_e_last`` [s] (see :func:`metrics_window`).
 
     Returns
     -------
     dict
-        ``rms_e`` [rad] over the whole run; ``max_abs_e_last`` [rad] over
-        ``t >= t_end - last``; ``window_s`` [s], the window actually used (shorter than
-        ``last`` when the run is); ``max_abs_v`` [N.m]; ``chattering`` [N.m/s], the total
-        variation of ``v`` divided by the duration.
+        ``rms_e`` over the whole run; ``max_abs_e_last`` over ``t >= t_end - window_s``;
+        ``window_s`` [s], the window used (:func:`metrics_window`); ``max_abs_v``;
+        ``chattering`` [unit of v / s], the total variation of ``v`` divided by the duration.
     """
     duration = float(time[-1] - time[0])
-    window = time >= time[-1] - last - 1e-12
+    width = metrics_window(duration, last)
+    window = time >= time[-1] - width - 1e-12
     return {
         "rms_e": float(np.sqrt(np.mean(e * e))),
         "max_abs_e_last": float(np.max(np.abs(e[window]))),
-        "window_s": min(float(last), duration),
+        "window_s": width,
         "max_abs_v": float(np.max(np.abs(v))),
         "chattering": float(np.sum(np.abs(np.diff(v))) / duration) if duration > 0 else 0.0,
     }
@@ -129,6 +137,11 @@ def json_safe(value):
     if isinstance(value, (list, tuple)):
         return [json_safe(v) for v in value]
     return value
+
+
+METRICS_OWN_KEYS = ("channels", "controller")
+"""Keys of :meth:`SimulationResult.metrics` that the metadata does not overwrite (the metadata's
+``channels`` describe the channels; the metrics hold their numbers under that key)."""
 
 
 @dataclass
@@ -218,29 +231,39 @@ class SimulationResult:
                             & {n.rsplit(".", 1)[0] for n in self.names if n.endswith(".v1")})
         return candidates[0] if candidates else None
 
+    def channels(self, controller: str | None = None) -> tuple:
+        """The loop's channels (:class:`orchestration.scenario.channels.Channel`), from the
+        metadata the host recorded, else from the columns."""
+        controller = controller or self.controller_instance()
+        return channels_from_metadata(self.metadata, self.names, controller)
+
     def metrics(self, controller: str | None = None, last: float = 5.0) -> dict[str, Any]:
-        """Per-joint tracking metrics (see :func:`tracking_metrics`) and the wall time.
+        """Per-channel tracking metrics (see :func:`tracking_metrics`) and the wall time.
+
+        ``channels``: channel name (``joint1``, ``y1``, ...) -> metrics, with the declared
+        units of e and v (``e_unit``, ``v_unit``; "" where none is declared).
 
         Parameters
         ----------
         controller : str, optional
-            Instance providing ``e1, e2, v1, v2`` (default: found from the columns).
+            Instance providing ``e_i, v_i`` (default: found from the columns).
         last : float, optional
-            Final window for the maximum error [s].
+            Longest final window for the maximum error [s].
         """
         controller = controller or self.controller_instance()
-        joints: dict[str, Any] = {}
+        channels: dict[str, Any] = {}
         if controller is not None:
-            for i in (1, 2):
-                e, v = f"{controller}.e{i}", f"{controller}.v{i}"
+            for channel in self.channels(controller):
+                e, v = f"{controller}.e{channel.index}", f"{controller}.v{channel.index}"
                 if e in self and v in self:
-                    joints[f"joint{i}"] = tracking_metrics(self.time, self[e], self[v], last)
+                    channels[channel.name] = {**tracking_metrics(self.time, self[e], self[v], last),
+                                              "e_unit": channel.e_unit, "v_unit": channel.v_unit}
         return {
             "controller": controller,
-            "joints": joints,
+            "channels": channels,
             "wall_time_s": self.wall_time,
             "steps": len(self.time) - 1,
-            **{k: v for k, v in self.metadata.items() if k not in ("joints", "controller")},
+            **{k: v for k, v in self.metadata.items() if k not in METRICS_OWN_KEYS},
         }
 
     def write_metrics(self, path, **kwargs) -> Path:
@@ -277,22 +300,28 @@ class TrackingAccumulator:
     names : sequence of str
         The recorded columns (without ``time``).
     last : float
-        Final window for the maximum error [s].
+        Longest final window for the maximum error [s] (see :func:`metrics_window`).
+    channels : sequence of Channel or dict, optional
+        The loop's channels (the scenario's); default: found from ``names``.
     """
 
     BLOCK = 4096
 
-    def __init__(self, names, last: float = 5.0):
+    def __init__(self, names, last: float = 5.0, channels=None):
         names = tuple(names)
-        probe = SimulationResult(np.zeros(0), names, np.zeros((0, len(names))))
+        probe = SimulationResult(np.zeros(0), names, np.zeros((0, len(names))),
+                                 metadata={"channels": list(channels or ())})
         self.controller = probe.controller_instance()
         self.last = float(last)
         self.joints: dict[str, tuple[int, int]] = {}
+        """Channel name -> (column of e, column of v)."""
+        self.units: dict[str, dict[str, str]] = {}
         if self.controller is not None:
-            for i in (1, 2):
-                e, v = f"{self.controller}.e{i}", f"{self.controller}.v{i}"
+            for channel in probe.channels():
+                e, v = f"{self.controller}.e{channel.index}", f"{self.controller}.v{channel.index}"
                 if e in names and v in names:
-                    self.joints[f"joint{i}"] = (names.index(e), names.index(v))
+                    self.joints[channel.name] = (names.index(e), names.index(v))
+                    self.units[channel.name] = {"e_unit": channel.e_unit, "v_unit": channel.v_unit}
         self._columns = [j for pair in self.joints.values() for j in pair]
         self.rows = 0
         self.t0 = self.t_end = None
@@ -341,24 +370,26 @@ class TrackingAccumulator:
             del self.tail[0]
 
     def metrics(self) -> dict[str, Any]:
-        """``{"controller": ..., "joints": {joint: metrics}}`` as :meth:`SimulationResult.metrics`."""
+        """``{"controller": ..., "channels": {name: metrics}}`` as :meth:`SimulationResult.metrics`."""
         done = copy.deepcopy(self)
         if len(done.pending):
             done._process(done.pending)
         joints = {}
         if done.rows:
             duration = done.t_end - done.t0
+            width = metrics_window(duration, done.last)
             tail = np.concatenate(done.tail)
-            window = tail[:, 0] >= done.t_end - done.last - 1e-12
+            window = tail[:, 0] >= done.t_end - width - 1e-12
             for n, joint in enumerate(done.joints):
                 joints[joint] = {
                     "rms_e": float(np.sqrt(done.sum_sq[joint] / done.rows)),
                     "max_abs_e_last": float(np.max(tail[window, 1 + n])),
-                    "window_s": min(done.last, duration),
+                    "window_s": width,
                     "max_abs_v": done.max_v[joint],
                     "chattering": done.variation[joint] / duration if duration > 0 else 0.0,
+                    **done.units[joint],
                 }
-        return {"controller": self.controller, "joints": joints}
+        return {"controller": self.controller, "channels": joints}
 
     def get_state(self) -> dict:
         """A JSON-able copy of the accumulated state (floats round-trip exactly)."""
@@ -395,13 +426,15 @@ class CsvStreamWriter:
     resume : (int, int), optional
         ``(rows, offset)`` from :meth:`position`: reopen an existing ``.part`` (or the
         finished file) and continue after ``rows`` rows, at byte ``offset``.
+    channels : sequence, optional
+        The loop's channels, for the metrics (see :class:`TrackingAccumulator`).
     """
 
-    def __init__(self, path, names, *, resume: tuple[int, int] | None = None):
+    def __init__(self, path, names, *, resume: tuple[int, int] | None = None, channels=None):
         self.path = Path(path)
         self.part = self.path.with_name(self.path.name + ".part")
         self.names = tuple(names)
-        self.metrics = TrackingAccumulator(self.names)
+        self.metrics = TrackingAccumulator(self.names, channels=channels)
         if resume is None:
             self.path.parent.mkdir(parents=True, exist_ok=True)
             self._stream = open(self.part, "w", encoding="utf-8", newline="\n")

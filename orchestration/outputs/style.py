@@ -6,7 +6,7 @@ colour, a quantity's symbol and unit, and the figure sizes from here, so a contr
 its colour and a quantity its label in every figure of every command.
 
 Symbols are matplotlib mathtext, written as in the paper (``e_1``, ``v_1``, ``\\hat W_1``,
-``\\lambda_1``); ``{i}`` stands for the joint number.
+``\\lambda_1``); ``{i}`` stands for the channel number (the arm: the joint).
 """
 
 from __future__ import annotations
@@ -50,11 +50,13 @@ class Quantity:
     symbol: str
     unit: str = ""
 
-    def label(self, i: int | str = "i", *, absolute: bool = False) -> str:
-        """Axis label such as ``tracking error $e_{1}$ [rad]`` (``|e_1|`` with ``absolute``)."""
+    def label(self, i: int | str = "i", *, absolute: bool = False, unit: str | None = None) -> str:
+        """Axis label such as ``tracking error $e_{1}$ [rad]`` (``|e_1|`` with ``absolute``);
+        ``unit`` replaces :attr:`unit` (a channel's declared unit; "" for none)."""
         symbol = self.symbol.format(i=i)
         symbol = f"|{symbol}|" if absolute else symbol
-        unit = f" [{self.unit}]" if self.unit else ""
+        unit = self.unit if unit is None else unit
+        unit = f" [{unit}]" if unit else ""
         return f"{self.name} ${symbol}${unit}"
 
     def symbol_of(self, i: int | str = "i") -> str:
@@ -70,6 +72,7 @@ QUANTITIES = {
     "W_hat": Quantity("adaptive weight", r"\hat{{W}}_{{{i}}}", ""),
     "W_hat_norm": Quantity("network weight norm", r"\Vert\hat{{W}}_{{{i}}}\Vert", ""),
     "q": Quantity("joint angle", "q_{{{i}}}", "rad"),
+    "y": Quantity("output", "y_{{{i}}}", ""),
     "yd": Quantity("reference", "y_{{d{i}}}", "rad"),
     "tau": Quantity("delay", r"\tau_{{{i}}}", "s"),
 }

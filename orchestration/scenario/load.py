@@ -64,6 +64,7 @@ from ..cosim.master import ALGORITHMS
 from ..cosim.model_description import (
     coerce_start_value, feedthrough_of, model_description, start_values, variables,
 )
+from .channels import find_channels
 from .shapes import ShapeError, check_shaped_parameters, resolve_shaped_fmu
 from .ssd import read_ssp
 from .schema import (
@@ -261,7 +262,7 @@ def load_document(raw: dict, path: Path, overrides: Sequence[str] = (), controll
     outputs = _outputs(ctx, raw, descriptions, connections, swapped)
     return Scenario(name=path.stem, source=str(path), description=description,
                     simulation=settings, components=components, connections=connections,
-                    outputs=outputs, order=order)
+                    outputs=outputs, order=order, channels=find_channels(descriptions, connections))
 
 
 def _read(path: Path) -> dict:
@@ -286,22 +287,44 @@ def _check_document(ctx: _Context, raw: dict) -> None:
 
 # -- modifications: --controller and overrides -------------------------------------------
 
+SHAPED_CONTROLLERS = ("adaptive", "pd")
+"""The controllers that exist as shaped FMUs (any m, n): a shaped controller swaps between them."""
+
+
 def _swap_controller(ctx: _Context, raw: dict, controller: str) -> str | None:
-    """Put ``controller``'s FMU into the one controller component; its name if it changed."""
+    """Put ``controller``'s FMU into the one controller component; its name if it changed.
+
+    A catalog controller (the arm's, by model identifier) becomes the catalog's ``controller``;
+    a shaped controller (``fmu = {shape = "adaptive" | "pd", channels, order}``) becomes the
+    shaped ``controller`` of the same m and n (controller A with the default regressor ``1``).
+    Either way the file's parameters of that component are dropped, its connections kept.
+    """
     if controller not in CONTROLLERS:
         raise ScenarioError("--controller", "", f"unknown controller {controller!r}; "
                             f"allowed: {', '.join(CONTROLLERS)}")
     ids = set(CONTROLLERS.values())
-    found = [c for c in raw["component"] if isinstance(c, dict) and
-             isinstance(c.get("fmu"), str) and (c["fmu"] in ids or Path(c["fmu"]).stem in ids)]
+    found = [c for c in raw["component"] if isinstance(c, dict) and (
+        isinstance(c.get("fmu"), str) and (c["fmu"] in ids or Path(c["fmu"]).stem in ids)
+        or isinstance(c.get("fmu"), dict) and c["fmu"].get("shape") in SHAPED_CONTROLLERS)]
     if len(found) != 1:
-        raise ScenarioError("--controller", "", f"{ctx.source} has {len(found)} controller "
-                            "components; --controller needs exactly one")
+        raise ctx.error("component", f"has {len(found)} components that can take another controller (a "
+                        f"controller of the arm, {', '.join(sorted(ids))}, or a shaped controller, shape = "
+                        f"{' or '.join(repr(k) for k in SHAPED_CONTROLLERS)}); swapping the controller needs "
+                        "exactly one")
     comp = found[0]
     old = comp.get("fmu")
-    comp["fmu"] = CONTROLLERS[controller]
-    if old == comp["fmu"]:
-        return None
+    if isinstance(old, dict):
+        if controller not in SHAPED_CONTROLLERS:
+            raise ctx.error(f"component[{comp.get('name')}].fmu", f"is a shaped controller (m = {old.get('channels')}, "
+                            f"n = {old.get('order')}); the {controller!r} controller exists for the arm only "
+                            f"(2 joints, order 2); shaped controllers: {', '.join(SHAPED_CONTROLLERS)}")
+        if old.get("shape") == controller:
+            return None
+        comp["fmu"] = {"shape": controller, "channels": old.get("channels"), "order": old.get("order")}
+    else:
+        comp["fmu"] = CONTROLLERS[controller]
+        if old == comp["fmu"]:
+            return None
     comp.pop("parameters", None)
     return comp.get("name")
 

@@ -152,6 +152,9 @@ class Scenario:
     order : tuple of str
         Gauss-Seidel order of the instances (upstream first), found by the load-time check
         for algebraic loops.
+    channels : tuple of Channel
+        The loop's channels (:func:`orchestration.scenario.channels.find_channels`): names and
+        units of ``e_i``, ``v_i`` for every output.
     """
 
     name: str
@@ -162,6 +165,15 @@ class Scenario:
     connections: tuple[ConnectionSpec, ...]
     outputs: tuple[str, ...]
     order: tuple[str, ...] = ()
+    channels: tuple = ()
+
+    def run_metadata(self, master: str) -> dict[str, Any]:
+        """What a host records of the run beside its columns (:attr:`SimulationResult.metadata`):
+        scenario, ``master``, the time grid, the components' models and the channels."""
+        sim = self.simulation
+        return {"scenario": self.name, "master": master, "start": sim.start, "stop": sim.stop,
+                "step": sim.step, "components": {c.name: c.model_identifier for c in self.components},
+                "channels": [c.as_dict() for c in self.channels]}
 
     def component(self, name: str) -> ComponentSpec:
         """The component called ``name``."""

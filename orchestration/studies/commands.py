@@ -287,6 +287,7 @@ def _collect_runs(outcome, cases, plot, fail_time=False, pool=None) -> tuple[Stu
                             outcome.finished.get(key), pool=pool)
         elif row["status"] == "ok" and (folder / "results.csv").is_file():
             result = SimulationResult.read_csv(folder / "results.csv")  # resumed
+            result.metadata["channels"] = [c.as_dict() for c in outcome.channels]
         if result is None:
             runs.failures[label] = row["reason"] or row["status"]
             metrics[label] = {"status": row["status"], "reason": row["reason"]}

@@ -8,12 +8,13 @@ process, worker processes, or a Dask cluster) and writes, into the output folder
 ``runs.csv``
     One row per case: ``run``, ``controller``, ``status`` (``ok``/``failed``/``diverged``),
     ``reason``, ``fail_time`` [s], one column per varied parameter (named as in ``--set``),
-    the metrics ``joint<i>.<metric>`` (:data:`orchestration.studies.parallel.METRIC_NAMES`) and
+    the metrics ``<channel>.<metric>`` per channel of the loop (``joint1.rms_e``, ``y3.rms_e``;
+    :data:`orchestration.studies.parallel.METRIC_NAMES`) and
     ``wall_s``. Rows are appended as cases finish (an interrupted study keeps them), and the
     file is rewritten in plan order at the end. Floats are written with ``repr``: exact.
 ``summary.json``
     Per controller: cases, counts per status, success rate, median and 95th percentile of
-    every metric over the ``ok`` cases.
+    every metric over the ``ok`` cases, with the metric's unit from the model descriptions.
 ``study.json``, ``scenario.toml``, ``scenario.resolved.json``, ``command.txt``
     The study's definition, the scenario file as read, the validated scenario with the
     fixed overrides, and the command line.
@@ -49,17 +50,14 @@ import numpy as np
 
 from ..outputs import plots
 from ..errors import ScenarioError
-from .parallel import METRIC_NAMES, CaseOutcome, CaseSpec, STATUSES, execute
+from .parallel import CaseOutcome, CaseSpec, STATUSES, execute, metric_columns, metric_units
 from ..outputs.provenance import write_scenario
 from ..outputs.results import SimulationResult, atomic_write_text, json_safe
 from ..scenario.load import CONTROLLERS, Scenario, load_scenario, scenario_path
 from .export import check_output_dir, export_run, figure_formats
 
 __all__ = ["PlannedCase", "Study", "StudyOutcome", "StudyProgress", "run_study", "read_runs",
-           "summarize", "study_figures", "STUDY_FIGURES", "METRIC_COLUMNS", "controller_name"]
-
-METRIC_COLUMNS = tuple(f"joint{i}.{m}" for i in (1, 2) for m in METRIC_NAMES)
-"""The metric columns of ``runs.csv``."""
+           "summarize", "study_figures", "STUDY_FIGURES", "controller_name"]
 
 _HEAD = ("run", "controller", "status", "reason", "fail_time")
 
@@ -116,6 +114,8 @@ class StudyOutcome:
     """(run, controller) -> the validated scenario of each case run in this session."""
     finished: dict[tuple[int, str], str] = field(default_factory=dict)
     """(run, controller) -> when that case ended (ISO 8601, UTC)."""
+    channels: tuple = ()
+    """The loop's channels (:class:`orchestration.scenario.channels.Channel`): the columns of the table."""
 
     @property
     def counts(self) -> dict[str, int]:
@@ -131,12 +131,14 @@ class StudyOutcome:
 
 
 def controller_name(scenario: Scenario) -> str:
-    """``adaptive``/``pd``/``neural`` for the scenario's controller (else its model identifier)."""
+    """``adaptive``/``pd``/``neural`` for the scenario's controller, shaped ones included
+    (``AdaptiveController_m3_n2`` is ``adaptive``); "" if there is not exactly one."""
     names = {v: k for k, v in CONTROLLERS.items()}
-    found = [c.model_identifier for c in scenario.components if c.model_identifier in names]
+    found = [names.get(re.sub(r"_m\d+_n\d+(_l[\dx]+)?$", "", c.model_identifier)) for c in scenario.components]
+    found = [name for name in found if name]
     if len(found) != 1:
         return ""
-    return names[found[0]]
+    return found[0]
 
 
 def _text(value) -> str:
@@ -213,15 +215,15 @@ def _duration(seconds: float) -> str:
 
 # -- the table ---------------------------------------------------------------------------
 
-def _header(columns: Sequence[str]) -> list[str]:
-    return [*_HEAD, *columns, *METRIC_COLUMNS, "wall_s"]
+def _header(columns: Sequence[str], channels: Sequence) -> list[str]:
+    return [*_HEAD, *columns, *metric_columns(channels), "wall_s"]
 
 
 def _row(outcome: CaseOutcome) -> dict[str, str]:
     row = {"run": str(outcome.run), "controller": outcome.controller, "status": outcome.status,
            "reason": outcome.reason, "fail_time": _text(outcome.fail_time)}
     row.update({k: str(v) for k, v in outcome.params})
-    row.update({k: _text(v) for k, v in outcome.metrics.items() if k in METRIC_COLUMNS})
+    row.update({k: _text(v) for k, v in outcome.metrics.items()})  # the header picks the metric columns
     row["wall_s"] = _text(round(outcome.timings.get("total_s", 0.0), 4))
     return row
 
@@ -246,23 +248,27 @@ def read_runs(path) -> tuple[list[str], list[dict[str, str]]]:
     return header, rows
 
 
-def summarize(rows: Sequence[dict[str, str]], controllers: Sequence[str]) -> dict:
+def summarize(rows: Sequence[dict[str, str]], controllers: Sequence[str], channels: Sequence) -> dict:
     """Per controller: cases, status counts, success rate, median and p95 of every metric.
 
-    Metrics are over the ``ok`` cases; the success rate is ``ok / cases``.
+    Metrics are over the ``ok`` cases, one per channel of ``channels`` (the loop's, see
+    :class:`orchestration.scenario.channels.Channel`), each with its ``unit`` ("" where the
+    model descriptions declare none); the success rate is ``ok / cases``.
     """
     summary = {}
+    units = metric_units(channels)
     for controller in controllers:
         mine = [r for r in rows if r["controller"] == controller]
         counts = Counter(r["status"] for r in mine)
         ok = [r for r in mine if r["status"] == "ok"]
         metrics = {}
-        for column in METRIC_COLUMNS:
+        for column in metric_columns(channels):
             values = np.array([float(r[column]) for r in ok if r.get(column, "") != ""])
             if values.size:
                 metrics[column] = {"median": float(np.median(values)),
                                    "p95": float(np.percentile(values, 95)),
-                                   "min": float(values.min()), "max": float(values.max())}
+                                   "min": float(values.min()), "max": float(values.max()),
+                                   "unit": units[column]}
         summary[controller] = {
             "cases": len(mine),
             **{s: counts.get(s, 0) for s in STATUSES},
@@ -276,24 +282,24 @@ STUDY_FIGURES = ("study_max_e", "study_success")
 """File stems of a study's figures, besides ``study_max_e_vs_<parameter>`` per varied parameter."""
 
 
-def study_figures(rows, columns, controllers, out_dir, formats=("png",)) -> list[Path]:
+def study_figures(rows, columns, controllers, out_dir, formats=("png",), channels=()) -> list[Path]:
     """The figures of a study, in each of ``formats`` (drawn by :mod:`orchestration.outputs.plots`).
 
     ``study_max_e``: distribution of max |e| over the final window per controller (box
-    plots, both joints); ``study_max_e_vs_<parameter>``: max |e| against each varied
+    plots, a panel per channel of ``channels``); ``study_max_e_vs_<parameter>``: max |e| against each varied
     parameter; ``study_success``: success rate per controller, with the counts.
     """
 
     out_dir = Path(out_dir)
     rank = {c: k for k, c in enumerate(controllers)}
     rows = sorted(rows, key=lambda r: rank.get(r["controller"], len(rank)))
-    files = plots.plot_mc_distribution(rows, out_dir / "study_max_e", formats,
+    files = plots.plot_mc_distribution(rows, out_dir / "study_max_e", formats, channels=channels,
                                        title="max |e| over the final window, per controller (ok cases)")
     for column in columns:
         safe = re.sub(r"[^A-Za-z0-9_.-]+", "_", column)
         # the stem keeps its dots (plant.m2): the suffix given here is replaced per format
         files += plots.plot_mc_against(rows, column, out_dir / f"study_max_e_vs_{safe}.png", formats,
-                                       title=f"max |e| over the final window against {column}")
+                                       channels=channels, title=f"max |e| over the final window against {column}")
     files += plots.plot_mc_success(rows, out_dir / "study_success", formats, title="cases that finished (ok)")
     return files
 
@@ -305,7 +311,7 @@ def _definition(study: Study, source: Path) -> dict:
             "columns": list(study.columns), **study.definition}
 
 
-def _check_resume(out_dir: Path, definition: dict, header: list[str], columns) -> None:
+def _check_resume(out_dir: Path, definition: dict, header: list[str], expected: list[str]) -> None:
     path = out_dir / "study.json"
     if path.is_file():
         try:
@@ -320,7 +326,7 @@ def _check_resume(out_dir: Path, definition: dict, header: list[str], columns) -
                 raise ScenarioError("--resume", str(out_dir), f"holds a different study ({key}: "
                                     f"{old.get(key)!r} there, {definition.get(key)!r} now); "
                                     "use another --out or drop --resume")
-    if header != _header(columns):
+    if header != expected:
         raise ScenarioError("--resume", str(out_dir / "runs.csv"), "has other columns than this study; "
                             "use another --out or drop --resume")
 
@@ -367,8 +373,8 @@ def run_study(study: Study, *, out_dir, fmus, workers: int | None = 1, scheduler
     out_dir = check_output_dir(out_dir)
     base = load_scenario(study.scenario, overrides=list(study.fixed), fmus=fmus)
     definition = _definition(study, scenario_path(study.scenario))
-    header = _header(study.columns)
-    done = _resumed_rows(out_dir, definition, study.columns) if resume else []
+    header = _header(study.columns, base.channels)
+    done = _resumed_rows(out_dir, definition, header) if resume else []
     default_controller = controller_name(base)
     pending, order = _plan(study, default_controller, done)
     specs = _case_specs(study, pending, default_controller, fmus,
@@ -389,23 +395,23 @@ def run_study(study: Study, *, out_dir, fmus, workers: int | None = 1, scheduler
     rows = _plan_order(done + new_rows, order)
     files.append(atomic_write_text(out_dir / "runs.csv", _csv_text(header, rows)))
     controllers = list(dict.fromkeys(c for _, c in order))
-    summary = summarize(rows, controllers)
+    summary = summarize(rows, controllers, base.channels)
     files.append(atomic_write_text(out_dir / "summary.json", json.dumps(json_safe(summary), indent=2) + "\n"))
     finished_before = resume and not new_rows and all(
         (out_dir / f"study_success.{fmt}").is_file() for fmt in formats)
     if formats and rows and not finished_before:  # a finished study resumed returns at once
-        files += study_figures(rows, study.columns, controllers, out_dir, formats)
+        files += study_figures(rows, study.columns, controllers, out_dir, formats, base.channels)
     return StudyOutcome(out_dir, rows, summary, files, results, resumed=len(done), ran=len(new_rows),
-                        scenarios=scenarios, finished=finished)
+                        scenarios=scenarios, finished=finished, channels=base.channels)
 
 
-def _resumed_rows(out_dir: Path, definition: dict, columns) -> list[dict[str, str]]:
+def _resumed_rows(out_dir: Path, definition: dict, header) -> list[dict[str, str]]:
     """The rows of an existing ``runs.csv`` of the same study (none if there is no table)."""
     runs_path = out_dir / "runs.csv"
     if not runs_path.is_file():
         return []
     old_header, done = read_runs(runs_path)
-    _check_resume(out_dir, definition, old_header, columns)
+    _check_resume(out_dir, definition, old_header, header)
     return done
 
 

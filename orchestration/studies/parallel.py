@@ -70,7 +70,7 @@ class CaseSpec:
     want_result : bool
         Send the full :class:`SimulationResult` back (traces, overlays).
     diverge_above : float
-        A case whose ``|e|`` exceeds this bound [rad] anywhere is ``diverged``.
+        A case whose ``|e|`` exceeds this bound (in e's unit) anywhere is ``diverged``.
     """
 
     run: int
@@ -87,7 +87,7 @@ class CaseOutcome:
     """What a case gave: status, failure (reason, time), flat metrics, timings.
 
     ``finished_utc``: when the case ended (ISO 8601, UTC), ``worker``: ``host:pid``.
-    ``metrics`` holds ``joint<i>.<metric>`` (see :func:`flat_metrics`); ``timings`` the wall
+    ``metrics`` holds ``<channel>.<metric>`` (see :func:`flat_metrics`); ``timings`` the wall
     times [s] of the set-up (``setup_s``: slaves from the pool, reset, initialization) and of
     the master loop (``loop_s``), and ``total_s`` in the worker.
     """
@@ -217,22 +217,43 @@ def _close_pools() -> None:
 # -- one case ---------------------------------------------------------------------------
 
 METRIC_NAMES = ("max_abs_e_last", "rms_e", "max_abs_e", "max_abs_v", "chattering")
-"""Per-joint metrics of a case (:func:`orchestration.outputs.results.tracking_metrics` and the
-largest |e| over the whole run, ``max_abs_e`` [rad])."""
+"""Per-channel metrics of a case (:func:`orchestration.outputs.results.tracking_metrics` and the
+largest |e| over the whole run, ``max_abs_e``)."""
+
+METRIC_SIGNALS = {"max_abs_e_last": "e", "rms_e": "e", "max_abs_e": "e", "max_abs_v": "v", "chattering": "v"}
+"""Metric -> the signal whose unit it has (``chattering``: that unit per second)."""
+
+
+def metric_columns(channels) -> tuple[str, ...]:
+    """The metric columns of a study table: ``<channel>.<metric>`` per channel, in order."""
+    return tuple(f"{c.name}.{m}" for c in channels for m in METRIC_NAMES)
+
+
+def metric_units(channels) -> dict[str, str]:
+    """Metric column -> its unit from the model descriptions ("" where none is declared)."""
+    units = {}
+    for c in channels:
+        for m, signal in METRIC_SIGNALS.items():
+            unit = c.unit(signal)
+            units[f"{c.name}.{m}"] = f"{unit}/s" if unit and m == "chattering" else unit
+    return units
 
 
 def flat_metrics(result: SimulationResult) -> dict[str, float]:
-    """``{"joint1.max_abs_e_last": ..., "joint1.rms_e": ..., ...}`` of a finished run."""
+    """``{"<channel>.max_abs_e_last": ..., "<channel>.rms_e": ..., ...}`` of a finished run."""
     metrics = result.metrics()
     flat: dict[str, float] = {}
     controller = metrics.get("controller")
-    for joint, values in metrics.get("joints", {}).items():
+    for channel in result.channels(controller):
+        values = metrics.get("channels", {}).get(channel.name)
+        if values is None:
+            continue
         for name in METRIC_NAMES:
             if name in values:
-                flat[f"{joint}.{name}"] = float(values[name])
-        e = f"{controller}.e{joint[-1]}"
+                flat[f"{channel.name}.{name}"] = float(values[name])
+        e = f"{controller}.e{channel.index}"
         if e in result:
-            flat[f"{joint}.max_abs_e"] = float(np.max(np.abs(result[e])))
+            flat[f"{channel.name}.max_abs_e"] = float(np.max(np.abs(result[e])))
     return flat
 
 
@@ -329,10 +350,12 @@ def _run_case(spec: CaseSpec, pool: SlavePool | None = None) -> CaseOutcome:
         outcome.fail_time = float(result.time[rows[0]])
         outcome.reason = "non-finite values recorded"
     else:
-        worst = max((v for k, v in outcome.metrics.items() if k.endswith(".max_abs_e")), default=0.0)
+        worst, unit = max(((v, metric_units(spec.scenario.channels).get(k, "")) for k, v in outcome.metrics.items()
+                           if k.endswith(".max_abs_e")), default=(0.0, ""))
         if worst > spec.diverge_above:
+            unit = f" {unit}" if unit else ""
             outcome.status = "diverged"
-            outcome.reason = f"max |e| = {worst:.3g} rad > {spec.diverge_above:g} rad"
+            outcome.reason = f"max |e| = {worst:.3g}{unit} > {spec.diverge_above:g}{unit}"
         else:
             outcome.status = "ok"
     if spec.want_result:

@@ -40,13 +40,15 @@ from typing import Sequence
 
 import numpy as np
 
+from fmu_src.general import GeneralPDParams, Shape, is_hurwitz, pd_polynomial
+
 from ..outputs import plots, provenance
 from ..errors import DivergenceError, ScenarioError, SimulationError
 from ..cosim.execution import build_cosimulation
 from ..cosim.extraction import fmu_digest
 from ..cosim.model_description import model_description
 from ..outputs.provenance import RUN_FILE, SCENARIO_FILE
-from ..outputs.results import CsvStreamWriter, SimulationResult, atomic_write_text, json_safe
+from ..outputs.results import METRICS_OWN_KEYS, CsvStreamWriter, SimulationResult, atomic_write_text, json_safe
 from .export import CONTROLLER_LABELS, check_output_dir, figure_formats, load
 from ..outputs.style import FORMATS as FIGURE_FORMATS
 from ..outputs.style import RUN_FIGURES as RUN_FIGURE_STEMS
@@ -194,7 +196,7 @@ def run_streamed(spec: RunSpec, out_dir, *, progress=None, _checkpoint: dict | N
     cosim = build_cosimulation(scenario, output_interval=spec.output_interval)
     resume_at = None if _checkpoint is None else (_checkpoint["writer"]["rows"],
                                                   _checkpoint["writer"]["offset"])
-    writer = CsvStreamWriter(out_dir / "results.csv", cosim.record, resume=resume_at)
+    writer = CsvStreamWriter(out_dir / "results.csv", cosim.record, resume=resume_at, channels=scenario.channels)
     cosim.stream_to(writer, CHUNK_ROWS)
     flag = cosim.stop_flag
     wall_before = 0.0 if _checkpoint is None else _checkpoint["wall_time_s"]
@@ -306,7 +308,7 @@ def _record(cosim, writer, spec, scenario, out_dir, status, message, wall, label
         "steps": cosim.k,
         "rows": writer.rows,
         "output_interval": spec.output_interval,
-        **{k: v for k, v in cosim.metadata.items() if k not in ("joints", "controller")},
+        **{k: v for k, v in cosim.metadata.items() if k not in METRICS_OWN_KEYS},
     }
     files.append(atomic_write_text(out_dir / "metrics.json",
                                    json.dumps(json_safe(metrics), indent=2) + "\n"))
@@ -346,7 +348,8 @@ def _plots(csv_path: Path, out_dir: Path, label: str, scenario, formats, max_row
         stream.readline()
         lines = (line for i, line in enumerate(stream) if i % stride == 0)
         table = np.loadtxt(lines, delimiter=",", ndmin=2)
-    result = SimulationResult(table[:, 0].copy(), tuple(header[1:]), table[:, 1:].copy())
+    result = SimulationResult(table[:, 0].copy(), tuple(header[1:]), table[:, 1:].copy(),
+                              metadata=scenario.run_metadata(scenario.simulation.master))
     return plots.plot_run(result, out_dir, label=label, formats=formats,
                           loop=plots.loop_nonlinearities(scenario))
 
@@ -411,10 +414,34 @@ def _hint(scenario, spec: RunSpec) -> str:
         extra = ", ".join(f"{b} ({names[b]})" for b in between)
         return (f"a Jacobi master delays the torque by one step per FMU on its path ({extra}); "
                 f"try a smaller step (e.g. --step {sim.step / 2:g}) or --master gauss-seidel")
+    unstable = _unstable_pd(scenario)
+    if unstable:
+        return unstable
     sets = [o for o in spec.overrides if not o.startswith("simulation.")]
     if sets:
         return f"the loop is unstable with {' '.join(sets)}: try milder values or a smaller --step"
-    return f"try a smaller step (e.g. --step {sim.step / 2:g})"
+    return (f"if it diverges with a smaller step too (e.g. --step {sim.step / 2:g}), the step is not the cause: "
+            "the loop itself is unstable (gains, bounds, the plant's parameters)")
+
+
+def _unstable_pd(scenario) -> str:
+    """The hint for a shaped PD controller whose gains fail Routh's test on some channel, or ""."""
+    for c in scenario.components:
+        match = re.fullmatch(r"PDController_m(\d+)_n(\d+)", c.model_identifier)
+        if not match:
+            continue
+        m, n = int(match[1]), int(match[2])
+        try:
+            params = GeneralPDParams.from_flat(Shape(m, n), {k: v for k, v in c.parameters if k.startswith("Kp")})
+        except (KeyError, TypeError, ValueError):
+            return ""
+        for i, row in enumerate(params.gains, start=1):
+            if not is_hurwitz(pd_polynomial(row)):
+                names = ", ".join(f"Kp{i}_{k}" for k in range(n))
+                return (f"the PD gains of channel {i} ({names} = {', '.join(f'{g:g}' for g in row)}) fail Routh's "
+                        f"test: p^{n} + Kp{i}_{n - 1} p^{n - 1} + ... + Kp{i}_0 is not Hurwitz, so the loop is "
+                        "unstable at any step; choose Hurwitz gains (the defaults are)")
+    return ""
 
 
 # -- checkpoints ---------------------------------------------------------------------------
