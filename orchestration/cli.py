@@ -597,7 +597,7 @@ def main(argv=None) -> int:
     args.argv = argv
     previous = install_signal_handlers()
     try:
-        with _fmu_log_sinks(args), _quiet(args):
+        with _fmu_log_sinks(args), _quiet(args), _scenario_messages(args):
             return args.func(args)
     except KeyboardInterrupt:
         return _interrupted(args, previous)
@@ -668,6 +668,42 @@ def _fmu_log_sinks(args):
         fmi.set_log_sink(previous)
         if stream is not None:
             stream.close()
+
+
+@contextlib.contextmanager
+def _scenario_messages(args):
+    """Scenario loading's messages (:mod:`orchestration.scenario.wiring`) on stderr, one line each:
+    warnings (unconnected inputs) unless ``--quiet``; with ``--verbose`` also what by-name
+    connections connected."""
+    import logging
+
+    from .scenario.wiring import LOG
+
+    handler = logging.StreamHandler(sys.stderr)
+    handler.setFormatter(_PrefixFormatter(f"adcosim {args.command}"))
+    level = logging.ERROR if getattr(args, "quiet", False) else \
+        logging.INFO if getattr(args, "verbose", False) else logging.WARNING
+    old_level, old_propagate = LOG.level, LOG.propagate
+    LOG.addHandler(handler)
+    LOG.setLevel(level)
+    LOG.propagate = False
+    try:
+        yield
+    finally:
+        LOG.removeHandler(handler)
+        LOG.setLevel(old_level)
+        LOG.propagate = old_propagate
+
+
+class _PrefixFormatter:
+    """``adcosim run: warning: <message>`` (``adcosim run: <message>`` below WARNING)."""
+
+    def __init__(self, prefix: str):
+        self.prefix = prefix
+
+    def format(self, record) -> str:
+        kind = "warning: " if record.levelno >= 30 else ""
+        return f"{self.prefix}: {kind}{record.getMessage()}"
 
 
 @contextlib.contextmanager

@@ -119,6 +119,8 @@ def scenario_to_toml(scenario) -> str:
     for c in scenario.components:
         fmu = c.fmu if c.fmu in CATALOG else str(Path(c.path).resolve())
         lines += ["", "[[component]]", f"name = {_string(c.name)}", f"fmu = {_string(fmu)}"]
+        if c.unconnected:
+            lines.append(f"unconnected = {_value(list(c.unconnected))}")
         if c.parameters:
             lines.append("[component.parameters]")
             lines += [f"{_key(k)} = {_value(v)}" for k, v in c.parameters]

@@ -65,6 +65,7 @@ from ..cosim.model_description import (
     coerce_start_value, feedthrough_of, model_description, start_values, variables,
 )
 from .channels import find_channels
+from .wiring import LOG, expand_by_name, unconnected_inputs
 from .shapes import ShapeError, check_shaped_parameters, resolve_shaped_fmu
 from .ssd import read_ssp
 from .schema import (
@@ -258,6 +259,7 @@ def load_document(raw: dict, path: Path, overrides: Sequence[str] = (), controll
         raise ctx.error("description", "must be a string")
     components, descriptions = _components(ctx, raw, path, fmus)
     connections = _connections(ctx, raw, descriptions, settings)
+    _warn_unconnected(ctx, components, descriptions, connections)
     order = _order(ctx, components, descriptions, connections)
     outputs = _outputs(ctx, raw, descriptions, connections, swapped)
     return Scenario(name=path.stem, source=str(path), description=description,
@@ -394,7 +396,7 @@ def _components(ctx: _Context, raw: dict, path: Path, fmus: Mapping[str, Path],
 
 def _component(ctx: _Context, key: str, comp, path: Path, fmus: Mapping[str, Path],
                declared: Mapping[str, Any]) -> tuple[ComponentSpec, Any]:
-    _table(ctx, key, comp, ("name", "fmu", "parameters"), ("name", "fmu"))
+    _table(ctx, key, comp, ("name", "fmu", "parameters", "unconnected"), ("name", "fmu"))
     name = _text(ctx, f"{key}.name", comp["name"])
     if not _NAME.match(name) or name == "simulation":
         raise ctx.error(f"{key}.name", f"{name!r} is not a valid instance name "
@@ -412,7 +414,10 @@ def _component(ctx: _Context, key: str, comp, path: Path, fmus: Mapping[str, Pat
     values = _parameters(ctx, f"{key}.parameters", md, comp.get("parameters", {}))
     if identifier in CATALOG:
         _check_ranges(ctx, f"{key}.parameters", identifier, {**start_values(md), **values})
-    return ComponentSpec(name, fmu, fmu_path, identifier, tuple(values.items())), md
+    meant = tuple(_text(ctx, f"{key}.unconnected[{j}]", text) for j, text in
+                  enumerate(_array(ctx, f"{key}.unconnected", comp.get("unconnected", []),
+                                   "input names or patterns ('*_del')"), start=1))
+    return ComponentSpec(name, fmu, fmu_path, identifier, tuple(values.items()), meant), md
 
 
 def _resolve_fmu(ctx: _Context, key: str, fmu: str, scenario: Path,
@@ -499,12 +504,12 @@ def _connections(ctx: _Context, raw: dict, descriptions: Mapping[str, Any],
     outputs = {n: variables(md, "output") for n, md in descriptions.items()}
     inputs = {n: variables(md, "input") for n, md in descriptions.items()}
     specs: list[ConnectionSpec] = []
-    targets: dict[str, int] = {}
+    targets: dict[str, str] = {}
     raw_conns = _array(ctx, "connection", raw.get("connection", []),
                        "tables ([[connection]])")
-    for i, conn in enumerate(raw_conns, start=1):
-        key = f"connection[{i}]"
-        _table(ctx, key, conn, ("from", "to", "elements"), ("from", "to"))
+    for j, conn in enumerate(raw_conns, start=1):
+        _table(ctx, f"connection[{j}]", conn, ("from", "to", "elements"), ("from", "to"))
+    for key, conn in expand_by_name(raw_conns, outputs, inputs, ctx.error, ctx.source):
         source, out_var = _variable(ctx, f"{key}.from", conn["from"], outputs, "output",
                                     descriptions)
         target, in_var = _variable(ctx, f"{key}.to", conn["to"], inputs, "input", descriptions)
@@ -513,14 +518,26 @@ def _connections(ctx: _Context, raw: dict, descriptions: Mapping[str, Any],
                             f"{in_var.type}; only Real -> Real connections are supported")
         if target in targets:
             raise ctx.error(f"{key}.to", f"input {target} is already connected by "
-                            f"connection[{targets[target]}]; an input takes one connection")
-        targets[target] = i
+                            f"{targets[target]}; an input takes one connection")
+        targets[target] = key
         label = f"{source} -> {target}"
         elements = _array(ctx, f"{key}.elements", conn.get("elements", []), "tables")
         specs.append(ConnectionSpec(source, target, tuple(
             _element(ctx, f"{key}.elements[{j}]", el, settings, label)
             for j, el in enumerate(elements, start=1))))
     return tuple(specs)
+
+
+def _warn_unconnected(ctx: _Context, components, descriptions, connections) -> None:
+    """One warning line naming the inputs no connection feeds (unless their component lists
+    them under ``unconnected``): they stay at their start values for the whole run."""
+    inputs = {n: variables(md, "input") for n, md in descriptions.items()}
+    left = unconnected_inputs(inputs, {c.target for c in connections},
+                              {c.name: c.unconnected for c in components})
+    if left:
+        LOG.warning("%s: %d input(s) stay at their start values, no connection feeds them: %s (connect them, "
+                    "or list them under the component's unconnected = [...] if that is meant)",
+                    ctx.source, len(left), ", ".join(left))
 
 
 def _variable(ctx: _Context, key: str, ref, table: Mapping[str, Mapping[str, Any]], kind: str,

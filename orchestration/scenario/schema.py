@@ -67,6 +67,9 @@ class ComponentSpec:
         From the model description.
     parameters : tuple of (str, value)
         Start values, already converted to the declared FMI type.
+    unconnected : tuple of str
+        Inputs (names or ``fnmatch`` patterns) meant to stay at their start values: no
+        warning when no connection feeds them (:mod:`orchestration.scenario.wiring`).
     """
 
     name: str
@@ -74,6 +77,7 @@ class ComponentSpec:
     path: Path
     model_identifier: str
     parameters: tuple[tuple[str, Any], ...] = ()
+    unconnected: tuple[str, ...] = ()
 
     @property
     def parameter_dict(self) -> dict[str, Any]:
