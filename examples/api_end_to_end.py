@@ -43,7 +43,7 @@ def main(argv=None):
         last = frame[frame["time"] >= frame["time"].iloc[-1] - 1.0]
         print(f"{label}: {frame.shape[0]} rows x {frame.shape[1]} columns; "
               f"max |e1| over the last second = {last['controller.e1'].abs().max():.4f} rad; "
-              f"metrics: {result.metrics()['joints']['joint1']}")
+              f"metrics: {result.metrics()['channels']['joint1']}")
 
     out = Path(args.out)
     written = plots.plot_errors(results, out / "lambda_tracking_error", formats=("png",),

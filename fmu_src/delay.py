@@ -20,6 +20,21 @@ from dataclasses import dataclass
 
 from .errors import require, require_finite
 
+BOUND_ULPS = 4
+"""A delay at its bound is compared with a slack of this many ulps of the bound: ``0.1 +
+0.05*cos(2*t)`` at t = 0 is 0.15000000000000002, one ulp above ``tau_max = 0.15``."""
+
+
+def bound_limit(bound: float) -> float:
+    """The largest delay taken as within ``bound``: ``bound`` + :data:`BOUND_ULPS` ulps."""
+    return bound + BOUND_ULPS * math.ulp(bound)
+
+
+def within_bound(tau: float, bound: float) -> bool:
+    """``0 <= tau <= bound`` up to :data:`BOUND_ULPS` ulps of ``bound`` (round-off, not a
+    longer delay: the histories keep two slots beyond their bound)."""
+    return 0.0 <= tau <= bound_limit(bound)
+
 
 @dataclass(frozen=True)
 class DelayProfile:
@@ -293,7 +308,7 @@ class DelayLine:
         self.reset()
 
     def check(self, t, tau):
-        """Refuse (:meth:`_refuse`) ``tau`` unless ``0 <= tau <= max_delay`` (1e-12 relative slack)."""
+        """Refuse (:meth:`_refuse`) ``tau`` unless ``0 <= tau <= max_delay`` (:func:`within_bound`)."""
         try:
             self.check_bounds(t, tau, self.max_delay)
         except DelayOutOfRange as exc:
@@ -305,8 +320,8 @@ class DelayLine:
 
     @staticmethod
     def check_bounds(t, tau, max_delay):
-        """Raise :class:`DelayOutOfRange` unless ``0 <= tau <= max_delay`` (1e-12 relative slack)."""
-        if not 0.0 <= tau <= max_delay * (1.0 + 1e-12):
+        """Raise :class:`DelayOutOfRange` unless ``0 <= tau <= max_delay`` (:func:`within_bound`)."""
+        if not within_bound(tau, max_delay):
             raise DelayOutOfRange(t, tau, max_delay)
 
     def reset(self):

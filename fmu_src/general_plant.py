@@ -27,6 +27,7 @@ from dataclasses import dataclass
 from .errors import NonFiniteStateError, ParameterError, finite_real, require, require_finite
 from .expressions import Expression, ExpressionError
 from .general import MAX_CHANNELS, MAX_ORDER, reference_name, state_name, state_names
+from .delay import bound_limit, within_bound
 from .integrate import rk4_step
 from .stepping import SteppedPlant
 
@@ -164,7 +165,8 @@ class GeneralPlant(SteppedPlant):
         blocks = {}
         for j in self._delayed_used:
             blocks.setdefault(j // m, []).append(j)
-        self._delay_plan = tuple((k, self._tau[k], self._tau_max[k], tuple(js)) for k, js in sorted(blocks.items()))
+        self._delay_plan = tuple((k, self._tau[k], self._tau_max[k], bound_limit(self._tau_max[k]), tuple(js))
+                                 for k, js in sorted(blocks.items()))
         self.reset(t0)
         self._check_initial(d)
 
@@ -175,7 +177,7 @@ class GeneralPlant(SteppedPlant):
                 value = tau((t,))
             except (ArithmeticError, ValueError) as exc:
                 raise ParameterError(f"tau{k}", d[f"tau{k}"], f"an expression of t defined at t = {t!r} ({exc})") from None
-            require(0.0 <= value <= high, f"tau{k}", d[f"tau{k}"],
+            require(within_bound(value, high), f"tau{k}", d[f"tau{k}"],
                     f"0 <= tau{k}(t) <= tau{k}_max = {high!r}; tau{k}({t!r}) = {value!r}")
         values = x + [t]
         for i, row in enumerate(self._B, start=1):
@@ -253,9 +255,9 @@ class GeneralPlant(SteppedPlant):
 
             def rhs(t, x):
                 dl = list(zero)
-                for k, tau, high, js in plan:
+                for k, tau, high, limit, js in plan:
                     lag = tau((t,))
-                    if not 0.0 <= lag <= high:
+                    if not 0.0 <= lag <= limit:
                         raise NonFiniteStateError(t, f"tau{k + 1}", lag, f"outside [0, tau{k + 1}_max = {high!r}]")
                     p, q, f = locate(t - lag)
                     for j in js:

@@ -331,7 +331,7 @@ def cmd_montecarlo(args) -> int:
                   f"p95 = {e['p95']:.4f}{unit}") if e else ""
         print(f"{controller or 'scenario':<10} {s['ok']}/{s['cases']} ok, {s['failed']} failed, "
               f"{s['diverged']} diverged{median}")
-    print(f"{outcome.line()}; wrote {args.out}")
+    print(f"{outcome.line()}; {_wall_time()}; wrote {args.out}")
     return EXIT_OK
 
 
@@ -368,8 +368,21 @@ def _build_shaped(kind, args) -> int:
     return EXIT_OK
 
 
+def _wall_time(simulation: float | None = None) -> str:
+    """``wall time 3.21 s`` of the whole command so far (figures included), with the
+    simulation's own share when given; ends the figures' progress line."""
+    from .outputs import progress
+
+    progress.done()
+    share = f" (simulation {simulation:.2f} s)" if simulation is not None else ""
+    return f"wall time {progress.elapsed():.2f} s{share}"
+
+
 def _print_metrics(label, metrics):
     """One line per channel, with the units the model descriptions declare (none where none is)."""
+    from .outputs import progress
+
+    progress.done()
     for name, m in metrics.get("channels", {}).items():
         e = f" {m['e_unit']}" if m.get("e_unit") else ""
         v = f" {m['v_unit']}" if m.get("v_unit") else ""
@@ -385,7 +398,7 @@ def _finish_streamed(args, outcome, out) -> int:
     _print_files(args, outcome.files)
     if outcome.status == "completed":
         _print_metrics(outcome.label, outcome.metrics)
-        print(f"wall time {outcome.wall_time:.2f} s; wrote {len(outcome.files)} files to {out}")
+        print(f"{_wall_time(outcome.wall_time)}; wrote {len(outcome.files)} files to {out}")
         return EXIT_OK
     if outcome.status == "interrupted":
         print(f"adcosim {command}: {outcome.message}", file=sys.stderr)
@@ -428,7 +441,7 @@ def cmd_run(args) -> int:
                   fmu_dir=args.fmus, plot=_plot(args), progress=ProgressBar(), host=args.host)
     _print_metrics(run.label, run.result.metrics())
     _print_files(args, run.files)
-    print(f"wall time {run.result.wall_time:.2f} s; wrote {len(run.files)} files to {out}")
+    print(f"{_wall_time(run.result.wall_time)}; wrote {len(run.files)} files to {out}")
     return EXIT_OK
 
 
@@ -448,7 +461,7 @@ def cmd_compare(args) -> int:
         _print_files(args, run.files)
     for label, reason in runs.failures.items():
         print(f"{label:<28} FAILED: {reason}")
-    print(f"{runs.study.line()}; wrote {args.out}")
+    print(f"{runs.study.line()}; {_wall_time()}; wrote {args.out}")
     return EXIT_OK if runs else EXIT_FAILURE
 
 
@@ -464,7 +477,7 @@ def cmd_sweep(args) -> int:
         _print_files(args, run.files)
     for label, reason in runs.failures.items():
         print(f"{label:<28} FAILED: {reason}")
-    print(f"{runs.study.line()}; wrote {args.out}")
+    print(f"{runs.study.line()}; {_wall_time()}; wrote {args.out}")
     return EXIT_OK
 
 
@@ -472,8 +485,8 @@ def cmd_reproduce(args) -> int:
     from .studies.commands import reproduce
 
     report = reproduce(args.out, stop=args.stop, fmu_dir=args.fmus, crosscheck=args.crosscheck, progress=ProgressBar(),
-                       plot=_plot(args), workers=args.workers)
-    print(f"report: {report}")
+                       plot=_plot(args), workers=args.workers, study_progress=True)
+    print(f"report: {report}; {_wall_time()}")
     return EXIT_OK
 
 
@@ -596,6 +609,9 @@ def main(argv=None) -> int:
     args = parser.parse_args(_join_negative_values(argv))
     args.argv = argv
     previous = install_signal_handlers()
+    from .outputs import progress
+
+    progress.start(enabled=sys.stderr.isatty() and not getattr(args, "quiet", False))
     try:
         with _fmu_log_sinks(args), _quiet(args), _scenario_messages(args):
             return args.func(args)

@@ -44,7 +44,7 @@ def test_run_writes_results_metrics_and_figures(tmp_path, fmu_dir):
     assert structured["plant.q1"][0] == pytest.approx(0.3)
     metrics = json.loads((out / "metrics.json").read_text())
     for joint in ("joint1", "joint2"):
-        m = metrics["joints"][joint]
+        m = metrics["channels"][joint]
         assert 0 < m["rms_e"] < 1 and m["max_abs_v"] > 0 and m["chattering"] >= 0
     assert metrics["wall_time_s"] > 0
 
@@ -140,8 +140,8 @@ def test_full_paper_comparison_ranks_the_controllers_as_the_paper(tmp_path, fmu_
     proc = adcosim("compare", "paper", "--out", out, "--fmus", fmu_dir, "--no-plots")
     assert proc.returncode == 0, proc.stderr
     metrics = json.loads((out / "metrics.json").read_text())
-    e = {label: m["joints"]["joint1"]["max_abs_e_last"] for label, m in metrics.items()}
-    rms = {label: m["joints"]["joint1"]["rms_e"] for label, m in metrics.items()}
+    e = {label: m["channels"]["joint1"]["max_abs_e_last"] for label, m in metrics.items()}
+    rms = {label: m["channels"]["joint1"]["rms_e"] for label, m in metrics.items()}
     a, pd_, nn = e["direct adaptive (A)"], e["PD (B)"], e["adaptive neural (C)"]
     assert a < 0.05, e
     assert pd_ > 0.5, e

@@ -63,7 +63,7 @@ def test_cli_runs_a_scenario_in_libcosim(tmp_path, built_fmus):
                            "--fmus", str(fmu_dir), "--no-plots"], capture_output=True, text=True, timeout=300)
     assert proc.returncode == 0, proc.stderr
     metrics = json.loads((out / "metrics.json").read_text())
-    assert metrics["master"] == "libcosim fixed-step" and set(metrics["joints"]) == {"joint1", "joint2"}
+    assert metrics["master"] == "libcosim fixed-step" and set(metrics["channels"]) == {"joint1", "joint2"}
     refused = subprocess.run([sys.executable, "-m", "orchestration", "run", "paper", "--host", "libcosim",
                               "--stop", "0.1", "--fmus", str(fmu_dir), "--out", str(tmp_path / "x")],
                              capture_output=True, text=True, timeout=300)

@@ -174,3 +174,26 @@ def test_the_hint_of_a_diverging_pd_names_gains_that_fail_routh(fmu_dir, tmp_pat
 
 def test_the_arms_channels_are_found_from_its_model_descriptions(fmu_dir):
     assert load_scenario("paper", fmus=fmu_dir).channels == ARM_CHANNELS
+
+
+def test_delay_bounds_take_round_off_and_rates_are_checked_on_the_grid(fmu_dir, tmp_path):
+    """τ(0) one ulp above τ_max is round-off, not a longer delay; dτ/dt above the controller's
+    τ̄ is refused in one line naming the parameter, the time and the rate, for a plant of the
+    class and for delay elements feeding a plant's delayed-state inputs."""
+    path = write(tmp_path, "tau.toml", own_plant(1, 2))
+    ok = ["plant.tau1=0.1 + 0.05*cos(2*t)", "plant.tau1_max=0.15"]
+    assert 0.1 + 0.05 * 1.0 > 0.15  # 0.15000000000000002
+    load_scenario(path, ok, fmus=fmu_dir)
+    fast = ["plant.tau1=0.5 - 0.35*cos(2*t)", "plant.tau1_max=0.85"]  # rate up to 0.7 > tau_bar = 0.6
+    with pytest.raises(ScenarioError) as info:
+        load_scenario(path, fast, fmus=fmu_dir)
+    assert info.value.key == "component[plant].parameters.tau1"
+    assert "dτ/dt = 0.7" in str(info.value) and "t = 0.785" in str(info.value) and "tau_bar = 0.6" in str(info.value)
+    load_scenario(path, fast + ["controller.tau_bar=0.75"], fmus=fmu_dir)
+    from orchestration.scenario.load import SCENARIO_DIR
+
+    text = (SCENARIO_DIR / "paper-external-delay.toml").read_text().replace(
+        'tau = "1 - 0.5*cos(t)", max_delay = 1.5}', 'tau = "1 - 0.9*cos(t)", max_delay = 1.9}')
+    with pytest.raises(ScenarioError) as info:
+        load_scenario(write(tmp_path, "external.toml", text), ["simulation.stop=2"], fmus=fmu_dir)
+    assert "(delay tau)" in info.value.key and "dτ/dt = 0.9" in str(info.value)

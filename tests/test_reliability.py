@@ -272,8 +272,8 @@ def test_streamed_rows_equal_in_memory_rows_with_a_bounded_buffer(tmp_path, buil
         np.testing.assert_array_equal(back.values, memory.values[keep])
         if every == 1:
             assert (tmp_path / "r1.csv").read_text() == memory.to_csv_text()
-            metrics = writer.metrics.metrics()["joints"]["joint1"]
-            exact = memory.metrics()["joints"]["joint1"]
+            metrics = writer.metrics.metrics()["channels"]["joint1"]
+            exact = memory.metrics()["channels"]["joint1"]
             for key, value in exact.items():
                 assert metrics[key] == pytest.approx(value, rel=1e-12), key
 

@@ -34,7 +34,7 @@ import numpy as np
 
 from fmu_src.models import CONTROLLERS, parameters_of
 
-from . import style
+from . import progress, style
 from ..cosim.model_description import core_parameters
 from ..scenario.channels import ARM_CHANNELS, Channel, unit_text
 from .results import atomic_write, metrics_window
@@ -87,6 +87,7 @@ def save_figure(fig: Figure, path, formats: Sequence[str] = style.DEFAULT_FORMAT
                 fig.savefig(stream, format=fmt, dpi=style.DPI, metadata=_metadata(fmt))
 
         written.append(atomic_write(target, fill))
+        progress.figure(target)
     return written
 
 

@@ -196,8 +196,13 @@ class SimulationResult:
         return {"time": self.time, **{n: self[n] for n in self.names}}
 
     def to_pandas(self):
-        """A :class:`pandas.DataFrame` with ``time`` and every column."""
-        import pandas as pd
+        """A :class:`pandas.DataFrame` with ``time`` and every column (needs pandas:
+        ``pip install 'adcosim[pandas]'``)."""
+        try:
+            import pandas as pd
+        except ImportError:
+            raise ImportError("SimulationResult.to_pandas needs pandas, which adcosim does not install by "
+                              "default: pip install 'adcosim[pandas]' (or pandas itself)") from None
 
         return pd.DataFrame(self.columns())
 

@@ -64,6 +64,8 @@ from ..cosim.master import ALGORITHMS
 from ..cosim.model_description import (
     coerce_start_value, feedthrough_of, model_description, start_values, variables,
 )
+from ..build import ensure_fmus
+from .assumptions import check_delay_rates
 from .channels import find_channels
 from .wiring import LOG, expand_by_name, unconnected_inputs
 from .shapes import ShapeError, check_shaped_parameters, resolve_shaped_fmu
@@ -217,8 +219,9 @@ def load_scenario(name_or_path, overrides: Sequence[str] = (), controller: str |
         Replace the controller component's FMU (its parameters from the file are
         dropped, connections kept; recorded outputs it lacks are dropped).
     fmus : mapping or directory, optional
-        Model identifier -> ``.fmu`` path, or a directory holding ``<identifier>.fmu``
-        (default ``build/fmus``).
+        Model identifier -> ``.fmu`` path, or a directory holding ``<identifier>.fmu``;
+        default: ``build/fmus`` of the current folder, where the FMUs are built on first use
+        (or rebuilt when their sources changed), as the CLI does.
 
     Returns
     -------
@@ -247,8 +250,10 @@ def load_document(raw: dict, path: Path, overrides: Sequence[str] = (), controll
     the other parameters are those of :func:`load_scenario`. ``raw`` is modified in place.
     """
     ctx = _Context(str(path))
-    if fmus is None or isinstance(fmus, (str, Path)):
-        fmus = find_fmus(DEFAULT_FMU_DIR if fmus is None else fmus)
+    if fmus is None:  # as the CLI does: the FMUs in build/fmus, built there on first use
+        fmus = ensure_fmus(DEFAULT_FMU_DIR)
+    elif isinstance(fmus, (str, Path)):
+        fmus = find_fmus(fmus)
     _check_document(ctx, raw)
     swapped = _swap_controller(ctx, raw, controller) if controller is not None else None
     for text in overrides:
@@ -260,6 +265,7 @@ def load_document(raw: dict, path: Path, overrides: Sequence[str] = (), controll
     components, descriptions = _components(ctx, raw, path, fmus)
     connections = _connections(ctx, raw, descriptions, settings)
     _warn_unconnected(ctx, components, descriptions, connections)
+    check_delay_rates(components, connections, settings.start, settings.step, settings.n_steps, ctx.error)
     order = _order(ctx, components, descriptions, connections)
     outputs = _outputs(ctx, raw, descriptions, connections, swapped)
     return Scenario(name=path.stem, source=str(path), description=description,

@@ -446,7 +446,8 @@ def libcosim_crosscheck(*, step=5e-4, overrides: Sequence[str] = (), fmu_dir="bu
 
 
 def reproduce(out_dir="results/paper", *, stop=None, fmu_dir="build/fmus", crosscheck=True,
-              progress: Progress | None = None, plot=True, workers: int | None = None) -> Path:
+              progress: Progress | None = None, plot=True, workers: int | None = None,
+              study_progress=False) -> Path:
     """The paper's study: controller comparison, λ study, delay cross-check and ``report.md``.
 
     Parameters
@@ -463,6 +464,9 @@ def reproduce(out_dir="results/paper", *, stop=None, fmu_dir="build/fmus", cross
         Worker processes that draw the figures (each one once) while this process runs
         the simulations, and run the cross-checks meanwhile (default: one per core; 1:
         everything in this process, in order). The files are the same either way.
+    study_progress : bool
+        A bar per study (the comparison, the λ study: cases done) on a terminal, as
+        :func:`compare` draws it.
 
     Returns
     -------
@@ -474,7 +478,7 @@ def reproduce(out_dir="results/paper", *, stop=None, fmu_dir="build/fmus", cross
     formats = figure_formats(plot) or style.DEFAULT_FORMATS
     base = [f"simulation.stop={stop!r}"] if stop is not None else []
     comparison, comparison_figures, lam_runs, lam_figures, crosscheck_sections = _reproduce_studies(
-        out_dir, base, formats, fmu_dir, progress, crosscheck, workers)
+        out_dir, base, formats, fmu_dir, progress, crosscheck, workers, study_progress)
     sections = [
         ("Controller comparison (paper's section 4)",
          "The paper's closed loop (Gauss-Seidel, H = 1 ms, internal time-varying delays, dead-zones on the "
@@ -507,7 +511,7 @@ def reproduce(out_dir="results/paper", *, stop=None, fmu_dir="build/fmus", cross
     return report
 
 
-def _reproduce_studies(out_dir: Path, base, formats, fmu_dir, progress, crosscheck, workers):
+def _reproduce_studies(out_dir: Path, base, formats, fmu_dir, progress, crosscheck, workers, study_progress=False):
     """The comparison, the λ study and the cross-checks of :func:`reproduce`, their figures
     drawn (in the ``workers``); returns the runs and figures of both studies and the
     cross-check sections of the report."""
@@ -520,7 +524,7 @@ def _reproduce_studies(out_dir: Path, base, formats, fmu_dir, progress, crossche
                   "host": pool.submit(libcosim_crosscheck, overrides=base, fmu_dir=fmu_dir)} if early else {}
         comparison, comparison_figures = compare("paper", out_dir=out_dir / "comparison", overrides=base,
                                                  fmu_dir=fmu_dir, progress=progress, plot=formats,
-                                                 pool=pool.drawing)
+                                                 pool=pool.drawing, study_progress=study_progress)
         pool.check()
         known = _known_runs(comparison)
         if early:  # H = 1 ms: the comparison's controller A run is that cross-check's internal run
@@ -530,7 +534,8 @@ def _reproduce_studies(out_dir: Path, base, formats, fmu_dir, progress, crossche
             "controller.lambda2=" + ",".join(f"{b:g}" for _, b in PAPER_LAMBDAS),
         ]
         lam_runs, lam_figures = sweep("paper", settings=lam_settings, out_dir=out_dir / "lambda",
-                                      fmu_dir=fmu_dir, progress=progress, plot=formats, pool=pool.drawing)
+                                      fmu_dir=fmu_dir, progress=progress, plot=formats, pool=pool.drawing,
+                                      study_progress=study_progress)
         pool.check()
         if crosscheck and not early:  # in this process, in the report's order, as always
             checks = {"delays": pool.submit(delay_crosscheck, overrides=base, fmu_dir=fmu_dir, progress=progress,

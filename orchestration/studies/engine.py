@@ -48,7 +48,7 @@ from typing import Callable, Sequence
 
 import numpy as np
 
-from ..outputs import plots
+from ..outputs import plots, progress
 from ..errors import ScenarioError
 from .parallel import CaseOutcome, CaseSpec, STATUSES, execute, metric_columns, metric_units
 from ..outputs.provenance import write_scenario
@@ -172,7 +172,7 @@ class StudyProgress:
 
     def __init__(self, total: int, resumed: int = 0, stream=None, enabled: bool | None = None, width=24):
         self.stream = stream or sys.stderr
-        self.enabled = self.stream.isatty() if enabled is None else enabled
+        self.enabled = (progress.drawing() if stream is None else self.stream.isatty()) if enabled is None else enabled
         self.total, self.resumed, self.width = total, resumed, width
         self.done, self.failed, self.diverged = resumed, 0, 0
         self.start = time.perf_counter()

@@ -1,0 +1,115 @@
+"""The class's assumption on the delays, checked on the run's grid: dτ_k/dt ≤ τ̄ < 1.
+
+The paper's class (docs/MODEL.md §8) delays block x_k by τ_k(t) with dτ_k/dt ≤ τ̄ < 1, and
+controller A's robustifying term divides by 1 − τ̄ (``tau_bar``). A delay that grows faster
+than the controller assumes voids its guarantee, and one that grows at rate 1 or more delivers
+values out of order. So, at load time, every delay of the class in the loop is sampled on the
+run's grid t_k = start + k·H and its rate (τ(t_(k+1)) − τ(t_k))/H compared with τ̄ of the loop's
+adaptive controller (with no such controller: with 1):
+
+- the delays of a plant of the class: a shaped plant's ``tau{k}`` expressions, the arm's
+  internal τ₁, τ₂ (``delay_source = "internal"``);
+- ``delay`` elements on connections into a plant's delayed-state inputs (``…_del``: the class's
+  delays applied outside the plant). Delays elsewhere in a loop (e.g. on the commands) are not
+  the class's τ_k and are not checked.
+
+A violation is one line naming the parameter (or the connection), the expression, the time
+and the rate. The rates of a grid are cached (a study loads its scenario once per case).
+"""
+
+from __future__ import annotations
+
+from functools import lru_cache
+from typing import Callable, Sequence
+
+import numpy as np
+
+from fmu_src.expressions import Expression
+from fmu_src.models import parameters_of
+
+from ..cosim.model_description import core_parameters
+
+__all__ = ["RATE_SLACK", "delay_rates", "check_delay_rates"]
+
+RATE_SLACK = 1e-9
+"""Relative slack of the rate comparison: a difference quotient carries round-off of about
+eps·τ/H (2e-13 at H = 1 ms), not a faster delay."""
+
+
+def delay_rates(tau: Callable[[float], float], start: float, step: float, n_steps: int) -> tuple[float, float]:
+    """``(largest rate, time)`` of ``tau`` on the grid ``start + k·step``, k = 0..n_steps: the
+    largest difference quotient and the start of the step where it occurs [s]."""
+    grid = start + np.arange(n_steps + 1) * step
+    values = np.fromiter((tau(float(t)) for t in grid), float, len(grid))
+    if len(values) < 2:
+        return 0.0, float(start)
+    rates = np.diff(values) / step
+    k = int(np.argmax(rates))
+    return float(rates[k]), float(grid[k])
+
+
+@lru_cache(maxsize=256)
+def _expression_rates(text: str, start: float, step: float, n_steps: int) -> tuple[float, float]:
+    expression = Expression(text, ("t",))
+    return delay_rates(lambda t: expression.at((t,)), start, step, n_steps)
+
+
+@lru_cache(maxsize=256)
+def _profile_rates(key: tuple, start: float, step: float, n_steps: int) -> tuple[float, float]:
+    identifier, values, k = key
+    plant = parameters_of(identifier, dict(values))
+    return delay_rates(getattr(plant, f"tau{k}"), start, step, n_steps)
+
+
+def _tau_bar(components) -> tuple[float, str] | None:
+    """``(τ̄, where)`` of the loop's adaptive controller (``tau_bar``), None without one."""
+    for c in components:
+        values = core_parameters(c)
+        if "tau_bar" in values and ("AdaptiveController" in c.model_identifier):
+            return float(values["tau_bar"]), f"component[{c.name}].parameters.tau_bar"
+    return None
+
+
+def _class_delays(components, connections, grid) -> list[tuple[str, str, tuple[float, float]]]:
+    """``(key, expression text, (rate, time))`` of every delay of the class in the loop."""
+    found = []
+    for c in components:
+        values = core_parameters(c)
+        if c.model_identifier.startswith("DelayedPlant_m") and values.get("delay_source") != "external":
+            k = 1
+            while f"tau{k}_max" in values:
+                text = values.get(f"tau{k}")
+                if isinstance(text, str):
+                    found.append((f"component[{c.name}].parameters.tau{k}", text, _expression_rates(text, *grid)))
+                k += 1
+        elif c.model_identifier == "Manipulator" and values.get("delay_source", "internal") == "internal":
+            key = tuple(sorted(values.items()))
+            for k in (1, 2):
+                text = ", ".join(f"{n} = {v:g}" for n, v in sorted(values.items())
+                                 if n.startswith(f"tau{k}_") and isinstance(v, float))
+                found.append((f"component[{c.name}].parameters.tau{k}_b", text,
+                              _profile_rates(("Manipulator", key, k), *grid)))
+    for j, conn in enumerate(connections, start=1):
+        if not conn.target.endswith("_del"):
+            continue
+        for e, element in zip(conn.elements, conn.build_elements(grid[0], grid[1])):
+            if e.type == "delay":
+                text = e.parameter_dict.get("tau")
+                rates = _expression_rates(text, *grid) if isinstance(text, str) else (0.0, grid[0])
+                found.append((f"connection {conn.source} -> {conn.target} (delay tau)", str(text), rates))
+    return found
+
+
+def check_delay_rates(components: Sequence, connections: Sequence, start: float, step: float, n_steps: int,
+                      error: Callable[[str, str], Exception]) -> None:
+    """Raise ``error(key, problem)`` for the first delay of the class whose rate on the grid
+    exceeds τ̄ of the loop's adaptive controller (or reaches 1 without one)."""
+    grid = (float(start), float(step), int(n_steps))
+    bound = _tau_bar(components)
+    for key, text, (rate, time) in _class_delays(components, connections, grid):
+        if bound is not None and rate > bound[0] * (1 + RATE_SLACK):
+            raise error(key, f"{text!r} grows at dτ/dt = {rate:.6g} at t = {time:.6g} s on the run's grid, above "
+                        f"tau_bar = {bound[0]:g} ({bound[1]}): the class needs dτ_k/dt ≤ τ̄ < 1")
+        if rate >= 1.0:
+            raise error(key, f"{text!r} grows at dτ/dt = {rate:.6g} at t = {time:.6g} s on the run's grid: "
+                        "the class needs dτ_k/dt ≤ τ̄ < 1")
