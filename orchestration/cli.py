@@ -456,13 +456,18 @@ def cmd_compare(args) -> int:
     runs, _ = compare(args.scenario, out_dir=args.out, controllers=controllers, overrides=_simulation_overrides(args),
                       fmu_dir=args.fmus, plot=_plot(args), progress=ProgressBar(), workers=_workers(args),
                       scheduler=args.scheduler, command=_command(args), study_progress=True)
+    _print_study(args, runs)
+    return EXIT_OK if runs else EXIT_FAILURE
+
+
+def _print_study(args, runs) -> None:
+    """The summary of a compare or a sweep: metrics per finished run, failures, the study line."""
     for label, run in runs.items():
         _print_metrics(label, run.result.metrics())
         _print_files(args, run.files)
     for label, reason in runs.failures.items():
         print(f"{label:<28} FAILED: {reason}")
     print(f"{runs.study.line()}; {_wall_time()}; wrote {args.out}")
-    return EXIT_OK if runs else EXIT_FAILURE
 
 
 def cmd_sweep(args) -> int:
@@ -472,12 +477,7 @@ def cmd_sweep(args) -> int:
                     grid=args.grid, fmu_dir=args.fmus, plot=_plot(args), progress=ProgressBar(), workers=_workers(args),
                     scheduler=args.scheduler, resume=args.resume, command=_command(args), study_progress=True,
                     diverge_above=10.0 if args.diverge_above is None else args.diverge_above)
-    for label, run in runs.items():
-        _print_metrics(label, run.result.metrics())
-        _print_files(args, run.files)
-    for label, reason in runs.failures.items():
-        print(f"{label:<28} FAILED: {reason}")
-    print(f"{runs.study.line()}; {_wall_time()}; wrote {args.out}")
+    _print_study(args, runs)
     return EXIT_OK
 
 

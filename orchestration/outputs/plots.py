@@ -652,6 +652,17 @@ def _table_channels(rows, metric: str, channels) -> tuple[Channel, ...]:
     return _metric_channels(k[: -len(suffix)] for row in rows[:1] for k in row if k.endswith(suffix))
 
 
+def _table_panels(table, metric: str, channels):
+    """(rows by controller, channels, figure, axes) of a study table's figure with a panel per
+    channel; None when the table names no channel."""
+    rows = _rows(table)
+    channels = _table_channels(rows, metric, channels)
+    if not channels:
+        return None
+    fig, axes = _figure(1, len(channels), height=3.8, sharex=True)
+    return _by_controller(rows), channels, fig, axes
+
+
 def plot_mc_distribution(table, path, formats=style.DEFAULT_FORMATS, metric: str = "max_abs_e_last",
                          title: str = "", channels=()) -> list[Path]:
     """Distribution of a metric per controller (box plot, log axis), one panel per channel.
@@ -664,12 +675,10 @@ def plot_mc_distribution(table, path, formats=style.DEFAULT_FORMATS, metric: str
     channels : sequence of Channel, optional
         The loop's channels (names, units); default: from the columns.
     """
-    rows = _rows(table)
-    groups = _by_controller(rows)
-    channels = _table_channels(rows, metric, channels)
-    if not channels:
+    panels = _table_panels(table, metric, channels)
+    if panels is None:
         return []
-    fig, axes = _figure(1, len(channels), height=3.8, sharex=True)
+    groups, channels, fig, axes = panels
     drawn = False
     for col, channel in enumerate(channels):
         ax = axes[0, col]
@@ -718,12 +727,10 @@ def plot_mc_against(table, parameter: str, path, formats=style.DEFAULT_FORMATS, 
 
     Failed runs are marked at the bottom of the axis with a cross at their parameter value.
     """
-    rows = _rows(table)
-    groups = _by_controller(rows)
-    channels = _table_channels(rows, metric, channels)
-    if not channels:
+    panels = _table_panels(table, metric, channels)
+    if panels is None:
         return []
-    fig, axes = _figure(1, len(channels), height=3.8, sharex=True)
+    groups, channels, fig, axes = panels
     drawn = False
     for col, channel in enumerate(channels):
         ax = axes[0, col]
