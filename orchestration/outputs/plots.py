@@ -32,6 +32,7 @@ from typing import TYPE_CHECKING, Iterable, Mapping, Sequence
 
 import numpy as np
 
+from fmu_src.expressions import Expression
 from fmu_src.models import CONTROLLERS, parameters_of
 
 from . import progress, style
@@ -469,7 +470,8 @@ def loop_nonlinearities(scenario) -> dict:
         (``u column`` None when the connection also transforms the signal otherwise, so u(v) is
         not pointwise), the declared unit of v_i ("" for none); ``delays``: list of
         ``(label, tau)``, ``tau`` a function of time [s] -> delay [s]: the plant's internal
-        τ₁, τ₂ (``delay_source = "internal"``) and every ``delay`` connection element.
+        delays (the arm's τ₁, τ₂; a shaped plant's ``tau{k}``, ``delay_source = "internal"``)
+        and every ``delay`` connection element.
     """
     deadzones, delays = [], []
     sim = scenario.simulation
@@ -487,6 +489,16 @@ def loop_nonlinearities(scenario) -> dict:
                 for i, what, tau in ((1, "position", plant.tau1), (2, "rate", plant.tau2)):
                     delays.append((f"{style.QUANTITIES['tau'].symbol_of(i)}(t) = {tau.a:g} + {tau.b:g}·sin({tau.omega:g}t"
                                    f" {'+' if tau.phi >= 0 else '−'} {abs(tau.phi):.4g}), {what} delay in {c.name}", tau))
+        elif c.model_identifier.startswith("DelayedPlant_m"):
+            values = core_parameters(c)
+            k = 1
+            while values.get("delay_source") != "external" and f"tau{k}" in values:
+                text = values[f"tau{k}"]
+                if isinstance(text, str) and text.strip() not in ("0", "0.0"):
+                    expression = Expression(text, ("t",))
+                    delays.append((f"{style.QUANTITIES['tau'].symbol_of(k)}(t) = {text}, delay of block {k} in "
+                                   f"{c.name}", lambda t, at=expression.at: at((t,))))
+                k += 1
     for conn in scenario.connections:
         number = re.search(r"(\d+)$", conn.source)
         i = int(number[1]) if number else None
