@@ -286,3 +286,18 @@ def test_report_opens_with_the_summary_and_the_claims(tmp_path):
     assert "max \\|e_i\\| over the last 5 s" in report            # pipes escaped inside table cells
     assert "[a PDF figure (PDF)](comparison/f.pdf)" in report
     assert "MODEL.md" not in report.replace("docs/MODEL.md", "")
+
+
+def test_figures_report_progress_on_a_terminal_only(tmp_path, capsys):
+    from orchestration.outputs import progress
+
+    result = {"A": synthetic("AdaptiveController", n=201)}
+    try:
+        progress.start(enabled=True)
+        plots.plot_errors(result, tmp_path / "e")
+        assert "figure   1: e.png" in capsys.readouterr().err
+        progress.start(enabled=False)
+        plots.plot_errors(result, tmp_path / "f")
+        assert capsys.readouterr().err == "" and progress.elapsed() > 0
+    finally:
+        progress.start()
