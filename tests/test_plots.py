@@ -100,7 +100,7 @@ def test_errors_linear_beside_log_with_symbols_units_and_legend_off_the_data(tmp
     assert axes[0].get_ylabel() == "tracking error $e_{1}$ [rad]"
     assert axes[1].get_ylabel() == "tracking error $|e_{1}|$ [rad]"
     assert all(ax.get_legend() is None for ax in axes) and len(fig.legends) == 1
-    assert "the metrics' last 5 s" in axes[1].get_title(loc="left")  # 10 s run: the last 5 s are shaded
+    assert "(metrics' last 5 s shaded)" in axes[1].get_title(loc="left")  # 10 s run: the last 5 s are shaded
     # the small error is resolved on the log panel: its lower y-limit is below A's final error
     assert axes[1].get_ylim()[0] < 0.02
 

@@ -284,7 +284,7 @@ def _linear_and_log(results, path, formats, title, controllers, key: str, note: 
 def plot_errors(results, path, formats=style.DEFAULT_FORMATS, title="", controllers=None) -> list[Path]:
     """Tracking errors ``e_i = y_i - y_di``: linear beside log ``|e_i|`` (the metrics' window shaded)."""
     return _linear_and_log(results, path, formats, title, controllers, "e",
-                           " (shaded: the metrics' last {window:g} s)")
+                           " (metrics' last {window:g} s shaded)")
 
 
 def plot_sliding(results, path, formats=style.DEFAULT_FORMATS, title="", controllers=None) -> list[Path]:
@@ -544,7 +544,8 @@ def plot_deadzone(result, deadzones: Iterable, path, formats=style.DEFAULT_FORMA
                 ax.axvline(brk, color="0.5", ls=":", lw=1)
             ax.set_xlim(a, b)
             ax.set_xlabel(style.QUANTITIES["v"].label(i, unit=unit_text(unit)), fontsize=style.FONT_SIZE)
-            ax.set_ylabel(style.QUANTITIES["u"].label(i, unit=unit_text(unit)), fontsize=style.FONT_SIZE)
+            ax.set_ylabel(style.QUANTITIES["u" if unit == "N.m" else "u_in"].label(i, unit=unit_text(unit)),
+                          fontsize=style.FONT_SIZE)  # N·m: a torque (the arm); else the plant's input
         zoom = axes[row, 0]
         left = f"$g_l$: {channel.g_l}" if channel.g_l.strip() else f"$k_l$ = {channel.k_l:g}"
         right = f"$g_r$: {channel.g_r}" if channel.g_r.strip() else f"$k_r$ = {channel.k_r:g}"

@@ -68,6 +68,7 @@ QUANTITIES = {
     "e": Quantity("tracking error", "e_{{{i}}}", "rad"),
     "v": Quantity("controller output", "v_{{{i}}}", "N·m"),
     "u": Quantity("plant torque", "u_{{{i}}}", "N·m"),
+    "u_in": Quantity("plant input", "u_{{{i}}}", ""),
     "s": Quantity("sliding variable", "s_{{{i}}}", "rad/s"),
     "W_hat": Quantity("adaptive weight", r"\hat{{W}}_{{{i}}}", ""),
     "W_hat_norm": Quantity("network weight norm", r"\Vert\hat{{W}}_{{{i}}}\Vert", ""),
