@@ -258,7 +258,7 @@ def test_streamed_rows_equal_in_memory_rows_with_a_bounded_buffer(tmp_path, buil
     memory = run(sc)
     for every in (1, 7):
         sim = build_cosimulation(sc, output_interval=every)
-        writer = CsvStreamWriter(tmp_path / f"r{every}.csv", sim.record)
+        writer = CsvStreamWriter(tmp_path / f"r{every}.csv", sim.record, channels=sc.channels)
         sim.stream_to(writer, chunk_rows=100)
         with sim:
             sim.advance()
@@ -275,7 +275,7 @@ def test_streamed_rows_equal_in_memory_rows_with_a_bounded_buffer(tmp_path, buil
             metrics = writer.metrics.metrics()["channels"]["joint1"]
             exact = memory.metrics()["channels"]["joint1"]
             for key, value in exact.items():
-                assert metrics[key] == pytest.approx(value, rel=1e-12), key
+                assert metrics[key] == (value if isinstance(value, str) else pytest.approx(value, rel=1e-12)), key
 
 
 def test_metrics_state_round_trips_through_json_past_several_blocks():
