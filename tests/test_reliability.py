@@ -322,7 +322,7 @@ def test_results_load_exactly_in_pandas_and_fmpy(tmp_path, fmu_dir):
     out = tmp_path / "out"
     proc = adcosim(tmp_path, "run", "paper", "--stop", "1", "--out", out, "--fmus", fmu_dir, "--no-plots")
     assert proc.returncode == 0, proc.stderr
-    assert "max |e| (last 1 s)" in proc.stdout  # the window actually used
+    assert "max |e| (last 0.5 s)" in proc.stdout  # the window actually used: min(5 s, half the run)
     import pandas as pd
     from fmpy.util import read_csv
 
