@@ -352,11 +352,14 @@ def cmd_montecarlo(args) -> int:
                          keep_traces=args.keep_traces, plot=_plot(args), command=_command(args), progress=True,
                          diverge_above=args.diverge_above)
     for controller, s in outcome.summary.items():
-        e = s["metrics"].get("joint1.max_abs_e_last", {})
-        median = f", median max|e1| = {e['median']:.4f} rad, p95 = {e['p95']:.4f} rad" if e else ""
+        column = next((k for k in s["metrics"] if k.endswith(".max_abs_e_last")), None)
+        e = s["metrics"].get(column, {})
+        unit = f" {e['unit']}" if e.get("unit") else ""
+        median = (f", median max|e| of {column.rpartition('.')[0]} = {e['median']:.4f}{unit}, "
+                  f"p95 = {e['p95']:.4f}{unit}") if e else ""
         print(f"{controller or 'scenario':<10} {s['ok']}/{s['cases']} ok, {s['failed']} failed, "
               f"{s['diverged']} diverged{median}")
-    print(f"{outcome.line()}; wrote {args.out}")
+    print(f"{outcome.line()}; {_wall_time()}; wrote {args.out}")
     return EXIT_OK
 
 
@@ -427,11 +430,26 @@ def _build_shaped(kind, args) -> int:
     return EXIT_OK
 
 
+def _wall_time(simulation: float | None = None) -> str:
+    """``wall time 3.21 s`` of the whole command so far (figures included), with the
+    simulation's own share when given; ends the figures' progress line."""
+    from .outputs import progress
+
+    progress.done()
+    share = f" (simulation {simulation:.2f} s)" if simulation is not None else ""
+    return f"wall time {progress.elapsed():.2f} s{share}"
+
+
 def _print_metrics(label, metrics):
-    for joint, m in metrics.get("joints", {}).items():
-        window = m.get("window_s", 5.0)
-        print(f"{label:<28} {joint}: RMS e = {m['rms_e']:.4f} rad, max |e| (last {window:g} s) = "
-              f"{m['max_abs_e_last']:.4f} rad, max |v| = {m['max_abs_v']:.1f} N.m")
+    """One line per channel, with the units the model descriptions declare (none where none is)."""
+    from .outputs import progress
+
+    progress.done()
+    for name, m in metrics.get("channels", {}).items():
+        e = f" {m['e_unit']}" if m.get("e_unit") else ""
+        v = f" {m['v_unit']}" if m.get("v_unit") else ""
+        print(f"{label:<28} {name}: RMS e = {m['rms_e']:.4f}{e}, max |e| (last {m['window_s']:g} s) = "
+              f"{m['max_abs_e_last']:.4f}{e}, max |v| = {m['max_abs_v']:.1f}{v}")
 
 
 def _finish_streamed(args, outcome, out) -> int:
@@ -442,7 +460,7 @@ def _finish_streamed(args, outcome, out) -> int:
     _print_files(args, outcome.files)
     if outcome.status == "completed":
         _print_metrics(outcome.label, outcome.metrics)
-        print(f"wall time {outcome.wall_time:.2f} s; wrote {len(outcome.files)} files to {out}")
+        print(f"{_wall_time(outcome.wall_time)}; wrote {len(outcome.files)} files to {out}")
         return EXIT_OK
     if outcome.status == "interrupted":
         print(f"adcosim {command}: {outcome.message}", file=sys.stderr)
@@ -455,7 +473,8 @@ def _finish_streamed(args, outcome, out) -> int:
 
 def cmd_run(args) -> int:
     from .scenario.load import scenario_path
-    from .studies.commands import figure_formats, run_one
+    from .studies.commands import run_one
+    from .studies.export import figure_formats
 
     out = args.out
     if out is None:
@@ -485,12 +504,13 @@ def cmd_run(args) -> int:
                   fmu_dir=_fmu_source(args), plot=_plot(args), progress=ProgressBar(), host=args.host)
     _print_metrics(run.label, run.result.metrics())
     _print_files(args, run.files)
-    print(f"wall time {run.result.wall_time:.2f} s; wrote {len(run.files)} files to {out}")
+    print(f"{_wall_time(run.result.wall_time)}; wrote {len(run.files)} files to {out}")
     return EXIT_OK
 
 
 def cmd_compare(args) -> int:
-    from .studies.commands import CONTROLLER_LABELS, compare
+    from .studies.commands import compare
+    from .studies.export import CONTROLLER_LABELS
 
     controllers = [c.strip() for c in args.controllers.split(",") if c.strip()]
     unknown = [c for c in controllers if c not in CONTROLLER_LABELS]
@@ -499,13 +519,18 @@ def cmd_compare(args) -> int:
     runs, _ = compare(args.scenario, out_dir=args.out, controllers=controllers, overrides=_simulation_overrides(args),
                       fmu_dir=_fmu_source(args), plot=_plot(args), progress=ProgressBar(), workers=_workers(args),
                       scheduler=args.scheduler, command=_command(args), study_progress=True)
+    _print_study(args, runs)
+    return EXIT_OK if runs else EXIT_FAILURE
+
+
+def _print_study(args, runs) -> None:
+    """The summary of a compare or a sweep: metrics per finished run, failures, the study line."""
     for label, run in runs.items():
         _print_metrics(label, run.result.metrics())
         _print_files(args, run.files)
     for label, reason in runs.failures.items():
         print(f"{label:<28} FAILED: {reason}")
-    print(f"{runs.study.line()}; wrote {args.out}")
-    return EXIT_OK if runs else EXIT_FAILURE
+    print(f"{runs.study.line()}; {_wall_time()}; wrote {args.out}")
 
 
 def cmd_sweep(args) -> int:
@@ -515,12 +540,7 @@ def cmd_sweep(args) -> int:
                     grid=args.grid, fmu_dir=_fmu_source(args), plot=_plot(args), progress=ProgressBar(), workers=_workers(args),
                     scheduler=args.scheduler, resume=args.resume, command=_command(args), study_progress=True,
                     diverge_above=10.0 if args.diverge_above is None else args.diverge_above)
-    for label, run in runs.items():
-        _print_metrics(label, run.result.metrics())
-        _print_files(args, run.files)
-    for label, reason in runs.failures.items():
-        print(f"{label:<28} FAILED: {reason}")
-    print(f"{runs.study.line()}; wrote {args.out}")
+    _print_study(args, runs)
     return EXIT_OK
 
 
@@ -528,8 +548,8 @@ def cmd_reproduce(args) -> int:
     from .studies.commands import reproduce
 
     report = reproduce(args.out, stop=args.stop, fmu_dir=_fmu_source(args), crosscheck=args.crosscheck, progress=ProgressBar(),
-                       plot=_plot(args), workers=args.workers)
-    print(f"report: {report}")
+                       plot=_plot(args), workers=args.workers, study_progress=True)
+    print(f"report: {report}; {_wall_time()}")
     return EXIT_OK
 
 
@@ -601,7 +621,7 @@ def cmd_info(args) -> int:
 def cmd_resume(args) -> int:
     from .studies.runner import resume
 
-    from .studies.commands import figure_formats
+    from .studies.export import figure_formats
 
     plot = None  # the formats the run was started with
     if args.plot is False:
@@ -657,8 +677,11 @@ def main(argv=None) -> int:
     args = parser.parse_args(_join_negative_values(argv))
     args.argv = argv
     previous = install_signal_handlers()
+    from .outputs import progress
+
+    progress.start(enabled=sys.stderr.isatty() and not getattr(args, "quiet", False))
     try:
-        with _fmu_log_sinks(args), _quiet(args):
+        with _fmu_log_sinks(args), _quiet(args), _scenario_messages(args):
             return args.func(args)
     except KeyboardInterrupt:
         return _interrupted(args, previous)
@@ -729,6 +752,42 @@ def _fmu_log_sinks(args):
         fmi.set_log_sink(previous)
         if stream is not None:
             stream.close()
+
+
+@contextlib.contextmanager
+def _scenario_messages(args):
+    """Scenario loading's messages (:mod:`orchestration.scenario.wiring`) on stderr, one line each:
+    warnings (unconnected inputs) unless ``--quiet``; with ``--verbose`` also what by-name
+    connections connected."""
+    import logging
+
+    from .scenario.wiring import LOG
+
+    handler = logging.StreamHandler(sys.stderr)
+    handler.setFormatter(_PrefixFormatter(f"adcosim {args.command}"))
+    level = logging.ERROR if getattr(args, "quiet", False) else \
+        logging.INFO if getattr(args, "verbose", False) else logging.WARNING
+    old_level, old_propagate = LOG.level, LOG.propagate
+    LOG.addHandler(handler)
+    LOG.setLevel(level)
+    LOG.propagate = False
+    try:
+        yield
+    finally:
+        LOG.removeHandler(handler)
+        LOG.setLevel(old_level)
+        LOG.propagate = old_propagate
+
+
+class _PrefixFormatter:
+    """``adcosim run: warning: <message>`` (``adcosim run: <message>`` below WARNING)."""
+
+    def __init__(self, prefix: str):
+        self.prefix = prefix
+
+    def format(self, record) -> str:
+        kind = "warning: " if record.levelno >= 30 else ""
+        return f"{self.prefix}: {kind}{record.getMessage()}"
 
 
 @contextlib.contextmanager

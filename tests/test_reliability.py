@@ -258,7 +258,7 @@ def test_streamed_rows_equal_in_memory_rows_with_a_bounded_buffer(tmp_path, buil
     memory = run(sc)
     for every in (1, 7):
         sim = build_cosimulation(sc, output_interval=every)
-        writer = CsvStreamWriter(tmp_path / f"r{every}.csv", sim.record)
+        writer = CsvStreamWriter(tmp_path / f"r{every}.csv", sim.record, channels=sc.channels)
         sim.stream_to(writer, chunk_rows=100)
         with sim:
             sim.advance()
@@ -272,10 +272,10 @@ def test_streamed_rows_equal_in_memory_rows_with_a_bounded_buffer(tmp_path, buil
         np.testing.assert_array_equal(back.values, memory.values[keep])
         if every == 1:
             assert (tmp_path / "r1.csv").read_text() == memory.to_csv_text()
-            metrics = writer.metrics.metrics()["joints"]["joint1"]
-            exact = memory.metrics()["joints"]["joint1"]
+            metrics = writer.metrics.metrics()["channels"]["joint1"]
+            exact = memory.metrics()["channels"]["joint1"]
             for key, value in exact.items():
-                assert metrics[key] == pytest.approx(value, rel=1e-12), key
+                assert metrics[key] == (value if isinstance(value, str) else pytest.approx(value, rel=1e-12)), key
 
 
 def test_metrics_state_round_trips_through_json_past_several_blocks():
@@ -322,7 +322,7 @@ def test_results_load_exactly_in_pandas_and_fmpy(tmp_path, fmu_dir):
     out = tmp_path / "out"
     proc = adcosim(tmp_path, "run", "paper", "--stop", "1", "--out", out, "--fmus", fmu_dir, "--no-plots")
     assert proc.returncode == 0, proc.stderr
-    assert "max |e| (last 1 s)" in proc.stdout  # the window actually used
+    assert "max |e| (last 0.5 s)" in proc.stdout  # the window actually used: min(5 s, half the run)
     import pandas as pd
     from fmpy.util import read_csv
 

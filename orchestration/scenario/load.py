@@ -65,7 +65,11 @@ from ..cosim.model_description import (
     CONNECTED_TYPES, RECORDED_TYPES, connectable_type,
     coerce_start_value, feedthrough_of, model_description, start_values, variables,
 )
+from ..build import ensure_fmus
 from ..standalone.build import STANDALONE_MODELS, resolve_standalone_variant
+from .assumptions import check_delay_rates
+from .channels import find_channels
+from .wiring import LOG, expand_by_name, unconnected_inputs
 from .shapes import ShapeError, check_shaped_parameters, resolve_shaped_fmu, resolve_standalone_shaped
 from .ssd import read_ssp
 from .schema import (
@@ -217,8 +221,9 @@ def load_scenario(name_or_path, overrides: Sequence[str] = (), controller: str |
         Replace the controller component's FMU (its parameters from the file are
         dropped, connections kept; recorded outputs it lacks are dropped).
     fmus : mapping or directory, optional
-        Model identifier -> ``.fmu`` path, or a directory holding ``<identifier>.fmu``
-        (default ``build/fmus``).
+        Model identifier -> ``.fmu`` path, or a directory holding ``<identifier>.fmu``;
+        default: ``build/fmus`` of the current folder, where the FMUs are built on first use
+        (or rebuilt when their sources changed), as the CLI does.
 
     Returns
     -------
@@ -247,8 +252,10 @@ def load_document(raw: dict, path: Path, overrides: Sequence[str] = (), controll
     the other parameters are those of :func:`load_scenario`. ``raw`` is modified in place.
     """
     ctx = _Context(str(path))
-    if fmus is None or isinstance(fmus, (str, Path)):
-        fmus = find_fmus(DEFAULT_FMU_DIR if fmus is None else fmus)
+    if fmus is None:  # as the CLI does: the FMUs in build/fmus, built there on first use
+        fmus = ensure_fmus(DEFAULT_FMU_DIR)
+    elif isinstance(fmus, (str, Path)):
+        fmus = find_fmus(fmus)
     _check_document(ctx, raw)
     swapped = _swap_controller(ctx, raw, controller) if controller is not None else None
     for text in overrides:
@@ -259,11 +266,13 @@ def load_document(raw: dict, path: Path, overrides: Sequence[str] = (), controll
         raise ctx.error("description", "must be a string")
     components, descriptions = _components(ctx, raw, path, fmus)
     connections = _connections(ctx, raw, descriptions, settings)
+    _warn_unconnected(ctx, components, descriptions, connections)
+    check_delay_rates(components, connections, settings.start, settings.step, settings.n_steps, ctx.error)
     order = _order(ctx, components, descriptions, connections)
     outputs = _outputs(ctx, raw, descriptions, connections, swapped)
     return Scenario(name=path.stem, source=str(path), description=description,
                     simulation=settings, components=components, connections=connections,
-                    outputs=outputs, order=order)
+                    outputs=outputs, order=order, channels=find_channels(descriptions, connections))
 
 
 def _read(path: Path) -> dict:
@@ -288,22 +297,44 @@ def _check_document(ctx: _Context, raw: dict) -> None:
 
 # -- modifications: --controller and overrides -------------------------------------------
 
+SHAPED_CONTROLLERS = ("adaptive", "pd")
+"""The controllers that exist as shaped FMUs (any m, n): a shaped controller swaps between them."""
+
+
 def _swap_controller(ctx: _Context, raw: dict, controller: str) -> str | None:
-    """Put ``controller``'s FMU into the one controller component; its name if it changed."""
+    """Put ``controller``'s FMU into the one controller component; its name if it changed.
+
+    A catalog controller (the arm's, by model identifier) becomes the catalog's ``controller``;
+    a shaped controller (``fmu = {shape = "adaptive" | "pd", channels, order}``) becomes the
+    shaped ``controller`` of the same m and n (controller A with the default regressor ``1``).
+    Either way the file's parameters of that component are dropped, its connections kept.
+    """
     if controller not in CONTROLLERS:
         raise ScenarioError("--controller", "", f"unknown controller {controller!r}; "
                             f"allowed: {', '.join(CONTROLLERS)}")
     ids = set(CONTROLLERS.values())
-    found = [c for c in raw["component"] if isinstance(c, dict) and
-             isinstance(c.get("fmu"), str) and (c["fmu"] in ids or Path(c["fmu"]).stem in ids)]
+    found = [c for c in raw["component"] if isinstance(c, dict) and (
+        isinstance(c.get("fmu"), str) and (c["fmu"] in ids or Path(c["fmu"]).stem in ids)
+        or isinstance(c.get("fmu"), dict) and c["fmu"].get("shape") in SHAPED_CONTROLLERS)]
     if len(found) != 1:
-        raise ScenarioError("--controller", "", f"{ctx.source} has {len(found)} controller "
-                            "components; --controller needs exactly one")
+        raise ctx.error("component", f"has {len(found)} components that can take another controller (a "
+                        f"controller of the arm, {', '.join(sorted(ids))}, or a shaped controller, shape = "
+                        f"{' or '.join(repr(k) for k in SHAPED_CONTROLLERS)}); swapping the controller needs "
+                        "exactly one")
     comp = found[0]
     old = comp.get("fmu")
-    comp["fmu"] = CONTROLLERS[controller]
-    if old == comp["fmu"]:
-        return None
+    if isinstance(old, dict):
+        if controller not in SHAPED_CONTROLLERS:
+            raise ctx.error(f"component[{comp.get('name')}].fmu", f"is a shaped controller (m = {old.get('channels')}, "
+                            f"n = {old.get('order')}); the {controller!r} controller exists for the arm only "
+                            f"(2 joints, order 2); shaped controllers: {', '.join(SHAPED_CONTROLLERS)}")
+        if old.get("shape") == controller:
+            return None
+        comp["fmu"] = {"shape": controller, "channels": old.get("channels"), "order": old.get("order")}
+    else:
+        comp["fmu"] = CONTROLLERS[controller]
+        if old == comp["fmu"]:
+            return None
     comp.pop("parameters", None)
     return comp.get("name")
 
@@ -373,7 +404,7 @@ def _components(ctx: _Context, raw: dict, path: Path, fmus: Mapping[str, Path],
 
 def _component(ctx: _Context, key: str, comp, path: Path, fmus: Mapping[str, Path],
                declared: Mapping[str, Any]) -> tuple[ComponentSpec, Any]:
-    _table(ctx, key, comp, ("name", "fmu", "parameters"), ("name", "fmu"))
+    _table(ctx, key, comp, ("name", "fmu", "parameters", "unconnected"), ("name", "fmu"))
     name = _text(ctx, f"{key}.name", comp["name"])
     if not _NAME.match(name) or name == "simulation":
         raise ctx.error(f"{key}.name", f"{name!r} is not a valid instance name "
@@ -394,7 +425,10 @@ def _component(ctx: _Context, key: str, comp, path: Path, fmus: Mapping[str, Pat
     if getattr(fmus, "standalone", False) and fmu in STANDALONE_MODELS:  # the Strings compiled in
         strings = {k: v for k, v in values.items() if isinstance(v, str)}
         fmu_path = resolve_standalone_variant(fmu, strings, fmus.directory)
-    return ComponentSpec(name, fmu, fmu_path, identifier, tuple(values.items())), md
+    meant = tuple(_text(ctx, f"{key}.unconnected[{j}]", text) for j, text in
+                  enumerate(_array(ctx, f"{key}.unconnected", comp.get("unconnected", []),
+                                   "input names or patterns ('*_del')"), start=1))
+    return ComponentSpec(name, fmu, fmu_path, identifier, tuple(values.items()), meant), md
 
 
 def _resolve_fmu(ctx: _Context, key: str, fmu: str, scenario: Path,
@@ -485,12 +519,12 @@ def _connections(ctx: _Context, raw: dict, descriptions: Mapping[str, Any],
     outputs = {n: variables(md, "output") for n, md in descriptions.items()}
     inputs = {n: variables(md, "input") for n, md in descriptions.items()}
     specs: list[ConnectionSpec] = []
-    targets: dict[str, int] = {}
+    targets: dict[str, str] = {}
     raw_conns = _array(ctx, "connection", raw.get("connection", []),
                        "tables ([[connection]])")
-    for i, conn in enumerate(raw_conns, start=1):
-        key = f"connection[{i}]"
-        _table(ctx, key, conn, ("from", "to", "elements"), ("from", "to"))
+    for j, conn in enumerate(raw_conns, start=1):
+        _table(ctx, f"connection[{j}]", conn, ("from", "to", "elements"), ("from", "to"))
+    for key, conn in expand_by_name(raw_conns, outputs, inputs, ctx.error, ctx.source):
         source, out_var = _variable(ctx, f"{key}.from", conn["from"], outputs, "output",
                                     descriptions)
         target, in_var = _variable(ctx, f"{key}.to", conn["to"], inputs, "input", descriptions)
@@ -503,8 +537,8 @@ def _connections(ctx: _Context, raw: dict, descriptions: Mapping[str, Any],
                             f"{in_var.type}; a connection joins variables of the same type")
         if target in targets:
             raise ctx.error(f"{key}.to", f"input {target} is already connected by "
-                            f"connection[{targets[target]}]; an input takes one connection")
-        targets[target] = i
+                            f"{targets[target]}; an input takes one connection")
+        targets[target] = key
         label = f"{source} -> {target}"
         elements = _array(ctx, f"{key}.elements", conn.get("elements", []), "tables")
         if elements and out_var.type not in ("Real", "Float64"):  # a Float64 is a Real (FMI 3.0)
@@ -514,6 +548,18 @@ def _connections(ctx: _Context, raw: dict, descriptions: Mapping[str, Any],
             _element(ctx, f"{key}.elements[{j}]", el, settings, label)
             for j, el in enumerate(elements, start=1))))
     return tuple(specs)
+
+
+def _warn_unconnected(ctx: _Context, components, descriptions, connections) -> None:
+    """One warning line naming the inputs no connection feeds (unless their component lists
+    them under ``unconnected``): they stay at their start values for the whole run."""
+    inputs = {n: variables(md, "input") for n, md in descriptions.items()}
+    left = unconnected_inputs(inputs, {c.target for c in connections},
+                              {c.name: c.unconnected for c in components})
+    if left:
+        LOG.warning("%s: %d input(s) stay at their start values, no connection feeds them: %s (connect them, "
+                    "or list them under the component's unconnected = [...] if that is meant)",
+                    ctx.source, len(left), ", ".join(left))
 
 
 def _variable(ctx: _Context, key: str, ref, table: Mapping[str, Mapping[str, Any]], kind: str,
