@@ -480,6 +480,8 @@ def describe_fmu(path) -> str:
     """
     try:
         md = model_description(path)
+    except ScenarioError:
+        raise
     except Exception as exc:  # fmpy raises zipfile, KeyError, XML and attribute errors alike
         if isinstance(exc, zipfile.BadZipFile):
             problem = "not an FMU: not a zip file"

@@ -81,3 +81,114 @@ def test_an_unwritable_cache_falls_back_to_a_private_extraction(tmp_path, monkey
     assert not e.cached and (tmp_path / directory).is_dir()
     e.release()
     assert not (tmp_path / directory).exists()
+
+
+# -- trust: an entry is used only if it is what the FMU holds, owned by you, writable by no one else
+
+
+def _entry(cache, fmu):
+    use = extraction.acquire(fmu)
+    use.release()
+    return cache / extraction.fmu_digest(fmu)
+
+
+def _slave_script(entry):
+    name = (entry / "resources" / "slavemodule.txt").read_text().strip()
+    return entry / "resources" / f"{name}.py"
+
+
+def test_code_appended_to_a_cached_entry_never_runs(cache, built_fmus, tmp_path):
+    """A real run in a fresh process: the tampered entry is set aside and extracted again, the
+    appended code does not run, and run.json says so."""
+    import json
+    import os
+
+    fmus = built_fmus["Reference"].parent
+    for fmu in built_fmus.values():
+        _entry(cache, fmu)
+    entry = cache / extraction.fmu_digest(built_fmus["Reference"])
+    marker = tmp_path / "pwned"
+    script = _slave_script(entry)
+    os.chmod(script, 0o644)
+    with open(script, "a") as stream:
+        stream.write(f"\nopen({str(marker)!r}, 'w').write('ran')\n")
+    out = tmp_path / "out"
+    env = {**os.environ, "ADCOSIM_CACHE": str(cache), "PYTHONPATH": os.getcwd()}
+    done = subprocess.run([sys.executable, "-m", "orchestration", "run", "paper", "--stop", "0.02", "--no-plots",
+                           "--fmus", str(fmus), "--out", str(out), "-q"], env=env, capture_output=True, text=True)
+    assert done.returncode == 0, done.stderr
+    assert not marker.exists()
+    assert "open(" not in _slave_script(entry).read_text()  # a fresh extraction in its place
+    record = json.loads((out / "run.json").read_text())["fmus"]
+    assert record["reference"]["extraction"]["how"].startswith("extracted again into the cache: its files differ")
+    assert record["controller"]["extraction"]["how"] == "cache entry, verified"
+    assert [p.name for p in cache.glob(f".{entry.name}-bad-*")]  # set aside, pruned later
+
+
+@pytest.mark.parametrize("damage", ["remove slavemodule.txt", "add a module", "drop the record", "replace by a link"])
+def test_a_damaged_entry_is_extracted_again(cache, built_fmus, damage):
+    import os
+    import shutil
+
+    fmu = built_fmus["Reference"]
+    entry = _entry(cache, fmu)
+    if damage == "remove slavemodule.txt":
+        os.unlink(entry / "resources" / "slavemodule.txt")
+    elif damage == "add a module":
+        (entry / "resources" / "sitecustomize.py").write_text("import os\n")
+    elif damage == "drop the record":
+        os.unlink(cache / f"{entry.name}.json")
+    else:
+        elsewhere = cache.parent / "elsewhere"
+        shutil.copytree(entry, elsewhere)
+        extraction._remove_tree(entry)
+        entry.symlink_to(elsewhere)
+    assert extraction.verify(entry, entry.name) is not None
+    use = extraction.acquire(fmu)
+    try:
+        assert use.cached and use.how.startswith("extracted again into the cache")
+        assert (entry / "resources" / "slavemodule.txt").is_file() and not entry.is_symlink()
+        assert not (entry / "resources" / "sitecustomize.py").exists()
+        assert extraction.verify(entry, entry.name) is None
+    finally:
+        use.release()
+
+
+def test_a_copied_cache_is_verified_by_content_and_used(cache, built_fmus, tmp_path, monkeypatch):
+    import shutil
+
+    entry = _entry(cache, built_fmus["Reference"])
+    copy = tmp_path / "copy"
+    shutil.copytree(cache, copy)  # new inodes and times, same content
+    monkeypatch.setenv("ADCOSIM_CACHE", str(copy))
+    use = extraction.acquire(built_fmus["Reference"])
+    use.release()
+    assert use.how == "cache entry, verified" and use.directory == str(copy / entry.name)
+    assert not list(copy.glob(".*-bad-*"))
+
+
+@pytest.mark.skipif(not hasattr(__import__("os"), "geteuid") or __import__("os").geteuid() != 0,
+                    reason="changing a file's owner to another user needs root")
+def test_an_entry_of_another_user_is_never_used(cache, built_fmus):
+    import os
+
+    entry = _entry(cache, built_fmus["Reference"])
+    for folder, dirs, files in os.walk(entry):
+        for name in [folder] + [os.path.join(folder, f) for f in files]:
+            os.lchown(name, 12345, 12345)
+    use = extraction.acquire(built_fmus["Reference"])
+    try:
+        assert not use.cached and use.how == f"private extraction: the cache entry {entry} is owned by user 12345, not by you"
+        assert (entry / "modelDescription.xml").stat().st_uid == 12345  # left alone
+    finally:
+        use.release()
+
+
+def test_a_cache_folder_writable_by_others_is_not_used(cache, built_fmus):
+    import os
+
+    _entry(cache, built_fmus["Reference"])
+    os.chmod(cache, 0o777)
+    use = extraction.acquire(built_fmus["Reference"])
+    use.release()
+    assert not use.cached and use.how.startswith("private extraction: the cache folder") and "writable by others" in use.how

@@ -9,10 +9,14 @@ the one check of a start value against its declared FMI type (:func:`coerce_star
 
 from __future__ import annotations
 
+import zipfile
 from pathlib import Path
 from typing import Any
 
 from fmpy import read_model_description
+
+from .archives import ArchiveLimits, check_archive
+from ..errors import ScenarioError
 
 from fmu_src.errors import ParameterError, finite_real
 
@@ -43,13 +47,31 @@ def model_description(path) -> Any:
     Returns
     -------
     fmpy.model_description.ModelDescription
+
+    Raises
+    ------
+    orchestration.errors.ScenarioError
+        The archive exceeds its size limits (:mod:`orchestration.cosim.archives`), checked
+        before fmpy reads it.
     """
     key = Path(path).resolve()
     md = _cache.get(key)
     if md is None:
+        if key.is_file():
+            _check_size(key)
         md = read_model_description(str(key), validate=False)
         _cache[key] = md
     return md
+
+
+def _check_size(path: Path) -> None:
+    limits = ArchiveLimits.from_environment()
+    with zipfile.ZipFile(path) as archive:
+        check_archive(archive, path, limits)
+        size = archive.getinfo("modelDescription.xml").file_size
+    if size > limits.xml:
+        raise ScenarioError(str(path), "modelDescription.xml", f"is {size / (1 << 20):.1f} MiB, more than "
+                            f"{limits.describe('xml')} read into memory: refused")
 
 
 def variables(md, causality: str) -> dict[str, Any]:

@@ -30,7 +30,7 @@ from typing import Any, Sequence
 from fmu_src.models import CATALOG
 
 from ..build import FINGERPRINT_FILE
-from ..cosim.extraction import fmu_digest
+from ..cosim.extraction import fmu_digest, use_of
 from ..cosim.model_description import core_parameters
 from .results import atomic_write_text, json_safe
 
@@ -179,7 +179,9 @@ def version_string() -> str:
 
 
 def fmu_fingerprints(scenario) -> dict[str, dict]:
-    """Per component: the FMU file, its SHA-256, and the source fingerprint of its build.
+    """Per component: the FMU file, its SHA-256, the source fingerprint of its build, and the
+    extraction this process ran it from (:func:`orchestration.cosim.extraction.use_of`: the
+    folder and whether it was a verified cache entry; None where it did not load it).
 
     The source fingerprint is the content of :data:`orchestration.build.FINGERPRINT_FILE`
     beside the FMU (written by ``adcosim build``), None for FMUs built elsewhere.
@@ -188,11 +190,13 @@ def fmu_fingerprints(scenario) -> dict[str, dict]:
     for c in scenario.components:
         path = Path(c.path).resolve()
         stamp = path.parent / FINGERPRINT_FILE
+        digest = fmu_digest(path)
         out[c.name] = {
             "model_identifier": c.model_identifier,
             "fmu": str(path),
-            "sha256": fmu_digest(path),
+            "sha256": digest,
             "source_fingerprint": stamp.read_text().strip() if stamp.is_file() else None,
+            "extraction": use_of(digest),
         }
     return out
 

@@ -25,6 +25,7 @@ import zipfile
 from pathlib import Path
 from typing import Any, Sequence
 
+from ..cosim.archives import check_archive, extract_member, read_member
 from ..errors import ScenarioError
 
 __all__ = ["read_ssp", "qname", "SSD_NAMESPACES", "SSD", "SSC", "SSV", "OSP", "ADCOSIM", "OSP_CONFIG",
@@ -79,7 +80,8 @@ class _Reader:
             raise self.error("", "not an SSP archive (not a zip file)")
         try:
             archive = zipfile.ZipFile(self.path)
-            data = archive.read("SystemStructure.ssd")
+            check_archive(archive, self.source)
+            data = read_member(archive, "SystemStructure.ssd", self.source)
         except KeyError:
             raise self.error("", "not an SSP archive: no SystemStructure.ssd at its root") from None
         except (zipfile.BadZipFile, OSError) as exc:
@@ -113,7 +115,7 @@ def _parameter_values(reader: _Reader, archive, binding, key: str) -> dict[str, 
     source = binding.get("source")
     if source is not None:
         member = _member(reader, archive, source, key)
-        pset = reader.parse(archive.read(member), source)
+        pset = reader.parse(read_member(archive, member, reader.source), source)
     else:
         values = binding.find(_q(SSD, "ParameterValues"))
         pset = None if values is None else values.find(_q(SSV, "ParameterSet"))
@@ -162,7 +164,7 @@ def _components(reader: _Reader, archive, system, folder: Path) -> dict[str, dic
         fmu = folder / member
         if not fmu.exists():
             fmu.parent.mkdir(parents=True, exist_ok=True)
-            fmu.write_bytes(archive.read(member))
+            extract_member(archive, archive.getinfo(member), fmu, reader.source)
         connectors = {}
         for c in element.iter(_q(SSD, "Connector")):
             connectors[c.get("name")] = c.get("kind")
