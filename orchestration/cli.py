@@ -247,6 +247,10 @@ def _output_options(parser, sub) -> None:
         group.add_argument("--fmu-log", metavar="FILE", default=default,
                            help="write every FMU log message (time, instance, status, category, message) "
                                 "to FILE, tab-separated")
+    for name in ("run", "compare", "sweep", "reproduce", "montecarlo", "export", "build"):
+        sub.choices[name].add_argument(
+            "--force", action="store_true",
+            help="replace files adcosim did not write under the names it writes (default: refuse, naming them)")
     for name in ("run", "compare", "sweep", "reproduce", "resume", "montecarlo"):
         sub.choices[name].add_argument(
             "--format", dest="formats", action="extend", type=_format_list, metavar="png|svg|pdf",
@@ -391,15 +395,21 @@ def _finish_streamed(args, outcome, out) -> int:
     return EXIT_FAILURE
 
 
-def cmd_run(args) -> int:
+def _run_out(args):
+    """``adcosim run``'s folder: ``--out`` as given, else ``results/run-<scenario>[-<controller>]``."""
     from .scenario.load import scenario_path
+
+    if args.out is not None:
+        return args.out
+    return Path("results") / ("run-" + Path(scenario_path(args.scenario)).stem
+                              + (f"-{args.controller}" if args.controller else ""))
+
+
+def cmd_run(args) -> int:
     from .studies.commands import run_one
     from .studies.export import figure_formats
 
-    out = args.out
-    if out is None:
-        out = Path("results") / ("run-" + Path(scenario_path(args.scenario)).stem
-                                 + (f"-{args.controller}" if args.controller else ""))
+    out = _run_out(args)
     if args.output_interval < 1:
         raise ScenarioError("--output-interval", str(args.output_interval), "must be a whole number >= 1")
     every = args.checkpoint_every
@@ -594,7 +604,7 @@ def main(argv=None) -> int:
     args.argv = argv
     previous = install_signal_handlers()
     try:
-        with _fmu_log_sinks(args), _quiet(args):
+        with _fmu_log_sinks(args), _quiet(args), _output_folder(args):
             return args.func(args)
     except KeyboardInterrupt:
         return _interrupted(args, previous)
@@ -625,6 +635,34 @@ def _interrupted(args, previous: dict) -> int:
     for sig in previous:
         previous[sig] = signal.SIG_IGN
     return 128 + (received_signal() or 2)
+
+
+_FOLDERS = {"run": ("out", "--out"), "compare": ("out", "--out"), "sweep": ("out", "--out"),
+            "montecarlo": ("out", "--out"), "reproduce": ("out", "--out"), "resume": ("dir", "DIR"),
+            "export": ("osp", "--osp"), "build": ("out", "--out")}
+"""Per command, the folder it writes into (locked for the whole command) and its option."""
+
+
+@contextlib.contextmanager
+def _output_folder(args):
+    """The command's output folder locked for its whole run (one writer per folder), and
+    ``--force`` in effect (:mod:`orchestration.outputs.folder`)."""
+    from .outputs import folder
+
+    attribute, option = _FOLDERS.get(args.command, (None, None))
+    path = None if attribute is None else getattr(args, attribute, None)
+    if args.command == "run" and path is None:
+        path = _run_out(args)
+    if path is None or not str(path).strip():  # refused by the command, before anything is written
+        yield
+        return
+    previous = folder.set_force(getattr(args, "force", False))
+    try:
+        folder.check_folder(path, option)
+        with folder.FolderLock(path, option):
+            yield
+    finally:
+        folder.set_force(previous)
 
 
 class _FmuLogSink:

@@ -18,6 +18,7 @@ import pytest
 from orchestration.errors import ScenarioError
 from orchestration.cosim.execution import build_cosimulation, run
 from orchestration.cosim.fmi import FmuSlave
+from orchestration.outputs.folder import MANIFEST
 from orchestration.outputs.results import CsvStreamWriter, SimulationResult
 from orchestration.scenario.load import load_scenario
 
@@ -68,7 +69,7 @@ def test_signal_stops_at_a_point_keeps_results_and_cleans_up(tmp_path, fmu_dir, 
     stdout, stderr = proc.communicate(timeout=120)
     assert proc.returncode == code, stderr
     assert len(lines(stderr)) == 1 and "interrupted" in stderr and "Traceback" not in stderr
-    assert sorted(p.name for p in out.iterdir()) == ["metrics.json", "results.csv", "run.json", "scenario.toml"]
+    assert sorted(p.name for p in out.iterdir() if p.name != MANIFEST) == ["metrics.json", "results.csv", "run.json", "scenario.toml"]
     assert json.loads((out / "run.json").read_text())["status"] == "interrupted"
     metrics = json.loads((out / "metrics.json").read_text())
     assert metrics["status"] == "interrupted" and 0 < metrics["time"] < 200
@@ -93,7 +94,7 @@ def test_signal_while_the_figures_are_drawn_stops_drawing_keeps_the_whole_result
     assert len(lines(stderr)) == 1 and "while drawing the figures" in stderr and "Traceback" not in stderr, stderr
     assert json.loads((out / "metrics.json").read_text())["status"] == "completed"
     assert len(SimulationResult.read_csv(out / "results.csv").time) == 1001
-    assert not [p for p in out.iterdir() if p.name.startswith(".")]  # no half-written figure
+    assert not [p for p in out.iterdir() if p.name.startswith(".") and p.name != MANIFEST]  # no half-written figure
     _, tmp = _env(tmp_path)
     assert list(tmp.iterdir()) == []
 
@@ -101,19 +102,28 @@ def test_signal_while_the_figures_are_drawn_stops_drawing_keeps_the_whole_result
 # -- divergence and failures ----------------------------------------------------------------
 
 def test_divergence_is_one_line_keeps_good_rows_and_replaces_stale_files(tmp_path, fmu_dir):
+    """Files under the names a run writes that adcosim did not write are refused (nothing
+    touched), then replaced under --force."""
     out = tmp_path / "out"
     out.mkdir()
-    for stale in ("tracking.png", "control.png", "sliding.svg", "deadzone.pdf", "checkpoint.json", "results.csv",
-                  "metrics.json", "run.json"):
-        (out / stale).write_text("from an earlier run")
+    stale = ("tracking.png", "control.png", "sliding.svg", "deadzone.pdf", "checkpoint.json", "results.csv",
+             "metrics.json", "run.json")
+    for name in stale:
+        (out / name).write_text("from an earlier run")
     (out / "notes.txt").write_text("mine")
-    proc = adcosim(tmp_path, "run", "paper", "--set", "controller.lambda1=1e6", "--out", out, "--fmus", fmu_dir)
+    args = ("run", "paper", "--set", "controller.lambda1=1e6", "--out", out, "--fmus", fmu_dir)
+    proc = adcosim(tmp_path, *args)
+    assert proc.returncode == 2 and len(lines(proc.stderr)) == 1 and "adcosim did not write" in proc.stderr
+    assert "checkpoint.json, control.png, deadzone.pdf, metrics.json, results.csv and 3 more" in proc.stderr
+    assert sorted(p.name for p in out.iterdir()) == sorted([*stale, "notes.txt"])  # nothing written
+    assert {(out / name).read_text() for name in stale} == {"from an earlier run"}
+    proc = adcosim(tmp_path, *args, "--force")
     assert proc.returncode == 1, proc.stderr
     assert len(lines(proc.stderr)) == 1 and "Traceback" not in proc.stderr, proc.stderr
     message = proc.stderr
     assert "diverged at t = 0.004 s" in message and "controller" in message and "plant.u1 = " in message
     assert "hint:" in message and "lambda1=1e6" in message
-    assert sorted(p.name for p in out.iterdir()) == ["metrics.json", "notes.txt", "results.csv", "run.json",
+    assert sorted(p.name for p in out.iterdir() if p.name != MANIFEST) == ["metrics.json", "notes.txt", "results.csv", "run.json",
                                                      "scenario.toml"]
     assert json.loads((out / "run.json").read_text())["status"] == "diverged"
     metrics = json.loads((out / "metrics.json").read_text())
@@ -189,7 +199,7 @@ def test_resume_after_kill_9_gives_the_uninterrupted_file_bit_for_bit(tmp_path, 
     from orchestration.outputs.style import RUN_FIGURES
 
     figures = sorted(f"{stem}.svg" for stem in RUN_FIGURES)
-    assert sorted(p.name for p in out.iterdir()) == sorted(["metrics.json", "results.csv", "run.json",
+    assert sorted(p.name for p in out.iterdir() if p.name != MANIFEST) == sorted(["metrics.json", "results.csv", "run.json",
                                                             "scenario.toml", *figures])
     record = json.loads((out / "run.json").read_text())
     assert record["status"] == "completed" and record["command"][1:3] == ["run", "paper-external-delay"]
@@ -353,7 +363,7 @@ def test_no_plots_removes_stale_figures_and_default_folder_is_not_reproduces(tmp
     proc = adcosim(tmp_path, "run", "paper-external-delay", "--stop", "0.3", "--fmus", fmu_dir, "--no-plots",
                    cwd=tmp_path)
     assert proc.returncode == 0, proc.stderr
-    assert sorted(p.name for p in out.iterdir()) == ["metrics.json", "notes.pdf", "results.csv", "run.json",
+    assert sorted(p.name for p in out.iterdir() if p.name != MANIFEST) == ["metrics.json", "notes.pdf", "results.csv", "run.json",
                                                      "scenario.toml"]
 
 

@@ -21,6 +21,8 @@ from typing import Any, BinaryIO, Callable
 import numpy as np
 import orjson
 
+from . import folder
+
 __all__ = ["SimulationResult", "CsvStreamWriter", "TrackingAccumulator", "atomic_write", "atomic_write_text",
            "csv_rows", "file_mode", "json_safe", "tracking_metrics"]
 
@@ -43,6 +45,7 @@ def atomic_write(path, fill: Callable[[BinaryIO], Any]) -> Path:
     """
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
+    folder.claim(path)  # only a file adcosim wrote is replaced
     fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
     try:
         os.fchmod(fd, file_mode())  # mkstemp makes 0600; result files follow the umask
@@ -57,6 +60,7 @@ def atomic_write(path, fill: Callable[[BinaryIO], Any]) -> Path:
         except FileNotFoundError:
             pass
         raise
+    folder.record(path)
     return path
 
 
@@ -402,6 +406,8 @@ class CsvStreamWriter:
         self.part = self.path.with_name(self.path.name + ".part")
         self.names = tuple(names)
         self.metrics = TrackingAccumulator(self.names)
+        folder.claim(self.path)
+        folder.claim(self.part)
         if resume is None:
             self.path.parent.mkdir(parents=True, exist_ok=True)
             self._stream = open(self.part, "w", encoding="utf-8", newline="\n")
@@ -433,6 +439,7 @@ class CsvStreamWriter:
             self.position()
             self._stream.close()
         os.replace(self.part, self.path)
+        folder.record(self.path)
         return self.path
 
     def close(self) -> None:
@@ -443,7 +450,4 @@ class CsvStreamWriter:
     def discard(self) -> None:
         """Close and delete the part file."""
         self.close()
-        try:
-            os.unlink(self.part)
-        except FileNotFoundError:
-            pass
+        folder.remove(self.part)

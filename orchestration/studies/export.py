@@ -19,7 +19,7 @@ from fmu_src.models import CONTROLLERS
 
 from ..build import ensure_fmus
 from ..errors import ScenarioError
-from ..outputs import plots, provenance, style
+from ..outputs import folder, plots, provenance, style
 from ..outputs.results import SimulationResult
 from ..scenario.load import Scenario, load_scenario
 
@@ -41,14 +41,16 @@ def check_output_dir(out_dir, option="--out") -> Path:
     Raises
     ------
     ScenarioError
-        If ``out_dir`` is an existing file, or its nearest existing ancestor is not a writable
-        folder.
+        If ``out_dir`` is an existing file, a git work tree's root or in the project's sources
+        (:func:`orchestration.outputs.folder.check_folder`), or its nearest existing ancestor
+        is not a writable folder.
     """
     if not str(out_dir).strip():
         raise ScenarioError(option, repr(str(out_dir)), "is empty (give a folder; '.' for the current one)")
     out_dir = Path(out_dir)
     if out_dir.exists() and not out_dir.is_dir():
         raise ScenarioError(option, str(out_dir), "exists and is not a folder")
+    folder.check_folder(out_dir, option)
     probe = out_dir
     while not probe.exists():
         probe = probe.parent

@@ -40,7 +40,7 @@ from typing import Sequence
 
 import numpy as np
 
-from ..outputs import plots, provenance
+from ..outputs import folder, plots, provenance
 from ..errors import DivergenceError, ScenarioError, SimulationError
 from ..cosim.execution import build_cosimulation
 from ..cosim.extraction import fmu_digest
@@ -141,8 +141,9 @@ def run_file_names() -> frozenset[str]:
 
 def clear_run_files(out_dir: Path, keep=()) -> None:
     """Remove what an earlier run left in ``out_dir``: results, metrics, checkpoint, figures,
-    provenance files and temporary files (:func:`run_file_names`, ``.*.tmp``); never a file in
-    ``keep`` (e.g. the scenario itself) and no other file."""
+    provenance files and temporary files (:func:`run_file_names`, ``.*.tmp``); only files
+    adcosim wrote there (:mod:`orchestration.outputs.folder`), never a file in ``keep`` (e.g.
+    the scenario itself) and no other file."""
     if not out_dir.is_dir():
         return
     keep = {Path(k).resolve() for k in keep}
@@ -153,7 +154,7 @@ def clear_run_files(out_dir: Path, keep=()) -> None:
             name.split(".")[1] in RUN_FIGURE_STEMS and name.rpartition(".")[2] in FIGURE_FORMATS))
         stale = name in names or temporary
         if stale and path.is_file() and path.resolve() not in keep:
-            path.unlink()
+            folder.remove(path)  # only if adcosim wrote it
 
 
 def _fingerprints(scenario) -> tuple[str, dict]:
@@ -184,6 +185,9 @@ def run_streamed(spec: RunSpec, out_dir, *, progress=None, _checkpoint: dict | N
     scenario = _load(spec)
     formats = figure_formats(spec.plot)
     out_dir = check_output_dir(out_dir)
+    if _checkpoint is not None:  # the checkpoint asked for is this run's, edited or not
+        folder.adopt(out_dir, [CHECKPOINT])
+    folder.check_names(out_dir, run_file_names())  # a foreign file under a name it writes: refused here
     scenario_fp, fmus = _fingerprints(scenario)
     if _checkpoint is not None:
         _check_compatible(_checkpoint, out_dir, scenario_fp, fmus)
@@ -296,7 +300,7 @@ def _record(cosim, writer, spec, scenario, out_dir, status, message, wall, label
     ``(files, metrics)``."""
     files = [writer.finalize()]
     if status == "completed":
-        (out_dir / CHECKPOINT).unlink(missing_ok=True)
+        folder.remove(out_dir / CHECKPOINT)
     metrics = {
         "status": status,
         "time": writer.metrics.last_time,

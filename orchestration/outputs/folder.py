@@ -1,0 +1,315 @@
+"""Output folders: one writer at a time, and only the files adcosim wrote are its to replace.
+
+Every folder adcosim writes into (``--out`` of every command, a study's case folders, the FMU
+folder, ``--osp``) goes through this module (STYLE principle 15):
+
+- **Ownership by record, not by name.** ``.adcosim-files`` in the folder lists the files adcosim
+  wrote there, one line each, appended (``O_APPEND``: safe between the processes of one
+  command): ``name<TAB>-`` when a name is claimed (before the file is written) and
+  ``name<TAB>size:mtime_ns`` once it is written. A file may be replaced or deleted only
+  if it is absent or recorded, and, where its identity is recorded, still has that identity (a
+  file the user edited or put in its place since is theirs). :func:`claim` is called by the one
+  atomic writer (:func:`orchestration.outputs.results.atomic_write`) and the streaming CSV
+  writer before they write; :func:`remove` is the one way a file is deleted.
+- **Refuse before writing.** :func:`check_names` lists the files under the names a command
+  would write that are not adcosim's, so a command refuses (one line naming them, exit 2)
+  before anything is written; ``--force`` takes them over (:func:`adopt`).
+- **Never a source tree by accident.** :func:`check_folder` refuses a git work tree's root, any
+  folder inside ``.git``, and the project's own source folders.
+- **One writer.** :class:`FolderLock` holds an exclusive ``flock`` on ``.adcosim-lock`` for the
+  whole command; a second command on the folder is refused at once, naming the process that
+  holds it. The kernel drops the lock of a process that died, however it died, so a stale lock
+  file is simply taken over. The lock file (and the folder, if the command created it and left
+  it empty) is removed when the command ends.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import socket
+import sys
+from pathlib import Path
+
+try:
+    import fcntl
+except ImportError:  # not POSIX: no locks (Windows)
+    fcntl = None
+
+from ..errors import ScenarioError
+
+__all__ = ["MANIFEST", "LOCK", "ForeignFileError", "FolderBusyError", "FolderLock", "claim", "record", "owned",
+           "remove", "check_names", "check_folder", "adopt", "set_force"]
+
+MANIFEST = ".adcosim-files"
+LOCK = ".adcosim-lock"
+_OWN = frozenset((MANIFEST, LOCK))
+_PROJECT = Path(__file__).resolve().parents[2]
+_SOURCE_FOLDERS = ("orchestration", "fmu_src", "fmu_shell", "plant_fmu", "controller_fmu", "tests", "docs", "tools",
+                   "benchmarks", "examples")
+
+
+class ForeignFileError(ScenarioError):
+    """A file adcosim would write already exists and is not adcosim's."""
+
+
+class FolderBusyError(ScenarioError):
+    """Another command holds the folder."""
+
+
+def _identity(st: os.stat_result) -> str:
+    return f"{st.st_size}:{st.st_mtime_ns}"
+
+
+_read: dict[Path, tuple[int, int, dict]] = {}  # folder -> (inode, bytes read, records)
+
+
+def _records(folder: Path) -> dict[str, str]:
+    """Name -> last record (``"-"`` or an identity) of the folder's manifest (read
+    incrementally: only what was appended since the last read)."""
+    try:
+        fd = os.open(folder / MANIFEST, os.O_RDONLY)
+    except (FileNotFoundError, NotADirectoryError):
+        _read.pop(folder, None)
+        return {}
+    try:
+        st = os.fstat(fd)
+        inode, done, records = _read.get(folder, (st.st_ino, 0, {}))
+        if inode != st.st_ino or st.st_size < done:
+            inode, done, records = st.st_ino, 0, {}
+        data = os.pread(fd, max(0, st.st_size - done), done) if st.st_size > done else b""
+    finally:
+        os.close(fd)
+    end = data.rfind(b"\n") + 1  # a last line without its end is being written: read later
+    records = dict(records)
+    for line in data[:end].decode("utf-8", "replace").split("\n")[:-1]:
+        name, _, what = line.partition("\t")
+        if name and what:
+            records[name] = what
+    _read[folder] = (inode, done + end, records)
+    return records
+
+
+def _append(folder: Path, lines: list[str]) -> None:
+    if not lines:
+        return
+    fd = os.open(folder / MANIFEST, os.O_WRONLY | os.O_APPEND | os.O_CREAT, 0o644)
+    try:
+        os.write(fd, "".join(f"{line}\n" for line in lines).encode("utf-8"))
+    finally:
+        os.close(fd)
+
+
+_force = [False]
+
+
+def set_force(on: bool) -> bool:
+    """``--force``: from now on, files adcosim did not write under the names it writes are
+    taken over instead of refused; returns the previous setting."""
+    previous, _force[0] = _force[0], bool(on)
+    return previous
+
+
+def owned(path, records: dict | None = None) -> bool:
+    """True if ``path`` is absent, or adcosim wrote it (recorded in its folder's manifest with
+    its current identity, or claimed and not yet written)."""
+    path = Path(path)
+    try:
+        st = path.lstat()
+    except FileNotFoundError:
+        return True
+    if path.name in _OWN:
+        return True
+    what = (_records(path.parent) if records is None else records).get(path.name)
+    return what is not None and (what == "-" or what == _identity(st))
+
+
+def claim(path) -> None:
+    """Claim ``path`` before writing it: refused if a file adcosim did not write is there
+    (taken over under ``--force``, :func:`set_force`).
+
+    Raises
+    ------
+    ForeignFileError
+        Naming the file.
+    """
+    path = Path(path)
+    folder = path.parent
+    records = _records(folder)
+    if not owned(path, records):
+        if not _force[0]:
+            raise ForeignFileError(str(path), "", "is a file adcosim did not write: refused, nothing replaced "
+                                   "(move it away, or use --force to let adcosim replace it)")
+    elif path.name in records:
+        return
+    folder.mkdir(parents=True, exist_ok=True)
+    _append(folder, [f"{path.name}\t-"])
+
+
+def record(path) -> None:
+    """Record ``path`` (just written) with its identity in its folder's manifest."""
+    path = Path(path)
+    try:
+        _append(path.parent, [f"{path.name}\t{_identity(path.lstat())}"])
+    except FileNotFoundError:
+        pass
+
+
+def remove(path) -> bool:
+    """Delete ``path`` if adcosim wrote it; True if it was deleted."""
+    path = Path(path)
+    if not path.is_file() or path.is_symlink() or not owned(path):
+        return False
+    path.unlink()
+    return True
+
+
+def check_names(folder, names, option: str = "--out", force: bool | None = None) -> None:
+    """Refuse (before anything is written) a folder holding files adcosim did not write under
+    ``names``; with ``force``, take them over instead (:func:`adopt`).
+
+    Raises
+    ------
+    ForeignFileError
+        Naming up to five of them.
+    """
+    folder = Path(folder)
+    if not folder.is_dir():
+        return
+    records = _records(folder)
+    foreign = sorted(n for n in names if not owned(folder / n, records))
+    if not foreign:
+        return
+    if _force[0] if force is None else force:
+        adopt(folder, foreign)
+        return
+    shown = ", ".join(foreign[:5]) + (f" and {len(foreign) - 5} more" if len(foreign) > 5 else "")
+    raise ForeignFileError(option, str(folder), f"holds files adcosim did not write under names it would write "
+                           f"({shown}): refused, nothing written (move them away, or use --force to replace them)")
+
+
+def adopt(folder, names) -> None:
+    """Take the files ``names`` in ``folder`` over (``--force``): recorded as adcosim's."""
+    folder = Path(folder)
+    lines = []
+    for name in names:
+        try:
+            lines.append(f"{name}\t{_identity((folder / name).lstat())}")
+        except FileNotFoundError:
+            continue
+    _append(folder, lines)
+
+
+def check_folder(folder, option: str = "--out") -> None:
+    """Refuse a folder that is a git work tree's root, inside ``.git``, or one of the project's
+    source folders (or inside one).
+
+    Raises
+    ------
+    ScenarioError
+    """
+    path = Path(os.path.abspath(folder))
+    real = Path(os.path.realpath(folder))
+    for candidate in (path, real):
+        if ".git" in candidate.parts:
+            raise ScenarioError(option, str(folder), "is inside a .git folder: refused")
+        if (candidate / ".git").exists():
+            raise ScenarioError(option, str(folder), "is the root of a git work tree: refused as an output folder "
+                                "(give a sub-folder, e.g. results/...)")
+        for name in _SOURCE_FOLDERS:
+            source = _PROJECT / name
+            if candidate == source or source in candidate.parents:
+                if (_PROJECT / "orchestration" / "cli.py").is_file():
+                    raise ScenarioError(option, str(folder), f"is in adcosim's own sources ({source}): refused")
+
+
+class FolderLock:
+    """An exclusive lock on an output folder for one command (a context manager).
+
+    Parameters
+    ----------
+    folder : path-like
+        The output folder (created if missing; removed again at release if it was created
+        here and is then empty).
+    option : str
+        The option that named it, for the refusal.
+
+    Raises
+    ------
+    FolderBusyError
+        (on entry) Another process holds the folder: names it, exit 2.
+    """
+
+    def __init__(self, folder, option: str = "--out"):
+        self.folder = Path(folder)
+        self.option = option
+        self._fd = None
+        self._created: list[Path] = []
+
+    def __enter__(self) -> "FolderLock":
+        if fcntl is None:
+            return self
+        missing = []
+        probe = self.folder
+        while not probe.exists() and probe != probe.parent:
+            missing.append(probe)
+            probe = probe.parent
+        try:
+            self.folder.mkdir(parents=True, exist_ok=True)
+        except OSError as exc:
+            raise ScenarioError(self.option, str(self.folder), f"cannot be created ({exc.strerror or exc})") from None
+        self._created = missing
+        path = self.folder / LOCK
+        while True:
+            fd = os.open(path, os.O_RDWR | os.O_CREAT, 0o644)
+            try:
+                fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+            except BlockingIOError:
+                holder = _holder(fd)
+                os.close(fd)
+                self._remove_created()
+                raise FolderBusyError(self.option, str(self.folder), f"is in use by {holder}: one command per folder; "
+                                      "wait for it or give another folder") from None
+            try:
+                same = os.stat(path).st_ino == os.fstat(fd).st_ino
+            except FileNotFoundError:
+                same = False
+            if same:
+                break
+            os.close(fd)  # its holder removed it meanwhile: lock the new one
+        os.ftruncate(fd, 0)
+        os.write(fd, json.dumps({"pid": os.getpid(), "host": socket.gethostname(),
+                                 "command": ["adcosim", *sys.argv[1:]]}).encode())
+        self._fd = fd
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.release()
+
+    def release(self) -> None:
+        """Unlock; remove the lock file, and the folders created for it if they stayed empty."""
+        if self._fd is None:
+            return
+        fd, self._fd = self._fd, None
+        try:
+            os.unlink(self.folder / LOCK)  # while locked: a newcomer re-checks the inode
+        except OSError:
+            pass
+        os.close(fd)
+        self._remove_created()
+
+    def _remove_created(self) -> None:
+        for folder in self._created:
+            try:
+                folder.rmdir()  # only if empty
+            except OSError:
+                break
+        self._created = []
+
+
+def _holder(fd: int) -> str:
+    try:
+        info = json.loads(os.pread(fd, 4096, 0).decode("utf-8", "replace") or "{}")
+        return f"process {int(info['pid'])} on {info.get('host', '?')} ({' '.join(map(str, info.get('command', [])))})"
+    except (ValueError, KeyError, TypeError, OSError):
+        return "another process"
