@@ -19,6 +19,9 @@ from pathlib import Path
 
 from fmu_src.models import MODELS
 
+from .errors import ScenarioError
+from .outputs import folder
+
 __all__ = ["FMU_SCRIPTS", "FMU_OPTIONS", "BuildError", "build_fmu", "build_fmus", "build_script_fmu", "ensure_fmus",
            "source_fingerprint"]
 
@@ -111,8 +114,9 @@ def build_script_fmu(script, name: str, out_dir, options=None) -> Path:
 
     script = Path(script)
     out_dir = Path(out_dir)
-    out_dir.mkdir(parents=True, exist_ok=True)
+    folder.check_own_folder(out_dir, "--fmus", FINGERPRINT_FILE, [f"{n}.fmu" for n in FMU_SCRIPTS])
     target = out_dir / f"{name}.fmu"
+    folder.claim(target)  # never over an FMU adcosim did not write
     fd, tmp_name = tempfile.mkstemp(prefix=f".{name}-", suffix=".fmu", dir=out_dir)
     os.close(fd)
     tmp = Path(tmp_name)
@@ -141,6 +145,7 @@ def build_script_fmu(script, name: str, out_dir, options=None) -> Path:
             raise BuildError(name, problems)
         os.chmod(tmp, 0o644)
         os.replace(tmp, target)
+        folder.record(target)
     finally:
         if tmp.exists():
             tmp.unlink()
@@ -171,9 +176,19 @@ def build_fmus(out_dir="build/fmus", names=None) -> dict[str, Path]:
     unknown = [n for n in names if n not in FMU_SCRIPTS]
     if unknown:
         raise KeyError(f"unknown FMU(s) {unknown}; known: {sorted(FMU_SCRIPTS)}")
+    out_dir = Path(out_dir)
+    folder.check_own_folder(out_dir, "--fmus", FINGERPRINT_FILE, [f"{n}.fmu" for n in FMU_SCRIPTS])
+    with folder.FolderLock(out_dir, "--fmus", wait=True):
+        return _build_locked(out_dir, names)
+
+
+def _build_locked(out_dir: Path, names) -> dict[str, Path]:
     built = {name: build_fmu(name, out_dir) for name in names}
     if set(names) == set(FMU_SCRIPTS):
-        (Path(out_dir) / FINGERPRINT_FILE).write_text(source_fingerprint() + "\n")
+        stamp = out_dir / FINGERPRINT_FILE
+        folder.claim(stamp)
+        stamp.write_text(source_fingerprint() + "\n")
+        folder.record(stamp)
     return built
 
 
@@ -201,22 +216,46 @@ def source_fingerprint() -> str:
     return digest.hexdigest()
 
 
-def ensure_fmus(out_dir="build/fmus") -> dict[str, Path]:
-    """The six FMUs in ``out_dir``, built first if any is missing or was built from other sources.
+def ensure_fmus(out_dir="build/fmus", build: bool = True) -> dict[str, Path]:
+    """The FMUs in ``out_dir``, built first if any is missing or was built from other sources.
+
+    Builds go only into a folder adcosim owns (new, empty, or made by adcosim:
+    :func:`orchestration.outputs.folder.check_own_folder`), never over a file it did not write,
+    one build at a time (a second waits for the first, then finds the FMUs built).
+
+    Parameters
+    ----------
+    build : bool
+        False: refuse missing or stale FMUs instead of building them (``adcosim resume``).
 
     Returns
     -------
     dict
         Model identifier -> path.
+
+    Raises
+    ------
+    ScenarioError
+        The folder is not adcosim's, or (``build=False``) the FMUs are missing or stale.
     """
     out_dir = Path(out_dir)
-    stamp = out_dir / FINGERPRINT_FILE
-    fingerprint = source_fingerprint()
     paths = {name: out_dir / f"{name}.fmu" for name in FMU_SCRIPTS}
-    current = stamp.is_file() and stamp.read_text().strip() == fingerprint
-    if current and all(p.is_file() for p in paths.values()):
+    fingerprint = source_fingerprint()
+
+    def current() -> bool:
+        stamp = out_dir / FINGERPRINT_FILE
+        return stamp.is_file() and stamp.read_text().strip() == fingerprint and all(p.is_file() for p in paths.values())
+
+    if current():
         return paths
-    return build_fmus(out_dir)
+    if not build:
+        raise ScenarioError("--fmus", str(out_dir), "does not hold the FMUs of these sources (missing or stale); "
+                            "nothing built (build them with: adcosim build --out DIR)")
+    folder.check_own_folder(out_dir, "--fmus", FINGERPRINT_FILE, [f"{n}.fmu" for n in FMU_SCRIPTS])
+    with folder.FolderLock(out_dir, "--fmus", wait=True):
+        if current():  # built meanwhile by another process
+            return paths
+        return _build_locked(out_dir, list(FMU_SCRIPTS))
 
 
 # -- hermetic packaging and the native loader ----------------------------------------------

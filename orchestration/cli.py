@@ -11,6 +11,7 @@ from __future__ import annotations
 import argparse
 import contextlib
 import io
+import os
 import re
 import sys
 import time
@@ -306,9 +307,18 @@ def _add_montecarlo_parser(sub):
     p.set_defaults(func=cmd_montecarlo)
 
 
+_SCHEDULER = re.compile(r"^([a-z][a-z0-9+]*://)?[A-Za-z0-9_.\-\[\]:]+:\d{1,5}$")
+
+
 def _workers(args):
+    """``--workers`` (default: one per core), checked with ``--scheduler`` before anything runs."""
     from .studies.parallel import default_workers
 
+    scheduler = getattr(args, "scheduler", None)
+    if scheduler is not None and not _SCHEDULER.match(scheduler):
+        raise ScenarioError("--scheduler", scheduler, "is not a scheduler address (e.g. tcp://host:8786)")
+    if args.workers is not None and args.workers < 1:
+        raise ScenarioError("--workers", str(args.workers), "must be >= 1")
     return default_workers() if args.workers is None else args.workers
 
 
@@ -410,8 +420,8 @@ def cmd_run(args) -> int:
     from .studies.export import figure_formats
 
     out = _run_out(args)
-    if args.output_interval < 1:
-        raise ScenarioError("--output-interval", str(args.output_interval), "must be a whole number >= 1")
+    if not 1 <= args.output_interval <= 10**9:
+        raise ScenarioError("--output-interval", str(args.output_interval), "must be a whole number in [1, 1e9]")
     every = args.checkpoint_every
     if every is not None and not (every > 0 and every < float("inf")):
         raise ScenarioError("--checkpoint-every", repr(every), "must be a finite number of seconds > 0")
@@ -618,6 +628,14 @@ def main(argv=None) -> int:
             return _interrupted(args, previous)
         print(f"adcosim {args.command}: failed: {_one_line(exc)}", file=sys.stderr)
         return EXIT_FAILURE
+    except Exception as exc:  # a bug, not the user's: one line all the same, the traceback on request
+        if received_signal():
+            return _interrupted(args, previous)
+        if os.environ.get("ADCOSIM_TRACEBACK"):
+            raise
+        print(f"adcosim {args.command}: failed: internal error {type(exc).__name__}: {_one_line(exc)[:300]} "
+              "(set ADCOSIM_TRACEBACK=1 to see where)", file=sys.stderr)
+        return EXIT_FAILURE
     finally:
         restore_signal_handlers(previous)
 
@@ -639,8 +657,9 @@ def _interrupted(args, previous: dict) -> int:
 
 _FOLDERS = {"run": ("out", "--out"), "compare": ("out", "--out"), "sweep": ("out", "--out"),
             "montecarlo": ("out", "--out"), "reproduce": ("out", "--out"), "resume": ("dir", "DIR"),
-            "export": ("osp", "--osp"), "build": ("out", "--out")}
-"""Per command, the folder it writes into (locked for the whole command) and its option."""
+            "export": ("osp", "--osp")}
+"""Per command, the folder it writes into (locked for the whole command) and its option
+(``build`` locks its folder itself, as every FMU build does: :func:`orchestration.build.ensure_fmus`)."""
 
 
 @contextlib.contextmanager

@@ -53,6 +53,8 @@ class HostCheck:
 
 
 def _read(path: Path):
+    if not Path(path).is_file():  # a device (/dev/zero) or a FIFO would be read forever
+        raise HostEnvError(f"{path}: not a regular file (an .fmu file is needed)")
     try:
         with zipfile.ZipFile(path) as z:
             names = set(z.namelist())

@@ -39,7 +39,8 @@ except ImportError:  # not POSIX: no locks (Windows)
 from ..errors import ScenarioError
 
 __all__ = ["MANIFEST", "LOCK", "ForeignFileError", "FolderBusyError", "FolderLock", "claim", "record", "owned",
-           "remove", "check_names", "check_folder", "adopt", "set_force"]
+           "remove", "check_names", "check_folder", "adopt", "set_force",
+           "check_own_folder"]
 
 MANIFEST = ".adcosim-files"
 LOCK = ".adcosim-lock"
@@ -200,6 +201,27 @@ def adopt(folder, names) -> None:
     _append(folder, lines)
 
 
+def check_own_folder(folder, option: str, legacy_marker: str, legacy_names=()) -> None:
+    """Refuse a folder adcosim does not own: one that exists, is not empty, and holds no
+    manifest. A folder with ``legacy_marker`` (written by adcosim before manifests) is adopted
+    with ``legacy_names``.
+
+    Raises
+    ------
+    ScenarioError
+    """
+    folder = Path(folder)
+    check_folder(folder, option)
+    if not folder.is_dir() or (folder / MANIFEST).is_file():
+        return
+    if (folder / legacy_marker).is_file():
+        adopt(folder, [legacy_marker, *legacy_names])
+        return
+    if any(folder.iterdir()):
+        raise ScenarioError(option, str(folder), "is a folder adcosim did not make and it is not empty: refused, "
+                            "nothing written (give a new or empty folder)")
+
+
 def check_folder(folder, option: str = "--out") -> None:
     """Refuse a folder that is a git work tree's root, inside ``.git``, or one of the project's
     source folders (or inside one).
@@ -209,6 +231,9 @@ def check_folder(folder, option: str = "--out") -> None:
     ScenarioError
     """
     path = Path(os.path.abspath(folder))
+    longest = max((len(os.fsencode(part)) for part in path.parts), default=0)
+    if longest > 255 or len(os.fsencode(str(path))) > 4000:
+        raise ScenarioError(option, str(folder)[:80] + "...", "is too long a name (at most 255 bytes a part)")
     real = Path(os.path.realpath(folder))
     for candidate in (path, real):
         if ".git" in candidate.parts:
@@ -233,6 +258,9 @@ class FolderLock:
         here and is then empty).
     option : str
         The option that named it, for the refusal.
+    wait : bool
+        Wait for the holder instead of refusing (FMU builds: a second build waits, then finds
+        the FMUs built).
 
     Raises
     ------
@@ -240,9 +268,10 @@ class FolderLock:
         (on entry) Another process holds the folder: names it, exit 2.
     """
 
-    def __init__(self, folder, option: str = "--out"):
+    def __init__(self, folder, option: str = "--out", wait: bool = False):
         self.folder = Path(folder)
         self.option = option
+        self.wait = wait
         self._fd = None
         self._created: list[Path] = []
 
@@ -263,7 +292,7 @@ class FolderLock:
         while True:
             fd = os.open(path, os.O_RDWR | os.O_CREAT, 0o644)
             try:
-                fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+                fcntl.flock(fd, fcntl.LOCK_EX if self.wait else fcntl.LOCK_EX | fcntl.LOCK_NB)
             except BlockingIOError:
                 holder = _holder(fd)
                 os.close(fd)

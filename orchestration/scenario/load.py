@@ -270,6 +270,8 @@ def _read(path: Path) -> dict:
             return tomllib.load(stream)
     except tomllib.TOMLDecodeError as exc:
         raise ScenarioError(str(path), "", f"not valid TOML: {exc}") from None
+    except RecursionError:
+        raise ScenarioError(str(path), "", "not valid TOML: nested too deeply") from None
     except (OSError, UnicodeDecodeError) as exc:
         raise ScenarioError(str(path), "", f"cannot be read: {exc}") from None
 

@@ -29,9 +29,11 @@ CONTROLLER_LABELS = {name: model.label for name, model in CONTROLLERS.items()}
 """Legend labels of the controllers (from the catalog, :data:`fmu_src.models.MODELS`)."""
 
 
-def load(name_or_path, *, controller=None, overrides: Sequence[str] = (), fmu_dir="build/fmus") -> Scenario:
-    """Build the FMUs if needed, then load, modify and validate a scenario."""
-    fmus = ensure_fmus(fmu_dir)
+def load(name_or_path, *, controller=None, overrides: Sequence[str] = (), fmu_dir="build/fmus",
+         build: bool = True) -> Scenario:
+    """Build the FMUs if needed (``build``; else refuse missing or stale ones), then load, modify
+    and validate a scenario."""
+    fmus = ensure_fmus(fmu_dir, build=build)
     return load_scenario(name_or_path, overrides=list(overrides), controller=controller, fmus=fmus)
 
 

@@ -105,6 +105,10 @@ def parse_vary(texts: Sequence[str], where: str = "--vary") -> dict[str, Distrib
     return out
 
 
+MAX_SAMPLES = 10_000_000
+"""Most samples of one study (its ``runs.csv`` holds a row per sample and controller)."""
+
+
 def draw(vary: dict[str, Distribution], samples: int, seed: int, lhs: bool = False) -> list[dict[str, float]]:
     """The samples: ``samples`` dicts ``{param: value}`` (see the module docstring)."""
     rng = np.random.default_rng(seed)
@@ -130,6 +134,8 @@ def read_table(name_or_path) -> dict:
             raw = tomllib.load(stream)
         except tomllib.TOMLDecodeError as exc:
             raise ScenarioError(str(path), "", f"not valid TOML: {exc}") from None
+        except RecursionError:
+            raise ScenarioError(str(path), "", "not valid TOML: nested too deeply") from None
     table = raw.get("montecarlo", {})
     if not isinstance(table, dict):
         raise ScenarioError(str(path), "montecarlo", "must be a table")
@@ -168,8 +174,9 @@ def montecarlo_study(name_or_path, *, samples=None, seed=None, vary: Sequence[st
     if not distributions:
         raise ScenarioError("--vary", "", "nothing to vary: give --vary PARAM=DIST or a [montecarlo.vary] table")
     samples = table.get("samples") if samples is None else samples
-    if samples is None or isinstance(samples, bool) or int(samples) != samples or samples < 1:
-        raise ScenarioError("--samples", str(samples), "must be a whole number >= 1")
+    if samples is None or isinstance(samples, bool) or not isinstance(samples, (int, float)) \
+            or not 1 <= samples <= MAX_SAMPLES or int(samples) != samples:
+        raise ScenarioError("--samples", str(samples), f"must be a whole number in [1, {MAX_SAMPLES}]")
     samples = int(samples)
     seed = table.get("seed", 0) if seed is None else seed
     if isinstance(seed, bool) or int(seed) != seed or seed < 0:

@@ -163,9 +163,9 @@ def _fingerprints(scenario) -> tuple[str, dict]:
     return hashlib.sha256(repr(scenario).encode()).hexdigest(), fmus
 
 
-def _load(spec: RunSpec):
+def _load(spec: RunSpec, build: bool = True):
     return load(spec.scenario, controller=spec.controller, overrides=spec.overrides,
-                fmu_dir=spec.fmu_dir)
+                fmu_dir=spec.fmu_dir, build=build)
 
 
 def _label(scenario, spec: RunSpec) -> str:
@@ -182,7 +182,7 @@ def run_streamed(spec: RunSpec, out_dir, *, progress=None, _checkpoint: dict | N
         Bad input (before anything in ``out_dir`` is touched).
     """
     started = provenance.utc_now()
-    scenario = _load(spec)
+    scenario = _load(spec, build=_checkpoint is None)  # a resume needs the FMUs it ran: it builds none
     formats = figure_formats(spec.plot)
     out_dir = check_output_dir(out_dir)
     if _checkpoint is not None:  # the checkpoint asked for is this run's, edited or not
@@ -264,9 +264,12 @@ def _simulate(cosim, writer, spec, scenario, out_dir, checkpoint_data, every_k, 
         if checkpoint_data is not None:
             try:
                 _restore(cosim, writer, checkpoint_data)
-            except (KeyError, TypeError, ValueError, IndexError) as exc:
+            except (KeyError, TypeError, ValueError, IndexError, OverflowError) as exc:
                 raise ScenarioError(str(out_dir / CHECKPOINT), "", f"damaged checkpoint, cannot resume "
                                     f"({type(exc).__name__}: {exc})") from None
+            if cosim.k > n:
+                raise ScenarioError(str(out_dir / CHECKPOINT), "k", f"is past the run's last step {n}: "
+                                    "damaged checkpoint, cannot resume")
         while cosim.k < n:
             k_end = n if every_k is None else min(n, (cosim.k // every_k + 1) * every_k)
             cosim.advance(k_end, progress=progress)
@@ -476,7 +479,52 @@ def read_checkpoint(out_dir) -> dict:
         raise ScenarioError(str(path), "", f"not a readable checkpoint ({exc})") from None
     if not isinstance(data, dict) or data.get("format") != CHECKPOINT_FORMAT:
         raise ScenarioError(str(path), "format", f"not an adcosim checkpoint (expected {CHECKPOINT_FORMAT})")
+    _check_checkpoint(data, path)
     return data
+
+
+def _whole(value, low, high) -> bool:
+    return isinstance(value, int) and not isinstance(value, bool) and low <= value <= high
+
+
+def _finite(value, low=-math.inf) -> bool:
+    return isinstance(value, (int, float)) and not isinstance(value, bool) and math.isfinite(value) and value >= low
+
+
+def _check_checkpoint(data: dict, path: Path) -> None:
+    """The fields a resume uses before restoring the states, each of its type and range (one
+    line naming the field otherwise; the states themselves are checked as they are restored)."""
+    spec = data.get("spec")
+    checks = [
+        ("spec", isinstance(spec, dict), "a table"),
+        ("k", _whole(data.get("k"), 0, 10**9), "a whole number of steps in [0, 1e9]"),
+        ("time", _finite(data.get("time")), "a finite time [s]"),
+        ("wall_time_s", _finite(data.get("wall_time_s"), 0.0), "a finite number of seconds >= 0"),
+        ("writer", isinstance(data.get("writer"), dict), "a table"),
+        ("fmus", isinstance(data.get("fmus"), dict) and all(
+            isinstance(f, dict) and isinstance(f.get("guid"), str) and isinstance(f.get("sha256"), str)
+            for f in data.get("fmus", {}).values()), "a table of FMU guids and digests"),
+    ]
+    if isinstance(data.get("writer"), dict):
+        checks += [("writer.rows", _whole(data["writer"].get("rows"), 0, 10**12), "a whole number >= 0"),
+                   ("writer.offset", _whole(data["writer"].get("offset"), 0, 2**62), "a byte offset >= 0")]
+    if isinstance(spec, dict):
+        every = spec.get("checkpoint_every")
+        plot = spec.get("plot", [])
+        checks += [
+            ("spec.scenario", isinstance(spec.get("scenario"), str), "a scenario name or file"),
+            ("spec.controller", spec.get("controller") is None or isinstance(spec.get("controller"), str), "a name"),
+            ("spec.overrides", isinstance(spec.get("overrides", []), list)
+             and all(isinstance(o, str) for o in spec.get("overrides", [])), "a list of KEY=VALUE strings"),
+            ("spec.fmu_dir", isinstance(spec.get("fmu_dir", ""), str), "a folder"),
+            ("spec.output_interval", _whole(spec.get("output_interval", 1), 1, 10**9), "a whole number in [1, 1e9]"),
+            ("spec.checkpoint_every", every is None or (_finite(every) and every > 0), "a finite number of seconds > 0"),
+            ("spec.plot", isinstance(plot, bool) or isinstance(plot, list) and all(isinstance(f, str) for f in plot),
+             "figure formats"),
+        ]
+    for key, ok, allowed in checks:
+        if not ok:
+            raise ScenarioError(str(path), key, f"must be {allowed}: damaged checkpoint, cannot resume")
 
 
 def _check_compatible(data: dict, out_dir: Path, scenario_fp: str, fmus: dict) -> None:
