@@ -667,6 +667,7 @@ def _output_folder(args):
     """The command's output folder locked for its whole run (one writer per folder), and
     ``--force`` in effect (:mod:`orchestration.outputs.folder`)."""
     from .outputs import folder
+    from .studies.export import check_output_dir
 
     attribute, option = _FOLDERS.get(args.command, (None, None))
     path = None if attribute is None else getattr(args, attribute, None)
@@ -677,7 +678,7 @@ def _output_folder(args):
         return
     previous = folder.set_force(getattr(args, "force", False))
     try:
-        folder.check_folder(path, option)
+        check_output_dir(path, option)
         with folder.FolderLock(path, option):
             yield
     finally:

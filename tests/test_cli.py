@@ -90,7 +90,7 @@ def test_simulation_failure_exits_1_and_keeps_the_good_rows(tmp_path, fmu_dir):
     assert proc.returncode == 1, proc.stderr
     assert "diverged at t = 0.258 s" in proc.stderr and "Traceback" not in proc.stderr
     # no figures; the provenance of the rows kept
-    assert sorted(p.name for p in out.iterdir()) == ["metrics.json", "results.csv", "run.json", "scenario.toml"]
+    assert sorted(p.name for p in out.iterdir() if p.name != ".adcosim-files") == ["metrics.json", "results.csv", "run.json", "scenario.toml"]
     assert json.loads((out / "run.json").read_text())["status"] == "diverged"
 
 

@@ -69,7 +69,7 @@ def test_prune_keeps_entries_in_use_by_another_process(cache, built_fmus, tmp_pa
     finally:
         holder.communicate("", timeout=60)
     assert extraction.prune(cache, keep=0) == [extraction.fmu_digest(held)]  # released: pruned
-    assert list(cache.iterdir()) == []
+    assert [p.name for p in cache.iterdir()] in ([], [".adcosim-files"])
 
 
 def test_an_unwritable_cache_falls_back_to_a_private_extraction(tmp_path, monkeypatch, built_fmus):

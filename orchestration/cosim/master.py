@@ -600,6 +600,7 @@ class CoSimulation:
                         self.flush()
                     memmove(row0 + fill * row_bytes, frame_address, row_bytes)  # row = frame
                     fill += 1
+                    self._fill = fill  # seen by an emergency stop while a doStep hangs
                     record_k += every_row
                 for do_step in steppers:
                     do_step(t, h)

@@ -39,7 +39,7 @@ except ImportError:  # not POSIX: no locks (Windows)
 from ..errors import ScenarioError
 
 __all__ = ["MANIFEST", "LOCK", "ForeignFileError", "FolderBusyError", "FolderLock", "claim", "record", "owned",
-           "remove", "check_names", "check_folder", "adopt", "set_force",
+           "remove", "check_names", "check_folder", "adopt", "set_force", "appending",
            "check_own_folder"]
 
 MANIFEST = ".adcosim-files"
@@ -147,6 +147,15 @@ def claim(path) -> None:
     _append(folder, [f"{path.name}\t-"])
 
 
+def appending(path) -> None:
+    """Before appending to ``path`` (adcosim's, :func:`claim`-ed): its identity will change, so
+    it is recorded as claimed again (owned whatever its identity) until :func:`record`."""
+    path = Path(path)
+    claim(path)
+    if _records(path.parent).get(path.name) != "-":
+        _append(path.parent, [f"{path.name}\t-"])
+
+
 def record(path) -> None:
     """Record ``path`` (just written) with its identity in its folder's manifest."""
     path = Path(path)
@@ -217,7 +226,7 @@ def check_own_folder(folder, option: str, legacy_marker: str, legacy_names=()) -
     if (folder / legacy_marker).is_file():
         adopt(folder, [legacy_marker, *legacy_names])
         return
-    if any(folder.iterdir()):
+    if any(p.name not in _OWN for p in folder.iterdir()):
         raise ScenarioError(option, str(folder), "is a folder adcosim did not make and it is not empty: refused, "
                             "nothing written (give a new or empty folder)")
 
@@ -283,6 +292,8 @@ class FolderLock:
         while not probe.exists() and probe != probe.parent:
             missing.append(probe)
             probe = probe.parent
+        if self.folder.exists() and not self.folder.is_dir():
+            raise ScenarioError(self.option, str(self.folder), "exists and is not a folder")
         try:
             self.folder.mkdir(parents=True, exist_ok=True)
         except OSError as exc:

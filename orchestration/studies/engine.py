@@ -47,7 +47,7 @@ from typing import Callable, Sequence
 
 import numpy as np
 
-from ..outputs import plots
+from ..outputs import folder, plots
 from ..errors import ScenarioError
 from .parallel import METRIC_NAMES, CaseOutcome, CaseSpec, STATUSES, execute
 from ..outputs.provenance import write_scenario
@@ -365,6 +365,7 @@ def run_study(study: Study, *, out_dir, fmus, workers: int | None = 1, scheduler
 
     formats = figure_formats(plot)
     out_dir = check_output_dir(out_dir)
+    folder.check_names(out_dir, STUDY_FILES)  # foreign files under the study's names: refused here
     base = load_scenario(study.scenario, overrides=list(study.fixed), fmus=fmus)
     definition = _definition(study, scenario_path(study.scenario))
     header = _header(study.columns)
@@ -397,6 +398,11 @@ def run_study(study: Study, *, out_dir, fmus, workers: int | None = 1, scheduler
         files += study_figures(rows, study.columns, controllers, out_dir, formats)
     return StudyOutcome(out_dir, rows, summary, files, results, resumed=len(done), ran=len(new_rows),
                         scenarios=scenarios, finished=finished)
+
+
+STUDY_FILES = ("study.json", "scenario.toml", "scenario.resolved.json", "command.txt", "runs.csv", "summary.json",
+               "run.json")
+"""The files every study writes into its folder (besides its figures and case folders)."""
 
 
 def _resumed_rows(out_dir: Path, definition: dict, columns) -> list[dict[str, str]]:
@@ -471,6 +477,7 @@ def _run_cases(specs, out_dir: Path, header, *, workers, scheduler, keep_traces:
     results: dict[tuple[int, str], SimulationResult] = {}
     finished: dict[tuple[int, str], str] = {}
     new_rows = []
+    folder.appending(out_dir / "runs.csv")
     with open(out_dir / "runs.csv", "a", encoding="utf-8", newline="") as table, \
             contextlib.closing(execute(specs, workers=workers, scheduler=scheduler)) as outcomes:
         # closing: an interrupt stops the workers at once (the rows written so far stay)
@@ -494,6 +501,7 @@ def _run_cases(specs, out_dir: Path, header, *, workers, scheduler, keep_traces:
                 on_outcome(outcome)
             if progress:
                 progress.update(outcome)
+    folder.record(out_dir / "runs.csv")
     if progress:
         progress.close()
     return new_rows, results, finished

@@ -50,9 +50,9 @@ def check_output_dir(out_dir, option="--out") -> Path:
     if not str(out_dir).strip():
         raise ScenarioError(option, repr(str(out_dir)), "is empty (give a folder; '.' for the current one)")
     out_dir = Path(out_dir)
+    folder.check_folder(out_dir, option)
     if out_dir.exists() and not out_dir.is_dir():
         raise ScenarioError(option, str(out_dir), "exists and is not a folder")
-    folder.check_folder(out_dir, option)
     probe = out_dir
     while not probe.exists():
         probe = probe.parent

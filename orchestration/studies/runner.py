@@ -61,7 +61,61 @@ RUN_FILES = ("results.csv", "results.csv.part", "metrics.json", CHECKPOINT)
 
 CHUNK_ROWS = 4096
 
-_state = {"signal": None, "flag": None}
+_state = {"signal": None, "flag": None, "emergency": None, "count": 0, "watchdog": None}
+
+HUNG_WAIT_S = 0.5
+"""After a second SIGINT/SIGTERM, how long the run may take to reach its next communication
+point before it is ended where it hangs [s]."""
+
+
+def _watch(read_fd: int) -> None:
+    """The watchdog thread: reads the signal numbers Python's C-level handler writes to the
+    wakeup fd (even while the main thread is inside an FMU call that never returns, where no
+    Python handler can run). On the second SIGINT/SIGTERM of a run, if the run has not reached
+    a communication point within :data:`HUNG_WAIT_S`, the emergency stop of the run ends it."""
+    import os
+
+    while True:
+        try:
+            data = os.read(read_fd, 64)
+        except InterruptedError:
+            continue
+        except OSError:
+            return
+        if not data:
+            return
+        for sig in data:
+            if sig not in (signal.SIGINT, signal.SIGTERM) or _state["emergency"] is None:
+                continue
+            _state["count"] += 1
+            if _state["count"] < 2:
+                continue
+            end = _time.monotonic() + HUNG_WAIT_S
+            while _state["emergency"] is not None and _time.monotonic() < end:
+                _time.sleep(0.01)
+            stop = _state["emergency"]
+            if stop is not None:
+                stop(sig)  # does not return: os._exit
+
+
+def _start_watchdog() -> None:
+    """Route the signals' wakeup fd to the watchdog thread (main thread only, once)."""
+    import os
+    import threading
+
+    if _state["watchdog"] is not None or threading.current_thread() is not threading.main_thread():
+        return
+    read_fd, write_fd = os.pipe()
+    os.set_blocking(write_fd, False)
+    try:
+        signal.set_wakeup_fd(write_fd, warn_on_full_buffer=False)
+    except ValueError:
+        os.close(read_fd)
+        os.close(write_fd)
+        return
+    thread = threading.Thread(target=_watch, args=(read_fd,), name="adcosim-signal-watchdog", daemon=True)
+    thread.start()
+    _state["watchdog"] = thread
 
 
 def _handler(signum, frame) -> None:
@@ -74,7 +128,9 @@ def _handler(signum, frame) -> None:
 
 
 def install_signal_handlers() -> dict:
-    """SIGINT and SIGTERM: stop a running master loop at its next point, else interrupt.
+    """SIGINT and SIGTERM: stop a running master loop at its next point, else interrupt; a
+    second one while an FMU call does not return ends the run where it is (the watchdog thread,
+    :func:`_watch`, and the run's emergency stop, :func:`_emergency_stop`).
 
     Returns
     -------
@@ -88,6 +144,8 @@ def install_signal_handlers() -> dict:
             previous[sig] = signal.signal(sig, _handler)
     except ValueError:  # not the main thread
         pass
+    else:
+        _start_watchdog()
     _state["signal"] = None
     return previous
 
@@ -216,9 +274,17 @@ def run_streamed(spec: RunSpec, out_dir, *, progress=None, _checkpoint: dict | N
     _state["flag"] = flag
     if _state["signal"] is not None:
         flag[0] = True
+    def emergency(sig: int) -> None:
+        _emergency_stop(sig, cosim, writer, spec, scenario, out_dir, wall_before + _time.perf_counter() - tic,
+                        label, history, "run" if _checkpoint is None else "resume")
+
     try:
-        status, message = _simulate(cosim, writer, spec, scenario, out_dir, _checkpoint, every_k,
-                                    checkpoint, progress)
+        _state["count"], _state["emergency"] = 0, emergency
+        try:
+            status, message = _simulate(cosim, writer, spec, scenario, out_dir, _checkpoint, every_k,
+                                        checkpoint, progress)
+        finally:
+            _state["emergency"] = None
         wall = wall_before + _time.perf_counter() - tic
         if progress is not None and status != "completed":
             sys.stderr.write("\n")
@@ -324,6 +390,33 @@ def _record(cosim, writer, spec, scenario, out_dir, status, message, wall, label
         extra={"label": label, "status": status, "output_interval": spec.output_interval, "master_loop": cosim.loop,
                **({"resumes": history["resumes"]} if history.get("resumes") else {})})))
     return files, metrics
+
+
+def _emergency_stop(sig, cosim, writer, spec, scenario, out_dir, wall, label, history, command) -> None:
+    """End a run whose main thread hangs in an FMU call (from the watchdog thread): the rows up
+    to the last communication point recorded go to ``results.csv``, ``metrics.json`` and
+    ``run.json`` say ``"interrupted"``, one line to stderr, then the process exits at once with
+    128 + the signal, leaving the FMU where it hangs (no fmi2Terminate: it would not return
+    either; the operating system frees what the process held)."""
+    import os
+
+    native = getattr(cosim, "_native", None)
+    try:
+        if native is not None:
+            cosim.k, cosim._fill = native.plan.k, native.plan.fill
+        t = cosim.start + cosim.k * cosim.step
+        message = (f"stopped by a second {signal.Signals(sig).name} while an FMU call at t = {t:.9g} s did not "
+                   f"return; results up to t = {{last:.9g}} s in {out_dir}")
+        try:
+            cosim.flush()
+        except SimulationError:
+            pass
+        message = message.format(last=writer.metrics.last_time if writer.rows else float("nan"))
+        _record(cosim, writer, spec, scenario, out_dir, "interrupted", message, wall, label, history)
+        sys.stderr.write(f"adcosim {command}: {message}\n")
+        sys.stderr.flush()
+    finally:
+        os._exit(128 + sig)
 
 
 def _draw(writer, out_dir, label, scenario, formats, flag, files, status, message) -> tuple[str, str]:
