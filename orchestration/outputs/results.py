@@ -442,6 +442,41 @@ class CsvStreamWriter:
         folder.record(self.path)
         return self.path
 
+    def salvage(self) -> tuple[int, float | None]:
+        """After a write failed (a full disk): keep what reached the disk as :attr:`path`.
+
+        The part file is closed (what its buffer still holds is lost), cut after its last
+        complete row and renamed to :attr:`path`; both need no free space.
+
+        Returns
+        -------
+        (int, float or None)
+            Rows kept and the time of the last one [s] (None if none).
+        """
+        try:
+            self._stream.close()
+        except OSError:
+            pass
+        lines, last_end, size = 0, 0, 0
+        with open(self.part, "r+b") as stream:
+            while chunk := stream.read(1 << 20):
+                lines += chunk.count(b"\n")
+                end = chunk.rfind(b"\n")
+                if end >= 0:
+                    last_end = size + end + 1
+                size += len(chunk)
+            stream.truncate(last_end)
+            stream.seek(max(0, last_end - (1 << 16)))
+            tail = stream.read(last_end).split(b"\n")
+        os.replace(self.part, self.path)
+        folder.record(self.path)
+        self.rows = max(lines - 1, 0)  # the header is no row
+        try:
+            last = float(tail[-2].split(b",", 1)[0]) if self.rows else None
+        except (ValueError, IndexError):
+            last = None
+        return self.rows, last
+
     def close(self) -> None:
         """Close the part file, keep it (e.g. for ``adcosim resume``)."""
         if not self._stream.closed:

@@ -26,6 +26,7 @@ Checkpoints are JSON (FMU states base64-encoded): loading one evaluates nothing.
 from __future__ import annotations
 
 import base64
+import errno
 import hashlib
 import json
 import math
@@ -283,6 +284,11 @@ def run_streamed(spec: RunSpec, out_dir, *, progress=None, _checkpoint: dict | N
         try:
             status, message = _simulate(cosim, writer, spec, scenario, out_dir, _checkpoint, every_k,
                                         checkpoint, progress)
+        except OSError as exc:
+            if exc.errno not in _DISK_FULL:
+                raise
+            return _disk_full(exc, writer, spec, scenario, out_dir, label, history, every_k,
+                              wall_before + _time.perf_counter() - tic)
         finally:
             _state["emergency"] = None
         wall = wall_before + _time.perf_counter() - tic
@@ -390,6 +396,34 @@ def _record(cosim, writer, spec, scenario, out_dir, status, message, wall, label
         extra={"label": label, "status": status, "output_interval": spec.output_interval, "master_loop": cosim.loop,
                **({"resumes": history["resumes"]} if history.get("resumes") else {})})))
     return files, metrics
+
+
+_DISK_FULL = (errno.ENOSPC, errno.EDQUOT, errno.EFBIG)
+
+
+def _disk_full(exc: OSError, writer, spec, scenario, out_dir, label, history, every_k, wall) -> RunOutcome:
+    """A write failed for want of space: keep the rows that reached the disk in ``results.csv``
+    (cut after the last whole row), say so in ``metrics.json`` and ``run.json`` if they fit, and
+    keep the last checkpoint for ``adcosim resume`` once space is freed; status ``failed``."""
+    rows, last = writer.salvage()
+    where = f"results up to t = {last:.9g} s ({rows} rows) kept in results.csv" if rows else "no rows kept"
+    resume_hint = f"; free space, then continue with: adcosim resume {out_dir}" \
+        if every_k and (out_dir / CHECKPOINT).is_file() else ""
+    message = f"disk full writing into {out_dir} ({exc.strerror}){resume_hint}"
+    metrics = {"status": "failed", "time": last, "message": f"{message}; {where}", "rows": rows, "wall_time_s": wall,
+               "disk_full": True}
+    files = [writer.path]
+    for write in (lambda: atomic_write_text(out_dir / "metrics.json", json.dumps(json_safe(metrics), indent=2) + "\n"),
+                  lambda: provenance.write_scenario(scenario, out_dir),
+                  lambda: provenance.write_run_json(out_dir, provenance.run_record(
+                      scenario, overrides=spec.overrides, start_utc=history.get("start_utc"),
+                      end_utc=provenance.utc_now(), wall_time_s=wall, command=history.get("command") or sys.argv,
+                      extra={"label": label, "status": "failed", "message": message}))):
+        try:
+            files.append(write())
+        except OSError:  # still no room: the rows and this message are what is left
+            pass
+    return RunOutcome("failed", label, {"time": last}, files, message, wall)
 
 
 def _emergency_stop(sig, cosim, writer, spec, scenario, out_dir, wall, label, history, command) -> None:
