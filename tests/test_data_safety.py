@@ -1,0 +1,221 @@
+"""Data safety (issue 19), through the real command line in subprocesses: one writer per folder,
+ownership by record, refusals that write nothing, FMU builds only where adcosim owns the folder,
+a full disk (a real tmpfs), a hung FMU stopped by a second signal."""
+
+import hashlib
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+
+import pytest
+
+from orchestration.outputs.folder import LOCK, MANIFEST
+from test_reliability import adcosim, lines, start, wait_for
+
+pytestmark = pytest.mark.fmu
+
+
+def snapshot(folder):
+    """Every file below ``folder``: relative path -> (size, mtime, SHA-256)."""
+    out = {}
+    for root, _, files in os.walk(folder):
+        for name in files:
+            path = os.path.join(root, name)
+            st = os.stat(path)
+            with open(path, "rb") as stream:
+                out[os.path.relpath(path, folder)] = (st.st_size, st.st_mtime_ns, hashlib.sha256(stream.read()).hexdigest())
+    return out
+
+
+def one_line(proc, code):
+    assert proc.returncode == code, proc.stderr
+    assert "Traceback" not in proc.stderr and len(lines(proc.stderr)) == 1, proc.stderr
+    return proc.stderr
+
+
+# -- one writer per folder ----------------------------------------------------------------------
+
+def test_a_second_command_on_a_folder_is_refused_at_once_naming_the_holder(tmp_path, fmu_dir):
+    out = tmp_path / "out"
+    first = start(tmp_path, "run", "paper", "--stop", "200", "--checkpoint-every", "1", "--out", out, "--fmus", fmu_dir,
+                  "--no-plots")
+    try:
+        assert wait_for(lambda: (out / "checkpoint.json").exists()), first.communicate()
+        before = (out / "checkpoint.json").read_bytes()
+        for args in (["run", "paper", "--stop", "0.1", "--out", out], ["resume", out],
+                     ["sweep", "--set", "controller.lambda1=10,5", "--stop", "0.1", "--out", out, "--workers", "1"]):
+            line = one_line(adcosim(tmp_path, *args, "--fmus", fmu_dir) if args[0] != "resume"
+                            else adcosim(tmp_path, *args), 2)
+            assert f"is in use by process {first.pid}" in line and str(out) in line and "one command per folder" in line
+        assert not (out / "runs.csv").exists() and (out / "results.csv.part").exists()
+        assert json.loads((out / "checkpoint.json").read_bytes())["format"] == json.loads(before)["format"]
+    finally:
+        first.send_signal(signal.SIGINT)
+        first.communicate(timeout=120)
+    assert first.returncode == 130
+    metrics = json.loads((out / "metrics.json").read_text())
+    rows = (out / "results.csv").read_text().count("\n") - 1
+    assert metrics["status"] == "interrupted" and metrics["rows"] == rows  # the first run's files agree
+    assert not (out / LOCK).exists()
+
+
+def test_a_dead_holders_lock_is_taken_over(tmp_path, fmu_dir):
+    out = tmp_path / "out"
+    holder = subprocess.Popen([sys.executable, "-c", "import sys, time\n"
+                               "from orchestration.outputs.folder import FolderLock\n"
+                               f"FolderLock({str(out)!r}).__enter__(); print('locked', flush=True); time.sleep(600)"],
+                              stdout=subprocess.PIPE, text=True)
+    assert holder.stdout.readline().strip() == "locked"
+    assert "is in use by process" in one_line(adcosim(tmp_path, "run", "--stop", "0.05", "--no-plots", "--out", out,
+                                                      "--fmus", fmu_dir), 2)
+    holder.kill()  # SIGKILL: the lock file stays, its lock goes with the process
+    holder.wait()
+    assert (out / LOCK).exists()
+    proc = adcosim(tmp_path, "run", "--stop", "0.05", "--no-plots", "--out", out, "--fmus", fmu_dir)
+    assert proc.returncode == 0, proc.stderr
+    assert (out / "results.csv").is_file() and not (out / LOCK).exists()
+
+
+# -- ownership and refusals ---------------------------------------------------------------------
+
+def test_a_finished_study_survives_refused_commands_and_foreign_files_are_never_replaced(tmp_path, fmu_dir):
+    study = tmp_path / "done"
+    base = ["montecarlo", "paper", "--samples", "2", "--vary", "plant.m2=uniform(2.5,3.5)", "--stop", "0.05",
+            "--controllers", "pd", "--out", study, "--fmus", fmu_dir, "--no-plots"]
+    proc = adcosim(tmp_path, *base, "--workers", "1")
+    assert proc.returncode == 0, proc.stderr
+    done = snapshot(study)
+    for extra, needle in ((["--workers", "0", "--resume"], "--workers"), (["--scheduler", "garbage"], "--scheduler"),
+                          (["--samples", "1000000000000"], "--samples"), (["--output-interval", "0"], "unrecognized")):
+        proc = adcosim(tmp_path, *base, *extra)
+        assert proc.returncode == 2 and needle in proc.stderr and "Traceback" not in proc.stderr, proc.stderr
+        assert snapshot(study) == done  # not a byte written, not a time changed
+    # a user's own files under the names a study writes: refused, left as they are
+    mine = tmp_path / "mine"
+    mine.mkdir()
+    (mine / "runs.csv").write_text("my,table\n")
+    (mine / "summary.json").write_text("{}")
+    line = one_line(adcosim(tmp_path, *base[:-5], "--out", mine, "--fmus", fmu_dir, "--no-plots", "--workers", "1"), 2)
+    assert "runs.csv, summary.json" in line and "adcosim did not write" in line
+    assert sorted(os.listdir(mine)) == ["runs.csv", "summary.json"] and (mine / "runs.csv").read_text() == "my,table\n"
+
+
+def test_no_source_tree_or_git_work_tree_is_an_output_folder(tmp_path, fmu_dir):
+    repo = tmp_path / "repo"
+    (repo / ".git").mkdir(parents=True)
+    assert "root of a git work tree" in one_line(adcosim(tmp_path, "run", "--stop", "0.05", "--out", repo,
+                                                         "--fmus", fmu_dir), 2)
+    assert "inside a .git folder" in one_line(adcosim(tmp_path, "run", "--stop", "0.05", "--out", repo / ".git" / "x",
+                                                      "--fmus", fmu_dir), 2)
+    docs = os.path.join(os.path.dirname(os.path.dirname(os.path.abspath(__file__))), "docs", "figures")
+    figures = snapshot(docs)
+    assert "adcosim's own sources" in one_line(adcosim(tmp_path, "run", "--stop", "0.05", "--out", docs,
+                                                       "--fmus", fmu_dir), 2)
+    assert snapshot(docs) == figures
+    assert sorted(os.listdir(repo)) == [".git"] and os.listdir(repo / ".git") == []
+
+
+def test_fmus_are_built_only_where_adcosim_owns_the_folder(tmp_path, fmu_dir):
+    theirs = tmp_path / "theirs"
+    theirs.mkdir()
+    (theirs / "Reference.fmu").write_bytes(b"my own FMU")
+    for args in (["build", "--out", theirs], ["run", "--stop", "0.05", "--out", tmp_path / "o", "--fmus", theirs],
+                 ["info", "AdaptiveController", "--fmus", theirs]):
+        line = one_line(adcosim(tmp_path, *args), 2)
+        assert str(theirs) in line and "did not make" in line
+    assert os.listdir(theirs) == ["Reference.fmu"] and (theirs / "Reference.fmu").read_bytes() == b"my own FMU"
+    assert not (tmp_path / "o").exists()
+    # a resume builds nothing, whatever folder its checkpoint names
+    out = tmp_path / "ck"
+    proc = start(tmp_path, "run", "paper", "--stop", "200", "--checkpoint-every", "0.5", "--out", out, "--fmus",
+                 fmu_dir, "--no-plots")
+    assert wait_for(lambda: (out / "checkpoint.json").exists()), proc.communicate()
+    proc.kill()
+    proc.communicate()
+    data = json.loads((out / "checkpoint.json").read_text())
+    empty = tmp_path / "empty"
+    empty.mkdir()
+    data["spec"]["fmu_dir"] = str(empty)
+    (out / "checkpoint.json").write_text(json.dumps(data))
+    assert "nothing built" in one_line(adcosim(tmp_path, "resume", out), 2)
+    assert os.listdir(empty) == []
+
+
+# -- a hung FMU, a full disk ----------------------------------------------------------------------
+
+@pytest.fixture(scope="module")
+def hanging_scenario(tmp_path_factory):
+    """The paper scenario with a Reference FMU whose doStep never returns from t = 0.2 s."""
+    from pathlib import Path
+
+    from orchestration.build import build_script_fmu
+    from orchestration.scenario.load import scenario_path
+
+    folder = tmp_path_factory.mktemp("hang")
+    script = Path(__file__).resolve().parents[1] / "controller_fmu" / "adcosim_reference.py"
+    text = script.read_text()
+    assert "    def _step(self, t, h):\n        pass\n" in text
+    (folder / "src").mkdir()
+    (folder / "src" / script.name).write_text(text.replace(
+        "    def _step(self, t, h):\n        pass\n",
+        "    def _step(self, t, h):\n        while t >= 0.2:\n            import time\n            time.sleep(0.05)\n"))
+    fmu = build_script_fmu(folder / "src" / script.name, "Reference", folder / "fmu")
+    scenario = folder / "hang.toml"
+    scenario.write_text(scenario_path("paper").read_text().replace('fmu = "Reference"', f'fmu = "{fmu}"'))
+    return scenario
+
+
+@pytest.mark.parametrize("second, code", [(signal.SIGINT, 130), (signal.SIGTERM, 143)])
+def test_a_second_signal_ends_a_run_whose_fmu_call_never_returns(tmp_path, fmu_dir, hanging_scenario, second, code):
+    out = tmp_path / "out"
+    proc = start(tmp_path, "run", hanging_scenario, "--out", out, "--fmus", fmu_dir, "--no-plots")
+    assert wait_for(lambda: (out / "results.csv.part").exists()), proc.communicate()
+    time.sleep(1.5)  # at t = 0.2 s the reference hangs in doStep
+    proc.send_signal(signal.SIGINT)
+    time.sleep(0.3)
+    assert proc.poll() is None  # one signal: the run waits for the FMU call, as promised
+    proc.send_signal(second)
+    _, stderr = proc.communicate(timeout=20)  # ends (within a second: HUNG_WAIT_S and the flush)
+    assert proc.returncode == code, stderr
+    assert len(lines(stderr)) == 1 and "did not return" in stderr and "Traceback" not in stderr, stderr
+    metrics = json.loads((out / "metrics.json").read_text())
+    assert metrics["status"] == "interrupted" and metrics["time"] == 0.2
+    assert json.loads((out / "run.json").read_text())["status"] == "interrupted"
+    table = (out / "results.csv").read_text().splitlines()
+    assert len(table) == 1 + 201 and table[-1].startswith("0.2,")  # every row up to the last point
+
+
+def _mount_tmpfs(path, size):
+    path.mkdir()
+    done = subprocess.run(["mount", "-t", "tmpfs", "-o", f"size={size}", "tmpfs", str(path)], capture_output=True)
+    if done.returncode:
+        pytest.skip(f"cannot mount a tmpfs here (needs root): {done.stderr.decode().strip()}")
+
+
+def test_a_full_disk_keeps_the_rows_and_the_run_resumes_once_space_is_freed(tmp_path, fmu_dir):
+    if os.geteuid() != 0:
+        pytest.skip("mounting a tmpfs needs root")
+    ref = tmp_path / "ref"
+    proc = adcosim(tmp_path, "run", "paper", "--stop", "6", "--out", ref, "--fmus", fmu_dir, "--no-plots")
+    assert proc.returncode == 0, proc.stderr
+    disk = tmp_path / "disk"
+    _mount_tmpfs(disk, "1m")
+    try:
+        out = disk / "out"
+        line = one_line(adcosim(tmp_path, "run", "paper", "--stop", "6", "--checkpoint-every", "1", "--out", out,
+                                "--fmus", fmu_dir, "--no-plots"), 1)
+        assert "disk full" in line and "adcosim resume" in line
+        metrics = json.loads((out / "metrics.json").read_text())
+        table = (out / "results.csv").read_bytes()
+        assert metrics["status"] == "failed" and metrics["disk_full"] and table.endswith(b"\n")
+        assert metrics["rows"] == table.count(b"\n") - 1 > 0
+        assert (ref / "results.csv").read_bytes().startswith(table)  # the rows kept are the run's rows
+        subprocess.run(["mount", "-o", "remount,size=20m", str(disk)], check=True)
+        proc = adcosim(tmp_path, "resume", out)
+        assert proc.returncode == 0, proc.stderr
+        assert (out / "results.csv").read_bytes() == (ref / "results.csv").read_bytes()
+    finally:
+        subprocess.run(["umount", "-l", str(disk)], capture_output=True)
