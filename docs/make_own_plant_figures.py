@@ -15,11 +15,13 @@ sys.path.insert(0, str(ROOT))
 
 from orchestration.cosim.execution import run  # noqa: E402
 from orchestration.outputs.plots import plot_channels  # noqa: E402
+from orchestration.outputs import folder  # noqa: E402
 from orchestration.studies.export import load  # noqa: E402
 
 
 def main(fmu_dir="build/fmus"):
     figures = ROOT / "docs" / "figures"
+    folder.set_force(True)  # the checked-in figures are this script's to replace (principle 15: asked for)
     runs = {}
     for name in ("three-axes", "three-axes-pd", "chain3"):
         runs[name] = run(load(name, fmu_dir=fmu_dir))
