@@ -13,6 +13,7 @@ Building twice gives the same ``modelDescription.xml`` apart from ``guid`` and
 from __future__ import annotations
 
 import os
+import shutil
 import sys
 import tempfile
 from pathlib import Path
@@ -216,7 +217,7 @@ def source_fingerprint() -> str:
     return digest.hexdigest()
 
 
-def ensure_fmus(out_dir="build/fmus", build: bool = True) -> dict[str, Path]:
+def ensure_fmus(out_dir="build/fmus", build: bool = True, check=None) -> dict[str, Path]:
     """The FMUs in ``out_dir``, built first if any is missing or was built from other sources.
 
     Builds go only into a folder adcosim owns (new, empty, or made by adcosim:
@@ -227,6 +228,10 @@ def ensure_fmus(out_dir="build/fmus", build: bool = True) -> dict[str, Path]:
     ----------
     build : bool
         False: refuse missing or stale FMUs instead of building them (``adcosim resume``).
+    check : callable, optional
+        ``check(fmus)`` (model identifier -> path) on freshly built FMUs before they are put
+        into ``out_dir``: the FMUs are built in a private temporary folder, so a check that
+        refuses (the scenario) leaves ``out_dir`` as it was.
 
     Returns
     -------
@@ -252,10 +257,33 @@ def ensure_fmus(out_dir="build/fmus", build: bool = True) -> dict[str, Path]:
         raise ScenarioError("--fmus", str(out_dir), "does not hold the FMUs of these sources (missing or stale); "
                             "nothing built (build them with: adcosim build --out DIR)")
     folder.check_own_folder(out_dir, "--fmus", FINGERPRINT_FILE, [f"{n}.fmu" for n in FMU_SCRIPTS])
-    with folder.FolderLock(out_dir, "--fmus", wait=True):
-        if current():  # built meanwhile by another process
-            return paths
-        return _build_locked(out_dir, list(FMU_SCRIPTS))
+    with tempfile.TemporaryDirectory(prefix="adcosim-build-") as staging:
+        staged = _build_locked(Path(staging), list(FMU_SCRIPTS))
+        if check is not None:
+            check(staged)  # a refusal: nothing is put into out_dir
+        with folder.FolderLock(out_dir, "--fmus", wait=True):
+            if not current():  # else built meanwhile by another process
+                _install(Path(staging), out_dir, list(staged.values()) + [Path(staging) / FINGERPRINT_FILE])
+    return paths
+
+
+def _install(staging: Path, out_dir: Path, files) -> None:
+    """Copy the built files into ``out_dir``, each atomically and only over adcosim's own, the
+    fingerprint last (until it is there, the FMUs count as stale)."""
+    for source in files:
+        target = out_dir / source.name
+        folder.claim(target)
+        fd, tmp = tempfile.mkstemp(prefix=f".{source.stem}-", suffix=source.suffix, dir=out_dir)
+        try:
+            with os.fdopen(fd, "wb") as stream, open(source, "rb") as data:
+                shutil.copyfileobj(data, stream)
+            os.chmod(tmp, 0o644)
+            os.replace(tmp, target)
+        except BaseException:
+            if os.path.exists(tmp):
+                os.unlink(tmp)
+            raise
+        folder.record(target)
 
 
 # -- hermetic packaging and the native loader ----------------------------------------------

@@ -138,7 +138,7 @@ def test_build_is_deterministic_and_atomic(built_fmus, tmp_path):
     again = build_fmus(tmp_path, ["Manipulator", "NeuralController"])
     for name, path in again.items():
         assert _description_without_ids(path) == _description_without_ids(built_fmus[name])
-    assert sorted(p.name for p in tmp_path.iterdir()) == ["Manipulator.fmu", "NeuralController.fmu"]
+    assert sorted(p.name for p in tmp_path.iterdir() if p.name != ".adcosim-files") == ["Manipulator.fmu", "NeuralController.fmu"]
 
 
 @pytest.mark.parametrize("name", ALL)

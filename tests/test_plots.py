@@ -139,7 +139,7 @@ def test_every_format_is_written_and_is_what_it_says(tmp_path, formats):
     assert [p.suffix for p in written] == [f".{f}" for f in formats]
     for path in written:
         assert path.read_bytes().startswith(MAGIC[path.suffix])
-    assert not list(tmp_path.glob(".*")), "temporary files left behind"
+    assert [p.name for p in tmp_path.glob(".*")] == [".adcosim-files"], "temporary files left behind"
 
 
 def test_vector_formats_are_reproducible(tmp_path):

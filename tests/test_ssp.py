@@ -183,7 +183,7 @@ def test_export_command_writes_both_and_refuses_bad_use(built_fmus, tmp_path):
     proc = subprocess.run(base + ["--ssp", "x.ssp", "--osp", "osp"], capture_output=True, text=True, cwd=tmp_path, env=env)
     assert proc.returncode == 0, proc.stderr
     assert (tmp_path / "x.ssp").is_file() and (tmp_path / "osp" / "OspSystemStructure.xml").is_file()
-    assert sorted(p.name for p in (tmp_path / "osp").iterdir()) == [
+    assert sorted(p.name for p in (tmp_path / "osp").iterdir() if p.name != ".adcosim-files") == [
         "AdaptiveController.fmu", "DeadZone.fmu", "Manipulator.fmu", "OspSystemStructure.xml", "Reference.fmu"]
     for extra, fragment in ((["--ssp", "x.zip"], "must end in .ssp"), ([], "--ssp FILE.ssp and/or --osp DIR"),
                             (["--ssp", "y.ssp", "--set", "plant.m1=-1"], "m1")):

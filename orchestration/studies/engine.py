@@ -365,6 +365,8 @@ def run_study(study: Study, *, out_dir, fmus, workers: int | None = 1, scheduler
 
     formats = figure_formats(plot)
     out_dir = check_output_dir(out_dir)
+    if resume and (out_dir / "runs.csv").is_file():  # the table asked to be resumed, edited or not
+        folder.adopt(out_dir, ["runs.csv"])
     folder.check_names(out_dir, STUDY_FILES)  # foreign files under the study's names: refused here
     base = load_scenario(study.scenario, overrides=list(study.fixed), fmus=fmus)
     definition = _definition(study, scenario_path(study.scenario))

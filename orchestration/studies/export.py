@@ -32,8 +32,10 @@ CONTROLLER_LABELS = {name: model.label for name, model in CONTROLLERS.items()}
 def load(name_or_path, *, controller=None, overrides: Sequence[str] = (), fmu_dir="build/fmus",
          build: bool = True) -> Scenario:
     """Build the FMUs if needed (``build``; else refuse missing or stale ones), then load, modify
-    and validate a scenario."""
-    fmus = ensure_fmus(fmu_dir, build=build)
+    and validate a scenario. FMUs are put into ``fmu_dir`` only once the scenario loaded from the
+    fresh builds validates: a refused scenario builds nothing there."""
+    fmus = ensure_fmus(fmu_dir, build=build, check=lambda staged: load_scenario(
+        name_or_path, overrides=list(overrides), controller=controller, fmus=staged))  # refused: nothing built
     return load_scenario(name_or_path, overrides=list(overrides), controller=controller, fmus=fmus)
 
 

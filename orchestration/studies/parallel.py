@@ -367,7 +367,9 @@ def _context():
     never loads an FMU), so later pools fork from it cheaply; ``spawn`` where neither exists.
     """
     methods = multiprocessing.get_all_start_methods()
-    if "fork" in methods and threading.active_count() == 1 and not _pythonfmu_loaded():
+    others = [t for t in threading.enumerate() if t is not threading.current_thread()
+              and t.name != runner.WATCHDOG_THREAD]  # the watchdog only waits on a pipe: no lock to inherit
+    if "fork" in methods and not others and not _pythonfmu_loaded():
         return multiprocessing.get_context("fork")
     if "forkserver" in methods:
         context = multiprocessing.get_context("forkserver")

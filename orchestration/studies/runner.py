@@ -64,6 +64,8 @@ CHUNK_ROWS = 4096
 
 _state = {"signal": None, "flag": None, "emergency": None, "count": 0, "watchdog": None}
 
+WATCHDOG_THREAD = "adcosim-signal-watchdog"
+
 HUNG_WAIT_S = 0.5
 """After a second SIGINT/SIGTERM, how long the run may take to reach its next communication
 point before it is ended where it hangs [s]."""
@@ -114,7 +116,7 @@ def _start_watchdog() -> None:
         os.close(read_fd)
         os.close(write_fd)
         return
-    thread = threading.Thread(target=_watch, args=(read_fd,), name="adcosim-signal-watchdog", daemon=True)
+    thread = threading.Thread(target=_watch, args=(read_fd,), name=WATCHDOG_THREAD, daemon=True)
     thread.start()
     _state["watchdog"] = thread
 
@@ -250,11 +252,11 @@ def run_streamed(spec: RunSpec, out_dir, *, progress=None, _checkpoint: dict | N
     scenario_fp, fmus = _fingerprints(scenario)
     if _checkpoint is not None:
         _check_compatible(_checkpoint, out_dir, scenario_fp, fmus)
-    else:
-        clear_run_files(out_dir, keep=[scenario.source])
     label = _label(scenario, spec)
     history = _history(_checkpoint, started)
     cosim = build_cosimulation(scenario, output_interval=spec.output_interval)
+    if _checkpoint is None:  # only now: a run refused until here leaves the previous results
+        clear_run_files(out_dir, keep=[scenario.source])
     resume_at = None if _checkpoint is None else (_checkpoint["writer"]["rows"],
                                                   _checkpoint["writer"]["offset"])
     writer = CsvStreamWriter(out_dir / "results.csv", cosim.record, resume=resume_at)
