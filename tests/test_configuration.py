@@ -120,6 +120,8 @@ def test_no_function_local_imports_of_project_modules_on_the_configuration_path(
 LATE_IMPORTS = {
     "orchestration/__init__.py": "the package's public names resolve on first use, so "
                                  "'import orchestration' loads no FMU machinery",
+    "orchestration/__main__.py: orchestration.cli": "a Ctrl-C while the CLI's modules are imported is one line, "
+                                                    "not a traceback",
     "orchestration/cli.py": "each subcommand imports what it runs: 'adcosim --help' and "
                             "'--version' start without fmpy and matplotlib",
     "orchestration/studies/commands.py: orchestration.cosim.libcosim_host": "libcosimpy is an optional extra",

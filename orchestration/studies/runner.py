@@ -26,6 +26,7 @@ Checkpoints are JSON (FMU states base64-encoded): loading one evaluates nothing.
 from __future__ import annotations
 
 import base64
+import contextlib
 import errno
 import hashlib
 import json
@@ -245,10 +246,7 @@ def run_streamed(spec: RunSpec, out_dir, *, progress=None, _checkpoint: dict | N
     started = provenance.utc_now()
     scenario = _load(spec, build=_checkpoint is None)  # a resume needs the FMUs it ran: it builds none
     formats = figure_formats(spec.plot)
-    out_dir = check_output_dir(out_dir)
-    if _checkpoint is not None:  # the checkpoint asked for is this run's, edited or not
-        folder.adopt(out_dir, [CHECKPOINT])
-    folder.check_names(out_dir, run_file_names())  # a foreign file under a name it writes: refused here
+    out_dir = _check_folder(out_dir, _checkpoint)
     scenario_fp, fmus = _fingerprints(scenario)
     if _checkpoint is not None:
         _check_compatible(_checkpoint, out_dir, scenario_fp, fmus)
@@ -277,22 +275,18 @@ def run_streamed(spec: RunSpec, out_dir, *, progress=None, _checkpoint: dict | N
     _state["flag"] = flag
     if _state["signal"] is not None:
         flag[0] = True
-    def emergency(sig: int) -> None:
-        _emergency_stop(sig, cosim, writer, spec, scenario, out_dir, wall_before + _time.perf_counter() - tic,
-                        label, history, "run" if _checkpoint is None else "resume")
-
     try:
-        _state["count"], _state["emergency"] = 0, emergency
         try:
-            status, message = _simulate(cosim, writer, spec, scenario, out_dir, _checkpoint, every_k,
-                                        checkpoint, progress)
+            with _emergency(lambda sig: _emergency_stop(
+                    sig, cosim, writer, spec, scenario, out_dir, wall_before + _time.perf_counter() - tic, label,
+                    history, "run" if _checkpoint is None else "resume")):
+                status, message = _simulate(cosim, writer, spec, scenario, out_dir, _checkpoint, every_k,
+                                            checkpoint, progress)
         except OSError as exc:
             if exc.errno not in _DISK_FULL:
                 raise
             return _disk_full(exc, writer, spec, scenario, out_dir, label, history, every_k,
                               wall_before + _time.perf_counter() - tic)
-        finally:
-            _state["emergency"] = None
         wall = wall_before + _time.perf_counter() - tic
         if progress is not None and status != "completed":
             sys.stderr.write("\n")
@@ -315,6 +309,26 @@ def run_streamed(spec: RunSpec, out_dir, *, progress=None, _checkpoint: dict | N
     finally:
         _state["flag"] = previous_flag
     return RunOutcome(status, label, metrics, files, message, wall)
+
+
+def _check_folder(out_dir, checkpoint: dict | None) -> Path:
+    """Refuse, before anything is written, an unwritable folder or one holding files adcosim did
+    not write under the names a run writes (a resume adopts the checkpoint it was asked for)."""
+    out_dir = check_output_dir(out_dir)
+    if checkpoint is not None:  # the checkpoint asked for is this run's, edited or not
+        folder.adopt(out_dir, [CHECKPOINT])
+    folder.check_names(out_dir, run_file_names())
+    return out_dir
+
+
+@contextlib.contextmanager
+def _emergency(stop):
+    """While the run steps: ``stop(signal)`` is what the watchdog calls on a hung FMU call."""
+    _state["count"], _state["emergency"] = 0, stop
+    try:
+        yield
+    finally:
+        _state["emergency"] = None
 
 
 def _history(checkpoint: dict | None, started: str) -> dict:
