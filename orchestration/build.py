@@ -153,7 +153,7 @@ def build_script_fmu(script, name: str, out_dir, options=None) -> Path:
     return target
 
 
-def build_fmus(out_dir="build/fmus", names=None) -> dict[str, Path]:
+def build_fmus(out_dir="build/fmus", names=None, option: str = "--fmus") -> dict[str, Path]:
     """Build and validate the adcosim FMUs.
 
     Parameters
@@ -162,6 +162,9 @@ def build_fmus(out_dir="build/fmus", names=None) -> dict[str, Path]:
         Output directory, created if missing; existing FMUs there are replaced.
     names : iterable of str, optional
         Model identifiers to build (default: all of :data:`FMU_SCRIPTS`).
+    option : str
+        The option that named ``out_dir``, for a refusal (:class:`ScenarioError`: not a
+        folder adcosim owns).
 
     Returns
     -------
@@ -178,8 +181,8 @@ def build_fmus(out_dir="build/fmus", names=None) -> dict[str, Path]:
     if unknown:
         raise KeyError(f"unknown FMU(s) {unknown}; known: {sorted(FMU_SCRIPTS)}")
     out_dir = Path(out_dir)
-    folder.check_own_folder(out_dir, "--fmus", FINGERPRINT_FILE, [f"{n}.fmu" for n in FMU_SCRIPTS])
-    with folder.FolderLock(out_dir, "--fmus", wait=True):
+    folder.check_own_folder(out_dir, option, FINGERPRINT_FILE, [f"{n}.fmu" for n in FMU_SCRIPTS])
+    with folder.FolderLock(out_dir, option, wait=True):
         return _build_locked(out_dir, names)
 
 

@@ -248,7 +248,7 @@ def _output_options(parser, sub) -> None:
         group.add_argument("--fmu-log", metavar="FILE", default=default,
                            help="write every FMU log message (time, instance, status, category, message) "
                                 "to FILE, tab-separated")
-    for name in ("run", "compare", "sweep", "reproduce", "montecarlo", "export", "build"):
+    for name in ("run", "compare", "sweep", "reproduce", "montecarlo", "export", "build", "resume"):
         sub.choices[name].add_argument(
             "--force", action="store_true",
             help="replace files adcosim did not write under the names it writes (default: refuse, naming them)")
@@ -359,7 +359,7 @@ def cmd_build(args) -> int:
             raise ScenarioError(f"--{option}", "", "needs --controller, --plant or --reference")
     if args.regressor:
         raise ScenarioError("--regressor", "", "needs --controller adaptive")
-    for name, path in build_fmus(args.out).items():
+    for name, path in build_fmus(args.out, option="--out").items():
         print(f"{name}: {path}")
     return EXIT_OK
 

@@ -39,7 +39,7 @@ except ImportError:  # not POSIX: no locks (Windows)
 from ..errors import ScenarioError
 
 __all__ = ["MANIFEST", "LOCK", "ForeignFileError", "FolderBusyError", "FolderLock", "claim", "record", "owned",
-           "remove", "check_names", "check_folder", "adopt", "set_force", "appending",
+           "remove", "check_names", "check_folder", "adopt", "set_force", "appending", "claim_created",
            "check_own_folder"]
 
 MANIFEST = ".adcosim-files"
@@ -145,6 +145,13 @@ def claim(path) -> None:
         return
     folder.mkdir(parents=True, exist_ok=True)
     _append(folder, [f"{path.name}\t-"])
+
+
+def claim_created(path) -> None:
+    """Record ``path``, a file adcosim has just created under a new, unique name (a temporary
+    file of an atomic write), as claimed: a clean-up after a kill may remove it."""
+    path = Path(path)
+    _append(path.parent, [f"{path.name}\t-"])
 
 
 def appending(path) -> None:

@@ -48,6 +48,7 @@ def atomic_write(path, fill: Callable[[BinaryIO], Any]) -> Path:
     folder.claim(path)  # only a file adcosim wrote is replaced
     fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
     try:
+        folder.claim_created(tmp)  # should a kill leave it, the next run's clean-up removes it
         os.fchmod(fd, file_mode())  # mkstemp makes 0600; result files follow the umask
         with os.fdopen(fd, "wb") as stream:
             fill(stream)
