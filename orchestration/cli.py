@@ -11,6 +11,7 @@ from __future__ import annotations
 import argparse
 import contextlib
 import io
+import os
 import re
 import sys
 import time
@@ -275,6 +276,10 @@ def _output_options(parser, sub) -> None:
         group.add_argument("--fmu-log", metavar="FILE", default=default,
                            help="write every FMU log message (time, instance, status, category, message) "
                                 "to FILE, tab-separated")
+    for name in ("run", "compare", "sweep", "reproduce", "montecarlo", "export", "build", "resume"):
+        sub.choices[name].add_argument(
+            "--force", action="store_true",
+            help="replace files adcosim did not write under the names it writes (default: refuse, naming them)")
     for name in ("run", "compare", "sweep", "reproduce", "resume", "montecarlo"):
         sub.choices[name].add_argument(
             "--format", dest="formats", action="extend", type=_format_list, metavar="png|svg|pdf",
@@ -330,9 +335,18 @@ def _add_montecarlo_parser(sub):
     p.set_defaults(func=cmd_montecarlo)
 
 
+_SCHEDULER = re.compile(r"^([a-z][a-z0-9+]*://)?[A-Za-z0-9_.\-\[\]:]+:\d{1,5}$")
+
+
 def _workers(args):
+    """``--workers`` (default: one per core), checked with ``--scheduler`` before anything runs."""
     from .studies.parallel import default_workers
 
+    scheduler = getattr(args, "scheduler", None)
+    if scheduler is not None and not _SCHEDULER.match(scheduler):
+        raise ScenarioError("--scheduler", scheduler, "is not a scheduler address (e.g. tcp://host:8786)")
+    if args.workers is not None and args.workers < 1:
+        raise ScenarioError("--workers", str(args.workers), "must be >= 1")
     return default_workers() if args.workers is None else args.workers
 
 
@@ -389,7 +403,7 @@ def cmd_build(args) -> int:
     if args.platform != "linux64":
         raise ScenarioError("--platform", args.platform, "needs --standalone (the Python FMUs carry linux64 only)")
     _fmi_version(args)
-    for name, path in build_fmus(args.out or DEFAULT_FMU_DIR).items():
+    for name, path in build_fmus(args.out or DEFAULT_FMU_DIR, option="--out").items():
         print(f"{name}: {path}")
     return EXIT_OK
 
@@ -471,17 +485,23 @@ def _finish_streamed(args, outcome, out) -> int:
     return EXIT_FAILURE
 
 
-def cmd_run(args) -> int:
+def _run_out(args):
+    """``adcosim run``'s folder: ``--out`` as given, else ``results/run-<scenario>[-<controller>]``."""
     from .scenario.load import scenario_path
+
+    if args.out is not None:
+        return args.out
+    return Path("results") / ("run-" + Path(scenario_path(args.scenario)).stem
+                              + (f"-{args.controller}" if args.controller else ""))
+
+
+def cmd_run(args) -> int:
     from .studies.commands import run_one
     from .studies.export import figure_formats
 
-    out = args.out
-    if out is None:
-        out = Path("results") / ("run-" + Path(scenario_path(args.scenario)).stem
-                                 + (f"-{args.controller}" if args.controller else ""))
-    if args.output_interval < 1:
-        raise ScenarioError("--output-interval", str(args.output_interval), "must be a whole number >= 1")
+    out = _run_out(args)
+    if not 1 <= args.output_interval <= 10**9:
+        raise ScenarioError("--output-interval", str(args.output_interval), "must be a whole number in [1, 1e9]")
     every = args.checkpoint_every
     if every is not None and not (every > 0 and every < float("inf")):
         raise ScenarioError("--checkpoint-every", repr(every), "must be a finite number of seconds > 0")
@@ -563,6 +583,8 @@ def describe_fmu(path) -> str:
     """
     try:
         md = model_description(path)
+    except ScenarioError:
+        raise
     except Exception as exc:  # fmpy raises zipfile, KeyError, XML and attribute errors alike
         if isinstance(exc, zipfile.BadZipFile):
             problem = "not an FMU: not a zip file"
@@ -681,7 +703,7 @@ def main(argv=None) -> int:
 
     progress.start(enabled=sys.stderr.isatty() and not getattr(args, "quiet", False))
     try:
-        with _fmu_log_sinks(args), _quiet(args), _scenario_messages(args):
+        with _fmu_log_sinks(args), _quiet(args), _scenario_messages(args), _output_folder(args):
             return args.func(args)
     except KeyboardInterrupt:
         return _interrupted(args, previous)
@@ -694,6 +716,14 @@ def main(argv=None) -> int:
         if received_signal():
             return _interrupted(args, previous)
         print(f"adcosim {args.command}: failed: {_one_line(exc)}", file=sys.stderr)
+        return EXIT_FAILURE
+    except Exception as exc:  # a bug, not the user's: one line all the same, the traceback on request
+        if received_signal():
+            return _interrupted(args, previous)
+        if os.environ.get("ADCOSIM_TRACEBACK"):
+            raise
+        print(f"adcosim {args.command}: failed: internal error {type(exc).__name__}: {_one_line(exc)[:300]} "
+              "(set ADCOSIM_TRACEBACK=1 to see where)", file=sys.stderr)
         return EXIT_FAILURE
     finally:
         restore_signal_handlers(previous)
@@ -712,6 +742,36 @@ def _interrupted(args, previous: dict) -> int:
     for sig in previous:
         previous[sig] = signal.SIG_IGN
     return 128 + (received_signal() or 2)
+
+
+_FOLDERS = {"run": ("out", "--out"), "compare": ("out", "--out"), "sweep": ("out", "--out"),
+            "montecarlo": ("out", "--out"), "reproduce": ("out", "--out"), "resume": ("dir", "DIR"),
+            "export": ("osp", "--osp")}
+"""Per command, the folder it writes into (locked for the whole command) and its option
+(``build`` locks its folder itself, as every FMU build does: :func:`orchestration.build.ensure_fmus`)."""
+
+
+@contextlib.contextmanager
+def _output_folder(args):
+    """The command's output folder locked for its whole run (one writer per folder), and
+    ``--force`` in effect (:mod:`orchestration.outputs.folder`)."""
+    from .outputs import folder
+    from .studies.export import check_output_dir
+
+    attribute, option = _FOLDERS.get(args.command, (None, None))
+    path = None if attribute is None else getattr(args, attribute, None)
+    if args.command == "run" and path is None:
+        path = _run_out(args)
+    if path is None or not str(path).strip():  # refused by the command, before anything is written
+        yield
+        return
+    previous = folder.set_force(getattr(args, "force", False))
+    try:
+        check_output_dir(path, option)
+        with folder.FolderLock(path, option):
+            yield
+    finally:
+        folder.set_force(previous)
 
 
 class _FmuLogSink:

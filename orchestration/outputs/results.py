@@ -22,6 +22,7 @@ import numpy as np
 import orjson
 
 from ..scenario.channels import channels_from_metadata
+from . import folder
 
 __all__ = ["SimulationResult", "CsvStreamWriter", "TrackingAccumulator", "atomic_write", "atomic_write_text",
            "csv_rows", "file_mode", "json_safe", "metrics_window", "tracking_metrics", "METRICS_OWN_KEYS"]
@@ -45,8 +46,10 @@ def atomic_write(path, fill: Callable[[BinaryIO], Any]) -> Path:
     """
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
+    folder.claim(path)  # only a file adcosim wrote is replaced
     fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
     try:
+        folder.claim_created(tmp)  # should a kill leave it, the next run's clean-up removes it
         os.fchmod(fd, file_mode())  # mkstemp makes 0600; result files follow the umask
         with os.fdopen(fd, "wb") as stream:
             fill(stream)
@@ -59,6 +62,7 @@ def atomic_write(path, fill: Callable[[BinaryIO], Any]) -> Path:
         except FileNotFoundError:
             pass
         raise
+    folder.record(path)
     return path
 
 
@@ -440,6 +444,8 @@ class CsvStreamWriter:
         self.part = self.path.with_name(self.path.name + ".part")
         self.names = tuple(names)
         self.metrics = TrackingAccumulator(self.names, channels=channels)
+        folder.claim(self.path)
+        folder.claim(self.part)
         if resume is None:
             self.path.parent.mkdir(parents=True, exist_ok=True)
             self._stream = open(self.part, "w", encoding="utf-8", newline="\n")
@@ -471,7 +477,43 @@ class CsvStreamWriter:
             self.position()
             self._stream.close()
         os.replace(self.part, self.path)
+        folder.record(self.path)
         return self.path
+
+    def salvage(self) -> tuple[int, float | None]:
+        """After a write failed (a full disk): keep what reached the disk as :attr:`path`.
+
+        The part file is closed (what its buffer still holds is lost), cut after its last
+        complete row and renamed to :attr:`path`; both need no free space.
+
+        Returns
+        -------
+        (int, float or None)
+            Rows kept and the time of the last one [s] (None if none).
+        """
+        try:
+            self._stream.close()
+        except OSError:
+            pass
+        lines, last_end, size = 0, 0, 0
+        with open(self.part, "r+b") as stream:
+            while chunk := stream.read(1 << 20):
+                lines += chunk.count(b"\n")
+                end = chunk.rfind(b"\n")
+                if end >= 0:
+                    last_end = size + end + 1
+                size += len(chunk)
+            stream.truncate(last_end)
+            stream.seek(max(0, last_end - (1 << 16)))
+            tail = stream.read(last_end).split(b"\n")
+        os.replace(self.part, self.path)
+        folder.record(self.path)
+        self.rows = max(lines - 1, 0)  # the header is no row
+        try:
+            last = float(tail[-2].split(b",", 1)[0]) if self.rows else None
+        except (ValueError, IndexError):
+            last = None
+        return self.rows, last
 
     def close(self) -> None:
         """Close the part file, keep it (e.g. for ``adcosim resume``)."""
@@ -481,7 +523,4 @@ class CsvStreamWriter:
     def discard(self) -> None:
         """Close and delete the part file."""
         self.close()
-        try:
-            os.unlink(self.part)
-        except FileNotFoundError:
-            pass
+        folder.remove(self.part)

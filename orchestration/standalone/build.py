@@ -251,14 +251,16 @@ class FmuSource(str):
         return self
 
 
-def select_fmus(fmu_dir="build/fmus", standalone=None):
+def select_fmus(fmu_dir="build/fmus", standalone=None, *, build: bool = True, check=None):
     """The FMU of every built-in model: the Python FMUs of ``fmu_dir`` (built if needed) and,
     with ``standalone`` (default: ``fmu_dir.standalone`` of a :class:`FmuSource`), the
     standalone build of every model that has one (built on first use into
-    :func:`standalone_dir`). The one place where a command chooses its FMUs."""
+    :func:`standalone_dir`). The one place where a command chooses its FMUs. ``build`` and
+    ``check``: as :func:`orchestration.build.ensure_fmus` (refuse instead of building; check
+    fresh builds before they are put in place)."""
     if standalone is None:
         standalone = getattr(fmu_dir, "standalone", False)
-    fmus = ensure_fmus(str(fmu_dir))
+    fmus = ensure_fmus(str(fmu_dir), build=build, check=check)
     if not standalone:
         return fmus
     directory = standalone_dir(fmu_dir)

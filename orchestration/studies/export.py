@@ -19,7 +19,7 @@ from fmu_src.models import CONTROLLERS
 
 from ..standalone.build import select_fmus
 from ..errors import ScenarioError
-from ..outputs import plots, provenance, style
+from ..outputs import folder, plots, provenance, style
 from ..outputs.results import SimulationResult
 from ..scenario.load import Scenario, load_scenario
 
@@ -29,9 +29,14 @@ CONTROLLER_LABELS = {name: model.label for name, model in CONTROLLERS.items()}
 """Legend labels of the controllers (from the catalog, :data:`fmu_src.models.MODELS`)."""
 
 
-def load(name_or_path, *, controller=None, overrides: Sequence[str] = (), fmu_dir="build/fmus") -> Scenario:
-    """Build the FMUs if needed, then load, modify and validate a scenario."""
-    fmus = select_fmus(fmu_dir)
+def load(name_or_path, *, controller=None, overrides: Sequence[str] = (), fmu_dir="build/fmus",
+         build: bool = True) -> Scenario:
+    """Build the FMUs if needed (``build``; else refuse missing or stale ones), then load, modify
+    and validate a scenario. FMUs are put into ``fmu_dir`` only once the scenario loaded from the
+    fresh builds validates: a refused scenario builds nothing there. ``fmu_dir`` may be a
+    :class:`~orchestration.standalone.build.FmuSource` asking for the standalone builds."""
+    fmus = select_fmus(fmu_dir, build=build, check=lambda staged: load_scenario(
+        name_or_path, overrides=list(overrides), controller=controller, fmus=staged))  # refused: nothing built
     return load_scenario(name_or_path, overrides=list(overrides), controller=controller, fmus=fmus)
 
 
@@ -41,12 +46,14 @@ def check_output_dir(out_dir, option="--out") -> Path:
     Raises
     ------
     ScenarioError
-        If ``out_dir`` is an existing file, or its nearest existing ancestor is not a writable
-        folder.
+        If ``out_dir`` is an existing file, a git work tree's root or in the project's sources
+        (:func:`orchestration.outputs.folder.check_folder`), or its nearest existing ancestor
+        is not a writable folder.
     """
     if not str(out_dir).strip():
         raise ScenarioError(option, repr(str(out_dir)), "is empty (give a folder; '.' for the current one)")
     out_dir = Path(out_dir)
+    folder.check_folder(out_dir, option)
     if out_dir.exists() and not out_dir.is_dir():
         raise ScenarioError(option, str(out_dir), "exists and is not a folder")
     probe = out_dir

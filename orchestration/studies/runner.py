@@ -26,6 +26,8 @@ Checkpoints are JSON (FMU states base64-encoded): loading one evaluates nothing.
 from __future__ import annotations
 
 import base64
+import contextlib
+import errno
 import hashlib
 import json
 import math
@@ -42,7 +44,7 @@ import numpy as np
 
 from fmu_src.general import GeneralPDParams, Shape, is_hurwitz, pd_polynomial
 
-from ..outputs import plots, provenance
+from ..outputs import folder, plots, provenance
 from ..errors import DivergenceError, ScenarioError, SimulationError
 from ..cosim.execution import build_cosimulation
 from ..cosim.extraction import fmu_digest
@@ -64,7 +66,63 @@ RUN_FILES = ("results.csv", "results.csv.part", "metrics.json", CHECKPOINT)
 
 CHUNK_ROWS = 4096
 
-_state = {"signal": None, "flag": None}
+_state = {"signal": None, "flag": None, "emergency": None, "count": 0, "watchdog": None}
+
+WATCHDOG_THREAD = "adcosim-signal-watchdog"
+
+HUNG_WAIT_S = 0.5
+"""After a second SIGINT/SIGTERM, how long the run may take to reach its next communication
+point before it is ended where it hangs [s]."""
+
+
+def _watch(read_fd: int) -> None:
+    """The watchdog thread: reads the signal numbers Python's C-level handler writes to the
+    wakeup fd (even while the main thread is inside an FMU call that never returns, where no
+    Python handler can run). On the second SIGINT/SIGTERM of a run, if the run has not reached
+    a communication point within :data:`HUNG_WAIT_S`, the emergency stop of the run ends it."""
+    import os
+
+    while True:
+        try:
+            data = os.read(read_fd, 64)
+        except InterruptedError:
+            continue
+        except OSError:
+            return
+        if not data:
+            return
+        for sig in data:
+            if sig not in (signal.SIGINT, signal.SIGTERM) or _state["emergency"] is None:
+                continue
+            _state["count"] += 1
+            if _state["count"] < 2:
+                continue
+            end = _time.monotonic() + HUNG_WAIT_S
+            while _state["emergency"] is not None and _time.monotonic() < end:
+                _time.sleep(0.01)
+            stop = _state["emergency"]
+            if stop is not None:
+                stop(sig)  # does not return: os._exit
+
+
+def _start_watchdog() -> None:
+    """Route the signals' wakeup fd to the watchdog thread (main thread only, once)."""
+    import os
+    import threading
+
+    if _state["watchdog"] is not None or threading.current_thread() is not threading.main_thread():
+        return
+    read_fd, write_fd = os.pipe()
+    os.set_blocking(write_fd, False)
+    try:
+        signal.set_wakeup_fd(write_fd, warn_on_full_buffer=False)
+    except ValueError:
+        os.close(read_fd)
+        os.close(write_fd)
+        return
+    thread = threading.Thread(target=_watch, args=(read_fd,), name=WATCHDOG_THREAD, daemon=True)
+    thread.start()
+    _state["watchdog"] = thread
 
 
 def _handler(signum, frame) -> None:
@@ -77,7 +135,9 @@ def _handler(signum, frame) -> None:
 
 
 def install_signal_handlers() -> dict:
-    """SIGINT and SIGTERM: stop a running master loop at its next point, else interrupt.
+    """SIGINT and SIGTERM: stop a running master loop at its next point, else interrupt; a
+    second one while an FMU call does not return ends the run where it is (the watchdog thread,
+    :func:`_watch`, and the run's emergency stop, :func:`_emergency_stop`).
 
     Returns
     -------
@@ -91,6 +151,8 @@ def install_signal_handlers() -> dict:
             previous[sig] = signal.signal(sig, _handler)
     except ValueError:  # not the main thread
         pass
+    else:
+        _start_watchdog()
     _state["signal"] = None
     return previous
 
@@ -146,8 +208,9 @@ def run_file_names() -> frozenset[str]:
 
 def clear_run_files(out_dir: Path, keep=()) -> None:
     """Remove what an earlier run left in ``out_dir``: results, metrics, checkpoint, figures,
-    provenance files and temporary files (:func:`run_file_names`, ``.*.tmp``); never a file in
-    ``keep`` (e.g. the scenario itself) and no other file."""
+    provenance files and temporary files (:func:`run_file_names`, ``.*.tmp``); only files
+    adcosim wrote there (:mod:`orchestration.outputs.folder`), never a file in ``keep`` (e.g.
+    the scenario itself) and no other file."""
     if not out_dir.is_dir():
         return
     keep = {Path(k).resolve() for k in keep}
@@ -158,7 +221,7 @@ def clear_run_files(out_dir: Path, keep=()) -> None:
             name.split(".")[1] in RUN_FIGURE_STEMS and name.rpartition(".")[2] in FIGURE_FORMATS))
         stale = name in names or temporary
         if stale and path.is_file() and path.resolve() not in keep:
-            path.unlink()
+            folder.remove(path)  # only if adcosim wrote it
 
 
 def _fingerprints(scenario) -> tuple[str, dict]:
@@ -167,9 +230,9 @@ def _fingerprints(scenario) -> tuple[str, dict]:
     return hashlib.sha256(repr(scenario).encode()).hexdigest(), fmus
 
 
-def _load(spec: RunSpec):
+def _load(spec: RunSpec, build: bool = True):
     return load(spec.scenario, controller=spec.controller, overrides=spec.overrides,
-                fmu_dir=FmuSource(spec.fmu_dir, spec.standalone))
+                fmu_dir=FmuSource(spec.fmu_dir, spec.standalone), build=build)
 
 
 def _label(scenario, spec: RunSpec) -> str:
@@ -186,17 +249,17 @@ def run_streamed(spec: RunSpec, out_dir, *, progress=None, _checkpoint: dict | N
         Bad input (before anything in ``out_dir`` is touched).
     """
     started = provenance.utc_now()
-    scenario = _load(spec)
+    scenario = _load(spec, build=_checkpoint is None)  # a resume needs the FMUs it ran: it builds none
     formats = figure_formats(spec.plot)
-    out_dir = check_output_dir(out_dir)
+    out_dir = _check_folder(out_dir, _checkpoint)
     scenario_fp, fmus = _fingerprints(scenario)
     if _checkpoint is not None:
         _check_compatible(_checkpoint, out_dir, scenario_fp, fmus)
-    else:
-        clear_run_files(out_dir, keep=[scenario.source])
     label = _label(scenario, spec)
     history = _history(_checkpoint, started)
     cosim = build_cosimulation(scenario, output_interval=spec.output_interval)
+    if _checkpoint is None:  # only now: a run refused until here leaves the previous results
+        clear_run_files(out_dir, keep=[scenario.source])
     resume_at = None if _checkpoint is None else (_checkpoint["writer"]["rows"],
                                                   _checkpoint["writer"]["offset"])
     writer = CsvStreamWriter(out_dir / "results.csv", cosim.record, resume=resume_at, channels=scenario.channels)
@@ -218,8 +281,17 @@ def run_streamed(spec: RunSpec, out_dir, *, progress=None, _checkpoint: dict | N
     if _state["signal"] is not None:
         flag[0] = True
     try:
-        status, message = _simulate(cosim, writer, spec, scenario, out_dir, _checkpoint, every_k,
-                                    checkpoint, progress)
+        try:
+            with _emergency(lambda sig: _emergency_stop(
+                    sig, cosim, writer, spec, scenario, out_dir, wall_before + _time.perf_counter() - tic, label,
+                    history, "run" if _checkpoint is None else "resume")):
+                status, message = _simulate(cosim, writer, spec, scenario, out_dir, _checkpoint, every_k,
+                                            checkpoint, progress)
+        except OSError as exc:
+            if exc.errno not in _DISK_FULL:
+                raise
+            return _disk_full(exc, writer, spec, scenario, out_dir, label, history, every_k,
+                              wall_before + _time.perf_counter() - tic)
         wall = wall_before + _time.perf_counter() - tic
         if progress is not None and status != "completed":
             sys.stderr.write("\n")
@@ -244,6 +316,26 @@ def run_streamed(spec: RunSpec, out_dir, *, progress=None, _checkpoint: dict | N
     return RunOutcome(status, label, metrics, files, message, wall)
 
 
+def _check_folder(out_dir, checkpoint: dict | None) -> Path:
+    """Refuse, before anything is written, an unwritable folder or one holding files adcosim did
+    not write under the names a run writes (a resume adopts the checkpoint it was asked for)."""
+    out_dir = check_output_dir(out_dir)
+    if checkpoint is not None:  # the checkpoint asked for is this run's, edited or not
+        folder.adopt(out_dir, [CHECKPOINT])
+    folder.check_names(out_dir, run_file_names())
+    return out_dir
+
+
+@contextlib.contextmanager
+def _emergency(stop):
+    """While the run steps: ``stop(signal)`` is what the watchdog calls on a hung FMU call."""
+    _state["count"], _state["emergency"] = 0, stop
+    try:
+        yield
+    finally:
+        _state["emergency"] = None
+
+
 def _history(checkpoint: dict | None, started: str) -> dict:
     """The run's command and start, with every resume (from the checkpoint, if resuming)."""
     if checkpoint is None:
@@ -265,9 +357,12 @@ def _simulate(cosim, writer, spec, scenario, out_dir, checkpoint_data, every_k, 
         if checkpoint_data is not None:
             try:
                 _restore(cosim, writer, checkpoint_data)
-            except (KeyError, TypeError, ValueError, IndexError) as exc:
+            except (KeyError, TypeError, ValueError, IndexError, OverflowError) as exc:
                 raise ScenarioError(str(out_dir / CHECKPOINT), "", f"damaged checkpoint, cannot resume "
                                     f"({type(exc).__name__}: {exc})") from None
+            if cosim.k > n:
+                raise ScenarioError(str(out_dir / CHECKPOINT), "k", f"is past the run's last step {n}: "
+                                    "damaged checkpoint, cannot resume")
         while cosim.k < n:
             k_end = n if every_k is None else min(n, (cosim.k // every_k + 1) * every_k)
             cosim.advance(k_end, progress=progress)
@@ -301,7 +396,7 @@ def _record(cosim, writer, spec, scenario, out_dir, status, message, wall, label
     ``(files, metrics)``."""
     files = [writer.finalize()]
     if status == "completed":
-        (out_dir / CHECKPOINT).unlink(missing_ok=True)
+        folder.remove(out_dir / CHECKPOINT)
     metrics = {
         "status": status,
         "time": writer.metrics.last_time,
@@ -322,6 +417,61 @@ def _record(cosim, writer, spec, scenario, out_dir, status, message, wall, label
         extra={"label": label, "status": status, "output_interval": spec.output_interval, "master_loop": cosim.loop,
                **({"resumes": history["resumes"]} if history.get("resumes") else {})})))
     return files, metrics
+
+
+_DISK_FULL = (errno.ENOSPC, errno.EDQUOT, errno.EFBIG)
+
+
+def _disk_full(exc: OSError, writer, spec, scenario, out_dir, label, history, every_k, wall) -> RunOutcome:
+    """A write failed for want of space: keep the rows that reached the disk in ``results.csv``
+    (cut after the last whole row), say so in ``metrics.json`` and ``run.json`` if they fit, and
+    keep the last checkpoint for ``adcosim resume`` once space is freed; status ``failed``."""
+    rows, last = writer.salvage()
+    where = f"results up to t = {last:.9g} s ({rows} rows) kept in results.csv" if rows else "no rows kept"
+    resume_hint = f"; free space, then continue with: adcosim resume {out_dir}" \
+        if every_k and (out_dir / CHECKPOINT).is_file() else ""
+    message = f"disk full writing into {out_dir} ({exc.strerror}){resume_hint}"
+    metrics = {"status": "failed", "time": last, "message": f"{message}; {where}", "rows": rows, "wall_time_s": wall,
+               "disk_full": True}
+    files = [writer.path]
+    for write in (lambda: atomic_write_text(out_dir / "metrics.json", json.dumps(json_safe(metrics), indent=2) + "\n"),
+                  lambda: provenance.write_scenario(scenario, out_dir),
+                  lambda: provenance.write_run_json(out_dir, provenance.run_record(
+                      scenario, overrides=spec.overrides, start_utc=history.get("start_utc"),
+                      end_utc=provenance.utc_now(), wall_time_s=wall, command=history.get("command") or sys.argv,
+                      extra={"label": label, "status": "failed", "message": message}))):
+        try:
+            files.append(write())
+        except OSError:  # still no room: the rows and this message are what is left
+            pass
+    return RunOutcome("failed", label, {"time": last}, files, message, wall)
+
+
+def _emergency_stop(sig, cosim, writer, spec, scenario, out_dir, wall, label, history, command) -> None:
+    """End a run whose main thread hangs in an FMU call (from the watchdog thread): the rows up
+    to the last communication point recorded go to ``results.csv``, ``metrics.json`` and
+    ``run.json`` say ``"interrupted"``, one line to stderr, then the process exits at once with
+    128 + the signal, leaving the FMU where it hangs (no fmi2Terminate: it would not return
+    either; the operating system frees what the process held)."""
+    import os
+
+    native = getattr(cosim, "_native", None)
+    try:
+        if native is not None:
+            cosim.k, cosim._fill = native.plan.k, native.plan.fill
+        t = cosim.start + cosim.k * cosim.step
+        message = (f"stopped by a second {signal.Signals(sig).name} while an FMU call at t = {t:.9g} s did not "
+                   f"return; results up to t = {{last:.9g}} s in {out_dir}")
+        try:
+            cosim.flush()
+        except SimulationError:
+            pass
+        message = message.format(last=writer.metrics.last_time if writer.rows else float("nan"))
+        _record(cosim, writer, spec, scenario, out_dir, "interrupted", message, wall, label, history)
+        sys.stderr.write(f"adcosim {command}: {message}\n")
+        sys.stderr.flush()
+    finally:
+        os._exit(128 + sig)
 
 
 def _draw(writer, out_dir, label, scenario, formats, flag, files, status, message) -> tuple[str, str]:
@@ -502,7 +652,52 @@ def read_checkpoint(out_dir) -> dict:
         raise ScenarioError(str(path), "", f"not a readable checkpoint ({exc})") from None
     if not isinstance(data, dict) or data.get("format") != CHECKPOINT_FORMAT:
         raise ScenarioError(str(path), "format", f"not an adcosim checkpoint (expected {CHECKPOINT_FORMAT})")
+    _check_checkpoint(data, path)
     return data
+
+
+def _whole(value, low, high) -> bool:
+    return isinstance(value, int) and not isinstance(value, bool) and low <= value <= high
+
+
+def _finite(value, low=-math.inf) -> bool:
+    return isinstance(value, (int, float)) and not isinstance(value, bool) and math.isfinite(value) and value >= low
+
+
+def _check_checkpoint(data: dict, path: Path) -> None:
+    """The fields a resume uses before restoring the states, each of its type and range (one
+    line naming the field otherwise; the states themselves are checked as they are restored)."""
+    spec = data.get("spec")
+    checks = [
+        ("spec", isinstance(spec, dict), "a table"),
+        ("k", _whole(data.get("k"), 0, 10**9), "a whole number of steps in [0, 1e9]"),
+        ("time", _finite(data.get("time")), "a finite time [s]"),
+        ("wall_time_s", _finite(data.get("wall_time_s"), 0.0), "a finite number of seconds >= 0"),
+        ("writer", isinstance(data.get("writer"), dict), "a table"),
+        ("fmus", isinstance(data.get("fmus"), dict) and all(
+            isinstance(f, dict) and isinstance(f.get("guid"), str) and isinstance(f.get("sha256"), str)
+            for f in data.get("fmus", {}).values()), "a table of FMU guids and digests"),
+    ]
+    if isinstance(data.get("writer"), dict):
+        checks += [("writer.rows", _whole(data["writer"].get("rows"), 0, 10**12), "a whole number >= 0"),
+                   ("writer.offset", _whole(data["writer"].get("offset"), 0, 2**62), "a byte offset >= 0")]
+    if isinstance(spec, dict):
+        every = spec.get("checkpoint_every")
+        plot = spec.get("plot", [])
+        checks += [
+            ("spec.scenario", isinstance(spec.get("scenario"), str), "a scenario name or file"),
+            ("spec.controller", spec.get("controller") is None or isinstance(spec.get("controller"), str), "a name"),
+            ("spec.overrides", isinstance(spec.get("overrides", []), list)
+             and all(isinstance(o, str) for o in spec.get("overrides", [])), "a list of KEY=VALUE strings"),
+            ("spec.fmu_dir", isinstance(spec.get("fmu_dir", ""), str), "a folder"),
+            ("spec.output_interval", _whole(spec.get("output_interval", 1), 1, 10**9), "a whole number in [1, 1e9]"),
+            ("spec.checkpoint_every", every is None or (_finite(every) and every > 0), "a finite number of seconds > 0"),
+            ("spec.plot", isinstance(plot, bool) or isinstance(plot, list) and all(isinstance(f, str) for f in plot),
+             "figure formats"),
+        ]
+    for key, ok, allowed in checks:
+        if not ok:
+            raise ScenarioError(str(path), key, f"must be {allowed}: damaged checkpoint, cannot resume")
 
 
 def _check_compatible(data: dict, out_dir: Path, scenario_fp: str, fmus: dict) -> None:
