@@ -7,9 +7,12 @@ import dataclasses
 import numpy as np
 import pytest
 
+import ctypes
+
 from orchestration.errors import ElementError, SimulationError
+from orchestration.cosim.elements import DeadZoneElement, Gain, Saturation, make_element
 from orchestration.cosim.execution import build_cosimulation
-from orchestration.cosim.native_steps import library, unavailable_reason
+from orchestration.cosim.native_steps import CHAIN, NativeSteps, _Op, _Plan, library, unavailable_reason
 from orchestration.scenario.load import load_scenario
 
 pytestmark = [pytest.mark.fmu,
@@ -124,3 +127,99 @@ def test_an_element_error_or_a_refused_step_stops_both_alike(fmus, element, frag
             outcome[python] = (str(info.value), sim.k, sim.rows_recorded)
     assert outcome[False] == outcome[True]
     assert fragment in outcome[False][0]
+
+
+# -- the connection elements in C ------------------------------------------------------------
+
+_EDGES = [0.0, -0.0, 1e-300, -1e-300, 5e-324, 1e308, -1e308, 1.7976931348623157e308, float("inf"),
+          float("-inf"), float("nan"), 0.1, -0.1, 3.0, -7.25, 123456.789]
+
+
+def _in_c(chain, values, t=0.25):
+    """``chain`` applied by ``steps.c`` to each value (a plan of one CHAIN op, no FMUs)."""
+    native = NativeSteps.__new__(NativeSteps)
+    native.python_elements = []
+    keep = []
+    elements = (type(native._element(chain[0], keep)) * len(chain))(*(native._element(e, keep) for e in chain))
+    ops = (_Op * 1)(_Op(kind=CHAIN, source=0, offset=1, elements=elements, n_elements=len(chain)))
+    frame = np.zeros(2)
+    rows = np.zeros((1, 2))
+    stop = ctypes.c_int(0)
+    plan = _Plan(ops=ops, n_ops=1, n_steppers=0, frame=frame.ctypes.data, width=2, rows=rows.ctypes.data,
+                 capacity=1, start=t, h=1.0, every_row=1, stop=ctypes.addressof(stop), record_k=-1,
+                 next_report=1 << 40, report_every=1)
+    out = []
+    for v in values:
+        frame[0] = v
+        plan.k, plan.k_end = 0, 1
+        assert library().adcosim_steps(ctypes.byref(plan)) == 0
+        out.append(frame[1])
+    return np.array(out), native.python_elements
+
+
+def _in_python(chain, values, t=0.25):
+    out = []
+    for v in values:
+        for e in chain:
+            v = e(t, v)
+        out.append(v)
+    return np.array(out, dtype=float)
+
+
+@pytest.mark.parametrize("chain", [
+    [DeadZoneElement(-0.5, 0.5, 0.5, 1.5)],
+    [DeadZoneElement(-2.5, 2.0, 1.5, 2.5)],
+    [DeadZoneElement(-1e-3, 3e-7, 7.0, 1e-9)],
+    [Gain(1.7)], [Gain(-3e-5)],
+    [Saturation(-1.5, 2.5)], [Saturation(float("-inf"), 0.3)],
+    [Gain(0.9), DeadZoneElement(-0.5, 0.5, 0.5, 1.5), Saturation(-1.0, 1.0), Gain(2.0)],
+])
+def test_the_elements_in_c_give_their_python_call_bit_for_bit(chain):
+    rng = np.random.default_rng(16)
+    values = _EDGES + [b + d for e in chain for b in getattr(e, "native_form")()[1]
+                       for d in (0.0, 1e-16, -1e-16, 1e-9)] + list(rng.normal(0.0, 3.0, 2000))
+    c, python_elements = _in_c(chain, values)
+    assert python_elements == []  # evaluated in C, not called
+    assert c.tobytes() == _in_python(chain, values).tobytes()
+
+
+class _Halved(Gain):
+    """A subclass with its own maths: its inherited native form must not be used."""
+
+    def __call__(self, t, value):
+        return 0.5 * self.k * value
+
+
+def test_elements_without_a_c_form_are_called_in_their_place():
+    expression = make_element("deadzone", {"b_l": -0.5, "b_r": 0.5, "k_l": 0.5, "k_r": 1.5,
+                                           "g_r": "1.5*(v - 0.5)**3"}, label="c.v1 -> p.u1")
+    chain = [Gain(2.0), expression, _Halved(3.0), Saturation(-4.0, 4.0)]
+    values = list(np.linspace(-3.0, 3.0, 601))
+    c, python_elements = _in_c(chain, values)
+    assert python_elements == ["deadzone on c.v1 -> p.u1", "gain on ?"]
+    assert c.tobytes() == _in_python(chain, values).tobytes()
+
+
+def test_a_run_with_gains_saturations_and_an_expression_matches_bit_for_bit_and_says_so(fmus):
+    extra = {"plant.u1": (Gain(1.1), Saturation(-40.0, 40.0)),
+             "plant.u2": (make_element("deadzone", {"b_l": -2.5, "b_r": 2.0, "k_l": 1.5, "k_r": 2.5,
+                                                    "g_l": "1.5*(v + 2.5)"}, label="u2"),)}
+    out, loops = [], []
+    for python in (False, True):
+        sim = build_cosimulation(load_scenario("paper", ["simulation.stop=1.0"], fmus=fmus))
+        sim.connections = [dataclasses.replace(c, elements=c.elements + extra[c.target])
+                           if c.target in extra else c for c in sim.connections]
+        sim.initialize()
+        loops.append(sim.loop)
+        if python:
+            sim._native = None
+        with sim:
+            out.append(sim.run())
+    assert loops[0] == "C step runner; elements called in Python: deadzone on u2"
+    assert out[0].values.tobytes() == out[1].values.tobytes()
+
+
+def test_the_paper_loop_calls_no_python_element(fmus):
+    with _sim(fmus, "paper", ["simulation.stop=0.1"]) as sim:
+        assert sim.loop == "C step runner"
+        assert sim._native.python_elements == []

@@ -13,6 +13,9 @@ contract every element implements (see :class:`ConnectionElement`):
 - ``get_state()`` / ``set_state(state)``: a copy of the full internal state (saved and
   restored together with the FMUs' states by the master).
 - ``stateful``: class flag, ``True`` when the output depends on past inputs.
+- ``native_form()``: ``(kind, parameters)`` when the master's step runner in C evaluates the
+  element itself (``orchestration/cosim/native/steps.c``, the same operations in the same
+  order as ``__call__``), else ``None`` (it calls the object).
 
 Elements are created by name through a registry (:func:`make_element`), which also
 accepts a class; :func:`register_element` adds new types. An element's constructor is its
@@ -186,6 +189,18 @@ class ConnectionElement:
     def set_state(self, state: Any) -> None:
         """Restore a state from :meth:`get_state`."""
 
+    def native_form(self) -> tuple[str, tuple[float, ...]] | None:
+        """The element as the C step runner evaluates it, or None: it calls ``__call__``.
+
+        Returns
+        -------
+        (str, tuple of float) or None
+            A kind of :data:`orchestration.cosim.native_steps.ELEMENT_KINDS` and its
+            parameters (at most 4, in the order ``steps.c`` reads them), taken from this
+            object; ``tests/test_native_steps.py`` checks both forms agree bit for bit.
+        """
+        return None
+
     def check_on_grid(self, start: float, step: float, n_steps: int) -> None:
         """Refuse, before the run, what the element would refuse on the grid ``start + k*step``.
 
@@ -300,6 +315,13 @@ class DeadZoneElement(ConnectionElement):
         )
         self.channel.validate("")
 
+    def native_form(self):
+        """``("deadzone", (b_l, b_r, k_l, k_r))`` for linear branches; None with expressions."""
+        c = self.channel
+        if c.g_l.strip() or c.g_r.strip():
+            return None
+        return "deadzone", (c.b_l, c.b_r, c.k_l, c.k_r)
+
     def __call__(self, t: float, value: float) -> float:
         try:
             return self.channel(value)
@@ -321,6 +343,10 @@ class Gain(ConnectionElement):
     def __init__(self, k):
         self.k = _number("k", k)
 
+    def native_form(self):
+        """``("gain", (k,))``."""
+        return "gain", (self.k,)
+
     def __call__(self, t: float, value: float) -> float:
         return self.k * value
 
@@ -341,6 +367,10 @@ class Saturation(ConnectionElement):
         self.upper = float(upper)
         if isinstance(lower, bool) or isinstance(upper, bool) or not self.lower < self.upper:
             raise ValueError(f"saturation needs lower < upper, got {lower!r}, {upper!r}")
+
+    def native_form(self):
+        """``("saturation", (lower, upper))``."""
+        return "saturation", (self.lower, self.upper)
 
     def __call__(self, t: float, value: float) -> float:
         lower = self.lower

@@ -481,9 +481,11 @@ class CoSimulation:
         if lib is None:
             self.loop = f"Python body: {unavailable_reason()}"
             return None
-        self.loop = "C step runner"
-        return NativeSteps(lib, program, steppers, self._frame, self._data, start=self.start,
-                           step=self.step, every_row=self.output_interval, stop=self.stop_flag.value)
+        native = NativeSteps(lib, program, steppers, self._frame, self._data, start=self.start,
+                             step=self.step, every_row=self.output_interval, stop=self.stop_flag.value)
+        self.loop = "C step runner" + (f"; elements called in Python: {', '.join(native.python_elements)}"
+                                       if native.python_elements else "")
+        return native
 
     def _allocate_rows(self, width: int) -> None:
         """The recording buffer: every row of the run, or one chunk of them when streaming."""

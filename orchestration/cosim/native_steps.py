@@ -5,10 +5,13 @@ is an FMU (:class:`orchestration.cosim.fmi.FmuSlave`), it hands its steps to
 :class:`NativeSteps`, which runs the same schedule through ``adcosim_steps`` in
 ``native/steps.c``: the FMUs' own ``fmi2GetReal``/``fmi2SetReal``/``fmi2DoStep``, called
 through their C interface with the master's frame, the connections copied, each
-connection's elements called (they stay Python objects), rows recorded, in the order of the
-Python body (``tests/test_native_steps.py`` checks both agree bit for bit on every scenario
+connection's elements applied, rows recorded, in the order of the Python body (``tests/test_native_steps.py`` checks both agree bit for bit on every scenario
 kind). What goes is the Python between the calls: ctypes' argument handling, one closure
-per operation, numpy's fancy indexing.
+per operation, numpy's fancy indexing, and the calls of the elements whose maths has a C form
+(:meth:`~orchestration.cosim.elements.ConnectionElement.native_form`: the linear dead-zone, a
+gain, a saturation; their parameters are read from the element objects when the plan is made).
+The other elements (delays, expressions) are called as the Python objects they are, in their
+place in the chain; :attr:`NativeSteps.python_elements` names them.
 
 Every non-OK status still goes to the slave's choke point (``FmuSlave._status``), every
 exception (an element's, a status's, a sink's) leaves the loop as the same exception, and
@@ -36,14 +39,20 @@ __all__ = ["NativeSteps", "library", "unavailable_reason"]
 
 SOURCE = Path(__file__).resolve().parent / "native" / "steps.c"
 READ, WRITE, COPY, CHAIN = 0, 1, 2, 3
+ELEMENT_KINDS = {"deadzone": 1, "gain": 2, "saturation": 3}
+"""The element kinds ``steps.c`` evaluates (``native_form()[0]`` -> its enum); 0 is a Python call."""
 DONE, STOPPED = 0, 1
+
+
+class _Element(Structure):
+    _fields_ = [("kind", c_int), ("p", c_double * 4), ("object", c_void_p)]
 
 
 class _Op(Structure):
     _fields_ = [("kind", c_int), ("function", c_void_p), ("component", c_void_p),
                 ("vrs", POINTER(c_uint)), ("n", c_size_t), ("offset", c_long),
                 ("src", POINTER(c_long)), ("dst", POINTER(c_long)), ("source", c_long),
-                ("chain", c_void_p), ("on_status", c_void_p)]
+                ("elements", POINTER(_Element)), ("n_elements", c_long), ("on_status", c_void_p)]
 
 
 class _Stepper(Structure):
@@ -127,12 +136,19 @@ class NativeSteps:
         Record every n-th point.
     stop : ctypes.c_int
         The stop flag (non-zero: stop at the next communication point).
+
+    Attributes
+    ----------
+    python_elements : list of str
+        The elements called as Python objects (``"delay on a.y -> b.u"``), in schedule order;
+        empty when every element runs in C.
     """
 
     def __init__(self, lib, program, steppers, frame, rows, *, start, step, every_row, stop):
         self._lib = lib
         keep = []  # every object the C side points to (by id(): its address in CPython) lives here
         ops = []
+        self.python_elements = []
         for entry in program:
             kind, slave, names, offset = entry[:4]
             if kind == "write":
@@ -143,9 +159,9 @@ class NativeSteps:
                     keep += [src, dst]
                     ops.append(_Op(kind=COPY, n=len(plain), src=src, dst=dst))
                 for i, j, chain in shaped:
-                    chain = tuple(chain)
-                    keep.append(chain)
-                    ops.append(_Op(kind=CHAIN, source=i, offset=j, chain=id(chain)))
+                    elements = (_Element * len(chain))(*(self._element(e, keep) for e in chain))
+                    keep.append(elements)
+                    ops.append(_Op(kind=CHAIN, source=i, offset=j, elements=elements, n_elements=len(chain)))
             function = "fmi2GetReal" if kind == "read" else "fmi2SetReal"
             address, component, vrs, on_status = slave.native_call(function, names)
             keep += [vrs, on_status]
@@ -163,6 +179,20 @@ class NativeSteps:
                           capacity=rows.shape[0], start=start, h=step, every_row=every_row,
                           stop=ctypes.addressof(stop))
         self._stop = stop
+
+    def _element(self, element, keep) -> _Element:
+        """The C form of one element (its :meth:`native_form`), else a call of the object."""
+        form = getattr(element, "native_form", None)
+        # a subclass that overrides __call__ but not native_form is called as Python
+        owner = next((c for c in type(element).__mro__ if "native_form" in vars(c)), None)
+        form = form() if owner is not None and type(element).__call__ is owner.__call__ else None
+        if form is not None:
+            kind, parameters = form
+            return _Element(kind=ELEMENT_KINDS[kind], p=(c_double * 4)(*parameters))
+        keep.append(element)
+        self.python_elements.append(f"{getattr(element, 'type_name', type(element).__name__)} "
+                                    f"on {getattr(element, 'label', '') or '?'}")
+        return _Element(kind=0, object=id(element))
 
     def run(self, k: int, k_end: int, fill: int, record_k: int, *, flush, progress=None,
             next_report: int, report_every: int) -> tuple[int, int, int, bool]:

@@ -10,11 +10,16 @@
  *   the schedule's operations, in order:
  *     READ   fmi2GetReal(component, vrs, n, frame + offset)
  *     COPY   frame[dst[i]] = frame[src[i]]             (connections without elements)
- *     CHAIN  frame[j] = e_m(t, ... e_1(t, frame[i]))   (a connection's elements, Python)
+ *     CHAIN  frame[j] = e_m(t, ... e_1(t, frame[i]))   (a connection's elements)
  *     WRITE  fmi2SetReal(component, vrs, n, frame + offset)
  *   record the frame when k is a recorded point (calling flush() first if the buffer is full)
  *   fmi2DoStep(component, t, h, fmi2True) for every FMU, in declaration order
  *   k += 1; progress(k) at the report points
+ *
+ * A connection's elements are evaluated here when their maths has a C form (the element's
+ * native_form(): the linear dead-zone, a gain, a saturation), with the same operations in the
+ * same order as their Python __call__; any other element (a delay, an expression) is called as
+ * the Python object it is, in its place in the chain.
  *
  * The FMI functions are the FMUs' own, called through their C interface, as fmpy's ctypes
  * calls do: only the Python between the calls is gone. A status other than fmi2OK goes to
@@ -36,15 +41,20 @@ extern double PyFloat_AsDouble(PyObject *);
 extern PyObject *PyLong_FromLong(long);
 extern PyObject *PyErr_Occurred(void);
 extern void Py_DecRef(PyObject *);
-extern long PyTuple_Size(PyObject *);
-extern PyObject *PyTuple_GetItem(PyObject *, long);
 
 typedef int (*get_real_f)(void *, const unsigned int *, size_t, double *);
 typedef int (*set_real_f)(void *, const unsigned int *, size_t, const double *);
 typedef int (*do_step_f)(void *, double, double, int);
 
 enum { READ = 0, WRITE = 1, COPY = 2, CHAIN = 3 };
+enum { PYTHON = 0, DEADZONE = 1, GAIN = 2, SATURATION = 3 };
 enum { DONE = 0, STOPPED = 1, FAILED = -1 };
+
+typedef struct {
+    int kind;              /* PYTHON: object(t, value); else the parameters p[] (see element()) */
+    double p[4];
+    PyObject *object;
+} Element;
 
 typedef struct {
     int kind;
@@ -55,7 +65,8 @@ typedef struct {
     long offset;           /* READ/WRITE: frame index of the block; CHAIN: target index */
     const long *src, *dst; /* COPY: frame indices */
     long source;           /* CHAIN: source index */
-    PyObject *chain;       /* CHAIN: tuple of elements, e(t, value) -> value */
+    const Element *elements; /* CHAIN: the elements, in order */
+    long n_elements;
     PyObject *on_status;   /* READ/WRITE: handler(t, status) */
 } Op;
 
@@ -105,22 +116,42 @@ static int call_long(PyObject *callable, long value)
     return 0;
 }
 
+/* One element at time t on *value, as its Python __call__ does (elements.py); -1 with the
+ * exception set if a Python element failed. */
+static int element(const Element *e, double t, double *value)
+{
+    const double v = *value;
+    switch (e->kind) {
+    case DEADZONE: /* p = b_l, b_r, k_l, k_r: fmu_src.deadzone.DeadZoneChannel.__call__ */
+        *value = v >= e->p[1] ? e->p[3] * (v - e->p[1]) : v <= e->p[0] ? e->p[2] * (v - e->p[0]) : 0.0;
+        return 0;
+    case GAIN:     /* p = k: Gain.__call__ */
+        *value = e->p[0] * v;
+        return 0;
+    case SATURATION: /* p = lower, upper: Saturation.__call__ */
+        *value = v < e->p[0] ? e->p[0] : v > e->p[1] ? e->p[1] : v;
+        return 0;
+    default: {
+        PyObject *args[2] = {PyFloat_FromDouble(t), PyFloat_FromDouble(v)};
+        PyObject *result = args[0] && args[1] ? PyObject_Vectorcall(e->object, args, 2, NULL) : NULL;
+        if (args[0]) Py_DecRef(args[0]);
+        if (args[1]) Py_DecRef(args[1]);
+        if (result == NULL) return -1;
+        double out = PyFloat_AsDouble(result);
+        Py_DecRef(result);
+        if (out == -1.0 && PyErr_Occurred()) return -1;
+        *value = out;
+        return 0;
+    }
+    }
+}
+
 /* One connection's element chain at time t; -1 with the exception set on failure. */
 static int chain(const Op *op, double t, double *frame)
 {
     double value = frame[op->source];
-    long n = PyTuple_Size(op->chain);
-    for (long i = 0; i < n; i++) {
-        PyObject *args[2] = {PyFloat_FromDouble(t), PyFloat_FromDouble(value)};
-        PyObject *result = args[0] && args[1]
-            ? PyObject_Vectorcall(PyTuple_GetItem(op->chain, i), args, 2, NULL) : NULL;
-        if (args[0]) Py_DecRef(args[0]);
-        if (args[1]) Py_DecRef(args[1]);
-        if (result == NULL) return -1;
-        value = PyFloat_AsDouble(result);
-        Py_DecRef(result);
-        if (value == -1.0 && PyErr_Occurred()) return -1;
-    }
+    for (long i = 0; i < op->n_elements; i++)
+        if (element(&op->elements[i], t, &value)) return -1;
     frame[op->offset] = value;
     return 0;
 }
