@@ -227,8 +227,8 @@ class Suite:
         """The paper loop with standalone FMUs against the Python FMUs and against the monolithic
         C program (``benchmarks/monolithic_c``): the master loop alone (``advance``, recording
         included) against the C program's loop (recording its rows in memory included). The
-        dead-zone of ``paper`` is a connection element, evaluated in Python each step; in
-        ``paper-deadzone-fmu`` it is the standalone DeadZone FMU and the whole loop runs in C."""
+        dead-zone of ``paper`` is a connection element, evaluated by the C step runner itself
+        (``native_form``); in ``paper-deadzone-fmu`` it is the standalone DeadZone FMU."""
         fmus = self.standalone_fmus()
         python, native = self.scenario(), self.scenario(fmus=fmus)
         self.row(f"paper loop, Python FMUs / standalone FMUs (master loop, {self.stop:g} s)",

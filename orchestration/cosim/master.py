@@ -333,7 +333,9 @@ class CoSimulation:
         self._chunk_rows = 0
         self._base = self._fill = self._next_record = self.rows_sent = 0
         self.loop = "not initialized"
-        """Which body of the master loop runs the steps (``"C step runner"`` or ``"Python body: <why>"``)."""
+        """Which body of the master loop runs the steps (``"C step runner"``, with ``"; elements called
+        in Python: <type> on <connection>, ..."`` when some elements have no C form, or
+        ``"Python body: <why>"``)."""
         self.stop_flag = StopFlag()
         """Set ``stop_flag[0] = True`` (e.g. from a signal handler) to make :meth:`advance`
         return at the next communication point, never inside an FMU call."""
