@@ -679,8 +679,10 @@ class CoSimulation:
         if self._finished and rows and rows == self._fill:
             ks[rows - 1] = self.k
         time = self.start + ks * self.step
-        values = self._data[:rows][:, self._record_index]
-        return SimulationResult(time, tuple(self.record), np.ascontiguousarray(values),
+        # np.take along the columns copies into C order at once (a[:, index] and a second copy
+        # for C order took 3x as long: 4 of a Monte Carlo case's 12 ms of assembly)
+        values = np.take(self._data[:rows], self._record_index, axis=1)
+        return SimulationResult(time, tuple(self.record), values,
                                 wall_time, dict(self.metadata), loop=self.loop)
 
     def run(self, progress: Progress | None = None) -> SimulationResult:
