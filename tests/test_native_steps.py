@@ -223,3 +223,50 @@ def test_the_paper_loop_calls_no_python_element(fmus):
     with _sim(fmus, "paper", ["simulation.stop=0.1"]) as sim:
         assert sim.loop == "C step runner"
         assert sim._native.python_elements == []
+
+
+def _with_delays(fmus, python, tau, max_delay, stop="1.0"):
+    """``paper-external-delay`` with its four delay elements replaced by ``delay(tau, max_delay)``."""
+    sim = build_cosimulation(load_scenario("paper-external-delay", [f"simulation.stop={stop}"], fmus=fmus))
+    sim.connections = [dataclasses.replace(c, elements=tuple(
+        make_element("delay", {"tau": tau, "max_delay": max_delay}, start=sim.start, step=sim.step, label=c.target)
+        if e.type_name == "delay" else e for e in c.elements)) for c in sim.connections]
+    sim.initialize()
+    if python:
+        sim._native = None
+    return sim
+
+
+@pytest.mark.parametrize("tau, max_delay", [(0.2, 0.42), (0.0, 0.1), (0.42, 0.42), ("0.2*(1.1 + sin(t))", 0.42),
+                                            ("0.0005 + 0.1*t", 0.2)])
+def test_the_delays_in_c_hand_their_state_over_bit_for_bit(fmus, tau, max_delay):
+    seen = {}
+    for python in (False, True):
+        with _with_delays(fmus, python, tau, max_delay) as sim:
+            assert python or sim._native.python_elements == []
+            sim.advance(k_end=350)  # the delays' states go back to the elements between runs
+            state = sim.save_state()
+            states = [e.get_state() for e in sim._elements if e.type_name == "delay"]
+            sim.advance(k_end=700)
+            sim.restore_state(state)  # and come from them again
+            sim.advance()
+            sim.finish()
+            seen[python] = (states, sim.result().values.tobytes())
+    assert seen[False][0] == seen[True][0]
+    assert seen[False][1] == seen[True][1]
+
+
+def test_a_delay_out_of_range_in_c_fails_as_in_python(fmus):
+    outcome = {}
+    for python in (False, True):
+        with _with_delays(fmus, python, "0.1 + t", 0.3) as sim:
+            with pytest.raises(SimulationError) as info:
+                sim.advance()
+            outcome[python] = (str(info.value), sim.k, sim.rows_recorded)
+    assert outcome[False] == outcome[True]
+    assert "outside [0, max_delay" in outcome[False][0] and outcome[False][1] == 201  # 0.3 + 1e-12 slack at 200
+
+
+def test_the_external_delay_scenario_calls_no_python_element(fmus):
+    with _sim(fmus, "paper-external-delay", ["simulation.stop=0.1"]) as sim:
+        assert sim.loop == "C step runner" and sim._native.python_elements == []

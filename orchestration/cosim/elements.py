@@ -15,7 +15,8 @@ contract every element implements (see :class:`ConnectionElement`):
 - ``stateful``: class flag, ``True`` when the output depends on past inputs.
 - ``native_form()``: ``(kind, parameters)`` when the master's step runner in C evaluates the
   element itself (``orchestration/cosim/native/steps.c``, the same operations in the same
-  order as ``__call__``), else ``None`` (it calls the object).
+  order as ``__call__``; a stateful element's state is handed over through ``get_state`` /
+  ``set_state`` around each run), else ``None`` (it calls the object).
 
 Elements are created by name through a registry (:func:`make_element`), which also
 accepts a class; :func:`register_element` adds new types. An element's constructor is its
@@ -26,6 +27,7 @@ whole communication grid at load time.
 from __future__ import annotations
 
 import inspect
+import math
 from typing import Any, Callable, ClassVar, Mapping
 
 from fmu_src.deadzone import DeadZoneChannel
@@ -281,6 +283,13 @@ class TransportDelay(DelayLine, ConnectionElement):
             law = _number("tau", tau)
             self.tau_text = repr(law)
         super().__init__(law, max_delay, step, start, initial)
+
+    def native_form(self):
+        """``("delay", (step, start, max_delay, tau))``, ``tau`` NaN when it is an expression
+        (the C step runner then tabulates this element's ``tau`` on the grid); the C step runner
+        holds the state during its runs and hands it back (``get_state``/``set_state``)."""
+        tau = math.nan if self.constant is None else self.constant
+        return "delay", (self.step, self.start, self.max_delay, tau)
 
     def _refuse(self, exc) -> None:
         where = f" on {self.label}" if self.label else ""

@@ -27,11 +27,14 @@ from __future__ import annotations
 
 import ctypes
 import hashlib
+import math
 import os
 import sys
 import sysconfig
 from ctypes import POINTER, Structure, c_double, c_int, c_long, c_size_t, c_uint, c_void_p
 from pathlib import Path
+
+import numpy as np
 
 from .extraction import cache_dir
 
@@ -39,13 +42,66 @@ __all__ = ["NativeSteps", "library", "unavailable_reason"]
 
 SOURCE = Path(__file__).resolve().parent / "native" / "steps.c"
 READ, WRITE, COPY, CHAIN = 0, 1, 2, 3
-ELEMENT_KINDS = {"deadzone": 1, "gain": 2, "saturation": 3}
+ELEMENT_KINDS = {"deadzone": 1, "gain": 2, "saturation": 3, "delay": 4}
 """The element kinds ``steps.c`` evaluates (``native_form()[0]`` -> its enum); 0 is a Python call."""
 DONE, STOPPED = 0, 1
 
 
 class _Element(Structure):
-    _fields_ = [("kind", c_int), ("p", c_double * 4), ("object", c_void_p)]
+    _fields_ = [("kind", c_int), ("p", c_double * 4), ("object", c_void_p), ("ring", c_void_p),
+                ("capacity", c_long), ("first", c_long), ("last", c_long), ("has_phi", c_int),
+                ("phi", c_double), ("tau", c_void_p), ("tau_k0", c_long), ("tau_n", c_long)]
+
+
+class _Delay:
+    """A delay element run by ``steps.c``: its state handed between the element and the C side.
+
+    Between runs the element object owns the state (``get_state``/``set_state``, as the
+    master's saving and restoring use it); :meth:`load` copies it into the C struct before a
+    run, :meth:`store` back after it. Where ``steps.c`` would refuse a point, it calls
+    :meth:`__call__`, which hands the state over and lets the element itself decide (and
+    raise). A ``tau(t)`` that is not constant is tabulated on the run's grid points by the
+    element's own ``tau``, before the run.
+    """
+
+    def __init__(self, element, struct):
+        self.element, self.struct = element, struct
+        self.ring = np.zeros(element.capacity)
+        self.table = np.zeros(0)
+        struct.ring, struct.capacity = self.ring.ctypes.data, element.capacity
+
+    def load(self) -> None:
+        state, s = self.element.get_state(), self.struct
+        self.ring[:] = state["buffer"]
+        s.first, s.last = state["first"], state["last"]
+        s.has_phi = state["phi"] is not None
+        s.phi = 0.0 if state["phi"] is None else state["phi"]
+
+    def store(self) -> None:
+        s = self.struct
+        self.element.set_state({"buffer": self.ring.tolist(), "first": s.first, "last": s.last,
+                                "phi": s.phi if s.has_phi else None})
+
+    def tabulate(self, start: float, step: float, k: int, k_end: int) -> None:
+        if self.element.constant is not None:
+            return
+        tau = self.element.tau
+        table = []
+        for i in range(k, k_end):
+            try:
+                table.append(float(tau(start + i * step)))
+            except (ArithmeticError, ValueError, TypeError):
+                table.append(math.nan)  # the element evaluates it again at that point, and raises
+        self.table = np.array(table, dtype=float)
+        s = self.struct
+        s.tau, s.tau_k0, s.tau_n = self.table.ctypes.data, k, len(table)
+
+    def __call__(self, t: float, value: float) -> float:
+        self.store()
+        try:
+            return self.element(t, value)
+        finally:
+            self.load()
 
 
 class _Op(Structure):
@@ -149,6 +205,7 @@ class NativeSteps:
         keep = []  # every object the C side points to (by id(): its address in CPython) lives here
         ops = []
         self.python_elements = []
+        self._delays = []
         for entry in program:
             kind, slave, names, offset = entry[:4]
             if kind == "write":
@@ -160,6 +217,10 @@ class NativeSteps:
                     ops.append(_Op(kind=COPY, n=len(plain), src=src, dst=dst))
                 for i, j, chain in shaped:
                     elements = (_Element * len(chain))(*(self._element(e, keep) for e in chain))
+                    for n, e in enumerate(chain):
+                        if elements[n].kind == ELEMENT_KINDS["delay"]:
+                            self._delays.append(_Delay(e, elements[n]))
+                            elements[n].object = id(self._delays[-1])
                     keep.append(elements)
                     ops.append(_Op(kind=CHAIN, source=i, offset=j, elements=elements, n_elements=len(chain)))
             function = "fmi2GetReal" if kind == "read" else "fmi2SetReal"
@@ -208,6 +269,13 @@ class NativeSteps:
         p.next_report, p.report_every = next_report, report_every
         p.flush = id(flush)  # both held by this frame for the call
         p.progress = id(progress) if progress is not None else None
-        code = self._lib.adcosim_steps(ctypes.byref(p))
+        for d in self._delays:
+            d.tabulate(p.start, p.h, k, k_end)
+            d.load()
+        try:
+            code = self._lib.adcosim_steps(ctypes.byref(p))
+        finally:
+            for d in self._delays:
+                d.store()
         return p.k, p.fill, p.record_k, code == STOPPED
 

@@ -33,6 +33,7 @@
  */
 #include <stddef.h>
 #include <string.h>
+#include <math.h>
 
 typedef struct _object PyObject;
 extern PyObject *PyObject_Vectorcall(PyObject *, PyObject *const *, size_t, PyObject *);
@@ -47,13 +48,21 @@ typedef int (*set_real_f)(void *, const unsigned int *, size_t, const double *);
 typedef int (*do_step_f)(void *, double, double, int);
 
 enum { READ = 0, WRITE = 1, COPY = 2, CHAIN = 3 };
-enum { PYTHON = 0, DEADZONE = 1, GAIN = 2, SATURATION = 3 };
+enum { PYTHON = 0, DEADZONE = 1, GAIN = 2, SATURATION = 3, DELAY = 4 };
 enum { DONE = 0, STOPPED = 1, FAILED = -1 };
 
 typedef struct {
     int kind;              /* PYTHON: object(t, value); else the parameters p[] (see element()) */
     double p[4];
-    PyObject *object;
+    PyObject *object;      /* PYTHON: the element; DELAY: called where the C form would refuse */
+    /* DELAY: fmu_src.delay.DelayLine's state (loaded from and stored into the element around
+     * each run by native_steps.py) and tau at the steps tau_k0 .. tau_k0 + tau_n - 1 */
+    double *ring;
+    long capacity, first, last;
+    int has_phi;
+    double phi;
+    const double *tau;
+    long tau_k0, tau_n;
 } Element;
 
 typedef struct {
@@ -65,7 +74,7 @@ typedef struct {
     long offset;           /* READ/WRITE: frame index of the block; CHAIN: target index */
     const long *src, *dst; /* COPY: frame indices */
     long source;           /* CHAIN: source index */
-    const Element *elements; /* CHAIN: the elements, in order */
+    Element *elements;     /* CHAIN: the elements, in order */
     long n_elements;
     PyObject *on_status;   /* READ/WRITE: handler(t, status) */
 } Op;
@@ -116,9 +125,58 @@ static int call_long(PyObject *callable, long value)
     return 0;
 }
 
+static int call_python(PyObject *object, double t, double *value)
+{
+    PyObject *args[2] = {PyFloat_FromDouble(t), PyFloat_FromDouble(*value)};
+    PyObject *result = args[0] && args[1] ? PyObject_Vectorcall(object, args, 2, NULL) : NULL;
+    if (args[0]) Py_DecRef(args[0]);
+    if (args[1]) Py_DecRef(args[1]);
+    if (result == NULL) return -1;
+    double out = PyFloat_AsDouble(result);
+    Py_DecRef(result);
+    if (out == -1.0 && PyErr_Occurred()) return -1;
+    *value = out;
+    return 0;
+}
+
+/* fmu_src.delay.DelayLine.__call__, p = step, start, max_delay, constant tau (NaN: e->tau).
+ * Where that would refuse (points not consecutive, tau outside [0, max_delay] or not
+ * tabulated), e->object does the call in Python with the state handed over, and raises. */
+#if defined(__GNUC__) && !defined(__clang__)
+__attribute__((optimize("fp-contract=off")))
+#endif
+static int delay(Element *e, double t, double *value)
+{
+    const double step = e->p[0];
+    const long k = (long)((t - e->p[1]) / step + 0.5);
+    const long cap = e->capacity;
+    double tau = e->p[3];
+    if (tau != tau) {
+        if (k < e->tau_k0 || k >= e->tau_k0 + e->tau_n) return call_python(e->object, t, value);
+        tau = e->tau[k - e->tau_k0];
+    }
+    if (k < 0 || (e->last >= 0 && k != e->last + 1 && k != e->last) || !(0.0 <= tau && tau <= e->p[2]))
+        return call_python(e->object, t, value);
+    const double v = *value;
+    if (e->last < 0) {
+        e->first = k;
+        if (!e->has_phi) { e->phi = v; e->has_phi = 1; }
+    }
+    e->ring[k % cap] = v;
+    e->last = k;
+    const double s = (double)k - tau / step;
+    const double fj = floor(s);
+    const long j = (long)fj;
+    if (j < e->first) { *value = e->phi; return 0; }
+    const double x0 = e->ring[j % cap];
+    const double frac = s - fj;
+    *value = frac == 0.0 ? x0 : x0 + frac * (e->ring[(j + 1) % cap] - x0);
+    return 0;
+}
+
 /* One element at time t on *value, as its Python __call__ does (elements.py); -1 with the
  * exception set if a Python element failed. */
-static int element(const Element *e, double t, double *value)
+static int element(Element *e, double t, double *value)
 {
     const double v = *value;
     switch (e->kind) {
@@ -131,18 +189,10 @@ static int element(const Element *e, double t, double *value)
     case SATURATION: /* p = lower, upper: Saturation.__call__ */
         *value = v < e->p[0] ? e->p[0] : v > e->p[1] ? e->p[1] : v;
         return 0;
-    default: {
-        PyObject *args[2] = {PyFloat_FromDouble(t), PyFloat_FromDouble(v)};
-        PyObject *result = args[0] && args[1] ? PyObject_Vectorcall(e->object, args, 2, NULL) : NULL;
-        if (args[0]) Py_DecRef(args[0]);
-        if (args[1]) Py_DecRef(args[1]);
-        if (result == NULL) return -1;
-        double out = PyFloat_AsDouble(result);
-        Py_DecRef(result);
-        if (out == -1.0 && PyErr_Occurred()) return -1;
-        *value = out;
-        return 0;
-    }
+    case DELAY:
+        return delay(e, t, value);
+    default:
+        return call_python(e->object, t, value);
     }
 }
 
