@@ -45,6 +45,8 @@ def _both(fmus, name, overrides=(), **kwargs):
     ("paper", ["simulation.stop=1.0"]),
     ("paper", ["simulation.stop=1.0", "simulation.master=jacobi"]),
     ("paper-external-delay", ["simulation.stop=1.0"]),
+    ("paper-external-delay", ["simulation.stop=1.0", "simulation.master=jacobi"]),
+    ("chain3", ["simulation.stop=0.5"]),
     ("paper-deadzone-fmu", ["simulation.stop=1.0"]),
     ("three-axes", ["simulation.stop=0.5", "simulation.master=jacobi"]),
 ])
