@@ -5,13 +5,15 @@ is an FMU (:class:`orchestration.cosim.fmi.FmuSlave`), it hands its steps to
 :class:`NativeSteps`, which runs the same schedule through ``adcosim_steps`` in
 ``native/steps.c``: the FMUs' own ``fmi2GetReal``/``fmi2SetReal``/``fmi2DoStep``, called
 through their C interface with the master's frame, the connections copied, each
-connection's elements applied, rows recorded, in the order of the Python body (``tests/test_native_steps.py`` checks both agree bit for bit on every scenario
-kind). What goes is the Python between the calls: ctypes' argument handling, one closure
-per operation, numpy's fancy indexing, and the calls of the elements whose maths has a C form
+connection's elements applied, rows recorded, in the order of the Python body
+(``tests/test_native_steps.py`` checks both agree bit for bit on every scenario kind). What
+goes is the Python between the calls: ctypes' argument handling, one closure per operation,
+numpy's fancy indexing, and the calls of the elements whose maths has a C form
 (:meth:`~orchestration.cosim.elements.ConnectionElement.native_form`: the linear dead-zone, a
-gain, a saturation; their parameters are read from the element objects when the plan is made).
-The other elements (delays, expressions) are called as the Python objects they are, in their
-place in the chain; :attr:`NativeSteps.python_elements` names them.
+gain, a saturation, a transport delay; their parameters are read from the element objects
+when the plan is made, a delay's state is handed over around each run, :class:`_Delay`).
+The other elements (expression branches, user classes) are called as the Python objects they
+are, in their place in the chain; :attr:`NativeSteps.python_elements` names them.
 
 Every non-OK status still goes to the slave's choke point (``FmuSlave._status``), every
 exception (an element's, a status's, a sink's) leaves the loop as the same exception, and
@@ -196,7 +198,7 @@ class NativeSteps:
     Attributes
     ----------
     python_elements : list of str
-        The elements called as Python objects (``"delay on a.y -> b.u"``), in schedule order;
+        The elements called as Python objects (``"deadzone on controller.v1 -> plant.u1"``), in schedule order;
         empty when every element runs in C.
     """
 
