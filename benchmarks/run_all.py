@@ -65,9 +65,14 @@ def measured_pairs(a, b, repeat):
     return statistics.median(ta), statistics.median(tb), statistics.median(x / y for x, y in zip(ta, tb))
 
 
-def loop_time(scenario):
-    """Wall time [s] of the master loop alone (``advance``: instantiation and close excluded)."""
+def loop_time(scenario, python_elements=False):
+    """Wall time [s] of the master loop alone (``advance``: instantiation and close excluded);
+    ``python_elements``: the C step runner calls every connection element as Python."""
     sim = build_cosimulation(scenario)
+    if python_elements:
+        for c in sim.connections:
+            for e in c.elements:
+                e.native_form = lambda: None  # this object only: no C form
     try:
         sim.initialize()
         tic = time.perf_counter()
@@ -243,6 +248,18 @@ class Suite:
                      f"python benchmarks/monolithic_c --stop {self.stop:g}",
                      measured_pairs(lambda: loop_time(s), c_loop, self.repeat), None, target="<= 3")
 
+    def native_elements(self):
+        """The loop with standalone FMUs, its connection elements called as Python by the C step
+        runner / evaluated by it (their ``native_form``): ``paper`` (two dead-zones) and
+        ``paper-external-delay`` (two dead-zones, four delays with ``tau(t)``)."""
+        fmus = self.standalone_fmus()
+        for name in ("paper", "paper-external-delay"):
+            s = self.scenario(name, fmus=fmus)
+            self.row(f"`{name}` loop, standalone FMUs: elements called in Python / evaluated in C ({self.stop:g} s)",
+                     "python benchmarks/run_all.py --only native_elements",
+                     measured_pairs(lambda: loop_time(s, python_elements=True), lambda: loop_time(s), self.repeat),
+                     None, target="> 1")
+
     def montecarlo_standalone(self):
         """A Monte Carlo study of ``paper`` (adaptive controller, the plant's m2 varied) with the
         standalone FMUs on 2 worker processes, as a whole process; the issue's target is 1000
@@ -267,7 +284,7 @@ class Suite:
 
     ALL = ("cosim_vs_monolithic", "whole_process", "master_vs_fmpy", "libcosim", "gauss_seidel_vs_jacobi",
            "fmi_call", "neural_vs_adaptive", "run_length", "step_size", "csv_writer", "memory", "standalone",
-           "montecarlo_standalone")
+           "native_elements", "montecarlo_standalone")
 
     def table(self):
         lines = ["| ratio | command | A | B | A / B | target |", "|---|---|---|---|---|---|"]
