@@ -12,6 +12,7 @@ import ctypes
 from orchestration.errors import ElementError, SimulationError
 from orchestration.cosim.elements import DeadZoneElement, Gain, Saturation, make_element
 from orchestration.cosim.execution import build_cosimulation
+from orchestration.cosim import native_steps
 from orchestration.cosim.native_steps import CHAIN, NativeSteps, _Op, _Plan, library, unavailable_reason
 from orchestration.scenario.load import load_scenario
 
@@ -241,7 +242,8 @@ def _with_delays(fmus, python, tau, max_delay, stop="1.0"):
 
 @pytest.mark.parametrize("tau, max_delay", [(0.2, 0.42), (0.0, 0.1), (0.42, 0.42), ("0.2*(1.1 + sin(t))", 0.42),
                                             ("0.0005 + 0.1*t", 0.2)])
-def test_the_delays_in_c_hand_their_state_over_bit_for_bit(fmus, tau, max_delay):
+def test_the_delays_in_c_hand_their_state_over_bit_for_bit(fmus, tau, max_delay, monkeypatch):
+    monkeypatch.setattr(native_steps, "TAU_CHUNK", 97)  # tau tabulated in many chunks
     seen = {}
     for python in (False, True):
         with _with_delays(fmus, python, tau, max_delay) as sim:

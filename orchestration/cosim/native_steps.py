@@ -44,6 +44,8 @@ __all__ = ["NativeSteps", "library", "unavailable_reason"]
 
 SOURCE = Path(__file__).resolve().parent / "native" / "steps.c"
 READ, WRITE, COPY, CHAIN = 0, 1, 2, 3
+TAU_CHUNK = 65536
+"""Steps per call of ``adcosim_steps`` when a delay's ``tau(t)`` is tabulated (its table's length)."""
 ELEMENT_KINDS = {"deadzone": 1, "gain": 2, "saturation": 3, "delay": 4}
 """The element kinds ``steps.c`` evaluates (``native_form()[0]`` -> its enum); 0 is a Python call."""
 DONE, STOPPED = 0, 1
@@ -85,8 +87,7 @@ class _Delay:
                                 "phi": s.phi if s.has_phi else None})
 
     def tabulate(self, start: float, step: float, k: int, k_end: int) -> None:
-        if self.element.constant is not None:
-            return
+        """``tau(t_i)`` for the steps ``k .. k_end - 1``, by the element's own ``tau``."""
         tau = self.element.tau
         table = []
         for i in range(k, k_end):
@@ -267,15 +268,21 @@ class NativeSteps:
         ``record_k`` are then those of the step that failed (read them from :attr:`plan`).
         """
         p = self.plan
-        p.k, p.k_end, p.fill, p.record_k = k, k_end, fill, record_k
+        p.k, p.fill, p.record_k = k, fill, record_k
         p.next_report, p.report_every = next_report, report_every
         p.flush = id(flush)  # both held by this frame for the call
         p.progress = id(progress) if progress is not None else None
+        tabulated = [d for d in self._delays if d.element.constant is None]
+        chunk = TAU_CHUNK if tabulated else max(1, k_end - k)
         for d in self._delays:
-            d.tabulate(p.start, p.h, k, k_end)
             d.load()
         try:
-            code = self._lib.adcosim_steps(ctypes.byref(p))
+            code = DONE
+            while code == DONE and p.k < k_end:  # in chunks: the tau tables stay small
+                p.k_end = min(k_end, p.k + chunk)
+                for d in tabulated:
+                    d.tabulate(p.start, p.h, p.k, p.k_end)
+                code = self._lib.adcosim_steps(ctypes.byref(p))
         finally:
             for d in self._delays:
                 d.store()
