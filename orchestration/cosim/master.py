@@ -333,7 +333,9 @@ class CoSimulation:
         self._chunk_rows = 0
         self._base = self._fill = self._next_record = self.rows_sent = 0
         self.loop = "not initialized"
-        """Which body of the master loop runs the steps (``"C step runner"`` or ``"Python body: <why>"``)."""
+        """Which body of the master loop runs the steps (``"C step runner"``, with ``"; elements called
+        in Python: <type> on <connection>, ..."`` when some elements have no C form, or
+        ``"Python body: <why>"``)."""
         self.stop_flag = StopFlag()
         """Set ``stop_flag[0] = True`` (e.g. from a signal handler) to make :meth:`advance`
         return at the next communication point, never inside an FMU call."""
@@ -481,9 +483,11 @@ class CoSimulation:
         if lib is None:
             self.loop = f"Python body: {unavailable_reason()}"
             return None
-        self.loop = "C step runner"
-        return NativeSteps(lib, program, steppers, self._frame, self._data, start=self.start,
-                           step=self.step, every_row=self.output_interval, stop=self.stop_flag.value)
+        native = NativeSteps(lib, program, steppers, self._frame, self._data, start=self.start,
+                             step=self.step, every_row=self.output_interval, stop=self.stop_flag.value)
+        self.loop = "C step runner" + (f"; elements called in Python: {', '.join(native.python_elements)}"
+                                       if native.python_elements else "")
+        return native
 
     def _allocate_rows(self, width: int) -> None:
         """The recording buffer: every row of the run, or one chunk of them when streaming."""
@@ -676,8 +680,10 @@ class CoSimulation:
         if self._finished and rows and rows == self._fill:
             ks[rows - 1] = self.k
         time = self.start + ks * self.step
-        values = self._data[:rows][:, self._record_index]
-        return SimulationResult(time, tuple(self.record), np.ascontiguousarray(values),
+        # np.take along the columns copies into C order at once (a[:, index] and a second copy
+        # for C order took 3x as long: 4 of a Monte Carlo case's 12 ms of assembly)
+        values = np.take(self._data[:rows], self._record_index, axis=1)
+        return SimulationResult(time, tuple(self.record), values,
                                 wall_time, dict(self.metadata), loop=self.loop)
 
     def run(self, progress: Progress | None = None) -> SimulationResult:

@@ -5,10 +5,15 @@ is an FMU (:class:`orchestration.cosim.fmi.FmuSlave`), it hands its steps to
 :class:`NativeSteps`, which runs the same schedule through ``adcosim_steps`` in
 ``native/steps.c``: the FMUs' own ``fmi2GetReal``/``fmi2SetReal``/``fmi2DoStep``, called
 through their C interface with the master's frame, the connections copied, each
-connection's elements called (they stay Python objects), rows recorded, in the order of the
-Python body (``tests/test_native_steps.py`` checks both agree bit for bit on every scenario
-kind). What goes is the Python between the calls: ctypes' argument handling, one closure
-per operation, numpy's fancy indexing.
+connection's elements applied, rows recorded, in the order of the Python body
+(``tests/test_native_steps.py`` checks both agree bit for bit on every scenario kind). What
+goes is the Python between the calls: ctypes' argument handling, one closure per operation,
+numpy's fancy indexing, and the calls of the elements whose maths has a C form
+(:meth:`~orchestration.cosim.elements.ConnectionElement.native_form`: the linear dead-zone, a
+gain, a saturation, a transport delay; their parameters are read from the element objects
+when the plan is made, a delay's state is handed over around each run, :class:`_Delay`).
+The other elements (expression branches, user classes) are called as the Python objects they
+are, in their place in the chain; :attr:`NativeSteps.python_elements` names them.
 
 Every non-OK status still goes to the slave's choke point (``FmuSlave._status``), every
 exception (an element's, a status's, a sink's) leaves the loop as the same exception, and
@@ -24,11 +29,14 @@ from __future__ import annotations
 
 import ctypes
 import hashlib
+import math
 import os
 import sys
 import sysconfig
 from ctypes import POINTER, Structure, c_double, c_int, c_long, c_size_t, c_uint, c_void_p
 from pathlib import Path
+
+import numpy as np
 
 from .extraction import cache_dir
 
@@ -36,14 +44,74 @@ __all__ = ["NativeSteps", "library", "unavailable_reason"]
 
 SOURCE = Path(__file__).resolve().parent / "native" / "steps.c"
 READ, WRITE, COPY, CHAIN = 0, 1, 2, 3
+TAU_CHUNK = 65536
+"""Steps per call of ``adcosim_steps`` when a delay's ``tau(t)`` is tabulated (its table's length)."""
+ELEMENT_KINDS = {"deadzone": 1, "gain": 2, "saturation": 3, "delay": 4}
+"""The element kinds ``steps.c`` evaluates (``native_form()[0]`` -> its enum); 0 is a Python call."""
 DONE, STOPPED = 0, 1
+
+
+class _Element(Structure):
+    _fields_ = [("kind", c_int), ("p", c_double * 4), ("object", c_void_p), ("ring", c_void_p),
+                ("capacity", c_long), ("first", c_long), ("last", c_long), ("has_phi", c_int),
+                ("phi", c_double), ("tau", c_void_p), ("tau_k0", c_long), ("tau_n", c_long)]
+
+
+class _Delay:
+    """A delay element run by ``steps.c``: its state handed between the element and the C side.
+
+    Between runs the element object owns the state (``get_state``/``set_state``, as the
+    master's saving and restoring use it); :meth:`load` copies it into the C struct before a
+    run, :meth:`store` back after it. Where ``steps.c`` would refuse a point, it calls
+    :meth:`__call__`, which hands the state over and lets the element itself decide (and
+    raise). A ``tau(t)`` that is not constant is tabulated on the run's grid points by the
+    element's own ``tau``, before the run.
+    """
+
+    def __init__(self, element, struct):
+        self.element, self.struct = element, struct
+        self.ring = np.zeros(element.capacity)
+        self.table = np.zeros(0)
+        struct.ring, struct.capacity = self.ring.ctypes.data, element.capacity
+
+    def load(self) -> None:
+        state, s = self.element.get_state(), self.struct
+        self.ring[:] = state["buffer"]
+        s.first, s.last = state["first"], state["last"]
+        s.has_phi = state["phi"] is not None
+        s.phi = 0.0 if state["phi"] is None else state["phi"]
+
+    def store(self) -> None:
+        s = self.struct
+        self.element.set_state({"buffer": self.ring.tolist(), "first": s.first, "last": s.last,
+                                "phi": s.phi if s.has_phi else None})
+
+    def tabulate(self, start: float, step: float, k: int, k_end: int) -> None:
+        """``tau(t_i)`` for the steps ``k .. k_end - 1``, by the element's own ``tau``."""
+        tau = self.element.tau
+        table = []
+        for i in range(k, k_end):
+            try:
+                table.append(float(tau(start + i * step)))
+            except (ArithmeticError, ValueError, TypeError):
+                table.append(math.nan)  # the element evaluates it again at that point, and raises
+        self.table = np.array(table, dtype=float)
+        s = self.struct
+        s.tau, s.tau_k0, s.tau_n = self.table.ctypes.data, k, len(table)
+
+    def __call__(self, t: float, value: float) -> float:
+        self.store()
+        try:
+            return self.element(t, value)
+        finally:
+            self.load()
 
 
 class _Op(Structure):
     _fields_ = [("kind", c_int), ("function", c_void_p), ("component", c_void_p),
                 ("vrs", POINTER(c_uint)), ("n", c_size_t), ("offset", c_long),
                 ("src", POINTER(c_long)), ("dst", POINTER(c_long)), ("source", c_long),
-                ("chain", c_void_p), ("on_status", c_void_p)]
+                ("elements", POINTER(_Element)), ("n_elements", c_long), ("on_status", c_void_p)]
 
 
 class _Stepper(Structure):
@@ -127,12 +195,20 @@ class NativeSteps:
         Record every n-th point.
     stop : ctypes.c_int
         The stop flag (non-zero: stop at the next communication point).
+
+    Attributes
+    ----------
+    python_elements : list of str
+        The elements called as Python objects (``"deadzone on controller.v1 -> plant.u1"``), in schedule order;
+        empty when every element runs in C.
     """
 
     def __init__(self, lib, program, steppers, frame, rows, *, start, step, every_row, stop):
         self._lib = lib
         keep = []  # every object the C side points to (by id(): its address in CPython) lives here
         ops = []
+        self.python_elements = []
+        self._delays = []
         for entry in program:
             kind, slave, names, offset = entry[:4]
             if kind == "write":
@@ -143,9 +219,13 @@ class NativeSteps:
                     keep += [src, dst]
                     ops.append(_Op(kind=COPY, n=len(plain), src=src, dst=dst))
                 for i, j, chain in shaped:
-                    chain = tuple(chain)
-                    keep.append(chain)
-                    ops.append(_Op(kind=CHAIN, source=i, offset=j, chain=id(chain)))
+                    elements = (_Element * len(chain))(*(self._element(e, keep) for e in chain))
+                    for n, e in enumerate(chain):
+                        if elements[n].kind == ELEMENT_KINDS["delay"]:
+                            self._delays.append(_Delay(e, elements[n]))
+                            elements[n].object = id(self._delays[-1])
+                    keep.append(elements)
+                    ops.append(_Op(kind=CHAIN, source=i, offset=j, elements=elements, n_elements=len(chain)))
             function = "fmi2GetReal" if kind == "read" else "fmi2SetReal"
             address, component, vrs, on_status = slave.native_call(function, names)
             keep += [vrs, on_status]
@@ -164,6 +244,20 @@ class NativeSteps:
                           stop=ctypes.addressof(stop))
         self._stop = stop
 
+    def _element(self, element, keep) -> _Element:
+        """The C form of one element (its :meth:`native_form`), else a call of the object."""
+        form = getattr(element, "native_form", None)
+        # a subclass that overrides __call__ but not native_form is called as Python
+        owner = next((c for c in type(element).__mro__ if "native_form" in vars(c)), None)
+        form = form() if owner is not None and type(element).__call__ is owner.__call__ else None
+        if form is not None:
+            kind, parameters = form
+            return _Element(kind=ELEMENT_KINDS[kind], p=(c_double * 4)(*parameters))
+        keep.append(element)
+        self.python_elements.append(f"{getattr(element, 'type_name', type(element).__name__)} "
+                                    f"on {getattr(element, 'label', '') or '?'}")
+        return _Element(kind=0, object=id(element))
+
     def run(self, k: int, k_end: int, fill: int, record_k: int, *, flush, progress=None,
             next_report: int, report_every: int) -> tuple[int, int, int, bool]:
         """Steps ``k .. k_end - 1``; ``(k, fill, record_k, stopped)`` after them.
@@ -174,10 +268,23 @@ class NativeSteps:
         ``record_k`` are then those of the step that failed (read them from :attr:`plan`).
         """
         p = self.plan
-        p.k, p.k_end, p.fill, p.record_k = k, k_end, fill, record_k
+        p.k, p.fill, p.record_k = k, fill, record_k
         p.next_report, p.report_every = next_report, report_every
         p.flush = id(flush)  # both held by this frame for the call
         p.progress = id(progress) if progress is not None else None
-        code = self._lib.adcosim_steps(ctypes.byref(p))
+        tabulated = [d for d in self._delays if d.element.constant is None]
+        chunk = TAU_CHUNK if tabulated else max(1, k_end - k)
+        for d in self._delays:
+            d.load()
+        try:
+            code = DONE
+            while code == DONE and p.k < k_end:  # in chunks: the tau tables stay small
+                p.k_end = min(k_end, p.k + chunk)
+                for d in tabulated:
+                    d.tabulate(p.start, p.h, p.k, p.k_end)
+                code = self._lib.adcosim_steps(ctypes.byref(p))
+        finally:
+            for d in self._delays:
+                d.store()
         return p.k, p.fill, p.record_k, code == STOPPED
 
