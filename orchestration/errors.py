@@ -32,6 +32,9 @@ class ScenarioError(ValueError):
             f"{_one_line(self.source)}:"
         super().__init__(f"{where} {_one_line(problem)}")
 
+    def __reduce__(self):  # picklable (from a worker process) with its three parts
+        return type(self), (self.source, self.key, self.problem)
+
 
 def _one_line(text: str) -> str:
     """``text`` with control characters escaped, so that a message stays on one line."""

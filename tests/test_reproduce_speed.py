@@ -146,7 +146,7 @@ def test_a_figure_that_fails_in_a_worker_fails_reproduce_in_one_line(tmp_path, f
     assert len(proc.stderr.strip().splitlines()) == 1 and "Traceback" not in proc.stderr, proc.stderr
     assert "tracking_error.png" in proc.stderr
     assert not (out / "report.md").exists()
-    assert not [p for p in out.rglob(".*")]  # no temporary file left
+    assert not [p for p in out.rglob(".*") if p.name != ".adcosim-files"]  # no temporary file left
 
 
 def test_interrupt_while_workers_draw_stops_them_and_leaves_no_half_written_file(tmp_path, fmu_dir):
@@ -165,7 +165,7 @@ def test_interrupt_while_workers_draw_stops_them_and_leaves_no_half_written_file
     _, stderr = proc.communicate(timeout=60)
     assert proc.returncode == 130, stderr
     assert len(stderr.strip().splitlines()) == 1 and "interrupted" in stderr and "Traceback" not in stderr, stderr
-    assert not [p for p in out.rglob(".*")]  # no half-written figure
+    assert not [p for p in out.rglob(".*") if p.name != ".adcosim-files"]  # no half-written figure
     assert not (out / "report.md").exists()
     # the figures queued behind the one drawn were not drawn: the comparison's overlays come last
     assert not list((out / "comparison").glob("comparison_*"))

@@ -28,6 +28,7 @@ from __future__ import annotations
 import json
 import os
 import socket
+import stat
 import sys
 from pathlib import Path
 
@@ -119,7 +120,7 @@ def owned(path, records: dict | None = None) -> bool:
         st = path.lstat()
     except FileNotFoundError:
         return True
-    if path.name in _OWN:
+    if path.name in _OWN or stat.S_ISDIR(st.st_mode):  # a folder is never replaced: the write fails
         return True
     what = (_records(path.parent) if records is None else records).get(path.name)
     return what is not None and (what == "-" or what == _identity(st))
