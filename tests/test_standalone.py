@@ -316,6 +316,16 @@ def test_bad_input_is_one_line_exit_2_and_writes_nothing(tmp_path, args, env, fr
     assert not out.exists()
 
 
+def test_a_standalone_build_refuses_a_folder_adcosim_did_not_make(tmp_path):
+    mine = tmp_path / "mine"
+    mine.mkdir()
+    (mine / "Reference.fmu").write_text("the user's own file")
+    done = _cli("build", "--standalone", "--out", str(mine), cwd=Path(__file__).resolve().parent.parent)
+    assert done.returncode == 2 and "adcosim did not make" in done.stderr, done.stderr
+    assert sorted(p.name for p in mine.iterdir()) == ["Reference.fmu"]
+    assert (mine / "Reference.fmu").read_text() == "the user's own file"
+
+
 def test_host_env_says_a_standalone_fmu_needs_nothing(standalone_fmus, capsys):
     from orchestration.hostenv import main_host_env
 

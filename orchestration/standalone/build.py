@@ -25,6 +25,7 @@ from fmu_src.models import CATALOG
 
 from ..build import BUILD_OPTIONS, FINGERPRINT_FILE, FMU_OPTIONS, _ROOT, ensure_fmus
 from ..errors import ScenarioError
+from ..outputs import folder
 from ..outputs.results import atomic_write, atomic_write_text
 from .generate import TraceError, generate_model, load_slave_class
 from .toolchain import compile_shared_library, compiler_for
@@ -202,11 +203,14 @@ def build_standalone(identifier, out_dir=DEFAULT_OUT, platforms=("linux64",), sl
 
 def build_standalone_fmus(out_dir=DEFAULT_OUT, names=None, platforms=("linux64",), fmi_version="2.0"):
     """Build the standalone FMUs (default: all of :data:`STANDALONE_MODELS`) for FMI
-    ``fmi_version`` ("2.0" or "3.0"); ``{name: path}``."""
+    ``fmi_version`` ("2.0" or "3.0"); ``{name: path}``. Only into a folder adcosim owns (new,
+    empty, or made by adcosim: :func:`orchestration.outputs.folder.check_own_folder`), as the
+    Python FMUs' build."""
     for platform in platforms:
         compiler_for(platform)
-    return {name: build_standalone(name, out_dir, platforms, fmi_version=fmi_version)
-            for name in (names or STANDALONE_MODELS)}
+    names = names or STANDALONE_MODELS
+    folder.check_own_folder(out_dir, "--out", FINGERPRINT_FILE, [f"{name}.fmu" for name in names])
+    return {name: build_standalone(name, out_dir, platforms, fmi_version=fmi_version) for name in names}
 
 
 def _fmi3_build(fmi_version, root, identifier):
