@@ -27,6 +27,7 @@ from ..build import BUILD_OPTIONS, FINGERPRINT_FILE, FMU_OPTIONS, _ROOT, ensure_
 from ..errors import ScenarioError
 from ..outputs import folder
 from ..outputs.results import atomic_write, atomic_write_text
+from .fmi3 import Fmi3Build
 from .generate import TraceError, generate_model, load_slave_class
 from .toolchain import compile_shared_library, compiler_for
 
@@ -217,8 +218,6 @@ def _fmi3_build(fmi_version, root, identifier):
     """The FMI 3.0 part of a build (:class:`orchestration.standalone.fmi3.Fmi3Build`), None for FMI 2.0."""
     if fmi_version == "2.0":
         return None
-    from .fmi3 import Fmi3Build
-
     return Fmi3Build(fmi_version, root, identifier)
 
 

@@ -13,6 +13,8 @@ from ``<SourceFiles>`` to ``sources/buildDescription.xml``.
 
 from xml.etree.ElementTree import Element, SubElement, indent, tostring
 
+from ..errors import ScenarioError
+
 __all__ = ["FMI_VERSIONS", "PLATFORM_FOLDERS", "FMI3_SOURCES", "fmi3_model_description", "build_description",
            "parse_fmi_version"]
 
@@ -50,8 +52,6 @@ def parse_fmi_version(text):
     orchestration.errors.ScenarioError
         Another value.
     """
-    from ..errors import ScenarioError
-
     value = str(text).strip()
     if value in ("2", "2.0"):
         return "2.0"
@@ -81,29 +81,11 @@ def fmi3_model_description(root2):
         if root2.get(key) is not None:
             root.set(key, root2.get(key))
     root.set("instantiationToken", root2.get("guid"))
-    cs2 = root2.find("CoSimulation")
-    cs = SubElement(root, "CoSimulation")
-    for key in _CS_KEPT:
-        if cs2.get(key) is not None:
-            cs.set(key, cs2.get(key))
-    for old, new in _CS_RENAMED.items():
-        if cs2.get(old) is not None:
-            cs.set(new, cs2.get(old))
-    cs.set("providesIntermediateUpdate", "false")
-    cs.set("mightReturnEarlyFromDoStep", "false")
-    cs.set("canReturnEarlyAfterIntermediateUpdate", "false")
-    cs.set("hasEventMode", "false")
+    _cosimulation(root2.find("CoSimulation"), SubElement(root, "CoSimulation"))
     units = root2.find("UnitDefinitions")
     if units is not None:
         root.append(units)
-    types = root2.find("TypeDefinitions")
-    if types is not None:
-        out = SubElement(root, "TypeDefinitions")
-        for simple in types:
-            (typed,) = list(simple)
-            element = SubElement(out, _TYPES[typed.tag] + "Type", name=simple.get("name"), **dict(typed.attrib))
-            if simple.get("description") is not None:
-                element.set("description", simple.get("description"))
+    _type_definitions(root2.find("TypeDefinitions"), root)
     categories = root2.find("LogCategories")
     if categories is not None:
         out = SubElement(root, "LogCategories")
@@ -115,32 +97,67 @@ def fmi3_model_description(root2):
     experiment = root2.find("DefaultExperiment")
     if experiment is not None:
         root.append(experiment)
-    variables = SubElement(root, "ModelVariables")
-    scalars = list(root2.find("ModelVariables"))
+    vr_of_index = _variables(root2.find("ModelVariables"), SubElement(root, "ModelVariables"))
+    _model_structure(root2.find("ModelStructure"), SubElement(root, "ModelStructure"), vr_of_index)
+    indent(root)
+    return root
+
+
+def _cosimulation(cs2, cs):
+    """The ``<CoSimulation>`` attributes: kept, renamed, and no event mode or early return."""
+    for key in _CS_KEPT:
+        if cs2.get(key) is not None:
+            cs.set(key, cs2.get(key))
+    for old, new in _CS_RENAMED.items():
+        if cs2.get(old) is not None:
+            cs.set(new, cs2.get(old))
+    cs.set("providesIntermediateUpdate", "false")
+    cs.set("mightReturnEarlyFromDoStep", "false")
+    cs.set("canReturnEarlyAfterIntermediateUpdate", "false")
+    cs.set("hasEventMode", "false")
+
+
+def _type_definitions(types, root):
+    """FMI 2.0 ``<SimpleType>`` definitions as FMI 3.0 ``<...Type>`` elements."""
+    if types is None:
+        return
+    out = SubElement(root, "TypeDefinitions")
+    for simple in types:
+        (typed,) = list(simple)
+        element = SubElement(out, _TYPES[typed.tag] + "Type", name=simple.get("name"), **dict(typed.attrib))
+        if simple.get("description") is not None:
+            element.set("description", simple.get("description"))
+
+
+def _variables(scalars2, variables):
+    """The variables in FMI 3.0 form, after the independent ``time``; ``{2.0 index: value reference}``."""
+    scalars = list(scalars2)
     time_vr = len(scalars)  # the value reference after the last (the layer's ADC_NVR)
     if sorted(int(s.get("valueReference")) for s in scalars) != list(range(time_vr)):
         raise Fmi3Error("value references are not 0..n-1: no place for the independent variable")
     SubElement(variables, "Float64", name="time", valueReference=str(time_vr), causality="independent",
                variability="continuous", description="simulation time (s)")
     vr_of_index = {}
-    for index, scalar in enumerate(root2.find("ModelVariables"), start=1):
+    for index, scalar in enumerate(scalars, start=1):
         (typed,) = list(scalar)
         if typed.tag not in _TYPES:
             raise Fmi3Error(f"variable {scalar.get('name')}: type {typed.tag} has no FMI 3.0 translation here")
         vr_of_index[index] = scalar.get("valueReference")
-        attrib = dict(scalar.attrib)
         typed_attrib = dict(typed.attrib)
         start = typed_attrib.pop("start", None)
         if "derivative" in typed_attrib:
             raise Fmi3Error(f"variable {scalar.get('name')}: a derivative attribute (model exchange)")
-        element = SubElement(variables, _TYPES[typed.tag], {**attrib, **typed_attrib})
+        element = SubElement(variables, _TYPES[typed.tag], {**dict(scalar.attrib), **typed_attrib})
         if start is not None:
             if typed.tag == "String":
                 SubElement(element, "Start", value=start)
             else:
                 element.set("start", start)
-    structure = SubElement(root, "ModelStructure")
-    structure2 = root2.find("ModelStructure")
+    return vr_of_index
+
+
+def _model_structure(structure2, structure, vr_of_index):
+    """``<Output>`` and ``<InitialUnknown>`` by value reference (FMI 2.0 lists them by index)."""
     for group, tag in (("Outputs", "Output"), ("InitialUnknowns", "InitialUnknown")):
         block = structure2.find(group) if structure2 is not None else None
         for unknown in (block if block is not None else ()):
@@ -150,8 +167,6 @@ def fmi3_model_description(root2):
                 element.set("dependencies", " ".join(vr_of_index[int(i)] for i in deps))
                 if unknown.get("dependenciesKind") is not None:
                     element.set("dependenciesKind", unknown.get("dependenciesKind"))
-    indent(root)
-    return root
 
 
 def build_description(model_identifier, defines=()):
