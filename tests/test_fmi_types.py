@@ -7,16 +7,19 @@ load in one line.
 """
 
 import csv
+import json
 import subprocess
 import sys
 
 import numpy as np
+import pandas as pd
 import pytest
 
 from orchestration.cosim.execution import build_cosimulation, run
 from orchestration.cosim.fmi import string_text
 from orchestration.errors import ScenarioError
 from orchestration.scenario.load import load_scenario
+from orchestration.studies import runner
 
 pytestmark = pytest.mark.fmu
 
@@ -68,12 +71,15 @@ def test_reference_fmus_equal_fmusim(model, fmi_hosts, tmp_path):
     theirs = _fmusim(fmi_hosts, fmu, stop, step, tmp_path / "fmusim.csv")
     assert len(ours.time) == len(theirs["time"])
     np.testing.assert_allclose(ours.time, theirs["time"], rtol=0, atol=1e-12)
-    compared = [n for n in theirs if n != "time" and theirs[n].dtype != object and f"m.{n}" in ours]
+    compared = [n for n in theirs if n != "time" and f"m.{n}" in ours]
     assert compared, theirs.keys()
     for name in compared:
         if theirs[name].dtype.kind in "fi":
             np.testing.assert_allclose(ours[f"m.{name}"], theirs[name], rtol=1e-15, atol=1e-15,
                                        err_msg=name)
+        else:  # a String: recorded as its text
+            assert list(ours[f"m.{name}"]) == list(theirs[name]), name
+    assert set(theirs) - {"time"} <= {n.split(".", 1)[1] for n in ours.names}  # every column fmusim writes
 
 
 def test_every_type_connects_to_its_own_type(fmi_hosts, tmp_path):
@@ -98,9 +104,8 @@ name = "b"
 fmu = "{feedthrough}"
 """ + "".join(f'[[connection]]\nfrom = "{f}"\nto = "{t}"\n' for f, t in links)
     scenario = load_scenario(_scenario(tmp_path / "types.toml", text))
-    assert "a.String_output" not in scenario.outputs  # a String is connected, not recorded
+    assert {"a.String_output", "b.String_input", "b.String_output"} <= set(scenario.outputs)
     cosim = build_cosimulation(scenario)
-    cosim.record.append("b.String_output")  # held in the frame as the key of its text
     result = cosim.run()
     assert cosim.loop.startswith("Python body: variables other than Real")
     counter = result["s.counter"]
@@ -108,7 +113,9 @@ fmu = "{feedthrough}"
     np.testing.assert_array_equal(result["b.Int32_output"], counter)  # through two FMUs
     np.testing.assert_array_equal(result["b.Enumeration_output"], result["a.Enumeration_output"])
     np.testing.assert_array_equal(result["b.Boolean_output"], result["a.Boolean_output"])
-    assert {string_text(k) for k in result["b.String_output"]} == {"Set me!"}
+    assert list(result["b.String_output"]) == ["Set me!"] * 7  # recorded as its text
+    assert list(result["b.String_input"]) == list(result["a.String_output"]) == ["Set me!"] * 7
+    assert {string_text(k) for k in result.values[:, result.names.index("b.String_output")]} == {"Set me!"}
 
 
 @pytest.mark.parametrize("link, problem", [
@@ -132,7 +139,7 @@ def test_a_type_mismatch_is_refused_at_load(link, problem, fmi_hosts, tmp_path):
     assert "connection[1]" in proc.stderr and not (tmp_path / "out").exists()
 
 
-def test_elements_and_string_records_are_refused_on_other_types(fmi_hosts, tmp_path):
+def test_elements_are_refused_on_other_types(fmi_hosts, tmp_path):
     feedthrough = fmi_hosts / "reference-fmus" / "2.0" / "Feedthrough.fmu"
     head = "[simulation]\nstop = 1.0\nstep = 0.5\n" + "".join(
         f'[[component]]\nname = "{n}"\nfmu = "{feedthrough}"\n' for n in "ab")
@@ -140,5 +147,53 @@ def test_elements_and_string_records_are_refused_on_other_types(fmi_hosts, tmp_p
         load_scenario(_scenario(tmp_path / "e.toml", head + (
             '[[connection]]\nfrom = "a.Int32_output"\nto = "b.Int32_input"\n'
             'elements = [{type = "gain", gain = 2.0}]\n')))
-    with pytest.raises(ScenarioError, match="a String is not recorded"):
-        load_scenario(_scenario(tmp_path / "s.toml", head + '[output]\nvariables = ["a.String_output"]\n'))
+
+
+@pytest.mark.external
+@pytest.mark.parametrize("version", ["2.0", "3.0"])
+def test_strings_are_recorded_as_fmusim_writes_them_and_survive_a_resume(version, fmi_hosts, tmp_path):
+    """results.csv of a String output through a connection, interrupted, its checkpoint's frame
+    keys scrambled (as another process's string table would read them) and resumed: the
+    uninterrupted file byte for byte, pandas reads the Strings as strings, fmusim writes the same."""
+    fmu = fmi_hosts / "reference-fmus" / version / "Feedthrough.fmu"
+    path = _scenario(tmp_path / "s.toml", f"""
+[simulation]
+stop = 2.0
+step = 0.1
+master = "jacobi"
+[[component]]
+name = "a"
+fmu = "{fmu}"
+[[component]]
+name = "b"
+fmu = "{fmu}"
+[[connection]]
+from = "a.String_output"
+to = "b.String_input"
+[output]
+variables = ["a.Int32_output", "a.String_output", "b.String_input", "b.String_output"]
+""")
+    spec = runner.RunSpec(path, checkpoint_every=0.5, plot=False)
+    ref = runner.run_streamed(spec, tmp_path / "ref")
+    assert ref.status == "completed", ref
+    written = (tmp_path / "ref" / "results.csv").read_text()
+    assert written.splitlines()[1] == '0.0,0.0,"Set me!","Set me!","Set me!"'
+    frame = pd.read_csv(tmp_path / "ref" / "results.csv")
+    assert list(frame["b.String_output"]) == ["Set me!"] * 21 and frame["a.Int32_output"].dtype == float
+
+    def stop_at_one_second(k, n):
+        if k >= 10:
+            runner._state["flag"][0] = True
+
+    out = tmp_path / "out"
+    assert runner.run_streamed(spec, out, progress=stop_at_one_second).status == "interrupted"
+    checkpoint = json.loads((out / "checkpoint.json").read_text())
+    assert 0 < checkpoint["k"] < 20
+    # every input is set from outputs read at the resumed step, so no frame key of the old process is used
+    checkpoint["frame"] = [1e6 + j for j in range(len(checkpoint["frame"]))]  # keys of no text here
+    (out / "checkpoint.json").write_text(json.dumps(checkpoint))
+    assert runner.resume(out).status == "completed"
+    assert (out / "results.csv").read_text() == written
+
+    theirs = _fmusim(fmi_hosts, fmu, 2.0, 0.1, tmp_path / "fmusim.csv")
+    assert list(frame["a.String_output"]) == list(theirs["String_output"])

@@ -246,6 +246,8 @@ class FmuSlave:
     """Whether the get/set functions take the number of values after the values (FMI 3.0)."""
     _NAMES: dict[str, str] = {}
     """FMI 2.0 function name -> this version's, for the calls whose arguments agree."""
+    string_text = staticmethod(string_text)
+    """The text a String variable's frame key stands for (the master records that)."""
 
     def __new__(cls, path, *args, **kwargs):
         """An FMI 3.0 FMU gets an :class:`Fmu3Slave` (the same interface); a subclass of
@@ -269,7 +271,9 @@ class FmuSlave:
         self.feedthrough = feedthrough_of(md)
         self.texts = frozenset(v.name for v in md.modelVariables
                                if v.type not in RECORDED_TYPES or getattr(v, "dimensions", None))
-        """The variables not recorded by default (Strings: connected as keys; FMI 3.0 Binary, Clock, arrays)."""
+        """The variables not recorded (FMI 3.0 Binary, Clock, arrays)."""
+        self.strings = frozenset(v.name for v in md.modelVariables if v.type == "String")
+        """The String variables: held in the frame as keys, recorded as their text (:attr:`string_text`)."""
         self.parameters = {}
         for key, value in (parameters or {}).items():
             self.parameters[key] = self._check_parameter(key, value)

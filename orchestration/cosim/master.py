@@ -275,8 +275,9 @@ class CoSimulation:
     record : sequence of str, optional
         Columns to record, ``"instance.variable"``: outputs, or connected inputs (the
         value delivered by the connection). Default: every output of every slave and
-        every connected input, without the String variables a slave lists in its optional
-        ``texts`` (a String is held in the frame as a key, see :func:`orchestration.cosim.fmi.string_key`).
+        every connected input, without the variables a slave lists in its optional ``texts``.
+        A String is held in the frame as a key (:func:`orchestration.cosim.fmi.string_key`) and
+        recorded as its text (:attr:`string_columns`).
     output_interval : int, optional
         Record every n-th communication point (``k = 0, n, 2n, ...``); the final point
         ``t_N`` is always recorded. Default 1: every point.
@@ -321,6 +322,11 @@ class CoSimulation:
             s = self._by_name.get(inst)
             if s is None or (var not in s.outputs and name not in connected):
                 raise ValueError(f"cannot record {name!r}: not an output nor a connected input")
+        self.string_columns: dict[int, Callable[[float], str]] = {
+            j: self._by_name[name.partition(".")[0]].string_text for j, name in enumerate(self.record)
+            if name.partition(".")[2] in getattr(self._by_name[name.partition(".")[0]], "strings", ())}
+        """Column of :attr:`record` -> the text of its frame keys, for the String variables
+        (a slave lists them in its optional ``strings`` and decodes with ``string_text``)."""
         if isinstance(output_interval, bool) or not isinstance(output_interval, int) \
                 or output_interval < 1:
             raise ValueError(f"output_interval must be a whole number >= 1, got {output_interval!r}")
@@ -683,8 +689,10 @@ class CoSimulation:
         # np.take along the columns copies into C order at once (a[:, index] and a second copy
         # for C order took 3x as long: 4 of a Monte Carlo case's 12 ms of assembly)
         values = np.take(self._data[:rows], self._record_index, axis=1)
+        strings = {self.record[j]: np.array([text(key) for key in values[:, j]], dtype=object)
+                   for j, text in self.string_columns.items()}
         return SimulationResult(time, tuple(self.record), values,
-                                wall_time, dict(self.metadata), loop=self.loop)
+                                wall_time, dict(self.metadata), loop=self.loop, strings=strings)
 
     def run(self, progress: Progress | None = None) -> SimulationResult:
         """Initialize, simulate ``start .. stop``, terminate and close; return the result."""

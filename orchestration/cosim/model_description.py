@@ -151,8 +151,8 @@ def core_parameters(component) -> dict[str, Any]:
     return values
 
 
-RECORDED_TYPES = frozenset(("Real", "Integer", "Enumeration", "Boolean", *_FLOATS, *INTEGER_RANGES))
-"""Types the master records (as numbers); a String is connected, not recorded."""
+RECORDED_TYPES = frozenset(("Real", "Integer", "Enumeration", "Boolean", "String", *_FLOATS, *INTEGER_RANGES))
+"""Types the master records (as numbers; a String as its text, a quoted CSV field)."""
 
 CONNECTED_TYPES = RECORDED_TYPES | {"String"}
 """Types the master connects (an FMI 3.0 Binary or Clock is neither connected nor recorded)."""

@@ -9,6 +9,7 @@ in :mod:`orchestration.outputs.plots`, not here.
 from __future__ import annotations
 
 import copy
+import csv
 import io
 import json
 import math
@@ -16,7 +17,7 @@ import os
 import tempfile
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, BinaryIO, Callable
+from typing import Any, BinaryIO, Callable, Mapping, Sequence
 
 import numpy as np
 import orjson
@@ -72,14 +73,32 @@ def atomic_write_text(path, text: str) -> Path:
     return atomic_write(path, lambda stream: stream.write(data))
 
 
-def csv_rows(time: np.ndarray, values: np.ndarray) -> str:
+def quote(text: str) -> str:
+    """``text`` as a quoted CSV field (RFC 4180: in double quotes, a quote doubled)."""
+    return '"' + text.replace('"', '""') + '"'
+
+
+def csv_rows(time: np.ndarray, values: np.ndarray, strings: Mapping[int, Sequence[str]] | None = None) -> str:
     """CSV lines ``time,value,...`` of a block of rows; every float round-trips exactly.
 
     Finite blocks are formatted by :mod:`orjson` (Ryu: the shortest text that reads back
     as the same double, e.g. ``0.001``, ``1e-7``, ``1e+22``), about 5x faster than ``%``
     formatting with ``%.17g``; numpy, pandas and fmpy read either. A block holding NaN or
     infinity (JSON has no text for them) is written with ``%.17g`` (``nan``, ``inf``).
+    ``strings`` (column of ``values`` -> its texts, one per row) are written as quoted
+    fields (:func:`quote`) in place of those columns' numbers.
     """
+    if strings:
+        numbers = values.copy()
+        numbers[:, list(strings)] = 0.0
+        lines = csv_rows(time, numbers).splitlines()
+        out = []
+        for i, line in enumerate(lines):
+            cells = line.split(",")
+            for j, texts in strings.items():
+                cells[j + 1] = quote(texts[i])
+            out.append(",".join(cells) + "\n")
+        return "".join(out)
     table = np.column_stack((time, values)) if values.size or len(time) else np.zeros((0, 1))
     n, m = table.shape
     if n == 0:
@@ -167,6 +186,9 @@ class SimulationResult:
     loop : str
         Which body of adcosim's master loop ran (``"C step runner"`` or ``"Python body: <why>"``;
         empty for other hosts), recorded in ``run.json``.
+    strings : dict of str to ndarray
+        The String columns: name -> its texts (object array, shape (n,)); ``result[name]``
+        gives these, the CSV quotes them, :attr:`values` holds no meaningful number there.
     """
 
     time: np.ndarray
@@ -175,6 +197,7 @@ class SimulationResult:
     wall_time: float = 0.0
     metadata: dict[str, Any] = field(default_factory=dict)
     loop: str = ""
+    strings: dict[str, np.ndarray] = field(default_factory=dict)
 
     def __post_init__(self):
         self.names = tuple(self.names)
@@ -187,6 +210,8 @@ class SimulationResult:
         """The column ``name`` (``"time"`` gives the time grid)."""
         if name == "time":
             return self.time
+        if name in self.strings:
+            return self.strings[name]
         try:
             return self.values[:, self._index[name]]
         except KeyError:
@@ -217,7 +242,8 @@ class SimulationResult:
         out = io.StringIO()
         out.write(",".join(("time",) + self.names) + "\n")
         for i in range(0, len(self.time), 4096):
-            out.write(csv_rows(self.time[i:i + 4096], self.values[i:i + 4096]))
+            strings = {self._index[n]: texts[i:i + 4096] for n, texts in self.strings.items()}
+            out.write(csv_rows(self.time[i:i + 4096], self.values[i:i + 4096], strings))
         return out.getvalue()
 
     def write_csv(self, path) -> Path:
@@ -227,10 +253,23 @@ class SimulationResult:
     @classmethod
     def read_csv(cls, path) -> "SimulationResult":
         """Read a file written by :meth:`write_csv`."""
-        with open(path, encoding="utf-8") as stream:
+        with open(path, encoding="utf-8", newline="") as stream:
             header = stream.readline().strip().split(",")
-        table = np.loadtxt(path, delimiter=",", skiprows=1, ndmin=2)
-        return cls(table[:, 0].copy(), tuple(header[1:]), table[:, 1:].copy())
+            return cls.from_csv_lines(header, stream)
+
+    @classmethod
+    def from_csv_lines(cls, header: Sequence[str], lines, **kwargs) -> "SimulationResult":
+        """A result from the ``header`` cells and the data ``lines`` of a results CSV (an
+        iterable of text lines); quoted fields are String columns (:attr:`strings`)."""
+        lines = list(lines)
+        if not any('"' in line for line in lines):
+            table = np.loadtxt(lines, delimiter=",", ndmin=2) if lines else np.zeros((0, len(header)))
+            return cls(table[:, 0].copy(), tuple(header[1:]), table[:, 1:].copy(), **kwargs)
+        rows = list(csv.reader(lines, quoting=csv.QUOTE_NONNUMERIC))  # quoted: str, others: float
+        texts = [j for j, cell in enumerate(rows[0]) if isinstance(cell, str)]
+        table = np.array([[0.0 if j in texts else cell for j, cell in enumerate(row)] for row in rows])
+        strings = {header[j]: np.array([row[j] for row in rows], dtype=object) for j in texts}
+        return cls(table[:, 0].copy(), tuple(header[1:]), table[:, 1:].copy(), strings=strings, **kwargs)
 
     # -- metrics -------------------------------------------------------------------------
 
@@ -292,7 +331,7 @@ class SimulationResult:
         """``max |self - other|`` per common column (same time grid required)."""
         if len(self.time) != len(other.time) or np.max(np.abs(self.time - other.time)) > 1e-9:
             raise ValueError("results are on different time grids")
-        names = names or [n for n in self.names if n in other]
+        names = names or [n for n in self.names if n in other and n not in self.strings]
         return {n: float(np.max(np.abs(self[n] - other[n]))) for n in names}
 
 
@@ -437,10 +476,15 @@ class CsvStreamWriter:
         finished file) and continue after ``rows`` rows, at byte ``offset``.
     channels : sequence, optional
         The loop's channels, for the metrics (see :class:`TrackingAccumulator`).
+    strings : mapping of int to callable, optional
+        The String columns (index into ``names``) -> the text of a frame key, written quoted
+        (:func:`csv_rows`); without them the rows are numbers only.
     """
 
-    def __init__(self, path, names, *, resume: tuple[int, int] | None = None, channels=None):
+    def __init__(self, path, names, *, resume: tuple[int, int] | None = None, channels=None,
+                 strings: Mapping[int, Callable[[float], str]] | None = None):
         self.path = Path(path)
+        self.strings = dict(strings or {})
         self.part = self.path.with_name(self.path.name + ".part")
         self.names = tuple(names)
         self.metrics = TrackingAccumulator(self.names, channels=channels)
@@ -461,7 +505,8 @@ class CsvStreamWriter:
 
     def __call__(self, time: np.ndarray, values: np.ndarray) -> None:
         """Append a block of rows."""
-        self._stream.write(csv_rows(time, values))
+        texts = {j: [text(key) for key in values[:, j]] for j, text in self.strings.items()}
+        self._stream.write(csv_rows(time, values, texts))
         self.rows += len(time)
         self.metrics.add(time, values)
 

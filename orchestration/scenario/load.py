@@ -687,7 +687,7 @@ def _outputs(ctx: _Context, raw: dict, descriptions: Mapping[str, Any],
             recorded.append(ref)
         elif _unrecorded_type(ref, descriptions):
             raise ctx.error(okey, f"cannot record {ref!r}: a {_unrecorded_type(ref, descriptions)} is not "
-                            "recorded (results.csv holds numbers)")
+                            "recorded (results.csv holds numbers and Strings)")
         else:
             raise ctx.error(okey, f"cannot record {ref!r}: allowed are the outputs of "
                             "the components and the connected inputs")
@@ -695,7 +695,7 @@ def _outputs(ctx: _Context, raw: dict, descriptions: Mapping[str, Any],
 
 
 def _unrecorded_type(ref: str, descriptions: Mapping[str, Any]) -> str | None:
-    """The type of the variable ``ref`` if the master does not record it (a String, ...)."""
+    """The type of the variable ``ref`` if the master does not record it (FMI 3.0 Binary, Clock, an array)."""
     inst, _, var = ref.partition(".")
     md = descriptions.get(inst)
     variable = next((v for v in md.modelVariables if v.name == var), None) if md else None
@@ -707,5 +707,5 @@ def _unrecorded_type(ref: str, descriptions: Mapping[str, Any]) -> str | None:
 
 
 def _strings(connections: Sequence[ConnectionSpec], descriptions: Mapping[str, Any]) -> set[str]:
-    """The connected inputs the master does not record (Strings)."""
+    """The connected inputs the master does not record (FMI 3.0 Binary, Clock, arrays)."""
     return {c.target for c in connections if _unrecorded_type(c.target, descriptions)}

@@ -262,7 +262,8 @@ def run_streamed(spec: RunSpec, out_dir, *, progress=None, _checkpoint: dict | N
         clear_run_files(out_dir, keep=[scenario.source])
     resume_at = None if _checkpoint is None else (_checkpoint["writer"]["rows"],
                                                   _checkpoint["writer"]["offset"])
-    writer = CsvStreamWriter(out_dir / "results.csv", cosim.record, resume=resume_at, channels=scenario.channels)
+    writer = CsvStreamWriter(out_dir / "results.csv", cosim.record, resume=resume_at, channels=scenario.channels,
+                             strings=cosim.string_columns)
     cosim.stream_to(writer, CHUNK_ROWS)
     flag = cosim.stop_flag
     wall_before = 0.0 if _checkpoint is None else _checkpoint["wall_time_s"]
@@ -500,9 +501,8 @@ def _plots(csv_path: Path, out_dir: Path, label: str, scenario, formats, max_row
     with open(csv_path, encoding="utf-8") as stream:
         stream.readline()
         lines = (line for i, line in enumerate(stream) if i % stride == 0)
-        table = np.loadtxt(lines, delimiter=",", ndmin=2)
-    result = SimulationResult(table[:, 0].copy(), tuple(header[1:]), table[:, 1:].copy(),
-                              metadata=scenario.run_metadata(scenario.simulation.master))
+        result = SimulationResult.from_csv_lines(header, lines,
+                                                 metadata=scenario.run_metadata(scenario.simulation.master))
     return plots.plot_run(result, out_dir, label=label, formats=formats,
                           loop=plots.loop_nonlinearities(scenario))
 
