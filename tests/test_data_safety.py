@@ -101,6 +101,11 @@ def test_a_finished_study_survives_refused_commands_and_foreign_files_are_never_
     line = one_line(adcosim(tmp_path, *base[:-5], "--out", mine, "--fmus", fmu_dir, "--no-plots", "--workers", "1"), 2)
     assert "runs.csv, summary.json" in line and "adcosim did not write" in line
     assert sorted(os.listdir(mine)) == ["runs.csv", "summary.json"] and (mine / "runs.csv").read_text() == "my,table\n"
+    # a resume refused after its edited table was read adopts nothing: the manifest is as it was
+    (study / "runs.csv").write_text("other,columns\n" + (study / "runs.csv").read_text().partition("\n")[2])
+    manifest = (study / MANIFEST).read_bytes()
+    assert "other columns" in one_line(adcosim(tmp_path, *base, "--workers", "1", "--resume"), 2)
+    assert (study / MANIFEST).read_bytes() == manifest
 
 
 def test_no_source_tree_or_git_work_tree_is_an_output_folder(tmp_path, fmu_dir):
@@ -142,6 +147,40 @@ def test_fmus_are_built_only_where_adcosim_owns_the_folder(tmp_path, fmu_dir):
     (out / "checkpoint.json").write_text(json.dumps(data))
     assert "nothing built" in one_line(adcosim(tmp_path, "resume", out), 2)
     assert os.listdir(empty) == []
+    # an edited checkpoint whose resume is refused (another scenario) is not adopted as adcosim's
+    data["spec"]["fmu_dir"] = str(fmu_dir)
+    data["scenario_fingerprint"] = "0" * 64
+    (out / "checkpoint.json").write_text(json.dumps(data))
+    before = snapshot(out)
+    assert "another scenario" in one_line(adcosim(tmp_path, "resume", out), 2)
+    assert snapshot(out) == before
+
+
+@pytest.mark.parametrize("planted", ["report.md", "lambda/run1/results.csv", "comparison/pd/run.json"])
+def test_a_refused_reproduce_writes_nothing(tmp_path, fmu_dir, planted):
+    """Every folder of reproduce (its own, its studies', their cases') is checked before the first run."""
+    out = tmp_path / "paper"
+    (out / planted).parent.mkdir(parents=True)
+    (out / planted).write_text("mine\n")
+    before = snapshot(out)
+    line = one_line(adcosim(tmp_path, "reproduce", "--out", out, "--stop", "0.01", "--no-crosscheck", "--workers", "1",
+                            "--fmus", fmu_dir), 2)
+    assert os.path.basename(planted) in line and "adcosim did not write" in line
+    assert snapshot(out) == before
+
+
+def test_a_refused_export_writes_and_builds_nothing(tmp_path, fmu_dir):
+    ws = tmp_path / "ws"
+    ws.mkdir()
+    (ws / "mine.ssp").write_text("mine\n")  # the archive's name: refused before the FMUs are built
+    (ws / "osp").mkdir()
+    (ws / "osp" / "OspSystemStructure.xml").write_text("<mine/>\n")  # refused before the archive is written
+    before = snapshot(ws)
+    for args, name in ((["--ssp", ws / "mine.ssp", "--fmus", ws / "new-fmus"], "mine.ssp"),
+                       (["--ssp", ws / "new.ssp", "--osp", ws / "osp", "--fmus", fmu_dir], "OspSystemStructure.xml")):
+        line = one_line(adcosim(tmp_path, "export", "paper", *args), 2)
+        assert name in line and "adcosim did not write" in line
+        assert snapshot(ws) == before
 
 
 # -- a hung FMU, a full disk ----------------------------------------------------------------------

@@ -50,6 +50,7 @@ from typing import Any, Sequence
 from ..standalone.build import select_fmus
 from ..errors import ScenarioError
 from ..cosim.model_description import model_description, start_values
+from ..outputs import folder
 from ..outputs.results import atomic_write
 from .load import load_document, load_scenario
 from .schema import Scenario
@@ -400,9 +401,14 @@ def export_main(args, overrides: Sequence[str]) -> int:
     for option, target in (("--ssp", args.ssp), ("--osp", args.osp)):
         if target and Path(target).exists() and (Path(target).is_dir() != (option == "--osp")):
             raise ScenarioError(option, str(target), "exists and is a " + ("file" if option == "--osp" else "folder"))
+    if args.ssp:  # a file adcosim did not write under the archive's name: refused before anything is built
+        folder.check_names(Path(args.ssp).parent, [Path(args.ssp).name], "--ssp")
     fmus = select_fmus(args.fmus, getattr(args, "standalone", False))
     scenario = load_scenario(args.scenario, overrides, fmus=fmus)
     system_fmus = {**fmus}
+    if args.osp:  # and the OSP folder's files, before the archive is written
+        names = [*_resources(flat_system(scenario, system_fmus)).values(), "OspSystemStructure.xml"]
+        folder.check_names(args.osp, names, "--osp")
     if args.ssp:
         print(f"wrote {export_ssp(scenario, system_fmus, args.ssp)}")
     if args.osp:

@@ -25,7 +25,7 @@ from fmu_src.models import CONTROLLERS
 
 from ..cosim import fmi
 
-from ..outputs import plots, provenance, style
+from ..outputs import folder, plots, provenance, style
 from ..standalone.build import select_fmus
 from ..errors import ScenarioError
 from ..cosim.execution import run as cosimulate
@@ -34,7 +34,8 @@ from ..outputs.results import SimulationResult, atomic_write_text, json_safe
 from .engine import PlannedCase, Study, run_study
 from .export import CONTROLLER_LABELS, check_output_dir, export_run, figure_formats, load
 from .parallel import _context, default_workers
-from .runner import clear_run_files
+from .engine import STUDY_FILES
+from .runner import clear_run_files, run_file_names
 
 __all__ = [
     "HOSTS", "PAPER_LAMBDAS", "RunOutput", "run_one",
@@ -474,6 +475,7 @@ def reproduce(out_dir="results/paper", *, stop=None, fmu_dir="build/fmus", cross
         The report.
     """
     out_dir = check_output_dir(out_dir)
+    _check_reproduce_folders(out_dir)
     started = provenance.utc_now()
     formats = figure_formats(plot) or style.DEFAULT_FORMATS
     base = [f"simulation.stop={stop!r}"] if stop is not None else []
@@ -509,6 +511,38 @@ def reproduce(out_dir="results/paper", *, stop=None, fmu_dir="build/fmus", cross
     provenance.write_run_json(out_dir, provenance.study_record(
         start_utc=started, study="reproduce", stop=stop, crosscheck=crosscheck, formats=list(formats)))
     return report
+
+
+REPRODUCE_FILES = ("report.md", "run.json", "delay_crosscheck.json", "libcosim_crosscheck.json")
+"""The files :func:`reproduce` writes into its folder itself (besides its studies' folders)."""
+
+
+def _study_figure_names(study_dir: Path) -> list[str]:
+    """The files in ``study_dir`` named as a study's figures (``comparison_*``, ``sweep_*``,
+    ``study_*`` in a figure format): the names a study may write there."""
+    if not study_dir.is_dir():
+        return []
+    return [p.name for p in study_dir.iterdir() if p.name.startswith(("comparison_", "sweep_", "study_"))
+            and p.suffix[1:] in style.FORMATS]
+
+
+def _check_reproduce_folders(out_dir: Path) -> None:
+    """Every folder check of :func:`reproduce`, before anything is written: its own files, its
+    two studies' folders (``comparison/``, ``lambda/``) and each of their case folders.
+
+    Raises
+    ------
+    ScenarioError
+        A folder that cannot be written, or files adcosim did not write under a name it would
+        write (:func:`orchestration.outputs.folder.check_names`), named.
+    """
+    folder.check_names(out_dir, REPRODUCE_FILES)
+    cases = {"comparison": list(CONTROLLER_LABELS), "lambda": [f"run{k}" for k in range(len(PAPER_LAMBDAS))]}
+    for study, case_names in cases.items():
+        study_dir = check_output_dir(out_dir / study)
+        folder.check_names(study_dir, [*STUDY_FILES, "metrics.json", *_study_figure_names(study_dir)])
+        for case in case_names:
+            folder.check_names(check_output_dir(study_dir / case), run_file_names())
 
 
 def _reproduce_studies(out_dir: Path, base, formats, fmu_dir, progress, crosscheck, workers, study_progress=False):

@@ -371,9 +371,8 @@ def run_study(study: Study, *, out_dir, fmus, workers: int | None = 1, scheduler
 
     formats = figure_formats(plot)
     out_dir = check_output_dir(out_dir)
-    if resume and (out_dir / "runs.csv").is_file():  # the table asked to be resumed, edited or not
-        folder.adopt(out_dir, ["runs.csv"])
-    folder.check_names(out_dir, STUDY_FILES)  # foreign files under the study's names: refused here
+    resumed_table = resume and (out_dir / "runs.csv").is_file()  # adopted, edited or not, once all checks passed
+    folder.check_names(out_dir, [n for n in STUDY_FILES if not (resumed_table and n == "runs.csv")])
     base = load_scenario(study.scenario, overrides=list(study.fixed), fmus=fmus)
     definition = _definition(study, scenario_path(study.scenario))
     header = _header(study.columns, base.channels)
@@ -382,6 +381,8 @@ def run_study(study: Study, *, out_dir, fmus, workers: int | None = 1, scheduler
     pending, order = _plan(study, default_controller, done)
     specs = _case_specs(study, pending, default_controller, fmus,
                         want_result=keep_traces or want_results, diverge_above=diverge_above)
+    if resumed_table:  # only now, every check passed: the table asked to be resumed is the study's
+        folder.adopt(out_dir, ["runs.csv"])
     files = _write_inputs(out_dir, definition, base, command, resume, header, done)
 
     if progress is True or progress is None:

@@ -260,6 +260,8 @@ def run_streamed(spec: RunSpec, out_dir, *, progress=None, _checkpoint: dict | N
     cosim = build_cosimulation(scenario, output_interval=spec.output_interval)
     if _checkpoint is None:  # only now: a run refused until here leaves the previous results
         clear_run_files(out_dir, keep=[scenario.source])
+    else:  # only now, every check passed: the checkpoint asked for is this run's, edited or not
+        folder.adopt(out_dir, [CHECKPOINT])
     resume_at = None if _checkpoint is None else (_checkpoint["writer"]["rows"],
                                                   _checkpoint["writer"]["offset"])
     writer = CsvStreamWriter(out_dir / "results.csv", cosim.record, resume=resume_at, channels=scenario.channels)
@@ -318,11 +320,11 @@ def run_streamed(spec: RunSpec, out_dir, *, progress=None, _checkpoint: dict | N
 
 def _check_folder(out_dir, checkpoint: dict | None) -> Path:
     """Refuse, before anything is written, an unwritable folder or one holding files adcosim did
-    not write under the names a run writes (a resume adopts the checkpoint it was asked for)."""
+    not write under the names a run writes (a resume's checkpoint is not asked about: the
+    resume adopts it, :func:`run_streamed`, once every other check has passed)."""
     out_dir = check_output_dir(out_dir)
-    if checkpoint is not None:  # the checkpoint asked for is this run's, edited or not
-        folder.adopt(out_dir, [CHECKPOINT])
-    folder.check_names(out_dir, run_file_names())
+    names = run_file_names() - ({CHECKPOINT} if checkpoint is not None else set())
+    folder.check_names(out_dir, names)
     return out_dir
 
 
