@@ -13,6 +13,8 @@ from pathlib import Path
 import fmpy
 import pytest
 
+from orchestration.outputs.folder import MANIFEST
+
 from orchestration.errors import ScenarioError
 from orchestration.standalone import toolchain
 from orchestration.standalone.toolchain import (PLATFORMS, ToolchainError, compile_command, compile_shared_library,
@@ -68,7 +70,7 @@ def test_linux_library_needs_libc_and_libm_only(tmp_path):
                                                         "fmi2TestSinCos"]
     dyn = subprocess.run(["readelf", "--dyn-syms", "-W", str(out)], capture_output=True, text=True).stdout
     assert " Py" not in dyn and "_Py" not in dyn
-    assert sorted(os.listdir(out.parent)) == ["tiny.so"]  # no temporary left
+    assert sorted(set(os.listdir(out.parent)) - {MANIFEST}) == ["tiny.so"]  # no temporary left
 
 
 @needs_cc
@@ -109,7 +111,7 @@ def test_compile_error_is_one_line_and_leaves_the_old_library(tmp_path):
     assert "\n" not in message and "broken.c" in message and "error" in message
     assert isinstance(info.value, ScenarioError)  # the CLI's user error: one line, exit 2
     assert out.read_bytes() == before
-    assert sorted(os.listdir(out.parent)) == ["tiny.so"]
+    assert sorted(set(os.listdir(out.parent)) - {MANIFEST}) == ["tiny.so"]
 
 
 @needs_cc

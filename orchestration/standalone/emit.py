@@ -97,6 +97,8 @@ class Emitter:
             expr = f"{o[0]} ? {o[1]} : {o[2]}"
         elif op in _CALLS:
             expr = f"{_CALLS[op]}({o[0]}, {o[1]})"
+        elif op == "ulp":
+            expr = f"adc_ulp({o[0]})"
         elif op == "isfinite":
             expr = f"isfinite({o[0]}) != 0"
         elif op == "in":

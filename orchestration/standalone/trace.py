@@ -198,6 +198,8 @@ class _TracedMath:
             return binary
         if name == "isfinite":
             return lambda x: _op("isfinite", x) if isinstance(x, Sym) else math.isfinite(x)
+        if name == "ulp":
+            return lambda x: _op("ulp", x) if isinstance(x, Sym) else math.ulp(x)
         if name == "isnan":
             return lambda x: _op("ne", x, x) if isinstance(x, Sym) else math.isnan(x)
         if callable(real):

@@ -77,5 +77,6 @@ extern const AdcStep ADC_STEP[];
 int adc_fail(Instance *m, int status, const char *format, ...);
 void adc_locate(Instance *m, double t, double *p, double *q, double *f);
 double adc_pymod(double a, double b);
+double adc_ulp(double x);
 
 #endif

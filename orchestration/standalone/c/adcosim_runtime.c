@@ -49,6 +49,15 @@ double adc_pymod(double a, double b) {  /* Python's float %: the sign of the div
     return mod;
 }
 
+double adc_ulp(double x) {  /* Python's math.ulp (CPython's algorithm) */
+    if (isnan(x)) return x;
+    x = fabs(x);
+    if (isinf(x)) return x;
+    double next = nextafter(x, INFINITY);
+    if (isinf(next)) return x - nextafter(x, -INFINITY);
+    return next - x;
+}
+
 void adc_locate(Instance *m, double t, double *p, double *q, double *f) {
     /* DelayHistory.locate: the stored points around t and the fraction between them */
     AdcPlant *a = &m->p;
