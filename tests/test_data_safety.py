@@ -207,17 +207,57 @@ def hanging_scenario(tmp_path_factory):
     return scenario
 
 
-@pytest.mark.parametrize("second, code", [(signal.SIGINT, 130), (signal.SIGTERM, 143)])
-def test_a_second_signal_ends_a_run_whose_fmu_call_never_returns(tmp_path, fmu_dir, hanging_scenario, second, code):
+@pytest.fixture(scope="module")
+def hanging_c_scenario(tmp_path_factory, standalone_fmus):
+    """The paper scenario with a standalone (C) Reference FMU whose fmi2DoStep spins forever
+    from t = 0.2 s: a C call that never returns and never gives the CPU back to Python."""
+    import zipfile
+    from pathlib import Path
+
+    from orchestration.scenario.load import scenario_path
+    from orchestration.standalone.toolchain import compile_shared_library
+
+    folder = tmp_path_factory.mktemp("hang-c")
+    tree = folder / "tree"
+    with zipfile.ZipFile(standalone_fmus["Reference"]) as archive:
+        archive.extractall(tree)
+    runtime = tree / "sources" / "adcosim_runtime.c"
+    text = runtime.read_text()
+    anchor = "    t = adc_time(m);\n"
+    assert text.count(anchor) == 1
+    runtime.write_text(text.replace(anchor, anchor + '    while (t >= 0.2) __asm__ volatile("");\n'))
+    src = tree / "sources"
+    (tree / "binaries" / "linux64" / "Reference.so").unlink()  # extracted here: not adcosim's to replace
+    compile_shared_library([src / "model.c", src / "adcosim_runtime.c"], [src],
+                           tree / "binaries" / "linux64" / "Reference.so", "linux64", exported="fmi2")
+    fmu = folder / "Reference.fmu"
+    with zipfile.ZipFile(fmu, "w", zipfile.ZIP_DEFLATED) as archive:
+        for path in sorted(p for p in tree.rglob("*") if p.is_file()):
+            archive.write(path, path.relative_to(tree).as_posix())
+    scenario = folder / "hang.toml"
+    scenario.write_text(scenario_path("paper").read_text().replace('fmu = "Reference"', f'fmu = "{fmu}"'))
+    return scenario
+
+
+@pytest.mark.parametrize("kind, second, code", [("python", signal.SIGINT, 130), ("python", signal.SIGTERM, 143),
+                                                ("c", signal.SIGINT, 130), ("c-python-body", signal.SIGTERM, 143)])
+def test_a_second_signal_ends_a_run_whose_fmu_call_never_returns(tmp_path, fmu_dir, request, kind, second, code):
+    """A pythonfmu FMU sleeping in its step, and a C FMU spinning in fmi2DoStep, under the step
+    runner in C (which releases the GIL around a C FMU's calls) and under the Python loop body."""
     out = tmp_path / "out"
-    proc = start(tmp_path, "run", hanging_scenario, "--out", out, "--fmus", fmu_dir, "--no-plots")
+    scenario = request.getfixturevalue("hanging_scenario" if kind == "python" else "hanging_c_scenario")
+    env = {"ADCOSIM_NATIVE_STEPS": "0"} if kind == "c-python-body" else {}
+    proc = start(tmp_path, "run", scenario, "--out", out, "--fmus", fmu_dir, "--no-plots", env=env)
     assert wait_for(lambda: (out / "results.csv.part").exists()), proc.communicate()
     time.sleep(1.5)  # at t = 0.2 s the reference hangs in doStep
     proc.send_signal(signal.SIGINT)
     time.sleep(0.3)
     assert proc.poll() is None  # one signal: the run waits for the FMU call, as promised
     proc.send_signal(second)
-    _, stderr = proc.communicate(timeout=20)  # ends (within a second: HUNG_WAIT_S and the flush)
+    try:
+        _, stderr = proc.communicate(timeout=20)  # ends (within a second: HUNG_WAIT_S and the flush)
+    finally:
+        proc.kill()  # (failed: it spins on)
     assert proc.returncode == code, stderr
     assert len(lines(stderr)) == 1 and "did not return" in stderr and "Traceback" not in stderr, stderr
     metrics = json.loads((out / "metrics.json").read_text())

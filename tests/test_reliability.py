@@ -37,9 +37,10 @@ def adcosim(tmp_path, *args, cwd=None):
                           capture_output=True, text=True, timeout=600)
 
 
-def start(tmp_path, *args):
-    env, _ = _env(tmp_path)
-    return subprocess.Popen([sys.executable, "-m", "orchestration", *map(str, args)], env=env,
+def start(tmp_path, *args, env=None):
+    """``adcosim ARGS`` started in the background (``env``: variables added to the tests' own)."""
+    base, _ = _env(tmp_path)
+    return subprocess.Popen([sys.executable, "-m", "orchestration", *map(str, args)], env={**base, **(env or {})},
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
 
 

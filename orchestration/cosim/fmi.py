@@ -188,6 +188,11 @@ def fmpy_library(fmu: FMU2Slave) -> ctypes.CDLL:
     return fmu.dll
 
 
+def is_pythonfmu(md) -> bool:
+    """Whether the model description ``md`` is a pythonfmu FMU's (its ``generationTool``)."""
+    return "PythonFMU" in (md.generationTool or "")
+
+
 def check_loadable(path, md) -> None:
     """Refuse, before any of its code runs, an FMU that would crash the process when loaded.
 
@@ -210,7 +215,7 @@ def check_loadable(path, md) -> None:
     platform = "x86_64-linux" if md.fmiVersion.startswith("3.") else "linux64"  # FMI 3.0 names it so
     if sys.platform.startswith("linux") and f"binaries/{platform}/{identifier}.so" not in names:
         raise ScenarioError(str(path), "", f"has no binaries/{platform}/{identifier}.so for this platform")
-    if "PythonFMU" in (md.generationTool or "") and "resources/slavemodule.txt" not in names:
+    if is_pythonfmu(md) and "resources/slavemodule.txt" not in names:
         raise ScenarioError(str(path), "", "is a pythonfmu FMU without resources/slavemodule.txt "
                             "(its Python slave): refused, its runtime would crash the process")
 
@@ -274,6 +279,8 @@ class FmuSlave:
         """The variables not recorded (FMI 3.0 Binary, Clock, arrays)."""
         self.strings = frozenset(v.name for v in md.modelVariables if v.type == "String")
         """The String variables: held in the frame as keys, recorded as their text (:attr:`string_text`)."""
+        self.runs_python = is_pythonfmu(md)
+        """A pythonfmu FMU: its binary runs its slave in this process's Python (holding the GIL)."""
         self.parameters = {}
         for key, value in (parameters or {}).items():
             self.parameters[key] = self._check_parameter(key, value)
@@ -651,15 +658,18 @@ class FmuSlave:
         return address, self._component.value, vrs, on_status
 
     def native_do_step(self) -> tuple[int, int, Callable] | None:
-        """``(fmi2DoStep address, component address, on_status)``, as :meth:`native_call`;
-        None while a log sink wants each step's time (:func:`set_log_sink`)."""
+        """``(fmi2DoStep address, component address, on_status, release)``, as
+        :meth:`native_call`, with ``release``: the step runner releases the GIL around the
+        call (not :attr:`runs_python`); None while a log sink wants each step's time
+        (:func:`set_log_sink`)."""
         if _log_sink is not None:
             return None
 
         def on_status(t: float, status: int) -> None:
             self._status("fmi2DoStep", t, status)
 
-        return ctypes.cast(self._raw("fmi2DoStep"), c_void_p).value, self._component.value, on_status
+        return (ctypes.cast(self._raw("fmi2DoStep"), c_void_p).value, self._component.value, on_status,
+                not self.runs_python)
 
     def get_real(self, names, time: float | None = None) -> list[float]:
         """Read Real variables (slow path: diagnostics and tests)."""

@@ -21,8 +21,12 @@ the stop flag is read at each communication point.
 
 The library is compiled once per source and Python ABI with the system C compiler
 into ``<cache>-native/`` (beside the FMU extraction cache) and loaded as
-:class:`ctypes.PyDLL` (the GIL stays held; the Python C-API functions it calls resolve from
-the running interpreter). No compiler, or ``ADCOSIM_NATIVE_STEPS=0``: the Python body runs.
+:class:`ctypes.PyDLL` (called with the GIL held; the Python C-API functions it calls resolve
+from the running interpreter). It releases the GIL while only C runs (the calls of FMUs that
+are not pythonfmu ones, C elements, recording) and takes it again before anything that needs
+Python: a loop of standalone FMUs switches it only at the buffer's flush and the progress
+points, and a C FMU's call that never returns leaves the signal watchdog free to end the run.
+No compiler, or ``ADCOSIM_NATIVE_STEPS=0``: the Python body runs.
 """
 
 from __future__ import annotations
@@ -111,11 +115,12 @@ class _Op(Structure):
     _fields_ = [("kind", c_int), ("function", c_void_p), ("component", c_void_p),
                 ("vrs", POINTER(c_uint)), ("n", c_size_t), ("offset", c_long),
                 ("src", POINTER(c_long)), ("dst", POINTER(c_long)), ("source", c_long),
-                ("elements", POINTER(_Element)), ("n_elements", c_long), ("on_status", c_void_p)]
+                ("elements", POINTER(_Element)), ("n_elements", c_long), ("on_status", c_void_p),
+                ("release", c_int)]
 
 
 class _Stepper(Structure):
-    _fields_ = [("do_step", c_void_p), ("component", c_void_p), ("on_status", c_void_p)]
+    _fields_ = [("do_step", c_void_p), ("component", c_void_p), ("on_status", c_void_p), ("release", c_int)]
 
 
 class _Plan(Structure):
@@ -173,6 +178,12 @@ def unavailable_reason() -> str | None:
     return _reason
 
 
+def _releases_gil(slave) -> bool:
+    """Whether the step runner releases the GIL around the FMI calls of ``slave``: for every
+    FMU but a pythonfmu one (whose runtime takes the GIL again at once, for its Python)."""
+    return not getattr(slave, "runs_python", False)
+
+
 class NativeSteps:
     """One co-simulation's schedule as a plan for ``adcosim_steps``.
 
@@ -187,6 +198,9 @@ class NativeSteps:
         ``(source, target, elements)``.
     steppers : sequence of tuple
         :meth:`~orchestration.cosim.fmi.FmuSlave.native_do_step` of each FMU, stepped in this order.
+        Around the calls of an FMU that is not a pythonfmu one (``runs_python`` false: a C
+        FMU), the GIL is released, as ctypes releases it for fmpy's calls: a C FMU's call that
+        never returns then holds no lock the signal watchdog needs.
     frame, rows : numpy.ndarray
         The master's frame and recording buffer (``float64``, C order).
     start, step : float
@@ -230,10 +244,11 @@ class NativeSteps:
             address, component, vrs, on_status = slave.native_call(function, names)
             keep += [vrs, on_status]
             ops.append(_Op(kind=READ if kind == "read" else WRITE, function=address, component=component,
-                           vrs=vrs, n=len(names), offset=offset, on_status=id(on_status)))
-        keep += [on_status for _, _, on_status in steppers]
-        steppers = [_Stepper(do_step=address, component=component, on_status=id(on_status))
-                    for address, component, on_status in steppers]
+                           vrs=vrs, n=len(names), offset=offset, on_status=id(on_status),
+                           release=_releases_gil(slave)))
+        keep += [on_status for _, _, on_status, _ in steppers]
+        steppers = [_Stepper(do_step=address, component=component, on_status=id(on_status), release=release)
+                    for address, component, on_status, release in steppers]
         self._ops = (_Op * max(1, len(ops)))(*ops)
         self._steppers = (_Stepper * max(1, len(steppers)))(*steppers)
         self._keep = keep

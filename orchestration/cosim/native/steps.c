@@ -25,8 +25,17 @@
  * calls do: only the Python between the calls is gone. A status other than fmi2OK goes to
  * that call's Python handler (FmuSlave's choke point), which logs a warning and returns, or
  * raises; an exception (there, in an element or in a callback) stops the run with the
- * exception set: the library is loaded as ctypes.PyDLL, which raises it. The GIL is held
- * throughout (PyDLL), and the FMUs' PyGILState_Ensure/Release pairs nest.
+ * exception set: the library is loaded as ctypes.PyDLL, which raises it.
+ *
+ * The GIL: held on entry and on return (PyDLL). It is released before a call of an FMU that is
+ * not a pythonfmu one (`release` set: a C FMU, which needs no Python), as ctypes.CDLL releases
+ * it for fmpy's calls, and taken again only before something that needs Python: a pythonfmu
+ * FMU's call (its PyGILState_Ensure/Release pairs then nest, at no cost), a status handler, a
+ * Python element, flush(), progress(), the return. A loop of C FMUs and C elements thus runs
+ * with the GIL released, switching it only at the recording buffer's flush and the progress
+ * points; and a C FMU's call that never returns holds no lock that the signal watchdog thread
+ * (orchestration/studies/runner.py) needs to end the run. p->k and p->fill are in memory at
+ * every FMI call (p escapes to the callees): the watchdog reads them.
  *
  * No Python headers are needed: the few C-API functions used are declared here and resolved
  * from the running interpreter when the library is loaded.
@@ -42,6 +51,34 @@ extern double PyFloat_AsDouble(PyObject *);
 extern PyObject *PyLong_FromLong(long);
 extern PyObject *PyErr_Occurred(void);
 extern void Py_DecRef(PyObject *);
+typedef struct _ts PyThreadState;
+extern PyThreadState *PyEval_SaveThread(void);
+extern void PyEval_RestoreThread(PyThreadState *);
+
+/* The GIL of one adcosim_steps call: `saved` is this thread's state while it is released. */
+typedef struct {
+    PyThreadState *saved;
+} Gil;
+
+static inline void gil_take(Gil *g)
+{
+    if (g->saved != NULL) {
+        PyEval_RestoreThread(g->saved);
+        g->saved = NULL;
+    }
+}
+
+static inline void gil_give(Gil *g)
+{
+    if (g->saved == NULL) g->saved = PyEval_SaveThread();
+}
+
+/* Before an FMI call: released for a C FMU, held for a pythonfmu one. */
+static inline void gil_for(Gil *g, int release)
+{
+    if (release) gil_give(g);
+    else gil_take(g);
+}
 
 typedef int (*get_real_f)(void *, const unsigned int *, size_t, double *);
 typedef int (*set_real_f)(void *, const unsigned int *, size_t, const double *);
@@ -77,12 +114,14 @@ typedef struct {
     Element *elements;     /* CHAIN: the elements, in order */
     long n_elements;
     PyObject *on_status;   /* READ/WRITE: handler(t, status) */
+    int release;           /* READ/WRITE: the GIL released during the call (not a pythonfmu FMU) */
 } Op;
 
 typedef struct {
     void *do_step;
     void *component;
     PyObject *on_status;
+    int release;           /* the GIL released during fmi2DoStep (not a pythonfmu FMU) */
 } Stepper;
 
 typedef struct {
@@ -104,8 +143,9 @@ typedef struct {
 } Plan;
 
 /* handler(t, status): 0 if it returned, -1 if it raised. */
-static int status_of(PyObject *handler, double t, int status)
+static int status_of(Gil *g, PyObject *handler, double t, int status)
 {
+    gil_take(g);
     PyObject *args[2] = {PyFloat_FromDouble(t), PyLong_FromLong(status)};
     PyObject *result = args[0] && args[1] ? PyObject_Vectorcall(handler, args, 2, NULL) : NULL;
     if (args[0]) Py_DecRef(args[0]);
@@ -115,8 +155,9 @@ static int status_of(PyObject *handler, double t, int status)
     return 0;
 }
 
-static int call_long(PyObject *callable, long value)
+static int call_long(Gil *g, PyObject *callable, long value)
 {
+    gil_take(g);
     PyObject *arg = PyLong_FromLong(value);
     PyObject *result = arg ? PyObject_Vectorcall(callable, &arg, 1, NULL) : NULL;
     if (arg) Py_DecRef(arg);
@@ -125,8 +166,9 @@ static int call_long(PyObject *callable, long value)
     return 0;
 }
 
-static int call_python(PyObject *object, double t, double *value)
+static int call_python(Gil *g, PyObject *object, double t, double *value)
 {
+    gil_take(g);
     PyObject *args[2] = {PyFloat_FromDouble(t), PyFloat_FromDouble(*value)};
     PyObject *result = args[0] && args[1] ? PyObject_Vectorcall(object, args, 2, NULL) : NULL;
     if (args[0]) Py_DecRef(args[0]);
@@ -145,18 +187,18 @@ static int call_python(PyObject *object, double t, double *value)
 #if defined(__GNUC__) && !defined(__clang__)
 __attribute__((optimize("fp-contract=off")))
 #endif
-static int delay(Element *e, double t, double *value)
+static int delay(Gil *g, Element *e, double t, double *value)
 {
     const double step = e->p[0];
     const long k = (long)((t - e->p[1]) / step + 0.5);
     const long cap = e->capacity;
     double tau = e->p[3];
     if (tau != tau) {
-        if (k < e->tau_k0 || k >= e->tau_k0 + e->tau_n) return call_python(e->object, t, value);
+        if (k < e->tau_k0 || k >= e->tau_k0 + e->tau_n) return call_python(g, e->object, t, value);
         tau = e->tau[k - e->tau_k0];
     }
     if (k < 0 || (e->last >= 0 && k != e->last + 1 && k != e->last) || !(0.0 <= tau && tau <= e->p[2]))
-        return call_python(e->object, t, value);
+        return call_python(g, e->object, t, value);
     const double v = *value;
     if (e->last < 0) {
         e->first = k;
@@ -176,7 +218,7 @@ static int delay(Element *e, double t, double *value)
 
 /* One element at time t on *value, as its Python __call__ does (elements.py); -1 with the
  * exception set if a Python element failed. */
-static int element(Element *e, double t, double *value)
+static int element(Gil *g, Element *e, double t, double *value)
 {
     const double v = *value;
     switch (e->kind) {
@@ -190,43 +232,44 @@ static int element(Element *e, double t, double *value)
         *value = v < e->p[0] ? e->p[0] : v > e->p[1] ? e->p[1] : v;
         return 0;
     case DELAY:
-        return delay(e, t, value);
+        return delay(g, e, t, value);
     default:
-        return call_python(e->object, t, value);
+        return call_python(g, e->object, t, value);
     }
 }
 
 /* One connection's element chain at time t; -1 with the exception set on failure. */
-static int chain(const Op *op, double t, double *frame)
+static int chain(Gil *g, const Op *op, double t, double *frame)
 {
     double value = frame[op->source];
     for (long i = 0; i < op->n_elements; i++)
-        if (element(&op->elements[i], t, &value)) return -1;
+        if (element(g, &op->elements[i], t, &value)) return -1;
     frame[op->offset] = value;
     return 0;
 }
 
-static int run_op(const Op *op, double t, double *frame)
+static int run_op(Gil *g, const Op *op, double t, double *frame)
 {
     int status;
     switch (op->kind) {
     case READ:
+        gil_for(g, op->release);
         status = ((get_real_f)op->function)(op->component, op->vrs, op->n, frame + op->offset);
-        return status && status_of(op->on_status, t, status) ? -1 : 0;
+        return status && status_of(g, op->on_status, t, status) ? -1 : 0;
     case WRITE:
+        gil_for(g, op->release);
         status = ((set_real_f)op->function)(op->component, op->vrs, op->n, frame + op->offset);
-        return status && status_of(op->on_status, t, status) ? -1 : 0;
+        return status && status_of(g, op->on_status, t, status) ? -1 : 0;
     case COPY:
         for (size_t i = 0; i < op->n; i++) frame[op->dst[i]] = frame[op->src[i]];
         return 0;
     default:
-        return chain(op, t, frame);
+        return chain(g, op, t, frame);
     }
 }
 
-/* Steps p->k .. p->k_end - 1; DONE, STOPPED (stop flag seen) or FAILED (exception set).
- * p->k, p->fill and p->record_k are kept current, also on failure. */
-__attribute__((visibility("default"))) int adcosim_steps(Plan *p)
+/* Steps p->k .. p->k_end - 1 (see the top of the file); DONE, STOPPED or FAILED. */
+static int steps(Gil *g, Plan *p)
 {
     double *frame = p->frame;
     const size_t row_bytes = (size_t)p->width * sizeof(double);
@@ -234,12 +277,12 @@ __attribute__((visibility("default"))) int adcosim_steps(Plan *p)
         if (*p->stop) return STOPPED;
         const double t = p->start + (double)p->k * p->h;
         for (long i = 0; i < p->n_ops; i++)
-            if (run_op(&p->ops[i], t, frame)) return FAILED;
+            if (run_op(g, &p->ops[i], t, frame)) return FAILED;
         if (p->k == p->record_k) {
             if (p->fill == p->capacity) {
                 long full = p->fill;
                 p->fill = 0; /* as the Python body: empty even if flush() raises */
-                if (call_long(p->flush, full)) return FAILED;
+                if (call_long(g, p->flush, full)) return FAILED;
             }
             memcpy(p->rows + (size_t)p->fill * (size_t)p->width, frame, row_bytes);
             p->fill += 1;
@@ -247,14 +290,26 @@ __attribute__((visibility("default"))) int adcosim_steps(Plan *p)
         }
         for (long i = 0; i < p->n_steppers; i++) {
             const Stepper *s = &p->steppers[i];
+            gil_for(g, s->release);
             int status = ((do_step_f)s->do_step)(s->component, t, p->h, 1);
-            if (status && status_of(s->on_status, t, status)) return FAILED;
+            if (status && status_of(g, s->on_status, t, status)) return FAILED;
         }
         p->k += 1;
         if (p->k >= p->next_report) {
-            if (p->progress != NULL && call_long(p->progress, p->k)) return FAILED;
+            if (p->progress != NULL && call_long(g, p->progress, p->k)) return FAILED;
             p->next_report += p->report_every;
         }
     }
     return DONE;
+}
+
+/* Steps p->k .. p->k_end - 1; DONE, STOPPED (stop flag seen) or FAILED (exception set).
+ * p->k, p->fill and p->record_k are kept current, also on failure. Called and returning with
+ * the GIL held; released in between where no Python runs (see the top of the file). */
+__attribute__((visibility("default"))) int adcosim_steps(Plan *p)
+{
+    Gil g = {NULL};
+    int outcome = steps(&g, p);
+    gil_take(&g);
+    return outcome;
 }
