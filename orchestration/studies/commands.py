@@ -34,7 +34,7 @@ from ..outputs.results import SimulationResult, atomic_write_text, json_safe
 from .engine import PlannedCase, Study, run_study
 from .export import CONTROLLER_LABELS, check_output_dir, export_run, figure_formats, load
 from .parallel import _context, default_workers
-from .engine import STUDY_FILES
+from .engine import STUDY_FILES, study_figure_names
 from .runner import clear_run_files, run_file_names
 
 __all__ = [
@@ -194,9 +194,9 @@ def compare(name_or_path="paper", *, out_dir, controllers=tuple(CONTROLLER_LABEL
 
     Writes ``<out_dir>/<controller>/`` per finished run, ``comparison_*.png`` overlays of
     the runs that finished, a combined ``metrics.json`` (a failed controller has its
-    ``status`` and ``reason`` there) and the study table ``runs.csv``/``summary.json``. All
-    scenarios are validated before the first run starts; a controller that fails does not
-    stop the others. ``workers``/``scheduler`` as in :func:`sweep`; ``study_progress``: one
+    ``status`` and ``reason`` there) and the study table ``runs.csv``/``summary.json``. Every
+    folder it writes is checked (:func:`_check_study_folders`) and all scenarios are validated
+    before the first run starts; a controller that fails does not stop the others. ``workers``/``scheduler`` as in :func:`sweep`; ``study_progress``: one
     bar for the study on a terminal (``progress``, per run, is no longer drawn). ``pool``
     (:func:`reproduce`'s drawing workers): the figures are drawn there, the runs' ``files``
     and the figures returned hold futures until :func:`_resolved`/:func:`_figures`.
@@ -207,7 +207,7 @@ def compare(name_or_path="paper", *, out_dir, controllers=tuple(CONTROLLER_LABEL
     """
     out_dir = Path(out_dir)
     started = provenance.utc_now()
-    figure_formats(plot)
+    _check_study_folders(out_dir, controllers, _study_figure_names("comparison", figure_formats(plot)))
     study = Study(str(name_or_path), tuple(overrides), [PlannedCase(0, c) for c in controllers], (),
                   kind="compare")
     outcome = run_study(study, out_dir=out_dir, fmus=select_fmus(fmu_dir), workers=workers, scheduler=scheduler,
@@ -326,8 +326,9 @@ def sweep(name_or_path="paper", *, settings: Sequence[str], out_dir, controller=
     Every combination is a case, repeated values included. Writes ``<out_dir>/run<k>/`` per
     finished case, ``sweep_*.png`` overlays, a combined ``metrics.json`` keyed by the swept
     values, and the study table (:mod:`orchestration.studies.engine`: ``runs.csv`` with a column per
-    swept key, ``summary.json``, figures). All combinations are validated first; a failing
-    case is a row of ``runs.csv`` and does not stop the sweep.
+    swept key, ``summary.json``, figures). Every folder it writes is checked
+    (:func:`_check_study_folders`) and all combinations are validated first; a failing case is
+    a row of ``runs.csv`` and does not stop the sweep.
 
     Parameters
     ----------
@@ -351,8 +352,9 @@ def sweep(name_or_path="paper", *, settings: Sequence[str], out_dir, controller=
     """
     out_dir = Path(out_dir)
     started = provenance.utc_now()
-    figure_formats(plot)
     sets, fixed, cases, columns = _sweep_plan(settings, grid, controller)
+    _check_study_folders(out_dir, [f"run{case.run}" for case in cases],
+                         _study_figure_names("sweep", figure_formats(plot), columns), resume)
     study = Study(str(name_or_path), tuple(fixed), cases, tuple(columns), kind="sweep",
                   definition={"grid": bool(grid), "settings": list(settings)})
     outcome = run_study(study, out_dir=out_dir, fmus=select_fmus(fmu_dir), workers=workers, scheduler=scheduler,
@@ -475,10 +477,10 @@ def reproduce(out_dir="results/paper", *, stop=None, fmu_dir="build/fmus", cross
         The report.
     """
     out_dir = check_output_dir(out_dir)
-    _check_reproduce_folders(out_dir)
-    started = provenance.utc_now()
     formats = figure_formats(plot) or style.DEFAULT_FORMATS
     base = [f"simulation.stop={stop!r}"] if stop is not None else []
+    _check_reproduce_folders(out_dir, formats, base)
+    started = provenance.utc_now()
     comparison, comparison_figures, lam_runs, lam_figures, crosscheck_sections = _reproduce_studies(
         out_dir, base, formats, fmu_dir, progress, crosscheck, workers, study_progress)
     sections = [
@@ -517,18 +519,24 @@ REPRODUCE_FILES = ("report.md", "run.json", "delay_crosscheck.json", "libcosim_c
 """The files :func:`reproduce` writes into its folder itself (besides its studies' folders)."""
 
 
-def _study_figure_names(study_dir: Path) -> list[str]:
-    """The files in ``study_dir`` named as a study's figures (``comparison_*``, ``sweep_*``,
-    ``study_*`` in a figure format): the names a study may write there."""
-    if not study_dir.is_dir():
-        return []
-    return [p.name for p in study_dir.iterdir() if p.name.startswith(("comparison_", "sweep_", "study_"))
-            and p.suffix[1:] in style.FORMATS]
+def _study_figure_names(prefix: str, formats, columns=None) -> list[str]:
+    """The figures :func:`compare` (``prefix`` ``comparison``) or :func:`sweep` (``sweep``, varying
+    ``columns``) writes into its folder in ``formats``: the overlays and, for a sweep, its
+    metrics figure and the study's (:func:`orchestration.studies.engine.study_figure_names`).
+    Only these names: a file of the user's such as ``comparison_notes.png`` is not asked about."""
+    names = [f"{prefix}_{figure}.{fmt}" for figure in OVERLAY_CAPTIONS for fmt in formats]
+    if columns is not None:
+        names += [f"{prefix}_metrics.{fmt}" for fmt in formats] + study_figure_names(columns, formats)
+    return names
 
 
-def _check_reproduce_folders(out_dir: Path) -> None:
-    """Every folder check of :func:`reproduce`, before anything is written: its own files, its
-    two studies' folders (``comparison/``, ``lambda/``) and each of their case folders.
+def _check_study_folders(study_dir, case_names, figures, resume: bool = False) -> Path:
+    """Every folder check of a study (:func:`compare`, :func:`sweep`), before anything is written:
+    the files it writes into ``study_dir`` (:data:`orchestration.studies.engine.STUDY_FILES`,
+    ``metrics.json``, ``figures``) and those a run writes into each of its case folders
+    ``study_dir/<case>`` (:func:`orchestration.studies.runner.run_file_names`). With ``resume``,
+    an existing ``runs.csv`` is not asked about: the study engine takes it over once every other
+    check passed. A resumed case's folder was written by adcosim (recorded): it passes.
 
     Raises
     ------
@@ -536,13 +544,38 @@ def _check_reproduce_folders(out_dir: Path) -> None:
         A folder that cannot be written, or files adcosim did not write under a name it would
         write (:func:`orchestration.outputs.folder.check_names`), named.
     """
+    study_dir = check_output_dir(study_dir)
+    resumed_table = resume and (study_dir / "runs.csv").is_file()
+    folder.check_names(study_dir, [*(n for n in STUDY_FILES if not (resumed_table and n == "runs.csv")),
+                                   "metrics.json", *figures])
+    for case in case_names:
+        folder.check_names(check_output_dir(study_dir / case), run_file_names())
+    return study_dir
+
+
+def _lambda_settings(base: Sequence[str]) -> list[str]:
+    """The ``--set`` values of :func:`reproduce`'s λ study (:data:`PAPER_LAMBDAS`)."""
+    return list(base) + [
+        "controller.lambda1=" + ",".join(f"{a:g}" for a, _ in PAPER_LAMBDAS),
+        "controller.lambda2=" + ",".join(f"{b:g}" for _, b in PAPER_LAMBDAS),
+    ]
+
+
+def _check_reproduce_folders(out_dir: Path, formats, base: Sequence[str]) -> None:
+    """Every folder check of :func:`reproduce`, before anything is written: its own files, its
+    two studies' folders (``comparison/``, ``lambda/``) and each of their case folders
+    (:func:`_check_study_folders`), for the figures in ``formats``.
+
+    Raises
+    ------
+    ScenarioError
+        As :func:`_check_study_folders`.
+    """
     folder.check_names(out_dir, REPRODUCE_FILES)
-    cases = {"comparison": list(CONTROLLER_LABELS), "lambda": [f"run{k}" for k in range(len(PAPER_LAMBDAS))]}
-    for study, case_names in cases.items():
-        study_dir = check_output_dir(out_dir / study)
-        folder.check_names(study_dir, [*STUDY_FILES, "metrics.json", *_study_figure_names(study_dir)])
-        for case in case_names:
-            folder.check_names(check_output_dir(study_dir / case), run_file_names())
+    _check_study_folders(out_dir / "comparison", list(CONTROLLER_LABELS), _study_figure_names("comparison", formats))
+    _, _, cases, columns = _sweep_plan(_lambda_settings(base), False, None)
+    _check_study_folders(out_dir / "lambda", [f"run{case.run}" for case in cases],
+                         _study_figure_names("sweep", formats, columns))
 
 
 def _reproduce_studies(out_dir: Path, base, formats, fmu_dir, progress, crosscheck, workers, study_progress=False):
@@ -563,11 +596,7 @@ def _reproduce_studies(out_dir: Path, base, formats, fmu_dir, progress, crossche
         known = _known_runs(comparison)
         if early:  # H = 1 ms: the comparison's controller A run is that cross-check's internal run
             checks[1e-3] = pool.submit(delay_crosscheck, steps=(1e-3,), overrides=base, fmu_dir=fmu_dir, known=known)
-        lam_settings = base + [
-            "controller.lambda1=" + ",".join(f"{a:g}" for a, _ in PAPER_LAMBDAS),
-            "controller.lambda2=" + ",".join(f"{b:g}" for _, b in PAPER_LAMBDAS),
-        ]
-        lam_runs, lam_figures = sweep("paper", settings=lam_settings, out_dir=out_dir / "lambda",
+        lam_runs, lam_figures = sweep("paper", settings=_lambda_settings(base), out_dir=out_dir / "lambda",
                                       fmu_dir=fmu_dir, progress=progress, plot=formats, pool=pool.drawing,
                                       study_progress=study_progress)
         pool.check()

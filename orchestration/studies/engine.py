@@ -57,7 +57,7 @@ from ..scenario.load import CONTROLLERS, Scenario, load_scenario, scenario_path
 from .export import check_output_dir, export_run, figure_formats
 
 __all__ = ["PlannedCase", "Study", "StudyOutcome", "StudyProgress", "run_study", "read_runs",
-           "summarize", "study_figures", "STUDY_FIGURES", "controller_name"]
+           "summarize", "study_figures", "study_figure_names", "STUDY_FIGURES", "controller_name"]
 
 _HEAD = ("run", "controller", "status", "reason", "fail_time")
 
@@ -296,12 +296,23 @@ def study_figures(rows, columns, controllers, out_dir, formats=("png",), channel
     files = plots.plot_mc_distribution(rows, out_dir / "study_max_e", formats, channels=channels,
                                        title="max |e| over the final window, per controller (ok cases)")
     for column in columns:
-        safe = re.sub(r"[^A-Za-z0-9_.-]+", "_", column)
         # the stem keeps its dots (plant.m2): the suffix given here is replaced per format
-        files += plots.plot_mc_against(rows, column, out_dir / f"study_max_e_vs_{safe}.png", formats,
+        files += plots.plot_mc_against(rows, column, out_dir / f"study_max_e_vs_{_safe(column)}.png", formats,
                                        channels=channels, title=f"max |e| over the final window against {column}")
     files += plots.plot_mc_success(rows, out_dir / "study_success", formats, title="cases that finished (ok)")
     return files
+
+
+def study_figure_names(columns, formats) -> list[str]:
+    """The file names :func:`study_figures` writes for a study varying ``columns``, in ``formats``
+    (for the folder check before anything runs)."""
+    stems = [STUDY_FIGURES[0], *(f"study_max_e_vs_{_safe(column)}" for column in columns), *STUDY_FIGURES[1:]]
+    return [f"{stem}.{fmt}" for stem in stems for fmt in formats]
+
+
+def _safe(column: str) -> str:
+    """A varied parameter as part of a file name (``plant.m2`` keeps its dot)."""
+    return re.sub(r"[^A-Za-z0-9_.-]+", "_", column)
 
 
 # -- running -----------------------------------------------------------------------------
@@ -372,7 +383,8 @@ def run_study(study: Study, *, out_dir, fmus, workers: int | None = 1, scheduler
     formats = figure_formats(plot)
     out_dir = check_output_dir(out_dir)
     resumed_table = resume and (out_dir / "runs.csv").is_file()  # adopted, edited or not, once all checks passed
-    folder.check_names(out_dir, [n for n in STUDY_FILES if not (resumed_table and n == "runs.csv")])
+    folder.check_names(out_dir, [*(n for n in STUDY_FILES if not (resumed_table and n == "runs.csv")),
+                                 *study_figure_names(study.columns, formats)])
     base = load_scenario(study.scenario, overrides=list(study.fixed), fmus=fmus)
     definition = _definition(study, scenario_path(study.scenario))
     header = _header(study.columns, base.channels)
