@@ -13,7 +13,14 @@ folder, ``--osp``) goes through this module (STYLE principle 15):
   writer before they write; :func:`remove` is the one way a file is deleted.
 - **Refuse before writing.** :func:`check_names` lists the files under the names a command
   would write that are not adcosim's, so a command refuses (one line naming them, exit 2)
-  before anything is written; ``--force`` takes them over (:func:`adopt`).
+  before anything is written. ``--force`` (:func:`set_force`) takes them over, but only once
+  the command writes: :func:`check_names` (and :func:`check_own_folder`, for a folder of an
+  older adcosim) only remembers them, in this process, with their identity at the check.
+  Such a file counts as adcosim's (:func:`owned`: it may be replaced or removed) while it
+  keeps that identity; the take-over is written into the folder's manifest with the first
+  line the command appends there, and forgotten when the command ends (:func:`set_force`).
+  A command refused by a later check has written nothing, its manifests included.
+  :func:`adopt` takes files over at once, for callers past every check.
 - **Never a source tree by accident.** :func:`check_folder` refuses a git work tree's root, any
   folder inside ``.git``, and the project's own source folders.
 - **One writer.** :class:`FolderLock` holds an exclusive ``flock`` on ``.adcosim-lock`` for the
@@ -93,8 +100,11 @@ def _records(folder: Path) -> dict[str, str]:
 
 
 def _append(folder: Path, lines: list[str]) -> None:
+    """Append ``lines`` to the folder's manifest, after the take-overs remembered for it."""
     if not lines:
         return
+    if _taken:
+        lines = [*_taken_lines(folder), *lines]
     fd = os.open(folder / MANIFEST, os.O_WRONLY | os.O_APPEND | os.O_CREAT, 0o644)
     try:
         os.write(fd, "".join(f"{line}\n" for line in lines).encode("utf-8"))
@@ -104,17 +114,53 @@ def _append(folder: Path, lines: list[str]) -> None:
 
 _force = [False]
 
+_taken: dict[Path, dict[str, str]] = {}
+"""Folder (absolute) -> name -> identity at the check, of the files this command may take over
+(``--force``, a folder of an older adcosim): written into the manifest at the folder's first
+append (:func:`_append`)."""
+
+
+def _key(folder) -> Path:
+    return Path(os.path.abspath(folder))
+
+
+def _take_over(folder: Path, names) -> None:
+    """Remember the files ``names`` in ``folder`` as taken over, with their identity now."""
+    taken = _taken.setdefault(_key(folder), {})
+    for name in names:
+        try:
+            taken[name] = _identity((folder / name).lstat())
+        except FileNotFoundError:
+            continue
+
+
+def _taken_lines(folder: Path) -> list[str]:
+    """The manifest lines of the files taken over in ``folder`` that still have the identity
+    they had at the check (one replaced or removed since needs none), then forgotten."""
+    lines = []
+    for name, identity in _taken.pop(_key(folder), {}).items():
+        try:
+            if _identity((folder / name).lstat()) == identity:
+                lines.append(f"{name}\t{identity}")
+        except FileNotFoundError:
+            continue
+    return lines
+
 
 def set_force(on: bool) -> bool:
     """``--force``: from now on, files adcosim did not write under the names it writes are
-    taken over instead of refused; returns the previous setting."""
+    taken over instead of refused; returns the previous setting. Called at a command's start
+    and again at its end (to restore the previous setting): the take-overs remembered so far
+    and not yet written (:func:`check_names`) are forgotten either way."""
     previous, _force[0] = _force[0], bool(on)
+    _taken.clear()
     return previous
 
 
 def owned(path, records: dict | None = None) -> bool:
     """True if ``path`` is absent, or adcosim wrote it (recorded in its folder's manifest with
-    its current identity, or claimed and not yet written)."""
+    its current identity, or claimed and not yet written), or this command takes it over and
+    it has not changed since (:func:`check_names` under ``--force``)."""
     path = Path(path)
     try:
         st = path.lstat()
@@ -123,7 +169,9 @@ def owned(path, records: dict | None = None) -> bool:
     if path.name in _OWN or stat.S_ISDIR(st.st_mode):  # a folder is never replaced: the write fails
         return True
     what = (_records(path.parent) if records is None else records).get(path.name)
-    return what is not None and (what == "-" or what == _identity(st))
+    if what is not None and (what == "-" or what == _identity(st)):
+        return True
+    return bool(_taken) and _taken.get(_key(path.parent), {}).get(path.name) == _identity(st)
 
 
 def claim(path) -> None:
@@ -184,7 +232,9 @@ def remove(path) -> bool:
 
 def check_names(folder, names, option: str = "--out", force: bool | None = None) -> None:
     """Refuse (before anything is written) a folder holding files adcosim did not write under
-    ``names``; with ``force``, take them over instead (:func:`adopt`).
+    ``names``; with ``force`` (default: ``--force``, :func:`set_force`), take them over instead:
+    remembered now, recorded at the command's first write into the folder (so a command
+    refused by a later check changes no manifest).
 
     Raises
     ------
@@ -199,7 +249,7 @@ def check_names(folder, names, option: str = "--out", force: bool | None = None)
     if not foreign:
         return
     if _force[0] if force is None else force:
-        adopt(folder, foreign)
+        _take_over(folder, foreign)
         return
     shown = ", ".join(foreign[:5]) + (f" and {len(foreign) - 5} more" if len(foreign) > 5 else "")
     raise ForeignFileError(option, str(folder), f"holds files adcosim did not write under names it would write "
@@ -207,7 +257,9 @@ def check_names(folder, names, option: str = "--out", force: bool | None = None)
 
 
 def adopt(folder, names) -> None:
-    """Take the files ``names`` in ``folder`` over (``--force``): recorded as adcosim's."""
+    """Take the files ``names`` in ``folder`` over now: recorded as adcosim's in its manifest
+    (for a caller past every check: a command's own input it was asked to continue, e.g. a
+    resumed ``runs.csv`` or checkpoint)."""
     folder = Path(folder)
     lines = []
     for name in names:
@@ -220,8 +272,9 @@ def adopt(folder, names) -> None:
 
 def check_own_folder(folder, option: str, legacy_marker: str, legacy_names=()) -> None:
     """Refuse a folder adcosim does not own: one that exists, is not empty, and holds no
-    manifest. A folder with ``legacy_marker`` (written by adcosim before manifests) is adopted
-    with ``legacy_names``.
+    manifest. A folder with ``legacy_marker`` (written by adcosim before manifests) is taken
+    over with ``legacy_names``, as :func:`check_names` does under ``--force``: recorded at the
+    command's first write into it.
 
     Raises
     ------
@@ -232,7 +285,7 @@ def check_own_folder(folder, option: str, legacy_marker: str, legacy_names=()) -
     if not folder.is_dir() or (folder / MANIFEST).is_file():
         return
     if (folder / legacy_marker).is_file():
-        adopt(folder, [legacy_marker, *legacy_names])
+        _take_over(folder, [legacy_marker, *legacy_names])
         return
     if any(p.name not in _OWN for p in folder.iterdir()):
         raise ScenarioError(option, str(folder), "is a folder adcosim did not make and it is not empty: refused, "
