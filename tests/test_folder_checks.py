@@ -45,6 +45,14 @@ def test_compare_and_sweep_check_every_folder_before_anything_runs(tmp_path, fmu
     assert not (out / MANIFEST).exists() and not (out / "runs.csv").exists()
 
 
+def test_a_montecarlo_keeping_traces_checks_each_case_folder_first(tmp_path, fmu_dir):
+    out = tmp_path / "out"
+    args = ("montecarlo", "paper", "--samples", "2", "--vary", "plant.m2=uniform(2.5,3.5)", "--controllers", "pd",
+            "--keep-traces", "--no-plots")
+    refused(tmp_path, out, args, "cases/run1-pd/metrics.json", fmu_dir)
+    assert not (out / "runs.csv").exists()
+
+
 def test_only_the_exact_figure_names_are_asked_about(tmp_path, fmu_dir):
     """A user's ``comparison_notes.png`` beside the study is not a name compare writes: the
     refusal (of a case folder, checked after the study's own) names only the case's file."""

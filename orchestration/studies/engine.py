@@ -51,7 +51,7 @@ import numpy as np
 from ..outputs import folder, plots, progress
 from ..errors import ScenarioError
 from .parallel import CaseOutcome, CaseSpec, STATUSES, execute, metric_columns, metric_units
-from ..outputs.provenance import write_scenario
+from ..outputs.provenance import RUN_FILE, SCENARIO_FILE, write_scenario
 from ..outputs.results import SimulationResult, atomic_write_text, json_safe
 from ..scenario.load import CONTROLLERS, Scenario, load_scenario, scenario_path
 from .export import check_output_dir, export_run, figure_formats
@@ -376,8 +376,10 @@ def run_study(study: Study, *, out_dir, fmus, workers: int | None = 1, scheduler
     Raises
     ------
     ScenarioError
-        A fixed override or (``strict`` studies) a case does not validate, or ``--resume``
-        meets a different study; nothing is run or written then.
+        A fixed override or (``strict`` studies) a case does not validate, ``--resume``
+        meets a different study, or a file adcosim did not write is under a name the study
+        would write (its files and figures, with ``keep_traces`` each case's folder); nothing
+        is run or written then.
     """
 
     formats = figure_formats(plot)
@@ -391,6 +393,9 @@ def run_study(study: Study, *, out_dir, fmus, workers: int | None = 1, scheduler
     done = _resumed_rows(out_dir, definition, header) if resume else []
     default_controller = controller_name(base)
     pending, order = _plan(study, default_controller, done)
+    if keep_traces:  # each case's folder too, before anything runs
+        for case in pending:
+            folder.check_names(check_output_dir(out_dir / "cases" / _case_folder(case, default_controller)), TRACE_FILES)
     specs = _case_specs(study, pending, default_controller, fmus,
                         want_result=keep_traces or want_results, diverge_above=diverge_above)
     if resumed_table:  # only now, every check passed: the table asked to be resumed is the study's
@@ -419,6 +424,15 @@ def run_study(study: Study, *, out_dir, fmus, workers: int | None = 1, scheduler
         files += study_figures(rows, study.columns, controllers, out_dir, formats, base.channels)
     return StudyOutcome(out_dir, rows, summary, files, results, resumed=len(done), ran=len(new_rows),
                         scenarios=scenarios, finished=finished, channels=base.channels)
+
+
+TRACE_FILES = ("results.csv", "metrics.json", SCENARIO_FILE, RUN_FILE)
+"""The files :func:`orchestration.studies.export.export_run` writes into a case's folder (``keep_traces``, no figures)."""
+
+
+def _case_folder(case: PlannedCase, default_controller: str) -> str:
+    """``run<k>-<controller>``: the folder of a case's traces under ``cases/``."""
+    return f"run{case.run}-{case.controller or default_controller}"
 
 
 STUDY_FILES = ("study.json", "scenario.toml", "scenario.resolved.json", "command.txt", "runs.csv", "summary.json",
