@@ -385,8 +385,7 @@ def run_study(study: Study, *, out_dir, fmus, workers: int | None = 1, scheduler
     formats = figure_formats(plot)
     out_dir = check_output_dir(out_dir)
     resumed_table = resume and (out_dir / "runs.csv").is_file()  # adopted, edited or not, once all checks passed
-    folder.check_names(out_dir, [*(n for n in STUDY_FILES if not (resumed_table and n == "runs.csv")),
-                                 *study_figure_names(study.columns, formats)])
+    folder.check_names(out_dir, _study_names(study, formats, resumed_table))
     base = load_scenario(study.scenario, overrides=list(study.fixed), fmus=fmus)
     definition = _definition(study, scenario_path(study.scenario))
     header = _header(study.columns, base.channels)
@@ -394,8 +393,7 @@ def run_study(study: Study, *, out_dir, fmus, workers: int | None = 1, scheduler
     default_controller = controller_name(base)
     pending, order = _plan(study, default_controller, done)
     if keep_traces:  # each case's folder too, before anything runs
-        for case in pending:
-            folder.check_names(check_output_dir(out_dir / "cases" / _case_folder(case, default_controller)), TRACE_FILES)
+        _check_trace_folders(out_dir, pending, default_controller)
     specs = _case_specs(study, pending, default_controller, fmus,
                         want_result=keep_traces or want_results, diverge_above=diverge_above)
     if resumed_table:  # only now, every check passed: the table asked to be resumed is the study's
@@ -430,9 +428,19 @@ TRACE_FILES = ("results.csv", "metrics.json", SCENARIO_FILE, RUN_FILE)
 """The files :func:`orchestration.studies.export.export_run` writes into a case's folder (``keep_traces``, no figures)."""
 
 
-def _case_folder(case: PlannedCase, default_controller: str) -> str:
-    """``run<k>-<controller>``: the folder of a case's traces under ``cases/``."""
-    return f"run{case.run}-{case.controller or default_controller}"
+def _study_names(study: Study, formats, resumed_table: bool) -> list[str]:
+    """The files a study writes into its folder (a resumed ``runs.csv`` is not asked about: it is
+    taken over once every check passed)."""
+    return [*(n for n in STUDY_FILES if not (resumed_table and n == "runs.csv")),
+            *study_figure_names(study.columns, formats)]
+
+
+def _check_trace_folders(out_dir: Path, pending, default_controller: str) -> None:
+    """Refuse, before anything runs, a case folder ``cases/run<k>-<controller>/`` (``keep_traces``)
+    holding files adcosim did not write under the names a case's traces take."""
+    for case in pending:
+        case_dir = check_output_dir(out_dir / "cases" / f"run{case.run}-{case.controller or default_controller}")
+        folder.check_names(case_dir, TRACE_FILES)
 
 
 STUDY_FILES = ("study.json", "scenario.toml", "scenario.resolved.json", "command.txt", "runs.csv", "summary.json",
