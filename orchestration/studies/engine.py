@@ -51,13 +51,13 @@ import numpy as np
 from ..outputs import folder, plots, progress
 from ..errors import ScenarioError
 from .parallel import CaseOutcome, CaseSpec, STATUSES, execute, metric_columns, metric_units
-from ..outputs.provenance import write_scenario
+from ..outputs.provenance import RUN_FILE, SCENARIO_FILE, write_scenario
 from ..outputs.results import SimulationResult, atomic_write_text, json_safe
 from ..scenario.load import CONTROLLERS, Scenario, load_scenario, scenario_path
 from .export import check_output_dir, export_run, figure_formats
 
 __all__ = ["PlannedCase", "Study", "StudyOutcome", "StudyProgress", "run_study", "read_runs",
-           "summarize", "study_figures", "STUDY_FIGURES", "controller_name"]
+           "summarize", "study_figures", "study_figure_names", "STUDY_FIGURES", "controller_name"]
 
 _HEAD = ("run", "controller", "status", "reason", "fail_time")
 
@@ -296,12 +296,23 @@ def study_figures(rows, columns, controllers, out_dir, formats=("png",), channel
     files = plots.plot_mc_distribution(rows, out_dir / "study_max_e", formats, channels=channels,
                                        title="max |e| over the final window, per controller (ok cases)")
     for column in columns:
-        safe = re.sub(r"[^A-Za-z0-9_.-]+", "_", column)
         # the stem keeps its dots (plant.m2): the suffix given here is replaced per format
-        files += plots.plot_mc_against(rows, column, out_dir / f"study_max_e_vs_{safe}.png", formats,
+        files += plots.plot_mc_against(rows, column, out_dir / f"study_max_e_vs_{_safe(column)}.png", formats,
                                        channels=channels, title=f"max |e| over the final window against {column}")
     files += plots.plot_mc_success(rows, out_dir / "study_success", formats, title="cases that finished (ok)")
     return files
+
+
+def study_figure_names(columns, formats) -> list[str]:
+    """The file names :func:`study_figures` writes for a study varying ``columns``, in ``formats``
+    (for the folder check before anything runs)."""
+    stems = [STUDY_FIGURES[0], *(f"study_max_e_vs_{_safe(column)}" for column in columns), *STUDY_FIGURES[1:]]
+    return [f"{stem}.{fmt}" for stem in stems for fmt in formats]
+
+
+def _safe(column: str) -> str:
+    """A varied parameter as part of a file name (``plant.m2`` keeps its dot)."""
+    return re.sub(r"[^A-Za-z0-9_.-]+", "_", column)
 
 
 # -- running -----------------------------------------------------------------------------
@@ -365,20 +376,24 @@ def run_study(study: Study, *, out_dir, fmus, workers: int | None = 1, scheduler
     Raises
     ------
     ScenarioError
-        A fixed override or (``strict`` studies) a case does not validate, or ``--resume``
-        meets a different study; nothing is run or written then.
+        A fixed override or (``strict`` studies) a case does not validate, ``--resume``
+        meets a different study, or a file adcosim did not write is under a name the study
+        would write (its files and figures, with ``keep_traces`` each case's folder); nothing
+        is run or written then.
     """
 
     formats = figure_formats(plot)
     out_dir = check_output_dir(out_dir)
     resumed_table = resume and (out_dir / "runs.csv").is_file()  # adopted, edited or not, once all checks passed
-    folder.check_names(out_dir, [n for n in STUDY_FILES if not (resumed_table and n == "runs.csv")])
+    folder.check_names(out_dir, _study_names(study, formats, resumed_table))
     base = load_scenario(study.scenario, overrides=list(study.fixed), fmus=fmus)
     definition = _definition(study, scenario_path(study.scenario))
     header = _header(study.columns, base.channels)
     done = _resumed_rows(out_dir, definition, header) if resume else []
     default_controller = controller_name(base)
     pending, order = _plan(study, default_controller, done)
+    if keep_traces:  # each case's folder too, before anything runs
+        _check_trace_folders(out_dir, pending, default_controller)
     specs = _case_specs(study, pending, default_controller, fmus,
                         want_result=keep_traces or want_results, diverge_above=diverge_above)
     if resumed_table:  # only now, every check passed: the table asked to be resumed is the study's
@@ -407,6 +422,25 @@ def run_study(study: Study, *, out_dir, fmus, workers: int | None = 1, scheduler
         files += study_figures(rows, study.columns, controllers, out_dir, formats, base.channels)
     return StudyOutcome(out_dir, rows, summary, files, results, resumed=len(done), ran=len(new_rows),
                         scenarios=scenarios, finished=finished, channels=base.channels)
+
+
+TRACE_FILES = ("results.csv", "metrics.json", SCENARIO_FILE, RUN_FILE)
+"""The files :func:`orchestration.studies.export.export_run` writes into a case's folder (``keep_traces``, no figures)."""
+
+
+def _study_names(study: Study, formats, resumed_table: bool) -> list[str]:
+    """The files a study writes into its folder (a resumed ``runs.csv`` is not asked about: it is
+    taken over once every check passed)."""
+    return [*(n for n in STUDY_FILES if not (resumed_table and n == "runs.csv")),
+            *study_figure_names(study.columns, formats)]
+
+
+def _check_trace_folders(out_dir: Path, pending, default_controller: str) -> None:
+    """Refuse, before anything runs, a case folder ``cases/run<k>-<controller>/`` (``keep_traces``)
+    holding files adcosim did not write under the names a case's traces take."""
+    for case in pending:
+        case_dir = check_output_dir(out_dir / "cases" / f"run{case.run}-{case.controller or default_controller}")
+        folder.check_names(case_dir, TRACE_FILES)
 
 
 STUDY_FILES = ("study.json", "scenario.toml", "scenario.resolved.json", "command.txt", "runs.csv", "summary.json",
