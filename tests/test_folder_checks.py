@@ -135,3 +135,15 @@ def test_a_forced_run_replaces_the_users_file_and_records_it(tmp_path, fmu_dir):
     # adcosim's now: a second run replaces it without --force
     proc = adcosim(tmp_path, *args)
     assert proc.returncode == 0, proc.stderr
+
+
+@pytest.mark.parametrize("args", [("compare", "paper"), ("sweep", "paper", "--set", "controller.lambda1=10,5"),
+                                  ("montecarlo", "paper", "--samples", "2", "--vary", "plant.m2=uniform(2.5,3.5)")])
+def test_a_refused_study_builds_no_fmus(tmp_path, args):
+    """In a folder without ``build/fmus``, a study whose scenario is refused builds nothing
+    there (the FMUs are put in place only once the scenario loads from the fresh builds)."""
+    ws = tmp_path / "ws"
+    ws.mkdir()
+    proc = adcosim(tmp_path, *args, "--set", "plant.nonexistent=1", *SHORT, "--out", ws / "out", cwd=ws)
+    assert "unknown parameter" in one_line(proc, 2)
+    assert sorted(p.name for p in ws.iterdir()) == []

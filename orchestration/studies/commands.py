@@ -26,12 +26,11 @@ from fmu_src.models import CONTROLLERS
 from ..cosim import fmi
 
 from ..outputs import folder, plots, provenance, style
-from ..standalone.build import select_fmus
 from ..errors import ScenarioError
 from ..cosim.execution import run as cosimulate
 from ..outputs.report import paper_claims, write_report
 from ..outputs.results import SimulationResult, atomic_write_text, json_safe
-from .engine import PlannedCase, Study, run_study
+from .engine import PlannedCase, Study, run_study, study_fmus
 from .export import CONTROLLER_LABELS, check_output_dir, export_run, figure_formats, load
 from .parallel import _context, default_workers
 from .engine import STUDY_FILES, study_figure_names
@@ -210,7 +209,7 @@ def compare(name_or_path="paper", *, out_dir, controllers=tuple(CONTROLLER_LABEL
     _check_study_folders(out_dir, controllers, _study_figure_names("comparison", figure_formats(plot)))
     study = Study(str(name_or_path), tuple(overrides), [PlannedCase(0, c) for c in controllers], (),
                   kind="compare")
-    outcome = run_study(study, out_dir=out_dir, fmus=select_fmus(fmu_dir), workers=workers, scheduler=scheduler,
+    outcome = run_study(study, out_dir=out_dir, fmus=study_fmus(study, fmu_dir), workers=workers, scheduler=scheduler,
                         want_results=True, plot=False, command=command, progress=study_progress)
     runs, metrics = _collect_runs(outcome, [
         (row, CONTROLLER_LABELS.get(row["controller"], row["controller"]), out_dir / row["controller"], overrides)
@@ -357,7 +356,7 @@ def sweep(name_or_path="paper", *, settings: Sequence[str], out_dir, controller=
                          _study_figure_names("sweep", figure_formats(plot), columns), resume)
     study = Study(str(name_or_path), tuple(fixed), cases, tuple(columns), kind="sweep",
                   definition={"grid": bool(grid), "settings": list(settings)})
-    outcome = run_study(study, out_dir=out_dir, fmus=select_fmus(fmu_dir), workers=workers, scheduler=scheduler,
+    outcome = run_study(study, out_dir=out_dir, fmus=study_fmus(study, fmu_dir), workers=workers, scheduler=scheduler,
                         resume=resume, want_results=True, plot=plot, command=command, progress=study_progress,
                         diverge_above=diverge_above)
     labels, taken, collected = {}, set(), []

@@ -54,9 +54,10 @@ from .parallel import CaseOutcome, CaseSpec, STATUSES, execute, metric_columns, 
 from ..outputs.provenance import RUN_FILE, SCENARIO_FILE, write_scenario
 from ..outputs.results import SimulationResult, atomic_write_text, json_safe
 from ..scenario.load import CONTROLLERS, Scenario, load_scenario, scenario_path
+from ..standalone.build import select_fmus
 from .export import check_output_dir, export_run, figure_formats
 
-__all__ = ["PlannedCase", "Study", "StudyOutcome", "StudyProgress", "run_study", "read_runs",
+__all__ = ["study_fmus", "PlannedCase", "Study", "StudyOutcome", "StudyProgress", "run_study", "read_runs",
            "summarize", "study_figures", "study_figure_names", "STUDY_FIGURES", "controller_name"]
 
 _HEAD = ("run", "controller", "status", "reason", "fail_time")
@@ -340,6 +341,25 @@ def _check_resume(out_dir: Path, definition: dict, header: list[str], expected: 
     if header != expected:
         raise ScenarioError("--resume", str(out_dir / "runs.csv"), "has other columns than this study; "
                             "use another --out or drop --resume")
+
+
+def study_fmus(study: Study, fmu_dir):
+    """The FMUs of ``study`` (:func:`orchestration.standalone.build.select_fmus`), put into
+    ``fmu_dir`` only once the study's scenario, with its fixed overrides and each of its
+    controllers, loads from the fresh builds: a refused study builds nothing.
+
+    Raises
+    ------
+    ScenarioError
+        The scenario does not validate (nothing built).
+    """
+    controllers = list(dict.fromkeys(case.controller for case in study.cases)) or [None]
+
+    def check(staged):
+        for controller in controllers:
+            load_scenario(study.scenario, overrides=list(study.fixed), controller=controller, fmus=staged)
+
+    return select_fmus(fmu_dir, check=check)
 
 
 def run_study(study: Study, *, out_dir, fmus, workers: int | None = 1, scheduler: str | None = None,

@@ -39,9 +39,8 @@ from typing import Sequence
 import numpy as np
 
 from ..errors import ScenarioError
-from ..standalone.build import select_fmus
 from ..scenario.load import CONTROLLERS, scenario_path
-from .engine import PlannedCase, Study, run_study
+from .engine import PlannedCase, Study, run_study, study_fmus
 
 __all__ = ["Distribution", "parse_distribution", "parse_vary", "draw", "read_table", "montecarlo_study",
            "montecarlo", "DISTRIBUTIONS"]
@@ -211,6 +210,6 @@ def montecarlo(name_or_path="paper", *, out_dir, samples=None, seed=None, vary: 
     study, settings = montecarlo_study(name_or_path, samples=samples, seed=seed, vary=vary, lhs=lhs,
                                        controllers=controllers, overrides=overrides)
     bound = settings["diverge_above"] if diverge_above is None else float(diverge_above)
-    return run_study(study, out_dir=out_dir, fmus=select_fmus(fmu_dir), workers=workers, scheduler=scheduler,
+    return run_study(study, out_dir=out_dir, fmus=study_fmus(study, fmu_dir), workers=workers, scheduler=scheduler,
                      resume=resume, keep_traces=keep_traces, plot=plot, command=command, progress=progress,
                      diverge_above=bound)
