@@ -703,7 +703,7 @@ def main(argv=None) -> int:
 
     progress.start(enabled=sys.stderr.isatty() and not getattr(args, "quiet", False))
     try:
-        with _fmu_log_sinks(args), _quiet(args), _scenario_messages(args), _output_folder(args):
+        with _output_folder(args), _fmu_log_sinks(args), _quiet(args), _scenario_messages(args):
             return args.func(args)
     except KeyboardInterrupt:
         return _interrupted(args, previous)
@@ -776,42 +776,78 @@ def _output_folder(args):
 
 class _FmuLogSink:
     """Receives every FMU log message (see :func:`orchestration.cosim.fmi.set_log_sink`): writes it to
-    the ``--fmu-log`` file and, with ``--verbose``, to stderr."""
+    the ``--fmu-log`` file and, with ``--verbose``, to stderr.
 
-    def __init__(self, stream=None, echo=None):
-        self.stream, self.echo = stream, echo
-        if stream is not None:
-            stream.write("time\tinstance\tstatus\tcategory\tmessage\n")
+    The file is opened at the first message (a refused command writes none) and claimed as
+    adcosim's in its folder's record (:func:`orchestration.outputs.folder.claim`): it replaces
+    only a log adcosim wrote, or any file under ``--force``.
+    """
+
+    HEADER = "time\tinstance\tstatus\tcategory\tmessage\n"
+
+    def __init__(self, path=None, echo=None):
+        self.path, self.echo = path, echo
+        self.stream = None
+
+    def _file(self):
+        if self.stream is None and self.path:
+            from .outputs import folder
+
+            folder.claim(self.path)
+            try:
+                self.stream = open(self.path, "w", encoding="utf-8")
+            except OSError as exc:
+                raise ScenarioError("--fmu-log", str(self.path), f"cannot be written: {exc.strerror}") from None
+            self.stream.write(self.HEADER)
+        return self.stream
 
     def __call__(self, time, instance, status, category, message) -> None:
         when = "" if time is None else repr(time)
         flat = " ".join(message.split())
-        if self.stream is not None:
-            self.stream.write(f"{when}\t{instance}\t{status}\t{category}\t{flat}\n")
-            self.stream.flush()
+        stream = self._file()
+        if stream is not None:
+            stream.write(f"{when}\t{instance}\t{status}\t{category}\t{flat}\n")
+            stream.flush()
         if self.echo is not None:
             self.echo.write(f"FMU {instance} t={when or '-'} {status} [{category}]: {flat}\n")
+
+    def close(self, ran: bool) -> None:
+        """Close the file; a command that ran (``ran``) with no message still leaves the header."""
+        from .outputs import folder
+
+        if ran:
+            self._file()
+        if self.stream is not None:
+            self.stream.close()
+            self.stream = None
+            folder.record(self.path)
 
 
 @contextlib.contextmanager
 def _fmu_log_sinks(args):
+    """The FMU log sink of ``--fmu-log``/``--verbose`` for the command; ``--fmu-log`` is checked
+    first (a folder, or a file adcosim did not write without ``--force``: refused)."""
     path, verbose = getattr(args, "fmu_log", None), getattr(args, "verbose", False)
     if not path and not verbose:
         yield
         return
     from .cosim import fmi
+    from .outputs import folder
 
-    try:
-        stream = open(path, "w", encoding="utf-8") if path else None
-    except OSError as exc:
-        raise ScenarioError("--fmu-log", str(path), f"cannot be written: {exc.strerror}") from None
-    previous = fmi.set_log_sink(_FmuLogSink(stream, sys.stderr if verbose else None))
+    if path:
+        target = Path(path)
+        if target.is_dir() or not target.parent.is_dir():
+            raise ScenarioError("--fmu-log", str(path), "cannot be written (give a file in an existing folder)")
+        folder.check_names(target.parent, [target.name], "--fmu-log")
+    sink = _FmuLogSink(path or None, sys.stderr if verbose else None)
+    previous = fmi.set_log_sink(sink)
+    ran = False
     try:
         yield
+        ran = True
     finally:
         fmi.set_log_sink(previous)
-        if stream is not None:
-            stream.close()
+        sink.close(ran)
 
 
 @contextlib.contextmanager

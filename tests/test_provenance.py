@@ -126,6 +126,26 @@ def test_fmu_log_records_every_message_with_time_instance_and_category(tmp_path,
 
 
 @pytest.mark.fmu
+def test_fmu_log_replaces_only_a_log_adcosim_wrote(tmp_path, fmu_dir):
+    """``--fmu-log FILE`` over a user's file is refused, the file untouched (``--force`` takes it
+    over); a refused command writes no log; adcosim's own log is replaced by the next run."""
+    mine, log = tmp_path / "notes.txt", tmp_path / "fmu.log"
+    mine.write_text("my notes\n")
+    run = ("run", "--stop", "0.05", "--no-plots", "--fmus", fmu_dir)
+    proc = adcosim(*run, "--out", tmp_path / "a", "--fmu-log", mine)
+    assert proc.returncode == 2 and "--fmu-log" in proc.stderr and "adcosim did not write" in proc.stderr, proc.stderr
+    assert mine.read_text() == "my notes\n" and not (tmp_path / "a").exists()
+    proc = adcosim(*run, "--out", tmp_path / "b", "--fmu-log", log, "--set", "plant.m2=-1")
+    assert proc.returncode == 2 and not log.exists(), proc.stderr
+    for out in ("c", "d"):  # written, then replaced: it is adcosim's
+        proc = adcosim(*run, "--out", tmp_path / out, "--fmu-log", log)
+        assert proc.returncode == 0, proc.stderr
+        assert log.read_text().startswith("time\tinstance\tstatus\tcategory\tmessage\n")
+    proc = adcosim(*run, "--out", tmp_path / "e", "--fmu-log", mine, "--force")
+    assert proc.returncode == 0 and mine.read_text().startswith("time\t"), proc.stderr
+
+
+@pytest.mark.fmu
 def test_quiet_prints_nothing_and_verbose_lists_files(tmp_path, fmu_dir):
     quiet = adcosim("run", "--stop", "0.2", "--out", tmp_path / "q", "--fmus", fmu_dir, "--no-plots", "--quiet")
     assert quiet.returncode == 0 and quiet.stdout == "" and quiet.stderr == ""
