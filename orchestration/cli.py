@@ -157,8 +157,9 @@ def build_parser() -> argparse.ArgumentParser:
                        description="Run the scenario with each controller; per-run results, overlaid figures "
                                    "and a metrics table.")
     _scenario_arguments(p)
-    p.add_argument("--controllers", default=",".join(CONTROLLERS),
-                   help=f"comma-separated (default: {','.join(CONTROLLERS)})")
+    p.add_argument("--controllers", metavar="LIST",
+                   help=f"comma-separated (default: those the scenario's controller can be: {','.join(CONTROLLERS)} "
+                        "for the arm's, adaptive,pd for a shaped controller)")
     p.add_argument("--out", required=True, metavar="DIR", help="output directory")
     _study_arguments(p, resume=False)
     p.set_defaults(func=cmd_compare)
@@ -532,7 +533,10 @@ def cmd_compare(args) -> int:
     from .studies.commands import compare
     from .studies.export import CONTROLLER_LABELS
 
-    controllers = [c.strip() for c in args.controllers.split(",") if c.strip()]
+    from .scenario.load import controllers_for
+
+    controllers = (list(controllers_for(args.scenario)) if args.controllers is None
+                   else [c.strip() for c in args.controllers.split(",") if c.strip()])
     unknown = [c for c in controllers if c not in CONTROLLER_LABELS]
     if unknown or not controllers:
         raise ScenarioError("--controllers", "", f"unknown controller(s) {unknown}; allowed: {', '.join(CONTROLLER_LABELS)}")

@@ -75,13 +75,13 @@ def test_one_channel_of_order_three_end_to_end(fmu_dir, tmp_path):
     figures = {p.stem for p in (tmp_path / "run").glob("*.png")}
     assert {"tracking_error", "control", "weights", "sliding", "tracking", "deadzone"} <= figures
 
-    done = cli("compare", str(path), "--controllers", "adaptive,pd", "--fmus", str(fmu_dir), "--workers", "1",
+    done = cli("compare", str(path), "--fmus", str(fmu_dir), "--workers", "1",  # a shaped controller: A and PD
                "--out", str(tmp_path / "cmp"), "--no-plots")
     assert done.returncode == 0, done.stderr
     header = (tmp_path / "cmp" / "runs.csv").read_text().splitlines()[0].split(",")
     assert "y1.max_abs_e_last" in header and not any(h.startswith("joint") for h in header)
     rows = (tmp_path / "cmp" / "runs.csv").read_text().splitlines()[1:]
-    assert [r.split(",")[2] for r in rows] == ["ok", "ok"]  # PD's default gains are Hurwitz for n = 3
+    assert [r.split(",")[1:3] for r in rows] == [["adaptive", "ok"], ["pd", "ok"]]  # PD's default gains: Hurwitz
     summary = json.loads((tmp_path / "cmp" / "summary.json").read_text())
     assert summary["pd"]["metrics"]["y1.rms_e"]["unit"] == ""
 

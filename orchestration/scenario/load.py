@@ -79,6 +79,7 @@ from .schema import (
 
 __all__ = [
     "BUILTIN_FMUS",
+    "controllers_for",
     "CONTROLLERS",
     "MASTERS",
     "SimulationSettings",
@@ -301,6 +302,20 @@ def _check_document(ctx: _Context, raw: dict) -> None:
 
 SHAPED_CONTROLLERS = ("adaptive", "pd")
 """The controllers that exist as shaped FMUs (any m, n): a shaped controller swaps between them."""
+
+
+def controllers_for(name_or_path) -> tuple[str, ...]:
+    """The controllers ``--controller`` can put into the scenario: all of them for a
+    controller of the arm, :data:`SHAPED_CONTROLLERS` for a shaped controller (the default of
+    ``compare``). A file that cannot be read gets all of them: loading it reports why."""
+    try:
+        raw = _read(scenario_path(name_or_path))
+    except ScenarioError:
+        return tuple(CONTROLLERS)
+    components = raw.get("component") if isinstance(raw.get("component"), list) else []
+    shaped = any(isinstance(c, dict) and isinstance(c.get("fmu"), dict) and c["fmu"].get("shape") in SHAPED_CONTROLLERS
+                 for c in components)
+    return SHAPED_CONTROLLERS if shaped else tuple(CONTROLLERS)
 
 
 def _swap_controller(ctx: _Context, raw: dict, controller: str) -> str | None:
