@@ -157,9 +157,8 @@ def build_parser() -> argparse.ArgumentParser:
                        description="Run the scenario with each controller; per-run results, overlaid figures "
                                    "and a metrics table.")
     _scenario_arguments(p)
-    p.add_argument("--controllers", metavar="LIST",
-                   help=f"comma-separated (default: those the scenario's controller can be: {','.join(CONTROLLERS)} "
-                        "for the arm's, adaptive,pd for a shaped controller)")
+    p.add_argument("--controllers", metavar="LIST", help=f"comma-separated (default: what the scenario's controller "
+                   f"can be: {','.join(CONTROLLERS)} for the arm's, adaptive,pd for a shaped one)")
     p.add_argument("--out", required=True, metavar="DIR", help="output directory")
     _study_arguments(p, resume=False)
     p.set_defaults(func=cmd_compare)
