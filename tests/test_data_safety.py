@@ -207,26 +207,24 @@ def hanging_scenario(tmp_path_factory):
     return scenario
 
 
-@pytest.fixture(scope="module")
-def hanging_c_scenario(tmp_path_factory, standalone_fmus):
-    """The paper scenario with a standalone (C) Reference FMU whose fmi2DoStep spins forever
-    from t = 0.2 s: a C call that never returns and never gives the CPU back to Python."""
+def _patched_reference(folder, reference_fmu, code, prelude="", others=None):
+    """The paper scenario with the standalone (C) Reference FMU, ``code`` inserted into its
+    fmi2DoStep once the step's time ``t`` is known (``prelude`` before the runtime's first line),
+    rebuilt from the FMU's own sources; ``others``: ``{identifier: .fmu}`` put in place of the
+    scenario's other FMUs."""
     import zipfile
-    from pathlib import Path
 
     from orchestration.scenario.load import scenario_path
     from orchestration.standalone.toolchain import compile_shared_library
 
-    folder = tmp_path_factory.mktemp("hang-c")
     tree = folder / "tree"
-    with zipfile.ZipFile(standalone_fmus["Reference"]) as archive:
+    with zipfile.ZipFile(reference_fmu) as archive:
         archive.extractall(tree)
-    runtime = tree / "sources" / "adcosim_runtime.c"
-    text = runtime.read_text()
+    src = tree / "sources"
+    text = (src / "adcosim_runtime.c").read_text()
     anchor = "    t = adc_time(m);\n"
     assert text.count(anchor) == 1
-    runtime.write_text(text.replace(anchor, anchor + '    while (t >= 0.2) __asm__ volatile("");\n'))
-    src = tree / "sources"
+    (src / "adcosim_runtime.c").write_text(prelude + text.replace(anchor, anchor + code))
     (tree / "binaries" / "linux64" / "Reference.so").unlink()  # extracted here: not adcosim's to replace
     compile_shared_library([src / "model.c", src / "adcosim_runtime.c"], [src],
                            tree / "binaries" / "linux64" / "Reference.so", "linux64", exported="fmi2")
@@ -234,9 +232,55 @@ def hanging_c_scenario(tmp_path_factory, standalone_fmus):
     with zipfile.ZipFile(fmu, "w", zipfile.ZIP_DEFLATED) as archive:
         for path in sorted(p for p in tree.rglob("*") if p.is_file()):
             archive.write(path, path.relative_to(tree).as_posix())
-    scenario = folder / "hang.toml"
-    scenario.write_text(scenario_path("paper").read_text().replace('fmu = "Reference"', f'fmu = "{fmu}"'))
+    scenario = folder / "scenario.toml"
+    text = scenario_path("paper").read_text().replace('fmu = "Reference"', f'fmu = "{fmu}"')
+    for identifier, path in (others or {}).items():
+        text = text.replace(f'fmu = "{identifier}"', f'fmu = "{path}"')
+    scenario.write_text(text)
     return scenario
+
+
+@pytest.fixture(scope="module")
+def hanging_c_scenario(tmp_path_factory, standalone_fmus):
+    """A standalone (C) Reference FMU whose fmi2DoStep spins forever from t = 0.2 s: a C call
+    that never returns and never gives the CPU back to Python."""
+    return _patched_reference(tmp_path_factory.mktemp("hang-c"), standalone_fmus["Reference"],
+                              '    while (t >= 0.2) __asm__ volatile("");\n')
+
+
+@pytest.fixture(scope="module")
+def slow_c_scenario(tmp_path_factory, standalone_fmus):
+    """The paper loop of standalone (C) FMUs, the Reference FMU's fmi2DoStep taking 5 ms of wall
+    time from t = 0.2 s."""
+    others = {k: standalone_fmus[k] for k in ("AdaptiveController", "Manipulator")}
+    return _patched_reference(
+        tmp_path_factory.mktemp("slow-c"), standalone_fmus["Reference"],
+        "    if (t >= 0.2) {\n        struct timespec a, b;\n        clock_gettime(CLOCK_MONOTONIC, &a);\n"
+        "        do clock_gettime(CLOCK_MONOTONIC, &b);\n"
+        "        while ((b.tv_sec - a.tv_sec) * 1e9 + (b.tv_nsec - a.tv_nsec) < 5e6);\n    }\n",
+        prelude="#define _POSIX_C_SOURCE 199309L\n#include <time.h>\n", others=others)
+
+
+def test_one_signal_stops_a_c_fmu_loop_at_its_next_point(tmp_path, fmu_dir, slow_c_scenario):
+    """The C step runner with C FMUs runs no Python between its flushes and progress points
+    (4096 rows, 1 % of the run: 20 s and 50 s here at 5 ms a step), where Python's signal
+    handler would run: the watchdog thread sets the stop flag itself, so one SIGINT stops the
+    run at its next communication point, not 20 s later."""
+    out = tmp_path / "out"
+    proc = start(tmp_path, "run", slow_c_scenario, "--stop", "1000", "--out", out, "--fmus", fmu_dir, "--no-plots")
+    try:
+        assert wait_for(lambda: (out / "results.csv.part").exists()), proc.communicate()
+        time.sleep(1.5)  # past t = 0.2 s: 5 ms a step
+        proc.send_signal(signal.SIGINT)
+        _, stderr = proc.communicate(timeout=10)
+    finally:
+        proc.kill()
+    assert proc.returncode == 130, stderr
+    assert "interrupted by SIGINT" in stderr and "did not return" not in stderr, stderr
+    metrics = json.loads((out / "metrics.json").read_text())
+    assert metrics["status"] == "interrupted" and 0.2 < metrics["time"] < 20
+    table = (out / "results.csv").read_text().splitlines()
+    assert len(table) == 1 + metrics["rows"] and float(table[-1].split(",")[0]) == metrics["time"]
 
 
 @pytest.mark.parametrize("kind, second, code", [("python", signal.SIGINT, 130), ("python", signal.SIGTERM, 143),

@@ -34,6 +34,7 @@ import math
 import re
 import signal
 import sys
+import threading
 import time as _time
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
@@ -74,12 +75,31 @@ HUNG_WAIT_S = 0.5
 """After a second SIGINT/SIGTERM, how long the run may take to reach its next communication
 point before it is ended where it hangs [s]."""
 
+_finishing = threading.RLock()
+"""The fence between the run and its emergency stop: held by every write of the run's rows
+(:func:`_fenced`), by the run's end of stepping (:func:`_emergency`) and by the emergency stop
+(to the process's exit). The two never write at once: once the emergency stop has it, the run
+blocks at its next write, or at its end, until the process exits; once the run has ended its
+stepping, no emergency stop starts."""
+
+
+def _fenced(sink):
+    """``sink(time, values)`` under :data:`_finishing`."""
+
+    def write(time, values) -> None:
+        with _finishing:
+            sink(time, values)
+
+    return write
+
 
 def _watch(read_fd: int) -> None:
     """The watchdog thread: reads the signal numbers Python's C-level handler writes to the
-    wakeup fd (even while the main thread is inside an FMU call that never returns, where no
-    Python handler can run). On the second SIGINT/SIGTERM of a run, if the run has not reached
-    a communication point within :data:`HUNG_WAIT_S`, the emergency stop of the run ends it."""
+    wakeup fd (even while the main thread is inside an FMU call that never returns, or in the C
+    step runner, where no Python handler runs). Each SIGINT/SIGTERM while a run steps sets its
+    stop flag at once, as the handler will (the C step runner reads it at its next point). On
+    the second one, if the run has not ended its stepping within :data:`HUNG_WAIT_S`, the
+    emergency stop of the run ends it (under :data:`_finishing`)."""
     import os
 
     while True:
@@ -94,21 +114,25 @@ def _watch(read_fd: int) -> None:
         for sig in data:
             if sig not in (signal.SIGINT, signal.SIGTERM) or _state["emergency"] is None:
                 continue
+            _state["signal"] = sig
+            flag = _state["flag"]
+            if flag is not None:
+                flag[0] = True
             _state["count"] += 1
             if _state["count"] < 2:
                 continue
             end = _time.monotonic() + HUNG_WAIT_S
             while _state["emergency"] is not None and _time.monotonic() < end:
                 _time.sleep(0.01)
-            stop = _state["emergency"]
-            if stop is not None:
-                stop(sig)  # does not return: os._exit
+            with _finishing:
+                stop = _state["emergency"]
+                if stop is not None:
+                    stop(sig)  # does not return: os._exit
 
 
 def _start_watchdog() -> None:
     """Route the signals' wakeup fd to the watchdog thread (main thread only, once)."""
     import os
-    import threading
 
     if _state["watchdog"] is not None or threading.current_thread() is not threading.main_thread():
         return
@@ -266,7 +290,7 @@ def run_streamed(spec: RunSpec, out_dir, *, progress=None, _checkpoint: dict | N
                                                   _checkpoint["writer"]["offset"])
     writer = CsvStreamWriter(out_dir / "results.csv", cosim.record, resume=resume_at, channels=scenario.channels,
                              strings=cosim.string_columns)
-    cosim.stream_to(writer, CHUNK_ROWS)
+    cosim.stream_to(_fenced(writer), CHUNK_ROWS)
     flag = cosim.stop_flag
     wall_before = 0.0 if _checkpoint is None else _checkpoint["wall_time_s"]
     tic = _time.perf_counter()
@@ -331,12 +355,14 @@ def _check_folder(out_dir, checkpoint: dict | None) -> Path:
 
 @contextlib.contextmanager
 def _emergency(stop):
-    """While the run steps: ``stop(signal)`` is what the watchdog calls on a hung FMU call."""
+    """While the run steps: ``stop(signal)`` is what the watchdog calls on a hung FMU call
+    (until the run has ended its stepping, :data:`_finishing`)."""
     _state["count"], _state["emergency"] = 0, stop
     try:
         yield
     finally:
-        _state["emergency"] = None
+        with _finishing:
+            _state["emergency"] = None
 
 
 def _history(checkpoint: dict | None, started: str) -> dict:

@@ -280,9 +280,11 @@ static int steps(Gil *g, Plan *p)
             if (run_op(g, &p->ops[i], t, frame)) return FAILED;
         if (p->k == p->record_k) {
             if (p->fill == p->capacity) {
-                long full = p->fill;
-                p->fill = 0; /* as the Python body: empty even if flush() raises */
-                if (call_long(g, p->flush, full)) return FAILED;
+                /* as the Python body: empty after flush(), even if it raises; p->fill stays
+                 * current during the call, for an emergency stop that flushes in its place */
+                int failed = call_long(g, p->flush, p->fill);
+                p->fill = 0;
+                if (failed) return FAILED;
             }
             memcpy(p->rows + (size_t)p->fill * (size_t)p->width, frame, row_bytes);
             p->fill += 1;
