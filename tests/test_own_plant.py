@@ -197,3 +197,9 @@ def test_delay_bounds_take_round_off_and_rates_are_checked_on_the_grid(fmu_dir, 
     with pytest.raises(ScenarioError) as info:
         load_scenario(write(tmp_path, "external.toml", text), ["simulation.stop=2"], fmus=fmu_dir)
     assert "(delay tau)" in info.value.key and "dτ/dt = 0.9" in str(info.value)
+    # the arm's internal τ2 = a + b sin(ω t + φ): its rate b·ω, whatever the plant's other parameters
+    for m2 in ("3", "3.2"):
+        with pytest.raises(ScenarioError) as info:
+            load_scenario("paper", ["plant.tau2_omega=1.6", f"plant.m2={m2}", "simulation.stop=5"], fmus=fmu_dir)
+        assert info.value.key == "component[plant].parameters.tau2_b" and "dτ/dt = 0.8" in str(info.value)
+    load_scenario("paper", ["plant.tau2_omega=1.1", "plant.m2=3.2", "simulation.stop=5"], fmus=fmu_dir)

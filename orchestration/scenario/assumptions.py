@@ -55,10 +55,10 @@ def _expression_rates(text: str, start: float, step: float, n_steps: int) -> tup
 
 
 @lru_cache(maxsize=256)
-def _profile_rates(key: tuple, start: float, step: float, n_steps: int) -> tuple[float, float]:
-    identifier, values, k = key
-    plant = parameters_of(identifier, dict(values))
-    return delay_rates(getattr(plant, f"tau{k}"), start, step, n_steps)
+def _profile_rates(profile, start: float, step: float, n_steps: int) -> tuple[float, float]:
+    """:func:`delay_rates` of a :class:`fmu_src.delay.DelayProfile` (a frozen dataclass: the key
+    is τ's own parameters, so a study varying the plant's other parameters samples it once)."""
+    return delay_rates(profile, start, step, n_steps)
 
 
 def _tau_bar(components) -> tuple[float, str] | None:
@@ -83,12 +83,12 @@ def _class_delays(components, connections, grid) -> list[tuple[str, str, tuple[f
                     found.append((f"component[{c.name}].parameters.tau{k}", text, _expression_rates(text, *grid)))
                 k += 1
         elif c.model_identifier == "Manipulator" and values.get("delay_source", "internal") == "internal":
-            key = tuple(sorted(values.items()))
+            plant = parameters_of("Manipulator", values)
             for k in (1, 2):
                 text = ", ".join(f"{n} = {v:g}" for n, v in sorted(values.items())
                                  if n.startswith(f"tau{k}_") and isinstance(v, float))
                 found.append((f"component[{c.name}].parameters.tau{k}_b", text,
-                              _profile_rates(("Manipulator", key, k), *grid)))
+                              _profile_rates(getattr(plant, f"tau{k}"), *grid)))
     for j, conn in enumerate(connections, start=1):
         if not conn.target.endswith("_del"):
             continue

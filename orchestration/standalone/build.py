@@ -13,6 +13,7 @@ so a failed build (a model that cannot be generated, no compiler, a platform not
 leaves nothing half-written.
 """
 
+import functools
 import hashlib
 import json
 import shutil
@@ -103,16 +104,23 @@ ENUMERATED_STRINGS = {"Manipulator": ("dynamics_form", "delay_source")}
 """String parameters whose every allowed value is built (variants), per model."""
 
 
+@functools.lru_cache(maxsize=None)
+def _probe(identifier):
+    """A slave of the catalog model ``identifier`` with its start values, read only (once per
+    process: a study resolves its variant per case)."""
+    return load_slave_class(CATALOG[identifier].script, identifier)(instance_name="adcosim-standalone")
+
+
 def resolve_standalone_variant(identifier, strings, fmu_dir):
     """The standalone FMU of a catalog model with its String parameters fixed to ``strings``:
     the plain build of :func:`ensure_standalone` when they are its own (or enumerated),
     else one built once into ``fmu_dir/variants/<fingerprint>/``."""
     fixed = {k: v for k, v in strings.items() if k not in ENUMERATED_STRINGS.get(identifier, ())}
     plain = Path(fmu_dir) / f"{identifier}.fmu"
-    slave_cls = load_slave_class(CATALOG[identifier].script, identifier)
-    probe = slave_cls(instance_name="adcosim-standalone")
+    probe = _probe(identifier)
     if all(probe._store[probe.vr_of(k)] == v for k, v in fixed.items()):
         return plain
+    slave_cls = load_slave_class(CATALOG[identifier].script, identifier)
     key = json.dumps(sorted(fixed.items()))
     digest = hashlib.sha256((generator_fingerprint() + identifier + key).encode()).hexdigest()[:16]
     path = Path(fmu_dir) / "variants" / digest / f"{identifier}.fmu"
