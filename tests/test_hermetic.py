@@ -131,6 +131,21 @@ def test_simulate_two_different_fmus_in_one_fresh_process(built_fmus):
     assert (n_ref, n_man) == ("11", "11") and float(y) == math.sin(0.01) and math.isfinite(float(q))
 
 
+def test_a_plain_fmpy_process_frees_nothing_twice_at_exit(built_fmus):
+    """pythonfmu 0.7's runtime resets its interpreter state from a library destructor at exit,
+    after the C++ static destructors freed it: a use after free that aborted a plain fmpy
+    process now and then ("corrupted double-linked list"). The FMU's loader resets it when
+    the last instance is freed; valgrind sees every such read, aborted or not."""
+    if shutil.which("valgrind") is None:
+        pytest.skip("valgrind is not installed")
+    script = (f"from fmpy import simulate_fmu\n"
+              f"simulate_fmu({str(built_fmus['Reference'])!r}, stop_time=0.002, step_size=1e-3)\n")
+    proc = subprocess.run(["valgrind", "-q", sys.executable, "-c", script], capture_output=True, text=True,
+                          timeout=300)
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    assert "free'd" not in proc.stderr and "finalizePythonInterpreter" not in proc.stderr, proc.stderr[-3000:]
+
+
 def test_the_fmu_runs_its_bundled_modules_not_the_hosts(built_fmus):
     # what makes tests/test_cosim.py's bit-for-bit check compare two copies of the core
     import fmu_src.plant

@@ -20,6 +20,12 @@
  * - Every FMI 2.0 function is exported (hosts such as fmpy resolve all of them at load) and
  *   forwarded to the runtime; the Model Exchange ones, which the runtime lacks, return
  *   fmi2Error. finalizePythonInterpreter is forwarded too (orchestration/cosim/fmi.py calls it).
+ * - When the last instance of the process is freed, the loader calls the runtime's
+ *   finalizePythonInterpreter itself. pythonfmu 0.7 otherwise resets its interpreter state
+ *   only from a library destructor at exit, after the C++ static destructors freed it: a use
+ *   after free that aborts the host now and then ("corrupted double-linked list"), in any
+ *   host, a plain fmpy process included (orchestration/cosim/pythonfmu_runtime.py). The reset
+ *   is safe at any time: a later fmi2Instantiate makes a new state.
  * - When Python cannot be found or started, fmi2Instantiate reports why through the host's
  *   logger callback (whatever loggingOn says), naming the variable to set, and returns NULL.
  * - The hot calls (fmi2GetReal, fmi2SetReal, fmi2DoStep) of an adcosim slave skip the
@@ -520,6 +526,9 @@ EXPORT const char *fmi2GetVersion(void) { return "2.0"; }
 typedef fmi2Component (*instantiate_f)(fmi2String, fmi2Type, fmi2String, fmi2String,
                                        const fmi2CallbackFunctions *, fmi2Boolean, fmi2Boolean);
 
+/* Instances alive in the process (of this FMU's runtime). */
+static long live_instances;
+
 EXPORT fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type fmuType, fmi2String guid,
                                      fmi2String resources, const fmi2CallbackFunctions *cb,
                                      fmi2Boolean visible, fmi2Boolean loggingOn)
@@ -561,6 +570,7 @@ EXPORT fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type fmuType, 
         adopt_constructed(in);
         py_GILStateRelease(gil);
     }
+    __atomic_add_fetch(&live_instances, 1, __ATOMIC_ACQ_REL);
     return in;
 }
 
@@ -578,6 +588,8 @@ EXPORT void fmi2FreeInstance(fmi2Component c)
     set_categories(in, 0, NULL);
     free(in->name);
     free(in);
+    if (__atomic_sub_fetch(&live_instances, 1, __ATOMIC_ACQ_REL) == 0 && rt_finalizePythonInterpreter != NULL)
+        ((void (*)(void))rt_finalizePythonInterpreter)(); /* the last instance: see the top of the file */
 }
 
 EXPORT void finalizePythonInterpreter(void)
