@@ -643,8 +643,9 @@ class FmuSlave:
         Returns
         -------
         tuple
-            ``(function address, component address, value references, on_status)``;
-            ``on_status(t, status)`` is this choke point's handling of a non-OK status.
+            ``(function address, component address, value references, on_status, release)``;
+            ``on_status(t, status)`` is this choke point's handling of a non-OK status,
+            ``release``: the step runner releases the GIL around the call (not :attr:`runs_python`).
         """
         causalities = _READABLE if function == "fmi2GetReal" else ("input",)
         if not self.real_only(names):
@@ -655,7 +656,7 @@ class FmuSlave:
         def on_status(t: float, status: int) -> None:
             self._status(function, t, status)
 
-        return address, self._component.value, vrs, on_status
+        return address, self._component.value, vrs, on_status, not self.runs_python
 
     def native_do_step(self) -> tuple[int, int, Callable] | None:
         """``(fmi2DoStep address, component address, on_status, release)``, as

@@ -178,12 +178,6 @@ def unavailable_reason() -> str | None:
     return _reason
 
 
-def _releases_gil(slave) -> bool:
-    """Whether the step runner releases the GIL around the FMI calls of ``slave``: for every
-    FMU but a pythonfmu one (whose runtime takes the GIL again at once, for its Python)."""
-    return not getattr(slave, "runs_python", False)
-
-
 class NativeSteps:
     """One co-simulation's schedule as a plan for ``adcosim_steps``.
 
@@ -241,11 +235,10 @@ class NativeSteps:
                     keep.append(elements)
                     ops.append(_Op(kind=CHAIN, source=i, offset=j, elements=elements, n_elements=len(chain)))
             function = "fmi2GetReal" if kind == "read" else "fmi2SetReal"
-            address, component, vrs, on_status = slave.native_call(function, names)
+            address, component, vrs, on_status, release = slave.native_call(function, names)
             keep += [vrs, on_status]
             ops.append(_Op(kind=READ if kind == "read" else WRITE, function=address, component=component,
-                           vrs=vrs, n=len(names), offset=offset, on_status=id(on_status),
-                           release=_releases_gil(slave)))
+                           vrs=vrs, n=len(names), offset=offset, on_status=id(on_status), release=release))
         keep += [on_status for _, _, on_status, _ in steppers]
         steppers = [_Stepper(do_step=address, component=component, on_status=id(on_status), release=release)
                     for address, component, on_status, release in steppers]

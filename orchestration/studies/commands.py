@@ -33,7 +33,7 @@ from ..outputs.results import SimulationResult, atomic_write_text, json_safe
 from .engine import PlannedCase, Study, run_study, study_fmus
 from .export import CONTROLLER_LABELS, check_output_dir, export_run, figure_formats, load
 from .parallel import _context, default_workers
-from .engine import STUDY_FILES, study_figure_names
+from .engine import study_figure_names, study_file_names
 from .runner import clear_run_files, run_file_names
 
 __all__ = [
@@ -544,9 +544,7 @@ def _check_study_folders(study_dir, case_names, figures, resume: bool = False) -
         write (:func:`orchestration.outputs.folder.check_names`), named.
     """
     study_dir = check_output_dir(study_dir)
-    resumed_table = resume and (study_dir / "runs.csv").is_file()
-    folder.check_names(study_dir, [*(n for n in STUDY_FILES if not (resumed_table and n == "runs.csv")),
-                                   "metrics.json", *figures])
+    folder.check_names(study_dir, [*study_file_names(study_dir, resume), "metrics.json", *figures])
     for case in case_names:
         folder.check_names(check_output_dir(study_dir / case), run_file_names())
     return study_dir

@@ -58,7 +58,7 @@ from ..standalone.build import select_fmus
 from .export import check_output_dir, export_run, figure_formats
 
 __all__ = ["study_fmus", "PlannedCase", "Study", "StudyOutcome", "StudyProgress", "run_study", "read_runs",
-           "summarize", "study_figures", "study_figure_names", "STUDY_FIGURES", "controller_name"]
+           "summarize", "study_figures", "study_figure_names", "study_file_names", "STUDY_FIGURES", "controller_name"]
 
 _HEAD = ("run", "controller", "status", "reason", "fail_time")
 
@@ -405,7 +405,7 @@ def run_study(study: Study, *, out_dir, fmus, workers: int | None = 1, scheduler
     formats = figure_formats(plot)
     out_dir = check_output_dir(out_dir)
     resumed_table = resume and (out_dir / "runs.csv").is_file()  # adopted, edited or not, once all checks passed
-    folder.check_names(out_dir, _study_names(study, formats, resumed_table))
+    folder.check_names(out_dir, [*study_file_names(out_dir, resume), *study_figure_names(study.columns, formats)])
     base = load_scenario(study.scenario, overrides=list(study.fixed), fmus=fmus)
     definition = _definition(study, scenario_path(study.scenario))
     header = _header(study.columns, base.channels)
@@ -448,11 +448,12 @@ TRACE_FILES = ("results.csv", "metrics.json", SCENARIO_FILE, RUN_FILE)
 """The files :func:`orchestration.studies.export.export_run` writes into a case's folder (``keep_traces``, no figures)."""
 
 
-def _study_names(study: Study, formats, resumed_table: bool) -> list[str]:
-    """The files a study writes into its folder (a resumed ``runs.csv`` is not asked about: it is
-    taken over once every check passed)."""
-    return [*(n for n in STUDY_FILES if not (resumed_table and n == "runs.csv")),
-            *study_figure_names(study.columns, formats)]
+def study_file_names(out_dir: Path, resume: bool) -> list[str]:
+    """The files of :data:`STUDY_FILES` a study writes into ``out_dir``, for the folder check: with
+    ``resume``, an existing ``runs.csv`` is not asked about (it is taken over once every check
+    passed)."""
+    resumed_table = resume and (Path(out_dir) / "runs.csv").is_file()
+    return [n for n in STUDY_FILES if not (resumed_table and n == "runs.csv")]
 
 
 def _check_trace_folders(out_dir: Path, pending, default_controller: str) -> None:

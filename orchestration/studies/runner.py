@@ -114,10 +114,7 @@ def _watch(read_fd: int) -> None:
         for sig in data:
             if sig not in (signal.SIGINT, signal.SIGTERM) or _state["emergency"] is None:
                 continue
-            _state["signal"] = sig
-            flag = _state["flag"]
-            if flag is not None:
-                flag[0] = True
+            _stop_at_next_point(sig)
             _state["count"] += 1
             if _state["count"] < 2:
                 continue
@@ -149,12 +146,18 @@ def _start_watchdog() -> None:
     _state["watchdog"] = thread
 
 
-def _handler(signum, frame) -> None:
+def _stop_at_next_point(signum) -> bool:
+    """Note ``signum`` and set the running loop's stop flag (it stops at its next communication
+    point); False if no loop runs."""
     _state["signal"] = signum
     flag = _state["flag"]
     if flag is not None:
-        flag[0] = True  # the master loop stops at the next communication point
-    else:
+        flag[0] = True
+    return flag is not None
+
+
+def _handler(signum, frame) -> None:
+    if not _stop_at_next_point(signum):
         raise KeyboardInterrupt
 
 
