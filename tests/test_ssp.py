@@ -12,7 +12,7 @@ import pytest
 from orchestration.errors import ScenarioError
 from orchestration.cosim.execution import run
 from orchestration.cosim.monolithic import run_monolithic
-from orchestration.cosim.model_description import model_description
+from orchestration.cosim.model_description import model_description, start_values
 from orchestration.scenario.load import SCENARIO_DIR, load_scenario
 from orchestration.scenario.ssp import export_osp, export_ssp, load_ssp
 
@@ -50,17 +50,29 @@ def test_ssd_validates_against_the_ssp_1_0_schema(exported):
 
 
 def test_archive_layout_names_parameters_and_step(exported):
+    """String parameters are the exported FMUs' own start values, not bindings (OMSimulator 3.0
+    aborts on ``ssv:String``): the plant in resources/ is built with ``delay_source = "external"``,
+    each delay expression has its TransportDelay; the element notes sit at system level."""
     sc, ssp, _ = exported["paper-external-delay", "gauss-seidel"]
     archive = zipfile.ZipFile(ssp)
     assert sorted(archive.namelist()) == ["SystemStructure.ssd"] + sorted(
-        f"resources/{m}.fmu" for m in ("AdaptiveController", "DeadZone", "Manipulator", "Reference", "TransportDelay"))
+        f"resources/{m}.fmu" for m in ("AdaptiveController", "DeadZone", "Manipulator", "Reference", "TransportDelay",
+                                       "TransportDelay-2"))
     text = archive.read("SystemStructure.ssd").decode()
     for c in sc.components:
         assert f'<ssd:Component name="{c.name}"' in text
-    assert '<ssv:Parameter name="delay_source">' in text and '<ssv:String value="external" />' in text
+    assert "ssv:String" not in text and '<ssv:Parameter name="max_delay1">' in text
+    starts = {}
+    for member in archive.namelist():
+        if member.endswith(".fmu"):
+            archive.extract(member, ssp.parent / "unpacked")
+            starts[member] = start_values(model_description(ssp.parent / "unpacked" / member))
+    assert starts["resources/Manipulator.fmu"]["delay_source"] == "external"
+    assert {starts[f"resources/{m}.fmu"]["tau1"] for m in ("TransportDelay", "TransportDelay-2")} == {
+        "0.2*(1.1 + sin(t))", "1 - 0.5*cos(t)"}
     assert '<osp:FixedStepAlgorithm baseStepSize="0.0005" />' in text
-    assert '<ssv:Parameter name="tau1">' in text and '"0.2*(1.1 + sin(t))"' in text
-    assert text.count('type="adcosim.connection-element"') == 6  # 2 dead-zones + 4 delays
+    assert text.count('type="adcosim.connection-element"') == 1
+    assert text.count("<adcosim:ConnectionElement ") == 6  # 2 dead-zones + 4 delays
 
 
 def test_run_of_the_exported_ssp_equals_the_scenario_bit_for_bit(built_fmus, exported):

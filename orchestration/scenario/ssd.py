@@ -149,8 +149,20 @@ def _member(reader: _Reader, archive, source: str, key: str) -> str:
     return name
 
 
+def _element_notes(system) -> dict[str, dict]:
+    """Component name -> the attributes of its ``adcosim:ConnectionElement``: at system level
+    (keyed by ``component``, as adcosim writes it) or, in older archives, inside the component."""
+    notes = {}
+    for note in system.findall(f"{{{SSD}}}Annotations/{{{SSC}}}Annotation[@type='{ELEMENT_ANNOTATION}']/"
+                               f"{{{ADCOSIM}}}ConnectionElements/{{{ADCOSIM}}}ConnectionElement"):
+        attributes = dict(note.attrib)
+        notes[attributes.pop("component", "")] = attributes
+    return notes
+
+
 def _components(reader: _Reader, archive, system, folder: Path) -> dict[str, dict]:
     elements = system.find(_q(SSD, "Elements"))
+    notes = _element_notes(system)
     components: dict[str, dict] = {}
     for i, element in enumerate([] if elements is None else list(elements), start=1):
         local = element.tag.rpartition("}")[2]
@@ -177,7 +189,7 @@ def _components(reader: _Reader, archive, system, folder: Path) -> dict[str, dic
         annotation = element.find(f"{{{SSD}}}Annotations/{{{SSC}}}Annotation[@type='{ELEMENT_ANNOTATION}']/"
                                   f"{{{ADCOSIM}}}ConnectionElement")
         components[name] = {"fmu": str(fmu), "parameters": parameters, "connectors": connectors,
-                            "element": None if annotation is None else dict(annotation.attrib)}
+                            "element": notes.get(name, None if annotation is None else dict(annotation.attrib))}
     if not components:
         raise reader.error("System.Elements", "the system has no components")
     return components

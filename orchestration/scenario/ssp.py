@@ -2,7 +2,10 @@
 
 :func:`export_ssp` writes a zipped SSP 1.0 archive: ``SystemStructure.ssd`` (valid against
 the SSP 1.0 schema) and the FMUs under ``resources/``. Component names are the scenario's
-instance names, parameter values are inline parameter bindings, the start and stop time are
+instance names, parameter values are inline parameter bindings — except String parameters:
+the exported FMU carries them as its own start values (:func:`with_string_starts`: adcosim's
+FMUs are rebuilt with them), so a tool that ignores String bindings (OMSimulator 3.0 aborts on
+them) still runs the scenario's expressions, and no binding says something else; the start and stop time are
 the default experiment, and the communication step is the OSP annotation
 ``osp:FixedStepAlgorithm baseStepSize`` that libcosim reads and OMSimulator's
 ``oms:SimulationInformation`` (a fixed-step master, ``oms:FixedStepMaster stepSize``) that its
@@ -21,10 +24,11 @@ enumeration mappings), so every connection element becomes something the standar
   ``LinearTransformation`` function);
 - ``saturation`` -> refused (no FMU for it yet: one line, exit 2).
 
-The inserted instances are named ``<target instance>_<target variable>_<type><n>`` and carry
-an ``adcosim.connection-element`` annotation (the element's type, parameters, and its place in
-the original connection); the system carries an ``adcosim.scenario`` annotation (master,
-recorded outputs, description). Other tools ignore both.
+The inserted instances are named ``<target instance>_<target variable>_<type><n>``; the
+system's ``adcosim.connection-element`` annotation records, keyed by that name, each one's
+element type, parameters and place in the original connection (at system level: OMSimulator
+3.0's reader aborts on annotations inside a component), and its ``adcosim.scenario``
+annotation the master and the recorded outputs. Other tools ignore both.
 
 :func:`load_ssp` reads a flat SSP system into the same :class:`~orchestration.scenario.load.Scenario`
 as a TOML file: components, typed connectors, connections, ``ssc:LinearTransformation``
@@ -39,15 +43,24 @@ element.
 
 from __future__ import annotations
 
+import hashlib
 import json
 import re
+import tempfile
 import xml.etree.ElementTree as ET
 import zipfile
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Sequence
 
-from ..standalone.build import select_fmus
+from fmu_src.models import CATALOG
+
+from ..build import build_script_fmu, source_fingerprint
+from ..standalone.build import (
+    STANDALONE_MODELS, build_kind, build_standalone, generator_fingerprint, resolve_standalone_variant, select_fmus,
+    with_strings,
+)
+from ..standalone.generate import load_slave_class
 from ..errors import ScenarioError
 from ..cosim.model_description import model_description, start_values
 from ..outputs import folder
@@ -117,7 +130,6 @@ def _fmi_types(path: Path) -> dict[str, str]:
 
 def _element_component(kind: str, params: dict, name: str, fmus, where: dict) -> FlatComponent:
     identifier, _, _, names = _ELEMENT_FMUS[kind]
-    path = Path(fmus[identifier])
     values = []
     for key, value in params.items():
         if kind == "delay" and key == "tau":
@@ -126,10 +138,89 @@ def _element_component(kind: str, params: dict, name: str, fmus, where: dict) ->
             value = repr(float(value))
         values.append((names[key], "String" if isinstance(value, str) else "Real",
                        value if isinstance(value, str) else float(value)))
-    starts = start_values(model_description(path))
-    if getattr(fmus, "standalone", False) and any(kind == "String" and starts.get(n) != v for n, kind, v in values):
-        path = Path(fmus.python[identifier])  # expressions a standalone build would fix: the Python FMU
+    path = Path(fmus[identifier])
+    if getattr(fmus, "standalone", False) and identifier in STANDALONE_MODELS:  # its expressions compiled in
+        path = Path(fmus.directory) / f"{identifier}.fmu"
     return FlatComponent(name, path, values, {"type": kind, "parameters": params, **where})
+
+
+_STRINGS_CLASS = '''
+
+
+class {name}({name}):
+    """{name} with the exported scenario's String parameters as its start values (adcosim export)."""
+
+    STRINGS = {strings!r}
+
+    def __init__(self, **kwargs):
+        super().__init__(**kwargs)
+        for name, text in self.STRINGS.items():
+            self._store[self.vr_of(name)] = text
+'''
+"""Appended to a pythonfmu FMU's slave script: the subclass whose start values are the Strings."""
+
+
+def with_string_starts(path: Path, strings: dict[str, str], fmus) -> Path:
+    """The FMU ``path`` with ``strings`` (String parameter -> text) as its own start values.
+
+    For tools that do not apply String parameter bindings (OMSimulator 3.0 aborts on them), the
+    exported FMU itself carries the scenario's expressions: ``path`` when its start values are
+    already those; for a standalone catalog model its build with the Strings compiled in (and
+    as the start values of the ones every value of which is built, ``delay_source``); for an
+    adcosim pythonfmu FMU, the FMU rebuilt once from its own slave script with a subclass that
+    sets them, into ``<FMU folder>/strings/<fingerprint>/`` (the Python FMUs' folder, else the FMU's own). Else (an FMU adcosim did not
+    build) ``path`` itself: its parameter bindings then carry the Strings.
+    """
+    md = model_description(path)
+    if all(start_values(md).get(n) == v for n, v in strings.items()):
+        return path
+    identifier = md.coSimulation.modelIdentifier
+    kind = build_kind(path)
+    if kind == "standalone" and identifier in STANDALONE_MODELS and getattr(fmus, "directory", None):
+        return _standalone_with_strings(identifier, strings, Path(fmus.directory))
+    if kind != "python":
+        return path
+    with zipfile.ZipFile(path) as archive:
+        host = json.loads(archive.read("resources/adcosim-host.json"))
+        script = archive.read(f"resources/{host['slave_module']}.py").decode()
+    script = script.replace(f"{host['package']}.", "") + _STRINGS_CLASS.format(name=identifier, strings=strings)
+    python = getattr(fmus, "python", fmus)
+    digest = hashlib.sha256((source_fingerprint() + script).encode()).hexdigest()[:16]
+    base = Path(next(iter(python.values()))).parent if python else path.parent
+    target = base / "strings" / digest / f"{identifier}.fmu"
+    if not target.is_file():
+        options = {"canHandleVariableCommunicationStepSize": bool(md.coSimulation.canHandleVariableCommunicationStepSize)}
+        with tempfile.TemporaryDirectory(prefix="adcosim-strings-") as tmp:
+            source = Path(tmp) / f"{host['slave_module'].rpartition('_')[0]}.py"
+            source.write_text(script)
+            build_script_fmu(source, identifier, target.parent, options)
+    return target
+
+
+def _standalone_with_strings(identifier: str, strings: dict[str, str], directory: Path) -> Path:
+    """The standalone build of the catalog model ``identifier`` whose start values are ``strings``."""
+    path = Path(resolve_standalone_variant(identifier, strings, directory))
+    if all(start_values(model_description(path)).get(n) == v for n, v in strings.items()):
+        return path
+    key = json.dumps(sorted(strings.items()))
+    digest = hashlib.sha256((generator_fingerprint() + identifier + key).encode()).hexdigest()[:16]
+    target = directory / "exported" / digest / f"{identifier}.fmu"
+    if not target.is_file():
+        slave_cls = with_strings(load_slave_class(CATALOG[identifier].script, identifier), strings)
+        build_standalone(identifier, target.parent, slave_cls=slave_cls)
+    return target
+
+
+def _fixed_strings(component: FlatComponent, fmus) -> FlatComponent:
+    """``component`` on an FMU whose own String start values are its String parameters; the
+    String bindings such an FMU makes redundant are dropped (see :func:`with_string_starts`)."""
+    strings = {n: v for n, kind, v in component.parameters if kind == "String"}
+    if not strings:
+        return component
+    path = with_string_starts(component.path, strings, fmus)
+    starts = start_values(model_description(path))
+    kept = [(n, kind, v) for n, kind, v in component.parameters if kind != "String" or starts.get(n) != v]
+    return FlatComponent(component.name, path, kept, component.element)
 
 
 def flat_system(scenario: Scenario, fmus) -> FlatSystem:
@@ -182,6 +273,7 @@ def flat_system(scenario: Scenario, fmus) -> FlatSystem:
             connections.append((source, f"{name}.{fmu_in}", factor))
             source, factor = f"{name}.{fmu_out}", None
         connections.append((source, conn.target, factor))
+    components = [_fixed_strings(c, fmus) for c in components]
     sim = scenario.simulation
     return FlatSystem(scenario.name, sim.start, sim.stop, sim.step, sim.master, scenario.outputs,
                       scenario.description, components, connections)
@@ -231,6 +323,21 @@ def _omsimulator_annotation(ssd_system, step: float) -> None:
     _sub(info, OMS, "FixedStepMaster", description="oms-ma", stepSize=repr(step), relativeTolerance="0.0001")
 
 
+def _element_annotations(ssd_system, components: list[FlatComponent]) -> None:
+    """The ``adcosim.connection-element`` annotation: in its ``adcosim:ConnectionElements``, one
+    ``adcosim:ConnectionElement`` per inserted FMU, keyed by its component name. It sits at system level because OMSimulator 3.0's
+    reader aborts on ``ssd:Annotations`` inside an ``ssd:Component`` (SSP 1.0 allows both)."""
+    inserted = [c for c in components if c.element is not None]
+    if not inserted:
+        return
+    holder = _sub(_annotation(ssd_system, ELEMENT_ANNOTATION), ADCOSIM, "ConnectionElements")  # one child only
+    for c in inserted:
+        _sub(holder, ADCOSIM, "ConnectionElement", component=c.name,
+             type=c.element["type"], connection=c.element["connection"], position=c.element["position"],
+             source=c.element["source"], target=c.element["target"],
+             parameters=json.dumps(c.element["parameters"]))
+
+
 def ssd_document(system: FlatSystem, resources: dict[Path, str]) -> ET.Element:
     """The ``SystemStructure.ssd`` of ``system`` (FMUs as ``resources/<name>``)."""
     name = re.sub(r"\W", "_", system.name, flags=re.ASCII)  # an identifier: OMSimulator refuses others
@@ -262,13 +369,9 @@ def ssd_document(system: FlatSystem, resources: dict[Path, str]) -> ET.Element:
             params = _sub(pset, SSV, "Parameters")
             for name, kind, value in c.parameters:
                 _sub(_sub(params, SSV, "Parameter", name=name), SSV, kind, value=_value_text(kind, value))
-        if c.element is not None:
-            _sub(_annotation(comp, ELEMENT_ANNOTATION), ADCOSIM, "ConnectionElement",
-                 type=c.element["type"], connection=c.element["connection"], position=c.element["position"],
-                 source=c.element["source"], target=c.element["target"],
-                 parameters=json.dumps(c.element["parameters"]))
     connections = _sub(ssd_system, SSD, "Connections")
     _omsimulator_annotation(ssd_system, system.step)
+    _element_annotations(ssd_system, system.components)
     for source, target, factor in system.connections:
         s_inst, _, s_var = source.partition(".")
         t_inst, _, t_var = target.partition(".")
@@ -405,12 +508,11 @@ def export_main(args, overrides: Sequence[str]) -> int:
         folder.check_names(Path(args.ssp).parent, [Path(args.ssp).name], "--ssp")
     fmus = select_fmus(args.fmus, getattr(args, "standalone", False))
     scenario = load_scenario(args.scenario, overrides, fmus=fmus)
-    system_fmus = {**fmus}
     if args.osp:  # and the OSP folder's files, before the archive is written
-        names = [*_resources(flat_system(scenario, system_fmus)).values(), "OspSystemStructure.xml"]
+        names = [*_resources(flat_system(scenario, fmus)).values(), "OspSystemStructure.xml"]
         folder.check_names(args.osp, names, "--osp")
     if args.ssp:
-        print(f"wrote {export_ssp(scenario, system_fmus, args.ssp)}")
+        print(f"wrote {export_ssp(scenario, fmus, args.ssp)}")
     if args.osp:
-        print(f"wrote {export_osp(scenario, system_fmus, args.osp)}")
+        print(f"wrote {export_osp(scenario, fmus, args.osp)}")
     return 0
