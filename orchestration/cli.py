@@ -472,8 +472,10 @@ def _finish_streamed(args, outcome, out) -> int:
 
     command = args.command
     _print_files(args, outcome.files)
-    if outcome.status == "completed":
+    if outcome.status in ("completed", "terminated"):
         _print_metrics(outcome.label, outcome.metrics)
+        if outcome.status == "terminated":  # an FMU ended the simulation, as fmusim ends it
+            print(f"{outcome.label}: {outcome.message}")
         print(f"{_wall_time(outcome.wall_time)}; wrote {len(outcome.files)} files to {out}")
         return EXIT_OK
     if outcome.status == "interrupted":

@@ -8,7 +8,8 @@ choke point that calls FMUs, or by a connection element).
 
 from __future__ import annotations
 
-__all__ = ["ScenarioError", "SimulationError", "DivergenceError", "ElementError", "AlgebraicLoopError"]
+__all__ = ["ScenarioError", "SimulationError", "DivergenceError", "ElementError", "AlgebraicLoopError",
+           "TerminationRequest"]
 
 
 class ScenarioError(ValueError):
@@ -116,3 +117,32 @@ class AlgebraicLoopError(ValueError):
         super().__init__(
             "algebraic loop (cycle of direct feed-through): " + " -> ".join(self.loop)
         )
+
+
+class TerminationRequest(Exception):
+    """An FMU asked to end the simulation after its step from ``time``: not a failure.
+
+    FMI 2.0: ``fmi2DoStep`` returned ``fmi2Discard`` and ``fmi2GetBooleanStatus(fmi2Terminated)``
+    is true; FMI 3.0: ``fmi3DoStep`` set ``terminateSimulation``. The master completes that
+    communication step and ends the run there, as fmusim does
+    (:meth:`orchestration.cosim.master.CoSimulation.advance`).
+
+    Parameters
+    ----------
+    instance : str
+        The component instance that asked.
+    time : float
+        Communication time of the step's start [s].
+    reached : float
+        Where the FMU says it got to (FMI 2.0 ``fmi2LastSuccessfulTime``) [s]; NaN: the end
+        of the step (FMI 3.0, or not said).
+    """
+
+    def __init__(self, instance: str, time: float, reached: float = float("nan")):
+        self.instance = instance
+        self.time = time
+        self.reached = reached
+        super().__init__(f"{instance} asked to terminate the simulation in its step from t = {time:.9g} s")
+
+    def __reduce__(self):
+        return type(self), (self.instance, self.time, self.reached)

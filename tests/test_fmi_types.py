@@ -197,3 +197,32 @@ variables = ["a.Int32_output", "a.String_output", "b.String_input", "b.String_ou
 
     theirs = _fmusim(fmi_hosts, fmu, 2.0, 0.1, tmp_path / "fmusim.csv")
     assert list(frame["a.String_output"]) == list(theirs["String_output"])
+
+
+@pytest.mark.external
+@pytest.mark.parametrize("version", ["2.0", "3.0"])
+def test_an_fmu_that_ends_the_simulation_ends_the_run_as_fmusim_does(version, fmi_hosts, tmp_path, capsys):
+    """The Reference FMU Stair ends the simulation at 9 s (FMI 2.0: fmi2Discard with
+    fmi2Terminated; FMI 3.0: terminateSimulation): ``adcosim run`` exits 0 and writes fmusim's
+    rows up to 9 s, the status ``terminated`` and who ended it when; a study counts the case
+    as terminated, not failed."""
+    from orchestration import cli
+
+    fmu = fmi_hosts / "reference-fmus" / version / "Stair.fmu"
+    scenario = _single(tmp_path, fmu, 12.0, 0.2)
+    theirs = _fmusim(fmi_hosts, fmu, 12.0, 0.2, tmp_path / "fmusim.csv")
+    assert theirs["time"][-1] == 9.0  # what fmusim does with it
+    assert cli.main(["run", scenario, "--out", str(tmp_path / "run"), "--no-plots"]) == 0
+    assert "one: terminated by m at t = 9 s" in capsys.readouterr().out
+    ours = pd.read_csv(tmp_path / "run" / "results.csv")
+    np.testing.assert_allclose(ours["time"], theirs["time"], rtol=0, atol=1e-12)  # fmusim sums its time
+    np.testing.assert_array_equal(ours["m.counter"], theirs["counter"])
+    metrics = json.loads((tmp_path / "run" / "metrics.json").read_text())
+    assert (metrics["status"], metrics["message"], metrics["time"]) == ("terminated", "terminated by m at t = 9 s", 9.0)
+    assert (metrics["terminated_by"], metrics["terminated_at"]) == ("m", 9.0)
+    assert cli.main(["sweep", scenario, "--set", "simulation.stop=5,12", "--out", str(tmp_path / "sweep"),
+                     "--no-plots", "--workers", "1"]) == 0
+    assert "2 cases: 1 ok, 0 failed, 0 diverged, 1 terminated" in capsys.readouterr().out
+    rows = list(csv.DictReader(open(tmp_path / "sweep" / "runs.csv")))
+    assert [(r["status"], r["reason"], r["fail_time"]) for r in rows] == [
+        ("ok", "", ""), ("terminated", "terminated by m at t = 9 s", "9.0")]

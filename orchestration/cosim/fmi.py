@@ -5,7 +5,10 @@ Every FMI function of every FMU in a co-simulation is called from this module an
 status is checked here, nowhere else: a status of Discard, Error or Fatal raises
 :class:`~orchestration.errors.SimulationError` naming the instance, the FMI function, the
 communication time and the last messages the FMU logged. Warnings are kept in the
-instance's log.
+instance's log. An FMU that ends the simulation (FMI 2.0: ``fmi2Discard`` from ``fmi2DoStep``
+with ``fmi2GetBooleanStatus(fmi2Terminated)`` true; FMI 3.0: ``terminateSimulation``) raises
+:class:`~orchestration.errors.TerminationRequest` instead, which the master turns into the
+end of the run.
 
 The hot path (reading outputs, setting inputs, ``fmi2DoStep``) calls the raw ctypes
 functions of the shared library with preallocated ctypes arrays of value references and
@@ -27,6 +30,7 @@ from __future__ import annotations
 
 import collections
 import ctypes
+import math
 import sys
 import zipfile
 from ctypes import (byref, c_bool, c_char_p, c_double, c_float, c_int, c_int8, c_int16, c_int32, c_int64,
@@ -46,7 +50,7 @@ from fmpy.fmi2 import (
 
 from fmpy.fmi3 import FMU3Slave, fmi3IntermediateUpdateCallback, fmi3LogMessageCallback
 
-from ..errors import ScenarioError, SimulationError
+from ..errors import ScenarioError, SimulationError, TerminationRequest
 from .extraction import acquire as acquire_extraction
 from .model_description import RECORDED_TYPES, coerce_start_value, feedthrough_of, model_description, variables
 from .pythonfmu_runtime import release_pythonfmu_runtime
@@ -312,16 +316,40 @@ class FmuSlave:
     # -- the choke point ----------------------------------------------------------------
 
     def _status(self, function: str, time: float | None, status: int) -> None:
-        """Handle a non-OK status: keep warnings, raise for anything worse."""
+        """Handle a non-OK status: keep warnings, raise for anything worse (a Discard of
+        ``fmi2DoStep`` with which the FMU ends the simulation: :class:`TerminationRequest`)."""
         if status == 1:
             self.log.append(("Warning", f"{function} returned Warning"))
             return
+        if status == 2 and function == "fmi2DoStep" and (reached := self._asks_to_terminate(time)) is not None:
+            raise TerminationRequest(self.name, time, reached)
         label = _STATUS[status] if 0 <= status < len(_STATUS) else f"illegal status {status}"
         errors = [m for s, m in self.log if s in ("Error", "Fatal", "Discard", "Warning")]
         detail = f"status {label}"
         if errors:
             detail += "; FMU log: " + " | ".join(errors[-3:])
         raise SimulationError(self.name, function, time, detail)
+
+    def _asks_to_terminate(self, time: float) -> float | None:
+        """After a Discard of ``fmi2DoStep`` from ``time``: the time the FMU reached if it ends
+        the simulation, the FMI 2.0 way (``fmi2GetBooleanStatus(fmi2Terminated)`` true, with
+        ``fmi2LastSuccessfulTime`` past ``time``), else None (the Discard stays a failure).
+
+        The last successful time tells a refused step from an end: pythonfmu's runtime says
+        "terminated" for every refused step (a ``do_step`` that returned False), with the
+        step's start as its last successful time; the Reference FMU Stair reaches the end of
+        its step. An FMU without ``fmi2GetRealStatus`` is taken to have reached it (NaN).
+        """
+        value, last = c_int(0), c_double(math.nan)
+        try:
+            asked = self._raw("fmi2GetBooleanStatus")(self._component, c_int(3), byref(value))  # fmi2Terminated
+            if asked != 0 or not value.value:
+                return None
+            if self._raw("fmi2GetRealStatus")(self._component, c_int(2), byref(last)) != 0:  # fmi2LastSuccessfulTime
+                last.value = math.nan
+        except (AttributeError, OSError):  # not exported
+            return None
+        return None if last.value <= time else last.value
 
     def _call(self, function: str, time: float | None, *args) -> None:
         """Call one FMI function (lifecycle, not the hot path) and check its status."""
@@ -733,7 +761,8 @@ class Fmu3Slave(FmuSlave):
     choke point are :class:`FmuSlave`'s. Instantiated with ``eventModeUsed`` and
     ``earlyReturnAllowed`` off (no event mode: a step runs to its end), Float64/Float32, the
     integer types, Boolean, String and Enumeration variables (scalars); a step after which the
-    FMU asks to terminate raises like a Discard. Its loop body is the Python one (the step runner
+    FMU asks to terminate (``terminateSimulation``) raises :class:`TerminationRequest`, and the
+    master ends the run there. Its loop body is the Python one (the step runner
     in C calls FMI 2.0 signatures).
     """
 
@@ -810,8 +839,7 @@ class Fmu3Slave(FmuSlave):
             if status:
                 status_of("fmi3DoStep", t, status)
             if terminate.value:
-                raise SimulationError(name, "fmi3DoStep", t, "the FMU asked to terminate the simulation"
-                                      + self._log_tail())
+                raise TerminationRequest(name, t)
 
         self.do_step = do_step
 

@@ -43,7 +43,7 @@ from typing import Any, Callable, ClassVar, Sequence, Union
 
 import numpy as np
 
-from ..errors import AlgebraicLoopError, DivergenceError, ElementError, SimulationError
+from ..errors import AlgebraicLoopError, DivergenceError, ElementError, SimulationError, TerminationRequest
 from .graph import gauss_seidel_order
 from .native_steps import NativeSteps, library as native_library, unavailable_reason
 from ..outputs.results import SimulationResult
@@ -575,6 +575,10 @@ class CoSimulation:
     def advance(self, k_end: int | None = None, progress: Progress | None = None) -> None:
         """Run communication points ``k .. k_end - 1`` (schedule, record, doStep).
 
+        An FMU that asks to end the simulation in step ``k`` (:class:`TerminationRequest`)
+        ends it at ``t_(k+1)``: :attr:`terminated` says so, and later calls do nothing (the
+        caller records that point with ``finish(partial=True)``).
+
         Parameters
         ----------
         k_end : int, optional
@@ -583,6 +587,8 @@ class CoSimulation:
             ``progress(k, N)``, called about a hundred times per run.
         """
         self.initialize()
+        if self.terminated is not None:  # an FMU ended the simulation
+            return
         n = self.n_steps
         k_end = n if k_end is None else min(int(k_end), n)
         start, h = self.start, self.step
@@ -626,6 +632,8 @@ class CoSimulation:
                     next_report += every
         except ElementError as exc:
             raise SimulationError("connection element", "__call__", t, str(exc)) from exc
+        except TerminationRequest as request:
+            k = self._end_by_request(request, k)
         finally:
             self.k = k
             self._fill, self._next_record = fill, record_k
@@ -648,10 +656,36 @@ class CoSimulation:
         except ElementError as exc:
             raise SimulationError("connection element", "__call__", self.start + plan.k * self.step,
                                   str(exc)) from exc
+        except TerminationRequest as request:
+            plan.k = self._end_by_request(request, plan.k)
         finally:
             self.k, self._fill, self._next_record = plan.k, plan.fill, plan.record_k
         if progress is not None and self.k == n and plan.next_report - every < n:
             progress(n, n)
+
+    terminated: str | None = None
+    """``"terminated by INSTANCE at t = T s"`` once an FMU ended the simulation (else None):
+    :meth:`advance` then stops at ``T``, the end of the step in which it asked."""
+
+    def _end_by_request(self, request: TerminationRequest, k: int) -> int:
+        """``request.instance`` asked to end the simulation in step ``k``: the slaves after it
+        complete that step too (as all of them would have), and the run ends at ``t_(k+1)``
+        (:attr:`terminated`, also in :attr:`metadata`, hence in ``metrics.json``); the next ``k``."""
+        t, h = self.start + k * self.step, self.step
+        if request.reached < t + h * (1 - 1e-9):  # NaN: the end of the step
+            raise SimulationError(request.instance, "fmi2DoStep", t, f"asked to terminate the simulation at "
+                                  f"t = {request.reached:.9g} s, inside the communication step to {t + h:.9g} s "
+                                  "(a run ends on its grid)")
+        after = [s.name for s in self.slaves].index(request.instance) + 1
+        for slave in self.slaves[after:]:
+            try:
+                slave.do_step(t, h)
+            except TerminationRequest:  # asks too: the first one's request ends the run
+                pass
+        end = self.start + (k + 1) * self.step
+        self.terminated = f"terminated by {request.instance} at t = {end:.9g} s"
+        self.metadata.update(terminated_by=request.instance, terminated_at=end)
+        return k + 1
 
     def finish(self, partial: bool = False) -> None:
         """Evaluate and record the communication point ``t_k`` without stepping.
@@ -700,7 +734,7 @@ class CoSimulation:
         try:
             self.initialize()
             self.advance(progress=progress)
-            self.finish()
+            self.finish(partial=self.terminated is not None)
             self.terminate()
         finally:
             self.close()
@@ -746,6 +780,10 @@ class CoSimulation:
         self._next_record = rows * every
         self.k = int(k)
         self._finished = False
+        if self.terminated is not None:
+            self.terminated = None
+            for key in ("terminated_by", "terminated_at"):
+                self.metadata.pop(key, None)
 
     # -- tear-down -----------------------------------------------------------------------
 

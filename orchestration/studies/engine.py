@@ -6,7 +6,7 @@ validates every case, runs the pending ones (:func:`orchestration.studies.parall
 process, worker processes, or a Dask cluster) and writes, into the output folder:
 
 ``runs.csv``
-    One row per case: ``run``, ``controller``, ``status`` (``ok``/``failed``/``diverged``),
+    One row per case: ``run``, ``controller``, ``status`` (``ok``/``failed``/``diverged``/``terminated``),
     ``reason``, ``fail_time`` [s], one column per varied parameter (named as in ``--set``),
     the metrics ``<channel>.<metric>`` per channel of the loop (``joint1.rms_e``, ``y3.rms_e``;
     :data:`orchestration.studies.parallel.METRIC_NAMES`) and
@@ -128,6 +128,7 @@ class StudyOutcome:
         """``12 cases: 10 ok, 1 failed, 1 diverged (3 resumed)``."""
         c = self.counts
         text = f"{len(self.rows)} cases: {c['ok']} ok, {c['failed']} failed, {c['diverged']} diverged"
+        text += f", {c['terminated']} terminated" if c["terminated"] else ""
         return text + (f" ({self.resumed} resumed from runs.csv)" if self.resumed else "")
 
 

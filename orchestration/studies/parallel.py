@@ -46,9 +46,10 @@ from ..scenario.load import Scenario
 __all__ = ["CaseSpec", "CaseOutcome", "ReusableSlave", "SlavePool", "run_case", "execute",
            "default_workers", "STATUSES"]
 
-STATUSES = ("ok", "failed", "diverged")
+STATUSES = ("ok", "failed", "diverged", "terminated")
 """Case statuses: finished; failed (an FMU or element error, an invalid sample); diverged
-(non-finite values, a non-finite plant state, or |e| above the study's bound)."""
+(non-finite values, a non-finite plant state, or |e| above the study's bound); terminated (an
+FMU ended the simulation before the stop time: metrics over what ran)."""
 
 
 @dataclass(frozen=True)
@@ -358,6 +359,9 @@ def _run_case(spec: CaseSpec, pool: SlavePool | None = None) -> CaseOutcome:
             outcome.reason = f"max |e| = {worst:.3g}{unit} > {spec.diverge_above:g}{unit}"
         else:
             outcome.status = "ok"
+    if outcome.status == "ok" and result.metadata.get("terminated_by") is not None:  # an FMU ended it
+        outcome.status, outcome.fail_time = "terminated", result.metadata["terminated_at"]
+        outcome.reason = f"terminated by {result.metadata['terminated_by']} at t = {outcome.fail_time:.9g} s"
     if spec.want_result:
         outcome.result = result
     return outcome

@@ -11,6 +11,10 @@ guarantees:
 - a divergence (a non-finite or overflowing state or output) or an FMU failure keeps the rows
   up to the last good point and gives ``"status": "diverged"`` / ``"failed"`` with a one-line
   message naming the time, the instance and the variable, and a hint where one is known;
+- an FMU that ends the simulation (FMI 2.0 ``fmi2Terminated``, FMI 3.0 ``terminateSimulation``)
+  ends the run as fmusim does: the rows up to the end of that step, the metrics over what ran,
+  ``"status": "terminated"`` with the message ``terminated by INSTANCE at t = T s`` (also in
+  ``terminated_by``, ``terminated_at``), exit 0;
 - ``--out`` holds only this run's files: those of an earlier run are removed first;
 - however it ends, the folder also holds the run's provenance (``scenario.toml`` and
   ``run.json``, :mod:`orchestration.outputs.provenance`) and, for a completed run, its figures;
@@ -216,7 +220,8 @@ class RunOutcome:
     """How a streamed run ended."""
 
     status: str
-    """completed, interrupted, diverged or failed; also interrupted when a signal came after a
+    """completed, terminated (an FMU ended the simulation: ``message`` says which and when),
+    interrupted, diverged or failed; also interrupted when a signal came after a
     completed simulation, while its figures were drawn (``metrics["status"]`` is then
     ``"completed"``: the results are whole)."""
     label: str
@@ -332,7 +337,7 @@ def run_streamed(spec: RunSpec, out_dir, *, progress=None, _checkpoint: dict | N
             message = (f"interrupted by {signal.Signals(sig).name} at t = {writer.metrics.last_time:.9g} s; "
                        f"results up to there in {out_dir}"
                        + (f" (continue with: adcosim resume {out_dir})" if every_k else ""))
-        if status == "completed" and formats:
+        if status in ("completed", "terminated") and formats:
             _state["flag"] = previous_flag  # from here a signal interrupts the drawing itself
             status, message = _draw(writer, out_dir, label, scenario, formats, flag, files, status, message)
     except BaseException:
@@ -398,6 +403,9 @@ def _simulate(cosim, writer, spec, scenario, out_dir, checkpoint_data, every_k, 
         while cosim.k < n:
             k_end = n if every_k is None else min(n, (cosim.k // every_k + 1) * every_k)
             cosim.advance(k_end, progress=progress)
+            if cosim.terminated is not None:  # an FMU ended the simulation: not a failure
+                status, message = "terminated", cosim.terminated
+                break
             if flag[0]:
                 status = "interrupted"
                 if every_k is not None:
@@ -406,8 +414,8 @@ def _simulate(cosim, writer, spec, scenario, out_dir, checkpoint_data, every_k, 
                 break
             if every_k is not None and cosim.k < n:
                 checkpoint()
-        if status == "completed":
-            cosim.finish()
+        if status != "interrupted":
+            cosim.finish(partial=status == "terminated")
         cosim.flush()
         cosim.terminate()
     except SimulationError as exc:
@@ -427,7 +435,7 @@ def _record(cosim, writer, spec, scenario, out_dir, status, message, wall, label
     """Finish ``results.csv`` and write ``metrics.json``, the scenario and ``run.json``;
     ``(files, metrics)``."""
     files = [writer.finalize()]
-    if status == "completed":
+    if status in ("completed", "terminated"):
         folder.remove(out_dir / CHECKPOINT)
     metrics = {
         "status": status,
