@@ -130,11 +130,13 @@ def build_parser() -> argparse.ArgumentParser:
                    help="build standalone FMUs instead: C generated from the same models, compiled into a library "
                         "that needs only the C library, sources inside (Reference, AdaptiveController, PDController, "
                         "Manipulator, DeadZone, TransportDelay; NeuralController stays Python-only)")
-    p.add_argument("--platform", default="linux64", metavar="linux64|win64|linux64,win64",
-                   help="with --standalone: the binaries to build (win64 needs MinGW-w64; default linux64)")
+    p.add_argument("--platform", default="linux64", metavar="PLATFORM[,PLATFORM...]",
+                   help="with --standalone: the binaries to build, comma-separated: linux64, win64 (FMI 2.0 names) or "
+                        "FMI 3.0's x86_64-linux, x86_64-windows, aarch64-linux (ARM Linux: FMI 3.0 only); win64 "
+                        "needs MinGW-w64, aarch64-linux gcc-aarch64-linux-gnu; default linux64")
     p.add_argument("--fmi", default="2", metavar="2|3",
                    help="with --standalone: the FMI version, 2 (FMI 2.0, default) or 3 (FMI 3.0 co-simulation, "
-                        "binaries/x86_64-linux, x86_64-windows), from the same generated C")
+                        "binaries/x86_64-linux, x86_64-windows, aarch64-linux), from the same generated C")
     _shape_arguments(p)
     p.set_defaults(func=cmd_build)
 
@@ -394,8 +396,8 @@ def cmd_build(args) -> int:
         from .standalone.build import DEFAULT_OUT, build_standalone_fmus
         from .standalone.toolchain import parse_platforms
 
-        platforms = parse_platforms(args.platform)
         fmi_version = _fmi_version(args)
+        platforms = parse_platforms(args.platform, fmi_version=fmi_version)
         for name, path in build_standalone_fmus(args.out or DEFAULT_OUT, platforms=platforms,
                                                 fmi_version=fmi_version).items():
             print(f"{name}: {path}")
@@ -433,8 +435,10 @@ def _build_shaped(kind, args) -> int:
         from .standalone.build import DEFAULT_OUT
         from .standalone.toolchain import parse_platforms
 
-        path = build_standalone_shaped(spec, args.out or DEFAULT_OUT, platforms=parse_platforms(args.platform),
-                                       fmi_version=_fmi_version(args))
+        fmi_version = _fmi_version(args)
+        path = build_standalone_shaped(spec, args.out or DEFAULT_OUT,
+                                       platforms=parse_platforms(args.platform, fmi_version=fmi_version),
+                                       fmi_version=fmi_version)
     else:
         if args.platform != "linux64":
             raise ScenarioError("--platform", args.platform, "needs --standalone (the Python FMUs carry linux64 only)")

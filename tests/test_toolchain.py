@@ -136,9 +136,10 @@ def test_missing_compiler_names_the_package(tmp_path, monkeypatch):
 
 
 def test_platform_names(tmp_path):
-    assert PLATFORMS == ("linux64", "win64")
+    assert PLATFORMS == ("linux64", "win64", "aarch64-linux")
     assert parse_platforms("linux64, win64,linux64") == ("linux64", "win64")
-    with pytest.raises(ToolchainError, match=r"^--platform: unknown platform 'darwin64'; allowed: linux64, win64"):
+    with pytest.raises(ToolchainError, match=r"^--platform: unknown platform 'darwin64'; allowed: linux64, win64, "
+                                             r"x86_64-linux, x86_64-windows, aarch64-linux"):
         parse_platforms("linux64,darwin64")
     with pytest.raises(ToolchainError, match="none given"):
         parse_platforms(" , ")
@@ -185,7 +186,8 @@ def test_cli_build_refuses_a_platform_it_cannot_build_in_one_line(tmp_path):
     unknown = _adcosim(["build", "--standalone", "--platform", "linux64,darwin64", "--out", str(out)])
     assert unknown.returncode == 2
     assert unknown.stderr.strip() == ("adcosim build: error: --platform: unknown platform 'darwin64'; "
-                                      "allowed: linux64, win64 (comma-separated)")
+                                      "allowed: linux64, win64, x86_64-linux, x86_64-windows, aarch64-linux "
+                                      "(comma-separated)")
     bin_dir = tmp_path / "bin"  # a PATH with the C compiler but without MinGW
     bin_dir.mkdir()
     for tool in ("cc", "gcc", "readelf", "as", "ld"):

@@ -48,7 +48,7 @@ from fmpy.fmi2 import (
     fmi2CoSimulation,
 )
 
-from fmpy.fmi3 import FMU3Slave, fmi3IntermediateUpdateCallback, fmi3LogMessageCallback
+from fmpy.fmi3 import FMU3Slave, fmi3Byte, fmi3IntermediateUpdateCallback, fmi3LogMessageCallback
 
 from ..errors import ScenarioError, SimulationError, TerminationRequest
 from .extraction import acquire as acquire_extraction
@@ -180,11 +180,16 @@ _LOGGER3 = fmi3LogMessageCallback(_dispatch_log3)
 def fmpy_function(fmu: FMU2Slave, function: str) -> Callable:
     """fmpy's ctypes wrapper of an FMI function, with argument types (private ``_functions``).
 
-    fmpy 0.3 keeps its wrappers in ``FMU2Slave._functions``; this and :func:`fmpy_library`
-    are the only readers of fmpy's private attributes (``tests/test_fmi_private.py`` fails
-    with a clear message when fmpy renames them).
+    fmpy 0.3.26 and later keep them in ``FMU2Slave._functions``; before, fmpy set the argument
+    types on the library's own function objects (``fmu.dll.<name>``, cached by ctypes) and
+    kept only its checking wrappers: both layouts are read here. This and
+    :func:`fmpy_library` are the only readers of fmpy's private attributes
+    (``tests/test_fmi_private.py`` fails with a clear message when fmpy renames them).
     """
-    return fmu._functions[function]
+    functions = getattr(fmu, "_functions", None)
+    if functions is not None:
+        return functions[function]
+    return getattr(fmu.dll, function)
 
 
 def fmpy_library(fmu: FMU2Slave) -> ctypes.CDLL:
@@ -848,7 +853,7 @@ class Fmu3Slave(FmuSlave):
 
     @staticmethod
     def _bytes(buffer):
-        return ctypes.cast(buffer, ctypes.POINTER(c_uint8))  # fmi3Byte*
+        return ctypes.cast(buffer, ctypes.POINTER(fmi3Byte))  # fmpy's fmi3Byte: c_uint8, before 0.3.25 c_char
 
     def close(self) -> None:
         super().close()

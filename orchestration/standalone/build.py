@@ -30,7 +30,7 @@ from ..outputs import folder
 from ..outputs.results import atomic_write, atomic_write_text
 from .fmi3 import Fmi3Build
 from .generate import TraceError, generate_model, load_slave_class
-from .toolchain import compile_shared_library, compiler_for
+from .toolchain import LIBRARY_SUFFIX, check_fmi_platforms, compile_shared_library, compiler_for
 
 __all__ = ["STANDALONE_MODELS", "DEFAULT_OUT", "build_standalone", "build_standalone_fmus", "StandaloneError",
            "RUNTIME_SOURCES", "with_strings", "resolve_standalone_variant", "ensure_standalone", "select_fmus", "FmuSource", "standalone_dir", "build_kind"]
@@ -157,6 +157,7 @@ def build_standalone(identifier, out_dir=DEFAULT_OUT, platforms=("linux64",), sl
     orchestration.standalone.toolchain.ToolchainError
         No compiler, or a platform not supported.
     """
+    check_fmi_platforms(platforms, fmi_version)  # FMI 2.0 has no ARM folder
     for platform in platforms:
         compiler_for(platform)  # no compiler: refuse before anything is generated or written
     if slave_cls is None:
@@ -191,7 +192,7 @@ def build_standalone(identifier, out_dir=DEFAULT_OUT, platforms=("linux64",), sl
         shutil.copyfile(C_DIR / "LICENSE-fmi-headers.txt", tree / "sources" / "LICENSE-fmi-headers.txt")
         (tree / "modelDescription.xml").write_bytes(b'<?xml version="1.0" encoding="UTF-8"?>\n'
                                                     + tostring(root, encoding="utf-8"))
-        suffix = {"linux64": ".so", "win64": ".dll"}
+        suffix = LIBRARY_SUFFIX
         compiled, folders, exported = ["model.c", "adcosim_runtime.c"], dict(zip(platforms, platforms)), "fmi2"
         if fmi3 is not None:
             compiled, folders, exported = fmi3.write(tree, src, platforms)

@@ -22,7 +22,7 @@ FMI_VERSIONS = ("2", "3")
 """Values of ``--fmi`` (FMI 2.0 and FMI 3.0 co-simulation)."""
 
 PLATFORM_FOLDERS = {"2.0": {"linux64": "linux64", "win64": "win64"},
-                    "3.0": {"linux64": "x86_64-linux", "win64": "x86_64-windows"}}
+                    "3.0": {"linux64": "x86_64-linux", "win64": "x86_64-windows", "aarch64-linux": "aarch64-linux"}}
 """``binaries/`` folder of each build platform, per FMI version."""
 
 FMI3_SOURCES = ("fmi3_layer.c", "fmi3Functions.h", "fmi3FunctionTypes.h", "fmi3PlatformTypes.h",

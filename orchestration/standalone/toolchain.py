@@ -1,8 +1,11 @@
-"""Compile the C sources of a standalone FMU into the shared library of one FMI 2.0 platform.
+"""Compile the C sources of a standalone FMU into the shared library of one platform.
 
 The one place that runs a C compiler for a standalone FMU: ``linux64`` with the system C
 compiler (``$CC``, else ``cc`` or ``gcc``: :func:`orchestration.build.find_c_compiler`), ``win64``
-with MinGW-w64 (``x86_64-w64-mingw32-gcc``, Debian's ``gcc-mingw-w64-x86-64``).
+with MinGW-w64 (``x86_64-w64-mingw32-gcc``, Debian's ``gcc-mingw-w64-x86-64``), ``aarch64-linux``
+(ARM Linux, 64-bit: FMI 3.0 only, FMI 2.0 has no folder for it) with Debian's
+``gcc-aarch64-linux-gnu``. ``--platform`` also takes FMI 3.0's tuples (``x86_64-linux``,
+``x86_64-windows``, ``aarch64-linux``: :data:`FMI3_TUPLES`).
 
 The flags keep IEEE semantics, so that the C code does the operations of the Python core in
 the same order with the same rounding (:data:`IEEE_FLAGS`):
@@ -23,7 +26,8 @@ the same order with the same rounding (:data:`IEEE_FLAGS`):
 - ``-fno-math-errno``: ``sqrt`` becomes the one instruction, without the call that only sets
   ``errno`` for a negative argument; no value changes (nothing in an FMU reads ``errno``).
 
-No ``-march``: the binary runs on every x86-64. The result links only the C library and libm
+No ``-march``: the binary runs on every x86-64 (every ARMv8-A for aarch64-linux, where
+``-ffp-contract=off`` matters most: GCC fuses ``a*b + c`` into ``fmadd`` there by default). The result links only the C library and libm
 (``-Wl,--no-undefined``: a missing symbol, e.g. a ``Py*`` one, fails the link) and exports only
 the ``fmi2*`` functions (a linker version script on Linux, ``dllexport`` of the FMI headers on
 Windows); :func:`compile_shared_library` checks both on the result before it moves it into
@@ -45,11 +49,26 @@ from ..build import find_c_compiler
 from ..errors import ScenarioError
 from ..outputs.results import atomic_write
 
-__all__ = ["PLATFORMS", "IEEE_FLAGS", "LIBM_CALLS", "ToolchainError", "compile_shared_library", "compiler_for",
+__all__ = ["PLATFORMS", "FMI3_TUPLES", "FMI2_PLATFORMS", "LIBRARY_SUFFIX", "AARCH64_GCC", "check_fmi_platforms",
+           "IEEE_FLAGS", "LIBM_CALLS", "ToolchainError", "compile_shared_library", "compiler_for",
            "compile_command", "parse_platforms", "linked_libraries", "exported_symbols"]
 
-PLATFORMS = ("linux64", "win64")
-"""FMI 2.0 platform folder names that can be built here (``binaries/<platform>/``)."""
+PLATFORMS = ("linux64", "win64", "aarch64-linux")
+"""The build platforms: FMI 2.0's folder names ``linux64``, ``win64`` and ARM Linux (64-bit),
+for which only FMI 3.0 has a ``binaries/`` folder (``aarch64-linux``)."""
+
+FMI3_TUPLES = {"x86_64-linux": "linux64", "x86_64-windows": "win64", "aarch64-linux": "aarch64-linux"}
+"""FMI 3.0's platform tuples (its ``binaries/`` folders), also accepted by ``--platform``: the
+build platform of each."""
+
+FMI2_PLATFORMS = ("linux64", "win64")
+"""The build platforms FMI 2.0 defines a ``binaries/`` folder for (it has none for ARM)."""
+
+LIBRARY_SUFFIX = {"linux64": ".so", "win64": ".dll", "aarch64-linux": ".so"}
+"""The shared library's file name suffix per build platform."""
+
+AARCH64_GCC = "aarch64-linux-gnu-gcc"
+"""The ARM Linux (AArch64) cross-compiler (Debian package ``gcc-aarch64-linux-gnu``)."""
 
 LIBM_CALLS = ("sin", "cos", "tan", "asin", "acos", "atan", "atan2", "sinh", "cosh", "tanh", "asinh", "acosh",
               "atanh", "exp", "exp2", "expm1", "log", "log2", "log10", "log1p", "pow", "cbrt", "hypot", "sincos")
@@ -65,21 +84,25 @@ EXPORTED = "fmi2"
 MINGW = "x86_64-w64-mingw32-gcc"
 """The win64 cross-compiler (Debian package ``gcc-mingw-w64-x86-64``)."""
 
+_ELF_FLAGS = ("-shared", "-fPIC", "-fvisibility=hidden", "-static-libgcc", "-Wl,--no-undefined", "-Wl,--as-needed")
+
 _PLATFORM_FLAGS = {
-    "linux64": ("-shared", "-fPIC", "-fvisibility=hidden", "-static-libgcc", "-Wl,--no-undefined",
-                "-Wl,--as-needed"),
+    "linux64": _ELF_FLAGS,
+    "aarch64-linux": _ELF_FLAGS,
     # C99 printf family from MinGW's own static library, not msvcrt's; libgcc linked in
     "win64": ("-shared", "-static-libgcc", "-D__USE_MINGW_ANSI_STDIO=1", "-Wl,--no-undefined"),
 }
 
 ALLOWED_LIBRARIES = {
     "linux64": re.compile(r"(libc\.so\.6|libm\.so\.6|libc\.musl-x86_64\.so\.1|libc\.so)$"),
+    "aarch64-linux": re.compile(r"(libc\.so\.6|libm\.so\.6|libc\.musl-aarch64\.so\.1|libc\.so)$"),
     # Windows system DLLs only: the C runtime (msvcrt or the universal CRT) and the kernel
     "win64": re.compile(r"(kernel32|msvcrt|ucrtbase|api-ms-win-[a-z0-9-]+)\.dll$", re.IGNORECASE),
 }
 """Per platform, the libraries a standalone FMU's binary may need (every host has them)."""
 
-_INSPECTORS = {"linux64": ("readelf", "binutils"), "win64": ("x86_64-w64-mingw32-objdump", "binutils-mingw-w64-x86-64")}
+_INSPECTORS = {"linux64": ("readelf", "binutils"), "aarch64-linux": ("readelf", "binutils"),
+               "win64": ("x86_64-w64-mingw32-objdump", "binutils-mingw-w64-x86-64")}
 """Per platform, the binutils tool that reads a library's imports and exports, and its Debian package."""
 
 _TIMEOUT = 300  # s: the largest generated model (the adaptive controller, ~0.8 MB of C) compiles in seconds
@@ -103,20 +126,45 @@ class ToolchainError(ScenarioError):
         super().__init__(what, "", problem)
 
 
-def parse_platforms(text: str, option: str = "--platform") -> tuple[str, ...]:
-    """The platforms of a comma-separated list such as ``"linux64,win64"``, in order, each once.
+def parse_platforms(text: str, option: str = "--platform", fmi_version: str = "2.0") -> tuple[str, ...]:
+    """The build platforms of a comma-separated list such as ``"linux64,win64"`` or
+    ``"x86_64-linux,aarch64-linux"`` (FMI 2.0 names and FMI 3.0 tuples, :data:`FMI3_TUPLES`),
+    in order, each once.
 
     Raises
     ------
     ToolchainError
-        An empty list or a name not in :data:`PLATFORMS`.
+        An empty list, an unknown name, or an ARM platform for FMI 2.0 (which defines none).
     """
     names = [name.strip() for name in str(text).split(",") if name.strip()]
-    unknown = [name for name in names if name not in PLATFORMS]
+    unknown = [name for name in names if name not in PLATFORMS and name not in FMI3_TUPLES]
     if unknown or not names:
         shown = ", ".join(repr(name) for name in unknown) or "none given"
-        raise ToolchainError(option, f"unknown platform {shown}; allowed: {', '.join(PLATFORMS)} (comma-separated)")
-    return tuple(dict.fromkeys(names))
+        raise ToolchainError(option, f"unknown platform {shown}; allowed: {', '.join(ALLOWED_NAMES)} (comma-separated)")
+    platforms = tuple(dict.fromkeys(FMI3_TUPLES.get(name, name) for name in names))
+    check_fmi_platforms(platforms, fmi_version, option)
+    return platforms
+
+
+ALLOWED_NAMES = ("linux64", "win64", *FMI3_TUPLES)
+"""What ``--platform`` accepts."""
+
+
+def check_fmi_platforms(platforms, fmi_version: str, option: str = "--platform") -> None:
+    """Refuse a build platform the FMI version has no ``binaries/`` folder for: FMI 2.0 defines
+    ``linux64``, ``win64`` (and 32-bit, Darwin), nothing for ARM.
+
+    Raises
+    ------
+    ToolchainError
+        Naming the platform and why.
+    """
+    if fmi_version == "2.0":
+        arm = [p for p in platforms if p not in FMI2_PLATFORMS]
+        if arm:
+            raise ToolchainError(option, f"{', '.join(arm)}: FMI 2.0 defines no binaries/ folder for ARM "
+                                 "(only win32, win64, linux32, linux64, darwin32, darwin64); build it as FMI 3.0 "
+                                 "(--fmi 3), whose aarch64-linux folder hosts find")
 
 
 def compiler_for(platform: str) -> list[str]:
@@ -137,6 +185,12 @@ def compiler_for(platform: str) -> list[str]:
             raise ToolchainError("cc", "no C compiler (cc or gcc on PATH, or $CC); install one "
                                  "(Debian: apt-get install gcc)")
         return compiler
+    if platform == "aarch64-linux":
+        found = shutil.which(AARCH64_GCC)
+        if found is None:
+            raise ToolchainError(AARCH64_GCC, "not found on PATH: aarch64-linux libraries need the AArch64 "
+                                 "cross-compiler (Debian: apt-get install gcc-aarch64-linux-gnu)")
+        return [found]
     found = shutil.which(MINGW)
     if found is None:
         raise ToolchainError(MINGW, "not found on PATH: win64 libraries need the MinGW-w64 cross-compiler "
@@ -166,7 +220,7 @@ def compile_command(sources, include_dirs, output, platform: str = "linux64", de
     command = [*compiler_for(platform), *IEEE_FLAGS, *_PLATFORM_FLAGS[platform]]
     command += [f"-I{Path(d)}" for d in include_dirs]
     command += [f"-D{_define(d)}" for d in defines]
-    if platform == "linux64" and export_script is not None:
+    if platform != "win64" and export_script is not None:
         command.append(f"-Wl,--version-script={export_script}")
     command += ["-o", str(output), *(str(Path(s)) for s in sources), "-lm"]
     return command
@@ -239,8 +293,8 @@ def linked_libraries(path, platform: str) -> list[str]:
     ToolchainError
         The binutils tool for the platform is missing.
     """
-    text = _inspect(path, platform, ("-d",) if platform == "linux64" else ("-p",))
-    pattern = r"\(NEEDED\)\s+Shared library: \[([^\]]+)\]" if platform == "linux64" else r"DLL Name:\s*(\S+)"
+    text = _inspect(path, platform, ("-d",) if platform != "win64" else ("-p",))
+    pattern = r"\(NEEDED\)\s+Shared library: \[([^\]]+)\]" if platform != "win64" else r"DLL Name:\s*(\S+)"
     return re.findall(pattern, text)
 
 
@@ -252,7 +306,7 @@ def exported_symbols(path, platform: str) -> list[str]:
     ToolchainError
         The binutils tool for the platform is missing.
     """
-    if platform == "linux64":
+    if platform != "win64":  # ELF
         text = _inspect(path, platform, ("--dyn-syms", "-W"))
         names = []
         for line in text.splitlines():
