@@ -1,7 +1,8 @@
 """fmpy's private attributes that ``orchestration.cosim.fmi`` relies on, checked by name.
 
-:func:`orchestration.cosim.fmi.fmpy_function` reads ``FMU2Slave._functions`` (fmpy's ctypes wrappers
-with argument types) and :func:`orchestration.cosim.fmi.fmpy_library` reads ``FMU2Slave.dll`` (the
+:func:`orchestration.cosim.fmi.fmpy_function` reads ``FMU2Slave._functions`` (fmpy's ctypes functions
+with argument types, from fmpy 0.3.26; before, the same objects on ``FMU2Slave.dll``: ``.ci/run``
+runs this test in a second environment with the lowest fmpy pyproject.toml allows) and :func:`orchestration.cosim.fmi.fmpy_library` reads ``FMU2Slave.dll`` (the
 loaded library, for the raw hot-path functions). If fmpy renames either, this test says so
 before anything else breaks in a less readable way.
 """
@@ -38,7 +39,7 @@ def test_fmpy_private_attributes_are_where_fmi_reads_them(built_fmus, tmp_path):
             except (AttributeError, KeyError, TypeError) as exc:
                 pytest.fail(f"fmpy {fmpy.__version__} changed FMU2Slave._functions "
                             f"({exc!r}): update orchestration.cosim.fmi.fmpy_function")
-            assert callable(function), name
+            assert callable(function) and function.argtypes, name  # fmpy's argument types: conversions
         try:
             library = fmpy_library(fmu)
         except AttributeError as exc:
