@@ -112,6 +112,12 @@ def _simulation_overrides(args):
     return sets
 
 
+PLATFORM_HELP = ("with --standalone: the binaries to build, comma-separated: linux64, win64 (FMI 2.0 names) or "
+                 "FMI 3.0's x86_64-linux, x86_64-windows, aarch64-linux (ARM Linux: FMI 3.0 only); win64 needs "
+                 "MinGW-w64, aarch64-linux gcc-aarch64-linux-gnu; default linux64")
+"""``build --platform``'s help."""
+
+
 def build_parser() -> argparse.ArgumentParser:
     """The argument parser of ``adcosim`` (exposed for tests and documentation)."""
     parser = argparse.ArgumentParser(
@@ -130,10 +136,7 @@ def build_parser() -> argparse.ArgumentParser:
                    help="build standalone FMUs instead: C generated from the same models, compiled into a library "
                         "that needs only the C library, sources inside (Reference, AdaptiveController, PDController, "
                         "Manipulator, DeadZone, TransportDelay; NeuralController stays Python-only)")
-    p.add_argument("--platform", default="linux64", metavar="PLATFORM[,PLATFORM...]",
-                   help="with --standalone: the binaries to build, comma-separated: linux64, win64 (FMI 2.0 names) or "
-                        "FMI 3.0's x86_64-linux, x86_64-windows, aarch64-linux (ARM Linux: FMI 3.0 only); win64 "
-                        "needs MinGW-w64, aarch64-linux gcc-aarch64-linux-gnu; default linux64")
+    p.add_argument("--platform", default="linux64", metavar="PLATFORM[,PLATFORM...]", help=PLATFORM_HELP)
     p.add_argument("--fmi", default="2", metavar="2|3",
                    help="with --standalone: the FMI version, 2 (FMI 2.0, default) or 3 (FMI 3.0 co-simulation, "
                         "binaries/x86_64-linux, x86_64-windows, aarch64-linux), from the same generated C")

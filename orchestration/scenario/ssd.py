@@ -6,8 +6,9 @@ dict with ``description``, ``simulation``, ``component``, ``connection``, ``outp
 connectors, connections, ``ssc:LinearTransformation`` (``offset = 0``: a ``gain`` element),
 inline or ``.ssv`` parameter bindings, the default experiment and the OSP step annotation.
 The FMUs are extracted to a temporary folder (removed at exit). With ``restore_elements=True``
-the FMUs adcosim inserted for connection elements (annotated ``adcosim.connection-element``)
-become those elements again. What it cannot represent (nested systems, signal dictionaries,
+the FMUs adcosim inserted for connection elements (named in the system's
+``adcosim.connection-element`` annotation; older archives annotate each component) become
+those elements again. What it cannot represent (nested systems, signal dictionaries,
 parameter mappings, system connectors, other transformations, FMUs outside the archive) is
 refused with a :class:`~orchestration.errors.ScenarioError` naming the file and the element.
 

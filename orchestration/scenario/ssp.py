@@ -202,12 +202,11 @@ def _standalone_with_strings(identifier: str, strings: dict[str, str], directory
     path = Path(resolve_standalone_variant(identifier, strings, directory))
     if all(start_values(model_description(path)).get(n) == v for n, v in strings.items()):
         return path
-    key = json.dumps(sorted(strings.items()))
-    digest = hashlib.sha256((generator_fingerprint() + identifier + key).encode()).hexdigest()[:16]
-    target = directory / "exported" / digest / f"{identifier}.fmu"
-    if not target.is_file():
-        slave_cls = with_strings(load_slave_class(CATALOG[identifier].script, identifier), strings)
-        build_standalone(identifier, target.parent, slave_cls=slave_cls)
+    key = f"{generator_fingerprint()}{identifier}{sorted(strings.items())!r}".encode()
+    target = directory / "exported" / hashlib.sha256(key).hexdigest()[:16] / f"{identifier}.fmu"
+    if not target.is_file():  # every enumerated value built, the scenario's as the start value
+        build_standalone(identifier, target.parent,
+                         slave_cls=with_strings(load_slave_class(CATALOG[identifier].script, identifier), strings))
     return target
 
 
