@@ -107,6 +107,32 @@ def test_restore_elements_gives_back_the_original_connections(built_fmus, export
     np.testing.assert_array_equal(run(restored).values, run(sc).values)
 
 
+def test_an_archive_with_the_element_notes_inside_the_components_restores_the_same(built_fmus, exported, tmp_path):
+    """Archives written before the notes moved to system level (OMSimulator aborts on
+    ``ssd:Annotations`` inside a component) annotate each inserted component: read the same."""
+    import xml.etree.ElementTree as ET
+
+    from orchestration.scenario.ssd import ADCOSIM, SSC, SSD, read_ssp
+
+    _, ssp, _ = exported["paper-external-delay", "gauss-seidel"]
+    root = ET.fromstring(zipfile.ZipFile(ssp).read("SystemStructure.ssd"))
+    system = root.find(f"{{{SSD}}}System")
+    holder = system.find(f"{{{SSD}}}Annotations/{{{SSC}}}Annotation[@type='adcosim.connection-element']")
+    system.find(f"{{{SSD}}}Annotations").remove(holder)
+    components = {c.get("name"): c for c in system.iter(f"{{{SSD}}}Component")}
+    notes = list(holder.iter(f"{{{ADCOSIM}}}ConnectionElement"))
+    assert len(notes) == 6
+    for note in notes:
+        component = components[note.attrib.pop("component")]
+        annotations = ET.SubElement(component, f"{{{SSD}}}Annotations")
+        ET.SubElement(annotations, f"{{{SSC}}}Annotation", type="adcosim.connection-element").append(note)
+    old = tmp_path / "old.ssp"
+    with zipfile.ZipFile(ssp) as source, zipfile.ZipFile(old, "w") as target:
+        for member in source.namelist():
+            target.writestr(member, ET.tostring(root) if member == "SystemStructure.ssd" else source.read(member))
+    assert read_ssp(old, restore_elements=True)["connection"] == read_ssp(ssp, restore_elements=True)["connection"]
+
+
 def test_chains_of_elements_export_and_restore_in_order(built_fmus, tmp_path):
     text = (SCENARIO_DIR / "paper-external-delay.toml").read_text()
     old = 'elements = [{type = "deadzone", b_l = -0.5, b_r = 0.5, k_l = 0.5, k_r = 1.5}]'
