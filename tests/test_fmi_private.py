@@ -1,10 +1,11 @@
 """fmpy's private attributes that ``orchestration.cosim.fmi`` relies on, checked by name.
 
-:func:`orchestration.cosim.fmi.fmpy_function` reads ``FMU2Slave._functions`` (fmpy's ctypes functions
-with argument types, from fmpy 0.3.26; before, the same objects on ``FMU2Slave.dll``: ``.ci/run``
-runs this test in a second environment with the lowest fmpy pyproject.toml allows) and :func:`orchestration.cosim.fmi.fmpy_library` reads ``FMU2Slave.dll`` (the
-loaded library, for the raw hot-path functions). If fmpy renames either, this test says so
-before anything else breaks in a less readable way.
+:func:`orchestration.cosim.fmi.fmpy_function` reads ``FMU2Slave._functions`` (fmpy's ctypes
+functions with argument types, from fmpy 0.3.26; before, the same objects on ``FMU2Slave.dll``:
+``.ci/run`` runs this test in a second environment with the lowest fmpy pyproject.toml allows)
+and :func:`orchestration.cosim.fmi.fmpy_library` reads ``FMU2Slave.dll`` (the loaded library,
+for the raw hot-path functions). If fmpy renames either, this test says so before anything
+else breaks in a less readable way.
 """
 
 import ctypes

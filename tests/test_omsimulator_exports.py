@@ -119,6 +119,7 @@ def test_omsimulator_runs_the_export_of_every_builtin_scenario_to_adcosims_plant
         for v in model_description(plant.path).modelVariables:
             if v.causality == "output":
                 expected = ours[f"plant.{v.name}"][until]
+                build = "standalone" if standalone else "Python"
                 np.testing.assert_allclose(at_times(time, theirs[f"plant.{v.name}"], ours.time)[until], expected,
                                            rtol=1e-8, atol=1e-8 * np.max(np.abs(expected)),
-                                           err_msg=f"{name} ({'standalone' if standalone else 'Python'}) plant.{v.name}")
+                                           err_msg=f"{name} ({build}) plant.{v.name}")

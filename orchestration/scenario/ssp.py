@@ -5,8 +5,8 @@ the SSP 1.0 schema) and the FMUs under ``resources/``. Component names are the s
 instance names, parameter values are inline parameter bindings — except String parameters:
 the exported FMU carries them as its own start values (:func:`with_string_starts`: adcosim's
 FMUs are rebuilt with them), so a tool that ignores String bindings (OMSimulator 3.0 aborts on
-them) still runs the scenario's expressions, and no binding says something else; the start and stop time are
-the default experiment, and the communication step is the OSP annotation
+them) still runs the scenario's expressions, and no binding says something else; the start
+and stop time are the default experiment, and the communication step is the OSP annotation
 ``osp:FixedStepAlgorithm baseStepSize`` that libcosim reads and OMSimulator's
 ``oms:SimulationInformation`` (a fixed-step master, ``oms:FixedStepMaster stepSize``) that its
 command line needs to open the archive at all. The system's name is made an identifier
@@ -168,8 +168,9 @@ def with_string_starts(path: Path, strings: dict[str, str], fmus) -> Path:
     already those; for a standalone catalog model its build with the Strings compiled in (and
     as the start values of the ones every value of which is built, ``delay_source``); for an
     adcosim pythonfmu FMU, the FMU rebuilt once from its own slave script with a subclass that
-    sets them, into ``<FMU folder>/strings/<fingerprint>/`` (the Python FMUs' folder, else the FMU's own). Else (an FMU adcosim did not
-    build) ``path`` itself: its parameter bindings then carry the Strings.
+    sets them, into ``<FMU folder>/strings/<fingerprint>/`` (the Python FMUs' folder, else the
+    FMU's own). Else (an FMU adcosim did not build) ``path`` itself: its parameter bindings then
+    carry the Strings.
     """
     md = model_description(path)
     if all(start_values(md).get(n) == v for n, v in strings.items()):
@@ -189,7 +190,8 @@ def with_string_starts(path: Path, strings: dict[str, str], fmus) -> Path:
     base = Path(next(iter(python.values()))).parent if python else path.parent
     target = base / "strings" / digest / f"{identifier}.fmu"
     if not target.is_file():
-        options = {"canHandleVariableCommunicationStepSize": bool(md.coSimulation.canHandleVariableCommunicationStepSize)}
+        variable_step = bool(md.coSimulation.canHandleVariableCommunicationStepSize)
+        options = {"canHandleVariableCommunicationStepSize": variable_step}
         with tempfile.TemporaryDirectory(prefix="adcosim-strings-") as tmp:
             source = Path(tmp) / f"{host['slave_module'].rpartition('_')[0]}.py"
             source.write_text(script)
@@ -324,8 +326,9 @@ def _omsimulator_annotation(ssd_system, step: float) -> None:
 
 def _element_annotations(ssd_system, components: list[FlatComponent]) -> None:
     """The ``adcosim.connection-element`` annotation: in its ``adcosim:ConnectionElements``, one
-    ``adcosim:ConnectionElement`` per inserted FMU, keyed by its component name. It sits at system level because OMSimulator 3.0's
-    reader aborts on ``ssd:Annotations`` inside an ``ssd:Component`` (SSP 1.0 allows both)."""
+    ``adcosim:ConnectionElement`` per inserted FMU, keyed by its component name. It sits at
+    system level because OMSimulator 3.0's reader aborts on ``ssd:Annotations`` inside an
+    ``ssd:Component`` (SSP 1.0 allows both)."""
     inserted = [c for c in components if c.element is not None]
     if not inserted:
         return

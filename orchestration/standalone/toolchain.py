@@ -27,7 +27,8 @@ the same order with the same rounding (:data:`IEEE_FLAGS`):
   ``errno`` for a negative argument; no value changes (nothing in an FMU reads ``errno``).
 
 No ``-march``: the binary runs on every x86-64 (every ARMv8-A for aarch64-linux, where
-``-ffp-contract=off`` matters most: GCC fuses ``a*b + c`` into ``fmadd`` there by default). The result links only the C library and libm
+``-ffp-contract=off`` matters most: GCC fuses ``a*b + c`` into ``fmadd`` there by default).
+The result links only the C library and libm
 (``-Wl,--no-undefined``: a missing symbol, e.g. a ``Py*`` one, fails the link) and exports only
 the ``fmi2*`` functions (a linker version script on Linux, ``dllexport`` of the FMI headers on
 Windows); :func:`compile_shared_library` checks both on the result before it moves it into
