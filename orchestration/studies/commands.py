@@ -285,7 +285,7 @@ def _collect_runs(outcome, cases, plot, fail_time=False, pool=None) -> tuple[Stu
         if result is not None:
             files = export_run(result, folder, label, plot, outcome.scenarios.get(key), overrides,
                             outcome.finished.get(key), pool=pool)
-        elif row["status"] == "ok" and (folder / "results.csv").is_file():
+        elif row["status"] in ("ok", "terminated") and (folder / "results.csv").is_file():
             result = SimulationResult.read_csv(folder / "results.csv")  # resumed
             result.metadata["channels"] = [c.as_dict() for c in outcome.channels]
         if result is None:
