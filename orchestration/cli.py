@@ -190,6 +190,7 @@ def build_parser() -> argparse.ArgumentParser:
     _inspection_commands(sub)
     _export_command(sub)
     _add_montecarlo_parser(sub)
+    _add_tune_parser(sub)
     _output_options(parser, sub)
     return parser
 
@@ -276,11 +277,11 @@ def _output_options(parser, sub) -> None:
         group.add_argument("--fmu-log", metavar="FILE", default=default,
                            help="write every FMU log message (time, instance, status, category, message) "
                                 "to FILE, tab-separated")
-    for name in ("run", "compare", "sweep", "reproduce", "montecarlo", "export", "build", "resume"):
+    for name in ("run", "compare", "sweep", "reproduce", "montecarlo", "export", "build", "resume", "tune"):
         sub.choices[name].add_argument(
             "--force", action="store_true",
             help="replace files adcosim did not write under the names it writes (default: refuse, naming them)")
-    for name in ("run", "compare", "sweep", "reproduce", "resume", "montecarlo"):
+    for name in ("run", "compare", "sweep", "reproduce", "resume", "montecarlo", "tune"):
         sub.choices[name].add_argument(
             "--format", dest="formats", action="extend", type=_format_list, metavar="png|svg|pdf",
             help="figure format(s): repeat or separate by commas, e.g. --format png,pdf (default: "
@@ -374,6 +375,64 @@ def cmd_montecarlo(args) -> int:
         print(f"{controller or 'scenario':<10} {s['ok']}/{s['cases']} ok, {s['failed']} failed, "
               f"{s['diverged']} diverged{median}")
     print(f"{outcome.line()}; {_wall_time()}; wrote {args.out}")
+    return EXIT_OK
+
+
+# -- tuning: the tune subcommand (orchestration.studies.tune) ----------------------------------
+
+def _add_tune_parser(sub):
+    from .studies.tune_spec import AGGREGATES, METRICS, SAMPLERS
+
+    p = sub.add_parser("tune", help="tune parameters with Optuna over co-simulations (extra 'tune')",
+                       description="Search parameter values that minimise a metric (at the worst channel) with "
+                                   "Optuna (TPE by default, CMA-ES, NSGA-II for two objectives); optionally robust "
+                                   "over Monte Carlo plants (--vary, --samples, --aggregate). Writes trials.csv, "
+                                   "best.toml, summary.json, report.md and figures.")
+    _scenario_arguments(p, sets_help="a fixed override for every trial, e.g. simulation.stop=10 (repeatable)")
+    p.add_argument("--param", dest="params", action="append", default=[], metavar="INSTANCE.NAME=LOW:HIGH[:log]",
+                   help="a searched parameter and its range (whole numbers for an Integer parameter), repeatable")
+    p.add_argument("--objective", dest="objectives", action="append", default=[], metavar="METRIC",
+                   help=f"metric to minimise, at the worst channel: {', '.join(METRICS)}; twice: a Pareto front")
+    p.add_argument("--constraint", dest="constraints", action="append", default=[], metavar="METRIC<=VALUE",
+                   help="a bound on a metric (worst channel, aggregated as the objective), repeatable")
+    p.add_argument("--trials", type=int, default=50, metavar="N", help="trials to finish (default 50)")
+    p.add_argument("--seed", type=int, default=0, metavar="S", help="seed of the sampler and the plants (default 0)")
+    p.add_argument("--sampler", choices=SAMPLERS, help="Optuna sampler (default tpe; nsga2 for two objectives)")
+    p.add_argument("--vary", action="append", default=[], metavar="PARAM=DIST",
+                   help="an uncertain parameter, as in montecarlo: every trial runs on the same --samples plants")
+    p.add_argument("--samples", type=int, metavar="K", help="Monte Carlo plants per trial (with --vary)")
+    p.add_argument("--aggregate", choices=AGGREGATES, default="worst",
+                   help="how a trial's plants make one value (default worst)")
+    p.add_argument("--out", required=True, metavar="DIR", help="output directory")
+    _study_arguments(p)
+    p.set_defaults(func=cmd_tune)
+
+
+def cmd_tune(args) -> int:
+    try:
+        from .studies.tune import tune
+    except ImportError as exc:
+        raise ScenarioError("tune", "optuna", f"needs Optuna: pip install 'adcosim[tune]' ({exc})") from None
+
+    outcome = tune(args.scenario, out_dir=args.out, params=args.params, objectives=args.objectives,
+                   constraints=args.constraints, vary=args.vary, samples=args.samples, aggregate=args.aggregate,
+                   sampler=args.sampler, seed=args.seed, trials=args.trials, overrides=_simulation_overrides(args),
+                   fmu_dir=_fmu_source(args), workers=_workers(args), scheduler=args.scheduler, resume=args.resume,
+                   plot=_plot(args), command=_command(args), progress=True,
+                   diverge_above=10.0 if args.diverge_above is None else args.diverge_above)
+    best, start, counts = outcome.summary["best"], outcome.summary["start"], outcome.summary["counts"]
+    print(f"{len(outcome.rows)} trials: {counts['ok']} ok, {counts['failed']} failed, {counts['diverged']} diverged, "
+          f"{counts['interrupted']} interrupted ({outcome.ran} run now)")
+    if best is None:
+        print(f"no trial finished; {_wall_time()}; wrote {args.out}")
+        return EXIT_FAILURE
+    for metric, value in best["objectives"].items():
+        was = (start["objectives"] or {}).get(metric)
+        gain = best["improvement"].get(metric)
+        change = f" (start {was:.6g}, {100 * gain:.1f} % lower)" if was is not None and gain is not None else ""
+        print(f"best trial {best['number']}: {metric} = {value:.6g}{change}")
+    print("  " + ", ".join(f"{k} = {v!r}" for k, v in best["params"].items()))
+    print(f"{_wall_time()}; wrote {args.out} (best.toml, trials.csv, report.md)")
     return EXIT_OK
 
 
@@ -749,7 +808,7 @@ def _interrupted(args, previous: dict) -> int:
 
 _FOLDERS = {"run": ("out", "--out"), "compare": ("out", "--out"), "sweep": ("out", "--out"),
             "montecarlo": ("out", "--out"), "reproduce": ("out", "--out"), "resume": ("dir", "DIR"),
-            "export": ("osp", "--osp")}
+            "export": ("osp", "--osp"), "tune": ("out", "--out")}
 """Per command, the folder it writes into (locked for the whole command) and its option
 (``build`` locks its folder itself, as every FMU build does: :func:`orchestration.build.ensure_fmus`)."""
 

@@ -790,3 +790,60 @@ def plot_mc_success(table, path, formats=style.DEFAULT_FORMATS, title: str = "")
     ax.set_ylabel("runs that finished [%]", fontsize=style.FONT_SIZE)
     _legend(fig, axes, title)
     return save_figure(fig, path, formats)
+
+
+# -- tuning (orchestration.studies.tune) ---------------------------------------------------------
+
+_TUNE_METRICS = {"max_abs_e_last": "max |e| over the final window, worst channel", "rms_e": "RMS e, worst channel",
+                 "max_abs_e": "max |e|, worst channel", "max_abs_v": "max |v|, worst channel",
+                 "chattering": "TV(v)/T, worst channel"}
+
+
+def plot_tune_history(numbers, values, feasible, path, formats=style.DEFAULT_FORMATS, metric: str = "",
+                      title: str = "") -> list[Path]:
+    """A tuning's objective per finished trial (log axis) and the best feasible value so far."""
+    numbers, values, feasible = np.asarray(numbers), np.asarray(values, float), np.asarray(feasible, bool)
+    fig, axes = _figure(1, 1, height=3.6)
+    ax = axes[0, 0]
+    shown = np.maximum(values, style.LOG_FLOOR)
+    ax.semilogy(numbers[feasible], shown[feasible], "o", ms=3.5, alpha=0.6, color="#1f4e9c", label="trial")
+    if (~feasible).any():
+        ax.semilogy(numbers[~feasible], shown[~feasible], "x", ms=4, color="#7f7f7f", label="trial, constraint violated")
+    best = np.minimum.accumulate(np.where(feasible, shown, np.inf))
+    keep = np.isfinite(best)
+    ax.step(numbers[keep], best[keep], where="post", color="#c0392b", lw=1.6, label="best so far")
+    ax.set_xlabel("trial", fontsize=style.FONT_SIZE)
+    ax.set_ylabel(_TUNE_METRICS.get(metric, metric), fontsize=style.FONT_SIZE)
+    _legend(fig, axes, title)
+    return save_figure(fig, path, formats)
+
+
+def plot_tune_parameter(x, values, failed_x, path, formats=style.DEFAULT_FORMATS, parameter: str = "",
+                        metric: str = "", log: bool = False, title: str = "") -> list[Path]:
+    """A tuning's objective against one parameter (failed trials as crosses at the bottom)."""
+    x, values = np.asarray(x, float), np.maximum(np.asarray(values, float), style.LOG_FLOOR)
+    fig, axes = _figure(1, 1, height=3.6)
+    ax = axes[0, 0]
+    ax.semilogy(x, values, "o", ms=3.5, alpha=0.6, color="#1f4e9c", label="trial")
+    if len(failed_x):
+        ax.plot(failed_x, np.full(len(failed_x), values.min()), "x", color="#c0392b", label="failed trial")
+    if log:
+        ax.set_xscale("log")
+    ax.set_xlabel(parameter, fontsize=style.FONT_SIZE)
+    ax.set_ylabel(_TUNE_METRICS.get(metric, metric), fontsize=style.FONT_SIZE)
+    _legend(fig, axes, title)
+    return save_figure(fig, path, formats)
+
+
+def plot_tune_pareto(values, front, path, formats=style.DEFAULT_FORMATS, metrics=("", ""), title: str = "") -> list[Path]:
+    """Two objectives of every finished trial (log axes), the Pareto front joined."""
+    values, front = np.maximum(np.asarray(values, float), style.LOG_FLOOR), np.asarray(front, bool)
+    fig, axes = _figure(1, 1, height=4.0)
+    ax = axes[0, 0]
+    ax.loglog(values[~front, 0], values[~front, 1], "o", ms=3.5, alpha=0.4, color="#7f7f7f", label="trial")
+    order = np.argsort(values[front, 0])
+    ax.loglog(values[front, 0][order], values[front, 1][order], "o-", ms=4.5, color="#c0392b", label="Pareto front")
+    ax.set_xlabel(_TUNE_METRICS.get(metrics[0], metrics[0]), fontsize=style.FONT_SIZE)
+    ax.set_ylabel(_TUNE_METRICS.get(metrics[1], metrics[1]), fontsize=style.FONT_SIZE)
+    _legend(fig, axes, title)
+    return save_figure(fig, path, formats)

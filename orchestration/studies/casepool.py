@@ -1,0 +1,92 @@
+"""Workers kept across batches of cases: what a search asking for cases batch by batch runs on.
+
+:func:`orchestration.studies.parallel.execute` starts its workers for one list of cases and
+stops them at its end. A search (:mod:`orchestration.studies.tune`) asks for a few cases at a
+time, each batch depending on the last; starting a process pool (and loading every FMU in
+it) per batch would cost more than the cases. :class:`CasePool` keeps the same executors
+alive from batch to batch: this process with one :class:`~orchestration.studies.parallel.SlavePool`
+(``workers == 1``), one :class:`concurrent.futures.ProcessPoolExecutor` whose workers keep
+their FMUs loaded (``workers > 1``), or a Dask cluster (``scheduler``). Every case runs
+:func:`orchestration.studies.parallel.run_case`, as in every study: the same numbers wherever
+it runs.
+"""
+
+from __future__ import annotations
+
+from typing import Iterator, Sequence
+
+from ..errors import ScenarioError
+from .parallel import (CaseOutcome, CaseSpec, SlavePool, _context, _execute_dask, _result_or_failure, _terminate,
+                       _worker_signals, run_case)
+
+__all__ = ["CasePool"]
+
+
+class CasePool:
+    """Run batches of cases on workers started once (see the module docstring).
+
+    Parameters
+    ----------
+    workers : int
+        Local worker processes; 1 runs the cases in this process (a SIGINT/SIGTERM stops a
+        case at its next communication point).
+    scheduler : str, optional
+        A Dask scheduler's address (``tcp://host:8786``); then ``workers`` is ignored.
+    """
+
+    def __init__(self, workers: int = 1, scheduler: str | None = None):
+        if int(workers) < 1:
+            raise ScenarioError("--workers", str(workers), "must be >= 1")
+        self.workers, self.scheduler = int(workers), scheduler
+        self._slaves: SlavePool | None = None
+        self._executor = None
+
+    def run(self, specs: Sequence[CaseSpec]) -> Iterator[CaseOutcome]:
+        """Run ``specs``; yield their outcomes as they finish (any order with workers)."""
+        if self.scheduler is not None:
+            yield from _execute_dask(specs, self.scheduler)
+            return
+        if self.workers == 1:
+            if self._slaves is None:
+                self._slaves = SlavePool()
+            for spec in specs:
+                yield run_case(spec, self._slaves)
+            return
+        yield from self._run_processes(specs)
+
+    def _run_processes(self, specs: Sequence[CaseSpec]) -> Iterator[CaseOutcome]:
+        from concurrent.futures import ProcessPoolExecutor, as_completed
+
+        if self._executor is None:
+            self._executor = ProcessPoolExecutor(max_workers=self.workers, mp_context=_context(),
+                                                 initializer=_worker_signals)
+        futures = {self._executor.submit(run_case, spec): spec for spec in specs}
+        try:
+            for future in as_completed(futures):
+                yield _result_or_failure(future, futures[future])
+        except BaseException:  # an interrupt, or the consumer stopped early: the workers go now
+            self._stop()
+            raise
+
+    def _stop(self) -> None:
+        executor, self._executor = self._executor, None
+        if executor is not None:
+            _terminate(executor)
+            executor.shutdown(wait=True, cancel_futures=True)
+
+    def close(self) -> None:
+        """Stop the workers and free this process's FMU instances."""
+        if self._executor is not None:
+            self._executor.shutdown(wait=True, cancel_futures=True)
+            self._executor = None
+        if self._slaves is not None:
+            self._slaves.close()
+            self._slaves = None
+
+    def __enter__(self) -> "CasePool":
+        return self
+
+    def __exit__(self, exc_type, exc, tb) -> None:
+        if exc_type is not None:
+            self._stop()
+        self.close()
