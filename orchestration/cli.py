@@ -186,7 +186,6 @@ def build_parser() -> argparse.ArgumentParser:
                    "beside this one's simulations (default: one per core; 1: all in this process)")
     _standalone_argument(p)
     p.set_defaults(func=cmd_reproduce)
-
     _inspection_commands(sub)
     _export_command(sub)
     _add_montecarlo_parser(sub)
@@ -411,6 +410,7 @@ def _add_tune_parser(sub):
 def cmd_tune(args) -> int:
     try:
         from .studies.tune import tune
+        from .studies.tune_report import change_text
     except ImportError as exc:
         raise ScenarioError("tune", "optuna", f"needs Optuna: pip install 'adcosim[tune]' ({exc})") from None
 
@@ -429,7 +429,7 @@ def cmd_tune(args) -> int:
     for metric, value in best["objectives"].items():
         was = (start["objectives"] or {}).get(metric)
         gain = best["improvement"].get(metric)
-        change = f" (start {was:.6g}, {100 * gain:.1f} % lower)" if was is not None and gain is not None else ""
+        change = f" (start {was:.6g}, {change_text(gain)})" if was is not None and gain is not None else ""
         print(f"best trial {best['number']}: {metric} = {value:.6g}{change}")
     print("  " + ", ".join(f"{k} = {v!r}" for k, v in best["params"].items()))
     print(f"{_wall_time()}; wrote {args.out} (best.toml, trials.csv, report.md)")

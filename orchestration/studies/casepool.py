@@ -8,18 +8,42 @@ alive from batch to batch: this process with one :class:`~orchestration.studies.
 (``workers == 1``), one :class:`concurrent.futures.ProcessPoolExecutor` whose workers keep
 their FMUs loaded (``workers > 1``), or a Dask cluster (``scheduler``). Every case runs
 :func:`orchestration.studies.parallel.run_case`, as in every study: the same numbers wherever
-it runs.
+it runs, its metrics computed as ``adcosim run`` computes those of ``metrics.json``
+(:func:`run_case_as_run`): re-running a case's scenario gives its numbers bit for bit.
 """
 
 from __future__ import annotations
 
+from dataclasses import replace
 from typing import Iterator, Sequence
 
 from ..errors import ScenarioError
-from .parallel import (CaseOutcome, CaseSpec, SlavePool, _context, _execute_dask, _result_or_failure, _terminate,
-                       _worker_signals, run_case)
+from ..outputs.results import TrackingAccumulator
+from .parallel import (METRIC_NAMES, CaseOutcome, CaseSpec, SlavePool, _context, _execute_dask, _result_or_failure,
+                       _terminate, _worker_signals, run_case)
 
-__all__ = ["CasePool"]
+__all__ = ["CasePool", "run_case_as_run"]
+
+
+def run_case_as_run(spec: CaseSpec, pool: SlavePool | None = None) -> CaseOutcome:
+    """:func:`~orchestration.studies.parallel.run_case`, with the per-channel metrics summed as
+    ``adcosim run`` sums those of its ``metrics.json`` (block-wise,
+    :class:`~orchestration.outputs.results.TrackingAccumulator`; the in-memory sums of a study
+    table may differ in the last bit): a tuning's best value is what re-running its scenario
+    reports. The full result is sent back only if ``spec.want_result``."""
+    return _as_run(run_case(replace(spec, want_result=True), pool), spec)
+
+
+def _as_run(outcome: CaseOutcome, spec: CaseSpec) -> CaseOutcome:
+    """The outcome of ``spec`` run with its result: the metrics summed as ``adcosim run`` does."""
+    result = outcome.result
+    if result is not None:
+        accumulator = TrackingAccumulator(result.names, channels=spec.scenario.channels)
+        accumulator.add(result.time, result.values)
+        for name, values in accumulator.metrics()["channels"].items():
+            outcome.metrics.update({f"{name}.{m}": float(values[m]) for m in METRIC_NAMES if m in values})
+        outcome.result = result if spec.want_result else None
+    return outcome
 
 
 class CasePool:
@@ -44,13 +68,15 @@ class CasePool:
     def run(self, specs: Sequence[CaseSpec]) -> Iterator[CaseOutcome]:
         """Run ``specs``; yield their outcomes as they finish (any order with workers)."""
         if self.scheduler is not None:
-            yield from _execute_dask(specs, self.scheduler)
+            by_run = {spec.run: spec for spec in specs}  # the results come back: the metrics are summed here
+            for outcome in _execute_dask([replace(spec, want_result=True) for spec in specs], self.scheduler):
+                yield _as_run(outcome, by_run[outcome.run])
             return
         if self.workers == 1:
             if self._slaves is None:
                 self._slaves = SlavePool()
             for spec in specs:
-                yield run_case(spec, self._slaves)
+                yield run_case_as_run(spec, self._slaves)
             return
         yield from self._run_processes(specs)
 
@@ -60,7 +86,7 @@ class CasePool:
         if self._executor is None:
             self._executor = ProcessPoolExecutor(max_workers=self.workers, mp_context=_context(),
                                                  initializer=_worker_signals)
-        futures = {self._executor.submit(run_case, spec): spec for spec in specs}
+        futures = {self._executor.submit(run_case_as_run, spec): spec for spec in specs}
         try:
             for future in as_completed(futures):
                 yield _result_or_failure(future, futures[future])

@@ -12,7 +12,7 @@ largest value); with ``--vary`` every trial runs on the same K Monte Carlo plant
 from the seed: common random numbers) and the K values are aggregated (``worst``: the largest,
 ``mean``, ``p90``). One objective is minimised by Optuna's TPE (default), CMA-ES or random
 sampler; two give a Pareto front (NSGA-II by default). ``--constraint`` bounds a metric the same
-way (Optuna's ``constraints_func``: TPE and NSGA-II search the feasible region). The scenario's own
+way (Optuna's ``Trial.set_constraint``: TPE and NSGA-II search the feasible region). The scenario's own
 values, where they lie in the ranges, are the first trial.
 
 Optuna is driven through ask/tell: the cases run on adcosim's own study engine
@@ -60,7 +60,7 @@ from typing import Sequence
 import numpy as np
 
 from ..errors import ScenarioError
-from ..outputs import folder
+from ..outputs import folder, plots
 from ..outputs.provenance import scenario_to_toml, write_scenario
 from ..outputs.results import atomic_write_text, json_safe
 from ..scenario.load import load_scenario
@@ -130,18 +130,18 @@ class _Journal(BaseJournalBackend):
 
 
 def _constraints_of(trial) -> list[float]:
-    """Optuna's ``constraints_func``: ``metric - bound`` per constraint (<= 0 is feasible)."""
-    return list(trial.user_attrs.get("constraints", []))
+    """``metric - bound`` per constraint (<= 0 is feasible), as told to Optuna (``Trial.set_constraint``:
+    TPE and NSGA-II search the feasible region)."""
+    return list(trial.constraints.values())
 
 
 def _sampler(spec: TuneSpec):
-    constraints = _constraints_of if spec.constraints else None
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", optuna.exceptions.ExperimentalWarning)
         if spec.sampler == "tpe":
-            return optuna.samplers.TPESampler(seed=spec.seed, constraints_func=constraints)
+            return optuna.samplers.TPESampler(seed=spec.seed)
         if spec.sampler == "nsga2":
-            return optuna.samplers.NSGAIISampler(seed=spec.seed, constraints_func=constraints)
+            return optuna.samplers.NSGAIISampler(seed=spec.seed)
         if spec.sampler == "cmaes":
             return optuna.samplers.CmaEsSampler(seed=spec.seed, warn_independent_sampling=False)
         return optuna.samplers.RandomSampler(seed=spec.seed)
@@ -237,7 +237,8 @@ def _tell(study, trial, result: _Score, spec: TuneSpec) -> None:
         study.tell(trial, state=TrialState.FAIL)
         return
     trial.set_user_attr("metrics", result.metrics)
-    trial.set_user_attr("constraints", [result.metrics[c.metric] - c.bound for c in spec.constraints])
+    for constraint in spec.constraints:
+        trial.set_constraint(constraint.name, result.metrics[constraint.metric] - constraint.bound)
     study.tell(trial, result.values)
 
 
@@ -383,7 +384,9 @@ def _nominal_run(spec: TuneSpec, values: dict, pool: CasePool, run: int, out_dir
     files = []
     if outcome.result is not None:
         overrides = [*spec.fixed, *(f"{k}={v}" for k, v in case.params)]
-        files = export_run(outcome.result, out_dir, label, plot, case.scenario, overrides, outcome.finished_utc)
+        files = export_run(outcome.result, out_dir, label, False, case.scenario, overrides, outcome.finished_utc)
+        for figure in tune_report.RUN_FIGURES if plot else ():  # the two the report shows
+            files += plots.plot_run_figure(outcome.result, out_dir, figure, label=label, formats=plot)
     return outcome, case.scenario, files
 
 

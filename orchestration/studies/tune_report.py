@@ -15,14 +15,15 @@ import numpy as np
 
 from ..outputs import plots
 from ..outputs.results import atomic_write_text
-from ..outputs.style import RUN_FIGURES
 from .tune_spec import TuneSpec
 
 from optuna.trial import TrialState
 
-__all__ = ["best_trial", "pareto_front", "summary", "write_report", "figure_names", "run_file_names"]
+__all__ = ["best_trial", "pareto_front", "summary", "write_report", "figure_names", "run_file_names", "change_text", "RUN_FIGURES"]
 
 _RUN_FILES = ("results.csv", "metrics.json", "scenario.toml", "run.json")
+RUN_FIGURES = ("tracking_error", "control")
+"""The figures of the ``start/`` and ``best/`` runs (the report shows them side by side)."""
 
 
 def run_file_names(formats) -> list[str]:
@@ -41,7 +42,7 @@ def figure_names(spec: TuneSpec, formats) -> list[str]:
 
 
 def _violation(trial) -> float:
-    return sum(max(0.0, c) for c in trial.user_attrs.get("constraints", []))
+    return sum(max(0.0, c) for c in trial.constraints.values())
 
 
 def _complete(study) -> list:
@@ -80,6 +81,13 @@ def _improvement(start, best) -> float | None:
     if start is None or best is None or not math.isfinite(start) or start == 0:
         return None
     return (start - best) / abs(start)
+
+
+def change_text(gain: float | None) -> str:
+    """A relative change from the start as words: ``12.3 % lower``, ``4.1 % higher``, ``–``."""
+    if gain is None:
+        return "–"
+    return f"{100 * abs(gain):.1f} % {'lower' if gain >= 0 else 'higher'}"
 
 
 def summary(spec: TuneSpec, study, rows, best, start, best_nominal: dict) -> dict:
@@ -166,7 +174,7 @@ def _result(spec: TuneSpec, summary_: dict) -> list[str]:
     for m in spec.objectives:
         gain = best["improvement"].get(m)
         rows.append((f"`{m}`", _number((start["objectives"] or {}).get(m)), _number(best["objectives"][m]),
-                     "–" if gain is None else f"{100 * gain:.1f} % lower"))
+                     change_text(gain)))
     lines += [f"Best trial: {best['number']}" + ("" if best["feasible"] else " (no trial met every constraint: "
                                                  "the one violating them least)") + ".", ""]
     lines += _table(("objective", "start", "best", "better by"), rows)
@@ -189,6 +197,6 @@ def write_report(out_dir: Path, spec: TuneSpec, study, rows, summary_: dict, for
                                                           for t in summary_.get("pareto", [])]) + [""]
         lines += ["## The best run beside the start (nominal plant)", ""]
         lines += _table(("start", "best"), [(f"![start {f}](start/{f}.{fmt})", f"![best {f}](best/{f}.{fmt})")
-                                            for f in ("tracking_error", "control")]) + [""]
+                                            for f in RUN_FIGURES]) + [""]
     files.append(atomic_write_text(out_dir / "report.md", "\n".join(lines)))
     return files
