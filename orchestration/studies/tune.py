@@ -20,8 +20,11 @@ Optuna is driven through ask/tell: the cases run on adcosim's own study engine
 this process, ``--workers N`` processes that keep their FMUs loaded, or a Dask cluster). A batch
 of trials is asked (as many as keep the workers busy: one with one worker), its cases run, and the
 trials are told in their order: the same seed and the same worker count give the same trials.
-A case that fails or diverges makes its trial ``failed``/``diverged`` with the reason (Optuna's
-FAIL state), never the end of the search.
+A case that fails or diverges makes its trial ``failed``/``diverged`` with the reason, never the
+end of the search. Optuna is told such a trial as stopped early (PRUNED) with a violated
+constraint ``finished``: TPE counts it among the infeasible trials and learns to stay away from
+where the loop diverges (a FAIL trial it would ignore, and sample there again); its state FAIL
+is kept for a trial an interrupt stopped.
 
 Files in ``--out`` (an output folder as every command's: locked, only adcosim's files replaced):
 
@@ -162,9 +165,9 @@ def _open_study(spec: TuneSpec, journal: _Journal):
 
 
 def _finished(study) -> int:
-    """Trials that count towards N: complete ones and those that failed for a reason."""
+    """Trials that count towards N: complete ones and those that failed or diverged (PRUNED)."""
     return sum(1 for t in study.get_trials(deepcopy=False)
-               if t.state == TrialState.COMPLETE or t.state == TrialState.FAIL and "reason" in t.user_attrs)
+               if t.state in (TrialState.COMPLETE, TrialState.PRUNED))
 
 
 # -- one trial: its cases, its score --------------------------------------------------------------
@@ -234,7 +237,8 @@ def _tell(study, trial, result: _Score, spec: TuneSpec) -> None:
     trial.set_user_attr("reason", result.reason)
     trial.set_user_attr("wall_s", round(result.wall_s, 6))
     if result.status != "ok":
-        study.tell(trial, state=TrialState.FAIL)
+        trial.set_constraint("finished", 1.0)
+        study.tell(trial, state=TrialState.PRUNED)
         return
     trial.set_user_attr("metrics", result.metrics)
     for constraint in spec.constraints:
@@ -272,7 +276,7 @@ def _best_text(study, spec: TuneSpec) -> str:
 
 def _search(study, spec: TuneSpec, pool: CasePool, batch: int, progress) -> int:
     """Ask, run and tell until N trials finished; returns how many ran now. An interrupt tells
-    the finished trials of its batch, marks the others failed without a reason (``interrupted``)
+    the finished trials of its batch, marks the others FAIL (``interrupted``: not counted)
     and goes on up."""
     distributions = {p.key: p.distribution() for p in spec.params}
     controller, k, ran = controller_name(spec.base), len(spec.samples), 0
@@ -348,9 +352,9 @@ def trial_rows(study, spec: TuneSpec) -> list[dict[str, str]]:
     """The rows of ``trials.csv`` (see the module docstring), in trial order."""
     rows = []
     for t in sorted(study.get_trials(deepcopy=False), key=lambda t: t.number):
-        if t.state not in (TrialState.COMPLETE, TrialState.FAIL):
+        if t.state not in (TrialState.COMPLETE, TrialState.PRUNED, TrialState.FAIL):
             continue
-        status = t.user_attrs.get("status", "interrupted") if t.state == TrialState.FAIL else "ok"
+        status = {TrialState.COMPLETE: "ok", TrialState.FAIL: "interrupted"}.get(t.state) or t.user_attrs["status"]
         row = {"number": str(t.number), "status": status, "reason": t.user_attrs.get("reason", "")}
         row.update({p.key: p.text(t.params[p.key]) for p in spec.params if p.key in t.params})
         metrics = t.user_attrs.get("metrics", {})

@@ -117,7 +117,7 @@ def _figures(out_dir: Path, spec: TuneSpec, study, summary_: dict, formats) -> l
     if not formats or not done:
         return []
     numbers = np.array([t.number for t in done])
-    failed = [t for t in study.get_trials(deepcopy=False, states=(TrialState.FAIL,)) if "reason" in t.user_attrs]
+    failed = study.get_trials(deepcopy=False, states=(TrialState.PRUNED,))
     files = []
     for j, metric in enumerate(spec.objectives[:1]):
         values = np.array([t.values[j] for t in done])
