@@ -826,7 +826,7 @@ def plot_tune_parameter(x, values, failed_x, path, formats=style.DEFAULT_FORMATS
     ax = axes[0, 0]
     ax.semilogy(x, values, "o", ms=3.5, alpha=0.6, color="#1f4e9c", label="trial")
     if len(failed_x):
-        ax.plot(failed_x, np.full(len(failed_x), values.min()), "x", color="#c0392b", label="failed trial")
+        ax.plot(failed_x, np.full(len(failed_x), values.min()), "x", color="#c0392b", label="failed or diverged trial")
     if log:
         ax.set_xscale("log")
     ax.set_xlabel(parameter, fontsize=style.FONT_SIZE)

@@ -405,11 +405,13 @@ def _evaluate_start(spec: TuneSpec, pool: CasePool, out_dir: Path, plot):
     return score(spec, outcomes), outcome, files
 
 
-def _write_best(out_dir: Path, spec: TuneSpec, best, pool: CasePool, plot) -> tuple[list[Path], dict]:
-    """``best.toml`` and the nominal run of the best values in ``best/`` (nothing without a best trial)."""
+def _write_best(out_dir: Path, spec: TuneSpec, best, pool: CasePool, plot, started=None) -> tuple[list[Path], dict]:
+    """``best.toml`` and the nominal run of the best values in ``best/``, overlaid on the start's
+    (``started``: its outcome) in ``tune_*``; nothing without a best trial."""
     if best is None:
         return [], {}
     outcome, scenario, files = _nominal_run(spec, best.params, pool, -2, out_dir / "best", "best", plot)
+    files += tune_report.overlays(out_dir, started.result if started is not None else None, outcome.result, plot)
     if scenario is None:
         return files, {}
     head = (f"# adcosim tune: the best trial ({best.number}) of {spec.scenario!r}, "
@@ -454,7 +456,7 @@ def tune(name_or_path="paper", *, out_dir, params: Sequence[str], objectives: Se
                 rows, path = _write_trials(out_dir, study, spec)
                 files.append(path)
             best = tune_report.best_trial(study, spec)
-            best_files, best_metrics = _write_best(out_dir, spec, best, pool, formats)
+            best_files, best_metrics = _write_best(out_dir, spec, best, pool, formats, started[1])
     finally:
         journal.close()
     files += started[2] + best_files

@@ -19,7 +19,7 @@ from .tune_spec import TuneSpec
 
 from optuna.trial import TrialState
 
-__all__ = ["best_trial", "pareto_front", "summary", "write_report", "figure_names", "run_file_names", "change_text", "RUN_FIGURES"]
+__all__ = ["best_trial", "pareto_front", "summary", "write_report", "figure_names", "run_file_names", "change_text", "RUN_FIGURES", "overlays"]
 
 _RUN_FILES = ("results.csv", "metrics.json", "scenario.toml", "run.json")
 RUN_FIGURES = ("tracking_error", "control")
@@ -32,8 +32,19 @@ def run_file_names(formats) -> list[str]:
 
 
 def _stems(spec: TuneSpec) -> list[str]:
-    stems = ["tune_history", *(f"tune_{p.key}" for p in spec.params)]
+    stems = ["tune_history", *(f"tune_{p.key}" for p in spec.params), *(f"tune_{f}" for f in RUN_FIGURES)]
     return stems + (["tune_pareto"] if len(spec.objectives) == 2 else [])
+
+
+def overlays(out_dir: Path, start, best, formats) -> list[Path]:
+    """``tune_tracking_error`` and ``tune_control``: the nominal runs of the start and of the
+    best values overlaid (each a :class:`~orchestration.outputs.results.SimulationResult` or None)."""
+    results = {label: r for label, r in (("start", start), ("best", best)) if r is not None}
+    if not formats or len(results) < 2:
+        return []
+    return [path for f in RUN_FIGURES for path in plots.plot_overlay(
+        results, f, Path(out_dir) / f"tune_{f}", title=f"start and best values ({f.replace('_', ' ')})",
+        formats=formats)]
 
 
 def figure_names(spec: TuneSpec, formats) -> list[str]:
@@ -96,6 +107,7 @@ def summary(spec: TuneSpec, study, rows, best, start, best_nominal: dict) -> dic
     start_values = dict(zip(spec.objectives, start.values)) if start is not None and start.status == "ok" else None
     out = {**spec.definition(), "counts": counts, "trials_finished": counts["ok"] + counts["failed"] + counts["diverged"],
            "start": {"params": {p.key: spec.start.get(p.key) for p in spec.params}, "objectives": start_values,
+                     "metrics": start.metrics if start_values is not None else None,
                      "status": None if start is None else start.status, "reason": "" if start is None else start.reason},
            "best": None}
     if best is not None:
@@ -175,6 +187,10 @@ def _result(spec: TuneSpec, summary_: dict) -> list[str]:
         gain = best["improvement"].get(m)
         rows.append((f"`{m}`", _number((start["objectives"] or {}).get(m)), _number(best["objectives"][m]),
                      change_text(gain)))
+    for c in spec.constraints:
+        was, now = (start["metrics"] or {}).get(c.metric), best["metrics"].get(c.metric)
+        rows.append((f"`{c.name}` (constraint)", _number(was), _number(now),
+                     "met" if now is not None and now <= c.bound else "violated"))
     lines += [f"Best trial: {best['number']}" + ("" if best["feasible"] else " (no trial met every constraint: "
                                                  "the one violating them least)") + ".", ""]
     lines += _table(("objective", "start", "best", "better by"), rows)
@@ -195,7 +211,8 @@ def write_report(out_dir: Path, spec: TuneSpec, study, rows, summary_: dict, for
             lines += ["## Pareto front", "", f"![Pareto front](tune_pareto.{fmt})", ""]
             lines += _table(("trial", *spec.objectives), [(t["number"], *(_number(t["objectives"][m]) for m in spec.objectives))
                                                           for t in summary_.get("pareto", [])]) + [""]
-        lines += ["## The best run beside the start (nominal plant)", ""]
+        lines += ["## The best run beside the start (nominal plant)", "",
+                  *(f"![start and best: {f}](tune_{f}.{fmt})" for f in RUN_FIGURES), ""]
         lines += _table(("start", "best"), [(f"![start {f}](start/{f}.{fmt})", f"![best {f}](best/{f}.{fmt})")
                                             for f in RUN_FIGURES]) + [""]
     files.append(atomic_write_text(out_dir / "report.md", "\n".join(lines)))
