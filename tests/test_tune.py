@@ -206,3 +206,18 @@ def test_standalone_cmaes_on_workers_and_a_shaped_plant(tmp_path, fmu_dir):
                      "--no-plots"]) == 0
     best = json.loads((out / "summary.json").read_text())["best"]
     assert _worst(tmp_path / "re" / "metrics.json", "rms_e") == best["objectives"]["rms_e"]
+
+
+def test_a_case_derived_from_the_base_scenario_equals_the_loaded_one(fmu_dir):
+    from orchestration.scenario.load import with_parameters
+
+    base = load_scenario("paper", overrides=["simulation.stop=2"], fmus=fmu_dir)
+    for overrides in (["plant.m2=3.1"], ["plant.tau1_b=0.2", "controller.lambda1=7.5"], ["controller.K1_1=12"]):
+        assert with_parameters(base, overrides) == load_scenario("paper", overrides=["simulation.stop=2", *overrides],
+                                                                 fmus=fmu_dir)
+    for other in (["plant.u1.deadzone.b_r=0.6"], ["simulation.stop=3"], ['plant.dynamics_form="generic"'], ["x.y=1"]):
+        assert with_parameters(base, other) is None  # loaded instead
+    with pytest.raises(ScenarioError, match=r"tau1_b\] 0.5 is out of range"):
+        with_parameters(base, ["plant.tau1_b=0.5"])
+    with pytest.raises(ScenarioError, match="unknown parameter of Manipulator"):
+        with_parameters(base, ["plant.nope=1"])

@@ -46,6 +46,7 @@ component's ``fmu = {shape = ...}`` table names a shaped FMU (:mod:`orchestratio
 
 from __future__ import annotations
 
+import dataclasses
 import re
 import tomllib
 from pathlib import Path
@@ -91,6 +92,7 @@ __all__ = [
     "origin_of",
     "load_scenario",
     "load_document",
+    "with_parameters",
     "list_scenarios",
     "scenario_path",
     "parse_override",
@@ -724,3 +726,46 @@ def _unrecorded_type(ref: str, descriptions: Mapping[str, Any]) -> str | None:
 def _strings(connections: Sequence[ConnectionSpec], descriptions: Mapping[str, Any]) -> set[str]:
     """The connected inputs the master does not record (FMI 3.0 Binary, Clock, arrays)."""
     return {c.target for c in connections if _unrecorded_type(c.target, descriptions)}
+
+
+# -- a study's case: the base scenario with other parameter values, checked without re-reading it --
+
+def with_parameters(base: Scenario, overrides: Sequence[str]) -> Scenario | None:
+    """``base`` with ``overrides`` of component parameters (``plant.m2=3.1``), checked as
+    :func:`load_scenario` checks them — the declared type, the core's range checks, the delay
+    rates on the grid — without reading, parsing and validating the file again (a study's
+    case: about 0.1 ms against 1-2 ms). Equal to ``load_scenario(file, fixed + overrides)`` for
+    the ``base`` of ``load_scenario(file, fixed)``.
+
+    Returns None (load the scenario instead) when an override is anything else: a connection
+    element's or the simulation's setting, an unknown component, a text value (a String may
+    select another standalone variant), a shaped component (its own build-time checks).
+
+    Raises
+    ------
+    ScenarioError
+        A value of the wrong type or out of its range, named as :func:`load_scenario` names it.
+    """
+    ctx = _Context(base.source)
+    components = {c.name: c for c in base.components}
+    changed: dict[str, dict[str, Any]] = {}
+    for text in overrides:
+        instance, param, value = parse_override(text)
+        comp = components.get(instance)
+        if comp is None or "." in param or isinstance(value, str) or not (
+                comp.fmu in CATALOG or comp.fmu.endswith(".fmu")):
+            return None
+        changed.setdefault(instance, {})[param] = value
+        ctx.overridden[f"component[{instance}].parameters.{param}"] = origin_of(text)
+    specs = []
+    for comp in base.components:
+        if comp.name in changed:
+            key, md = f"component[{comp.name}].parameters", model_description(comp.path)
+            values = {**comp.parameter_dict, **_parameters(ctx, key, md, changed[comp.name])}
+            if comp.model_identifier in CATALOG:
+                _check_ranges(ctx, key, comp.model_identifier, {**start_values(md), **values})
+            comp = dataclasses.replace(comp, parameters=tuple(values.items()))
+        specs.append(comp)
+    sim = base.simulation
+    check_delay_rates(tuple(specs), base.connections, sim.start, sim.step, sim.n_steps, ctx.error)
+    return dataclasses.replace(base, components=tuple(specs))

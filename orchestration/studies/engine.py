@@ -53,7 +53,7 @@ from ..errors import ScenarioError
 from .parallel import CaseOutcome, CaseSpec, STATUSES, execute, metric_columns, metric_units
 from ..outputs.provenance import RUN_FILE, SCENARIO_FILE, write_scenario
 from ..outputs.results import SimulationResult, atomic_write_text, json_safe
-from ..scenario.load import CONTROLLERS, Scenario, load_scenario, scenario_path
+from ..scenario.load import CONTROLLERS, Scenario, load_scenario, scenario_path, with_parameters
 from ..standalone.build import select_fmus
 from .export import check_output_dir, export_run, figure_formats
 
@@ -415,7 +415,7 @@ def run_study(study: Study, *, out_dir, fmus, workers: int | None = 1, scheduler
     if keep_traces:  # each case's folder too, before anything runs
         _check_trace_folders(out_dir, pending, default_controller)
     specs = _case_specs(study, pending, default_controller, fmus,
-                        want_result=keep_traces or want_results, diverge_above=diverge_above)
+                        want_result=keep_traces or want_results, diverge_above=diverge_above, base=base)
     if resumed_table:  # only now, every check passed: the table asked to be resumed is the study's
         folder.adopt(out_dir, ["runs.csv"])
     files = _write_inputs(out_dir, definition, base, command, resume, header, done)
@@ -497,15 +497,20 @@ def _plan(study: Study, default_controller: str, done) -> tuple[list[PlannedCase
 
 
 def _case_specs(study: Study, pending, default_controller: str, fmus, *, want_result: bool,
-                diverge_above: float) -> list[CaseSpec]:
+                diverge_above: float, base: Scenario | None = None) -> list[CaseSpec]:
     """One :class:`CaseSpec` per pending case; a case that does not validate is recorded as
-    ``invalid`` (or raises, for ``strict`` studies)."""
+    ``invalid`` (or raises, for ``strict`` studies). A case that only sets component parameters
+    of ``base`` (the scenario with the fixed overrides) is derived from it
+    (:func:`orchestration.scenario.load.with_parameters`: the file is not read again)."""
     specs = []
     for case in pending:
         controller = case.controller or default_controller
         overrides = list(study.fixed) + [f"{k}={v}" for k, v in case.params]
         try:
-            scenario = load_scenario(study.scenario, overrides=overrides, controller=case.controller, fmus=fmus)
+            own = base is not None and (case.controller is None or any(  # swapping to the same FMU keeps the file's
+                c.fmu == CONTROLLERS.get(case.controller) for c in base.components))
+            scenario = own and with_parameters(base, [f"{k}={v}" for k, v in case.params]) or \
+                load_scenario(study.scenario, overrides=overrides, controller=case.controller, fmus=fmus)
             invalid = ""
         except ScenarioError as exc:
             if study.strict:

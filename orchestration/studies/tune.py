@@ -66,7 +66,7 @@ from ..errors import ScenarioError
 from ..outputs import folder, plots
 from ..outputs.provenance import scenario_to_toml, write_scenario
 from ..outputs.results import atomic_write_text, json_safe
-from ..scenario.load import load_scenario
+from ..scenario.load import load_scenario, with_parameters
 from ..scenario.schema import Override
 from .casepool import CasePool
 from .engine import Study, StudyProgress, controller_name, study_fmus
@@ -188,10 +188,11 @@ def _cases(spec: TuneSpec, values: dict, first_run: int, controller: str, sample
     cases = []
     params = tuple((p.key, p.text(values[p.key])) for p in spec.params)
     for k, plant in enumerate(spec.samples if samples is None else samples):
-        texts = [*spec.fixed, *(Override(f"{key}={text}", "--param") for key, text in params),
-                 *(f"{key}={text}" for key, text in plant)]
-        try:
-            scenario, invalid = load_scenario(spec.scenario, overrides=texts, fmus=spec.fmus), ""
+        texts = [*(Override(f"{key}={text}", "--param") for key, text in params), *(f"{key}={text}" for key, text in plant)]
+        try:  # derived from the base scenario where only component parameters change (no file read)
+            scenario = with_parameters(spec.base, texts) or load_scenario(spec.scenario, overrides=[*spec.fixed, *texts],
+                                                                          fmus=spec.fmus)
+            invalid = ""
         except ScenarioError as exc:
             scenario, invalid = None, f"invalid: {exc}"
         cases.append(CaseSpec(first_run + k, controller, params + tuple(plant), scenario, invalid,
