@@ -288,16 +288,18 @@ class Suite:
         machine's limit for these cases); target <= 1.5 (issue 27; ``--quick``: 100 samples at 5 s)."""
         samples = 100 if self.quick else 400
         self.standalone_fmus()  # built before timing
-        c_loop = statistics.median(monolithic_c.run(self.stop, 1e-3, repeat=5, binary=monolithic_c.build()))
+        binary = monolithic_c.build()
         cmd = [sys.executable, "-m", "orchestration", "montecarlo", "paper", "--standalone", "--samples", str(samples),
                "--workers", "2", "--controllers", "adaptive", "--vary", "plant.m2=uniform(2.5,3.5)", "--stop",
                str(self.stop), "--no-plots", "--quiet", "--fmus", str(self.fmus_dir)]
-        walls = [_timed(_process([*cmd, "--out", str(self.tmp / f"mc-c-{samples}-{k}")])) for k in range(self.repeat)]
+        runs = iter(range(self.repeat))
+        study = lambda: _timed(_process([*cmd, "--out", str(self.tmp / f"mc-c-{samples}-{next(runs)}")]))  # noqa: E731
+        limit = lambda: samples * statistics.median(monolithic_c.run(self.stop, 1e-3, repeat=5, binary=binary)) / 2  # noqa: E731
         self.row(f"Monte Carlo of `paper`, {samples} samples at {self.stop:g} s, 2 workers, standalone: wall time / "
                  f"({samples} x the monolithic C program's run / 2)",
                  f"adcosim montecarlo paper --standalone --samples {samples} --workers 2 --controllers adaptive "
                  f"--vary plant.m2=uniform(2.5,3.5) --stop {self.stop:g}` vs `python benchmarks/monolithic_c "
-                 f"--stop {self.stop:g}", statistics.median(walls), samples * c_loop / 2, "s", "<= 1.5")
+                 f"--stop {self.stop:g}", measured_pairs(study, limit, self.repeat), None, "s", "<= 1.5")
 
     def tune_lambda(self):
         """A 200-trial tuning of the paper's λ (``controller.lambda1``, ``lambda2``) on ``paper`` at
@@ -313,8 +315,8 @@ class Suite:
         wall = statistics.median(walls)
         command = (f"adcosim tune paper --standalone --param controller.lambda1=2:20 --param controller.lambda2=1:10 "
                    f"--objective rms_e --trials {trials} --workers 1 --stop {stop:g}")
-        self.row(f"tuning of λ on `paper`, {trials} trials at {stop:g} s, standalone: wall time / {trials} trials",
-                 command, wall, float(trials), "s / trials", f"{trials / wall:.1f} trials/s")
+        self.row(f"tuning of λ on `paper`, {trials} trials at {stop:g} s, standalone, 1 worker: wall time / {trials} "
+                 "(seconds per trial)", command, wall, float(trials), "", f"{trials / wall:.1f} trials/s")
 
     ALL = ("cosim_vs_monolithic", "whole_process", "master_vs_fmpy", "libcosim", "gauss_seidel_vs_jacobi",
            "fmi_call", "neural_vs_adaptive", "run_length", "step_size", "csv_writer", "memory", "standalone",
