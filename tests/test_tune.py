@@ -221,3 +221,16 @@ def test_a_case_derived_from_the_base_scenario_equals_the_loaded_one(fmu_dir):
         with_parameters(base, ["plant.tau1_b=0.5"])
     with pytest.raises(ScenarioError, match="unknown parameter of Manipulator"):
         with_parameters(base, ["plant.nope=1"])
+
+
+def test_the_progress_line_counts_trials_and_shows_the_best_so_far():
+    import io
+
+    from orchestration.studies.tune import TuneProgress
+
+    stream = io.StringIO()
+    line = TuneProgress(4, stream=stream, enabled=True)
+    line.trial("ok", "rms_e = 0.031")
+    line.trial("diverged", "rms_e = 0.031")
+    assert line.text().startswith("tune [") and "2/4 trials, 0 failed, 1 diverged" in line.text()
+    assert stream.getvalue().endswith("best rms_e = 0.031")
