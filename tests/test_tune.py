@@ -234,3 +234,17 @@ def test_the_progress_line_counts_trials_and_shows_the_best_so_far():
     line.trial("diverged", "rms_e = 0.031")
     assert line.text().startswith("tune [") and "2/4 trials, 0 failed, 1 diverged" in line.text()
     assert stream.getvalue().endswith("best rms_e = 0.031")
+
+
+def test_a_scenario_with_an_fmu_by_path_tunes_and_reruns(tmp_path, fmu_dir):
+    shutil.copy(fmu_dir / "Manipulator.fmu", tmp_path / "MyArm.fmu")
+    scenario = tmp_path / "own.toml"
+    scenario.write_text((SCENARIO_DIR / "paper.toml").read_text().replace('fmu = "Manipulator"', 'fmu = "MyArm.fmu"'))
+    out = tmp_path / "o"
+    outcome = tune(scenario, out_dir=out, params=["plant.m1=1.5:3"], objectives=["max_abs_e_last"],
+                   overrides=["simulation.stop=0.3"], fmu_dir=fmu_dir, trials=2, plot=False)
+    assert str(tmp_path / "MyArm.fmu") in (out / "best.toml").read_text()
+    assert cli.main(["run", str(out / "best.toml"), "--fmus", str(fmu_dir), "--out", str(tmp_path / "re"),
+                     "--no-plots"]) == 0
+    assert _worst(tmp_path / "re" / "metrics.json", "max_abs_e_last") == \
+        outcome.summary["best"]["objectives"]["max_abs_e_last"]
