@@ -835,14 +835,18 @@ def plot_tune_parameter(x, values, failed_x, path, formats=style.DEFAULT_FORMATS
     return save_figure(fig, path, formats)
 
 
-def plot_tune_pareto(values, front, path, formats=style.DEFAULT_FORMATS, metrics=("", ""), title: str = "") -> list[Path]:
-    """Two objectives of every finished trial (log axes), the Pareto front joined."""
+def plot_tune_pareto(values, front, path, formats=style.DEFAULT_FORMATS, metrics=("", ""), title: str = "",
+                     best: int | None = None) -> list[Path]:
+    """Two objectives of every finished trial (log axes), the Pareto front joined, the trial
+    ``best`` (an index into ``values``: the one chosen, ``best.toml``) starred."""
     values, front = np.maximum(np.asarray(values, float), style.LOG_FLOOR), np.asarray(front, bool)
     fig, axes = _figure(1, 1, height=4.0)
     ax = axes[0, 0]
     ax.loglog(values[~front, 0], values[~front, 1], "o", ms=3.5, alpha=0.4, color="#7f7f7f", label="trial")
     order = np.argsort(values[front, 0])
     ax.loglog(values[front, 0][order], values[front, 1][order], "o-", ms=4.5, color="#c0392b", label="Pareto front")
+    if best is not None:
+        ax.loglog(values[best, 0], values[best, 1], "*", ms=14, color="#1f4e9c", label="best (best.toml)")
     ax.set_xlabel(_TUNE_METRICS.get(metrics[0], metrics[0]), fontsize=style.FONT_SIZE)
     ax.set_ylabel(_TUNE_METRICS.get(metrics[1], metrics[1]), fontsize=style.FONT_SIZE)
     _legend(fig, axes, title)

@@ -144,8 +144,10 @@ def _figures(out_dir: Path, spec: TuneSpec, study, summary_: dict, formats) -> l
     if len(spec.objectives) == 2:
         front = {item["number"] for item in summary_.get("pareto", [])}
         values = np.array([t.values for t in done])
+        chosen = (summary_.get("best") or {}).get("number")
         files += plots.plot_tune_pareto(values, np.array([t.number in front for t in done]), out_dir / "tune_pareto",
-                                        formats, metrics=spec.objectives, title="the trials and their Pareto front")
+                                        formats, metrics=spec.objectives, title="the trials and their Pareto front",
+                                        best=next((k for k, t in enumerate(done) if t.number == chosen), None))
     return files
 
 
