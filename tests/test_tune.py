@@ -248,3 +248,18 @@ def test_a_scenario_with_an_fmu_by_path_tunes_and_reruns(tmp_path, fmu_dir):
                      "--no-plots"]) == 0
     assert _worst(tmp_path / "re" / "metrics.json", "max_abs_e_last") == \
         outcome.summary["best"]["objectives"]["max_abs_e_last"]
+
+
+def test_a_journal_cut_mid_line_by_a_kill_opens_without_its_last_line(tmp_path):
+    path = tmp_path / tune_module.JOURNAL
+    journal = tune_module._Journal(path)
+    journal.append_logs([{"op_code": 0, "a": 1}, {"op_code": 1, "b": [2.5, 3]}])
+    journal.close()
+    with open(path, "a", encoding="utf-8") as stream:
+        stream.write('{"op_code": 4, "tru')  # the kill
+    again = tune_module._Journal(path)
+    assert again.read_logs(0) == [{"op_code": 0, "a": 1}, {"op_code": 1, "b": [2.5, 3]}]
+    assert again.read_logs(1) == [{"op_code": 1, "b": [2.5, 3]}]
+    again.append_logs([{"op_code": 2}])
+    again.close()
+    assert path.read_text(encoding="utf-8").splitlines()[-1] == '{"op_code":2}'
