@@ -254,9 +254,8 @@ def test_a_journal_cut_mid_line_by_a_kill_opens_without_its_last_line(tmp_path):
     path = tmp_path / tune_module.JOURNAL
     journal = tune_module._Journal(path)
     journal.append_logs([{"op_code": 0, "a": 1}, {"op_code": 1, "b": [2.5, 3]}])
-    journal.close()
-    with open(path, "a", encoding="utf-8") as stream:
-        stream.write('{"op_code": 4, "tru')  # the kill
+    journal.stream.write('{"op_code": 4, "tru')  # a kill mid-line: the journal is never closed
+    journal.stream.flush()
     again = tune_module._Journal(path)
     assert again.read_logs(0) == [{"op_code": 0, "a": 1}, {"op_code": 1, "b": [2.5, 3]}]
     assert again.read_logs(1) == [{"op_code": 1, "b": [2.5, 3]}]
