@@ -44,6 +44,7 @@ def _worst(metrics_json, metric):
     (["--param", "controller.lambda1=3:3"], "empty or inverted range"),
     (["--param", "controller.nope=1:2"], "unknown parameter of AdaptiveController"),
     (["--param", "ctl.lambda1=1:2"], "unknown component 'ctl'"),
+    (["--param", "plant.u9.deadzone.b_r=0.1:0.5"], "--param: [plant.u9.deadzone.b_r] no 'deadzone' element"),
     (["--param", "plant.dynamics_form=1:2"], "String parameter"),
     (["--param", "controller.lambda1=0:2:log"], "log range needs LOW > 0"),
     (["--param", "controller.lambda1=1:2:cubic"], "expected INSTANCE.NAME=LOW:HIGH"),

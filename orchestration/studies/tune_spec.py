@@ -173,6 +173,12 @@ def _typed(base: Scenario, key: str, low: float, high: float, log: bool) -> tupl
     comp = _component(base, key)
     name = key.partition(".")[2]
     if "." in name:  # a connection element's parameter (plant.u1.deadzone.b_r): a real number
+        target, _, kind = name.rpartition(".")[0].rpartition(".")
+        found = [f"{c.target} ({', '.join(e.type for e in c.elements)})" for c in base.connections if c.elements]
+        if not any(c.target == f"{comp.name}.{target}" and any(e.type == kind for e in c.elements)
+                   for c in base.connections):
+            raise ScenarioError("--param", key, f"no {kind!r} element on a connection into {comp.name}.{target}; "
+                                f"connections with elements: {', '.join(found) or 'none'}")
         return Param(key, low, high, log), None
     declared = variables(model_description(comp.path), "parameter")
     current = comp.parameter_dict.get(name, start_values(model_description(comp.path)).get(name))
