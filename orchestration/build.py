@@ -260,7 +260,7 @@ def ensure_fmus(out_dir="build/fmus", build: bool = True, check=None) -> dict[st
         raise ScenarioError("--fmus", str(out_dir), "does not hold the FMUs of these sources (missing or stale); "
                             "nothing built (build them with: adcosim build --out DIR)")
     folder.check_own_folder(out_dir, "--fmus", FINGERPRINT_FILE, [f"{n}.fmu" for n in FMU_SCRIPTS])
-    with tempfile.TemporaryDirectory(prefix="adcosim-build-") as staging:
+    with folder.temporary_folder("adcosim-build-") as staging:  # a killed build's: removed by the next
         staged = _build_locked(Path(staging), list(FMU_SCRIPTS))
         if check is not None:
             check(staged)  # a refusal: nothing is put into out_dir

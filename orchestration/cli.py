@@ -798,7 +798,8 @@ class _FmuLogSink:
 
             folder.claim(self.path)
             try:
-                self.stream = open(self.path, "w", encoding="utf-8")
+                self.stream = os.fdopen(folder.open_file(self.path, os.O_WRONLY | os.O_CREAT | os.O_TRUNC, 0o666), "w",
+                                        encoding="utf-8")
             except OSError as exc:
                 raise ScenarioError("--fmu-log", str(self.path), f"cannot be written: {exc.strerror}") from None
             self.stream.write(self.HEADER)

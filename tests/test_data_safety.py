@@ -145,7 +145,10 @@ def test_fmus_are_built_only_where_adcosim_owns_the_folder(tmp_path, fmu_dir):
     empty.mkdir()
     data["spec"]["fmu_dir"] = str(empty)
     (out / "checkpoint.json").write_text(json.dumps(data))
-    assert "nothing built" in one_line(adcosim(tmp_path, "resume", out), 2)
+    proc = adcosim(tmp_path, "resume", out)  # the killed run's lock file is taken over, in one line
+    assert proc.returncode == 2 and "Traceback" not in proc.stderr, proc.stderr
+    taken, refused = lines(proc.stderr)
+    assert "took over the lock left by process" in taken and "nothing built" in refused
     assert os.listdir(empty) == []
     # an edited checkpoint whose resume is refused (another scenario) is not adopted as adcosim's
     data["spec"]["fmu_dir"] = str(fmu_dir)

@@ -35,7 +35,7 @@ import numpy as np
 from fmu_src.expressions import Expression
 from fmu_src.models import CONTROLLERS, parameters_of
 
-from . import progress, style
+from . import folder, progress, style
 from ..cosim.model_description import core_parameters
 from ..scenario.channels import ARM_CHANNELS, Channel, unit_text
 from .results import atomic_write, metrics_window
@@ -76,7 +76,7 @@ def check_formats(formats) -> tuple[str, ...]:
 def save_figure(fig: Figure, path, formats: Sequence[str] = style.DEFAULT_FORMATS) -> list[Path]:
     """Write ``fig`` as ``path`` with each format's suffix, atomically; return the files."""
     path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
+    folder.make_folders(path.parent)  # below a locked folder: never through a link
     written = []
     for fmt in check_formats(formats):
         target = path.with_suffix(f".{fmt}")

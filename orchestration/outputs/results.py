@@ -46,8 +46,8 @@ def atomic_write(path, fill: Callable[[BinaryIO], Any]) -> Path:
     umask (:func:`file_mode`), as a plain :func:`open` would create it.
     """
     path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    folder.claim(path)  # only a file adcosim wrote is replaced
+    folder.make_folders(path.parent)  # below a locked folder: never through a link
+    folder.claim(path)  # only a file adcosim wrote is replaced (a regular file: never a link)
     fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
     try:
         folder.claim_created(tmp)  # should a kill leave it, the next run's clean-up removes it
@@ -457,6 +457,12 @@ class TrackingAccumulator:
         self.last_time = state["last_time"]
 
 
+def _open_text(path: Path, flags: int):
+    """A UTF-8 text stream (``\\n`` line ends) on ``path``, opened by
+    :func:`orchestration.outputs.folder.open_file` (never through a link, never blocked)."""
+    return os.fdopen(folder.open_file(path, flags, 0o666), "r+", encoding="utf-8", newline="\n")
+
+
 class CsvStreamWriter:
     """Write rows to ``results.csv`` as the run goes, through ``results.csv.part``.
 
@@ -491,14 +497,14 @@ class CsvStreamWriter:
         folder.claim(self.path)
         folder.claim(self.part)
         if resume is None:
-            self.path.parent.mkdir(parents=True, exist_ok=True)
-            self._stream = open(self.part, "w", encoding="utf-8", newline="\n")
+            folder.make_folders(self.path.parent)
+            self._stream = _open_text(self.part, os.O_RDWR | os.O_CREAT | os.O_TRUNC)
             self._stream.write(",".join(("time",) + self.names) + "\n")
             self.rows = 0
         else:
-            if not self.part.exists() and self.path.exists():
+            if not os.path.lexists(self.part) and os.path.lexists(self.path):
                 os.replace(self.path, self.part)
-            self._stream = open(self.part, "r+", encoding="utf-8", newline="\n")
+            self._stream = _open_text(self.part, os.O_RDWR)
             self._stream.seek(resume[1])
             self._stream.truncate()
             self.rows = resume[0]
@@ -541,7 +547,7 @@ class CsvStreamWriter:
         except OSError:
             pass
         lines, last_end, size = 0, 0, 0
-        with open(self.part, "r+b") as stream:
+        with os.fdopen(folder.open_file(self.part, os.O_RDWR), "r+b") as stream:
             while chunk := stream.read(1 << 20):
                 lines += chunk.count(b"\n")
                 end = chunk.rfind(b"\n")

@@ -17,7 +17,6 @@ import functools
 import hashlib
 import json
 import shutil
-import tempfile
 import zipfile
 from pathlib import Path
 from xml.etree.ElementTree import SubElement, indent, tostring
@@ -180,7 +179,7 @@ def build_standalone(identifier, out_dir=DEFAULT_OUT, platforms=("linux64",), sl
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
     target = out_dir / f"{name or identifier}.fmu"
-    with tempfile.TemporaryDirectory(prefix=f".{identifier}-", dir=out_dir) as tmp:
+    with folder.temporary_folder(f".{identifier}-", out_dir) as tmp:  # a killed build's: removed by the next
         tree = Path(tmp) / "fmu"
         src = tree / "sources"
         src.mkdir(parents=True)

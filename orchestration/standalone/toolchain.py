@@ -38,11 +38,11 @@ import re
 import shutil
 import subprocess
 import sys
-import tempfile
 from pathlib import Path
 
 from ..build import find_c_compiler
 from ..errors import ScenarioError
+from ..outputs import folder
 from ..outputs.results import atomic_write
 
 __all__ = ["PLATFORMS", "IEEE_FLAGS", "LIBM_CALLS", "ToolchainError", "compile_shared_library", "compiler_for",
@@ -215,8 +215,7 @@ def compile_shared_library(sources, include_dirs, output, platform: str = "linux
         if not source.is_file():
             raise ToolchainError(str(source), "no such C source file")
     output = Path(output)
-    work = Path(tempfile.mkdtemp(prefix=f"adcosim-{output.name}-"))
-    try:
+    with folder.temporary_folder(f"adcosim-{output.name}-") as work:  # a killed build's: removed by the next
         script = work / "exports.map"
         script.write_text(f"{{\n  global: {exported}*;\n  local: *;\n}};\n")
         tmp = work / output.name
@@ -225,8 +224,6 @@ def compile_shared_library(sources, include_dirs, output, platform: str = "linux
         _check_library(tmp, platform, exported)
         data = tmp.read_bytes()
         atomic_write(output, lambda stream: stream.write(data))
-    finally:
-        shutil.rmtree(work, ignore_errors=True)
     return output
 
 

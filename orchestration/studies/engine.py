@@ -37,6 +37,7 @@ import csv
 import io
 import json
 import math
+import os
 import re
 import shlex
 import sys
@@ -542,7 +543,8 @@ def _run_cases(specs, out_dir: Path, header, *, workers, scheduler, keep_traces:
     finished: dict[tuple[int, str], str] = {}
     new_rows = []
     folder.appending(out_dir / "runs.csv")
-    with open(out_dir / "runs.csv", "a", encoding="utf-8", newline="") as table, \
+    with os.fdopen(folder.open_file(out_dir / "runs.csv", os.O_WRONLY | os.O_APPEND), "a", encoding="utf-8",
+                   newline="") as table, \
             contextlib.closing(execute(specs, workers=workers, scheduler=scheduler)) as outcomes:
         # closing: an interrupt stops the workers at once (the rows written so far stay)
         writer = csv.DictWriter(table, fieldnames=header, lineterminator="\n", extrasaction="ignore")

@@ -436,7 +436,8 @@ def execute(specs: Sequence[CaseSpec], *, workers: int | None = None, scheduler:
         return
     from concurrent.futures import ProcessPoolExecutor, as_completed
 
-    executor = ProcessPoolExecutor(max_workers=workers, mp_context=_context(), initializer=_worker_signals)
+    executor = ProcessPoolExecutor(max_workers=workers, mp_context=_context(), initializer=_worker_start,
+                                   initargs=(os.getpid(),))
     try:
         futures = {executor.submit(run_case, spec): spec for spec in specs}
         for future in as_completed(futures):
@@ -446,6 +447,61 @@ def execute(specs: Sequence[CaseSpec], *, workers: int | None = None, scheduler:
         raise
     finally:
         executor.shutdown(wait=True, cancel_futures=True)
+
+
+def _worker_start(parent: int) -> None:
+    """The initializer of a local pool's worker: its signals (:func:`_worker_signals`) and its
+    life bound to the adcosim process ``parent`` (:func:`_die_with_parent`)."""
+    _worker_signals()
+    _die_with_parent(parent)
+
+
+PARENT_POLL_S = 0.5
+"""How often a local worker checks that the adcosim process that started it still runs [s]."""
+
+
+def _die_with_parent(parent: int) -> None:
+    """End this worker process when the adcosim process ``parent`` dies, however it dies
+    (SIGKILL included), within :data:`PARENT_POLL_S`: on Linux the kernel sends SIGKILL at the
+    death of the worker's parent process (``PR_SET_PDEATHSIG``, set through ``prctl``; the
+    parent of a worker of the fork server is that server, which ends with adcosim), and a
+    thread of the worker checks that ``parent`` runs and that the worker was not handed to
+    another parent (which also covers a death before the signal was set, and other systems)."""
+    _set_parent_death_signal()
+    first = os.getppid()
+
+    def gone() -> bool:
+        if os.getppid() != first:
+            return True
+        try:
+            os.kill(parent, 0)
+        except ProcessLookupError:
+            return True
+        except PermissionError:
+            pass
+        return False
+
+    def watch() -> None:
+        while not gone():
+            time.sleep(PARENT_POLL_S)
+        os._exit(1)  # nothing of a case is worth keeping: its row is the parent's, gone with it
+
+    if gone():
+        os._exit(1)
+    threading.Thread(target=watch, name="adcosim-parent-watch", daemon=True).start()
+
+
+def _set_parent_death_signal() -> None:
+    """``prctl(PR_SET_PDEATHSIG, SIGKILL)`` on Linux (ctypes); nothing elsewhere."""
+    if not os.uname().sysname == "Linux":
+        return
+    try:
+        import ctypes
+
+        libc = ctypes.CDLL(None, use_errno=True)
+        libc.prctl(1, signal.SIGKILL, 0, 0, 0)  # 1: PR_SET_PDEATHSIG
+    except (OSError, AttributeError):  # pragma: no cover - no libc prctl: the watching thread alone
+        pass
 
 
 def _worker_signals() -> None:

@@ -31,6 +31,7 @@ import errno
 import hashlib
 import json
 import math
+import os
 import re
 import signal
 import sys
@@ -285,6 +286,8 @@ def run_streamed(spec: RunSpec, out_dir, *, progress=None, _checkpoint: dict | N
     label = _label(scenario, spec)
     history = _history(_checkpoint, started)
     cosim = build_cosimulation(scenario, output_interval=spec.output_interval)
+    if _checkpoint is not None:  # the checkpoint as a whole, against this run and its rows
+        check_checkpoint_whole(_checkpoint, out_dir, cosim)
     if _checkpoint is None:  # only now: a run refused until here leaves the previous results
         clear_run_files(out_dir, keep=[scenario.source])
     else:  # only now, every check passed: the checkpoint asked for is this run's, edited or not
@@ -389,9 +392,9 @@ def _simulate(cosim, writer, spec, scenario, out_dir, checkpoint_data, every_k, 
         if checkpoint_data is not None:
             try:
                 _restore(cosim, writer, checkpoint_data)
-            except (KeyError, TypeError, ValueError, IndexError, OverflowError) as exc:
+            except (KeyError, TypeError, ValueError, IndexError, OverflowError, SimulationError) as exc:
                 raise ScenarioError(str(out_dir / CHECKPOINT), "", f"damaged checkpoint, cannot resume "
-                                    f"({type(exc).__name__}: {exc})") from None
+                                    f"({type(exc).__name__}: {_summary(exc)})") from None
             if cosim.k > n:
                 raise ScenarioError(str(out_dir / CHECKPOINT), "k", f"is past the run's last step {n}: "
                                     "damaged checkpoint, cannot resume")
@@ -421,6 +424,12 @@ def _simulate(cosim, writer, spec, scenario, out_dir, checkpoint_data, every_k, 
     finally:
         cosim.close()
     return status, message
+
+
+def _summary(exc: BaseException, limit: int = 200) -> str:
+    """``exc``'s message on one line, at most ``limit`` characters (a state's bytes are not dumped)."""
+    text = " ".join(str(exc).split())
+    return text if len(text) <= limit else f"{text[:limit]}... ({len(text)} characters)"
 
 
 def _record(cosim, writer, spec, scenario, out_dir, status, message, wall, label, history):
@@ -747,6 +756,105 @@ def _check_compatible(data: dict, out_dir: Path, scenario_fp: str, fmus: dict) -
     have = part if part.exists() else final
     if not have.exists() or have.stat().st_size < data["writer"]["offset"]:
         raise ScenarioError(str(out_dir), "", "results.csv(.part) is missing or shorter than the checkpoint")
+
+
+MAX_STATE_BYTES = 1 << 30
+"""The largest serialized FMU state a checkpoint may hold [bytes]."""
+
+
+def check_checkpoint_whole(data: dict, out_dir: Path, cosim) -> None:
+    """Before a resume writes anything: every field of the checkpoint against the others, this
+    run and its rows (the header, the writer's byte offset at the end of a row after exactly
+    ``writer.rows`` rows, the last row's time, ``time`` = start + ``k`` steps, the metrics' row
+    count, the FMU states (one per instance, base64 of 1 byte to :data:`MAX_STATE_BYTES`), the
+    elements and the frame). A mismatch is refused in one line naming the field.
+
+    Raises
+    ------
+    ScenarioError
+        Exit 2: ``[field] ...: damaged checkpoint, cannot resume``.
+    """
+    path = out_dir / CHECKPOINT
+
+    def refuse(key: str, problem: str):
+        return ScenarioError(str(path), key, f"{problem}: damaged checkpoint, cannot resume")
+
+    k, rows, offset = data["k"], data["writer"]["rows"], data["writer"]["offset"]
+    if k > cosim.n_steps:
+        raise refuse("k", f"is {k}, past the run's last step {cosim.n_steps}")
+    if data["time"] != cosim.start + k * cosim.step:
+        raise refuse("time", f"is {data['time']!r} s, not the time of step k = {k} "
+                             f"({cosim.start + k * cosim.step!r} s)")
+    _check_states(data, cosim, refuse)
+    _check_rows(data, out_dir, ",".join(("time", *cosim.record)) + "\n", rows, offset, refuse)
+
+
+def _check_states(data: dict, cosim, refuse) -> None:
+    """The checkpoint's FMU states, element states, frame and metrics against this run."""
+    slaves = data.get("slaves")
+    names = [s.name for s in cosim.slaves]
+    if not isinstance(slaves, dict) or sorted(slaves) != sorted(names):
+        raise refuse("slaves", f"must hold one state for each of {', '.join(names)}")
+    for name in names:
+        text = slaves[name]
+        size = len(text) // 4 * 3 if isinstance(text, str) else 0
+        try:
+            ok = 0 < size <= MAX_STATE_BYTES and len(base64.b64decode(text, validate=True)) > 0
+        except (ValueError, TypeError):
+            ok = False
+        if not ok:
+            raise refuse(f"slaves.{name}", f"must be base64 of 1 to {MAX_STATE_BYTES} bytes "
+                                           f"(holds {len(text) if isinstance(text, str) else 0} characters)")
+    elements = sum(len(c.elements) for c in cosim.connections)
+    if not isinstance(data.get("elements"), list) or len(data["elements"]) != elements:
+        raise refuse("elements", f"must hold {elements} element states")
+    frame = data.get("frame")  # its length is checked as it is restored (the frame is laid out then)
+    if not isinstance(frame, list) or not all(isinstance(v, (int, float)) and not isinstance(v, bool) for v in frame):
+        raise refuse("frame", "must be a list of numbers")
+    metrics = data.get("metrics")
+    if not isinstance(metrics, dict) or not isinstance(metrics.get("rows"), int) \
+            or not isinstance(metrics.get("pending"), list) \
+            or metrics["rows"] + len(metrics["pending"]) != data["writer"]["rows"]:
+        raise refuse("metrics.rows", f"must count the writer's {data['writer']['rows']} rows")
+
+
+def _check_rows(data: dict, out_dir: Path, header: str, rows: int, offset: int, refuse) -> None:
+    """The rows file (``results.csv.part``, else ``results.csv``) against the checkpoint: its
+    header, ``writer.offset`` at the end of row ``writer.rows``, the last row's time."""
+    part, final = out_dir / "results.csv.part", out_dir / "results.csv"
+    have = part if os.path.lexists(part) else final
+    try:
+        fd = folder.open_file(have)
+    except FileNotFoundError:
+        raise ScenarioError(str(out_dir), "", "results.csv(.part) is missing: cannot resume") from None
+    with os.fdopen(fd, "rb") as stream:
+        size = os.fstat(stream.fileno()).st_size
+        if size < offset:
+            raise refuse("writer.offset", f"is {offset}, past the end of {have.name} ({size} bytes)")
+        head = stream.read(min(offset, len(header.encode()) + 1))
+        if not head.startswith(header.encode()):
+            raise ScenarioError(str(have), "header", "is not the header of this run's columns "
+                                "(another run's rows or a damaged file): cannot resume")
+        count, last, done = 0, b"", len(header.encode())
+        stream.seek(done)
+        while done < offset:
+            chunk = stream.read(min(1 << 20, offset - done))
+            count += chunk.count(b"\n")
+            last = (last + chunk)[-(1 << 16):]
+            done += len(chunk)
+    if offset < len(header.encode()) or (offset > len(header.encode()) and not last.endswith(b"\n")):
+        raise refuse("writer.offset", f"is {offset}, not the end of a row of {have.name}")
+    if count != rows:
+        raise refuse("writer.rows", f"is {rows}, but {have.name} holds {count} rows up to writer.offset")
+    if rows:
+        first = last[:-1].rpartition(b"\n")[2].split(b",", 1)[0]
+        recorded = data["metrics"].get("last_time")
+        try:
+            ok = float(first) == recorded and recorded <= data["time"]
+        except (ValueError, TypeError):
+            ok = False
+        if not ok:
+            raise refuse("metrics.last_time", f"is {recorded!r}, not the time of the last row ({first.decode()!r} s)")
 
 
 def resume(out_dir, *, progress=None, plot=None) -> RunOutcome:
