@@ -71,6 +71,45 @@ def _read(path: Path):
     return info, binaries
 
 
+_ELF_MACHINES = {62: "x86-64", 183: "AArch64", 3: "x86 (32-bit)", 40: "ARM (32-bit)"}
+
+
+def elf_problem(data: bytes) -> str | None:
+    """Why ``data`` is not a shared library a 64-bit x86 Linux host loads (what ``linux64``
+    means in FMI), or None: the ELF header's magic, class, byte order, type and machine."""
+    if data[:4] != b"\x7fELF":
+        start = data[:2]
+        kind = "a script" if start == b"#!" else "not an ELF file"
+        return f"{kind} (starts with {data[:8]!r})"
+    if len(data) < 20 or data[4] != 2 or data[5] != 1:
+        return "not a 64-bit little-endian ELF file"
+    kind, machine = int.from_bytes(data[16:18], "little"), int.from_bytes(data[18:20], "little")
+    if kind != 3:
+        return f"an ELF {'executable' if kind == 2 else f'file of type {kind}'}, not a shared library"
+    if machine != 62:
+        return f"a shared library for {_ELF_MACHINES.get(machine, f'machine {machine}')}, not x86-64"
+    return None
+
+
+def check_binaries(path, binaries: dict, name: str) -> None:
+    """Refuse an FMU whose Linux library ``binaries/linux64/<name>.so`` is missing, or any of whose
+    ``binaries/linux64/*.so`` is not a loadable x86-64 shared library (:func:`elf_problem`).
+
+    Raises
+    ------
+    HostEnvError
+    """
+    own = f"binaries/linux64/{name}.so"
+    if own not in binaries and f"binaries/x86_64-linux/{name}.so" not in binaries:  # FMI 2.0, FMI 3.0
+        raise HostEnvError(f"{path}: no {own}: the FMU has no Linux library for a host to load")
+    for member, data in sorted(binaries.items()):
+        problem = elf_problem(data)
+        if problem:
+            raise HostEnvError(f"{path}: {member} is not a loadable shared library for linux64: {problem}")
+    if os.uname().machine not in ("x86_64", "amd64"):
+        raise HostEnvError(f"{path}: its linux64 libraries are x86-64; this machine is {os.uname().machine}")
+
+
 def _python_of(version: str):
     """(libpython, home) of this Python or a ``python<version>`` on PATH, if of that version with a shared
     libpython; else None."""
@@ -162,6 +201,7 @@ def check_host(path, environ=None) -> HostCheck:
     info, binaries = _read(path)
     result = HostCheck()
     name, version = info["model"], info["python_version"]
+    check_binaries(path, binaries, name)
     loader = bool(info.get("loader"))
     result.lines.append(f"FMU {name} (adcosim build {info['fingerprint']}), Linux binary: "
                         + ("adcosim loader in front of pythonfmu's runtime" if loader else
@@ -247,9 +287,28 @@ def _settings_for(result: HostCheck, version: str, loader: bool, home_set: str |
         result.settings += [f"export LD_PRELOAD={lib}", f"export PYTHONHOME={prefix}"]
 
 
+def _check_standalone(fmu) -> None:
+    """:func:`check_binaries` of a standalone FMU (its model identifier from its description)."""
+    from .cosim.model_description import model_description
+
+    try:
+        name = model_description(fmu).coSimulation.modelIdentifier
+        with zipfile.ZipFile(fmu) as z:
+            binaries = {n: z.read(n) for n in z.namelist()
+                        if n.startswith(("binaries/linux64/", "binaries/x86_64-linux/")) and n.endswith(".so")}
+    except (zipfile.BadZipFile, OSError, ValueError, AttributeError) as exc:
+        raise HostEnvError(f"{fmu}: not a readable FMU: {' '.join(str(exc).split())[:200]}") from None
+    check_binaries(fmu, binaries, name)
+
+
 def main_host_env(fmu) -> int:
     """CLI entry: print the report and what to set; 0 if the host can run the FMU, else 1."""
     if build_kind(fmu) == "standalone":
+        try:
+            _check_standalone(fmu)
+        except HostEnvError as exc:
+            print(f"adcosim host-env: error: {exc}", file=sys.stderr)
+            return 2
         print(f"{fmu}: a standalone FMU (C, no Python): its binaries need only the C library "
               "(libc, libm); sources/ has the C to compile it for another platform")
         print("A C host needs: nothing to set")

@@ -25,8 +25,11 @@ and the limit (exit 2 on the command line).
 
 from __future__ import annotations
 
+import contextlib
 import os
+import struct
 import zipfile
+import zlib
 from dataclasses import dataclass
 from pathlib import Path, PurePosixPath
 
@@ -127,6 +130,7 @@ def check_archive(archive: zipfile.ZipFile, source, limits: ArchiveLimits | None
     infos = archive.infolist()
     if len(infos) > limits.members:
         raise ScenarioError(str(source), "", f"holds {len(infos)} members, more than {limits.describe('members')}")
+    _check_unique(infos, source)
     total = 0
     for info in infos:
         _check_name(info.filename, source)
@@ -152,18 +156,44 @@ def read_member(archive: zipfile.ZipFile, name: str, source, limits: ArchiveLimi
     """
     limits = limits or ArchiveLimits.from_environment()
     info = archive.getinfo(name)
+    _check_unique(archive.infolist(), source)
     too_big = ScenarioError(str(source), name, f"is {_size(info.file_size)} uncompressed, more than "
                             f"{limits.describe('xml')} read into memory: refused")
     if info.file_size > limits.xml:
         raise too_big
     parts, size = [], 0
-    with archive.open(info) as stream:
+    with _damaged(source, info), archive.open(info) as stream:
         while chunk := stream.read(CHUNK):
             size += len(chunk)
             if size > limits.xml:
                 raise too_big
             parts.append(chunk)
     return b"".join(parts)
+
+
+@contextlib.contextmanager
+def _damaged(source, info: zipfile.ZipInfo):
+    """A member that cannot be read as declared (a bad CRC, sizes that disagree with the data, a
+    cut or garbled stream, an unknown compression) is refused in one line naming it."""
+    try:
+        yield
+    except (zipfile.BadZipFile, EOFError, zlib.error, NotImplementedError, RuntimeError, ValueError,
+            struct.error) as exc:
+        if isinstance(exc, ScenarioError):
+            raise
+        text = " ".join(str(exc).split())[:120] or type(exc).__name__
+        raise ScenarioError(str(source), info.filename, f"is damaged ({text}): refused") from None
+
+
+def _check_unique(infos, source) -> None:
+    """Refuse an archive holding two members of one name (which one is read is the reader's guess)."""
+    seen = set()
+    for info in infos:
+        name = info.filename.replace("\\", "/")
+        if name in seen:
+            raise ScenarioError(str(source), info.filename, "is in the archive twice: refused (a member name "
+                                "must be unique)")
+        seen.add(name)
 
 
 def extract(archive: zipfile.ZipFile, destination, source, limits: ArchiveLimits | None = None) -> int:
@@ -219,7 +249,7 @@ def extract_member(archive: zipfile.ZipFile, info: zipfile.ZipInfo, target, sour
                             f"{limits.describe('member')}: refused as an archive bomb")
     bound, field = (limits.member, "member") if room is None or room >= limits.member else (room, "total")
     size = 0
-    with archive.open(info) as stream, open(target, "wb") as out:
+    with _damaged(source, info), archive.open(info) as stream, open(target, "wb") as out:
         while chunk := stream.read(CHUNK):
             size += len(chunk)
             if size > bound:

@@ -56,6 +56,7 @@ import zipfile
 from pathlib import Path
 
 from .archives import extract as _extract_archive
+from ..outputs.folder import open_file
 from ..outputs.results import atomic_write_text
 
 try:
@@ -133,7 +134,7 @@ def _lock(path: Path, mode: int) -> int | None:
     """Open and lock ``path``; None when non-blocking and busy. Retries until the locked file
     is the one at ``path`` (a pruner may have unlinked it meanwhile)."""
     while True:
-        fd = os.open(path, os.O_RDWR | os.O_CREAT, 0o644)
+        fd = open_file(path, os.O_RDWR | os.O_CREAT, 0o644)  # never a link, never blocked (a FIFO)
         try:
             fcntl.flock(fd, mode)
         except BlockingIOError:
@@ -236,8 +237,14 @@ def _write_entry(path, root: Path, entry: Path, digest: str, problem: str) -> st
         if verify(entry, digest) is None:  # another process wrote it meanwhile
             return "cache entry, verified"
         again = os.path.lexists(entry)
+        aside = f".{digest}-bad-{os.getpid()}-{time.monotonic_ns()}"
         if again:  # set aside (prune deletes it later), never used again
-            os.rename(entry, root / f".{digest}-bad-{os.getpid()}-{time.monotonic_ns()}")
+            os.rename(entry, root / aside)
+        record = root / f"{digest}.json"
+        if os.path.lexists(record):  # a damaged record (whatever it is: a link, a FIFO) is set aside too
+            os.rename(record, root / f"{aside}.json")
+            problem = f"{problem}; its record set aside as {root / f'{aside}.json'}"
+            again = True
         _extract_into(path, root, entry, digest)
         prune(root)
     finally:
@@ -287,13 +294,14 @@ def verify(entry, digest: str) -> str | None:
         return "no entry"
     manifest_path = entry.parent / f"{digest}.json"
     try:
-        with open(manifest_path, "rb") as stream:
+        with os.fdopen(open_file(manifest_path), "rb") as stream:  # never a link, never blocked
             manifest = json.loads(stream.read(1 << 22))
         contents, signatures = manifest["files"], manifest["signatures"]
         if manifest.get("format") != _MANIFEST_FORMAT or manifest.get("fmu_sha256") != digest:
             return "its record is of another format or FMU"
-    except (OSError, ValueError, KeyError, TypeError):
-        return "no complete record of its files"
+    except (OSError, ValueError, KeyError, TypeError) as exc:  # UnsafeFileError: a link or FIFO as the record
+        return "no complete record of its files" + (f" ({exc.problem.split(':')[0]})" if hasattr(exc, "problem")
+                                                      else "")
     try:
         distrust = _distrust(os.stat(manifest_path), f"the record {manifest_path}")
         if distrust:
@@ -426,8 +434,13 @@ def prune(root: Path | None = None, keep: int = KEEP) -> list[str]:
     now = time.time()
     for partial in root.glob(".*-*"):
         try:
-            if partial.is_dir() and now - partial.stat().st_mtime > _STALE_PARTIAL_S:
+            st = partial.lstat()
+            if now - st.st_mtime <= _STALE_PARTIAL_S:
+                continue
+            if stat.S_ISDIR(st.st_mode):
                 _remove_tree(partial)
+            elif "-bad-" in partial.name:  # a record set aside (a file, a link, a FIFO)
+                partial.unlink()
         except OSError:
             pass
     return deleted

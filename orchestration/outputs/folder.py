@@ -421,7 +421,7 @@ def check_own_folder(folder, option: str, legacy_marker: str, legacy_names=()) -
     if (folder / legacy_marker).is_file():
         _take_over(folder, [legacy_marker, *legacy_names])
         return
-    if any(p.name not in _OWN and p.name != TEMPORARY_MARKER for p in folder.iterdir()):
+    if any(p.name not in _OWN and p.name != TEMPORARY_MARKER and not _is_temporary(p) for p in folder.iterdir()):
         raise ScenarioError(option, str(folder), "is a folder adcosim did not make and it is not empty: refused, "
                             "nothing written (give a new or empty folder)")
 
@@ -684,6 +684,11 @@ def temporary_folder(prefix: str, parent=None):
         yield path
     finally:
         shutil.rmtree(path, ignore_errors=True)
+
+
+def _is_temporary(path: Path) -> bool:
+    """True for a temporary folder adcosim made (:func:`temporary_folder`), not a link."""
+    return path.is_dir() and not path.is_symlink() and (path / TEMPORARY_MARKER).is_file()
 
 
 def remove_stale_temporaries(start: str, parent=None) -> list[Path]:

@@ -145,6 +145,8 @@ class _Context:
     def __init__(self, source: str):
         self.source = source
         self.overridden: dict[str, str] = {}
+        self.original: dict[str, object] = {}
+        """Key -> the file's own value of a ``simulation`` key an option replaced."""
 
     def error(self, key: str, problem: str) -> ScenarioError:
         return ScenarioError(self.overridden.get(key, self.source), key, problem)
@@ -367,6 +369,8 @@ def _apply_override(ctx: _Context, raw: dict, text: str) -> None:
         sim = raw.setdefault("simulation", {})
         if not isinstance(sim, dict):
             raise ctx.error("simulation", "must be a table")
+        if param in sim:
+            ctx.original.setdefault(f"simulation.{param}", sim[param])
         sim[param] = value
         ctx.overridden[f"simulation.{param}"] = origin
         return
@@ -394,15 +398,31 @@ def _simulation(ctx: _Context, raw: dict) -> SimulationSettings:
     try:
         communication_steps(start, stop, step)
     except GridError as exc:
-        key = f"simulation.{exc.name}"
-        if key not in ctx.overridden:  # blame the option that moved the grid, if any
-            key = next((k for k in _GRID_KEYS if k in ctx.overridden), key)
-        raise ctx.error(key, exc.problem) from None
+        raise _grid_error(ctx, sim, exc) from None
     master = sim.get("master", "gauss-seidel")
     if master not in MASTERS:
         raise ctx.error("simulation.master", f"unknown master {master!r}; allowed: "
                         f"{', '.join(MASTERS)}")
     return SimulationSettings(stop=stop, step=step, start=start, master=master)
+
+
+def _grid_error(ctx: _Context, sim: dict, exc: GridError) -> ScenarioError:
+    """The refusal of a grid: blamed on the key the check names, unless the file's own grid is
+    right there and an option moved it (then on that option: ``--stop`` that is no multiple of
+    the file's step); a file's own bad step is its ``simulation.step``, whatever options came."""
+    key = f"simulation.{exc.name}"
+    if key not in ctx.overridden:
+        own = {k: ctx.original.get(f"simulation.{k}", sim.get(k)) for k in ("start", "stop", "step")}
+        try:
+            communication_steps(float(own["start"] or 0.0), float(own["stop"]), float(own["step"]))
+            wrong_in_file = False
+        except GridError as first:
+            wrong_in_file = first.name == exc.name
+        except (TypeError, ValueError):
+            wrong_in_file = False
+        if not wrong_in_file:  # blame the option that moved the grid, if any
+            key = next((k for k in _GRID_KEYS if k in ctx.overridden), key)
+    return ctx.error(key, exc.problem)
 
 
 # -- [[component]] -----------------------------------------------------------------------

@@ -89,7 +89,13 @@ def parse_distribution(text: str, where: str = "--vary", key: str = "") -> Distr
         raise ScenarioError(where, key or str(text), f"uniform(a, b) needs b > a, got {text!r}")
     if kind != "uniform" and not b > 0:
         raise ScenarioError(where, key or str(text), f"{kind}(mu, sigma) needs sigma > 0, got {text!r}")
-    return Distribution(kind, a, b)
+    dist = Distribution(kind, a, b)
+    with np.errstate(all="ignore"):  # no numpy warning: the refusal says it
+        extremes = dist.ppf(np.array([1e-15, 1 - 1e-15]))
+    if not np.all(np.isfinite(extremes)):
+        raise ScenarioError(where, key or str(text), f"{text.strip()} draws values beyond the double range "
+                            f"(about {np.finfo(float).max:.3g} in magnitude): give smaller numbers")
+    return dist
 
 
 def parse_vary(texts: Sequence[str], where: str = "--vary") -> dict[str, Distribution]:
@@ -100,6 +106,8 @@ def parse_vary(texts: Sequence[str], where: str = "--vary") -> dict[str, Distrib
         key = key.strip()
         if not sep or "." not in key or not key:
             raise ScenarioError(where, str(text), "expected PARAM=DIST, e.g. plant.m2=uniform(2.5,3.5)")
+        if key in out:
+            raise ScenarioError(where, str(text), f"{key} is varied twice: give each parameter once")
         out[key] = parse_distribution(dist, where, key)
     return out
 

@@ -244,12 +244,26 @@ def clear_run_files(out_dir: Path, keep=()) -> None:
     keep = {Path(k).resolve() for k in keep}
     names = run_file_names()
     for path in out_dir.iterdir():
-        name = path.name
-        temporary = name.startswith(".") and (name.endswith(".tmp") or (  # atomic writes cut short
-            name.split(".")[1] in RUN_FIGURE_STEMS and name.rpartition(".")[2] in FIGURE_FORMATS))
-        stale = name in names or temporary
+        stale = path.name in names or _temporary(path.name)
         if stale and path.is_file() and path.resolve() not in keep:
             folder.remove(path)  # only if adcosim wrote it
+
+
+def _temporary(name: str) -> bool:
+    """True for the name of a temporary file of an atomic write cut short (``.<name>.<random>.tmp``)."""
+    return name.startswith(".") and (name.endswith(".tmp") or (
+        name.split(".")[1] in RUN_FIGURE_STEMS and name.rpartition(".")[2] in FIGURE_FORMATS))
+
+
+def remove_temporaries(out_dir: Path) -> None:
+    """Remove the temporary files adcosim's atomic writes left in ``out_dir`` (a run killed while
+    it wrote its checkpoint): a run or resume that ended calls it (its own writes are done)."""
+    try:
+        paths = [p for p in out_dir.iterdir() if _temporary(p.name)]
+    except OSError:
+        return
+    for path in paths:
+        folder.remove(path)  # only if adcosim wrote it, and a regular file
 
 
 def _fingerprints(scenario) -> tuple[str, dict]:
@@ -330,6 +344,7 @@ def run_streamed(spec: RunSpec, out_dir, *, progress=None, _checkpoint: dict | N
             sys.stderr.write("\n")
         files, metrics = _record(cosim, writer, spec, scenario, out_dir, status, message, wall,
                                  label, history)
+        remove_temporaries(out_dir)
         if status == "interrupted":
             sig = _state["signal"] or signal.SIGINT
             message = (f"interrupted by {signal.Signals(sig).name} at t = {writer.metrics.last_time:.9g} s; "
