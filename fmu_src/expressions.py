@@ -25,6 +25,7 @@ Grammar::
 import ast
 import math
 import operator
+import sys
 import warnings
 
 FUNCTIONS = {
@@ -137,7 +138,8 @@ def _convert(node, index, text):
         allowed = ", ".join(list(index) + list(CONSTANTS))
         raise ExpressionError(f"in {text!r}: unknown name {node.id!r} (allowed names: {allowed})")
     if isinstance(node, ast.BinOp):
-        return (_BINARY[type(node.op)], _convert(node.left, index, text), _convert(node.right, index, text))
+        tree = (_BINARY[type(node.op)], _convert(node.left, index, text), _convert(node.right, index, text))
+        return _check_range(tree, node, text)
     if isinstance(node, ast.UnaryOp):
         operand = _convert(node.operand, index, text)
         if _UNARY[type(node.op)] != "neg":
@@ -155,7 +157,49 @@ def _convert(node, index, text):
     if count < fewest or (most is not None and count > most):
         wanted = f"exactly {fewest}" if fewest == most else f"at least {fewest}"
         raise ExpressionError(f"in {text!r}: {name}() takes {wanted} argument(s), got {count}")
-    return ("call", name, tuple(_convert(a, index, text) for a in node.args))
+    return _check_range(("call", name, tuple(_convert(a, index, text) for a in node.args)), node, text)
+
+
+_PLAIN_FUNCTIONS, _PLAIN_OPS = dict(FUNCTIONS), dict(_OPS)
+"""The functions as :mod:`math` has them (a build that traces the models replaces
+:data:`FUNCTIONS` meanwhile): for :func:`_check_range`."""
+
+
+def _constant(tree):
+    """The value of a tree without variables (plain floats), None if it has one."""
+    kind = tree[0]
+    if kind == "const":
+        return tree[1]
+    if kind == "var":
+        return None
+    if kind == "neg":
+        value = _constant(tree[1])
+        return None if value is None else -value
+    if kind == "call":
+        args = [_constant(a) for a in tree[2]]
+        return None if any(a is None for a in args) else _PLAIN_FUNCTIONS[tree[1]](*args)
+    left, right = _constant(tree[1]), _constant(tree[2])
+    if left is None or right is None:
+        return None
+    return math.pow(left, right) if kind == "pow" else _PLAIN_OPS[kind](left, right)
+
+
+def _check_range(tree, node, text):
+    """Refuse a part without variables whose value is beyond the double range (``10**400``,
+    ``1e308*10``, ``exp(1000)``), in every build alike (it is checked where the text is parsed);
+    other arithmetic errors of constants (``log(0)``) stay errors of the evaluation."""
+    try:
+        value = _constant(tree)
+    except OverflowError:
+        value = math.inf
+    except (ValueError, ZeroDivisionError, TypeError):
+        return tree
+    if value is not None and math.isinf(value):
+        shown = ast.unparse(node)
+        shown = shown if len(shown) <= 40 else shown[:37] + "..."
+        raise ExpressionError(f"in {text!r}: {shown} is beyond the double range (at most "
+                              f"{sys.float_info.max:.4g} in magnitude)")
+    return tree
 
 
 def variables_used(tree):

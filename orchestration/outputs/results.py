@@ -501,30 +501,38 @@ class CsvStreamWriter:
             self._stream = _open_text(self.part, os.O_RDWR | os.O_CREAT | os.O_TRUNC)
             self._stream.write(",".join(("time",) + self.names) + "\n")
             self.rows = 0
-        else:
+        else:  # reopened at the first row or position: a resume refused before touches nothing
+            self._stream, self._resume = None, resume[1]
+            self.rows = resume[0]
+
+    def _reopen(self):
+        """The part file of a resume, opened and cut after its checked rows (the rows a killed
+        run wrote after its checkpoint), at the resume's first write."""
+        if self._stream is None:
             if not os.path.lexists(self.part) and os.path.lexists(self.path):
                 os.replace(self.path, self.part)
             self._stream = _open_text(self.part, os.O_RDWR)
-            self._stream.seek(resume[1])
+            self._stream.seek(self._resume)
             self._stream.truncate()
-            self.rows = resume[0]
+        return self._stream
 
     def __call__(self, time: np.ndarray, values: np.ndarray) -> None:
         """Append a block of rows."""
         texts = {j: [text(key) for key in values[:, j]] for j, text in self.strings.items()}
-        self._stream.write(csv_rows(time, values, texts))
+        self._reopen().write(csv_rows(time, values, texts))
         self.rows += len(time)
         self.metrics.add(time, values)
 
     def position(self) -> tuple[int, int]:
         """``(rows, byte offset)`` after flushing everything to disk (``fsync``)."""
-        self._stream.flush()
-        os.fsync(self._stream.fileno())
-        return self.rows, self._stream.tell()
+        stream = self._reopen()
+        stream.flush()
+        os.fsync(stream.fileno())
+        return self.rows, stream.tell()
 
     def finalize(self) -> Path:
         """Flush, close and rename the part file to :attr:`path`."""
-        if not self._stream.closed:
+        if not self._reopen().closed:
             self.position()
             self._stream.close()
         os.replace(self.part, self.path)
@@ -543,7 +551,8 @@ class CsvStreamWriter:
             Rows kept and the time of the last one [s] (None if none).
         """
         try:
-            self._stream.close()
+            if self._stream is not None:
+                self._stream.close()
         except OSError:
             pass
         lines, last_end, size = 0, 0, 0
@@ -568,7 +577,7 @@ class CsvStreamWriter:
 
     def close(self) -> None:
         """Close the part file, keep it (e.g. for ``adcosim resume``)."""
-        if not self._stream.closed:
+        if self._stream is not None and not self._stream.closed:
             self._stream.close()
 
     def discard(self) -> None:

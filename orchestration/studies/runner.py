@@ -406,7 +406,9 @@ def _simulate(cosim, writer, spec, scenario, out_dir, checkpoint_data, every_k, 
         cosim.initialize()
         if checkpoint_data is not None:
             try:
-                _restore(cosim, writer, checkpoint_data)
+                _restore(cosim, writer, checkpoint_data, out_dir / CHECKPOINT)
+            except ScenarioError:
+                raise
             except (KeyError, TypeError, ValueError, IndexError, OverflowError, SimulationError) as exc:
                 raise ScenarioError(str(out_dir / CHECKPOINT), "", f"damaged checkpoint, cannot resume "
                                     f"({type(exc).__name__}: {_summary(exc)})") from None
@@ -681,9 +683,14 @@ def _write_checkpoint(out_dir: Path, spec: RunSpec, cosim, writer, scenario_fp, 
     atomic_write_text(out_dir / CHECKPOINT, json.dumps(data) + "\n")
 
 
-def _restore(cosim, writer, data: dict) -> None:
+def _restore(cosim, writer, data: dict, path: Path) -> None:
     for s in cosim.slaves:
-        state = s.deserialize_state(base64.b64decode(data["slaves"][s.name]))
+        raw = base64.b64decode(data["slaves"][s.name])
+        try:
+            state = s.deserialize_state(raw)
+        except SimulationError as exc:  # bytes that are no state of this FMU: summarised, not dumped
+            raise ScenarioError(str(path), f"slaves.{s.name}", f"{len(raw)} bytes that {s.name} does not take as "
+                                f"its state ({_summary(exc)}): damaged checkpoint, cannot resume") from None
         try:
             s.set_state(state)
         finally:
