@@ -12,6 +12,7 @@ import signal
 import subprocess
 import sys
 import time
+import warnings
 
 import pytest
 
@@ -344,3 +345,113 @@ def test_a_killed_builds_temporary_folders_are_removed_by_the_next_build(tmp_pat
     proc = adcosim(tmp_path, "build", "--standalone", "--out", out, timeout=600)
     assert proc.returncode == 0, proc.stderr
     assert not any(leftovers().values())
+
+
+# -- 6. one line, the right name, the same limits ----------------------------------------------------
+
+def test_a_scenarios_own_bad_step_is_blamed_on_its_step_not_on_stop(tmp_path, fmu_dir):
+    from orchestration.scenario.load import scenario_path
+
+    scenario = tmp_path / "coarse.toml"
+    scenario.write_text(scenario_path("paper").read_text().replace("step = 1e-3", "step = 0.3"))
+    line = refused_in_one_line(adcosim(tmp_path, "run", scenario, "--stop", "0.5", "--out", tmp_path / "o",
+                                       "--fmus", fmu_dir), f"{scenario}: [simulation.step]")
+    assert "--stop" not in line
+    # a --stop that is no multiple of the file's own (good) step is still the option's fault
+    refused_in_one_line(adcosim(tmp_path, *RUN[:2], "--stop", "0.0015", "--out", tmp_path / "o", "--fmus", fmu_dir),
+                        "--stop: [simulation.stop]")
+
+
+MC = ("montecarlo", "paper", "--samples", "1", "--controllers", "pd", "--stop", "0.05", "--workers", "1",
+      "--no-plots")
+
+
+def test_a_repeated_vary_key_is_refused(tmp_path, fmu_dir):
+    proc = adcosim(tmp_path, *MC, "--vary", "plant.m2=uniform(2.5,3.5)", "--vary", "plant.m2=uniform(3,4)",
+                   "--out", tmp_path / "o", "--fmus", fmu_dir)
+    refused_in_one_line(proc, "--vary", "plant.m2 is varied twice")
+    assert not (tmp_path / "o").exists()
+
+
+@pytest.mark.parametrize("dist", ["lognormal(709, 1)", "uniform(-1e308, 1e308)"])
+def test_a_distribution_beyond_the_double_range_is_one_line_without_a_numpy_warning(tmp_path, fmu_dir, dist):
+    proc = adcosim(tmp_path, *MC, "--vary", f"plant.m2={dist}", "--out", tmp_path / "o", "--fmus", fmu_dir,
+                   env={"PYTHONWARNINGS": "default"})
+    line = refused_in_one_line(proc, "[plant.m2]", "beyond the double range")
+    assert "Warning" not in line
+
+
+def _rewrite(source, target, change):
+    """``source`` (an FMU) stored member by member into ``target``, then ``change(bytearray, zipinfo of the
+    library)`` applied to its bytes."""
+    import zipfile
+
+    with zipfile.ZipFile(source) as src, zipfile.ZipFile(target, "w", zipfile.ZIP_STORED) as out:
+        for info in src.infolist():
+            out.writestr(info.filename, src.read(info))
+    with zipfile.ZipFile(target) as z:
+        info = next(i for i in z.infolist() if i.filename.endswith(".so"))
+    data = bytearray(target.read_bytes())
+    change(data, info)
+    target.write_bytes(bytes(data))
+
+
+def _duplicate(data, info):
+    import io
+    import zipfile
+
+    stream = io.BytesIO(bytes(data))
+    with zipfile.ZipFile(stream, "a") as z, warnings.catch_warnings():
+        warnings.simplefilter("ignore")  # "Duplicate name": what the test makes
+        z.writestr(info.filename, z.read(info.filename))  # the same bytes again: which one is read is a guess
+    data[:] = stream.getvalue()
+
+
+def _bad_crc(data, info):
+    data[info.header_offset + 30 + len(info.filename) + len(info.extra) + 1000] ^= 0xFF
+
+
+def _wrong_sizes(data, info):
+    import struct
+
+    at = data.find(b"PK\x01\x02")
+    while at >= 0:
+        length = struct.unpack("<H", data[at + 28:at + 30])[0]
+        if bytes(data[at + 46:at + 46 + length]).decode() == info.filename:
+            data[at + 20:at + 28] = struct.pack("<II", info.file_size - 100, info.file_size - 100)
+            return
+        at = data.find(b"PK\x01\x02", at + 4)
+    raise AssertionError("no central directory entry")
+
+
+@pytest.mark.parametrize("damage", [_duplicate, _bad_crc, _wrong_sizes], ids=lambda f: f.__name__[1:])
+def test_a_malformed_fmu_archive_is_one_line_exit_2(tmp_path, fmu_dir, damage):
+    from orchestration.scenario.load import scenario_path
+
+    fmu = tmp_path / "Reference.fmu"
+    _rewrite(fmu_dir / "Reference.fmu", fmu, damage)
+    scenario = tmp_path / "s.toml"
+    scenario.write_text(scenario_path("paper").read_text().replace('fmu = "Reference"', f'fmu = "{fmu}"'))
+    refused_in_one_line(adcosim(tmp_path, "run", scenario, "--stop", "0.05", "--no-plots", "--out", tmp_path / "o",
+                                "--fmus", fmu_dir, env={"ADCOSIM_CACHE": str(tmp_path / "cache")}), str(fmu))
+
+
+def test_host_env_refuses_an_fmu_whose_library_is_a_script(tmp_path, fmu_dir):
+    import zipfile
+
+    fmu = tmp_path / "Reference.fmu"
+    with zipfile.ZipFile(fmu_dir / "Reference.fmu") as src, zipfile.ZipFile(fmu, "w") as out:
+        for info in src.infolist():
+            script = info.filename == "binaries/linux64/Reference.so"
+            out.writestr(info.filename, b"#!/bin/sh\necho hello\n" if script else src.read(info))
+    refused_in_one_line(adcosim(tmp_path, "host-env", fmu), "binaries/linux64/Reference.so",
+                        "not a loadable shared library", "a script")
+
+
+def test_a_number_beyond_the_double_range_is_refused_alike_by_both_builds(tmp_path, fmu_dir):
+    refusals = []
+    for build in ((), ("--standalone",)):
+        proc = adcosim(tmp_path, "run", "paper-generic", "--set", "plant.B1_2=0.48 + 10**400*cos(y2)", "--stop", "0.05",
+                       "--no-plots", "--out", tmp_path / "o", "--fmus", fmu_dir, *build, timeout=300)
+        refusals.append(refused_in_one_line(proc, "[component[plant].parameters.B1_2]", "beyond the double range"))
+    assert refusals[0] == refusals[1]
