@@ -25,6 +25,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from .build import HOST_INFO, RUNTIME_SUFFIX, glibc_required
+from .cosim.model_description import model_description
 from .standalone.build import build_kind
 
 __all__ = ["HostCheck", "check_host", "main_host_env"]
@@ -289,8 +290,6 @@ def _settings_for(result: HostCheck, version: str, loader: bool, home_set: str |
 
 def _check_standalone(fmu) -> None:
     """:func:`check_binaries` of a standalone FMU (its model identifier from its description)."""
-    from .cosim.model_description import model_description
-
     try:
         name = model_description(fmu).coSimulation.modelIdentifier
         with zipfile.ZipFile(fmu) as z:
