@@ -419,13 +419,15 @@ def _fmi_version(args) -> str:
 
 
 def _build_shaped(kind, args) -> int:
-    from .scenario.shapes import ShapeError, ShapeSpec, build_shaped_fmu
+    from .scenario.shapes import ShapeError, ShapeSpec, build_shaped_fmu, check_standalone_size
 
     for option in ("channels", "order"):
         if getattr(args, option) is None:
             raise ScenarioError(f"--{option}", "", "required with --controller, --plant or --reference")
     try:
         spec = ShapeSpec(kind, args.channels, args.order, tuple(args.regressor)).validate()
+        if args.standalone:
+            check_standalone_size(spec)  # estimated, before any work
     except ShapeError as exc:
         raise ScenarioError(f"--{exc.key}", "", str(exc).split(": ", 1)[-1]) from None
     if args.standalone:

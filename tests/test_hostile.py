@@ -455,3 +455,12 @@ def test_a_number_beyond_the_double_range_is_refused_alike_by_both_builds(tmp_pa
                        "--no-plots", "--out", tmp_path / "o", "--fmus", fmu_dir, *build, timeout=300)
         refusals.append(refused_in_one_line(proc, "[component[plant].parameters.B1_2]", "beyond the double range"))
     assert refusals[0] == refusals[1]
+
+
+@pytest.mark.parametrize("shape", [("--controller", "pd", "--channels", "64", "--order", "8"),
+                                   ("--controller", "adaptive", "--channels", "7", "--order", "2"),
+                                   ("--plant", "--channels", "64", "--order", "8")])
+def test_a_shaped_standalone_build_past_the_limits_is_refused_before_the_work(tmp_path, shape):
+    proc = adcosim(tmp_path, "build", *shape, "--standalone", "--out", tmp_path / "shaped", timeout=300)
+    refused_in_one_line(proc, "--channels", "refused before building", "at most")
+    assert not (tmp_path / "shaped").exists()

@@ -52,6 +52,7 @@ from fmu_src.general_plant import GeneralPlant, GeneralPlantParams, ShapedRefere
 
 from ..build import build_script_fmu, source_fingerprint
 from ..standalone.build import build_standalone, generator_fingerprint, with_strings
+from ..standalone.trace import MAX_PATHS
 
 __all__ = ["KINDS", "ShapeSpec", "ShapeError", "shaped_script", "build_shaped_fmu", "resolve_shaped_fmu",
            "shape_from_table"]
@@ -233,9 +234,53 @@ def build_standalone_shaped(spec: ShapeSpec, out_dir, strings=None, platforms=("
     orchestration.standalone.build.StandaloneError, orchestration.standalone.toolchain.ToolchainError
         The expressions cannot be generated, or no compiler.
     """
+    check_standalone_size(spec)  # before any tracing: a shape past the generator's limits is refused at once
     cls = shaped_slave_class(spec, strings)
     return build_standalone(spec.model_identifier, out_dir, platforms, slave_cls=cls,
                             options=_OPTIONS.get(spec.kind, {}), fmi_version=fmi_version)
+
+
+STANDALONE_DEPTH = 960
+"""Longest chain of decisions (parameter checks) a standalone kernel may trace: the generator
+walks its decision tree recursively, within Python's recursion limit (about 990 levels)."""
+
+
+def standalone_size(kind: str, channels: int, order: int) -> tuple[int, int]:
+    """``(decisions, paths)``: at least how long the longest chain of decisions of a shaped
+    kernel is and how many paths its step has, when traced for the standalone build (counted
+    on the kernels with one-term regressors; a regressor with branches, ``abs`` ``min``
+    ``max``, adds more). Controller A's step branches three ways per channel (its
+    projections), twice overall; every parameter check is one decision at initialization."""
+    m, n = channels, order
+    if kind == "adaptive":
+        return 40 + m * (8 + 12 * n), 2 * 3 ** m
+    if kind == "pd":
+        return 6 * n * m, 1
+    if kind == "plant":
+        return 3 + 4 * n + 2 * m * n, 1 + (n + 1) * m
+    return 8 * m, 1
+
+
+def check_standalone_size(spec: ShapeSpec) -> None:
+    """Refuse, before any work, a shape whose standalone kernel would exceed the generator's
+    limits (:data:`STANDALONE_DEPTH` decisions, :data:`orchestration.standalone.trace.MAX_PATHS`
+    paths): estimated by :func:`standalone_size`, a lower bound, so nothing that builds is
+    refused; one line naming the channels and the most the order allows.
+
+    Raises
+    ------
+    ShapeError
+    """
+    decisions, paths = standalone_size(spec.kind, spec.channels, spec.order)
+    if decisions <= STANDALONE_DEPTH and paths <= MAX_PATHS:
+        return
+    most = max((m for m in range(1, MAX_CHANNELS + 1) if standalone_size(spec.kind, m, spec.order)[0]
+                <= STANDALONE_DEPTH and standalone_size(spec.kind, m, spec.order)[1] <= MAX_PATHS), default=0)
+    what = (f"about {paths} paths through its step, more than {MAX_PATHS}" if paths > MAX_PATHS else
+            f"a chain of about {decisions} decisions, more than {STANDALONE_DEPTH}")
+    raise ShapeError("channels", f"a standalone {spec.kind} of {spec.channels} channels, order {spec.order}, would "
+                     f"trace {what}: refused before building; at most {most} channels with order {spec.order} "
+                     "(or use the Python build)")
 
 
 def resolve_standalone_shaped(table, strings, fmu_dir) -> Path:
