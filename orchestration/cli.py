@@ -308,6 +308,10 @@ def _study_arguments(p, resume=True):
     p.add_argument("--scheduler", metavar="ADDRESS",
                    help="run the cases on a Dask distributed cluster, e.g. tcp://host:8786 (extra 'cluster'; "
                         "workers with --nthreads 1, FMU files at the same path on every worker)")
+    for option, what in (("--tls-ca-file", "the CA certificate that signed the cluster's certificates"),
+                         ("--tls-cert", "this client's certificate"), ("--tls-key", "this client's private key")):
+        p.add_argument(option, metavar="FILE", help=f"with --scheduler tls://...: {what} (PEM; default: Dask's "
+                                                    "distributed.comm.tls settings)")
     if resume:
         p.add_argument("--resume", action="store_true",
                        help="keep the cases already in OUT/runs.csv and run only the missing ones")
@@ -347,7 +351,26 @@ def _workers(args):
         raise ScenarioError("--scheduler", scheduler, "is not a scheduler address (e.g. tcp://host:8786)")
     if args.workers is not None and args.workers < 1:
         raise ScenarioError("--workers", str(args.workers), "must be >= 1")
+    _cluster_tls(args, scheduler)
     return default_workers() if args.workers is None else args.workers
+
+
+def _cluster_tls(args, scheduler) -> None:
+    """``--tls-ca-file``, ``--tls-cert``, ``--tls-key``: readable files, only with a ``tls://``
+    scheduler; set as Dask's TLS settings for the client (:func:`orchestration.studies.parallel.use_tls_files`)."""
+    from .studies.parallel import connect, use_tls_files
+
+    files = {name: getattr(args, f"tls_{name.replace('-', '_')}", None) for name in ("ca-file", "cert", "key")}
+    for name, value in files.items():
+        if value is None:
+            continue
+        if not (scheduler or "").startswith("tls://"):
+            raise ScenarioError(f"--tls-{name}", value, "needs --scheduler tls://HOST:PORT")
+        if not os.path.isfile(value) or not os.access(value, os.R_OK):
+            raise ScenarioError(f"--tls-{name}", value, "is not a readable file (a PEM certificate or key)")
+    use_tls_files(files["ca-file"], files["cert"], files["key"])
+    if scheduler is not None:  # reached (and its certificates accepted) before anything is written
+        connect(scheduler)
 
 
 def _command(args):

@@ -464,3 +464,109 @@ def test_a_shaped_standalone_build_past_the_limits_is_refused_before_the_work(tm
     proc = adcosim(tmp_path, "build", *shape, "--standalone", "--out", tmp_path / "shaped", timeout=300)
     refused_in_one_line(proc, "--channels", "refused before building", "at most")
     assert not (tmp_path / "shaped").exists()
+
+
+# -- 7. a cluster only for its owner ---------------------------------------------------------------
+
+def _certificates(folder):
+    """A CA, a certificate of 127.0.0.1 it signed (scheduler, workers, client), and a self-signed
+    certificate the cluster does not accept: made with the openssl command line."""
+    def openssl(*args):
+        subprocess.run(["openssl", *args], cwd=folder, check=True, capture_output=True)
+
+    openssl("req", "-x509", "-newkey", "rsa:2048", "-nodes", "-keyout", "ca.key", "-out", "ca.pem", "-days", "2",
+            "-subj", "/CN=adcosim test CA")
+    openssl("req", "-newkey", "rsa:2048", "-nodes", "-keyout", "node.key", "-out", "node.csr", "-subj", "/CN=127.0.0.1")
+    (folder / "ext.cnf").write_text("subjectAltName=IP:127.0.0.1\n")
+    openssl("x509", "-req", "-in", "node.csr", "-CA", "ca.pem", "-CAkey", "ca.key", "-CAcreateserial", "-out",
+            "node.pem", "-days", "2", "-extfile", "ext.cnf")
+    openssl("req", "-x509", "-newkey", "rsa:2048", "-nodes", "-keyout", "wrong.key", "-out", "wrong.pem", "-days",
+            "2", "-subj", "/CN=127.0.0.1")
+    return {name: folder / name for name in ("ca.pem", "node.pem", "node.key", "wrong.pem", "wrong.key")}
+
+
+@pytest.fixture(scope="module")
+def tls_cluster(tmp_path_factory):
+    """A Dask scheduler and one worker speaking TLS on 127.0.0.1 only, with test-made certificates."""
+    pytest.importorskip("distributed")
+    if shutil.which("openssl") is None:
+        pytest.skip("no openssl command to make the test certificates")
+    folder = tmp_path_factory.mktemp("tls")
+    files = _certificates(folder)
+    tls = ["--tls-ca-file", str(files["ca.pem"]), "--tls-cert", str(files["node.pem"]), "--tls-key",
+           str(files["node.key"])]
+    dask = [sys.executable, "-m", "dask"]
+    common = dict(cwd=folder, stdout=subprocess.DEVNULL, stderr=open(folder / "dask.log", "wb"), start_new_session=True)
+    processes = [subprocess.Popen(dask + ["scheduler", "--host", "tls://127.0.0.1", "--port", "0", "--no-dashboard",
+                                          "--scheduler-file", str(folder / "scheduler.json"), *tls], **common)]
+    try:
+        assert wait_for(lambda: (folder / "scheduler.json").exists(), timeout=60), (folder / "dask.log").read_text()
+        processes.append(subprocess.Popen(dask + ["worker", "--scheduler-file", str(folder / "scheduler.json"),
+                                                  "--nthreads", "1", "--nworkers", "1", "--host", "127.0.0.1",
+                                                  "--no-dashboard", *tls], **common))
+        address = json.loads((folder / "scheduler.json").read_text())["address"]
+        assert address.startswith("tls://127.0.0.1:")
+        from distributed import Client
+        from distributed.security import Security
+
+        security = Security(tls_ca_file=str(files["ca.pem"]), tls_client_cert=str(files["node.pem"]),
+                            tls_client_key=str(files["node.key"]), require_encryption=True)
+        with Client(address, security=security, timeout=60) as client:
+            client.wait_for_workers(1, timeout=60)
+        yield address, files
+    finally:
+        for process in reversed(processes):
+            if process.poll() is None:
+                process.send_signal(signal.SIGTERM)
+        for process in processes:
+            try:
+                process.wait(timeout=30)
+            except subprocess.TimeoutExpired:
+                process.kill()
+                process.wait()
+
+
+CLUSTER_MC = ("montecarlo", "paper", "--samples", "2", "--vary", "plant.m2=uniform(2.5,3.5)", "--controllers", "pd",
+              "--stop", "0.05", "--no-plots")
+
+
+def test_a_study_runs_on_a_tls_cluster_with_certificate_options_or_daskconfig(tmp_path, fmu_dir, tls_cluster):
+    address, files = tls_cluster
+    options = ("--tls-ca-file", files["ca.pem"], "--tls-cert", files["node.pem"], "--tls-key", files["node.key"])
+    config = {"DASK_DISTRIBUTED__COMM__TLS__CA_FILE": str(files["ca.pem"]),
+              "DASK_DISTRIBUTED__COMM__TLS__CLIENT__CERT": str(files["node.pem"]),
+              "DASK_DISTRIBUTED__COMM__TLS__CLIENT__KEY": str(files["node.key"])}
+    for name, extra, env in (("options", options, None), ("config", (), config)):
+        out = tmp_path / name
+        proc = adcosim(tmp_path, *CLUSTER_MC, "--scheduler", address, *extra, "--out", out, "--fmus", fmu_dir,
+                       env=env, timeout=300)
+        assert proc.returncode == 0 and "warning" not in proc.stderr, proc.stderr
+        rows = (out / "runs.csv").read_text().splitlines()[1:]
+        assert len(rows) == 2 and all(",pd,ok," in row for row in rows), rows
+
+
+def test_a_tls_cluster_refuses_wrong_certificates_in_one_line(tmp_path, fmu_dir, tls_cluster):
+    address, files = tls_cluster
+    for extra in (("--tls-ca-file", files["wrong.pem"], "--tls-cert", files["wrong.pem"], "--tls-key", files["wrong.key"]),
+                  ("--tls-ca-file", files["ca.pem"], "--tls-cert", files["wrong.pem"], "--tls-key", files["wrong.key"])):
+        proc = adcosim(tmp_path, *CLUSTER_MC, "--scheduler", address, *extra, "--out", tmp_path / "o", "--fmus",
+                       fmu_dir, env={"DASK_DISTRIBUTED__COMM__TIMEOUTS__CONNECT": "5s"}, timeout=120)
+        refused_in_one_line(proc, "--scheduler", "no TLS connection", "certificates")
+        assert not (tmp_path / "o" / "runs.csv").exists()
+    refused_in_one_line(adcosim(tmp_path, *CLUSTER_MC, "--scheduler", "tcp://127.0.0.1:1", "--tls-cert",
+                                files["node.pem"], "--out", tmp_path / "o", "--fmus", fmu_dir),
+                        "--tls-cert", "needs --scheduler tls://")
+
+
+@pytest.mark.parametrize("address, warned", [
+    ("tcp://10.1.2.3:8786", True), ("192.168.0.7:8786", True), ("tcp://cluster.example:8786", True),
+    ("tcp://[2001:db8::1]:8786", True), ("tcp://127.0.0.1:8786", False), ("tcp://localhost:8786", False),
+    ("tcp://[::1]:8786", False), ("tls://10.1.2.3:8786", False), ("tls://cluster.example:8786", False)])
+def test_a_plain_tcp_scheduler_on_a_network_address_is_warned_about(address, warned):
+    """The address check itself: nothing is sent to any address."""
+    from orchestration.studies.parallel import scheduler_exposure
+
+    warning = scheduler_exposure(address)
+    assert bool(warning) == warned
+    if warned:
+        assert "plain TCP" in warning and "tls://" in warning and address in warning and "\n" not in warning

@@ -26,6 +26,7 @@ import multiprocessing
 import multiprocessing.util
 import os
 import signal
+import sys
 import threading
 import time
 from dataclasses import dataclass, field
@@ -533,14 +534,11 @@ def _result_or_failure(future, spec: CaseSpec) -> CaseOutcome:
 
 def _execute_dask(specs: Sequence[CaseSpec], scheduler: str) -> Iterator[CaseOutcome]:
     try:
-        from distributed import Client, as_completed
+        from distributed import as_completed
     except ImportError:
         raise ScenarioError("--scheduler", scheduler,
                             "needs Dask distributed: pip install 'adcosim[cluster]'") from None
-    try:
-        client = Client(scheduler, timeout="20s")
-    except (OSError, TimeoutError) as exc:
-        raise ScenarioError("--scheduler", scheduler, f"cannot reach the scheduler: {exc}") from None
+    client = _clients.pop(scheduler, None) or connect(scheduler, keep=False)
     try:
         stamp = f"{os.getpid()}-{time.time_ns()}"
         futures = {client.submit(run_case, spec, pure=False, key=f"adcosim-case-{spec.run}-{spec.controller}-{i}-{stamp}"): spec
@@ -552,3 +550,98 @@ def _execute_dask(specs: Sequence[CaseSpec], scheduler: str) -> Iterator[CaseOut
         client.close()
 
 
+
+
+# -- a cluster only for its owner -------------------------------------------------------
+
+TLS_KEYS = {"ca": "distributed.comm.tls.ca-file", "cert": "distributed.comm.tls.client.cert",
+            "key": "distributed.comm.tls.client.key"}
+"""The Dask configuration keys the ``--tls-*`` options set (what a Dask configuration file or
+``DASK_DISTRIBUTED__COMM__TLS__...`` variables set otherwise)."""
+
+
+def use_tls_files(ca: str | None = None, cert: str | None = None, key: str | None = None) -> None:
+    """Set Dask's TLS settings for this process's client (:data:`TLS_KEYS`): the CA that signed
+    the scheduler's certificate, and this client's certificate and key; None keeps Dask's own."""
+    import dask
+
+    settings = {TLS_KEYS[name]: str(value) for name, value in (("ca", ca), ("cert", cert), ("key", key)) if value}
+    if settings:
+        dask.config.set(settings)
+
+
+def _loopback(host: str) -> bool:
+    """True for a loopback host (``localhost``, ``127.0.0.0/8``, ``::1``); a name is not looked up."""
+    import ipaddress
+
+    host = host.strip("[]")
+    if host.lower() == "localhost":
+        return True
+    try:
+        return ipaddress.ip_address(host).is_loopback
+    except ValueError:
+        return False
+
+
+def scheduler_exposure(address: str) -> str | None:
+    """The warning for a scheduler reached in plain TCP on an address other than loopback (what
+    it exposes), None for a ``tls://`` or loopback one. Only the address is looked at: nothing
+    is sent anywhere."""
+    scheme, sep, rest = address.partition("://")
+    if not sep:
+        scheme, rest = "tcp", address
+    if scheme != "tcp":
+        return None
+    host = rest.rpartition(":")[0] or rest
+    if _loopback(host):
+        return None
+    return (f"--scheduler {address} is plain TCP on a network address: anyone who can reach it can submit "
+            "work that runs as the workers' user (Dask runs the pickles it receives) and read the cases; use "
+            "tls:// with certificates (--tls-ca-file, --tls-cert, --tls-key)")
+
+
+_clients: dict = {}
+"""Scheduler address -> the client :func:`connect` made ahead (``keep``), for the study's run."""
+
+
+def connect(scheduler: str, keep: bool = True):
+    """A Dask client of ``scheduler`` with Dask's security settings (:func:`use_tls_files` or
+    Dask's configuration; encryption required for ``tls://``), within Dask's
+    ``distributed.comm.timeouts.connect`` when set (``DASK_DISTRIBUTED__COMM__TIMEOUTS__CONNECT``),
+    else 20 s; first, the one-line warning of :func:`scheduler_exposure`. With ``keep`` (a
+    command's check before it writes anything), the client is kept for :func:`execute`.
+
+    Raises
+    ------
+    ScenarioError
+        The scheduler cannot be reached, or the TLS handshake fails (a certificate the other
+        side does not accept, a file that is not one): one line.
+    """
+    if scheduler in _clients:
+        return _clients[scheduler]
+    warning = scheduler_exposure(scheduler)
+    if warning:
+        sys.stderr.write(f"adcosim: warning: {warning}\n")
+    tls = scheduler.startswith("tls://")
+    try:
+        import dask
+        from distributed import Client
+        from distributed.security import Security
+
+        timeout = dask.config.get("distributed.comm.timeouts.connect") \
+            if os.environ.get("DASK_DISTRIBUTED__COMM__TIMEOUTS__CONNECT") else "20s"
+        security = Security(require_encryption=True) if tls else Security()
+        client = Client(scheduler, timeout=timeout, security=security)
+    except ImportError:
+        raise ScenarioError("--scheduler", scheduler,
+                            "needs Dask distributed: pip install 'adcosim[cluster]'") from None
+    except (OSError, TimeoutError, ValueError, TypeError) as exc:
+        text = " ".join(str(exc).split())[:300] or type(exc).__name__
+        if tls:
+            raise ScenarioError("--scheduler", scheduler, f"no TLS connection to the scheduler ({text}); check the "
+                                "certificates (--tls-ca-file, --tls-cert, --tls-key, or Dask's distributed.comm.tls "
+                                "settings)") from None
+        raise ScenarioError("--scheduler", scheduler, f"cannot reach the scheduler: {text}") from None
+    if keep:
+        _clients[scheduler] = client
+    return client
