@@ -64,7 +64,8 @@ RUN = ("run", "paper", "--stop", "0.05", "--no-plots")
 # -- 1. never through a link, never blocked ------------------------------------------------------
 
 @pytest.mark.parametrize("kind", ["link", "fifo"])
-@pytest.mark.parametrize("name", [LOCK, MANIFEST, "results.csv.part", "metrics.json", "run.json"])
+@pytest.mark.parametrize("name", [LOCK, MANIFEST, "results.csv.part", "metrics.json", "run.json", "checkpoint.json",
+                                  "tracking_error.png"])
 def test_a_link_or_fifo_in_place_of_a_run_file_is_refused_naming_it(tmp_path, fmu_dir, victim, name, kind):
     out = tmp_path / "out"
     plant(out / name, kind, victim)
@@ -85,16 +86,19 @@ def test_a_link_or_fifo_in_place_of_a_study_table_is_refused(tmp_path, fmu_dir, 
     assert victim.read_text() == "the user's own file\n"
 
 
-def test_a_linked_case_folder_is_not_written_into(tmp_path, fmu_dir):
+def test_a_linked_case_folder_is_not_written_into_and_a_fifo_in_its_place_is_refused(tmp_path, fmu_dir):
+    args = ("montecarlo", "paper", "--samples", "1", "--vary", "plant.m2=uniform(2.5,3.5)", "--controllers", "pd",
+            "--keep-traces", "--stop", "0.05", "--fmus", fmu_dir, "--workers", "1", "--no-plots")
     out, elsewhere = tmp_path / "out", tmp_path / "elsewhere"
     elsewhere.mkdir()
     out.mkdir()
     (out / "cases").symlink_to(elsewhere, target_is_directory=True)
-    proc = adcosim(tmp_path, "montecarlo", "paper", "--samples", "1", "--vary", "plant.m2=uniform(2.5,3.5)",
-                   "--controllers", "pd", "--keep-traces", "--stop", "0.05", "--out", out, "--fmus", fmu_dir,
-                   "--workers", "1", "--no-plots")
-    refused_in_one_line(proc, str(out / "cases"), "a symbolic link")
+    refused_in_one_line(adcosim(tmp_path, *args, "--out", out), str(out / "cases"), "a symbolic link")
     assert os.listdir(elsewhere) == []
+    fifo = tmp_path / "fifo"
+    (fifo / "cases").mkdir(parents=True)
+    os.mkfifo(fifo / "cases" / "run0-pd")
+    refused_in_one_line(adcosim(tmp_path, *args, "--out", fifo), str(fifo / "cases" / "run0-pd"))
 
 
 def test_a_fifo_as_the_fmu_log_does_not_hang(tmp_path, fmu_dir):
