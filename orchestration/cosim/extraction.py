@@ -56,7 +56,7 @@ import zipfile
 from pathlib import Path
 
 from .archives import extract as _extract_archive
-from ..outputs.folder import open_file
+from ..outputs.folder import UnsafeFileError, open_file
 from ..outputs.results import atomic_write_text
 
 try:
@@ -415,12 +415,15 @@ def prune(root: Path | None = None, keep: int = KEEP) -> list[str]:
     if fcntl is None:
         return []
     try:
-        locks = sorted(root.glob("*.lock"), key=lambda p: p.stat().st_mtime, reverse=True)
+        locks = sorted(root.glob("*.lock"), key=lambda p: p.lstat().st_mtime, reverse=True)
     except OSError:
         return []
     deleted = []
     for lock in locks[keep:]:
-        fd = _lock(lock, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        try:
+            fd = _lock(lock, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except (OSError, UnsafeFileError):  # not a regular file (a link, a FIFO): not adcosim's to delete
+            continue
         if fd is None:  # in use
             continue
         try:
