@@ -87,14 +87,15 @@ class UnsafeFileError(ScenarioError):
 
 def _kind(mode: int) -> str:
     for test, name in ((stat.S_ISLNK, "a symbolic link"), (stat.S_ISFIFO, "a FIFO"), (stat.S_ISSOCK, "a socket"),
-                       (stat.S_ISCHR, "a device"), (stat.S_ISBLK, "a device"), (stat.S_ISDIR, "a folder")):
+                       (stat.S_ISCHR, "a device"), (stat.S_ISBLK, "a device"), (stat.S_ISDIR, "a folder"),
+                       (stat.S_ISREG, "a file")):
         if test(mode):
             return name
-    return "not a regular file"
+    return "a file of another kind"
 
 
-def _unsafe(path, kind: str) -> UnsafeFileError:
-    return UnsafeFileError(str(path), "", f"is {kind}, not a regular file: refused, nothing read or written through it "
+def _unsafe(path, kind: str, expected: str = "a regular file") -> UnsafeFileError:
+    return UnsafeFileError(str(path), "", f"is {kind}, not {expected}: refused, nothing read or written through it "
                            "(adcosim writes only regular files and folders of its own; move it away)")
 
 
@@ -118,7 +119,7 @@ def open_file(path, flags: int = os.O_RDONLY, mode: int = 0o644) -> int:
             try:
                 kind = _kind(os.lstat(path).st_mode)
             except OSError:
-                kind = "not a regular file"
+                kind = "a file of another kind"
             raise _unsafe(path, kind) from None
         raise
     st = os.fstat(fd)
@@ -168,7 +169,7 @@ def make_folders(folder) -> Path:
             pass
         st = probe.lstat()
         if not stat.S_ISDIR(st.st_mode):
-            raise _unsafe(probe, _kind(st.st_mode).replace("not a regular file", "not a folder"))
+            raise _unsafe(probe, _kind(st.st_mode), "a folder")
     return folder
 
 
@@ -194,7 +195,7 @@ def _check_safe(path: Path) -> None:
         except FileNotFoundError:
             return
         if not stat.S_ISDIR(mode):
-            raise _unsafe(probe, _kind(mode).replace("not a regular file", "not a folder"))
+            raise _unsafe(probe, _kind(mode), "a folder")
 
 
 def _identity(st: os.stat_result) -> str:
