@@ -313,6 +313,10 @@ def _study_arguments(p, resume=True):
     p.add_argument("--scheduler", metavar="ADDRESS",
                    help="run the cases on a Dask distributed cluster, e.g. tcp://host:8786 (extra 'cluster'; "
                         "workers with --nthreads 1, FMU files at the same path on every worker)")
+    for option, what in (("--tls-ca-file", "the CA certificate that signed the cluster's certificates"),
+                         ("--tls-cert", "this client's certificate"), ("--tls-key", "this client's private key")):
+        p.add_argument(option, metavar="FILE", help=f"with --scheduler tls://...: {what} (PEM; default: Dask's "
+                                                    "distributed.comm.tls settings)")
     if resume:
         p.add_argument("--resume", action="store_true",
                        help="keep the cases already in OUT/runs.csv and run only the missing ones")
@@ -352,7 +356,26 @@ def _workers(args):
         raise ScenarioError("--scheduler", scheduler, "is not a scheduler address (e.g. tcp://host:8786)")
     if args.workers is not None and args.workers < 1:
         raise ScenarioError("--workers", str(args.workers), "must be >= 1")
+    _cluster_tls(args, scheduler)
     return default_workers() if args.workers is None else args.workers
+
+
+def _cluster_tls(args, scheduler) -> None:
+    """``--tls-ca-file``, ``--tls-cert``, ``--tls-key``: readable files, only with a ``tls://``
+    scheduler; set as Dask's TLS settings for the client (:func:`orchestration.studies.parallel.use_tls_files`)."""
+    from .studies.parallel import connect, use_tls_files
+
+    files = {name: getattr(args, f"tls_{name.replace('-', '_')}", None) for name in ("ca-file", "cert", "key")}
+    for name, value in files.items():
+        if value is None:
+            continue
+        if not (scheduler or "").startswith("tls://"):
+            raise ScenarioError(f"--tls-{name}", value, "needs --scheduler tls://HOST:PORT")
+        if not os.path.isfile(value) or not os.access(value, os.R_OK):
+            raise ScenarioError(f"--tls-{name}", value, "is not a readable file (a PEM certificate or key)")
+    use_tls_files(files["ca-file"], files["cert"], files["key"])
+    if scheduler is not None:  # reached (and its certificates accepted) before anything is written
+        connect(scheduler)
 
 
 def _command(args):
@@ -483,13 +506,15 @@ def _fmi_version(args) -> str:
 
 
 def _build_shaped(kind, args) -> int:
-    from .scenario.shapes import ShapeError, ShapeSpec, build_shaped_fmu
+    from .scenario.shapes import ShapeError, ShapeSpec, build_shaped_fmu, check_standalone_size
 
     for option in ("channels", "order"):
         if getattr(args, option) is None:
             raise ScenarioError(f"--{option}", "", "required with --controller, --plant or --reference")
     try:
         spec = ShapeSpec(kind, args.channels, args.order, tuple(args.regressor)).validate()
+        if args.standalone:
+            check_standalone_size(spec)  # estimated, before any work
     except ShapeError as exc:
         raise ScenarioError(f"--{exc.key}", "", str(exc).split(": ", 1)[-1]) from None
     if args.standalone:
@@ -866,7 +891,8 @@ class _FmuLogSink:
 
             folder.claim(self.path)
             try:
-                self.stream = open(self.path, "w", encoding="utf-8")
+                self.stream = os.fdopen(folder.open_file(self.path, os.O_WRONLY | os.O_CREAT | os.O_TRUNC, 0o666), "w",
+                                        encoding="utf-8")
             except OSError as exc:
                 raise ScenarioError("--fmu-log", str(self.path), f"cannot be written: {exc.strerror}") from None
             self.stream.write(self.HEADER)

@@ -46,8 +46,8 @@ def atomic_write(path, fill: Callable[[BinaryIO], Any]) -> Path:
     umask (:func:`file_mode`), as a plain :func:`open` would create it.
     """
     path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    folder.claim(path)  # only a file adcosim wrote is replaced
+    folder.make_folders(path.parent)  # below a locked folder: never through a link
+    folder.claim(path)  # only a file adcosim wrote is replaced (a regular file: never a link)
     fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
     try:
         folder.claim_created(tmp)  # should a kill leave it, the next run's clean-up removes it
@@ -457,6 +457,12 @@ class TrackingAccumulator:
         self.last_time = state["last_time"]
 
 
+def _open_text(path: Path, flags: int):
+    """A UTF-8 text stream (``\\n`` line ends) on ``path``, opened by
+    :func:`orchestration.outputs.folder.open_file` (never through a link, never blocked)."""
+    return os.fdopen(folder.open_file(path, flags, 0o666), "r+", encoding="utf-8", newline="\n")
+
+
 class CsvStreamWriter:
     """Write rows to ``results.csv`` as the run goes, through ``results.csv.part``.
 
@@ -491,34 +497,42 @@ class CsvStreamWriter:
         folder.claim(self.path)
         folder.claim(self.part)
         if resume is None:
-            self.path.parent.mkdir(parents=True, exist_ok=True)
-            self._stream = open(self.part, "w", encoding="utf-8", newline="\n")
+            folder.make_folders(self.path.parent)
+            self._stream = _open_text(self.part, os.O_RDWR | os.O_CREAT | os.O_TRUNC)
             self._stream.write(",".join(("time",) + self.names) + "\n")
             self.rows = 0
-        else:
-            if not self.part.exists() and self.path.exists():
-                os.replace(self.path, self.part)
-            self._stream = open(self.part, "r+", encoding="utf-8", newline="\n")
-            self._stream.seek(resume[1])
-            self._stream.truncate()
+        else:  # reopened at the first row or position: a resume refused before touches nothing
+            self._stream, self._resume = None, resume[1]
             self.rows = resume[0]
+
+    def _reopen(self):
+        """The part file of a resume, opened and cut after its checked rows (the rows a killed
+        run wrote after its checkpoint), at the resume's first write."""
+        if self._stream is None:
+            if not os.path.lexists(self.part) and os.path.lexists(self.path):
+                os.replace(self.path, self.part)
+            self._stream = _open_text(self.part, os.O_RDWR)
+            self._stream.seek(self._resume)
+            self._stream.truncate()
+        return self._stream
 
     def __call__(self, time: np.ndarray, values: np.ndarray) -> None:
         """Append a block of rows."""
         texts = {j: [text(key) for key in values[:, j]] for j, text in self.strings.items()}
-        self._stream.write(csv_rows(time, values, texts))
+        self._reopen().write(csv_rows(time, values, texts))
         self.rows += len(time)
         self.metrics.add(time, values)
 
     def position(self) -> tuple[int, int]:
         """``(rows, byte offset)`` after flushing everything to disk (``fsync``)."""
-        self._stream.flush()
-        os.fsync(self._stream.fileno())
-        return self.rows, self._stream.tell()
+        stream = self._reopen()
+        stream.flush()
+        os.fsync(stream.fileno())
+        return self.rows, stream.tell()
 
     def finalize(self) -> Path:
         """Flush, close and rename the part file to :attr:`path`."""
-        if not self._stream.closed:
+        if not self._reopen().closed:
             self.position()
             self._stream.close()
         os.replace(self.part, self.path)
@@ -537,11 +551,12 @@ class CsvStreamWriter:
             Rows kept and the time of the last one [s] (None if none).
         """
         try:
-            self._stream.close()
+            if self._stream is not None:
+                self._stream.close()
         except OSError:
             pass
         lines, last_end, size = 0, 0, 0
-        with open(self.part, "r+b") as stream:
+        with os.fdopen(folder.open_file(self.part, os.O_RDWR), "r+b") as stream:
             while chunk := stream.read(1 << 20):
                 lines += chunk.count(b"\n")
                 end = chunk.rfind(b"\n")
@@ -562,7 +577,7 @@ class CsvStreamWriter:
 
     def close(self) -> None:
         """Close the part file, keep it (e.g. for ``adcosim resume``)."""
-        if not self._stream.closed:
+        if self._stream is not None and not self._stream.closed:
             self._stream.close()
 
     def discard(self) -> None:

@@ -43,11 +43,11 @@ import re
 import shutil
 import subprocess
 import sys
-import tempfile
 from pathlib import Path
 
 from ..build import find_c_compiler
 from ..errors import ScenarioError
+from ..outputs import folder
 from ..outputs.results import atomic_write
 
 __all__ = ["PLATFORMS", "FMI3_TUPLES", "FMI2_PLATFORMS", "LIBRARY_SUFFIX", "AARCH64_GCC", "check_fmi_platforms",
@@ -270,8 +270,7 @@ def compile_shared_library(sources, include_dirs, output, platform: str = "linux
         if not source.is_file():
             raise ToolchainError(str(source), "no such C source file")
     output = Path(output)
-    work = Path(tempfile.mkdtemp(prefix=f"adcosim-{output.name}-"))
-    try:
+    with folder.temporary_folder(f"adcosim-{output.name}-") as work:  # a killed build's: removed by the next
         script = work / "exports.map"
         script.write_text(f"{{\n  global: {exported}*;\n  local: *;\n}};\n")
         tmp = work / output.name
@@ -280,8 +279,6 @@ def compile_shared_library(sources, include_dirs, output, platform: str = "linux
         _check_library(tmp, platform, exported)
         data = tmp.read_bytes()
         atomic_write(output, lambda stream: stream.write(data))
-    finally:
-        shutil.rmtree(work, ignore_errors=True)
     return output
 
 
