@@ -19,8 +19,8 @@ from typing import Iterator, Sequence
 
 from ..errors import ScenarioError
 from ..outputs.results import TrackingAccumulator
-from .parallel import (METRIC_NAMES, CaseOutcome, CaseSpec, SlavePool, _context, _execute_dask, _result_or_failure,
-                       _terminate, _worker_signals, run_case)
+from .parallel import (METRIC_NAMES, CaseOutcome, CaseSpec, SlavePool, _execute_dask, _result_or_failure, _terminate,
+                       run_case, worker_pool)
 
 __all__ = ["CasePool", "run_case_as_run"]
 
@@ -81,11 +81,10 @@ class CasePool:
         yield from self._run_processes(specs)
 
     def _run_processes(self, specs: Sequence[CaseSpec]) -> Iterator[CaseOutcome]:
-        from concurrent.futures import ProcessPoolExecutor, as_completed
+        from concurrent.futures import as_completed
 
         if self._executor is None:
-            self._executor = ProcessPoolExecutor(max_workers=self.workers, mp_context=_context(),
-                                                 initializer=_worker_signals)
+            self._executor = worker_pool(self.workers)
         futures = {self._executor.submit(run_case_as_run, spec): spec for spec in specs}
         try:
             for future in as_completed(futures):

@@ -44,7 +44,7 @@ from ..outputs.results import SimulationResult
 from .runner import describe_failure
 from ..scenario.load import Scenario
 
-__all__ = ["CaseSpec", "CaseOutcome", "ReusableSlave", "SlavePool", "run_case", "execute",
+__all__ = ["CaseSpec", "CaseOutcome", "ReusableSlave", "SlavePool", "run_case", "execute", "worker_pool",
            "default_workers", "STATUSES"]
 
 STATUSES = ("ok", "failed", "diverged", "terminated")
@@ -439,10 +439,9 @@ def execute(specs: Sequence[CaseSpec], *, workers: int | None = None, scheduler:
             for spec in specs:
                 yield run_case(spec, pool)
         return
-    from concurrent.futures import ProcessPoolExecutor, as_completed
+    from concurrent.futures import as_completed
 
-    executor = ProcessPoolExecutor(max_workers=workers, mp_context=_context(), initializer=_worker_start,
-                                   initargs=(os.getpid(),))
+    executor = worker_pool(workers)
     try:
         futures = {executor.submit(run_case, spec): spec for spec in specs}
         for future in as_completed(futures):
@@ -452,6 +451,16 @@ def execute(specs: Sequence[CaseSpec], *, workers: int | None = None, scheduler:
         raise
     finally:
         executor.shutdown(wait=True, cancel_futures=True)
+
+
+def worker_pool(workers: int):
+    """A pool of ``workers`` local worker processes (:class:`concurrent.futures.ProcessPoolExecutor`)
+    whose workers leave the signals to adcosim and die with it (:func:`_worker_start`): every
+    local pool of the studies is made here."""
+    from concurrent.futures import ProcessPoolExecutor
+
+    return ProcessPoolExecutor(max_workers=workers, mp_context=_context(), initializer=_worker_start,
+                               initargs=(os.getpid(),))
 
 
 def _worker_start(parent: int) -> None:
