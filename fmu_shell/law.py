@@ -31,6 +31,7 @@ from fmu_src.general import (
     weight_suffixes,
 )
 
+from .design import register_constants
 from .slave import AdcosimSlave
 
 INPUT_UNITS = {
@@ -117,6 +118,12 @@ class ShapedLawSlave(LawSlave):
     N = 2
     REGRESSOR = None
     """Default regressor per channel, ``"expr; expr"`` (None: ``"1"``); its lengths are fixed."""
+    PARAMETERS = ()
+    """Design constants (controller A): (name, default) pairs, Real parameters its regressor
+    and bounds may use."""
+    STARTS = ()
+    """Start values other than the defaults: (name, value) pairs
+    (:func:`fmu_shell.shaped.apply_starts`)."""
 
     @classmethod
     def shape(cls):
@@ -162,7 +169,12 @@ class ShapedAdaptiveController(ShapedLawSlave):
 
     def _defaults(self):
         shape = self.shape()
-        return GeneralAdaptiveParams(shape, regressor=tuple(self.REGRESSOR or ("1",) * self.M))
+        return GeneralAdaptiveParams(shape, regressor=tuple(self.REGRESSOR or ("1",) * self.M),
+                                     constants=tuple(self.PARAMETERS))
+
+    def _build(self, params):
+        self._check_registration()
+        self.law = self.LAW(self.PARAMS.from_flat(self.shape(), params, self.PARAMETERS))
 
     def __init__(self, **kwargs):
         super().__init__(**kwargs)
@@ -213,6 +225,7 @@ class ShapedAdaptiveController(ShapedLawSlave):
                 self.string_parameter(f"rho{i}_{k}", d[f"rho{i}_{k}"],
                                       f"bound rho_{i}{k} of the delayed term, an expression of {block} (block x_{k}); "
                                       "0: none [gap: the paper leaves rho open]")
+        register_constants(self)
 
 
 class ShapedPDController(ShapedLawSlave):

@@ -18,6 +18,7 @@ from fmu_src.general_plant import (
     initial_name,
 )
 
+from .design import register_constants
 from .plant import PlantSlave
 from .slave import AdcosimSlave
 
@@ -29,6 +30,10 @@ class ShapedPlant(PlantSlave):
                    "B(x) dx_n/dt = F(x(t - tau(t))) + D(x, t) + u (Li, Chen, Fu, Sun class); adcosim")
     M = 2
     N = 2
+    PARAMETERS = ()
+    """Design constants: (name, default) pairs, Real parameters that B, F, D and tau may use."""
+    STARTS = ()
+    """Start values other than the defaults: (name, value) pairs (see :func:`apply_starts`)."""
 
     def __init__(self, **kwargs):
         super().__init__(**kwargs)
@@ -70,12 +75,13 @@ class ShapedPlant(PlantSlave):
         self.string_parameter("delay_source", d["delay_source"],
                               "internal: delayed states from the plant's own history; external: from the inputs "
                               "..._del [gap]")
+        register_constants(self)
         self._u = self.block(tuple(f"u{i}" for i in rng))
         self._delayed = self.block(delayed_names(m, n))
         self.plant = None
 
     def _make_plant(self, p):
-        return GeneralPlant(GeneralPlantParams.from_flat(self.M, self.N, p), t0=self.time)
+        return GeneralPlant(GeneralPlantParams.from_flat(self.M, self.N, p, self.PARAMETERS), t0=self.time)
 
 
 class ShapedReferenceSlave(AdcosimSlave):
@@ -84,6 +90,8 @@ class ShapedReferenceSlave(AdcosimSlave):
     description = "Reference yd_i = A_i sin(omega_i t + phi_i) + offset_i and n derivatives, M channels; adcosim"
     M = 2
     N = 2
+    PARAMETERS = ()
+    STARTS = ()
 
     def __init__(self, **kwargs):
         super().__init__(**kwargs)

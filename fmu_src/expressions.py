@@ -176,6 +176,31 @@ def variables_used(tree):
     return used
 
 
+def bind_constants(tree, first, values):
+    """The tree with the variables ``first, first + 1, …`` (design constants) replaced by their
+    values ``values`` as constants, for compiling; a tree that uses none is returned as it is.
+
+    The values are bound when the expression is compiled (an FMU's initialization), so a
+    constant costs nothing per evaluation and evaluates the operations its variable would;
+    differentiation and :attr:`Expression.is_zero` see the unbound tree (a constant's rate
+    is 0, and a text of constants is never taken for the constant 0). A value may be any
+    float-like object (the standalone generator binds its traced parameters).
+    """
+    if not values or not any(i >= first for i in variables_used(tree)):
+        return tree
+    kind = tree[0]
+    if kind == "var":
+        return ("const", values[tree[1] - first]) if tree[1] >= first else tree
+    if kind == "const":
+        return tree
+    if kind == "call":
+        return ("call", tree[1], tuple(bind_constants(a, first, values) for a in tree[2]))
+    if kind == "pick":
+        return ("pick", tree[1], tuple(bind_constants(a, first, values) for a in tree[2]),
+                tuple(bind_constants(p, first, values) for p in tree[3]))
+    return (kind, *(bind_constants(a, first, values) for a in tree[1:]))
+
+
 # -- compiling: tree -> closure f(values) -----------------------------------------------------------
 
 def compile_tree(tree):
@@ -420,6 +445,11 @@ class Expression:
         The expression (see the module docstring for the grammar).
     variables : tuple of str
         Names of the variables, in the order of the value sequences it is evaluated on.
+    tree : tuple, optional
+        An already parsed tree (of ``variables`` and then ``constants``).
+    constants : dict, optional
+        Design constants, name -> value: names the text may use, bound at compilation
+        (:func:`bind_constants`), not passed at evaluation.
 
     Attributes
     ----------
@@ -427,14 +457,20 @@ class Expression:
         ``at(values) -> float`` for a sequence of the variables' values: the fast path.
     used : frozenset of str
         The variables the expression actually uses.
+    constants_used : frozenset of str
+        The design constants it uses.
     """
 
-    def __init__(self, text, variables=("t",), tree=None):
+    def __init__(self, text, variables=("t",), tree=None, constants=None):
         self.text = text
         self.variables = tuple(variables)
-        self.tree = parse(text, self.variables) if tree is None else tree
-        self.at = compile_tree(self.tree)
-        self.used = frozenset(self.variables[i] for i in variables_used(self.tree))
+        self.constants = dict(constants or {})
+        names = self.variables + tuple(self.constants)
+        self.tree = parse(text, names) if tree is None else tree
+        self.at = compile_tree(bind_constants(self.tree, len(self.variables), tuple(self.constants.values())))
+        used = variables_used(self.tree)
+        self.used = frozenset(names[i] for i in used if i < len(self.variables))
+        self.constants_used = frozenset(names[i] for i in used if i >= len(self.variables))
 
     def __call__(self, *values):
         """Value at the positional variable values."""
@@ -458,10 +494,10 @@ class Expression:
         """
         index = {name: i for i, name in enumerate(self.variables)}
         tree = differentiate(self.tree, {index[k]: ("var", index[v]) for k, v in rates.items()})
-        return Expression(f"d/dt({self.text})", self.variables, tree)
+        return Expression(f"d/dt({self.text})", self.variables, tree, self.constants)
 
 
-def compile_expression(text, variables=("t",)):
+def compile_expression(text, variables=("t",), constants=None):
     """Compile arithmetic user text into a function of the named variables.
 
     Parameters
@@ -472,6 +508,9 @@ def compile_expression(text, variables=("t",)):
         ``sin cos tan atan tanh exp log sqrt abs`` (one argument) and ``min max`` (two or more).
     variables : tuple of str
         Names of the arguments of the returned function, in order.
+    constants : dict, optional
+        Design constants: name -> value, names the text may use besides ``variables``; their
+        values are bound now (:func:`bind_constants`).
 
     Returns
     -------
@@ -485,4 +524,4 @@ def compile_expression(text, variables=("t",)):
         If the text does not parse or uses anything outside the grammar; the message names
         the offending element. Nothing else is raised for any text.
     """
-    return Expression(text, variables)
+    return Expression(text, variables, constants=constants)

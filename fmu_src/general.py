@@ -157,12 +157,20 @@ def _check_hurwitz(i, lambdas):
                              "p^(n-1) + lambda_1 p^(n-2) + ... (Routh's test fails)")
 
 
-def _compile(name, text, variables, allowed=None):
-    """Compile a String parameter; a :class:`ParameterError` naming it on any problem."""
+def _compile(name, text, variables, allowed=None, constants=None, shown=None):
+    """Compile a String parameter; a :class:`ParameterError` naming it on any problem.
+
+    ``allowed``: the variables it may use (default: all); ``constants``: design constants
+    (name -> value); ``shown``: the variables an error lists as allowed (default ``allowed``).
+    """
     try:
-        expression = Expression(text, variables)
+        expression = Expression(text, variables, constants=constants)
     except ExpressionError as exc:
-        raise ParameterError(name, text, f"an expression of {', '.join(allowed or variables)}: {exc}") from None
+        names = list(shown or allowed or variables) + list(constants or ())
+        message = str(exc)
+        if shown is not None:  # the parser lists every variable; say what is allowed here
+            message = message.split(" (allowed names:")[0]
+        raise ParameterError(name, text, f"an expression of {', '.join(names)}: {message}") from None
     if allowed is not None and not expression.used <= set(allowed):
         extra = sorted(expression.used - set(allowed))
         raise ParameterError(name, text, f"an expression of {', '.join(allowed)} only; it uses {', '.join(extra)}")
@@ -204,6 +212,8 @@ class GeneralAdaptiveParams:
         Per channel, the diagonal of Ω_i (>= 0) and Ŵ_i(0), l_i values each.
     gamma1, gamma2, alpha, eps_s, tau_bar, eps_Y : float
         As in MODEL.md §4 (α = α_ii of every channel; ε_Υ [gap]).
+    constants : tuple of (str, float)
+        Design constants: Real parameters (name, value) the regressor and the bounds may use.
     """
 
     shape: Shape
@@ -220,6 +230,7 @@ class GeneralAdaptiveParams:
     eps_s: float = 0.2
     tau_bar: float = 0.6
     eps_Y: float = 0.05
+    constants: tuple = ()
     compiled: tuple = field(default=None, compare=False, repr=False)
 
     def __post_init__(self):
@@ -245,6 +256,7 @@ class GeneralAdaptiveParams:
                 d[f"W_hat{suffix}_0"] = w0
         d.update(gamma1=self.gamma1, gamma2=self.gamma2, alpha=self.alpha, eps_s=self.eps_s,
                  tau_bar=self.tau_bar, eps_Y=self.eps_Y)
+        d.update(self.constants)
         for i in range(1, shape.channels + 1):
             d[f"Phi{i}"] = self.regressor[i - 1]
             for k, text in enumerate(self.bounds[i - 1], start=1):
@@ -252,15 +264,16 @@ class GeneralAdaptiveParams:
         return d
 
     @classmethod
-    def from_flat(cls, shape, values):
-        """From the shaped FMU's names; missing names keep the defaults of the shape.
+    def from_flat(cls, shape, values, constants=()):
+        """From the shaped FMU's names; missing names keep the defaults of the shape (and of
+        the design ``constants``, (name, default) pairs).
 
         Raises
         ------
         KeyError
             For a name the shape does not have.
         """
-        d = cls(shape).flat()
+        d = cls(shape, constants=tuple(constants)).flat()
         unknown = set(values) - set(d)
         if unknown:
             raise KeyError(f"unknown parameter(s) {sorted(unknown)} of a controller of shape {shape}")
@@ -276,7 +289,7 @@ class GeneralAdaptiveParams:
             Omega=tuple(tuple(d[f"Omega{s}"] for s in weight_suffixes(i, l)) for i, l in zip(rng, shape.lengths)),
             W_hat_0=tuple(tuple(d[f"W_hat{s}_0"] for s in weight_suffixes(i, l)) for i, l in zip(rng, shape.lengths)),
             gamma1=d["gamma1"], gamma2=d["gamma2"], alpha=d["alpha"], eps_s=d["eps_s"],
-            tau_bar=d["tau_bar"], eps_Y=d["eps_Y"],
+            tau_bar=d["tau_bar"], eps_Y=d["eps_Y"], constants=tuple((k, d[k]) for k, _ in constants),
         )
 
     # checks ------------------------------------------------------------------------------
@@ -296,6 +309,8 @@ class GeneralAdaptiveParams:
         _check_lengths("W_hat_0", self.W_hat_0, m, "tuples of initial weights, one per channel")
         for name in ("gamma1", "gamma2", "alpha", "eps_s", "tau_bar", "eps_Y"):
             require_finite(name, getattr(self, name))
+        for name, value in self.constants:
+            require_finite(name, value)
         for i in range(1, m + 1):
             _check_lengths(f"lambda{i}", self.lambdas[i - 1], n - 1, f"slopes lambda{i}_1 .. lambda{i}_{n - 1} (n - 1)")
             _check_hurwitz(i, self.lambdas[i - 1])
@@ -338,6 +353,7 @@ class GeneralAdaptiveParams:
         variables = state_names(m, n)
         measured = state_names(m, n - 1)
         rates = {state_name(i, k): state_name(i, k + 1) for i in range(1, m + 1) for k in range(n - 1)}
+        constants = dict(self.constants)
         compiled = []
         for i in range(1, m + 1):
             text = self.regressor[i - 1]
@@ -350,7 +366,7 @@ class GeneralAdaptiveParams:
                                      f"(the controller was built for l{i} = {l}; mismatched length)")
             phis = []
             for part in parts:
-                phi = _compile(f"Phi{i}", part, variables)
+                phi = _compile(f"Phi{i}", part, variables, constants=constants, shown=measured)
                 highest = sorted(phi.used - set(measured))
                 if highest:
                     raise ParameterError(f"Phi{i}", text,
@@ -364,7 +380,7 @@ class GeneralAdaptiveParams:
                 if not isinstance(text_k, str):
                     raise ParameterError(f"rho{i}_{k}", text_k, "an expression (text)")
                 block = [state_name(j, k - 1) for j in range(1, m + 1)]
-                bound = _compile(f"rho{i}_{k}", text_k, variables, block)
+                bound = _compile(f"rho{i}_{k}", text_k, variables, block, constants)
                 if not bound.is_zero:
                     bounds.append(bound)
             compiled.append((tuple(phis), tuple(phids), tuple(bounds)))

@@ -52,6 +52,9 @@ class GeneralPlantParams:
     order: int
     values: tuple = ()
     """(name, value) pairs overriding the defaults of :meth:`defaults`."""
+    constants: tuple = ()
+    """Design constants: (name, default) pairs of Real parameters the expressions may use
+    (their values among ``values``)."""
 
     @staticmethod
     def defaults(m, n):
@@ -75,14 +78,15 @@ class GeneralPlantParams:
         return d
 
     @classmethod
-    def from_flat(cls, m, n, values):
-        unknown = set(values) - set(cls.defaults(m, n))
+    def from_flat(cls, m, n, values, constants=()):
+        unknown = set(values) - set(cls.defaults(m, n)) - {name for name, _ in constants}
         if unknown:
             raise KeyError(f"unknown parameter(s) {sorted(unknown)} of a plant with m = {m}, n = {n}")
-        return cls(m, n, tuple(values.items()))
+        return cls(m, n, tuple(values.items()), tuple(constants))
 
     def flat(self):
         d = self.defaults(self.channels, self.order)
+        d.update(self.constants)
         d.update(dict(self.values))
         return d
 
@@ -92,21 +96,22 @@ class GeneralPlantParams:
         require(isinstance(m, int) and 1 <= m <= MAX_CHANNELS, "channels", m, f"1 <= channels <= {MAX_CHANNELS}")
         require(isinstance(n, int) and 2 <= n <= MAX_ORDER, "order", n, f"2 <= order <= {MAX_ORDER}")
         d = self.flat()
-        defaults = self.defaults(m, n)
+        defaults = {**self.defaults(m, n), **dict(self.constants)}
         for name, value in d.items():
             if isinstance(defaults[name], float):  # a Real parameter: a finite number, not text
                 d[name] = finite_real(name, value)
+        constants = {name: d[name] for name, _ in self.constants}
         require(d["max_step"] > 0, "max_step", d["max_step"], "max_step > 0")
         for k in range(1, n + 1):
             require(d[f"tau{k}_max"] >= 0, f"tau{k}_max", d[f"tau{k}_max"], f"tau{k}_max >= 0")
         require(d["delay_source"] in DELAY_SOURCES, "delay_source", d["delay_source"], "one of " + ", ".join(DELAY_SOURCES))
         states = state_names(m, n) + ("t",)
         compiled = {
-            "B": {(i, j): _compile(f"B{i}_{j}", d[f"B{i}_{j}"], states)
+            "B": {(i, j): _compile(f"B{i}_{j}", d[f"B{i}_{j}"], states, constants)
                   for i in range(1, m + 1) for j in range(i, m + 1)},
-            "F": [_compile(f"F{i}", d[f"F{i}"], delayed_names(m, n)) for i in range(1, m + 1)],
-            "D": [_compile(f"D{i}", d[f"D{i}"], states) for i in range(1, m + 1)],
-            "tau": [_compile(f"tau{k}", d[f"tau{k}"], ("t",)) for k in range(1, n + 1)],
+            "F": [_compile(f"F{i}", d[f"F{i}"], delayed_names(m, n), constants) for i in range(1, m + 1)],
+            "D": [_compile(f"D{i}", d[f"D{i}"], states, constants) for i in range(1, m + 1)],
+            "tau": [_compile(f"tau{k}", d[f"tau{k}"], ("t",), constants) for k in range(1, n + 1)],
         }
         object.__setattr__(self, "compiled", compiled)
         return self
@@ -117,13 +122,14 @@ class GeneralPlantParams:
         return tuple(float(d[initial_name(i, k)]) for k in range(self.order) for i in range(1, self.channels + 1))
 
 
-def _compile(name, text, variables):
+def _compile(name, text, variables, constants=None):
     if not isinstance(text, str):
         raise ParameterError(name, text, "an expression (text)")
     try:
-        return Expression(text, variables)
+        return Expression(text, variables, constants=constants)
     except ExpressionError as exc:
-        raise ParameterError(name, text, f"an expression of {', '.join(variables)}: {exc}") from None
+        raise ParameterError(name, text, f"an expression of {', '.join((*variables, *(constants or ())))}: "
+                             f"{exc}") from None
 
 
 class GeneralPlant(SteppedPlant):

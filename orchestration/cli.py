@@ -99,6 +99,14 @@ def _shape_arguments(p):
     p.add_argument("--regressor", action="append", default=[], metavar="EXPR[;EXPR...]",
                    help="controller A: the regressor of one channel (repeat once per channel, in order); "
                         "expressions of y1.., y1_d1.. up to derivative N-2, separated by ';' (default: 1)")
+    p.add_argument("--set", dest="sets", action="append", default=[], metavar="NAME=VALUE",
+                   help="with a shape: the start value of any of its parameters (repeatable), a number for a Real, "
+                        "an expression for a String (B1_1, F1, D1, tau1, Phi1, rho1_2 ...); with --standalone the "
+                        "expressions given are the ones compiled in, e.g. --set 'F1=-k*y1_del'")
+    p.add_argument("--parameter", dest="parameters", action="append", default=[], metavar="NAME=VALUE",
+                   help="with --plant or --controller adaptive: a design constant, a Real parameter of the FMU "
+                        "(start VALUE) that its expressions may use by name; change it without a rebuild "
+                        "(--set plant.k=8, --vary, SSP, fmusim --start-value k 8), e.g. --parameter k=4")
 
 
 def _simulation_overrides(args):
@@ -388,8 +396,11 @@ def cmd_build(args) -> int:
     for option in ("channels", "order"):
         if getattr(args, option) is not None:
             raise ScenarioError(f"--{option}", "", "needs --controller, --plant or --reference")
-    if args.regressor:
-        raise ScenarioError("--regressor", "", "needs --controller adaptive")
+    for option in ("regressor", "sets", "parameters"):
+        if getattr(args, option):
+            flag = {"sets": "--set", "parameters": "--parameter"}.get(option, f"--{option}")
+            raise ScenarioError(flag, "", "needs --controller, --plant or --reference (a shaped FMU)"
+                                if option != "regressor" else "needs --controller adaptive")
     if args.standalone:
         from .standalone.build import DEFAULT_OUT, build_standalone_fmus
         from .standalone.toolchain import parse_platforms
@@ -425,9 +436,11 @@ def _build_shaped(kind, args) -> int:
         if getattr(args, option) is None:
             raise ScenarioError(f"--{option}", "", "required with --controller, --plant or --reference")
     try:
-        spec = ShapeSpec(kind, args.channels, args.order, tuple(args.regressor)).validate()
+        spec = _shape_spec(kind, args)
     except ShapeError as exc:
-        raise ScenarioError(f"--{exc.key}", "", str(exc).split(": ", 1)[-1]) from None
+        option, _, name = exc.key.partition(".")
+        problem = str(exc).split(": ", 1)[-1]
+        raise ScenarioError("--parameter" if option == "parameters" else f"--{option}", name, problem) from None
     if args.standalone:
         from .scenario.shapes import build_standalone_shaped
         from .standalone.build import DEFAULT_OUT
@@ -442,6 +455,30 @@ def _build_shaped(kind, args) -> int:
         path = build_shaped_fmu(spec, args.out or DEFAULT_FMU_DIR)
     print(f"{spec.model_identifier}: {path}")
     return EXIT_OK
+
+
+def _shape_spec(kind, args):
+    """The :class:`~orchestration.scenario.shapes.ShapeSpec` of ``build`` with a shape:
+    ``--regressor``, the design constants of ``--parameter`` and the start values of ``--set``."""
+    from .scenario.shapes import ShapeError, ShapeSpec, parse_assignments, typed_starts
+
+    spec = ShapeSpec(kind, args.channels, args.order, tuple(args.regressor)).validate()
+    constants = []
+    for name, text in parse_assignments(args.parameters, "--parameter"):
+        try:
+            constants.append((name, float(text)))
+        except ValueError:
+            raise ShapeError(f"parameters.{name}", f"must be a finite number, got {text!r}") from None
+    if constants:
+        spec = ShapeSpec(kind, args.channels, args.order, spec.regressor, tuple(constants)).validate()
+    sets = parse_assignments(args.sets, "--set")
+    repeated = sorted({name for name, _ in sets if [n for n, _ in sets].count(name) > 1})
+    if repeated:
+        raise ShapeError("set", f"{repeated[0]} is given more than once")
+    if sets:
+        spec = ShapeSpec(kind, args.channels, args.order, spec.regressor, spec.parameters,
+                         typed_starts(spec, sets)).validate()
+    return spec
 
 
 def _wall_time(simulation: float | None = None) -> str:

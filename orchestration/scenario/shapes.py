@@ -40,15 +40,19 @@ from __future__ import annotations
 import hashlib
 import importlib
 import json
+import re
 import tempfile
 from dataclasses import dataclass
 from pathlib import Path
 
-from fmu_src.errors import ParameterError
+from fmu_src.errors import ParameterError, finite_real
+from fmu_src.expressions import CONSTANTS, FUNCTIONS
 from fmu_src.general import (
     MAX_CHANNELS, MAX_ORDER, MAX_REGRESSOR, GeneralAdaptiveParams, GeneralPDParams, Shape, split_regressor,
 )
 from fmu_src.general_plant import GeneralPlant, GeneralPlantParams, ShapedReferenceParams
+
+from fmu_shell.design import apply_starts
 
 from ..build import build_script_fmu, source_fingerprint
 from ..standalone.build import build_standalone, generator_fingerprint, with_strings
@@ -89,12 +93,19 @@ class ShapeSpec:
     regressor : tuple of str, optional
         Controller A only: the default regressor of each channel, ``"expr; expr"``; its
         component counts are the FMU's regressor lengths (fixed at build time).
+    parameters : tuple of (str, float), optional
+        Controller A and the plant: design constants, Real parameters (name, default) that
+        the FMU's expressions may use by name (``--parameter k=4``).
+    starts : tuple of (str, float or str), optional
+        Start values of any of its parameters other than the defaults (``--set F1=-k*y1_del``).
     """
 
     kind: str
     channels: int
     order: int
     regressor: tuple = ()
+    parameters: tuple = ()
+    starts: tuple = ()
 
     def validate(self):
         if not isinstance(self.kind, str) or self.kind not in KINDS:  # a TOML list is unhashable
@@ -115,6 +126,10 @@ class ShapeSpec:
                 if len(split_regressor(text)) > MAX_REGRESSOR:
                     raise ShapeError("regressor", f"channel {i}: at most {MAX_REGRESSOR} components")
             self._check_regressor()
+        if self.parameters:
+            check_constants(self)
+        if self.starts:
+            check_starts(self)
         return self
 
     def _check_regressor(self):
@@ -148,7 +163,14 @@ def shaped_script(spec: ShapeSpec) -> str:
              f"class {spec.model_identifier}({base}):", f"    M = {spec.channels}", f"    N = {spec.order}"]
     if spec.regressor:
         lines.append(f"    REGRESSOR = {tuple(spec.regressor)!r}")
+    if spec.parameters:
+        lines.append(f"    PARAMETERS = {tuple(spec.parameters)!r}")
+    if spec.starts:
+        lines.insert(3, "from fmu_shell.design import apply_starts")
+        lines.append(f"    STARTS = {tuple(spec.starts)!r}")
     lines += ["", "    def __init__(self, **kwargs):", "        super().__init__(**kwargs)"]
+    if spec.starts:
+        lines.append("        apply_starts(self)")
     return "\n".join(lines) + "\n"
 
 
@@ -170,7 +192,7 @@ def build_shaped_fmu(spec: ShapeSpec, out_dir) -> Path:
         return build_script_fmu(script, name, out_dir, _OPTIONS.get(spec.kind, {}))
 
 
-_TABLE_KEYS = ("shape", "channels", "order", "regressor")
+_TABLE_KEYS = ("shape", "channels", "order", "regressor", "parameters")
 
 
 def shape_from_table(table) -> ShapeSpec:
@@ -190,7 +212,11 @@ def shape_from_table(table) -> ShapeSpec:
     regressor = table.get("regressor", ())
     if isinstance(regressor, str) or not isinstance(regressor, (list, tuple)):
         raise ShapeError("regressor", "must be an array of texts, one per channel")
-    return ShapeSpec(table["shape"], table["channels"], table["order"], tuple(regressor)).validate()
+    parameters = table.get("parameters", {})
+    if not isinstance(parameters, dict):
+        raise ShapeError("parameters", "must be a table of design constants, e.g. {k = 4, c = 0.3}")
+    return ShapeSpec(table["shape"], table["channels"], table["order"], tuple(regressor),
+                     tuple(parameters.items())).validate()
 
 
 def resolve_shaped_fmu(table, fmu_dir) -> Path:
@@ -214,10 +240,22 @@ def shaped_slave_class(spec: ShapeSpec, strings=None) -> type:
     spec.validate()
     module, base, _ = KINDS[spec.kind]
     base_class = getattr(importlib.import_module(module), base)
-    attrs = {"M": spec.channels, "N": spec.order, "__module__": __name__}
+    return with_strings(_slave_class(spec, base_class), strings)
+
+
+def _slave_class(spec, base_class):
+    """The class :func:`shaped_script` writes, made here (no validation)."""
+    attrs = {"M": spec.channels, "N": spec.order, "__module__": __name__,
+             "PARAMETERS": tuple(spec.parameters), "STARTS": tuple(spec.starts)}
     if spec.regressor:
         attrs["REGRESSOR"] = tuple(spec.regressor)
-    return with_strings(type(spec.model_identifier, (base_class,), attrs), strings)
+    if spec.starts:
+        def __init__(self, **kwargs):
+            base_class.__init__(self, **kwargs)
+            apply_starts(self)
+
+        attrs["__init__"] = __init__
+    return type(spec.model_identifier, (base_class,), attrs)
 
 
 def build_standalone_shaped(spec: ShapeSpec, out_dir, strings=None, platforms=("linux64",),
@@ -252,6 +290,121 @@ def resolve_standalone_shaped(table, strings, fmu_dir) -> Path:
     return path
 
 
+_IDENTIFIER = re.compile(r"^[A-Za-z_][A-Za-z0-9_]*$")
+CONSTANT_KINDS = ("adaptive", "plant")
+"""The shapes whose FMU has expressions, so design constants."""
+
+
+def _variable_names(spec):
+    """Every variable of the FMU of ``spec`` without its design constants: name -> causality,
+    type (``"Real"`` or ``"String"``)."""
+    base = ShapeSpec(spec.kind, spec.channels, spec.order, spec.regressor)
+    slave = _slave_class(base, getattr(importlib.import_module(KINDS[spec.kind][0]), KINDS[spec.kind][1]))(
+        instance_name="adcosim-shape-probe")
+    return {slave.vars[vr].name: (slave.vars[vr].causality.name,
+                                  "String" if vr in slave._string_vrs else "Real") for vr in range(len(slave._store))}
+
+
+def check_constants(spec) -> None:
+    """Refuse design constants that are not names, not finite numbers, given twice, or that
+    clash with a variable of the FMU, a function, a constant of the expressions or ``t``.
+
+    Raises
+    ------
+    ShapeError
+        Key ``parameters.<name>``, naming the constant and what it clashes with.
+    """
+    if spec.kind not in CONSTANT_KINDS:
+        raise ShapeError("parameters", f"only {' and '.join(CONSTANT_KINDS)} FMUs have expressions that could "
+                         f"use a design constant (this is {spec.kind!r})")
+    names = _variable_names(spec)
+    seen = set()
+    for pair in spec.parameters:
+        if not isinstance(pair, tuple) or len(pair) != 2:
+            raise ShapeError("parameters", f"{pair!r} must be NAME=VALUE")
+        name, value = pair
+        if not isinstance(name, str) or not _IDENTIFIER.match(name):
+            raise ShapeError(f"parameters.{name}", f"{name!r} is not a name (letters, digits, _; not starting with a digit)")
+        clash = ("the function " + name if name in FUNCTIONS else f"the constant {name} of the expressions"
+                 if name in CONSTANTS else "the time t" if name == "t" else
+                 f"the {names[name][0]} {name} of {spec.model_identifier}" if name in names else
+                 f"the design constant {name} given before" if name in seen else None)
+        if clash:
+            raise ShapeError(f"parameters.{name}", f"{name} clashes with {clash}; choose another name")
+        try:
+            finite_real(name, value)
+        except ParameterError:
+            raise ShapeError(f"parameters.{name}", f"must be a finite number, got {value!r}") from None
+        seen.add(name)
+
+
+def check_starts(spec) -> None:
+    """Refuse start values (``--set``) of parameters the FMU does not have, of the wrong type,
+    or that its initialization would refuse (an expression, a range).
+
+    Raises
+    ------
+    ShapeError
+        Key ``set``, naming the parameter and what it allows.
+    """
+    names = _variable_names(spec)
+    names.update({name: ("parameter", "Real") for name, _ in spec.parameters})
+    values = {}
+    for name, value in spec.starts:
+        causality, kind = names.get(name, (None, None))
+        if causality != "parameter":
+            allowed = ", ".join(n for n, (c, _) in names.items() if c == "parameter")
+            raise ShapeError("set", f"{name}: unknown parameter of {spec.model_identifier}; parameters: {allowed}")
+        if kind == "Real":
+            try:
+                value = finite_real(name, value)
+            except ParameterError:
+                raise ShapeError("set", f"{name}: a Real parameter, allowed a finite number, got {value!r}") from None
+        elif not isinstance(value, str):
+            raise ShapeError("set", f"{name}: a String parameter (an expression), got {value!r}")
+        values[name] = value
+    try:
+        check_spec_parameters(spec, values)
+    except ParameterError as exc:
+        raise ShapeError("set", f"{exc.name}: {exc.value!r} is refused: allowed {exc.allowed}") from None
+
+
+def typed_starts(spec, pairs):
+    """(name, text) pairs of ``--set`` with the texts of Real parameters as numbers (String
+    parameters keep their text), for :attr:`ShapeSpec.starts`; unknown names are left to
+    :func:`check_starts`.
+
+    Raises
+    ------
+    ShapeError
+        Key ``set``: a Real parameter given something that is not a finite number.
+    """
+    names = _variable_names(spec)
+    names.update({name: ("parameter", "Real") for name, _ in spec.parameters})
+    typed = []
+    for name, text in pairs:
+        value = text
+        if names.get(name, (None, None))[1] == "Real" and isinstance(text, str):
+            try:
+                value = finite_real(name, float(text))
+            except (ValueError, ParameterError):
+                raise ShapeError("set", f"{name}: a Real parameter, allowed a finite number, got {text!r}") from None
+        typed.append((name, value))
+    return tuple(typed)
+
+
+def parse_assignments(texts, option):
+    """``NAME=VALUE`` texts of ``option`` as (name, text) pairs, a :class:`ShapeError` (key
+    ``option`` without dashes) for one without ``=`` or a name."""
+    pairs = []
+    for text in texts:
+        name, eq, value = text.partition("=")
+        if not eq or not name.strip():
+            raise ShapeError(option.lstrip("-"), f"{text!r} must be NAME=VALUE")
+        pairs.append((name.strip(), value.strip()))
+    return tuple(pairs)
+
+
 def check_shaped_parameters(table, values) -> None:
     """Validate a shaped component's parameters at load time, as its FMU will at initialization.
 
@@ -268,17 +421,23 @@ def check_shaped_parameters(table, values) -> None:
     fmu_src.errors.ParameterError
         Naming the parameter, for a value out of range or an expression that is refused.
     """
-    spec = shape_from_table(table)
+    check_spec_parameters(shape_from_table(table), values)
+
+
+def check_spec_parameters(spec, values) -> None:
+    """:func:`check_shaped_parameters` of a :class:`ShapeSpec` (its start values first, then
+    ``values``)."""
     m, n = spec.channels, spec.order
+    values = {**dict(spec.starts), **values}
     try:
         if spec.kind == "adaptive":
             merged = {f"Phi{i}": text for i, text in enumerate(spec.regressor, start=1)}
             merged.update(values)
-            GeneralAdaptiveParams.from_flat(Shape(m, n, spec.lengths), merged).validate()
+            GeneralAdaptiveParams.from_flat(Shape(m, n, spec.lengths), merged, spec.parameters).validate()
         elif spec.kind == "pd":
             GeneralPDParams.from_flat(Shape(m, n), values).validate()
         elif spec.kind == "plant":
-            GeneralPlant(GeneralPlantParams.from_flat(m, n, values))
+            GeneralPlant(GeneralPlantParams.from_flat(m, n, values, spec.parameters))
         else:
             ShapedReferenceParams.from_flat(m, n, values).validate()
     except (KeyError, TypeError):
