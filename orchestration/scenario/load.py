@@ -70,7 +70,9 @@ from ..standalone.build import STANDALONE_MODELS, resolve_standalone_variant
 from .assumptions import check_delay_rates
 from .channels import find_channels
 from .wiring import LOG, expand_by_name, unconnected_inputs
-from .shapes import ShapeError, check_shaped_parameters, resolve_shaped_fmu, resolve_standalone_shaped
+from .shapes import (
+    ShapeError, check_shaped_parameters, resolve_shaped_fmu, resolve_standalone_shaped, shaped_string_names,
+)
 from .ssd import read_ssp
 from .schema import (
     ComponentSpec, ConnectionSpec, ElementSpec, Override, Scenario, SimulationSettings,
@@ -430,6 +432,8 @@ def _component(ctx: _Context, key: str, comp, path: Path, fmus: Mapping[str, Pat
         raise ctx.error(f"{key}.name", f"component {name!r} is declared twice")
     key = f"component[{name}]"
     if isinstance(comp["fmu"], dict):  # {shape = ...}: a shaped FMU (orchestration.scenario.shapes)
+        if isinstance(comp.get("parameters"), dict):  # --set plant.B1_1=2: the expression "2"
+            comp["parameters"] = _numbers_as_text(comp["parameters"], shaped_string_names(comp["fmu"]))
         fmu, fmu_path = _shaped_fmu(ctx, key, comp["fmu"], comp.get("parameters", {}), fmus)
     else:
         fmu = _text(ctx, f"{key}.fmu", comp["fmu"])
@@ -498,11 +502,23 @@ def _description(ctx: _Context, key: str, fmu_path: Path):
     return md
 
 
+def _numbers_as_text(params: dict, string_names) -> dict:
+    """``params`` with a number given to a String parameter as its text: ``B1_1 = 2`` (or
+    ``--set plant.B1_1=2``, ``--vary plant.F1=...``) is the expression ``"2"``."""
+    def text(value):
+        if isinstance(value, bool) or not isinstance(value, (int, float)):
+            return value
+        return repr(value) if isinstance(value, float) else str(value)
+
+    return {k: text(v) if k in string_names else v for k, v in params.items()}
+
+
 def _parameters(ctx: _Context, key: str, md, params) -> dict[str, Any]:
     """The scenario's start values, each checked against its declared type (the one type check)."""
     if not isinstance(params, dict):
         raise ctx.error(key, "must be a table")
     declared = variables(md, "parameter")
+    params = _numbers_as_text(params, {n for n, v in declared.items() if v.type == "String"})
     values = {}
     for pname, value in params.items():
         pkey = f"{key}.{pname}"

@@ -37,6 +37,7 @@ while the sources and the shape are unchanged).
 
 from __future__ import annotations
 
+import functools
 import hashlib
 import importlib
 import json
@@ -295,11 +296,26 @@ CONSTANT_KINDS = ("adaptive", "plant")
 """The shapes whose FMU has expressions, so design constants."""
 
 
+def shaped_string_names(table) -> frozenset:
+    """The String parameters of the FMU of a shape table (none for a table that is refused:
+    loading it says why)."""
+    try:
+        spec = shape_from_table(table)
+    except (ShapeError, TypeError):
+        return frozenset()
+    return frozenset(n for n, (c, kind) in _variable_names(spec).items() if c == "parameter" and kind == "String")
+
+
 def _variable_names(spec):
-    """Every variable of the FMU of ``spec`` without its design constants: name -> causality,
-    type (``"Real"`` or ``"String"``)."""
-    base = ShapeSpec(spec.kind, spec.channels, spec.order, spec.regressor)
-    slave = _slave_class(base, getattr(importlib.import_module(KINDS[spec.kind][0]), KINDS[spec.kind][1]))(
+    """Every variable of the FMU of ``spec`` without its design constants: name -> (causality,
+    type ``"Real"`` or ``"String"``)."""
+    return _names_of_shape(spec.kind, spec.channels, spec.order, tuple(spec.regressor))
+
+
+@functools.lru_cache(maxsize=64)
+def _names_of_shape(kind, channels, order, regressor):
+    module, base, _ = KINDS[kind]
+    slave = _slave_class(ShapeSpec(kind, channels, order, regressor), getattr(importlib.import_module(module), base))(
         instance_name="adcosim-shape-probe")
     return {slave.vars[vr].name: (slave.vars[vr].causality.name,
                                   "String" if vr in slave._string_vrs else "Real") for vr in range(len(slave._store))}
@@ -317,7 +333,7 @@ def check_constants(spec) -> None:
     if spec.kind not in CONSTANT_KINDS:
         raise ShapeError("parameters", f"only {' and '.join(CONSTANT_KINDS)} FMUs have expressions that could "
                          f"use a design constant (this is {spec.kind!r})")
-    names = _variable_names(spec)
+    names = dict(_variable_names(spec))
     seen = set()
     for pair in spec.parameters:
         if not isinstance(pair, tuple) or len(pair) != 2:
@@ -347,7 +363,7 @@ def check_starts(spec) -> None:
     ShapeError
         Key ``set``, naming the parameter and what it allows.
     """
-    names = _variable_names(spec)
+    names = dict(_variable_names(spec))
     names.update({name: ("parameter", "Real") for name, _ in spec.parameters})
     values = {}
     for name, value in spec.starts:
@@ -379,7 +395,7 @@ def typed_starts(spec, pairs):
     ShapeError
         Key ``set``: a Real parameter given something that is not a finite number.
     """
-    names = _variable_names(spec)
+    names = dict(_variable_names(spec))
     names.update({name: ("parameter", "Real") for name, _ in spec.parameters})
     typed = []
     for name, text in pairs:

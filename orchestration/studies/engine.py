@@ -353,13 +353,44 @@ def study_fmus(study: Study, fmu_dir):
     ScenarioError
         The scenario does not validate (nothing built).
     """
-    controllers = list(dict.fromkeys(case.controller for case in study.cases)) or [None]
-
     def check(staged):
-        for controller in controllers:
-            load_scenario(study.scenario, overrides=list(study.fixed), controller=controller, fmus=staged)
+        check_study_keys(study, staged)
 
     return select_fmus(fmu_dir, check=check)
+
+
+_STRUCTURAL = ("unknown", "type mismatch", "no connection", "expected ")
+"""How the loader's messages about a key (not about a value's range) begin."""
+
+
+def check_study_keys(study: Study, fmus) -> None:
+    """Refuse a study whose keys do not fit every controller it runs, before anything runs:
+    the scenario loads with the fixed overrides and each controller, and with each
+    controller's first case, whose refusal is about a key (an unknown instance or
+    parameter, a type) rather than a value out of range (that case is then ``invalid``).
+
+    Raises
+    ------
+    ScenarioError
+        Naming the option (``--set``, ``--vary``), the key and the controller.
+    """
+    controllers = list(dict.fromkeys(case.controller for case in study.cases)) or [None]
+    option = "--vary" if study.kind == "montecarlo" else "--set"
+    for controller in controllers:
+        with_controller = f" (with the {controller} controller)" if controller and len(controllers) > 1 else ""
+        try:
+            load_scenario(study.scenario, overrides=list(study.fixed), controller=controller, fmus=fmus)
+        except ScenarioError as exc:
+            raise ScenarioError(exc.source, exc.key, exc.problem + with_controller) from None
+        first = next((case for case in study.cases if case.controller == controller and case.params), None)
+        if first is None:
+            continue
+        try:
+            load_scenario(study.scenario, overrides=list(study.fixed) + [f"{k}={v}" for k, v in first.params],
+                          controller=controller, fmus=fmus)
+        except ScenarioError as exc:
+            if exc.problem.startswith(_STRUCTURAL):
+                raise ScenarioError(option, exc.key, exc.problem + with_controller) from None
 
 
 def run_study(study: Study, *, out_dir, fmus, workers: int | None = 1, scheduler: str | None = None,
@@ -407,6 +438,8 @@ def run_study(study: Study, *, out_dir, fmus, workers: int | None = 1, scheduler
     resumed_table = resume and (out_dir / "runs.csv").is_file()  # adopted, edited or not, once all checks passed
     folder.check_names(out_dir, [*study_file_names(out_dir, resume), *study_figure_names(study.columns, formats)])
     base = load_scenario(study.scenario, overrides=list(study.fixed), fmus=fmus)
+    if not study.strict:  # a strict study loads every case below, before anything runs
+        check_study_keys(study, fmus)
     definition = _definition(study, scenario_path(study.scenario))
     header = _header(study.columns, base.channels)
     done = _resumed_rows(out_dir, definition, header) if resume else []
