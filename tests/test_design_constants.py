@@ -1,0 +1,172 @@
+"""Every parameter from the command line, and design constants (issue 23, items 1, 2 and 4).
+
+``adcosim build --set NAME=VALUE`` gives a shaped FMU the start values of any of its parameters
+(the expressions compiled in with ``--standalone``); ``--parameter NAME=VALUE`` declares a
+design constant, a Real FMU parameter its expressions use by name, which a host changes
+without a rebuild. The FMUs are real (pythonfmu, the standalone C) and run through fmpy.
+"""
+
+import subprocess
+import sys
+import zipfile
+
+import numpy as np
+import pytest
+
+from fmu_src.expressions import Expression, ExpressionError
+from fmu_src.general import GeneralAdaptiveParams, Shape
+from fmu_src.errors import ParameterError
+
+pytestmark = pytest.mark.fmu
+
+SPRING = ["--plant", "--channels", "1", "--order", "2", "--set", "y1_0=1", "--set", "tau1=0.05", "--set",
+          "tau1_max=0.05"]
+
+
+def cli(*args, cwd=None):
+    return subprocess.run([sys.executable, "-m", "orchestration.cli", *args], capture_output=True, text=True,
+                          cwd=cwd)
+
+
+def simulate(path, **start):
+    from fmpy import simulate_fmu
+
+    return simulate_fmu(str(path), stop_time=1.0, output_interval=1e-3, start_values=start)["y1"]
+
+
+def built(tmp_path, name, *args):
+    done = cli("build", *args, "--out", str(tmp_path / name))
+    assert done.returncode == 0, done.stderr
+    return tmp_path / name / "DelayedPlant_m1_n2.fmu"
+
+
+def test_expression_constants_bound_at_compilation_and_rate_zero():
+    f = Expression("k*y1 + sin(c)", ("y1",), constants={"k": 4.0, "c": 0.5})
+    assert f(2.0) == 4.0 * 2.0 + np.sin(0.5)
+    assert f.used == {"y1"} and f.constants_used == {"k", "c"}
+    assert f.time_derivative({"y1": "y1"})(3.0) == 4.0 * 3.0  # d/dt(k*y1) = k*y1', c constant
+    assert not Expression("k", ("y1",), constants={"k": 0.0}).is_zero  # a text of constants is not "0"
+    with pytest.raises(ExpressionError, match="allowed names: y1, k, pi, e"):
+        Expression("q*y1", ("y1",), constants={"k": 1.0})
+
+
+def test_regressor_lists_what_it_accepts():
+    params = GeneralAdaptiveParams(Shape(1, 2, (1,)), regressor=("zz",))
+    with pytest.raises(ParameterError) as info:
+        params.validate()
+    assert "an expression of y1:" in info.value.allowed and "y1_d1" not in info.value.allowed
+
+
+def test_set_and_parameter_give_the_literal_plant_bit_for_bit(tmp_path):
+    literal = built(tmp_path, "literal", *SPRING, "--set", "F1=-4.0*y1_del - 0.3*y1_d1_del")
+    eight = built(tmp_path, "eight", *SPRING, "--set", "F1=-8.0*y1_del - 0.3*y1_d1_del")
+    constants = built(tmp_path, "constants", *SPRING, "--parameter", "k=4", "--parameter", "c=0.3",
+                      "--set", "F1=-k*y1_del - c*y1_d1_del")
+    text = zipfile.ZipFile(constants).read("modelDescription.xml").decode()
+    assert 'name="k"' in text and '<Real start="4.0"/>' in text and 'start="-k*y1_del - c*y1_d1_del"' in text
+    assert np.array_equal(simulate(constants), simulate(literal))
+    assert np.array_equal(simulate(constants, k=8.0), simulate(eight))  # the host changes k, no rebuild
+    assert not np.array_equal(simulate(constants), simulate(eight))
+
+
+def test_standalone_build_compiles_the_expressions_and_reads_the_constant(tmp_path):
+    from orchestration.standalone.toolchain import ToolchainError, compiler_for
+
+    try:
+        compiler_for("linux64")
+    except ToolchainError as exc:
+        pytest.skip(f"no C compiler: {exc}")
+    args = (*SPRING, "--parameter", "k=4", "--parameter", "c=0.3", "--set", "F1=-k*y1_del - c*y1_d1_del")
+    python = built(tmp_path, "python", *args)
+    for fmi in ("2", "3"):
+        standalone = built(tmp_path, f"c{fmi}", "--standalone", "--fmi", fmi, *args)
+        source = zipfile.ZipFile(standalone).read("sources/model.c").decode()
+        assert "m->r[16]" in source  # k (value reference 16) is read at run time, not folded in
+        if fmi == "2":
+            for start in ({}, {"k": 8.0, "c": 0.5}):
+                assert np.array_equal(simulate(standalone, **start), simulate(python, **start))
+
+
+@pytest.mark.parametrize("args, message", [
+    (["--parameter", "y1=4"], "--parameter: [y1] y1 clashes with the output y1 of DelayedPlant_m1_n2"),
+    (["--parameter", "sin=4"], "[sin] sin clashes with the function sin"),
+    (["--parameter", "pi=4"], "clashes with the constant pi of the expressions"),
+    (["--parameter", "tau1_max=4"], "clashes with the parameter tau1_max of DelayedPlant_m1_n2"),
+    (["--parameter", "k=1", "--parameter", "k=2"], "k clashes with the design constant k given before"),
+    (["--parameter", "k=abc"], "[k] must be a finite number, got 'abc'"),
+    (["--set", "F1=-q*y1_del"], "--set: F1: '-q*y1_del' is refused"),
+    (["--set", "tau1_max=x"], "tau1_max: a Real parameter, allowed a finite number, got 'x'"),
+    (["--set", "foo=1"], "foo: unknown parameter of DelayedPlant_m1_n2; parameters: y1_0"),
+    (["--set", "F1=0", "--set", "F1=1"], "F1 is given more than once"),
+])
+def test_build_refusals_are_one_line(tmp_path, args, message):
+    done = cli("build", "--plant", "--channels", "1", "--order", "2", *args, "--out", str(tmp_path / "x"))
+    assert done.returncode == 2 and message in done.stderr and len(done.stderr.strip().splitlines()) == 1, done.stderr
+    assert not (tmp_path / "x").exists()
+
+
+def test_set_needs_a_shape_and_constants_need_expressions(tmp_path):
+    done = cli("build", "--set", "m1=3", "--out", str(tmp_path / "x"))
+    assert done.returncode == 2 and "--set: needs --controller, --plant or --reference" in done.stderr
+    done = cli("build", "--controller", "pd", "--channels", "1", "--order", "2", "--parameter", "k=1")
+    assert done.returncode == 2 and "only adaptive and plant FMUs have expressions" in done.stderr
+    done = cli("build", "--controller", "adaptive", "--channels", "1", "--order", "2", "--set", "Phi1=y1_d1")
+    assert done.returncode == 2 and "the highest derivative x_n" in done.stderr
+
+
+def test_scenario_constants_are_parameters_set_and_varied_without_rebuild(fmu_dir, tmp_path):
+    from orchestration.scenario.load import load_scenario
+
+    scenario = load_scenario("spring", overrides=["plant.k=8"], fmus=fmu_dir)
+    plant = next(c for c in scenario.components if c.name == "plant")
+    assert dict(plant.parameters)["k"] == 8.0
+    shaped = sorted((fmu_dir / "shaped").rglob("DelayedPlant_m1_n2.fmu"))
+    done = cli("montecarlo", "spring", "--fmus", str(fmu_dir), "--samples", "3", "--stop", "0.2", "--workers", "1",
+               "--vary", "plant.k=uniform(2,6)", "--vary", "controller.k_max=uniform(6,8)", "--out",
+               str(tmp_path / "mc"), "--no-plots")
+    assert done.returncode == 0, done.stderr
+    assert "3/3 ok" in done.stdout
+    assert sorted((fmu_dir / "shaped").rglob("DelayedPlant_m1_n2.fmu")) == shaped  # built once, not per sample
+    import csv
+
+    rows = list(csv.DictReader(open(tmp_path / "mc" / "runs.csv")))
+    assert len({row["plant.k"] for row in rows}) == 3 and {row["status"] for row in rows} == {"ok"}
+    finals = {row["plant.k"]: row for row in rows}
+    assert len({row[next(c for c in row if c.endswith("max_abs_e_last"))] for row in finals.values()}) == 3
+
+
+def test_scenario_constant_clash_names_the_key(fmu_dir, tmp_path):
+    from orchestration.scenario.load import scenario_path
+
+    text = scenario_path("spring").read_text().replace("parameters = {k = 4.0", "parameters = {F1 = 4.0")
+    path = tmp_path / "clash.toml"
+    path.write_text(text)
+    done = cli("run", str(path), "--fmus", str(fmu_dir), "--out", str(tmp_path / "r"))
+    assert done.returncode == 2, done.stderr
+    assert "[component[plant].fmu.parameters.F1] F1 clashes with the parameter F1 of DelayedPlant_m1_n2" in done.stderr
+
+
+@pytest.mark.parametrize("args, message", [
+    (["--vary", "controller.lambda1_1=uniform(5,10)", "--controllers", "adaptive,pd"],
+     "--vary: [component[controller].parameters.lambda1_1] unknown parameter of PDController_m1_n2"),
+    (["--vary", "plant.zz=uniform(1,2)"], "[component[plant].parameters.zz] unknown parameter of DelayedPlant_m1_n2"),
+    (["--vary", "plantx.k=uniform(1,2)"], "unknown component 'plantx'"),
+    (["--vary", "plant.k=uniform(2,1)"], "uniform(a, b) needs b > a"),
+    (["--vary", "plant.k=uniform(1,2)", "--set", "controller.lambda1_1=3", "--controllers", "adaptive,pd"],
+     "unknown parameter of PDController_m1_n2"),
+])
+def test_montecarlo_checks_every_key_before_running(fmu_dir, tmp_path, args, message):
+    out = tmp_path / "mc"
+    done = cli("montecarlo", "spring", "--fmus", str(fmu_dir), "--samples", "2", "--stop", "0.1", "--workers", "1",
+               *args, "--out", str(out), "--no-plots")
+    assert done.returncode == 2 and message in done.stderr, done.stderr
+    assert len(done.stderr.strip().splitlines()) == 1
+    assert not out.exists() or not any(out.iterdir())
+
+
+def test_a_number_given_to_a_string_parameter_is_that_expression(fmu_dir):
+    from orchestration.scenario.load import load_scenario
+
+    scenario = load_scenario("spring", overrides=["plant.B1_1=2", "plant.F1=0.5"], fmus=fmu_dir)
+    plant = dict(next(c for c in scenario.components if c.name == "plant").parameters)
+    assert plant["B1_1"] == "2" and plant["F1"] == "0.5"
