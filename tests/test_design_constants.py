@@ -170,3 +170,20 @@ def test_a_number_given_to_a_string_parameter_is_that_expression(fmu_dir):
     scenario = load_scenario("spring", overrides=["plant.B1_1=2", "plant.F1=0.5"], fmus=fmu_dir)
     plant = dict(next(c for c in scenario.components if c.name == "plant").parameters)
     assert plant["B1_1"] == "2" and plant["F1"] == "0.5"
+
+
+def test_ssp_round_trip_keeps_unconnected_and_binds_the_constant(built_fmus, fmu_dir, tmp_path, caplog):
+    import logging
+
+    from orchestration.scenario.load import load_scenario
+    from orchestration.scenario.ssp import export_ssp
+    from orchestration.scenario.wiring import ONCE
+
+    scenario = load_scenario("spring", overrides=["plant.k=8"], fmus=fmu_dir)
+    archive = export_ssp(scenario, built_fmus, tmp_path / "spring.ssp")
+    ONCE.seen.clear()
+    with caplog.at_level(logging.WARNING):
+        again = load_scenario(archive, fmus=fmu_dir)
+    assert "stay at their start values" not in caplog.text
+    plant = next(c for c in again.components if c.name == "plant")
+    assert plant.unconnected == ("*_del",) and dict(plant.parameters)["k"] == 8.0

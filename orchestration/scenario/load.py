@@ -66,12 +66,13 @@ from ..cosim.model_description import (
     coerce_start_value, feedthrough_of, model_description, start_values, variables,
 )
 from ..build import ensure_fmus
-from ..standalone.build import STANDALONE_MODELS, resolve_standalone_variant
+from ..standalone.build import STANDALONE_MODELS, build_kind, resolve_standalone_variant
 from .assumptions import check_delay_rates
 from .channels import find_channels
 from .wiring import LOG, expand_by_name, unconnected_inputs
 from .shapes import (
-    ShapeError, check_shaped_parameters, resolve_shaped_fmu, resolve_standalone_shaped, shaped_string_names,
+    ShapeError, check_shaped_parameters, resolve_shaped_fmu, resolve_standalone_shaped, resolve_standalone_twin,
+    shaped_string_names, spec_from_description, table_of,
 )
 from .ssd import read_ssp
 from .schema import (
@@ -315,9 +316,40 @@ def controllers_for(name_or_path) -> tuple[str, ...]:
     except ScenarioError:
         return tuple(CONTROLLERS)
     components = raw.get("component") if isinstance(raw.get("component"), list) else []
-    shaped = any(isinstance(c, dict) and isinstance(c.get("fmu"), dict) and c["fmu"].get("shape") in SHAPED_CONTROLLERS
-                 for c in components)
+    where = scenario_path(name_or_path).parent
+    shaped = any(isinstance(c, dict) and (isinstance(c.get("fmu"), dict) and c["fmu"].get("shape") in SHAPED_CONTROLLERS
+                                          or _shaped_controller_file(c, where) is not None) for c in components)
     return SHAPED_CONTROLLERS if shaped else tuple(CONTROLLERS)
+
+
+def _shaped_controller_file(comp, where: Path):
+    """The :class:`~orchestration.scenario.shapes.ShapeSpec` of a component whose ``fmu`` is
+    the path of a shaped controller FMU (read from its own description), else None."""
+    fmu = comp.get("fmu") if isinstance(comp, dict) else None
+    if not isinstance(fmu, str) or not fmu.endswith(".fmu"):
+        return None
+    spec = _spec_of_file(where / fmu)
+    return spec if spec is not None and spec.kind in SHAPED_CONTROLLERS else None
+
+
+def _spec_of_file(path: Path):
+    """The shape of the FMU at ``path`` (:func:`~orchestration.scenario.shapes.spec_from_description`),
+    None for another FMU or one that cannot be read (loading it says why)."""
+    try:
+        return spec_from_description(model_description(path)) if path.is_file() else None
+    except Exception:  # noqa: BLE001 - fmpy raises anything for a file that is not an FMU
+        return None
+
+
+def _other_controller(spec, controller: str, where: Path):
+    """What takes the place of the shaped controller FMU of ``spec`` for ``controller``: an FMU
+    of that controller and shape beside it (its path), else the shape's table (built once
+    beside the other FMUs)."""
+    for candidate in sorted(where.glob("*.fmu")):
+        other = _spec_of_file(candidate)
+        if other is not None and (other.kind, other.channels, other.order) == (controller, spec.channels, spec.order):
+            return str(candidate)
+    return {"shape": controller, "channels": spec.channels, "order": spec.order}
 
 
 def _swap_controller(ctx: _Context, raw: dict, controller: str) -> str | None:
@@ -332,9 +364,12 @@ def _swap_controller(ctx: _Context, raw: dict, controller: str) -> str | None:
         raise ScenarioError("--controller", "", f"unknown controller {controller!r}; "
                             f"allowed: {', '.join(CONTROLLERS)}")
     ids = set(CONTROLLERS.values())
+    where = Path(ctx.source).parent
+    files = {id(c): _shaped_controller_file(c, where) for c in raw["component"]}
     found = [c for c in raw["component"] if isinstance(c, dict) and (
         isinstance(c.get("fmu"), str) and (c["fmu"] in ids or Path(c["fmu"]).stem in ids)
-        or isinstance(c.get("fmu"), dict) and c["fmu"].get("shape") in SHAPED_CONTROLLERS)]
+        or isinstance(c.get("fmu"), dict) and c["fmu"].get("shape") in SHAPED_CONTROLLERS
+        or files[id(c)] is not None)]
     if len(found) != 1:
         raise ctx.error("component", f"has {len(found)} components that can take another controller (a "
                         f"controller of the arm, {', '.join(sorted(ids))}, or a shaped controller, shape = "
@@ -342,6 +377,12 @@ def _swap_controller(ctx: _Context, raw: dict, controller: str) -> str | None:
                         "exactly one")
     comp = found[0]
     old = comp.get("fmu")
+    spec = files[id(comp)]
+    if spec is not None:  # a shaped controller by path: as its shape table, from its own description
+        if controller == spec.kind:
+            return None
+        beside = (where / old).parent
+        old = {"shape": spec.kind, "channels": spec.channels, "order": spec.order}
     if isinstance(old, dict):
         if controller not in SHAPED_CONTROLLERS:
             raise ctx.error(f"component[{comp.get('name')}].fmu", f"is a shaped controller (m = {old.get('channels')}, "
@@ -350,6 +391,8 @@ def _swap_controller(ctx: _Context, raw: dict, controller: str) -> str | None:
         if old.get("shape") == controller:
             return None
         comp["fmu"] = {"shape": controller, "channels": old.get("channels"), "order": old.get("order")}
+        if spec is not None:
+            comp["fmu"] = _other_controller(spec, controller, beside)
     else:
         comp["fmu"] = CONTROLLERS[controller]
         if old == comp["fmu"]:
@@ -446,6 +489,8 @@ def _component(ctx: _Context, key: str, comp, path: Path, fmus: Mapping[str, Pat
     if getattr(fmus, "standalone", False) and fmu in STANDALONE_MODELS:  # the Strings compiled in
         strings = {k: v for k, v in values.items() if isinstance(v, str)}
         fmu_path = resolve_standalone_variant(fmu, strings, fmus.directory)
+    elif getattr(fmus, "standalone", False) and not isinstance(comp["fmu"], dict):
+        fmu_path = _standalone_twin(ctx, f"{key}.fmu", fmu_path, md, values, fmus.directory)
     meant = tuple(_text(ctx, f"{key}.unconnected[{j}]", text) for j, text in
                   enumerate(_array(ctx, f"{key}.unconnected", comp.get("unconnected", []),
                                    "input names or patterns ('*_del')"), start=1))
@@ -469,6 +514,23 @@ def _resolve_fmu(ctx: _Context, key: str, fmu: str, scenario: Path,
     if not candidate.is_file():
         raise ctx.error(key, f"no such FMU file: {candidate}")
     return candidate
+
+
+def _standalone_twin(ctx: _Context, key: str, fmu_path: Path, md, values: dict, directory) -> Path:
+    """``--standalone`` with an FMU given by path: a Python shaped FMU's standalone twin (built
+    once from the shape, constants and expressions its description records, with the
+    component's Strings compiled in); any other Python FMU runs as it is, said in one line."""
+    if build_kind(fmu_path) != "python":
+        return fmu_path  # standalone already, or another tool's FMU: it is what runs
+    spec = spec_from_description(md)
+    if spec is None:
+        LOG.warning("%s: [%s] %s is a Python FMU without a standalone build (not a shaped FMU adcosim built); "
+                    "--standalone runs it as it is", ctx.source, key, fmu_path)
+        return fmu_path
+    try:
+        return resolve_standalone_twin(spec, {k: v for k, v in values.items() if isinstance(v, str)}, directory)
+    except ShapeError as exc:
+        raise ctx.error(key, f"its standalone twin cannot be built: {exc}") from None
 
 
 def _shaped_fmu(ctx: _Context, key: str, table: dict, params, fmus: Mapping[str, Path]) -> tuple[str, Path]:

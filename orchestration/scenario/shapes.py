@@ -309,6 +309,12 @@ def shaped_string_names(table) -> frozenset:
 def _variable_names(spec):
     """Every variable of the FMU of ``spec`` without its design constants: name -> (causality,
     type ``"Real"`` or ``"String"``)."""
+    return {name: (causality, kind) for name, (causality, kind, _) in _variables_of(spec).items()}
+
+
+def _variables_of(spec):
+    """:func:`_variable_names` with each variable's default start value: name -> (causality,
+    type, start)."""
     return _names_of_shape(spec.kind, spec.channels, spec.order, tuple(spec.regressor))
 
 
@@ -317,8 +323,73 @@ def _names_of_shape(kind, channels, order, regressor):
     module, base, _ = KINDS[kind]
     slave = _slave_class(ShapeSpec(kind, channels, order, regressor), getattr(importlib.import_module(module), base))(
         instance_name="adcosim-shape-probe")
-    return {slave.vars[vr].name: (slave.vars[vr].causality.name,
-                                  "String" if vr in slave._string_vrs else "Real") for vr in range(len(slave._store))}
+    return {slave.vars[vr].name: (slave.vars[vr].causality.name, "String" if vr in slave._string_vrs else "Real",
+                                  slave._store[vr]) for vr in range(len(slave._store))}
+
+
+_IDENTIFIER_OF = re.compile(r"^(AdaptiveController|PDController|DelayedPlant|ShapedReference)_m(\d+)_n(\d+)"
+                            r"(?:_l(\d+(?:x\d+)*))?$")
+
+
+def spec_from_description(md):
+    """The :class:`ShapeSpec` of a shaped FMU from its model description (fmpy's), or None for
+    an FMU that is not one: the kind, m and n from the model identifier, the regressor from
+    the start values of ``Phi{i}``, the design constants from the Real parameters beyond the
+    shape's, the start values that differ from the shape's defaults. None unless every
+    variable of the shape is there, with its causality."""
+    match = _IDENTIFIER_OF.match(md.coSimulation.modelIdentifier if md.coSimulation else "")
+    if match is None or "adcosim" not in (md.description or ""):
+        return None
+    kind = next(k for k, v in KINDS.items() if v[2] == match.group(1))
+    m, n = int(match.group(2)), int(match.group(3))
+    found = {v.name: v for v in md.modelVariables}
+    regressor = ()
+    if kind == "adaptive":
+        regressor = tuple(found[f"Phi{i}"].start if f"Phi{i}" in found else "" for i in range(1, m + 1))
+    try:
+        spec = ShapeSpec(kind, m, n, regressor if any(t != "1" for t in regressor) else ()).validate()
+        shape = _variables_of(spec)
+    except (ShapeError, ParameterError, TypeError):
+        return None
+    if any(name not in found or found[name].causality != causality for name, (causality, _, _) in shape.items()):
+        return None
+    constants = tuple((v.name, float(v.start)) for v in md.modelVariables
+                      if v.name not in shape and v.causality == "parameter" and v.type in ("Real", "Float64"))
+    starts = []
+    for name, (causality, kind_, default) in shape.items():
+        start = found[name].start
+        value = float(start) if kind_ == "Real" and start is not None else start
+        if causality == "parameter" and value is not None and value != default and name not in dict(zip(
+                (f"Phi{i}" for i in range(1, m + 1)), regressor)):
+            starts.append((name, value))
+    try:
+        return ShapeSpec(kind, m, n, spec.regressor, constants, tuple(starts)).validate()
+    except ShapeError:
+        return None
+
+
+def table_of(spec) -> dict:
+    """The scenario table ``{shape = ..., channels, order, regressor, parameters}`` of ``spec``
+    (its start values are not in a table: they are the component's parameters)."""
+    table = {"shape": spec.kind, "channels": spec.channels, "order": spec.order}
+    if spec.regressor:
+        table["regressor"] = list(spec.regressor)
+    if spec.parameters:
+        table["parameters"] = dict(spec.parameters)
+    return table
+
+
+def resolve_standalone_twin(spec, strings, fmu_dir) -> Path:
+    """The standalone twin of a shaped FMU given by path: the build of ``spec`` (its shape,
+    constants and start values, read from its description by :func:`spec_from_description`)
+    with the component's String parameters ``strings`` compiled in, built once into
+    ``fmu_dir/shaped/<fingerprint>/``."""
+    key = json.dumps(sorted((k, v) for k, v in strings.items()))
+    digest = hashlib.sha256((generator_fingerprint() + shaped_script(spec) + key).encode()).hexdigest()[:16]
+    path = Path(fmu_dir) / "shaped" / digest / f"{spec.model_identifier}.fmu"
+    if not path.is_file():
+        build_standalone_shaped(spec, path.parent, strings)
+    return path
 
 
 def check_constants(spec) -> None:

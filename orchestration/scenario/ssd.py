@@ -309,6 +309,7 @@ def read_ssp(path, overrides: Sequence[str] = (), restore_elements: bool = False
         if scenario_note.get("master"):
             simulation["master"] = scenario_note.get("master")
         outputs = scenario_note.get("outputs", "").split()
+    unconnected = _unconnected_note(reader, scenario_note)
     given = {text.partition("=")[0].strip() for text in overrides}
     for key, what in (("step", "no communication step in the file: give the osp:FixedStepAlgorithm "
                                "baseStepSize annotation of ssd:DefaultExperiment, or --step"),
@@ -320,9 +321,26 @@ def read_ssp(path, overrides: Sequence[str] = (), restore_elements: bool = False
     for c in components.values():
         c.pop("connectors"), c.pop("element")
     document = {"description": system.get("description", ""), "simulation": simulation,
-                "component": [{"name": name, "fmu": c["fmu"], "parameters": c["parameters"]}
+                "component": [{"name": name, "fmu": c["fmu"], "parameters": c["parameters"],
+                               **({"unconnected": unconnected[name]} if name in unconnected else {})}
                               for name, c in components.items()],
                 "connection": connections}
     if outputs:
         document["output"] = {"variables": outputs}
     return document
+
+
+def _unconnected_note(reader: _Reader, note) -> dict:
+    """The ``unconnected`` attribute of adcosim's scenario annotation: component -> the inputs
+    meant to stay at their start values (``{}`` without one)."""
+    text = None if note is None else note.get("unconnected")
+    if not text:
+        return {}
+    try:
+        value = json.loads(text)
+    except ValueError as exc:
+        raise reader.error(SCENARIO_ANNOTATION, f"bad unconnected attribute: {exc}") from None
+    if not isinstance(value, dict) or not all(isinstance(v, list) and all(isinstance(x, str) for x in v)
+                                              for v in value.values()):
+        raise reader.error(SCENARIO_ANNOTATION, "unconnected must map component names to lists of input names")
+    return value

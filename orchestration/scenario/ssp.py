@@ -96,6 +96,9 @@ class FlatSystem:
     description: str
     components: list[FlatComponent]
     connections: list[tuple[str, str, float | None]]  # (source, target, gain factor)
+    unconnected: dict = field(default_factory=dict)
+    """Component -> the inputs it leaves at their start values, meant so (the scenario's
+    ``unconnected`` lists, and the inputs of an inserted element FMU that nothing feeds)."""
 
 
 _SSP_TYPES = {"Float64": "Real", "Float32": "Real",
@@ -184,7 +187,22 @@ def flat_system(scenario: Scenario, fmus) -> FlatSystem:
         connections.append((source, conn.target, factor))
     sim = scenario.simulation
     return FlatSystem(scenario.name, sim.start, sim.stop, sim.step, sim.master, scenario.outputs,
-                      scenario.description, components, connections)
+                      scenario.description, components, connections, _meant_unconnected(scenario, components,
+                                                                                        connections))
+
+
+def _meant_unconnected(scenario: Scenario, components, connections) -> dict:
+    """:attr:`FlatSystem.unconnected`: the scenario's lists, and the inputs of the element FMUs
+    (a dead-zone FMU's second channel) that no exported connection feeds."""
+    meant = {c.name: list(c.unconnected) for c in scenario.components if c.unconnected}
+    fed = {target for _, target, _ in connections}
+    for c in components:
+        if c.element is not None:
+            left = [v.name for v in model_description(c.path).modelVariables
+                    if v.causality == "input" and f"{c.name}.{v.name}" not in fed]
+            if left:
+                meant[c.name] = left
+    return meant
 
 
 def _resources(system: FlatSystem) -> dict[Path, str]:
@@ -276,8 +294,10 @@ def ssd_document(system: FlatSystem, resources: dict[Path, str]) -> ET.Element:
                     endElement=t_inst, endConnector=t_var)
         if factor is not None:
             _sub(conn, SSC, "LinearTransformation", factor=repr(factor), offset="0")
-    _sub(_annotation(ssd_system, SCENARIO_ANNOTATION), ADCOSIM, "Scenario", master=system.master,
-         outputs=" ".join(system.outputs))
+    note = _sub(_annotation(ssd_system, SCENARIO_ANNOTATION), ADCOSIM, "Scenario", master=system.master,
+                outputs=" ".join(system.outputs))
+    if system.unconnected:  # adcosim's: so that the archive, read again, warns as the scenario did
+        note.set("unconnected", json.dumps(system.unconnected, separators=(",", ":")))
     experiment = _sub(root, SSD, "DefaultExperiment", startTime=repr(system.start), stopTime=repr(system.stop))
     algorithm = _sub(_annotation(experiment, OSP_ANNOTATION), OSP, "Algorithm")
     _sub(algorithm, OSP, "FixedStepAlgorithm", baseStepSize=repr(system.step))
