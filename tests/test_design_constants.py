@@ -187,3 +187,97 @@ def test_ssp_round_trip_keeps_unconnected_and_binds_the_constant(built_fmus, fmu
     assert "stay at their start values" not in caplog.text
     plant = next(c for c in again.components if c.name == "plant")
     assert plant.unconnected == ("*_del",) and dict(plant.parameters)["k"] == 8.0
+
+
+LOOP = """[simulation]
+stop = 0.5
+step = 1e-3
+[[component]]
+name = "reference"
+fmu = "ShapedReference_m1_n2.fmu"
+[[component]]
+name = "controller"
+fmu = "AdaptiveController_m1_n2.fmu"
+[[component]]
+name = "plant"
+fmu = "DelayedPlant_m1_n2.fmu"
+unconnected = ["*_del"]
+[[connection]]
+from = "reference"
+to = "controller"
+[[connection]]
+from = "plant"
+to = "controller"
+[[connection]]
+from = "controller.v1"
+to = "plant.u1"
+elements = [{type = "deadzone", b_l = -0.2, b_r = 0.2, k_l = 1.0, k_r = 1.0}]
+"""
+
+
+@pytest.fixture(scope="module")
+def path_loop(tmp_path_factory):
+    """A loop of shaped FMUs built from the command line, named by path in its scenario."""
+    folder = tmp_path_factory.mktemp("mine")
+    shape = ("--channels", "1", "--order", "2", "--out", str(folder))
+    for args in (("--controller", "adaptive", "--parameter", "k_max=6", "--set", "rho1_1=k_max*y1", "--set", "beta1=0.5"),
+                 ("--plant", "--parameter", "k=4", "--parameter", "c=0.3", "--set", "F1=-k*y1_del - c*y1_d1_del",
+                  "--set", "tau1=0.05*(1 + sin(t))", "--set", "tau1_max=0.1"),
+                 ("--reference", "--set", "A1=0.5")):
+        done = cli("build", *args, *shape)
+        assert done.returncode == 0, done.stderr
+    (folder / "loop.toml").write_text(LOOP)
+    return folder
+
+
+def test_path_fmus_compare_and_swap_controllers(path_loop, fmu_dir, tmp_path):
+    from orchestration.scenario.load import controllers_for, load_scenario
+
+    scenario = path_loop / "loop.toml"
+    assert controllers_for(scenario) == ("adaptive", "pd")
+    done = cli("compare", str(scenario), "--fmus", str(fmu_dir), "--workers", "1", "--no-plots", "--out",
+               str(tmp_path / "cmp"))
+    assert done.returncode == 0, done.stderr
+    assert "direct adaptive (A)" in done.stdout and "PD (B)" in done.stdout and "2 ok" in done.stdout
+    swapped = load_scenario(scenario, controller="pd", fmus=fmu_dir)
+    assert next(c for c in swapped.components if c.name == "controller").model_identifier == "PDController_m1_n2"
+    # a PD FMU of that shape beside the scenario's FMUs is the one taken
+    done = cli("build", "--controller", "pd", "--channels", "1", "--order", "2", "--set", "Kp1_0=30", "--out",
+               str(path_loop))
+    assert done.returncode == 0, done.stderr
+    swapped = load_scenario(scenario, controller="pd", fmus=fmu_dir)
+    assert next(c for c in swapped.components if c.name == "controller").path == path_loop / "PDController_m1_n2.fmu"
+
+
+def test_run_standalone_with_path_fmus_uses_their_twins(path_loop, fmu_dir, tmp_path):
+    import json
+
+    from orchestration.standalone.toolchain import ToolchainError, compiler_for
+
+    try:
+        compiler_for("linux64")
+    except ToolchainError as exc:
+        pytest.skip(f"no C compiler: {exc}")
+    runs = {}
+    for build in ("python", "standalone"):
+        out = tmp_path / build
+        done = cli("run", str(path_loop / "loop.toml"), "--fmus", str(fmu_dir), "--no-plots", "--out", str(out),
+                   "--set", "plant.k=5", *(["--standalone"] if build == "standalone" else []))
+        assert done.returncode == 0, done.stderr
+        run = json.loads((out / "run.json").read_text())
+        assert {k: v["build"] for k, v in run["fmus"].items()} == {n: build for n in ("reference", "controller", "plant")}
+        runs[build] = (out / "results.csv").read_text()
+    assert runs["python"] == runs["standalone"]  # the twins: the recorded shape, constants and expressions
+
+
+def test_run_standalone_says_it_runs_a_python_fmu_by_path(fmu_dir, tmp_path):
+    from orchestration.scenario.load import scenario_path
+
+    text = scenario_path("paper").read_text().replace('fmu = "Reference"', f'fmu = "{fmu_dir / "Reference.fmu"}"')
+    path = tmp_path / "by-path.toml"
+    path.write_text(text)
+    done = cli("run", str(path), "--fmus", str(fmu_dir), "--stop", "0.01", "--no-plots", "--standalone", "--out",
+               str(tmp_path / "r"))
+    assert done.returncode == 0, done.stderr
+    line = next(l for l in done.stderr.splitlines() if "Reference.fmu" in l)
+    assert "is a Python FMU without a standalone build" in line and "--standalone runs it as it is" in line
