@@ -565,8 +565,9 @@ def _description(ctx: _Context, key: str, fmu_path: Path):
 
 
 def _numbers_as_text(params: dict, string_names) -> dict:
-    """``params`` with a number given to a String parameter as its text: ``B1_1 = 2`` (or
-    ``--set plant.B1_1=2``, ``--vary plant.F1=...``) is the expression ``"2"``."""
+    """``params`` with a number given to a String parameter that is an expression (or a number
+    as text: its description says so) as its text: ``B1_1 = 2`` (or ``--set plant.B1_1=2``,
+    ``--vary plant.F1=...``) is the expression ``"2"``; a choice (``delay_source = 1``) is not."""
     def text(value):
         if isinstance(value, bool) or not isinstance(value, (int, float)):
             return value
@@ -580,7 +581,8 @@ def _parameters(ctx: _Context, key: str, md, params) -> dict[str, Any]:
     if not isinstance(params, dict):
         raise ctx.error(key, "must be a table")
     declared = variables(md, "parameter")
-    params = _numbers_as_text(params, {n for n, v in declared.items() if v.type == "String"})
+    params = _numbers_as_text(params, {n for n, v in declared.items() if v.type == "String" and any(
+        word in (v.description or "") for word in ("expression", "a number"))})
     values = {}
     for pname, value in params.items():
         pkey = f"{key}.{pname}"

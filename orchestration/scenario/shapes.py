@@ -297,13 +297,14 @@ CONSTANT_KINDS = ("adaptive", "plant")
 
 
 def shaped_string_names(table) -> frozenset:
-    """The String parameters of the FMU of a shape table (none for a table that is refused:
-    loading it says why)."""
+    """The expressions among the String parameters of the FMU of a shape table (not the plant's
+    ``delay_source``, a choice); none for a table that is refused (loading it says why)."""
     try:
         spec = shape_from_table(table)
     except (ShapeError, TypeError):
         return frozenset()
-    return frozenset(n for n, (c, kind) in _variable_names(spec).items() if c == "parameter" and kind == "String")
+    return frozenset(n for n, (c, kind) in _variable_names(spec).items()
+                     if c == "parameter" and kind == "String" and n != "delay_source")
 
 
 def _variable_names(spec):

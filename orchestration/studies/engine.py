@@ -438,8 +438,6 @@ def run_study(study: Study, *, out_dir, fmus, workers: int | None = 1, scheduler
     resumed_table = resume and (out_dir / "runs.csv").is_file()  # adopted, edited or not, once all checks passed
     folder.check_names(out_dir, [*study_file_names(out_dir, resume), *study_figure_names(study.columns, formats)])
     base = load_scenario(study.scenario, overrides=list(study.fixed), fmus=fmus)
-    if not study.strict:  # a strict study loads every case below, before anything runs
-        check_study_keys(study, fmus)
     definition = _definition(study, scenario_path(study.scenario))
     header = _header(study.columns, base.channels)
     done = _resumed_rows(out_dir, definition, header) if resume else []
@@ -532,7 +530,10 @@ def _plan(study: Study, default_controller: str, done) -> tuple[list[PlannedCase
 def _case_specs(study: Study, pending, default_controller: str, fmus, *, want_result: bool,
                 diverge_above: float) -> list[CaseSpec]:
     """One :class:`CaseSpec` per pending case; a case that does not validate is recorded as
-    ``invalid`` (or raises, for ``strict`` studies)."""
+    ``invalid`` (or raises, for ``strict`` studies); a study's keys are checked first
+    (:func:`check_study_keys`)."""
+    if not study.strict:  # a strict study's every case is loaded below anyway
+        check_study_keys(study, fmus)
     specs = []
     for case in pending:
         controller = case.controller or default_controller
