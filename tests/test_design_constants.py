@@ -281,3 +281,22 @@ def test_run_standalone_says_it_runs_a_python_fmu_by_path(fmu_dir, tmp_path):
     assert done.returncode == 0, done.stderr
     line = next(l for l in done.stderr.splitlines() if "Reference.fmu" in l)
     assert "is a Python FMU without a standalone build" in line and "--standalone runs it as it is" in line
+
+
+def test_tau_max_below_the_delay_on_the_grid_is_refused_at_load(fmu_dir):
+    from orchestration.errors import ScenarioError
+    from orchestration.scenario.load import load_scenario
+
+    with pytest.raises(ScenarioError) as info:  # tau1(0) = 0.05 is fine: the run would fail at t = 7.85 s
+        load_scenario("spring", overrides=["plant.tau1_max=0.08"], fmus=fmu_dir)
+    assert info.value.key == "component[plant].parameters.tau1_max"
+    assert "0.08 is below the largest delay tau1 = '0.05*(1 + sin(t))'" in info.value.problem
+    assert "at t = 7.854 s" in info.value.problem
+    load_scenario("spring", overrides=["plant.tau1_max=0.08", "simulation.stop=0.5"], fmus=fmu_dir)  # not on this grid
+    # a delay written with a design constant is sampled with the constant's value
+    scenario = load_scenario("spring", overrides=["plant.tau1=k*(1 + sin(t))/80", "plant.tau1_max=0.1",
+                                                  "simulation.stop=2"], fmus=fmu_dir)
+    with pytest.raises(ScenarioError, match="tau1_max.*below the largest delay"):
+        load_scenario("spring", overrides=["plant.tau1=k*(1 + sin(t))/80", "plant.k=8", "simulation.stop=2"],
+                      fmus=fmu_dir)
+    assert scenario is not None

@@ -19,12 +19,15 @@ and the rate. The rates of a grid are cached (a study loads its scenario once pe
 
 from __future__ import annotations
 
+import math
+import re
 from functools import lru_cache
 from typing import Callable, Sequence
 
 import numpy as np
 
-from fmu_src.expressions import Expression
+from fmu_src.delay import within_bound
+from fmu_src.expressions import Expression, ExpressionError
 from fmu_src.models import parameters_of
 
 from ..cosim.model_description import core_parameters
@@ -40,18 +43,45 @@ def delay_rates(tau: Callable[[float], float], start: float, step: float, n_step
     """``(largest rate, time)`` of ``tau`` on the grid ``start + k·step``, k = 0..n_steps: the
     largest difference quotient and the start of the step where it occurs [s]."""
     grid = start + np.arange(n_steps + 1) * step
-    values = np.fromiter((tau(float(t)) for t in grid), float, len(grid))
+    return _largest_rate(np.fromiter((tau(float(t)) for t in grid), float, len(grid)), grid, step)
+
+
+def _largest_rate(values: np.ndarray, grid: np.ndarray, step: float) -> tuple[float, float]:
     if len(values) < 2:
-        return 0.0, float(start)
+        return 0.0, float(grid[0])
     rates = np.diff(values) / step
     k = int(np.argmax(rates))
     return float(rates[k]), float(grid[k])
 
 
+_NAME = re.compile(r"[A-Za-z_][A-Za-z0-9_]*")
+
+
+def _constants_of(text: str, values: dict) -> tuple:
+    """The design constants (Real parameters of ``values``) the expression ``text`` names, as
+    sorted (name, value) pairs: the part of the component's parameters its delay depends on."""
+    return tuple(sorted((n, float(values[n])) for n in set(_NAME.findall(text))
+                        if n != "t" and isinstance(values.get(n), float)))
+
+
 @lru_cache(maxsize=256)
-def _expression_rates(text: str, start: float, step: float, n_steps: int) -> tuple[float, float]:
-    expression = Expression(text, ("t",))
-    return delay_rates(lambda t: expression.at((t,)), start, step, n_steps)
+def _expression_profile(text: str, constants: tuple, start: float, step: float,
+                        n_steps: int) -> tuple[float, float, float, float]:
+    """``(largest rate, its time, largest value, its time)`` of the delay ``text`` on the grid;
+    NaNs when it cannot be evaluated there (the plant refuses it when it initializes)."""
+    try:
+        expression = Expression(text, ("t",), constants=dict(constants))
+        grid = start + np.arange(n_steps + 1) * step
+        values = np.fromiter((expression.at((float(t),)) for t in grid), float, len(grid))
+    except (ExpressionError, ArithmeticError, ValueError):
+        return math.nan, start, math.nan, start
+    rate, time = _largest_rate(values, grid, step)
+    k = int(np.argmax(values))
+    return rate, time, float(values[k]), float(grid[k])
+
+
+def _expression_rates(text: str, start: float, step: float, n_steps: int, values=None) -> tuple[float, float]:
+    return _expression_profile(text, _constants_of(text, values or {}), start, step, n_steps)[:2]
 
 
 @lru_cache(maxsize=256)
@@ -80,7 +110,8 @@ def _class_delays(components, connections, grid) -> list[tuple[str, str, tuple[f
             while f"tau{k}_max" in values:
                 text = values.get(f"tau{k}")
                 if isinstance(text, str):
-                    found.append((f"component[{c.name}].parameters.tau{k}", text, _expression_rates(text, *grid)))
+                    found.append((f"component[{c.name}].parameters.tau{k}", text,
+                                  _expression_rates(text, *grid, values)))
                 k += 1
         elif c.model_identifier == "Manipulator" and values.get("delay_source", "internal") == "internal":
             plant = parameters_of("Manipulator", values)
@@ -105,6 +136,7 @@ def check_delay_rates(components: Sequence, connections: Sequence, start: float,
     """Raise ``error(key, problem)`` for the first delay of the class whose rate on the grid
     exceeds τ̄ of the loop's adaptive controller (or reaches 1 without one)."""
     grid = (float(start), float(step), int(n_steps))
+    _check_delay_bounds(components, grid, error)
     bound = _tau_bar(components)
     for key, text, (rate, time) in _class_delays(components, connections, grid):
         if bound is not None and rate > bound[0] * (1 + RATE_SLACK):
@@ -113,3 +145,23 @@ def check_delay_rates(components: Sequence, connections: Sequence, start: float,
         if rate >= 1.0:
             raise error(key, f"{text!r} grows at dτ/dt = {rate:.6g} at t = {time:.6g} s on the run's grid: "
                         "the class needs dτ_k/dt ≤ τ̄ < 1")
+
+
+def _check_delay_bounds(components: Sequence, grid: tuple, error: Callable[[str, str], Exception]) -> None:
+    """Raise ``error(key, problem)`` for a delay ``tau{k}`` of a plant of the class that exceeds
+    its bound ``tau{k}_max`` somewhere on the run's grid (up to the plant's few ulps of slack),
+    naming both values: the plant would refuse it only when the run gets there."""
+    for c in components:
+        values = core_parameters(c)
+        if not c.model_identifier.startswith("DelayedPlant_m") or values.get("delay_source") == "external":
+            continue
+        k = 1
+        while f"tau{k}_max" in values:
+            text, high = values.get(f"tau{k}"), values[f"tau{k}_max"]
+            if isinstance(text, str) and isinstance(high, float):
+                peak, when = _expression_profile(text, _constants_of(text, values), *grid)[2:]
+                if not within_bound(peak, high) and peak > high:
+                    raise error(f"component[{c.name}].parameters.tau{k}_max",
+                                f"{high!r} is below the largest delay tau{k} = {text!r} on the run's grid: "
+                                f"{peak!r} at t = {when:.6g} s; allowed tau{k}_max >= {peak!r}")
+            k += 1
