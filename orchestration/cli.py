@@ -124,8 +124,10 @@ def build_parser() -> argparse.ArgumentParser:
     """The argument parser of ``adcosim`` (exposed for tests and documentation)."""
     parser = argparse.ArgumentParser(
         prog="adcosim",
-        description="Co-simulate a direct adaptive controller on a delayed, dead-zoned 2-DOF manipulator "
-                    "through FMI 2.0 (pythonfmu FMUs, fmpy master).")
+        description="Co-simulate the direct adaptive controller of Li, Chen, Fu, Sun for the class of uncertain "
+                    "MIMO plants with time-varying state delays and dead-zone inputs (m channels of order n: "
+                    "the paper's 2-DOF manipulator, or your own plant as expressions, docs/OWN_PLANT.md) through "
+                    "FMI 2.0/3.0 co-simulation (pythonfmu or standalone C FMUs, fmpy master).")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND", required=True)
 
     p = sub.add_parser("build", help="build and validate the adcosim FMUs, or one FMU of a given shape",
@@ -161,9 +163,13 @@ def build_parser() -> argparse.ArgumentParser:
                         "(continue an interrupted or killed run with 'adcosim resume DIR')")
     p.set_defaults(func=cmd_run)
 
-    p = sub.add_parser("compare", help="run the three controllers and overlay them",
+    p = sub.add_parser("compare", help="run the scenario's controller against the others and overlay them",
                        description="Run the scenario with each controller; per-run results, overlaid figures "
-                                   "and a metrics table.")
+                                   "and a metrics table. The arm's controller is compared with the three of the "
+                                   "paper (adaptive, pd, neural); a shaped controller (fmu = {shape = ...}, or a "
+                                   "shaped FMU by path) with controller A and the PD controller of the same m "
+                                   "channels and order n (built where needed; the neural baseline exists for the "
+                                   "arm only).")
     _scenario_arguments(p)
     p.add_argument("--controllers", metavar="LIST", help=f"comma-separated (default: what the scenario's controller "
                    f"can be: {','.join(CONTROLLERS)} for the arm's, adaptive,pd for a shaped one)")
