@@ -19,6 +19,7 @@ from __future__ import annotations
 
 import argparse
 import os
+import shutil
 import statistics
 import subprocess
 import sys
@@ -282,9 +283,37 @@ class Suite:
         # the CPU time of all its processes over 2 cores: what 2 idle cores take, whatever the load
         self.row(f"{what}: CPU time / 2 cores / 60 s", command, cpu / 2, 60.0, "s", "< 1 (1000 samples at 20 s)")
 
+    def montecarlo_constant(self):
+        """A Monte Carlo study of ``spring`` over a design constant (the plant's stiffness ``k``,
+        a Real parameter its F uses) against one over a plain Real parameter (``tau1_max``), 200
+        samples each with the standalone FMUs on 2 workers, as whole processes: the constant
+        needs no build per sample (the shaped FMUs are built once, before timing; the row
+        also checks that no sample built one)."""
+        from orchestration.standalone.build import standalone_dir
+
+        samples, stop = (50, 2.0) if self.quick else (200, 5.0)
+        shaped = standalone_dir(self.fmus_dir) / "shaped"
+
+        def study(key, dist):
+            cmd = [sys.executable, "-m", "orchestration", "montecarlo", "spring", "--standalone", "--samples",
+                   str(samples), "--workers", "2", "--vary", f"{key}={dist}", "--stop", repr(stop), "--no-plots",
+                   "--quiet", "--fmus", str(self.fmus_dir), "--out", str(self.tmp / f"mc-{key}")]
+            return lambda: (shutil.rmtree(self.tmp / f"mc-{key}", ignore_errors=True), _process(cmd)())
+
+        study("plant.k", "uniform(2,6)")()  # the shaped standalone FMUs, built before timing
+        built = sorted(shaped.rglob("*.fmu"))
+        timed = pairs(study("plant.k", "uniform(2,6)"), study("plant.tau1_max", "uniform(0.1,0.2)"),
+                      min(self.repeat, 3))
+        assert sorted(shaped.rglob("*.fmu")) == built, "a sample over the design constant built an FMU"
+        self.row(f"Monte Carlo of `spring`, {samples} samples at {stop:g} s, 2 workers, standalone: over the design "
+                 "constant plant.k / over the Real parameter plant.tau1_max",
+                 f"adcosim montecarlo spring --standalone --samples {samples} --workers 2 --stop {stop:g} "
+                 "--vary plant.k=uniform(2,6) (B: --vary plant.tau1_max=uniform(0.1,0.2))", timed, None,
+                 target="≈ 1 (one build, none per sample)")
+
     ALL = ("cosim_vs_monolithic", "whole_process", "master_vs_fmpy", "libcosim", "gauss_seidel_vs_jacobi",
            "fmi_call", "neural_vs_adaptive", "run_length", "step_size", "csv_writer", "memory", "standalone",
-           "native_elements", "montecarlo_standalone")
+           "native_elements", "montecarlo_standalone", "montecarlo_constant")
 
     def table(self):
         lines = ["| ratio | command | A | B | A / B | target |", "|---|---|---|---|---|---|"]
