@@ -197,13 +197,39 @@ def pretty_label(label: str) -> str:
     Parts that are not ``name=value`` assignments of a known parameter are kept as they are.
     """
     def one(match):
-        symbol = style.PARAMETER_SYMBOLS.get(match["name"])
+        symbol = style.PARAMETER_SYMBOLS.get(match["name"]) or shaped_symbol(match["name"])
         if symbol is None:
             return match[0]
         prefix = f"{match['inst']}." if match["inst"] and match["inst"] != "controller" else ""
         return f"{prefix}${symbol}$ = {match['value'].strip()}"
 
     return _ASSIGNMENT.sub(one, label)
+
+
+def _indices(*groups) -> str:
+    return ",".join(g for g in groups if g)
+
+
+_SHAPED_SYMBOLS = (
+    (re.compile(r"^lambda(\d+)_(\d+)$"), lambda i, k: rf"\lambda_{{{i},{k}}}"),
+    (re.compile(r"^Omega(\d+)(?:_(\d+))?$"), lambda i, j: rf"\Omega_{{{_indices(i, j)}}}"),
+    (re.compile(r"^W_hat(\d+)(?:_(\d+))?_0$"), lambda i, j: rf"\hat{{W}}_{{{_indices(i, j)}}}(0)"),
+    (re.compile(r"^Kp(\d+)_(\d+)$"), lambda i, k: rf"K_{{p,{i}{k}}}"),
+    (re.compile(r"^K1_(\d+)$"), lambda i: rf"K_{{1,{i}}}"),
+    (re.compile(r"^beta(\d+)$"), lambda i: rf"\beta_{{{i}}}" if len(i) > 1 else rf"\beta_{i}"),
+    (re.compile(r"^eps_Y$"), lambda: r"\varepsilon_\Upsilon"),
+)
+"""The shaped controllers' parameter names (any channel i, derivative k) -> mathtext."""
+
+
+def shaped_symbol(name: str) -> str | None:
+    """The paper's symbol of a shaped controller's parameter (``lambda2_1`` -> ``\lambda_{2,1}``),
+    None for another name."""
+    for pattern, symbol in _SHAPED_SYMBOLS:
+        match = pattern.match(name)
+        if match:
+            return symbol(*match.groups())
+    return None
 
 
 def _series(results, controllers, variable: str):
@@ -312,7 +338,9 @@ def plot_controls(results, path, formats=style.DEFAULT_FORMATS, title="", contro
             rest_ax.plot(t[~early], v[~early], **kw)
             drawn = True
         start_ax.set_ylabel(_axis_label(quantity, channel, "v"), fontsize=style.FONT_SIZE)
-        start_ax.set_title(f"{channel.label}: start-up, first {window:g} s", fontsize=style.FONT_SIZE, loc="left")
+        # the narrow start-up panel's title names no channel (a shaped plant's "channel 1 (plant.y1)"
+        # ran into its neighbour's); the wide panel's does
+        start_ax.set_title(f"start-up, first {window:g} s", fontsize=style.FONT_SIZE, loc="left")
         rest_ax.set_title(f"{channel.label}: after start-up (own scale)", fontsize=style.FONT_SIZE, loc="left")
     if not drawn:
         return []

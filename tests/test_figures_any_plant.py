@@ -1,0 +1,56 @@
+"""Figures and progress for any plant (issue 23, item 7): no text of a shaped plant's figures
+overlaps another (the titles' bounding boxes, as drawn), and the shaped controllers' parameters
+read as the paper's symbols in legends."""
+
+import pytest
+
+from orchestration.outputs import plots, style
+
+pytestmark = pytest.mark.fmu
+
+
+@pytest.fixture(scope="module")
+def three_axes(fmu_dir):
+    """A short run of the three coupled axes (shaped FMUs, channels "channel i (plant.yi)")."""
+    from orchestration.cosim.execution import build_cosimulation
+    from orchestration.scenario.load import load_scenario
+
+    return build_cosimulation(load_scenario("three-axes", overrides=["simulation.stop=0.3"], fmus=fmu_dir)).run()
+
+
+def _texts(fig):
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+
+    canvas = FigureCanvasAgg(fig)
+    canvas.draw()
+    renderer = canvas.get_renderer()
+    found = [(fig._suptitle.get_text(), fig._suptitle.get_window_extent(renderer))] if fig._suptitle else []
+    for ax in fig.axes:
+        for title in (ax.title, ax._left_title, ax._right_title):
+            if title.get_text():
+                found.append((title.get_text(), title.get_window_extent(renderer)))
+    return found
+
+
+def test_no_title_of_a_shaped_plants_figures_overlaps_another(three_axes, tmp_path, monkeypatch):
+    figures = []
+    save = plots.save_figure
+    monkeypatch.setattr(plots, "save_figure", lambda fig, path, formats=style.DEFAULT_FORMATS: (
+        figures.append((path, fig)), save(fig, path, formats))[1])
+    plots.plot_run(three_axes, tmp_path, label="three-axes")
+    assert any(str(path).endswith("control") for path, _ in figures)
+    for path, fig in figures:
+        texts = _texts(fig)
+        for i, (a, box_a) in enumerate(texts):
+            for b, box_b in texts[i + 1:]:
+                assert not box_a.overlaps(box_b), f"{path.name}: {a!r} overlaps {b!r}"
+
+
+def test_shaped_parameters_read_as_symbols_in_legends():
+    assert plots.pretty_label("lambda1_1=2") == r"$\lambda_{1,1}$ = 2"
+    assert plots.pretty_label("controller.lambda2_1=5, controller.beta3=0.5") == \
+        r"$\lambda_{2,1}$ = 5, $\beta_3$ = 0.5"
+    assert plots.pretty_label("Kp1_0=45") == r"$K_{p,10}$ = 45"
+    assert plots.pretty_label("Omega2_1=0.1") == r"$\Omega_{2,1}$ = 0.1"
+    assert plots.pretty_label("K1_3=5") == r"$K_{1,3}$ = 5"
+    assert plots.pretty_label("lambda1=10") == r"$\lambda_1$ = 10"  # the arm's, as before
