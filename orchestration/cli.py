@@ -130,23 +130,7 @@ def build_parser() -> argparse.ArgumentParser:
                     "FMI 2.0/3.0 co-simulation (pythonfmu or standalone C FMUs, fmpy master).")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND", required=True)
 
-    p = sub.add_parser("build", help="build and validate the adcosim FMUs, or one FMU of a given shape",
-                       description=f"Build {', '.join(m.identifier for m in MODELS)} with pythonfmu and "
-                                   "validate them with fmpy. With --controller, --plant or --reference: "
-                                   "build one FMU for M channels of order N instead (docs/OWN_PLANT.md).")
-    p.add_argument("--out", default=None, metavar="DIR",
-                   help=f"output directory (default: {DEFAULT_FMU_DIR}; with --standalone: build/standalone)")
-    p.add_argument("--standalone", action="store_true",
-                   help="build standalone FMUs instead: C generated from the same models, compiled into a library "
-                        "that needs only the C library, sources inside (Reference, AdaptiveController, PDController, "
-                        "Manipulator, DeadZone, TransportDelay; NeuralController stays Python-only)")
-    p.add_argument("--platform", default="linux64", metavar="linux64|win64|linux64,win64",
-                   help="with --standalone: the binaries to build (win64 needs MinGW-w64; default linux64)")
-    p.add_argument("--fmi", default="2", metavar="2|3",
-                   help="with --standalone: the FMI version, 2 (FMI 2.0, default) or 3 (FMI 3.0 co-simulation, "
-                        "binaries/x86_64-linux, x86_64-windows), from the same generated C")
-    _shape_arguments(p)
-    p.set_defaults(func=cmd_build)
+    _build_command(sub)
 
     p = sub.add_parser("run", help="co-simulate one scenario",
                        description="Co-simulate a scenario; write results.csv, metrics.json and figures.")
@@ -206,6 +190,27 @@ def build_parser() -> argparse.ArgumentParser:
     _add_montecarlo_parser(sub)
     _output_options(parser, sub)
     return parser
+
+
+def _build_command(sub) -> None:
+    """``build``: the FMUs, or one FMU of a shape."""
+    p = sub.add_parser("build", help="build and validate the adcosim FMUs, or one FMU of a given shape",
+                       description=f"Build {', '.join(m.identifier for m in MODELS)} with pythonfmu and "
+                                   "validate them with fmpy. With --controller, --plant or --reference: "
+                                   "build one FMU for M channels of order N instead (docs/OWN_PLANT.md).")
+    p.add_argument("--out", default=None, metavar="DIR",
+                   help=f"output directory (default: {DEFAULT_FMU_DIR}; with --standalone: build/standalone)")
+    p.add_argument("--standalone", action="store_true",
+                   help="build standalone FMUs instead: C generated from the same models, compiled into a library "
+                        "that needs only the C library, sources inside (Reference, AdaptiveController, PDController, "
+                        "Manipulator, DeadZone, TransportDelay; NeuralController stays Python-only)")
+    p.add_argument("--platform", default="linux64", metavar="linux64|win64|linux64,win64",
+                   help="with --standalone: the binaries to build (win64 needs MinGW-w64; default linux64)")
+    p.add_argument("--fmi", default="2", metavar="2|3",
+                   help="with --standalone: the FMI version, 2 (FMI 2.0, default) or 3 (FMI 3.0 co-simulation, "
+                        "binaries/x86_64-linux, x86_64-windows), from the same generated C")
+    _shape_arguments(p)
+    p.set_defaults(func=cmd_build)
 
 
 def _inspection_commands(sub) -> None:
