@@ -54,3 +54,35 @@ def test_shaped_parameters_read_as_symbols_in_legends():
     assert plots.pretty_label("Omega2_1=0.1") == r"$\Omega_{2,1}$ = 0.1"
     assert plots.pretty_label("K1_3=5") == r"$K_{1,3}$ = 5"
     assert plots.pretty_label("lambda1=10") == r"$\lambda_1$ = 10"  # the arm's, as before
+
+
+def test_a_study_bar_is_named_and_a_shorter_line_leaves_no_characters_behind():
+    import io
+
+    from orchestration.studies.engine import StudyProgress
+
+    stream = io.StringIO()
+    bar = StudyProgress(12, stream=stream, enabled=True, label="λ study")
+    bar.failed = 10  # "10 failed" then "0 failed": a shorter line
+    bar.draw()
+    bar.failed = 0
+    bar.draw()
+    first, second = stream.getvalue().split("\r")[1:]
+    assert first.startswith("λ study [") and second.startswith("λ study [")
+    assert len(second) == len(first) and second.endswith(" ")  # padded over the longer line
+
+
+def test_the_reproduce_report_links_every_figure_no_section_shows(tmp_path):
+    from orchestration.studies.commands import _figure_index
+
+    for name in ("comparison/comparison_tracking_error.png", "comparison/adaptive/control.png",
+                 "comparison/pd/tracking.png", "lambda/study_success.png", "lambda/run0/weights.png",
+                 "lambda/run0/results.csv"):
+        (tmp_path / name).parent.mkdir(parents=True, exist_ok=True)
+        (tmp_path / name).write_text("x")
+    shown = [("comparison", "", {}, [("tracking", tmp_path / "comparison" / "comparison_tracking_error.png")])]
+    title, text, metrics, figures = _figure_index(tmp_path, shown, ("png",))
+    for name in ("comparison/adaptive/control.png", "comparison/pd/tracking.png", "lambda/study_success.png",
+                 "lambda/run0/weights.png"):
+        assert f"]({name})" in text
+    assert "comparison_tracking_error" not in text and "results.csv)" not in text

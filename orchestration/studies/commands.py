@@ -337,8 +337,8 @@ def sweep(name_or_path="paper", *, settings: Sequence[str], out_dir, controller=
         Dask scheduler address (``tcp://host:8786``, extra ``cluster``).
     resume : bool
         Keep the cases already in ``<out_dir>/runs.csv`` and run only the others.
-    study_progress : bool
-        One progress bar for the whole study on stderr (a terminal only); ``progress``
+    study_progress : bool or str
+        One progress bar for the whole study on stderr (a terminal only; a str: its label); ``progress``
         (per run) is no longer drawn: the cases run in the workers.
     diverge_above : float
         A case whose ``|e|`` exceeds this bound [rad] counts as ``diverged``.
@@ -468,7 +468,7 @@ def reproduce(out_dir="results/paper", *, stop=None, fmu_dir="build/fmus", cross
         everything in this process, in order). The files are the same either way.
     study_progress : bool
         A bar per study (the comparison, the λ study: cases done) on a terminal, as
-        :func:`compare` draws it.
+        :func:`compare` draws it, each named after its study.
 
     Returns
     -------
@@ -503,6 +503,7 @@ def reproduce(out_dir="results/paper", *, stop=None, fmu_dir="build/fmus", cross
         intro += (f"\n\nShortened run: stop = {stop:g} s (the paper's is 20 s); the claims above refer to "
                   "the paper's 20 s run and need not hold on a shorter one.")
     sections += crosscheck_sections
+    sections.append(_figure_index(out_dir, sections, formats))
     summary = {CONTROLLERS[c].identifier: runs.result.metrics() for c, runs in
                ((c, comparison[CONTROLLER_LABELS[c]]) for c in CONTROLLER_LABELS if CONTROLLER_LABELS[c] in comparison)}
     lam_metrics = [lam_runs[label].result.metrics() for label in lam_runs]
@@ -512,6 +513,23 @@ def reproduce(out_dir="results/paper", *, stop=None, fmu_dir="build/fmus", cross
     provenance.write_run_json(out_dir, provenance.study_record(
         start_utc=started, study="reproduce", stop=stop, crosscheck=crosscheck, formats=list(formats)))
     return report
+
+
+def _figure_index(out_dir: Path, sections, formats) -> tuple:
+    """The report's last section: a link to every figure :func:`reproduce` wrote that no section
+    shows (each run's own figures, the λ study's summary figures), by folder."""
+    shown = {Path(path).resolve() for *_, figures in sections for _, path in figures}
+    folders = sorted({p.parent for study in ("comparison", "lambda") for p in (out_dir / study).glob("*/*")}
+                     | {out_dir / "lambda"})
+    lines = []
+    for where in folders:
+        files = [p for p in sorted(where.glob("*")) if p.suffix.lstrip(".") in formats and p.resolve() not in shown]
+        if files:
+            rel = where.relative_to(out_dir).as_posix()
+            lines.append(f"- `{rel}/`: " + ", ".join(f"[{p.name}]({rel}/{p.name})" for p in files))
+    text = ("Every other figure the study wrote, by folder (each run's own figures in its folder, beside its "
+            "`results.csv`):\n\n" + "\n".join(lines)) if lines else "Every figure is shown above."
+    return ("Every other figure", text, {}, [])
 
 
 REPRODUCE_FILES = ("report.md", "run.json", "delay_crosscheck.json", "libcosim_crosscheck.json")
@@ -588,14 +606,14 @@ def _reproduce_studies(out_dir: Path, base, formats, fmu_dir, progress, crossche
                   "host": pool.submit(libcosim_crosscheck, overrides=base, fmu_dir=fmu_dir)} if early else {}
         comparison, comparison_figures = compare("paper", out_dir=out_dir / "comparison", overrides=base,
                                                  fmu_dir=fmu_dir, progress=progress, plot=formats,
-                                                 pool=pool.drawing, study_progress=study_progress)
+                                                 pool=pool.drawing, study_progress=study_progress and "comparison")
         pool.check()
         known = _known_runs(comparison)
         if early:  # H = 1 ms: the comparison's controller A run is that cross-check's internal run
             checks[1e-3] = pool.submit(delay_crosscheck, steps=(1e-3,), overrides=base, fmu_dir=fmu_dir, known=known)
         lam_runs, lam_figures = sweep("paper", settings=_lambda_settings(base), out_dir=out_dir / "lambda",
                                       fmu_dir=fmu_dir, progress=progress, plot=formats, pool=pool.drawing,
-                                      study_progress=study_progress)
+                                      study_progress=study_progress and "λ study")
         pool.check()
         if crosscheck and not early:  # in this process, in the report's order, as always
             checks = {"delays": pool.submit(delay_crosscheck, overrides=base, fmu_dir=fmu_dir, progress=progress,

@@ -171,12 +171,14 @@ class StudyProgress:
         Default: only when ``stream`` is a terminal.
     """
 
-    def __init__(self, total: int, resumed: int = 0, stream=None, enabled: bool | None = None, width=24):
+    def __init__(self, total: int, resumed: int = 0, stream=None, enabled: bool | None = None, width=24,
+                 label: str = "study"):
         self.stream = stream or sys.stderr
         self.enabled = (progress.drawing() if stream is None else self.stream.isatty()) if enabled is None else enabled
-        self.total, self.resumed, self.width = total, resumed, width
+        self.total, self.resumed, self.width, self.label = total, resumed, width, label
         self.done, self.failed, self.diverged = resumed, 0, 0
         self.start = time.perf_counter()
+        self._drawn = 0  # length of the line on the terminal: a shorter one is padded over it
 
     def text(self) -> str:
         """The current line (without carriage return)."""
@@ -186,7 +188,7 @@ class StudyProgress:
         left = self.total - self.done
         elapsed = time.perf_counter() - self.start
         eta = "--" if ran == 0 else _duration(elapsed / ran * left)
-        return (f"study [{'#' * filled}{'.' * (self.width - filled)}] {self.done}/{self.total} cases, "
+        return (f"{self.label} [{'#' * filled}{'.' * (self.width - filled)}] {self.done}/{self.total} cases, "
                 f"{self.failed} failed, {self.diverged} diverged, elapsed {_duration(elapsed)}, ETA {eta}")
 
     def update(self, outcome: CaseOutcome) -> None:
@@ -198,7 +200,9 @@ class StudyProgress:
 
     def draw(self, end: str = "") -> None:
         if self.enabled:
-            self.stream.write("\r" + self.text() + end)
+            line = self.text()
+            self.stream.write("\r" + line + " " * max(0, self._drawn - len(line)) + end)
+            self._drawn = 0 if end else len(line)
             self.stream.flush()
 
     def close(self) -> None:
@@ -451,9 +455,9 @@ def run_study(study: Study, *, out_dir, fmus, workers: int | None = 1, scheduler
         folder.adopt(out_dir, ["runs.csv"])
     files = _write_inputs(out_dir, definition, base, command, resume, header, done)
 
-    if progress is True or progress is None:
-        progress = StudyProgress(len(study.cases), len(study.cases) - len(pending),
-                                 enabled=None if progress else False)
+    if progress is True or progress is None or isinstance(progress, str):  # a str: the bar's label
+        progress = StudyProgress(len(study.cases), len(study.cases) - len(pending), enabled=None if progress else False,
+                                 label=progress if isinstance(progress, str) else "study")
     scenarios = {(spec.run, spec.controller): spec.scenario for spec in specs if spec.scenario is not None}
     overrides = {(spec.run, spec.controller): list(study.fixed) + [f"{k}={v}" for k, v in spec.params]
                  for spec in specs}
