@@ -249,6 +249,16 @@ def test_path_fmus_compare_and_swap_controllers(path_loop, fmu_dir, tmp_path):
     assert next(c for c in swapped.components if c.name == "controller").path == path_loop / "PDController_m1_n2.fmu"
 
 
+def test_path_fmus_are_checked_at_load_as_inline_shapes_are(path_loop, fmu_dir):
+    from orchestration.errors import ScenarioError
+    from orchestration.scenario.load import load_scenario
+
+    with pytest.raises(ScenarioError) as info:
+        load_scenario(path_loop / "loop.toml", overrides=["plant.F1=-q*y1_del"], fmus=fmu_dir)
+    assert info.value.key == "component[plant].parameters.F1" and "unknown name 'q'" in info.value.problem
+    assert "y1_del, y1_d1_del, k, c" in info.value.problem  # the FMU's own constants, from its description
+
+
 def test_run_standalone_with_path_fmus_uses_their_twins(path_loop, fmu_dir, tmp_path):
     import json
 

@@ -71,8 +71,8 @@ from .assumptions import check_delay_rates
 from .channels import find_channels
 from .wiring import LOG, expand_by_name, unconnected_inputs
 from .shapes import (
-    ShapeError, check_shaped_parameters, resolve_shaped_fmu, resolve_standalone_shaped, resolve_standalone_twin,
-    shaped_string_names, spec_from_description, table_of,
+    ShapeError, check_shaped_parameters, check_spec_parameters, resolve_shaped_fmu, resolve_standalone_shaped,
+    resolve_standalone_twin, shaped_string_names, spec_from_description,
 )
 from .ssd import read_ssp
 from .schema import (
@@ -486,6 +486,8 @@ def _component(ctx: _Context, key: str, comp, path: Path, fmus: Mapping[str, Pat
     values = _parameters(ctx, f"{key}.parameters", md, comp.get("parameters", {}))
     if identifier in CATALOG:
         _check_ranges(ctx, f"{key}.parameters", identifier, {**start_values(md), **values})
+    elif not isinstance(comp["fmu"], dict):  # a shaped FMU by path: checked as its inline table would be
+        _check_shaped_file(ctx, f"{key}.parameters", md, values)
     if getattr(fmus, "standalone", False) and fmu in STANDALONE_MODELS:  # the Strings compiled in
         strings = {k: v for k, v in values.items() if isinstance(v, str)}
         fmu_path = resolve_standalone_variant(fmu, strings, fmus.directory)
@@ -514,6 +516,17 @@ def _resolve_fmu(ctx: _Context, key: str, fmu: str, scenario: Path,
     if not candidate.is_file():
         raise ctx.error(key, f"no such FMU file: {candidate}")
     return candidate
+
+
+def _check_shaped_file(ctx: _Context, key: str, md, values: dict) -> None:
+    """The load-time check of a shaped FMU given by path (its shape, constants and start values
+    from its description), as :func:`_shaped_fmu` checks an inline one; other FMUs: none."""
+    spec = spec_from_description(md)
+    if spec is not None:
+        try:
+            check_spec_parameters(spec, values)
+        except ParameterError as exc:
+            raise ctx.error(f"{key}.{exc.name}", _range_problem(exc)) from None
 
 
 def _standalone_twin(ctx: _Context, key: str, fmu_path: Path, md, values: dict, directory) -> Path:

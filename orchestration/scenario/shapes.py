@@ -369,17 +369,6 @@ def spec_from_description(md):
         return None
 
 
-def table_of(spec) -> dict:
-    """The scenario table ``{shape = ..., channels, order, regressor, parameters}`` of ``spec``
-    (its start values are not in a table: they are the component's parameters)."""
-    table = {"shape": spec.kind, "channels": spec.channels, "order": spec.order}
-    if spec.regressor:
-        table["regressor"] = list(spec.regressor)
-    if spec.parameters:
-        table["parameters"] = dict(spec.parameters)
-    return table
-
-
 def resolve_standalone_twin(spec, strings, fmu_dir) -> Path:
     """The standalone twin of a shaped FMU given by path: the build of ``spec`` (its shape,
     constants and start values, read from its description by :func:`spec_from_description`)
