@@ -99,9 +99,12 @@ def test_standalone_build_compiles_the_expressions_and_reads_the_constant(tmp_pa
     (["--set", "foo=1"], "foo: unknown parameter of DelayedPlant_m1_n2; parameters: y1_0"),
     (["--set", "F1=0", "--set", "F1=1"], "F1 is given more than once"),
 ])
-def test_build_refusals_are_one_line(tmp_path, args, message):
-    done = cli("build", "--plant", "--channels", "1", "--order", "2", *args, "--out", str(tmp_path / "x"))
-    assert done.returncode == 2 and message in done.stderr and len(done.stderr.strip().splitlines()) == 1, done.stderr
+def test_build_refusals_are_one_line(tmp_path, capsys, args, message):
+    from orchestration import cli as adcosim
+
+    code = adcosim.main(["build", "--plant", "--channels", "1", "--order", "2", *args, "--out", str(tmp_path / "x")])
+    err = capsys.readouterr().err
+    assert code == 2 and message in err and len(err.strip().splitlines()) == 1, err
     assert not (tmp_path / "x").exists()
 
 

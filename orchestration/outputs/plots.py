@@ -223,7 +223,7 @@ _SHAPED_SYMBOLS = (
 
 
 def shaped_symbol(name: str) -> str | None:
-    """The paper's symbol of a shaped controller's parameter (``lambda2_1`` -> ``\lambda_{2,1}``),
+    r"""The paper's symbol of a shaped controller's parameter (``lambda2_1`` -> ``\lambda_{2,1}``),
     None for another name."""
     for pattern, symbol in _SHAPED_SYMBOLS:
         match = pattern.match(name)
