@@ -441,7 +441,7 @@ def _fmi_version(args) -> str:
 
 
 def _build_shaped(kind, args) -> int:
-    from .scenario.shapes import ShapeError, ShapeSpec, build_shaped_fmu
+    from .scenario.shapes import ShapeError, build_shaped_fmu
 
     for option in ("channels", "order"):
         if getattr(args, option) is None:
