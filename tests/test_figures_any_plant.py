@@ -86,3 +86,35 @@ def test_the_reproduce_report_links_every_figure_no_section_shows(tmp_path):
                  "lambda/run0/weights.png"):
         assert f"]({name})" in text
     assert "comparison_tracking_error" not in text and "results.csv)" not in text
+
+
+def test_figures_drawn_elsewhere_are_counted_k_of_n(capsys):
+    from orchestration.outputs import progress
+
+    try:
+        progress.start(enabled=True)
+        progress.plan(3)  # three figures on their way from the workers
+        progress.figure("a_long_figure_name.png", planned=True)
+        progress.unplan()  # one drew nothing
+        progress.figure("b.png", planned=True)
+        lines = capsys.readouterr().err.split("\r")[1:]
+        assert lines[0].startswith("figure   1/3: a_long_figure_name.png")
+        assert lines[1].startswith("figure   2/2: b.png") and len(lines[1]) == len(lines[0])  # padded
+    finally:
+        progress.start()
+
+
+def test_reproduce_workers_report_their_figures_here(tmp_path, capsys):
+    from orchestration.outputs import progress
+    from orchestration.studies.commands import _Workers
+
+    metrics = {f"lambda1={k}": {"channels": {"joint1": {"max_abs_e_last": 0.1 * k, "rms_e": 0.1}}} for k in (1, 2)}
+    try:
+        progress.start(enabled=True)
+        with _Workers(2) as pool:
+            futures = [pool.submit(plots.plot_sweep_metrics, metrics, tmp_path / f"m{i}") for i in range(2)]
+            files = [f.result() for f in futures]
+        err = capsys.readouterr().err
+        assert all(files) and "figure   2/2: m" in err
+    finally:
+        progress.start()

@@ -88,7 +88,8 @@ def save_figure(fig: Figure, path, formats: Sequence[str] = style.DEFAULT_FORMAT
                 fig.savefig(stream, format=fmt, dpi=style.DPI, metadata=_metadata(fmt))
 
         written.append(atomic_write(target, fill))
-        progress.figure(target)
+    if written:
+        progress.figure(written[0])  # one figure, in every format
     return written
 
 

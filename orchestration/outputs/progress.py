@@ -14,14 +14,25 @@ import sys
 import time
 from pathlib import Path
 
-__all__ = ["start", "drawing", "figure", "done", "elapsed"]
+__all__ = ["start", "drawing", "figure", "plan", "unplan", "done", "elapsed"]
 
-_state = {"enabled": None, "started": time.perf_counter(), "figures": 0}
+_state = {"enabled": None, "started": time.perf_counter(), "figures": 0, "planned": 0, "width": 0}
 
 
 def start(enabled: bool | None = None) -> None:
     """Start the command's clock; ``enabled``: draw progress (default: stderr is a terminal)."""
-    _state.update(enabled=enabled, started=time.perf_counter(), figures=0)
+    _state.update(enabled=enabled, started=time.perf_counter(), figures=0, planned=0, width=0)
+
+
+def plan(count: int = 1) -> None:
+    """``count`` more figures are on their way (drawn in a worker process): the progress line
+    counts them in its total, ``figure k/N``, until :func:`figure` reports each."""
+    _state["planned"] += count
+
+
+def unplan(count: int = 1) -> None:
+    """``count`` planned figures drew nothing (a run without that figure)."""
+    _state["planned"] = max(0, _state["planned"] - count)
 
 
 def drawing() -> bool:
@@ -30,20 +41,27 @@ def drawing() -> bool:
     return sys.stderr.isatty() if enabled is None else bool(enabled)
 
 
-def figure(path) -> None:
-    """Report a figure written (one line on a terminal, overwritten by the next)."""
+def figure(path, planned: bool = False) -> None:
+    """Report a figure written (one line on a terminal, overwritten by the next): ``figure k/N``
+    while figures are planned (:func:`plan`; ``planned``: this is one of them), else ``figure k``."""
     _state["figures"] += 1
+    if planned:
+        unplan()
     if drawing():
-        sys.stderr.write(f"\rfigure {_state['figures']:>3}: {Path(path).name[:60]:<60}")
+        k, pending = _state["figures"], _state["planned"]
+        count = f"{k:>3}/{k + pending}" if pending or planned else f"{k:>3}"
+        line = f"figure {count}: {Path(path).name[:60]}"
+        sys.stderr.write("\r" + line + " " * max(0, _state["width"] - len(line)))  # no characters left behind
+        _state["width"] = len(line)
         sys.stderr.flush()
 
 
 def done() -> None:
     """End the progress line (before the command prints its summary)."""
     if drawing() and _state["figures"]:
-        sys.stderr.write("\r" + " " * 72 + "\r")
+        sys.stderr.write("\r" + " " * max(72, _state["width"]) + "\r")
         sys.stderr.flush()
-    _state["figures"] = 0
+    _state.update(figures=0, planned=0, width=0)
 
 
 def elapsed() -> float:

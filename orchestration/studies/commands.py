@@ -26,6 +26,7 @@ from fmu_src.models import CONTROLLERS
 from ..cosim import fmi
 
 from ..outputs import folder, plots, provenance, style
+from ..outputs import progress as figure_progress
 from ..errors import ScenarioError
 from ..cosim.execution import run as cosimulate
 from ..outputs.report import paper_claims, write_report
@@ -638,12 +639,23 @@ class _Stopped(BaseException):
 _worker_state = {"in_job": False, "stop": False}
 
 
+def _figure_done(future: Future) -> None:
+    """A figure drawn in a worker: reported here, in the adcosim process (the workers draw no
+    progress), or taken off the plan when it drew nothing."""
+    paths = None if future.cancelled() or future.exception() is not None else future.result()
+    if paths:
+        figure_progress.figure(paths[0], planned=True)
+    else:
+        figure_progress.unplan()
+
+
 def _worker_start() -> None:
     """A worker leaves SIGINT to the adcosim process; SIGTERM (from :meth:`_Workers.__exit__`)
     ends it: at once when idle, else once its job has unwound (:func:`_job`). Matplotlib is
     imported now, before the first figure."""
     signal.signal(signal.SIGINT, signal.SIG_IGN)
     signal.signal(signal.SIGTERM, _worker_stop)
+    figure_progress.start(enabled=False)  # the adcosim process reports the figures (_figure_done)
     plots.warm_up()
 
 
@@ -709,6 +721,9 @@ class _Workers:
             return future
         future = self._executor.submit(_job, fn, args, kwargs)
         self._futures.append(future)
+        if getattr(fn, "__module__", None) == plots.__name__:  # one figure: counted in the progress line's k/N
+            figure_progress.plan()
+            future.add_done_callback(_figure_done)
         return future
 
     def check(self) -> None:
