@@ -252,6 +252,27 @@ def test_path_fmus_compare_and_swap_controllers(path_loop, fmu_dir, tmp_path):
     assert next(c for c in swapped.components if c.name == "controller").path == path_loop / "PDController_m1_n2.fmu"
 
 
+def test_a_swap_that_cannot_be_built_says_the_command_that_builds_it(path_loop, fmu_dir, tmp_path, monkeypatch):
+    import shutil
+
+    from orchestration.build import BuildError
+    from orchestration.errors import ScenarioError
+    from orchestration.scenario import load
+
+    for name in ("ShapedReference_m1_n2.fmu", "AdaptiveController_m1_n2.fmu", "DelayedPlant_m1_n2.fmu", "loop.toml"):
+        shutil.copy(path_loop / name, tmp_path / name)  # no PD beside them
+
+    def refuse(table, directory):
+        raise BuildError(table["shape"], ["pythonfmu: no room left"])
+
+    monkeypatch.setattr(load, "resolve_shaped_fmu", refuse)
+    with pytest.raises(ScenarioError) as info:
+        load.load_scenario(tmp_path / "loop.toml", controller="pd", fmus=fmu_dir)
+    assert info.value.key == "component[controller].fmu"
+    assert f"build it with: adcosim build --controller pd --channels 1 --order 2 --out {tmp_path}" in info.value.problem
+    assert "no room left" in info.value.problem
+
+
 def test_path_fmus_are_checked_at_load_as_inline_shapes_are(path_loop, fmu_dir):
     from orchestration.errors import ScenarioError
     from orchestration.scenario.load import load_scenario

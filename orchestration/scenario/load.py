@@ -65,7 +65,7 @@ from ..cosim.model_description import (
     CONNECTED_TYPES, RECORDED_TYPES, connectable_type,
     coerce_start_value, feedthrough_of, model_description, start_values, variables,
 )
-from ..build import ensure_fmus
+from ..build import BuildError, ensure_fmus
 from ..standalone.build import STANDALONE_MODELS, build_kind, resolve_standalone_variant
 from .assumptions import check_delay_rates
 from .channels import find_channels
@@ -148,6 +148,8 @@ class _Context:
     def __init__(self, source: str):
         self.source = source
         self.overridden: dict[str, str] = {}
+        self.swapped: dict[str, str] = {}
+        """Instance -> the ``adcosim build`` command of the controller swapped in for a shaped FMU by path."""
 
     def error(self, key: str, problem: str) -> ScenarioError:
         return ScenarioError(self.overridden.get(key, self.source), key, problem)
@@ -393,6 +395,8 @@ def _swap_controller(ctx: _Context, raw: dict, controller: str) -> str | None:
         comp["fmu"] = {"shape": controller, "channels": old.get("channels"), "order": old.get("order")}
         if spec is not None:
             comp["fmu"] = _other_controller(spec, controller, beside)
+            ctx.swapped[str(comp.get("name"))] = (f"adcosim build --controller {controller} --channels {spec.channels} "
+                                                  f"--order {spec.order} --out {beside}")
     else:
         comp["fmu"] = CONTROLLERS[controller]
         if old == comp["fmu"]:
@@ -563,6 +567,13 @@ def _shaped_fmu(ctx: _Context, key: str, table: dict, params, fmus: Mapping[str,
         raise ctx.error(f"{key}.fmu.{exc.key}", str(exc).split(": ", 1)[-1]) from None
     except ParameterError as exc:
         raise ctx.error(f"{key}.parameters.{exc.name}", f"{exc.value!r} is out of range: allowed {exc.allowed}") from None
+    except (BuildError, ScenarioError) as exc:
+        command = ctx.swapped.get(key.removeprefix("component[").removesuffix("]"))
+        if command is None:
+            raise
+        reason = " ".join(str(exc).split())
+        raise ctx.error(f"{key}.fmu", f"the {table.get('shape')} controller of this shape is not beside the "
+                        f"scenario's and cannot be built here ({reason[:200]}); build it with: {command}") from None
     return path.stem, path
 
 
