@@ -82,9 +82,8 @@ def test_standalone_build_compiles_the_expressions_and_reads_the_constant(tmp_pa
         standalone = built(tmp_path, f"c{fmi}", "--standalone", "--fmi", fmi, *args)
         source = zipfile.ZipFile(standalone).read("sources/model.c").decode()
         assert "m->r[16]" in source  # k (value reference 16) is read at run time, not folded in
-        if fmi == "2":
-            for start in ({}, {"k": 8.0, "c": 0.5}):
-                assert np.array_equal(simulate(standalone, **start), simulate(python, **start))
+        for start in ({}, {"k": 8.0, "c": 0.5}):  # FMI 2.0 and 3.0: the Python FMU's numbers, k read at run time
+            assert np.array_equal(simulate(standalone, **start), simulate(python, **start)), (fmi, start)
 
 
 @pytest.mark.parametrize("args, message", [
