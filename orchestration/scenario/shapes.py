@@ -281,14 +281,7 @@ def resolve_standalone_shaped(table, strings, fmu_dir) -> Path:
     """The standalone ``.fmu`` of a shape table with the component's String parameters fixed,
     built once into ``fmu_dir/shaped/<fingerprint>/`` (the fingerprint covers the generator,
     the core, the shape and the expressions)."""
-    spec = shape_from_table(table)
-    key = json.dumps(sorted((k, v) for k, v in strings.items()))
-    digest = hashlib.sha256((generator_fingerprint() + shaped_script(spec) + key).encode()).hexdigest()[:16]
-    directory = Path(fmu_dir) / "shaped" / digest
-    path = directory / f"{spec.model_identifier}.fmu"
-    if not path.is_file():
-        build_standalone_shaped(spec, directory, strings)
-    return path
+    return resolve_standalone_twin(shape_from_table(table), strings, fmu_dir)
 
 
 _IDENTIFIER = re.compile(r"^[A-Za-z_][A-Za-z0-9_]*$")
@@ -321,6 +314,7 @@ def _variables_of(spec):
 
 @functools.lru_cache(maxsize=64)
 def _names_of_shape(kind, channels, order, regressor):
+    """:func:`_variables_of` of a probe slave of the shape (made once per shape and process)."""
     module, base, _ = KINDS[kind]
     slave = _slave_class(ShapeSpec(kind, channels, order, regressor), getattr(importlib.import_module(module), base))(
         instance_name="adcosim-shape-probe")
