@@ -473,15 +473,13 @@ def _shape_spec(kind, args):
     ``--regressor``, the design constants of ``--parameter`` and the start values of ``--set``."""
     from .scenario.shapes import ShapeError, ShapeSpec, parse_assignments, typed_starts
 
-    spec = ShapeSpec(kind, args.channels, args.order, tuple(args.regressor)).validate()
     constants = []
     for name, text in parse_assignments(args.parameters, "--parameter"):
         try:
             constants.append((name, float(text)))
         except ValueError:
             raise ShapeError(f"parameters.{name}", f"must be a finite number, got {text!r}") from None
-    if constants:
-        spec = ShapeSpec(kind, args.channels, args.order, spec.regressor, tuple(constants)).validate()
+    spec = ShapeSpec(kind, args.channels, args.order, tuple(args.regressor), tuple(constants)).validate()
     sets = parse_assignments(args.sets, "--set")
     repeated = sorted({name for name, _ in sets if [n for n, _ in sets].count(name) > 1})
     if repeated:

@@ -333,3 +333,12 @@ def test_tau_max_below_the_delay_on_the_grid_is_refused_at_load(fmu_dir):
         load_scenario("spring", overrides=["plant.tau1=k*(1 + sin(t))/80", "plant.k=8", "simulation.stop=2"],
                       fmus=fmu_dir)
     assert scenario is not None
+
+
+def test_a_regressor_may_use_a_design_constant():
+    from orchestration.scenario.shapes import ShapeError, ShapeSpec
+
+    spec = ShapeSpec("adaptive", 2, 2, ("a + cos(y2)", "1; a*sin(y1)"), (("a", 2.0),)).validate()
+    assert spec.model_identifier == "AdaptiveController_m2_n2_l1x2"
+    with pytest.raises(ShapeError, match="unknown name 'a'"):
+        ShapeSpec("adaptive", 2, 2, ("a + cos(y2)", "1")).validate()

@@ -126,9 +126,10 @@ class ShapeSpec:
                     raise ShapeError("regressor", f"channel {i}: {text!r} must be expressions separated by ';'")
                 if len(split_regressor(text)) > MAX_REGRESSOR:
                     raise ShapeError("regressor", f"channel {i}: at most {MAX_REGRESSOR} components")
-            self._check_regressor()
         if self.parameters:
             check_constants(self)
+        if self.regressor:
+            self._check_regressor()
         if self.starts:
             check_starts(self)
         return self
@@ -137,7 +138,8 @@ class ShapeSpec:
         """Compile the default regressor now, so that a bad one fails the build, not the FMU."""
         lengths = tuple(len(split_regressor(t)) for t in self.regressor)
         try:
-            GeneralAdaptiveParams(Shape(self.channels, self.order, lengths), regressor=self.regressor).validate()
+            GeneralAdaptiveParams(Shape(self.channels, self.order, lengths), regressor=self.regressor,
+                                  constants=tuple(self.parameters)).validate()
         except ParameterError as exc:
             raise ShapeError("regressor", str(exc)) from None
 
@@ -341,12 +343,13 @@ def spec_from_description(md):
     regressor = ()
     if kind == "adaptive":
         regressor = tuple(found[f"Phi{i}"].start if f"Phi{i}" in found else "" for i in range(1, m + 1))
-    try:
-        spec = ShapeSpec(kind, m, n, regressor if any(t != "1" for t in regressor) else ()).validate()
+    spec = ShapeSpec(kind, m, n, regressor if any(t != "1" for t in regressor) else ())
+    try:  # its variables (validated below, with the constants its expressions may use)
         shape = _variables_of(spec)
-    except (ShapeError, ParameterError, TypeError):
+    except (ShapeError, ParameterError, TypeError, ValueError):
         return None
-    if any(name not in found or found[name].causality != causality for name, (causality, _, _) in shape.items()):
+    if spec.model_identifier != match.group(0) or any(
+            name not in found or found[name].causality != causality for name, (causality, _, _) in shape.items()):
         return None
     constants = tuple((v.name, float(v.start)) for v in md.modelVariables
                       if v.name not in shape and v.causality == "parameter" and v.type in ("Real", "Float64"))
@@ -354,8 +357,8 @@ def spec_from_description(md):
     for name, (causality, kind_, default) in shape.items():
         start = found[name].start
         value = float(start) if kind_ == "Real" and start is not None else start
-        if causality == "parameter" and value is not None and value != default and name not in dict(zip(
-                (f"Phi{i}" for i in range(1, m + 1)), regressor)):
+        if causality == "parameter" and value is not None and value != default and not (
+                kind == "adaptive" and re.fullmatch(r"Phi\d+", name)):  # the regressor: in the spec already
             starts.append((name, value))
     try:
         return ShapeSpec(kind, m, n, spec.regressor, constants, tuple(starts)).validate()
