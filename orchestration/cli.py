@@ -99,6 +99,14 @@ def _shape_arguments(p):
     p.add_argument("--regressor", action="append", default=[], metavar="EXPR[;EXPR...]",
                    help="controller A: the regressor of one channel (repeat once per channel, in order); "
                         "expressions of y1.., y1_d1.. up to derivative N-2, separated by ';' (default: 1)")
+    p.add_argument("--set", dest="sets", action="append", default=[], metavar="NAME=VALUE",
+                   help="with a shape: the start value of any of its parameters (repeatable), a number for a Real, "
+                        "an expression for a String (B1_1, F1, D1, tau1, Phi1, rho1_2 ...); with --standalone the "
+                        "expressions given are the ones compiled in, e.g. --set 'F1=-k*y1_del'")
+    p.add_argument("--parameter", dest="parameters", action="append", default=[], metavar="NAME=VALUE",
+                   help="with --plant or --controller adaptive: a design constant, a Real parameter of the FMU "
+                        "(start VALUE) that its expressions may use by name; change it without a rebuild "
+                        "(--set plant.k=8, --vary, SSP, fmusim --start-value k 8), e.g. --parameter k=4")
 
 
 def _simulation_overrides(args):
@@ -122,26 +130,13 @@ def build_parser() -> argparse.ArgumentParser:
     """The argument parser of ``adcosim`` (exposed for tests and documentation)."""
     parser = argparse.ArgumentParser(
         prog="adcosim",
-        description="Co-simulate a direct adaptive controller on a delayed, dead-zoned 2-DOF manipulator "
-                    "through FMI 2.0 (pythonfmu FMUs, fmpy master).")
+        description="Co-simulate the direct adaptive controller of Li, Chen, Fu, Sun for the class of uncertain "
+                    "MIMO plants with time-varying state delays and dead-zone inputs (m channels of order n: "
+                    "the paper's 2-DOF manipulator, or your own plant as expressions, docs/OWN_PLANT.md) through "
+                    "FMI 2.0/3.0 co-simulation (pythonfmu or standalone C FMUs, fmpy master).")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND", required=True)
 
-    p = sub.add_parser("build", help="build and validate the adcosim FMUs, or one FMU of a given shape",
-                       description=f"Build {', '.join(m.identifier for m in MODELS)} with pythonfmu and "
-                                   "validate them with fmpy. With --controller, --plant or --reference: "
-                                   "build one FMU for M channels of order N instead (docs/OWN_PLANT.md).")
-    p.add_argument("--out", default=None, metavar="DIR",
-                   help=f"output directory (default: {DEFAULT_FMU_DIR}; with --standalone: build/standalone)")
-    p.add_argument("--standalone", action="store_true",
-                   help="build standalone FMUs instead: C generated from the same models, compiled into a library "
-                        "that needs only the C library, sources inside (Reference, AdaptiveController, PDController, "
-                        "Manipulator, DeadZone, TransportDelay; NeuralController stays Python-only)")
-    p.add_argument("--platform", default="linux64", metavar="PLATFORM[,PLATFORM...]", help=PLATFORM_HELP)
-    p.add_argument("--fmi", default="2", metavar="2|3",
-                   help="with --standalone: the FMI version, 2 (FMI 2.0, default) or 3 (FMI 3.0 co-simulation, "
-                        "binaries/x86_64-linux, x86_64-windows, aarch64-linux), from the same generated C")
-    _shape_arguments(p)
-    p.set_defaults(func=cmd_build)
+    _build_command(sub)
 
     p = sub.add_parser("run", help="co-simulate one scenario",
                        description="Co-simulate a scenario; write results.csv, metrics.json and figures.")
@@ -158,9 +153,13 @@ def build_parser() -> argparse.ArgumentParser:
                         "(continue an interrupted or killed run with 'adcosim resume DIR')")
     p.set_defaults(func=cmd_run)
 
-    p = sub.add_parser("compare", help="run the three controllers and overlay them",
+    p = sub.add_parser("compare", help="run the scenario's controller against the others and overlay them",
                        description="Run the scenario with each controller; per-run results, overlaid figures "
-                                   "and a metrics table.")
+                                   "and a metrics table. The arm's controller is compared with the three of the "
+                                   "paper (adaptive, pd, neural); a shaped controller (fmu = {shape = ...}, or a "
+                                   "shaped FMU by path) with controller A and the PD controller of the same m "
+                                   "channels and order n (built where needed; the neural baseline exists for the "
+                                   "arm only).")
     _scenario_arguments(p)
     p.add_argument("--controllers", metavar="LIST", help=f"comma-separated (default: what the scenario's controller "
                    f"can be: {','.join(CONTROLLERS)} for the arm's, adaptive,pd for a shaped one)")
@@ -197,6 +196,26 @@ def build_parser() -> argparse.ArgumentParser:
     _add_tune_parser(sub)
     _output_options(parser, sub)
     return parser
+
+
+def _build_command(sub) -> None:
+    """``build``: the FMUs, or one FMU of a shape."""
+    p = sub.add_parser("build", help="build and validate the adcosim FMUs, or one FMU of a given shape",
+                       description=f"Build {', '.join(m.identifier for m in MODELS)} with pythonfmu and "
+                                   "validate them with fmpy. With --controller, --plant or --reference: "
+                                   "build one FMU for M channels of order N instead (docs/OWN_PLANT.md).")
+    p.add_argument("--out", default=None, metavar="DIR",
+                   help=f"output directory (default: {DEFAULT_FMU_DIR}; with --standalone: build/standalone)")
+    p.add_argument("--standalone", action="store_true",
+                   help="build standalone FMUs instead: C generated from the same models, compiled into a library "
+                        "that needs only the C library, sources inside (Reference, AdaptiveController, PDController, "
+                        "Manipulator, DeadZone, TransportDelay; NeuralController stays Python-only)")
+    p.add_argument("--platform", default="linux64", metavar="PLATFORM[,PLATFORM...]", help=PLATFORM_HELP)
+    p.add_argument("--fmi", default="2", metavar="2|3",
+                   help="with --standalone: the FMI version, 2 (FMI 2.0, default) or 3 (FMI 3.0 co-simulation, "
+                        "binaries/x86_64-linux, x86_64-windows, aarch64-linux), from the same generated C")
+    _shape_arguments(p)
+    p.set_defaults(func=cmd_build)
 
 
 def _inspection_commands(sub) -> None:
@@ -475,8 +494,11 @@ def cmd_build(args) -> int:
     for option in ("channels", "order"):
         if getattr(args, option) is not None:
             raise ScenarioError(f"--{option}", "", "needs --controller, --plant or --reference")
-    if args.regressor:
-        raise ScenarioError("--regressor", "", "needs --controller adaptive")
+    for option in ("regressor", "sets", "parameters"):
+        if getattr(args, option):
+            flag = {"sets": "--set", "parameters": "--parameter"}.get(option, f"--{option}")
+            raise ScenarioError(flag, "", "needs --controller, --plant or --reference (a shaped FMU)"
+                                if option != "regressor" else "needs --controller adaptive")
     if args.standalone:
         from .standalone.build import DEFAULT_OUT, build_standalone_fmus
         from .standalone.toolchain import parse_platforms
@@ -506,17 +528,19 @@ def _fmi_version(args) -> str:
 
 
 def _build_shaped(kind, args) -> int:
-    from .scenario.shapes import ShapeError, ShapeSpec, build_shaped_fmu, check_standalone_size
+    from .scenario.shapes import ShapeError, build_shaped_fmu, check_standalone_size
 
     for option in ("channels", "order"):
         if getattr(args, option) is None:
             raise ScenarioError(f"--{option}", "", "required with --controller, --plant or --reference")
     try:
-        spec = ShapeSpec(kind, args.channels, args.order, tuple(args.regressor)).validate()
+        spec = _shape_spec(kind, args)
         if args.standalone:
             check_standalone_size(spec)  # estimated, before any work
     except ShapeError as exc:
-        raise ScenarioError(f"--{exc.key}", "", str(exc).split(": ", 1)[-1]) from None
+        option, _, name = exc.key.partition(".")
+        problem = str(exc).split(": ", 1)[-1]
+        raise ScenarioError("--parameter" if option == "parameters" else f"--{option}", name, problem) from None
     if args.standalone:
         from .scenario.shapes import build_standalone_shaped
         from .standalone.build import DEFAULT_OUT
@@ -533,6 +557,28 @@ def _build_shaped(kind, args) -> int:
         path = build_shaped_fmu(spec, args.out or DEFAULT_FMU_DIR)
     print(f"{spec.model_identifier}: {path}")
     return EXIT_OK
+
+
+def _shape_spec(kind, args):
+    """The :class:`~orchestration.scenario.shapes.ShapeSpec` of ``build`` with a shape:
+    ``--regressor``, the design constants of ``--parameter`` and the start values of ``--set``."""
+    from .scenario.shapes import ShapeError, ShapeSpec, parse_assignments, typed_starts
+
+    constants = []
+    for name, text in parse_assignments(args.parameters, "--parameter"):
+        try:
+            constants.append((name, float(text)))
+        except ValueError:
+            raise ShapeError(f"parameters.{name}", f"must be a finite number, got {text!r}") from None
+    spec = ShapeSpec(kind, args.channels, args.order, tuple(args.regressor), tuple(constants)).validate()
+    sets = parse_assignments(args.sets, "--set")
+    repeated = sorted({name for name, _ in sets if [n for n, _ in sets].count(name) > 1})
+    if repeated:
+        raise ShapeError("set", f"{repeated[0]} is given more than once")
+    if sets:
+        spec = ShapeSpec(kind, args.channels, args.order, spec.regressor, spec.parameters,
+                         typed_starts(spec, sets)).validate()
+    return spec
 
 
 def _wall_time(simulation: float | None = None) -> str:

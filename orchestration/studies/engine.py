@@ -173,12 +173,14 @@ class StudyProgress:
         Default: only when ``stream`` is a terminal.
     """
 
-    def __init__(self, total: int, resumed: int = 0, stream=None, enabled: bool | None = None, width=24):
+    def __init__(self, total: int, resumed: int = 0, stream=None, enabled: bool | None = None, width=24,
+                 label: str = "study"):
         self.stream = stream or sys.stderr
         self.enabled = (progress.drawing() if stream is None else self.stream.isatty()) if enabled is None else enabled
-        self.total, self.resumed, self.width = total, resumed, width
+        self.total, self.resumed, self.width, self.label = total, resumed, width, label
         self.done, self.failed, self.diverged = resumed, 0, 0
         self.start = time.perf_counter()
+        self._drawn = 0  # length of the line on the terminal: a shorter one is padded over it
 
     def text(self) -> str:
         """The current line (without carriage return)."""
@@ -188,7 +190,7 @@ class StudyProgress:
         left = self.total - self.done
         elapsed = time.perf_counter() - self.start
         eta = "--" if ran == 0 else _duration(elapsed / ran * left)
-        return (f"study [{'#' * filled}{'.' * (self.width - filled)}] {self.done}/{self.total} cases, "
+        return (f"{self.label} [{'#' * filled}{'.' * (self.width - filled)}] {self.done}/{self.total} cases, "
                 f"{self.failed} failed, {self.diverged} diverged, elapsed {_duration(elapsed)}, ETA {eta}")
 
     def update(self, outcome: CaseOutcome) -> None:
@@ -200,7 +202,9 @@ class StudyProgress:
 
     def draw(self, end: str = "") -> None:
         if self.enabled:
-            self.stream.write("\r" + self.text() + end)
+            line = self.text()
+            self.stream.write("\r" + line + " " * max(0, self._drawn - len(line)) + end)
+            self._drawn = 0 if end else len(line)
             self.stream.flush()
 
     def close(self) -> None:
@@ -355,13 +359,44 @@ def study_fmus(study: Study, fmu_dir):
     ScenarioError
         The scenario does not validate (nothing built).
     """
-    controllers = list(dict.fromkeys(case.controller for case in study.cases)) or [None]
-
     def check(staged):
-        for controller in controllers:
-            load_scenario(study.scenario, overrides=list(study.fixed), controller=controller, fmus=staged)
+        check_study_keys(study, staged)
 
     return select_fmus(fmu_dir, check=check)
+
+
+_STRUCTURAL = ("unknown", "type mismatch", "no connection", "expected ")
+"""How the loader's messages about a key (not about a value's range) begin."""
+
+
+def check_study_keys(study: Study, fmus) -> None:
+    """Refuse a study whose keys do not fit every controller it runs, before anything runs:
+    the scenario loads with the fixed overrides and each controller, and with each
+    controller's first case, whose refusal is about a key (an unknown instance or
+    parameter, a type) rather than a value out of range (that case is then ``invalid``).
+
+    Raises
+    ------
+    ScenarioError
+        Naming the option (``--set``, ``--vary``), the key and the controller.
+    """
+    controllers = list(dict.fromkeys(case.controller for case in study.cases)) or [None]
+    option = "--vary" if study.kind == "montecarlo" else "--set"
+    for controller in controllers:
+        with_controller = f" (with the {controller} controller)" if controller and len(controllers) > 1 else ""
+        try:
+            load_scenario(study.scenario, overrides=list(study.fixed), controller=controller, fmus=fmus)
+        except ScenarioError as exc:
+            raise ScenarioError(exc.source, exc.key, exc.problem + with_controller) from None
+        first = next((case for case in study.cases if case.controller == controller and case.params), None)
+        if first is None:
+            continue
+        try:
+            load_scenario(study.scenario, overrides=list(study.fixed) + [f"{k}={v}" for k, v in first.params],
+                          controller=controller, fmus=fmus)
+        except ScenarioError as exc:
+            if exc.problem.startswith(_STRUCTURAL):
+                raise ScenarioError(option, exc.key, exc.problem + with_controller) from None
 
 
 def run_study(study: Study, *, out_dir, fmus, workers: int | None = 1, scheduler: str | None = None,
@@ -422,9 +457,9 @@ def run_study(study: Study, *, out_dir, fmus, workers: int | None = 1, scheduler
         folder.adopt(out_dir, ["runs.csv"])
     files = _write_inputs(out_dir, definition, base, command, resume, header, done)
 
-    if progress is True or progress is None:
-        progress = StudyProgress(len(study.cases), len(study.cases) - len(pending),
-                                 enabled=None if progress else False)
+    if progress is True or progress is None or isinstance(progress, str):  # a str: the bar's label
+        progress = StudyProgress(len(study.cases), len(study.cases) - len(pending), enabled=None if progress else False,
+                                 label=progress if isinstance(progress, str) else "study")
     scenarios = {(spec.run, spec.controller): spec.scenario for spec in specs if spec.scenario is not None}
     overrides = {(spec.run, spec.controller): list(study.fixed) + [f"{k}={v}" for k, v in spec.params]
                  for spec in specs}
@@ -501,9 +536,12 @@ def _plan(study: Study, default_controller: str, done) -> tuple[list[PlannedCase
 def _case_specs(study: Study, pending, default_controller: str, fmus, *, want_result: bool,
                 diverge_above: float, base: Scenario | None = None) -> list[CaseSpec]:
     """One :class:`CaseSpec` per pending case; a case that does not validate is recorded as
-    ``invalid`` (or raises, for ``strict`` studies). A case that only sets component parameters
-    of ``base`` (the scenario with the fixed overrides) is derived from it
+    ``invalid`` (or raises, for ``strict`` studies); a study's keys are checked first
+    (:func:`check_study_keys`). A case that only sets component parameters of ``base`` (the
+    scenario with the fixed overrides) is derived from it
     (:func:`orchestration.scenario.load.with_parameters`: the file is not read again)."""
+    if not study.strict:  # a strict study's every case is loaded below anyway
+        check_study_keys(study, fmus)
     specs = []
     for case in pending:
         controller = case.controller or default_controller
