@@ -226,7 +226,7 @@ def _patched_reference(folder, reference_fmu, code, prelude="", others=None):
     assert text.count(anchor) == 1
     (src / "adcosim_runtime.c").write_text(prelude + text.replace(anchor, anchor + code))
     (tree / "binaries" / "linux64" / "Reference.so").unlink()  # extracted here: not adcosim's to replace
-    compile_shared_library([src / "model.c", src / "adcosim_runtime.c"], [src],
+    compile_shared_library(sorted(src.glob("*.c")), [src],
                            tree / "binaries" / "linux64" / "Reference.so", "linux64", exported="fmi2")
     fmu = folder / "Reference.fmu"
     with zipfile.ZipFile(fmu, "w", zipfile.ZIP_DEFLATED) as archive:

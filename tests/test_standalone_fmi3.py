@@ -10,6 +10,7 @@ with the FMI 3.0 controller among FMI 2.0 Python FMUs must write the all-FMI 2.0
 import csv
 import math
 import random
+import re
 import shutil
 import subprocess
 import zipfile
@@ -80,6 +81,7 @@ class Slave:
             else:
                 (self.fmu.setFloat64 if self.v3 else self.fmu.setReal)([self.vr[name]], [value])
         self.fmu.exitInitializationMode()
+        self.initialized = True
         if self.v3:
             self.fmu.enterStepMode()
         return self
@@ -107,8 +109,11 @@ class Slave:
     def deserialize(self, blob):
         return self.fmu.deserializeFMUState(blob) if self.v3 else self.fmu.deSerializeFMUstate(blob)
 
+    initialized = False
+
     def free(self):
-        self.fmu.terminate()
+        if self.initialized:  # fmi*Terminate is legal in step mode only
+            self.fmu.terminate()
         self.fmu.freeInstance()
         shutil.rmtree(self.unzipdir, ignore_errors=True)
 
@@ -163,7 +168,9 @@ def test_the_fmi3_build_gives_the_fmi2_build_numbers_bit_for_bit_also_across_a_r
 
 
 def _variables(md):
-    return [(v.name, v.valueReference, v.type.replace("Real", "Float64").replace("Integer", "Int32"), v.causality,
+    """The variables, FMI 3.0 value references as FMI 2.0 ones (``time`` is 0, the rest moved up by 1)."""
+    shift = 1 if md.fmiVersion.startswith("3") else 0
+    return [(v.name, v.valueReference - shift, v.type.replace("Real", "Float64").replace("Integer", "Int32"), v.causality,
              v.variability, v.initial, v.start, v.unit, v.description)
             for v in md.modelVariables if v.causality != "independent"]
 
@@ -184,7 +191,7 @@ def test_an_fmi3_build_describes_the_fmi2_variables_in_fmi3_form(standalone_fmus
     assert _variables(md3) == _variables(md2)
     assert _structure(md3) == _structure(md2)
     (time,) = [v for v in md3.modelVariables if v.causality == "independent"]
-    assert time.name == "time" and time.valueReference == len(md2.modelVariables)
+    assert time.name == "time" and time.valueReference == 0  # as in the Reference FMUs (OMSimulator needs it)
     cs = md3.coSimulation
     assert cs.modelIdentifier == name and not cs.needsExecutionTool and cs.canGetAndSetFMUstate
     assert cs.canSerializeFMUstate and not cs.hasEventMode and not cs.mightReturnEarlyFromDoStep
@@ -194,7 +201,9 @@ def test_an_fmi3_build_describes_the_fmi2_variables_in_fmi3_form(standalone_fmus
         z.extractall(tmp_path)
     assert f"binaries/x86_64-linux/{name}.so" in names and not any(n.startswith("binaries/linux64") for n in names)
     assert {"sources/model.c", "sources/fmi3_layer.c", "sources/adcosim_runtime.c", "sources/fmi3Functions.h"} <= names
-    assert '<SourceFile name="model.c"' in build and '<SourceFile name="fmi3_layer.c"' in build
+    units = re.findall(r'<SourceFile name="([^"]+)"', build)
+    assert sorted(units) == sorted(n[len("sources/"):] for n in names if n.startswith("sources/") and n.endswith(".c"))
+    assert not any(n.endswith(".adcosim-files") for n in names)  # nothing of adcosim's bookkeeping
     library = tmp_path / "binaries" / "x86_64-linux" / f"{name}.so"
     if shutil.which("readelf"):
         exported = exported_symbols(library, "linux64")

@@ -36,9 +36,15 @@ __all__ = ["STANDALONE_MODELS", "DEFAULT_OUT", "build_standalone", "build_standa
            "RUNTIME_SOURCES", "with_strings", "resolve_standalone_variant", "ensure_standalone", "select_fmus", "FmuSource", "standalone_dir", "build_kind"]
 
 C_DIR = Path(__file__).resolve().parent / "c"
-RUNTIME_SOURCES = ("adcosim_runtime.c", "adcosim_model.h", "fmi2Functions.h", "fmi2FunctionTypes.h",
-                   "fmi2TypesPlatform.h")
-"""The C written once (the FMI layer and its interface to the model) and the FMI headers."""
+CORE_SOURCES = ("adcosim_runtime.c", "adcosim_model.h")
+"""The C written once that every build has: the instance core and its interface."""
+
+RUNTIME_SOURCES = (*CORE_SOURCES, "fmi2_layer.c", "fmi2Functions.h", "fmi2FunctionTypes.h", "fmi2TypesPlatform.h")
+"""The C written once of an FMI 2.0 build: the core, the FMI 2.0 layer and the FMI 2.0 headers
+(an FMI 3.0 build has the FMI 3.0 layer and headers instead: :mod:`orchestration.standalone.fmi3`)."""
+
+COMPILED = ("model.c", "adcosim_runtime.c", "fmi2_layer.c")
+"""The translation units of an FMI 2.0 build: exactly the ``.c`` files of its ``sources/``."""
 
 STANDALONE_MODELS = ("Reference", "AdaptiveController", "PDController", "Manipulator", "DeadZone", "TransportDelay")
 """Catalog models with a standalone build. ``NeuralController`` stays Python-only: its
@@ -172,7 +178,7 @@ def build_standalone(identifier, out_dir=DEFAULT_OUT, platforms=("linux64",), sl
         raise StandaloneError(identifier, f"cannot generate C for {identifier}: {exc}") from None
     probe = slave_cls(instance_name="adcosim-standalone")
     options = dict(BUILD_OPTIONS, **(FMU_OPTIONS.get(identifier, {}) if options is None else options))
-    sources = ["model.c", "adcosim_config.h", *RUNTIME_SOURCES]
+    sources = ["model.c", "adcosim_config.h", *(RUNTIME_SOURCES if fmi_version == "2.0" else CORE_SOURCES)]
     root = _model_description(probe, identifier, options, generated.variants, sources, platforms)
     guid = "{" + hashlib.sha256(generated.source.encode() + identifier.encode()).hexdigest()[:32] + "}"
     root.set("guid", guid)
@@ -186,19 +192,18 @@ def build_standalone(identifier, out_dir=DEFAULT_OUT, platforms=("linux64",), sl
         src.mkdir(parents=True)
         (src / "model.c").write_text(generated.source + f'\nconst char *const ADC_GUID = "{guid}";\n')
         (src / "adcosim_config.h").write_text(generated.config)
-        for file in RUNTIME_SOURCES:
-            shutil.copyfile(C_DIR / file, src / file)
-        shutil.copyfile(C_DIR / "LICENSE-fmi-headers.txt", tree / "sources" / "LICENSE-fmi-headers.txt")
-        (tree / "modelDescription.xml").write_bytes(b'<?xml version="1.0" encoding="UTF-8"?>\n'
-                                                    + tostring(root, encoding="utf-8"))
-        suffix = {"linux64": ".so", "win64": ".dll"}
-        compiled, folders, exported = ["model.c", "adcosim_runtime.c"], dict(zip(platforms, platforms)), "fmi2"
-        if fmi3 is not None:
+        compiled, folders, exported = COMPILED, dict(zip(platforms, platforms)), "fmi2"
+        if fmi3 is None:
+            for file in RUNTIME_SOURCES:
+                shutil.copyfile(C_DIR / file, src / file)
+            shutil.copyfile(C_DIR / "LICENSE-fmi-headers.txt", tree / "sources" / "LICENSE-fmi-headers.txt")
+            (tree / "modelDescription.xml").write_bytes(b'<?xml version="1.0" encoding="UTF-8"?>\n'
+                                                        + tostring(root, encoding="utf-8"))
+        else:
+            for file in CORE_SOURCES:
+                shutil.copyfile(C_DIR / file, src / file)
             compiled, folders, exported = fmi3.write(tree, src, platforms)
-        for platform in platforms:
-            compile_shared_library([src / f for f in compiled], [src],
-                                   tree / "binaries" / folders[platform] / f"{identifier}{suffix[platform]}", platform,
-                                   exported=exported)
+        _compile(Path(tmp), tree, [src / f for f in compiled], src, identifier, folders, exported)
         files = sorted(path for path in tree.rglob("*") if path.is_file())
 
         def fill(stream):
@@ -208,6 +213,18 @@ def build_standalone(identifier, out_dir=DEFAULT_OUT, platforms=("linux64",), sl
 
         atomic_write(target, fill)
     return target
+
+
+def _compile(work, tree, sources, src, identifier, folders, exported):
+    """Compile each platform's library outside the FMU's tree (``work/lib``: the writer's
+    bookkeeping stays there) and move it into ``binaries/<folder>/``."""
+    suffix = {"linux64": ".so", "win64": ".dll"}
+    for platform, name in folders.items():
+        built = compile_shared_library(sources, [src], work / "lib" / platform / f"{identifier}{suffix[platform]}",
+                                       platform, exported=exported)
+        target = tree / "binaries" / name / built.name
+        target.parent.mkdir(parents=True, exist_ok=True)
+        shutil.move(built, target)
 
 
 def build_standalone_fmus(out_dir=DEFAULT_OUT, names=None, platforms=("linux64",), fmi_version="2.0"):

@@ -30,18 +30,17 @@ def c_double(value):
     return f"({text})" if text.startswith("-") else text
 
 
+SAFE_CHARACTERS = frozenset(b"abcdefghijklmnopqrstuvwxyzABCDEFGHIJKLMNOPQRSTUVWXYZ0123456789 !#%&'()*+,-./:;<=>[]^_{|}~")
+"""Bytes written into a C string literal as they are; every other byte (``"``, ``\\``, ``?``,
+control characters, non-ASCII) becomes a three-digit octal escape, so no C standard reads the
+literal otherwise: no trigraph (``??/``), no backslash-newline, no early end."""
+
+
 def c_string(text):
-    """``text`` as a C string literal (UTF-8, escaped)."""
-    out = []
-    for byte in text.encode("utf-8"):
-        ch = chr(byte)
-        if ch in '"\\':
-            out.append("\\" + ch)
-        elif 32 <= byte < 127:
-            out.append(ch)
-        else:
-            out.append(f"\\{byte:03o}")
-    return '"' + "".join(out) + '"'
+    """``text`` as a C string literal: its UTF-8 bytes, those outside :data:`SAFE_CHARACTERS`
+    as octal escapes (always three digits, so a following digit is never part of one)."""
+    return '"' + "".join(chr(byte) if byte in SAFE_CHARACTERS else f"\\{byte:03o}"
+                         for byte in str(text).encode("utf-8")) + '"'
 
 
 class Emitter:

@@ -29,8 +29,12 @@ FMI3_SOURCES = ("fmi3_layer.c", "fmi3Functions.h", "fmi3FunctionTypes.h", "fmi3P
                 "LICENSE-fmi3-headers.txt")
 """What an FMI 3.0 build adds to ``sources/`` (the layer's FMI 3.0 entry points, the headers)."""
 
-COMPILED = ("model.c", "fmi3_layer.c")
-"""The compilation units of an FMI 3.0 build (``fmi3_layer.c`` includes ``adcosim_runtime.c``)."""
+COMPILED = ("model.c", "adcosim_runtime.c", "fmi3_layer.c")
+"""The translation units of an FMI 3.0 build: exactly the ``.c`` files of its ``sources/``
+(the generated model part, the instance core, the FMI 3.0 layer; no C file includes another)."""
+
+VR_OFFSET = 1
+"""FMI 3.0 value reference of the FMI 2.0 value reference 0 (``time`` is 0)."""
 
 _TYPES = {"Real": "Float64", "Integer": "Int32", "Boolean": "Boolean", "String": "String"}
 _CS_KEPT = ("modelIdentifier", "needsExecutionTool", "canBeInstantiatedOnlyOncePerProcess",
@@ -74,7 +78,7 @@ def fmi3_model_description(root2):
         The FMI 3.0 model description: ``instantiationToken`` = the 2.0 ``guid``, no event mode,
         no early return, the same variables as Float64/Int32/Boolean/String elements with the
         same value references, the model structure by value reference, and the independent
-        variable ``time`` FMI 3.0 requires, at the value reference after the last.
+        variable ``time`` FMI 3.0 requires, at value reference 0 (every other one moved up by 1).
     """
     root = Element("fmiModelDescription", fmiVersion="3.0")
     for key in _ROOT_KEPT:
@@ -130,24 +134,28 @@ def _type_definitions(types, root):
 
 
 def _variables(scalars2, variables):
-    """The variables in FMI 3.0 form, after the independent ``time``; ``{2.0 index: value reference}``."""
+    """The variables in FMI 3.0 form, after the independent ``time``; ``{2.0 index: value reference}``.
+
+    ``time`` is value reference 0, as in the Reference FMUs (OMSimulator 3.0 reads a dependency
+    on value reference 0 as one on time), and the FMI 2.0 value reference ``k`` is ``k + 1``
+    (the layer's ``ADC3_OFFSET``)."""
     scalars = list(scalars2)
-    time_vr = len(scalars)  # the value reference after the last (the layer's ADC_NVR)
-    if sorted(int(s.get("valueReference")) for s in scalars) != list(range(time_vr)):
+    if sorted(int(s.get("valueReference")) for s in scalars) != list(range(len(scalars))):
         raise Fmi3Error("value references are not 0..n-1: no place for the independent variable")
-    SubElement(variables, "Float64", name="time", valueReference=str(time_vr), causality="independent",
+    SubElement(variables, "Float64", name="time", valueReference="0", causality="independent",
                variability="continuous", description="simulation time (s)")
     vr_of_index = {}
     for index, scalar in enumerate(scalars, start=1):
         (typed,) = list(scalar)
         if typed.tag not in _TYPES:
             raise Fmi3Error(f"variable {scalar.get('name')}: type {typed.tag} has no FMI 3.0 translation here")
-        vr_of_index[index] = scalar.get("valueReference")
+        vr_of_index[index] = str(int(scalar.get("valueReference")) + VR_OFFSET)
         typed_attrib = dict(typed.attrib)
         start = typed_attrib.pop("start", None)
         if "derivative" in typed_attrib:
             raise Fmi3Error(f"variable {scalar.get('name')}: a derivative attribute (model exchange)")
-        element = SubElement(variables, _TYPES[typed.tag], {**dict(scalar.attrib), **typed_attrib})
+        element = SubElement(variables, _TYPES[typed.tag],
+                             {**dict(scalar.attrib), "valueReference": vr_of_index[index], **typed_attrib})
         if start is not None:
             if typed.tag == "String":
                 SubElement(element, "Start", value=start)

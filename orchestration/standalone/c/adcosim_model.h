@@ -1,15 +1,35 @@
-/* The interface between adcosim's FMI 2.0 layer (adcosim_runtime.c, written once) and the
- * model part of one standalone FMU (model.c, generated from the Python model by
- * orchestration/standalone/generate.py). adcosim_config.h (generated) gives the sizes. */
+/* The instance core of a standalone FMU (adcosim_runtime.c, written once) and its two users:
+ *
+ * - the model part (model.c, generated from the Python model by
+ *   orchestration/standalone/generate.py): the kernels and tables declared at the end;
+ * - the two FMI layers (fmi2_layer.c, fmi3_layer.c, written once): thin translations of the
+ *   FMI 2.0 and FMI 3.0 calls onto the core functions declared here (adc_new ... adc_state_*),
+ *   each with its own table of which call is legal in which mode (ADC_MODE_*).
+ *
+ * The shape of the Modelica Reference FMUs (src/cosimulation.c under src/fmi2Functions.c and
+ * src/fmi3Functions.c). Nothing here depends on an FMI header: the core knows no FMI version.
+ * adcosim_config.h (generated) gives the sizes. */
 #ifndef ADCOSIM_MODEL_H
 #define ADCOSIM_MODEL_H
 
 #include <math.h>
 #include <stddef.h>
-#include "fmi2Functions.h"
 #include "adcosim_config.h"
 
 enum { ADC_OK = 0, ADC_DISCARD = 1, ADC_ERROR = 2 };
+
+/* The modes of an instance (the call-state machine of both layers, one bit each). */
+enum {
+    ADC_MODE_INSTANTIATED = 1,
+    ADC_MODE_INITIALIZATION = 2,
+    ADC_MODE_STEP = 4,
+    ADC_MODE_TERMINATED = 8,
+    ADC_MODE_ERROR = 16,
+    ADC_MODE_ANY = 31
+};
+
+/* A layer's logger: status is ADC_OK, ADC_DISCARD or ADC_ERROR; message is plain text. */
+typedef void (*AdcLogger)(void *env, const char *instance, int status, const char *category, const char *message);
 
 /* A plant's stepping: the grid fixed at the first step and the delay history on it
  * (fmu_src/stepping.py SteppedPlant, fmu_src/delay.py DelayHistory). */
@@ -39,9 +59,11 @@ typedef struct {
 } AdcDelay;
 
 typedef struct Instance {
-    fmi2CallbackFunctions cb;
+    AdcLogger logger;
+    void *log_env;
+    struct Instance *next_live;            /* the core's list of live instances */
     char *name;
-    int logging_on, initialized, built, dirty, variant;
+    int logging_on, mode, initialized, built, dirty, variant;
     int has_h;
     double t_base, h;
     long long n;
@@ -53,6 +75,7 @@ typedef struct Instance {
     AdcDelay d;
 } Instance;
 
+/* ---- the model part (generated) ---- */
 typedef int (*AdcBuild)(Instance *m);
 typedef int (*AdcOutputs)(Instance *m, double t);
 typedef int (*AdcStep)(Instance *m, double t, double h_or_k);
@@ -69,14 +92,49 @@ extern const char *const ADC_NAME[];
 extern const int ADC_NSTRINGS;
 extern const int ADC_STRING_VRS[];
 extern const int ADC_NVARIANTS;
+extern const int ADC_NKERNELS;              /* entries of ADC_OUTPUTS and ADC_STEP */
 extern const char *const ADC_VARIANT_STRINGS[];
 extern const AdcBuild ADC_BUILD[];
 extern const AdcOutputs ADC_OUTPUTS[];
 extern const AdcStep ADC_STEP[];
 
-int adc_fail(Instance *m, int status, const char *format, ...);
+/* ---- the core, for the model part ---- */
+int adc_fail(Instance *m, int status, const char *format, ...)
+#if defined(__GNUC__)
+    __attribute__((format(printf, 3, 4)))
+#endif
+    ;
 void adc_locate(Instance *m, double t, double *p, double *q, double *f);
 double adc_pymod(double a, double b);
 double adc_ulp(double x);
+
+/* ---- the core, for the layers ---- */
+Instance *adc_new(const char *name, const char *token, AdcLogger logger, void *env, int logging_on);
+int adc_free(Instance *m, void **env);     /* 0: not a live instance (ignored); env: its log_env */
+int adc_allowed(Instance *m, int modes, const char *call);  /* 0 (and one log line) if not */
+const char *adc_mode_name(int mode);
+int adc_reset(Instance *m);
+void adc_setup(Instance *m, double start);
+int adc_exit_initialization(Instance *m);
+double adc_time(const Instance *m);
+int adc_do_step(Instance *m, double t, double h);
+/* value references vr[i] - offset (a layer whose value reference 0 is not a model variable) */
+int adc_get_real(Instance *m, const unsigned int vr[], size_t n, double value[], unsigned int offset);
+int adc_set_real(Instance *m, const unsigned int vr[], size_t n, const double value[], unsigned int offset);
+int adc_get_int(Instance *m, const unsigned int vr[], size_t n, int value[], unsigned int offset);
+int adc_set_int(Instance *m, const unsigned int vr[], size_t n, const int value[], unsigned int offset);
+int adc_get_string(Instance *m, const unsigned int vr[], size_t n, const char *value[], unsigned int offset);
+int adc_set_string(Instance *m, const unsigned int vr[], size_t n, const char *const value[], unsigned int offset);
+int adc_no_variables(Instance *m, const unsigned int vr[], size_t n, const char *call);
+int adc_null(Instance *m, const void *p, const char *what, const char *call);  /* 1 if NULL (logged) */
+
+/* FMU states: an opaque object holding one serialized state (header, checksum, body) */
+void *adc_state_get(Instance *m, void *reuse);
+int adc_state_set(Instance *m, const void *state);
+int adc_state_free(Instance *m, void *state);
+int adc_state_size(Instance *m, const void *state, size_t *size);
+int adc_state_serialize(Instance *m, const void *state, unsigned char *out, size_t size);
+void *adc_state_deserialize(Instance *m, const unsigned char *data, size_t size);
+int adc_is_state(const void *p);
 
 #endif

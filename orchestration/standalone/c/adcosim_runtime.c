@@ -1,11 +1,16 @@
-/* adcosim's FMI 2.0 co-simulation layer, written once for every standalone FMU (the shape of
- * Modelica Reference-FMUs' fmi2Functions.c/cosimulation.c): life cycle, get/set with the
- * Python shell's rules (fmu_shell/slave.py: parameters writable until initialization,
- * outputs computed when read, time from an integer step counter), FMU state get/set/
- * serialize with everything in it, and the host's logger. The model part (model.c) is
+/* adcosim's instance core, written once for every standalone FMU (the shape of the Modelica
+ * Reference FMUs' cosimulation.c): an instance's life cycle, get/set with the Python shell's
+ * rules (fmu_shell/slave.py: parameters writable until initialization, outputs computed when
+ * read, time from an integer step counter), the step with its argument checks, FMU states
+ * (serialized with a header and a checksum, every field range-checked before use), and the
+ * layer's logger. Two thin layers call it: fmi2_layer.c (FMI 2.0) and fmi3_layer.c (FMI 3.0),
+ * each with its table of which call is legal in which mode. The model part (model.c) is
  * generated from the Python model; a plant's sub-step loop and delay history are here, the
  * C twins of fmu_src/stepping.py and fmu_src/delay.py DelayHistory (tested bit for bit
- * against them). */
+ * against them).
+ *
+ * Every conversion of a double to an integer is preceded by a range check, so no argument,
+ * input or restored state reaches undefined behaviour. */
 #include <stdarg.h>
 #include <stdio.h>
 #include <stdlib.h>
@@ -13,19 +18,10 @@
 #include "adcosim_model.h"
 
 #define ADC_MAX_SLOTS 10000000L
+#define ADC_MAX_COUNT 9007199254740992.0   /* 2^53: step counters and grid indices stay below */
 
-static void adc_log(Instance *m, fmi2Status status, const char *category, const char *text) {
-    /* the message is the format (as Reference-FMUs do: hosts such as fmpy print it as it is),
-       with '%' doubled so that a host that formats it prints the text */
-    char escaped[4096];
-    size_t i = 0;
-    if (m->cb.logger == NULL) return;
-    for (; *text && i + 2 < sizeof escaped; text++) {
-        if (*text == '%') escaped[i++] = '%';
-        escaped[i++] = *text;
-    }
-    escaped[i] = 0;
-    m->cb.logger(m->cb.componentEnvironment, m->name, status, category, escaped);
+static void adc_log(Instance *m, int status, const char *category, const char *text) {
+    if (m->logger != NULL) m->logger(m->log_env, m->name ? m->name : "", status, category, text);
 }
 
 int adc_fail(Instance *m, int status, const char *format, ...) {
@@ -34,8 +30,7 @@ int adc_fail(Instance *m, int status, const char *format, ...) {
     va_start(args, format);
     vsnprintf(text, sizeof text, format, args);
     va_end(args);
-    adc_log(m, status == ADC_DISCARD ? fmi2Discard : fmi2Error,
-            status == ADC_DISCARD ? "logStatusDiscard" : "logStatusError", text);
+    adc_log(m, status, status == ADC_DISCARD ? "logStatusDiscard" : "logStatusError", text);
     return status;
 }
 
@@ -50,10 +45,11 @@ double adc_pymod(double a, double b) {  /* Python's float %: the sign of the div
 }
 
 double adc_ulp(double x) {  /* Python's math.ulp (CPython's algorithm) */
+    double next;
     if (isnan(x)) return x;
     x = fabs(x);
     if (isinf(x)) return x;
-    double next = nextafter(x, INFINITY);
+    next = nextafter(x, INFINITY);
     if (isinf(next)) return x - nextafter(x, -INFINITY);
     return next - x;
 }
@@ -62,21 +58,23 @@ void adc_locate(Instance *m, double t, double *p, double *q, double *f) {
     /* DelayHistory.locate: the stored points around t and the fraction between them */
     AdcPlant *a = &m->p;
     double x = (t - a->t0) / a->h;
+    const double *pk, *qk;
+    long k;
     int j;
     if (x <= 0.0) {
         for (j = 0; j < ADC_NSTATE; j++) p[j] = q[j] = a->initial[j];
         *f = 0.0;
         return;
     }
-    long k = (long)x;
-    if (k >= a->newest) {
+    if (!(x < (double)a->newest)) {  /* also NaN: the newest point */
         const double *last = a->hist + (a->newest % a->size) * ADC_NSTATE;
         for (j = 0; j < ADC_NSTATE; j++) p[j] = q[j] = last[j];
         *f = 0.0;
         return;
     }
-    const double *pk = a->hist + (k % a->size) * ADC_NSTATE;
-    const double *qk = a->hist + ((k + 1) % a->size) * ADC_NSTATE;
+    k = (long)x;
+    pk = a->hist + (k % a->size) * ADC_NSTATE;
+    qk = a->hist + ((k + 1) % a->size) * ADC_NSTATE;
     for (j = 0; j < ADC_NSTATE; j++) { p[j] = pk[j]; q[j] = qk[j]; }
     *f = x - (double)k;
 }
@@ -88,7 +86,7 @@ static char *adc_strdup(const char *text) {
     return copy;
 }
 
-static double adc_time(const Instance *m) {
+double adc_time(const Instance *m) {
     return m->has_h ? m->t_base + (double)m->n * m->h : m->t_base;
 }
 
@@ -109,27 +107,33 @@ static void adc_free_values(Instance *m) {
     adc_free_lines(m);
 }
 
+static int adc_alloc_values(Instance *m) {
+    m->r = calloc((size_t)ADC_NVR, sizeof(double));
+    m->iv = calloc((size_t)ADC_NVR, sizeof(int));
+    m->s = calloc((size_t)ADC_NVR, sizeof(char *));
+    m->built_r = calloc((size_t)ADC_NVR, sizeof(double));
+    m->built_iv = calloc((size_t)ADC_NVR, sizeof(int));
+    m->built_s = calloc((size_t)ADC_NVR, sizeof(char *));
+    return m->r && m->iv && m->s && m->built_r && m->built_iv && m->built_s;
+}
+
 static int adc_start_values(Instance *m) {
     int vr;
-    m->r = calloc(ADC_NVR, sizeof(double));
-    m->iv = calloc(ADC_NVR, sizeof(int));
-    m->s = calloc(ADC_NVR, sizeof(char *));
-    m->built_r = calloc(ADC_NVR, sizeof(double));
-    m->built_iv = calloc(ADC_NVR, sizeof(int));
-    m->built_s = calloc(ADC_NVR, sizeof(char *));
-    if (!m->r || !m->iv || !m->s || !m->built_r || !m->built_iv || !m->built_s) return 0;
+    memset(&m->p, 0, sizeof m->p);
+    memset(&m->d, 0, sizeof m->d);
+    if (!adc_alloc_values(m)) return 0;
     for (vr = 0; vr < ADC_NVR; vr++) {
         m->r[vr] = ADC_REAL_START[vr];
         m->iv[vr] = ADC_INT_START[vr];
         if (ADC_TYPE[vr] == 'S' && !(m->s[vr] = adc_strdup(ADC_STRING_START[vr]))) return 0;
     }
+    m->mode = ADC_MODE_INSTANTIATED;
     m->initialized = m->built = 0;
+    m->variant = 0;
     m->dirty = 1;
     m->has_h = 0;
-    m->t_base = 0.0;
+    m->t_base = m->h = 0.0;
     m->n = 0;
-    memset(&m->p, 0, sizeof m->p);
-    memset(&m->d, 0, sizeof m->d);
     return 1;
 }
 
@@ -145,38 +149,39 @@ static int adc_params_unchanged(const Instance *m) {
     return 1;
 }
 
-/* _ensure_built: build the core if the parameters changed since the last build */
-static int adc_ensure_built(Instance *m) {
+/* the variant (combination of String parameters) built for the current Strings, or -1 (logged) */
+static int adc_find_variant(Instance *m) {
     int v, j, vr;
-    if (adc_params_unchanged(m)) return ADC_OK;
     for (v = 0; v < ADC_NVARIANTS; v++) {
         for (j = 0; j < ADC_NSTRINGS; j++)
             if (strcmp(m->s[ADC_STRING_VRS[j]], ADC_VARIANT_STRINGS[v * ADC_NSTRINGS + j]) != 0) break;
-        if (j == ADC_NSTRINGS) break;
+        if (j == ADC_NSTRINGS) return v;
     }
-    if (v == ADC_NVARIANTS) {
-        for (j = 0; j < ADC_NSTRINGS; j++) {
-            int k, known = 0;
-            vr = ADC_STRING_VRS[j];
-            for (k = 0; k < ADC_NVARIANTS; k++)
-                if (strcmp(m->s[vr], ADC_VARIANT_STRINGS[k * ADC_NSTRINGS + j]) == 0) known = 1;
-            if (!known)
-                return adc_fail(m, ADC_ERROR, "%s '%s': parameter '%s' = '%s' is fixed by this standalone build "
-                                "(built for '%s'): build the FMU again with the new value",
-                                ADC_MODEL_IDENTIFIER, m->name, ADC_NAME[vr], m->s[vr], ADC_VARIANT_STRINGS[j]);
-        }
-        return adc_fail(m, ADC_ERROR, "%s '%s': this combination of String parameters was not built",
-                        ADC_MODEL_IDENTIFIER, m->name);
+    for (j = 0; j < ADC_NSTRINGS; j++) {
+        int k, known = 0;
+        vr = ADC_STRING_VRS[j];
+        for (k = 0; k < ADC_NVARIANTS; k++)
+            if (strcmp(m->s[vr], ADC_VARIANT_STRINGS[k * ADC_NSTRINGS + j]) == 0) known = 1;
+        if (!known)
+            return adc_fail(m, ADC_ERROR, "%s '%s': parameter '%s' = '%s' is fixed by this standalone build "
+                            "(built for '%s'): build the FMU again with the new value",
+                            ADC_MODEL_IDENTIFIER, m->name, ADC_NAME[vr], m->s[vr], ADC_VARIANT_STRINGS[j]), -1;
     }
+    return adc_fail(m, ADC_ERROR, "%s '%s': this combination of String parameters was not built",
+                    ADC_MODEL_IDENTIFIER, m->name), -1;
+}
+
+/* _ensure_built: build the core if the parameters changed since the last build */
+static int adc_ensure_built(Instance *m) {
+    int v, vr, status;
+    if (adc_params_unchanged(m)) return ADC_OK;
+    if ((v = adc_find_variant(m)) < 0) return ADC_ERROR;
     m->built = 0;
     free(m->p.hist);
     memset(&m->p, 0, sizeof m->p);
     adc_free_lines(m);
     m->p.t0 = adc_time(m);
-    {
-        int status = ADC_BUILD[v](m);
-        if (status != ADC_OK) return status;
-    }
+    if ((status = ADC_BUILD[v](m)) != ADC_OK) return status;
     for (vr = 0; vr < ADC_NVR; vr++) {
         if (ADC_CAUSALITY[vr] != 0) continue;
         m->built_r[vr] = m->r[vr];
@@ -213,9 +218,13 @@ static int adc_delay_bounds(Instance *m, double t, double tau, double max_delay)
 /* DelayLine.__call__: deliver value at the communication point t; the delayed value there */
 static int adc_line(Instance *m, int i, double t, double value, double *out) {
     AdcDelay *d = &m->d;
-    long k = (long)((t - d->start) / d->step + 0.5), cap = d->capacity[i], j;
-    double tau, s, frac, x0;
+    double at = (t - d->start) / d->step + 0.5, tau, s, frac, x0;
+    long k, cap = d->capacity[i], j;
     int status;
+    if (!(at >= 0.0 && at < ADC_MAX_COUNT))
+        return adc_fail(m, ADC_ERROR, "t = %.17g s is not on the transport delay's grid (start %.17g s, step %.17g s)",
+                        t, d->start, d->step);
+    k = (long)at;
     if (d->last[i] < 0) {
         d->first[i] = k;
         if (!d->has_phi[i]) { d->phi[i] = value; d->has_phi[i] = 1; }
@@ -229,6 +238,7 @@ static int adc_line(Instance *m, int i, double t, double value, double *out) {
     if (!(0.0 <= tau && tau <= d->max_delay[i]) && (status = adc_delay_bounds(m, t, tau, d->max_delay[i])) != ADC_OK)
         return status;
     s = (double)k - tau / d->step;
+    if (!(s > -ADC_MAX_COUNT)) return adc_fail(m, ADC_ERROR, "tau(t) = %.17g s at t = %.9g s is too long", tau, t);
     j = (long)floor(s);
     if (j < d->first[i]) { *out = d->phi[i]; return ADC_OK; }
     x0 = d->buf[i][adc_pyrem(j, cap)];
@@ -263,7 +273,7 @@ static int adc_delay_step(Instance *m, double t, double h) {
         if (!(h > 0.0)) return adc_fail(m, ADC_ERROR, "parameter 'step' = %.17g is out of range: allowed step > 0", h);
         for (i = 0; i < ADC_NLINES; i++) {
             double ratio = d->max_delay[i] / h;
-            if (!(ratio <= 10000000.0))
+            if (!(ratio >= 0.0 && ratio <= 10000000.0))
                 return adc_fail(m, ADC_ERROR, "parameter 'max_delay' = %.17g is out of range: allowed max_delay / step "
                                 "<= 10000000 (here step = %.17g s)", d->max_delay[i], h);
             d->capacity[i] = (long)ceil(ratio - 1e-9) + 2;
@@ -291,15 +301,20 @@ static int adc_delay_step(Instance *m, double t, double h) {
 #endif
 
 static int adc_refresh_outputs(Instance *m) {
-    int status;
+    int status, vr;
     if (!m->initialized && (status = adc_ensure_built(m)) != ADC_OK) return status;
 #if ADC_DELAY
     status = adc_delay_outputs(m, adc_time(m));
 #else
     status = ADC_OUTPUTS[m->variant](m, adc_time(m));
 #endif
-    if (status == ADC_OK) m->dirty = 0;
-    return status;
+    if (status != ADC_OK) return status;
+    for (vr = 0; vr < ADC_NVR; vr++)  /* a Real output is never non-finite with status OK */
+        if (ADC_CAUSALITY[vr] == 2 && !isfinite(m->r[vr]))
+            return adc_fail(m, ADC_ERROR, "t=%.17g: output '%s' = %.17g is not finite: the outputs are refused "
+                            "(check the inputs and parameters)", adc_time(m), ADC_NAME[vr], m->r[vr]);
+    m->dirty = 0;
+    return ADC_OK;
 }
 
 #if ADC_PLANT
@@ -336,6 +351,15 @@ static double adc_pyfloordiv(double vx, double wx) {
     return floordiv;
 }
 
+/* the sub-steps one communication step may take (fmu_src.stepping.MAX_SUBSTEPS) */
+#define ADC_MAX_SUBSTEPS 10000000.0
+
+static int adc_substeps(Instance *m, double step, double n) {
+    return adc_fail(m, ADC_DISCARD, "communication step %.17g s needs %.17g sub-steps of the plant's internal step "
+                    "(at most %.17g): the step is refused (fmi2Discard); take shorter steps", step, n,
+                    ADC_MAX_SUBSTEPS);
+}
+
 #define ADC_STEP_TOLERANCE 1e-9  /* fmu_src.stepping.STEP_TOLERANCE = fmu_src.grid.GRID_TOLERANCE */
 
 /* SteppedPlant._substeps_for and the loop of do_step: RK4 sub-steps on the grid t0 + k*h, and
@@ -348,6 +372,7 @@ static int adc_step(Instance *m, double t, double step) {
     if (!(step > 0)) return adc_fail(m, ADC_ERROR, "communication step must be > 0, got %.17g", step);
     if (!a->grid) {
         double q = ceil(step / a->max_step * (1.0 - 1e-12));  /* fmu_src.integrate.substeps */
+        if (!(q <= ADC_MAX_SUBSTEPS)) return adc_substeps(m, step, q);
         n = q < 1.0 ? 1 : (long)q;
         a->h = step / (double)n;
         a->grid = 1;
@@ -359,6 +384,7 @@ static int adc_step(Instance *m, double t, double step) {
                             "(h = %.17g s, fixed at the first step): a step that is not a multiple of h must be the "
                             "last one", step, a->h);
         ratio = nearbyint(step / a->h);  /* Python's round: half to even */
+        if (!(ratio <= ADC_MAX_SUBSTEPS)) return adc_substeps(m, step, ratio);
         n = (long)ratio;
         if (!(n >= 1 && fabs((double)n * a->h - step) <= ADC_STEP_TOLERANCE * step)) {
             n = (long)adc_pyfloordiv(step, a->h);
@@ -391,31 +417,56 @@ static int adc_step(Instance *m, double t, double h) {
     return ADC_STEP[m->variant](m, t, h);
 }
 #endif
-
 /* ---------------------------------------------------------------------------------------- */
-/* FMI 2.0 */
+/* Life cycle: the live instances (a pointer that is not one is never dereferenced) */
 
-const char *fmi2GetTypesPlatform(void) { return fmi2TypesPlatform; }
-const char *fmi2GetVersion(void) { return fmi2Version; }
+#if defined(__GNUC__) || defined(__clang__)
+static volatile char adc_live_lock;
+#define ADC_LOCK() while (__atomic_test_and_set(&adc_live_lock, __ATOMIC_ACQUIRE)) {}
+#define ADC_UNLOCK() __atomic_clear(&adc_live_lock, __ATOMIC_RELEASE)
+#elif defined(_MSC_VER)
+#include <intrin.h>
+static volatile long adc_live_lock;
+#define ADC_LOCK() while (_InterlockedExchange(&adc_live_lock, 1)) {}
+#define ADC_UNLOCK() _InterlockedExchange(&adc_live_lock, 0)
+#else
+#define ADC_LOCK()   /* a compiler without atomics: instances created and freed on one thread */
+#define ADC_UNLOCK()
+#endif
+static Instance *adc_live;
 
-fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type fmuType, fmi2String fmuGUID,
-                              fmi2String fmuResourceLocation, const fmi2CallbackFunctions *functions,
-                              fmi2Boolean visible, fmi2Boolean loggingOn) {
-    Instance *m;
-    (void)fmuResourceLocation; (void)visible;
-    m = calloc(1, sizeof(Instance));
+static const char *const ADC_MODE_NAMES[] = {"instantiated", "initialization mode", "step mode", "terminated",
+                                             "error"};
+
+const char *adc_mode_name(int mode) {
+    int i;
+    for (i = 0; i < 5; i++)
+        if (mode == 1 << i) return ADC_MODE_NAMES[i];
+    return "unknown";
+}
+
+int adc_allowed(Instance *m, int modes, const char *call) {
+    if (m->mode & modes) return 1;
+    adc_fail(m, ADC_ERROR, "%s is not allowed in state '%s' of instance '%s'", call, adc_mode_name(m->mode), m->name);
+    return 0;
+}
+
+int adc_null(Instance *m, const void *p, const char *what, const char *call) {
+    if (p != NULL) return 0;
+    adc_fail(m, ADC_ERROR, "%s: argument %s must not be NULL", call, what);
+    return 1;
+}
+
+Instance *adc_new(const char *name, const char *token, AdcLogger logger, void *env, int logging_on) {
+    Instance *m = calloc(1, sizeof(Instance));
     if (m == NULL) return NULL;
-    if (functions != NULL) m->cb = *functions;
-    m->name = adc_strdup(instanceName ? instanceName : "");
-    m->logging_on = loggingOn;
-    if (fmuType != fmi2CoSimulation) {
-        adc_fail(m, ADC_ERROR, "%s is a co-simulation FMU only", ADC_MODEL_IDENTIFIER);
-        free(m->name); free(m);
-        return NULL;
-    }
-    if (fmuGUID == NULL || strcmp(fmuGUID, ADC_GUID) != 0) {
+    m->logger = logger;
+    m->log_env = env;
+    m->name = adc_strdup(name ? name : "");
+    m->logging_on = logging_on;
+    if (token == NULL || strcmp(token, ADC_GUID) != 0) {
         adc_fail(m, ADC_ERROR, "%s: GUID %s does not match this binary's %s", ADC_MODEL_IDENTIFIER,
-                 fmuGUID ? fmuGUID : "(null)", ADC_GUID);
+                 token ? token : "(null)", ADC_GUID);
         free(m->name); free(m);
         return NULL;
     }
@@ -423,62 +474,68 @@ fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type fmuType, fmi2Str
         adc_free_values(m); free(m->name); free(m);
         return NULL;
     }
+    ADC_LOCK();
+    m->next_live = adc_live;
+    adc_live = m;
+    ADC_UNLOCK();
     return m;
 }
 
-void fmi2FreeInstance(fmi2Component c) {
-    Instance *m = c;
-    if (m == NULL) return;
+int adc_free(Instance *m, void **env) {
+    Instance **at;
+    int live = 0;
+    if (m == NULL) return 0;
+    ADC_LOCK();
+    for (at = &adc_live; *at != NULL; at = &(*at)->next_live)
+        if (*at == m) { *at = m->next_live; live = 1; break; }
+    ADC_UNLOCK();
+    if (!live) return 0;  /* freed already, or never an instance: nothing to free */
+    if (env != NULL) *env = m->log_env;
     adc_free_values(m);
     free(m->name);
     free(m);
+    return 1;
 }
 
-fmi2Status fmi2SetDebugLogging(fmi2Component c, fmi2Boolean loggingOn, size_t n, const fmi2String categories[]) {
-    (void)n; (void)categories;
-    ((Instance *)c)->logging_on = loggingOn;
-    return fmi2OK;
+int adc_reset(Instance *m) {
+    adc_free_values(m);
+    return adc_start_values(m) ? ADC_OK : adc_fail(m, ADC_ERROR, "out of memory");
 }
 
-fmi2Status fmi2SetupExperiment(fmi2Component c, fmi2Boolean toleranceDefined, fmi2Real tolerance,
-                               fmi2Real startTime, fmi2Boolean stopTimeDefined, fmi2Real stopTime) {
-    Instance *m = c;
-    (void)toleranceDefined; (void)tolerance; (void)stopTimeDefined; (void)stopTime;
-    m->t_base = startTime;
+void adc_setup(Instance *m, double start) {
+    m->t_base = start;
     m->has_h = 0;
     m->n = 0;
     m->dirty = 1;
-    return fmi2OK;
 }
 
-fmi2Status fmi2EnterInitializationMode(fmi2Component c) { (void)c; return fmi2OK; }
-
-fmi2Status fmi2ExitInitializationMode(fmi2Component c) {
-    Instance *m = c;
-    if (adc_ensure_built(m) != ADC_OK) return fmi2Error;
+int adc_exit_initialization(Instance *m) {
+    int status = adc_ensure_built(m);
+    if (status != ADC_OK) return status;
     m->initialized = 1;
     m->dirty = 1;
-    return fmi2OK;
+    return ADC_OK;
 }
 
-fmi2Status fmi2Terminate(fmi2Component c) { (void)c; return fmi2OK; }
+/* ---------------------------------------------------------------------------------------- */
+/* Values */
 
-fmi2Status fmi2Reset(fmi2Component c) {
-    Instance *m = c;
-    adc_free_values(m);
-    return adc_start_values(m) ? fmi2OK : fmi2Error;
+static const char *adc_type_name(char type) {
+    return type == 'R' ? "Real" : type == 'I' ? "Integer" : type == 'S' ? "String" : "Boolean";
 }
 
-static int adc_check(Instance *m, const fmi2ValueReference vr[], size_t nvr, char type, int set) {
+static int adc_check(Instance *m, const unsigned int vr[], size_t nvr, const void *values, char type, int set,
+                     unsigned int offset) {
     size_t i;
+    if (nvr == 0) return 1;
+    if (adc_null(m, vr, "vr", set ? "set" : "get") || adc_null(m, values, "value", set ? "set" : "get")) return 0;
     for (i = 0; i < nvr; i++) {
-        fmi2ValueReference v = vr[i];
-        int ok = v < (fmi2ValueReference)ADC_NVR && ADC_TYPE[v] == type;
+        unsigned int v = vr[i] - offset;
+        int ok = vr[i] >= offset && v < (unsigned int)ADC_NVR && ADC_TYPE[v] == type;
         if (ok && set) ok = ADC_CAUSALITY[v] == 1 || (ADC_CAUSALITY[v] == 0 && !m->initialized);
         if (!ok) {
-            adc_fail(m, ADC_ERROR, "cannot %s value reference %u (%s) as %s %s", set ? "set" : "get", (unsigned)v,
-                     v < (fmi2ValueReference)ADC_NVR ? ADC_NAME[v] : "unknown",
-                     type == 'R' ? "Real" : (type == 'I' ? "Integer" : "String"),
+            adc_fail(m, ADC_ERROR, "cannot %s value reference %u (%s) as %s %s", set ? "set" : "get", vr[i],
+                     vr[i] >= offset && v < (unsigned int)ADC_NVR ? ADC_NAME[v] : "unknown", adc_type_name(type),
                      m->initialized ? "after initialization" : "now");
             return 0;
         }
@@ -486,349 +543,468 @@ static int adc_check(Instance *m, const fmi2ValueReference vr[], size_t nvr, cha
     return 1;
 }
 
-fmi2Status fmi2GetReal(fmi2Component c, const fmi2ValueReference vr[], size_t nvr, fmi2Real value[]) {
-    Instance *m = c;
+int adc_get_real(Instance *m, const unsigned int vr[], size_t nvr, double value[], unsigned int offset) {
     size_t i;
-    if (!adc_check(m, vr, nvr, 'R', 0)) return fmi2Error;
+    int status;
+    if (!adc_check(m, vr, nvr, value, 'R', 0, offset)) return ADC_ERROR;
     if (m->dirty) {
         for (i = 0; i < nvr; i++)
-            if (ADC_CAUSALITY[vr[i]] == 2) {
-                if (adc_refresh_outputs(m) != ADC_OK) return fmi2Error;
+            if (ADC_CAUSALITY[vr[i] - offset] == 2) {
+                if ((status = adc_refresh_outputs(m)) != ADC_OK) return ADC_ERROR;
                 break;
             }
     }
-    for (i = 0; i < nvr; i++) value[i] = m->r[vr[i]];
-    return fmi2OK;
+    for (i = 0; i < nvr; i++) value[i] = m->r[vr[i] - offset];
+    return ADC_OK;
 }
 
-fmi2Status fmi2SetReal(fmi2Component c, const fmi2ValueReference vr[], size_t nvr, const fmi2Real value[]) {
-    Instance *m = c;
+int adc_set_real(Instance *m, const unsigned int vr[], size_t nvr, const double value[], unsigned int offset) {
     size_t i;
-    if (!adc_check(m, vr, nvr, 'R', 1)) return fmi2Error;
-    for (i = 0; i < nvr; i++) m->r[vr[i]] = value[i];
+    if (!adc_check(m, vr, nvr, value, 'R', 1, offset)) return ADC_ERROR;
+    for (i = 0; i < nvr; i++) m->r[vr[i] - offset] = value[i];
     m->dirty = 1;
-    return fmi2OK;
+    return ADC_OK;
 }
 
-fmi2Status fmi2GetInteger(fmi2Component c, const fmi2ValueReference vr[], size_t nvr, fmi2Integer value[]) {
-    Instance *m = c;
+int adc_get_int(Instance *m, const unsigned int vr[], size_t nvr, int value[], unsigned int offset) {
     size_t i;
-    if (!adc_check(m, vr, nvr, 'I', 0)) return fmi2Error;
-    for (i = 0; i < nvr; i++) value[i] = m->iv[vr[i]];
-    return fmi2OK;
+    if (!adc_check(m, vr, nvr, value, 'I', 0, offset)) return ADC_ERROR;
+    for (i = 0; i < nvr; i++) value[i] = m->iv[vr[i] - offset];
+    return ADC_OK;
 }
 
-fmi2Status fmi2SetInteger(fmi2Component c, const fmi2ValueReference vr[], size_t nvr, const fmi2Integer value[]) {
-    Instance *m = c;
+int adc_set_int(Instance *m, const unsigned int vr[], size_t nvr, const int value[], unsigned int offset) {
     size_t i;
-    if (!adc_check(m, vr, nvr, 'I', 1)) return fmi2Error;
-    for (i = 0; i < nvr; i++) m->iv[vr[i]] = value[i];
+    if (!adc_check(m, vr, nvr, value, 'I', 1, offset)) return ADC_ERROR;
+    for (i = 0; i < nvr; i++) m->iv[vr[i] - offset] = value[i];
     m->dirty = 1;
-    return fmi2OK;
+    return ADC_OK;
 }
 
-fmi2Status fmi2GetBoolean(fmi2Component c, const fmi2ValueReference vr[], size_t nvr, fmi2Boolean value[]) {
-    (void)value;
-    return nvr == 0 ? fmi2OK : (adc_check(c, vr, nvr, 'B', 0), fmi2Error);
-}
-
-fmi2Status fmi2SetBoolean(fmi2Component c, const fmi2ValueReference vr[], size_t nvr, const fmi2Boolean value[]) {
-    (void)value;
-    return nvr == 0 ? fmi2OK : (adc_check(c, vr, nvr, 'B', 1), fmi2Error);
-}
-
-fmi2Status fmi2GetString(fmi2Component c, const fmi2ValueReference vr[], size_t nvr, fmi2String value[]) {
-    Instance *m = c;
+int adc_get_string(Instance *m, const unsigned int vr[], size_t nvr, const char *value[], unsigned int offset) {
     size_t i;
-    if (!adc_check(m, vr, nvr, 'S', 0)) return fmi2Error;
-    for (i = 0; i < nvr; i++) value[i] = m->s[vr[i]];
-    return fmi2OK;
+    if (!adc_check(m, vr, nvr, value, 'S', 0, offset)) return ADC_ERROR;
+    for (i = 0; i < nvr; i++) value[i] = m->s[vr[i] - offset];
+    return ADC_OK;
 }
 
-fmi2Status fmi2SetString(fmi2Component c, const fmi2ValueReference vr[], size_t nvr, const fmi2String value[]) {
-    Instance *m = c;
+int adc_set_string(Instance *m, const unsigned int vr[], size_t nvr, const char *const value[], unsigned int offset) {
     size_t i;
-    if (!adc_check(m, vr, nvr, 'S', 1)) return fmi2Error;
+    if (!adc_check(m, vr, nvr, value, 'S', 1, offset)) return ADC_ERROR;
     for (i = 0; i < nvr; i++) {
         char *copy = adc_strdup(value[i] ? value[i] : "");
-        if (copy == NULL) return fmi2Error;
-        free(m->s[vr[i]]);
-        m->s[vr[i]] = copy;
+        if (copy == NULL) return adc_fail(m, ADC_ERROR, "out of memory");
+        free(m->s[vr[i] - offset]);
+        m->s[vr[i] - offset] = copy;
     }
     m->dirty = 1;
-    return fmi2OK;
+    return ADC_OK;
 }
 
-fmi2Status fmi2DoStep(fmi2Component c, fmi2Real currentCommunicationPoint, fmi2Real communicationStepSize,
-                      fmi2Boolean noSetFMUStatePriorToCurrentPoint) {
-    Instance *m = c;
-    double t;
-    int status;
-    (void)noSetFMUStatePriorToCurrentPoint;
-    if (!m->initialized) {
-        adc_fail(m, ADC_ERROR, "do_step at t=%.17g before a successful exit_initialization_mode",
-                 currentCommunicationPoint);
-        return fmi2Error;
-    }
-    t = adc_time(m);
-    if (!m->has_h || communicationStepSize != m->h || fabs(currentCommunicationPoint - t) > 0.5 * communicationStepSize) {
-        m->t_base = currentCommunicationPoint;
-        m->h = communicationStepSize;
-        m->has_h = 1;
-        m->n = 0;
-        t = currentCommunicationPoint;
-    }
-    status = adc_step(m, t, communicationStepSize);
-    m->dirty = 1;
-    if (status == ADC_DISCARD) return fmi2Discard;
-    if (status != ADC_OK) return fmi2Error;
-    m->n += 1;
-    return fmi2OK;
-}
-
-fmi2Status fmi2CancelStep(fmi2Component c) { (void)c; return fmi2Error; }
-
-fmi2Status fmi2GetStatus(fmi2Component c, const fmi2StatusKind s, fmi2Status *value) {
-    (void)c; (void)s; *value = fmi2OK; return fmi2Discard;
-}
-
-fmi2Status fmi2GetRealStatus(fmi2Component c, const fmi2StatusKind s, fmi2Real *value) {
-    Instance *m = c;
-    if (s == fmi2LastSuccessfulTime) { *value = adc_time(m); return fmi2OK; }
-    return fmi2Discard;
-}
-
-fmi2Status fmi2GetIntegerStatus(fmi2Component c, const fmi2StatusKind s, fmi2Integer *value) {
-    (void)c; (void)s; (void)value; return fmi2Discard;
-}
-
-fmi2Status fmi2GetBooleanStatus(fmi2Component c, const fmi2StatusKind s, fmi2Boolean *value) {
-    (void)c;
-    if (s == fmi2Terminated) { *value = fmi2False; return fmi2OK; }
-    return fmi2Discard;
-}
-
-fmi2Status fmi2GetStringStatus(fmi2Component c, const fmi2StatusKind s, fmi2String *value) {
-    (void)c; (void)s; (void)value; return fmi2Discard;
-}
-
-fmi2Status fmi2SetRealInputDerivatives(fmi2Component c, const fmi2ValueReference vr[], size_t nvr,
-                                       const fmi2Integer order[], const fmi2Real value[]) {
-    (void)vr; (void)nvr; (void)order; (void)value;
-    adc_fail(c, ADC_ERROR, "input derivatives are not supported (canInterpolateInputs = false)");
-    return fmi2Error;
-}
-
-fmi2Status fmi2GetRealOutputDerivatives(fmi2Component c, const fmi2ValueReference vr[], size_t nvr,
-                                        const fmi2Integer order[], fmi2Real value[]) {
-    (void)vr; (void)nvr; (void)order; (void)value;
-    adc_fail(c, ADC_ERROR, "output derivatives are not supported (maxOutputDerivativeOrder = 0)");
-    return fmi2Error;
-}
-
-fmi2Status fmi2GetDirectionalDerivative(fmi2Component c, const fmi2ValueReference vUnknown_ref[], size_t nUnknown,
-                                        const fmi2ValueReference vKnown_ref[], size_t nKnown,
-                                        const fmi2Real dvKnown[], fmi2Real dvUnknown[]) {
-    (void)vUnknown_ref; (void)nUnknown; (void)vKnown_ref; (void)nKnown; (void)dvKnown; (void)dvUnknown;
-    adc_fail(c, ADC_ERROR, "directional derivatives are not supported");
-    return fmi2Error;
+/* a type the model has no variable of: none is fine, any value reference is refused */
+int adc_no_variables(Instance *m, const unsigned int vr[], size_t nvr, const char *call) {
+    if (nvr == 0) return ADC_OK;
+    return adc_fail(m, ADC_ERROR, "%s: %s has no variable of this type (value reference %u)", call,
+                    ADC_MODEL_IDENTIFIER, vr ? vr[0] : 0u);
 }
 
 /* ---------------------------------------------------------------------------------------- */
-/* FMU state: one serialized form, used by get/set and by serialize/deserialize */
+/* The step: the host's arguments and the inputs checked before anything changes */
 
-#define ADC_STATE_MAGIC "adcosim-c-state/1"
+static int adc_check_step(Instance *m, double point, double step, double t) {
+    int vr;
+    if (!(step > 0.0 && isfinite(step)))
+        return adc_fail(m, ADC_ERROR, "communicationStepSize = %.17g is out of range: allowed > 0 and finite", step);
+    if (!(fabs(point - t) <= 1e-9 * fmax(fabs(t), step)))
+        return adc_fail(m, ADC_ERROR, "currentCommunicationPoint = %.17g s is not the instance's time %.17g s "
+                        "(steps must follow each other)", point, t);
+    if (!((double)m->n < ADC_MAX_COUNT))
+        return adc_fail(m, ADC_ERROR, "the instance has taken %.17g steps: no more can be counted", (double)m->n);
+    for (vr = 0; vr < ADC_NVR; vr++)
+        if (ADC_CAUSALITY[vr] == 1 && ADC_TYPE[vr] == 'R' && !isfinite(m->r[vr]))
+            return adc_fail(m, ADC_DISCARD, "t=%.17g: input '%s' = %.17g is not finite: the step is discarded", t, ADC_NAME[vr], m->r[vr]);
+    return ADC_OK;
+}
 
-typedef struct { unsigned char *data; size_t size, cap; } AdcBuffer;
-
-static int adc_put(AdcBuffer *b, const void *data, size_t size) {
-    if (b->size + size > b->cap) {
-        size_t cap = b->cap ? b->cap : 4096;
-        unsigned char *grown;
-        while (cap < b->size + size) cap *= 2;
-        grown = realloc(b->data, cap);
-        if (grown == NULL) return 0;
-        b->data = grown;
-        b->cap = cap;
+int adc_do_step(Instance *m, double point, double step) {
+    double t;
+    int status;
+    if (!m->initialized)
+        return adc_fail(m, ADC_ERROR, "do_step at t=%.17g before a successful exit_initialization_mode", point);
+    t = adc_time(m);
+    if ((status = adc_check_step(m, point, step, t)) != ADC_OK) return status;
+    if (!m->has_h || step != m->h) {  /* the step counter is re-based when the step size changes */
+        m->t_base = point;
+        m->h = step;
+        m->has_h = 1;
+        m->n = 0;
+        t = point;
     }
-    memcpy(b->data + b->size, data, size);
-    b->size += size;
-    return 1;
-}
-
-static int adc_put_string(AdcBuffer *b, const char *text) {
-    size_t n = strlen(text);
-    return adc_put(b, &n, sizeof n) && adc_put(b, text, n);
-}
-
-static int adc_serialize(Instance *m, AdcBuffer *b) {
-    int vr, ok = 1;
-    size_t hist = m->p.hist ? (size_t)m->p.size * ADC_NSTATE : 0;
-    int nvr = ADC_NVR;
-    ok = ok && adc_put(b, ADC_STATE_MAGIC, sizeof ADC_STATE_MAGIC);
-    ok = ok && adc_put_string(b, ADC_GUID);
-    ok = ok && adc_put(b, &nvr, sizeof nvr);
-    ok = ok && adc_put(b, &m->initialized, sizeof m->initialized) && adc_put(b, &m->built, sizeof m->built);
-    ok = ok && adc_put(b, &m->variant, sizeof m->variant) && adc_put(b, &m->has_h, sizeof m->has_h);
-    ok = ok && adc_put(b, &m->t_base, sizeof m->t_base) && adc_put(b, &m->h, sizeof m->h);
-    ok = ok && adc_put(b, &m->n, sizeof m->n);
-    ok = ok && adc_put(b, m->r, ADC_NVR * sizeof(double)) && adc_put(b, m->iv, ADC_NVR * sizeof(int));
-    ok = ok && adc_put(b, m->built_r, ADC_NVR * sizeof(double)) && adc_put(b, m->built_iv, ADC_NVR * sizeof(int));
-    for (vr = 0; vr < ADC_NVR && ok; vr++)
-        if (ADC_TYPE[vr] == 'S')
-            ok = adc_put_string(b, m->s[vr]) && adc_put_string(b, m->built_s[vr] ? m->built_s[vr] : "");
-    ok = ok && adc_put(b, m->c, sizeof m->c) && adc_put(b, m->st, sizeof m->st);
-    ok = ok && adc_put(b, &m->p, sizeof m->p) && adc_put(b, &hist, sizeof hist);
-    if (hist) ok = ok && adc_put(b, m->p.hist, hist * sizeof(double));
-    ok = ok && adc_put(b, &m->d, sizeof m->d);
-    for (vr = 0; vr < ADC_NLINES && ok; vr++)
-        if (m->d.buf[vr]) ok = adc_put(b, m->d.buf[vr], (size_t)m->d.capacity[vr] * sizeof(double));
-    return ok;
-}
-
-typedef struct { const unsigned char *data; size_t size, at; } AdcReader;
-
-static int adc_get(AdcReader *r, void *out, size_t size) {
-    if (r->at + size > r->size) return 0;
-    memcpy(out, r->data + r->at, size);
-    r->at += size;
-    return 1;
-}
-
-static char *adc_get_string(AdcReader *r) {
-    size_t n;
-    char *text;
-    if (!adc_get(r, &n, sizeof n) || n > r->size - r->at) return NULL;
-    text = malloc(n + 1);
-    if (text == NULL) return NULL;
-    memcpy(text, r->data + r->at, n);
-    text[n] = 0;
-    r->at += n;
-    return text;
-}
-
-static int adc_deserialize(Instance *m, const unsigned char *data, size_t size) {
-    AdcReader r = {data, size, 0};
-    char magic[sizeof ADC_STATE_MAGIC];
-    char *guid;
-    int vr, nvr, ok;
-    Instance t = *m;  /* read into a copy: a bad state changes nothing */
-    size_t hist;
-    if (!adc_get(&r, magic, sizeof magic) || memcmp(magic, ADC_STATE_MAGIC, sizeof magic) != 0)
-        return adc_fail(m, ADC_ERROR, "not an FMU state of %s (%s)", ADC_MODEL_IDENTIFIER, "unknown format"), 0;
-    guid = adc_get_string(&r);
-    ok = guid != NULL && strcmp(guid, ADC_GUID) == 0;
-    free(guid);
-    if (!ok || !adc_get(&r, &nvr, sizeof nvr) || nvr != ADC_NVR)
-        return adc_fail(m, ADC_ERROR, "not an FMU state of %s (another model or build)", ADC_MODEL_IDENTIFIER), 0;
-    t.r = malloc(ADC_NVR * sizeof(double)); t.iv = malloc(ADC_NVR * sizeof(int));
-    t.built_r = malloc(ADC_NVR * sizeof(double)); t.built_iv = malloc(ADC_NVR * sizeof(int));
-    t.s = calloc(ADC_NVR, sizeof(char *)); t.built_s = calloc(ADC_NVR, sizeof(char *));
-    t.p.hist = NULL;
-    memset(&t.d, 0, sizeof t.d);
-    ok = t.r && t.iv && t.built_r && t.built_iv && t.s && t.built_s;
-    ok = ok && adc_get(&r, &t.initialized, sizeof t.initialized) && adc_get(&r, &t.built, sizeof t.built);
-    ok = ok && adc_get(&r, &t.variant, sizeof t.variant) && adc_get(&r, &t.has_h, sizeof t.has_h);
-    ok = ok && adc_get(&r, &t.t_base, sizeof t.t_base) && adc_get(&r, &t.h, sizeof t.h);
-    ok = ok && adc_get(&r, &t.n, sizeof t.n);
-    ok = ok && adc_get(&r, t.r, ADC_NVR * sizeof(double)) && adc_get(&r, t.iv, ADC_NVR * sizeof(int));
-    ok = ok && adc_get(&r, t.built_r, ADC_NVR * sizeof(double)) && adc_get(&r, t.built_iv, ADC_NVR * sizeof(int));
-    for (vr = 0; vr < ADC_NVR && ok; vr++)
-        if (ADC_TYPE[vr] == 'S') ok = (t.s[vr] = adc_get_string(&r)) != NULL && (t.built_s[vr] = adc_get_string(&r)) != NULL;
-    ok = ok && adc_get(&r, t.c, sizeof t.c) && adc_get(&r, t.st, sizeof t.st);
-    ok = ok && adc_get(&r, &t.p, sizeof t.p) && adc_get(&r, &hist, sizeof hist);
-    if (ok) {
-        t.p.hist = NULL;
-        if (hist) {
-            ok = hist == (size_t)t.p.size * ADC_NSTATE && hist <= (r.size - r.at) / sizeof(double)
-                 && (t.p.hist = malloc(hist * sizeof(double))) != NULL && adc_get(&r, t.p.hist, hist * sizeof(double));
-        }
-    }
-    if (ok) {
-        int i, lines = adc_get(&r, &t.d, sizeof t.d);
-        ok = lines;
-        for (i = 0; i < ADC_NLINES; i++) {
-            int present = ok && t.d.buf[i] != NULL;
-            t.d.buf[i] = NULL;
-            if (present) {
-                size_t n = (size_t)t.d.capacity[i];
-                ok = t.d.capacity[i] > 0 && n <= (r.size - r.at) / sizeof(double)
-                     && (t.d.buf[i] = malloc(n * sizeof(double))) != NULL && adc_get(&r, t.d.buf[i], n * sizeof(double));
-            }
-        }
-        if (!lines) memset(&t.d, 0, sizeof t.d);
-    } else {
-        memset(&t.d, 0, sizeof t.d);
-    }
-    ok = ok && t.variant >= 0 && r.at == r.size;
-    if (!ok) {
-        adc_free_values(&t);
-        return adc_fail(m, ADC_ERROR, "not an FMU state of %s (truncated or damaged)", ADC_MODEL_IDENTIFIER), 0;
-    }
-    adc_free_values(m);
-    *m = t;
+    status = adc_step(m, t, step);
     m->dirty = 1;
-    return 1;
+    if (status != ADC_OK) return status;
+    m->n += 1;
+    return ADC_OK;
 }
 
-typedef struct { size_t size; unsigned char data[]; } AdcState;
+/* ---------------------------------------------------------------------------------------- */
+/* FMU states. A serialized state is a header, then the body:
+ *
+ *   offset  size  field
+ *        0     8  magic "ADCSTATE"
+ *        8     4  format version (ADC_STATE_VERSION)
+ *       12     4  header size (ADC_HEADER)
+ *       16    48  the model's GUID (instantiation token), NUL-padded
+ *       64    20  the build's kernel (variant) count, ADC_NVR, ADC_NSTATE, ADC_NCONST, ADC_NLINES
+ *       84     4  zero
+ *       88     8  body length
+ *       96     8  checksum of the body (adc_checksum)
+ *      104        body: every field of the instance, each integer as 8 bytes, each double as 8
+ *
+ * (little-endian, as every platform adcosim builds for). The body is written and read by one
+ * description of it (adc_state_fields), whose reader range-checks every field as it reads it
+ * and checks the fields against each other at the end (adc_state_consistent); nothing read from
+ * a blob is a pointer or a size that is not checked against the bytes left, and the reader
+ * fills a fresh instance that replaces the old one only when all of it was read. */
 
-fmi2Status fmi2GetFMUstate(fmi2Component c, fmi2FMUstate *state) {
-    Instance *m = c;
-    AdcBuffer b = {NULL, 0, 0};
-    AdcState *s;
-    if (!adc_serialize(m, &b)) { free(b.data); return fmi2Error; }
-    s = (AdcState *)*state;
+#define ADC_STATE_VERSION 2u
+#define ADC_HEADER 104u
+#define ADC_GUID_FIELD 48u
+#define ADC_MAX_TEXT 1048576LL
+static const unsigned char ADC_STATE_MAGIC[8] = {'A', 'D', 'C', 'S', 'T', 'A', 'T', 'E'};
+
+/* the tag of an FMU state object: a value no pointer variable holds (not a canonical address) */
+#define ADC_STATE_TAG 0xADC05A7E5A7E0001ULL
+typedef struct { unsigned long long tag; size_t size; unsigned char data[1]; } AdcState;
+
+typedef struct {
+    unsigned char *out;        /* writing (NULL: only counting) */
+    const unsigned char *in;   /* reading */
+    size_t at, size;
+    int reading, ok;
+    const char *bad;           /* the first field refused */
+} AdcCodec;
+
+static void adc_io(AdcCodec *io, void *value, size_t size, const char *what) {
+    if (!io->ok) return;
+    if (io->reading) {
+        if (size > io->size - io->at) { io->ok = 0; io->bad = what; return; }
+        memcpy(value, io->in + io->at, size);
+    } else if (io->out != NULL) {
+        memcpy(io->out + io->at, value, size);
+    }
+    io->at += size;
+}
+
+static void adc_refuse(AdcCodec *io, int ok, const char *what) {
+    if (io->ok && io->reading && !ok) { io->ok = 0; io->bad = what; }
+}
+
+static void adc_io_ll(AdcCodec *io, long long *x, long long lo, long long hi, const char *what) {
+    adc_io(io, x, sizeof *x, what);
+    adc_refuse(io, lo <= *x && *x <= hi, what);
+}
+
+static void adc_io_int(AdcCodec *io, int *x, long long lo, long long hi, const char *what) {
+    long long v = *x;
+    adc_io_ll(io, &v, lo, hi, what);
+    if (io->ok) *x = (int)v;
+}
+
+static void adc_io_long(AdcCodec *io, long *x, long long lo, long long hi, const char *what) {
+    long long v = *x;
+    adc_io_ll(io, &v, lo, hi, what);
+    if (io->ok) *x = (long)v;
+}
+
+static void adc_io_doubles(AdcCodec *io, double *x, size_t n, const char *what) {
+    adc_io(io, x, n * sizeof(double), what);
+}
+
+static void adc_io_finite(AdcCodec *io, double *x, const char *what) {
+    adc_io(io, x, sizeof *x, what);
+    adc_refuse(io, isfinite(*x), what);
+}
+
+static void adc_io_text(AdcCodec *io, char **text, const char *what) {
+    long long n = *text ? (long long)strlen(*text) : 0;
+    adc_io_ll(io, &n, 0, ADC_MAX_TEXT, what);
+    if (!io->ok) return;
+    if (!io->reading) {
+        adc_io(io, *text, (size_t)n, what);
+        return;
+    }
+    adc_refuse(io, (size_t)n <= io->size - io->at, what);
+    if (!io->ok) return;
+    *text = malloc((size_t)n + 1);
+    adc_refuse(io, *text != NULL, what);
+    if (!io->ok) return;
+    adc_io(io, *text, (size_t)n, what);
+    (*text)[n] = 0;
+    adc_refuse(io, strlen(*text) == (size_t)n, what);
+}
+
+/* an array of n doubles that exists or not (a history, a ring buffer): fresh on reading */
+static void adc_io_block(AdcCodec *io, double **block, long long n, const char *what) {
+    int present = *block != NULL;
+    adc_io_int(io, &present, 0, 1, what);
+    if (!io->ok || !present) return;
+    if (io->reading) {
+        adc_refuse(io, n >= 1 && (size_t)n <= (io->size - io->at) / sizeof(double), what);
+        if (!io->ok) return;
+        *block = malloc((size_t)n * sizeof(double));
+        adc_refuse(io, *block != NULL, what);
+        if (!io->ok) return;
+    }
+    adc_io_doubles(io, *block, (size_t)n, what);
+}
+
+static void adc_plant_fields(AdcCodec *io, AdcPlant *a) {
+    adc_io_finite(io, &a->t0, "plant t0");
+    adc_io_finite(io, &a->h, "plant h");
+    adc_io_finite(io, &a->steps, "plant steps");
+    adc_io_doubles(io, &a->window, 1, "plant window");
+    adc_io_doubles(io, &a->max_step, 1, "plant max_step");
+    adc_io_finite(io, &a->tail, "plant tail");
+    adc_io_finite(io, &a->hs, "plant hs");
+    adc_io_int(io, &a->grid, 0, 1, "plant grid");
+    adc_io_int(io, &a->internal, 0, 1, "plant internal");
+    adc_io_long(io, &a->size, 0, ADC_MAX_SLOTS + 3, "plant history size");
+    adc_io_long(io, &a->newest, 0, 1LL << 53, "plant history newest");
+    adc_io_doubles(io, a->initial, ADC_NSTATE, "plant initial");
+    adc_io_block(io, &a->hist, (long long)a->size * ADC_NSTATE, "plant history");
+}
+
+static void adc_delay_fields(AdcCodec *io, AdcDelay *d) {
+    int i;
+    adc_io_int(io, &d->grid, 0, 1, "delay grid");
+    adc_io_int(io, &d->ended, 0, 1, "delay ended");
+    adc_io_finite(io, &d->start, "delay start");
+    adc_io_finite(io, &d->step, "delay step");
+    for (i = 0; i < ADC_NLINES; i++) {
+        adc_io_doubles(io, &d->tau[i], 1, "delay tau");
+        adc_io_doubles(io, &d->max_delay[i], 1, "delay max_delay");
+        adc_io_doubles(io, &d->initial[i], 1, "delay initial");
+        adc_io_doubles(io, &d->phi[i], 1, "delay phi");
+        adc_io_int(io, &d->has_initial[i], 0, 1, "delay has_initial");
+        adc_io_int(io, &d->has_phi[i], 0, 1, "delay has_phi");
+        adc_io_long(io, &d->capacity[i], 0, ADC_MAX_SLOTS + 2, "delay capacity");
+        adc_io_long(io, &d->first[i], -1, 1LL << 53, "delay first");
+        adc_io_long(io, &d->last[i], -1, 1LL << 53, "delay last");
+        adc_io_block(io, &d->buf[i], d->capacity[i], "delay buffer");
+    }
+}
+
+/* the body: one description for writing and reading */
+static void adc_state_fields(AdcCodec *io, Instance *m) {
+    int vr;
+    adc_io_int(io, &m->mode, ADC_MODE_INSTANTIATED, ADC_MODE_ERROR, "mode");
+    adc_io_int(io, &m->initialized, 0, 1, "initialized");
+    adc_io_int(io, &m->built, 0, 1, "built");
+    adc_io_int(io, &m->variant, 0, ADC_NKERNELS - 1, "variant");
+    adc_io_int(io, &m->has_h, 0, 1, "has_h");
+    adc_io_finite(io, &m->t_base, "t_base");
+    adc_io_finite(io, &m->h, "h");
+    adc_io_ll(io, &m->n, 0, 1LL << 53, "step count");
+    adc_io_doubles(io, m->r, (size_t)ADC_NVR, "Real values");
+    adc_io_doubles(io, m->built_r, (size_t)ADC_NVR, "built Real values");
+    for (vr = 0; vr < ADC_NVR; vr++) {
+        if (ADC_TYPE[vr] == 'I') {
+            adc_io_int(io, &m->iv[vr], -2147483647LL - 1, 2147483647LL, "Integer value");
+            adc_io_int(io, &m->built_iv[vr], -2147483647LL - 1, 2147483647LL, "built Integer value");
+        } else if (ADC_TYPE[vr] == 'S') {
+            adc_io_text(io, &m->s[vr], "String value");
+            adc_io_text(io, &m->built_s[vr], "built String value");
+        }
+    }
+    adc_io_doubles(io, m->c, ADC_NCONST, "constants");
+    adc_io_doubles(io, m->st, ADC_NSTATE, "core state");
+    adc_plant_fields(io, &m->p);
+    adc_delay_fields(io, &m->d);
+}
+
+/* the fields against each other: what the core's code relies on */
+static const char *adc_state_consistent(const Instance *m) {
+    int i, mode = m->mode;
+    if (mode != 1 && mode != 2 && mode != 4 && mode != 8 && mode != 16) return "mode";
+    if ((mode & (ADC_MODE_STEP | ADC_MODE_TERMINATED)) && !m->initialized) return "initialized";
+    if ((mode & (ADC_MODE_INSTANTIATED | ADC_MODE_INITIALIZATION)) && m->initialized) return "initialized";
+    if (m->initialized && !m->built) return "built";
+    if (m->has_h && !(m->h > 0.0)) return "h";
+    if (m->p.grid != (m->p.h > 0.0)) return "plant grid";
+    if ((m->p.hist != NULL) != (m->p.grid && m->p.internal)) return "plant history";
+    if (m->p.hist != NULL && (m->p.size < 1 || !(m->p.tail >= 0.0 && m->p.steps >= 0.0))) return "plant history size";
+    if (m->d.grid && !(m->d.step > 0.0)) return "delay step";
+    for (i = 0; i < ADC_NLINES; i++) {
+        if ((m->d.buf[i] != NULL) != (m->d.grid != 0)) return "delay buffer";
+        if (m->d.grid && (m->d.capacity[i] < 1 || m->d.first[i] > m->d.last[i])) return "delay buffer";
+    }
+    return NULL;
+}
+
+/* 64-bit words through multiply-xor: one changed word always changes the result */
+static unsigned long long adc_checksum(const unsigned char *data, size_t size) {
+    unsigned long long h = 0xcbf29ce484222325ULL ^ (unsigned long long)size, w;
+    size_t i = 0;
+    for (; i + 8 <= size; i += 8) {
+        memcpy(&w, data + i, 8);
+        h = (h ^ w) * 0x100000001b3ULL;
+        h ^= h >> 29;
+    }
+    if (i < size) {
+        w = 0;
+        memcpy(&w, data + i, size - i);
+        h = (h ^ w) * 0x100000001b3ULL;
+        h ^= h >> 29;
+    }
+    return h;
+}
+
+static void adc_header(unsigned char *out, size_t body, unsigned long long sum) {
+    unsigned int u[7];
+    unsigned long long v[2];
+    memset(out, 0, ADC_HEADER);
+    memcpy(out, ADC_STATE_MAGIC, 8);
+    u[0] = ADC_STATE_VERSION; u[1] = ADC_HEADER;
+    memcpy(out + 8, u, 8);
+    memcpy(out + 16, ADC_GUID, strlen(ADC_GUID) < ADC_GUID_FIELD ? strlen(ADC_GUID) : ADC_GUID_FIELD);
+    u[2] = (unsigned)ADC_NKERNELS; u[3] = (unsigned)ADC_NVR; u[4] = ADC_NSTATE; u[5] = ADC_NCONST;
+    u[6] = ADC_NLINES;
+    memcpy(out + 64, u + 2, 20);
+    v[0] = body; v[1] = sum;
+    memcpy(out + 88, v, 16);
+}
+
+/* the reason a blob is not a state of this build, from its header; NULL if its header fits */
+static const char *adc_header_refused(const unsigned char *data, size_t size) {
+    unsigned char expected[ADC_HEADER];
+    unsigned long long v[2];
+    if (size < ADC_HEADER) return "shorter than a state's header";
+    adc_header(expected, 0, 0);
+    if (memcmp(data, expected, 8) != 0) return "no state magic";
+    if (memcmp(data + 8, expected + 8, 8) != 0) return "another state format version";
+    if (memcmp(data + 16, expected + 16, ADC_GUID_FIELD) != 0) return "a state of another model or build (GUID)";
+    if (memcmp(data + 64, expected + 64, 24) != 0) return "another build's variant count or sizes";
+    memcpy(v, data + 88, 16);
+    if (v[0] != size - ADC_HEADER) return "truncated or extended (body length)";
+    if (v[1] != adc_checksum(data + ADC_HEADER, size - ADC_HEADER)) return "damaged (checksum)";
+    return NULL;
+}
+
+static size_t adc_body_size(Instance *m) {
+    AdcCodec io;
+    memset(&io, 0, sizeof io);
+    io.ok = 1;
+    adc_state_fields(&io, m);
+    return io.at;
+}
+
+/* read a blob into a fresh instance t (a copy of m's identity); 1, or 0 with one log line */
+static int adc_state_read(Instance *m, const unsigned char *data, size_t size, Instance *t) {
+    AdcCodec io;
+    const char *why = data == NULL ? "no bytes" : adc_header_refused(data, size);
+    memset(t, 0, sizeof *t);
+    t->logger = m->logger; t->log_env = m->log_env; t->name = m->name; t->logging_on = m->logging_on;
+    if (why == NULL) {
+        memset(&io, 0, sizeof io);
+        io.in = data + ADC_HEADER;
+        io.size = size - ADC_HEADER;
+        io.reading = io.ok = 1;
+        if (!adc_alloc_values(t)) return adc_fail(m, ADC_ERROR, "out of memory"), adc_free_values(t), 0;
+        adc_state_fields(&io, t);
+        if (io.ok && io.at != io.size) { io.ok = 0; io.bad = "length of the body"; }
+        if (io.ok && (io.bad = adc_state_consistent(t)) != NULL) io.ok = 0;
+        if (io.ok) return 1;
+        adc_free_values(t);
+        adc_fail(m, ADC_ERROR, "not an FMU state of %s '%s': field '%s' out of range or truncated (%zu bytes); "
+                 "the state is refused", ADC_MODEL_IDENTIFIER, m->name, io.bad ? io.bad : "?", size);
+        return 0;
+    }
+    adc_fail(m, ADC_ERROR, "not an FMU state of %s '%s': %s (%zu bytes); the state is refused",
+             ADC_MODEL_IDENTIFIER, m->name, why, size);
+    return 0;
+}
+
+void *adc_state_get(Instance *m, void *reuse) {
+    size_t body = adc_body_size(m);
+    AdcState *s = NULL;
+    AdcCodec io;
+    if (reuse != NULL && adc_is_state(reuse) && ((AdcState *)reuse)->size == ADC_HEADER + body) s = reuse;
+    else if (reuse != NULL && adc_is_state(reuse)) adc_state_free(m, reuse);
+    if (s == NULL && (s = malloc(offsetof(AdcState, data) + ADC_HEADER + body)) == NULL)
+        return adc_fail(m, ADC_ERROR, "out of memory for an FMU state of %zu bytes", body), NULL;
+    s->tag = ADC_STATE_TAG;
+    s->size = ADC_HEADER + body;
+    memset(&io, 0, sizeof io);
+    io.out = s->data + ADC_HEADER;
+    io.ok = 1;
+    adc_state_fields(&io, m);
+    adc_header(s->data, body, adc_checksum(s->data + ADC_HEADER, body));
+    return s;
+}
+
+int adc_is_state(const void *p) {
+    unsigned long long tag;
+    if (p == NULL) return 0;
+    memcpy(&tag, p, sizeof tag);
+    return tag == ADC_STATE_TAG;
+}
+
+static int adc_state_object(Instance *m, const void *state, const char *call) {
+    if (adc_is_state(state)) return 1;
+    adc_fail(m, ADC_ERROR, "%s: %s is not an FMU state of %s", call, state ? "the argument" : "NULL",
+             ADC_MODEL_IDENTIFIER);
+    return 0;
+}
+
+int adc_state_set(Instance *m, const void *state) {
+    const AdcState *s = state;
+    Instance t;
+    if (!adc_state_object(m, state, "set FMU state") || !adc_state_read(m, s->data, s->size, &t)) return ADC_ERROR;
+    adc_free_values(m);
+    ADC_LOCK();  /* the live list may change m->next_live meanwhile */
+    t.next_live = m->next_live;
+    *m = t;
+    ADC_UNLOCK();
+    m->dirty = 1;
+    return ADC_OK;
+}
+
+int adc_state_free(Instance *m, void *state) {
+    AdcState *s = state;
+    if (state == NULL) return ADC_OK;
+    if (!adc_state_object(m, state, "free FMU state")) return ADC_ERROR;
+    s->tag = 0;
     free(s);
-    s = malloc(sizeof(AdcState) + b.size);
-    if (s == NULL) { free(b.data); *state = NULL; return fmi2Error; }
-    s->size = b.size;
-    memcpy(s->data, b.data, b.size);
-    free(b.data);
-    *state = s;
-    return fmi2OK;
+    return ADC_OK;
 }
 
-fmi2Status fmi2SetFMUstate(fmi2Component c, fmi2FMUstate state) {
-    AdcState *s = state;
-    if (s == NULL) return fmi2Error;
-    return adc_deserialize(c, s->data, s->size) ? fmi2OK : fmi2Error;
+int adc_state_size(Instance *m, const void *state, size_t *size) {
+    if (!adc_state_object(m, state, "serialized FMU state size") || adc_null(m, size, "size", "state size"))
+        return ADC_ERROR;
+    *size = ((const AdcState *)state)->size;
+    return ADC_OK;
 }
 
-fmi2Status fmi2FreeFMUstate(fmi2Component c, fmi2FMUstate *state) {
-    (void)c;
-    if (state != NULL) { free(*state); *state = NULL; }
-    return fmi2OK;
+int adc_state_serialize(Instance *m, const void *state, unsigned char *out, size_t size) {
+    const AdcState *s = state;
+    if (!adc_state_object(m, state, "serialize FMU state") || adc_null(m, out, "serializedState", "serialize"))
+        return ADC_ERROR;
+    if (size < s->size)
+        return adc_fail(m, ADC_ERROR, "serialized FMU state needs %zu bytes, got %zu", s->size, size);
+    memcpy(out, s->data, s->size);
+    return ADC_OK;
 }
 
-fmi2Status fmi2SerializedFMUstateSize(fmi2Component c, fmi2FMUstate state, size_t *size) {
-    (void)c;
-    *size = ((AdcState *)state)->size;
-    return fmi2OK;
-}
-
-fmi2Status fmi2SerializeFMUstate(fmi2Component c, fmi2FMUstate state, fmi2Byte serializedState[], size_t size) {
-    AdcState *s = state;
-    if (size < s->size) { adc_fail(c, ADC_ERROR, "serialized FMU state needs %zu bytes, got %zu", s->size, size); return fmi2Error; }
-    memcpy(serializedState, s->data, s->size);
-    return fmi2OK;
-}
-
-fmi2Status fmi2DeSerializeFMUstate(fmi2Component c, const fmi2Byte serializedState[], size_t size, fmi2FMUstate *state) {
-    Instance *m = c;
+void *adc_state_deserialize(Instance *m, const unsigned char *data, size_t size) {
+    Instance t;
     AdcState *s;
-    Instance probe = *m;
-    /* check it reads as a state of this model before handing it out */
-    probe.r = NULL; probe.iv = NULL; probe.s = NULL; probe.built_r = NULL; probe.built_iv = NULL; probe.built_s = NULL;
-    probe.p.hist = NULL;
-    memset(&probe.d, 0, sizeof probe.d);
-    if (!adc_deserialize(&probe, (const unsigned char *)serializedState, size)) return fmi2Error;
-    adc_free_values(&probe);
-    s = malloc(sizeof(AdcState) + size);
-    if (s == NULL) return fmi2Error;
+    if (!adc_state_read(m, data, size, &t)) return NULL;  /* every check, on a fresh instance */
+    adc_free_values(&t);
+    if ((s = malloc(offsetof(AdcState, data) + size)) == NULL)
+        return adc_fail(m, ADC_ERROR, "out of memory for an FMU state of %zu bytes", size), NULL;
+    s->tag = ADC_STATE_TAG;
     s->size = size;
-    memcpy(s->data, serializedState, size);
-    free(*state);
-    *state = s;
-    return fmi2OK;
+    memcpy(s->data, data, size);
+    return s;
 }

@@ -1,178 +1,67 @@
-/* adcosim's FMI 3.0 co-simulation layer: the one FMI layer (adcosim_runtime.c, written once)
- * compiled for FMI 3.0. Nothing of the model or of its bookkeeping is here: this file
- * includes adcosim_runtime.c, with its fmi2* entry points renamed to internal functions
- * (adc_fmi2*, neither exported nor visible), and maps each FMI 3.0 call onto them:
+/* adcosim's FMI 3.0 co-simulation layer (the shape of the Reference FMUs' fmi3Functions.c):
+ * each fmi3* function checks its arguments and the instance's mode against the table below,
+ * calls the instance core (adcosim_runtime.c) and sets the next mode. An illegal call returns
+ * fmi3Error with one log line naming the call and the mode, and changes nothing.
  *
- * - fmi3InstantiateCoSimulation: the instantiation token is the build's GUID; the host's
- *   logMessage gets every message of the layer (the FMI 2.0 logger's format printed first);
- *   event mode and early return are not used (hasEventMode = false), an instance asking for
- *   event mode is refused.
- * - fmi3EnterInitializationMode = fmi2SetupExperiment + fmi2EnterInitializationMode.
- * - Float64 = Real, Int32 = Integer, String, Boolean (none): scalar variables only, so
- *   nValues must equal nValueReferences.
- * - fmi3DoStep = fmi2DoStep; eventHandlingNeeded, terminateSimulation and earlyReturn are
- *   false, lastSuccessfulTime is the layer's own time after the step.
- * - FMU state: the same serialized state as FMI 2.0 (everything in it).
- *
- * The model part (model.c) is compiled unchanged, so an FMI 3.0 build does the same
- * operations in the same order as the FMI 2.0 build of the same model. */
-#include <stdbool.h>
+ * - fmi3InstantiateCoSimulation: the instantiation token is the build's GUID; event mode and
+ *   early return are not used (hasEventMode = false), an instance asking for event mode is
+ *   refused.
+ * - Value references: the independent variable "time" is 0 (as in the Reference FMUs), the
+ *   model's variable k (FMI 2.0 value reference k) is k + 1 (ADC3_OFFSET).
+ * - Float64 = Real, Int32 = Integer, String; scalar variables only, so nValues must equal
+ *   nValueReferences.
+ * - fmi3DoStep: eventHandlingNeeded, terminateSimulation and earlyReturn are false,
+ *   lastSuccessfulTime is the instance's time after the step.
+ * - FMU state: the core's (the same serialized state as the FMI 2.0 build's). */
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
 #include "fmi3Functions.h"
-#include "fmi2Functions.h"
+#include "adcosim_model.h"
 
-/* the FMI 2.0 entry points of adcosim_runtime.c become internal functions of this library */
-#undef FMI2_Export
-#define FMI2_Export
-#define ADC_FMI2_INTERNAL(name) adc_##name
-#undef fmi2GetTypesPlatform
-#define fmi2GetTypesPlatform ADC_FMI2_INTERNAL(fmi2GetTypesPlatform)
-#undef fmi2GetVersion
-#define fmi2GetVersion ADC_FMI2_INTERNAL(fmi2GetVersion)
-#undef fmi2Instantiate
-#define fmi2Instantiate ADC_FMI2_INTERNAL(fmi2Instantiate)
-#undef fmi2FreeInstance
-#define fmi2FreeInstance ADC_FMI2_INTERNAL(fmi2FreeInstance)
-#undef fmi2SetDebugLogging
-#define fmi2SetDebugLogging ADC_FMI2_INTERNAL(fmi2SetDebugLogging)
-#undef fmi2SetupExperiment
-#define fmi2SetupExperiment ADC_FMI2_INTERNAL(fmi2SetupExperiment)
-#undef fmi2EnterInitializationMode
-#define fmi2EnterInitializationMode ADC_FMI2_INTERNAL(fmi2EnterInitializationMode)
-#undef fmi2ExitInitializationMode
-#define fmi2ExitInitializationMode ADC_FMI2_INTERNAL(fmi2ExitInitializationMode)
-#undef fmi2Terminate
-#define fmi2Terminate ADC_FMI2_INTERNAL(fmi2Terminate)
-#undef fmi2Reset
-#define fmi2Reset ADC_FMI2_INTERNAL(fmi2Reset)
-#undef fmi2GetReal
-#define fmi2GetReal ADC_FMI2_INTERNAL(fmi2GetReal)
-#undef fmi2SetReal
-#define fmi2SetReal ADC_FMI2_INTERNAL(fmi2SetReal)
-#undef fmi2GetInteger
-#define fmi2GetInteger ADC_FMI2_INTERNAL(fmi2GetInteger)
-#undef fmi2SetInteger
-#define fmi2SetInteger ADC_FMI2_INTERNAL(fmi2SetInteger)
-#undef fmi2GetBoolean
-#define fmi2GetBoolean ADC_FMI2_INTERNAL(fmi2GetBoolean)
-#undef fmi2SetBoolean
-#define fmi2SetBoolean ADC_FMI2_INTERNAL(fmi2SetBoolean)
-#undef fmi2GetString
-#define fmi2GetString ADC_FMI2_INTERNAL(fmi2GetString)
-#undef fmi2SetString
-#define fmi2SetString ADC_FMI2_INTERNAL(fmi2SetString)
-#undef fmi2DoStep
-#define fmi2DoStep ADC_FMI2_INTERNAL(fmi2DoStep)
-#undef fmi2CancelStep
-#define fmi2CancelStep ADC_FMI2_INTERNAL(fmi2CancelStep)
-#undef fmi2GetStatus
-#define fmi2GetStatus ADC_FMI2_INTERNAL(fmi2GetStatus)
-#undef fmi2GetRealStatus
-#define fmi2GetRealStatus ADC_FMI2_INTERNAL(fmi2GetRealStatus)
-#undef fmi2GetIntegerStatus
-#define fmi2GetIntegerStatus ADC_FMI2_INTERNAL(fmi2GetIntegerStatus)
-#undef fmi2GetBooleanStatus
-#define fmi2GetBooleanStatus ADC_FMI2_INTERNAL(fmi2GetBooleanStatus)
-#undef fmi2GetStringStatus
-#define fmi2GetStringStatus ADC_FMI2_INTERNAL(fmi2GetStringStatus)
-#undef fmi2SetRealInputDerivatives
-#define fmi2SetRealInputDerivatives ADC_FMI2_INTERNAL(fmi2SetRealInputDerivatives)
-#undef fmi2GetRealOutputDerivatives
-#define fmi2GetRealOutputDerivatives ADC_FMI2_INTERNAL(fmi2GetRealOutputDerivatives)
-#undef fmi2GetDirectionalDerivative
-#define fmi2GetDirectionalDerivative ADC_FMI2_INTERNAL(fmi2GetDirectionalDerivative)
-#undef fmi2GetFMUstate
-#define fmi2GetFMUstate ADC_FMI2_INTERNAL(fmi2GetFMUstate)
-#undef fmi2SetFMUstate
-#define fmi2SetFMUstate ADC_FMI2_INTERNAL(fmi2SetFMUstate)
-#undef fmi2FreeFMUstate
-#define fmi2FreeFMUstate ADC_FMI2_INTERNAL(fmi2FreeFMUstate)
-#undef fmi2SerializedFMUstateSize
-#define fmi2SerializedFMUstateSize ADC_FMI2_INTERNAL(fmi2SerializedFMUstateSize)
-#undef fmi2SerializeFMUstate
-#define fmi2SerializeFMUstate ADC_FMI2_INTERNAL(fmi2SerializeFMUstate)
-#undef fmi2DeSerializeFMUstate
-#define fmi2DeSerializeFMUstate ADC_FMI2_INTERNAL(fmi2DeSerializeFMUstate)
+#define ADC3_OFFSET 1u   /* value reference 0 is time */
 
-/* their prototypes, so the definitions below are checked against the FMI 2.0 types */
-fmi2GetTypesPlatformTYPE fmi2GetTypesPlatform;
-fmi2GetVersionTYPE fmi2GetVersion;
-fmi2InstantiateTYPE fmi2Instantiate;
-fmi2FreeInstanceTYPE fmi2FreeInstance;
-fmi2SetDebugLoggingTYPE fmi2SetDebugLogging;
-fmi2SetupExperimentTYPE fmi2SetupExperiment;
-fmi2EnterInitializationModeTYPE fmi2EnterInitializationMode;
-fmi2ExitInitializationModeTYPE fmi2ExitInitializationMode;
-fmi2TerminateTYPE fmi2Terminate;
-fmi2ResetTYPE fmi2Reset;
-fmi2GetRealTYPE fmi2GetReal;
-fmi2SetRealTYPE fmi2SetReal;
-fmi2GetIntegerTYPE fmi2GetInteger;
-fmi2SetIntegerTYPE fmi2SetInteger;
-fmi2GetBooleanTYPE fmi2GetBoolean;
-fmi2SetBooleanTYPE fmi2SetBoolean;
-fmi2GetStringTYPE fmi2GetString;
-fmi2SetStringTYPE fmi2SetString;
-fmi2DoStepTYPE fmi2DoStep;
-fmi2CancelStepTYPE fmi2CancelStep;
-fmi2GetStatusTYPE fmi2GetStatus;
-fmi2GetRealStatusTYPE fmi2GetRealStatus;
-fmi2GetIntegerStatusTYPE fmi2GetIntegerStatus;
-fmi2GetBooleanStatusTYPE fmi2GetBooleanStatus;
-fmi2GetStringStatusTYPE fmi2GetStringStatus;
-fmi2SetRealInputDerivativesTYPE fmi2SetRealInputDerivatives;
-fmi2GetRealOutputDerivativesTYPE fmi2GetRealOutputDerivatives;
-fmi2GetDirectionalDerivativeTYPE fmi2GetDirectionalDerivative;
-fmi2GetFMUstateTYPE fmi2GetFMUstate;
-fmi2SetFMUstateTYPE fmi2SetFMUstate;
-fmi2FreeFMUstateTYPE fmi2FreeFMUstate;
-fmi2SerializedFMUstateSizeTYPE fmi2SerializedFMUstateSize;
-fmi2SerializeFMUstateTYPE fmi2SerializeFMUstate;
-fmi2DeSerializeFMUstateTYPE fmi2DeSerializeFMUstate;
-
-#include "adcosim_runtime.c"
-
-/* ---------------------------------------------------------------------------------------- */
-/* FMI 3.0 */
+/* which call is legal in which mode (FMI 3.0, co-simulation without event mode; reading values
+   before initialization is allowed, as in the Python build) */
+#define M_ENTER_INIT ADC_MODE_INSTANTIATED
+#define M_EXIT_INIT ADC_MODE_INITIALIZATION
+#define M_TERMINATE ADC_MODE_STEP
+#define M_GET (ADC_MODE_INSTANTIATED | ADC_MODE_INITIALIZATION | ADC_MODE_STEP | ADC_MODE_TERMINATED | ADC_MODE_ERROR)
+#define M_SET (ADC_MODE_INSTANTIATED | ADC_MODE_INITIALIZATION | ADC_MODE_STEP)
+#define M_DO_STEP ADC_MODE_STEP
 
 typedef struct {
-    fmi2Component c;                   /* the instance of the one FMI layer */
     fmi3InstanceEnvironment env;
     fmi3LogMessageCallback log;
-    char name[256];
-} Adc3;
+} Adc3Logger;
 
-static void adc3_message(Adc3 *a, fmi3Status status, const char *category, const char *text) {
-    if (a->log != NULL) a->log(a->env, status, category, text);
+static fmi3Status adc3_status(int status) {
+    return status == ADC_OK ? fmi3OK : status == ADC_DISCARD ? fmi3Discard : fmi3Error;
 }
 
-/* the FMI 2.0 logger of the layer: its message is a format (with '%' doubled) */
-static void adc3_logger(fmi2ComponentEnvironment env, fmi2String name, fmi2Status status, fmi2String category,
-                        fmi2String message, ...) {
-    char text[4096];
-    va_list args;
-    (void)name;
-    va_start(args, message);
-    vsnprintf(text, sizeof text, message, args);
-    va_end(args);
-    adc3_message(env, (fmi3Status)status, category, text);
+static void adc3_logger(void *env, const char *instance, int status, const char *category, const char *message) {
+    const Adc3Logger *l = env;
+    (void)instance;
+    if (l->log != NULL) l->log(l->env, adc3_status(status), category, message);
 }
 
-static void *adc3_calloc(size_t n, size_t size) { return calloc(n, size); }
+/* the instance if the call is legal in its mode, else NULL (logged) */
+static Instance *adc3_enter(fmi3Instance instance, int modes, const char *call) {
+    Instance *m = instance;
+    if (m == NULL || !adc_allowed(m, modes, call)) return NULL;
+    return m;
+}
 
-#define ADC3 Adc3 *a = (Adc3 *)instance
-#define ADC3_STATUS(call) ((fmi3Status)(call))
-
-static fmi3Status adc3_scalars(Adc3 *a, size_t nvr, size_t nValues, const char *what) {
-    if (nvr == nValues) return fmi3OK;
-    adc_fail(a->c, ADC_ERROR, "%s: %zu values for %zu value references; every variable of %s is a scalar",
+static int adc3_scalars(Instance *m, size_t nvr, size_t nValues, const char *what) {
+    if (nvr == nValues) return 1;
+    adc_fail(m, ADC_ERROR, "%s: %zu values for %zu value references; every variable of %s is a scalar",
              what, nValues, nvr, ADC_MODEL_IDENTIFIER);
-    return fmi3Error;
+    return 0;
 }
 
 static fmi3Status adc3_unsupported(fmi3Instance instance, const char *what) {
-    ADC3;
-    if (a != NULL) adc_fail(a->c, ADC_ERROR, "%s is not supported by %s (FMI 3.0 co-simulation without event mode)",
-                            what, ADC_MODEL_IDENTIFIER);
+    if (instance != NULL) adc_fail(instance, ADC_ERROR, "%s is not supported by %s (FMI 3.0 co-simulation without "
+                                   "event mode)", what, ADC_MODEL_IDENTIFIER);
     return fmi3Error;
 }
 
@@ -180,8 +69,16 @@ const char *fmi3GetVersion(void) { return fmi3Version; }
 
 fmi3Status fmi3SetDebugLogging(fmi3Instance instance, fmi3Boolean loggingOn, size_t nCategories,
                                const fmi3String categories[]) {
-    ADC3;
-    return ADC3_STATUS(fmi2SetDebugLogging(a->c, loggingOn, nCategories, categories));
+    Instance *m = adc3_enter(instance, ADC_MODE_ANY, "fmi3SetDebugLogging");
+    (void)nCategories; (void)categories;
+    if (m == NULL) return fmi3Error;
+    m->logging_on = loggingOn;
+    return fmi3OK;
+}
+
+static fmi3Instance adc3_refuse(fmi3InstanceEnvironment env, fmi3LogMessageCallback logMessage, const char *why) {
+    if (logMessage) logMessage(env, fmi3Error, "logStatusError", why);
+    return NULL;
 }
 
 fmi3Instance fmi3InstantiateModelExchange(fmi3String instanceName, fmi3String instantiationToken,
@@ -189,8 +86,7 @@ fmi3Instance fmi3InstantiateModelExchange(fmi3String instanceName, fmi3String in
                                           fmi3InstanceEnvironment instanceEnvironment,
                                           fmi3LogMessageCallback logMessage) {
     (void)instanceName; (void)instantiationToken; (void)resourcePath; (void)visible; (void)loggingOn;
-    if (logMessage) logMessage(instanceEnvironment, fmi3Error, "logStatusError", "this FMU is co-simulation only");
-    return NULL;
+    return adc3_refuse(instanceEnvironment, logMessage, "this FMU is co-simulation only");
 }
 
 fmi3Instance fmi3InstantiateScheduledExecution(fmi3String instanceName, fmi3String instantiationToken,
@@ -201,8 +97,7 @@ fmi3Instance fmi3InstantiateScheduledExecution(fmi3String instanceName, fmi3Stri
                                                fmi3UnlockPreemptionCallback unlockPreemption) {
     (void)instanceName; (void)instantiationToken; (void)resourcePath; (void)visible; (void)loggingOn;
     (void)clockUpdate; (void)lockPreemption; (void)unlockPreemption;
-    if (logMessage) logMessage(instanceEnvironment, fmi3Error, "logStatusError", "this FMU is co-simulation only");
-    return NULL;
+    return adc3_refuse(instanceEnvironment, logMessage, "this FMU is co-simulation only");
 }
 
 fmi3Instance fmi3InstantiateCoSimulation(fmi3String instanceName, fmi3String instantiationToken,
@@ -213,133 +108,137 @@ fmi3Instance fmi3InstantiateCoSimulation(fmi3String instanceName, fmi3String ins
                                          fmi3InstanceEnvironment instanceEnvironment,
                                          fmi3LogMessageCallback logMessage,
                                          fmi3IntermediateUpdateCallback intermediateUpdate) {
-    fmi2CallbackFunctions callbacks;
-    Adc3 *a = calloc(1, sizeof(Adc3));
-    (void)earlyReturnAllowed; (void)requiredIntermediateVariables; (void)intermediateUpdate;
-    if (a == NULL) return NULL;
-    a->env = instanceEnvironment;
-    a->log = logMessage;
-    snprintf(a->name, sizeof a->name, "%s", instanceName ? instanceName : "");
-    if (eventModeUsed) {
-        adc3_message(a, fmi3Error, "logStatusError",
-                     "event mode is not supported (hasEventMode = false): instantiate with eventModeUsed = false");
-        free(a);
-        return NULL;
-    }
-    if (nRequiredIntermediateVariables != 0) {
-        adc3_message(a, fmi3Error, "logStatusError", "intermediate updates are not provided");
-        free(a);
-        return NULL;
-    }
-    callbacks.logger = adc3_logger;
-    callbacks.allocateMemory = adc3_calloc;
-    callbacks.freeMemory = free;
-    callbacks.stepFinished = NULL;
-    callbacks.componentEnvironment = a;
-    a->c = fmi2Instantiate(instanceName, fmi2CoSimulation, instantiationToken, resourcePath, &callbacks,
-                           visible, loggingOn);
-    if (a->c == NULL) { free(a); return NULL; }
-    return a;
+    Adc3Logger *l;
+    Instance *m;
+    (void)resourcePath; (void)visible; (void)earlyReturnAllowed; (void)requiredIntermediateVariables;
+    (void)intermediateUpdate;
+    if (eventModeUsed)
+        return adc3_refuse(instanceEnvironment, logMessage, "event mode is not supported (hasEventMode = false): "
+                           "instantiate with eventModeUsed = false");
+    if (nRequiredIntermediateVariables != 0)
+        return adc3_refuse(instanceEnvironment, logMessage, "intermediate updates are not provided");
+    if ((l = malloc(sizeof *l)) == NULL) return NULL;  /* lives as long as the instance (its log_env) */
+    l->env = instanceEnvironment;
+    l->log = logMessage;
+    m = adc_new(instanceName, instantiationToken, adc3_logger, l, loggingOn);
+    if (m == NULL) free(l);
+    return m;
 }
 
 void fmi3FreeInstance(fmi3Instance instance) {
-    ADC3;
-    if (a == NULL) return;
-    fmi2FreeInstance(a->c);
-    free(a);
+    void *l = NULL;
+    if (adc_free(instance, &l)) free(l);  /* an instance freed already is not touched */
 }
 
 fmi3Status fmi3EnterInitializationMode(fmi3Instance instance, fmi3Boolean toleranceDefined, fmi3Float64 tolerance,
                                        fmi3Float64 startTime, fmi3Boolean stopTimeDefined, fmi3Float64 stopTime) {
-    ADC3;
-    fmi2Status status = fmi2SetupExperiment(a->c, toleranceDefined, tolerance, startTime, stopTimeDefined, stopTime);
-    if (status != fmi2OK) return ADC3_STATUS(status);
-    return ADC3_STATUS(fmi2EnterInitializationMode(a->c));
+    Instance *m = adc3_enter(instance, M_ENTER_INIT, "fmi3EnterInitializationMode");
+    (void)toleranceDefined; (void)tolerance; (void)stopTimeDefined; (void)stopTime;
+    if (m == NULL) return fmi3Error;
+    if (!isfinite(startTime))
+        return adc3_status(adc_fail(m, ADC_ERROR, "fmi3EnterInitializationMode: startTime = %.17g is not finite",
+                                    startTime));
+    adc_setup(m, startTime);
+    m->mode = ADC_MODE_INITIALIZATION;
+    return fmi3OK;
 }
 
-fmi3Status fmi3ExitInitializationMode(fmi3Instance instance) { ADC3; return ADC3_STATUS(fmi2ExitInitializationMode(a->c)); }
-fmi3Status fmi3EnterEventMode(fmi3Instance instance) { return adc3_unsupported(instance, "fmi3EnterEventMode"); }
-fmi3Status fmi3Terminate(fmi3Instance instance) { ADC3; return ADC3_STATUS(fmi2Terminate(a->c)); }
-fmi3Status fmi3Reset(fmi3Instance instance) { ADC3; return ADC3_STATUS(fmi2Reset(a->c)); }
+fmi3Status fmi3ExitInitializationMode(fmi3Instance instance) {
+    Instance *m = adc3_enter(instance, M_EXIT_INIT, "fmi3ExitInitializationMode");
+    int status;
+    if (m == NULL) return fmi3Error;
+    status = adc_exit_initialization(m);
+    m->mode = status == ADC_OK ? ADC_MODE_STEP : ADC_MODE_ERROR;
+    return adc3_status(status);
+}
 
-/* the independent variable "time" is the value reference after the model's last (ADC_NVR) */
+fmi3Status fmi3EnterEventMode(fmi3Instance instance) { return adc3_unsupported(instance, "fmi3EnterEventMode"); }
+
+fmi3Status fmi3Terminate(fmi3Instance instance) {
+    Instance *m = adc3_enter(instance, M_TERMINATE, "fmi3Terminate");
+    if (m == NULL) return fmi3Error;
+    m->mode = ADC_MODE_TERMINATED;
+    return fmi3OK;
+}
+
+fmi3Status fmi3Reset(fmi3Instance instance) {
+    Instance *m = adc3_enter(instance, ADC_MODE_ANY, "fmi3Reset");
+    return m == NULL ? fmi3Error : adc3_status(adc_reset(m));
+}
+
+/* value reference 0 (time) anywhere: one call of the core per value */
 fmi3Status fmi3GetFloat64(fmi3Instance instance, const fmi3ValueReference valueReferences[], size_t nValueReferences,
                           fmi3Float64 values[], size_t nValues) {
-    ADC3;
+    Instance *m = adc3_enter(instance, M_GET, "fmi3GetFloat64");
     size_t i;
-    if (adc3_scalars(a, nValueReferences, nValues, "fmi3GetFloat64") != fmi3OK) return fmi3Error;
+    if (m == NULL || !adc3_scalars(m, nValueReferences, nValues, "fmi3GetFloat64")) return fmi3Error;
+    if (nValueReferences == 0) return fmi3OK;
+    if (adc_null(m, valueReferences, "valueReferences", "fmi3GetFloat64")
+        || adc_null(m, values, "values", "fmi3GetFloat64"))
+        return fmi3Error;
     for (i = 0; i < nValueReferences; i++)
-        if (valueReferences[i] == (fmi3ValueReference)ADC_NVR) break;
-    if (i == nValueReferences) return ADC3_STATUS(fmi2GetReal(a->c, valueReferences, nValueReferences, values));
+        if (valueReferences[i] == 0) break;
+    if (i == nValueReferences)
+        return adc3_status(adc_get_real(m, valueReferences, nValueReferences, values, ADC3_OFFSET));
     for (i = 0; i < nValueReferences; i++) {
-        if (valueReferences[i] == (fmi3ValueReference)ADC_NVR) values[i] = adc_time(a->c);
-        else if (fmi2GetReal(a->c, &valueReferences[i], 1, &values[i]) != fmi2OK) return fmi3Error;
+        if (valueReferences[i] == 0) values[i] = adc_time(m);
+        else if (adc_get_real(m, &valueReferences[i], 1, &values[i], ADC3_OFFSET) != ADC_OK) return fmi3Error;
     }
     return fmi3OK;
 }
 
 fmi3Status fmi3SetFloat64(fmi3Instance instance, const fmi3ValueReference valueReferences[], size_t nValueReferences,
                           const fmi3Float64 values[], size_t nValues) {
-    ADC3;
-    if (adc3_scalars(a, nValueReferences, nValues, "fmi3SetFloat64") != fmi3OK) return fmi3Error;
-    return ADC3_STATUS(fmi2SetReal(a->c, valueReferences, nValueReferences, values));
+    Instance *m = adc3_enter(instance, M_SET, "fmi3SetFloat64");
+    if (m == NULL || !adc3_scalars(m, nValueReferences, nValues, "fmi3SetFloat64")) return fmi3Error;
+    return adc3_status(adc_set_real(m, valueReferences, nValueReferences, values, ADC3_OFFSET));
 }
 
 fmi3Status fmi3GetInt32(fmi3Instance instance, const fmi3ValueReference valueReferences[], size_t nValueReferences,
                         fmi3Int32 values[], size_t nValues) {
-    ADC3;
-    if (adc3_scalars(a, nValueReferences, nValues, "fmi3GetInt32") != fmi3OK) return fmi3Error;
-    return ADC3_STATUS(fmi2GetInteger(a->c, valueReferences, nValueReferences, values));
+    Instance *m = adc3_enter(instance, M_GET, "fmi3GetInt32");
+    if (m == NULL || !adc3_scalars(m, nValueReferences, nValues, "fmi3GetInt32")) return fmi3Error;
+    return adc3_status(adc_get_int(m, valueReferences, nValueReferences, values, ADC3_OFFSET));
 }
 
 fmi3Status fmi3SetInt32(fmi3Instance instance, const fmi3ValueReference valueReferences[], size_t nValueReferences,
                         const fmi3Int32 values[], size_t nValues) {
-    ADC3;
-    if (adc3_scalars(a, nValueReferences, nValues, "fmi3SetInt32") != fmi3OK) return fmi3Error;
-    return ADC3_STATUS(fmi2SetInteger(a->c, valueReferences, nValueReferences, values));
-}
-
-fmi3Status fmi3GetBoolean(fmi3Instance instance, const fmi3ValueReference valueReferences[], size_t nValueReferences,
-                          fmi3Boolean values[], size_t nValues) {
-    ADC3;
-    (void)values;
-    if (adc3_scalars(a, nValueReferences, nValues, "fmi3GetBoolean") != fmi3OK) return fmi3Error;
-    return ADC3_STATUS(fmi2GetBoolean(a->c, valueReferences, nValueReferences, NULL));  /* no Boolean variables */
-}
-
-fmi3Status fmi3SetBoolean(fmi3Instance instance, const fmi3ValueReference valueReferences[], size_t nValueReferences,
-                          const fmi3Boolean values[], size_t nValues) {
-    ADC3;
-    (void)values;
-    if (adc3_scalars(a, nValueReferences, nValues, "fmi3SetBoolean") != fmi3OK) return fmi3Error;
-    return ADC3_STATUS(fmi2SetBoolean(a->c, valueReferences, nValueReferences, NULL));
+    Instance *m = adc3_enter(instance, M_SET, "fmi3SetInt32");
+    if (m == NULL || !adc3_scalars(m, nValueReferences, nValues, "fmi3SetInt32")) return fmi3Error;
+    return adc3_status(adc_set_int(m, valueReferences, nValueReferences, values, ADC3_OFFSET));
 }
 
 fmi3Status fmi3GetString(fmi3Instance instance, const fmi3ValueReference valueReferences[], size_t nValueReferences,
                          fmi3String values[], size_t nValues) {
-    ADC3;
-    if (adc3_scalars(a, nValueReferences, nValues, "fmi3GetString") != fmi3OK) return fmi3Error;
-    return ADC3_STATUS(fmi2GetString(a->c, valueReferences, nValueReferences, values));
+    Instance *m = adc3_enter(instance, M_GET, "fmi3GetString");
+    if (m == NULL || !adc3_scalars(m, nValueReferences, nValues, "fmi3GetString")) return fmi3Error;
+    return adc3_status(adc_get_string(m, valueReferences, nValueReferences, values, ADC3_OFFSET));
 }
 
 fmi3Status fmi3SetString(fmi3Instance instance, const fmi3ValueReference valueReferences[], size_t nValueReferences,
                          const fmi3String values[], size_t nValues) {
-    ADC3;
-    if (adc3_scalars(a, nValueReferences, nValues, "fmi3SetString") != fmi3OK) return fmi3Error;
-    return ADC3_STATUS(fmi2SetString(a->c, valueReferences, nValueReferences, values));
+    Instance *m = adc3_enter(instance, M_SET, "fmi3SetString");
+    if (m == NULL || !adc3_scalars(m, nValueReferences, nValues, "fmi3SetString")) return fmi3Error;
+    return adc3_status(adc_set_string(m, valueReferences, nValueReferences, values, ADC3_OFFSET));
 }
 
-/* the types this FMU has no variable of: any value reference is refused, none is fine */
+/* the types this FMU has no variable of: none is fine, any value reference is refused */
+static fmi3Status adc3_none(fmi3Instance instance, int modes, const fmi3ValueReference vr[], size_t nvr,
+                            const char *call) {
+    Instance *m = adc3_enter(instance, modes, call);
+    return m == NULL ? fmi3Error : adc3_status(adc_no_variables(m, vr, nvr, call));
+}
+
 #define ADC3_NO_TYPE(TYPE, name)                                                                             \
     fmi3Status fmi3Get##name(fmi3Instance instance, const fmi3ValueReference valueReferences[],               \
                              size_t nValueReferences, TYPE values[], size_t nValues) {                       \
-        (void)valueReferences; (void)values; (void)nValues;                                                  \
-        return nValueReferences == 0 ? fmi3OK : adc3_unsupported(instance, "fmi3Get" #name " (no such variable)"); \
+        (void)values; (void)nValues;                                                                          \
+        return adc3_none(instance, M_GET, valueReferences, nValueReferences, "fmi3Get" #name);               \
     }                                                                                                         \
     fmi3Status fmi3Set##name(fmi3Instance instance, const fmi3ValueReference valueReferences[],               \
                              size_t nValueReferences, const TYPE values[], size_t nValues) {                 \
-        (void)valueReferences; (void)values; (void)nValues;                                                  \
-        return nValueReferences == 0 ? fmi3OK : adc3_unsupported(instance, "fmi3Set" #name " (no such variable)"); \
+        (void)values; (void)nValues;                                                                          \
+        return adc3_none(instance, M_SET, valueReferences, nValueReferences, "fmi3Set" #name);               \
     }
 ADC3_NO_TYPE(fmi3Float32, Float32)
 ADC3_NO_TYPE(fmi3Int8, Int8)
@@ -349,29 +248,30 @@ ADC3_NO_TYPE(fmi3UInt16, UInt16)
 ADC3_NO_TYPE(fmi3UInt32, UInt32)
 ADC3_NO_TYPE(fmi3Int64, Int64)
 ADC3_NO_TYPE(fmi3UInt64, UInt64)
+ADC3_NO_TYPE(fmi3Boolean, Boolean)
 
 fmi3Status fmi3GetBinary(fmi3Instance instance, const fmi3ValueReference valueReferences[], size_t nValueReferences,
                          size_t valueSizes[], fmi3Binary values[], size_t nValues) {
-    (void)valueReferences; (void)valueSizes; (void)values; (void)nValues;
-    return nValueReferences == 0 ? fmi3OK : adc3_unsupported(instance, "fmi3GetBinary (no such variable)");
+    (void)valueSizes; (void)values; (void)nValues;
+    return adc3_none(instance, M_GET, valueReferences, nValueReferences, "fmi3GetBinary");
 }
 
 fmi3Status fmi3SetBinary(fmi3Instance instance, const fmi3ValueReference valueReferences[], size_t nValueReferences,
                          const size_t valueSizes[], const fmi3Binary values[], size_t nValues) {
-    (void)valueReferences; (void)valueSizes; (void)values; (void)nValues;
-    return nValueReferences == 0 ? fmi3OK : adc3_unsupported(instance, "fmi3SetBinary (no such variable)");
+    (void)valueSizes; (void)values; (void)nValues;
+    return adc3_none(instance, M_SET, valueReferences, nValueReferences, "fmi3SetBinary");
 }
 
 fmi3Status fmi3GetClock(fmi3Instance instance, const fmi3ValueReference valueReferences[], size_t nValueReferences,
                         fmi3Clock values[]) {
-    (void)valueReferences; (void)values;
-    return nValueReferences == 0 ? fmi3OK : adc3_unsupported(instance, "fmi3GetClock (no clocks)");
+    (void)values;
+    return adc3_none(instance, M_GET, valueReferences, nValueReferences, "fmi3GetClock");
 }
 
 fmi3Status fmi3SetClock(fmi3Instance instance, const fmi3ValueReference valueReferences[], size_t nValueReferences,
                         const fmi3Clock values[]) {
-    (void)valueReferences; (void)values;
-    return nValueReferences == 0 ? fmi3OK : adc3_unsupported(instance, "fmi3SetClock (no clocks)");
+    (void)values;
+    return adc3_none(instance, M_SET, valueReferences, nValueReferences, "fmi3SetClock");
 }
 
 fmi3Status fmi3GetNumberOfVariableDependencies(fmi3Instance instance, fmi3ValueReference valueReference,
@@ -389,52 +289,54 @@ fmi3Status fmi3GetVariableDependencies(fmi3Instance instance, fmi3ValueReference
     return adc3_unsupported(instance, "fmi3GetVariableDependencies (see the model structure)");
 }
 
-/* FMU state: the FMI 2.0 layer's, with everything in it */
+/* FMU states: the core's, in every mode */
 fmi3Status fmi3GetFMUState(fmi3Instance instance, fmi3FMUState *FMUState) {
-    ADC3;
-    return ADC3_STATUS(fmi2GetFMUstate(a->c, FMUState));
+    Instance *m = adc3_enter(instance, ADC_MODE_ANY, "fmi3GetFMUState");
+    void *s;
+    if (m == NULL || adc_null(m, FMUState, "FMUState", "fmi3GetFMUState")) return fmi3Error;
+    if ((s = adc_state_get(m, *FMUState)) == NULL) return fmi3Error;
+    *FMUState = s;
+    return fmi3OK;
 }
 
 fmi3Status fmi3SetFMUState(fmi3Instance instance, fmi3FMUState FMUState) {
-    ADC3;
-    return ADC3_STATUS(fmi2SetFMUstate(a->c, FMUState));
+    Instance *m = adc3_enter(instance, ADC_MODE_ANY, "fmi3SetFMUState");
+    return m == NULL ? fmi3Error : adc3_status(adc_state_set(m, FMUState));
 }
 
-/* An FMU state is an AdcState (adcosim_runtime.c) whose data begin with ADC_STATE_MAGIC.
- * fmusim 0.0.39 passes the state itself where FMI 3.0 passes a pointer to it
- * (FMISaveFMUStateToFile: fmi3FreeFMUState(instance, FMUState)); such a state is recognized
- * by its magic and freed, instead of freeing whatever its first bytes are. */
-static int adc3_is_state(const void *p) {
-    const AdcState *s = p;
-    return p != NULL && s->size >= sizeof ADC_STATE_MAGIC
-           && memcmp(s->data, ADC_STATE_MAGIC, sizeof ADC_STATE_MAGIC) == 0;
-}
-
+/* fmusim 0.0.39 passes the state itself where FMI 3.0 passes a pointer to it
+ * (FMISaveFMUStateToFile: fmi3FreeFMUState(instance, FMUState)): such a state is recognized by
+ * its tag and freed, instead of freeing whatever its first bytes are. */
 fmi3Status fmi3FreeFMUState(fmi3Instance instance, fmi3FMUState *FMUState) {
-    ADC3;
+    Instance *m = adc3_enter(instance, ADC_MODE_ANY, "fmi3FreeFMUState");
+    int status;
+    if (m == NULL) return fmi3Error;
     if (FMUState == NULL) return fmi3OK;
-    if (adc3_is_state(FMUState)) {
-        free(FMUState);  /* the state itself, not a pointer to it */
-        return fmi3OK;
-    }
-    return ADC3_STATUS(fmi2FreeFMUstate(a->c, FMUState));
+    if (adc_is_state(FMUState)) return adc3_status(adc_state_free(m, FMUState));
+    if ((status = adc_state_free(m, *FMUState)) == ADC_OK) *FMUState = NULL;
+    return adc3_status(status);
 }
 
 fmi3Status fmi3SerializedFMUStateSize(fmi3Instance instance, fmi3FMUState FMUState, size_t *size) {
-    ADC3;
-    return ADC3_STATUS(fmi2SerializedFMUstateSize(a->c, FMUState, size));
+    Instance *m = adc3_enter(instance, ADC_MODE_ANY, "fmi3SerializedFMUStateSize");
+    return m == NULL ? fmi3Error : adc3_status(adc_state_size(m, FMUState, size));
 }
 
 fmi3Status fmi3SerializeFMUState(fmi3Instance instance, fmi3FMUState FMUState, fmi3Byte serializedState[],
                                  size_t size) {
-    ADC3;
-    return ADC3_STATUS(fmi2SerializeFMUstate(a->c, FMUState, (fmi2Byte *)serializedState, size));
+    Instance *m = adc3_enter(instance, ADC_MODE_ANY, "fmi3SerializeFMUState");
+    return m == NULL ? fmi3Error : adc3_status(adc_state_serialize(m, FMUState, serializedState, size));
 }
 
 fmi3Status fmi3DeserializeFMUState(fmi3Instance instance, const fmi3Byte serializedState[], size_t size,
                                    fmi3FMUState *FMUState) {
-    ADC3;
-    return ADC3_STATUS(fmi2DeSerializeFMUstate(a->c, (const fmi2Byte *)serializedState, size, FMUState));
+    Instance *m = adc3_enter(instance, ADC_MODE_ANY, "fmi3DeserializeFMUState");
+    void *s;
+    if (m == NULL || adc_null(m, FMUState, "FMUState", "fmi3DeserializeFMUState")) return fmi3Error;
+    if ((s = adc_state_deserialize(m, serializedState, size)) == NULL) return fmi3Error;
+    if (adc_is_state(*FMUState)) adc_state_free(m, *FMUState);
+    *FMUState = s;
+    return fmi3OK;
 }
 
 fmi3Status fmi3GetDirectionalDerivative(fmi3Instance instance, const fmi3ValueReference unknowns[], size_t nUnknowns,
@@ -554,19 +456,27 @@ fmi3Status fmi3GetNominalsOfContinuousStates(fmi3Instance instance, fmi3Float64 
 }
 
 fmi3Status fmi3GetNumberOfEventIndicators(fmi3Instance instance, size_t *nEventIndicators) {
-    (void)instance;
+    Instance *m = adc3_enter(instance, ADC_MODE_ANY, "fmi3GetNumberOfEventIndicators");
+    if (m == NULL || adc_null(m, nEventIndicators, "nEventIndicators", "fmi3GetNumberOfEventIndicators"))
+        return fmi3Error;
     *nEventIndicators = 0;
     return fmi3OK;
 }
 
 fmi3Status fmi3GetNumberOfContinuousStates(fmi3Instance instance, size_t *nContinuousStates) {
-    (void)instance;
+    Instance *m = adc3_enter(instance, ADC_MODE_ANY, "fmi3GetNumberOfContinuousStates");
+    if (m == NULL || adc_null(m, nContinuousStates, "nContinuousStates", "fmi3GetNumberOfContinuousStates"))
+        return fmi3Error;
     *nContinuousStates = 0;
     return fmi3OK;
 }
 
 /* co-simulation */
-fmi3Status fmi3EnterStepMode(fmi3Instance instance) { (void)instance; return fmi3OK; }
+fmi3Status fmi3EnterStepMode(fmi3Instance instance) {
+    /* FMI 3.0 enters step mode from event mode, which this FMU has not: a no-op in step mode */
+    return adc3_enter(instance, ADC_MODE_INITIALIZATION | ADC_MODE_STEP, "fmi3EnterStepMode") == NULL ? fmi3Error
+                                                                                                 : fmi3OK;
+}
 
 fmi3Status fmi3GetOutputDerivatives(fmi3Instance instance, const fmi3ValueReference valueReferences[],
                                     size_t nValueReferences, const fmi3Int32 orders[], fmi3Float64 values[],
@@ -578,14 +488,21 @@ fmi3Status fmi3GetOutputDerivatives(fmi3Instance instance, const fmi3ValueRefere
 fmi3Status fmi3DoStep(fmi3Instance instance, fmi3Float64 currentCommunicationPoint, fmi3Float64 communicationStepSize,
                       fmi3Boolean noSetFMUStatePriorToCurrentPoint, fmi3Boolean *eventHandlingNeeded,
                       fmi3Boolean *terminateSimulation, fmi3Boolean *earlyReturn, fmi3Float64 *lastSuccessfulTime) {
-    ADC3;
-    fmi2Status status = fmi2DoStep(a->c, currentCommunicationPoint, communicationStepSize,
-                                   noSetFMUStatePriorToCurrentPoint);
-    if (eventHandlingNeeded) *eventHandlingNeeded = false;
-    if (terminateSimulation) *terminateSimulation = false;
-    if (earlyReturn) *earlyReturn = false;
-    if (lastSuccessfulTime) *lastSuccessfulTime = adc_time(a->c);
-    return ADC3_STATUS(status);
+    Instance *m = adc3_enter(instance, M_DO_STEP, "fmi3DoStep");
+    int status;
+    (void)noSetFMUStatePriorToCurrentPoint;
+    if (m == NULL || adc_null(m, eventHandlingNeeded, "eventHandlingNeeded", "fmi3DoStep")
+        || adc_null(m, terminateSimulation, "terminateSimulation", "fmi3DoStep")
+        || adc_null(m, earlyReturn, "earlyReturn", "fmi3DoStep")
+        || adc_null(m, lastSuccessfulTime, "lastSuccessfulTime", "fmi3DoStep"))
+        return fmi3Error;
+    status = adc_do_step(m, currentCommunicationPoint, communicationStepSize);
+    if (status == ADC_ERROR) m->mode = ADC_MODE_ERROR;
+    *eventHandlingNeeded = fmi3False;
+    *terminateSimulation = fmi3False;
+    *earlyReturn = fmi3False;
+    *lastSuccessfulTime = adc_time(m);
+    return adc3_status(status);
 }
 
 fmi3Status fmi3ActivateModelPartition(fmi3Instance instance, fmi3ValueReference clockReference,
