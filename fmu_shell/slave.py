@@ -47,6 +47,7 @@ What the shell does, and the pythonfmu 0.7 behaviour it is built around:
 import ctypes
 import functools
 import json
+import math
 import sys
 import threading
 from xml.etree.ElementTree import SubElement
@@ -55,7 +56,7 @@ from pythonfmu import Fmi2Causality, Fmi2Slave, Fmi2Variability, Integer, Real, 
 from pythonfmu.default_experiment import DefaultExperiment
 from pythonfmu.enums import Fmi2Status
 
-from fmu_src.errors import NonFiniteStateError, ParameterError
+from fmu_src.errors import NonFiniteStateError, ParameterError, StepRefusedError
 
 from .units import BASE_UNITS, unit_definitions
 
@@ -182,6 +183,8 @@ class AdcosimSlave(Fmi2Slave):
         self._writable_integer = frozenset(self._writable[Integer])
         self._writable_string = frozenset(self._writable[String])
         self._output_vrs = frozenset(self._output_vr_list)
+        self._input_real_vrs = tuple(sorted(self._vr_by_name[n] for n in self._input_names
+                                            if self._vr_by_name[n] in self._real_vrs))
         outs = self._output_vr_list
         contiguous = bool(outs) and outs == list(range(outs[0], outs[0] + len(outs)))
         self._output_block = slice(outs[0], outs[0] + len(outs)) if contiguous else None
@@ -318,17 +321,44 @@ class AdcosimSlave(Fmi2Slave):
         self._built_parameters = params
         self._dirty = True
 
+    def _check_step(self, current_time, step_size, t):
+        """The step policy of both builds (the C core's ``adc_check_step``): an error for a step
+        that is not > 0 and finite or a point that is not the instance's time ``t``; False
+        (discard, logged) for a non-finite input; True to go on."""
+        if not (step_size > 0.0 and math.isfinite(step_size)):
+            self.log(f"communicationStepSize = {step_size!r} is out of range: allowed > 0 and finite",
+                     Fmi2Status.error)
+            raise ValueError(f"{self.modelName}: communication step size {step_size!r}")
+        if not abs(current_time - t) <= 1e-9 * max(abs(t), step_size):
+            self.log(f"currentCommunicationPoint = {current_time!r} s is not the instance's time {t!r} s "
+                     "(steps must follow each other)", Fmi2Status.error)
+            raise ValueError(f"{self.modelName}: communication point {current_time!r} is not {t!r}")
+        store = self._store
+        for vr in self._input_real_vrs:
+            if not math.isfinite(store[vr]):
+                self.log(f"t={t!r}: input {self.vars[vr].name!r} = {store[vr]!r} is not finite: "
+                         "the step is discarded", Fmi2Status.discard)
+                return False
+        return True
+
     def _do_step(self, current_time, step_size):
         if not self._initialized:
             self.log(f"do_step at t={current_time!r} before a successful exit_initialization_mode",
                      Fmi2Status.error)
             raise RuntimeError(f"{self.modelName}: do_step before initialization")
         t = self.time
-        if step_size != self._h or abs(current_time - t) > 0.5 * step_size:
+        if not self._check_step(current_time, step_size, t):
+            self._dirty = True
+            return False
+        if step_size != self._h:  # the step counter is re-based when the step size changes
             self._t_base, self._h, self._n = current_time, step_size, 0
             t = current_time
         try:
             self._step(t, step_size)
+        except StepRefusedError as exc:
+            self.log(f"t={t!r}: {exc}", Fmi2Status.discard)
+            self._dirty = True
+            return False
         except NonFiniteStateError as exc:
             detail = getattr(exc, "detail", "")
             self.log(f"t={exc.time!r}, variable {exc.variable}, value {exc.value!r}"
@@ -354,6 +384,12 @@ class AdcosimSlave(Fmi2Slave):
         except Exception as exc:
             self.log(f"t={self.time!r}: cannot evaluate the outputs: {exc!r}", Fmi2Status.error)
             raise
+        if not all(map(math.isfinite, values)):  # a Real output is never non-finite with status OK
+            name, value = next((self.vars[vr].name, v) for vr, v in zip(self._output_vr_list, values)
+                               if not math.isfinite(v))
+            self.log(f"t={self.time!r}: output {name!r} = {value!r} is not finite: the outputs are refused "
+                     "(check the inputs and parameters)", Fmi2Status.error)
+            raise ArithmeticError(f"{self.modelName}: output {name} = {value!r}")
         store = self._store
         block = self._output_block
         if block is not None and len(values) == block.stop - block.start:

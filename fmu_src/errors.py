@@ -49,6 +49,11 @@ class NonFiniteStateError(ArithmeticError):
         super().__init__(f"{message} ({detail})" if detail else message)
 
 
+class StepRefusedError(ArithmeticError):
+    """A communication step the core cannot take (e.g. more internal steps than
+    :data:`fmu_src.stepping.MAX_SUBSTEPS`): the FMU discards the step and says why."""
+
+
 def require(condition, name, value, allowed):
     """Raise :class:`ParameterError` unless ``condition`` holds."""
     if not condition:

@@ -5,10 +5,20 @@ Standard library only (it runs inside the FMUs).
 """
 
 from .delay import DelayHistory
+from .errors import StepRefusedError
 from .grid import GRID_TOLERANCE
 from .integrate import substeps
 
-__all__ = ["STEP_TOLERANCE", "SteppedPlant"]
+__all__ = ["STEP_TOLERANCE", "MAX_SUBSTEPS", "SteppedPlant"]
+
+MAX_SUBSTEPS = 10_000_000
+"""The internal steps one communication step may take; a longer step is refused (discarded),
+in both builds of a plant (the C build's ``ADC_MAX_SUBSTEPS``)."""
+
+
+def _refuse_substeps(step, count):
+    raise StepRefusedError(f"communication step {step!r} s needs {count!r} sub-steps of the plant's internal step "
+                           f"(at most {MAX_SUBSTEPS}): the step is refused (fmi2Discard); take shorter steps")
 
 STEP_TOLERANCE = GRID_TOLERANCE
 """Relative round-off up to which a communication step is a multiple of the internal step
@@ -59,8 +69,12 @@ class SteppedPlant:
         ------
         ValueError
             If a step follows a step that ended off the grid.
+        fmu_src.errors.StepRefusedError
+            If the step needs more than :data:`MAX_SUBSTEPS` internal steps.
         """
         if self.h is None:
+            if not step / self._max_step * (1.0 - 1e-12) <= MAX_SUBSTEPS:  # also NaN, infinity
+                _refuse_substeps(step, step / self._max_step)
             n = substeps(step, self._max_step)
             self.h = step / n
             if not self._external:
@@ -70,6 +84,8 @@ class SteppedPlant:
             raise ValueError(f"communication step {step!r} s after a step that ended off the internal grid "
                              f"(h = {self.h!r} s, fixed at the first step): a step that is not a multiple of "
                              "h must be the last one")
+        if not step / self.h <= MAX_SUBSTEPS + 0.5:  # round() would exceed it
+            _refuse_substeps(step, step / self.h)
         n = round(step / self.h)
         if n >= 1 and abs(n * self.h - step) <= STEP_TOLERANCE * step:
             return n, 0.0

@@ -63,10 +63,10 @@ def test_debug_logging_categories_filter_the_slave_messages(built_fmus):
     plant.close()
     plant = Loaded(built_fmus["Manipulator"], "cats2").initialize()
     plant.fmu.setDebugLogging(True, [])
-    plant.fmu.setReal([plant.vr["u1"]], [float("nan")])
+    plant.fmu.setReal([plant.vr["u1"]], [1.7e308])  # finite: the state overflows
     with pytest.raises(FMICallException):
         plant.fmu.doStep(0.0, H)
-    assert [m for s, m in plant.messages if s == 2][0].startswith("t=0.0, variable ")
+    assert ", variable qd1, value inf" in [m for s, m in plant.messages if s == 2][0]
     plant.close()
 
 

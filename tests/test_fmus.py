@@ -230,12 +230,12 @@ def test_bad_parameter_gives_an_error_status_and_a_logged_message(built_fmus, na
 
 def test_non_finite_state_gives_a_discard_status_and_logs_it_as_one(built_fmus):
     plant = Loaded(built_fmus["Manipulator"], "nan").initialize()
-    plant.fmu.setReal([plant.vr["u1"]], [float("inf")])
+    plant.fmu.setReal([plant.vr["u1"]], [1.7e308])  # finite: the state overflows
     with pytest.raises(FMICallException) as info:
         plant.fmu.doStep(0.0, H)
     assert info.value.status == 2  # fmi2Discard: pythonfmu 0.7 maps a refused step to Discard
     [message] = [m for s, m in plant.messages if s == 2]  # logged with the status it returns
-    assert message.startswith("t=0.0, variable ") and ", value " in message
+    assert message.startswith("t=") and ", variable " in message and ", value " in message
     plant.close()
 
 

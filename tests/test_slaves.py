@@ -174,13 +174,18 @@ def test_reference_time_comes_from_the_step_counter():
     assert slave.time == 2.0 + 1000 * H
 
 
-def test_step_size_change_and_time_jump_rebase_the_counter():
+def test_a_step_size_change_rebases_the_counter_and_a_time_jump_is_an_error():
     slave = make(Reference)
     slave.do_step(0.0, H)
     slave.do_step(H, 2 * H)
     assert slave.time == H + 2 * H
-    slave.do_step(5.0, 2 * H)
-    assert slave.time == 5.0 + 2 * H
+    with pytest.raises(ValueError, match="communication point 5.0 is not"):
+        slave.do_step(5.0, 2 * H)  # not the instance's time (the C build: the same error)
+    assert slave.time == H + 2 * H
+    for bad in (0.0, -H, float("nan"), float("inf")):
+        with pytest.raises(ValueError, match="communication step size"):
+            slave.do_step(slave.time, bad)
+    assert slave.time == H + 2 * H
 
 
 @pytest.mark.parametrize("cls", SLAVES)
@@ -249,9 +254,18 @@ def test_bad_parameter_is_refused_at_exit_initialization_with_an_error_message(c
     assert len(errors) == 1 and fragment in errors[0].msg and name in errors[0].msg
 
 
+@pytest.mark.parametrize("value", [float("inf"), float("-inf"), float("nan")])
+def test_a_non_finite_input_discards_the_step_naming_the_variable(value):
+    slave = make(Manipulator)
+    slave.set_real(names_to_vrs(slave, ("u2",)), [value])
+    assert slave.do_step(0.0, H) is False and slave.time == 0.0
+    [message] = [m for m in slave.log_queue if m.status != Fmi2Status.ok]
+    assert message.status == Fmi2Status.discard and "input 'u2'" in message.msg and "not finite" in message.msg
+
+
 def test_non_finite_state_refuses_the_step_and_logs_time_variable_value():
     slave = make(Manipulator)
-    slave.set_real(names_to_vrs(slave, ("u1",)), [float("inf")])
+    slave.set_real(names_to_vrs(slave, ("u1",)), [1.7e308])  # finite: the state overflows
     ok = True
     for k in range(10):
         ok = slave.do_step(k * H, H)
