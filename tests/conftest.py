@@ -95,6 +95,19 @@ def omsimulator(fmi_hosts):
 
 
 @pytest.fixture(scope="session")
+def fmi3_fmus(tmp_path_factory):
+    """The standalone FMI 3.0 FMUs, built once per session; ``{name: path}`` (skip: no C compiler)."""
+    from orchestration.standalone.build import build_standalone_fmus
+    from orchestration.standalone.toolchain import ToolchainError, compiler_for
+
+    try:
+        compiler_for("linux64")
+    except ToolchainError as exc:
+        pytest.skip(f"standalone FMUs need a C compiler: {exc}")
+    return build_standalone_fmus(tmp_path_factory.mktemp("standalone3"), fmi_version="3.0")
+
+
+@pytest.fixture(scope="session")
 def standalone_fmus(tmp_path_factory):
     """The standalone FMUs of every model that has one, built once per session: linux64, and
     win64 where MinGW-w64 is (the Windows tests need it); ``{model identifier: path}``."""

@@ -35,16 +35,6 @@ H = 1e-3
 ROOT = Path(__file__).resolve().parent.parent
 
 
-@pytest.fixture(scope="module")
-def fmi3_fmus(tmp_path_factory):
-    """The standalone FMI 3.0 FMUs, built once; ``{name: path}`` (skip: no C compiler)."""
-    try:
-        compiler_for("linux64")
-    except ToolchainError as exc:
-        pytest.skip(f"standalone FMUs need a C compiler: {exc}")
-    return build_standalone_fmus(tmp_path_factory.mktemp("standalone3"), fmi_version="3.0")
-
-
 class Slave:
     """One instance of an FMI 2.0 or FMI 3.0 co-simulation FMU through fmpy, with one API."""
 
