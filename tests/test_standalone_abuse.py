@@ -131,7 +131,7 @@ def test_user_text_reads_back_as_itself_under_every_c_standard(tmp_path):
 
 def test_a_plain_fmpy_process_with_standalone_fmus_is_valgrind_clean(standalone_fmus, tmp_path):
     """fmpy runs the Manipulator and the TransportDelay, saves, serializes, restores a state and
-    is given a truncated one: valgrind reports no error inside the FMUs' libraries."""
+    is given truncated and damaged ones: valgrind reports no error inside the FMUs' libraries."""
     if shutil.which("valgrind") is None:
         pytest.skip("valgrind is not installed")
     script = textwrap.dedent(f"""
@@ -147,10 +147,13 @@ def test_a_plain_fmpy_process_with_standalone_fmus_is_valgrind_clean(standalone_
                 s.doStep(k * 1e-3, 1e-3)
             blob = s.serializeFMUstate(s.getFMUstate())
             s.setFMUstate(s.deSerializeFMUstate(blob))
-            try:
-                s.deSerializeFMUstate(blob[:-9])
-            except Exception:
-                pass
+            cuts = [blob[:i] for i in range(0, min(len(blob), 2048), 8)] + [blob[:-9], blob[:len(blob) // 2]]
+            for bad in cuts + [blob[:i] + bytes([blob[i] ^ 0x5A]) + blob[i + 1:]
+                                                            for i in range(0, len(blob), max(1, len(blob) // 16))]:
+                try:
+                    s.setFMUstate(s.deSerializeFMUstate(bad))  # crashed the host before: a double free
+                except Exception:
+                    pass
             s.terminate(); s.freeInstance()
         print("done")
     """)

@@ -346,6 +346,24 @@ def test_omsimulator_runs_the_fmi3_plant_as_the_fmi2_build(omsimulator, standalo
     assert len(three) > 1000 and three == rows["two"][1:]
 
 
+@pytest.mark.external
+@pytest.mark.parametrize("name", [n for n in STANDALONE_MODELS if n != "Manipulator"])
+def test_omsimulator_loads_every_fmi3_build_and_writes_the_fmi2_rows(omsimulator, standalone_fmus, fmi3_fmus, name,
+                                                                     tmp_path):
+    """OMSimulator 3.0 refused every FMI 3.0 build whose outputs depended on value reference 0
+    ("bad dependency on variable with index 0"): time is 0 now, as in the Reference FMUs."""
+    rows = {}
+    for label, fmu in (("three", fmi3_fmus[name]), ("two", standalone_fmus[name])):
+        out = tmp_path / f"{label}.csv"
+        proc = subprocess.run([str(omsimulator[0]), str(fmu), "--stopTime=0.05", "--stepSize=0.001",
+                               f"--resultFile={out}"], cwd=tmp_path, capture_output=True, text=True, timeout=300)
+        said = proc.stdout + proc.stderr
+        assert proc.returncode == 0 and "error:" not in said and "warning:" not in said, said[-3000:]
+        rows[label] = out.read_text().splitlines()
+    three = [", ".join(row.split(", ")[:1] + row.split(", ")[2:]) for row in rows["three"][1:]]
+    assert len(three) > 40 and three == rows["two"][1:]
+
+
 def test_a_shaped_controller_in_fmi3_gives_its_fmi2_build_numbers(tmp_path):
     """``build --standalone --fmi 3 --controller adaptive --channels 1 --order 2``: the shaped
     FMU in FMI 3.0 gives the FMI 2.0 build's outputs bit for bit, also across a restored state."""
