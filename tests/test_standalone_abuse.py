@@ -162,3 +162,21 @@ def test_a_plain_fmpy_process_with_standalone_fmus_is_valgrind_clean(standalone_
     assert proc.stdout.strip().endswith("done"), proc.stderr[-3000:]
     ours = [line for line in proc.stderr.splitlines() if "Manipulator.so" in line or "TransportDelay.so" in line]
     assert not ours, proc.stderr[-4000:]  # a frame of an FMU's library in any valgrind report
+
+
+def test_a_state_the_fmu_refuses_is_a_damaged_checkpoint_for_resume():
+    """``adcosim resume`` with a checkpoint whose FMU state the FMU refuses: the user's input
+    (exit 2, one line naming the slave), not a failed run."""
+    import base64
+    from types import SimpleNamespace
+
+    from orchestration.errors import SimulationError
+    from orchestration.studies.runner import _restore
+
+    def refuse(data):
+        raise SimulationError("plant", "fmi2DeSerializeFMUstate", None, "FMU log: not an FMU state of Manipulator")
+
+    slave = SimpleNamespace(name="plant", deserialize_state=refuse)
+    cosim = SimpleNamespace(slaves=[slave], _elements=[])
+    with pytest.raises(ValueError, match="slaves.plant: the FMU refused its saved state .*not an FMU state"):
+        _restore(cosim, None, {"slaves": {"plant": base64.b64encode(b"x").decode()}})

@@ -659,7 +659,10 @@ def _write_checkpoint(out_dir: Path, spec: RunSpec, cosim, writer, scenario_fp, 
 
 def _restore(cosim, writer, data: dict) -> None:
     for s in cosim.slaves:
-        state = s.deserialize_state(base64.b64decode(data["slaves"][s.name]))
+        try:
+            state = s.deserialize_state(base64.b64decode(data["slaves"][s.name]))
+        except SimulationError as exc:  # the FMU refused the saved state: the checkpoint's fault
+            raise ValueError(f"slaves.{s.name}: the FMU refused its saved state ({exc.detail or exc})") from None
         try:
             s.set_state(state)
         finally:
