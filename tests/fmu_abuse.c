@@ -195,11 +195,11 @@ static int parse_list(const char *text, unsigned *vr) {
 
 /* the FMU's checksum (adcosim_runtime.c adc_checksum), to make damaged bodies that pass it */
 static unsigned long long checksum(const unsigned char *data, size_t size) {
-    unsigned long long h = 0xcbf29ce484222325ULL ^ (unsigned long long)size, w;
+    unsigned long long s1 = 0x9e3779b97f4a7c15ULL ^ (unsigned long long)size, s2 = 0, w;
     size_t i = 0;
-    for (; i + 8 <= size; i += 8) { memcpy(&w, data + i, 8); h = (h ^ w) * 0x100000001b3ULL; h ^= h >> 29; }
-    if (i < size) { w = 0; memcpy(&w, data + i, size - i); h = (h ^ w) * 0x100000001b3ULL; h ^= h >> 29; }
-    return h;
+    for (; i + 8 <= size; i += 8) { memcpy(&w, data + i, 8); s1 += w; s2 += s1; }
+    if (i < size) { w = 0; memcpy(&w, data + i, size - i); s1 += w; s2 += s1; }
+    return s1 + 0x5851f42d4c957f2eULL * s2;
 }
 
 #define HEADER 104

@@ -682,8 +682,11 @@ typedef struct {
     const unsigned char *in;   /* reading */
     size_t at, size;
     int reading, ok;
+    int checking;              /* reading only to check: blocks are skipped, not copied */
     const char *bad;           /* the first field refused */
 } AdcCodec;
+
+static double adc_present;     /* a skipped block's stand-in (never freed: adc_unskip) */
 
 static void adc_io(AdcCodec *io, void *value, size_t size, const char *what) {
     if (!io->ok) return;
@@ -752,6 +755,11 @@ static void adc_io_block(AdcCodec *io, double **block, long long n, const char *
     if (io->reading) {
         adc_refuse(io, n >= 1 && (size_t)n <= (io->size - io->at) / sizeof(double), what);
         if (!io->ok) return;
+        if (io->checking) {
+            *block = &adc_present;
+            io->at += (size_t)n * sizeof(double);
+            return;
+        }
         *block = malloc((size_t)n * sizeof(double));
         adc_refuse(io, *block != NULL, what);
         if (!io->ok) return;
@@ -842,22 +850,23 @@ static const char *adc_state_consistent(const Instance *m) {
     return NULL;
 }
 
-/* 64-bit words through multiply-xor: one changed word always changes the result */
+/* Fletcher-like sums of 64-bit words (additions only: fast), s1 + K*s2 with K even: one changed
+   word w_j (by d != 0) changes the result by d*(1 + K*(n - j)), an odd multiple of d: never 0 */
 static unsigned long long adc_checksum(const unsigned char *data, size_t size) {
-    unsigned long long h = 0xcbf29ce484222325ULL ^ (unsigned long long)size, w;
+    unsigned long long s1 = 0x9e3779b97f4a7c15ULL ^ (unsigned long long)size, s2 = 0, w;
     size_t i = 0;
     for (; i + 8 <= size; i += 8) {
         memcpy(&w, data + i, 8);
-        h = (h ^ w) * 0x100000001b3ULL;
-        h ^= h >> 29;
+        s1 += w;
+        s2 += s1;
     }
     if (i < size) {
         w = 0;
         memcpy(&w, data + i, size - i);
-        h = (h ^ w) * 0x100000001b3ULL;
-        h ^= h >> 29;
+        s1 += w;
+        s2 += s1;
     }
-    return h;
+    return s1 + 0x5851f42d4c957f2eULL * s2;
 }
 
 static void adc_header(unsigned char *out, size_t body, unsigned long long sum) {
@@ -876,7 +885,7 @@ static void adc_header(unsigned char *out, size_t body, unsigned long long sum) 
 }
 
 /* the reason a blob is not a state of this build, from its header; NULL if its header fits */
-static const char *adc_header_refused(const unsigned char *data, size_t size) {
+static const char *adc_header_refused(const unsigned char *data, size_t size, int sum) {
     unsigned char expected[ADC_HEADER];
     unsigned long long v[2];
     if (size < ADC_HEADER) return "shorter than a state's header";
@@ -887,7 +896,7 @@ static const char *adc_header_refused(const unsigned char *data, size_t size) {
     if (memcmp(data + 64, expected + 64, 24) != 0) return "another build's variant count or sizes";
     memcpy(v, data + 88, 16);
     if (v[0] != size - ADC_HEADER) return "truncated or extended (body length)";
-    if (v[1] != adc_checksum(data + ADC_HEADER, size - ADC_HEADER)) return "damaged (checksum)";
+    if (sum && v[1] != adc_checksum(data + ADC_HEADER, size - ADC_HEADER)) return "damaged (checksum)";
     return NULL;
 }
 
@@ -899,10 +908,24 @@ static size_t adc_body_size(Instance *m) {
     return io.at;
 }
 
-/* read a blob into a fresh instance t (a copy of m's identity); 1, or 0 with one log line */
-static int adc_state_read(Instance *m, const unsigned char *data, size_t size, Instance *t) {
+/* how adc_state_read reads: a host's bytes (checked, blocks skipped), or an FMU state object
+   (made by adc_state_get or checked by adc_state_deserialize: its checksum is not summed again,
+   every field is still range-checked) */
+enum { ADC_CHECK_BYTES = 1, ADC_READ_OBJECT = 2 };
+
+/* the stand-ins of the blocks a check skipped, before the instance is freed */
+static void adc_unskip(Instance *t) {
+    int i;
+    if (t->p.hist == &adc_present) t->p.hist = NULL;
+    for (i = 0; i < ADC_NLINES; i++)
+        if (t->d.buf[i] == &adc_present) t->d.buf[i] = NULL;
+}
+
+/* read a blob into a fresh instance t (a copy of m's identity; ADC_CHECK_BYTES: its blocks only
+   checked, t then freed with adc_unskip first); 1, or 0 with one log line */
+static int adc_state_read(Instance *m, const unsigned char *data, size_t size, Instance *t, int checking) {
     AdcCodec io;
-    const char *why = data == NULL ? "no bytes" : adc_header_refused(data, size);
+    const char *why = data == NULL ? "no bytes" : adc_header_refused(data, size, checking == ADC_CHECK_BYTES);
     memset(t, 0, sizeof *t);
     t->logger = m->logger; t->log_env = m->log_env; t->name = m->name; t->logging_on = m->logging_on;
     if (why == NULL) {
@@ -910,11 +933,13 @@ static int adc_state_read(Instance *m, const unsigned char *data, size_t size, I
         io.in = data + ADC_HEADER;
         io.size = size - ADC_HEADER;
         io.reading = io.ok = 1;
+        io.checking = checking == ADC_CHECK_BYTES;
         if (!adc_alloc_values(t)) return adc_fail(m, ADC_ERROR, "out of memory"), adc_free_values(t), 0;
         adc_state_fields(&io, t);
         if (io.ok && io.at != io.size) { io.ok = 0; io.bad = "length of the body"; }
         if (io.ok && (io.bad = adc_state_consistent(t)) != NULL) io.ok = 0;
         if (io.ok) return 1;
+        adc_unskip(t);
         adc_free_values(t);
         adc_fail(m, ADC_ERROR, "not an FMU state of %s '%s': field '%s' out of range or truncated (%zu bytes); "
                  "the state is refused", ADC_MODEL_IDENTIFIER, m->name, io.bad ? io.bad : "?", size);
@@ -960,7 +985,8 @@ static int adc_state_object(Instance *m, const void *state, const char *call) {
 int adc_state_set(Instance *m, const void *state) {
     const AdcState *s = state;
     Instance t;
-    if (!adc_state_object(m, state, "set FMU state") || !adc_state_read(m, s->data, s->size, &t)) return ADC_ERROR;
+    if (!adc_state_object(m, state, "set FMU state") || !adc_state_read(m, s->data, s->size, &t, ADC_READ_OBJECT))
+        return ADC_ERROR;
     adc_free_values(m);
     ADC_LOCK();  /* the live list may change m->next_live meanwhile */
     t.next_live = m->next_live;
@@ -999,7 +1025,8 @@ int adc_state_serialize(Instance *m, const void *state, unsigned char *out, size
 void *adc_state_deserialize(Instance *m, const unsigned char *data, size_t size) {
     Instance t;
     AdcState *s;
-    if (!adc_state_read(m, data, size, &t)) return NULL;  /* every check, on a fresh instance */
+    if (!adc_state_read(m, data, size, &t, ADC_CHECK_BYTES)) return NULL;  /* every check, on a fresh instance */
+    adc_unskip(&t);
     adc_free_values(&t);
     if ((s = malloc(offsetof(AdcState, data) + size)) == NULL)
         return adc_fail(m, ADC_ERROR, "out of memory for an FMU state of %zu bytes", size), NULL;
