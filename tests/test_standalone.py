@@ -23,6 +23,7 @@ from fmpy.fmi1 import FMICallException
 from fmpy.validation import validate_fmu
 
 from orchestration.cosim.execution import run as cosimulate
+from orchestration.cosim.pythonfmu_runtime import release_pythonfmu_runtime
 from orchestration.standalone.build import (
     STANDALONE_MODELS, FmuSource, build_kind, build_standalone_fmus, resolve_standalone_variant)
 from orchestration.studies.commands import load
@@ -349,3 +350,44 @@ def test_reset_gives_a_fresh_instance(standalone_fmus):
     rng.setstate(state)
     assert _drive([f], rng, 200)[0] == first
     f.free()
+
+
+STEP_POLICY = [  # (model, how the step is taken, the status both builds return, a fragment of its one log line)
+    ("Manipulator", lambda f: (f.set(u2=float("nan")), f.fmu.doStep(0.0, H)), 2, "input 'u2' = nan is not finite"),
+    ("AdaptiveController", lambda f: (f.set(q1=float("inf")), f.fmu.doStep(0.0, H)), 2, "input 'q1' = inf"),
+    ("Manipulator", lambda f: f.fmu.doStep(0.0, 1e300), 2, "sub-steps"),
+    ("Manipulator", lambda f: f.fmu.doStep(0.0, 0.0), 3, "communicationStepSize = 0"),
+    ("AdaptiveController", lambda f: f.fmu.doStep(0.0, -H), 3, "communicationStepSize = -0.001"),
+    ("DeadZone", lambda f: f.fmu.doStep(0.0, float("nan")), 3, "communicationStepSize = nan"),
+    ("Reference", lambda f: f.fmu.doStep(0.5, H), 3, "is not the instance's time"),
+]
+
+
+@pytest.mark.parametrize("name, step, status, fragment", STEP_POLICY)
+def test_both_builds_refuse_a_bad_step_or_input_alike(built_fmus, standalone_fmus, name, step, status, fragment):
+    """One model, two builds: a non-finite input or a plant step of more than 10^7 sub-steps is
+    a discard, a step not > 0 and finite or off the instance's time an error, each with one log
+    line saying which (pythonfmu reports its errors as fmi2Error or fmi2Fatal)."""
+    for path in (built_fmus[name], standalone_fmus[name]):
+        f = Loaded(path, "policy").initialize()
+        with pytest.raises(FMICallException) as info:
+            step(f)
+        said = [m for s, m in f.messages if s >= 2 and not m.startswith("Fatal py exception")]  # pythonfmu's own
+        assert (info.value.status == status or status == 3 and info.value.status == 4) and len(said) == 1, said
+        assert fragment in said[0], said
+        release_pythonfmu_runtime(f.fmu.dll)
+        f.fmu.freeInstance()
+        shutil.rmtree(f.unzipdir, ignore_errors=True)
+
+
+def test_a_non_finite_output_is_never_ok_in_either_build(built_fmus, standalone_fmus):
+    """A finite input whose output overflows: reading it is an error naming the output."""
+    for path in (built_fmus["DeadZone"], standalone_fmus["DeadZone"]):
+        f = Loaded(path, "overflow").initialize(k1r=1e300)
+        f.set(v1=1e300)
+        with pytest.raises(FMICallException):
+            f.read()
+        assert any("output 'u1'" in m and "not finite" in m for s, m in f.messages if s >= 3), f.messages
+        release_pythonfmu_runtime(f.fmu.dll)
+        f.fmu.freeInstance()
+        shutil.rmtree(f.unzipdir, ignore_errors=True)
