@@ -93,6 +93,10 @@ extern const int ADC_NSTRINGS;
 extern const int ADC_STRING_VRS[];
 extern const int ADC_NVARIANTS;
 extern const int ADC_NKERNELS;              /* entries of ADC_OUTPUTS and ADC_STEP */
+extern const int ADC_NINPUTS;               /* the Real inputs' value references, in order */
+extern const int ADC_INPUT_VRS[];
+extern const int ADC_NOUTPUTS;              /* the outputs' value references, in order */
+extern const int ADC_OUTPUT_VRS[];
 extern const char *const ADC_VARIANT_STRINGS[];
 extern const AdcBuild ADC_BUILD[];
 extern const AdcOutputs ADC_OUTPUTS[];

@@ -199,14 +199,6 @@ static int adc_ensure_built(Instance *m) {
 #if ADC_DELAY
 static long adc_pyrem(long a, long b) { long r = a % b; return (r != 0 && ((r < 0) != (b < 0))) ? r + b : r; }
 
-/* the i-th input and output value references (the channels' u_i and y_i, in order) */
-static int adc_channel_vr(int causality, int i) {
-    int vr, k = 0;
-    for (vr = 0; vr < ADC_NVR; vr++)
-        if (ADC_CAUSALITY[vr] == causality && ADC_TYPE[vr] == 'R' && k++ == i) return vr;
-    return -1;
-}
-
 static int adc_delay_bounds(Instance *m, double t, double tau, double max_delay) {
     /* DelayLine.check_bounds (1e-12 relative slack) */
     if (!(0.0 <= tau && tau <= max_delay * (1.0 + 1e-12)))
@@ -253,7 +245,7 @@ static int adc_delay_outputs(Instance *m, double t) {
     int i, status = ADC_OUTPUTS[m->variant](m, t);  /* the generated part: tau_i(t) into m->d.tau */
     if (status != ADC_OK) return status;
     for (i = 0; i < ADC_NLINES; i++) {
-        double u = m->r[adc_channel_vr(1, i)], *y = &m->r[adc_channel_vr(2, i)];
+        double u = m->r[ADC_INPUT_VRS[i]], *y = &m->r[ADC_OUTPUT_VRS[i]];
         if (!m->d.grid) {
             if ((status = adc_delay_bounds(m, t, m->d.tau[i], m->d.max_delay[i])) != ADC_OK) return status;
             *y = (m->d.tau[i] == 0.0 || !m->d.has_initial[i]) ? u : m->d.initial[i];
@@ -295,13 +287,13 @@ static int adc_delay_step(Instance *m, double t, double h) {
     }
     if ((status = ADC_OUTPUTS[m->variant](m, t)) != ADC_OK) return status;
     for (i = 0; i < ADC_NLINES; i++)
-        if ((status = adc_line(m, i, t, m->r[adc_channel_vr(1, i)], &ignored)) != ADC_OK) return status;
+        if ((status = adc_line(m, i, t, m->r[ADC_INPUT_VRS[i]], &ignored)) != ADC_OK) return status;
     return ADC_OK;
 }
 #endif
 
 static int adc_refresh_outputs(Instance *m) {
-    int status, vr;
+    int status, vr, i;
     if (!m->initialized && (status = adc_ensure_built(m)) != ADC_OK) return status;
 #if ADC_DELAY
     status = adc_delay_outputs(m, adc_time(m));
@@ -309,8 +301,8 @@ static int adc_refresh_outputs(Instance *m) {
     status = ADC_OUTPUTS[m->variant](m, adc_time(m));
 #endif
     if (status != ADC_OK) return status;
-    for (vr = 0; vr < ADC_NVR; vr++)  /* a Real output is never non-finite with status OK */
-        if (ADC_CAUSALITY[vr] == 2 && !isfinite(m->r[vr]))
+    for (i = 0; i < ADC_NOUTPUTS; i++)  /* a Real output is never non-finite with status OK */
+        if (!isfinite(m->r[vr = ADC_OUTPUT_VRS[i]]))
             return adc_fail(m, ADC_ERROR, "t=%.17g: output '%s' = %.17g is not finite: the outputs are refused "
                             "(check the inputs and parameters)", adc_time(m), ADC_NAME[vr], m->r[vr]);
     m->dirty = 0;
@@ -612,7 +604,7 @@ int adc_no_variables(Instance *m, const unsigned int vr[], size_t nvr, const cha
 /* The step: the host's arguments and the inputs checked before anything changes */
 
 static int adc_check_step(Instance *m, double point, double step, double t) {
-    int vr;
+    int i, vr;
     if (!(step > 0.0 && isfinite(step)))
         return adc_fail(m, ADC_ERROR, "communicationStepSize = %.17g is out of range: allowed > 0 and finite", step);
     if (!(fabs(point - t) <= 1e-9 * fmax(fabs(t), step)))
@@ -620,8 +612,8 @@ static int adc_check_step(Instance *m, double point, double step, double t) {
                         "(steps must follow each other)", point, t);
     if (!((double)m->n < ADC_MAX_COUNT))
         return adc_fail(m, ADC_ERROR, "the instance has taken %.17g steps: no more can be counted", (double)m->n);
-    for (vr = 0; vr < ADC_NVR; vr++)
-        if (ADC_CAUSALITY[vr] == 1 && ADC_TYPE[vr] == 'R' && !isfinite(m->r[vr]))
+    for (i = 0; i < ADC_NINPUTS; i++)
+        if (!isfinite(m->r[vr = ADC_INPUT_VRS[i]]))
             return adc_fail(m, ADC_DISCARD, "t=%.17g: input '%s' = %.17g is not finite: the step is discarded", t, ADC_NAME[vr], m->r[vr]);
     return ADC_OK;
 }
