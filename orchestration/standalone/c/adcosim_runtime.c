@@ -520,7 +520,9 @@ static int adc_check(Instance *m, const unsigned int vr[], size_t nvr, const voi
                      unsigned int offset) {
     size_t i;
     if (nvr == 0) return 1;
-    if (adc_null(m, vr, "vr", set ? "set" : "get") || adc_null(m, values, "value", set ? "set" : "get")) return 0;
+    if ((vr == NULL || values == NULL)
+        && (adc_null(m, vr, "vr", set ? "set" : "get") || adc_null(m, values, "value", set ? "set" : "get")))
+        return 0;
     for (i = 0; i < nvr; i++) {
         unsigned int v = vr[i] - offset;
         int ok = vr[i] >= offset && v < (unsigned int)ADC_NVR && ADC_TYPE[v] == type;

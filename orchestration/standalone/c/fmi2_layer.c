@@ -28,8 +28,9 @@ static fmi2Status adc2_status(int status) {
 /* the instance if the call is legal in its mode, else NULL (logged) */
 static Instance *adc2_enter(fmi2Component c, int modes, const char *call) {
     Instance *m = c;
-    if (m == NULL || !adc_allowed(m, modes, call)) return NULL;
-    return m;
+    if (m != NULL && (m->mode & modes)) return m;  /* the legal call, without a call */
+    if (m != NULL) adc_allowed(m, modes, call);
+    return NULL;
 }
 
 /* the host's logger: FMI 2.0 messages are formats, so '%' is doubled */

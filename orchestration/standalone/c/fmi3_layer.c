@@ -48,8 +48,9 @@ static void adc3_logger(void *env, const char *instance, int status, const char 
 /* the instance if the call is legal in its mode, else NULL (logged) */
 static Instance *adc3_enter(fmi3Instance instance, int modes, const char *call) {
     Instance *m = instance;
-    if (m == NULL || !adc_allowed(m, modes, call)) return NULL;
-    return m;
+    if (m != NULL && (m->mode & modes)) return m;  /* the legal call, without a call */
+    if (m != NULL) adc_allowed(m, modes, call);
+    return NULL;
 }
 
 static int adc3_scalars(Instance *m, size_t nvr, size_t nValues, const char *what) {
