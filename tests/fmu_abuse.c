@@ -195,11 +195,23 @@ static int parse_list(const char *text, unsigned *vr) {
 
 /* the FMU's checksum (adcosim_runtime.c adc_checksum), to make damaged bodies that pass it */
 static unsigned long long checksum(const unsigned char *data, size_t size) {
-    unsigned long long s1 = 0x9e3779b97f4a7c15ULL ^ (unsigned long long)size, s2 = 0, w;
+    unsigned long long a0 = 0x9e3779b97f4a7c15ULL ^ (unsigned long long)size, a1 = 0, b0 = 0, b1 = 0, w0, w1;
     size_t i = 0;
-    for (; i + 8 <= size; i += 8) { memcpy(&w, data + i, 8); s1 += w; s2 += s1; }
-    if (i < size) { w = 0; memcpy(&w, data + i, size - i); s1 += w; s2 += s1; }
-    return s1 + 0x5851f42d4c957f2eULL * s2;
+    for (; i + 16 <= size; i += 16) {
+        memcpy(&w0, data + i, 8);
+        memcpy(&w1, data + i + 8, 8);
+        a0 += w0; b0 += a0;
+        a1 += w1; b1 += a1;
+    }
+    if (i < size) {  /* the last 1..15 bytes, zero-padded */
+        unsigned char tail[16] = {0};
+        memcpy(tail, data + i, size - i);
+        memcpy(&w0, tail, 8);
+        memcpy(&w1, tail + 8, 8);
+        a0 += w0; b0 += a0;
+        a1 += w1; b1 += a1;
+    }
+    return a0 + 3 * a1 + 0x5851f42d4c957f2eULL * (b0 + b1);
 }
 
 #define HEADER 104

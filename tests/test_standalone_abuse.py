@@ -83,6 +83,8 @@ def test_a_sanitizer_build_survives_illegal_calls_and_a_fuzzed_state_path(reques
                           capture_output=True, text=True, timeout=600,
                           env={"ASAN_OPTIONS": "detect_leaks=1:abort_on_error=0", "PATH": "/usr/bin:/bin"})
     assert proc.returncode == 0 and proc.stdout.startswith("ok "), (proc.stdout + proc.stderr)[-4000:]
+    accepted = int(proc.stdout.split(" accepted")[0].split()[-1])
+    assert accepted > 0, proc.stdout  # the checksum-repaired blobs reached the field checks
 
 
 @pytest.mark.parametrize("version", ["2", "3"])
