@@ -11,6 +11,7 @@
  *
  * Every conversion of a double to an integer is preceded by a range check, so no argument,
  * input or restored state reaches undefined behaviour. */
+#include <limits.h>
 #include <stdarg.h>
 #include <stdio.h>
 #include <stdlib.h>
@@ -18,7 +19,9 @@
 #include "adcosim_model.h"
 
 #define ADC_MAX_SLOTS 10000000L
-#define ADC_MAX_COUNT 9007199254740992.0   /* 2^53: step counters and grid indices stay below */
+#define ADC_MAX_COUNT 9007199254740992.0   /* 2^53: step counters stay below */
+/* grid indices and history counters (a long: 32 bits on Windows): below 2^52 and LONG_MAX / 2 */
+#define ADC_MAX_INDEX (LONG_MAX / 2 < 4503599627370496LL ? (long long)(LONG_MAX / 2) : 4503599627370496LL)
 
 static void adc_log(Instance *m, int status, const char *category, const char *text) {
     if (m->logger != NULL) m->logger(m->log_env, m->name ? m->name : "", status, category, text);
@@ -213,7 +216,7 @@ static int adc_line(Instance *m, int i, double t, double value, double *out) {
     double at = (t - d->start) / d->step + 0.5, tau, s, frac, x0;
     long k, cap = d->capacity[i], j;
     int status;
-    if (!(at >= 0.0 && at < ADC_MAX_COUNT))
+    if (!(at >= 0.0 && at < (double)ADC_MAX_INDEX))
         return adc_fail(m, ADC_ERROR, "t = %.17g s is not on the transport delay's grid (start %.17g s, step %.17g s)",
                         t, d->start, d->step);
     k = (long)at;
@@ -230,7 +233,7 @@ static int adc_line(Instance *m, int i, double t, double value, double *out) {
     if (!(0.0 <= tau && tau <= d->max_delay[i]) && (status = adc_delay_bounds(m, t, tau, d->max_delay[i])) != ADC_OK)
         return status;
     s = (double)k - tau / d->step;
-    if (!(s > -ADC_MAX_COUNT)) return adc_fail(m, ADC_ERROR, "tau(t) = %.17g s at t = %.9g s is too long", tau, t);
+    if (!(s > -(double)ADC_MAX_INDEX)) return adc_fail(m, ADC_ERROR, "tau(t) = %.17g s at t = %.9g s is too long", tau, t);
     j = (long)floor(s);
     if (j < d->first[i]) { *out = d->phi[i]; return ADC_OK; }
     x0 = d->buf[i][adc_pyrem(j, cap)];
@@ -772,7 +775,7 @@ static void adc_plant_fields(AdcCodec *io, AdcPlant *a) {
     adc_io_int(io, &a->grid, 0, 1, "plant grid");
     adc_io_int(io, &a->internal, 0, 1, "plant internal");
     adc_io_long(io, &a->size, 0, ADC_MAX_SLOTS + 3, "plant history size");
-    adc_io_long(io, &a->newest, 0, 1LL << 53, "plant history newest");
+    adc_io_long(io, &a->newest, 0, ADC_MAX_INDEX, "plant history newest");
     adc_io_doubles(io, a->initial, ADC_NSTATE, "plant initial");
     adc_io_block(io, &a->hist, (long long)a->size * ADC_NSTATE, "plant history");
 }
@@ -791,8 +794,8 @@ static void adc_delay_fields(AdcCodec *io, AdcDelay *d) {
         adc_io_int(io, &d->has_initial[i], 0, 1, "delay has_initial");
         adc_io_int(io, &d->has_phi[i], 0, 1, "delay has_phi");
         adc_io_long(io, &d->capacity[i], 0, ADC_MAX_SLOTS + 2, "delay capacity");
-        adc_io_long(io, &d->first[i], -1, 1LL << 53, "delay first");
-        adc_io_long(io, &d->last[i], -1, 1LL << 53, "delay last");
+        adc_io_long(io, &d->first[i], -1, ADC_MAX_INDEX, "delay first");
+        adc_io_long(io, &d->last[i], -1, ADC_MAX_INDEX, "delay last");
         adc_io_block(io, &d->buf[i], d->capacity[i], "delay buffer");
     }
 }
