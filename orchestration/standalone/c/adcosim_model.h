@@ -123,8 +123,6 @@ int adc_exit_initialization(Instance *m);
 double adc_time(const Instance *m);
 int adc_do_step(Instance *m, double t, double h);
 /* value references vr[i] - offset (a layer whose value reference 0 is not a model variable) */
-int adc_get_real(Instance *m, const unsigned int vr[], size_t n, double value[], unsigned int offset);
-int adc_set_real(Instance *m, const unsigned int vr[], size_t n, const double value[], unsigned int offset);
 int adc_get_int(Instance *m, const unsigned int vr[], size_t n, int value[], unsigned int offset);
 int adc_set_int(Instance *m, const unsigned int vr[], size_t n, const int value[], unsigned int offset);
 int adc_get_string(Instance *m, const unsigned int vr[], size_t n, const char *value[], unsigned int offset);
@@ -140,5 +138,48 @@ int adc_state_size(Instance *m, const void *state, size_t *size);
 int adc_state_serialize(Instance *m, const void *state, unsigned char *out, size_t size);
 void *adc_state_deserialize(Instance *m, const unsigned char *data, size_t size);
 int adc_is_state(const void *p);
+
+/* ---- the Real values, inline in the layers (the hot calls of a host's loop) ---- */
+int adc_refresh_outputs(Instance *m);
+int adc_refuse_vrs(Instance *m, const unsigned int vr[], size_t n, const void *values, char type, int set,
+                   unsigned int offset);  /* one log line for the first bad argument; ADC_ERROR */
+
+/* 1 if the values are given and every vr[i] - offset is a variable of the type (writable: set) */
+static inline int adc_vrs_ok(const Instance *m, const unsigned int vr[], size_t n, const void *values, char type,
+                             int set, unsigned int offset) {
+    size_t i;
+    if (n == 0) return 1;
+    if (vr == NULL || values == NULL) return 0;
+    for (i = 0; i < n; i++) {
+        unsigned int v = vr[i] - offset;
+        if (!(vr[i] >= offset && v < (unsigned int)ADC_NVR && ADC_TYPE[v] == type)) return 0;
+        if (set && !(ADC_CAUSALITY[v] == 1 || (ADC_CAUSALITY[v] == 0 && !m->initialized))) return 0;
+    }
+    return 1;
+}
+
+/* outputs computed when read after a change (the Python shell's rule) */
+static inline int adc_get_real(Instance *m, const unsigned int vr[], size_t n, double value[], unsigned int offset) {
+    size_t i;
+    if (!adc_vrs_ok(m, vr, n, value, 'R', 0, offset)) return adc_refuse_vrs(m, vr, n, value, 'R', 0, offset);
+    if (m->dirty) {
+        for (i = 0; i < n; i++)
+            if (ADC_CAUSALITY[vr[i] - offset] == 2) {
+                if (adc_refresh_outputs(m) != ADC_OK) return ADC_ERROR;
+                break;
+            }
+    }
+    for (i = 0; i < n; i++) value[i] = m->r[vr[i] - offset];
+    return ADC_OK;
+}
+
+static inline int adc_set_real(Instance *m, const unsigned int vr[], size_t n, const double value[],
+                               unsigned int offset) {
+    size_t i;
+    if (!adc_vrs_ok(m, vr, n, value, 'R', 1, offset)) return adc_refuse_vrs(m, vr, n, value, 'R', 1, offset);
+    for (i = 0; i < n; i++) m->r[vr[i] - offset] = value[i];
+    m->dirty = 1;
+    return ADC_OK;
+}
 
 #endif

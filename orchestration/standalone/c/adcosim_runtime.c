@@ -295,7 +295,7 @@ static int adc_delay_step(Instance *m, double t, double h) {
 }
 #endif
 
-static int adc_refresh_outputs(Instance *m) {
+int adc_refresh_outputs(Instance *m) {
     int status, vr, i;
     if (!m->initialized && (status = adc_ensure_built(m)) != ADC_OK) return status;
 #if ADC_DELAY
@@ -519,60 +519,32 @@ static const char *adc_type_name(char type) {
     return type == 'R' ? "Real" : type == 'I' ? "Integer" : type == 'S' ? "String" : "Boolean";
 }
 
-static int adc_check(Instance *m, const unsigned int vr[], size_t nvr, const void *values, char type, int set,
-                     unsigned int offset) {
+int adc_refuse_vrs(Instance *m, const unsigned int vr[], size_t nvr, const void *values, char type, int set,
+                   unsigned int offset) {
     size_t i;
-    if (nvr == 0) return 1;
-    if ((vr == NULL || values == NULL)
-        && (adc_null(m, vr, "vr", set ? "set" : "get") || adc_null(m, values, "value", set ? "set" : "get")))
-        return 0;
+    const char *call = set ? "set" : "get";
+    if (adc_null(m, vr, "vr", call) || adc_null(m, values, "value", call)) return ADC_ERROR;
     for (i = 0; i < nvr; i++) {
         unsigned int v = vr[i] - offset;
-        int ok = vr[i] >= offset && v < (unsigned int)ADC_NVR && ADC_TYPE[v] == type;
-        if (ok && set) ok = ADC_CAUSALITY[v] == 1 || (ADC_CAUSALITY[v] == 0 && !m->initialized);
-        if (!ok) {
-            adc_fail(m, ADC_ERROR, "cannot %s value reference %u (%s) as %s %s", set ? "set" : "get", vr[i],
-                     vr[i] >= offset && v < (unsigned int)ADC_NVR ? ADC_NAME[v] : "unknown", adc_type_name(type),
-                     m->initialized ? "after initialization" : "now");
-            return 0;
-        }
+        int known = vr[i] >= offset && v < (unsigned int)ADC_NVR;
+        if (!adc_vrs_ok(m, &vr[i], 1, values, type, set, offset))
+            return adc_fail(m, ADC_ERROR, "cannot %s value reference %u (%s) as %s %s", call, vr[i],
+                            known ? ADC_NAME[v] : "unknown", adc_type_name(type),
+                            m->initialized ? "after initialization" : "now");
     }
-    return 1;
-}
-
-int adc_get_real(Instance *m, const unsigned int vr[], size_t nvr, double value[], unsigned int offset) {
-    size_t i;
-    int status;
-    if (!adc_check(m, vr, nvr, value, 'R', 0, offset)) return ADC_ERROR;
-    if (m->dirty) {
-        for (i = 0; i < nvr; i++)
-            if (ADC_CAUSALITY[vr[i] - offset] == 2) {
-                if ((status = adc_refresh_outputs(m)) != ADC_OK) return ADC_ERROR;
-                break;
-            }
-    }
-    for (i = 0; i < nvr; i++) value[i] = m->r[vr[i] - offset];
-    return ADC_OK;
-}
-
-int adc_set_real(Instance *m, const unsigned int vr[], size_t nvr, const double value[], unsigned int offset) {
-    size_t i;
-    if (!adc_check(m, vr, nvr, value, 'R', 1, offset)) return ADC_ERROR;
-    for (i = 0; i < nvr; i++) m->r[vr[i] - offset] = value[i];
-    m->dirty = 1;
-    return ADC_OK;
+    return ADC_ERROR;
 }
 
 int adc_get_int(Instance *m, const unsigned int vr[], size_t nvr, int value[], unsigned int offset) {
     size_t i;
-    if (!adc_check(m, vr, nvr, value, 'I', 0, offset)) return ADC_ERROR;
+    if (!adc_vrs_ok(m, vr, nvr, value, 'I', 0, offset)) return adc_refuse_vrs(m, vr, nvr, value, 'I', 0, offset);
     for (i = 0; i < nvr; i++) value[i] = m->iv[vr[i] - offset];
     return ADC_OK;
 }
 
 int adc_set_int(Instance *m, const unsigned int vr[], size_t nvr, const int value[], unsigned int offset) {
     size_t i;
-    if (!adc_check(m, vr, nvr, value, 'I', 1, offset)) return ADC_ERROR;
+    if (!adc_vrs_ok(m, vr, nvr, value, 'I', 1, offset)) return adc_refuse_vrs(m, vr, nvr, value, 'I', 1, offset);
     for (i = 0; i < nvr; i++) m->iv[vr[i] - offset] = value[i];
     m->dirty = 1;
     return ADC_OK;
@@ -580,14 +552,14 @@ int adc_set_int(Instance *m, const unsigned int vr[], size_t nvr, const int valu
 
 int adc_get_string(Instance *m, const unsigned int vr[], size_t nvr, const char *value[], unsigned int offset) {
     size_t i;
-    if (!adc_check(m, vr, nvr, value, 'S', 0, offset)) return ADC_ERROR;
+    if (!adc_vrs_ok(m, vr, nvr, value, 'S', 0, offset)) return adc_refuse_vrs(m, vr, nvr, value, 'S', 0, offset);
     for (i = 0; i < nvr; i++) value[i] = m->s[vr[i] - offset];
     return ADC_OK;
 }
 
 int adc_set_string(Instance *m, const unsigned int vr[], size_t nvr, const char *const value[], unsigned int offset) {
     size_t i;
-    if (!adc_check(m, vr, nvr, value, 'S', 1, offset)) return ADC_ERROR;
+    if (!adc_vrs_ok(m, vr, nvr, value, 'S', 1, offset)) return adc_refuse_vrs(m, vr, nvr, value, 'S', 1, offset);
     for (i = 0; i < nvr; i++) {
         char *copy = adc_strdup(value[i] ? value[i] : "");
         if (copy == NULL) return adc_fail(m, ADC_ERROR, "out of memory");
@@ -612,7 +584,7 @@ static int adc_check_step(Instance *m, double point, double step, double t) {
     int i, vr;
     if (!(step > 0.0 && isfinite(step)))
         return adc_fail(m, ADC_ERROR, "communicationStepSize = %.17g is out of range: allowed > 0 and finite", step);
-    if (!(fabs(point - t) <= 1e-9 * fmax(fabs(t), step)))
+    if (point != t && !(fabs(point - t) <= 1e-9 * (fabs(t) > step ? fabs(t) : step)))  /* no libm fmax */
         return adc_fail(m, ADC_ERROR, "currentCommunicationPoint = %.17g s is not the instance's time %.17g s "
                         "(steps must follow each other)", point, t);
     if (!((double)m->n < ADC_MAX_COUNT))
