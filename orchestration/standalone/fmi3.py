@@ -1,11 +1,11 @@
 """The FMI 3.0 build of a standalone FMU: the model description and build description of
 FMI 3.0, written from the FMI 2.0 model description of the same build.
 
-A standalone FMU's FMI version is a build option of the one FMI layer
-(``c/adcosim_runtime.c``): for FMI 3.0 the library is compiled from the same generated
-``model.c`` and ``c/fmi3_layer.c`` (which includes the layer and maps the FMI 3.0 calls onto
-it), and its model description is this module's translation of the FMI 2.0 one, so both say
-the same about every variable: name, value reference, causality, variability, initial, start,
+A standalone FMU's FMI version is a build option: for FMI 3.0 the library is compiled from the
+same generated ``model.c`` and instance core (``c/adcosim_runtime.c``) with ``c/fmi3_layer.c``
+instead of ``c/fmi2_layer.c`` (the thin FMI 3.0 layer over the core), and its model description
+is this module's translation of the FMI 2.0 one, so both say the same about every variable:
+name, value reference (plus 1: ``time`` is 0), causality, variability, initial, start,
 unit, description; ``Real`` becomes ``Float64``, ``Integer`` ``Int32``; the model structure's
 indices become value references (``<Output>``, ``<InitialUnknown>``). The source files move
 from ``<SourceFiles>`` to ``sources/buildDescription.xml``.
@@ -76,9 +76,9 @@ def fmi3_model_description(root2):
     -------
     xml.etree.ElementTree.Element
         The FMI 3.0 model description: ``instantiationToken`` = the 2.0 ``guid``, no event mode,
-        no early return, the same variables as Float64/Int32/Boolean/String elements with the
-        same value references, the model structure by value reference, and the independent
-        variable ``time`` FMI 3.0 requires, at value reference 0 (every other one moved up by 1).
+        no early return, the same variables as Float64/Int32/Boolean/String elements (value
+        reference ``k`` becomes ``k + 1``), the model structure by value reference, and the
+        independent variable ``time`` FMI 3.0 requires, at value reference 0.
     """
     root = Element("fmiModelDescription", fmiVersion="3.0")
     for key in _ROOT_KEPT:
