@@ -9,7 +9,8 @@
  *    non-finite input): each returns an error (or a discard for the input) with exactly one log
  *    line naming the call, and the instance goes on after a restored state;
  * 3. the state path, deterministically: every truncation and every single-byte damage of a real
- *    serialized state (all refused), damages with a repaired checksum (refused or stepped), and
+ *    serialized state (all refused), truncations with a repaired header (refused: the reader
+ *    must stop at the body's end), damages with a repaired checksum (refused or stepped), and
  *    RANDOM random blobs (pure noise, a valid header over noise, a real state with bytes
  *    changed); then the real state restored gives the original continuation bit for bit.
  *
@@ -226,9 +227,13 @@ static void repair(unsigned char *blob, size_t n) {
 static int accepted, refused;
 
 /* a blob: refused (error) or a state that steps without harm; the good state is restored after */
-static void try_blob(Fmu c, const unsigned char *blob, size_t n, int must_refuse, const char *what) {
-    int status = h_load(c, blob, n), k, i;
+static void try_blob(Fmu c, const unsigned char *bytes, size_t n, int must_refuse, const char *what) {
+    unsigned char *blob = malloc(n ? n : 1);  /* exactly n bytes: a read past them is an ASan error */
+    int status, k, i;
     double v;
+    memcpy(blob, bytes, n);
+    status = h_load(c, blob, n);
+    free(blob);
     if (status != OK) {
         expect(status == ERR, what);
         refused++;
@@ -252,6 +257,11 @@ static void fuzz_states(Fmu c, unsigned char *good, size_t n, long random) {
         memcpy(b, good, n);
         b[i] ^= (unsigned char)(1u << (i % 8));
         try_blob(c, b, n, 1, "damaged state");
+    }
+    for (i = HEADER; i < n; i += (i < HEADER + 2048 ? 1 : 61)) {  /* cut, the header repaired: the body ends early */
+        memcpy(b, good, i);
+        repair(b, i);
+        try_blob(c, b, i, 1, "truncated state, header repaired");
     }
     for (i = HEADER; i < n; i += (i < HEADER + 2048 ? 1 : 97)) {  /* past the checksum */
         memcpy(b, good, n);
