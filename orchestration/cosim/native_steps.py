@@ -47,6 +47,8 @@ from .extraction import cache_dir
 __all__ = ["NativeSteps", "library", "unavailable_reason"]
 
 SOURCE = Path(__file__).resolve().parent / "native" / "steps.c"
+LINE = Path(__file__).resolve().parent.parent / "standalone" / "c" / "adcosim_line.h"
+"""The one delay line of adcosim's C, which ``steps.c`` includes (shared with the standalone FMU)."""
 READ, WRITE, COPY, CHAIN = 0, 1, 2, 3
 TAU_CHUNK = 65536
 """Steps per call of ``adcosim_steps`` when a delay's ``tau(t)`` is tabulated (its table's length)."""
@@ -152,7 +154,8 @@ def library() -> ctypes.PyDLL | None:
     if not sys.platform.startswith("linux"):
         _reason = f"the step runner is built on Linux only (this is {sys.platform})"
         return None
-    key = hashlib.sha256(SOURCE.read_bytes() + sysconfig.get_config_var("SOABI").encode()).hexdigest()[:16]
+    key = hashlib.sha256(SOURCE.read_bytes() + LINE.read_bytes() + sysconfig.get_config_var("SOABI").encode()
+                         ).hexdigest()[:16]
     try:
         target = _library_dir() / f"steps-{key}.so"
         if not target.is_file():

@@ -36,7 +36,7 @@ __all__ = ["STANDALONE_MODELS", "DEFAULT_OUT", "build_standalone", "build_standa
            "RUNTIME_SOURCES", "with_strings", "resolve_standalone_variant", "ensure_standalone", "select_fmus", "FmuSource", "standalone_dir", "build_kind"]
 
 C_DIR = Path(__file__).resolve().parent / "c"
-CORE_SOURCES = ("adcosim_runtime.c", "adcosim_model.h")
+CORE_SOURCES = ("adcosim_runtime.c", "adcosim_model.h", "adcosim_line.h")
 """The C written once that every build has: the instance core and its interface."""
 
 RUNTIME_SOURCES = (*CORE_SOURCES, "fmi2_layer.c", "fmi2Functions.h", "fmi2FunctionTypes.h", "fmi2TypesPlatform.h")

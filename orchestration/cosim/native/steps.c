@@ -43,6 +43,7 @@
 #include <stddef.h>
 #include <string.h>
 #include <math.h>
+#include "../../standalone/c/adcosim_line.h"  /* the one delay line, shared with the standalone FMU */
 
 typedef struct _object PyObject;
 extern PyObject *PyObject_Vectorcall(PyObject *, PyObject *const *, size_t, PyObject *);
@@ -93,11 +94,9 @@ typedef struct {
     double p[4];
     PyObject *object;      /* PYTHON: the element; DELAY: called where the C form would refuse */
     /* DELAY: fmu_src.delay.DelayLine's state (loaded from and stored into the element around
-     * each run by native_steps.py) and tau at the steps tau_k0 .. tau_k0 + tau_n - 1 */
-    double *ring;
-    long capacity, first, last;
-    int has_phi;
-    double phi;
+     * each run by native_steps.py: the fields ring, capacity, first, last, has_phi, phi in
+     * this order) and tau at the steps tau_k0 .. tau_k0 + tau_n - 1 */
+    AdcLine line;
     const double *tau;
     long tau_k0, tau_n;
 } Element;
@@ -183,36 +182,20 @@ static int call_python(Gil *g, PyObject *object, double t, double *value)
 
 /* fmu_src.delay.DelayLine.__call__, p = step, start, max_delay, constant tau (NaN: e->tau).
  * Where that would refuse (points not consecutive, tau outside [0, max_delay] or not
- * tabulated), e->object does the call in Python with the state handed over, and raises. */
-#if defined(__GNUC__) && !defined(__clang__)
-__attribute__((optimize("fp-contract=off")))
-#endif
+ * tabulated), e->object does the call in Python with the state handed over, and raises.
+ * The buffer and the interpolation: adc_line_put (adcosim_line.h). */
 static int delay(Gil *g, Element *e, double t, double *value)
 {
     const double step = e->p[0];
     const long k = (long)((t - e->p[1]) / step + 0.5);
-    const long cap = e->capacity;
     double tau = e->p[3];
     if (tau != tau) {
         if (k < e->tau_k0 || k >= e->tau_k0 + e->tau_n) return call_python(g, e->object, t, value);
         tau = e->tau[k - e->tau_k0];
     }
-    if (k < 0 || (e->last >= 0 && k != e->last + 1 && k != e->last) || !(0.0 <= tau && tau <= e->p[2]))
+    if (k < 0 || (e->line.last >= 0 && k != e->line.last + 1 && k != e->line.last) || !(0.0 <= tau && tau <= e->p[2]))
         return call_python(g, e->object, t, value);
-    const double v = *value;
-    if (e->last < 0) {
-        e->first = k;
-        if (!e->has_phi) { e->phi = v; e->has_phi = 1; }
-    }
-    e->ring[k % cap] = v;
-    e->last = k;
-    const double s = (double)k - tau / step;
-    const double fj = floor(s);
-    const long j = (long)fj;
-    if (j < e->first) { *value = e->phi; return 0; }
-    const double x0 = e->ring[j % cap];
-    const double frac = s - fj;
-    *value = frac == 0.0 ? x0 : x0 + frac * (e->ring[(j + 1) % cap] - x0);
+    *value = adc_line_put(&e->line, k, *value, tau, step);
     return 0;
 }
 

@@ -15,6 +15,7 @@
 #include <math.h>
 #include <stddef.h>
 #include "adcosim_config.h"
+#include "adcosim_line.h"
 
 enum { ADC_OK = 0, ADC_DISCARD = 1, ADC_ERROR = 2 };
 
@@ -52,10 +53,8 @@ typedef struct {
     int grid, ended;                /* ended: a final step shorter than the grid's has run */
     double start, step;
     double tau[ADC_NLINES], max_delay[ADC_NLINES], initial[ADC_NLINES];
-    int has_initial[ADC_NLINES], has_phi[ADC_NLINES];
-    double phi[ADC_NLINES];
-    long capacity[ADC_NLINES], first[ADC_NLINES], last[ADC_NLINES];
-    double *buf[ADC_NLINES];
+    int has_initial[ADC_NLINES];
+    AdcLine line[ADC_NLINES];       /* adcosim_line.h: the one delay line of adcosim's C */
 } AdcDelay;
 
 typedef struct Instance {

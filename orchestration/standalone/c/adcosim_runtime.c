@@ -95,7 +95,7 @@ double adc_time(const Instance *m) {
 
 static void adc_free_lines(Instance *m) {
     int i;
-    for (i = 0; i < ADC_NLINES; i++) free(m->d.buf[i]);
+    for (i = 0; i < ADC_NLINES; i++) free(m->d.line[i].ring);
     memset(&m->d, 0, sizeof m->d);
 }
 
@@ -200,7 +200,6 @@ static int adc_ensure_built(Instance *m) {
 }
 
 #if ADC_DELAY
-static long adc_pyrem(long a, long b) { long r = a % b; return (r != 0 && ((r < 0) != (b < 0))) ? r + b : r; }
 
 static int adc_delay_bounds(Instance *m, double t, double tau, double max_delay) {
     /* DelayLine.check_bounds (1e-12 relative slack) */
@@ -210,36 +209,26 @@ static int adc_delay_bounds(Instance *m, double t, double tau, double max_delay)
     return ADC_OK;
 }
 
-/* DelayLine.__call__: deliver value at the communication point t; the delayed value there */
+/* DelayLine.__call__: deliver value at the communication point t; the delayed value there
+   (the checks here, the buffer and the interpolation in adcosim_line.h) */
 static int adc_line(Instance *m, int i, double t, double value, double *out) {
     AdcDelay *d = &m->d;
-    double at = (t - d->start) / d->step + 0.5, tau, s, frac, x0;
-    long k, cap = d->capacity[i], j;
+    AdcLine *l = &d->line[i];
+    double at = (t - d->start) / d->step + 0.5, tau = d->tau[i];
+    long k;
     int status;
     if (!(at >= 0.0 && at < (double)ADC_MAX_INDEX))
         return adc_fail(m, ADC_ERROR, "t = %.17g s is not on the transport delay's grid (start %.17g s, step %.17g s)",
                         t, d->start, d->step);
     k = (long)at;
-    if (d->last[i] < 0) {
-        d->first[i] = k;
-        if (!d->has_phi[i]) { d->phi[i] = value; d->has_phi[i] = 1; }
-    } else if (k != d->last[i] + 1 && k != d->last[i]) {
+    if (l->last >= 0 && k != l->last + 1 && k != l->last)
         return adc_fail(m, ADC_ERROR, "called at grid index %ld after %ld; communication points must be consecutive",
-                        k, d->last[i]);
-    }
-    d->buf[i][adc_pyrem(k, cap)] = value;
-    d->last[i] = k;
-    tau = d->tau[i];
+                        k, l->last);
     if (!(0.0 <= tau && tau <= d->max_delay[i]) && (status = adc_delay_bounds(m, t, tau, d->max_delay[i])) != ADC_OK)
         return status;
-    s = (double)k - tau / d->step;
-    if (!(s > -(double)ADC_MAX_INDEX)) return adc_fail(m, ADC_ERROR, "tau(t) = %.17g s at t = %.9g s is too long", tau, t);
-    j = (long)floor(s);
-    if (j < d->first[i]) { *out = d->phi[i]; return ADC_OK; }
-    x0 = d->buf[i][adc_pyrem(j, cap)];
-    frac = s - (double)j;
-    if (frac == 0.0) { *out = x0; return ADC_OK; }
-    *out = x0 + frac * (d->buf[i][adc_pyrem(j + 1, cap)] - x0);
+    if (!(tau / d->step <= (double)l->capacity))  /* a restored state's max_delay beyond its buffer */
+        return adc_fail(m, ADC_ERROR, "tau(t) = %.17g s at t = %.9g s is longer than the buffer", tau, t);
+    *out = adc_line_put(l, k, value, tau, d->step);
     return ADC_OK;
 }
 
@@ -271,12 +260,13 @@ static int adc_delay_step(Instance *m, double t, double h) {
             if (!(ratio >= 0.0 && ratio <= 10000000.0))
                 return adc_fail(m, ADC_ERROR, "parameter 'max_delay' = %.17g is out of range: allowed max_delay / step "
                                 "<= 10000000 (here step = %.17g s)", d->max_delay[i], h);
-            d->capacity[i] = (long)ceil(ratio - 1e-9) + 2;
-            d->buf[i] = calloc((size_t)d->capacity[i], sizeof(double));
-            if (d->buf[i] == NULL) return adc_fail(m, ADC_ERROR, "out of memory");
-            d->first[i] = d->last[i] = -1;
-            d->has_phi[i] = d->has_initial[i];
-            d->phi[i] = d->initial[i];
+            AdcLine *l = &d->line[i];
+            l->capacity = (long)ceil(ratio - 1e-9) + 2;
+            l->ring = calloc((size_t)l->capacity, sizeof(double));
+            if (l->ring == NULL) return adc_fail(m, ADC_ERROR, "out of memory");
+            l->first = l->last = -1;
+            l->has_phi = d->has_initial[i];
+            l->phi = d->initial[i];
         }
         d->grid = 1;
         d->start = t;
@@ -762,13 +752,13 @@ static void adc_delay_fields(AdcCodec *io, AdcDelay *d) {
         adc_io_doubles(io, &d->tau[i], 1, "delay tau");
         adc_io_doubles(io, &d->max_delay[i], 1, "delay max_delay");
         adc_io_doubles(io, &d->initial[i], 1, "delay initial");
-        adc_io_doubles(io, &d->phi[i], 1, "delay phi");
+        adc_io_doubles(io, &d->line[i].phi, 1, "delay phi");
         adc_io_int(io, &d->has_initial[i], 0, 1, "delay has_initial");
-        adc_io_int(io, &d->has_phi[i], 0, 1, "delay has_phi");
-        adc_io_long(io, &d->capacity[i], 0, ADC_MAX_SLOTS + 2, "delay capacity");
-        adc_io_long(io, &d->first[i], -1, ADC_MAX_INDEX, "delay first");
-        adc_io_long(io, &d->last[i], -1, ADC_MAX_INDEX, "delay last");
-        adc_io_block(io, &d->buf[i], d->capacity[i], "delay buffer");
+        adc_io_int(io, &d->line[i].has_phi, 0, 1, "delay has_phi");
+        adc_io_long(io, &d->line[i].capacity, 0, ADC_MAX_SLOTS + 2, "delay capacity");
+        adc_io_long(io, &d->line[i].first, -1, ADC_MAX_INDEX, "delay first");
+        adc_io_long(io, &d->line[i].last, -1, ADC_MAX_INDEX, "delay last");
+        adc_io_block(io, &d->line[i].ring, d->line[i].capacity, "delay buffer");
     }
 }
 
@@ -813,8 +803,10 @@ static const char *adc_state_consistent(const Instance *m) {
     if (m->p.hist != NULL && (m->p.size < 1 || !(m->p.tail >= 0.0 && m->p.steps >= 0.0))) return "plant history size";
     if (m->d.grid && !(m->d.step > 0.0)) return "delay step";
     for (i = 0; i < ADC_NLINES; i++) {
-        if ((m->d.buf[i] != NULL) != (m->d.grid != 0)) return "delay buffer";
-        if (m->d.grid && (m->d.capacity[i] < 1 || m->d.first[i] > m->d.last[i])) return "delay buffer";
+        const AdcLine *l = &m->d.line[i];
+        if ((l->ring != NULL) != (m->d.grid != 0)) return "delay buffer";
+        if (m->d.grid && (l->capacity < 1 || l->first > l->last || (l->last >= 0 && l->first < 0)))
+            return "delay buffer";
     }
     return NULL;
 }
@@ -892,7 +884,7 @@ static void adc_unskip(Instance *t) {
     int i;
     if (t->p.hist == &adc_present) t->p.hist = NULL;
     for (i = 0; i < ADC_NLINES; i++)
-        if (t->d.buf[i] == &adc_present) t->d.buf[i] = NULL;
+        if (t->d.line[i].ring == &adc_present) t->d.line[i].ring = NULL;
 }
 
 /* read a blob into a fresh instance t (a copy of m's identity; ADC_CHECK_BYTES: its blocks only
