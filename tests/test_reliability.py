@@ -140,7 +140,8 @@ def test_nonfinite_torque_names_the_variable(tmp_path, fmu_dir):
     proc = adcosim(tmp_path, "run", "--controller", "pd", "--set", "controller.Kp1=1e6", "--set",
                    "controller.Kd1=1e5", "--stop", "2", "--out", out, "--fmus", fmu_dir, "--no-plots")
     assert proc.returncode == 1 and len(lines(proc.stderr)) == 1, proc.stderr
-    assert "diverged at t = 0.258 s" in proc.stderr and "controller.v1 = -inf" in proc.stderr
+    # the controller refuses its non-finite output itself, naming it (issue 22: never -inf with OK)
+    assert "diverged at t = 0.258 s in controller" in proc.stderr and "output 'v1' = -inf" in proc.stderr
     back = SimulationResult.read_csv(out / "results.csv")
     assert back.time[-1] == 0.257 and np.isfinite(back.values).all()
 
@@ -310,8 +311,8 @@ def test_metrics_state_round_trips_through_json_past_several_blocks():
     assert second.metrics() == whole.metrics()
 
 
-def test_divergence_found_while_streaming_sends_each_good_row_once(tmp_path, built_fmus):
-    from orchestration.errors import DivergenceError, SimulationError
+def test_a_refused_output_while_streaming_sends_each_good_row_once(tmp_path, built_fmus):
+    from orchestration.errors import SimulationError
 
     sc = load_scenario("paper", ["simulation.stop=2", "controller.Kp1=1e6", "controller.Kd1=1e5"], "pd",
                        fmus=built_fmus)
@@ -319,14 +320,13 @@ def test_divergence_found_while_streaming_sends_each_good_row_once(tmp_path, bui
     writer = CsvStreamWriter(tmp_path / "r.csv", sim.record)
     sim.stream_to(writer, chunk_rows=3)
     with sim:
-        with pytest.raises(SimulationError):
-            sim.advance()
-        with pytest.raises(DivergenceError) as info:
-            sim.flush()
+        with pytest.raises(SimulationError) as info:
+            sim.advance()  # the controller's output v1 = -inf is refused by the FMU (never -inf with OK)
+        sim.flush()  # every row before is finite
     writer.finalize()
     back = SimulationResult.read_csv(tmp_path / "r.csv")
     np.testing.assert_array_equal(back.time, np.arange(len(back.time)) * 1e-3)
-    assert back.time[-1] == 0.257 and info.value.time == 0.258 and info.value.variable == "controller.v1"
+    assert back.time[-1] == 0.257 and info.value.time == 0.258 and "output 'v1' = -inf" in str(info.value)
 
 
 def test_results_load_exactly_in_pandas_and_fmpy(tmp_path, fmu_dir):
