@@ -251,6 +251,14 @@ def test_fmusim_saves_and_restores_the_whole_fmi3_state(fmi_hosts, fmi3_fmus, tm
     assert len(whole) == 1002 and values == [row.split(",", 1)[1] for row in whole[501:]]
     refused, _ = _fmusim(fmi_hosts, fmu, tmp_path / "c.csv", "--event-mode-used")
     assert refused.returncode != 0 and "event mode is not supported" in refused.stdout + refused.stderr
+    blob = (tmp_path / "s.bin").read_bytes()  # damaged or cut: refused with the reason, fmusim unharmed
+    for label, bad in (("cut", blob[:len(blob) // 3]), ("flipped", blob[:200] + bytes([blob[200] ^ 1]) + blob[201:])):
+        (tmp_path / f"{label}.bin").write_bytes(bad)
+        run, _ = _fmusim(fmi_hosts, fmu, tmp_path / f"{label}.csv", *inputs, "--start-time", 0.5,
+                         "--initial-fmu-state-file", tmp_path / f"{label}.bin", "--log-fmi-calls")
+        said = run.stdout + run.stderr
+        assert run.returncode >= 0 and "not an FMU state of Manipulator" in said, said[-2000:]  # no signal
+        assert "fmi3FreeInstance() -> OK" in said
 
 
 def test_the_paper_loop_with_the_fmi3_controller_gives_the_all_fmi2_numbers(fmu_dir, fmi3_fmus, tmp_path):
