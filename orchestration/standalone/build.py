@@ -192,17 +192,7 @@ def build_standalone(identifier, out_dir=DEFAULT_OUT, platforms=("linux64",), sl
         src.mkdir(parents=True)
         (src / "model.c").write_text(generated.source + f'\nconst char *const ADC_GUID = "{guid}";\n')
         (src / "adcosim_config.h").write_text(generated.config)
-        compiled, folders, exported = COMPILED, dict(zip(platforms, platforms)), "fmi2"
-        if fmi3 is None:
-            for file in RUNTIME_SOURCES:
-                shutil.copyfile(C_DIR / file, src / file)
-            shutil.copyfile(C_DIR / "LICENSE-fmi-headers.txt", tree / "sources" / "LICENSE-fmi-headers.txt")
-            (tree / "modelDescription.xml").write_bytes(b'<?xml version="1.0" encoding="UTF-8"?>\n'
-                                                        + tostring(root, encoding="utf-8"))
-        else:
-            for file in CORE_SOURCES:
-                shutil.copyfile(C_DIR / file, src / file)
-            compiled, folders, exported = fmi3.write(tree, src, platforms)
+        compiled, folders, exported = _write_layer(tree, src, root, fmi3, platforms)
         _compile(Path(tmp), tree, [src / f for f in compiled], src, identifier, folders, exported)
         files = sorted(path for path in tree.rglob("*") if path.is_file())
 
@@ -213,6 +203,21 @@ def build_standalone(identifier, out_dir=DEFAULT_OUT, platforms=("linux64",), sl
 
         atomic_write(target, fill)
     return target
+
+
+def _write_layer(tree, src, root, fmi3, platforms):
+    """The C written once and the model description of the build's FMI version into the FMU's
+    folder ``tree``; ``(translation units, binaries/ folder per platform, exported prefix)``."""
+    if fmi3 is not None:
+        for file in CORE_SOURCES:
+            shutil.copyfile(C_DIR / file, src / file)
+        return fmi3.write(tree, src, platforms)
+    for file in RUNTIME_SOURCES:
+        shutil.copyfile(C_DIR / file, src / file)
+    shutil.copyfile(C_DIR / "LICENSE-fmi-headers.txt", src / "LICENSE-fmi-headers.txt")
+    (tree / "modelDescription.xml").write_bytes(b'<?xml version="1.0" encoding="UTF-8"?>\n'
+                                                + tostring(root, encoding="utf-8"))
+    return COMPILED, dict(zip(platforms, platforms)), "fmi2"
 
 
 def _compile(work, tree, sources, src, identifier, folders, exported):
