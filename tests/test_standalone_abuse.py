@@ -21,6 +21,7 @@ from fmpy import read_model_description
 
 from orchestration.standalone.build import STANDALONE_MODELS
 from orchestration.standalone.emit import c_string
+from tests.test_fmus import Loaded
 
 pytestmark = pytest.mark.fmu
 
@@ -182,3 +183,34 @@ def test_a_state_the_fmu_refuses_is_a_damaged_checkpoint_for_resume():
     cosim = SimpleNamespace(slaves=[slave], _elements=[])
     with pytest.raises(ValueError, match="slaves.plant: the FMU refused its saved state .*not an FMU state"):
         _restore(cosim, None, {"slaves": {"plant": base64.b64encode(b"x").decode()}})
+
+
+@pytest.mark.parametrize("name", ["Manipulator", "TransportDelay"])
+def test_libfuzzer_finds_nothing_in_the_state_path(standalone_fmus, name, tmp_path):
+    """Coverage-guided: libFuzzer mutates a real serialized state (``tests/fmu_fuzz.c``; its
+    header repaired too, so mutations reach the field checks), 20 000 runs, sanitizers on."""
+    if shutil.which("clang") is None:
+        pytest.skip("no clang (libFuzzer)")
+    fmu = standalone_fmus[name]
+    src = _extract(fmu, tmp_path)
+    md = read_model_description(str(fmu))
+    exe = tmp_path / "fuzz"
+    compiled = subprocess.run(["clang", "-g", "-O1", "-fsanitize=fuzzer,address,undefined", "-fno-sanitize-recover=all",
+                               f'-DFMU_GUID="{md.guid}"', f"-I{src}", f"-I{HOST.parent}", "-o", str(exe),
+                               str(HOST.parent / "fmu_fuzz.c"), *map(str, sorted(src.glob("*.c"))), "-lm"],
+                              capture_output=True, text=True, timeout=300)
+    if compiled.returncode != 0 and "fuzzer" in compiled.stderr:
+        pytest.skip(f"clang has no libFuzzer: {compiled.stderr.strip().splitlines()[-1]}")
+    assert compiled.returncode == 0, compiled.stderr[-3000:]
+    corpus = tmp_path / "corpus"
+    corpus.mkdir()
+    slave = Loaded(fmu, "seed").initialize()
+    for k in range(60):
+        slave.fmu.doStep(k * 1e-3, 1e-3)
+    state = slave.fmu.getFMUstate()
+    (corpus / "real").write_bytes(slave.fmu.serializeFMUstate(state))
+    slave.fmu.freeFMUstate(state)
+    slave.free()
+    proc = subprocess.run([str(exe), "-runs=20000", "-seed=22", f"-max_len={2 * (corpus / 'real').stat().st_size}",
+                           str(corpus)], capture_output=True, text=True, timeout=600, cwd=tmp_path)
+    assert proc.returncode == 0, proc.stderr[-4000:]
