@@ -10,6 +10,7 @@ with the FMI 3.0 controller among FMI 2.0 Python FMUs must write the all-FMI 2.0
 import csv
 import math
 import random
+import re
 import shutil
 import subprocess
 import zipfile
@@ -32,16 +33,6 @@ pytestmark = pytest.mark.fmu
 
 H = 1e-3
 ROOT = Path(__file__).resolve().parent.parent
-
-
-@pytest.fixture(scope="module")
-def fmi3_fmus(tmp_path_factory):
-    """The standalone FMI 3.0 FMUs, built once; ``{name: path}`` (skip: no C compiler)."""
-    try:
-        compiler_for("linux64")
-    except ToolchainError as exc:
-        pytest.skip(f"standalone FMUs need a C compiler: {exc}")
-    return build_standalone_fmus(tmp_path_factory.mktemp("standalone3"), fmi_version="3.0")
 
 
 class Slave:
@@ -80,6 +71,7 @@ class Slave:
             else:
                 (self.fmu.setFloat64 if self.v3 else self.fmu.setReal)([self.vr[name]], [value])
         self.fmu.exitInitializationMode()
+        self.initialized = True
         if self.v3:
             self.fmu.enterStepMode()
         return self
@@ -107,8 +99,11 @@ class Slave:
     def deserialize(self, blob):
         return self.fmu.deserializeFMUState(blob) if self.v3 else self.fmu.deSerializeFMUstate(blob)
 
+    initialized = False
+
     def free(self):
-        self.fmu.terminate()
+        if self.initialized:  # fmi*Terminate is legal in step mode only
+            self.fmu.terminate()
         self.fmu.freeInstance()
         shutil.rmtree(self.unzipdir, ignore_errors=True)
 
@@ -163,7 +158,9 @@ def test_the_fmi3_build_gives_the_fmi2_build_numbers_bit_for_bit_also_across_a_r
 
 
 def _variables(md):
-    return [(v.name, v.valueReference, v.type.replace("Real", "Float64").replace("Integer", "Int32"), v.causality,
+    """The variables, FMI 3.0 value references as FMI 2.0 ones (``time`` is 0, the rest moved up by 1)."""
+    shift = 1 if md.fmiVersion.startswith("3") else 0
+    return [(v.name, v.valueReference - shift, v.type.replace("Real", "Float64").replace("Integer", "Int32"), v.causality,
              v.variability, v.initial, v.start, v.unit, v.description)
             for v in md.modelVariables if v.causality != "independent"]
 
@@ -184,7 +181,7 @@ def test_an_fmi3_build_describes_the_fmi2_variables_in_fmi3_form(standalone_fmus
     assert _variables(md3) == _variables(md2)
     assert _structure(md3) == _structure(md2)
     (time,) = [v for v in md3.modelVariables if v.causality == "independent"]
-    assert time.name == "time" and time.valueReference == len(md2.modelVariables)
+    assert time.name == "time" and time.valueReference == 0  # as in the Reference FMUs (OMSimulator needs it)
     cs = md3.coSimulation
     assert cs.modelIdentifier == name and not cs.needsExecutionTool and cs.canGetAndSetFMUstate
     assert cs.canSerializeFMUstate and not cs.hasEventMode and not cs.mightReturnEarlyFromDoStep
@@ -194,7 +191,9 @@ def test_an_fmi3_build_describes_the_fmi2_variables_in_fmi3_form(standalone_fmus
         z.extractall(tmp_path)
     assert f"binaries/x86_64-linux/{name}.so" in names and not any(n.startswith("binaries/linux64") for n in names)
     assert {"sources/model.c", "sources/fmi3_layer.c", "sources/adcosim_runtime.c", "sources/fmi3Functions.h"} <= names
-    assert '<SourceFile name="model.c"' in build and '<SourceFile name="fmi3_layer.c"' in build
+    units = re.findall(r'<SourceFile name="([^"]+)"', build)
+    assert sorted(units) == sorted(n[len("sources/"):] for n in names if n.startswith("sources/") and n.endswith(".c"))
+    assert not any(n.endswith(".adcosim-files") for n in names)  # nothing of adcosim's bookkeeping
     library = tmp_path / "binaries" / "x86_64-linux" / f"{name}.so"
     if shutil.which("readelf"):
         exported = exported_symbols(library, "linux64")
@@ -252,6 +251,14 @@ def test_fmusim_saves_and_restores_the_whole_fmi3_state(fmi_hosts, fmi3_fmus, tm
     assert len(whole) == 1002 and values == [row.split(",", 1)[1] for row in whole[501:]]
     refused, _ = _fmusim(fmi_hosts, fmu, tmp_path / "c.csv", "--event-mode-used")
     assert refused.returncode != 0 and "event mode is not supported" in refused.stdout + refused.stderr
+    blob = (tmp_path / "s.bin").read_bytes()  # damaged or cut: refused with the reason, fmusim unharmed
+    for label, bad in (("cut", blob[:len(blob) // 3]), ("flipped", blob[:200] + bytes([blob[200] ^ 1]) + blob[201:])):
+        (tmp_path / f"{label}.bin").write_bytes(bad)
+        run, _ = _fmusim(fmi_hosts, fmu, tmp_path / f"{label}.csv", *inputs, "--start-time", 0.5,
+                         "--initial-fmu-state-file", tmp_path / f"{label}.bin", "--log-fmi-calls")
+        said = run.stdout + run.stderr
+        assert run.returncode >= 0 and "not an FMU state of Manipulator" in said, said[-2000:]  # no signal
+        assert "fmi3FreeInstance() -> OK" in said
 
 
 def test_the_paper_loop_with_the_fmi3_controller_gives_the_all_fmi2_numbers(fmu_dir, fmi3_fmus, tmp_path):
@@ -345,6 +352,24 @@ def test_omsimulator_runs_the_fmi3_plant_as_the_fmi2_build(omsimulator, standalo
     assert header[:2] == ['"time"', '"time"']  # the master's time, then the FMU's independent variable
     three = [", ".join(row.split(", ")[:1] + row.split(", ")[2:]) for row in rows["three"][1:]]
     assert len(three) > 1000 and three == rows["two"][1:]
+
+
+@pytest.mark.external
+@pytest.mark.parametrize("name", [n for n in STANDALONE_MODELS if n != "Manipulator"])
+def test_omsimulator_loads_every_fmi3_build_and_writes_the_fmi2_rows(omsimulator, standalone_fmus, fmi3_fmus, name,
+                                                                     tmp_path):
+    """OMSimulator 3.0 refused every FMI 3.0 build whose outputs depended on value reference 0
+    ("bad dependency on variable with index 0"): time is 0 now, as in the Reference FMUs."""
+    rows = {}
+    for label, fmu in (("three", fmi3_fmus[name]), ("two", standalone_fmus[name])):
+        out = tmp_path / f"{label}.csv"
+        proc = subprocess.run([str(omsimulator[0]), str(fmu), "--stopTime=0.05", "--stepSize=0.001",
+                               f"--resultFile={out}"], cwd=tmp_path, capture_output=True, text=True, timeout=300)
+        said = proc.stdout + proc.stderr
+        assert proc.returncode == 0 and "error:" not in said and "warning:" not in said, said[-3000:]
+        rows[label] = out.read_text().splitlines()
+    three = [", ".join(row.split(", ")[:1] + row.split(", ")[2:]) for row in rows["three"][1:]]
+    assert len(three) > 40 and three == rows["two"][1:]
 
 
 def test_a_shaped_controller_in_fmi3_gives_its_fmi2_build_numbers(tmp_path):
