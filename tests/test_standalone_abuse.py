@@ -173,7 +173,7 @@ def test_a_state_the_fmu_refuses_is_a_damaged_checkpoint_for_resume():
     import base64
     from types import SimpleNamespace
 
-    from orchestration.errors import SimulationError
+    from orchestration.errors import ScenarioError, SimulationError
     from orchestration.studies.runner import _restore
 
     def refuse(data):
@@ -181,8 +181,9 @@ def test_a_state_the_fmu_refuses_is_a_damaged_checkpoint_for_resume():
 
     slave = SimpleNamespace(name="plant", deserialize_state=refuse)
     cosim = SimpleNamespace(slaves=[slave], _elements=[])
-    with pytest.raises(ValueError, match="slaves.plant: the FMU refused its saved state .*not an FMU state"):
-        _restore(cosim, None, {"slaves": {"plant": base64.b64encode(b"x").decode()}})
+    with pytest.raises(ScenarioError, match="not an FMU state.*damaged checkpoint") as refused:
+        _restore(cosim, None, {"slaves": {"plant": base64.b64encode(b"x").decode()}}, Path("checkpoint.json"))
+    assert refused.value.key == "slaves.plant" and refused.value.source == "checkpoint.json"
 
 
 @pytest.mark.parametrize("name", ["Manipulator", "TransportDelay"])
