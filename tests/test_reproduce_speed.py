@@ -135,16 +135,17 @@ def test_bad_workers_exit_2_in_one_line_before_anything_is_written(tmp_path, fmu
     assert not (tmp_path / "paper").exists()
 
 
-def test_a_figure_that_fails_in_a_worker_fails_reproduce_in_one_line(tmp_path, fmu_dir):
-    """A figure folder that cannot be written: the worker's OSError reaches the command."""
+def test_a_folder_where_a_figure_goes_refuses_reproduce_in_one_line(tmp_path, fmu_dir):
+    """A folder where a figure goes: refused in one line as a file that is not adcosim's to
+    write (exit 2), the run's other files not reported as done, no temporary file left."""
     out = tmp_path / "paper"
     (out / "comparison" / "adaptive").mkdir(parents=True)
     (out / "comparison" / "adaptive" / "tracking_error.png").mkdir()  # a folder where the figure goes
     proc = _adcosim(tmp_path, "reproduce", "--stop", "0.2", "--out", out, "--fmus", fmu_dir, "--workers", "2",
                     "--no-crosscheck")
-    assert proc.returncode == 1, proc.stderr
+    assert proc.returncode == 2, proc.stderr
     assert len(proc.stderr.strip().splitlines()) == 1 and "Traceback" not in proc.stderr, proc.stderr
-    assert "tracking_error.png" in proc.stderr
+    assert "tracking_error.png: is a folder, not a regular file" in proc.stderr
     assert not (out / "report.md").exists()
     assert not [p for p in out.rglob(".*") if p.name != ".adcosim-files"]  # no temporary file left
 
