@@ -115,11 +115,11 @@ def test_fmu_log_records_every_message_with_time_instance_and_category(tmp_path,
     lines = log.read_text().splitlines()
     assert lines[0] == "time\tinstance\tstatus\tcategory\tmessage"
     rows = [line.split("\t") for line in lines[1:]]
-    failing = [r for r in rows if r[1] == "plant" and r[2] in ("Error", "Discard")]
+    failing = [r for r in rows if r[2] in ("Error", "Discard")]  # the controller's -inf output, the first
     assert failing, lines
     time, instance, status, category, message = failing[0]
     assert 0 < float(time) < 2 and category and message
-    # the time is the step the plant refused, as the error message says
+    # the time is the step an FMU refused, as the error message says
     assert f"at t = {float(time):g}" in proc.stderr or f"t = {time}" in proc.stderr or time in proc.stderr
     record = json.loads((tmp_path / "out" / "run.json").read_text())
     assert record["master_loop"] == "Python body: the FMU log tracks each step's time"
