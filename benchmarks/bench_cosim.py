@@ -22,8 +22,8 @@ import sys
 import tempfile
 import time
 
-from orchestration.cosim.execution import build_cosimulation
-from orchestration.cosim.monolithic import run_monolithic
+from orchestration.hosts.execution import build_cosimulation
+from orchestration.hosts.monolithic import run_monolithic
 from orchestration.scenario.load import DEFAULT_FMU_DIR, find_fmus, load_scenario
 
 
@@ -83,7 +83,7 @@ def main(argv=None) -> int:
 
 def _libcosim_side_by_side(fmus, overrides, repeat):
     """Best wall times of libcosim and of our Jacobi master on the same FMUs and scenario."""
-    from orchestration.cosim.libcosim_host import run_libcosim
+    from orchestration.hosts.libcosim import run_libcosim
 
     scenario = load_scenario("paper-deadzone-fmu", overrides + ["simulation.master=jacobi"], fmus=fmus)
     ours, theirs = [], []

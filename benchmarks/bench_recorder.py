@@ -30,7 +30,7 @@ import time
 
 
 def loop_times(scenario, repeat, mode, tmp):
-    from orchestration.cosim.execution import build_cosimulation
+    from orchestration.hosts.execution import build_cosimulation
 
     times = []
     for i in range(repeat):
@@ -125,7 +125,7 @@ def main(argv=None):
         for mode, (t, _) in rows.items():
             print(f"  {labels[mode]:<34} {t:7.3f} {t / n * 1e6:8.2f} {t / base:6.2f}")
 
-        from orchestration.cosim.execution import run
+        from orchestration.hosts.execution import run
 
         result = run(scenario)
         w = writer_times(result, args.repeat)

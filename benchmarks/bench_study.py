@@ -29,7 +29,7 @@ import tempfile
 import time
 
 from orchestration.build import ensure_fmus
-from orchestration.cosim.execution import build_cosimulation
+from orchestration.hosts.execution import build_cosimulation
 from orchestration.studies.parallel import CaseSpec, execute
 from orchestration.scenario.load import load_scenario
 

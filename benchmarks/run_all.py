@@ -37,8 +37,8 @@ import fmpy_loop  # noqa: E402
 import monolithic_c  # noqa: E402
 
 from orchestration.build import build_fmus  # noqa: E402
-from orchestration.cosim.execution import build_cosimulation  # noqa: E402
-from orchestration.cosim.monolithic import run_monolithic  # noqa: E402
+from orchestration.hosts.execution import build_cosimulation  # noqa: E402
+from orchestration.hosts.monolithic import run_monolithic  # noqa: E402
 from orchestration.scenario.load import load_scenario  # noqa: E402
 
 
@@ -146,7 +146,7 @@ class Suite:
 
     def libcosim(self):
         try:
-            from orchestration.cosim.libcosim_host import run_libcosim
+            from orchestration.hosts.libcosim import run_libcosim
         except ImportError:
             print("  libcosim: libcosimpy not installed, row skipped", file=sys.stderr)
             return

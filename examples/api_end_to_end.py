@@ -13,9 +13,9 @@ draws the tracking errors of both runs into one figure with adcosim's plotting m
 import argparse
 from pathlib import Path
 
-from orchestration.outputs import plots
+from orchestration.reporting import plots
 from orchestration.build import ensure_fmus
-from orchestration.cosim.execution import run
+from orchestration.hosts.execution import run
 from orchestration.scenario.load import load_scenario
 
 

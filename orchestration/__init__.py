@@ -13,8 +13,8 @@ Modules: :mod:`~orchestration.cosim.fmi` (the one place that calls FMUs), :mod:`
 (the master loop and coupling algorithms), :mod:`~orchestration.cosim.elements` (connection
 elements), :mod:`~orchestration.scenario.schema` (the scenario's frozen dataclasses),
 :mod:`~orchestration.scenario.load` (loading TOML scenarios), :mod:`~orchestration.cosim.model_description`
-(what an FMU declares), :mod:`~orchestration.cosim.execution`
-(scenario -> co-simulation), :mod:`~orchestration.cosim.monolithic` (reference loop),
+(what an FMU declares), :mod:`~orchestration.hosts.execution`
+(scenario -> co-simulation), :mod:`~orchestration.hosts.monolithic` (reference loop),
 :mod:`~orchestration.outputs.results` (results and export).
 """
 
@@ -30,11 +30,11 @@ def __getattr__(name):
 
         return load_scenario
     if name == "run":
-        from .cosim.execution import run
+        from .hosts.execution import run
 
         return run
     if name == "run_monolithic":
-        from .cosim.monolithic import run_monolithic
+        from .hosts.monolithic import run_monolithic
 
         return run_monolithic
     raise AttributeError(f"module 'orchestration' has no attribute {name!r}")

@@ -275,7 +275,7 @@ def cmd_export(args) -> int:
 
 
 def _format_list(text: str) -> list[str]:
-    from .outputs.style import FORMATS
+    from .reporting.style import FORMATS
 
     formats = [f.strip().lower() for f in text.split(",") if f.strip()]
     unknown = [f for f in formats if f not in FORMATS]
@@ -287,7 +287,7 @@ def _format_list(text: str) -> list[str]:
 def _output_options(parser, sub) -> None:
     """``--version`` and, on the main parser and every subcommand, ``--quiet``, ``--verbose``,
     ``--fmu-log``; ``--format`` on the commands that draw."""
-    from .outputs.provenance import version_string
+    from .reporting.provenance import version_string
 
     parser.add_argument("--version", action="version", version=version_string())
     for p, default in [(parser, None)] + [(p, argparse.SUPPRESS) for p in sub.choices.values()]:

@@ -12,7 +12,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from orchestration.cosim.execution import build_cosimulation
+from orchestration.hosts.execution import build_cosimulation
 from orchestration.scenario.load import load_scenario
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent / "benchmarks"))

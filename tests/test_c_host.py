@@ -4,7 +4,7 @@
 FMU's ``binaries/linux64/<id>.so`` with ``RTLD_LOCAL`` and runs, under
 ``env -i PATH=/usr/bin:/bin``, the loop of the ``paper-deadzone-fmu`` scenario
 (reference -> AdaptiveController -> DeadZone -> Manipulator, Gauss-Seidel): the result must
-equal adcosim's master (:func:`orchestration.cosim.execution.run`) with the same FMUs bit for bit.
+equal adcosim's master (:func:`orchestration.hosts.execution.run`) with the same FMUs bit for bit.
 """
 
 import ctypes
@@ -17,7 +17,7 @@ import pytest
 from fmpy import extract
 
 from orchestration import build
-from orchestration.cosim.execution import run
+from orchestration.hosts.execution import run
 from orchestration.cosim.model_description import feedthrough_of, model_description
 from orchestration.cosim.graph import gauss_seidel_order
 from orchestration.scenario.load import load_scenario

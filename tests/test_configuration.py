@@ -8,6 +8,7 @@ blamed on, ``adcosim info``'s dependencies, and "each expression compiled once p
 from __future__ import annotations
 
 import ast
+import re
 import zipfile
 from pathlib import Path
 
@@ -30,11 +31,11 @@ ROOT = Path(__file__).resolve().parent.parent
 PACKAGES = ("fmu_src", "fmu_shell", "plant_fmu", "controller_fmu", "orchestration")
 CONFIGURATION_PATH = [
     "orchestration/scenario/schema.py", "orchestration/scenario/load.py", "orchestration/cosim/model_description.py",
-    "orchestration/cosim/monolithic.py", "orchestration/cosim/execution.py", "orchestration/cosim/elements.py",
+    "orchestration/hosts/monolithic.py", "orchestration/hosts/execution.py", "orchestration/cosim/elements.py",
     "orchestration/cosim/graph.py", "orchestration/errors.py", "orchestration/cosim/fmi.py",
     "orchestration/cosim/pythonfmu_runtime.py", "fmu_src/models.py", "fmu_src/grid.py",
     "fmu_src/errors.py", "orchestration/scenario/shapes.py", "orchestration/scenario/ssd.py", "orchestration/scenario/ssp.py",
-    "orchestration/outputs/plots.py", "orchestration/outputs/provenance.py",
+    "orchestration/reporting/plots.py", "orchestration/reporting/provenance.py",
 ]
 """The modules of the configuration path (TOML -> checked scenario -> FMUs)."""
 
@@ -76,6 +77,72 @@ def _graph(late=False):
     return edges
 
 
+def _layer_table():
+    """Package -> layer number, read from the table under ``## Layers`` in docs/ARCHITECTURE.md."""
+    text = (ROOT / "docs" / "ARCHITECTURE.md").read_text(encoding="utf-8")
+    section = text.split("\n## Layers\n", 1)[1].split("\n## ", 1)[0]
+    layers = {}
+    for line in section.splitlines():
+        cells = [c.strip() for c in line.strip().strip("|").split("|")]
+        if len(cells) == 2 and cells[0].isdigit():
+            for package in re.findall(r"`([\w.]+)`", cells[1].split("(")[0]):
+                layers[package] = int(cells[0])
+    return layers
+
+
+def _unit(module, layers):
+    """The longest package of the layer table that is ``module`` or contains it (None: none)."""
+    parts = module.split(".")
+    for n in range(len(parts), 0, -1):
+        if ".".join(parts[:n]) in layers:
+            return ".".join(parts[:n])
+    return None
+
+
+def _resolved_imports(path, modules):
+    """``(module, line)`` for every project module that ``path`` imports, the name of a module
+    imported ``from`` a package resolved to that module (``from ..outputs import folder`` is
+    ``orchestration.outputs.folder``, not the package)."""
+    tree = ast.parse(path.read_text(encoding="utf-8"))
+    name = _module_name(path)
+    package = name if path.name == "__init__.py" else name.rsplit(".", 1)[0]
+    for node in ast.walk(tree):
+        found = []
+        if isinstance(node, ast.Import):
+            found = [a.name for a in node.names]
+        elif isinstance(node, ast.ImportFrom):
+            base = node.module or ""
+            if node.level:
+                base = ".".join(package.split(".")[: len(package.split(".")) - node.level + 1]
+                                + ([base] if base else []))
+            found = [f"{base}.{a.name}" if f"{base}.{a.name}" in modules else base
+                     for a in node.names]
+        for target in found:
+            while target not in modules and "." in target:
+                target = target.rsplit(".", 1)[0]
+            if target in modules and target != name:
+                yield target, node.lineno
+
+
+def test_every_import_follows_the_layer_table():
+    """An import of a package in the same layer or above fails, cycle or not, in a function or
+    not; so does a module no row of the table places."""
+    layers = _layer_table()
+    assert len(layers) >= 10, "the layer table of docs/ARCHITECTURE.md was not found"
+    modules = {_module_name(p): p for pkg in PACKAGES for p in (ROOT / pkg).rglob("*.py")}
+    unplaced = sorted(m for m in modules if _unit(m, layers) is None)
+    assert unplaced == [], "modules in no layer of docs/ARCHITECTURE.md: " + ", ".join(unplaced)
+    against = []
+    for name, path in sorted(modules.items()):
+        unit = _unit(name, layers)
+        for target, line in _resolved_imports(path, modules):
+            other = _unit(target, layers)
+            if other != unit and layers[other] >= layers[unit]:
+                against.append(f"{path.relative_to(ROOT)}:{line} imports {target} "
+                               f"(layer {layers[other]} {other}; {unit} is layer {layers[unit]})")
+    assert against == []
+
+
 def test_no_import_cycle():
     """Not even through a function-local import: a late import is for start-up time or an
     optional extra, never a way around a circle (imports flow one way)."""
@@ -95,7 +162,7 @@ def test_no_import_cycle():
     for node in sorted(edges):
         if not state.get(node):
             visit(node, [node])
-    assert "orchestration.cosim.monolithic" not in _reachable(_graph(), "orchestration.scenario.load")
+    assert "orchestration.hosts.monolithic" not in _reachable(_graph(), "orchestration.scenario.load")
 
 
 def _reachable(edges, start):
@@ -124,7 +191,7 @@ LATE_IMPORTS = {
                                                     "not a traceback",
     "orchestration/cli.py": "each subcommand imports what it runs: 'adcosim --help' and "
                             "'--version' start without fmpy and matplotlib",
-    "orchestration/studies/commands.py: orchestration.cosim.libcosim_host": "libcosimpy is an optional extra",
+    "orchestration/studies/commands.py: orchestration.hosts.libcosim": "libcosimpy is an optional extra",
     "orchestration/cosim/native_steps.py: orchestration.build": "the step runner is compiled by build, "
                                                           "once per source: build's imports stay off "
                                                           "every run's start-up",
@@ -276,8 +343,8 @@ def test_info_reads_a_missing_dependencies_attribute_as_all_inputs(tmp_path):
 def test_each_expression_compiled_once_per_run(built_fmus, monkeypatch, tmp_path):
     """Load + co-simulation + monolithic reference: every tau(t) text and every dead-zone
     branch expression compiled once."""
-    from orchestration.cosim.execution import run
-    from orchestration.cosim.monolithic import run_monolithic
+    from orchestration.hosts.execution import run
+    from orchestration.hosts.monolithic import run_monolithic
 
     compiled: list[str] = []
     original = fmu_src.expressions.compile_expression
@@ -314,7 +381,7 @@ def test_report_and_code_cite_only_the_shipped_specification():
     spec = (ROOT / "docs" / "MODEL.md").read_text(encoding="utf-8")
     for section in range(1, 9):
         assert f"\n## {section}. " in spec, section
-    for rel in ("orchestration/studies/commands.py", "orchestration/outputs/report.py"):
+    for rel in ("orchestration/studies/commands.py", "orchestration/reporting/report.py"):
         text = (ROOT / rel).read_text(encoding="utf-8")
         for line in text.splitlines():
             if "MODEL.md" in line:

@@ -6,9 +6,9 @@ import numpy as np
 import pytest
 
 from orchestration.errors import ScenarioError, SimulationError
-from orchestration.cosim.execution import build_cosimulation, run
+from orchestration.hosts.execution import build_cosimulation, run
 from orchestration.cosim.fmi import FmuSlave
-from orchestration.cosim.monolithic import run_monolithic
+from orchestration.hosts.monolithic import run_monolithic
 from orchestration.outputs.results import SimulationResult
 from orchestration.scenario.load import load_scenario
 

@@ -8,7 +8,7 @@ round-off; the Gauss-Seidel master must agree with the dead-zone as a connection
 import numpy as np
 import pytest
 
-from orchestration.cosim.execution import run
+from orchestration.hosts.execution import run
 from orchestration.scenario.load import load_scenario
 
 pytestmark = pytest.mark.fmu
@@ -29,7 +29,7 @@ def test_deadzone_fmu_equals_deadzone_element_under_gauss_seidel(built_fmus):
 @pytest.mark.external
 def test_libcosim_agrees_with_our_jacobi_master(built_fmus):
     _needs_libcosim()
-    from orchestration.cosim.libcosim_host import run_libcosim
+    from orchestration.hosts.libcosim import run_libcosim
 
     sc = load_scenario("paper-deadzone-fmu", ["simulation.stop=2.0", "simulation.step=0.0005",
                                               "simulation.master=jacobi"], fmus=built_fmus)

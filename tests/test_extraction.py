@@ -8,7 +8,7 @@ import time
 import pytest
 
 from orchestration.cosim import extraction
-from orchestration.cosim.execution import build_cosimulation
+from orchestration.hosts.execution import build_cosimulation
 from orchestration.scenario.load import load_scenario
 
 pytestmark = pytest.mark.fmu

@@ -84,7 +84,7 @@ def test_reset_hands_the_new_slave_over(built_fmus):
 
 RUN = """
 import sys
-from orchestration.cosim.execution import build_cosimulation
+from orchestration.hosts.execution import build_cosimulation
 from orchestration.scenario.load import load_scenario
 sim = build_cosimulation(load_scenario("paper-deadzone-fmu", ["simulation.stop=0.5"], fmus=sys.argv[1]))
 sys.stdout.buffer.write(sim.run().values.tobytes())

@@ -4,7 +4,7 @@ read as the paper's symbols in legends."""
 
 import pytest
 
-from orchestration.outputs import plots, style
+from orchestration.reporting import plots, style
 
 pytestmark = pytest.mark.fmu
 
@@ -12,7 +12,7 @@ pytestmark = pytest.mark.fmu
 @pytest.fixture(scope="module")
 def three_axes(fmu_dir):
     """A short run of the three coupled axes (shaped FMUs, channels "channel i (plant.yi)")."""
-    from orchestration.cosim.execution import build_cosimulation
+    from orchestration.hosts.execution import build_cosimulation
     from orchestration.scenario.load import load_scenario
 
     return build_cosimulation(load_scenario("three-axes", overrides=["simulation.stop=0.3"], fmus=fmu_dir)).run()

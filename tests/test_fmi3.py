@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 from orchestration.cli import describe_fmu
-from orchestration.cosim.execution import build_cosimulation, run
+from orchestration.hosts.execution import build_cosimulation, run
 from orchestration.cosim.fmi import Fmu3Slave, FmuSlave
 from orchestration.errors import ScenarioError
 from orchestration.scenario.load import load_scenario

@@ -15,7 +15,7 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from orchestration.cosim.execution import build_cosimulation, run
+from orchestration.hosts.execution import build_cosimulation, run
 from orchestration.cosim.fmi import string_text
 from orchestration.errors import ScenarioError
 from orchestration.scenario.load import load_scenario

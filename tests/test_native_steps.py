@@ -11,7 +11,7 @@ import ctypes
 
 from orchestration.errors import ElementError, SimulationError
 from orchestration.cosim.elements import DeadZoneElement, Gain, Saturation, make_element
-from orchestration.cosim.execution import build_cosimulation
+from orchestration.hosts.execution import build_cosimulation
 from orchestration.cosim import native_steps
 from orchestration.cosim.native_steps import CHAIN, NativeSteps, _Op, _Plan, library, unavailable_reason
 from orchestration.scenario.load import load_scenario

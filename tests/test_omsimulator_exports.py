@@ -23,7 +23,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from orchestration.cosim.execution import run
+from orchestration.hosts.execution import run
 from orchestration.cosim.model_description import model_description
 from orchestration.scenario.load import SCENARIO_DIR, load_scenario
 from orchestration.scenario.ssp import export_ssp

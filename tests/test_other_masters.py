@@ -12,7 +12,7 @@ import sys
 import numpy as np
 import pytest
 
-from orchestration.cosim.execution import run
+from orchestration.hosts.execution import run
 from orchestration.scenario.load import load_scenario
 
 pytestmark = [pytest.mark.fmu, pytest.mark.external]

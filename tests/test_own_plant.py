@@ -15,7 +15,7 @@ import pytest
 
 from fmu_src.general import MAX_ORDER, default_pd_gains, is_hurwitz, pd_polynomial
 from orchestration.errors import ScenarioError
-from orchestration.scenario.channels import ARM_CHANNELS
+from orchestration.outputs.channels import ARM_CHANNELS
 from orchestration.scenario.load import load_scenario
 from orchestration.scenario.ssd import read_ssp
 from orchestration.scenario.ssp import export_ssp
@@ -88,13 +88,13 @@ def test_one_channel_of_order_three_end_to_end(fmu_dir, tmp_path):
 
 def test_four_channels_in_every_output(fmu_dir, tmp_path):
     """m = 4, n = 2: four channels in the metrics, the summary and the figures (four rows)."""
-    from orchestration.outputs import plots
+    from orchestration.reporting import plots
 
     path = write(tmp_path, "four.toml", own_plant(4, 2))
     scenario = load_scenario(path, ["simulation.stop=0.4"], fmus=fmu_dir)
     assert [c.name for c in scenario.channels] == ["y1", "y2", "y3", "y4"]
     assert len(scenario.connections) == 4 * 3 + 4 * 2 + 4  # yd, yd_d1, yd_d2; y, y_d1; the commands
-    from orchestration.cosim.execution import run
+    from orchestration.hosts.execution import run
 
     result = run(scenario)
     metrics = result.metrics()

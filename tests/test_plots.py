@@ -2,7 +2,7 @@
 new figures (dead-zone, delays, sliding variables, sweeps, Monte Carlo tables), file formats.
 
 Figures are drawn from synthetic results; the drawn :class:`matplotlib.figure.Figure` is
-captured at :func:`orchestration.outputs.plots.save_figure` to inspect its axes.
+captured at :func:`orchestration.reporting.plots.save_figure` to inspect its axes.
 """
 
 import math
@@ -12,7 +12,7 @@ import pytest
 
 from fmu_src.deadzone import DeadZoneChannel
 from fmu_src.delay import PAPER_TAU1, PAPER_TAU2
-from orchestration.outputs import plots, style
+from orchestration.reporting import plots, style
 from orchestration.outputs.results import SimulationResult
 from orchestration.scenario.load import CONTROLLERS
 
@@ -247,7 +247,7 @@ def paper_like():
 
 
 def test_claims_hold_on_paper_like_metrics_and_fail_when_the_numbers_say_so():
-    from orchestration.outputs.report import paper_claims
+    from orchestration.reporting.report import paper_claims
 
     lam = [metrics_of((0.02, 0.002), (0.025, 0.036), (0, 0)), metrics_of((0.05, 0.004), (0.046, 0.05), (0, 0))]
     assert [c.holds for c in paper_claims(paper_like(), lam)] == [True, True, True, True]
@@ -263,7 +263,7 @@ def test_claims_hold_on_paper_like_metrics_and_fail_when_the_numbers_say_so():
 
 
 def test_claims_of_a_run_shorter_than_the_papers_window_are_too_short_to_judge():
-    from orchestration.outputs.report import claims_table, paper_claims
+    from orchestration.reporting.report import claims_table, paper_claims
 
     short = {k: {"channels": {n: {**c, "window_s": 2.0} for n, c in m["channels"].items()}}
              for k, m in paper_like().items()}
@@ -274,7 +274,7 @@ def test_claims_of_a_run_shorter_than_the_papers_window_are_too_short_to_judge()
 
 
 def test_report_opens_with_the_summary_and_the_claims(tmp_path):
-    from orchestration.outputs.report import paper_claims, write_report
+    from orchestration.reporting.report import paper_claims, write_report
 
     figure = tmp_path / "comparison" / "f.pdf"
     report = write_report(tmp_path, [("Comparison", "text", {}, [("a PDF figure", figure)])], intro="intro",

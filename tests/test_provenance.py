@@ -10,7 +10,7 @@ import tomllib
 
 import pytest
 
-from orchestration.outputs import provenance
+from orchestration.reporting import provenance
 from orchestration.build import FINGERPRINT_FILE
 from orchestration.studies.commands import run_one
 

@@ -14,8 +14,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from orchestration.cosim.execution import run
-from orchestration.cosim.monolithic import run_monolithic
+from orchestration.hosts.execution import run
+from orchestration.hosts.monolithic import run_monolithic
 from orchestration.scenario.load import load_scenario
 
 REFERENCE = Path(__file__).resolve().parent / "reference"

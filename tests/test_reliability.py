@@ -16,7 +16,7 @@ import numpy as np
 import pytest
 
 from orchestration.errors import ScenarioError
-from orchestration.cosim.execution import build_cosimulation, run
+from orchestration.hosts.execution import build_cosimulation, run
 from orchestration.cosim.fmi import FmuSlave
 from orchestration.outputs.folder import MANIFEST
 from orchestration.outputs.results import CsvStreamWriter, SimulationResult
@@ -197,7 +197,7 @@ def test_resume_after_kill_9_gives_the_uninterrupted_file_bit_for_bit(tmp_path, 
     assert proc.returncode == 0, proc.stderr
     assert (out / "results.csv").read_bytes() == (ref / "results.csv").read_bytes()
     # the figures in the run's own formats, and the provenance of the whole run
-    from orchestration.outputs.style import RUN_FIGURES
+    from orchestration.reporting.style import RUN_FIGURES
 
     figures = sorted(f"{stem}.svg" for stem in RUN_FIGURES)
     assert sorted(p.name for p in out.iterdir() if p.name != MANIFEST) == sorted(["metrics.json", "results.csv", "run.json",
@@ -354,7 +354,7 @@ def test_no_plots_removes_stale_figures_and_default_folder_is_not_reproduces(tmp
                    "--format", "png,svg,pdf", cwd=tmp_path)
     assert proc.returncode == 0, proc.stderr
     out = tmp_path / "results" / "run-paper-external-delay"
-    from orchestration.outputs.style import RUN_FIGURES
+    from orchestration.reporting.style import RUN_FIGURES
 
     drawn = {p.name for p in out.iterdir() if p.suffix in (".png", ".svg", ".pdf")}
     assert {"tracking.png", "delays.svg", "sliding.pdf"} <= drawn

@@ -14,7 +14,7 @@ from pathlib import Path
 
 import pytest
 
-from orchestration.outputs import plots, style
+from orchestration.reporting import plots, style
 
 from orchestration.studies import commands as studies
 from test_reliability import _env

@@ -18,7 +18,7 @@ from fmpy.fmi2 import FMU2Slave
 from fmu_src.controllers import AdaptiveParams
 from fmu_src.general_plant import manipulator_as_general
 from fmu_src.plant import ManipulatorParams
-from orchestration.cosim.execution import run
+from orchestration.hosts.execution import run
 from orchestration.scenario.load import SCENARIO_DIR, load_scenario
 from orchestration.scenario.shapes import ShapeSpec, resolve_shaped_fmu, shaped_script
 

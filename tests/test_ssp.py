@@ -10,8 +10,8 @@ import numpy as np
 import pytest
 
 from orchestration.errors import ScenarioError
-from orchestration.cosim.execution import run
-from orchestration.cosim.monolithic import run_monolithic
+from orchestration.hosts.execution import run
+from orchestration.hosts.monolithic import run_monolithic
 from orchestration.cosim.model_description import model_description, start_values
 from orchestration.scenario.load import SCENARIO_DIR, load_scenario
 from orchestration.scenario.ssp import export_osp, export_ssp, load_ssp

@@ -22,7 +22,7 @@ from fmpy import read_model_description
 from fmpy.fmi1 import FMICallException
 from fmpy.validation import validate_fmu
 
-from orchestration.cosim.execution import run as cosimulate
+from orchestration.hosts.execution import run as cosimulate
 from orchestration.standalone.build import (
     STANDALONE_MODELS, FmuSource, build_kind, build_standalone_fmus, resolve_standalone_variant)
 from orchestration.studies.commands import load

@@ -21,7 +21,7 @@ from fmpy.fmi2 import FMU2Slave
 from fmpy.fmi3 import FMU3Slave, fmi3LogMessageCallback
 from fmpy.validation import validate_fmu
 
-from orchestration.cosim.execution import run as cosimulate
+from orchestration.hosts.execution import run as cosimulate
 from orchestration.scenario.load import load_scenario
 from orchestration.standalone.build import STANDALONE_MODELS, build_standalone_fmus
 from orchestration.standalone.toolchain import ToolchainError, compiler_for, exported_symbols, linked_libraries

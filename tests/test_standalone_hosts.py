@@ -330,7 +330,7 @@ def _table(result, scenario):
 def adcosim_rows(paper_loop):
     """adcosim's numbers for the loop: the monolithic reference (the Python cores in-process),
     which equals the co-simulation with the Python FMUs bit for bit."""
-    from orchestration.cosim.monolithic import run_monolithic
+    from orchestration.hosts.monolithic import run_monolithic
 
     _, scenario = paper_loop
     return _table(run_monolithic(scenario), scenario)
@@ -545,7 +545,7 @@ def test_libcosim_runs_the_standalone_fmus_to_the_python_fmus_numbers(built_fmus
     """libcosim (its own FMI library, Jacobi) on the standalone FMUs and on the Python FMUs: the
     same numbers bit for bit (both builds see libcosim's clock alike)."""
     pytest.importorskip("libcosimpy", reason="install the test extra: pip install '.[test]'")
-    from orchestration.cosim.libcosim_host import run_libcosim
+    from orchestration.hosts.libcosim import run_libcosim
     from orchestration.scenario.load import load_scenario
     from orchestration.standalone.build import build_kind
 

@@ -9,10 +9,10 @@ import pytest
 
 from orchestration import cli
 from orchestration.errors import ScenarioError
-from orchestration.cosim.execution import run as cosimulate
+from orchestration.hosts.execution import run as cosimulate
 from orchestration.studies.parallel import CaseSpec, SlavePool, execute, run_case
 from orchestration.scenario.load import load_scenario
-from orchestration.scenario.channels import ARM_CHANNELS
+from orchestration.outputs.channels import ARM_CHANNELS
 from orchestration.studies.parallel import metric_columns
 from orchestration.studies.engine import (PlannedCase, Study, StudyProgress, read_runs, run_study,
                                  summarize)

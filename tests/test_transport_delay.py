@@ -20,7 +20,7 @@ from fmu_src.errors import ParameterError
 from fmu_src.transport_delay import CHANNELS, TransportDelayBank, TransportDelayParams
 from orchestration.cosim.elements import TransportDelay
 from orchestration.errors import ScenarioError
-from orchestration.cosim.execution import run
+from orchestration.hosts.execution import run
 from orchestration.scenario.load import SCENARIO_DIR, load_scenario
 
 

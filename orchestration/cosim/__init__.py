@@ -1,1 +1,1 @@
-"""The co-simulation: the one place that calls FMUs (``fmi``), the master loop and its step runner in C, connection elements, the feed-through graph, FMU extraction, model descriptions, the monolithic reference and libcosim as a second host."""
+"""The co-simulation: the one place that calls FMUs (``fmi``), the master loop and its step runner in C, connection elements, the feed-through graph, FMU extraction, model descriptions (the hosts that run a scenario are in ``orchestration.hosts``)."""

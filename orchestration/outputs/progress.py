@@ -2,7 +2,7 @@
 
 One small module the commands share: :func:`start` (the CLI calls it once per command) sets
 whether progress is drawn (stderr a terminal, no ``--quiet``) and starts the command's clock;
-:func:`figure` reports each figure written (:func:`orchestration.outputs.plots.save_figure`
+:func:`figure` reports each figure written (:func:`orchestration.reporting.plots.save_figure`
 calls it, in whichever process draws); :func:`elapsed` is the wall time the command prints,
 from its start to the end, figures included. The studies' per-case bar
 (:class:`orchestration.studies.engine.StudyProgress`) asks :func:`drawing` whether to draw.

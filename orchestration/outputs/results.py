@@ -3,7 +3,7 @@
 A :class:`SimulationResult` is the time grid plus named columns ``"instance.variable"``
 (numpy arrays); it writes itself (:meth:`SimulationResult.write_csv`,
 :meth:`SimulationResult.write_metrics`, :meth:`SimulationResult.export`). Plotting lives
-in :mod:`orchestration.outputs.plots`, not here.
+in :mod:`orchestration.reporting.plots`, not here.
 """
 
 from __future__ import annotations
@@ -22,7 +22,7 @@ from typing import Any, BinaryIO, Callable, Mapping, Sequence
 import numpy as np
 import orjson
 
-from ..scenario.channels import channels_from_metadata
+from .channels import channels_from_metadata
 from . import folder
 
 __all__ = ["SimulationResult", "CsvStreamWriter", "TrackingAccumulator", "atomic_write", "atomic_write_text",
@@ -280,7 +280,7 @@ class SimulationResult:
         return candidates[0] if candidates else None
 
     def channels(self, controller: str | None = None) -> tuple:
-        """The loop's channels (:class:`orchestration.scenario.channels.Channel`), from the
+        """The loop's channels (:class:`orchestration.outputs.channels.Channel`), from the
         metadata the host recorded, else from the columns."""
         controller = controller or self.controller_instance()
         return channels_from_metadata(self.metadata, self.names, controller)

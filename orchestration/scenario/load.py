@@ -69,7 +69,7 @@ from ..cosim.model_description import (
 from ..build import BuildError, ensure_fmus
 from ..standalone.build import STANDALONE_MODELS, build_kind, resolve_standalone_variant
 from .assumptions import check_delay_rates
-from .channels import find_channels
+from ..outputs.channels import find_channels
 from .wiring import LOG, expand_by_name, unconnected_inputs
 from .shapes import (
     ShapeError, check_shaped_parameters, check_spec_parameters, resolve_shaped_fmu, resolve_standalone_shaped,

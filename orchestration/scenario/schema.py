@@ -157,7 +157,7 @@ class Scenario:
         Gauss-Seidel order of the instances (upstream first), found by the load-time check
         for algebraic loops.
     channels : tuple of Channel
-        The loop's channels (:func:`orchestration.scenario.channels.find_channels`): names and
+        The loop's channels (:func:`orchestration.outputs.channels.find_channels`): names and
         units of ``e_i``, ``v_i`` for every output.
     """
 

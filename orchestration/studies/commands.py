@@ -2,8 +2,8 @@
 
 Each function is a plain library call that the CLI wraps (:mod:`orchestration.cli`); they
 load and validate scenarios (:mod:`orchestration.scenario.load`), co-simulate them
-(:mod:`orchestration.cosim.execution`), export results (:mod:`orchestration.outputs.results`) and draw the
-figures (:mod:`orchestration.outputs.plots`). Nothing is written for a run that fails: files are
+(:mod:`orchestration.hosts.execution`), export results (:mod:`orchestration.outputs.results`) and draw the
+figures (:mod:`orchestration.reporting.plots`). Nothing is written for a run that fails: files are
 written only after a simulation completed, each one atomically. ``compare`` and ``sweep``
 run their cases as a study (:mod:`orchestration.studies.engine`: worker processes or a Dask cluster,
 ``runs.csv`` with a row per case, failures included, ``--resume``).
@@ -25,11 +25,12 @@ from fmu_src.models import CONTROLLERS
 
 from ..cosim import fmi
 
-from ..outputs import folder, plots, provenance, style
+from ..outputs import folder
+from ..reporting import plots, provenance, style
 from ..outputs import progress as figure_progress
 from ..errors import ScenarioError
-from ..cosim.execution import run as cosimulate
-from ..outputs.report import paper_claims, write_report
+from ..hosts.execution import run as cosimulate
+from ..reporting.report import paper_claims, write_report
 from ..outputs.results import SimulationResult, atomic_write_text, json_safe
 from .engine import PlannedCase, Study, run_study, study_fmus
 from .export import CONTROLLER_LABELS, check_output_dir, export_run, figure_formats, load
@@ -70,7 +71,7 @@ def _host_runner(host):
             import libcosimpy  # noqa: F401
         except ImportError:
             raise ScenarioError("--host", "libcosim", "needs libcosimpy: pip install 'adcosim[hosts]'") from None
-        from ..cosim.libcosim_host import run_libcosim
+        from ..hosts.libcosim import run_libcosim
 
         return lambda scenario, progress=None: run_libcosim(scenario)
     raise ScenarioError("--host", str(host), f"allowed: {', '.join(HOSTS)}")
@@ -431,7 +432,7 @@ def libcosim_crosscheck(*, step=5e-4, overrides: Sequence[str] = (), fmu_dir="bu
         or None when ``libcosimpy`` is not installed.
     """
     try:
-        from ..cosim.libcosim_host import run_libcosim
+        from ..hosts.libcosim import run_libcosim
     except ImportError:  # pragma: no cover - optional dependency
         return None
     try:

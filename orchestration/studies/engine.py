@@ -49,10 +49,11 @@ from typing import Callable, Sequence
 
 import numpy as np
 
-from ..outputs import folder, plots, progress
+from ..outputs import folder, progress
+from ..reporting import plots
 from ..errors import ScenarioError
 from .parallel import CaseOutcome, CaseSpec, STATUSES, execute, metric_columns, metric_units
-from ..outputs.provenance import RUN_FILE, SCENARIO_FILE, write_scenario
+from ..reporting.provenance import RUN_FILE, SCENARIO_FILE, write_scenario
 from ..outputs.results import SimulationResult, atomic_write_text, json_safe
 from ..scenario.load import CONTROLLERS, Scenario, load_scenario, scenario_path, with_parameters
 from ..standalone.build import select_fmus
@@ -117,7 +118,7 @@ class StudyOutcome:
     finished: dict[tuple[int, str], str] = field(default_factory=dict)
     """(run, controller) -> when that case ended (ISO 8601, UTC)."""
     channels: tuple = ()
-    """The loop's channels (:class:`orchestration.scenario.channels.Channel`): the columns of the table."""
+    """The loop's channels (:class:`orchestration.outputs.channels.Channel`): the columns of the table."""
 
     @property
     def counts(self) -> dict[str, int]:
@@ -259,7 +260,7 @@ def summarize(rows: Sequence[dict[str, str]], controllers: Sequence[str], channe
     """Per controller: cases, status counts, success rate, median and p95 of every metric.
 
     Metrics are over the ``ok`` cases, one per channel of ``channels`` (the loop's, see
-    :class:`orchestration.scenario.channels.Channel`), each with its ``unit`` ("" where the
+    :class:`orchestration.outputs.channels.Channel`), each with its ``unit`` ("" where the
     model descriptions declare none); the success rate is ``ok / cases``.
     """
     summary = {}
@@ -290,7 +291,7 @@ STUDY_FIGURES = ("study_max_e", "study_success")
 
 
 def study_figures(rows, columns, controllers, out_dir, formats=("png",), channels=()) -> list[Path]:
-    """The figures of a study, in each of ``formats`` (drawn by :mod:`orchestration.outputs.plots`).
+    """The figures of a study, in each of ``formats`` (drawn by :mod:`orchestration.reporting.plots`).
 
     ``study_max_e``: distribution of max |e| over the final window per controller (box
     plots, a panel per channel of ``channels``); ``study_max_e_vs_<parameter>``: max |e| against each varied

@@ -19,7 +19,8 @@ from fmu_src.models import CONTROLLERS
 
 from ..standalone.build import select_fmus
 from ..errors import ScenarioError
-from ..outputs import folder, plots, provenance, style
+from ..outputs import folder
+from ..reporting import plots, provenance, style
 from ..outputs.results import SimulationResult
 from ..scenario.load import Scenario, load_scenario
 

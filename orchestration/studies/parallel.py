@@ -38,7 +38,7 @@ import numpy as np
 
 from . import runner
 from ..errors import DivergenceError, ElementError, ScenarioError, SimulationError
-from ..cosim.execution import build_cosimulation
+from ..hosts.execution import build_cosimulation
 from ..cosim.fmi import FmuSlave
 from ..outputs.results import SimulationResult
 from .runner import describe_failure
@@ -144,7 +144,7 @@ class ReusableSlave(FmuSlave):
 class SlavePool:
     """Loaded FMU instances of one worker, reused case after case.
 
-    Use as the ``slave_factory`` of :func:`orchestration.cosim.execution.build_cosimulation`.
+    Use as the ``slave_factory`` of :func:`orchestration.hosts.execution.build_cosimulation`.
     Not thread-safe: one pool per thread (:func:`local_pool`).
     """
 

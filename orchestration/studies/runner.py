@@ -17,7 +17,7 @@ guarantees:
   ``terminated_by``, ``terminated_at``), exit 0;
 - ``--out`` holds only this run's files: those of an earlier run are removed first;
 - however it ends, the folder also holds the run's provenance (``scenario.toml`` and
-  ``run.json``, :mod:`orchestration.outputs.provenance`) and, for a completed run, its figures;
+  ``run.json``, :mod:`orchestration.reporting.provenance`) and, for a completed run, its figures;
 - with ``checkpoint_every`` a whole-co-simulation checkpoint (serialized FMU states, element
   states, the step counter, the writer's position and metrics) is written atomically to
   ``checkpoint.json``; :func:`resume` continues from it and gives the same ``results.csv``
@@ -50,17 +50,18 @@ import numpy as np
 
 from fmu_src.general import GeneralPDParams, Shape, is_hurwitz, pd_polynomial
 
-from ..outputs import folder, plots, provenance
+from ..outputs import folder
+from ..reporting import plots, provenance
 from ..errors import DivergenceError, ScenarioError, SimulationError
-from ..cosim.execution import build_cosimulation
+from ..hosts.execution import build_cosimulation
 from ..cosim.extraction import fmu_digest
 from ..cosim.model_description import model_description
-from ..outputs.provenance import RUN_FILE, SCENARIO_FILE
+from ..reporting.provenance import RUN_FILE, SCENARIO_FILE
 from ..outputs.results import METRICS_OWN_KEYS, CsvStreamWriter, SimulationResult, atomic_write_text, json_safe
 from .export import CONTROLLER_LABELS, check_output_dir, figure_formats, load
 from ..standalone.build import FmuSource
-from ..outputs.style import FORMATS as FIGURE_FORMATS
-from ..outputs.style import RUN_FIGURES as RUN_FIGURE_STEMS
+from ..reporting.style import FORMATS as FIGURE_FORMATS
+from ..reporting.style import RUN_FIGURES as RUN_FIGURE_STEMS
 
 __all__ = ["RunSpec", "RunOutcome", "run_streamed", "resume", "install_signal_handlers",
            "clear_run_files", "CHECKPOINT", "received_signal", "describe_failure"]
@@ -234,7 +235,7 @@ class RunOutcome:
 
 def run_file_names() -> frozenset[str]:
     """Every file name a run can write into its folder: :data:`RUN_FILES`, the provenance
-    files and each figure of :func:`orchestration.outputs.plots.plot_run` in each format."""
+    files and each figure of :func:`orchestration.reporting.plots.plot_run` in each format."""
     return frozenset((*RUN_FILES, SCENARIO_FILE, RUN_FILE,
                       *(f"{stem}.{fmt}" for stem in RUN_FIGURE_STEMS for fmt in FIGURE_FORMATS)))
 
@@ -556,7 +557,7 @@ def _draw(writer, out_dir, label, scenario, formats, flag, files, status, messag
 
 
 def _plots(csv_path: Path, out_dir: Path, label: str, scenario, formats, max_rows: int = 50001) -> list:
-    """The run's figures (those of :func:`orchestration.outputs.plots.plot_run`, dead-zones and delays
+    """The run's figures (those of :func:`orchestration.reporting.plots.plot_run`, dead-zones and delays
     of ``scenario`` included) in ``formats``, from its CSV (every m-th row when it holds more
     than ``max_rows``)."""
     with open(csv_path, encoding="utf-8") as stream:

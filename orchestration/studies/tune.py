@@ -63,8 +63,9 @@ from typing import Sequence
 import numpy as np
 
 from ..errors import ScenarioError
-from ..outputs import folder, plots
-from ..outputs.provenance import scenario_to_toml, write_scenario
+from ..outputs import folder
+from ..reporting import plots
+from ..reporting.provenance import scenario_to_toml, write_scenario
 from ..outputs.results import atomic_write_text, json_safe
 from ..scenario.load import load_scenario, with_parameters
 from ..scenario.schema import Override

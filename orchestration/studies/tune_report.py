@@ -13,7 +13,7 @@ from pathlib import Path
 
 import numpy as np
 
-from ..outputs import plots
+from ..reporting import plots
 from ..outputs.results import atomic_write_text
 from .tune_spec import TuneSpec
 

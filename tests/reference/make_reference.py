@@ -52,7 +52,7 @@ def decimated(result) -> tuple[np.ndarray, np.ndarray]:
 
 
 def simulate(controller: str, fmus):
-    from orchestration.cosim.execution import run
+    from orchestration.hosts.execution import run
     from orchestration.scenario.load import load_scenario
 
     scenario = load_scenario("paper", [f"simulation.stop={STOP!r}"], controller, fmus=fmus)

@@ -3,10 +3,10 @@
 The only module that imports matplotlib. It uses the object-oriented API
 (:class:`matplotlib.figure.Figure`, rendered by the Agg canvas), so no GUI backend and no
 global pyplot state are involved; every file is written atomically
-(:func:`orchestration.outputs.results.atomic_write`). Colours, symbols, units and sizes come from :mod:`orchestration.outputs.style`.
+(:func:`orchestration.outputs.results.atomic_write`). Colours, symbols, units and sizes come from :mod:`orchestration.reporting.style`.
 
 Every drawing function takes the output path (its suffix is replaced by each format) and
-``formats`` (a subset of :data:`~orchestration.outputs.style.FORMATS`) and returns the list of files
+``formats`` (a subset of :data:`~orchestration.reporting.style.FORMATS`) and returns the list of files
 written, empty when the runs hold nothing to draw (e.g. PD has no adaptive weights).
 
 Layouts, chosen for errors that differ by orders of magnitude between controllers:
@@ -17,7 +17,7 @@ Layouts, chosen for errors that differ by orders of magnitude between controller
   on its own scale;
 - one row (or column) of panels per channel of the loop, any number m (one for m = 1),
   titled and labelled after the channel, with the units its model descriptions declare
-  (:mod:`orchestration.scenario.channels`; the arm's: joint, rad, N·m);
+  (:mod:`orchestration.outputs.channels`; the arm's: joint, rad, N·m);
 - adaptive weights: A's scalar ``Ŵ_i`` and the neural controller's ``‖Ŵ_i‖`` in separate
   columns, each labelled;
 - one legend per figure, outside the axes, below the panels.
@@ -35,10 +35,11 @@ import numpy as np
 from fmu_src.expressions import Expression
 from fmu_src.models import CONTROLLERS, parameters_of
 
-from . import folder, progress, style
+from . import style
+from ..outputs import folder, progress
 from ..cosim.model_description import core_parameters
-from ..scenario.channels import ARM_CHANNELS, Channel, unit_text
-from .results import atomic_write, metrics_window
+from ..outputs.channels import ARM_CHANNELS, Channel, unit_text
+from ..outputs.results import atomic_write, metrics_window
 
 __all__ = [
     "FIGURES", "check_formats", "save_figure", "run_colors", "pretty_label",

@@ -11,8 +11,8 @@ from __future__ import annotations
 
 from typing import Callable
 
-from .fmi import FmuSlave
-from .master import Connection, CoSimulation
+from ..cosim.fmi import FmuSlave
+from ..cosim.master import Connection, CoSimulation
 from ..outputs.results import SimulationResult
 from ..scenario.schema import Scenario
 

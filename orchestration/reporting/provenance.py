@@ -32,7 +32,7 @@ from fmu_src.models import CATALOG
 from ..build import FINGERPRINT_FILE
 from ..cosim.extraction import fmu_digest, use_of
 from ..cosim.model_description import core_parameters
-from .results import atomic_write_text, json_safe
+from ..outputs.results import atomic_write_text, json_safe
 from ..standalone.build import build_kind
 
 __all__ = [

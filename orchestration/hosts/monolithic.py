@@ -28,7 +28,7 @@ from fmu_src.plant import ManipulatorPlant
 from fmu_src.transport_delay import TransportDelayBank
 
 from ..errors import ScenarioError
-from .model_description import core_parameters, model_description, variables
+from ..cosim.model_description import core_parameters, model_description, variables
 from ..outputs.results import SimulationResult
 from ..scenario.schema import ComponentSpec, Scenario
 

@@ -14,7 +14,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Mapping, Sequence
 
-from .results import atomic_write_text
+from ..outputs.results import atomic_write_text
 
 __all__ = ["Claim", "PAPER_WINDOW", "TRACKING_BOUND", "NO_CONVERGENCE_BOUND", "metrics_table", "summary_table",
            "paper_claims", "claims_table", "write_report"]

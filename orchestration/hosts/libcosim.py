@@ -17,10 +17,10 @@ import time as _time
 import numpy as np
 
 from ..errors import ScenarioError, SimulationError
-from .model_description import model_description
-from .pythonfmu_runtime import release_all_pythonfmu_runtimes
+from ..cosim.model_description import model_description
+from ..cosim.pythonfmu_runtime import release_all_pythonfmu_runtimes
 from ..outputs.results import SimulationResult
-from ..scenario.load import Scenario
+from ..scenario.schema import Scenario
 
 __all__ = ["run_libcosim"]
 

@@ -1,6 +1,6 @@
 """The plotting style of adcosim: colours, symbols, units and sizes, as plain data.
 
-This module holds facts only and imports no plotting library; :mod:`orchestration.outputs.plots`
+This module holds facts only and imports no plotting library; :mod:`orchestration.reporting.plots`
 (the one module that imports matplotlib) applies them. Every figure takes a controller's
 colour, a quantity's symbol and unit, and the figure sizes from here, so a controller keeps
 its colour and a quantity its label in every figure of every command.
@@ -127,6 +127,6 @@ FORMATS = ("png", "svg", "pdf")
 """Figure file formats the commands can write (``--format``)."""
 DEFAULT_FORMATS = ("png",)
 RUN_FIGURES = ("tracking_error", "control", "weights", "sliding", "tracking", "deadzone", "delays")
-"""File stems of the figures :func:`orchestration.outputs.plots.plot_run` can write into a run's folder
+"""File stems of the figures :func:`orchestration.reporting.plots.plot_run` can write into a run's folder
 (the overlays of ``plots.FIGURES``, then tracking, dead-zones and delays), each in any of
 :data:`FORMATS`: the stale-file cleaner of :mod:`orchestration.studies.runner` removes exactly these."""

@@ -1,0 +1,1 @@
+"""A loaded scenario run by each host: adcosim's own master over the FMUs (``execution``), the cores driven in-process without FMI (``monolithic``, the reference result) and libcosim (``libcosim``)."""
