@@ -368,7 +368,7 @@ _SCHEDULER = re.compile(r"^([a-z][a-z0-9+]*://)?[A-Za-z0-9_.\-\[\]:]+:\d{1,5}$")
 
 def _workers(args):
     """``--workers`` (default: one per core), checked with ``--scheduler`` before anything runs."""
-    from .studies.parallel import default_workers
+    from .studies.workers import default_workers
 
     scheduler = getattr(args, "scheduler", None)
     if scheduler is not None and not _SCHEDULER.match(scheduler):
@@ -381,8 +381,8 @@ def _workers(args):
 
 def _cluster_tls(args, scheduler) -> None:
     """``--tls-ca-file``, ``--tls-cert``, ``--tls-key``: readable files, only with a ``tls://``
-    scheduler; set as Dask's TLS settings for the client (:func:`orchestration.studies.parallel.use_tls_files`)."""
-    from .studies.parallel import connect, use_tls_files
+    scheduler; set as Dask's TLS settings for the client (:func:`orchestration.studies.workers.use_tls_files`)."""
+    from .studies.workers import connect, use_tls_files
 
     files = {name: getattr(args, f"tls_{name.replace('-', '_')}", None) for name in ("ca-file", "cert", "key")}
     for name, value in files.items():

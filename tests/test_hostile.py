@@ -568,7 +568,7 @@ def test_a_tls_cluster_refuses_wrong_certificates_in_one_line(tmp_path, fmu_dir,
     ("tcp://[::1]:8786", False), ("tls://10.1.2.3:8786", False), ("tls://cluster.example:8786", False)])
 def test_a_plain_tcp_scheduler_on_a_network_address_is_warned_about(address, warned):
     """The address check itself: nothing is sent to any address."""
-    from orchestration.studies.parallel import scheduler_exposure
+    from orchestration.studies.workers import scheduler_exposure
 
     warning = scheduler_exposure(address)
     assert bool(warning) == warned

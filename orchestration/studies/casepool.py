@@ -5,7 +5,7 @@ stops them at its end. A search (:mod:`orchestration.studies.tune`) asks for a f
 time, each batch depending on the last; starting a process pool (and loading every FMU in
 it) per batch would cost more than the cases. :class:`CasePool` keeps the same executors
 alive from batch to batch: this process with one :class:`~orchestration.studies.parallel.SlavePool`
-(``workers == 1``), one :class:`concurrent.futures.ProcessPoolExecutor` whose workers keep
+(``workers == 1``), one pool of :func:`orchestration.studies.workers.worker_pool` whose workers keep
 their FMUs loaded (``workers > 1``), or a Dask cluster (``scheduler``). Every case runs
 :func:`orchestration.studies.parallel.run_case`, as in every study: the same numbers wherever
 it runs, its metrics computed as ``adcosim run`` computes those of ``metrics.json``
@@ -19,8 +19,8 @@ from typing import Iterator, Sequence
 
 from ..errors import ScenarioError
 from ..outputs.results import TrackingAccumulator
-from .parallel import (METRIC_NAMES, CaseOutcome, CaseSpec, SlavePool, _execute_dask, _result_or_failure, _terminate,
-                       run_case, worker_pool)
+from .parallel import METRIC_NAMES, CaseOutcome, CaseSpec, SlavePool, _execute_dask, _result_or_failure, run_case
+from .workers import terminate, worker_pool
 
 __all__ = ["CasePool", "run_case_as_run"]
 
@@ -96,7 +96,7 @@ class CasePool:
     def _stop(self) -> None:
         executor, self._executor = self._executor, None
         if executor is not None:
-            _terminate(executor)
+            terminate(executor)
             executor.shutdown(wait=True, cancel_futures=True)
 
     def close(self) -> None:

@@ -13,8 +13,6 @@ from __future__ import annotations
 
 import itertools
 import json
-import os
-import signal
 import sys
 from concurrent.futures import Future
 from dataclasses import dataclass
@@ -34,7 +32,7 @@ from ..reporting.report import paper_claims, write_report
 from ..outputs.results import SimulationResult, atomic_write_text, json_safe
 from .engine import PlannedCase, Study, run_study, study_fmus
 from .export import CONTROLLER_LABELS, check_output_dir, export_run, figure_formats, load
-from .parallel import _context, default_workers
+from .workers import default_workers, run_job, terminate, worker_pool
 from .engine import study_figure_names, study_file_names
 from .runner import clear_run_files, run_file_names
 
@@ -632,14 +630,6 @@ def _reproduce_studies(out_dir: Path, base, formats, fmu_dir, progress, crossche
     return comparison, comparison_figures, lam_runs, lam_figures, crosscheck_sections
 
 
-class _Stopped(BaseException):
-    """Raised in a worker of :class:`_Workers` by SIGTERM: the job ends through its ``finally``
-    and ``except`` clauses (an atomic write removes its temporary file)."""
-
-
-_worker_state = {"in_job": False, "stop": False}
-
-
 def _figure_done(future: Future) -> None:
     """A figure drawn in a worker: reported here, in the adcosim process (the workers draw no
     progress), or taken off the plan when it drew nothing."""
@@ -650,40 +640,11 @@ def _figure_done(future: Future) -> None:
         figure_progress.unplan()
 
 
-def _worker_start() -> None:
-    """A worker leaves SIGINT to the adcosim process; SIGTERM (from :meth:`_Workers.__exit__`)
-    ends it: at once when idle, else once its job has unwound (:func:`_job`). Matplotlib is
-    imported now, before the first figure."""
-    signal.signal(signal.SIGINT, signal.SIG_IGN)
-    signal.signal(signal.SIGTERM, _worker_stop)
-    figure_progress.start(enabled=False)  # the adcosim process reports the figures (_figure_done)
+def _figure_worker_setup() -> None:
+    """A figure worker imports matplotlib now, before the first figure, and reports nothing
+    (the adcosim process reports the figures: :func:`_figure_done`)."""
+    figure_progress.start(enabled=False)
     plots.warm_up()
-
-
-def _worker_stop(signum, frame) -> None:
-    _worker_state["stop"] = True
-    if not _worker_state["in_job"]:  # idle: nothing to clean up
-        os._exit(128 + signum)
-    # The exception may land anywhere, e.g. in a callback that Python reports as "ignored": the
-    # stopped worker says nothing more (the adcosim process reports the interrupt or the error).
-    devnull = os.open(os.devnull, os.O_WRONLY)
-    os.dup2(devnull, 2)
-    raise _Stopped
-
-
-def _job(fn, args, kwargs):
-    """Run a job in a worker. After SIGTERM the worker exits as soon as the job has unwound
-    (an atomic write has removed its temporary file), even if the job caught the exception
-    on its way (e.g. inside an FMU), and runs no further job."""
-    if _worker_state["stop"]:
-        os._exit(128 + signal.SIGTERM)
-    _worker_state["in_job"] = True
-    try:
-        return fn(*args, **kwargs)
-    finally:
-        _worker_state["in_job"] = False
-        if _worker_state["stop"]:
-            os._exit(128 + signal.SIGTERM)
 
 
 class _Workers:
@@ -692,7 +653,7 @@ class _Workers:
     ``workers`` as in :func:`reproduce`; with one, :attr:`parallel` is False and nothing is
     started (:attr:`drawing` is None: the studies draw in this process, as they always did).
     The workers are started at once, while no FMU is loaded in this process (so a ``fork``
-    is safe, see :func:`orchestration.studies.parallel._context`). Leaving the ``with`` block on an
+    is safe, see :func:`orchestration.studies.workers.worker_pool`). Leaving the ``with`` block on an
     error or an interrupt cancels the jobs not started and stops the running ones (SIGTERM:
     their temporary files are removed), then waits for the workers.
     """
@@ -706,12 +667,10 @@ class _Workers:
         self._futures: list[Future] = []
         self._executor = None
         if self.parallel:
-            from concurrent.futures import ProcessPoolExecutor
-
             plots.warm_up()  # the forked workers inherit matplotlib
             sys.stdout.flush()
             sys.stderr.flush()
-            self._executor = ProcessPoolExecutor(n, mp_context=_context(), initializer=_worker_start)
+            self._executor = worker_pool(n, unwind=True, setup=_figure_worker_setup)
             self.submit(int)  # with fork: starts every worker now
 
     def submit(self, fn, /, *args, **kwargs) -> Future:
@@ -720,7 +679,7 @@ class _Workers:
             future = Future()
             future.set_result(fn(*args, **kwargs))
             return future
-        future = self._executor.submit(_job, fn, args, kwargs)
+        future = self._executor.submit(run_job, fn, args, kwargs)
         self._futures.append(future)
         if getattr(fn, "__module__", None) == plots.__name__:  # one figure: counted in the progress line's k/N
             figure_progress.plan()
@@ -740,19 +699,9 @@ class _Workers:
     def __exit__(self, exc_type, exc, tb) -> None:
         if self._executor is None:
             return
-        if exc_type is not None:
-            # The pool cancels the jobs not started (never future.cancel() here: Python 3.11's pool
-            # would then fail to mark a cancelled future broken when its workers stop, and hang).
-            processes = list((getattr(self._executor, "_processes", None) or {}).values())
-            self._executor.shutdown(wait=False, cancel_futures=True)
-            for process in processes:
-                if process.is_alive():
-                    process.terminate()
-            for process in processes:  # a job blocked in C (libcosim) does not see SIGTERM soon: it
-                process.join(timeout=2)  # writes no file (the figures' writes see it), so it is killed
-                if process.is_alive():
-                    process.kill()
-                    process.join()
+        if exc_type is not None:  # the jobs not started are cancelled, the running ones stopped; a job
+            # blocked in C (libcosim) does not see SIGTERM soon: it writes no file, so it is killed
+            terminate(self._executor, grace=2.0, kill=True, cancel=True)
         self._executor.shutdown(wait=True, cancel_futures=True)
 
 

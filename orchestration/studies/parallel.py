@@ -22,11 +22,8 @@ per core; the FMU files must be readable at the same path on every worker).
 
 from __future__ import annotations
 
-import multiprocessing
 import multiprocessing.util
 import os
-import signal
-import sys
 import threading
 import time
 from dataclasses import dataclass, field
@@ -42,10 +39,10 @@ from ..hosts.execution import build_cosimulation
 from ..cosim.fmi import FmuSlave
 from ..outputs.results import SimulationResult
 from .runner import describe_failure
+from .workers import client_for, default_workers, terminate, worker_pool
 from ..scenario.load import Scenario
 
-__all__ = ["CaseSpec", "CaseOutcome", "ReusableSlave", "SlavePool", "run_case", "execute", "worker_pool",
-           "default_workers", "STATUSES"]
+__all__ = ["CaseSpec", "CaseOutcome", "ReusableSlave", "SlavePool", "run_case", "execute", "STATUSES"]
 
 STATUSES = ("ok", "failed", "diverged", "terminated")
 """Case statuses: finished; failed (an FMU or element error, an invalid sample); diverged
@@ -370,42 +367,6 @@ def _run_case(spec: CaseSpec, pool: SlavePool | None = None) -> CaseOutcome:
 
 # -- executors --------------------------------------------------------------------------
 
-def default_workers() -> int:
-    """The number of cores this process may use."""
-    try:
-        return max(1, len(os.sched_getaffinity(0)))
-    except AttributeError:  # pragma: no cover - not Linux
-        return max(1, os.cpu_count() or 1)
-
-
-def _pythonfmu_loaded() -> bool:
-    try:
-        with open("/proc/self/maps", encoding="utf-8", errors="replace") as maps:
-            return any("/binaries/linux64/" in line for line in maps)
-    except OSError:  # pragma: no cover - not Linux
-        return True
-
-
-def _context():
-    """``fork`` while no FMU library is loaded and no other thread runs, else ``forkserver``.
-
-    A forked child would inherit a loaded pythonfmu runtime's process-wide state, or a lock
-    another thread holds (e.g. a Dask client's event loop). The fork
-    server is a clean interpreter started once per process (it imports this module and
-    never loads an FMU), so later pools fork from it cheaply; ``spawn`` where neither exists.
-    """
-    methods = multiprocessing.get_all_start_methods()
-    others = [t for t in threading.enumerate() if t is not threading.current_thread()
-              and t.name != runner.WATCHDOG_THREAD]  # the watchdog only waits on a pipe: no lock to inherit
-    if "fork" in methods and not others and not _pythonfmu_loaded():
-        return multiprocessing.get_context("fork")
-    if "forkserver" in methods:
-        context = multiprocessing.get_context("forkserver")
-        context.set_forkserver_preload(["orchestration.studies.parallel"])
-        return context
-    return multiprocessing.get_context("spawn")
-
-
 def execute(specs: Sequence[CaseSpec], *, workers: int | None = None, scheduler: str | None = None,
             ) -> Iterator[CaseOutcome]:
     """Run the cases; yield their outcomes as they finish (any order).
@@ -447,93 +408,10 @@ def execute(specs: Sequence[CaseSpec], *, workers: int | None = None, scheduler:
         for future in as_completed(futures):
             yield _result_or_failure(future, futures[future])
     except BaseException:  # an interrupt (KeyboardInterrupt), or the consumer stopped early
-        _terminate(executor)
+        terminate(executor)
         raise
     finally:
         executor.shutdown(wait=True, cancel_futures=True)
-
-
-def worker_pool(workers: int):
-    """A pool of ``workers`` local worker processes (:class:`concurrent.futures.ProcessPoolExecutor`)
-    whose workers leave the signals to adcosim and die with it (:func:`_worker_start`): every
-    local pool of the studies is made here."""
-    from concurrent.futures import ProcessPoolExecutor
-
-    return ProcessPoolExecutor(max_workers=workers, mp_context=_context(), initializer=_worker_start,
-                               initargs=(os.getpid(),))
-
-
-def _worker_start(parent: int) -> None:
-    """The initializer of a local pool's worker: its signals (:func:`_worker_signals`) and its
-    life bound to the adcosim process ``parent`` (:func:`_die_with_parent`)."""
-    _worker_signals()
-    _die_with_parent(parent)
-
-
-PARENT_POLL_S = 0.5
-"""How often a local worker checks that the adcosim process that started it still runs [s]."""
-
-
-def _die_with_parent(parent: int) -> None:
-    """End this worker process when the adcosim process ``parent`` dies, however it dies
-    (SIGKILL included), within :data:`PARENT_POLL_S`: on Linux the kernel sends SIGKILL at the
-    death of the worker's parent process (``PR_SET_PDEATHSIG``, set through ``prctl``; the
-    parent of a worker of the fork server is that server, which ends with adcosim), and a
-    thread of the worker checks that ``parent`` runs and that the worker was not handed to
-    another parent (which also covers a death before the signal was set, and other systems)."""
-    _set_parent_death_signal()
-    first = os.getppid()
-
-    def gone() -> bool:
-        if os.getppid() != first:
-            return True
-        try:
-            os.kill(parent, 0)
-        except ProcessLookupError:
-            return True
-        except PermissionError:
-            pass
-        return False
-
-    def watch() -> None:
-        while not gone():
-            time.sleep(PARENT_POLL_S)
-        os._exit(1)  # nothing of a case is worth keeping: its row is the parent's, gone with it
-
-    if gone():
-        os._exit(1)
-    threading.Thread(target=watch, name="adcosim-parent-watch", daemon=True).start()
-
-
-def _set_parent_death_signal() -> None:
-    """``prctl(PR_SET_PDEATHSIG, SIGKILL)`` on Linux (ctypes); nothing elsewhere."""
-    if not os.uname().sysname == "Linux":
-        return
-    try:
-        import ctypes
-
-        libc = ctypes.CDLL(None, use_errno=True)
-        libc.prctl(1, signal.SIGKILL, 0, 0, 0)  # 1: PR_SET_PDEATHSIG
-    except (OSError, AttributeError):  # pragma: no cover - no libc prctl: the watching thread alone
-        pass
-
-
-def _worker_signals() -> None:
-    """A worker process leaves SIGINT to the adcosim process (which stops the study and
-    terminates the workers) and dies on SIGTERM: it must not inherit the parent's handlers,
-    which only set a flag."""
-    signal.signal(signal.SIGINT, signal.SIG_IGN)
-    signal.signal(signal.SIGTERM, signal.SIG_DFL)
-
-
-def _terminate(executor) -> None:
-    """Stop the pool's workers now (their running cases are lost: no row, rerun on resume)."""
-    processes = list((getattr(executor, "_processes", None) or {}).values())
-    for process in processes:
-        if process.is_alive():
-            process.terminate()
-    for process in processes:
-        process.join(timeout=5)
 
 
 def _result_or_failure(future, spec: CaseSpec) -> CaseOutcome:
@@ -551,7 +429,7 @@ def _execute_dask(specs: Sequence[CaseSpec], scheduler: str) -> Iterator[CaseOut
     except ImportError:
         raise ScenarioError("--scheduler", scheduler,
                             "needs Dask distributed: pip install 'adcosim[cluster]'") from None
-    client = _clients.pop(scheduler, None) or connect(scheduler, keep=False)
+    client = client_for(scheduler)
     try:
         stamp = f"{os.getpid()}-{time.time_ns()}"
         futures = {client.submit(run_case, spec, pure=False, key=f"adcosim-case-{spec.run}-{spec.controller}-{i}-{stamp}"): spec
@@ -561,100 +439,3 @@ def _execute_dask(specs: Sequence[CaseSpec], scheduler: str) -> Iterator[CaseOut
             future.release()
     finally:
         client.close()
-
-
-
-
-# -- a cluster only for its owner -------------------------------------------------------
-
-TLS_KEYS = {"ca": "distributed.comm.tls.ca-file", "cert": "distributed.comm.tls.client.cert",
-            "key": "distributed.comm.tls.client.key"}
-"""The Dask configuration keys the ``--tls-*`` options set (what a Dask configuration file or
-``DASK_DISTRIBUTED__COMM__TLS__...`` variables set otherwise)."""
-
-
-def use_tls_files(ca: str | None = None, cert: str | None = None, key: str | None = None) -> None:
-    """Set Dask's TLS settings for this process's client (:data:`TLS_KEYS`): the CA that signed
-    the scheduler's certificate, and this client's certificate and key; None keeps Dask's own."""
-    import dask
-
-    settings = {TLS_KEYS[name]: str(value) for name, value in (("ca", ca), ("cert", cert), ("key", key)) if value}
-    if settings:
-        dask.config.set(settings)
-
-
-def _loopback(host: str) -> bool:
-    """True for a loopback host (``localhost``, ``127.0.0.0/8``, ``::1``); a name is not looked up."""
-    import ipaddress
-
-    host = host.strip("[]")
-    if host.lower() == "localhost":
-        return True
-    try:
-        return ipaddress.ip_address(host).is_loopback
-    except ValueError:
-        return False
-
-
-def scheduler_exposure(address: str) -> str | None:
-    """The warning for a scheduler reached in plain TCP on an address other than loopback (what
-    it exposes), None for a ``tls://`` or loopback one. Only the address is looked at: nothing
-    is sent anywhere."""
-    scheme, sep, rest = address.partition("://")
-    if not sep:
-        scheme, rest = "tcp", address
-    if scheme != "tcp":
-        return None
-    host = rest.rpartition(":")[0] or rest
-    if _loopback(host):
-        return None
-    return (f"--scheduler {address} is plain TCP on a network address: anyone who can reach it can submit "
-            "work that runs as the workers' user (Dask runs the pickles it receives) and read the cases; use "
-            "tls:// with certificates (--tls-ca-file, --tls-cert, --tls-key)")
-
-
-_clients: dict = {}
-"""Scheduler address -> the client :func:`connect` made ahead (``keep``), for the study's run."""
-
-
-def connect(scheduler: str, keep: bool = True):
-    """A Dask client of ``scheduler`` with Dask's security settings (:func:`use_tls_files` or
-    Dask's configuration; encryption required for ``tls://``), within Dask's
-    ``distributed.comm.timeouts.connect`` when set (``DASK_DISTRIBUTED__COMM__TIMEOUTS__CONNECT``),
-    else 20 s; first, the one-line warning of :func:`scheduler_exposure`. With ``keep`` (a
-    command's check before it writes anything), the client is kept for :func:`execute`.
-
-    Raises
-    ------
-    ScenarioError
-        The scheduler cannot be reached, or the TLS handshake fails (a certificate the other
-        side does not accept, a file that is not one): one line.
-    """
-    if scheduler in _clients:
-        return _clients[scheduler]
-    warning = scheduler_exposure(scheduler)
-    if warning:
-        sys.stderr.write(f"adcosim: warning: {warning}\n")
-    tls = scheduler.startswith("tls://")
-    try:
-        import dask
-        from distributed import Client
-        from distributed.security import Security
-
-        timeout = dask.config.get("distributed.comm.timeouts.connect") \
-            if os.environ.get("DASK_DISTRIBUTED__COMM__TIMEOUTS__CONNECT") else "20s"
-        security = Security(require_encryption=True) if tls else Security()
-        client = Client(scheduler, timeout=timeout, security=security)
-    except ImportError:
-        raise ScenarioError("--scheduler", scheduler,
-                            "needs Dask distributed: pip install 'adcosim[cluster]'") from None
-    except (OSError, TimeoutError, ValueError, TypeError) as exc:
-        text = " ".join(str(exc).split())[:300] or type(exc).__name__
-        if tls:
-            raise ScenarioError("--scheduler", scheduler, f"no TLS connection to the scheduler ({text}); check the "
-                                "certificates (--tls-ca-file, --tls-cert, --tls-key, or Dask's distributed.comm.tls "
-                                "settings)") from None
-        raise ScenarioError("--scheduler", scheduler, f"cannot reach the scheduler: {text}") from None
-    if keep:
-        _clients[scheduler] = client
-    return client

@@ -1,0 +1,61 @@
+"""One place for worker processes (``orchestration.studies.workers``): every local pool's
+workers die with the adcosim process that started them, the figure pool of ``reproduce``
+included, and a pool's processes are reached from that module only."""
+
+from __future__ import annotations
+
+import ast
+import os
+import signal
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+from test_hostile import _alive, _descendants
+from test_reliability import _env, wait_for
+
+ROOT = Path(__file__).resolve().parent.parent
+
+_FIGURE_POOL = """
+import os, sys, time
+from orchestration.studies.commands import _Workers
+workers = _Workers(2).__enter__()
+assert workers.submit(os.getpid).result() > 0
+print("ready", flush=True)
+time.sleep(120)
+"""
+
+
+@pytest.mark.skipif(not sys.platform.startswith("linux"), reason="reads /proc")
+def test_the_figure_workers_of_reproduce_die_with_a_killed_parent(tmp_path):
+    parent = subprocess.Popen([sys.executable, "-c", _FIGURE_POOL], stdout=subprocess.PIPE, text=True,
+                              cwd=tmp_path, env=_env(tmp_path)[0])
+    workers = []
+    try:
+        assert parent.stdout.readline().strip() == "ready"
+        workers = _descendants(parent.pid)
+        assert len(workers) >= 2
+        parent.kill()  # SIGKILL, the parent alone
+        parent.wait()
+        assert wait_for(lambda: not any(_alive(w) for w in workers), timeout=10), \
+            [w for w in workers if _alive(w)]
+    finally:
+        parent.stdout.close()
+        for w in workers + _descendants(parent.pid):
+            if _alive(w):
+                os.kill(w, signal.SIGKILL)
+
+
+def test_only_the_workers_module_makes_pools_and_reaches_their_processes():
+    found = []
+    for path in sorted((ROOT / "orchestration").rglob("*.py")):
+        if path.name == "workers.py" and path.parent.name == "studies":
+            continue
+        for node in ast.walk(ast.parse(path.read_text(encoding="utf-8"))):
+            if isinstance(node, ast.Attribute) and node.attr == "_processes" \
+                    or isinstance(node, ast.Name) and node.id == "ProcessPoolExecutor" \
+                    or isinstance(node, ast.Constant) and node.value == "_processes":
+                found.append(f"{path.relative_to(ROOT)}:{node.lineno}")
+    assert found == []
