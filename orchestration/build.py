@@ -270,6 +270,20 @@ def ensure_fmus(out_dir="build/fmus", build: bool = True, check=None) -> dict[st
     return paths
 
 
+def fmu_file(name_or_path, fmu_dir="build/fmus") -> Path:
+    """An FMU given as a path to an ``.fmu``, or as a model identifier: its FMU in ``fmu_dir``
+    (built there if missing)."""
+    path = Path(name_or_path)
+    if path.is_file():
+        return path
+    candidate = Path(fmu_dir) / f"{name_or_path}.fmu"
+    if candidate.is_file():
+        return candidate
+    if name_or_path not in FMU_SCRIPTS:
+        raise ScenarioError(str(name_or_path), "", f"no such FMU file, and not a model identifier ({', '.join(FMU_SCRIPTS)})")
+    return ensure_fmus(fmu_dir)[name_or_path]
+
+
 def _install(staging: Path, out_dir: Path, files) -> None:
     """Copy the built files into ``out_dir``, each atomically and only over adcosim's own, the
     fingerprint last (until it is there, the FMUs count as stale)."""

@@ -9,55 +9,24 @@ never a traceback.
 from __future__ import annotations
 
 import argparse
-import contextlib
-import io
 import os
 import re
 import sys
-import time
-import zipfile
 from pathlib import Path
 
 from fmu_src.errors import ParameterError
 from fmu_src.models import CONTROLLERS, MODELS
 
-from .build import BuildError
+from .build import BuildError, fmu_file
 from .errors import ScenarioError, SimulationError
 from .cosim.master import ALGORITHMS
-from .cosim.model_description import feedthrough_of, model_description, variables
-from .scenario.schema import Override
+from .cosim.model_description import describe_fmu
+from .scenario.building import DEFAULT_FMU_DIR
+from .scenario.schema import simulation_overrides
 from .scenario.shapes import KINDS
+from .outputs import progress
 
 EXIT_OK, EXIT_FAILURE, EXIT_USAGE = 0, 1, 2
-DEFAULT_FMU_DIR = "build/fmus"
-
-
-class ProgressBar:
-    """A one-line progress bar on stderr, drawn only when stderr is a terminal."""
-
-    quiet = False
-    """Set by ``--quiet``: no bar at all."""
-
-    def __init__(self, stream=None, width=30):
-        self.stream = stream or sys.stderr
-        self.width = width
-        self.enabled = self.stream.isatty() and not self.quiet
-
-    def __call__(self, label):
-        """A progress callback ``(k, n)`` for the run called ``label`` (None when disabled)."""
-        if not self.enabled:
-            return None
-        start = time.perf_counter()
-
-        def update(k, n):
-            frac = k / n if n else 1.0
-            filled = int(round(frac * self.width))
-            bar = "#" * filled + "." * (self.width - filled)
-            end = "\n" if k >= n else ""
-            self.stream.write(f"\r{label[:40]:<40} [{bar}] {frac:4.0%} {time.perf_counter() - start:5.1f} s{end}")
-            self.stream.flush()
-
-        return update
 
 
 def _scenario_arguments(p, sets_help="override a parameter, e.g. plant.m1=6 (repeatable)"):
@@ -111,19 +80,12 @@ def _shape_arguments(p):
 
 def _simulation_overrides(args):
     """The ``--set`` overrides, then ``--stop``/``--step``/``--master`` (each blamed on its option)."""
-    sets = list(args.sets)
-    for key in ("stop", "step", "master"):
-        value = getattr(args, key, None)
-        if value is not None:
-            text = f"simulation.{key}={value!r}" if isinstance(value, float) else f"simulation.{key}={value}"
-            sets.append(Override(text, f"--{key}"))
-    return sets
+    return simulation_overrides(args.sets, **{key: getattr(args, key, None) for key in ("stop", "step", "master")})
 
 
 PLATFORM_HELP = ("with --standalone: the binaries to build, comma-separated: linux64, win64 (FMI 2.0 names) or "
                  "FMI 3.0's x86_64-linux, x86_64-windows, aarch64-linux (ARM Linux: FMI 3.0 only); win64 needs "
-                 "MinGW-w64, aarch64-linux gcc-aarch64-linux-gnu; default linux64")
-"""``build --platform``'s help."""
+                 "MinGW-w64, aarch64-linux gcc-aarch64-linux-gnu; default linux64")  # build --platform's help
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -318,14 +280,6 @@ def _plot(args):
     return tuple(dict.fromkeys(args.formats)) if getattr(args, "formats", None) else True
 
 
-def _print_files(args, files) -> None:
-    if getattr(args, "verbose", False):
-        for path in files:
-            print(f"  {path}")
-
-
-# -- studies at scale: sweep/compare options and the montecarlo subcommand -------------------
-
 def _study_arguments(p, resume=True):
     p.add_argument("--workers", type=int, metavar="N",
                    help="cases run in N worker processes, each loading the FMUs once (default: the number of cores)")
@@ -363,38 +317,12 @@ def _add_montecarlo_parser(sub):
     p.set_defaults(func=cmd_montecarlo)
 
 
-_SCHEDULER = re.compile(r"^([a-z][a-z0-9+]*://)?[A-Za-z0-9_.\-\[\]:]+:\d{1,5}$")
-
-
 def _workers(args):
-    """``--workers`` (default: one per core), checked with ``--scheduler`` before anything runs."""
-    from .studies.workers import default_workers
+    """``--workers``, checked with ``--scheduler`` and ``--tls-*`` before anything runs."""
+    from .studies.workers import checked_workers
 
-    scheduler = getattr(args, "scheduler", None)
-    if scheduler is not None and not _SCHEDULER.match(scheduler):
-        raise ScenarioError("--scheduler", scheduler, "is not a scheduler address (e.g. tcp://host:8786)")
-    if args.workers is not None and args.workers < 1:
-        raise ScenarioError("--workers", str(args.workers), "must be >= 1")
-    _cluster_tls(args, scheduler)
-    return default_workers() if args.workers is None else args.workers
-
-
-def _cluster_tls(args, scheduler) -> None:
-    """``--tls-ca-file``, ``--tls-cert``, ``--tls-key``: readable files, only with a ``tls://``
-    scheduler; set as Dask's TLS settings for the client (:func:`orchestration.studies.workers.use_tls_files`)."""
-    from .studies.workers import connect, use_tls_files
-
-    files = {name: getattr(args, f"tls_{name.replace('-', '_')}", None) for name in ("ca-file", "cert", "key")}
-    for name, value in files.items():
-        if value is None:
-            continue
-        if not (scheduler or "").startswith("tls://"):
-            raise ScenarioError(f"--tls-{name}", value, "needs --scheduler tls://HOST:PORT")
-        if not os.path.isfile(value) or not os.access(value, os.R_OK):
-            raise ScenarioError(f"--tls-{name}", value, "is not a readable file (a PEM certificate or key)")
-    use_tls_files(files["ca-file"], files["cert"], files["key"])
-    if scheduler is not None:  # reached (and its certificates accepted) before anything is written
-        connect(scheduler)
+    tls = {name: getattr(args, f"tls_{name.replace('-', '_')}", None) for name in ("ca-file", "cert", "key")}
+    return checked_workers(args.workers, getattr(args, "scheduler", None), tls)
 
 
 def _command(args):
@@ -402,29 +330,19 @@ def _command(args):
 
 
 def cmd_montecarlo(args) -> int:
-    from .studies.montecarlo import montecarlo
+    from .studies.montecarlo import montecarlo, summary_lines
 
-    controllers = None
-    if args.controllers is not None:
-        controllers = [c.strip() for c in args.controllers.split(",") if c.strip()]
+    controllers = None if args.controllers is None else [c.strip() for c in args.controllers.split(",") if c.strip()]
     outcome = montecarlo(args.scenario, out_dir=args.out, samples=args.samples, seed=args.seed, vary=args.vary,
                          lhs=args.lhs, controllers=controllers, overrides=_simulation_overrides(args),
                          fmu_dir=_fmu_source(args), workers=_workers(args), scheduler=args.scheduler, resume=args.resume,
                          keep_traces=args.keep_traces, plot=_plot(args), command=_command(args), progress=True,
                          diverge_above=args.diverge_above)
-    for controller, s in outcome.summary.items():
-        column = next((k for k in s["metrics"] if k.endswith(".max_abs_e_last")), None)
-        e = s["metrics"].get(column, {})
-        unit = f" {e['unit']}" if e.get("unit") else ""
-        median = (f", median max|e| of {column.rpartition('.')[0]} = {e['median']:.4f}{unit}, "
-                  f"p95 = {e['p95']:.4f}{unit}") if e else ""
-        print(f"{controller or 'scenario':<10} {s['ok']}/{s['cases']} ok, {s['failed']} failed, "
-              f"{s['diverged']} diverged{median}")
-    print(f"{outcome.line()}; {_wall_time()}; wrote {args.out}")
+    for line in summary_lines(outcome):
+        print(line)
+    print(f"{outcome.line()}; {progress.wall_time_text()}; wrote {args.out}")
     return EXIT_OK
 
-
-# -- tuning: the tune subcommand (orchestration.studies.tune) ----------------------------------
 
 def _add_tune_parser(sub):
     from .studies.tune_spec import AGGREGATES, METRICS, SAMPLERS
@@ -457,7 +375,6 @@ def _add_tune_parser(sub):
 def cmd_tune(args) -> int:
     try:
         from .studies.tune import tune
-        from .studies.tune_report import change_text
     except ImportError as exc:
         raise ScenarioError("tune", "optuna", f"needs Optuna: pip install 'adcosim[tune]' ({exc})") from None
 
@@ -467,185 +384,45 @@ def cmd_tune(args) -> int:
                    fmu_dir=_fmu_source(args), workers=_workers(args), scheduler=args.scheduler, resume=args.resume,
                    plot=_plot(args), command=_command(args), progress=True,
                    diverge_above=10.0 if args.diverge_above is None else args.diverge_above)
-    best, start, counts = outcome.summary["best"], outcome.summary["start"], outcome.summary["counts"]
-    print(f"{len(outcome.rows)} trials: {counts['ok']} ok, {counts['failed']} failed, {counts['diverged']} diverged, "
-          f"{counts['interrupted']} interrupted ({outcome.ran} run now)")
-    if best is None:
-        print(f"no trial finished; {_wall_time()}; wrote {args.out}")
+    print("\n".join(outcome.lines()))
+    if outcome.summary["best"] is None:
+        print(f"no trial finished; {progress.wall_time_text()}; wrote {args.out}")
         return EXIT_FAILURE
-    for metric, value in best["objectives"].items():
-        was = (start["objectives"] or {}).get(metric)
-        gain = best["improvement"].get(metric)
-        change = f" (start {was:.6g}, {change_text(gain)})" if was is not None and gain is not None else ""
-        print(f"best trial {best['number']}: {metric} = {value:.6g}{change}")
-    print("  " + ", ".join(f"{k} = {v!r}" for k, v in best["params"].items()))
-    print(f"{_wall_time()}; wrote {args.out} (best.toml, trials.csv, report.md)")
+    print(f"{progress.wall_time_text()}; wrote {args.out} (best.toml, trials.csv, report.md)")
     return EXIT_OK
 
 
 # -- subcommands: each a plain function of the parsed arguments, returning an exit code ----
 
 def cmd_build(args) -> int:
-    from .build import build_fmus
+    from .scenario.building import build
 
     kind = args.controller or ("plant" if args.plant else "reference" if args.reference else None)
-    if kind is not None:
-        return _build_shaped(kind, args)
-    for option in ("channels", "order"):
-        if getattr(args, option) is not None:
-            raise ScenarioError(f"--{option}", "", "needs --controller, --plant or --reference")
-    for option in ("regressor", "sets", "parameters"):
-        if getattr(args, option):
-            flag = {"sets": "--set", "parameters": "--parameter"}.get(option, f"--{option}")
-            raise ScenarioError(flag, "", "needs --controller, --plant or --reference (a shaped FMU)"
-                                if option != "regressor" else "needs --controller adaptive")
-    if args.standalone:
-        from .standalone.build import DEFAULT_OUT, build_standalone_fmus
-        from .standalone.toolchain import parse_platforms
-
-        fmi_version = _fmi_version(args)
-        platforms = parse_platforms(args.platform, fmi_version=fmi_version)
-        for name, path in build_standalone_fmus(args.out or DEFAULT_OUT, platforms=platforms,
-                                                fmi_version=fmi_version).items():
-            print(f"{name}: {path}")
-        return EXIT_OK
-    if args.platform != "linux64":
-        raise ScenarioError("--platform", args.platform, "needs --standalone (the Python FMUs carry linux64 only)")
-    _fmi_version(args)
-    for name, path in build_fmus(args.out or DEFAULT_FMU_DIR, option="--out").items():
+    built = build(kind=kind, channels=args.channels, order=args.order, regressor=args.regressor,
+                  parameters=args.parameters, sets=args.sets, standalone=args.standalone, platform=args.platform,
+                  fmi=args.fmi, out=args.out)
+    for name, path in built.items():
         print(f"{name}: {path}")
     return EXIT_OK
 
 
-def _fmi_version(args) -> str:
-    """``--fmi`` of ``build`` as "2.0" or "3.0"; FMI 3.0 only with ``--standalone``."""
-    from .standalone.fmi3 import parse_fmi_version
-
-    version = parse_fmi_version(args.fmi)
-    if version != "2.0" and not args.standalone:
-        raise ScenarioError("--fmi", args.fmi, "needs --standalone (the Python FMUs are FMI 2.0)")
-    return version
-
-
-def _build_shaped(kind, args) -> int:
-    from .scenario.shapes import ShapeError, build_shaped_fmu, check_standalone_size
-
-    for option in ("channels", "order"):
-        if getattr(args, option) is None:
-            raise ScenarioError(f"--{option}", "", "required with --controller, --plant or --reference")
-    try:
-        spec = _shape_spec(kind, args)
-        if args.standalone:
-            check_standalone_size(spec)  # estimated, before any work
-    except ShapeError as exc:
-        option, _, name = exc.key.partition(".")
-        problem = str(exc).split(": ", 1)[-1]
-        raise ScenarioError("--parameter" if option == "parameters" else f"--{option}", name, problem) from None
-    if args.standalone:
-        from .scenario.shapes import build_standalone_shaped
-        from .standalone.build import DEFAULT_OUT
-        from .standalone.toolchain import parse_platforms
-
-        fmi_version = _fmi_version(args)
-        path = build_standalone_shaped(spec, args.out or DEFAULT_OUT,
-                                       platforms=parse_platforms(args.platform, fmi_version=fmi_version),
-                                       fmi_version=fmi_version)
-    else:
-        if args.platform != "linux64":
-            raise ScenarioError("--platform", args.platform, "needs --standalone (the Python FMUs carry linux64 only)")
-        _fmi_version(args)
-        path = build_shaped_fmu(spec, args.out or DEFAULT_FMU_DIR)
-    print(f"{spec.model_identifier}: {path}")
-    return EXIT_OK
-
-
-def _shape_spec(kind, args):
-    """The :class:`~orchestration.scenario.shapes.ShapeSpec` of ``build`` with a shape:
-    ``--regressor``, the design constants of ``--parameter`` and the start values of ``--set``."""
-    from .scenario.shapes import ShapeError, ShapeSpec, parse_assignments, typed_starts
-
-    constants = []
-    for name, text in parse_assignments(args.parameters, "--parameter"):
-        try:
-            constants.append((name, float(text)))
-        except ValueError:
-            raise ShapeError(f"parameters.{name}", f"must be a finite number, got {text!r}") from None
-    spec = ShapeSpec(kind, args.channels, args.order, tuple(args.regressor), tuple(constants)).validate()
-    sets = parse_assignments(args.sets, "--set")
-    repeated = sorted({name for name, _ in sets if [n for n, _ in sets].count(name) > 1})
-    if repeated:
-        raise ShapeError("set", f"{repeated[0]} is given more than once")
-    if sets:
-        spec = ShapeSpec(kind, args.channels, args.order, spec.regressor, spec.parameters,
-                         typed_starts(spec, sets)).validate()
-    return spec
-
-
-def _wall_time(simulation: float | None = None) -> str:
-    """``wall time 3.21 s`` of the whole command so far (figures included), with the
-    simulation's own share when given; ends the figures' progress line."""
-    from .outputs import progress
-
-    progress.done()
-    share = f" (simulation {simulation:.2f} s)" if simulation is not None else ""
-    return f"wall time {progress.elapsed():.2f} s{share}"
-
-
-def _print_metrics(label, metrics):
-    """One line per channel, with the units the model descriptions declare (none where none is)."""
-    from .outputs import progress
-
-    progress.done()
-    for name, m in metrics.get("channels", {}).items():
-        e = f" {m['e_unit']}" if m.get("e_unit") else ""
-        v = f" {m['v_unit']}" if m.get("v_unit") else ""
-        print(f"{label:<28} {name}: RMS e = {m['rms_e']:.4f}{e}, max |e| (last {m['window_s']:g} s) = "
-              f"{m['max_abs_e_last']:.4f}{e}, max |v| = {m['max_abs_v']:.1f}{v}")
-
-
-def _finish_streamed(args, outcome, out) -> int:
-    """Print the outcome of a streamed run; its exit code."""
-    from .studies.runner import received_signal
-
-    command = args.command
-    _print_files(args, outcome.files)
-    if outcome.status in ("completed", "terminated"):
-        _print_metrics(outcome.label, outcome.metrics)
-        if outcome.status == "terminated":  # an FMU ended the simulation, as fmusim ends it
-            print(f"{outcome.label}: {outcome.message}")
-        print(f"{_wall_time(outcome.wall_time)}; wrote {len(outcome.files)} files to {out}")
-        return EXIT_OK
-    if outcome.status == "interrupted":
-        print(f"adcosim {command}: {outcome.message}", file=sys.stderr)
-        return 128 + (received_signal() or 2)
-    last = outcome.metrics.get("time")
-    kept = f"results up to t = {last:.9g} s kept in {out}" if last is not None else f"no rows recorded (see {out})"
-    print(f"adcosim {command}: {outcome.message}; {kept}", file=sys.stderr)
-    return EXIT_FAILURE
-
-
 def _run_out(args):
-    """``adcosim run``'s folder: ``--out`` as given, else ``results/run-<scenario>[-<controller>]``."""
-    from .scenario.load import scenario_path
+    """``adcosim run``'s folder: ``--out`` as given, else the default (:func:`orchestration.scenario.load.default_run_folder`)."""
+    from .scenario.load import default_run_folder
 
-    if args.out is not None:
-        return args.out
-    return Path("results") / ("run-" + Path(scenario_path(args.scenario)).stem
-                              + (f"-{args.controller}" if args.controller else ""))
+    return args.out if args.out is not None else default_run_folder(args.scenario, args.controller)
 
 
 def cmd_run(args) -> int:
     from .studies.commands import run_one
+    from .studies.runner import check_run_options
     from .studies.export import figure_formats
 
     out = _run_out(args)
-    if not 1 <= args.output_interval <= 10**9:
-        raise ScenarioError("--output-interval", str(args.output_interval), "must be a whole number in [1, 1e9]")
+    check_run_options(args.output_interval, args.checkpoint_every)
     every = args.checkpoint_every
-    if every is not None and not (every > 0 and every < float("inf")):
-        raise ScenarioError("--checkpoint-every", repr(every), "must be a finite number of seconds > 0")
     if args.host == "adcosim":
-        from .studies.runner import RunSpec, run_streamed
+        from .studies.runner import RunSpec, report_outcome, run_streamed
 
         scenario = args.scenario
         if Path(scenario).suffix == ".toml" or Path(scenario).is_file():
@@ -654,155 +431,67 @@ def cmd_run(args) -> int:
                        fmu_dir=str(Path(args.fmus).resolve()), standalone=args.standalone,
                        output_interval=args.output_interval,
                        checkpoint_every=every, plot=list(figure_formats(_plot(args))))
-        outcome = run_streamed(spec, out, progress=ProgressBar()(spec.scenario if args.controller is None
+        outcome = run_streamed(spec, out, progress=progress.ProgressBar()(spec.scenario if args.controller is None
                                                                   else f"{spec.scenario} / {args.controller}"))
-        return _finish_streamed(args, outcome, out)
+        return report_outcome(outcome, out, args.command, getattr(args, "verbose", False))
     if args.output_interval != 1 or every is not None:
         raise ScenarioError("--host", args.host, "--output-interval and --checkpoint-every need --host adcosim")
     run = run_one(args.scenario, controller=args.controller, overrides=_simulation_overrides(args), out_dir=out,
-                  fmu_dir=_fmu_source(args), plot=_plot(args), progress=ProgressBar(), host=args.host)
-    _print_metrics(run.label, run.result.metrics())
-    _print_files(args, run.files)
-    print(f"{_wall_time(run.result.wall_time)}; wrote {len(run.files)} files to {out}")
+                  fmu_dir=_fmu_source(args), plot=_plot(args), progress=progress.ProgressBar(), host=args.host)
+    run.print_summary(out, getattr(args, "verbose", False))
     return EXIT_OK
 
 
 def cmd_compare(args) -> int:
-    from .studies.commands import compare
-    from .studies.export import CONTROLLER_LABELS
+    from .studies.commands import compare, compare_controllers
 
-    from .scenario.load import controllers_for
-
-    controllers = (list(controllers_for(args.scenario)) if args.controllers is None
-                   else [c.strip() for c in args.controllers.split(",") if c.strip()])
-    unknown = [c for c in controllers if c not in CONTROLLER_LABELS]
-    if unknown or not controllers:
-        raise ScenarioError("--controllers", "", f"unknown controller(s) {unknown}; allowed: {', '.join(CONTROLLER_LABELS)}")
+    controllers = compare_controllers(args.scenario, args.controllers)
     runs, _ = compare(args.scenario, out_dir=args.out, controllers=controllers, overrides=_simulation_overrides(args),
-                      fmu_dir=_fmu_source(args), plot=_plot(args), progress=ProgressBar(), workers=_workers(args),
+                      fmu_dir=_fmu_source(args), plot=_plot(args), progress=progress.ProgressBar(), workers=_workers(args),
                       scheduler=args.scheduler, command=_command(args), study_progress=True)
-    _print_study(args, runs)
+    runs.print_summary(args.out, getattr(args, "verbose", False))
     return EXIT_OK if runs else EXIT_FAILURE
-
-
-def _print_study(args, runs) -> None:
-    """The summary of a compare or a sweep: metrics per finished run, failures, the study line."""
-    for label, run in runs.items():
-        _print_metrics(label, run.result.metrics())
-        _print_files(args, run.files)
-    for label, reason in runs.failures.items():
-        print(f"{label:<28} FAILED: {reason}")
-    print(f"{runs.study.line()}; {_wall_time()}; wrote {args.out}")
 
 
 def cmd_sweep(args) -> int:
     from .studies.commands import sweep
 
     runs, _ = sweep(args.scenario, settings=_simulation_overrides(args), out_dir=args.out, controller=args.controller,
-                    grid=args.grid, fmu_dir=_fmu_source(args), plot=_plot(args), progress=ProgressBar(), workers=_workers(args),
+                    grid=args.grid, fmu_dir=_fmu_source(args), plot=_plot(args), progress=progress.ProgressBar(), workers=_workers(args),
                     scheduler=args.scheduler, resume=args.resume, command=_command(args), study_progress=True,
                     diverge_above=10.0 if args.diverge_above is None else args.diverge_above)
-    _print_study(args, runs)
+    runs.print_summary(args.out, getattr(args, "verbose", False))
     return EXIT_OK
 
 
 def cmd_reproduce(args) -> int:
     from .studies.commands import reproduce
 
-    report = reproduce(args.out, stop=args.stop, fmu_dir=_fmu_source(args), crosscheck=args.crosscheck, progress=ProgressBar(),
+    report = reproduce(args.out, stop=args.stop, fmu_dir=_fmu_source(args), crosscheck=args.crosscheck, progress=progress.ProgressBar(),
                        plot=_plot(args), workers=args.workers, study_progress=True)
-    print(f"report: {report}; {_wall_time()}")
+    print(f"report: {report}; {progress.wall_time_text()}")
     return EXIT_OK
 
 
-def describe_fmu(path) -> str:
-    """A human-readable description of an FMU: capabilities and a table of variables.
-
-    Raises
-    ------
-    ScenarioError
-        If ``path`` is not an FMU whose model description can be read.
-    """
-    try:
-        md = model_description(path)
-    except ScenarioError:
-        raise
-    except Exception as exc:  # fmpy raises zipfile, KeyError, XML and attribute errors alike
-        if isinstance(exc, zipfile.BadZipFile):
-            problem = "not an FMU: not a zip file"
-        elif isinstance(exc, KeyError) and "modelDescription.xml" in str(exc):
-            problem = "not an FMU: no modelDescription.xml in the zip"
-        else:
-            problem = f"not a valid FMU: {type(exc).__name__}: {exc}"
-        raise ScenarioError(str(path), "", f"cannot read the model description: {problem}") from None
-    lines = [f"{md.modelName}  (FMI {md.fmiVersion}, {md.generationTool})"]
-    if md.description:
-        lines.append(md.description)
-    cs = md.coSimulation
-    if cs is not None:
-        caps = ("canHandleVariableCommunicationStepSize", "canGetAndSetFMUstate", "canSerializeFMUstate",
-                "canBeInstantiatedOnlyOncePerProcess", "needsExecutionTool")
-        lines.append("co-simulation: " + ", ".join(f"{c}={getattr(cs, c, None)}" for c in caps))
-    if md.defaultExperiment is not None:
-        de = md.defaultExperiment
-        lines.append(f"default experiment: start={de.startTime} stop={de.stopTime} step={de.stepSize}")
-    deps = feedthrough_of(md)
-    for causality in ("input", "output", "parameter"):
-        rows = variables(md, causality).values()
-        if not rows:
-            continue
-        lines.append(f"\n{causality}s:")
-        for v in rows:
-            unit = v.unit or (v.declaredType.unit if v.declaredType is not None else None) or ""
-            start = "" if v.start is None else f"= {v.start}"
-            extra = ""
-            if causality == "output":
-                extra = f"  [depends on: {', '.join(deps.get(v.name, ())) or 'no inputs'}]"
-            lines.append(f"  {v.name:<14} {v.type:<8} {unit:<9} {start:<22} {v.description or ''}{extra}")
-    return "\n".join(lines)
-
-
-def _fmu_path(args) -> Path:
-    """``args.fmu``: a path to an .fmu, or a model identifier in ``args.fmus`` (built if missing)."""
-    path = Path(args.fmu)
-    if not path.is_file():
-        candidate = Path(args.fmus) / f"{args.fmu}.fmu"
-        if not candidate.is_file():
-            from .build import FMU_SCRIPTS, ensure_fmus
-
-            if args.fmu not in FMU_SCRIPTS:
-                raise ScenarioError(args.fmu, "", f"no such FMU file, and not a model identifier ({', '.join(FMU_SCRIPTS)})")
-            candidate = ensure_fmus(args.fmus)[args.fmu]
-        path = candidate
-    return path
-
-
 def cmd_info(args) -> int:
-    print(describe_fmu(_fmu_path(args)))
+    print(describe_fmu(fmu_file(args.fmu, args.fmus)))
     return EXIT_OK
 
 
 def cmd_resume(args) -> int:
-    from .studies.runner import resume
-
     from .studies.export import figure_formats
+    from .studies.runner import report_outcome, resume
 
-    plot = None  # the formats the run was started with
-    if args.plot is False:
-        plot = []
-    elif args.formats:
-        plot = list(figure_formats(tuple(dict.fromkeys(args.formats))))
-    outcome = resume(args.dir, progress=ProgressBar()(f"resume {args.dir}"), plot=plot)
-    return _finish_streamed(args, outcome, args.dir)
+    plot = [] if args.plot is False else list(figure_formats(tuple(dict.fromkeys(args.formats)))) \
+        if args.formats else None  # None: the formats the run was started with
+    outcome = resume(args.dir, progress=progress.ProgressBar()(f"resume {args.dir}"), plot=plot)
+    return report_outcome(outcome, args.dir, args.command, getattr(args, "verbose", False))
 
 
 def cmd_scenarios(args) -> int:
-    from .scenario.load import list_scenarios, scenario_path
-    import tomllib
+    from .scenario.load import scenario_descriptions
 
-    for name in list_scenarios():
-        with open(scenario_path(name), "rb") as stream:
-            description = " ".join(str(tomllib.load(stream).get("description", "")).split())
+    for name, description in scenario_descriptions().items():
         print(f"{name:<22} {description}")
     return EXIT_OK
 
@@ -829,7 +518,7 @@ def _one_line(exc) -> str:
 def cmd_host_env(args) -> int:
     from .hostenv import main_host_env
 
-    return main_host_env(_fmu_path(args))
+    return main_host_env(fmu_file(args.fmu, args.fmus))
 
 
 def main(argv=None) -> int:
@@ -841,11 +530,9 @@ def main(argv=None) -> int:
     args = parser.parse_args(_join_negative_values(argv))
     args.argv = argv
     previous = install_signal_handlers()
-    from .outputs import progress
-
     progress.start(enabled=sys.stderr.isatty() and not getattr(args, "quiet", False))
     try:
-        with _output_folder(args), _fmu_log_sinks(args), _quiet(args), _scenario_messages(args):
+        with _output_folder(args), _fmu_log_sinks(args), progress.quiet(getattr(args, "quiet", False)), _scenario_messages(args):
             return args.func(args)
     except KeyboardInterrupt:
         return _interrupted(args, previous)
@@ -872,18 +559,11 @@ def main(argv=None) -> int:
 
 
 def _interrupted(args, previous: dict) -> int:
-    """Report an interrupt in one line; its exit code (128 + the signal). From here to the
-    process's end (worker pools shutting down, interpreter finalization) a further SIGINT or
-    SIGTERM is ignored: the interrupt is being honoured, and Python's finalization would
-    otherwise leave the signal's default action (death by the signal, not this exit code)."""
-    import signal
-
-    from .studies.runner import received_signal
+    """Report an interrupt in one line; its exit code (:func:`orchestration.studies.runner.honour_interrupt`)."""
+    from .studies.runner import honour_interrupt
 
     print(f"adcosim {args.command}: interrupted", file=sys.stderr)
-    for sig in previous:
-        previous[sig] = signal.SIG_IGN
-    return 128 + (received_signal() or 2)
+    return honour_interrupt(previous)
 
 
 _FOLDERS = {"run": ("out", "--out"), "compare": ("out", "--out"), "sweep": ("out", "--out"),
@@ -893,153 +573,27 @@ _FOLDERS = {"run": ("out", "--out"), "compare": ("out", "--out"), "sweep": ("out
 (``build`` locks its folder itself, as every FMU build does: :func:`orchestration.build.ensure_fmus`)."""
 
 
-@contextlib.contextmanager
 def _output_folder(args):
-    """The command's output folder locked for its whole run (one writer per folder), and
-    ``--force`` in effect (:mod:`orchestration.outputs.folder`)."""
-    from .outputs import folder
-    from .studies.export import check_output_dir
+    """The command's output folder (:data:`_FOLDERS`), locked for its whole run, ``--force`` in effect."""
+    from .studies.export import locked_output_folder
 
     attribute, option = _FOLDERS.get(args.command, (None, None))
     path = None if attribute is None else getattr(args, attribute, None)
     if args.command == "run" and path is None:
         path = _run_out(args)
-    if path is None or not str(path).strip():  # refused by the command, before anything is written
-        yield
-        return
-    previous = folder.set_force(getattr(args, "force", False))
-    try:
-        check_output_dir(path, option)
-        with folder.FolderLock(path, option):
-            yield
-    finally:
-        folder.set_force(previous)
+    return locked_output_folder(path, option, getattr(args, "force", False))
 
 
-class _FmuLogSink:
-    """Receives every FMU log message (see :func:`orchestration.cosim.fmi.set_log_sink`): writes it to
-    the ``--fmu-log`` file and, with ``--verbose``, to stderr.
-
-    The file is opened at the first message (a refused command writes none) and claimed as
-    adcosim's in its folder's record (:func:`orchestration.outputs.folder.claim`): it replaces
-    only a log adcosim wrote, or any file under ``--force``.
-    """
-
-    HEADER = "time\tinstance\tstatus\tcategory\tmessage\n"
-
-    def __init__(self, path=None, echo=None):
-        self.path, self.echo = path, echo
-        self.stream = None
-
-    def _file(self):
-        if self.stream is None and self.path:
-            from .outputs import folder
-
-            folder.claim(self.path)
-            try:
-                self.stream = os.fdopen(folder.open_file(self.path, os.O_WRONLY | os.O_CREAT | os.O_TRUNC, 0o666), "w",
-                                        encoding="utf-8")
-            except OSError as exc:
-                raise ScenarioError("--fmu-log", str(self.path), f"cannot be written: {exc.strerror}") from None
-            self.stream.write(self.HEADER)
-        return self.stream
-
-    def __call__(self, time, instance, status, category, message) -> None:
-        when = "" if time is None else repr(time)
-        flat = " ".join(message.split())
-        stream = self._file()
-        if stream is not None:
-            stream.write(f"{when}\t{instance}\t{status}\t{category}\t{flat}\n")
-            stream.flush()
-        if self.echo is not None:
-            self.echo.write(f"FMU {instance} t={when or '-'} {status} [{category}]: {flat}\n")
-
-    def close(self, ran: bool) -> None:
-        """Close the file; a command that ran (``ran``) with no message still leaves the header."""
-        from .outputs import folder
-
-        if ran:
-            self._file()
-        if self.stream is not None:
-            self.stream.close()
-            self.stream = None
-            folder.record(self.path)
-
-
-@contextlib.contextmanager
 def _fmu_log_sinks(args):
-    """The FMU log sink of ``--fmu-log``/``--verbose`` for the command; ``--fmu-log`` is checked
-    first (a folder, or a file adcosim did not write without ``--force``: refused)."""
-    path, verbose = getattr(args, "fmu_log", None), getattr(args, "verbose", False)
-    if not path and not verbose:
-        yield
-        return
-    from .cosim import fmi
-    from .outputs import folder
+    from .cosim.fmu_log import fmu_log_sinks
 
-    if path:
-        target = Path(path)
-        if target.is_dir() or not target.parent.is_dir():
-            raise ScenarioError("--fmu-log", str(path), "cannot be written (give a file in an existing folder)")
-        folder.check_names(target.parent, [target.name], "--fmu-log")
-    sink = _FmuLogSink(path or None, sys.stderr if verbose else None)
-    previous = fmi.set_log_sink(sink)
-    ran = False
-    try:
-        yield
-        ran = True
-    finally:
-        fmi.set_log_sink(previous)
-        sink.close(ran)
+    return fmu_log_sinks(getattr(args, "fmu_log", None), getattr(args, "verbose", False))
 
 
-@contextlib.contextmanager
 def _scenario_messages(args):
-    """Scenario loading's messages (:mod:`orchestration.scenario.wiring`) on stderr, one line each:
-    warnings (unconnected inputs) unless ``--quiet``; with ``--verbose`` also what by-name
-    connections connected."""
-    import logging
+    from .scenario.wiring import messages_on_stderr
 
-    from .scenario.wiring import LOG
-
-    handler = logging.StreamHandler(sys.stderr)
-    handler.setFormatter(_PrefixFormatter(f"adcosim {args.command}"))
-    level = logging.ERROR if getattr(args, "quiet", False) else \
-        logging.INFO if getattr(args, "verbose", False) else logging.WARNING
-    old_level, old_propagate = LOG.level, LOG.propagate
-    LOG.addHandler(handler)
-    LOG.setLevel(level)
-    LOG.propagate = False
-    try:
-        yield
-    finally:
-        LOG.removeHandler(handler)
-        LOG.setLevel(old_level)
-        LOG.propagate = old_propagate
-
-
-class _PrefixFormatter:
-    """``adcosim run: warning: <message>`` (``adcosim run: <message>`` below WARNING)."""
-
-    def __init__(self, prefix: str):
-        self.prefix = prefix
-
-    def format(self, record) -> str:
-        kind = "warning: " if record.levelno >= 30 else ""
-        return f"{self.prefix}: {kind}{record.getMessage()}"
-
-
-@contextlib.contextmanager
-def _quiet(args):
-    if not getattr(args, "quiet", False):
-        yield
-        return
-    ProgressBar.quiet = True
-    try:
-        with contextlib.redirect_stdout(io.StringIO()):
-            yield
-    finally:
-        ProgressBar.quiet = False
+    return messages_on_stderr(f"adcosim {args.command}", getattr(args, "quiet", False), getattr(args, "verbose", False))
 
 
 if __name__ == "__main__":

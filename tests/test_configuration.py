@@ -242,6 +242,22 @@ def test_no_function_over_80_lines_on_the_configuration_path():
     assert long == []
 
 
+def test_the_command_line_is_thin_and_progress_is_drawn_in_one_module():
+    """cli.py is argparse over library calls (at most 600 lines); every progress line (a
+    carriage return written to a stream) is drawn by orchestration/outputs/progress.py."""
+    assert len((ROOT / "orchestration" / "cli.py").read_text(encoding="utf-8").splitlines()) <= 600
+    drawn = []
+    for path in _project_modules():
+        if path.relative_to(ROOT).as_posix() == "orchestration/outputs/progress.py":
+            continue
+        for node in ast.walk(ast.parse(path.read_text(encoding="utf-8"))):
+            if isinstance(node, ast.Call) and getattr(node.func, "attr", None) == "write" \
+                    and any(isinstance(c, ast.Constant) and isinstance(c.value, str) and c.value.startswith("\r")
+                            for a in node.args for c in ast.walk(a)):
+                drawn.append(f"{path.relative_to(ROOT)}:{node.lineno}")
+    assert drawn == []
+
+
 def test_every_list_of_models_derives_from_the_catalog():
     identifiers = [m.identifier for m in MODELS]
     assert list(scenario.BUILTIN_FMUS) == identifiers

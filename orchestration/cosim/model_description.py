@@ -217,3 +217,50 @@ def coerce_start_value(variable, value):
             raise TypeError(f"expects a String, got {value!r}")
         return value
     raise TypeError(f"has type {kind}, which cannot be set")
+
+
+def describe_fmu(path) -> str:
+    """A human-readable description of an FMU: capabilities and a table of variables.
+
+    Raises
+    ------
+    ScenarioError
+        If ``path`` is not an FMU whose model description can be read.
+    """
+    try:
+        md = model_description(path)
+    except ScenarioError:
+        raise
+    except Exception as exc:  # fmpy raises zipfile, KeyError, XML and attribute errors alike
+        if isinstance(exc, zipfile.BadZipFile):
+            problem = "not an FMU: not a zip file"
+        elif isinstance(exc, KeyError) and "modelDescription.xml" in str(exc):
+            problem = "not an FMU: no modelDescription.xml in the zip"
+        else:
+            problem = f"not a valid FMU: {type(exc).__name__}: {exc}"
+        raise ScenarioError(str(path), "", f"cannot read the model description: {problem}") from None
+    lines = [f"{md.modelName}  (FMI {md.fmiVersion}, {md.generationTool})"]
+    if md.description:
+        lines.append(md.description)
+    cs = md.coSimulation
+    if cs is not None:
+        caps = ("canHandleVariableCommunicationStepSize", "canGetAndSetFMUstate", "canSerializeFMUstate",
+                "canBeInstantiatedOnlyOncePerProcess", "needsExecutionTool")
+        lines.append("co-simulation: " + ", ".join(f"{c}={getattr(cs, c, None)}" for c in caps))
+    if md.defaultExperiment is not None:
+        de = md.defaultExperiment
+        lines.append(f"default experiment: start={de.startTime} stop={de.stopTime} step={de.stepSize}")
+    deps = feedthrough_of(md)
+    for causality in ("input", "output", "parameter"):
+        rows = variables(md, causality).values()
+        if not rows:
+            continue
+        lines.append(f"\n{causality}s:")
+        for v in rows:
+            unit = v.unit or (v.declaredType.unit if v.declaredType is not None else None) or ""
+            start = "" if v.start is None else f"= {v.start}"
+            extra = ""
+            if causality == "output":
+                extra = f"  [depends on: {', '.join(deps.get(v.name, ())) or 'no inputs'}]"
+            lines.append(f"  {v.name:<14} {v.type:<8} {unit:<9} {start:<22} {v.description or ''}{extra}")
+    return "\n".join(lines)

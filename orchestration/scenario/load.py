@@ -313,6 +313,20 @@ SHAPED_CONTROLLERS = ("adaptive", "pd")
 """The controllers that exist as shaped FMUs (any m, n): a shaped controller swaps between them."""
 
 
+def default_run_folder(name_or_path, controller: str | None = None) -> Path:
+    """``adcosim run``'s folder without ``--out``: ``results/run-<scenario>[-<controller>]``."""
+    return Path("results") / ("run-" + Path(scenario_path(name_or_path)).stem + (f"-{controller}" if controller else ""))
+
+
+def scenario_descriptions() -> dict[str, str]:
+    """Built-in scenario -> its ``description`` on one line (what ``adcosim scenarios`` lists)."""
+    found = {}
+    for name in list_scenarios():
+        with open(scenario_path(name), "rb") as stream:
+            found[name] = " ".join(str(tomllib.load(stream).get("description", "")).split())
+    return found
+
+
 def controllers_for(name_or_path) -> tuple[str, ...]:
     """The controllers ``--controller`` can put into the scenario: all of them for a
     controller of the arm, :data:`SHAPED_CONTROLLERS` for a shaped controller (the default of

@@ -204,6 +204,17 @@ class Override(str):
         return self
 
 
+def simulation_overrides(sets, **simulation) -> list:
+    """The ``--set`` overrides ``sets``, then one per simulation option given (``stop=``,
+    ``step=``, ``master=``; None: not given), each blamed on its own option (``--stop``...)."""
+    found = list(sets)
+    for key, value in simulation.items():
+        if value is not None:
+            text = f"simulation.{key}={value!r}" if isinstance(value, float) else f"simulation.{key}={value}"
+            found.append(Override(text, f"--{key}"))
+    return found
+
+
 def origin_of(text: str) -> str:
     """The option an override came from: its :class:`Override` origin, else ``"--set"``."""
     return getattr(text, "origin", "--set")

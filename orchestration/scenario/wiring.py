@@ -24,8 +24,10 @@ connection connected at INFO (shown by ``--verbose``).
 
 from __future__ import annotations
 
+import contextlib
 import fnmatch
 import logging
+import sys
 from typing import Any, Callable, Mapping, Sequence
 
 __all__ = ["LOG", "is_by_name", "expand_by_name", "unconnected_inputs"]
@@ -133,3 +135,34 @@ def unconnected_inputs(inputs: Mapping[str, Mapping[str, Any]], connected: set[s
             if ref not in connected and not any(fnmatch.fnmatchcase(name, p) for p in patterns):
                 left.append(ref)
     return left
+
+
+@contextlib.contextmanager
+def messages_on_stderr(prefix: str, quiet: bool = False, verbose: bool = False):
+    """Scenario loading's messages (:data:`LOG`) on stderr, after ``prefix``, one line each:
+    warnings (unconnected inputs) unless ``--quiet``; with ``--verbose`` also what by-name
+    connections connected."""
+    handler = logging.StreamHandler(sys.stderr)
+    handler.setFormatter(_PrefixFormatter(prefix))
+    level = logging.ERROR if quiet else logging.INFO if verbose else logging.WARNING
+    old_level, old_propagate = LOG.level, LOG.propagate
+    LOG.addHandler(handler)
+    LOG.setLevel(level)
+    LOG.propagate = False
+    try:
+        yield
+    finally:
+        LOG.removeHandler(handler)
+        LOG.setLevel(old_level)
+        LOG.propagate = old_propagate
+
+
+class _PrefixFormatter:
+    """``adcosim run: warning: <message>`` (``adcosim run: <message>`` below WARNING)."""
+
+    def __init__(self, prefix: str):
+        self.prefix = prefix
+
+    def format(self, record) -> str:
+        kind = "warning: " if record.levelno >= 30 else ""
+        return f"{self.prefix}: {kind}{record.getMessage()}"

@@ -30,6 +30,7 @@ from ..errors import ScenarioError
 from ..hosts.execution import run as cosimulate
 from ..reporting.report import paper_claims, write_report
 from ..outputs.results import SimulationResult, atomic_write_text, json_safe
+from ..scenario.load import controllers_for
 from .engine import PlannedCase, Study, run_study, study_fmus
 from .export import CONTROLLER_LABELS, check_output_dir, export_run, figure_formats, load
 from .workers import default_workers, run_job, terminate, worker_pool
@@ -55,6 +56,18 @@ class RunOutput:
     label: str
     result: SimulationResult
     files: list[Path]
+
+    def print_summary(self, out_dir, verbose: bool = False) -> None:
+        """What ``adcosim run`` prints: the metrics per channel (``verbose``: the files), the wall time."""
+        figure_progress.print_metrics(self.label, self.result.metrics())
+        _print_files(self.files, verbose)
+        print(f"{figure_progress.wall_time_text(self.result.wall_time)}; wrote {len(self.files)} files to {out_dir}")
+
+
+def _print_files(files, verbose: bool) -> None:
+    if verbose:
+        for path in files:
+            print(f"  {path}")
 
 
 HOSTS = ("adcosim", "libcosim")
@@ -184,6 +197,27 @@ class StudyRuns(dict):
 
     failures: dict
     study: object
+
+    def print_summary(self, out_dir, verbose: bool = False) -> None:
+        """What ``compare`` and ``sweep`` print: the metrics of each finished run (``verbose``:
+        its files too), the failures, the study line with the wall time."""
+        for label, run in self.items():
+            figure_progress.print_metrics(label, run.result.metrics())
+            _print_files(run.files, verbose)
+        for label, reason in self.failures.items():
+            print(f"{label:<28} FAILED: {reason}")
+        print(f"{self.study.line()}; {figure_progress.wall_time_text()}; wrote {out_dir}")
+
+
+def compare_controllers(name_or_path, text: str | None = None) -> list[str]:
+    """The controllers of ``compare``: ``text`` (``--controllers``, comma-separated), else what
+    the scenario's controller can be (:func:`orchestration.scenario.load.controllers_for`)."""
+    controllers = (list(controllers_for(name_or_path)) if text is None
+                   else [c.strip() for c in text.split(",") if c.strip()])
+    unknown = [c for c in controllers if c not in CONTROLLER_LABELS]
+    if unknown or not controllers:
+        raise ScenarioError("--controllers", "", f"unknown controller(s) {unknown}; allowed: {', '.join(CONTROLLER_LABELS)}")
+    return controllers
 
 
 def compare(name_or_path="paper", *, out_dir, controllers=tuple(CONTROLLER_LABELS), overrides: Sequence[str] = (),

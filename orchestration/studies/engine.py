@@ -40,8 +40,6 @@ import math
 import os
 import re
 import shlex
-import sys
-import time
 from collections import Counter
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
@@ -49,7 +47,8 @@ from typing import Callable, Sequence
 
 import numpy as np
 
-from ..outputs import folder, progress
+from ..outputs import folder
+from ..outputs.progress import StudyProgress
 from ..reporting import plots
 from ..errors import ScenarioError
 from .parallel import CaseOutcome, CaseSpec, STATUSES, execute, metric_columns, metric_units
@@ -158,68 +157,6 @@ def _key(controller: str, params) -> tuple:
 
 
 # -- progress ----------------------------------------------------------------------------
-
-class StudyProgress:
-    """One progress line for the whole study: cases done, failures, ETA (stderr, a terminal).
-
-    Parameters
-    ----------
-    total : int
-        Cases in the study.
-    resumed : int
-        Cases already done before this session (counted as done, not in the ETA).
-    stream : file, optional
-        Default ``sys.stderr``.
-    enabled : bool, optional
-        Default: only when ``stream`` is a terminal.
-    """
-
-    def __init__(self, total: int, resumed: int = 0, stream=None, enabled: bool | None = None, width=24,
-                 label: str = "study"):
-        self.stream = stream or sys.stderr
-        self.enabled = (progress.drawing() if stream is None else self.stream.isatty()) if enabled is None else enabled
-        self.total, self.resumed, self.width, self.label = total, resumed, width, label
-        self.done, self.failed, self.diverged = resumed, 0, 0
-        self.start = time.perf_counter()
-        self._drawn = 0  # length of the line on the terminal: a shorter one is padded over it
-
-    def text(self) -> str:
-        """The current line (without carriage return)."""
-        frac = self.done / self.total if self.total else 1.0
-        filled = int(round(frac * self.width))
-        ran = self.done - self.resumed
-        left = self.total - self.done
-        elapsed = time.perf_counter() - self.start
-        eta = "--" if ran == 0 else _duration(elapsed / ran * left)
-        return (f"{self.label} [{'#' * filled}{'.' * (self.width - filled)}] {self.done}/{self.total} cases, "
-                f"{self.failed} failed, {self.diverged} diverged, elapsed {_duration(elapsed)}, ETA {eta}")
-
-    def update(self, outcome: CaseOutcome) -> None:
-        """Count one finished case and redraw."""
-        self.done += 1
-        self.failed += outcome.status == "failed"
-        self.diverged += outcome.status == "diverged"
-        self.draw()
-
-    def draw(self, end: str = "") -> None:
-        if self.enabled:
-            line = self.text()
-            self.stream.write("\r" + line + " " * max(0, self._drawn - len(line)) + end)
-            self._drawn = 0 if end else len(line)
-            self.stream.flush()
-
-    def close(self) -> None:
-        self.draw("\n")
-
-
-def _duration(seconds: float) -> str:
-    seconds = int(round(seconds))
-    if seconds < 60:
-        return f"{seconds}s"
-    if seconds < 3600:
-        return f"{seconds // 60}m{seconds % 60:02d}s"
-    return f"{seconds // 3600}h{seconds // 60 % 60:02d}m"
-
 
 # -- the table ---------------------------------------------------------------------------
 

@@ -10,6 +10,7 @@ so imports flow one way: commands -> engine -> parallel -> runner -> export.
 
 from __future__ import annotations
 
+import contextlib
 import os
 from datetime import datetime, timedelta
 from pathlib import Path
@@ -103,3 +104,20 @@ def export_run(result: SimulationResult, out_dir: Path, label: str, plot, scenar
             wall_time_s=result.wall_time,
             extra={"label": label, **({"master_loop": result.loop} if result.loop else {})})))
     return files
+
+
+@contextlib.contextmanager
+def locked_output_folder(path, option: str, force: bool = False):
+    """A command's output folder ``path`` (given by ``option``) checked and locked for its whole
+    run (one writer per folder), with ``force`` in effect (:mod:`orchestration.outputs.folder`);
+    no folder (None or blank: the command refuses it, before anything is written): nothing."""
+    if path is None or not str(path).strip():
+        yield
+        return
+    previous = folder.set_force(force)
+    try:
+        check_output_dir(path, option)
+        with folder.FolderLock(path, option):
+            yield
+    finally:
+        folder.set_force(previous)

@@ -221,3 +221,18 @@ def montecarlo(name_or_path="paper", *, out_dir, samples=None, seed=None, vary: 
     return run_study(study, out_dir=out_dir, fmus=study_fmus(study, fmu_dir), workers=workers, scheduler=scheduler,
                      resume=resume, keep_traces=keep_traces, plot=plot, command=command, progress=progress,
                      diverge_above=bound)
+
+
+def summary_lines(outcome) -> list[str]:
+    """What ``adcosim montecarlo`` prints per controller: its cases' counts and the median and
+    95th percentile of max |e| (last window) of its first channel."""
+    lines = []
+    for controller, s in outcome.summary.items():
+        column = next((k for k in s["metrics"] if k.endswith(".max_abs_e_last")), None)
+        e = s["metrics"].get(column, {})
+        unit = f" {e['unit']}" if e.get("unit") else ""
+        median = (f", median max|e| of {column.rpartition('.')[0]} = {e['median']:.4f}{unit}, "
+                  f"p95 = {e['p95']:.4f}{unit}") if e else ""
+        lines.append(f"{controller or 'scenario':<10} {s['ok']}/{s['cases']} ok, {s['failed']} failed, "
+                     f"{s['diverged']} diverged{median}")
+    return lines

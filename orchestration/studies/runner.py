@@ -50,7 +50,7 @@ import numpy as np
 
 from fmu_src.general import GeneralPDParams, Shape, is_hurwitz, pd_polynomial
 
-from ..outputs import folder
+from ..outputs import folder, progress
 from ..reporting import plots, provenance
 from ..errors import DivergenceError, ScenarioError, SimulationError
 from ..hosts.execution import build_cosimulation
@@ -196,6 +196,27 @@ def restore_signal_handlers(previous: dict) -> None:
         signal.signal(sig, handler)
 
 
+def honour_interrupt(previous: dict) -> int:
+    """The exit code of an interrupted command (128 + the signal). From here to the process's
+    end (worker pools shutting down, interpreter finalization) a further SIGINT or SIGTERM is
+    ignored (``previous``: the handlers :func:`restore_signal_handlers` puts back): the interrupt
+    is being honoured, and Python's finalization would otherwise leave the signal's default
+    action (death by the signal, not this exit code)."""
+    for sig in previous:
+        previous[sig] = signal.SIG_IGN
+    return 128 + (received_signal() or 2)
+
+
+def check_run_options(output_interval: int = 1, checkpoint_every: float | None = None) -> None:
+    """``--output-interval`` a whole number in [1, 1e9], ``--checkpoint-every`` a finite
+    number of seconds > 0 (or None)."""
+    if not 1 <= output_interval <= 10**9:
+        raise ScenarioError("--output-interval", str(output_interval), "must be a whole number in [1, 1e9]")
+    every = checkpoint_every
+    if every is not None and not (every > 0 and every < float("inf")):
+        raise ScenarioError("--checkpoint-every", repr(every), "must be a finite number of seconds > 0")
+
+
 def received_signal() -> int | None:
     """The number of the last SIGINT/SIGTERM received (None if none)."""
     return _state["signal"]
@@ -231,6 +252,28 @@ class RunOutcome:
     files: list
     message: str = ""
     wall_time: float = 0.0
+
+
+def report_outcome(outcome: RunOutcome, out, command: str, verbose: bool = False) -> int:
+    """Print how a streamed run of ``adcosim command`` into ``out`` ended (``verbose``: every
+    file written too); the command's exit code: 0 completed or terminated, 128 + the signal
+    interrupted, 1 diverged or failed (with where its results stop)."""
+    if verbose:
+        for path in outcome.files:
+            print(f"  {path}")
+    if outcome.status in ("completed", "terminated"):
+        progress.print_metrics(outcome.label, outcome.metrics)
+        if outcome.status == "terminated":  # an FMU ended the simulation, as fmusim ends it
+            print(f"{outcome.label}: {outcome.message}")
+        print(f"{progress.wall_time_text(outcome.wall_time)}; wrote {len(outcome.files)} files to {out}")
+        return 0
+    if outcome.status == "interrupted":
+        print(f"adcosim {command}: {outcome.message}", file=sys.stderr)
+        return 128 + (received_signal() or 2)
+    last = outcome.metrics.get("time")
+    kept = f"results up to t = {last:.9g} s kept in {out}" if last is not None else f"no rows recorded (see {out})"
+    print(f"adcosim {command}: {outcome.message}; {kept}", file=sys.stderr)
+    return 1
 
 
 def run_file_names() -> frozenset[str]:

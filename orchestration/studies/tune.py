@@ -99,6 +99,22 @@ class TuneOutcome:
     files: list[Path] = field(default_factory=list)
     ran: int = 0
 
+    def lines(self) -> list[str]:
+        """What ``adcosim tune`` prints: the trials' counts, then the best trial's objectives
+        (against the start) and parameters; only the counts when no trial finished."""
+        best, start, counts = self.summary["best"], self.summary["start"], self.summary["counts"]
+        lines = [f"{len(self.rows)} trials: {counts['ok']} ok, {counts['failed']} failed, {counts['diverged']} "
+                 f"diverged, {counts['interrupted']} interrupted ({self.ran} run now)"]
+        if best is None:
+            return lines
+        for metric, value in best["objectives"].items():
+            was = (start["objectives"] or {}).get(metric)
+            gain = best["improvement"].get(metric)
+            change = f" (start {was:.6g}, {tune_report.change_text(gain)})" if was is not None and gain is not None else ""
+            lines.append(f"best trial {best['number']}: {metric} = {value:.6g}{change}")
+        lines.append("  " + ", ".join(f"{k} = {v!r}" for k, v in best["params"].items()))
+        return lines
+
 
 # -- the journal: Optuna's storage in the output folder ------------------------------------------
 

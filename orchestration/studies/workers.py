@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import multiprocessing
 import os
+import re
 import signal
 import sys
 import threading
@@ -23,7 +24,7 @@ from ..errors import ScenarioError
 from . import runner
 
 __all__ = ["default_workers", "worker_pool", "run_job", "terminate", "connect", "client_for",
-           "use_tls_files", "scheduler_exposure"]
+           "use_tls_files", "scheduler_exposure", "checked_workers"]
 
 
 def default_workers() -> int:
@@ -301,3 +302,33 @@ def client_for(scheduler: str):
     """The client :func:`connect` kept for ``scheduler`` (handed over: the caller closes it),
     else a new one."""
     return _clients.pop(scheduler, None) or connect(scheduler, keep=False)
+
+
+_SCHEDULER = re.compile(r"^([a-z][a-z0-9+]*://)?[A-Za-z0-9_.\-\[\]:]+:\d{1,5}$")
+
+
+def checked_workers(workers: int | None, scheduler: str | None = None, tls: dict | None = None) -> int:
+    """``--workers`` (default: one per core), checked with ``--scheduler`` and the TLS files
+    (``tls``: ``{"ca-file", "cert", "key"}`` -> a path or None) before anything runs; the
+    scheduler is reached (and its certificates accepted) now."""
+    if scheduler is not None and not _SCHEDULER.match(scheduler):
+        raise ScenarioError("--scheduler", scheduler, "is not a scheduler address (e.g. tcp://host:8786)")
+    if workers is not None and workers < 1:
+        raise ScenarioError("--workers", str(workers), "must be >= 1")
+    _cluster_tls(tls or {}, scheduler)
+    return default_workers() if workers is None else workers
+
+
+def _cluster_tls(files: dict, scheduler: str | None) -> None:
+    """``--tls-ca-file``, ``--tls-cert``, ``--tls-key``: readable files, only with a ``tls://``
+    scheduler; set as Dask's TLS settings for the client (:func:`use_tls_files`)."""
+    for name, value in files.items():
+        if value is None:
+            continue
+        if not (scheduler or "").startswith("tls://"):
+            raise ScenarioError(f"--tls-{name}", value, "needs --scheduler tls://HOST:PORT")
+        if not os.path.isfile(value) or not os.access(value, os.R_OK):
+            raise ScenarioError(f"--tls-{name}", value, "is not a readable file (a PEM certificate or key)")
+    use_tls_files(files.get("ca-file"), files.get("cert"), files.get("key"))
+    if scheduler is not None:
+        connect(scheduler)

@@ -1,0 +1,108 @@
+"""``adcosim build`` as a library call: the catalog's FMUs or one shaped FMU, Python or
+standalone, FMI 2.0 or 3.0, the options checked together (one-line :class:`ScenarioError`
+naming the option)."""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Sequence
+
+from ..build import build_fmus
+from ..errors import ScenarioError
+from ..standalone.build import DEFAULT_OUT, build_standalone_fmus
+from ..standalone.fmi3 import parse_fmi_version
+from ..standalone.toolchain import parse_platforms
+from .shapes import (ShapeError, ShapeSpec, build_shaped_fmu, build_standalone_shaped, check_standalone_size,
+                     parse_assignments, typed_starts)
+
+__all__ = ["build", "DEFAULT_FMU_DIR"]
+
+DEFAULT_FMU_DIR = "build/fmus"
+"""Where the Python FMUs are built by default (the commands' ``--fmus`` default too)."""
+
+
+def build(*, kind: str | None = None, channels: int | None = None, order: int | None = None,
+          regressor: Sequence[str] = (), parameters: Sequence[str] = (), sets: Sequence[str] = (),
+          standalone: bool = False, platform: str = "linux64", fmi: str = "2.0",
+          out: str | Path | None = None) -> dict[str, Path]:
+    """Build the FMUs ``adcosim build`` is asked for; model identifier -> FMU file.
+
+    ``kind`` (``adaptive``/``pd`` controller, ``plant``, ``reference``) with ``channels`` and
+    ``order`` builds one shaped FMU (``regressor``, design constants ``parameters`` and start
+    values ``sets`` as ``NAME=VALUE`` texts); without it the catalog's FMUs. ``out`` defaults to
+    ``build/fmus`` (``build/standalone`` with ``standalone``).
+    """
+    if kind is not None:
+        return _build_shaped(kind, channels, order, regressor, parameters, sets, standalone, platform, fmi, out)
+    for option, value in (("channels", channels), ("order", order)):
+        if value is not None:
+            raise ScenarioError(f"--{option}", "", "needs --controller, --plant or --reference")
+    for flag, value in (("--regressor", regressor), ("--set", sets), ("--parameter", parameters)):
+        if value:
+            raise ScenarioError(flag, "", "needs --controller adaptive" if flag == "--regressor"
+                                else "needs --controller, --plant or --reference (a shaped FMU)")
+    fmi_version, platforms = _target(standalone, platform, fmi)
+    if standalone:
+        return build_standalone_fmus(out or DEFAULT_OUT, platforms=platforms, fmi_version=fmi_version)
+    return build_fmus(out or DEFAULT_FMU_DIR, option="--out")
+
+
+def _target(standalone: bool, platform: str, fmi: str):
+    """``(FMI version, platforms)`` of ``--fmi`` and ``--platform`` (platforms None: the Python
+    FMUs, linux64 and FMI 2.0 only)."""
+    if standalone:
+        fmi_version = _fmi_version(fmi, standalone)
+        return fmi_version, parse_platforms(platform, fmi_version=fmi_version)
+    if platform != "linux64":
+        raise ScenarioError("--platform", platform, "needs --standalone (the Python FMUs carry linux64 only)")
+    return _fmi_version(fmi, standalone), None
+
+
+def _fmi_version(fmi: str, standalone: bool) -> str:
+    """``--fmi`` as "2.0" or "3.0"; FMI 3.0 only with ``--standalone``."""
+    version = parse_fmi_version(fmi)
+    if version != "2.0" and not standalone:
+        raise ScenarioError("--fmi", fmi, "needs --standalone (the Python FMUs are FMI 2.0)")
+    return version
+
+
+def _build_shaped(kind, channels, order, regressor, parameters, sets, standalone, platform, fmi, out) -> dict[str, Path]:
+    """One shaped FMU."""
+    for option, value in (("channels", channels), ("order", order)):
+        if value is None:
+            raise ScenarioError(f"--{option}", "", "required with --controller, --plant or --reference")
+    try:
+        spec = shape_spec(kind, channels, order, regressor, parameters, sets)
+        if standalone:
+            check_standalone_size(spec)  # estimated, before any work
+    except ShapeError as exc:
+        option, _, name = exc.key.partition(".")
+        problem = str(exc).split(": ", 1)[-1]
+        raise ScenarioError("--parameter" if option == "parameters" else f"--{option}", name, problem) from None
+    fmi_version, platforms = _target(standalone, platform, fmi)
+    if standalone:
+        path = build_standalone_shaped(spec, out or DEFAULT_OUT, platforms=platforms, fmi_version=fmi_version)
+    else:
+        path = build_shaped_fmu(spec, out or DEFAULT_FMU_DIR)
+    return {spec.model_identifier: path}
+
+
+def shape_spec(kind, channels, order, regressor=(), parameters=(), sets=()) -> ShapeSpec:
+    """The :class:`~orchestration.scenario.shapes.ShapeSpec` of ``build`` with a shape:
+    ``regressor``, the design constants of ``--parameter`` and the start values of ``--set``."""
+    constants = []
+    for name, text in parse_assignments(parameters, "--parameter"):
+        try:
+            constants.append((name, float(text)))
+        except ValueError:
+            raise ShapeError(f"parameters.{name}", f"must be a finite number, got {text!r}") from None
+    spec = ShapeSpec(kind, channels, order, tuple(regressor), tuple(constants)).validate()
+    assignments = parse_assignments(sets, "--set")
+    names = [n for n, _ in assignments]
+    repeated = sorted({name for name in names if names.count(name) > 1})
+    if repeated:
+        raise ShapeError("set", f"{repeated[0]} is given more than once")
+    if assignments:
+        spec = ShapeSpec(kind, channels, order, spec.regressor, spec.parameters,
+                         typed_starts(spec, assignments)).validate()
+    return spec
