@@ -37,10 +37,10 @@ PROJECT_PACKAGES = (_ROOT / "fmu_src", _ROOT / "fmu_shell")
 BUILD_OPTIONS = {"canGetAndSetFMUstate": True, "canSerializeFMUstate": True}
 """pythonfmu model options of every FMU (the ``handle-state`` and ``serialize-state`` switches)."""
 
-FMU_OPTIONS = {"Manipulator": {"canHandleVariableCommunicationStepSize": False},
-               "TransportDelay": {"canHandleVariableCommunicationStepSize": False}}
-"""Per-FMU options: the plant fixes its internal RK4 grid at the first step, so later steps
-must be multiples of it (it refuses others); the other FMUs take any step."""
+FMU_OPTIONS = {m.identifier: {"canHandleVariableCommunicationStepSize": False} for m in MODELS if m.fixed_grid}
+"""Per-FMU pythonfmu options, from the catalog (:attr:`fmu_src.models.Model.fixed_grid`): the
+plant fixes its internal RK4 grid at the first step, so later steps must be multiples of it (it
+refuses others); the other FMUs take any step."""
 
 
 class BuildError(RuntimeError):

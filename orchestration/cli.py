@@ -15,7 +15,7 @@ import sys
 from pathlib import Path
 
 from fmu_src.errors import ParameterError
-from fmu_src.models import CONTROLLERS, MODELS
+from fmu_src.models import CONTROLLERS, ELEMENT_MODELS, MODELS
 
 from .build import BuildError, fmu_file
 from .errors import ScenarioError, SimulationError
@@ -27,6 +27,7 @@ from .scenario.shapes import KINDS
 from .outputs import progress
 
 EXIT_OK, EXIT_FAILURE, EXIT_USAGE = 0, 1, 2
+_PYTHON_ONLY = ", ".join(m.identifier for m in MODELS if m.python_only)
 
 
 def _scenario_arguments(p, sets_help="override a parameter, e.g. plant.m1=6 (repeatable)"):
@@ -47,7 +48,7 @@ def _standalone_argument(p):
     p.add_argument("--standalone", action="store_true",
                    help="use the standalone (C, no Python) build of every model that has one, built on first use "
                         "beside --fmus (DIR/../standalone), shaped FMUs and String parameters compiled in; "
-                        "NeuralController stays Python-only")
+                        f"{_PYTHON_ONLY} stays Python-only")
 
 
 def _fmu_source(args):
@@ -170,8 +171,8 @@ def _build_command(sub) -> None:
                    help=f"output directory (default: {DEFAULT_FMU_DIR}; with --standalone: build/standalone)")
     p.add_argument("--standalone", action="store_true",
                    help="build standalone FMUs instead: C generated from the same models, compiled into a library "
-                        "that needs only the C library, sources inside (Reference, AdaptiveController, PDController, "
-                        "Manipulator, DeadZone, TransportDelay; NeuralController stays Python-only)")
+                        f"that needs only the C library, sources inside ({', '.join(m.identifier for m in MODELS if not m.python_only)}; {_PYTHON_ONLY} "
+                        "stays Python-only)")
     p.add_argument("--platform", default="linux64", metavar="PLATFORM[,PLATFORM...]", help=PLATFORM_HELP)
     p.add_argument("--fmi", default="2", metavar="2|3",
                    help="with --standalone: the FMI version, 2 (FMI 2.0, default) or 3 (FMI 3.0 co-simulation, "
@@ -185,7 +186,7 @@ def _inspection_commands(sub) -> None:
     p = sub.add_parser("info", help="describe an FMU: variables, parameters, capabilities",
                        description="Print an FMU's variables (causality, type, unit, start, description), "
                                    "its parameters and its co-simulation capabilities.")
-    p.add_argument("fmu", help="path to an .fmu, or a model identifier in --fmus (e.g. AdaptiveController)")
+    p.add_argument("fmu", help=f"path to an .fmu, or a model identifier in --fmus (e.g. {CONTROLLERS['adaptive'].identifier})")
     p.add_argument("--fmus", default=DEFAULT_FMU_DIR, metavar="DIR", help=f"FMU directory (default: {DEFAULT_FMU_DIR})")
     p.set_defaults(func=cmd_info)
 
@@ -204,7 +205,7 @@ def _inspection_commands(sub) -> None:
                        description="Print what a C host (Simulink, Dymola, FMI Library, libcosim) needs to run "
                                    "the FMU: nothing, or the exact environment lines; checks the Python version, "
                                    "libpython and glibc on this machine. Exit 0 if it can run, 1 if not.")
-    p.add_argument("fmu", help="path to an .fmu built by adcosim, or a model identifier in --fmus (e.g. Manipulator)")
+    p.add_argument("fmu", help=f"path to an .fmu built by adcosim, or a model identifier in --fmus (e.g. {MODELS[0].identifier})")
     p.add_argument("--fmus", default=DEFAULT_FMU_DIR, metavar="DIR", help=f"FMU directory (default: {DEFAULT_FMU_DIR})")
     p.set_defaults(func=cmd_host_env)
 
@@ -214,7 +215,7 @@ def _export_command(sub) -> None:
     """``export``: SSP 1.0 and OSP."""
     p = sub.add_parser("export", help="write a scenario as an SSP 1.0 archive and/or an OSP system structure",
                        description="Export a scenario for other FMI tools: every connection element becomes an FMU "
-                                   "(DeadZone, TransportDelay) or an ssc:LinearTransformation (gain); libcosim runs "
+                                   f"({', '.join(ELEMENT_MODELS.values())}) or an ssc:LinearTransformation (gain); libcosim runs "
                                    "both outputs as they are. 'adcosim run FILE.ssp' runs the archive again.")
     p.add_argument("scenario", help="built-in scenario name or a TOML file")
     p.add_argument("--set", dest="sets", action="append", default=[], metavar="INSTANCE.PARAM=VALUE",
@@ -525,9 +526,8 @@ def main(argv=None) -> int:
     """Entry point of the ``adcosim`` command; returns the exit code."""
     from .studies.runner import install_signal_handlers, received_signal, restore_signal_handlers
 
-    parser = build_parser()
     argv = list(sys.argv[1:] if argv is None else argv)
-    args = parser.parse_args(_join_negative_values(argv))
+    args = build_parser().parse_args(_join_negative_values(argv))
     args.argv = argv
     previous = install_signal_handlers()
     progress.start(enabled=sys.stderr.isatty() and not getattr(args, "quiet", False))

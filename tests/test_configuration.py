@@ -276,6 +276,23 @@ def test_every_list_of_models_derives_from_the_catalog():
     assert all(CATALOG[m.identifier].law is not None for m in CONTROLLERS.values())
 
 
+def test_model_identifiers_are_named_by_the_catalog_not_by_literals():
+    """At most 10 string literals in orchestration/ name a catalog model (docstrings and
+    ``__all__`` entries, which are Python names, aside): every list, regex and identifier
+    test derives from fmu_src.models (family, element, core, shapes...)."""
+    pattern = re.compile(r"(?<![A-Za-z])(" + "|".join(m.identifier for m in MODELS) + r")(?![a-z])")
+    found = []
+    for path in sorted((ROOT / "orchestration").rglob("*.py")):
+        tree = ast.parse(path.read_text(encoding="utf-8"))
+        skip = {id(n.value) for n in ast.walk(tree) if isinstance(n, ast.Expr)}
+        skip |= {id(c) for n in ast.walk(tree) if isinstance(n, ast.Assign)
+                 and any(getattr(t, "id", None) == "__all__" for t in n.targets) for c in ast.walk(n.value)}
+        found += [f"{path.relative_to(ROOT)}:{n.lineno} {n.value[:40]!r}" for n in ast.walk(tree)
+                  if isinstance(n, ast.Constant) and isinstance(n.value, str) and id(n) not in skip
+                  and pattern.search(n.value)]
+    assert len(found) <= 10, found
+
+
 def test_one_grid_check():
     assert communication_steps(0.0, 1.0, 1e-3) == 1000
     assert communication_steps(1.0, 2.0, 0.1) == 10
@@ -402,6 +419,19 @@ def test_report_and_code_cite_only_the_shipped_specification():
         for line in text.splitlines():
             if "MODEL.md" in line:
                 assert "docs/MODEL.md" in line, f"{rel}: {line.strip()}"
+
+
+def test_code_and_docs_cite_only_files_in_the_repository():
+    """Every ``NAME.md`` the product code, the README and docs/ name is a file of the
+    repository (the project's conventions are docs/CONVENTIONS.md, not a file elsewhere);
+    ``report.md`` is a file adcosim writes, not a citation."""
+    shipped = {p.name for p in ROOT.rglob("*.md") if ".git" not in p.parts}
+    texts = [p for pkg in PACKAGES for p in (ROOT / pkg).rglob("*.py")] + [ROOT / "README.md"] \
+        + sorted((ROOT / "docs").glob("*.md"))
+    missing = sorted({f"{p.relative_to(ROOT)}: {name}" for p in texts
+                      for name in re.findall(r"\b([A-Za-z][\w-]*\.md)\b", p.read_text(encoding="utf-8"))
+                      if name not in shipped and name != "report.md"})
+    assert missing == []
 
 
 def test_a_loaded_scenario_pickles_and_its_elements_rebuild(fakes):

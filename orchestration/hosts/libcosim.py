@@ -16,6 +16,8 @@ import time as _time
 
 import numpy as np
 
+from fmu_src.models import ELEMENT_MODELS
+
 from ..errors import ScenarioError, SimulationError
 from ..cosim.model_description import model_description
 from ..cosim.pythonfmu_runtime import release_all_pythonfmu_runtimes
@@ -36,7 +38,8 @@ def _step_ns(scenario: Scenario) -> int:
     for i, c in enumerate(scenario.connections, start=1):
         if c.elements:
             raise ScenarioError(scenario.source, f"connection[{i}].elements",
-                                "libcosim connections cannot transform a signal; use an FMU (e.g. DeadZone)")
+                                "libcosim connections cannot transform a signal; use an FMU (e.g. "
+                                f"{ELEMENT_MODELS['deadzone']})")
     return step_ns
 
 

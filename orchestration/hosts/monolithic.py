@@ -119,17 +119,18 @@ class _TransportDelayCore(_Core):
         self.bank.step(t, h, tuple(self.x))
 
 
-_CORES = {"Reference": _ReferenceCore, "DeadZone": _DeadZoneCore, "Manipulator": _PlantCore,
-          "TransportDelay": _TransportDelayCore}
-"""Model identifier -> core of every catalog model that is not a controller (controllers run
-their catalog law, :class:`_LawCore`). A catalog model missing here is refused by name."""
+_CORES = {"reference": _ReferenceCore, "deadzone": _DeadZoneCore, "plant": _PlantCore,
+          "transport_delay": _TransportDelayCore}
+"""Core name (:attr:`fmu_src.models.Model.core`) -> the core of a catalog model that is not a
+controller (controllers run their catalog law, :class:`_LawCore`). A model without one is
+refused by name."""
 
 
 def _core_class(identifier: str):
     model = CATALOG.get(identifier)
     if model is not None and model.law is not None:
         return _LawCore
-    return _CORES.get(identifier)
+    return _CORES.get(model.core) if model is not None else None
 
 
 def _refusal(scenario: Scenario, problem: str) -> ScenarioError:

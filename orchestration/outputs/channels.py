@@ -16,6 +16,8 @@ import re
 from dataclasses import asdict, dataclass
 from typing import Any, Mapping, Sequence
 
+from fmu_src.models import CONTROLLERS
+
 __all__ = ["Channel", "ARM_CHANNELS", "find_channels", "channels_from_metadata", "unit_text"]
 
 _JOINT = re.compile(r"joint (\d+)\b")
@@ -120,8 +122,8 @@ def _variable(descriptions, column: str):
     return _outputs(md).get(name) if md is not None else None
 
 
-ARM_CONTROLLERS = ("AdaptiveController", "PDController", "NeuralController")
-"""Model identifiers of the arm's controllers (two joints)."""
+ARM_CONTROLLERS = tuple(m.identifier for m in CONTROLLERS.values())
+"""Model identifiers of the arm's controllers (two joints): the catalog's controllers."""
 
 ARM_CHANNELS = (Channel(1, "joint1", "joint 1", "plant.q1", "reference.yd1", "rad", "N.m", "rad/s", "rad"),
                 Channel(2, "joint2", "joint 2", "plant.q2", "reference.yd2", "rad", "N.m", "rad/s", "rad"))

@@ -1,7 +1,7 @@
 """Output folders: one writer at a time, and only the files adcosim wrote are its to replace.
 
 Every folder adcosim writes into (``--out`` of every command, a study's case folders, the FMU
-folder, ``--osp``) goes through this module (STYLE principle 15):
+folder, ``--osp``) goes through this module (docs/CONVENTIONS.md, "Files"):
 
 - **Ownership by record, not by name.** ``.adcosim-files`` in the folder lists the files adcosim
   wrote there, one line each, appended (``O_APPEND``: safe between the processes of one

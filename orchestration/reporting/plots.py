@@ -33,7 +33,7 @@ from typing import TYPE_CHECKING, Iterable, Mapping, Sequence
 import numpy as np
 
 from fmu_src.expressions import Expression
-from fmu_src.models import CONTROLLERS, parameters_of
+from fmu_src.models import CATALOG, CONTROLLERS, parameters_of, shaped_identifier
 
 from . import style
 from ..outputs import folder, progress
@@ -507,19 +507,20 @@ def loop_nonlinearities(scenario) -> dict:
     sim = scenario.simulation
     units = {c.index: c.v_unit for c in scenario.channels} or {c.index: c.v_unit for c in ARM_CHANNELS}
     for c in scenario.components:
-        if c.model_identifier == "DeadZone":
-            zone = parameters_of("DeadZone", core_parameters(c))
+        model, shaped = CATALOG.get(c.model_identifier), shaped_identifier(c.model_identifier)
+        if model is not None and model.element == "deadzone":
+            zone = parameters_of(model.identifier, core_parameters(c))
             for i, channel in enumerate(zone.channels, start=1):
-                deadzones.append((f"DeadZone FMU {c.name}, channel {i}", i, channel,
+                deadzones.append((f"{model.identifier} FMU {c.name}, channel {i}", i, channel,
                                   f"{c.name}.v{i}", f"{c.name}.u{i}", units.get(i, "")))
-        elif c.model_identifier == "Manipulator":
+        elif model is not None and model.family == "plant":  # the arm: its internal delays
             values = core_parameters(c)
             if values.get("delay_source", "internal") == "internal":
-                plant = parameters_of("Manipulator", values)
+                plant = parameters_of(model.identifier, values)
                 for i, what, tau in ((1, "position", plant.tau1), (2, "rate", plant.tau2)):
                     delays.append((f"{style.QUANTITIES['tau'].symbol_of(i)}(t) = {tau.a:g} + {tau.b:g}·sin({tau.omega:g}t"
                                    f" {'+' if tau.phi >= 0 else '−'} {abs(tau.phi):.4g}), {what} delay in {c.name}", tau))
-        elif c.model_identifier.startswith("DelayedPlant_m"):
+        elif shaped is not None and shaped[0] == "plant":
             values = core_parameters(c)
             k = 1
             while values.get("delay_source") != "external" and f"tau{k}" in values:

@@ -14,6 +14,8 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Mapping, Sequence
 
+from fmu_src.models import CONTROLLERS
+
 from ..outputs.results import atomic_write_text
 
 __all__ = ["Claim", "PAPER_WINDOW", "TRACKING_BOUND", "NO_CONVERGENCE_BOUND", "metrics_table", "summary_table",
@@ -139,7 +141,7 @@ def paper_claims(by_model: Mapping[str, Mapping], lambda_runs: Sequence[Mapping]
         A tracks; PD does not converge; the neural baseline chatters most; a smaller λ tracks
         less tightly (when ``lambda_runs`` is given).
     """
-    a, pd, nn = (by_model.get(k) for k in ("AdaptiveController", "PDController", "NeuralController"))
+    a, pd, nn = (by_model.get(CONTROLLERS[k].identifier) for k in ("adaptive", "pd", "neural"))
     claims = _paper_claims(a, pd, nn, lambda_runs)
     windows = [c.get("window_s") for m in [*by_model.values(), *lambda_runs] for c in _channels(m)]
     shortest = min((w for w in windows if w is not None), default=None)

@@ -13,6 +13,8 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+from fmu_src.models import MODELS
+
 __all__ = [
     "CONTROLLER_COLORS", "CONTROLLER_SHORT", "FALLBACK_COLORS", "SEQUENTIAL_COLORMAP",
     "Quantity", "QUANTITIES", "WEIGHT_QUANTITY", "PARAMETER_SYMBOLS", "TIME_LABEL",
@@ -21,18 +23,11 @@ __all__ = [
     "DEFAULT_FORMATS", "RUN_FIGURES",
 ]
 
-CONTROLLER_COLORS = {
-    "AdaptiveController": "#1f4e9c",   # blue: the paper's controller (A)
-    "PDController": "#c0392b",         # red: PD (B)
-    "NeuralController": "#e08a00",     # orange: the adaptive neural baseline (C)
-}
-"""Model identifier of a controller FMU -> its colour, in every figure."""
+CONTROLLER_COLORS = {m.identifier: m.color for m in MODELS if m.color}
+"""Model identifier of a controller FMU -> its colour, in every figure (from the catalog: blue
+for the paper's controller A, red for PD, orange for the adaptive neural baseline)."""
 
-CONTROLLER_SHORT = {
-    "AdaptiveController": "A",
-    "PDController": "PD",
-    "NeuralController": "neural",
-}
+CONTROLLER_SHORT = {m.identifier: m.short for m in MODELS if m.short}
 """Model identifier -> short name used in figure annotations and the report's claims."""
 
 FALLBACK_COLORS = ("#4d4d4d", "#7b3294", "#008837", "#a6611a", "#0571b0", "#ca0020")
@@ -79,10 +74,7 @@ QUANTITIES = {
 }
 """Quantity key -> :class:`Quantity`. The key is the variable name without the joint number."""
 
-WEIGHT_QUANTITY = {
-    "AdaptiveController": "W_hat",
-    "NeuralController": "W_hat_norm",
-}
+WEIGHT_QUANTITY = {m.identifier: m.weight for m in MODELS if m.weight}
 """What a controller's output ``W_hat{i}`` is: A's scalar estimate Ŵ_i, or the norm ‖Ŵ_i‖
 of the neural controller's weight matrix. Different quantities: never on one axis."""
 

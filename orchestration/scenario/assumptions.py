@@ -28,7 +28,7 @@ import numpy as np
 
 from fmu_src.delay import within_bound
 from fmu_src.expressions import Expression, ExpressionError
-from fmu_src.models import parameters_of
+from fmu_src.models import CATALOG, parameters_of, shaped_identifier
 
 from ..cosim.model_description import core_parameters
 
@@ -91,11 +91,22 @@ def _profile_rates(profile, start: float, step: float, n_steps: int) -> tuple[fl
     return delay_rates(profile, start, step, n_steps)
 
 
+def _kind(identifier: str) -> str | None:
+    """What the delay check needs of a model (from the catalog): ``"adaptive"`` (controller A,
+    the catalog's or shaped), ``"arm"`` (the catalog's plant), ``"shaped plant"``, else None."""
+    model, shaped = CATALOG.get(identifier), shaped_identifier(identifier)
+    if (model is not None and model.controller == "adaptive") or (shaped is not None and shaped[0] == "adaptive"):
+        return "adaptive"
+    if model is not None and model.family == "plant":
+        return "arm"
+    return "shaped plant" if shaped is not None and shaped[0] == "plant" else None
+
+
 def _tau_bar(components) -> tuple[float, str] | None:
     """``(τ̄, where)`` of the loop's adaptive controller (``tau_bar``), None without one."""
     for c in components:
         values = core_parameters(c)
-        if "tau_bar" in values and ("AdaptiveController" in c.model_identifier):
+        if "tau_bar" in values and _kind(c.model_identifier) == "adaptive":
             return float(values["tau_bar"]), f"component[{c.name}].parameters.tau_bar"
     return None
 
@@ -105,7 +116,7 @@ def _class_delays(components, connections, grid) -> list[tuple[str, str, tuple[f
     found = []
     for c in components:
         values = core_parameters(c)
-        if c.model_identifier.startswith("DelayedPlant_m") and values.get("delay_source") != "external":
+        if _kind(c.model_identifier) == "shaped plant" and values.get("delay_source") != "external":
             k = 1
             while f"tau{k}_max" in values:
                 text = values.get(f"tau{k}")
@@ -113,8 +124,8 @@ def _class_delays(components, connections, grid) -> list[tuple[str, str, tuple[f
                     found.append((f"component[{c.name}].parameters.tau{k}", text,
                                   _expression_rates(text, *grid, values)))
                 k += 1
-        elif c.model_identifier == "Manipulator" and values.get("delay_source", "internal") == "internal":
-            plant = parameters_of("Manipulator", values)
+        elif _kind(c.model_identifier) == "arm" and values.get("delay_source", "internal") == "internal":
+            plant = parameters_of(c.model_identifier, values)
             for k in (1, 2):
                 text = ", ".join(f"{n} = {v:g}" for n, v in sorted(values.items())
                                  if n.startswith(f"tau{k}_") and isinstance(v, float))

@@ -52,6 +52,7 @@ from fmu_src.general import (
     MAX_CHANNELS, MAX_ORDER, MAX_REGRESSOR, GeneralAdaptiveParams, GeneralPDParams, Shape, split_regressor,
 )
 from fmu_src.general_plant import GeneralPlant, GeneralPlantParams, ShapedReferenceParams
+from fmu_src.models import SHAPES, shaped_identifier
 
 from fmu_shell.design import apply_starts
 
@@ -63,10 +64,10 @@ __all__ = ["KINDS", "ShapeSpec", "ShapeError", "shaped_script", "build_shaped_fm
            "shape_from_table"]
 
 KINDS = {
-    "adaptive": ("fmu_shell.law", "ShapedAdaptiveController", "AdaptiveController"),
-    "pd": ("fmu_shell.law", "ShapedPDController", "PDController"),
-    "plant": ("fmu_shell.shaped", "ShapedPlant", "DelayedPlant"),
-    "reference": ("fmu_shell.shaped", "ShapedReferenceSlave", "ShapedReference"),
+    "adaptive": ("fmu_shell.law", "ShapedAdaptiveController", SHAPES["adaptive"][0]),
+    "pd": ("fmu_shell.law", "ShapedPDController", SHAPES["pd"][0]),
+    "plant": ("fmu_shell.shaped", "ShapedPlant", SHAPES["plant"][0]),
+    "reference": ("fmu_shell.shaped", "ShapedReferenceSlave", SHAPES["reference"][0]),
 }
 """Kind -> (module of the slave class, slave class, stem of the model identifier)."""
 
@@ -369,21 +370,17 @@ def _names_of_shape(kind, channels, order, regressor):
                                   slave._store[vr]) for vr in range(len(slave._store))}
 
 
-_IDENTIFIER_OF = re.compile(r"^(AdaptiveController|PDController|DelayedPlant|ShapedReference)_m(\d+)_n(\d+)"
-                            r"(?:_l(\d+(?:x\d+)*))?$")
-
-
 def spec_from_description(md):
     """The :class:`ShapeSpec` of a shaped FMU from its model description (fmpy's), or None for
     an FMU that is not one: the kind, m and n from the model identifier, the regressor from
     the start values of ``Phi{i}``, the design constants from the Real parameters beyond the
     shape's, the start values that differ from the shape's defaults. None unless every
     variable of the shape is there, with its causality."""
-    match = _IDENTIFIER_OF.match(md.coSimulation.modelIdentifier if md.coSimulation else "")
-    if match is None or "adcosim" not in (md.description or ""):
+    identifier = md.coSimulation.modelIdentifier if md.coSimulation else ""
+    shaped = shaped_identifier(identifier)
+    if shaped is None or "adcosim" not in (md.description or ""):
         return None
-    kind = next(k for k, v in KINDS.items() if v[2] == match.group(1))
-    m, n = int(match.group(2)), int(match.group(3))
+    kind, m, n, _ = shaped
     found = {v.name: v for v in md.modelVariables}
     regressor = ()
     if kind == "adaptive":
@@ -393,7 +390,7 @@ def spec_from_description(md):
         shape = _variables_of(spec)
     except (ShapeError, ParameterError, TypeError, ValueError):
         return None
-    if spec.model_identifier != match.group(0) or any(
+    if spec.model_identifier != identifier or any(
             name not in found or found[name].causality != causality for name, (causality, _, _) in shape.items()):
         return None
     constants = tuple((v.name, float(v.start)) for v in md.modelVariables

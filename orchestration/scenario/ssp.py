@@ -53,7 +53,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Sequence
 
-from fmu_src.models import CATALOG
+from fmu_src.models import CATALOG, ELEMENT_MODELS
 
 from ..build import build_script_fmu, source_fingerprint
 from ..standalone.build import (
@@ -78,9 +78,9 @@ __all__ = ["export_ssp", "export_osp", "load_ssp", "flat_system", "FlatSystem", 
 
 _ELEMENT_FMUS = {
     # element type -> (model identifier, input, output, element parameter -> FMU parameter)
-    "deadzone": ("DeadZone", "v1", "u1",
+    "deadzone": (ELEMENT_MODELS["deadzone"], "v1", "u1",
                  {"b_l": "b1l", "b_r": "b1r", "k_l": "k1l", "k_r": "k1r", "g_l": "g1l", "g_r": "g1r"}),
-    "delay": ("TransportDelay", "u1", "y1", {"tau": "tau1", "max_delay": "max_delay1", "initial": "initial1"}),
+    "delay": (ELEMENT_MODELS["delay"], "u1", "y1", {"tau": "tau1", "max_delay": "max_delay1", "initial": "initial1"}),
 }
 
 

@@ -19,7 +19,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Callable, Sequence
 
-from fmu_src.models import CONTROLLERS
+from fmu_src.models import CONTROLLERS, ELEMENT_MODELS
 
 from ..cosim import fmi
 
@@ -771,7 +771,7 @@ def _crosscheck_sections(out_dir: Path, diffs: dict, host: dict | None) -> list[
                 "against libcosim was not run.")
     else:
         rows = "\n".join(f"| `{n}` | {d:.2e} |" for n, d in host["max_abs_difference"].items())
-        text = ("The same FMUs (`paper-deadzone-fmu`: reference → controller → DeadZone FMU → plant, "
+        text = (f"The same FMUs (`paper-deadzone-fmu`: reference → controller → {ELEMENT_MODELS['deadzone']} FMU → plant, "
                 f"H = {host['step'] * 1e3:g} ms) co-simulated by libcosim's fixed-step algorithm and by "
                 "adcosim's Jacobi master, which propagates initial values the same way. Largest "
                 "differences over the run. They start at round-off (libcosim converts its ns clock to "

@@ -49,6 +49,7 @@ from typing import Sequence
 import numpy as np
 
 from fmu_src.general import GeneralPDParams, Shape, is_hurwitz, pd_polynomial
+from fmu_src.models import CATALOG, family_of, shaped_identifier
 
 from ..outputs import folder, progress
 from ..reporting import plots, provenance
@@ -665,8 +666,10 @@ def _hint(scenario, spec: RunSpec) -> str:
     """Advice for a diverging loop, where the cause is known."""
     sim = scenario.simulation
     names = {c.name: c.model_identifier for c in scenario.components}
-    controller = next((c.name for c in scenario.components if "Controller" in c.model_identifier), None)
-    plant = next((c.name for c in scenario.components if c.model_identifier == "Manipulator"), None)
+    controller = next((c.name for c in scenario.components if family_of(c.model_identifier) == "controller"
+                       or (family_of(c.model_identifier) is None and "Controller" in c.model_identifier)), None)
+    plant = next((c.name for c in scenario.components  # the arm, the catalog's plant
+                  if c.model_identifier in CATALOG and family_of(c.model_identifier) == "plant"), None)
     fed_by_controller = {c.target.partition(".")[0] for c in scenario.connections
                          if c.source.partition(".")[0] == controller}
     feeding_plant = {c.source.partition(".")[0] for c in scenario.connections
@@ -689,10 +692,10 @@ def _hint(scenario, spec: RunSpec) -> str:
 def _unstable_pd(scenario) -> str:
     """The hint for a shaped PD controller whose gains fail Routh's test on some channel, or ""."""
     for c in scenario.components:
-        match = re.fullmatch(r"PDController_m(\d+)_n(\d+)", c.model_identifier)
-        if not match:
+        shaped = shaped_identifier(c.model_identifier)
+        if shaped is None or shaped[0] != "pd" or shaped[3] is not None:
             continue
-        m, n = int(match[1]), int(match[2])
+        m, n = shaped[1], shaped[2]
         try:
             params = GeneralPDParams.from_flat(Shape(m, n), {k: v for k, v in c.parameters if k.startswith("Kp")})
         except (KeyError, TypeError, ValueError):
