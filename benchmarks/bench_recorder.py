@@ -103,7 +103,7 @@ def main(argv=None):
                         help="time only the in-memory loop (works on older checkouts too)")
     args = parser.parse_args(argv)
 
-    from orchestration.studies.export import load
+    from orchestration.studies.shared import load
 
     scenario = load("paper", overrides=[f"simulation.stop={args.stop!r}"], fmu_dir=args.fmus)
     with tempfile.TemporaryDirectory() as tmp:

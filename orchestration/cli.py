@@ -417,7 +417,7 @@ def _run_out(args):
 def cmd_run(args) -> int:
     from .studies.commands import run_one
     from .studies.runner import check_run_options
-    from .studies.export import figure_formats
+    from .studies.shared import figure_formats
 
     out = _run_out(args)
     check_run_options(args.output_interval, args.checkpoint_every)
@@ -480,7 +480,7 @@ def cmd_info(args) -> int:
 
 
 def cmd_resume(args) -> int:
-    from .studies.export import figure_formats
+    from .studies.shared import figure_formats
     from .studies.runner import report_outcome, resume
 
     plot = [] if args.plot is False else list(figure_formats(tuple(dict.fromkeys(args.formats)))) \
@@ -575,7 +575,7 @@ _FOLDERS = {"run": ("out", "--out"), "compare": ("out", "--out"), "sweep": ("out
 
 def _output_folder(args):
     """The command's output folder (:data:`_FOLDERS`), locked for its whole run, ``--force`` in effect."""
-    from .studies.export import locked_output_folder
+    from .studies.shared import locked_output_folder
 
     attribute, option = _FOLDERS.get(args.command, (None, None))
     path = None if attribute is None else getattr(args, attribute, None)

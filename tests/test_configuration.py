@@ -22,7 +22,7 @@ from fmu_src.grid import GridError, communication_steps
 from fmu_src.models import CATALOG, CONTROLLERS, MODELS, PARAMETERS
 from orchestration import build, cli
 from orchestration.scenario import load as scenario
-from orchestration.studies import export as studies
+from orchestration.studies import shared as studies
 from orchestration.errors import ScenarioError
 from orchestration.cosim.master import ALGORITHMS
 from orchestration.scenario.schema import Override

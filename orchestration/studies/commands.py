@@ -32,7 +32,7 @@ from ..reporting.report import paper_claims, write_report
 from ..outputs.results import SimulationResult, atomic_write_text, json_safe
 from ..scenario.load import controllers_for
 from .engine import PlannedCase, Study, run_study, study_fmus
-from .export import CONTROLLER_LABELS, check_output_dir, export_run, figure_formats, load
+from .shared import CONTROLLER_LABELS, check_output_dir, export_run, figure_formats, load
 from .workers import default_workers, run_job, terminate, worker_pool
 from .engine import study_figure_names, study_file_names
 from .runner import clear_run_files, run_file_names

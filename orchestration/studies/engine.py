@@ -20,7 +20,7 @@ process, worker processes, or a Dask cluster) and writes, into the output folder
     fixed overrides, and the command line.
 ``cases/run<k>-<controller>/``
     ``results.csv``, ``metrics.json``, ``scenario.toml`` and ``run.json`` of each case
-    (:func:`orchestration.studies.export.export_run`: with its provenance), only with ``keep_traces``.
+    (:func:`orchestration.studies.shared.export_run`: with its provenance), only with ``keep_traces``.
 figures
     :func:`study_figures` in the ``--format`` formats (distribution of max|e| per controller, max|e| against each
     varied parameter, success rate).
@@ -56,7 +56,7 @@ from ..reporting.provenance import RUN_FILE, SCENARIO_FILE, write_scenario
 from ..outputs.results import SimulationResult, atomic_write_text, json_safe
 from ..scenario.load import CONTROLLERS, Scenario, load_scenario, scenario_path, with_parameters
 from ..standalone.build import select_fmus
-from .export import check_output_dir, export_run, figure_formats
+from .shared import check_output_dir, export_run, figure_formats
 
 __all__ = ["study_fmus", "PlannedCase", "Study", "StudyOutcome", "StudyProgress", "run_study", "read_runs",
            "summarize", "study_figures", "study_figure_names", "study_file_names", "STUDY_FIGURES", "controller_name"]
@@ -420,7 +420,7 @@ def run_study(study: Study, *, out_dir, fmus, workers: int | None = 1, scheduler
 
 
 TRACE_FILES = ("results.csv", "metrics.json", SCENARIO_FILE, RUN_FILE)
-"""The files :func:`orchestration.studies.export.export_run` writes into a case's folder (``keep_traces``, no figures)."""
+"""The files :func:`orchestration.studies.shared.export_run` writes into a case's folder (``keep_traces``, no figures)."""
 
 
 def study_file_names(out_dir: Path, resume: bool) -> list[str]:

@@ -59,7 +59,7 @@ from ..cosim.extraction import fmu_digest
 from ..cosim.model_description import model_description
 from ..reporting.provenance import RUN_FILE, SCENARIO_FILE
 from ..outputs.results import METRICS_OWN_KEYS, CsvStreamWriter, SimulationResult, atomic_write_text, json_safe
-from .export import CONTROLLER_LABELS, check_output_dir, figure_formats, load
+from .shared import CONTROLLER_LABELS, check_output_dir, figure_formats, load
 from ..standalone.build import FmuSource
 from ..reporting.style import FORMATS as FIGURE_FORMATS
 from ..reporting.style import RUN_FIGURES as RUN_FIGURE_STEMS

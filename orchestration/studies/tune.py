@@ -71,7 +71,7 @@ from ..scenario.load import load_scenario, with_parameters
 from ..scenario.schema import Override
 from .casepool import CasePool
 from .engine import Study, StudyProgress, controller_name, study_fmus
-from .export import check_output_dir, export_run, figure_formats
+from .shared import check_output_dir, export_run, figure_formats
 from .parallel import CaseOutcome, CaseSpec
 from .tune_spec import TuneSpec, tune_spec
 from . import tune_report

@@ -5,7 +5,7 @@ The commands (:mod:`orchestration.studies.commands`), the study engine
 all load scenarios the same way (FMUs built on first use), refuse an unwritable output folder
 before anything runs, read a ``plot`` argument as figure formats and write one run's files
 (results, metrics, figures, provenance) the same way. Those helpers live here, below all three,
-so imports flow one way: commands -> engine -> parallel -> runner -> export.
+so imports flow one way: commands -> engine -> parallel -> runner -> shared.
 """
 
 from __future__ import annotations
