@@ -35,6 +35,7 @@ from fmpy import extract
 from fmpy.fmi2 import FMU2Slave
 
 from orchestration import build
+from orchestration.packaging import bundle
 from orchestration.cosim.model_description import model_description
 
 ROOT = Path(__file__).resolve().parent.parent
@@ -77,14 +78,14 @@ def main(argv=None) -> int:
     parser.add_argument("--repeat", type=int, default=3)
     args = parser.parse_args(argv)
 
-    compiler = build.find_c_compiler()
+    compiler = bundle.find_c_compiler()
     if compiler is None:
         print("bench_fmi_call: needs a C compiler (cc or gcc)", file=sys.stderr)
         return 1
     work = Path(tempfile.mkdtemp(prefix="adcosim-bench-call-"))
     try:
         path = build.build_fmu("Reference", work)
-        info = json.loads(zipfile.ZipFile(path).read(f"resources/{build.HOST_INFO}"))
+        info = json.loads(zipfile.ZipFile(path).read(f"resources/{bundle.HOST_INFO}"))
         if not info["loader"]:
             print("bench_fmi_call: the FMU was built without the loader", file=sys.stderr)
             return 1
@@ -94,7 +95,7 @@ def main(argv=None) -> int:
         vr = next(v.valueReference for v in md.modelVariables if v.name == "yd1")
         loader_dir = Path(extract(str(path)))
         plain_dir = Path(extract(str(path)))  # pythonfmu's runtime as the binary, no loader
-        shutil.copy(plain_dir / "binaries/linux64" / f"Reference{build.RUNTIME_SUFFIX}",
+        shutil.copy(plain_dir / "binaries/linux64" / f"Reference{bundle.RUNTIME_SUFFIX}",
                     plain_dir / "binaries/linux64/Reference.so")
         plain_env = (f"LD_PRELOAD={info['libpython']}", f"PYTHONHOME={info['home']}")
 

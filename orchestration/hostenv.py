@@ -24,7 +24,7 @@ import zipfile
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from .build import HOST_INFO, RUNTIME_SUFFIX, glibc_required
+from .packaging.bundle import HOST_INFO, RUNTIME_SUFFIX, glibc_required
 from .cosim.model_description import model_description
 from .standalone.build import build_kind
 

@@ -53,7 +53,7 @@ def c_host(tmp_path_factory):
     import subprocess
     from pathlib import Path
 
-    from orchestration.build import find_c_compiler
+    from orchestration.packaging.bundle import find_c_compiler
 
     compiler = find_c_compiler()
     assert compiler is not None, "these tests need the system C compiler (cc or gcc)"

@@ -17,6 +17,7 @@ import pytest
 from fmpy import extract
 
 from orchestration import build
+from orchestration.packaging import bundle
 from orchestration.hosts.execution import run
 from orchestration.cosim.model_description import feedthrough_of, model_description
 from orchestration.cosim.graph import gauss_seidel_order
@@ -49,7 +50,7 @@ def test_every_fmi2_function_is_exported(built_fmus):
         lib = ctypes.CDLL(str(Path(extract(str(path))) / "binaries" / "linux64" / f"{name}.so"))
         missing = [f for f in FMI2_FUNCTIONS if not hasattr(lib, f)]
         assert not missing, f"{name}: {missing}"
-        assert zipfile.ZipFile(path).getinfo(f"binaries/linux64/{name}{build.RUNTIME_SUFFIX}")
+        assert zipfile.ZipFile(path).getinfo(f"binaries/linux64/{name}{bundle.RUNTIME_SUFFIX}")
 
 
 def test_c_host_equals_adcosim_master_bit_for_bit(built_fmus, c_host, tmp_path):
@@ -104,9 +105,9 @@ def test_missing_python_is_logged_with_what_to_set(built_fmus, c_host):
 
 def test_without_a_compiler_the_plain_pythonfmu_binary_is_kept(tmp_path, monkeypatch, capfd):
     monkeypatch.setenv("CC", str(tmp_path / "no-such-cc"))
-    build._warned.clear()
+    bundle._warned.clear()
     path = build.build_fmu("Reference", tmp_path)
     files = zipfile.ZipFile(path).namelist()
     assert "binaries/linux64/Reference.so" in files
-    assert f"binaries/linux64/Reference{build.RUNTIME_SUFFIX}" not in files
+    assert f"binaries/linux64/Reference{bundle.RUNTIME_SUFFIX}" not in files
     assert "no C compiler" in capfd.readouterr().err

@@ -45,26 +45,33 @@ def _module_name(path: Path) -> str:
     return ".".join(parts[:-1] if parts[-1] == "__init__" else parts)
 
 
-def _imports(path: Path):
-    """``(imported project module, function-local?)`` for every import in ``path``."""
+def _import_nodes(path: Path):
+    """``(node, [(imported base, names)])`` for every import in ``path``, relative ones resolved."""
     tree = ast.parse(path.read_text(encoding="utf-8"))
     package = _module_name(path).rsplit(".", 1)[0] if path.name != "__init__.py" \
         else _module_name(path)
-    local = {id(n) for f in ast.walk(tree) if isinstance(f, (ast.FunctionDef, ast.AsyncFunctionDef))
-             for n in ast.walk(f) if n is not f}
     for node in ast.walk(tree):
-        names = []
         if isinstance(node, ast.Import):
-            names = [a.name for a in node.names]
+            yield tree, node, [(a.name, ()) for a in node.names]
         elif isinstance(node, ast.ImportFrom):
             base = node.module or ""
             if node.level:
                 base = ".".join(package.split(".")[: len(package.split(".")) - node.level + 1]
                                 + ([base] if base else []))
-            names = [base] + [f"{base}.{a.name}" for a in node.names]
-        for name in names:
-            if name.split(".")[0] in PACKAGES:
-                yield name, id(node) in local
+            yield tree, node, [(base, tuple(a.name for a in node.names))]
+
+
+def _imports(path: Path):
+    """``(imported project module, function-local?)`` for every import in ``path``."""
+    local = None
+    for tree, node, imported in _import_nodes(path):
+        if local is None:
+            local = {id(n) for f in ast.walk(tree) if isinstance(f, (ast.FunctionDef, ast.AsyncFunctionDef))
+                     for n in ast.walk(f) if n is not f}
+        for base, names in imported:
+            for name in [base] + [f"{base}.{n}" for n in names]:
+                if name.split(".")[0] in PACKAGES:
+                    yield name, id(node) in local
 
 
 def _graph(late=False):
@@ -84,9 +91,11 @@ def _layer_table():
     layers = {}
     for line in section.splitlines():
         cells = [c.strip() for c in line.strip().strip("|").split("|")]
-        if len(cells) == 2 and cells[0].isdigit():
-            for package in re.findall(r"`([\w.]+)`", cells[1].split("(")[0]):
-                layers[package] = int(cells[0])
+        if not line.startswith("|") or cells[0] in ("layer", "---"):
+            continue
+        assert len(cells) == 2 and cells[0].isdigit(), f"not a row of the layer table: {line}"
+        for package in re.findall(r"`([\w.]+)`", cells[1].split("(")[0]):
+            layers[package] = int(cells[0])
     return layers
 
 
@@ -103,20 +112,10 @@ def _resolved_imports(path, modules):
     """``(module, line)`` for every project module that ``path`` imports, the name of a module
     imported ``from`` a package resolved to that module (``from ..outputs import folder`` is
     ``orchestration.outputs.folder``, not the package)."""
-    tree = ast.parse(path.read_text(encoding="utf-8"))
     name = _module_name(path)
-    package = name if path.name == "__init__.py" else name.rsplit(".", 1)[0]
-    for node in ast.walk(tree):
-        found = []
-        if isinstance(node, ast.Import):
-            found = [a.name for a in node.names]
-        elif isinstance(node, ast.ImportFrom):
-            base = node.module or ""
-            if node.level:
-                base = ".".join(package.split(".")[: len(package.split(".")) - node.level + 1]
-                                + ([base] if base else []))
-            found = [f"{base}.{a.name}" if f"{base}.{a.name}" in modules else base
-                     for a in node.names]
+    for _, node, imported in _import_nodes(path):
+        found = [f"{base}.{n}" if f"{base}.{n}" in modules else base for base, names in imported
+                 for n in (names or (None,))] if isinstance(node, ast.ImportFrom) else [b for b, _ in imported]
         for target in found:
             while target not in modules and "." in target:
                 target = target.rsplit(".", 1)[0]
@@ -448,8 +447,10 @@ def test_a_loaded_scenario_pickles_and_its_elements_rebuild(fakes):
 
 def test_one_atomic_writer():
     """Files are replaced atomically by ``orchestration.outputs.results`` (``atomic_write`` and the
-    streaming CSV writer) and by the FMU build (pythonfmu needs a file name to build into)."""
+    streaming CSV writer), by the FMU build (pythonfmu needs a file name to build into) and by
+    the compiler of the step runner (``orchestration.packaging.bundle``: the compiler writes a file)."""
     replacing = sorted(p.relative_to(ROOT).as_posix() for p in _project_modules()
                        if "os.replace(" in p.read_text(encoding="utf-8")
                        or "mkstemp(" in p.read_text(encoding="utf-8"))
-    assert replacing == ["orchestration/build.py", "orchestration/outputs/results.py"]
+    assert replacing == ["orchestration/build.py", "orchestration/outputs/results.py",
+                         "orchestration/packaging/bundle.py"]

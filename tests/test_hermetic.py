@@ -21,6 +21,7 @@ from fmpy import extract, simulate_fmu
 from fmpy.fmi2 import FMU2Slave
 
 from orchestration import build
+from orchestration.packaging import bundle
 from orchestration.cosim.model_description import model_description
 
 pytestmark = pytest.mark.fmu
@@ -50,7 +51,7 @@ def changed_reference(tmp_path_factory):
 
 
 def host_info(path):
-    return json.loads(zipfile.ZipFile(path).read(f"resources/{build.HOST_INFO}"))
+    return json.loads(zipfile.ZipFile(path).read(f"resources/{bundle.HOST_INFO}"))
 
 
 def yd1(path, stop=0.01):
@@ -166,7 +167,7 @@ def test_imports_are_rewritten_under_the_bundle_package():
         from pythonfmu import Fmi2Slave
         text = "from fmu_src import untouched"
     """)
-    out = build.rewrite_imports(source, "_adcosim_abc")
+    out = bundle.rewrite_imports(source, "_adcosim_abc")
     assert out.splitlines() == [
         "import os",
         "from _adcosim_abc.fmu_src.plant import X",
@@ -176,4 +177,4 @@ def test_imports_are_rewritten_under_the_bundle_package():
         'text = "from fmu_src import untouched"',
     ]
     with pytest.raises(ValueError, match="binds a bundled package"):
-        build.rewrite_imports("import fmu_src\n", "_adcosim_abc")
+        bundle.rewrite_imports("import fmu_src\n", "_adcosim_abc")

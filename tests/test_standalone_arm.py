@@ -18,7 +18,7 @@ from pathlib import Path
 import pytest
 from fmpy import read_model_description
 
-from orchestration.build import find_c_compiler
+from orchestration.packaging.bundle import find_c_compiler
 from orchestration.errors import ScenarioError
 from orchestration.standalone.build import STANDALONE_MODELS, build_standalone_fmus
 from orchestration.standalone.toolchain import AARCH64_GCC, IEEE_FLAGS, exported_symbols, linked_libraries, \

@@ -435,7 +435,7 @@ compile an FMU's ``sources/`` with: the sources are complete, and these flags ke
 
 def test_sources_compile_on_their_own_to_the_same_numbers(c_host, paper_loop, adcosim_rows, tmp_path):
     """The controller's library rebuilt from its ``sources/`` alone with the README's recipe."""
-    from orchestration.build import find_c_compiler
+    from orchestration.packaging.bundle import find_c_compiler
 
     args, scenario = paper_loop
     spec = next(a for a in args if a.startswith("controller="))

@@ -45,7 +45,7 @@ import subprocess
 import sys
 from pathlib import Path
 
-from ..build import find_c_compiler
+from ..packaging.bundle import find_c_compiler
 from ..errors import ScenarioError
 from ..outputs import folder
 from ..outputs.results import atomic_write
