@@ -517,7 +517,7 @@ def _one_line(exc) -> str:
 
 
 def cmd_host_env(args) -> int:
-    from .hostenv import main_host_env
+    from .packaging.hostenv import main_host_env
 
     return main_host_env(fmu_file(args.fmu, args.fmus))
 

@@ -1,5 +1,5 @@
 """The loader's fast path: fmi2GetReal/SetReal/DoStep call the adcosim slave without pythonfmu's
-runtime, through the FMU's C interface (``orchestration/cosim/native/loader.c``), and behave as the
+runtime, through the FMU's C interface (``orchestration/packaging/loader.c``), and behave as the
 runtime does: same numbers, same statuses, the slave's messages under the same logging rule."""
 
 import subprocess

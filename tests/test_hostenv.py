@@ -5,7 +5,7 @@ import subprocess
 import pytest
 from fmpy import extract
 
-from orchestration import hostenv
+from orchestration.packaging import hostenv
 from orchestration.cli import main
 from orchestration.cosim.model_description import model_description
 

@@ -327,7 +327,7 @@ def test_a_standalone_build_refuses_a_folder_adcosim_did_not_make(tmp_path):
 
 
 def test_host_env_says_a_standalone_fmu_needs_nothing(standalone_fmus, capsys):
-    from orchestration.hostenv import main_host_env
+    from orchestration.packaging.hostenv import main_host_env
 
     assert main_host_env(standalone_fmus["AdaptiveController"]) == 0
     out = capsys.readouterr().out

@@ -152,7 +152,7 @@ def find_c_compiler():
 
 
 def compile_loader(python: dict):
-    """Compile the loader (``native/loader.c``) for ``python``; path of the shared library.
+    """Compile the loader (``loader.c``) for ``python``; path of the shared library.
 
     Compiled once per process and Python; None (with the reason) if no compiler is found,
     the Python has no shared libpython, or the compiler fails.

@@ -3,7 +3,7 @@
 An adcosim FMU needs a Python interpreter in the host process (pythonfmu 0.7's runtime calls
 into it). A Python host (fmpy, PyFMI, libcosimpy) has one and needs nothing. For a C host
 (Simulink, Dymola, FMI Library tools, libcosim) the FMU's Linux binary is adcosim's loader
-(``orchestration/cosim/native/loader.c``): it starts the Python recorded at build time in
+(``orchestration/packaging/loader.c``): it starts the Python recorded at build time in
 ``resources/adcosim-host.json`` unless ``ADCOSIM_LIBPYTHON`` / ``ADCOSIM_PYTHONHOME`` name
 another. This module checks, on the machine it runs on, what that start needs: the Python
 version, the shared libpython, its standard library, and the glibc / libstdc++ symbol
@@ -24,9 +24,9 @@ import zipfile
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from .packaging.bundle import HOST_INFO, RUNTIME_SUFFIX, glibc_required
-from .cosim.model_description import model_description
-from .standalone.build import build_kind
+from .bundle import HOST_INFO, RUNTIME_SUFFIX, glibc_required
+from ..cosim.model_description import model_description
+from ..standalone.build import build_kind
 
 __all__ = ["HostCheck", "check_host", "main_host_env"]
 
