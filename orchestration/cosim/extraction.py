@@ -150,12 +150,8 @@ def _lock(path: Path, mode: int) -> int | None:
 
 
 def acquire(path) -> Extraction:
-    """The extraction of the FMU at ``path``, from the cache (extracted there on first use).
-
-    Parameters
-    ----------
-    path : str or pathlib.Path
-        The ``.fmu`` file.
+    """The extraction of the FMU file ``path`` (str or pathlib.Path), from the cache (extracted
+    there on first use).
 
     Returns
     -------

@@ -634,8 +634,7 @@ def plot_sweep_metrics(metrics: Mapping[str, Mapping], path, formats=style.DEFAU
     channels = _metric_channels(names)
     fig, axes = _figure(1, len(channels), height=3.8, sharex=True)
     x = np.arange(len(labels))
-    for col, channel in enumerate(channels):
-        ax = axes[0, col]
+    for channel, ax in zip(channels, axes[0]):
         unit = next((m["channels"][channel.name].get("e_unit") for m in metrics.values()
                      if channel.name in m.get("channels", {})), None)
         windows = sorted({m["channels"][channel.name].get("window_s") for m in metrics.values()
@@ -724,8 +723,7 @@ def plot_mc_distribution(table, path, formats=style.DEFAULT_FORMATS, metric: str
         return []
     groups, channels, fig, axes = panels
     drawn = False
-    for col, channel in enumerate(channels):
-        ax = axes[0, col]
+    for channel, ax in zip(channels, axes[0]):
         names, data = [], []
         for name, mine in groups.items():
             values = _finite(r.get(f"{channel.name}.{metric}") for r in mine if _ok(r))
@@ -776,8 +774,7 @@ def plot_mc_against(table, parameter: str, path, formats=style.DEFAULT_FORMATS, 
         return []
     groups, channels, fig, axes = panels
     drawn = False
-    for col, channel in enumerate(channels):
-        ax = axes[0, col]
+    for channel, ax in zip(channels, axes[0]):
         for k, (name, mine) in enumerate(groups.items()):
             ok = [r for r in mine if _ok(r) and r.get(parameter) not in (None, "")]
             x = np.asarray([float(r[parameter]) for r in ok], float)

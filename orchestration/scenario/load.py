@@ -80,18 +80,14 @@ from .schema import (
     ComponentSpec, ConnectionSpec, ElementSpec, Override, Scenario, SimulationSettings,
     origin_of, parse_override, parse_value,
 )
+from .schema import __all__ as schema_names
 
 __all__ = [
     "BUILTIN_FMUS",
     "controllers_for",
     "CONTROLLERS",
     "MASTERS",
-    "SimulationSettings",
-    "ComponentSpec",
-    "ElementSpec",
-    "ConnectionSpec",
-    "Scenario",
-    "Override",
+    *(name for name in schema_names if name not in ("parse_override", "parse_value")),  # the scenario types, re-exported
     "origin_of",
     "load_scenario",
     "load_document",
