@@ -22,7 +22,7 @@ from fmu_src.models import MODELS
 
 from .errors import ScenarioError
 from .outputs import folder
-from .packaging.bundle import LOADER_SOURCE, make_hermetic, python_for_hosts
+from .packaging.bundle import BUNDLE_SOURCE, LOADER_SOURCE, make_hermetic, python_for_hosts
 from .packaging.bundle import compile_step_runner  # noqa: F401  (cosim.native_steps imports it from here, for now)
 
 __all__ = ["FMU_SCRIPTS", "FMU_OPTIONS", "BuildError", "build_fmu", "build_fmus", "build_script_fmu", "ensure_fmus",
@@ -204,7 +204,8 @@ FINGERPRINT_FILE = ".adcosim-source"
 
 def source_fingerprint() -> str:
     """SHA-256 over the sources an FMU carries (core, shell, slave scripts), pythonfmu's version,
-    the packaging (this module, the loader's C source) and the Python recorded for C hosts.
+    the packaging (this module, :mod:`orchestration.packaging.bundle`, the loader's C source) and the
+    Python recorded for C hosts.
 
     FMUs built from other sources are stale: :func:`ensure_fmus` rebuilds them.
     """
@@ -216,7 +217,7 @@ def source_fingerprint() -> str:
     digest = hashlib.sha256(f"pythonfmu {pythonfmu.__version__}\n".encode())
     digest.update(json.dumps(python_for_hosts(), sort_keys=True).encode())
     files = (sorted(FMU_SCRIPTS.values()) + sorted(p for pkg in PROJECT_PACKAGES for p in pkg.glob("*.py"))
-             + [Path(__file__).resolve(), LOADER_SOURCE])
+             + [Path(__file__).resolve(), BUNDLE_SOURCE, LOADER_SOURCE])
     for path in files:
         digest.update(path.name.encode() + b"\0" + path.read_bytes() + b"\0")
     return digest.hexdigest()

@@ -17,7 +17,7 @@ import sys
 import tempfile
 from pathlib import Path
 
-__all__ = ["BUNDLED_PACKAGES", "HOST_INFO", "LOADER_SOURCE", "RUNTIME_SUFFIX", "bundle_package", "rewrite_imports",
+__all__ = ["BUNDLE_SOURCE", "BUNDLED_PACKAGES", "HOST_INFO", "LOADER_SOURCE", "RUNTIME_SUFFIX", "bundle_package", "rewrite_imports",
            "python_for_hosts", "find_c_compiler", "compile_loader", "compile_step_runner", "glibc_required",
            "make_hermetic"]
 
@@ -28,6 +28,9 @@ BUNDLED_PACKAGES = ("fmu_src", "fmu_shell", "pythonfmu")
 HOST_INFO = "adcosim-host.json"
 """File in an FMU's ``resources/``: the Python it was built for and how its binary starts it
 (read by ``adcosim host-env``)."""
+
+BUNDLE_SOURCE = Path(__file__).resolve()
+"""This module: part of every Python FMU's source fingerprint (it decides what an FMU carries)."""
 
 LOADER_SOURCE = Path(__file__).resolve().parent / "loader.c"
 """The FMUs' Linux binary: a small C loader that starts pythonfmu's runtime in the Python the FMU was built for."""
