@@ -20,7 +20,7 @@ from orchestration.scenario.load import load_scenario
 from orchestration.scenario.ssd import read_ssp
 from orchestration.scenario.ssp import export_ssp
 from orchestration.scenario.wiring import ONCE
-from orchestration.studies.runner import _unstable_pd
+from orchestration.studies.failures import _unstable_pd
 
 pytestmark = pytest.mark.fmu
 

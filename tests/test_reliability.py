@@ -156,7 +156,8 @@ def test_jacobi_with_an_fmu_on_the_torque_path_hints_at_a_smaller_step(tmp_path,
 
 def test_a_failure_that_is_not_a_divergence_is_status_failed(built_fmus):
     from orchestration.errors import SimulationError
-    from orchestration.studies.runner import RunSpec, _describe_failure
+    from orchestration.studies.failures import _describe_failure
+    from orchestration.studies.runner import RunSpec
 
     sc = load_scenario("paper", ["simulation.stop=0.1"], fmus=built_fmus)
     sim = build_cosimulation(sc)

@@ -38,7 +38,7 @@ from ..errors import DivergenceError, ElementError, ScenarioError, SimulationErr
 from ..hosts.execution import build_cosimulation
 from ..cosim.fmi import FmuSlave
 from ..outputs.results import SimulationResult
-from .runner import describe_failure
+from .failures import describe_failure
 from .workers import client_for, default_workers, terminate, worker_pool
 from ..scenario.load import Scenario
 
