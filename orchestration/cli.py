@@ -524,7 +524,7 @@ def cmd_host_env(args) -> int:
 
 def main(argv=None) -> int:
     """Entry point of the ``adcosim`` command; returns the exit code."""
-    from .studies.runner import install_signal_handlers, received_signal, restore_signal_handlers
+    from .studies.signals import install_signal_handlers, received_signal, restore_signal_handlers
 
     argv = list(sys.argv[1:] if argv is None else argv)
     args = build_parser().parse_args(_join_negative_values(argv))
@@ -559,8 +559,8 @@ def main(argv=None) -> int:
 
 
 def _interrupted(args, previous: dict) -> int:
-    """Report an interrupt in one line; its exit code (:func:`orchestration.studies.runner.honour_interrupt`)."""
-    from .studies.runner import honour_interrupt
+    """Report an interrupt in one line; its exit code (:func:`orchestration.studies.signals.honour_interrupt`)."""
+    from .studies.signals import honour_interrupt
 
     print(f"adcosim {args.command}: interrupted", file=sys.stderr)
     return honour_interrupt(previous)

@@ -33,7 +33,7 @@ from typing import Any, Iterable, Iterator, Sequence
 
 import numpy as np
 
-from . import runner
+from . import signals
 from ..errors import DivergenceError, ElementError, ScenarioError, SimulationError
 from ..hosts.execution import build_cosimulation
 from ..cosim.fmi import FmuSlave
@@ -282,7 +282,7 @@ def run_case(spec: CaseSpec, pool: SlavePool | None = None) -> CaseOutcome:
 
 class _stop_on_signal:
     """While a case runs in the main thread of the adcosim process, SIGINT/SIGTERM set the
-    master's stop flag (the handlers of :func:`orchestration.studies.runner.install_signal_handlers`):
+    master's stop flag (the handlers of :func:`orchestration.studies.signals.install_signal_handlers`):
     the case stops at its next communication point, never inside an FMU call, and the
     interrupt reaches the study as :class:`KeyboardInterrupt` (the case is no row: a resumed
     study runs it again). Elsewhere (worker processes, Dask threads) nothing changes."""
@@ -294,13 +294,13 @@ class _stop_on_signal:
 
         self.active = threading.current_thread() is threading.main_thread()
         if self.active:
-            self.previous, runner._state["flag"] = runner._state["flag"], self.flag
+            self.previous, signals._state["flag"] = signals._state["flag"], self.flag
         return self
 
     def __exit__(self, exc_type, exc, tb):
 
         if self.active:
-            runner._state["flag"] = self.previous
+            signals._state["flag"] = self.previous
         if self.flag[0] and exc_type is None or self.flag[0] and issubclass(exc_type, Exception):
             raise KeyboardInterrupt
         return False

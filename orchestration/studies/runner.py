@@ -5,7 +5,7 @@ guarantees:
 
 - rows go to ``results.csv.part`` as the run goes (memory bounded by one chunk, whatever the
   run length) and the file is renamed to ``results.csv`` when the run ends, however it ends;
-- SIGINT and SIGTERM (:func:`install_signal_handlers`) only set a flag that the master loop
+- SIGINT and SIGTERM (:func:`orchestration.studies.signals.install_signal_handlers`) only set a flag that the master loop
   checks between two communication points: the run stops at the next point, never inside an
   FMU call, keeps its results and marks ``metrics.json`` ``"status": "interrupted"``;
 - a divergence (a non-finite or overflowing state or output) or an FMU failure keeps the rows
@@ -38,7 +38,6 @@ import math
 import os
 import signal
 import sys
-import threading
 import time as _time
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
@@ -55,13 +54,13 @@ from ..cosim.model_description import model_description
 from ..reporting.provenance import RUN_FILE, SCENARIO_FILE
 from ..outputs.results import METRICS_OWN_KEYS, CsvStreamWriter, SimulationResult, atomic_write_text, json_safe
 from .failures import _describe_failure
+from .signals import _fenced, _finishing, _state, received_signal
 from .shared import CONTROLLER_LABELS, check_output_dir, figure_formats, load
 from ..standalone.build import FmuSource
 from ..reporting.style import FORMATS as FIGURE_FORMATS
 from ..reporting.style import RUN_FIGURES as RUN_FIGURE_STEMS
 
-__all__ = ["RunSpec", "RunOutcome", "run_streamed", "resume", "install_signal_handlers",
-           "clear_run_files", "CHECKPOINT", "received_signal"]
+__all__ = ["RunSpec", "RunOutcome", "run_streamed", "resume", "clear_run_files", "CHECKPOINT"]
 
 CHECKPOINT = "checkpoint.json"
 CHECKPOINT_FORMAT = "adcosim-checkpoint-1"
@@ -69,140 +68,6 @@ RUN_FILES = ("results.csv", "results.csv.part", "metrics.json", CHECKPOINT)
 """Files a run writes into its folder (besides its figures and provenance files)."""
 
 CHUNK_ROWS = 4096
-
-_state = {"signal": None, "flag": None, "emergency": None, "count": 0, "watchdog": None}
-
-WATCHDOG_THREAD = "adcosim-signal-watchdog"
-
-HUNG_WAIT_S = 0.5
-"""After a second SIGINT/SIGTERM, how long the run may take to reach its next communication
-point before it is ended where it hangs [s]."""
-
-_finishing = threading.RLock()
-"""The fence between the run and its emergency stop: held by every write of the run's rows
-(:func:`_fenced`), by the run's end of stepping (:func:`_emergency`) and by the emergency stop
-(to the process's exit). The two never write at once: once the emergency stop has it, the run
-blocks at its next write, or at its end, until the process exits; once the run has ended its
-stepping, no emergency stop starts."""
-
-
-def _fenced(sink):
-    """``sink(time, values)`` under :data:`_finishing`."""
-
-    def write(time, values) -> None:
-        with _finishing:
-            sink(time, values)
-
-    return write
-
-
-def _watch(read_fd: int) -> None:
-    """The watchdog thread: reads the signal numbers Python's C-level handler writes to the
-    wakeup fd (even while the main thread is inside an FMU call that never returns, or in the C
-    step runner, where no Python handler runs). Each SIGINT/SIGTERM while a run steps sets its
-    stop flag at once, as the handler will (the C step runner reads it at its next point). On
-    the second one, if the run has not ended its stepping within :data:`HUNG_WAIT_S`, the
-    emergency stop of the run ends it (under :data:`_finishing`)."""
-    import os
-
-    while True:
-        try:
-            data = os.read(read_fd, 64)
-        except InterruptedError:
-            continue
-        except OSError:
-            return
-        if not data:
-            return
-        for sig in data:
-            if sig not in (signal.SIGINT, signal.SIGTERM) or _state["emergency"] is None:
-                continue
-            _stop_at_next_point(sig)
-            _state["count"] += 1
-            if _state["count"] < 2:
-                continue
-            end = _time.monotonic() + HUNG_WAIT_S
-            while _state["emergency"] is not None and _time.monotonic() < end:
-                _time.sleep(0.01)
-            with _finishing:
-                stop = _state["emergency"]
-                if stop is not None:
-                    stop(sig)  # does not return: os._exit
-
-
-def _start_watchdog() -> None:
-    """Route the signals' wakeup fd to the watchdog thread (main thread only, once)."""
-    import os
-
-    if _state["watchdog"] is not None or threading.current_thread() is not threading.main_thread():
-        return
-    read_fd, write_fd = os.pipe()
-    os.set_blocking(write_fd, False)
-    try:
-        signal.set_wakeup_fd(write_fd, warn_on_full_buffer=False)
-    except ValueError:
-        os.close(read_fd)
-        os.close(write_fd)
-        return
-    thread = threading.Thread(target=_watch, args=(read_fd,), name=WATCHDOG_THREAD, daemon=True)
-    thread.start()
-    _state["watchdog"] = thread
-
-
-def _stop_at_next_point(signum) -> bool:
-    """Note ``signum`` and set the running loop's stop flag (it stops at its next communication
-    point); False if no loop runs."""
-    _state["signal"] = signum
-    flag = _state["flag"]
-    if flag is not None:
-        flag[0] = True
-    return flag is not None
-
-
-def _handler(signum, frame) -> None:
-    if not _stop_at_next_point(signum):
-        raise KeyboardInterrupt
-
-
-def install_signal_handlers() -> dict:
-    """SIGINT and SIGTERM: stop a running master loop at its next point, else interrupt; a
-    second one while an FMU call does not return ends the run where it is (the watchdog thread,
-    :func:`_watch`, and the run's emergency stop, :func:`_emergency_stop`).
-
-    Returns
-    -------
-    dict
-        The previous handlers (for :func:`restore_signal_handlers`); empty when not called
-        from the main thread (where Python allows no handler).
-    """
-    previous = {}
-    try:
-        for sig in (signal.SIGINT, signal.SIGTERM):
-            previous[sig] = signal.signal(sig, _handler)
-    except ValueError:  # not the main thread
-        pass
-    else:
-        _start_watchdog()
-    _state["signal"] = None
-    return previous
-
-
-def restore_signal_handlers(previous: dict) -> None:
-    """Put back the handlers :func:`install_signal_handlers` replaced."""
-    for sig, handler in previous.items():
-        signal.signal(sig, handler)
-
-
-def honour_interrupt(previous: dict) -> int:
-    """The exit code of an interrupted command (128 + the signal). From here to the process's
-    end (worker pools shutting down, interpreter finalization) a further SIGINT or SIGTERM is
-    ignored (``previous``: the handlers :func:`restore_signal_handlers` puts back): the interrupt
-    is being honoured, and Python's finalization would otherwise leave the signal's default
-    action (death by the signal, not this exit code)."""
-    for sig in previous:
-        previous[sig] = signal.SIG_IGN
-    return 128 + (received_signal() or 2)
-
 
 def check_run_options(output_interval: int = 1, checkpoint_every: float | None = None) -> None:
     """``--output-interval`` a whole number in [1, 1e9], ``--checkpoint-every`` a finite
@@ -212,11 +77,6 @@ def check_run_options(output_interval: int = 1, checkpoint_every: float | None =
     every = checkpoint_every
     if every is not None and not (every > 0 and every < float("inf")):
         raise ScenarioError("--checkpoint-every", repr(every), "must be a finite number of seconds > 0")
-
-
-def received_signal() -> int | None:
-    """The number of the last SIGINT/SIGTERM received (None if none)."""
-    return _state["signal"]
 
 
 @dataclass

@@ -21,7 +21,7 @@ import threading
 import time
 
 from ..errors import ScenarioError
-from . import runner
+from . import signals
 
 __all__ = ["default_workers", "worker_pool", "run_job", "terminate", "connect", "client_for",
            "use_tls_files", "scheduler_exposure", "checked_workers"]
@@ -53,7 +53,7 @@ def _context():
     """
     methods = multiprocessing.get_all_start_methods()
     others = [t for t in threading.enumerate() if t is not threading.current_thread()
-              and t.name != runner.WATCHDOG_THREAD]  # the watchdog only waits on a pipe: no lock to inherit
+              and t.name != signals.WATCHDOG_THREAD]  # the watchdog only waits on a pipe: no lock to inherit
     if "fork" in methods and not others and not _pythonfmu_loaded():
         return multiprocessing.get_context("fork")
     if "forkserver" in methods:
