@@ -8,6 +8,7 @@ blamed on, ``adcosim info``'s dependencies, and "each expression compiled once p
 from __future__ import annotations
 
 import ast
+import re
 import zipfile
 from pathlib import Path
 
@@ -21,7 +22,7 @@ from fmu_src.grid import GridError, communication_steps
 from fmu_src.models import CATALOG, CONTROLLERS, MODELS, PARAMETERS
 from orchestration import build, cli
 from orchestration.scenario import load as scenario
-from orchestration.studies import export as studies
+from orchestration.studies import shared as studies
 from orchestration.errors import ScenarioError
 from orchestration.cosim.master import ALGORITHMS
 from orchestration.scenario.schema import Override
@@ -30,11 +31,11 @@ ROOT = Path(__file__).resolve().parent.parent
 PACKAGES = ("fmu_src", "fmu_shell", "plant_fmu", "controller_fmu", "orchestration")
 CONFIGURATION_PATH = [
     "orchestration/scenario/schema.py", "orchestration/scenario/load.py", "orchestration/cosim/model_description.py",
-    "orchestration/cosim/monolithic.py", "orchestration/cosim/execution.py", "orchestration/cosim/elements.py",
+    "orchestration/hosts/monolithic.py", "orchestration/hosts/execution.py", "orchestration/cosim/elements.py",
     "orchestration/cosim/graph.py", "orchestration/errors.py", "orchestration/cosim/fmi.py",
     "orchestration/cosim/pythonfmu_runtime.py", "fmu_src/models.py", "fmu_src/grid.py",
     "fmu_src/errors.py", "orchestration/scenario/shapes.py", "orchestration/scenario/ssd.py", "orchestration/scenario/ssp.py",
-    "orchestration/outputs/plots.py", "orchestration/outputs/provenance.py",
+    "orchestration/reporting/plots.py", "orchestration/reporting/provenance.py",
 ]
 """The modules of the configuration path (TOML -> checked scenario -> FMUs)."""
 
@@ -44,26 +45,33 @@ def _module_name(path: Path) -> str:
     return ".".join(parts[:-1] if parts[-1] == "__init__" else parts)
 
 
-def _imports(path: Path):
-    """``(imported project module, function-local?)`` for every import in ``path``."""
+def _import_nodes(path: Path):
+    """``(node, [(imported base, names)])`` for every import in ``path``, relative ones resolved."""
     tree = ast.parse(path.read_text(encoding="utf-8"))
     package = _module_name(path).rsplit(".", 1)[0] if path.name != "__init__.py" \
         else _module_name(path)
-    local = {id(n) for f in ast.walk(tree) if isinstance(f, (ast.FunctionDef, ast.AsyncFunctionDef))
-             for n in ast.walk(f) if n is not f}
     for node in ast.walk(tree):
-        names = []
         if isinstance(node, ast.Import):
-            names = [a.name for a in node.names]
+            yield tree, node, [(a.name, ()) for a in node.names]
         elif isinstance(node, ast.ImportFrom):
             base = node.module or ""
             if node.level:
                 base = ".".join(package.split(".")[: len(package.split(".")) - node.level + 1]
                                 + ([base] if base else []))
-            names = [base] + [f"{base}.{a.name}" for a in node.names]
-        for name in names:
-            if name.split(".")[0] in PACKAGES:
-                yield name, id(node) in local
+            yield tree, node, [(base, tuple(a.name for a in node.names))]
+
+
+def _imports(path: Path):
+    """``(imported project module, function-local?)`` for every import in ``path``."""
+    local = None
+    for tree, node, imported in _import_nodes(path):
+        if local is None:
+            local = {id(n) for f in ast.walk(tree) if isinstance(f, (ast.FunctionDef, ast.AsyncFunctionDef))
+                     for n in ast.walk(f) if n is not f}
+        for base, names in imported:
+            for name in [base] + [f"{base}.{n}" for n in names]:
+                if name.split(".")[0] in PACKAGES:
+                    yield name, id(node) in local
 
 
 def _graph(late=False):
@@ -74,6 +82,64 @@ def _graph(late=False):
         edges[name] = {m for m, in_function in _imports(path) if m in modules and m != name
                        and (late or not in_function)}
     return edges
+
+
+def _layer_table():
+    """Package -> layer number, read from the table under ``## Layers`` in docs/ARCHITECTURE.md."""
+    text = (ROOT / "docs" / "ARCHITECTURE.md").read_text(encoding="utf-8")
+    section = text.split("\n## Layers\n", 1)[1].split("\n## ", 1)[0]
+    layers = {}
+    for line in section.splitlines():
+        cells = [c.strip() for c in line.strip().strip("|").split("|")]
+        if not line.startswith("|") or cells[0] in ("layer", "---"):
+            continue
+        assert len(cells) == 2 and cells[0].isdigit(), f"not a row of the layer table: {line}"
+        for package in re.findall(r"`([\w.]+)`", cells[1].split("(")[0]):
+            layers[package] = int(cells[0])
+    return layers
+
+
+def _unit(module, layers):
+    """The longest package of the layer table that is ``module`` or contains it (None: none)."""
+    parts = module.split(".")
+    for n in range(len(parts), 0, -1):
+        if ".".join(parts[:n]) in layers:
+            return ".".join(parts[:n])
+    return None
+
+
+def _resolved_imports(path, modules):
+    """``(module, line)`` for every project module that ``path`` imports, the name of a module
+    imported ``from`` a package resolved to that module (``from ..outputs import folder`` is
+    ``orchestration.outputs.folder``, not the package)."""
+    name = _module_name(path)
+    for _, node, imported in _import_nodes(path):
+        found = [f"{base}.{n}" if f"{base}.{n}" in modules else base for base, names in imported
+                 for n in (names or (None,))] if isinstance(node, ast.ImportFrom) else [b for b, _ in imported]
+        for target in found:
+            while target not in modules and "." in target:
+                target = target.rsplit(".", 1)[0]
+            if target in modules and target != name:
+                yield target, node.lineno
+
+
+def test_every_import_follows_the_layer_table():
+    """An import of a package in the same layer or above fails, cycle or not, in a function or
+    not; so does a module no row of the table places."""
+    layers = _layer_table()
+    assert len(layers) >= 10, "the layer table of docs/ARCHITECTURE.md was not found"
+    modules = {_module_name(p): p for pkg in PACKAGES for p in (ROOT / pkg).rglob("*.py")}
+    unplaced = sorted(m for m in modules if _unit(m, layers) is None)
+    assert unplaced == [], "modules in no layer of docs/ARCHITECTURE.md: " + ", ".join(unplaced)
+    against = []
+    for name, path in sorted(modules.items()):
+        unit = _unit(name, layers)
+        for target, line in _resolved_imports(path, modules):
+            other = _unit(target, layers)
+            if other != unit and layers[other] >= layers[unit]:
+                against.append(f"{path.relative_to(ROOT)}:{line} imports {target} "
+                               f"(layer {layers[other]} {other}; {unit} is layer {layers[unit]})")
+    assert against == []
 
 
 def test_no_import_cycle():
@@ -95,7 +161,7 @@ def test_no_import_cycle():
     for node in sorted(edges):
         if not state.get(node):
             visit(node, [node])
-    assert "orchestration.cosim.monolithic" not in _reachable(_graph(), "orchestration.scenario.load")
+    assert "orchestration.hosts.monolithic" not in _reachable(_graph(), "orchestration.scenario.load")
 
 
 def _reachable(edges, start):
@@ -124,7 +190,7 @@ LATE_IMPORTS = {
                                                     "not a traceback",
     "orchestration/cli.py": "each subcommand imports what it runs: 'adcosim --help' and "
                             "'--version' start without fmpy and matplotlib",
-    "orchestration/studies/commands.py: orchestration.cosim.libcosim_host": "libcosimpy is an optional extra",
+    "orchestration/studies/commands.py: orchestration.hosts.libcosim": "libcosimpy is an optional extra",
     "orchestration/cosim/native_steps.py: orchestration.build": "the step runner is compiled by build, "
                                                           "once per source: build's imports stay off "
                                                           "every run's start-up",
@@ -175,6 +241,22 @@ def test_no_function_over_80_lines_on_the_configuration_path():
     assert long == []
 
 
+def test_the_command_line_is_thin_and_progress_is_drawn_in_one_module():
+    """cli.py is argparse over library calls (at most 600 lines); every progress line (a
+    carriage return written to a stream) is drawn by orchestration/outputs/progress.py."""
+    assert len((ROOT / "orchestration" / "cli.py").read_text(encoding="utf-8").splitlines()) <= 600
+    drawn = []
+    for path in _project_modules():
+        if path.relative_to(ROOT).as_posix() == "orchestration/outputs/progress.py":
+            continue
+        for node in ast.walk(ast.parse(path.read_text(encoding="utf-8"))):
+            if isinstance(node, ast.Call) and getattr(node.func, "attr", None) == "write" \
+                    and any(isinstance(c, ast.Constant) and isinstance(c.value, str) and c.value.startswith("\r")
+                            for a in node.args for c in ast.walk(a)):
+                drawn.append(f"{path.relative_to(ROOT)}:{node.lineno}")
+    assert drawn == []
+
+
 def test_every_list_of_models_derives_from_the_catalog():
     identifiers = [m.identifier for m in MODELS]
     assert list(scenario.BUILTIN_FMUS) == identifiers
@@ -191,6 +273,23 @@ def test_every_list_of_models_derives_from_the_catalog():
     assert tuple(choices["controller"]) == tuple(CONTROLLERS)
     assert tuple(choices["master"]) == tuple(ALGORITHMS)
     assert all(CATALOG[m.identifier].law is not None for m in CONTROLLERS.values())
+
+
+def test_model_identifiers_are_named_by_the_catalog_not_by_literals():
+    """At most 10 string literals in orchestration/ name a catalog model (docstrings and
+    ``__all__`` entries, which are Python names, aside): every list, regex and identifier
+    test derives from fmu_src.models (family, element, core, shapes...)."""
+    pattern = re.compile(r"(?<![A-Za-z])(" + "|".join(m.identifier for m in MODELS) + r")(?![a-z])")
+    found = []
+    for path in sorted((ROOT / "orchestration").rglob("*.py")):
+        tree = ast.parse(path.read_text(encoding="utf-8"))
+        skip = {id(n.value) for n in ast.walk(tree) if isinstance(n, ast.Expr)}
+        skip |= {id(c) for n in ast.walk(tree) if isinstance(n, ast.Assign)
+                 and any(getattr(t, "id", None) == "__all__" for t in n.targets) for c in ast.walk(n.value)}
+        found += [f"{path.relative_to(ROOT)}:{n.lineno} {n.value[:40]!r}" for n in ast.walk(tree)
+                  if isinstance(n, ast.Constant) and isinstance(n.value, str) and id(n) not in skip
+                  and pattern.search(n.value)]
+    assert len(found) <= 10, found
 
 
 def test_one_grid_check():
@@ -276,8 +375,8 @@ def test_info_reads_a_missing_dependencies_attribute_as_all_inputs(tmp_path):
 def test_each_expression_compiled_once_per_run(built_fmus, monkeypatch, tmp_path):
     """Load + co-simulation + monolithic reference: every tau(t) text and every dead-zone
     branch expression compiled once."""
-    from orchestration.cosim.execution import run
-    from orchestration.cosim.monolithic import run_monolithic
+    from orchestration.hosts.execution import run
+    from orchestration.hosts.monolithic import run_monolithic
 
     compiled: list[str] = []
     original = fmu_src.expressions.compile_expression
@@ -314,11 +413,24 @@ def test_report_and_code_cite_only_the_shipped_specification():
     spec = (ROOT / "docs" / "MODEL.md").read_text(encoding="utf-8")
     for section in range(1, 9):
         assert f"\n## {section}. " in spec, section
-    for rel in ("orchestration/studies/commands.py", "orchestration/outputs/report.py"):
+    for rel in ("orchestration/studies/commands.py", "orchestration/reporting/report.py"):
         text = (ROOT / rel).read_text(encoding="utf-8")
         for line in text.splitlines():
             if "MODEL.md" in line:
                 assert "docs/MODEL.md" in line, f"{rel}: {line.strip()}"
+
+
+def test_code_and_docs_cite_only_files_in_the_repository():
+    """Every ``NAME.md`` the product code, the README and docs/ name is a file of the
+    repository (the project's conventions are docs/CONVENTIONS.md, not a file elsewhere);
+    ``report.md`` is a file adcosim writes, not a citation."""
+    shipped = {p.name for p in ROOT.rglob("*.md") if ".git" not in p.parts}
+    texts = [p for pkg in PACKAGES for p in (ROOT / pkg).rglob("*.py")] + [ROOT / "README.md"] \
+        + sorted((ROOT / "docs").glob("*.md"))
+    missing = sorted({f"{p.relative_to(ROOT)}: {name}" for p in texts
+                      for name in re.findall(r"\b([A-Za-z][\w-]*\.md)\b", p.read_text(encoding="utf-8"))
+                      if name not in shipped and name != "report.md"})
+    assert missing == []
 
 
 def test_a_loaded_scenario_pickles_and_its_elements_rebuild(fakes):
@@ -335,8 +447,10 @@ def test_a_loaded_scenario_pickles_and_its_elements_rebuild(fakes):
 
 def test_one_atomic_writer():
     """Files are replaced atomically by ``orchestration.outputs.results`` (``atomic_write`` and the
-    streaming CSV writer) and by the FMU build (pythonfmu needs a file name to build into)."""
+    streaming CSV writer), by the FMU build (pythonfmu needs a file name to build into) and by
+    the compiler of the step runner (``orchestration.packaging.bundle``: the compiler writes a file)."""
     replacing = sorted(p.relative_to(ROOT).as_posix() for p in _project_modules()
                        if "os.replace(" in p.read_text(encoding="utf-8")
                        or "mkstemp(" in p.read_text(encoding="utf-8"))
-    assert replacing == ["orchestration/build.py", "orchestration/outputs/results.py"]
+    assert replacing == ["orchestration/build.py", "orchestration/outputs/results.py",
+                         "orchestration/packaging/bundle.py"]

@@ -22,8 +22,8 @@ from fmpy import read_model_description
 from fmpy.fmi1 import FMICallException
 from fmpy.validation import validate_fmu
 
-from orchestration.cosim.execution import run as cosimulate
 from orchestration.cosim.pythonfmu_runtime import release_pythonfmu_runtime
+from orchestration.hosts.execution import run as cosimulate
 from orchestration.standalone.build import (
     STANDALONE_MODELS, FmuSource, build_kind, build_standalone_fmus, resolve_standalone_variant)
 from orchestration.studies.commands import load
@@ -328,7 +328,7 @@ def test_a_standalone_build_refuses_a_folder_adcosim_did_not_make(tmp_path):
 
 
 def test_host_env_says_a_standalone_fmu_needs_nothing(standalone_fmus, capsys):
-    from orchestration.hostenv import main_host_env
+    from orchestration.packaging.hostenv import main_host_env
 
     assert main_host_env(standalone_fmus["AdaptiveController"]) == 0
     out = capsys.readouterr().out

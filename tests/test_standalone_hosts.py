@@ -330,7 +330,7 @@ def _table(result, scenario):
 def adcosim_rows(paper_loop):
     """adcosim's numbers for the loop: the monolithic reference (the Python cores in-process),
     which equals the co-simulation with the Python FMUs bit for bit."""
-    from orchestration.cosim.monolithic import run_monolithic
+    from orchestration.hosts.monolithic import run_monolithic
 
     _, scenario = paper_loop
     return _table(run_monolithic(scenario), scenario)
@@ -435,7 +435,7 @@ compile an FMU's ``sources/`` with: the sources are complete, and these flags ke
 
 def test_sources_compile_on_their_own_to_the_same_numbers(c_host, paper_loop, adcosim_rows, tmp_path):
     """The controller's library rebuilt from its ``sources/`` alone with the README's recipe."""
-    from orchestration.build import find_c_compiler
+    from orchestration.packaging.bundle import find_c_compiler
 
     args, scenario = paper_loop
     spec = next(a for a in args if a.startswith("controller="))
@@ -545,7 +545,7 @@ def test_libcosim_runs_the_standalone_fmus_to_the_python_fmus_numbers(built_fmus
     """libcosim (its own FMI library, Jacobi) on the standalone FMUs and on the Python FMUs: the
     same numbers bit for bit (both builds see libcosim's clock alike)."""
     pytest.importorskip("libcosimpy", reason="install the test extra: pip install '.[test]'")
-    from orchestration.cosim.libcosim_host import run_libcosim
+    from orchestration.hosts.libcosim import run_libcosim
     from orchestration.scenario.load import load_scenario
     from orchestration.standalone.build import build_kind
 

@@ -69,7 +69,7 @@ from ..cosim.model_description import (
 from ..build import BuildError, ensure_fmus
 from ..standalone.build import STANDALONE_MODELS, build_kind, resolve_standalone_variant
 from .assumptions import check_delay_rates
-from .channels import find_channels
+from ..outputs.channels import find_channels
 from .wiring import LOG, expand_by_name, unconnected_inputs
 from .shapes import (
     ShapeError, check_shaped_parameters, check_spec_parameters, resolve_shaped_fmu, resolve_standalone_shaped,
@@ -80,18 +80,14 @@ from .schema import (
     ComponentSpec, ConnectionSpec, ElementSpec, Override, Scenario, SimulationSettings,
     origin_of, parse_override, parse_value,
 )
+from .schema import __all__ as schema_names
 
 __all__ = [
     "BUILTIN_FMUS",
     "controllers_for",
     "CONTROLLERS",
     "MASTERS",
-    "SimulationSettings",
-    "ComponentSpec",
-    "ElementSpec",
-    "ConnectionSpec",
-    "Scenario",
-    "Override",
+    *(name for name in schema_names if name not in ("parse_override", "parse_value")),  # the scenario types, re-exported
     "origin_of",
     "load_scenario",
     "load_document",
@@ -311,6 +307,20 @@ def _check_document(ctx: _Context, raw: dict) -> None:
 
 SHAPED_CONTROLLERS = ("adaptive", "pd")
 """The controllers that exist as shaped FMUs (any m, n): a shaped controller swaps between them."""
+
+
+def default_run_folder(name_or_path, controller: str | None = None) -> Path:
+    """``adcosim run``'s folder without ``--out``: ``results/run-<scenario>[-<controller>]``."""
+    return Path("results") / ("run-" + Path(scenario_path(name_or_path)).stem + (f"-{controller}" if controller else ""))
+
+
+def scenario_descriptions() -> dict[str, str]:
+    """Built-in scenario -> its ``description`` on one line (what ``adcosim scenarios`` lists)."""
+    found = {}
+    for name in list_scenarios():
+        with open(scenario_path(name), "rb") as stream:
+            found[name] = " ".join(str(tomllib.load(stream).get("description", "")).split())
+    return found
 
 
 def controllers_for(name_or_path) -> tuple[str, ...]:

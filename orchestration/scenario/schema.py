@@ -157,7 +157,7 @@ class Scenario:
         Gauss-Seidel order of the instances (upstream first), found by the load-time check
         for algebraic loops.
     channels : tuple of Channel
-        The loop's channels (:func:`orchestration.scenario.channels.find_channels`): names and
+        The loop's channels (:func:`orchestration.outputs.channels.find_channels`): names and
         units of ``e_i``, ``v_i`` for every output.
     """
 
@@ -202,6 +202,17 @@ class Override(str):
         self = super().__new__(cls, text)
         self.origin = origin
         return self
+
+
+def simulation_overrides(sets, **simulation) -> list:
+    """The ``--set`` overrides ``sets``, then one per simulation option given (``stop=``,
+    ``step=``, ``master=``; None: not given), each blamed on its own option (``--stop``...)."""
+    found = list(sets)
+    for key, value in simulation.items():
+        if value is not None:
+            text = f"simulation.{key}={value!r}" if isinstance(value, float) else f"simulation.{key}={value}"
+            found.append(Override(text, f"--{key}"))
+    return found
 
 
 def origin_of(text: str) -> str:

@@ -20,7 +20,7 @@ process, worker processes, or a Dask cluster) and writes, into the output folder
     fixed overrides, and the command line.
 ``cases/run<k>-<controller>/``
     ``results.csv``, ``metrics.json``, ``scenario.toml`` and ``run.json`` of each case
-    (:func:`orchestration.studies.export.export_run`: with its provenance), only with ``keep_traces``.
+    (:func:`orchestration.studies.shared.export_run`: with its provenance), only with ``keep_traces``.
 figures
     :func:`study_figures` in the ``--format`` formats (distribution of max|e| per controller, max|e| against each
     varied parameter, success rate).
@@ -40,8 +40,6 @@ import math
 import os
 import re
 import shlex
-import sys
-import time
 from collections import Counter
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
@@ -49,14 +47,16 @@ from typing import Callable, Sequence
 
 import numpy as np
 
-from ..outputs import folder, plots, progress
+from ..outputs import folder
+from ..outputs.progress import StudyProgress
+from ..reporting import plots
 from ..errors import ScenarioError
 from .parallel import CaseOutcome, CaseSpec, STATUSES, execute, metric_columns, metric_units
-from ..outputs.provenance import RUN_FILE, SCENARIO_FILE, write_scenario
+from ..reporting.provenance import RUN_FILE, SCENARIO_FILE, write_scenario
 from ..outputs.results import SimulationResult, atomic_write_text, json_safe
 from ..scenario.load import CONTROLLERS, Scenario, load_scenario, scenario_path, with_parameters
 from ..standalone.build import select_fmus
-from .export import check_output_dir, export_run, figure_formats
+from .shared import check_output_dir, export_run, figure_formats
 
 __all__ = ["study_fmus", "PlannedCase", "Study", "StudyOutcome", "StudyProgress", "run_study", "read_runs",
            "summarize", "study_figures", "study_figure_names", "study_file_names", "STUDY_FIGURES", "controller_name"]
@@ -117,7 +117,7 @@ class StudyOutcome:
     finished: dict[tuple[int, str], str] = field(default_factory=dict)
     """(run, controller) -> when that case ended (ISO 8601, UTC)."""
     channels: tuple = ()
-    """The loop's channels (:class:`orchestration.scenario.channels.Channel`): the columns of the table."""
+    """The loop's channels (:class:`orchestration.outputs.channels.Channel`): the columns of the table."""
 
     @property
     def counts(self) -> dict[str, int]:
@@ -158,68 +158,6 @@ def _key(controller: str, params) -> tuple:
 
 # -- progress ----------------------------------------------------------------------------
 
-class StudyProgress:
-    """One progress line for the whole study: cases done, failures, ETA (stderr, a terminal).
-
-    Parameters
-    ----------
-    total : int
-        Cases in the study.
-    resumed : int
-        Cases already done before this session (counted as done, not in the ETA).
-    stream : file, optional
-        Default ``sys.stderr``.
-    enabled : bool, optional
-        Default: only when ``stream`` is a terminal.
-    """
-
-    def __init__(self, total: int, resumed: int = 0, stream=None, enabled: bool | None = None, width=24,
-                 label: str = "study"):
-        self.stream = stream or sys.stderr
-        self.enabled = (progress.drawing() if stream is None else self.stream.isatty()) if enabled is None else enabled
-        self.total, self.resumed, self.width, self.label = total, resumed, width, label
-        self.done, self.failed, self.diverged = resumed, 0, 0
-        self.start = time.perf_counter()
-        self._drawn = 0  # length of the line on the terminal: a shorter one is padded over it
-
-    def text(self) -> str:
-        """The current line (without carriage return)."""
-        frac = self.done / self.total if self.total else 1.0
-        filled = int(round(frac * self.width))
-        ran = self.done - self.resumed
-        left = self.total - self.done
-        elapsed = time.perf_counter() - self.start
-        eta = "--" if ran == 0 else _duration(elapsed / ran * left)
-        return (f"{self.label} [{'#' * filled}{'.' * (self.width - filled)}] {self.done}/{self.total} cases, "
-                f"{self.failed} failed, {self.diverged} diverged, elapsed {_duration(elapsed)}, ETA {eta}")
-
-    def update(self, outcome: CaseOutcome) -> None:
-        """Count one finished case and redraw."""
-        self.done += 1
-        self.failed += outcome.status == "failed"
-        self.diverged += outcome.status == "diverged"
-        self.draw()
-
-    def draw(self, end: str = "") -> None:
-        if self.enabled:
-            line = self.text()
-            self.stream.write("\r" + line + " " * max(0, self._drawn - len(line)) + end)
-            self._drawn = 0 if end else len(line)
-            self.stream.flush()
-
-    def close(self) -> None:
-        self.draw("\n")
-
-
-def _duration(seconds: float) -> str:
-    seconds = int(round(seconds))
-    if seconds < 60:
-        return f"{seconds}s"
-    if seconds < 3600:
-        return f"{seconds // 60}m{seconds % 60:02d}s"
-    return f"{seconds // 3600}h{seconds // 60 % 60:02d}m"
-
-
 # -- the table ---------------------------------------------------------------------------
 
 def _header(columns: Sequence[str], channels: Sequence) -> list[str]:
@@ -259,7 +197,7 @@ def summarize(rows: Sequence[dict[str, str]], controllers: Sequence[str], channe
     """Per controller: cases, status counts, success rate, median and p95 of every metric.
 
     Metrics are over the ``ok`` cases, one per channel of ``channels`` (the loop's, see
-    :class:`orchestration.scenario.channels.Channel`), each with its ``unit`` ("" where the
+    :class:`orchestration.outputs.channels.Channel`), each with its ``unit`` ("" where the
     model descriptions declare none); the success rate is ``ok / cases``.
     """
     summary = {}
@@ -290,7 +228,7 @@ STUDY_FIGURES = ("study_max_e", "study_success")
 
 
 def study_figures(rows, columns, controllers, out_dir, formats=("png",), channels=()) -> list[Path]:
-    """The figures of a study, in each of ``formats`` (drawn by :mod:`orchestration.outputs.plots`).
+    """The figures of a study, in each of ``formats`` (drawn by :mod:`orchestration.reporting.plots`).
 
     ``study_max_e``: distribution of max |e| over the final window per controller (box
     plots, a panel per channel of ``channels``); ``study_max_e_vs_<parameter>``: max |e| against each varied
@@ -482,7 +420,7 @@ def run_study(study: Study, *, out_dir, fmus, workers: int | None = 1, scheduler
 
 
 TRACE_FILES = ("results.csv", "metrics.json", SCENARIO_FILE, RUN_FILE)
-"""The files :func:`orchestration.studies.export.export_run` writes into a case's folder (``keep_traces``, no figures)."""
+"""The files :func:`orchestration.studies.shared.export_run` writes into a case's folder (``keep_traces``, no figures)."""
 
 
 def study_file_names(out_dir: Path, resume: bool) -> list[str]:

@@ -5,7 +5,7 @@ guarantees:
 
 - rows go to ``results.csv.part`` as the run goes (memory bounded by one chunk, whatever the
   run length) and the file is renamed to ``results.csv`` when the run ends, however it ends;
-- SIGINT and SIGTERM (:func:`install_signal_handlers`) only set a flag that the master loop
+- SIGINT and SIGTERM (:func:`orchestration.studies.signals.install_signal_handlers`) only set a flag that the master loop
   checks between two communication points: the run stops at the next point, never inside an
   FMU call, keeps its results and marks ``metrics.json`` ``"status": "interrupted"``;
 - a divergence (a non-finite or overflowing state or output) or an FMU failure keeps the rows
@@ -17,7 +17,7 @@ guarantees:
   ``terminated_by``, ``terminated_at``), exit 0;
 - ``--out`` holds only this run's files: those of an earlier run are removed first;
 - however it ends, the folder also holds the run's provenance (``scenario.toml`` and
-  ``run.json``, :mod:`orchestration.outputs.provenance`) and, for a completed run, its figures;
+  ``run.json``, :mod:`orchestration.reporting.provenance`) and, for a completed run, its figures;
 - with ``checkpoint_every`` a whole-co-simulation checkpoint (serialized FMU states, element
   states, the step counter, the writer's position and metrics) is written atomically to
   ``checkpoint.json``; :func:`resume` continues from it and gives the same ``results.csv``
@@ -36,34 +36,31 @@ import hashlib
 import json
 import math
 import os
-import re
 import signal
 import sys
-import threading
 import time as _time
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
-from types import SimpleNamespace
-from typing import Sequence
 
 import numpy as np
 
-from fmu_src.general import GeneralPDParams, Shape, is_hurwitz, pd_polynomial
 
-from ..outputs import folder, plots, provenance
+from ..outputs import folder, progress
+from ..reporting import plots, provenance
 from ..errors import DivergenceError, ScenarioError, SimulationError
-from ..cosim.execution import build_cosimulation
+from ..hosts.execution import build_cosimulation
 from ..cosim.extraction import fmu_digest
 from ..cosim.model_description import model_description
-from ..outputs.provenance import RUN_FILE, SCENARIO_FILE
+from ..reporting.provenance import RUN_FILE, SCENARIO_FILE
 from ..outputs.results import METRICS_OWN_KEYS, CsvStreamWriter, SimulationResult, atomic_write_text, json_safe
-from .export import CONTROLLER_LABELS, check_output_dir, figure_formats, load
+from .failures import _describe_failure
+from .signals import _fenced, _finishing, _state, received_signal
+from .shared import CONTROLLER_LABELS, check_output_dir, figure_formats, load
 from ..standalone.build import FmuSource
-from ..outputs.style import FORMATS as FIGURE_FORMATS
-from ..outputs.style import RUN_FIGURES as RUN_FIGURE_STEMS
+from ..reporting.style import FORMATS as FIGURE_FORMATS
+from ..reporting.style import RUN_FIGURES as RUN_FIGURE_STEMS
 
-__all__ = ["RunSpec", "RunOutcome", "run_streamed", "resume", "install_signal_handlers",
-           "clear_run_files", "CHECKPOINT", "received_signal", "describe_failure"]
+__all__ = ["RunSpec", "RunOutcome", "run_streamed", "resume", "clear_run_files", "CHECKPOINT"]
 
 CHECKPOINT = "checkpoint.json"
 CHECKPOINT_FORMAT = "adcosim-checkpoint-1"
@@ -72,132 +69,14 @@ RUN_FILES = ("results.csv", "results.csv.part", "metrics.json", CHECKPOINT)
 
 CHUNK_ROWS = 4096
 
-_state = {"signal": None, "flag": None, "emergency": None, "count": 0, "watchdog": None}
-
-WATCHDOG_THREAD = "adcosim-signal-watchdog"
-
-HUNG_WAIT_S = 0.5
-"""After a second SIGINT/SIGTERM, how long the run may take to reach its next communication
-point before it is ended where it hangs [s]."""
-
-_finishing = threading.RLock()
-"""The fence between the run and its emergency stop: held by every write of the run's rows
-(:func:`_fenced`), by the run's end of stepping (:func:`_emergency`) and by the emergency stop
-(to the process's exit). The two never write at once: once the emergency stop has it, the run
-blocks at its next write, or at its end, until the process exits; once the run has ended its
-stepping, no emergency stop starts."""
-
-
-def _fenced(sink):
-    """``sink(time, values)`` under :data:`_finishing`."""
-
-    def write(time, values) -> None:
-        with _finishing:
-            sink(time, values)
-
-    return write
-
-
-def _watch(read_fd: int) -> None:
-    """The watchdog thread: reads the signal numbers Python's C-level handler writes to the
-    wakeup fd (even while the main thread is inside an FMU call that never returns, or in the C
-    step runner, where no Python handler runs). Each SIGINT/SIGTERM while a run steps sets its
-    stop flag at once, as the handler will (the C step runner reads it at its next point). On
-    the second one, if the run has not ended its stepping within :data:`HUNG_WAIT_S`, the
-    emergency stop of the run ends it (under :data:`_finishing`)."""
-    import os
-
-    while True:
-        try:
-            data = os.read(read_fd, 64)
-        except InterruptedError:
-            continue
-        except OSError:
-            return
-        if not data:
-            return
-        for sig in data:
-            if sig not in (signal.SIGINT, signal.SIGTERM) or _state["emergency"] is None:
-                continue
-            _stop_at_next_point(sig)
-            _state["count"] += 1
-            if _state["count"] < 2:
-                continue
-            end = _time.monotonic() + HUNG_WAIT_S
-            while _state["emergency"] is not None and _time.monotonic() < end:
-                _time.sleep(0.01)
-            with _finishing:
-                stop = _state["emergency"]
-                if stop is not None:
-                    stop(sig)  # does not return: os._exit
-
-
-def _start_watchdog() -> None:
-    """Route the signals' wakeup fd to the watchdog thread (main thread only, once)."""
-    import os
-
-    if _state["watchdog"] is not None or threading.current_thread() is not threading.main_thread():
-        return
-    read_fd, write_fd = os.pipe()
-    os.set_blocking(write_fd, False)
-    try:
-        signal.set_wakeup_fd(write_fd, warn_on_full_buffer=False)
-    except ValueError:
-        os.close(read_fd)
-        os.close(write_fd)
-        return
-    thread = threading.Thread(target=_watch, args=(read_fd,), name=WATCHDOG_THREAD, daemon=True)
-    thread.start()
-    _state["watchdog"] = thread
-
-
-def _stop_at_next_point(signum) -> bool:
-    """Note ``signum`` and set the running loop's stop flag (it stops at its next communication
-    point); False if no loop runs."""
-    _state["signal"] = signum
-    flag = _state["flag"]
-    if flag is not None:
-        flag[0] = True
-    return flag is not None
-
-
-def _handler(signum, frame) -> None:
-    if not _stop_at_next_point(signum):
-        raise KeyboardInterrupt
-
-
-def install_signal_handlers() -> dict:
-    """SIGINT and SIGTERM: stop a running master loop at its next point, else interrupt; a
-    second one while an FMU call does not return ends the run where it is (the watchdog thread,
-    :func:`_watch`, and the run's emergency stop, :func:`_emergency_stop`).
-
-    Returns
-    -------
-    dict
-        The previous handlers (for :func:`restore_signal_handlers`); empty when not called
-        from the main thread (where Python allows no handler).
-    """
-    previous = {}
-    try:
-        for sig in (signal.SIGINT, signal.SIGTERM):
-            previous[sig] = signal.signal(sig, _handler)
-    except ValueError:  # not the main thread
-        pass
-    else:
-        _start_watchdog()
-    _state["signal"] = None
-    return previous
-
-
-def restore_signal_handlers(previous: dict) -> None:
-    """Put back the handlers :func:`install_signal_handlers` replaced."""
-    for sig, handler in previous.items():
-        signal.signal(sig, handler)
-
-
-def received_signal() -> int | None:
-    """The number of the last SIGINT/SIGTERM received (None if none)."""
-    return _state["signal"]
+def check_run_options(output_interval: int = 1, checkpoint_every: float | None = None) -> None:
+    """``--output-interval`` a whole number in [1, 1e9], ``--checkpoint-every`` a finite
+    number of seconds > 0 (or None)."""
+    if not 1 <= output_interval <= 10**9:
+        raise ScenarioError("--output-interval", str(output_interval), "must be a whole number in [1, 1e9]")
+    every = checkpoint_every
+    if every is not None and not (every > 0 and every < float("inf")):
+        raise ScenarioError("--checkpoint-every", repr(every), "must be a finite number of seconds > 0")
 
 
 @dataclass
@@ -232,9 +111,31 @@ class RunOutcome:
     wall_time: float = 0.0
 
 
+def report_outcome(outcome: RunOutcome, out, command: str, verbose: bool = False) -> int:
+    """Print how a streamed run of ``adcosim command`` into ``out`` ended (``verbose``: every
+    file written too); the command's exit code: 0 completed or terminated, 128 + the signal
+    interrupted, 1 diverged or failed (with where its results stop)."""
+    if verbose:
+        for path in outcome.files:
+            print(f"  {path}")
+    if outcome.status in ("completed", "terminated"):
+        progress.print_metrics(outcome.label, outcome.metrics)
+        if outcome.status == "terminated":  # an FMU ended the simulation, as fmusim ends it
+            print(f"{outcome.label}: {outcome.message}")
+        print(f"{progress.wall_time_text(outcome.wall_time)}; wrote {len(outcome.files)} files to {out}")
+        return 0
+    if outcome.status == "interrupted":
+        print(f"adcosim {command}: {outcome.message}", file=sys.stderr)
+        return 128 + (received_signal() or 2)
+    last = outcome.metrics.get("time")
+    kept = f"results up to t = {last:.9g} s kept in {out}" if last is not None else f"no rows recorded (see {out})"
+    print(f"adcosim {command}: {outcome.message}; {kept}", file=sys.stderr)
+    return 1
+
+
 def run_file_names() -> frozenset[str]:
     """Every file name a run can write into its folder: :data:`RUN_FILES`, the provenance
-    files and each figure of :func:`orchestration.outputs.plots.plot_run` in each format."""
+    files and each figure of :func:`orchestration.reporting.plots.plot_run` in each format."""
     return frozenset((*RUN_FILES, SCENARIO_FILE, RUN_FILE,
                       *(f"{stem}.{fmt}" for stem in RUN_FIGURE_STEMS for fmt in FIGURE_FORMATS)))
 
@@ -556,7 +457,7 @@ def _draw(writer, out_dir, label, scenario, formats, flag, files, status, messag
 
 
 def _plots(csv_path: Path, out_dir: Path, label: str, scenario, formats, max_rows: int = 50001) -> list:
-    """The run's figures (those of :func:`orchestration.outputs.plots.plot_run`, dead-zones and delays
+    """The run's figures (those of :func:`orchestration.reporting.plots.plot_run`, dead-zones and delays
     of ``scenario`` included) in ``formats``, from its CSV (every m-th row when it holds more
     than ``max_rows``)."""
     with open(csv_path, encoding="utf-8") as stream:
@@ -570,96 +471,6 @@ def _plots(csv_path: Path, out_dir: Path, label: str, scenario, formats, max_row
                                                  metadata=scenario.run_metadata(scenario.simulation.master))
     return plots.plot_run(result, out_dir, label=label, formats=formats,
                           loop=plots.loop_nonlinearities(scenario))
-
-
-# -- failures ------------------------------------------------------------------------------
-
-_DIVERGED = re.compile(r"non-finite|overflow|\binf\b|\bnan\b|out of range", re.IGNORECASE)
-
-
-def _describe_failure(exc: SimulationError, cosim, scenario, spec: RunSpec) -> tuple[str, str]:
-    """``(status, one-line message)`` of a failed run."""
-    detail = " ".join(str(exc.detail).split())
-    frame = dict(zip(cosim.columns, cosim._frame.tolist())) if hasattr(cosim, "columns") else {}
-    variable, value = getattr(exc, "variable", ""), getattr(exc, "value", None)
-    named = re.search(r"variable (\w+)", detail)
-    if not variable and named:
-        variable = f"{exc.instance}.{named.group(1)}"
-        value = frame.get(variable)
-    bad = [(name, v) for name, v in frame.items() if not math.isfinite(v)]
-    diverged = isinstance(exc, DivergenceError) or bool(bad) or bool(_DIVERGED.search(detail))
-    if diverged and not variable:
-        if bad:
-            variable, value = bad[0]
-        elif frame:
-            variable, value = max(frame.items(), key=lambda item: abs(item[1]))
-    when = "before initialization" if exc.time is None else f"at t = {exc.time:.9g} s"
-    what = f"{variable} = {value:.6g}" if variable and value is not None else variable
-    if diverged:
-        if isinstance(exc, DivergenceError):
-            text = f"diverged {when}: {what} (not finite)"
-        else:
-            cause = detail.split("; FMU log:")[-1].split(" | ")[0].strip()
-            text = f"diverged {when} in {exc.instance} ({exc.function})" + (f": {what}" if what else "")
-            if cause:
-                text += f" ({cause[:200]})"
-        hint = _hint(scenario, spec)
-        return "diverged", text + (f"; hint: {hint}" if hint else "")
-    return "failed", " ".join(str(exc).split())
-
-
-def describe_failure(exc: SimulationError, cosim, scenario, overrides: Sequence[str] = ()) -> tuple[str, str]:
-    """``("diverged" | "failed", one-line reason)`` of a co-simulation that raised ``exc``,
-    worded as ``adcosim run`` words it (the studies' rows use it: :mod:`orchestration.studies.parallel`).
-
-    ``overrides``: the ``--set`` values of the run (named in the hint of a diverging loop).
-    """
-    return _describe_failure(exc, cosim, scenario, SimpleNamespace(overrides=list(overrides)))
-
-
-def _hint(scenario, spec: RunSpec) -> str:
-    """Advice for a diverging loop, where the cause is known."""
-    sim = scenario.simulation
-    names = {c.name: c.model_identifier for c in scenario.components}
-    controller = next((c.name for c in scenario.components if "Controller" in c.model_identifier), None)
-    plant = next((c.name for c in scenario.components if c.model_identifier == "Manipulator"), None)
-    fed_by_controller = {c.target.partition(".")[0] for c in scenario.connections
-                         if c.source.partition(".")[0] == controller}
-    feeding_plant = {c.source.partition(".")[0] for c in scenario.connections
-                     if c.target.partition(".")[0] == plant}
-    between = sorted((fed_by_controller & feeding_plant) - {controller, plant})
-    if sim.master == "jacobi" and between:
-        extra = ", ".join(f"{b} ({names[b]})" for b in between)
-        return (f"a Jacobi master delays the torque by one step per FMU on its path ({extra}); "
-                f"try a smaller step (e.g. --step {sim.step / 2:g}) or --master gauss-seidel")
-    unstable = _unstable_pd(scenario)
-    if unstable:
-        return unstable
-    sets = [o for o in spec.overrides if not o.startswith("simulation.")]
-    if sets:
-        return f"the loop is unstable with {' '.join(sets)}: try milder values or a smaller --step"
-    return (f"if it diverges with a smaller step too (e.g. --step {sim.step / 2:g}), the step is not the cause: "
-            "the loop itself is unstable (gains, bounds, the plant's parameters)")
-
-
-def _unstable_pd(scenario) -> str:
-    """The hint for a shaped PD controller whose gains fail Routh's test on some channel, or ""."""
-    for c in scenario.components:
-        match = re.fullmatch(r"PDController_m(\d+)_n(\d+)", c.model_identifier)
-        if not match:
-            continue
-        m, n = int(match[1]), int(match[2])
-        try:
-            params = GeneralPDParams.from_flat(Shape(m, n), {k: v for k, v in c.parameters if k.startswith("Kp")})
-        except (KeyError, TypeError, ValueError):
-            return ""
-        for i, row in enumerate(params.gains, start=1):
-            if not is_hurwitz(pd_polynomial(row)):
-                names = ", ".join(f"Kp{i}_{k}" for k in range(n))
-                return (f"the PD gains of channel {i} ({names} = {', '.join(f'{g:g}' for g in row)}) fail Routh's "
-                        f"test: p^{n} + Kp{i}_{n - 1} p^{n - 1} + ... + Kp{i}_0 is not Hurwitz, so the loop is "
-                        "unstable at any step; choose Hurwitz gains (the defaults are)")
-    return ""
 
 
 # -- checkpoints ---------------------------------------------------------------------------

@@ -63,14 +63,15 @@ from typing import Sequence
 import numpy as np
 
 from ..errors import ScenarioError
-from ..outputs import folder, plots
-from ..outputs.provenance import scenario_to_toml, write_scenario
+from ..outputs import folder
+from ..reporting import plots
+from ..reporting.provenance import scenario_to_toml, write_scenario
 from ..outputs.results import atomic_write_text, json_safe
 from ..scenario.load import load_scenario, with_parameters
 from ..scenario.schema import Override
 from .casepool import CasePool
 from .engine import Study, StudyProgress, controller_name, study_fmus
-from .export import check_output_dir, export_run, figure_formats
+from .shared import check_output_dir, export_run, figure_formats
 from .parallel import CaseOutcome, CaseSpec
 from .tune_spec import TuneSpec, tune_spec
 from . import tune_report
@@ -97,6 +98,22 @@ class TuneOutcome:
     summary: dict
     files: list[Path] = field(default_factory=list)
     ran: int = 0
+
+    def lines(self) -> list[str]:
+        """What ``adcosim tune`` prints: the trials' counts, then the best trial's objectives
+        (against the start) and parameters; only the counts when no trial finished."""
+        best, start, counts = self.summary["best"], self.summary["start"], self.summary["counts"]
+        lines = [f"{len(self.rows)} trials: {counts['ok']} ok, {counts['failed']} failed, {counts['diverged']} "
+                 f"diverged, {counts['interrupted']} interrupted ({self.ran} run now)"]
+        if best is None:
+            return lines
+        for metric, value in best["objectives"].items():
+            was = (start["objectives"] or {}).get(metric)
+            gain = best["improvement"].get(metric)
+            change = f" (start {was:.6g}, {tune_report.change_text(gain)})" if was is not None and gain is not None else ""
+            lines.append(f"best trial {best['number']}: {metric} = {value:.6g}{change}")
+        lines.append("  " + ", ".join(f"{k} = {v!r}" for k, v in best["params"].items()))
+        return lines
 
 
 # -- the journal: Optuna's storage in the output folder ------------------------------------------

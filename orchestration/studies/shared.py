@@ -5,11 +5,12 @@ The commands (:mod:`orchestration.studies.commands`), the study engine
 all load scenarios the same way (FMUs built on first use), refuse an unwritable output folder
 before anything runs, read a ``plot`` argument as figure formats and write one run's files
 (results, metrics, figures, provenance) the same way. Those helpers live here, below all three,
-so imports flow one way: commands -> engine -> parallel -> runner -> export.
+so imports flow one way: commands -> engine -> parallel -> runner -> shared.
 """
 
 from __future__ import annotations
 
+import contextlib
 import os
 from datetime import datetime, timedelta
 from pathlib import Path
@@ -19,7 +20,8 @@ from fmu_src.models import CONTROLLERS
 
 from ..standalone.build import select_fmus
 from ..errors import ScenarioError
-from ..outputs import folder, plots, provenance, style
+from ..outputs import folder
+from ..reporting import plots, provenance, style
 from ..outputs.results import SimulationResult
 from ..scenario.load import Scenario, load_scenario
 
@@ -102,3 +104,20 @@ def export_run(result: SimulationResult, out_dir: Path, label: str, plot, scenar
             wall_time_s=result.wall_time,
             extra={"label": label, **({"master_loop": result.loop} if result.loop else {})})))
     return files
+
+
+@contextlib.contextmanager
+def locked_output_folder(path, option: str, force: bool = False):
+    """A command's output folder ``path`` (given by ``option``) checked and locked for its whole
+    run (one writer per folder), with ``force`` in effect (:mod:`orchestration.outputs.folder`);
+    no folder (None or blank: the command refuses it, before anything is written): nothing."""
+    if path is None or not str(path).strip():
+        yield
+        return
+    previous = folder.set_force(force)
+    try:
+        check_output_dir(path, option)
+        with folder.FolderLock(path, option):
+            yield
+    finally:
+        folder.set_force(previous)

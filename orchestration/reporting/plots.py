@@ -3,10 +3,10 @@
 The only module that imports matplotlib. It uses the object-oriented API
 (:class:`matplotlib.figure.Figure`, rendered by the Agg canvas), so no GUI backend and no
 global pyplot state are involved; every file is written atomically
-(:func:`orchestration.outputs.results.atomic_write`). Colours, symbols, units and sizes come from :mod:`orchestration.outputs.style`.
+(:func:`orchestration.outputs.results.atomic_write`). Colours, symbols, units and sizes come from :mod:`orchestration.reporting.style`.
 
 Every drawing function takes the output path (its suffix is replaced by each format) and
-``formats`` (a subset of :data:`~orchestration.outputs.style.FORMATS`) and returns the list of files
+``formats`` (a subset of :data:`~orchestration.reporting.style.FORMATS`) and returns the list of files
 written, empty when the runs hold nothing to draw (e.g. PD has no adaptive weights).
 
 Layouts, chosen for errors that differ by orders of magnitude between controllers:
@@ -17,7 +17,7 @@ Layouts, chosen for errors that differ by orders of magnitude between controller
   on its own scale;
 - one row (or column) of panels per channel of the loop, any number m (one for m = 1),
   titled and labelled after the channel, with the units its model descriptions declare
-  (:mod:`orchestration.scenario.channels`; the arm's: joint, rad, N·m);
+  (:mod:`orchestration.outputs.channels`; the arm's: joint, rad, N·m);
 - adaptive weights: A's scalar ``Ŵ_i`` and the neural controller's ``‖Ŵ_i‖`` in separate
   columns, each labelled;
 - one legend per figure, outside the axes, below the panels.
@@ -33,12 +33,13 @@ from typing import TYPE_CHECKING, Iterable, Mapping, Sequence
 import numpy as np
 
 from fmu_src.expressions import Expression
-from fmu_src.models import CONTROLLERS, parameters_of
+from fmu_src.models import CATALOG, CONTROLLERS, parameters_of, shaped_identifier
 
-from . import folder, progress, style
+from . import style
+from ..outputs import folder, progress
 from ..cosim.model_description import core_parameters
-from ..scenario.channels import ARM_CHANNELS, Channel, unit_text
-from .results import atomic_write, metrics_window
+from ..outputs.channels import ARM_CHANNELS, Channel, unit_text
+from ..outputs.results import atomic_write, metrics_window
 
 __all__ = [
     "FIGURES", "check_formats", "save_figure", "run_colors", "pretty_label",
@@ -506,19 +507,20 @@ def loop_nonlinearities(scenario) -> dict:
     sim = scenario.simulation
     units = {c.index: c.v_unit for c in scenario.channels} or {c.index: c.v_unit for c in ARM_CHANNELS}
     for c in scenario.components:
-        if c.model_identifier == "DeadZone":
-            zone = parameters_of("DeadZone", core_parameters(c))
+        model, shaped = CATALOG.get(c.model_identifier), shaped_identifier(c.model_identifier)
+        if model is not None and model.element == "deadzone":
+            zone = parameters_of(model.identifier, core_parameters(c))
             for i, channel in enumerate(zone.channels, start=1):
-                deadzones.append((f"DeadZone FMU {c.name}, channel {i}", i, channel,
+                deadzones.append((f"{model.identifier} FMU {c.name}, channel {i}", i, channel,
                                   f"{c.name}.v{i}", f"{c.name}.u{i}", units.get(i, "")))
-        elif c.model_identifier == "Manipulator":
+        elif model is not None and model.family == "plant":  # the arm: its internal delays
             values = core_parameters(c)
             if values.get("delay_source", "internal") == "internal":
-                plant = parameters_of("Manipulator", values)
+                plant = parameters_of(model.identifier, values)
                 for i, what, tau in ((1, "position", plant.tau1), (2, "rate", plant.tau2)):
                     delays.append((f"{style.QUANTITIES['tau'].symbol_of(i)}(t) = {tau.a:g} + {tau.b:g}·sin({tau.omega:g}t"
                                    f" {'+' if tau.phi >= 0 else '−'} {abs(tau.phi):.4g}), {what} delay in {c.name}", tau))
-        elif c.model_identifier.startswith("DelayedPlant_m"):
+        elif shaped is not None and shaped[0] == "plant":
             values = core_parameters(c)
             k = 1
             while values.get("delay_source") != "external" and f"tau{k}" in values:
@@ -632,8 +634,7 @@ def plot_sweep_metrics(metrics: Mapping[str, Mapping], path, formats=style.DEFAU
     channels = _metric_channels(names)
     fig, axes = _figure(1, len(channels), height=3.8, sharex=True)
     x = np.arange(len(labels))
-    for col, channel in enumerate(channels):
-        ax = axes[0, col]
+    for channel, ax in zip(channels, axes[0]):
         unit = next((m["channels"][channel.name].get("e_unit") for m in metrics.values()
                      if channel.name in m.get("channels", {})), None)
         windows = sorted({m["channels"][channel.name].get("window_s") for m in metrics.values()
@@ -722,8 +723,7 @@ def plot_mc_distribution(table, path, formats=style.DEFAULT_FORMATS, metric: str
         return []
     groups, channels, fig, axes = panels
     drawn = False
-    for col, channel in enumerate(channels):
-        ax = axes[0, col]
+    for channel, ax in zip(channels, axes[0]):
         names, data = [], []
         for name, mine in groups.items():
             values = _finite(r.get(f"{channel.name}.{metric}") for r in mine if _ok(r))
@@ -774,8 +774,7 @@ def plot_mc_against(table, parameter: str, path, formats=style.DEFAULT_FORMATS, 
         return []
     groups, channels, fig, axes = panels
     drawn = False
-    for col, channel in enumerate(channels):
-        ax = axes[0, col]
+    for channel, ax in zip(channels, axes[0]):
         for k, (name, mine) in enumerate(groups.items()):
             ok = [r for r in mine if _ok(r) and r.get(parameter) not in (None, "")]
             x = np.asarray([float(r[parameter]) for r in ok], float)
