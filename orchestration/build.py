@@ -26,7 +26,7 @@ from .packaging.bundle import BUNDLE_SOURCE, LOADER_SOURCE, make_hermetic, pytho
 from .packaging.bundle import compile_step_runner  # noqa: F401  (cosim.native_steps imports it from here, for now)
 
 __all__ = ["FMU_SCRIPTS", "FMU_OPTIONS", "BuildError", "build_fmu", "build_fmus", "build_script_fmu", "ensure_fmus",
-           "source_fingerprint"]
+           "source_fingerprint", "build_with_starts"]
 
 _ROOT = Path(__file__).resolve().parent.parent
 
@@ -153,6 +153,32 @@ def build_script_fmu(script, name: str, out_dir, options=None) -> Path:
         if tmp.exists():
             tmp.unlink()
     return target
+
+
+_STARTS_CLASS = '''
+
+
+class {name}({name}):
+    """{name} with its own start values (adcosim build --model, adcosim export)."""
+
+    STARTS = {starts!r}
+
+    def __init__(self, **kwargs):
+        super().__init__(**kwargs)
+        for name, value in self.STARTS.items():
+            self._store[self.vr_of(name)] = value
+'''
+"""Appended to a slave script: the subclass whose start values are ``STARTS``."""
+
+
+def build_with_starts(script_text: str, stem: str, name: str, out_dir, starts: dict, options=None) -> Path:
+    """Build and validate the FMU of the slave script ``script_text`` (module ``stem``) whose
+    class ``name`` starts with ``starts`` (parameter -> float or text) instead of its defaults;
+    written to ``out_dir/<name>.fmu`` as :func:`build_script_fmu` does."""
+    with tempfile.TemporaryDirectory(prefix="adcosim-starts-") as tmp:
+        source = Path(tmp) / f"{stem}.py"
+        source.write_text(script_text + _STARTS_CLASS.format(name=name, starts=dict(starts)))
+        return build_script_fmu(source, name, out_dir, options)
 
 
 def build_fmus(out_dir="build/fmus", names=None, option: str = "--fmus") -> dict[str, Path]:

@@ -70,7 +70,7 @@ def _shape_arguments(p):
                    help="controller A: the regressor of one channel (repeat once per channel, in order); "
                         "expressions of y1.., y1_d1.. up to derivative N-2, separated by ';' (default: 1)")
     p.add_argument("--set", dest="sets", action="append", default=[], metavar="NAME=VALUE",
-                   help="with a shape: the start value of any of its parameters (repeatable), a number for a Real, "
+                   help="with a shape or --model: the start value of any of its parameters (repeatable), a number for a Real, "
                         "an expression for a String (B1_1, F1, D1, tau1, Phi1, rho1_2 ...); with --standalone the "
                         "expressions given are the ones compiled in, e.g. --set 'F1=-k*y1_del'")
     p.add_argument("--parameter", dest="parameters", action="append", default=[], metavar="NAME=VALUE",
@@ -165,10 +165,11 @@ def _build_command(sub) -> None:
     """``build``: the FMUs, or one FMU of a shape."""
     p = sub.add_parser("build", help="build and validate the adcosim FMUs, or one FMU of a given shape",
                        description=f"Build {', '.join(m.identifier for m in MODELS)} with pythonfmu and "
-                                   "validate them with fmpy. With --controller, --plant or --reference: "
-                                   "build one FMU for M channels of order N instead (docs/OWN_PLANT.md).")
-    p.add_argument("--out", default=None, metavar="DIR",
-                   help=f"output directory (default: {DEFAULT_FMU_DIR}; with --standalone: build/standalone)")
+                                   "validate them with fmpy. With --controller, --plant or --reference: build one FMU for M "
+                                   "channels of order N instead (docs/OWN_PLANT.md); with --model one catalog FMU with its own "
+                                   f"--set start values (e.g. {ELEMENT_MODELS['deadzone']}'s branches), into build/custom[-standalone] by default.")
+    p.add_argument("--model", metavar="IDENTIFIER", help=f"one catalog FMU (e.g. {ELEMENT_MODELS['deadzone']}) with the --set start values")
+    p.add_argument("--out", metavar="DIR", help=f"output directory (default: {DEFAULT_FMU_DIR}; with --standalone: build/standalone)")
     p.add_argument("--standalone", action="store_true",
                    help="build standalone FMUs instead: C generated from the same models, compiled into a library "
                         f"that needs only the C library, sources inside ({', '.join(m.identifier for m in MODELS if not m.python_only)}; {_PYTHON_ONLY} "
@@ -208,7 +209,6 @@ def _inspection_commands(sub) -> None:
     p.add_argument("fmu", help=f"path to an .fmu built by adcosim, or a model identifier in --fmus (e.g. {MODELS[0].identifier})")
     p.add_argument("--fmus", default=DEFAULT_FMU_DIR, metavar="DIR", help=f"FMU directory (default: {DEFAULT_FMU_DIR})")
     p.set_defaults(func=cmd_host_env)
-
 
 
 def _export_command(sub) -> None:
@@ -401,7 +401,7 @@ def cmd_build(args) -> int:
     kind = args.controller or ("plant" if args.plant else "reference" if args.reference else None)
     built = build(kind=kind, channels=args.channels, order=args.order, regressor=args.regressor,
                   parameters=args.parameters, sets=args.sets, standalone=args.standalone, platform=args.platform,
-                  fmi=args.fmi, out=args.out)
+                  fmi=args.fmi, out=args.out, model=args.model)
     for name, path in built.items():
         print(f"{name}: {path}")
     return EXIT_OK

@@ -46,21 +46,18 @@ from __future__ import annotations
 import hashlib
 import json
 import re
-import tempfile
 import xml.etree.ElementTree as ET
 import zipfile
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Sequence
 
-from fmu_src.models import CATALOG, ELEMENT_MODELS
+from fmu_src.models import ELEMENT_MODELS
 
-from ..build import build_script_fmu, source_fingerprint
+from ..build import build_with_starts, source_fingerprint
 from ..standalone.build import (
     STANDALONE_MODELS, build_kind, build_standalone, generator_fingerprint, resolve_standalone_variant, select_fmus,
-    with_strings,
 )
-from ..standalone.generate import load_slave_class
 from ..errors import ScenarioError
 from ..cosim.model_description import model_description, start_values
 from ..outputs import folder
@@ -147,22 +144,6 @@ def _element_component(kind: str, params: dict, name: str, fmus, where: dict) ->
     return FlatComponent(name, path, values, {"type": kind, "parameters": params, **where})
 
 
-_STRINGS_CLASS = '''
-
-
-class {name}({name}):
-    """{name} with the exported scenario's String parameters as its start values (adcosim export)."""
-
-    STRINGS = {strings!r}
-
-    def __init__(self, **kwargs):
-        super().__init__(**kwargs)
-        for name, text in self.STRINGS.items():
-            self._store[self.vr_of(name)] = text
-'''
-"""Appended to a pythonfmu FMU's slave script: the subclass whose start values are the Strings."""
-
-
 def with_string_starts(path: Path, strings: dict[str, str], fmus) -> Path:
     """The FMU ``path`` with ``strings`` (String parameter -> text) as its own start values.
 
@@ -187,18 +168,15 @@ def with_string_starts(path: Path, strings: dict[str, str], fmus) -> Path:
     with zipfile.ZipFile(path) as archive:
         host = json.loads(archive.read("resources/adcosim-host.json"))
         script = archive.read(f"resources/{host['slave_module']}.py").decode()
-    script = script.replace(f"{host['package']}.", "") + _STRINGS_CLASS.format(name=identifier, strings=strings)
+    script = script.replace(f"{host['package']}.", "")
     python = getattr(fmus, "python", fmus)
-    digest = hashlib.sha256((source_fingerprint() + script).encode()).hexdigest()[:16]
+    digest = hashlib.sha256((source_fingerprint() + script + repr(sorted(strings.items()))).encode()).hexdigest()[:16]
     base = Path(next(iter(python.values()))).parent if python else path.parent
     target = base / "strings" / digest / f"{identifier}.fmu"
     if not target.is_file():
         variable_step = bool(md.coSimulation.canHandleVariableCommunicationStepSize)
-        options = {"canHandleVariableCommunicationStepSize": variable_step}
-        with tempfile.TemporaryDirectory(prefix="adcosim-strings-") as tmp:
-            source = Path(tmp) / f"{host['slave_module'].rpartition('_')[0]}.py"
-            source.write_text(script)
-            build_script_fmu(source, identifier, target.parent, options)
+        build_with_starts(script, host["slave_module"].rpartition("_")[0], identifier, target.parent,
+                          strings, {"canHandleVariableCommunicationStepSize": variable_step})
     return target
 
 
@@ -210,8 +188,7 @@ def _standalone_with_strings(identifier: str, strings: dict[str, str], directory
     key = f"{generator_fingerprint()}{identifier}{sorted(strings.items())!r}".encode()
     target = directory / "exported" / hashlib.sha256(key).hexdigest()[:16] / f"{identifier}.fmu"
     if not target.is_file():  # every enumerated value built, the scenario's as the start value
-        build_standalone(identifier, target.parent,
-                         slave_cls=with_strings(load_slave_class(CATALOG[identifier].script, identifier), strings))
+        build_standalone(identifier, target.parent, starts=strings)
     return target
 
 

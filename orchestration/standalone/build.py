@@ -135,7 +135,7 @@ def resolve_standalone_variant(identifier, strings, fmu_dir):
 
 
 def build_standalone(identifier, out_dir=DEFAULT_OUT, platforms=("linux64",), slave_cls=None, name=None,
-                     options=None, fmi_version="2.0"):
+                     options=None, fmi_version="2.0", starts=None):
     """Build the standalone FMU of ``identifier`` into ``out_dir``; its path.
 
     Parameters
@@ -154,6 +154,8 @@ def build_standalone(identifier, out_dir=DEFAULT_OUT, platforms=("linux64",), sl
         Model-description options (default: those of the catalog model's Python FMU).
     fmi_version : {"2.0", "3.0"}
         The FMI version of the one FMI layer's build (:mod:`orchestration.standalone.fmi3`).
+    starts : dict, optional
+        A catalog model's start values (parameter -> float or text; Strings compiled in).
 
     Raises
     ------
@@ -171,7 +173,7 @@ def build_standalone(identifier, out_dir=DEFAULT_OUT, platforms=("linux64",), sl
                    else "it has no standalone build yet")
             raise StandaloneError(identifier, f"{identifier} is not available as a standalone FMU ({why}); "
                                   f"standalone models: {', '.join(STANDALONE_MODELS)}")
-        slave_cls = load_slave_class(CATALOG[identifier].script, identifier)
+        slave_cls = with_strings(load_slave_class(CATALOG[identifier].script, identifier), starts)
     try:
         generated = generate_model(slave_cls, identifier)
     except (TraceError, ArithmeticError, ValueError) as exc:  # e.g. a constant log(-1) in an expression
