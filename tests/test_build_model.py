@@ -111,6 +111,13 @@ def test_model_refuses_unknown_models_and_the_catalog_folder(tmp_path, capsys):
     assert adcosim.main(["build", "--model", "DeadZone", "--set", "g1r=v-0.5", "--out", str(catalog)]) == 2
     assert "holds the catalog's FMUs" in capsys.readouterr().err
     assert sorted(p.name for p in catalog.iterdir()) == [FINGERPRINT_FILE] and not (tmp_path / "x").exists()
+    foreign = tmp_path / "foreign"
+    foreign.mkdir()
+    (foreign / "notes.txt").write_text("mine")
+    for standalone in ([], ["--standalone"]):
+        assert adcosim.main(["build", "--model", "DeadZone", *standalone, "--out", str(foreign)]) == 2
+        assert "--out: [" in capsys.readouterr().err
+    assert sorted(p.name for p in foreign.iterdir()) == ["notes.txt"]
 
 
 def test_the_pages_commands_run(tmp_path):

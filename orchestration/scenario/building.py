@@ -13,6 +13,7 @@ from fmu_src.models import CATALOG
 
 from ..build import FINGERPRINT_FILE, FMU_OPTIONS, FMU_SCRIPTS, build_fmus, build_with_starts
 from ..errors import ScenarioError
+from ..outputs import folder
 from ..standalone.build import DEFAULT_OUT, STANDALONE_MODELS, build_standalone, build_standalone_fmus
 from ..standalone.generate import load_slave_class
 from ..standalone.fmi3 import parse_fmi_version
@@ -56,7 +57,8 @@ def build(*, kind: str | None = None, channels: int | None = None, order: int | 
     for flag, value in (("--regressor", regressor), ("--set", sets), ("--parameter", parameters)):
         if value:
             raise ScenarioError(flag, "", "needs --controller adaptive" if flag == "--regressor"
-                                else "needs --controller, --plant or --reference (a shaped FMU)")
+                                else "needs --controller, --plant or --reference (a shaped FMU)"
+                                + (" or --model (a catalog FMU)" if flag == "--set" else ""))
     fmi_version, platforms = _target(standalone, platform, fmi)
     if standalone:
         return build_standalone_fmus(out or DEFAULT_OUT, platforms=platforms, fmi_version=fmi_version)
@@ -118,6 +120,7 @@ def _build_model(identifier, sets, standalone, platform, fmi, out) -> dict[str, 
     if (out / FINGERPRINT_FILE).is_file() or (standalone and out.resolve() == Path(DEFAULT_OUT).resolve()):
         raise ScenarioError("--out", str(out), f"holds the catalog's FMUs, whose {identifier} keeps its own start "
                             "values: refused, nothing written (give another folder)")
+    folder.check_own_folder(out, "--out", FINGERPRINT_FILE)  # a folder adcosim made, new or empty
     if standalone:
         path = build_standalone(identifier, out, platforms, fmi_version=fmi_version, starts=starts)
     else:
