@@ -26,7 +26,8 @@ What the shell does, and the pythonfmu 0.7 behaviour it is built around:
   are a subset check plus a list comprehension (pythonfmu's versions dispatch through an
   ``isinstance`` chain and two lambdas per value).
 - Communication time comes from an integer step counter, ``t = t_base + n·h``, re-based only
-  when the master changes the step size or jumps in time.
+  when the master changes the step size (by more than :data:`SAME_STEP_TOLERANCE` relative:
+  a step a few ulps off ``h`` is ``h``).
 - The FMU state (``fmi2Get/Set/SerializeFMUstate``) is the whole value list, the counter and
   the core state; serialized as JSON, whose float ``repr`` round-trips bit for bit.
 - The model description gets units, ``<UnitDefinitions>``, output dependencies and
@@ -61,6 +62,12 @@ from fmu_src.errors import NonFiniteStateError, ParameterError, StepRefusedError
 from .units import BASE_UNITS, unit_definitions
 
 STATE_FORMAT = "adcosim-fmu-state/1"
+
+SAME_STEP_TOLERANCE = 1e-12
+"""Relative difference up to which a communication step size is the instance's fixed step
+``h`` (both builds; the C runtime's ``ADC_SAME_STEP``). A master that sums its clock and passes
+``t(k+1) - t(k)`` (OMSimulator) differs from ``h`` by a few ulps: that step is taken as ``h``
+and the counter is not re-based, so the instance's time stays ``t_base + n·h``."""
 
 
 def _keep_alive_through_runtime_cleanup(slave):
@@ -350,9 +357,12 @@ class AdcosimSlave(Fmi2Slave):
         if not self._check_step(current_time, step_size, t):
             self._dirty = True
             return False
-        if step_size != self._h:  # the step counter is re-based when the step size changes
-            self._t_base, self._h, self._n = current_time, step_size, 0
+        h = self._h
+        if h is None or (step_size != h and abs(step_size - h) > SAME_STEP_TOLERANCE * h):
+            self._t_base, self._h, self._n = current_time, step_size, 0  # the step size changed: re-base
             t = current_time
+        else:
+            step_size = h  # a step within SAME_STEP_TOLERANCE of h is h
         try:
             self._step(t, step_size)
         except StepRefusedError as exc:

@@ -8,12 +8,12 @@ run of the scenario to 1e-8 relative (its CSV has 12 digits).
 Two scenarios, ``chain3`` and ``paper-generic``, amplify round-off by about ten per 3 ms once
 their controllers chatter (adcosim itself, with ``y1_0`` moved by one ulp, differs by 1e-11
 at 0.067 s and by 1e-4 at 0.12 s). OMSimulator sums its clock and passes ``h = t(k+1) - t(k)``,
-which differs from H in the last bit from the ninth step on; adcosim's FMUs then re-base their
-step counter, so the communication times differ by ulps from t = 8 ms (first bit difference:
-``reference.yd1`` at 0.01 s, read from OMSimulator's double-precision ``.mat`` result). For
-those two the comparison holds to 1e-8 up to :data:`AMPLIFYING`; a run with the FMUs' default
-Strings (what OMSimulator ran before the exported FMUs carried the scenario's) is off by far
-more from the first steps.
+which differs from H in the last bit from the ninth step on; an FMU that re-based its step
+counter on such a step would carry that into its communication times, and these two would hold
+only to 0.05 s. adcosim's FMUs take a step within 1e-12 relative of their step as that step
+(``fmu_shell.slave.SAME_STEP_TOLERANCE``, the C runtime's ``ADC_SAME_STEP``), so every scenario
+is compared over the whole second; a run with the FMUs' default Strings (what OMSimulator ran
+before the exported FMUs carried the scenario's) is off by far more from the first steps.
 """
 
 import subprocess
@@ -35,9 +35,6 @@ pytestmark = [pytest.mark.fmu, pytest.mark.external]
 
 SCENARIOS = sorted(path.stem for path in SCENARIO_DIR.glob("*.toml"))
 STOP = 1.0
-AMPLIFYING = {"chain3": 0.05, "paper-generic": 0.05}
-"""Scenarios whose chattering amplifies OMSimulator's last-bit clock differences (see the
-module docstring): compared up to this time, s."""
 
 SSP_SCHEMAS = Path(__file__).resolve().parents[2] / "shared" / "tools" / "ssp-schema-1.0.1"
 
@@ -113,13 +110,12 @@ def test_omsimulator_runs_the_export_of_every_builtin_scenario_to_adcosims_plant
             assert kinds == {"standalone"}, name
         time, theirs = read_omsimulator_csv(_omsimulator(omsimulator, archive, folder, standalone))
         ours = run(scenario)
-        until = ours.time <= AMPLIFYING.get(name, STOP)
         assert len(np.unique(time)) == len(ours.time) and time[-1] == STOP
         plant = next(c for c in scenario.components if c.name == "plant")
         for v in model_description(plant.path).modelVariables:
             if v.causality == "output":
-                expected = ours[f"plant.{v.name}"][until]
+                expected = ours[f"plant.{v.name}"]
                 build = "standalone" if standalone else "Python"
-                np.testing.assert_allclose(at_times(time, theirs[f"plant.{v.name}"], ours.time)[until], expected,
+                np.testing.assert_allclose(at_times(time, theirs[f"plant.{v.name}"], ours.time), expected,
                                            rtol=1e-8, atol=1e-8 * np.max(np.abs(expected)),
                                            err_msg=f"{name} ({build}) plant.{v.name}")

@@ -352,6 +352,28 @@ def test_reset_gives_a_fresh_instance(standalone_fmus):
     f.free()
 
 
+def test_a_step_a_few_ulps_off_h_is_h_and_a_changed_step_re_bases_in_both_builds(built_fmus, standalone_fmus):
+    """A master that sums its clock and passes ``t(k+1) - t(k)`` (as OMSimulator does): each
+    build gives the outputs of the fixed grid ``k·H`` bit for bit (the step counter is not
+    re-based by a step within 1e-12 relative of H); a step 1e-9 off is a new step size."""
+    for path in (built_fmus["Reference"], standalone_fmus["Reference"]):
+        fixed, summed = Loaded(path, "fixed").initialize(), Loaded(path, "summed").initialize()
+        t, off = 0.0, 0
+        for k in range(1000):
+            h = (t + H) - t
+            off += h != H
+            fixed.fmu.doStep(k * H, H)
+            summed.fmu.doStep(t, h)
+            t += h
+            assert summed.read() == fixed.read(), (path, k)
+        assert off > 100, off  # the summed clock is off H in most steps
+        for f, h in ((fixed, H), (summed, H * (1 + 1e-9))):
+            f.fmu.doStep(1000 * H, h)
+        assert summed.read() != fixed.read()
+        fixed.free()
+        summed.free()
+
+
 STEP_POLICY = [  # (model, how the step is taken, the status both builds return, a fragment of its one log line)
     ("Manipulator", lambda f: (f.set(u2=float("nan")), f.fmu.doStep(0.0, H)), 2, "input 'u2' = nan is not finite"),
     ("AdaptiveController", lambda f: (f.set(q1=float("inf")), f.fmu.doStep(0.0, H)), 2, "input 'q1' = inf"),

@@ -585,6 +585,10 @@ static int adc_check_step(Instance *m, double point, double step, double t) {
     return ADC_OK;
 }
 
+/* fmu_shell.slave.SAME_STEP_TOLERANCE: a step size this close (relative) to h is h (a master that
+ * passes t(k+1) - t(k) of a summed clock is a few ulps off) */
+#define ADC_SAME_STEP 1e-12
+
 int adc_do_step(Instance *m, double point, double step) {
     double t;
     int status;
@@ -592,12 +596,14 @@ int adc_do_step(Instance *m, double point, double step) {
         return adc_fail(m, ADC_ERROR, "do_step at t=%.17g before a successful exit_initialization_mode", point);
     t = adc_time(m);
     if ((status = adc_check_step(m, point, step, t)) != ADC_OK) return status;
-    if (!m->has_h || step != m->h) {  /* the step counter is re-based when the step size changes */
-        m->t_base = point;
+    if (!m->has_h || (step != m->h && fabs(step - m->h) > ADC_SAME_STEP * m->h)) {
+        m->t_base = point;  /* the step size changed: the step counter is re-based */
         m->h = step;
         m->has_h = 1;
         m->n = 0;
         t = point;
+    } else {
+        step = m->h;  /* a step within ADC_SAME_STEP of h is h */
     }
     status = adc_step(m, t, step);
     m->dirty = 1;
