@@ -413,3 +413,18 @@ def test_a_non_finite_output_is_never_ok_in_either_build(built_fmus, standalone_
         release_pythonfmu_runtime(f.fmu.dll)
         f.fmu.freeInstance()
         shutil.rmtree(f.unzipdir, ignore_errors=True)
+
+
+def test_finite_values_whose_sum_overflows_are_accepted_in_both_builds(built_fmus, standalone_fmus):
+    """The C build checks a step's inputs and the outputs it computes by one sum (a NaN or an
+    infinity makes it non-finite), then one by one only if the sum is not finite: inputs and
+    outputs near the largest double, whose sum overflows, are still a step and a read with
+    status OK, as in the Python build."""
+    big = 1.5e308
+    for path in (built_fmus["DeadZone"], standalone_fmus["DeadZone"]):
+        f = Loaded(path, "big").initialize(k1r=1.0, k2r=1.0)
+        f.set(v1=big, v2=big)
+        assert f.read() == [big, big]  # k (v - b_r) with k = 1: b_r is below big's ulp; both finite, their sum inf
+        f.fmu.doStep(0.0, H)
+        assert not [m for s, m in f.messages if s >= 2], f.messages
+        f.free()

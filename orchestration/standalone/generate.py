@@ -334,14 +334,16 @@ def _leaves(tree):
 def _tables(slave, identifier, family, variants, count):
     """The C tables of the variables (type, causality, start value) and the variants."""
     n = len(slave._store)
-    types, causes, reals, ints, strings = [], [], [], [], []
+    types, causes, access, reals, ints, strings = [], [], [], [], [], []
     params = set(slave._vr_by_name[p] for p in slave._parameter_names)
     inputs = set(slave._vr_by_name[p] for p in slave._input_names)
     for vr in range(n):
         value = slave._store[vr]
         kind = "'R'" if vr in slave._real_vrs else ("'I'" if vr in slave._integer_vrs else "'S'")
         types.append(kind)
-        causes.append(str(0 if vr in params else (1 if vr in inputs else 2)))
+        cause = 0 if vr in params else (1 if vr in inputs else 2)
+        causes.append(str(cause))
+        access.append(str(1 << (3 * ("'R'", "'I'", "'S'").index(kind) + cause)))  # ADC_ACCESS_BIT(type, causality)
         reals.append(c_double(value) if vr in slave._real_vrs else "0.0")
         ints.append(str(int(value)) if vr in slave._integer_vrs else "0")
         strings.append(c_string(value) if vr in slave._string_vrs else "NULL")
@@ -358,6 +360,7 @@ def _tables(slave, identifier, family, variants, count):
         f"const int ADC_NVR = {n};",
         f"const char ADC_TYPE[{n}] = {{{', '.join(types)}}};",
         f"const signed char ADC_CAUSALITY[{n}] = {{{', '.join(causes)}}};",
+        f"const unsigned short ADC_ACCESS[{n}] = {{{', '.join(access)}}};",
         f"const double ADC_REAL_START[{n}] = {{{', '.join(reals)}}};",
         f"const int ADC_INT_START[{n}] = {{{', '.join(ints)}}};",
         f"const char *const ADC_STRING_START[{n}] = {{{', '.join(strings)}}};",

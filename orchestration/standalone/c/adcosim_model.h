@@ -84,6 +84,7 @@ extern const char *const ADC_GUID;
 extern const int ADC_NVR;
 extern const char ADC_TYPE[];
 extern const signed char ADC_CAUSALITY[];   /* 0 parameter, 1 input, 2 output */
+extern const unsigned short ADC_ACCESS[];   /* ADC_ACCESS_BIT(type, causality) of each variable */
 extern const double ADC_REAL_START[];
 extern const int ADC_INT_START[];
 extern const char *const ADC_STRING_START[];
@@ -143,31 +144,45 @@ int adc_refresh_outputs(Instance *m);
 int adc_refuse_vrs(Instance *m, const unsigned int vr[], size_t n, const void *values, char type, int set,
                    unsigned int offset);  /* one log line for the first bad argument; ADC_ERROR */
 
-/* 1 if the values are given and every vr[i] - offset is a variable of the type (writable: set) */
-static inline int adc_vrs_ok(const Instance *m, const unsigned int vr[], size_t n, const void *values, char type,
-                             int set, unsigned int offset) {
+/* ADC_ACCESS[vr]: one bit, 1 << (3 * type + causality), type 0 Real, 1 Integer, 2 String, causality
+ * 0 parameter, 1 input, 2 output: a call's whole rule for a value reference is one AND */
+#define ADC_ACCESS_BIT(type, causality) (1u << (3 * (type) + (causality)))
+static inline unsigned int adc_access_mask(const Instance *m, char type, int set) {
+    unsigned int shift = type == 'R' ? 0u : (type == 'I' ? 3u : 6u);
+    unsigned int causalities = set ? (m->initialized ? 2u : 3u) : 7u;  /* set: inputs (parameters before init) */
+    return causalities << shift;
+}
+
+/* the OR of the access bits of every vr[i] - offset if the values are given and each is a variable
+ * of the type (writable: set), else 0; 1 << 9 for none (n == 0) */
+static inline unsigned int adc_vrs_access(const Instance *m, const unsigned int vr[], size_t n, const void *values,
+                                          char type, int set, unsigned int offset) {
+    const unsigned int mask = adc_access_mask(m, type, set), nvr = (unsigned int)ADC_NVR;
+    unsigned int seen = 1u << 9;
     size_t i;
-    if (n == 0) return 1;
+    if (n == 0) return seen;
     if (vr == NULL || values == NULL) return 0;
     for (i = 0; i < n; i++) {
-        unsigned int v = vr[i] - offset;
-        if (!(vr[i] >= offset && v < (unsigned int)ADC_NVR && ADC_TYPE[v] == type)) return 0;
-        if (set && !(ADC_CAUSALITY[v] == 1 || (ADC_CAUSALITY[v] == 0 && !m->initialized))) return 0;
+        unsigned int v = vr[i] - offset, a;  /* vr[i] < offset wraps to above any ADC_NVR */
+        if (!(v < nvr && vr[i] >= offset)) return 0;
+        a = ADC_ACCESS[v];
+        if (!(a & mask)) return 0;
+        seen |= a;
     }
-    return 1;
+    return seen;
+}
+
+static inline int adc_vrs_ok(const Instance *m, const unsigned int vr[], size_t n, const void *values, char type,
+                             int set, unsigned int offset) {
+    return adc_vrs_access(m, vr, n, values, type, set, offset) != 0;
 }
 
 /* outputs computed when read after a change (the Python shell's rule) */
 static inline int adc_get_real(Instance *m, const unsigned int vr[], size_t n, double value[], unsigned int offset) {
     size_t i;
-    if (!adc_vrs_ok(m, vr, n, value, 'R', 0, offset)) return adc_refuse_vrs(m, vr, n, value, 'R', 0, offset);
-    if (m->dirty) {
-        for (i = 0; i < n; i++)
-            if (ADC_CAUSALITY[vr[i] - offset] == 2) {
-                if (adc_refresh_outputs(m) != ADC_OK) return ADC_ERROR;
-                break;
-            }
-    }
+    unsigned int seen = adc_vrs_access(m, vr, n, value, 'R', 0, offset);
+    if (!seen) return adc_refuse_vrs(m, vr, n, value, 'R', 0, offset);
+    if (m->dirty && (seen & ADC_ACCESS_BIT(0, 2)) && adc_refresh_outputs(m) != ADC_OK) return ADC_ERROR;
     for (i = 0; i < n; i++) value[i] = m->r[vr[i] - offset];
     return ADC_OK;
 }

@@ -285,6 +285,17 @@ static int adc_delay_step(Instance *m, double t, double h) {
 }
 #endif
 
+/* 1 if every r[vr[i]] is finite, in one pass of a load and an add per value, without a branch:
+ * a NaN or an infinity makes the sum NaN or infinite, so a finite sum means every value is
+ * finite (a sum that overflows from finite values gives 0 here: the caller then checks the
+ * values one by one, to name the first bad one or find none) */
+static inline int adc_all_finite(const double *r, const int vr[], int n) {
+    double sum = 0.0;
+    int i;
+    for (i = 0; i < n; i++) sum += r[vr[i]];
+    return isfinite(sum);
+}
+
 int adc_refresh_outputs(Instance *m) {
     int status, vr, i;
     if (!m->initialized && (status = adc_ensure_built(m)) != ADC_OK) return status;
@@ -294,10 +305,11 @@ int adc_refresh_outputs(Instance *m) {
     status = ADC_OUTPUTS[m->variant](m, adc_time(m));
 #endif
     if (status != ADC_OK) return status;
-    for (i = 0; i < ADC_NOUTPUTS; i++)  /* a Real output is never non-finite with status OK */
-        if (!isfinite(m->r[vr = ADC_OUTPUT_VRS[i]]))
-            return adc_fail(m, ADC_ERROR, "t=%.17g: output '%s' = %.17g is not finite: the outputs are refused "
-                            "(check the inputs and parameters)", adc_time(m), ADC_NAME[vr], m->r[vr]);
+    if (!adc_all_finite(m->r, ADC_OUTPUT_VRS, ADC_NOUTPUTS))  /* a Real output is never non-finite with status OK */
+        for (i = 0; i < ADC_NOUTPUTS; i++)
+            if (!isfinite(m->r[vr = ADC_OUTPUT_VRS[i]]))
+                return adc_fail(m, ADC_ERROR, "t=%.17g: output '%s' = %.17g is not finite: the outputs are refused "
+                                "(check the inputs and parameters)", adc_time(m), ADC_NAME[vr], m->r[vr]);
     m->dirty = 0;
     return ADC_OK;
 }
@@ -579,9 +591,10 @@ static int adc_check_step(Instance *m, double point, double step, double t) {
                         "(steps must follow each other)", point, t);
     if (!((double)m->n < ADC_MAX_COUNT))
         return adc_fail(m, ADC_ERROR, "the instance has taken %.17g steps: no more can be counted", (double)m->n);
-    for (i = 0; i < ADC_NINPUTS; i++)
-        if (!isfinite(m->r[vr = ADC_INPUT_VRS[i]]))
-            return adc_fail(m, ADC_DISCARD, "t=%.17g: input '%s' = %.17g is not finite: the step is discarded", t, ADC_NAME[vr], m->r[vr]);
+    if (!adc_all_finite(m->r, ADC_INPUT_VRS, ADC_NINPUTS))
+        for (i = 0; i < ADC_NINPUTS; i++)
+            if (!isfinite(m->r[vr = ADC_INPUT_VRS[i]]))
+                return adc_fail(m, ADC_DISCARD, "t=%.17g: input '%s' = %.17g is not finite: the step is discarded", t, ADC_NAME[vr], m->r[vr]);
     return ADC_OK;
 }
 
