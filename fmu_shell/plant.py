@@ -25,7 +25,7 @@ class PlantSlave(AdcosimSlave):
     def _step(self, t, h):
         store = self._store
         plant = self.plant
-        plant.do_step(h, store[self._u], store[self._delayed] if plant._external else None)
+        plant.do_step(h, store[self._u], store[self._delayed] if plant.external else None)
 
     def _core_state(self):
         return self.plant.get_state()

@@ -446,6 +446,12 @@ class GeneralAdaptiveLaw(SampledDataLaw):
         super().reset()
         self.weights = [[float(w) for w in ws] for ws in self._W_hat_0]
 
+    def forget_cache(self):
+        """Drop the signals cached for the last input vector, so the next evaluation computes
+        them (the standalone generator calls it before each traced evaluation: traced inputs
+        compare equal to the last ones)."""
+        self._key = None
+
     def _signals(self, x):
         """``(e, s, Ψ, Υ)``, each a tuple over the channels, cached for the input vector ``x``."""
         key = tuple(x)

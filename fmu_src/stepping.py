@@ -55,6 +55,27 @@ class SteppedPlant:
         """The state, in the order of the plant's outputs."""
         return self.state
 
+    @property
+    def external(self):
+        """True when the delayed values come from inputs (no history kept)."""
+        return self._external
+
+    # -- what the standalone generator reads (orchestration/standalone/generate.py) ----------
+
+    def trace_interface(self):
+        """The constants of the plant's C build: ``{"window": s, "max_step": s, "external": bool}``
+        (the longest delay the history covers, the bound of the internal step, delayed values
+        from inputs). With :meth:`trace_one_substep`, the public plant's side of the generator:
+        a new plant built on this class needs no change there."""
+        return {"window": self._window, "max_step": self._max_step, "external": self._external}
+
+    def trace_one_substep(self, hs):
+        """Make every later :meth:`do_step` of this instance one internal RK4 step of ``hs``
+        (s, possibly a traced value) off the grid, whatever the communication step: how the
+        generator traces the body of one internal step. Only for tracing: the instance is then
+        no longer a simulation of the plant."""
+        self._substeps_for = lambda step: (0, hs)
+
     def _substeps_for(self, step):
         """The internal steps of the communication step ``step`` (s): ``(n, tail)``.
 

@@ -115,6 +115,13 @@ class TransportDelayBank:
         self.grid = None
         self.ended = False  # a final step shorter than the grid's has run
 
+    def trace_interface(self):
+        """What the standalone generator reads of the bank (orchestration/standalone/generate.py):
+        ``{"max_delays": (s, ...), "initials": (value or None, ...), "taus": (callable, ...)}``
+        per channel, ``taus[i](t)`` the delay τ_i (s) at ``t`` (s)."""
+        return {"max_delays": tuple(c.max_delay for c in self.params.channels), "initials": self.initials,
+                "taus": self.taus}
+
     def _fix_grid(self, start, step):
         self.grid = (float(start), float(step))
         self.lines = [DelayLine(tau, c.max_delay, step, start, initial)

@@ -121,3 +121,30 @@ def test_a_value_the_c_cannot_keep_is_refused():
     for convert in (int, round, math.floor, lambda v: v // 2, traced_math.floor, traced_math.fsum):
         with pytest.raises(TraceError):
             convert(x) if convert is not traced_math.fsum else convert([x, 1.0])
+
+
+def test_the_generator_reads_the_cores_only_through_their_public_trace_interface():
+    """``orchestration/standalone/generate.py`` reads a plant, a delay bank and a law through
+    ``trace_interface()``, ``trace_one_substep()`` and ``forget_cache()`` (documented on the
+    cores), never a private attribute of theirs, and patches none: a new core of a family needs
+    no change in the generator. The values are the cores' own."""
+    import re
+    from pathlib import Path
+
+    from fmu_src.general import GeneralAdaptiveLaw
+    from fmu_src.plant import ManipulatorParams, ManipulatorPlant
+    from fmu_src.stepping import SteppedPlant
+    from fmu_src.transport_delay import TransportDelayBank, TransportDelayParams
+
+    source = (Path(__file__).resolve().parents[1] / "orchestration" / "standalone" / "generate.py").read_text()
+    assert not re.findall(r"\b(?:plant|core|bank|law|interface)\._\w+", source)
+    assert all(hasattr(cls, name) for cls, name in ((SteppedPlant, "trace_interface"), (SteppedPlant, "trace_one_substep"),
+                                                    (TransportDelayBank, "trace_interface"),
+                                                    (GeneralAdaptiveLaw, "forget_cache")))
+    params = ManipulatorParams()
+    assert ManipulatorPlant(params).trace_interface() == {
+        "window": max(params.tau1.max_delay, params.tau2.max_delay), "max_step": params.max_step, "external": False}
+    bank = TransportDelayBank(TransportDelayParams().validate())
+    interface = bank.trace_interface()
+    assert interface["max_delays"] == tuple(c.max_delay for c in bank.params.channels)
+    assert interface["initials"] == bank.initials and interface["taus"] == bank.taus

@@ -262,10 +262,11 @@ def _kernels(slave, family, core, tracer):
     if family == "plant":
         plant = core
         initial = list(plant.state)
-        extra = {"m->p.window": plant._window, "m->p.max_step": plant._max_step,
-                 "m->p.internal": 0.0 if plant._external else 1.0}
+        interface = plant.trace_interface()
+        extra = {"m->p.window": interface["window"], "m->p.max_step": interface["max_step"],
+                 "m->p.internal": 0.0 if interface["external"] else 1.0}
         nstate = len(initial)
-        external = plant._external
+        external = interface["external"]
 
         def set_plant_state():
             plant.state = tuple(tracer.input(f"m->st[{j}]") for j in range(nstate))
@@ -276,7 +277,7 @@ def _kernels(slave, family, core, tracer):
 
         def step():
             set_plant_state()
-            plant._substeps_for = lambda step: (0, tracer.input("m->p.hs"))  # one RK4 step of hs
+            plant.trace_one_substep(tracer.input("m->p.hs"))
             plant.h = tracer.input("m->p.h")
             plant.steps = tracer.input("k")
             plant.t0 = tracer.input("m->p.t0")
@@ -286,16 +287,16 @@ def _kernels(slave, family, core, tracer):
 
         return initial, extra, nstate, outputs, step
     if family == "delay":
-        bank = core
+        interface = core.trace_interface()
         extra = {}
-        for i, (channel, initial_value) in enumerate(zip(bank.params.channels, bank.initials)):
-            extra[f"m->d.max_delay[{i}]"] = channel.max_delay
+        for i, (max_delay, initial_value) in enumerate(zip(interface["max_delays"], interface["initials"])):
+            extra[f"m->d.max_delay[{i}]"] = max_delay
             extra[f"m->d.has_initial[{i}]"] = 0.0 if initial_value is None else 1.0
             extra[f"m->d.initial[{i}]"] = 0.0 if initial_value is None else initial_value
 
         def taus():
             t = tracer.input("t")
-            return {f"m->d.tau[{i}]": tau(t) for i, tau in enumerate(bank.taus)}
+            return {f"m->d.tau[{i}]": tau(t) for i, tau in enumerate(interface["taus"])}
 
         return [], extra, 0, taus, lambda: {}
     shape = slave._core_state()
@@ -305,8 +306,9 @@ def _kernels(slave, family, core, tracer):
     def set_state():
         if shape is not None:
             slave._set_core_state(_rebuild(shape, iter([tracer.input(f"m->st[{j}]") for j in range(nstate)])))
-        if core is not None and hasattr(core, "_key"):
-            core._key = None
+        forget = getattr(core, "forget_cache", None)  # a core that caches per input vector
+        if forget is not None:
+            forget()
 
     def outputs():
         set_state()
