@@ -428,3 +428,36 @@ def test_finite_values_whose_sum_overflows_are_accepted_in_both_builds(built_fmu
         f.fmu.doStep(0.0, H)
         assert not [m for s, m in f.messages if s >= 2], f.messages
         f.free()
+
+
+def test_a_non_finite_input_refuses_every_step_until_it_is_replaced_in_both_builds(built_fmus, standalone_fmus):
+    """The C build screens the inputs as they are set and checks them at the step only after a
+    non-finite one was set or a state restored: a NaN set in one call and a finite value set to
+    the other input in the next still refuse the step, as does a restored state holding the NaN;
+    once replaced, the step is taken."""
+    for path in (built_fmus["DeadZone"], standalone_fmus["DeadZone"]):
+        f = Loaded(path, "screen").initialize()
+        statuses = []
+
+        def step(t):
+            try:
+                f.fmu.doStep(t, H)
+                statuses.append(0)
+            except FMICallException as exc:
+                statuses.append(exc.status)
+
+        f.set(v1=float("nan"))
+        state = f.fmu.getFMUstate()
+        f.set(v2=1.0)
+        step(0.0)
+        f.set(v1=1.0)
+        step(0.0)
+        f.fmu.setFMUstate(state)  # back to t = 0 with v1 = NaN
+        step(0.0)
+        f.set(v1=2.0)
+        step(0.0)
+        f.set(v2=float("inf"))  # after a step that found the inputs finite
+        step(H)
+        assert statuses == [2, 0, 2, 0, 2], (path, statuses)
+        f.fmu.freeFMUstate(state)
+        f.free()

@@ -64,6 +64,7 @@ typedef struct Instance {
     char *name;
     int logging_on, mode, initialized, built, dirty, variant;
     int has_h;
+    int screen;                            /* a Real input may be non-finite: the next step checks each */
     double t_base, h;
     long long n;
     double *r; int *iv; char **s;          /* every variable by value reference */
@@ -190,8 +191,10 @@ static inline int adc_get_real(Instance *m, const unsigned int vr[], size_t n, d
 static inline int adc_set_real(Instance *m, const unsigned int vr[], size_t n, const double value[],
                                unsigned int offset) {
     size_t i;
+    double sum = 0.0;  /* finite: every value is (a NaN or an infinity makes it non-finite) */
     if (!adc_vrs_ok(m, vr, n, value, 'R', 1, offset)) return adc_refuse_vrs(m, vr, n, value, 'R', 1, offset);
-    for (i = 0; i < n; i++) m->r[vr[i] - offset] = value[i];
+    for (i = 0; i < n; i++) sum += (m->r[vr[i] - offset] = value[i]);
+    if (!isfinite(sum)) m->screen = 1;  /* overflowing finite values too: the step then finds them fine */
     m->dirty = 1;
     return ADC_OK;
 }

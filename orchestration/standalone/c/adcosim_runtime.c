@@ -131,6 +131,7 @@ static int adc_start_values(Instance *m) {
         if (ADC_TYPE[vr] == 'S' && !(m->s[vr] = adc_strdup(ADC_STRING_START[vr]))) return 0;
     }
     m->mode = ADC_MODE_INSTANTIATED;
+    m->screen = 1;  /* the start values are checked at the first step like any input */
     m->initialized = m->built = 0;
     m->variant = 0;
     m->dirty = 1;
@@ -591,10 +592,12 @@ static int adc_check_step(Instance *m, double point, double step, double t) {
                         "(steps must follow each other)", point, t);
     if (!((double)m->n < ADC_MAX_COUNT))
         return adc_fail(m, ADC_ERROR, "the instance has taken %.17g steps: no more can be counted", (double)m->n);
-    if (!adc_all_finite(m->r, ADC_INPUT_VRS, ADC_NINPUTS))
+    if (m->screen) {  /* the inputs are screened as they are set (adc_set_real): only then checked here */
         for (i = 0; i < ADC_NINPUTS; i++)
             if (!isfinite(m->r[vr = ADC_INPUT_VRS[i]]))
                 return adc_fail(m, ADC_DISCARD, "t=%.17g: input '%s' = %.17g is not finite: the step is discarded", t, ADC_NAME[vr], m->r[vr]);
+        m->screen = 0;
+    }
     return ADC_OK;
 }
 
@@ -978,6 +981,7 @@ int adc_state_set(Instance *m, const void *state) {
     *m = t;
     ADC_UNLOCK();
     m->dirty = 1;
+    m->screen = 1;  /* the restored inputs are checked at the next step */
     return ADC_OK;
 }
 
