@@ -352,6 +352,28 @@ def test_reset_gives_a_fresh_instance(standalone_fmus):
     f.free()
 
 
+def test_a_step_a_few_ulps_off_h_is_h_and_a_changed_step_re_bases_in_both_builds(built_fmus, standalone_fmus):
+    """A master that sums its clock and passes ``t(k+1) - t(k)`` (as OMSimulator does): each
+    build gives the outputs of the fixed grid ``k·H`` bit for bit (the step counter is not
+    re-based by a step within 1e-12 relative of H); a step 1e-9 off is a new step size."""
+    for path in (built_fmus["Reference"], standalone_fmus["Reference"]):
+        fixed, summed = Loaded(path, "fixed").initialize(), Loaded(path, "summed").initialize()
+        t, off = 0.0, 0
+        for k in range(1000):
+            h = (t + H) - t
+            off += h != H
+            fixed.fmu.doStep(k * H, H)
+            summed.fmu.doStep(t, h)
+            t += h
+            assert summed.read() == fixed.read(), (path, k)
+        assert off > 100, off  # the summed clock is off H in most steps
+        for f, h in ((fixed, H), (summed, H * (1 + 1e-9))):
+            f.fmu.doStep(1000 * H, h)
+        assert summed.read() != fixed.read()
+        fixed.free()
+        summed.free()
+
+
 STEP_POLICY = [  # (model, how the step is taken, the status both builds return, a fragment of its one log line)
     ("Manipulator", lambda f: (f.set(u2=float("nan")), f.fmu.doStep(0.0, H)), 2, "input 'u2' = nan is not finite"),
     ("AdaptiveController", lambda f: (f.set(q1=float("inf")), f.fmu.doStep(0.0, H)), 2, "input 'q1' = inf"),
@@ -391,3 +413,51 @@ def test_a_non_finite_output_is_never_ok_in_either_build(built_fmus, standalone_
         release_pythonfmu_runtime(f.fmu.dll)
         f.fmu.freeInstance()
         shutil.rmtree(f.unzipdir, ignore_errors=True)
+
+
+def test_finite_values_whose_sum_overflows_are_accepted_in_both_builds(built_fmus, standalone_fmus):
+    """The C build checks a step's inputs and the outputs it computes by one sum (a NaN or an
+    infinity makes it non-finite), then one by one only if the sum is not finite: inputs and
+    outputs near the largest double, whose sum overflows, are still a step and a read with
+    status OK, as in the Python build."""
+    big = 1.5e308
+    for path in (built_fmus["DeadZone"], standalone_fmus["DeadZone"]):
+        f = Loaded(path, "big").initialize(k1r=1.0, k2r=1.0)
+        f.set(v1=big, v2=big)
+        assert f.read() == [big, big]  # k (v - b_r) with k = 1: b_r is below big's ulp; both finite, their sum inf
+        f.fmu.doStep(0.0, H)
+        assert not [m for s, m in f.messages if s >= 2], f.messages
+        f.free()
+
+
+def test_a_non_finite_input_refuses_every_step_until_it_is_replaced_in_both_builds(built_fmus, standalone_fmus):
+    """The C build screens the inputs as they are set and checks them at the step only after a
+    non-finite one was set or a state restored: a NaN set in one call and a finite value set to
+    the other input in the next still refuse the step, as does a restored state holding the NaN;
+    once replaced, the step is taken."""
+    for path in (built_fmus["DeadZone"], standalone_fmus["DeadZone"]):
+        f = Loaded(path, "screen").initialize()
+        statuses = []
+
+        def step(t):
+            try:
+                f.fmu.doStep(t, H)
+                statuses.append(0)
+            except FMICallException as exc:
+                statuses.append(exc.status)
+
+        f.set(v1=float("nan"))
+        state = f.fmu.getFMUstate()
+        f.set(v2=1.0)
+        step(0.0)
+        f.set(v1=1.0)
+        step(0.0)
+        f.fmu.setFMUstate(state)  # back to t = 0 with v1 = NaN
+        step(0.0)
+        f.set(v1=2.0)
+        step(0.0)
+        f.set(v2=float("inf"))  # after a step that found the inputs finite
+        step(H)
+        assert statuses == [2, 0, 2, 0, 2], (path, statuses)
+        f.fmu.freeFMUstate(state)
+        f.free()

@@ -262,10 +262,11 @@ def _kernels(slave, family, core, tracer):
     if family == "plant":
         plant = core
         initial = list(plant.state)
-        extra = {"m->p.window": plant._window, "m->p.max_step": plant._max_step,
-                 "m->p.internal": 0.0 if plant._external else 1.0}
+        interface = plant.trace_interface()
+        extra = {"m->p.window": interface["window"], "m->p.max_step": interface["max_step"],
+                 "m->p.internal": 0.0 if interface["external"] else 1.0}
         nstate = len(initial)
-        external = plant._external
+        external = interface["external"]
 
         def set_plant_state():
             plant.state = tuple(tracer.input(f"m->st[{j}]") for j in range(nstate))
@@ -276,7 +277,7 @@ def _kernels(slave, family, core, tracer):
 
         def step():
             set_plant_state()
-            plant._substeps_for = lambda step: (0, tracer.input("m->p.hs"))  # one RK4 step of hs
+            plant.trace_one_substep(tracer.input("m->p.hs"))
             plant.h = tracer.input("m->p.h")
             plant.steps = tracer.input("k")
             plant.t0 = tracer.input("m->p.t0")
@@ -286,16 +287,16 @@ def _kernels(slave, family, core, tracer):
 
         return initial, extra, nstate, outputs, step
     if family == "delay":
-        bank = core
+        interface = core.trace_interface()
         extra = {}
-        for i, (channel, initial_value) in enumerate(zip(bank.params.channels, bank.initials)):
-            extra[f"m->d.max_delay[{i}]"] = channel.max_delay
+        for i, (max_delay, initial_value) in enumerate(zip(interface["max_delays"], interface["initials"])):
+            extra[f"m->d.max_delay[{i}]"] = max_delay
             extra[f"m->d.has_initial[{i}]"] = 0.0 if initial_value is None else 1.0
             extra[f"m->d.initial[{i}]"] = 0.0 if initial_value is None else initial_value
 
         def taus():
             t = tracer.input("t")
-            return {f"m->d.tau[{i}]": tau(t) for i, tau in enumerate(bank.taus)}
+            return {f"m->d.tau[{i}]": tau(t) for i, tau in enumerate(interface["taus"])}
 
         return [], extra, 0, taus, lambda: {}
     shape = slave._core_state()
@@ -305,8 +306,9 @@ def _kernels(slave, family, core, tracer):
     def set_state():
         if shape is not None:
             slave._set_core_state(_rebuild(shape, iter([tracer.input(f"m->st[{j}]") for j in range(nstate)])))
-        if core is not None and hasattr(core, "_key"):
-            core._key = None
+        forget = getattr(core, "forget_cache", None)  # a core that caches per input vector
+        if forget is not None:
+            forget()
 
     def outputs():
         set_state()
@@ -334,14 +336,16 @@ def _leaves(tree):
 def _tables(slave, identifier, family, variants, count):
     """The C tables of the variables (type, causality, start value) and the variants."""
     n = len(slave._store)
-    types, causes, reals, ints, strings = [], [], [], [], []
+    types, causes, access, reals, ints, strings = [], [], [], [], [], []
     params = set(slave._vr_by_name[p] for p in slave._parameter_names)
     inputs = set(slave._vr_by_name[p] for p in slave._input_names)
     for vr in range(n):
         value = slave._store[vr]
         kind = "'R'" if vr in slave._real_vrs else ("'I'" if vr in slave._integer_vrs else "'S'")
         types.append(kind)
-        causes.append(str(0 if vr in params else (1 if vr in inputs else 2)))
+        cause = 0 if vr in params else (1 if vr in inputs else 2)
+        causes.append(str(cause))
+        access.append(str(1 << (3 * ("'R'", "'I'", "'S'").index(kind) + cause)))  # ADC_ACCESS_BIT(type, causality)
         reals.append(c_double(value) if vr in slave._real_vrs else "0.0")
         ints.append(str(int(value)) if vr in slave._integer_vrs else "0")
         strings.append(c_string(value) if vr in slave._string_vrs else "NULL")
@@ -358,6 +362,7 @@ def _tables(slave, identifier, family, variants, count):
         f"const int ADC_NVR = {n};",
         f"const char ADC_TYPE[{n}] = {{{', '.join(types)}}};",
         f"const signed char ADC_CAUSALITY[{n}] = {{{', '.join(causes)}}};",
+        f"const unsigned short ADC_ACCESS[{n}] = {{{', '.join(access)}}};",
         f"const double ADC_REAL_START[{n}] = {{{', '.join(reals)}}};",
         f"const int ADC_INT_START[{n}] = {{{', '.join(ints)}}};",
         f"const char *const ADC_STRING_START[{n}] = {{{', '.join(strings)}}};",

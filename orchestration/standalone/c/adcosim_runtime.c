@@ -131,6 +131,7 @@ static int adc_start_values(Instance *m) {
         if (ADC_TYPE[vr] == 'S' && !(m->s[vr] = adc_strdup(ADC_STRING_START[vr]))) return 0;
     }
     m->mode = ADC_MODE_INSTANTIATED;
+    m->screen = 1;  /* the start values are checked at the first step like any input */
     m->initialized = m->built = 0;
     m->variant = 0;
     m->dirty = 1;
@@ -285,6 +286,17 @@ static int adc_delay_step(Instance *m, double t, double h) {
 }
 #endif
 
+/* 1 if every r[vr[i]] is finite, in one pass of a load and an add per value, without a branch:
+ * a NaN or an infinity makes the sum NaN or infinite, so a finite sum means every value is
+ * finite (a sum that overflows from finite values gives 0 here: the caller then checks the
+ * values one by one, to name the first bad one or find none) */
+static inline int adc_all_finite(const double *r, const int vr[], int n) {
+    double sum = 0.0;
+    int i;
+    for (i = 0; i < n; i++) sum += r[vr[i]];
+    return isfinite(sum);
+}
+
 int adc_refresh_outputs(Instance *m) {
     int status, vr, i;
     if (!m->initialized && (status = adc_ensure_built(m)) != ADC_OK) return status;
@@ -294,10 +306,11 @@ int adc_refresh_outputs(Instance *m) {
     status = ADC_OUTPUTS[m->variant](m, adc_time(m));
 #endif
     if (status != ADC_OK) return status;
-    for (i = 0; i < ADC_NOUTPUTS; i++)  /* a Real output is never non-finite with status OK */
-        if (!isfinite(m->r[vr = ADC_OUTPUT_VRS[i]]))
-            return adc_fail(m, ADC_ERROR, "t=%.17g: output '%s' = %.17g is not finite: the outputs are refused "
-                            "(check the inputs and parameters)", adc_time(m), ADC_NAME[vr], m->r[vr]);
+    if (!adc_all_finite(m->r, ADC_OUTPUT_VRS, ADC_NOUTPUTS))  /* a Real output is never non-finite with status OK */
+        for (i = 0; i < ADC_NOUTPUTS; i++)
+            if (!isfinite(m->r[vr = ADC_OUTPUT_VRS[i]]))
+                return adc_fail(m, ADC_ERROR, "t=%.17g: output '%s' = %.17g is not finite: the outputs are refused "
+                                "(check the inputs and parameters)", adc_time(m), ADC_NAME[vr], m->r[vr]);
     m->dirty = 0;
     return ADC_OK;
 }
@@ -579,11 +592,18 @@ static int adc_check_step(Instance *m, double point, double step, double t) {
                         "(steps must follow each other)", point, t);
     if (!((double)m->n < ADC_MAX_COUNT))
         return adc_fail(m, ADC_ERROR, "the instance has taken %.17g steps: no more can be counted", (double)m->n);
-    for (i = 0; i < ADC_NINPUTS; i++)
-        if (!isfinite(m->r[vr = ADC_INPUT_VRS[i]]))
-            return adc_fail(m, ADC_DISCARD, "t=%.17g: input '%s' = %.17g is not finite: the step is discarded", t, ADC_NAME[vr], m->r[vr]);
+    if (m->screen) {  /* the inputs are screened as they are set (adc_set_real): only then checked here */
+        for (i = 0; i < ADC_NINPUTS; i++)
+            if (!isfinite(m->r[vr = ADC_INPUT_VRS[i]]))
+                return adc_fail(m, ADC_DISCARD, "t=%.17g: input '%s' = %.17g is not finite: the step is discarded", t, ADC_NAME[vr], m->r[vr]);
+        m->screen = 0;
+    }
     return ADC_OK;
 }
+
+/* fmu_shell.slave.SAME_STEP_TOLERANCE: a step size this close (relative) to h is h (a master that
+ * passes t(k+1) - t(k) of a summed clock is a few ulps off) */
+#define ADC_SAME_STEP 1e-12
 
 int adc_do_step(Instance *m, double point, double step) {
     double t;
@@ -592,12 +612,14 @@ int adc_do_step(Instance *m, double point, double step) {
         return adc_fail(m, ADC_ERROR, "do_step at t=%.17g before a successful exit_initialization_mode", point);
     t = adc_time(m);
     if ((status = adc_check_step(m, point, step, t)) != ADC_OK) return status;
-    if (!m->has_h || step != m->h) {  /* the step counter is re-based when the step size changes */
-        m->t_base = point;
+    if (!m->has_h || (step != m->h && fabs(step - m->h) > ADC_SAME_STEP * m->h)) {
+        m->t_base = point;  /* the step size changed: the step counter is re-based */
         m->h = step;
         m->has_h = 1;
         m->n = 0;
         t = point;
+    } else {
+        step = m->h;  /* a step within ADC_SAME_STEP of h is h */
     }
     status = adc_step(m, t, step);
     m->dirty = 1;
@@ -959,6 +981,7 @@ int adc_state_set(Instance *m, const void *state) {
     *m = t;
     ADC_UNLOCK();
     m->dirty = 1;
+    m->screen = 1;  /* the restored inputs are checked at the next step */
     return ADC_OK;
 }
 
