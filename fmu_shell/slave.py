@@ -39,7 +39,7 @@ What the shell does, and the pythonfmu 0.7 behaviour it is built around:
   them again in ``fmi2FreeInstance``; the methods it calls are wrapped by
   :func:`_runtime_entry`, which takes one extra reference to each before the exception
   leaves, so the instance survives and is freed once.
-- adcosim's loader (``orchestration/cosim/native/loader.c``) serves the hot calls itself: it takes
+- adcosim's loader (``orchestration/packaging/loader.c``) serves the hot calls itself: it takes
   each new instance from ``_adcosim_loader.constructed`` (where ``__init__`` leaves it) and
   calls :meth:`AdcosimSlave._get_real`, :meth:`AdcosimSlave._set_real` and
   :meth:`AdcosimSlave._do_step` directly, with the runtime's statuses and logging rule.

@@ -23,7 +23,6 @@ from fmu_src.models import MODELS
 from .errors import ScenarioError
 from .outputs import folder
 from .packaging.bundle import BUNDLE_SOURCE, LOADER_SOURCE, make_hermetic, python_for_hosts
-from .packaging.bundle import compile_step_runner  # noqa: F401  (cosim.native_steps imports it from here, for now)
 
 __all__ = ["FMU_SCRIPTS", "FMU_OPTIONS", "BuildError", "build_fmu", "build_fmus", "build_script_fmu", "ensure_fmus",
            "source_fingerprint", "build_with_starts"]

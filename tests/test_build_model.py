@@ -104,7 +104,7 @@ def test_model_refuses_unknown_models_and_the_catalog_folder(tmp_path, capsys):
     assert adcosim.main(["build", "--model", "Deadzone", "--out", str(tmp_path / "x")]) == 2
     assert "--model: [Deadzone] allowed: Manipulator, DeadZone," in capsys.readouterr().err
     assert adcosim.main(["build", "--model", "NeuralController", "--standalone", "--out", str(tmp_path / "x")]) == 2
-    assert "has no standalone build; allowed: Reference," in capsys.readouterr().err
+    assert "has no standalone build (its law stays Python-only); allowed: Manipulator," in capsys.readouterr().err
     catalog = tmp_path / "fmus"
     catalog.mkdir()
     (catalog / FINGERPRINT_FILE).write_text("x")

@@ -191,9 +191,9 @@ LATE_IMPORTS = {
     "orchestration/cli.py": "each subcommand imports what it runs: 'adcosim --help' and "
                             "'--version' start without fmpy and matplotlib",
     "orchestration/studies/commands.py: orchestration.hosts.libcosim": "libcosimpy is an optional extra",
-    "orchestration/cosim/native_steps.py: orchestration.build": "the step runner is compiled by build, "
-                                                          "once per source: build's imports stay off "
-                                                          "every run's start-up",
+    "orchestration/cosim/native_steps.py: orchestration.packaging.bundle": "the step runner is compiled by "
+                                                                          "the packaging's compiler, once per "
+                                                                          "source: off every run's start-up",
 }
 """The function-local imports of project modules outside the configuration path, with why."""
 

@@ -159,7 +159,7 @@ def library() -> ctypes.PyDLL | None:
     try:
         target = _library_dir() / f"steps-{key}.so"
         if not target.is_file():
-            from ..build import compile_step_runner  # only to compile, once per source: not at start-up
+            from ..packaging.bundle import compile_step_runner  # only to compile, once per source: not at start-up
 
             _reason = compile_step_runner(SOURCE, target)
     except OSError as exc:

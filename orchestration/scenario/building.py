@@ -110,7 +110,9 @@ def _build_model(identifier, sets, standalone, platform, fmi, out) -> dict[str, 
     if identifier not in CATALOG:
         raise ScenarioError("--model", identifier, f"allowed: {', '.join(CATALOG)}")
     if standalone and identifier not in STANDALONE_MODELS:
-        raise ScenarioError("--model", identifier, f"has no standalone build; allowed: {', '.join(STANDALONE_MODELS)}")
+        why = CATALOG[identifier].python_only or "not built standalone"
+        raise ScenarioError("--model", identifier, f"has no standalone build ({why}); "
+                                                   f"allowed: {', '.join(STANDALONE_MODELS)}")
     try:
         starts = model_starts(identifier, parse_assignments(sets, "--set"))
     except ShapeError as exc:

@@ -21,7 +21,7 @@ import zipfile
 from pathlib import Path
 from xml.etree.ElementTree import SubElement, indent, tostring
 
-from fmu_src.models import CATALOG
+from fmu_src.models import CATALOG, MODELS
 
 from ..build import BUILD_OPTIONS, FINGERPRINT_FILE, FMU_OPTIONS, _ROOT, ensure_fmus
 from ..errors import ScenarioError
@@ -45,10 +45,11 @@ RUNTIME_SOURCES = (*CORE_SOURCES, "fmi2_layer.c", "fmi2Functions.h", "fmi2Functi
 COMPILED = ("model.c", "adcosim_runtime.c", "fmi2_layer.c")
 """The translation units of an FMI 2.0 build: exactly the ``.c`` files of its ``sources/``."""
 
-STANDALONE_MODELS = ("Reference", "AdaptiveController", "PDController", "Manipulator", "DeadZone", "TransportDelay")
-"""Catalog models with a standalone build. ``NeuralController`` stays Python-only: its
-initial weights come from Python's random generator seeded by Integer parameters, and its
-sigmoids branch per hidden node (2^20 ways through one output evaluation for the tracer)."""
+STANDALONE_MODELS = tuple(m.identifier for m in MODELS if m.python_only is None)
+"""Catalog models with a standalone build (the catalog's ``python_only`` says why a model has
+none: the neural baseline's initial weights come from Python's random generator seeded by
+Integer parameters, and its sigmoids branch per hidden node, 2^20 ways through one output
+evaluation for the tracer)."""
 
 DEFAULT_OUT = "build/standalone"
 """Where ``adcosim build --standalone`` writes, beside ``build/fmus``."""
@@ -105,7 +106,7 @@ def with_strings(slave_cls, strings):
     return type(slave_cls.__name__, (slave_cls,), {"__init__": __init__, "__module__": slave_cls.__module__})
 
 
-ENUMERATED_STRINGS = {"Manipulator": ("dynamics_form", "delay_source")}
+ENUMERATED_STRINGS = {m.identifier: m.string_variants for m in MODELS if m.string_variants}
 """String parameters whose every allowed value is built (variants), per model."""
 
 
@@ -169,8 +170,8 @@ def build_standalone(identifier, out_dir=DEFAULT_OUT, platforms=("linux64",), sl
         compiler_for(platform)  # no compiler: refuse before anything is generated or written
     if slave_cls is None:
         if identifier not in STANDALONE_MODELS:
-            why = ("its law stays Python-only" if identifier == "NeuralController"
-                   else "it has no standalone build yet")
+            model = CATALOG.get(identifier)
+            why = model.python_only if model is not None and model.python_only else "it has no standalone build yet"
             raise StandaloneError(identifier, f"{identifier} is not available as a standalone FMU ({why}); "
                                   f"standalone models: {', '.join(STANDALONE_MODELS)}")
         slave_cls = with_strings(load_slave_class(CATALOG[identifier].script, identifier), starts)
@@ -304,7 +305,7 @@ def select_fmus(fmu_dir="build/fmus", standalone=None, *, build: bool = True, ch
     return selection
 
 
-PYTHON_ELEMENTS = ("TransportDelay",)
+PYTHON_ELEMENTS = tuple(m.identifier for m in MODELS if not m.standalone_in_selection)
 """Standalone models a standalone selection does not put in place of the Python FMU: a
 ``TransportDelay`` is mostly an exported connection element, whose ``tau`` expression the
 standalone build would fix (a component ``fmu = "TransportDelay"`` gets a build with its

@@ -17,9 +17,10 @@
  *   k += 1; progress(k) at the report points
  *
  * A connection's elements are evaluated here when their maths has a C form (the element's
- * native_form(): the linear dead-zone, a gain, a saturation), with the same operations in the
- * same order as their Python __call__; any other element (a delay, an expression) is called as
- * the Python object it is, in its place in the chain.
+ * native_form(): the linear dead-zone, a gain, a saturation, a transport delay on the one delay
+ * line of adcosim_line.h), with the same operations in the same order as their Python __call__;
+ * any other element (an expression) is called as the Python object it is, in its place in the
+ * chain.
  *
  * The FMI functions are the FMUs' own, called through their C interface, as fmpy's ctypes
  * calls do: only the Python between the calls is gone. A status other than fmi2OK goes to
