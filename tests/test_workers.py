@@ -59,3 +59,15 @@ def test_only_the_workers_module_makes_pools_and_reaches_their_processes():
                     or isinstance(node, ast.Constant) and node.value == "_processes":
                 found.append(f"{path.relative_to(ROOT)}:{node.lineno}")
     assert found == []
+
+
+def test_local_workers_need_no_dask(monkeypatch):
+    """Dask is an optional extra (``adcosim[cluster]``): checking ``--workers`` without a
+    scheduler or TLS files imports none of it (a sweep without Dask installed failed with an
+    internal ModuleNotFoundError)."""
+    from orchestration.studies.workers import checked_workers
+
+    monkeypatch.setitem(sys.modules, "dask", None)  # import dask -> ImportError
+    monkeypatch.setitem(sys.modules, "distributed", None)
+    assert checked_workers(2) == 2
+    assert checked_workers(None, tls={"ca-file": None, "cert": None, "key": None}) >= 1

@@ -213,11 +213,12 @@ TLS_KEYS = {"ca": "distributed.comm.tls.ca-file", "cert": "distributed.comm.tls.
 
 def use_tls_files(ca: str | None = None, cert: str | None = None, key: str | None = None) -> None:
     """Set Dask's TLS settings for this process's client (:data:`TLS_KEYS`): the CA that signed
-    the scheduler's certificate, and this client's certificate and key; None keeps Dask's own."""
-    import dask
-
+    the scheduler's certificate, and this client's certificate and key; None keeps Dask's own
+    (and Dask, an optional extra, is not imported)."""
     settings = {TLS_KEYS[name]: str(value) for name, value in (("ca", ca), ("cert", cert), ("key", key)) if value}
     if settings:
+        import dask
+
         dask.config.set(settings)
 
 
