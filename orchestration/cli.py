@@ -33,8 +33,7 @@ _PYTHON_ONLY = ", ".join(m.identifier for m in MODELS if m.python_only)
 def _scenario_arguments(p, sets_help="override a parameter, e.g. plant.m1=6 (repeatable)"):
     p.add_argument("scenario", nargs="?", default="paper",
                    help="built-in scenario name (see 'adcosim scenarios') or a TOML file (default: paper)")
-    p.add_argument("--set", dest="sets", action="append", default=[], metavar="INSTANCE.PARAM=VALUE",
-                   help=sets_help)
+    p.add_argument("--set", dest="sets", action="append", default=[], metavar="INSTANCE.PARAM=VALUE", help=sets_help)
     p.add_argument("--stop", type=float, help="stop time [s]")
     p.add_argument("--step", type=float, help="communication step H [s]")
     p.add_argument("--master", choices=tuple(ALGORITHMS), help="coupling algorithm")
@@ -42,6 +41,7 @@ def _scenario_arguments(p, sets_help="override a parameter, e.g. plant.m1=6 (rep
                    help=f"directory of the built FMUs, built there if missing or stale (default: {DEFAULT_FMU_DIR})")
     p.add_argument("--no-plots", dest="plot", action="store_false", help="write results and metrics only")
     _standalone_argument(p)
+    return p
 
 
 def _standalone_argument(p):
@@ -117,12 +117,11 @@ def build_parser() -> argparse.ArgumentParser:
     p.set_defaults(func=cmd_run)
 
     p = sub.add_parser("compare", help="run the scenario's controller against the others and overlay them",
-                       description="Run the scenario with each controller; per-run results, overlaid figures "
-                                   "and a metrics table. The arm's controller is compared with the three of the "
-                                   "paper (adaptive, pd, neural); a shaped controller (fmu = {shape = ...}, or a "
-                                   "shaped FMU by path) with controller A and the PD controller of the same m "
-                                   "channels and order n (built where needed; the neural baseline exists for the "
-                                   "arm only).")
+                       description="Run the scenario with each controller; per-run results, overlaid figures and a "
+                                   "metrics table. The arm's controller is compared with the three of the paper "
+                                   "(adaptive, pd, neural); a shaped controller (fmu = {shape = ...}, or a shaped FMU "
+                                   "by path) with controller A and the PD controller of the same m channels and order "
+                                   "n (built where needed; the neural baseline exists for the arm only).")
     _scenario_arguments(p)
     p.add_argument("--controllers", metavar="LIST", help=f"comma-separated (default: what the scenario's controller "
                    f"can be: {','.join(CONTROLLERS)} for the arm's, adaptive,pd for a shaped one)")
@@ -142,15 +141,15 @@ def build_parser() -> argparse.ArgumentParser:
     p.set_defaults(func=cmd_sweep)
 
     p = sub.add_parser("reproduce", help="the paper's study: comparison, λ study, delay cross-check, report.md",
-                       description="Build the FMUs if needed, run the controller comparison, the λ study and "
-                                   "the internal/interface delay cross-check, write every figure and report.md.")
+                       description="Build the FMUs if needed, run the controller comparison, the λ study and the "
+                                   "internal/interface delay cross-check, write every figure and report.md.")
     p.add_argument("--out", default="results/paper", metavar="DIR", help="output directory (default: results/paper)")
     p.add_argument("--stop", type=float, help="shorter stop time [s] for a quick look (paper: 20)")
     p.add_argument("--no-crosscheck", dest="crosscheck", action="store_false",
                    help="skip the internal/interface delay cross-check")
     p.add_argument("--fmus", default=DEFAULT_FMU_DIR, metavar="DIR", help=f"FMU directory (default: {DEFAULT_FMU_DIR})")
-    p.add_argument("--workers", type=int, metavar="N", help="processes for the figures and cross-checks, "
-                   "beside this one's simulations (default: one per core; 1: all in this process)")
+    p.add_argument("--workers", type=int, metavar="N", help="processes for the figures and cross-checks, beside "
+                   "this one's simulations (default: one per core; 1: all in this process)")
     _standalone_argument(p)
     p.set_defaults(func=cmd_reproduce)
     _inspection_commands(sub)
@@ -185,27 +184,26 @@ def _build_command(sub) -> None:
 def _inspection_commands(sub) -> None:
     """``info``, ``scenarios`` and ``host-env``."""
     p = sub.add_parser("info", help="describe an FMU: variables, parameters, capabilities",
-                       description="Print an FMU's variables (causality, type, unit, start, description), "
-                                   "its parameters and its co-simulation capabilities.")
+                       description="Print an FMU's variables (causality, type, unit, start, description), its "
+                                   "parameters and its co-simulation capabilities.")
     p.add_argument("fmu", help=f"path to an .fmu, or a model identifier in --fmus (e.g. {CONTROLLERS['adaptive'].identifier})")
     p.add_argument("--fmus", default=DEFAULT_FMU_DIR, metavar="DIR", help=f"FMU directory (default: {DEFAULT_FMU_DIR})")
     p.set_defaults(func=cmd_info)
 
-    p = sub.add_parser("scenarios", help="list the built-in scenarios")
-    p.set_defaults(func=cmd_scenarios)
+    sub.add_parser("scenarios", help="list the built-in scenarios").set_defaults(func=cmd_scenarios)
 
-    p = sub.add_parser("resume", help="continue a run from its checkpoint",
-                       description="Continue a run started with --checkpoint-every after an interrupt, a crash or "
-                                   "kill -9; results.csv ends up equal to an uninterrupted run's.")
+    p = sub.add_parser("resume", help="continue a run from its checkpoint", description="Continue a run started with "
+                       "--checkpoint-every after an interrupt, a crash or kill -9; results.csv ends up equal to an "
+                       "uninterrupted run's.")
     p.add_argument("dir", help="the run's --out folder (holds checkpoint.json)")
     p.add_argument("--no-plots", dest="plot", action="store_false", default=None,
                    help="draw no figures (default: those the run was started with)")
     p.set_defaults(func=cmd_resume)
 
     p = sub.add_parser("host-env", help="what a non-Python FMI host needs to run an FMU, checked here",
-                       description="Print what a C host (Simulink, Dymola, FMI Library, libcosim) needs to run "
-                                   "the FMU: nothing, or the exact environment lines; checks the Python version, "
-                                   "libpython and glibc on this machine. Exit 0 if it can run, 1 if not.")
+                       description="Print what a C host (Simulink, Dymola, FMI Library, libcosim) needs to run the FMU: "
+                                   "nothing, or the exact environment lines; checks the Python version, libpython and "
+                                   "glibc on this machine. Exit 0 if it can run, 1 if not.")
     p.add_argument("fmu", help=f"path to an .fmu built by adcosim, or a model identifier in --fmus (e.g. {MODELS[0].identifier})")
     p.add_argument("--fmus", default=DEFAULT_FMU_DIR, metavar="DIR", help=f"FMU directory (default: {DEFAULT_FMU_DIR})")
     p.set_defaults(func=cmd_host_env)
@@ -298,13 +296,17 @@ def _study_arguments(p, resume=True):
                        help="a case whose |e| exceeds this bound counts as diverged (default 10 rad)")
 
 
+def _study_parser(sub, name, unit, help_text, description):
+    """A study's subparser with the scenario arguments, its ``--set`` fixed for every *unit* (case, trial)."""
+    p = sub.add_parser(name, help=help_text, description=description)
+    return _scenario_arguments(p, sets_help=f"a fixed override for every {unit}, e.g. simulation.stop=10 (repeatable)")
+
+
 def _add_montecarlo_parser(sub):
-    p = sub.add_parser("montecarlo", help="Monte Carlo robustness study over uncertain parameters",
-                       description="Draw the varied parameters (--vary PARAM=DIST: uniform(a,b), normal(mu,sigma), "
-                                   "lognormal(mu,sigma); Latin hypercube with --lhs), run every controller on the "
-                                   "same samples, write runs.csv, summary.json and figures. Options may also come "
-                                   "from a [montecarlo] table in the scenario file.")
-    _scenario_arguments(p, sets_help="a fixed override for every case, e.g. simulation.stop=10 (repeatable)")
+    p = _study_parser(sub, "montecarlo", "case", "Monte Carlo robustness study over uncertain parameters",
+                      "Draw the varied parameters (--vary PARAM=DIST: uniform(a,b), normal(mu,sigma), lognormal(mu,"
+                      "sigma); Latin hypercube with --lhs), run every controller on the same samples, write runs.csv, "
+                      "summary.json and figures. Options may also come from a [montecarlo] table in the scenario file.")
     p.add_argument("--samples", type=int, metavar="N", help="number of samples")
     p.add_argument("--seed", type=int, metavar="S", help="seed of the random draws (default 0)")
     p.add_argument("--vary", action="append", default=[], metavar="PARAM=DIST",
@@ -348,12 +350,10 @@ def cmd_montecarlo(args) -> int:
 def _add_tune_parser(sub):
     from .studies.tune_spec import AGGREGATES, METRICS, SAMPLERS
 
-    p = sub.add_parser("tune", help="tune parameters with Optuna over co-simulations (extra 'tune')",
-                       description="Search parameter values that minimise a metric (at the worst channel) with "
-                                   "Optuna (TPE by default, CMA-ES, NSGA-II for two objectives); optionally robust "
-                                   "over Monte Carlo plants (--vary, --samples, --aggregate). Writes trials.csv, "
-                                   "best.toml, summary.json, report.md and figures.")
-    _scenario_arguments(p, sets_help="a fixed override for every trial, e.g. simulation.stop=10 (repeatable)")
+    p = _study_parser(sub, "tune", "trial", "tune parameters with Optuna over co-simulations (extra 'tune')",
+                      "Search parameter values that minimise a metric (at the worst channel) with Optuna (TPE by "
+                      "default, CMA-ES, NSGA-II for two objectives); optionally robust over Monte Carlo plants "
+                      "(--vary, --samples, --aggregate). Writes trials.csv, best.toml, summary.json, report.md, figures.")
     p.add_argument("--param", dest="params", action="append", default=[], metavar="INSTANCE.NAME=LOW:HIGH[:log]",
                    help="a searched parameter and its range (whole numbers for an Integer parameter), repeatable")
     p.add_argument("--objective", dest="objectives", action="append", default=[], metavar="METRIC",

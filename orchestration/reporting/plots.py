@@ -706,6 +706,22 @@ def _table_panels(table, metric: str, channels):
     return _by_controller(rows), channels, fig, axes
 
 
+def _table_figure(table, metric: str, channels, draw, path, formats, title: str) -> list[Path]:
+    """One panel per channel, each drawn by ``draw(channel, ax, groups)`` (True when it drew
+    something), saved with a legend; no file when no panel drew anything."""
+    panels = _table_panels(table, metric, channels)
+    if panels is None:
+        return []
+    groups, channels, fig, axes = panels
+    drawn = False
+    for channel, ax in zip(channels, axes[0]):
+        drawn = draw(channel, ax, groups) or drawn
+    if not drawn:
+        return []
+    _legend(fig, axes, title)
+    return save_figure(fig, path, formats)
+
+
 def plot_mc_distribution(table, path, formats=style.DEFAULT_FORMATS, metric: str = "max_abs_e_last",
                          title: str = "", channels=()) -> list[Path]:
     """Distribution of a metric per controller (box plot, log axis), one panel per channel.
@@ -718,12 +734,7 @@ def plot_mc_distribution(table, path, formats=style.DEFAULT_FORMATS, metric: str
     channels : sequence of Channel, optional
         The loop's channels (names, units); default: from the columns.
     """
-    panels = _table_panels(table, metric, channels)
-    if panels is None:
-        return []
-    groups, channels, fig, axes = panels
-    drawn = False
-    for channel, ax in zip(channels, axes[0]):
+    def draw(channel, ax, groups):
         names, data = [], []
         for name, mine in groups.items():
             values = _finite(r.get(f"{channel.name}.{metric}") for r in mine if _ok(r))
@@ -731,7 +742,7 @@ def plot_mc_distribution(table, path, formats=style.DEFAULT_FORMATS, metric: str
                 names.append(name)
                 data.append(np.maximum(values, style.LOG_FLOOR))
         if not data:
-            continue
+            return False
         box = ax.boxplot(data, patch_artist=True, widths=0.6)
         for k, (patch, name) in enumerate(zip(box["boxes"], names)):
             patch.set_facecolor(_controller_color(name, k))
@@ -743,11 +754,9 @@ def plot_mc_distribution(table, path, formats=style.DEFAULT_FORMATS, metric: str
         ax.set_xticks(range(1, len(names) + 1), names, fontsize=style.FONT_SIZE)
         ax.set_ylabel(_metric_label(metric, channel), fontsize=style.FONT_SIZE)
         ax.set_title(channel.label, fontsize=style.FONT_SIZE, loc="left")
-        drawn = True
-    if not drawn:
-        return []
-    _legend(fig, axes, title)
-    return save_figure(fig, path, formats)
+        return True
+
+    return _table_figure(table, metric, channels, draw, path, formats, title)
 
 
 def _metric_label(metric: str, channel: Channel) -> str:
@@ -769,12 +778,8 @@ def plot_mc_against(table, parameter: str, path, formats=style.DEFAULT_FORMATS, 
 
     Failed runs are marked at the bottom of the axis with a cross at their parameter value.
     """
-    panels = _table_panels(table, metric, channels)
-    if panels is None:
-        return []
-    groups, channels, fig, axes = panels
-    drawn = False
-    for channel, ax in zip(channels, axes[0]):
+    def draw(channel, ax, groups):
+        drawn = False
         for k, (name, mine) in enumerate(groups.items()):
             ok = [r for r in mine if _ok(r) and r.get(parameter) not in (None, "")]
             x = np.asarray([float(r[parameter]) for r in ok], float)
@@ -792,10 +797,9 @@ def plot_mc_against(table, parameter: str, path, formats=style.DEFAULT_FORMATS, 
                       fontsize=style.FONT_SIZE)
         ax.set_ylabel(_metric_label(metric, channel), fontsize=style.FONT_SIZE)
         ax.set_title(channel.label, fontsize=style.FONT_SIZE, loc="left")
-    if not drawn:
-        return []
-    _legend(fig, axes, title)
-    return save_figure(fig, path, formats)
+        return drawn
+
+    return _table_figure(table, metric, channels, draw, path, formats, title)
 
 
 def plot_mc_success(table, path, formats=style.DEFAULT_FORMATS, title: str = "") -> list[Path]:

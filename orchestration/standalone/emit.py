@@ -17,6 +17,10 @@ _INFIX = {"add": "+", "sub": "-", "mul": "*", "div": "/", "lt": "<", "le": "<=",
           "eq": "==", "ne": "!="}
 _INT_OPS = ("lt", "le", "gt", "ge", "eq", "ne", "isfinite")
 _CALLS = {"pow": "pow", "pymod": "adc_pymod", "copysign": "copysign", "atan2": "atan2", "hypot": "hypot"}
+# every operation's C expression, its operands as {0}, {1}, {2}; an unlisted one is a one-argument C function
+_EXPRESSIONS = {**{op: "{0} " + c + " {1}" for op, c in _INFIX.items()},
+                **{op: c + "({0}, {1})" for op, c in _CALLS.items()},
+                "neg": "-{0}", "select": "{0} ? {1} : {2}", "ulp": "adc_ulp({0})", "isfinite": "isfinite({0}) != 0"}
 
 
 def c_double(value):
@@ -88,22 +92,9 @@ class Emitter:
         if op == "lf":
             return f"const double v{nid} = v{args[0]}_f;"
         kind = "int" if op in _INT_OPS else "double"
-        if op in _INFIX:
-            expr = f"{o[0]} {_INFIX[op]} {o[1]}"
-        elif op == "neg":
-            expr = f"-{o[0]}"
-        elif op == "select":
-            expr = f"{o[0]} ? {o[1]} : {o[2]}"
-        elif op in _CALLS:
-            expr = f"{_CALLS[op]}({o[0]}, {o[1]})"
-        elif op == "ulp":
-            expr = f"adc_ulp({o[0]})"
-        elif op == "isfinite":
-            expr = f"isfinite({o[0]}) != 0"
-        elif op == "in":
+        if op == "in":
             raise AssertionError(f"input {args[0]!r} has no C expression")
-        else:
-            expr = f"{op}({o[0]})"
+        expr = _EXPRESSIONS.get(op, op + "({0})").format(*o)
         return f"const {kind} v{nid} = {expr};"
 
     def value(self, value):

@@ -118,27 +118,10 @@ class Sym(float):
         _SYMS[node_id] = self
         return self
 
-    def __add__(self, o): return _op("add", self, o)
-    def __radd__(self, o): return _op("add", o, self)
-    def __sub__(self, o): return _op("sub", self, o)
-    def __rsub__(self, o): return _op("sub", o, self)
-    def __mul__(self, o): return _op("mul", self, o)
-    def __rmul__(self, o): return _op("mul", o, self)
-    def __truediv__(self, o): return _op("div", self, o)
-    def __rtruediv__(self, o): return _op("div", o, self)
-    def __pow__(self, o, mod=None): return _op("pow", self, o)
-    def __rpow__(self, o, mod=None): return _op("pow", o, self)
-    def __mod__(self, o): return _op("pymod", self, o)
-    def __rmod__(self, o): return _op("pymod", o, self)
+    # the binary operators (+ - * / ** % and the comparisons) are set below the class, from _BINARY
     def __neg__(self): return _op("neg", self)
     def __pos__(self): return self
     def __abs__(self): return _op("fabs", self)
-    def __lt__(self, o): return _op("lt", self, o)
-    def __le__(self, o): return _op("le", self, o)
-    def __gt__(self, o): return _op("gt", self, o)
-    def __ge__(self, o): return _op("ge", self, o)
-    def __eq__(self, o): return _op("eq", self, o)
-    def __ne__(self, o): return _op("ne", self, o)
     __hash__ = object.__hash__
 
     def __bool__(self):
@@ -173,6 +156,21 @@ class Sym(float):
     __floordiv__ = _untraceable("//")
     __rfloordiv__ = _untraceable("//")
     __divmod__ = _untraceable("divmod()")
+
+
+def _binary(name, reflected):
+    if reflected:
+        return lambda self, o, mod=None: _op(name, o, self)
+    return lambda self, o, mod=None: _op(name, self, o)
+
+
+# Python's operator -> the traced operation; the arithmetic ones have a reflected form (__radd__ ...)
+_BINARY = {"add": "add", "sub": "sub", "mul": "mul", "truediv": "div", "pow": "pow", "mod": "pymod"}
+for _method, _name in _BINARY.items():
+    setattr(Sym, f"__{_method}__", _binary(_name, False))
+    setattr(Sym, f"__r{_method}__", _binary(_name, True))
+for _name in ("lt", "le", "gt", "ge", "eq", "ne"):
+    setattr(Sym, f"__{_name}__", _binary(_name, False))
 
 
 def select(condition, yes, no):
