@@ -41,6 +41,13 @@ class FlatParams:
         """The parameters under their FMU names."""
         return asdict(self)
 
+    def validate(self):
+        """Raise :class:`ParameterError` for the first value out of range: every number finite, then the
+        law's own ranges (``_check_ranges``); return ``self``."""
+        _require_all_finite(self)
+        self._check_ranges()
+        return self
+
 
 def _require_all_finite(params):
     for f in fields(params):
@@ -104,9 +111,7 @@ class AdaptiveParams(FlatParams):
     c_rho2: float = 1.92
     eps_Y: float = 0.05
 
-    def validate(self):
-        """Raise :class:`ParameterError` for the first value out of range."""
-        _require_all_finite(self)
+    def _check_ranges(self):
         require_positive(self, ("lambda1", "lambda2", "beta1", "beta2", "alpha", "eps_s", "eps_Y"))
         require_nonnegative(self, ("gamma1", "gamma2", "Omega1", "Omega2", "K1_1", "K1_2", "c_rho1", "c_rho2"))
         require(0 <= self.tau_bar < 1, "tau_bar", self.tau_bar, "0 <= tau_bar < 1")
@@ -116,7 +121,6 @@ class AdaptiveParams(FlatParams):
                 f"gamma2 * max(1/beta1, 1/beta2) < 1, here max(1/beta) = {self.max_inv_beta!r}"
                 f" (rho denominator {self.rho_denominator!r} <= 0)",
             )
-        return self
 
     @property
     def max_inv_beta(self):
@@ -188,10 +192,8 @@ class PDParams(FlatParams):
     Kd1: float = 10.0
     Kd2: float = 10.0
 
-    def validate(self):
-        _require_all_finite(self)
+    def _check_ranges(self):
         require_nonnegative(self, [f.name for f in fields(self)])
-        return self
 
     def general(self):
         """The same PD as :class:`fmu_src.general.GeneralPDParams` (m = n = 2)."""
@@ -268,8 +270,7 @@ class NeuralParams(FlatParams):
     seed1: int = 1
     seed2: int = 2
 
-    def validate(self):
-        _require_all_finite(self)
+    def _check_ranges(self):
         require_positive(self, ("lambda1", "lambda2", "eta1", "eta2"))
         require_nonnegative(self, ("k1_1", "k1_2", "k3_1", "k3_2", "gamma0_1", "gamma0_2", "c_s1", "c_s2",
                                    "sigma1", "sigma2", "sigma_w", "sigma_v", "Gamma_w", "Gamma_v"))
@@ -277,7 +278,6 @@ class NeuralParams(FlatParams):
             value = getattr(self, name)
             require(isinstance(value, int) and not isinstance(value, bool), name, value, f"{name} an integer")
         require(1 <= self.n_hidden <= 1000, "n_hidden", self.n_hidden, "1 <= n_hidden <= 1000")
-        return self
 
     def joint(self, i):
         """The per-joint values of joint ``i`` (1 or 2) as a dict."""

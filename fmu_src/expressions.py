@@ -363,38 +363,39 @@ def _is(tree, value):
     return tree[0] == "const" and tree[1] == value
 
 
+# an operation's identities, tried in order: (the operand tested (0: a, 1: b), the constant it is, the result
+# from (a, b)): x + 0, x - 0, 0 - x, x * 0, x * 1, 0 / x, x / 1
+_FOLDS = {
+    "add": ((0, 0.0, lambda a, b: b), (1, 0.0, lambda a, b: a)),
+    "sub": ((1, 0.0, lambda a, b: a), (0, 0.0, lambda a, b: _neg(b))),
+    "mul": ((0, 0.0, lambda a, b: _ZERO), (1, 0.0, lambda a, b: _ZERO), (0, 1.0, lambda a, b: b),
+            (1, 1.0, lambda a, b: a)),
+    "div": ((0, 0.0, lambda a, b: _ZERO), (1, 1.0, lambda a, b: a)),
+}
+
+
+def _fold(op, a, b):
+    """The tree ``(op, a, b)``, or what it is by the first of its identities that holds."""
+    for operand, value, result in _FOLDS[op]:
+        if _is((a, b)[operand], value):
+            return result(a, b)
+    return (op, a, b)
+
+
 def _add(a, b):
-    if _is(a, 0.0):
-        return b
-    if _is(b, 0.0):
-        return a
-    return ("add", a, b)
+    return _fold("add", a, b)
 
 
 def _sub(a, b):
-    if _is(b, 0.0):
-        return a
-    if _is(a, 0.0):
-        return _neg(b)
-    return ("sub", a, b)
+    return _fold("sub", a, b)
 
 
 def _mul(a, b):
-    if _is(a, 0.0) or _is(b, 0.0):
-        return _ZERO
-    if _is(a, 1.0):
-        return b
-    if _is(b, 1.0):
-        return a
-    return ("mul", a, b)
+    return _fold("mul", a, b)
 
 
 def _div(a, b):
-    if _is(a, 0.0):
-        return _ZERO
-    if _is(b, 1.0):
-        return a
-    return ("div", a, b)
+    return _fold("div", a, b)
 
 
 def _neg(a):

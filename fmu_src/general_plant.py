@@ -28,7 +28,6 @@ from .errors import NonFiniteStateError, ParameterError, finite_real, require, r
 from .expressions import Expression, ExpressionError
 from .general import MAX_CHANNELS, MAX_ORDER, reference_name, state_name, state_names
 from .delay import bound_limit, within_bound
-from .integrate import rk4_step
 from .stepping import SteppedPlant
 
 DELAY_SOURCES = ("internal", "external")
@@ -238,7 +237,7 @@ class GeneralPlant(SteppedPlant):
         if not step > 0:
             raise ValueError(f"communication step must be > 0, got {step!r}")
         count, tail = self._substeps_for(step)
-        m, n, h = self.m, self.n, self.h
+        m, n = self.m, self.n
         mn = m * n
         u = tuple(float(v) for v in u)
         for i, value in enumerate(u, start=1):
@@ -271,25 +270,19 @@ class GeneralPlant(SteppedPlant):
                 values = list(x)
                 values.append(t)
                 return list(x[m:]) + list(accel(values, dl, u))
-        x = self.state
-        k0, t0 = self.steps, self.t0
-        push = None if self.history is None else self.history.push
-        for s in range(count + (1 if tail else 0)):
-            t = t0 + (k0 + s) * h
-            hs = h if s < count else tail
-            try:
-                x = rk4_step(rhs, t, x, hs)
-            except (ValueError, OverflowError, ZeroDivisionError) as exc:
-                worst = max(range(mn), key=lambda j: abs(x[j]))
-                raise NonFiniteStateError(t, state_names(m, n)[worst], x[worst],
-                                          f"the state diverged ({exc}) in the step from this time") from None
+        def diverged(t, x, exc):
+            worst = max(range(mn), key=lambda j: abs(x[j]))
+            return NonFiniteStateError(t, state_names(m, n)[worst], x[worst],
+                                       f"the state diverged ({exc}) in the step from this time")
+
+        def check(x, t):
             for j, value in enumerate(x):
                 if not math.isfinite(value):
-                    raise NonFiniteStateError(t + hs, state_names(m, n)[j], value)
-            if push is not None and s < count:
-                push(tuple(x))
-        self.state = tuple(x)
-        self._advanced(k0, count, tail)
+                    raise NonFiniteStateError(t, state_names(m, n)[j], value)
+
+        history = self.history
+        push = None if history is None else (lambda x: history.push(tuple(x)))
+        self._integrate(rhs, self.state, count, tail, diverged, check, push)
 
 
 def _cholesky(a):

@@ -21,7 +21,6 @@ from dataclasses import dataclass
 
 from .delay import PAPER_TAU1, PAPER_TAU2, DelayProfile
 from .errors import NonFiniteStateError, merge_flat, require, require_finite, require_positive
-from .integrate import rk4_step
 from .stepping import SteppedPlant
 
 DYNAMICS_FORMS = ("paper", "physical")
@@ -220,15 +219,12 @@ class ManipulatorPlant(SteppedPlant):
         if not step > 0:
             raise ValueError(f"communication step must be > 0, got {step!r}")
         n, tail = self._substeps_for(step)
-        h = self.h
         accel = self._accel
         u = (float(u[0]), float(u[1]))
         for name, value in zip(("u1", "u2"), u):
             if not math.isfinite(value):
                 raise NonFiniteStateError(self.time, name, value, "input torque")
         x = self.state
-        k0 = self.steps
-        t0 = self.t0
         if self.history is None:
             if delayed is None:
                 raise ValueError("delay_source = 'external' needs the delayed values as inputs")
@@ -254,21 +250,14 @@ class ManipulatorPlant(SteppedPlant):
                 return (x[2], x[3], a1, a2)
 
             push = history.push
-        for i in range(n + (1 if tail else 0)):
-            t = t0 + (k0 + i) * h
-            hi = h if i < n else tail
-            try:
-                x = rk4_step(rhs, t, x, hi)
-            except (ValueError, OverflowError, ZeroDivisionError) as exc:
-                name = max(zip(x, STATE_NAMES), key=lambda pair: abs(pair[0]))[1]
-                raise NonFiniteStateError(t, name, x[STATE_NAMES.index(name)],
-                                          f"the state diverged ({exc}) in the step from this time;"
-                                          " the largest component is named") from None
-            _check_finite(x, t + hi)
-            if push is not None and i < n:
-                push(x)
-        self.state = tuple(x)
-        self._advanced(k0, n, tail)
+        self._integrate(rhs, x, n, tail, _diverged, _check_finite, push)
+
+
+def _diverged(t, x, exc):
+    """The error of a step from ``t`` that failed with ``exc``, naming the largest component of ``x``."""
+    name = max(zip(x, STATE_NAMES), key=lambda pair: abs(pair[0]))[1]
+    return NonFiniteStateError(t, name, x[STATE_NAMES.index(name)],
+                               f"the state diverged ({exc}) in the step from this time; the largest component is named")
 
 
 def _check_finite(x, t):

@@ -7,7 +7,7 @@ Standard library only (it runs inside the FMUs).
 from .delay import DelayHistory
 from .errors import StepRefusedError
 from .grid import GRID_TOLERANCE
-from .integrate import substeps
+from .integrate import rk4_step, substeps
 
 __all__ = ["STEP_TOLERANCE", "MAX_SUBSTEPS", "SteppedPlant"]
 
@@ -112,6 +112,25 @@ class SteppedPlant:
             return n, 0.0
         n = int(step // self.h)
         return n, step - n * self.h
+
+    def _integrate(self, rhs, x, count, tail, diverged, check, push):
+        """Run ``count`` RK4 steps of ``h`` and a ``tail`` (s, 0: none) from the current time,
+        then store the state. ``diverged(t, x, exc)`` is the error raised when a step fails with
+        an arithmetic error, ``check(x, t)`` refuses a non-finite state at the end of each step,
+        ``push(x)`` (or None) records the state after each whole step in the history."""
+        k0, t0, h = self.steps, self.t0, self.h
+        for i in range(count + (1 if tail else 0)):
+            t = t0 + (k0 + i) * h
+            hi = h if i < count else tail
+            try:
+                x = rk4_step(rhs, t, x, hi)
+            except (ValueError, OverflowError, ZeroDivisionError) as exc:
+                raise diverged(t, x, exc) from None
+            check(x, t + hi)
+            if push is not None and i < count:
+                push(x)
+        self.state = tuple(x)
+        self._advanced(k0, count, tail)
 
     def _advanced(self, k0, n, tail):
         """Record that a step of ``n`` internal steps from step ``k0`` and a ``tail`` (s) ran."""
