@@ -7,10 +7,26 @@ W_hat2 psi_hat1 psi_hat2`` from the current inputs when read (direct feed-throug
 declared). The numerics are :class:`fmu_src.controllers.NeuralLaw`.
 """
 
-from fmu_shell.law import LawSlave, error_dependencies, state_error_dependencies
+from fmu_shell.law import LawSlave
 from fmu_src.controllers import NeuralLaw, NeuralParams
 
 _GAP = " [gap: reconstruction of Zhang & Ge 2007]"
+
+_PARAMETERS = tuple((f"{stem}{{i}}", unit, f"joint {{i}}: {what}{_GAP}") for stem, unit, what in (
+    ("lambda", "1/s", "sliding-surface slope, > 0"),
+    ("k1_", "N.m.s/rad", "linear feedback gain k_i1, >= 0"),
+    ("k3_", None, "robustifying gain k_i3, >= 0"),
+    ("eta", "rad/s", "width eta_i of tanh(s_i/eta_i), > 0"),
+    ("gamma0_", None, "adaptation gain gamma_i0 of psi_hat_i, >= 0"),
+    ("c_s", "rad/s", "half-width of the band |s_i| < c_s_i where adaptation is off, >= 0"),
+    ("sigma", None, "sigma-modification of psi_hat_i, >= 0"),
+)) + (
+    ("sigma_w", None, f"sigma-modification of the output weights W_hat, >= 0{_GAP}"),
+    ("sigma_v", None, f"sigma-modification of the input weights V_hat, >= 0{_GAP}"),
+    ("Gamma_w", None, f"adaptation gain of W_hat (times the identity), >= 0{_GAP}"),
+    ("Gamma_v", None, f"adaptation gain of V_hat (times the identity), >= 0{_GAP}"),
+)
+"""The Real parameters (name, unit, description); ``{i}``: one per joint."""
 
 
 def _v_dependencies(i):
@@ -28,34 +44,13 @@ class NeuralController(LawSlave):
 
     def __init__(self, **kwargs):
         super().__init__(**kwargs)
-        self.real_output("v1", "N.m", "commanded torque of joint 1 (before the dead-zone)", _v_dependencies(1))
-        self.real_output("v2", "N.m", "commanded torque of joint 2 (before the dead-zone)", _v_dependencies(2))
-        self.real_output("e1", "rad", "tracking error q1 - yd1", error_dependencies(1))
-        self.real_output("e2", "rad", "tracking error q2 - yd2", error_dependencies(2))
-        self.real_output("s1", "rad/s", "sliding variable s1 = de1/dt + lambda1*e1", state_error_dependencies(1))
-        self.real_output("s2", "rad/s", "sliding variable s2 = de2/dt + lambda2*e2", state_error_dependencies(2))
+        self._register_arm_outputs(_v_dependencies)
         self.real_output("W_hat1", None, "norm of the output weights of the joint 1 network (state)")
         self.real_output("W_hat2", None, "norm of the output weights of the joint 2 network (state)")
         self.real_output("psi_hat1", "N.m", "robust gain psi_hat1 (state)")
         self.real_output("psi_hat2", "N.m", "robust gain psi_hat2 (state)")
+        self._register_real_parameters(_PARAMETERS)
         d = NeuralParams()
-        per_joint = (
-            ("lambda", "1/s", "sliding-surface slope, > 0"),
-            ("k1_", "N.m.s/rad", "linear feedback gain k_i1, >= 0"),
-            ("k3_", None, "robustifying gain k_i3, >= 0"),
-            ("eta", "rad/s", "width eta_i of tanh(s_i/eta_i), > 0"),
-            ("gamma0_", None, "adaptation gain gamma_i0 of psi_hat_i, >= 0"),
-            ("c_s", "rad/s", "half-width of the band |s_i| < c_s_i where adaptation is off, >= 0"),
-            ("sigma", None, "sigma-modification of psi_hat_i, >= 0"),
-        )
-        for stem, unit, what in per_joint:
-            for i in (1, 2):
-                name = f"{stem}{i}"
-                self.real_parameter(name, getattr(d, name), unit, f"joint {i}: {what}{_GAP}")
-        self.real_parameter("sigma_w", d.sigma_w, None, f"sigma-modification of the output weights W_hat, >= 0{_GAP}")
-        self.real_parameter("sigma_v", d.sigma_v, None, f"sigma-modification of the input weights V_hat, >= 0{_GAP}")
-        self.real_parameter("Gamma_w", d.Gamma_w, None, f"adaptation gain of W_hat (times the identity), >= 0{_GAP}")
-        self.real_parameter("Gamma_v", d.Gamma_v, None, f"adaptation gain of V_hat (times the identity), >= 0{_GAP}")
         self.integer_parameter("n_hidden", d.n_hidden, "hidden nodes per joint network, 1..1000")
         for i in (1, 2):
             self.integer_parameter(f"seed{i}", getattr(d, f"seed{i}"),

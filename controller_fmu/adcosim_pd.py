@@ -4,7 +4,7 @@ Outputs ``v1 v2 e1 e2`` from the current inputs when read (direct feed-through, 
 The numerics are :class:`fmu_src.controllers.PDLaw`.
 """
 
-from fmu_shell.law import LawSlave, error_dependencies, state_error_dependencies
+from fmu_shell.law import LawSlave, state_error_dependencies
 from fmu_src.controllers import PDLaw, PDParams
 
 
@@ -17,12 +17,6 @@ class PDController(LawSlave):
 
     def __init__(self, **kwargs):
         super().__init__(**kwargs)
-        self.real_output("v1", "N.m", "commanded torque of joint 1 (before the dead-zone)", state_error_dependencies(1))
-        self.real_output("v2", "N.m", "commanded torque of joint 2 (before the dead-zone)", state_error_dependencies(2))
-        self.real_output("e1", "rad", "tracking error q1 - yd1", error_dependencies(1))
-        self.real_output("e2", "rad", "tracking error q2 - yd2", error_dependencies(2))
-        d = PDParams()
-        for i in (1, 2):
-            self.real_parameter(f"Kp{i}", getattr(d, f"Kp{i}"), "N.m/rad", f"proportional gain of joint {i}, >= 0")
-        for i in (1, 2):
-            self.real_parameter(f"Kd{i}", getattr(d, f"Kd{i}"), "N.m.s/rad", f"derivative gain of joint {i}, >= 0")
+        self._register_arm_outputs(state_error_dependencies, sliding=False)
+        self._register_real_parameters((("Kp{i}", "N.m/rad", "proportional gain of joint {i}, >= 0"),
+                                        ("Kd{i}", "N.m.s/rad", "derivative gain of joint {i}, >= 0")))

@@ -8,6 +8,19 @@ values other than the defaults ((name, value) pairs), for any of its parameters.
 """
 
 
+class ShapedConstants:
+    """The class constants every shaped slave carries (the slave script sets them)."""
+
+    M = 2
+    """Channels m."""
+    N = 2
+    """Order n."""
+    PARAMETERS = ()
+    """Design constants: (name, default) pairs, Real parameters its expressions may use."""
+    STARTS = ()
+    """Start values other than the defaults: (name, value) pairs (see :func:`apply_starts`)."""
+
+
 def register_constants(slave):
     """Register the slave's design constants (class constant ``PARAMETERS``, (name, default)
     pairs) as Real parameters, after its other variables (their value references follow)."""

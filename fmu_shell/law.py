@@ -31,7 +31,7 @@ from fmu_src.general import (
     weight_suffixes,
 )
 
-from .design import register_constants
+from .design import ShapedConstants, register_constants
 from .slave import AdcosimSlave
 
 INPUT_UNITS = {
@@ -78,6 +78,27 @@ class LawSlave(AdcosimSlave):
             self.real_input(name, 0.0, unit, description)
         return INPUTS
 
+    def _register_arm_outputs(self, v_dependencies, sliding=True):
+        """The outputs every law of the arm begins with, in this order: ``v1 v2`` (commanded
+        torques, N·m, fed through from ``v_dependencies(i)``), ``e1 e2`` and, if ``sliding``,
+        the sliding variables ``s1 s2``."""
+        for i in (1, 2):
+            self.real_output(f"v{i}", "N.m", f"commanded torque of joint {i} (before the dead-zone)", v_dependencies(i))
+        for i in (1, 2):
+            self.real_output(f"e{i}", "rad", f"tracking error q{i} - yd{i}", error_dependencies(i))
+        for i in (1, 2) if sliding else ():
+            self.real_output(f"s{i}", "rad/s", f"sliding variable s{i} = de{i}/dt + lambda{i}*e{i}",
+                             state_error_dependencies(i))
+
+    def _register_real_parameters(self, rows):
+        """Real parameters from ``(name, unit, description)`` rows, defaults from ``PARAMS()``; a
+        name with ``{i}`` stands for one per joint (1, then 2), ``{i}`` filled in the text too."""
+        defaults = self.PARAMS()
+        for pattern, unit, what in rows:
+            for i in (1, 2) if "{i}" in pattern else (None,):
+                name = pattern.format(i=i)
+                self.real_parameter(name, getattr(defaults, name), unit, what.format(i=i))
+
     def _check_registration(self):
         """The registered parameters and outputs must match the law's (called at build)."""
         expected = [f.name for f in fields(self.PARAMS)]
@@ -106,7 +127,7 @@ class LawSlave(AdcosimSlave):
 
 # -- shaped controllers: m channels, order n (MODEL.md §8) ----------------------------------------
 
-class ShapedLawSlave(LawSlave):
+class ShapedLawSlave(ShapedConstants, LawSlave):
     """A general law for the shape of the class constants ``M``, ``N`` and ``REGRESSOR``.
 
     Inputs ``y1 .. yM, y1_d1 …`` (the states x_1 .. x_N, block by block) and ``yd1 .. ydM,
@@ -114,16 +135,8 @@ class ShapedLawSlave(LawSlave):
     none are declared.
     """
 
-    M = 2
-    N = 2
     REGRESSOR = None
     """Default regressor per channel, ``"expr; expr"`` (None: ``"1"``); its lengths are fixed."""
-    PARAMETERS = ()
-    """Design constants (controller A): (name, default) pairs, Real parameters its regressor
-    and bounds may use."""
-    STARTS = ()
-    """Start values other than the defaults: (name, value) pairs
-    (:func:`fmu_shell.shaped.apply_starts`)."""
 
     @classmethod
     def shape(cls):

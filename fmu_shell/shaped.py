@@ -18,22 +18,16 @@ from fmu_src.general_plant import (
     initial_name,
 )
 
-from .design import register_constants
+from .design import ShapedConstants, register_constants
 from .plant import PlantSlave
 from .slave import AdcosimSlave
 
 
-class ShapedPlant(PlantSlave):
+class ShapedPlant(ShapedConstants, PlantSlave):
     """A delayed plant of the class, ``B(x)·y^(n) = F(x(t − τ)) + D(x, t) + u``, M channels, order N."""
 
     description = ("Uncertain MIMO plant of order n with time-varying state delays, "
                    "B(x) dx_n/dt = F(x(t - tau(t))) + D(x, t) + u (Li, Chen, Fu, Sun class); adcosim")
-    M = 2
-    N = 2
-    PARAMETERS = ()
-    """Design constants: (name, default) pairs, Real parameters that B, F, D and tau may use."""
-    STARTS = ()
-    """Start values other than the defaults: (name, value) pairs (see :func:`apply_starts`)."""
 
     def __init__(self, **kwargs):
         super().__init__(**kwargs)
@@ -84,14 +78,10 @@ class ShapedPlant(PlantSlave):
         return GeneralPlant(GeneralPlantParams.from_flat(self.M, self.N, p, self.PARAMETERS), t0=self.time)
 
 
-class ShapedReferenceSlave(AdcosimSlave):
+class ShapedReferenceSlave(ShapedConstants, AdcosimSlave):
     """Per channel ``yd_i = A_i·sin(ω_i t + φ_i) + offset_i`` and its N derivatives."""
 
     description = "Reference yd_i = A_i sin(omega_i t + phi_i) + offset_i and n derivatives, M channels; adcosim"
-    M = 2
-    N = 2
-    PARAMETERS = ()
-    STARTS = ()
 
     def __init__(self, **kwargs):
         super().__init__(**kwargs)

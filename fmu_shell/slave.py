@@ -87,6 +87,38 @@ def _keep_alive_through_runtime_cleanup(slave):
         incref(obj)
 
 
+def _typed_get(allowed, what):
+    """A runtime entry ``get_<type>(vrs)``: the stored values, every one in the slave's set
+    ``allowed`` (an attribute name), else refused as ``what``."""
+
+    @_runtime_entry
+    def get(self, vrs):
+        permitted = getattr(self, allowed)
+        if not permitted.issuperset(vrs):
+            self._refuse(vrs, permitted, what)
+        store = self._store
+        return [store[vr] for vr in vrs]
+
+    return get
+
+
+def _typed_set(allowed, what, convert):
+    """A runtime entry ``set_<type>(vrs, values)``: stores ``convert(value)``, every one in the
+    slave's set ``allowed`` (an attribute name), else refused as ``what``."""
+
+    @_runtime_entry
+    def set_(self, vrs, values):
+        permitted = getattr(self, allowed)
+        if not permitted.issuperset(vrs):
+            self._refuse(vrs, permitted, what)
+        store = self._store
+        for vr, value in zip(vrs, values):
+            store[vr] = convert(value)
+        self._dirty = True
+
+    return set_
+
+
 def _runtime_entry(method):
     """Mark ``method`` as called by pythonfmu's runtime: on an exception, keep the instance.
 
@@ -450,37 +482,10 @@ class AdcosimSlave(Fmi2Slave):
     get_real = _runtime_entry(_get_real)
     set_real = _runtime_entry(_set_real)
 
-    @_runtime_entry
-    def get_integer(self, vrs):
-        if not self._integer_vrs.issuperset(vrs):
-            self._refuse(vrs, self._integer_vrs, "get as Integer")
-        store = self._store
-        return [store[vr] for vr in vrs]
-
-    @_runtime_entry
-    def set_integer(self, vrs, values):
-        if not self._writable_integer.issuperset(vrs):
-            self._refuse(vrs, self._writable_integer, "set as Integer")
-        store = self._store
-        for vr, value in zip(vrs, values):
-            store[vr] = int(value)
-        self._dirty = True
-
-    @_runtime_entry
-    def get_string(self, vrs):
-        if not self._string_vrs.issuperset(vrs):
-            self._refuse(vrs, self._string_vrs, "get as String")
-        store = self._store
-        return [store[vr] for vr in vrs]
-
-    @_runtime_entry
-    def set_string(self, vrs, values):
-        if not self._writable_string.issuperset(vrs):
-            self._refuse(vrs, self._writable_string, "set as String")
-        store = self._store
-        for vr, value in zip(vrs, values):
-            store[vr] = str(value)
-        self._dirty = True
+    get_integer = _typed_get("_integer_vrs", "get as Integer")
+    set_integer = _typed_set("_writable_integer", "set as Integer", int)
+    get_string = _typed_get("_string_vrs", "get as String")
+    set_string = _typed_set("_writable_string", "set as String", str)
 
     @_runtime_entry
     def get_boolean(self, vrs):
