@@ -35,7 +35,7 @@ from fmpy import extract
 from fmpy.fmi2 import FMU2Slave
 
 from orchestration import build
-from orchestration.packaging import bundle
+from orchestration.packaging import bundle, toolchain
 from orchestration.cosim.model_description import model_description
 
 ROOT = Path(__file__).resolve().parent.parent
@@ -78,7 +78,7 @@ def main(argv=None) -> int:
     parser.add_argument("--repeat", type=int, default=3)
     args = parser.parse_args(argv)
 
-    compiler = bundle.find_c_compiler()
+    compiler = toolchain.find_c_compiler()
     if compiler is None:
         print("bench_fmi_call: needs a C compiler (cc or gcc)", file=sys.stderr)
         return 1

@@ -23,6 +23,7 @@ from fmu_src.models import MODELS
 from .errors import ScenarioError
 from .outputs import folder
 from .packaging.bundle import BUNDLE_SOURCE, LOADER_SOURCE, make_hermetic, python_for_hosts
+from .packaging.toolchain import TOOLCHAIN_SOURCE
 
 __all__ = ["FMU_SCRIPTS", "FMU_OPTIONS", "BuildError", "build_fmu", "build_fmus", "build_script_fmu", "ensure_fmus",
            "source_fingerprint", "build_with_starts"]
@@ -242,7 +243,7 @@ def source_fingerprint() -> str:
     digest = hashlib.sha256(f"pythonfmu {pythonfmu.__version__}\n".encode())
     digest.update(json.dumps(python_for_hosts(), sort_keys=True).encode())
     files = (sorted(FMU_SCRIPTS.values()) + sorted(p for pkg in PROJECT_PACKAGES for p in pkg.glob("*.py"))
-             + [Path(__file__).resolve(), BUNDLE_SOURCE, LOADER_SOURCE])
+             + [Path(__file__).resolve(), BUNDLE_SOURCE, LOADER_SOURCE, TOOLCHAIN_SOURCE])
     for path in files:
         digest.update(path.name.encode() + b"\0" + path.read_bytes() + b"\0")
     return digest.hexdigest()

@@ -53,7 +53,7 @@ def c_host(tmp_path_factory):
     import subprocess
     from pathlib import Path
 
-    from orchestration.packaging.bundle import find_c_compiler
+    from orchestration.packaging.toolchain import find_c_compiler
 
     compiler = find_c_compiler()
     assert compiler is not None, "these tests need the system C compiler (cc or gcc)"
@@ -98,7 +98,7 @@ def omsimulator(fmi_hosts):
 def fmi3_fmus(tmp_path_factory):
     """The standalone FMI 3.0 FMUs, built once per session; ``{name: path}`` (skip: no C compiler)."""
     from orchestration.standalone.build import build_standalone_fmus
-    from orchestration.standalone.toolchain import ToolchainError, compiler_for
+    from orchestration.packaging.toolchain import ToolchainError, compiler_for
 
     try:
         compiler_for("linux64")
@@ -114,7 +114,7 @@ def standalone_fmus(tmp_path_factory):
     import shutil
 
     from orchestration.standalone.build import build_standalone_fmus
-    from orchestration.standalone.toolchain import MINGW, ToolchainError, compiler_for
+    from orchestration.packaging.toolchain import MINGW, ToolchainError, compiler_for
 
     try:
         compiler_for("linux64")

@@ -66,7 +66,7 @@ def test_deadzone_with_own_branches_python_and_standalone_bit_for_bit(tmp_path):
     assert not np.allclose(expected, [plain(v1, v2) for v1, v2 in zip(reference["v1"], reference["v2"])])
     assert (reference["v1"] > 0.5).any() and (reference["v2"] < -2.5).any()  # both branches are exercised
 
-    from orchestration.standalone.toolchain import ToolchainError, compiler_for
+    from orchestration.packaging.toolchain import ToolchainError, compiler_for
 
     try:
         compiler_for("linux64")
@@ -125,7 +125,7 @@ def test_the_pages_commands_run(tmp_path):
     import re
     from pathlib import Path
 
-    from orchestration.standalone.toolchain import ToolchainError, compiler_for
+    from orchestration.packaging.toolchain import ToolchainError, compiler_for
 
     try:
         compiler_for("linux64")

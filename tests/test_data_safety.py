@@ -218,7 +218,7 @@ def _patched_reference(folder, reference_fmu, code, prelude="", others=None):
     import zipfile
 
     from orchestration.scenario.load import scenario_path
-    from orchestration.standalone.toolchain import compile_shared_library
+    from orchestration.packaging.toolchain import compile_shared_library
 
     tree = folder / "tree"
     with zipfile.ZipFile(reference_fmu) as archive:

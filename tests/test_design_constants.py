@@ -70,7 +70,7 @@ def test_set_and_parameter_give_the_literal_plant_bit_for_bit(tmp_path):
 
 
 def test_standalone_build_compiles_the_expressions_and_reads_the_constant(tmp_path):
-    from orchestration.standalone.toolchain import ToolchainError, compiler_for
+    from orchestration.packaging.toolchain import ToolchainError, compiler_for
 
     try:
         compiler_for("linux64")
@@ -285,7 +285,7 @@ def test_path_fmus_are_checked_at_load_as_inline_shapes_are(path_loop, fmu_dir):
 def test_run_standalone_with_path_fmus_uses_their_twins(path_loop, fmu_dir, tmp_path):
     import json
 
-    from orchestration.standalone.toolchain import ToolchainError, compiler_for
+    from orchestration.packaging.toolchain import ToolchainError, compiler_for
 
     try:
         compiler_for("linux64")

@@ -19,7 +19,7 @@ import pytest
 from fmu_src import expressions
 from fmu_src.expressions import Expression
 from orchestration.standalone.emit import Emitter
-from orchestration.standalone.toolchain import IEEE_FLAGS, ToolchainError, compiler_for
+from orchestration.packaging.toolchain import IEEE_FLAGS, ToolchainError, compiler_for
 from orchestration.standalone.trace import TraceError, Tracer, patched, trace_paths, traced_math
 
 VARIABLES = ("a", "b", "c")

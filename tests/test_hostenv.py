@@ -62,7 +62,7 @@ def test_a_library_that_does_not_load_is_not_recommended(built_fmus, tmp_path, m
 
 
 def test_a_library_of_another_version_is_said_to_differ(built_fmus, tmp_path, monkeypatch):
-    from orchestration.packaging.bundle import find_c_compiler
+    from orchestration.packaging.toolchain import find_c_compiler
 
     source = tmp_path / "fake.c"
     source.write_text('const char *Py_GetVersion(void) { return "3.9.2 (fake)"; }\n')

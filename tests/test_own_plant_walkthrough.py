@@ -54,7 +54,7 @@ def test_the_page_shows_the_drop_in():
 
 
 def test_every_command_of_the_walkthrough_runs(fmu_dir, tmp_path):
-    from orchestration.standalone.toolchain import ToolchainError, compiler_for
+    from orchestration.packaging.toolchain import ToolchainError, compiler_for
 
     try:
         compiler_for("linux64")

@@ -18,11 +18,10 @@ from pathlib import Path
 import pytest
 from fmpy import read_model_description
 
-from orchestration.packaging.bundle import find_c_compiler
 from orchestration.errors import ScenarioError
+from orchestration.packaging.toolchain import AARCH64_GCC, IEEE_FLAGS, exported_symbols, find_c_compiler, \
+    linked_libraries, parse_platforms
 from orchestration.standalone.build import STANDALONE_MODELS, build_standalone_fmus
-from orchestration.standalone.toolchain import AARCH64_GCC, IEEE_FLAGS, exported_symbols, linked_libraries, \
-    parse_platforms
 
 pytestmark = pytest.mark.fmu
 

@@ -25,7 +25,7 @@ from fmpy.validation import validate_fmu
 from orchestration.hosts.execution import run as cosimulate
 from orchestration.scenario.load import load_scenario
 from orchestration.standalone.build import STANDALONE_MODELS, build_standalone_fmus
-from orchestration.standalone.toolchain import ToolchainError, compiler_for, exported_symbols, linked_libraries
+from orchestration.packaging.toolchain import ToolchainError, compiler_for, exported_symbols, linked_libraries
 from orchestration.studies.commands import load
 from tests.test_fmus import Loaded
 

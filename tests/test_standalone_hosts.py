@@ -1,7 +1,7 @@
 """Standalone FMUs in other tools' hosts, with no Python on the machine and on Windows.
 
 Three harnesses, each proven here on a tiny standalone FMU of the tests' own
-(``tests/tiny_fmu.c``, built through :mod:`orchestration.standalone.toolchain`), whose numbers a
+(``tests/tiny_fmu.c``, built through :mod:`orchestration.packaging.toolchain`), whose numbers a
 few lines of Python reproduce bit for bit:
 
 - **no Python** (``tests/hidden_python.py``): the host runs under ``env -i`` in a mount namespace
@@ -30,7 +30,7 @@ import numpy as np
 import pytest
 
 import hidden_python
-from orchestration.standalone import toolchain
+from orchestration.packaging import toolchain
 
 HERE = Path(__file__).resolve().parent
 FMI_HEADERS = Path(fmpy.__file__).parent / "c-code"
@@ -435,7 +435,7 @@ compile an FMU's ``sources/`` with: the sources are complete, and these flags ke
 
 def test_sources_compile_on_their_own_to_the_same_numbers(c_host, paper_loop, adcosim_rows, tmp_path):
     """The controller's library rebuilt from its ``sources/`` alone with the README's recipe."""
-    from orchestration.packaging.bundle import find_c_compiler
+    from orchestration.packaging.toolchain import find_c_compiler
 
     args, scenario = paper_loop
     spec = next(a for a in args if a.startswith("controller="))

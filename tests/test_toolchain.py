@@ -1,4 +1,4 @@
-"""The standalone FMUs' toolchain (orchestration.standalone.toolchain): flags that keep IEEE
+"""The standalone FMUs' toolchain (orchestration.packaging.toolchain): flags that keep IEEE
 semantics, libraries that need only the C library, one-line errors, atomic output."""
 
 from __future__ import annotations
@@ -16,8 +16,8 @@ import pytest
 from orchestration.outputs.folder import MANIFEST
 
 from orchestration.errors import ScenarioError
-from orchestration.standalone import toolchain
-from orchestration.standalone.toolchain import (PLATFORMS, ToolchainError, compile_command, compile_shared_library,
+from orchestration.packaging import toolchain
+from orchestration.packaging.toolchain import (PLATFORMS, ToolchainError, compile_command, compile_shared_library,
                                                 exported_symbols, linked_libraries, parse_platforms)
 
 FMI_HEADERS = Path(fmpy.__file__).parent / "c-code"

@@ -1,7 +1,7 @@
 """The ``paper`` loop as a monolithic C program (``paper_loop.c``): the physical limit of this
 machine for the loop, the B side of the standalone rows of ``benchmarks/run_all.py``.
 
-Compiled with the standalone FMUs' flags (:data:`orchestration.standalone.toolchain.IEEE_FLAGS`),
+Compiled with the standalone FMUs' flags (:data:`orchestration.packaging.toolchain.IEEE_FLAGS`),
 so that it does the operations of ``benchmarks/monolithic_program.py`` with the same rounding and
 reproduces its rows bit for bit (``tests/test_monolithic_c.py``).
 
@@ -16,7 +16,7 @@ import subprocess
 import tempfile
 from pathlib import Path
 
-from orchestration.standalone.toolchain import IEEE_FLAGS, compiler_for
+from orchestration.packaging.toolchain import IEEE_FLAGS, compiler_for
 
 SOURCE = Path(__file__).resolve().parent / "paper_loop.c"
 
@@ -28,7 +28,7 @@ def build(out_dir=None) -> Path:
 
     Raises
     ------
-    orchestration.standalone.toolchain.ToolchainError
+    orchestration.packaging.toolchain.ToolchainError
         No C compiler.
     subprocess.CalledProcessError
         The compile failed.

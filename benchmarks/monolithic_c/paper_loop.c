@@ -2,7 +2,7 @@
  * The `paper` closed loop as one C program: reference, adaptive controller, dead-zones and the
  * delayed manipulator (MODEL.md §1-4, §7), with the same floating-point operations in the same
  * order as the pure-Python program benchmarks/monolithic_program.py, so that compiled with the
- * standalone FMUs' IEEE flags (orchestration.standalone.toolchain.IEEE_FLAGS) it reproduces that
+ * standalone FMUs' IEEE flags (orchestration.packaging.toolchain.IEEE_FLAGS) it reproduces that
  * program's rows bit for bit (tests/test_monolithic_c.py). The physical limit of this machine
  * for the loop: no FMI, no master, rows kept in memory as adcosim records them.
  *

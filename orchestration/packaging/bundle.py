@@ -4,9 +4,9 @@ An FMU carries its own copy of ``fmu_src``, ``fmu_shell`` and ``pythonfmu`` unde
 named after its source fingerprint (:func:`bundle_package`, :func:`rewrite_imports`,
 :func:`make_hermetic`), and a small C loader (``loader.c``, compiled by
 :func:`compile_loader` for the Python found by :func:`python_for_hosts`) that starts pythonfmu's
-runtime in that Python. :func:`find_c_compiler` is the C compiler of the loader and of the
-master's step runner (:func:`compile_step_runner`). See docs/ARCHITECTURE.md, "Packaging and
-runtime of the FMUs".
+runtime in that Python; it also compiles the master's step runner (:func:`compile_step_runner`),
+both with the compiler and flags of :mod:`orchestration.packaging.toolchain`. See
+docs/ARCHITECTURE.md, "Packaging and runtime of the FMUs".
 """
 
 from __future__ import annotations
@@ -17,8 +17,10 @@ import sys
 import tempfile
 from pathlib import Path
 
+from .toolchain import NATIVE_FLAGS, find_c_compiler
+
 __all__ = ["BUNDLE_SOURCE", "BUNDLED_PACKAGES", "HOST_INFO", "LOADER_SOURCE", "RUNTIME_SUFFIX", "bundle_package", "rewrite_imports",
-           "python_for_hosts", "find_c_compiler", "compile_loader", "compile_step_runner", "glibc_required",
+           "python_for_hosts", "compile_loader", "compile_step_runner", "glibc_required",
            "make_hermetic"]
 
 
@@ -139,21 +141,6 @@ def python_for_hosts() -> dict:
     return {"python_version": version, "libpython": found, "soname": soname or None, "home": sys.base_prefix}
 
 
-def find_c_compiler():
-    """The system C compiler: ``$CC`` if set, else ``cc`` or ``gcc`` on PATH; None if none."""
-    import shlex
-    import shutil
-
-    if os.environ.get("CC"):
-        words = shlex.split(os.environ["CC"])
-        return words if words and shutil.which(words[0]) else None
-    for name in ("cc", "gcc"):
-        found = shutil.which(name)
-        if found:
-            return [found]
-    return None
-
-
 def compile_loader(python: dict):
     """Compile the loader (``loader.c``) for ``python``; path of the shared library.
 
@@ -189,8 +176,7 @@ def compile_loader(python: dict):
     atexit.register(shutil.rmtree, work, True)
     (work / "adcosim_loader_config.h").write_text(config)
     out = work / "loader.so"
-    cmd = [*compiler, "-O2", "-std=gnu11", "-shared", "-fPIC", "-fvisibility=hidden", "-Wall",
-           "-Wl,-z,nodelete", f"-I{work}", "-o", str(out), str(LOADER_SOURCE), "-ldl", "-lpthread"]
+    cmd = [*compiler, *NATIVE_FLAGS, "-fvisibility=hidden", "-Wl,-z,nodelete", f"-I{work}", "-o", str(out), str(LOADER_SOURCE), "-ldl", "-lpthread"]
     try:
         proc = subprocess.run(cmd, capture_output=True, text=True, timeout=120)
     except (OSError, subprocess.TimeoutExpired) as exc:
@@ -217,7 +203,7 @@ def compile_step_runner(source: Path, target: Path) -> str | None:
     target.parent.mkdir(parents=True, exist_ok=True)
     fd, tmp = tempfile.mkstemp(prefix=".steps-", suffix=".so", dir=target.parent)
     os.close(fd)
-    cmd = [*compiler, "-O2", "-std=gnu11", "-shared", "-fPIC", "-Wall", "-o", tmp, str(source)]
+    cmd = [*compiler, *NATIVE_FLAGS, "-o", tmp, str(source)]
     try:
         proc = subprocess.run(cmd, capture_output=True, text=True, timeout=120)
         if proc.returncode != 0:

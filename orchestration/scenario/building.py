@@ -17,7 +17,7 @@ from ..outputs import folder
 from ..standalone.build import DEFAULT_OUT, STANDALONE_MODELS, build_standalone, build_standalone_fmus
 from ..standalone.generate import load_slave_class
 from ..standalone.fmi3 import parse_fmi_version
-from ..standalone.toolchain import parse_platforms
+from ..packaging.toolchain import parse_platforms
 from .shapes import (ShapeError, ShapeSpec, build_shaped_fmu, build_standalone_shaped, check_standalone_size,
                      parse_assignments, typed_starts)
 

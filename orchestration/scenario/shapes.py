@@ -273,7 +273,7 @@ def build_standalone_shaped(spec: ShapeSpec, out_dir, strings=None, platforms=("
     ------
     ShapeError
         For a shape out of range.
-    orchestration.standalone.build.StandaloneError, orchestration.standalone.toolchain.ToolchainError
+    orchestration.standalone.build.StandaloneError, orchestration.packaging.toolchain.ToolchainError
         The expressions cannot be generated, or no compiler.
     """
     check_standalone_size(spec)  # before any tracing: a shape past the generator's limits is refused at once

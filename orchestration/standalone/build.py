@@ -27,9 +27,10 @@ from ..build import BUILD_OPTIONS, FINGERPRINT_FILE, FMU_OPTIONS, _ROOT, ensure_
 from ..errors import ScenarioError
 from ..outputs import folder
 from ..outputs.results import atomic_write, atomic_write_text
+from ..packaging.toolchain import (LIBRARY_SUFFIX, TOOLCHAIN_SOURCE, check_fmi_platforms, compile_shared_library,
+                                   compiler_for)
 from .fmi3 import Fmi3Build
 from .generate import TraceError, generate_model, load_slave_class
-from .toolchain import LIBRARY_SUFFIX, check_fmi_platforms, compile_shared_library, compiler_for
 
 __all__ = ["STANDALONE_MODELS", "DEFAULT_OUT", "build_standalone", "build_standalone_fmus", "StandaloneError",
            "RUNTIME_SOURCES", "with_strings", "resolve_standalone_variant", "ensure_standalone", "select_fmus", "FmuSource", "standalone_dir", "build_kind"]
@@ -54,7 +55,9 @@ evaluation for the tracer)."""
 DEFAULT_OUT = "build/standalone"
 """Where ``adcosim build --standalone`` writes, beside ``build/fmus``."""
 
-GENERATOR_FILES = ("trace.py", "emit.py", "generate.py", "build.py", "toolchain.py")
+GENERATOR_FILES = tuple(Path(__file__).resolve().parent / name
+                        for name in ("trace.py", "emit.py", "generate.py", "build.py")) + (TOOLCHAIN_SOURCE,)
+"""The generator's files (the toolchain among them: its flags decide the binaries), fingerprinted."""
 
 
 class StandaloneError(ScenarioError):
@@ -146,7 +149,7 @@ def build_standalone(identifier, out_dir=DEFAULT_OUT, platforms=("linux64",), sl
     out_dir : path-like
         Output folder (created).
     platforms : sequence of str
-        Of :data:`orchestration.standalone.toolchain.PLATFORMS`.
+        Of :data:`orchestration.packaging.toolchain.PLATFORMS`.
     slave_cls : type, optional
         The slave class (default: the catalog's slave script).
     name : str, optional
@@ -162,7 +165,7 @@ def build_standalone(identifier, out_dir=DEFAULT_OUT, platforms=("linux64",), sl
     ------
     StandaloneError
         The model has no standalone build or cannot be generated.
-    orchestration.standalone.toolchain.ToolchainError
+    orchestration.packaging.toolchain.ToolchainError
         No compiler, or a platform not supported.
     """
     check_fmi_platforms(platforms, fmi_version)  # FMI 2.0 has no ARM folder
@@ -339,7 +342,7 @@ def generator_fingerprint():
     """SHA-256 over the generator, the C written once and the core: a standalone build is
     current while this is unchanged."""
     digest = hashlib.sha256()
-    files = [Path(__file__).parent / f for f in GENERATOR_FILES] + sorted(C_DIR.iterdir())
+    files = list(GENERATOR_FILES) + sorted(C_DIR.iterdir())
     for package in ("fmu_src", "fmu_shell", "plant_fmu", "controller_fmu"):
         files += sorted((_ROOT / package).rglob("*.py"))
     for path in files:

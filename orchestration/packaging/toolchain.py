@@ -1,7 +1,9 @@
-"""Compile the C sources of a standalone FMU into the shared library of one platform.
+"""The C compilers and their flags, for every build: the Python FMUs' loader and the master's
+step runner (:func:`find_c_compiler`, :data:`NATIVE_FLAGS`), and the standalone FMUs, whose C
+sources this module compiles into the shared library of one platform.
 
-The one place that runs a C compiler for a standalone FMU: ``linux64`` with the system C
-compiler (``$CC``, else ``cc`` or ``gcc``: :func:`orchestration.build.find_c_compiler`), ``win64``
+For a standalone FMU: ``linux64`` with the system C
+compiler (``$CC``, else ``cc`` or ``gcc``: :func:`find_c_compiler`), ``win64``
 with MinGW-w64 (``x86_64-w64-mingw32-gcc``, Debian's ``gcc-mingw-w64-x86-64``), ``aarch64-linux``
 (ARM Linux, 64-bit: FMI 3.0 only, FMI 2.0 has no folder for it) with Debian's
 ``gcc-aarch64-linux-gnu``. ``--platform`` also takes FMI 3.0's tuples (``x86_64-linux``,
@@ -45,7 +47,6 @@ import subprocess
 import sys
 from pathlib import Path
 
-from ..packaging.bundle import find_c_compiler
 from ..errors import ScenarioError
 from ..outputs import folder
 from ..outputs.results import atomic_write
@@ -166,6 +167,28 @@ def check_fmi_platforms(platforms, fmi_version: str, option: str = "--platform")
             raise ToolchainError(option, f"{', '.join(arm)}: FMI 2.0 defines no binaries/ folder for ARM "
                                  "(only win32, win64, linux32, linux64, darwin32, darwin64); build it as FMI 3.0 "
                                  "(--fmi 3), whose aarch64-linux folder hosts find")
+
+
+TOOLCHAIN_SOURCE = Path(__file__).resolve()
+"""This module: part of the Python FMUs' fingerprint (it compiles their loader) and of the standalone
+generator's."""
+
+NATIVE_FLAGS = ("-O2", "-std=gnu11", "-shared", "-fPIC", "-Wall")
+"""The flags of the libraries loaded into this machine's processes (the loader, the step runner)."""
+
+
+def find_c_compiler():
+    """The system C compiler: ``$CC`` if set, else ``cc`` or ``gcc`` on PATH; None if none."""
+    import shlex
+
+    if os.environ.get("CC"):
+        words = shlex.split(os.environ["CC"])
+        return words if words and shutil.which(words[0]) else None
+    for name in ("cc", "gcc"):
+        found = shutil.which(name)
+        if found:
+            return [found]
+    return None
 
 
 def compiler_for(platform: str) -> list[str]:
