@@ -103,21 +103,29 @@ static void adc_free_values(Instance *m) {
     int vr;
     if (m->s) for (vr = 0; vr < ADC_NVR; vr++) free(m->s[vr]);
     if (m->built_s) for (vr = 0; vr < ADC_NVR; vr++) free(m->built_s[vr]);
-    free(m->r); free(m->iv); free(m->s); free(m->built_r); free(m->built_iv); free(m->built_s);
+    free(m->r);  /* the one allocation of all six arrays (adc_alloc_values) */
     free(m->p.hist);
     m->r = NULL; m->iv = NULL; m->s = NULL; m->built_r = NULL; m->built_iv = NULL; m->built_s = NULL;
     m->p.hist = NULL;
     adc_free_lines(m);
 }
 
+/* the value arrays in one allocation (a state restore makes a fresh one: one calloc, not six):
+   the doubles, then the pointers, then the ints, each part aligned for its type */
 static int adc_alloc_values(Instance *m) {
-    m->r = calloc((size_t)ADC_NVR, sizeof(double));
-    m->iv = calloc((size_t)ADC_NVR, sizeof(int));
-    m->s = calloc((size_t)ADC_NVR, sizeof(char *));
-    m->built_r = calloc((size_t)ADC_NVR, sizeof(double));
-    m->built_iv = calloc((size_t)ADC_NVR, sizeof(int));
-    m->built_s = calloc((size_t)ADC_NVR, sizeof(char *));
-    return m->r && m->iv && m->s && m->built_r && m->built_iv && m->built_s;
+    size_t n = (size_t)ADC_NVR;
+    unsigned char *base = calloc(1, 2 * n * (sizeof(double) + sizeof(char *) + sizeof(int)));
+    if (base == NULL) {
+        m->r = m->built_r = NULL; m->s = m->built_s = NULL; m->iv = m->built_iv = NULL;
+        return 0;
+    }
+    m->r = (double *)(void *)base;
+    m->built_r = m->r + n;
+    m->s = (char **)(void *)(m->built_r + n);
+    m->built_s = m->s + n;
+    m->iv = (int *)(void *)(m->built_s + n);
+    m->built_iv = m->iv + n;
+    return 1;
 }
 
 static int adc_start_values(Instance *m) {
