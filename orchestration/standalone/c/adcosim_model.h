@@ -65,6 +65,7 @@ typedef struct Instance {
     int logging_on, mode, initialized, built, dirty, variant;
     int has_h;
     int screen;                            /* a Real input may be non-finite: the next step checks each */
+    size_t body_fixed;                     /* a state body's bytes but texts and blocks (0: not yet known) */
     double t_base, h;
     long long n;
     double *r; int *iv; char **s;          /* every variable by value reference */

@@ -101,8 +101,9 @@ static void adc_free_lines(Instance *m) {
 
 static void adc_free_values(Instance *m) {
     int vr;
-    if (m->s) for (vr = 0; vr < ADC_NVR; vr++) free(m->s[vr]);
-    if (m->built_s) for (vr = 0; vr < ADC_NVR; vr++) free(m->built_s[vr]);
+    if (m->s)  /* only String variables hold text (a call for each NULL costs a state restore) */
+        for (vr = 0; vr < ADC_NVR; vr++)
+            if (ADC_TYPE[vr] == 'S') { free(m->s[vr]); free(m->built_s[vr]); }
     free(m->r);  /* the one allocation of all six arrays (adc_alloc_values) */
     free(m->p.hist);
     m->r = NULL; m->iv = NULL; m->s = NULL; m->built_r = NULL; m->built_iv = NULL; m->built_s = NULL;
@@ -677,43 +678,42 @@ typedef struct {
 
 static double adc_present;     /* a skipped block's stand-in (never freed: adc_unskip) */
 
-static void adc_io(AdcCodec *io, void *value, size_t size, const char *what) {
+static inline void adc_io(AdcCodec *io, void *value, size_t size, const char *what) {
     if (!io->ok) return;
-    if (io->reading) {
+    if (io->reading || io->out != NULL) {  /* reading or writing: never beyond the bytes there are */
         if (size > io->size - io->at) { io->ok = 0; io->bad = what; return; }
-        memcpy(value, io->in + io->at, size);
-    } else if (io->out != NULL) {
-        memcpy(io->out + io->at, value, size);
+        if (io->reading) memcpy(value, io->in + io->at, size);
+        else memcpy(io->out + io->at, value, size);
     }
     io->at += size;
 }
 
-static void adc_refuse(AdcCodec *io, int ok, const char *what) {
+static inline void adc_refuse(AdcCodec *io, int ok, const char *what) {
     if (io->ok && io->reading && !ok) { io->ok = 0; io->bad = what; }
 }
 
-static void adc_io_ll(AdcCodec *io, long long *x, long long lo, long long hi, const char *what) {
+static inline void adc_io_ll(AdcCodec *io, long long *x, long long lo, long long hi, const char *what) {
     adc_io(io, x, sizeof *x, what);
     adc_refuse(io, lo <= *x && *x <= hi, what);
 }
 
-static void adc_io_int(AdcCodec *io, int *x, long long lo, long long hi, const char *what) {
+static inline void adc_io_int(AdcCodec *io, int *x, long long lo, long long hi, const char *what) {
     long long v = *x;
     adc_io_ll(io, &v, lo, hi, what);
     if (io->ok) *x = (int)v;
 }
 
-static void adc_io_long(AdcCodec *io, long *x, long long lo, long long hi, const char *what) {
+static inline void adc_io_long(AdcCodec *io, long *x, long long lo, long long hi, const char *what) {
     long long v = *x;
     adc_io_ll(io, &v, lo, hi, what);
     if (io->ok) *x = (long)v;
 }
 
-static void adc_io_doubles(AdcCodec *io, double *x, size_t n, const char *what) {
+static inline void adc_io_doubles(AdcCodec *io, double *x, size_t n, const char *what) {
     adc_io(io, x, n * sizeof(double), what);
 }
 
-static void adc_io_finite(AdcCodec *io, double *x, const char *what) {
+static inline void adc_io_finite(AdcCodec *io, double *x, const char *what) {
     adc_io(io, x, sizeof *x, what);
     adc_refuse(io, isfinite(*x), what);
 }
@@ -896,12 +896,31 @@ static const char *adc_header_refused(const unsigned char *data, size_t size, in
     return NULL;
 }
 
+/* the bytes of m's body that its texts and blocks make (the rest is the same for every state of
+   the build) */
+static size_t adc_body_variable(const Instance *m) {
+    size_t n = 0;
+    int vr, i;
+    for (vr = 0; vr < ADC_NVR; vr++)
+        if (ADC_TYPE[vr] == 'S')
+            n += (m->s[vr] ? strlen(m->s[vr]) : 0) + (m->built_s[vr] ? strlen(m->built_s[vr]) : 0);
+    if (m->p.hist != NULL) n += (size_t)m->p.size * ADC_NSTATE * sizeof(double);
+    for (i = 0; i < ADC_NLINES; i++)
+        if (m->d.line[i].ring != NULL) n += (size_t)m->d.line[i].capacity * sizeof(double);
+    return n;
+}
+
+/* the body's length: its fixed part counted once by the description (adc_state_fields) */
 static size_t adc_body_size(Instance *m) {
-    AdcCodec io;
-    memset(&io, 0, sizeof io);
-    io.ok = 1;
-    adc_state_fields(&io, m);
-    return io.at;
+    size_t variable = adc_body_variable(m);
+    if (m->body_fixed == 0) {
+        AdcCodec io;
+        memset(&io, 0, sizeof io);
+        io.ok = 1;
+        adc_state_fields(&io, m);
+        m->body_fixed = io.at - variable;
+    }
+    return m->body_fixed + variable;
 }
 
 /* how adc_state_read reads: a host's bytes (checked, blocks skipped), or an FMU state object
@@ -958,8 +977,13 @@ void *adc_state_get(Instance *m, void *reuse) {
     s->size = ADC_HEADER + body;
     memset(&io, 0, sizeof io);
     io.out = s->data + ADC_HEADER;
+    io.size = body;
     io.ok = 1;
     adc_state_fields(&io, m);
+    if (!io.ok || io.at != body) {  /* never: adc_body_size and the description disagree */
+        adc_state_free(m, s);
+        return adc_fail(m, ADC_ERROR, "FMU state: %zu bytes written, %zu counted", io.at, body), NULL;
+    }
     adc_header(s->data, body, adc_checksum(s->data + ADC_HEADER, body));
     return s;
 }
@@ -986,6 +1010,7 @@ int adc_state_set(Instance *m, const void *state) {
     adc_free_values(m);
     ADC_LOCK();  /* the live list may change m->next_live meanwhile */
     t.next_live = m->next_live;
+    t.body_fixed = m->body_fixed;
     *m = t;
     ADC_UNLOCK();
     m->dirty = 1;
