@@ -124,6 +124,29 @@ def test_the_transport_delay_built_with_its_expressions_gives_the_python_numbers
         c.free()
 
 
+def test_states_before_and_after_the_build_of_one_instance_have_their_own_lengths(standalone_fmus):
+    """A state taken before initialization (no delay buffers yet) and one after steps (buffers
+    filled) of one instance: each is as long as its fields (the runtime counts a state's fixed
+    part once per instance) and the later one, restored from its bytes, steps as the original."""
+    c = Loaded(standalone_fmus["TransportDelay"], "standalone")
+    try:
+        early = c.fmu.serializeFMUstate(c.fmu.getFMUstate())
+        c.initialize(max_delay1=0.5)
+        rng = random.Random(3)
+        _drive([c], rng, 200, scale=1.0)
+        blob = c.fmu.serializeFMUstate(c.fmu.getFMUstate())
+        assert len(blob) > len(early) + 8 * 400  # the 1 ms buffer of 0.5 s is in it
+        saved = rng.getstate()
+        ahead = _drive([c], rng, 50, k0=200, scale=1.0)
+        rng.setstate(saved)
+        c.fmu.setFMUstate(c.fmu.deSerializeFMUstate(blob))
+        assert _drive([c], rng, 50, k0=200, scale=1.0) == ahead
+        c.fmu.setFMUstate(c.fmu.deSerializeFMUstate(early))  # back before initialization
+        assert c.fmu.serializeFMUstate(c.fmu.getFMUstate()) == early
+    finally:
+        c.free()
+
+
 @pytest.mark.parametrize("params", [{}, {"max_step": 2.5e-4}, {"delay_source": "external"}])
 def test_a_final_step_off_the_plant_grid_is_the_same_and_ends_the_run(built_fmus, standalone_fmus, params):
     """A step that is not a multiple of the internal step is whole internal steps and then one

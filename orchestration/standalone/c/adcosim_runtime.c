@@ -965,7 +965,8 @@ static int adc_state_read(Instance *m, const unsigned char *data, size_t size, I
     return 0;
 }
 
-void *adc_state_get(Instance *m, void *reuse) {
+/* a state object of m (again: a stale counted length may be counted anew, once) */
+static void *adc_state_made(Instance *m, void *reuse, int again) {
     size_t body = adc_body_size(m);
     AdcState *s = NULL;
     AdcCodec io;
@@ -980,12 +981,18 @@ void *adc_state_get(Instance *m, void *reuse) {
     io.size = body;
     io.ok = 1;
     adc_state_fields(&io, m);
-    if (!io.ok || io.at != body) {  /* never: adc_body_size and the description disagree */
+    if (!io.ok || io.at != body) {  /* the counted length is stale: count every field, write again */
         adc_state_free(m, s);
-        return adc_fail(m, ADC_ERROR, "FMU state: %zu bytes written, %zu counted", io.at, body), NULL;
+        if (!again) return adc_fail(m, ADC_ERROR, "FMU state: %zu bytes written, %zu counted", io.at, body), NULL;
+        m->body_fixed = 0;
+        return adc_state_made(m, NULL, 0);
     }
     adc_header(s->data, body, adc_checksum(s->data + ADC_HEADER, body));
     return s;
+}
+
+void *adc_state_get(Instance *m, void *reuse) {
+    return adc_state_made(m, reuse, 1);
 }
 
 int adc_is_state(const void *p) {
