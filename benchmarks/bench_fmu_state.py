@@ -5,11 +5,16 @@ Both builds are made by their own checkout's generator (``PYTHONPATH=PATH``, sam
 and timed by one C driver (``benchmarks/fmu_state/state_loop.c``, compiled here) after 200 steps
 of 1 ms, interleaved in pairs; the table gives the medians and the median of the ratios::
 
-    python benchmarks/bench_fmu_state.py --baseline /tmp/base [--pairs 5] [--rounds 2000]
+    python benchmarks/bench_fmu_state.py --baseline /tmp/base [--pairs 5] [--rounds 2000] [--callgrind]
+
+``--callgrind`` adds the instructions per round trip of each build (valgrind's callgrind, a run of
+``--rounds`` round trips less a run of none, divided): exact counts, unlike wall time on a busy
+machine.
 """
 
 import argparse
 import os
+import re
 import statistics
 import subprocess
 import sys
@@ -41,11 +46,21 @@ def _round_trip(driver, lib, guid, rounds):
     return int(size), float(seconds)
 
 
+def _instructions(driver, lib, guid, rounds):
+    """Instructions per round trip under callgrind (the loop's, the set-up subtracted)."""
+    def total(n):
+        out = subprocess.run(["valgrind", "--tool=callgrind", "--callgrind-out-file=/dev/null", str(driver), str(lib),
+                              guid, str(n)], capture_output=True, text=True, check=True)
+        return int(re.search(r"refs:\s*([\d,]+)", out.stderr).group(1).replace(",", ""))
+    return (total(rounds) - total(0)) / rounds
+
+
 def main(argv=None):
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--baseline", required=True, help="a checkout of the commit to compare against")
     parser.add_argument("--pairs", type=int, default=5)
     parser.add_argument("--rounds", type=int, default=2000)
+    parser.add_argument("--callgrind", action="store_true", help="also count instructions (valgrind)")
     args = parser.parse_args(argv)
     with tempfile.TemporaryDirectory() as tmp:
         tmp = Path(tmp)
@@ -54,8 +69,9 @@ def main(argv=None):
         subprocess.run(["cc", "-O2", "-I", str(ROOT / "orchestration" / "standalone" / "c"), "-o", str(driver),
                         str(here / "state_loop.c"), "-ldl"], check=True)
         new, old = _build(ROOT, tmp / "new"), _build(Path(args.baseline).resolve(), tmp / "old")
-        print("| model | state bytes (this / baseline) | round trip, this | baseline | this / baseline |")
-        print("|---|---|---|---|---|")
+        counted = " instructions, this | baseline | this / baseline |" if args.callgrind else ""
+        print("| model | state bytes (this / baseline) | round trip, this | baseline | this / baseline |" + counted)
+        print("|---|---|---|---|---|" + ("---|---|---|" if args.callgrind else ""))
         for name in MODELS:
             a, b = [], []
             for _ in range(args.pairs):
@@ -64,8 +80,12 @@ def main(argv=None):
                 a.append(ta)
                 b.append(tb)
             ratio = statistics.median(x / y for x, y in zip(a, b))
-            print(f"| {name} | {size_a} / {size_b} | {statistics.median(a) * 1e6:.2f} µs | "
-                  f"{statistics.median(b) * 1e6:.2f} µs | {ratio:.2f} |")
+            row = f"| {name} | {size_a} / {size_b} | {statistics.median(a) * 1e6:.2f} µs | " \
+                  f"{statistics.median(b) * 1e6:.2f} µs | {ratio:.2f} |"
+            if args.callgrind:
+                ia, ib = (_instructions(driver, *build[name], min(args.rounds, 1000)) for build in (new, old))
+                row += f" {ia:.0f} | {ib:.0f} | {ia / ib:.3f} |"
+            print(row)
     return 0
 
 
