@@ -845,24 +845,33 @@ static const char *adc_state_consistent(const Instance *m) {
    lane j (even, odd), b_j its running sum, and the result is a0 + 3 a1 + K (b0 + b1) with K even:
    one changed word (by d != 0) changes it by d (1 or 3 + K m) for some m, an odd multiple of d,
    never 0 */
-static unsigned long long adc_checksum(const unsigned char *data, size_t size) {
+static inline unsigned long long adc_checksum_copy(const unsigned char *data, size_t size, unsigned char *copy) {
     unsigned long long a0 = 0x9e3779b97f4a7c15ULL ^ (unsigned long long)size, a1 = 0, b0 = 0, b1 = 0, w0, w1;
     size_t i = 0;
     for (; i + 16 <= size; i += 16) {
         memcpy(&w0, data + i, 8);
         memcpy(&w1, data + i + 8, 8);
+        if (copy != NULL) {  /* the words summed are the words copied: one pass over the bytes */
+            memcpy(copy + i, &w0, 8);
+            memcpy(copy + i + 8, &w1, 8);
+        }
         a0 += w0; b0 += a0;
         a1 += w1; b1 += a1;
     }
     if (i < size) {  /* the last 1..15 bytes, zero-padded */
         unsigned char tail[16] = {0};
         memcpy(tail, data + i, size - i);
+        if (copy != NULL) memcpy(copy + i, tail, size - i);
         memcpy(&w0, tail, 8);
         memcpy(&w1, tail + 8, 8);
         a0 += w0; b0 += a0;
         a1 += w1; b1 += a1;
     }
     return a0 + 3 * a1 + 0x5851f42d4c957f2eULL * (b0 + b1);
+}
+
+static unsigned long long adc_checksum(const unsigned char *data, size_t size) {
+    return adc_checksum_copy(data, size, NULL);
 }
 
 static void adc_header(unsigned char *out, size_t body, unsigned long long sum) {
@@ -881,7 +890,7 @@ static void adc_header(unsigned char *out, size_t body, unsigned long long sum) 
 }
 
 /* the reason a blob is not a state of this build, from its header; NULL if its header fits */
-static const char *adc_header_refused(const unsigned char *data, size_t size, int sum) {
+static const char *adc_header_refused(const unsigned char *data, size_t size, const unsigned long long *sum) {
     unsigned char expected[ADC_HEADER];
     unsigned long long v[2];
     if (size < ADC_HEADER) return "shorter than a state's header";
@@ -892,7 +901,7 @@ static const char *adc_header_refused(const unsigned char *data, size_t size, in
     if (memcmp(data + 64, expected + 64, 24) != 0) return "another build's variant count or sizes";
     memcpy(v, data + 88, 16);
     if (v[0] != size - ADC_HEADER) return "truncated or extended (body length)";
-    if (sum && v[1] != adc_checksum(data + ADC_HEADER, size - ADC_HEADER)) return "damaged (checksum)";
+    if (sum != NULL && v[1] != *sum) return "damaged (checksum)";
     return NULL;
 }
 
@@ -923,10 +932,6 @@ static size_t adc_body_size(Instance *m) {
     return m->body_fixed + variable;
 }
 
-/* how adc_state_read reads: a host's bytes (checked, blocks skipped), or an FMU state object
-   (made by adc_state_get or checked by adc_state_deserialize: its checksum is not summed again,
-   every field is still range-checked) */
-enum { ADC_CHECK_BYTES = 1, ADC_READ_OBJECT = 2 };
 
 /* the stand-ins of the blocks a check skipped, before the instance is freed */
 static void adc_unskip(Instance *t) {
@@ -936,11 +941,14 @@ static void adc_unskip(Instance *t) {
         if (t->d.line[i].ring == &adc_present) t->d.line[i].ring = NULL;
 }
 
-/* read a blob into a fresh instance t (a copy of m's identity; ADC_CHECK_BYTES: its blocks only
-   checked, t then freed with adc_unskip first); 1, or 0 with one log line */
-static int adc_state_read(Instance *m, const unsigned char *data, size_t size, Instance *t, int checking) {
+/* read a blob into a fresh instance t (a copy of m's identity); 1, or 0 with one log line. sum: a
+   host's bytes, checked only (blocks skipped: t then freed with adc_unskip first), sum the checksum
+   of their body as summed; NULL: an FMU state object (made by adc_state_get or checked by
+   adc_state_deserialize: its checksum is not summed again, every field is still range-checked) */
+static int adc_state_read(Instance *m, const unsigned char *data, size_t size, Instance *t,
+                          const unsigned long long *sum) {
     AdcCodec io;
-    const char *why = data == NULL ? "no bytes" : adc_header_refused(data, size, checking == ADC_CHECK_BYTES);
+    const char *why = data == NULL ? "no bytes" : adc_header_refused(data, size, sum);
     memset(t, 0, sizeof *t);
     t->logger = m->logger; t->log_env = m->log_env; t->name = m->name; t->logging_on = m->logging_on;
     if (why == NULL) {
@@ -948,7 +956,7 @@ static int adc_state_read(Instance *m, const unsigned char *data, size_t size, I
         io.in = data + ADC_HEADER;
         io.size = size - ADC_HEADER;
         io.reading = io.ok = 1;
-        io.checking = checking == ADC_CHECK_BYTES;
+        io.checking = sum != NULL;
         if (!adc_alloc_values(t)) return adc_fail(m, ADC_ERROR, "out of memory"), adc_free_values(t), 0;
         adc_state_fields(&io, t);
         if (io.ok && io.at != io.size) { io.ok = 0; io.bad = "length of the body"; }
@@ -1012,7 +1020,7 @@ static int adc_state_object(Instance *m, const void *state, const char *call) {
 int adc_state_set(Instance *m, const void *state) {
     const AdcState *s = state;
     Instance t;
-    if (!adc_state_object(m, state, "set FMU state") || !adc_state_read(m, s->data, s->size, &t, ADC_READ_OBJECT))
+    if (!adc_state_object(m, state, "set FMU state") || !adc_state_read(m, s->data, s->size, &t, NULL))
         return ADC_ERROR;
     adc_free_values(m);
     ADC_LOCK();  /* the live list may change m->next_live meanwhile */
@@ -1051,16 +1059,25 @@ int adc_state_serialize(Instance *m, const void *state, unsigned char *out, size
     return ADC_OK;
 }
 
+/* a host's bytes as an FMU state object: a header that fits, then the body copied and summed in
+   one pass, and the copy's fields checked (the host's bytes are read once) */
 void *adc_state_deserialize(Instance *m, const unsigned char *data, size_t size) {
     Instance t;
-    AdcState *s;
-    if (!adc_state_read(m, data, size, &t, ADC_CHECK_BYTES)) return NULL;  /* every check, on a fresh instance */
+    AdcState *s = NULL;
+    unsigned long long sum = 0;
+    if (data != NULL && adc_header_refused(data, size, NULL) == NULL) {
+        if ((s = malloc(offsetof(AdcState, data) + size)) == NULL)
+            return adc_fail(m, ADC_ERROR, "out of memory for an FMU state of %zu bytes", size), NULL;
+        memcpy(s->data, data, ADC_HEADER);
+        sum = adc_checksum_copy(data + ADC_HEADER, size - ADC_HEADER, s->data + ADC_HEADER);
+    }
+    if (!adc_state_read(m, s != NULL ? s->data : data, size, &t, &sum)) {  /* every check, on a fresh instance */
+        free(s);
+        return NULL;
+    }
     adc_unskip(&t);
     adc_free_values(&t);
-    if ((s = malloc(offsetof(AdcState, data) + size)) == NULL)
-        return adc_fail(m, ADC_ERROR, "out of memory for an FMU state of %zu bytes", size), NULL;
     s->tag = ADC_STATE_TAG;
     s->size = size;
-    memcpy(s->data, data, size);
     return s;
 }
