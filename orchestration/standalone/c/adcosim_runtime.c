@@ -648,7 +648,7 @@ int adc_do_step(Instance *m, double point, double step) {
  *       64    20  the build's kernel (variant) count, ADC_NVR, ADC_NSTATE, ADC_NCONST, ADC_NLINES
  *       84     4  zero
  *       88     8  body length
- *       96     8  checksum of the body (adc_checksum)
+ *       96     8  checksum of the body (adc_checksum_copy, summed as it is serialized)
  *      104        body: every field of the instance, each integer as 8 bytes, each double as 8
  *
  * (little-endian, as every platform adcosim builds for). The body is written and read by one
@@ -870,9 +870,6 @@ static inline unsigned long long adc_checksum_copy(const unsigned char *data, si
     return a0 + 3 * a1 + 0x5851f42d4c957f2eULL * (b0 + b1);
 }
 
-static unsigned long long adc_checksum(const unsigned char *data, size_t size) {
-    return adc_checksum_copy(data, size, NULL);
-}
 
 static void adc_header(unsigned char *out, size_t body, unsigned long long sum) {
     unsigned int u[7];
@@ -944,7 +941,7 @@ static void adc_unskip(Instance *t) {
 /* read a blob into a fresh instance t (a copy of m's identity); 1, or 0 with one log line. sum: a
    host's bytes, checked only (blocks skipped: t then freed with adc_unskip first), sum the checksum
    of their body as summed; NULL: an FMU state object (made by adc_state_get or checked by
-   adc_state_deserialize: its checksum is not summed again, every field is still range-checked) */
+   adc_state_deserialize: no checksum is compared, every field is still range-checked) */
 static int adc_state_read(Instance *m, const unsigned char *data, size_t size, Instance *t,
                           const unsigned long long *sum) {
     AdcCodec io;
@@ -995,7 +992,7 @@ static void *adc_state_made(Instance *m, void *reuse, int again) {
         m->body_fixed = 0;
         return adc_state_made(m, NULL, 0);
     }
-    adc_header(s->data, body, adc_checksum(s->data + ADC_HEADER, body));
+    adc_header(s->data, body, 0);  /* the checksum: summed as the state is serialized */
     return s;
 }
 
@@ -1055,7 +1052,11 @@ int adc_state_serialize(Instance *m, const void *state, unsigned char *out, size
         return ADC_ERROR;
     if (size < s->size)
         return adc_fail(m, ADC_ERROR, "serialized FMU state needs %zu bytes, got %zu", s->size, size);
-    memcpy(out, s->data, s->size);
+    {   /* the body copied and summed in one pass, the sum into the copy's header */
+        unsigned long long sum = adc_checksum_copy(s->data + ADC_HEADER, s->size - ADC_HEADER, out + ADC_HEADER);
+        memcpy(out, s->data, ADC_HEADER);
+        memcpy(out + 96, &sum, sizeof sum);
+    }
     return ADC_OK;
 }
 
