@@ -101,23 +101,32 @@ static void adc_free_lines(Instance *m) {
 
 static void adc_free_values(Instance *m) {
     int vr;
-    if (m->s) for (vr = 0; vr < ADC_NVR; vr++) free(m->s[vr]);
-    if (m->built_s) for (vr = 0; vr < ADC_NVR; vr++) free(m->built_s[vr]);
-    free(m->r); free(m->iv); free(m->s); free(m->built_r); free(m->built_iv); free(m->built_s);
+    if (m->s)  /* only String variables hold text (a call for each NULL costs a state restore) */
+        for (vr = 0; vr < ADC_NVR; vr++)
+            if (ADC_TYPE[vr] == 'S') { free(m->s[vr]); free(m->built_s[vr]); }
+    free(m->r);  /* the one allocation of all six arrays (adc_alloc_values) */
     free(m->p.hist);
     m->r = NULL; m->iv = NULL; m->s = NULL; m->built_r = NULL; m->built_iv = NULL; m->built_s = NULL;
     m->p.hist = NULL;
     adc_free_lines(m);
 }
 
+/* the value arrays in one allocation (a state restore makes a fresh one: one calloc, not six):
+   the doubles, then the pointers, then the ints, each part aligned for its type */
 static int adc_alloc_values(Instance *m) {
-    m->r = calloc((size_t)ADC_NVR, sizeof(double));
-    m->iv = calloc((size_t)ADC_NVR, sizeof(int));
-    m->s = calloc((size_t)ADC_NVR, sizeof(char *));
-    m->built_r = calloc((size_t)ADC_NVR, sizeof(double));
-    m->built_iv = calloc((size_t)ADC_NVR, sizeof(int));
-    m->built_s = calloc((size_t)ADC_NVR, sizeof(char *));
-    return m->r && m->iv && m->s && m->built_r && m->built_iv && m->built_s;
+    size_t n = (size_t)ADC_NVR;
+    unsigned char *base = calloc(1, 2 * n * (sizeof(double) + sizeof(char *) + sizeof(int)));
+    if (base == NULL) {
+        m->r = m->built_r = NULL; m->s = m->built_s = NULL; m->iv = m->built_iv = NULL;
+        return 0;
+    }
+    m->r = (double *)(void *)base;
+    m->built_r = m->r + n;
+    m->s = (char **)(void *)(m->built_r + n);
+    m->built_s = m->s + n;
+    m->iv = (int *)(void *)(m->built_s + n);
+    m->built_iv = m->iv + n;
+    return 1;
 }
 
 static int adc_start_values(Instance *m) {
@@ -639,7 +648,7 @@ int adc_do_step(Instance *m, double point, double step) {
  *       64    20  the build's kernel (variant) count, ADC_NVR, ADC_NSTATE, ADC_NCONST, ADC_NLINES
  *       84     4  zero
  *       88     8  body length
- *       96     8  checksum of the body (adc_checksum)
+ *       96     8  checksum of the body (adc_checksum_copy, summed as it is serialized)
  *      104        body: every field of the instance, each integer as 8 bytes, each double as 8
  *
  * (little-endian, as every platform adcosim builds for). The body is written and read by one
@@ -669,43 +678,42 @@ typedef struct {
 
 static double adc_present;     /* a skipped block's stand-in (never freed: adc_unskip) */
 
-static void adc_io(AdcCodec *io, void *value, size_t size, const char *what) {
+static inline void adc_io(AdcCodec *io, void *value, size_t size, const char *what) {
     if (!io->ok) return;
-    if (io->reading) {
+    if (io->reading || io->out != NULL) {  /* reading or writing: never beyond the bytes there are */
         if (size > io->size - io->at) { io->ok = 0; io->bad = what; return; }
-        memcpy(value, io->in + io->at, size);
-    } else if (io->out != NULL) {
-        memcpy(io->out + io->at, value, size);
+        if (io->reading) memcpy(value, io->in + io->at, size);
+        else memcpy(io->out + io->at, value, size);
     }
     io->at += size;
 }
 
-static void adc_refuse(AdcCodec *io, int ok, const char *what) {
+static inline void adc_refuse(AdcCodec *io, int ok, const char *what) {
     if (io->ok && io->reading && !ok) { io->ok = 0; io->bad = what; }
 }
 
-static void adc_io_ll(AdcCodec *io, long long *x, long long lo, long long hi, const char *what) {
+static inline void adc_io_ll(AdcCodec *io, long long *x, long long lo, long long hi, const char *what) {
     adc_io(io, x, sizeof *x, what);
     adc_refuse(io, lo <= *x && *x <= hi, what);
 }
 
-static void adc_io_int(AdcCodec *io, int *x, long long lo, long long hi, const char *what) {
+static inline void adc_io_int(AdcCodec *io, int *x, long long lo, long long hi, const char *what) {
     long long v = *x;
     adc_io_ll(io, &v, lo, hi, what);
     if (io->ok) *x = (int)v;
 }
 
-static void adc_io_long(AdcCodec *io, long *x, long long lo, long long hi, const char *what) {
+static inline void adc_io_long(AdcCodec *io, long *x, long long lo, long long hi, const char *what) {
     long long v = *x;
     adc_io_ll(io, &v, lo, hi, what);
     if (io->ok) *x = (long)v;
 }
 
-static void adc_io_doubles(AdcCodec *io, double *x, size_t n, const char *what) {
+static inline void adc_io_doubles(AdcCodec *io, double *x, size_t n, const char *what) {
     adc_io(io, x, n * sizeof(double), what);
 }
 
-static void adc_io_finite(AdcCodec *io, double *x, const char *what) {
+static inline void adc_io_finite(AdcCodec *io, double *x, const char *what) {
     adc_io(io, x, sizeof *x, what);
     adc_refuse(io, isfinite(*x), what);
 }
@@ -837,18 +845,23 @@ static const char *adc_state_consistent(const Instance *m) {
    lane j (even, odd), b_j its running sum, and the result is a0 + 3 a1 + K (b0 + b1) with K even:
    one changed word (by d != 0) changes it by d (1 or 3 + K m) for some m, an odd multiple of d,
    never 0 */
-static unsigned long long adc_checksum(const unsigned char *data, size_t size) {
+static inline unsigned long long adc_checksum_copy(const unsigned char *data, size_t size, unsigned char *copy) {
     unsigned long long a0 = 0x9e3779b97f4a7c15ULL ^ (unsigned long long)size, a1 = 0, b0 = 0, b1 = 0, w0, w1;
     size_t i = 0;
     for (; i + 16 <= size; i += 16) {
         memcpy(&w0, data + i, 8);
         memcpy(&w1, data + i + 8, 8);
+        if (copy != NULL) {  /* the words summed are the words copied: one pass over the bytes */
+            memcpy(copy + i, &w0, 8);
+            memcpy(copy + i + 8, &w1, 8);
+        }
         a0 += w0; b0 += a0;
         a1 += w1; b1 += a1;
     }
     if (i < size) {  /* the last 1..15 bytes, zero-padded */
         unsigned char tail[16] = {0};
         memcpy(tail, data + i, size - i);
+        if (copy != NULL) memcpy(copy + i, tail, size - i);
         memcpy(&w0, tail, 8);
         memcpy(&w1, tail + 8, 8);
         a0 += w0; b0 += a0;
@@ -856,6 +869,7 @@ static unsigned long long adc_checksum(const unsigned char *data, size_t size) {
     }
     return a0 + 3 * a1 + 0x5851f42d4c957f2eULL * (b0 + b1);
 }
+
 
 static void adc_header(unsigned char *out, size_t body, unsigned long long sum) {
     unsigned int u[7];
@@ -873,7 +887,7 @@ static void adc_header(unsigned char *out, size_t body, unsigned long long sum) 
 }
 
 /* the reason a blob is not a state of this build, from its header; NULL if its header fits */
-static const char *adc_header_refused(const unsigned char *data, size_t size, int sum) {
+static const char *adc_header_refused(const unsigned char *data, size_t size, const unsigned long long *sum) {
     unsigned char expected[ADC_HEADER];
     unsigned long long v[2];
     if (size < ADC_HEADER) return "shorter than a state's header";
@@ -884,22 +898,37 @@ static const char *adc_header_refused(const unsigned char *data, size_t size, in
     if (memcmp(data + 64, expected + 64, 24) != 0) return "another build's variant count or sizes";
     memcpy(v, data + 88, 16);
     if (v[0] != size - ADC_HEADER) return "truncated or extended (body length)";
-    if (sum && v[1] != adc_checksum(data + ADC_HEADER, size - ADC_HEADER)) return "damaged (checksum)";
+    if (sum != NULL && v[1] != *sum) return "damaged (checksum)";
     return NULL;
 }
 
-static size_t adc_body_size(Instance *m) {
-    AdcCodec io;
-    memset(&io, 0, sizeof io);
-    io.ok = 1;
-    adc_state_fields(&io, m);
-    return io.at;
+/* the bytes of m's body that its texts and blocks make (the rest is the same for every state of
+   the build) */
+static size_t adc_body_variable(const Instance *m) {
+    size_t n = 0;
+    int vr, i;
+    for (vr = 0; vr < ADC_NVR; vr++)
+        if (ADC_TYPE[vr] == 'S')
+            n += (m->s[vr] ? strlen(m->s[vr]) : 0) + (m->built_s[vr] ? strlen(m->built_s[vr]) : 0);
+    if (m->p.hist != NULL) n += (size_t)m->p.size * ADC_NSTATE * sizeof(double);
+    for (i = 0; i < ADC_NLINES; i++)
+        if (m->d.line[i].ring != NULL) n += (size_t)m->d.line[i].capacity * sizeof(double);
+    return n;
 }
 
-/* how adc_state_read reads: a host's bytes (checked, blocks skipped), or an FMU state object
-   (made by adc_state_get or checked by adc_state_deserialize: its checksum is not summed again,
-   every field is still range-checked) */
-enum { ADC_CHECK_BYTES = 1, ADC_READ_OBJECT = 2 };
+/* the body's length: its fixed part counted once by the description (adc_state_fields) */
+static size_t adc_body_size(Instance *m) {
+    size_t variable = adc_body_variable(m);
+    if (m->body_fixed == 0) {
+        AdcCodec io;
+        memset(&io, 0, sizeof io);
+        io.ok = 1;
+        adc_state_fields(&io, m);
+        m->body_fixed = io.at - variable;
+    }
+    return m->body_fixed + variable;
+}
+
 
 /* the stand-ins of the blocks a check skipped, before the instance is freed */
 static void adc_unskip(Instance *t) {
@@ -909,11 +938,14 @@ static void adc_unskip(Instance *t) {
         if (t->d.line[i].ring == &adc_present) t->d.line[i].ring = NULL;
 }
 
-/* read a blob into a fresh instance t (a copy of m's identity; ADC_CHECK_BYTES: its blocks only
-   checked, t then freed with adc_unskip first); 1, or 0 with one log line */
-static int adc_state_read(Instance *m, const unsigned char *data, size_t size, Instance *t, int checking) {
+/* read a blob into a fresh instance t (a copy of m's identity); 1, or 0 with one log line. sum: a
+   host's bytes, checked only (blocks skipped: t then freed with adc_unskip first), sum the checksum
+   of their body as summed; NULL: an FMU state object (made by adc_state_get or checked by
+   adc_state_deserialize: no checksum is compared, every field is still range-checked) */
+static int adc_state_read(Instance *m, const unsigned char *data, size_t size, Instance *t,
+                          const unsigned long long *sum) {
     AdcCodec io;
-    const char *why = data == NULL ? "no bytes" : adc_header_refused(data, size, checking == ADC_CHECK_BYTES);
+    const char *why = data == NULL ? "no bytes" : adc_header_refused(data, size, sum);
     memset(t, 0, sizeof *t);
     t->logger = m->logger; t->log_env = m->log_env; t->name = m->name; t->logging_on = m->logging_on;
     if (why == NULL) {
@@ -921,7 +953,7 @@ static int adc_state_read(Instance *m, const unsigned char *data, size_t size, I
         io.in = data + ADC_HEADER;
         io.size = size - ADC_HEADER;
         io.reading = io.ok = 1;
-        io.checking = checking == ADC_CHECK_BYTES;
+        io.checking = sum != NULL;
         if (!adc_alloc_values(t)) return adc_fail(m, ADC_ERROR, "out of memory"), adc_free_values(t), 0;
         adc_state_fields(&io, t);
         if (io.ok && io.at != io.size) { io.ok = 0; io.bad = "length of the body"; }
@@ -938,7 +970,8 @@ static int adc_state_read(Instance *m, const unsigned char *data, size_t size, I
     return 0;
 }
 
-void *adc_state_get(Instance *m, void *reuse) {
+/* a state object of m (again: a stale counted length may be counted anew, once) */
+static void *adc_state_made(Instance *m, void *reuse, int again) {
     size_t body = adc_body_size(m);
     AdcState *s = NULL;
     AdcCodec io;
@@ -950,10 +983,21 @@ void *adc_state_get(Instance *m, void *reuse) {
     s->size = ADC_HEADER + body;
     memset(&io, 0, sizeof io);
     io.out = s->data + ADC_HEADER;
+    io.size = body;
     io.ok = 1;
     adc_state_fields(&io, m);
-    adc_header(s->data, body, adc_checksum(s->data + ADC_HEADER, body));
+    if (!io.ok || io.at != body) {  /* the counted length is stale: count every field, write again */
+        adc_state_free(m, s);
+        if (!again) return adc_fail(m, ADC_ERROR, "FMU state: %zu bytes written, %zu counted", io.at, body), NULL;
+        m->body_fixed = 0;
+        return adc_state_made(m, NULL, 0);
+    }
+    adc_header(s->data, body, 0);  /* the checksum: summed as the state is serialized */
     return s;
+}
+
+void *adc_state_get(Instance *m, void *reuse) {
+    return adc_state_made(m, reuse, 1);
 }
 
 int adc_is_state(const void *p) {
@@ -973,11 +1017,12 @@ static int adc_state_object(Instance *m, const void *state, const char *call) {
 int adc_state_set(Instance *m, const void *state) {
     const AdcState *s = state;
     Instance t;
-    if (!adc_state_object(m, state, "set FMU state") || !adc_state_read(m, s->data, s->size, &t, ADC_READ_OBJECT))
+    if (!adc_state_object(m, state, "set FMU state") || !adc_state_read(m, s->data, s->size, &t, NULL))
         return ADC_ERROR;
     adc_free_values(m);
     ADC_LOCK();  /* the live list may change m->next_live meanwhile */
     t.next_live = m->next_live;
+    t.body_fixed = m->body_fixed;
     *m = t;
     ADC_UNLOCK();
     m->dirty = 1;
@@ -1007,20 +1052,33 @@ int adc_state_serialize(Instance *m, const void *state, unsigned char *out, size
         return ADC_ERROR;
     if (size < s->size)
         return adc_fail(m, ADC_ERROR, "serialized FMU state needs %zu bytes, got %zu", s->size, size);
-    memcpy(out, s->data, s->size);
+    {   /* the body copied and summed in one pass, the sum into the copy's header */
+        unsigned long long sum = adc_checksum_copy(s->data + ADC_HEADER, s->size - ADC_HEADER, out + ADC_HEADER);
+        memcpy(out, s->data, ADC_HEADER);
+        memcpy(out + 96, &sum, sizeof sum);
+    }
     return ADC_OK;
 }
 
+/* a host's bytes as an FMU state object: a header that fits, then the body copied and summed in
+   one pass, and the copy's fields checked (the host's bytes are read once) */
 void *adc_state_deserialize(Instance *m, const unsigned char *data, size_t size) {
     Instance t;
-    AdcState *s;
-    if (!adc_state_read(m, data, size, &t, ADC_CHECK_BYTES)) return NULL;  /* every check, on a fresh instance */
+    AdcState *s = NULL;
+    unsigned long long sum = 0;
+    if (data != NULL && adc_header_refused(data, size, NULL) == NULL) {
+        if ((s = malloc(offsetof(AdcState, data) + size)) == NULL)
+            return adc_fail(m, ADC_ERROR, "out of memory for an FMU state of %zu bytes", size), NULL;
+        memcpy(s->data, data, ADC_HEADER);
+        sum = adc_checksum_copy(data + ADC_HEADER, size - ADC_HEADER, s->data + ADC_HEADER);
+    }
+    if (!adc_state_read(m, s != NULL ? s->data : data, size, &t, &sum)) {  /* every check, on a fresh instance */
+        free(s);
+        return NULL;
+    }
     adc_unskip(&t);
     adc_free_values(&t);
-    if ((s = malloc(offsetof(AdcState, data) + size)) == NULL)
-        return adc_fail(m, ADC_ERROR, "out of memory for an FMU state of %zu bytes", size), NULL;
     s->tag = ADC_STATE_TAG;
     s->size = size;
-    memcpy(s->data, data, size);
     return s;
 }
