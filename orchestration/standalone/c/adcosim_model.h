@@ -2,9 +2,9 @@
  *
  * - the model part (model.c, generated from the Python model by
  *   orchestration/standalone/generate.py): the kernels and tables declared at the end;
- * - the two FMI layers (fmi2_layer.c, fmi3_layer.c, written once): thin translations of the
+ * - the two FMI layers (fmi2_layer.c, fmi3_layer.c, written once): thin mappings of the
  *   FMI 2.0 and FMI 3.0 calls onto the core functions declared here (adc_new ... adc_state_*),
- *   each with its own table of which call is legal in which mode (ADC_MODE_*).
+ *   which check each call's mode (ADC_MODE_*) and arguments: what both layers do is here.
  *
  * The shape of the Modelica Reference FMUs (src/cosimulation.c under src/fmi2Functions.c and
  * src/fmi3Functions.c). Nothing here depends on an FMI header: the core knows no FMI version.
@@ -114,32 +114,60 @@ void adc_locate(Instance *m, double t, double *p, double *q, double *f);
 double adc_pymod(double a, double b);
 double adc_ulp(double x);
 
-/* ---- the core, for the layers ---- */
-Instance *adc_new(const char *name, const char *token, AdcLogger logger, void *env, int logging_on);
-int adc_free(Instance *m, void **env);     /* 0: not a live instance (ignored); env: its log_env */
+/* ---- the core, for the layers ----
+ * What both FMI layers do is here, once: a layer's function is one call of these with the host's
+ * instance handle c and the layer's name of the call (for the log line of a refused call). Each
+ * enters c (adc_enter: legal in its modes, else ADC_ERROR and one log line), checks the arguments,
+ * does the work and moves the mode on; it returns ADC_OK, ADC_DISCARD or ADC_ERROR. */
+Instance *adc_new(const char *name, const char *token, AdcLogger logger, const void *env, size_t env_size,
+                  int logging_on);     /* env: env_size bytes copied, the logger's env while the instance lives */
+void adc_free(void *c);                /* not a live instance (freed already): ignored */
 int adc_allowed(Instance *m, int modes, const char *call);  /* 0 (and one log line) if not */
 const char *adc_mode_name(int mode);
-int adc_reset(Instance *m);
-void adc_setup(Instance *m, double start);
-int adc_exit_initialization(Instance *m);
+int adc_set_logging(void *c, int on, const char *call);
+int adc_setup(void *c, double start, int enter, const char *call);  /* enter: and into initialization mode */
+int adc_move(void *c, int modes, int next, const char *call);      /* legal in modes: into mode next (0: stays) */
+int adc_exit_initialization(void *c, const char *call);
+int adc_reset(void *c, const char *call);
+int adc_do_step(Instance *m, double t, double h);  /* entered by the layer (FMI 3.0 checks its out-arguments) */
 double adc_time(const Instance *m);
-int adc_do_step(Instance *m, double t, double h);
 /* value references vr[i] - offset (a layer whose value reference 0 is not a model variable) */
 int adc_get_int(Instance *m, const unsigned int vr[], size_t n, int value[], unsigned int offset);
 int adc_set_int(Instance *m, const unsigned int vr[], size_t n, const int value[], unsigned int offset);
 int adc_get_string(Instance *m, const unsigned int vr[], size_t n, const char *value[], unsigned int offset);
 int adc_set_string(Instance *m, const unsigned int vr[], size_t n, const char *const value[], unsigned int offset);
 int adc_no_variables(Instance *m, const unsigned int vr[], size_t n, const char *call);
+int adc_scalars(Instance *m, size_t n, size_t nvalues, const char *call);  /* 1 if n == nvalues, else 0 (logged) */
 int adc_null(Instance *m, const void *p, const char *what, const char *call);  /* 1 if NULL (logged) */
 
-/* FMU states: an opaque object holding one serialized state (header, checksum, body) */
-void *adc_state_get(Instance *m, void *reuse);
-int adc_state_set(Instance *m, const void *state);
-int adc_state_free(Instance *m, void *state);
-int adc_state_size(Instance *m, const void *state, size_t *size);
-int adc_state_serialize(Instance *m, const void *state, unsigned char *out, size_t size);
-void *adc_state_deserialize(Instance *m, const unsigned char *data, size_t size);
-int adc_is_state(const void *p);
+/* FMU states, in every mode: an opaque object holding one serialized state (header, checksum,
+ * body); arg: the layer's name of the state argument. lenient (FMI 3.0 free): a NULL pointer frees
+ * nothing, and a state passed itself instead of a pointer to it is recognized by its tag */
+int adc_state_get(void *c, void **state, const char *call, const char *arg);
+int adc_state_set(void *c, const void *state, const char *call);
+int adc_state_free(void *c, void **state, int lenient, const char *call, const char *arg);
+int adc_state_size(void *c, const void *state, size_t *size, const char *call);
+int adc_state_serialize(void *c, const void *state, unsigned char *out, size_t size, const char *call);
+int adc_state_deserialize(void *c, const unsigned char *data, size_t size, void **state, const char *call,
+                          const char *arg);
+
+/* A layer's six FMU-state functions, alike in FMI 2.0 and 3.0 but for their names and types: each
+ * layer expands this once (it has no FMI header here, only the layer's names). STATUS and MAP: the
+ * layer's status type and its mapping of the core's; INST, STATE, BYTE: its instance, state and byte
+ * types; ARG: its name of the state argument; LENIENT: its free's (adc_state_free); then its names
+ * of get, set, free, serialized size, serialize and deserialize. */
+#define ADC_STATE_FUNCTIONS(STATUS, MAP, INST, STATE, BYTE, ARG, LENIENT, GET, SET, FREE, SIZE, SERIALIZE, \
+                            DESERIALIZE)                                                                 \
+    STATUS GET(INST c, STATE *state) { return MAP(adc_state_get(c, state, #GET, ARG)); }                  \
+    STATUS SET(INST c, STATE state) { return MAP(adc_state_set(c, state, #SET)); }                        \
+    STATUS FREE(INST c, STATE *state) { return MAP(adc_state_free(c, state, LENIENT, #FREE, ARG)); }      \
+    STATUS SIZE(INST c, STATE state, size_t *size) { return MAP(adc_state_size(c, state, size, #SIZE)); } \
+    STATUS SERIALIZE(INST c, STATE state, BYTE out[], size_t size) {                                      \
+        return MAP(adc_state_serialize(c, state, (unsigned char *)out, size, #SERIALIZE));                \
+    }                                                                                                     \
+    STATUS DESERIALIZE(INST c, const BYTE data[], size_t size, STATE *state) {                            \
+        return MAP(adc_state_deserialize(c, (const unsigned char *)data, size, state, #DESERIALIZE, ARG)); \
+    }
 
 /* ---- the Real values, inline in the layers (the hot calls of a host's loop) ---- */
 int adc_refresh_outputs(Instance *m);
@@ -198,6 +226,59 @@ static inline int adc_set_real(Instance *m, const unsigned int vr[], size_t n, c
     if (!isfinite(sum)) m->screen = 1;  /* overflowing finite values too: the step then finds them fine */
     m->dirty = 1;
     return ADC_OK;
+}
+
+/* ---- a layer's get and set, inline (the hot calls of a host's loop) ---- */
+
+/* which get and set is legal in which mode, in both layers (values may be read before
+   initialization, as in the Python build) */
+#define ADC_MODES_GET (ADC_MODE_INSTANTIATED | ADC_MODE_INITIALIZATION | ADC_MODE_STEP | ADC_MODE_TERMINATED | ADC_MODE_ERROR)
+#define ADC_MODES_SET (ADC_MODE_INSTANTIATED | ADC_MODE_INITIALIZATION | ADC_MODE_STEP)
+
+/* the instance c if the call is legal in its mode, else NULL (logged unless c is NULL) */
+static inline Instance *adc_enter(void *c, int modes, const char *call) {
+    Instance *m = c;
+    if (m != NULL && (m->mode & modes)) return m;  /* the legal call, without a call */
+    if (m != NULL) adc_allowed(m, modes, call);
+    return NULL;
+}
+
+/* adc_get_real where value reference 0 is the instance's time (a layer with an offset: FMI 3.0's
+   independent variable): one call of the core per value when vr 0 is asked for */
+static inline int adc_get_real_time(Instance *m, const unsigned int vr[], size_t n, double value[],
+                                    unsigned int offset, const char *call) {
+    size_t i;
+    if (n == 0) return ADC_OK;
+    if (adc_null(m, vr, "valueReferences", call) || adc_null(m, value, "values", call)) return ADC_ERROR;
+    for (i = 0; i < n; i++)
+        if (vr[i] == 0) break;
+    if (i == n) return adc_get_real(m, vr, n, value, offset);
+    for (i = 0; i < n; i++) {
+        if (vr[i] == 0) value[i] = adc_time(m);
+        else if (adc_get_real(m, &vr[i], 1, &value[i], offset) != ADC_OK) return ADC_ERROR;
+    }
+    return ADC_OK;
+}
+
+/* every get and set of both layers: of type 'R' (Real, Float64), 'I' (Integer, Int32), 'S' (String)
+   or 0 (a type the model has no variable of); nvalues values for n value references (each variable
+   is a scalar), the model's value reference vr[i] - offset; values are only read when set. Written
+   for a type and direction known where it is called, so the compiler keeps one branch of it. */
+static inline int adc_values(void *c, char type, int set, const unsigned int vr[], size_t n, void *values,
+                             size_t nvalues, unsigned int offset, const char *call) {
+    Instance *m = adc_enter(c, set ? ADC_MODES_SET : ADC_MODES_GET, call);
+    if (m == NULL || (n != nvalues && !adc_scalars(m, n, nvalues, call))) return ADC_ERROR;
+    switch (type) {
+    case 'R':
+        if (set) return adc_set_real(m, vr, n, values, offset);
+        return offset ? adc_get_real_time(m, vr, n, values, offset, call) : adc_get_real(m, vr, n, values, offset);
+    case 'I':
+        return set ? adc_set_int(m, vr, n, values, offset) : adc_get_int(m, vr, n, values, offset);
+    case 'S':
+        return set ? adc_set_string(m, vr, n, values, offset) : adc_get_string(m, vr, n, values, offset);
+    default:
+        return adc_no_variables(m, vr, n, call);
+    }
 }
 
 #endif

@@ -4,7 +4,8 @@
  * read, time from an integer step counter), the step with its argument checks, FMU states
  * (serialized with a header and a checksum, every field range-checked before use), and the
  * layer's logger. Two thin layers call it: fmi2_layer.c (FMI 2.0) and fmi3_layer.c (FMI 3.0),
- * each with its table of which call is legal in which mode. The model part (model.c) is
+ * mappings of names, types and statuses: the check of each call's mode and arguments and the
+ * move to the next mode are here, for both. The model part (model.c) is
  * generated from the Python model; a plant's sub-step loop and delay history are here, the
  * C twins of fmu_src/stepping.py and fmu_src/delay.py DelayHistory (tested bit for bit
  * against them).
@@ -464,11 +465,14 @@ int adc_null(Instance *m, const void *p, const char *what, const char *call) {
     return 1;
 }
 
-Instance *adc_new(const char *name, const char *token, AdcLogger logger, void *env, int logging_on) {
+/* a new instance in instantiated mode, or NULL (a wrong token logged); the layer's logger env is
+   copied, to live as long as the instance */
+Instance *adc_new(const char *name, const char *token, AdcLogger logger, const void *env, size_t env_size,
+                  int logging_on) {
     Instance *m = calloc(1, sizeof(Instance));
     if (m == NULL) return NULL;
     m->logger = logger;
-    m->log_env = env;
+    m->log_env = (void *)env;  /* the host's, for the one log line below; the copy after it */
     m->name = adc_strdup(name ? name : "");
     m->logging_on = logging_on;
     if (token == NULL || strcmp(token, ADC_GUID) != 0) {
@@ -477,8 +481,9 @@ Instance *adc_new(const char *name, const char *token, AdcLogger logger, void *e
         free(m->name); free(m);
         return NULL;
     }
-    if (!m->name || !adc_start_values(m)) {
-        adc_free_values(m); free(m->name); free(m);
+    if ((m->log_env = malloc(env_size)) != NULL) memcpy(m->log_env, env, env_size);
+    if (!m->name || !m->log_env || !adc_start_values(m)) {
+        adc_free_values(m); free(m->log_env); free(m->name); free(m);
         return NULL;
     }
     ADC_LOCK();
@@ -488,40 +493,72 @@ Instance *adc_new(const char *name, const char *token, AdcLogger logger, void *e
     return m;
 }
 
-int adc_free(Instance *m, void **env) {
-    Instance **at;
+/* the instance and its logger env, if c is a live instance (a second free is ignored) */
+void adc_free(void *c) {
+    Instance **at, *m = c;
     int live = 0;
-    if (m == NULL) return 0;
+    if (m == NULL) return;
     ADC_LOCK();
     for (at = &adc_live; *at != NULL; at = &(*at)->next_live)
         if (*at == m) { *at = m->next_live; live = 1; break; }
     ADC_UNLOCK();
-    if (!live) return 0;  /* freed already, or never an instance: nothing to free */
-    if (env != NULL) *env = m->log_env;
+    if (!live) return;  /* freed already, or never an instance: nothing to free */
     adc_free_values(m);
+    free(m->log_env);
     free(m->name);
     free(m);
-    return 1;
 }
 
-int adc_reset(Instance *m) {
+/* the host's debug logging flag, in every mode */
+int adc_set_logging(void *c, int on, const char *call) {
+    Instance *m = adc_enter(c, ADC_MODE_ANY, call);
+    if (m == NULL) return ADC_ERROR;
+    m->logging_on = on;
+    return ADC_OK;
+}
+
+/* back to the start values, in every mode */
+int adc_reset(void *c, const char *call) {
+    Instance *m = adc_enter(c, ADC_MODE_ANY, call);
+    if (m == NULL) return ADC_ERROR;
     adc_free_values(m);
     return adc_start_values(m) ? ADC_OK : adc_fail(m, ADC_ERROR, "out of memory");
 }
 
-void adc_setup(Instance *m, double start) {
+/* the experiment's start time, when instantiated (FMI 2.0 setup; FMI 3.0 enters initialization
+   mode with it: enter) */
+int adc_setup(void *c, double start, int enter, const char *call) {
+    Instance *m = adc_enter(c, ADC_MODE_INSTANTIATED, call);
+    if (m == NULL) return ADC_ERROR;
+    if (!isfinite(start)) return adc_fail(m, ADC_ERROR, "%s: startTime = %.17g is not finite", call, start);
     m->t_base = start;
     m->has_h = 0;
     m->n = 0;
     m->dirty = 1;
+    if (enter) m->mode = ADC_MODE_INITIALIZATION;
+    return ADC_OK;
 }
 
-int adc_exit_initialization(Instance *m) {
-    int status = adc_ensure_built(m);
-    if (status != ADC_OK) return status;
-    m->initialized = 1;
-    m->dirty = 1;
+/* a call that only moves the mode: legal in modes, then in mode next (0: the mode stays) */
+int adc_move(void *c, int modes, int next, const char *call) {
+    Instance *m = adc_enter(c, modes, call);
+    if (m == NULL) return ADC_ERROR;
+    if (next != 0) m->mode = next;
     return ADC_OK;
+}
+
+/* the end of initialization: the core built for the parameters, then step mode (error mode if
+   the build fails) */
+int adc_exit_initialization(void *c, const char *call) {
+    Instance *m = adc_enter(c, ADC_MODE_INITIALIZATION, call);
+    int status;
+    if (m == NULL) return ADC_ERROR;
+    if ((status = adc_ensure_built(m)) == ADC_OK) {
+        m->initialized = 1;
+        m->dirty = 1;
+    }
+    m->mode = status == ADC_OK ? ADC_MODE_STEP : ADC_MODE_ERROR;
+    return status;
 }
 
 /* ---------------------------------------------------------------------------------------- */
@@ -589,6 +626,14 @@ int adc_no_variables(Instance *m, const unsigned int vr[], size_t nvr, const cha
                     ADC_MODEL_IDENTIFIER, vr ? vr[0] : 0u);
 }
 
+/* one value per value reference (a layer whose calls count both, FMI 3.0) */
+int adc_scalars(Instance *m, size_t nvr, size_t nvalues, const char *call) {
+    if (nvr == nvalues) return 1;
+    adc_fail(m, ADC_ERROR, "%s: %zu values for %zu value references; every variable of %s is a scalar",
+             call, nvalues, nvr, ADC_MODEL_IDENTIFIER);
+    return 0;
+}
+
 /* ---------------------------------------------------------------------------------------- */
 /* The step: the host's arguments and the inputs checked before anything changes */
 
@@ -614,7 +659,9 @@ static int adc_check_step(Instance *m, double point, double step, double t) {
  * passes t(k+1) - t(k) of a summed clock is a few ulps off) */
 #define ADC_SAME_STEP 1e-12
 
-int adc_do_step(Instance *m, double point, double step) {
+/* one communication step from point: the host's arguments checked, the step counter re-based
+   when the step size changes */
+static int adc_take_step(Instance *m, double point, double step) {
     double t;
     int status;
     if (!m->initialized)
@@ -635,6 +682,13 @@ int adc_do_step(Instance *m, double point, double step) {
     if (status != ADC_OK) return status;
     m->n += 1;
     return ADC_OK;
+}
+
+/* a layer's step (entered in step mode by the layer): an error leaves the instance in error mode */
+int adc_do_step(Instance *m, double point, double step) {
+    int status = adc_take_step(m, point, step);
+    if (status == ADC_ERROR) m->mode = ADC_MODE_ERROR;
+    return status;
 }
 
 /* ---------------------------------------------------------------------------------------- */
@@ -970,37 +1024,8 @@ static int adc_state_read(Instance *m, const unsigned char *data, size_t size, I
     return 0;
 }
 
-/* a state object of m (again: a stale counted length may be counted anew, once) */
-static void *adc_state_made(Instance *m, void *reuse, int again) {
-    size_t body = adc_body_size(m);
-    AdcState *s = NULL;
-    AdcCodec io;
-    if (reuse != NULL && adc_is_state(reuse) && ((AdcState *)reuse)->size == ADC_HEADER + body) s = reuse;
-    else if (reuse != NULL && adc_is_state(reuse)) adc_state_free(m, reuse);
-    if (s == NULL && (s = malloc(offsetof(AdcState, data) + ADC_HEADER + body)) == NULL)
-        return adc_fail(m, ADC_ERROR, "out of memory for an FMU state of %zu bytes", body), NULL;
-    s->tag = ADC_STATE_TAG;
-    s->size = ADC_HEADER + body;
-    memset(&io, 0, sizeof io);
-    io.out = s->data + ADC_HEADER;
-    io.size = body;
-    io.ok = 1;
-    adc_state_fields(&io, m);
-    if (!io.ok || io.at != body) {  /* the counted length is stale: count every field, write again */
-        adc_state_free(m, s);
-        if (!again) return adc_fail(m, ADC_ERROR, "FMU state: %zu bytes written, %zu counted", io.at, body), NULL;
-        m->body_fixed = 0;
-        return adc_state_made(m, NULL, 0);
-    }
-    adc_header(s->data, body, 0);  /* the checksum: summed as the state is serialized */
-    return s;
-}
-
-void *adc_state_get(Instance *m, void *reuse) {
-    return adc_state_made(m, reuse, 1);
-}
-
-int adc_is_state(const void *p) {
+/* a tag is read from any pointer a host passes as a state: NULL is none */
+static int adc_is_state(const void *p) {
     unsigned long long tag;
     if (p == NULL) return 0;
     memcpy(&tag, p, sizeof tag);
@@ -1014,9 +1039,55 @@ static int adc_state_object(Instance *m, const void *state, const char *call) {
     return 0;
 }
 
-int adc_state_set(Instance *m, const void *state) {
+/* a state object freed (its tag cleared: a second free is refused); NULL frees nothing */
+static int adc_state_release(Instance *m, void *state) {
+    AdcState *s = state;
+    if (state == NULL) return ADC_OK;
+    if (!adc_state_object(m, state, "free FMU state")) return ADC_ERROR;
+    s->tag = 0;
+    free(s);
+    return ADC_OK;
+}
+
+/* a state object of m (again: a stale counted length may be counted anew, once) */
+static void *adc_state_made(Instance *m, void *reuse, int again) {
+    size_t body = adc_body_size(m);
+    AdcState *s = NULL;
+    AdcCodec io;
+    if (reuse != NULL && adc_is_state(reuse) && ((AdcState *)reuse)->size == ADC_HEADER + body) s = reuse;
+    else if (reuse != NULL && adc_is_state(reuse)) adc_state_release(m, reuse);
+    if (s == NULL && (s = malloc(offsetof(AdcState, data) + ADC_HEADER + body)) == NULL)
+        return adc_fail(m, ADC_ERROR, "out of memory for an FMU state of %zu bytes", body), NULL;
+    s->tag = ADC_STATE_TAG;
+    s->size = ADC_HEADER + body;
+    memset(&io, 0, sizeof io);
+    io.out = s->data + ADC_HEADER;
+    io.size = body;
+    io.ok = 1;
+    adc_state_fields(&io, m);
+    if (!io.ok || io.at != body) {  /* the counted length is stale: count every field, write again */
+        adc_state_release(m, s);
+        if (!again) return adc_fail(m, ADC_ERROR, "FMU state: %zu bytes written, %zu counted", io.at, body), NULL;
+        m->body_fixed = 0;
+        return adc_state_made(m, NULL, 0);
+    }
+    adc_header(s->data, body, 0);  /* the checksum: summed as the state is serialized */
+    return s;
+}
+
+/* the instance's state into *state (an object of the same size there is reused) */
+int adc_state_get(void *c, void **state, const char *call, const char *arg) {
+    Instance *m = adc_enter(c, ADC_MODE_ANY, call);
+    void *s = m == NULL || adc_null(m, state, arg, call) ? NULL : adc_state_made(m, *state, 1);
+    if (s != NULL) *state = s;
+    return s != NULL ? ADC_OK : ADC_ERROR;
+}
+
+/* the instance replaced by a state's copy, only once all of it was read */
+int adc_state_set(void *c, const void *state, const char *call) {
+    Instance t, *m = adc_enter(c, ADC_MODE_ANY, call);
     const AdcState *s = state;
-    Instance t;
+    if (m == NULL) return ADC_ERROR;
     if (!adc_state_object(m, state, "set FMU state") || !adc_state_read(m, s->data, s->size, &t, NULL))
         return ADC_ERROR;
     adc_free_values(m);
@@ -1030,39 +1101,50 @@ int adc_state_set(Instance *m, const void *state) {
     return ADC_OK;
 }
 
-int adc_state_free(Instance *m, void *state) {
-    AdcState *s = state;
-    if (state == NULL) return ADC_OK;
-    if (!adc_state_object(m, state, "free FMU state")) return ADC_ERROR;
-    s->tag = 0;
-    free(s);
-    return ADC_OK;
+/* fmusim 0.0.39 passes the state itself where FMI 3.0 passes a pointer to it
+ * (FMISaveFMUStateToFile: fmi3FreeFMUState(instance, FMUState)): lenient, such a state is
+ * recognized by its tag and freed, instead of freeing whatever its first bytes are */
+int adc_state_free(void *c, void **state, int lenient, const char *call, const char *arg) {
+    Instance *m = adc_enter(c, ADC_MODE_ANY, call);
+    int status;
+    if (m == NULL) return ADC_ERROR;
+    if (lenient && state == NULL) return ADC_OK;
+    if (lenient && adc_is_state(state)) return adc_state_release(m, state);
+    if (adc_null(m, state, arg, call)) return ADC_ERROR;
+    if ((status = adc_state_release(m, *state)) == ADC_OK) *state = NULL;
+    return status;
 }
 
-int adc_state_size(Instance *m, const void *state, size_t *size) {
-    if (!adc_state_object(m, state, "serialized FMU state size") || adc_null(m, size, "size", "state size"))
+/* the bytes a state serializes to */
+int adc_state_size(void *c, const void *state, size_t *size, const char *call) {
+    Instance *m = adc_enter(c, ADC_MODE_ANY, call);
+    if (m == NULL || !adc_state_object(m, state, "serialized FMU state size")
+        || adc_null(m, size, "size", "state size"))
         return ADC_ERROR;
     *size = ((const AdcState *)state)->size;
     return ADC_OK;
 }
 
-int adc_state_serialize(Instance *m, const void *state, unsigned char *out, size_t size) {
+/* a state into the host's buffer: the body copied and summed in one pass, the sum into the copy's
+   header */
+int adc_state_serialize(void *c, const void *state, unsigned char *out, size_t size, const char *call) {
+    Instance *m = adc_enter(c, ADC_MODE_ANY, call);
     const AdcState *s = state;
-    if (!adc_state_object(m, state, "serialize FMU state") || adc_null(m, out, "serializedState", "serialize"))
+    unsigned long long sum;
+    if (m == NULL || !adc_state_object(m, state, "serialize FMU state")
+        || adc_null(m, out, "serializedState", "serialize"))
         return ADC_ERROR;
     if (size < s->size)
         return adc_fail(m, ADC_ERROR, "serialized FMU state needs %zu bytes, got %zu", s->size, size);
-    {   /* the body copied and summed in one pass, the sum into the copy's header */
-        unsigned long long sum = adc_checksum_copy(s->data + ADC_HEADER, s->size - ADC_HEADER, out + ADC_HEADER);
-        memcpy(out, s->data, ADC_HEADER);
-        memcpy(out + 96, &sum, sizeof sum);
-    }
+    sum = adc_checksum_copy(s->data + ADC_HEADER, s->size - ADC_HEADER, out + ADC_HEADER);
+    memcpy(out, s->data, ADC_HEADER);
+    memcpy(out + 96, &sum, sizeof sum);
     return ADC_OK;
 }
 
 /* a host's bytes as an FMU state object: a header that fits, then the body copied and summed in
-   one pass, and the copy's fields checked (the host's bytes are read once) */
-void *adc_state_deserialize(Instance *m, const unsigned char *data, size_t size) {
+   one pass, and the copy's fields checked (the host's bytes are read once); NULL (logged) if not */
+static void *adc_state_checked(Instance *m, const unsigned char *data, size_t size) {
     Instance t;
     AdcState *s = NULL;
     unsigned long long sum = 0;
@@ -1081,4 +1163,16 @@ void *adc_state_deserialize(Instance *m, const unsigned char *data, size_t size)
     s->tag = ADC_STATE_TAG;
     s->size = size;
     return s;
+}
+
+/* a host's bytes into *state (a state object there is freed) */
+int adc_state_deserialize(void *c, const unsigned char *data, size_t size, void **state, const char *call,
+                          const char *arg) {
+    Instance *m = adc_enter(c, ADC_MODE_ANY, call);
+    void *s;
+    if (m == NULL || adc_null(m, state, arg, call)) return ADC_ERROR;
+    if ((s = adc_state_checked(m, data, size)) == NULL) return ADC_ERROR;
+    if (adc_is_state(*state)) adc_state_release(m, *state);
+    *state = s;
+    return ADC_OK;
 }

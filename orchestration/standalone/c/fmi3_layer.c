@@ -1,7 +1,9 @@
 /* adcosim's FMI 3.0 co-simulation layer (the shape of the Reference FMUs' fmi3Functions.c):
- * each fmi3* function checks its arguments and the instance's mode against the table below,
- * calls the instance core (adcosim_runtime.c) and sets the next mode. An illegal call returns
- * fmi3Error with one log line naming the call and the mode, and changes nothing.
+ * a thin mapping of each fmi3* function onto the version-free core (adcosim_runtime.c,
+ * adcosim_model.h), which checks the instance's mode and the arguments, does the work and moves
+ * the mode on; here are only FMI 3.0's types, statuses, logger and the calls FMI 2.0 has not. An
+ * illegal call returns fmi3Error with one log line naming the call and the mode, and changes
+ * nothing.
  *
  * - fmi3InstantiateCoSimulation: the instantiation token is the build's GUID; event mode and
  *   early return are not used (hasEventMode = false), an instance asking for event mode is
@@ -21,45 +23,25 @@
 
 #define ADC3_OFFSET 1u   /* value reference 0 is time */
 
-/* which call is legal in which mode (FMI 3.0, co-simulation without event mode; reading values
-   before initialization is allowed, as in the Python build) */
-#define M_ENTER_INIT ADC_MODE_INSTANTIATED
-#define M_EXIT_INIT ADC_MODE_INITIALIZATION
-#define M_TERMINATE ADC_MODE_STEP
-#define M_GET (ADC_MODE_INSTANTIATED | ADC_MODE_INITIALIZATION | ADC_MODE_STEP | ADC_MODE_TERMINATED | ADC_MODE_ERROR)
-#define M_SET (ADC_MODE_INSTANTIATED | ADC_MODE_INITIALIZATION | ADC_MODE_STEP)
-#define M_DO_STEP ADC_MODE_STEP
-
+/* the host's logMessage and its environment: the logger's env in the instance */
 typedef struct {
     fmi3InstanceEnvironment env;
     fmi3LogMessageCallback log;
 } Adc3Logger;
 
+/* ADC_OK, ADC_DISCARD, ADC_ERROR as fmi3Status */
 static fmi3Status adc3_status(int status) {
     return status == ADC_OK ? fmi3OK : status == ADC_DISCARD ? fmi3Discard : fmi3Error;
 }
 
+/* the core's log lines to logMessage (FMI 3.0 messages are plain text; the instance is implied) */
 static void adc3_logger(void *env, const char *instance, int status, const char *category, const char *message) {
     const Adc3Logger *l = env;
     (void)instance;
     if (l->log != NULL) l->log(l->env, adc3_status(status), category, message);
 }
 
-/* the instance if the call is legal in its mode, else NULL (logged) */
-static Instance *adc3_enter(fmi3Instance instance, int modes, const char *call) {
-    Instance *m = instance;
-    if (m != NULL && (m->mode & modes)) return m;  /* the legal call, without a call */
-    if (m != NULL) adc_allowed(m, modes, call);
-    return NULL;
-}
-
-static int adc3_scalars(Instance *m, size_t nvr, size_t nValues, const char *what) {
-    if (nvr == nValues) return 1;
-    adc_fail(m, ADC_ERROR, "%s: %zu values for %zu value references; every variable of %s is a scalar",
-             what, nValues, nvr, ADC_MODEL_IDENTIFIER);
-    return 0;
-}
-
+/* a call this FMU does not provide: fmi3Error, logged */
 static fmi3Status adc3_unsupported(fmi3Instance instance, const char *what) {
     if (instance != NULL) adc_fail(instance, ADC_ERROR, "%s is not supported by %s (FMI 3.0 co-simulation without "
                                    "event mode)", what, ADC_MODEL_IDENTIFIER);
@@ -70,13 +52,11 @@ const char *fmi3GetVersion(void) { return fmi3Version; }
 
 fmi3Status fmi3SetDebugLogging(fmi3Instance instance, fmi3Boolean loggingOn, size_t nCategories,
                                const fmi3String categories[]) {
-    Instance *m = adc3_enter(instance, ADC_MODE_ANY, "fmi3SetDebugLogging");
     (void)nCategories; (void)categories;
-    if (m == NULL) return fmi3Error;
-    m->logging_on = loggingOn;
-    return fmi3OK;
+    return adc3_status(adc_set_logging(instance, loggingOn, "fmi3SetDebugLogging"));
 }
 
+/* an instantiation refused before there is an instance: logged to the host's callback */
 static fmi3Instance adc3_refuse(fmi3InstanceEnvironment env, fmi3LogMessageCallback logMessage, const char *why) {
     if (logMessage) logMessage(env, fmi3Error, "logStatusError", why);
     return NULL;
@@ -109,8 +89,7 @@ fmi3Instance fmi3InstantiateCoSimulation(fmi3String instanceName, fmi3String ins
                                          fmi3InstanceEnvironment instanceEnvironment,
                                          fmi3LogMessageCallback logMessage,
                                          fmi3IntermediateUpdateCallback intermediateUpdate) {
-    Adc3Logger *l;
-    Instance *m;
+    Adc3Logger l;
     (void)resourcePath; (void)visible; (void)earlyReturnAllowed; (void)requiredIntermediateVariables;
     (void)intermediateUpdate;
     if (eventModeUsed)
@@ -118,161 +97,83 @@ fmi3Instance fmi3InstantiateCoSimulation(fmi3String instanceName, fmi3String ins
                            "instantiate with eventModeUsed = false");
     if (nRequiredIntermediateVariables != 0)
         return adc3_refuse(instanceEnvironment, logMessage, "intermediate updates are not provided");
-    if ((l = malloc(sizeof *l)) == NULL) return NULL;  /* lives as long as the instance (its log_env) */
-    l->env = instanceEnvironment;
-    l->log = logMessage;
-    m = adc_new(instanceName, instantiationToken, adc3_logger, l, loggingOn);
-    if (m == NULL) free(l);
-    return m;
+    l.env = instanceEnvironment;
+    l.log = logMessage;
+    return adc_new(instanceName, instantiationToken, adc3_logger, &l, sizeof l, loggingOn);
 }
 
-void fmi3FreeInstance(fmi3Instance instance) {
-    void *l = NULL;
-    if (adc_free(instance, &l)) free(l);  /* an instance freed already is not touched */
-}
+void fmi3FreeInstance(fmi3Instance instance) { adc_free(instance); }
 
+/* FMI 2.0's setup and enter in one */
 fmi3Status fmi3EnterInitializationMode(fmi3Instance instance, fmi3Boolean toleranceDefined, fmi3Float64 tolerance,
                                        fmi3Float64 startTime, fmi3Boolean stopTimeDefined, fmi3Float64 stopTime) {
-    Instance *m = adc3_enter(instance, M_ENTER_INIT, "fmi3EnterInitializationMode");
     (void)toleranceDefined; (void)tolerance; (void)stopTimeDefined; (void)stopTime;
-    if (m == NULL) return fmi3Error;
-    if (!isfinite(startTime))
-        return adc3_status(adc_fail(m, ADC_ERROR, "fmi3EnterInitializationMode: startTime = %.17g is not finite",
-                                    startTime));
-    adc_setup(m, startTime);
-    m->mode = ADC_MODE_INITIALIZATION;
-    return fmi3OK;
+    return adc3_status(adc_setup(instance, startTime, 1, "fmi3EnterInitializationMode"));
 }
 
 fmi3Status fmi3ExitInitializationMode(fmi3Instance instance) {
-    Instance *m = adc3_enter(instance, M_EXIT_INIT, "fmi3ExitInitializationMode");
-    int status;
-    if (m == NULL) return fmi3Error;
-    status = adc_exit_initialization(m);
-    m->mode = status == ADC_OK ? ADC_MODE_STEP : ADC_MODE_ERROR;
-    return adc3_status(status);
+    return adc3_status(adc_exit_initialization(instance, "fmi3ExitInitializationMode"));
 }
 
 fmi3Status fmi3EnterEventMode(fmi3Instance instance) { return adc3_unsupported(instance, "fmi3EnterEventMode"); }
 
 fmi3Status fmi3Terminate(fmi3Instance instance) {
-    Instance *m = adc3_enter(instance, M_TERMINATE, "fmi3Terminate");
-    if (m == NULL) return fmi3Error;
-    m->mode = ADC_MODE_TERMINATED;
-    return fmi3OK;
+    return adc3_status(adc_move(instance, ADC_MODE_STEP, ADC_MODE_TERMINATED, "fmi3Terminate"));
 }
 
-fmi3Status fmi3Reset(fmi3Instance instance) {
-    Instance *m = adc3_enter(instance, ADC_MODE_ANY, "fmi3Reset");
-    return m == NULL ? fmi3Error : adc3_status(adc_reset(m));
-}
+fmi3Status fmi3Reset(fmi3Instance instance) { return adc3_status(adc_reset(instance, "fmi3Reset")); }
 
-/* value reference 0 (time) anywhere: one call of the core per value */
-fmi3Status fmi3GetFloat64(fmi3Instance instance, const fmi3ValueReference valueReferences[], size_t nValueReferences,
-                          fmi3Float64 values[], size_t nValues) {
-    Instance *m = adc3_enter(instance, M_GET, "fmi3GetFloat64");
-    size_t i;
-    if (m == NULL || !adc3_scalars(m, nValueReferences, nValues, "fmi3GetFloat64")) return fmi3Error;
-    if (nValueReferences == 0) return fmi3OK;
-    if (adc_null(m, valueReferences, "valueReferences", "fmi3GetFloat64")
-        || adc_null(m, values, "values", "fmi3GetFloat64"))
-        return fmi3Error;
-    for (i = 0; i < nValueReferences; i++)
-        if (valueReferences[i] == 0) break;
-    if (i == nValueReferences)
-        return adc3_status(adc_get_real(m, valueReferences, nValueReferences, values, ADC3_OFFSET));
-    for (i = 0; i < nValueReferences; i++) {
-        if (valueReferences[i] == 0) values[i] = adc_time(m);
-        else if (adc_get_real(m, &valueReferences[i], 1, &values[i], ADC3_OFFSET) != ADC_OK) return fmi3Error;
+/* fmi3Get<NAME> and fmi3Set<NAME> of C type TYPE: the core's adc_values of type tag TAG, value
+   reference k + 1 the model's k; a type of no variable (TAG 0) does not compare the counts */
+#define ADC3_VALUES(NAME, TYPE, TAG)                                                                        \
+    fmi3Status fmi3Get##NAME(fmi3Instance instance, const fmi3ValueReference valueReferences[],             \
+                             size_t nValueReferences, TYPE values[], size_t nValues) {                     \
+        return adc3_status(adc_values(instance, TAG, 0, valueReferences, nValueReferences, values,          \
+                                      TAG ? nValues : nValueReferences, ADC3_OFFSET, "fmi3Get" #NAME));     \
+    }                                                                                                       \
+    fmi3Status fmi3Set##NAME(fmi3Instance instance, const fmi3ValueReference valueReferences[],             \
+                             size_t nValueReferences, const TYPE values[], size_t nValues) {               \
+        return adc3_status(adc_values(instance, TAG, 1, valueReferences, nValueReferences, (void *)values,  \
+                                      TAG ? nValues : nValueReferences, ADC3_OFFSET, "fmi3Set" #NAME));     \
     }
-    return fmi3OK;
-}
+ADC3_VALUES(Float64, fmi3Float64, 'R')
+ADC3_VALUES(Int32, fmi3Int32, 'I')
+ADC3_VALUES(String, fmi3String, 'S')
+ADC3_VALUES(Float32, fmi3Float32, 0)
+ADC3_VALUES(Int8, fmi3Int8, 0)
+ADC3_VALUES(UInt8, fmi3UInt8, 0)
+ADC3_VALUES(Int16, fmi3Int16, 0)
+ADC3_VALUES(UInt16, fmi3UInt16, 0)
+ADC3_VALUES(UInt32, fmi3UInt32, 0)
+ADC3_VALUES(Int64, fmi3Int64, 0)
+ADC3_VALUES(UInt64, fmi3UInt64, 0)
+ADC3_VALUES(Boolean, fmi3Boolean, 0)
 
-fmi3Status fmi3SetFloat64(fmi3Instance instance, const fmi3ValueReference valueReferences[], size_t nValueReferences,
-                          const fmi3Float64 values[], size_t nValues) {
-    Instance *m = adc3_enter(instance, M_SET, "fmi3SetFloat64");
-    if (m == NULL || !adc3_scalars(m, nValueReferences, nValues, "fmi3SetFloat64")) return fmi3Error;
-    return adc3_status(adc_set_real(m, valueReferences, nValueReferences, values, ADC3_OFFSET));
-}
-
-fmi3Status fmi3GetInt32(fmi3Instance instance, const fmi3ValueReference valueReferences[], size_t nValueReferences,
-                        fmi3Int32 values[], size_t nValues) {
-    Instance *m = adc3_enter(instance, M_GET, "fmi3GetInt32");
-    if (m == NULL || !adc3_scalars(m, nValueReferences, nValues, "fmi3GetInt32")) return fmi3Error;
-    return adc3_status(adc_get_int(m, valueReferences, nValueReferences, values, ADC3_OFFSET));
-}
-
-fmi3Status fmi3SetInt32(fmi3Instance instance, const fmi3ValueReference valueReferences[], size_t nValueReferences,
-                        const fmi3Int32 values[], size_t nValues) {
-    Instance *m = adc3_enter(instance, M_SET, "fmi3SetInt32");
-    if (m == NULL || !adc3_scalars(m, nValueReferences, nValues, "fmi3SetInt32")) return fmi3Error;
-    return adc3_status(adc_set_int(m, valueReferences, nValueReferences, values, ADC3_OFFSET));
-}
-
-fmi3Status fmi3GetString(fmi3Instance instance, const fmi3ValueReference valueReferences[], size_t nValueReferences,
-                         fmi3String values[], size_t nValues) {
-    Instance *m = adc3_enter(instance, M_GET, "fmi3GetString");
-    if (m == NULL || !adc3_scalars(m, nValueReferences, nValues, "fmi3GetString")) return fmi3Error;
-    return adc3_status(adc_get_string(m, valueReferences, nValueReferences, values, ADC3_OFFSET));
-}
-
-fmi3Status fmi3SetString(fmi3Instance instance, const fmi3ValueReference valueReferences[], size_t nValueReferences,
-                         const fmi3String values[], size_t nValues) {
-    Instance *m = adc3_enter(instance, M_SET, "fmi3SetString");
-    if (m == NULL || !adc3_scalars(m, nValueReferences, nValues, "fmi3SetString")) return fmi3Error;
-    return adc3_status(adc_set_string(m, valueReferences, nValueReferences, values, ADC3_OFFSET));
-}
-
-/* the types this FMU has no variable of: none is fine, any value reference is refused */
-static fmi3Status adc3_none(fmi3Instance instance, int modes, const fmi3ValueReference vr[], size_t nvr,
-                            const char *call) {
-    Instance *m = adc3_enter(instance, modes, call);
-    return m == NULL ? fmi3Error : adc3_status(adc_no_variables(m, vr, nvr, call));
-}
-
-#define ADC3_NO_TYPE(TYPE, name)                                                                             \
-    fmi3Status fmi3Get##name(fmi3Instance instance, const fmi3ValueReference valueReferences[],               \
-                             size_t nValueReferences, TYPE values[], size_t nValues) {                       \
-        (void)values; (void)nValues;                                                                          \
-        return adc3_none(instance, M_GET, valueReferences, nValueReferences, "fmi3Get" #name);               \
-    }                                                                                                         \
-    fmi3Status fmi3Set##name(fmi3Instance instance, const fmi3ValueReference valueReferences[],               \
-                             size_t nValueReferences, const TYPE values[], size_t nValues) {                 \
-        (void)values; (void)nValues;                                                                          \
-        return adc3_none(instance, M_SET, valueReferences, nValueReferences, "fmi3Set" #name);               \
-    }
-ADC3_NO_TYPE(fmi3Float32, Float32)
-ADC3_NO_TYPE(fmi3Int8, Int8)
-ADC3_NO_TYPE(fmi3UInt8, UInt8)
-ADC3_NO_TYPE(fmi3Int16, Int16)
-ADC3_NO_TYPE(fmi3UInt16, UInt16)
-ADC3_NO_TYPE(fmi3UInt32, UInt32)
-ADC3_NO_TYPE(fmi3Int64, Int64)
-ADC3_NO_TYPE(fmi3UInt64, UInt64)
-ADC3_NO_TYPE(fmi3Boolean, Boolean)
-
+/* Binary and Clock, of no variable either (their own signatures) */
 fmi3Status fmi3GetBinary(fmi3Instance instance, const fmi3ValueReference valueReferences[], size_t nValueReferences,
                          size_t valueSizes[], fmi3Binary values[], size_t nValues) {
-    (void)valueSizes; (void)values; (void)nValues;
-    return adc3_none(instance, M_GET, valueReferences, nValueReferences, "fmi3GetBinary");
+    (void)valueSizes; (void)nValues;
+    return adc3_status(adc_values(instance, 0, 0, valueReferences, nValueReferences, values, nValueReferences,
+                                  ADC3_OFFSET, "fmi3GetBinary"));
 }
 
 fmi3Status fmi3SetBinary(fmi3Instance instance, const fmi3ValueReference valueReferences[], size_t nValueReferences,
                          const size_t valueSizes[], const fmi3Binary values[], size_t nValues) {
-    (void)valueSizes; (void)values; (void)nValues;
-    return adc3_none(instance, M_SET, valueReferences, nValueReferences, "fmi3SetBinary");
+    (void)valueSizes; (void)nValues;
+    return adc3_status(adc_values(instance, 0, 1, valueReferences, nValueReferences, (void *)values,
+                                  nValueReferences, ADC3_OFFSET, "fmi3SetBinary"));
 }
 
 fmi3Status fmi3GetClock(fmi3Instance instance, const fmi3ValueReference valueReferences[], size_t nValueReferences,
                         fmi3Clock values[]) {
-    (void)values;
-    return adc3_none(instance, M_GET, valueReferences, nValueReferences, "fmi3GetClock");
+    return adc3_status(adc_values(instance, 0, 0, valueReferences, nValueReferences, values, nValueReferences,
+                                  ADC3_OFFSET, "fmi3GetClock"));
 }
 
 fmi3Status fmi3SetClock(fmi3Instance instance, const fmi3ValueReference valueReferences[], size_t nValueReferences,
                         const fmi3Clock values[]) {
-    (void)values;
-    return adc3_none(instance, M_SET, valueReferences, nValueReferences, "fmi3SetClock");
+    return adc3_status(adc_values(instance, 0, 1, valueReferences, nValueReferences, (void *)values,
+                                  nValueReferences, ADC3_OFFSET, "fmi3SetClock"));
 }
 
 fmi3Status fmi3GetNumberOfVariableDependencies(fmi3Instance instance, fmi3ValueReference valueReference,
@@ -290,124 +191,46 @@ fmi3Status fmi3GetVariableDependencies(fmi3Instance instance, fmi3ValueReference
     return adc3_unsupported(instance, "fmi3GetVariableDependencies (see the model structure)");
 }
 
-/* FMU states: the core's, in every mode */
-fmi3Status fmi3GetFMUState(fmi3Instance instance, fmi3FMUState *FMUState) {
-    Instance *m = adc3_enter(instance, ADC_MODE_ANY, "fmi3GetFMUState");
-    void *s;
-    if (m == NULL || adc_null(m, FMUState, "FMUState", "fmi3GetFMUState")) return fmi3Error;
-    if ((s = adc_state_get(m, *FMUState)) == NULL) return fmi3Error;
-    *FMUState = s;
-    return fmi3OK;
-}
+/* FMU states: the core's, in every mode; fmi3FreeFMUState is lenient (adc_state_free: fmusim) */
+ADC_STATE_FUNCTIONS(fmi3Status, adc3_status, fmi3Instance, fmi3FMUState, fmi3Byte, "FMUState", 1,
+                    fmi3GetFMUState, fmi3SetFMUState, fmi3FreeFMUState, fmi3SerializedFMUStateSize,
+                    fmi3SerializeFMUState, fmi3DeserializeFMUState)
 
-fmi3Status fmi3SetFMUState(fmi3Instance instance, fmi3FMUState FMUState) {
-    Instance *m = adc3_enter(instance, ADC_MODE_ANY, "fmi3SetFMUState");
-    return m == NULL ? fmi3Error : adc3_status(adc_state_set(m, FMUState));
-}
-
-/* fmusim 0.0.39 passes the state itself where FMI 3.0 passes a pointer to it
- * (FMISaveFMUStateToFile: fmi3FreeFMUState(instance, FMUState)): such a state is recognized by
- * its tag and freed, instead of freeing whatever its first bytes are. */
-fmi3Status fmi3FreeFMUState(fmi3Instance instance, fmi3FMUState *FMUState) {
-    Instance *m = adc3_enter(instance, ADC_MODE_ANY, "fmi3FreeFMUState");
-    int status;
-    if (m == NULL) return fmi3Error;
-    if (FMUState == NULL) return fmi3OK;
-    if (adc_is_state(FMUState)) return adc3_status(adc_state_free(m, FMUState));
-    if ((status = adc_state_free(m, *FMUState)) == ADC_OK) *FMUState = NULL;
-    return adc3_status(status);
-}
-
-fmi3Status fmi3SerializedFMUStateSize(fmi3Instance instance, fmi3FMUState FMUState, size_t *size) {
-    Instance *m = adc3_enter(instance, ADC_MODE_ANY, "fmi3SerializedFMUStateSize");
-    return m == NULL ? fmi3Error : adc3_status(adc_state_size(m, FMUState, size));
-}
-
-fmi3Status fmi3SerializeFMUState(fmi3Instance instance, fmi3FMUState FMUState, fmi3Byte serializedState[],
-                                 size_t size) {
-    Instance *m = adc3_enter(instance, ADC_MODE_ANY, "fmi3SerializeFMUState");
-    return m == NULL ? fmi3Error : adc3_status(adc_state_serialize(m, FMUState, serializedState, size));
-}
-
-fmi3Status fmi3DeserializeFMUState(fmi3Instance instance, const fmi3Byte serializedState[], size_t size,
-                                   fmi3FMUState *FMUState) {
-    Instance *m = adc3_enter(instance, ADC_MODE_ANY, "fmi3DeserializeFMUState");
-    void *s;
-    if (m == NULL || adc_null(m, FMUState, "FMUState", "fmi3DeserializeFMUState")) return fmi3Error;
-    if ((s = adc_state_deserialize(m, serializedState, size)) == NULL) return fmi3Error;
-    if (adc_is_state(*FMUState)) adc_state_free(m, *FMUState);
-    *FMUState = s;
-    return fmi3OK;
-}
-
-fmi3Status fmi3GetDirectionalDerivative(fmi3Instance instance, const fmi3ValueReference unknowns[], size_t nUnknowns,
-                                        const fmi3ValueReference knowns[], size_t nKnowns, const fmi3Float64 seed[],
-                                        size_t nSeed, fmi3Float64 sensitivity[], size_t nSensitivity) {
-    (void)unknowns; (void)nUnknowns; (void)knowns; (void)nKnowns; (void)seed; (void)nSeed; (void)sensitivity;
-    (void)nSensitivity;
-    return adc3_unsupported(instance, "fmi3GetDirectionalDerivative");
-}
-
-fmi3Status fmi3GetAdjointDerivative(fmi3Instance instance, const fmi3ValueReference unknowns[], size_t nUnknowns,
-                                    const fmi3ValueReference knowns[], size_t nKnowns, const fmi3Float64 seed[],
-                                    size_t nSeed, fmi3Float64 sensitivity[], size_t nSensitivity) {
-    (void)unknowns; (void)nUnknowns; (void)knowns; (void)nKnowns; (void)seed; (void)nSeed; (void)sensitivity;
-    (void)nSensitivity;
-    return adc3_unsupported(instance, "fmi3GetAdjointDerivative");
-}
+/* fmi3<NAME>: the directional and the adjoint derivatives (one signature), not provided */
+#define ADC3_NO_DERIVATIVE(NAME)                                                                            \
+    fmi3Status fmi3##NAME(fmi3Instance instance, const fmi3ValueReference unknowns[], size_t nUnknowns,    \
+                          const fmi3ValueReference knowns[], size_t nKnowns, const fmi3Float64 seed[],     \
+                          size_t nSeed, fmi3Float64 sensitivity[], size_t nSensitivity) {                 \
+        (void)unknowns; (void)nUnknowns; (void)knowns; (void)nKnowns; (void)seed; (void)nSeed;             \
+        (void)sensitivity; (void)nSensitivity;                                                              \
+        return adc3_unsupported(instance, "fmi3" #NAME);                                                    \
+    }
+ADC3_NO_DERIVATIVE(GetDirectionalDerivative)
+ADC3_NO_DERIVATIVE(GetAdjointDerivative)
 
 fmi3Status fmi3EnterConfigurationMode(fmi3Instance instance) { return adc3_unsupported(instance, "fmi3EnterConfigurationMode"); }
 fmi3Status fmi3ExitConfigurationMode(fmi3Instance instance) { return adc3_unsupported(instance, "fmi3ExitConfigurationMode"); }
 
-fmi3Status fmi3GetIntervalDecimal(fmi3Instance instance, const fmi3ValueReference valueReferences[],
-                                  size_t nValueReferences, fmi3Float64 intervals[], fmi3IntervalQualifier qualifiers[]) {
-    (void)valueReferences; (void)nValueReferences; (void)intervals; (void)qualifiers;
-    return adc3_unsupported(instance, "fmi3GetIntervalDecimal (no clocks)");
-}
-
-fmi3Status fmi3GetIntervalFraction(fmi3Instance instance, const fmi3ValueReference valueReferences[],
-                                   size_t nValueReferences, fmi3UInt64 counters[], fmi3UInt64 resolutions[],
-                                   fmi3IntervalQualifier qualifiers[]) {
-    (void)valueReferences; (void)nValueReferences; (void)counters; (void)resolutions; (void)qualifiers;
-    return adc3_unsupported(instance, "fmi3GetIntervalFraction (no clocks)");
-}
-
-fmi3Status fmi3GetShiftDecimal(fmi3Instance instance, const fmi3ValueReference valueReferences[],
-                               size_t nValueReferences, fmi3Float64 shifts[]) {
-    (void)valueReferences; (void)nValueReferences; (void)shifts;
-    return adc3_unsupported(instance, "fmi3GetShiftDecimal (no clocks)");
-}
-
-fmi3Status fmi3GetShiftFraction(fmi3Instance instance, const fmi3ValueReference valueReferences[],
-                                size_t nValueReferences, fmi3UInt64 counters[], fmi3UInt64 resolutions[]) {
-    (void)valueReferences; (void)nValueReferences; (void)counters; (void)resolutions;
-    return adc3_unsupported(instance, "fmi3GetShiftFraction (no clocks)");
-}
-
-fmi3Status fmi3SetIntervalDecimal(fmi3Instance instance, const fmi3ValueReference valueReferences[],
-                                  size_t nValueReferences, const fmi3Float64 intervals[]) {
-    (void)valueReferences; (void)nValueReferences; (void)intervals;
-    return adc3_unsupported(instance, "fmi3SetIntervalDecimal (no clocks)");
-}
-
-fmi3Status fmi3SetIntervalFraction(fmi3Instance instance, const fmi3ValueReference valueReferences[],
-                                   size_t nValueReferences, const fmi3UInt64 counters[],
-                                   const fmi3UInt64 resolutions[]) {
-    (void)valueReferences; (void)nValueReferences; (void)counters; (void)resolutions;
-    return adc3_unsupported(instance, "fmi3SetIntervalFraction (no clocks)");
-}
-
-fmi3Status fmi3SetShiftDecimal(fmi3Instance instance, const fmi3ValueReference valueReferences[],
-                               size_t nValueReferences, const fmi3Float64 shifts[]) {
-    (void)valueReferences; (void)nValueReferences; (void)shifts;
-    return adc3_unsupported(instance, "fmi3SetShiftDecimal (no clocks)");
-}
-
-fmi3Status fmi3SetShiftFraction(fmi3Instance instance, const fmi3ValueReference valueReferences[],
-                                size_t nValueReferences, const fmi3UInt64 counters[], const fmi3UInt64 resolutions[]) {
-    (void)valueReferences; (void)nValueReferences; (void)counters; (void)resolutions;
-    return adc3_unsupported(instance, "fmi3SetShiftFraction (no clocks)");
-}
+/* fmi3<NAME>(instance, valueReferences, nValueReferences, the rest of its parameters): a call on
+   clocks, of which this FMU has none; UNUSED: the rest's names, cast to void */
+#define ADC3_NO_CLOCK(NAME, UNUSED, ...)                                                                    \
+    fmi3Status fmi3##NAME(fmi3Instance instance, const fmi3ValueReference valueReferences[],               \
+                          size_t nValueReferences, __VA_ARGS__) {                                          \
+        (void)valueReferences; (void)nValueReferences; UNUSED;                                              \
+        return adc3_unsupported(instance, "fmi3" #NAME " (no clocks)");                                    \
+    }
+ADC3_NO_CLOCK(GetIntervalDecimal, ((void)intervals, (void)qualifiers),
+              fmi3Float64 intervals[], fmi3IntervalQualifier qualifiers[])
+ADC3_NO_CLOCK(GetIntervalFraction, ((void)counters, (void)resolutions, (void)qualifiers),
+              fmi3UInt64 counters[], fmi3UInt64 resolutions[], fmi3IntervalQualifier qualifiers[])
+ADC3_NO_CLOCK(GetShiftDecimal, (void)shifts, fmi3Float64 shifts[])
+ADC3_NO_CLOCK(GetShiftFraction, ((void)counters, (void)resolutions), fmi3UInt64 counters[], fmi3UInt64 resolutions[])
+ADC3_NO_CLOCK(SetIntervalDecimal, (void)intervals, const fmi3Float64 intervals[])
+ADC3_NO_CLOCK(SetIntervalFraction, ((void)counters, (void)resolutions),
+              const fmi3UInt64 counters[], const fmi3UInt64 resolutions[])
+ADC3_NO_CLOCK(SetShiftDecimal, (void)shifts, const fmi3Float64 shifts[])
+ADC3_NO_CLOCK(SetShiftFraction, ((void)counters, (void)resolutions),
+              const fmi3UInt64 counters[], const fmi3UInt64 resolutions[])
 
 fmi3Status fmi3EvaluateDiscreteStates(fmi3Instance instance) { return adc3_unsupported(instance, "fmi3EvaluateDiscreteStates"); }
 
@@ -436,47 +259,37 @@ fmi3Status fmi3SetContinuousStates(fmi3Instance instance, const fmi3Float64 cont
     return adc3_unsupported(instance, "model exchange");
 }
 
-fmi3Status fmi3GetContinuousStateDerivatives(fmi3Instance instance, fmi3Float64 derivatives[], size_t nContinuousStates) {
-    (void)derivatives; (void)nContinuousStates;
-    return adc3_unsupported(instance, "model exchange");
-}
+/* fmi3<NAME>(instance, Float64 values[], n) of model exchange: not provided */
+#define ADC3_ME_GET(NAME)                                                                                   \
+    fmi3Status fmi3##NAME(fmi3Instance instance, fmi3Float64 values[], size_t n) {                          \
+        (void)values; (void)n;                                                                              \
+        return adc3_unsupported(instance, "model exchange");                                               \
+    }
+ADC3_ME_GET(GetContinuousStateDerivatives)
+ADC3_ME_GET(GetEventIndicators)
+ADC3_ME_GET(GetContinuousStates)
+ADC3_ME_GET(GetNominalsOfContinuousStates)
 
-fmi3Status fmi3GetEventIndicators(fmi3Instance instance, fmi3Float64 eventIndicators[], size_t nEventIndicators) {
-    (void)eventIndicators; (void)nEventIndicators;
-    return adc3_unsupported(instance, "model exchange");
-}
-
-fmi3Status fmi3GetContinuousStates(fmi3Instance instance, fmi3Float64 continuousStates[], size_t nContinuousStates) {
-    (void)continuousStates; (void)nContinuousStates;
-    return adc3_unsupported(instance, "model exchange");
-}
-
-fmi3Status fmi3GetNominalsOfContinuousStates(fmi3Instance instance, fmi3Float64 nominals[], size_t nContinuousStates) {
-    (void)nominals; (void)nContinuousStates;
-    return adc3_unsupported(instance, "model exchange");
+/* a count this FMU has none of (event indicators, continuous states), in every mode: 0 */
+static fmi3Status adc3_none(fmi3Instance instance, size_t *count, const char *what, const char *call) {
+    Instance *m = adc_enter(instance, ADC_MODE_ANY, call);
+    if (m == NULL || adc_null(m, count, what, call)) return fmi3Error;
+    *count = 0;
+    return fmi3OK;
 }
 
 fmi3Status fmi3GetNumberOfEventIndicators(fmi3Instance instance, size_t *nEventIndicators) {
-    Instance *m = adc3_enter(instance, ADC_MODE_ANY, "fmi3GetNumberOfEventIndicators");
-    if (m == NULL || adc_null(m, nEventIndicators, "nEventIndicators", "fmi3GetNumberOfEventIndicators"))
-        return fmi3Error;
-    *nEventIndicators = 0;
-    return fmi3OK;
+    return adc3_none(instance, nEventIndicators, "nEventIndicators", "fmi3GetNumberOfEventIndicators");
 }
 
 fmi3Status fmi3GetNumberOfContinuousStates(fmi3Instance instance, size_t *nContinuousStates) {
-    Instance *m = adc3_enter(instance, ADC_MODE_ANY, "fmi3GetNumberOfContinuousStates");
-    if (m == NULL || adc_null(m, nContinuousStates, "nContinuousStates", "fmi3GetNumberOfContinuousStates"))
-        return fmi3Error;
-    *nContinuousStates = 0;
-    return fmi3OK;
+    return adc3_none(instance, nContinuousStates, "nContinuousStates", "fmi3GetNumberOfContinuousStates");
 }
 
 /* co-simulation */
+/* FMI 3.0 enters step mode from event mode, which this FMU has not: a no-op in step mode */
 fmi3Status fmi3EnterStepMode(fmi3Instance instance) {
-    /* FMI 3.0 enters step mode from event mode, which this FMU has not: a no-op in step mode */
-    return adc3_enter(instance, ADC_MODE_INITIALIZATION | ADC_MODE_STEP, "fmi3EnterStepMode") == NULL ? fmi3Error
-                                                                                                 : fmi3OK;
+    return adc3_status(adc_move(instance, ADC_MODE_INITIALIZATION | ADC_MODE_STEP, 0, "fmi3EnterStepMode"));
 }
 
 fmi3Status fmi3GetOutputDerivatives(fmi3Instance instance, const fmi3ValueReference valueReferences[],
@@ -489,7 +302,7 @@ fmi3Status fmi3GetOutputDerivatives(fmi3Instance instance, const fmi3ValueRefere
 fmi3Status fmi3DoStep(fmi3Instance instance, fmi3Float64 currentCommunicationPoint, fmi3Float64 communicationStepSize,
                       fmi3Boolean noSetFMUStatePriorToCurrentPoint, fmi3Boolean *eventHandlingNeeded,
                       fmi3Boolean *terminateSimulation, fmi3Boolean *earlyReturn, fmi3Float64 *lastSuccessfulTime) {
-    Instance *m = adc3_enter(instance, M_DO_STEP, "fmi3DoStep");
+    Instance *m = adc_enter(instance, ADC_MODE_STEP, "fmi3DoStep");
     int status;
     (void)noSetFMUStatePriorToCurrentPoint;
     if (m == NULL || adc_null(m, eventHandlingNeeded, "eventHandlingNeeded", "fmi3DoStep")
@@ -498,7 +311,6 @@ fmi3Status fmi3DoStep(fmi3Instance instance, fmi3Float64 currentCommunicationPoi
         || adc_null(m, lastSuccessfulTime, "lastSuccessfulTime", "fmi3DoStep"))
         return fmi3Error;
     status = adc_do_step(m, currentCommunicationPoint, communicationStepSize);
-    if (status == ADC_ERROR) m->mode = ADC_MODE_ERROR;
     *eventHandlingNeeded = fmi3False;
     *terminateSimulation = fmi3False;
     *earlyReturn = fmi3False;
