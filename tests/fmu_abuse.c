@@ -4,7 +4,8 @@
  *
  *   fmu_abuse GUID INPUTS OUTPUTS RANDOM SEED      (INPUTS, OUTPUTS: FMI 2.0 value references "0,1,...")
  *
- * 1. legal calls: initialize, step with inputs, save a state, go on, restore, the same numbers;
+ * 1. legal calls: a state saved and restored before initialization; initialize, step with
+ *    inputs, save a state, go on, restore, the same numbers;
  * 2. illegal calls (wrong mode, NULL pointers, bad steps, a freed instance freed again, a
  *    non-finite input): each returns an error (or a discard for the input) with exactly one log
  *    line naming the call, and the instance goes on after a restored state;
@@ -281,6 +282,13 @@ int main(int argc, char **argv) {
            "step before initialization");
     n_logged = 0;
     expect(h_terminate(c) == ERR && n_logged == 1 && strstr(last_log, "Terminate"), "terminate before initialization");
+    {   /* a state before the first build (a String parameter's built copy not there yet) */
+        unsigned char *early;
+        size_t n_early;
+        expect(h_save(c, &early, &n_early) == OK, "save a state before initialization");
+        expect(h_load(c, early, n_early) == OK, "restore a state before initialization");
+        free(early);
+    }
     expect(h_init(c) == OK, "initialize");
 
     /* legal: save, go on, restore, the same numbers */

@@ -776,8 +776,8 @@ static void adc_io_text(AdcCodec *io, char **text, const char *what) {
     long long n = *text ? (long long)strlen(*text) : 0;
     adc_io_ll(io, &n, 0, ADC_MAX_TEXT, what);
     if (!io->ok) return;
-    if (!io->reading) {
-        adc_io(io, *text, (size_t)n, what);
+    if (!io->reading) {  /* a text not there yet (a parameter's built copy before the first build) is NULL */
+        if (n > 0) adc_io(io, *text, (size_t)n, what);
         return;
     }
     adc_refuse(io, (size_t)n <= io->size - io->at, what);
