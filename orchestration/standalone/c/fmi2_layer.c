@@ -4,10 +4,6 @@
  * the mode on; here are only FMI 2.0's types, statuses, logger and the calls FMI 3.0 has not.
  * An illegal call returns fmi2Error with one log line naming the call and the mode, and changes
  * nothing. */
-#include <stdarg.h>
-#include <stdio.h>
-#include <stdlib.h>
-#include <string.h>
 #include "fmi2Functions.h"
 #include "adcosim_model.h"
 

@@ -15,9 +15,6 @@
  * - fmi3DoStep: eventHandlingNeeded, terminateSimulation and earlyReturn are false,
  *   lastSuccessfulTime is the instance's time after the step.
  * - FMU state: the core's (the same serialized state as the FMI 2.0 build's). */
-#include <stdio.h>
-#include <stdlib.h>
-#include <string.h>
 #include "fmi3Functions.h"
 #include "adcosim_model.h"
 
