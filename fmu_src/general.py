@@ -556,6 +556,13 @@ def _dot(ws, psi):
     return acc
 
 
+def _psi_tuple(pairs, x, nu, s):
+    """``(Ψ_1 .. Ψ_l)`` of one channel, ``Ψ_j = Φ_j ν + ½ Φ̇_j s``, from its ``(Φ_j, Φ̇_j)`` pairs (a
+    function of its own, so that no comprehension inside a channel's closure turns the closure's
+    locals into cells: the scalar path would pay for them)."""
+    return tuple(phi(x) * nu + 0.5 * phid(x) * s for phi, phid in pairs)
+
+
 def _channel_signals(ys, yds, lambdas, phis, phids, bounds, scale, eps_Y2, scalar):
     """``channel(x, squares) -> (e_i, s_i, Ψ_i, Υ_i)`` for one channel, unrolled for n = 2 and one
     bound; ``bounds`` are indices into ``squares``, the values ϱ² of the point. Ψ_i is a float
@@ -568,18 +575,7 @@ def _channel_signals(ys, yds, lambdas, phis, phids, bounds, scale, eps_Y2, scala
         (a0, a1), (b0, b1, b2), (lam,) = ys, yds, lambdas
         pairs = tuple(zip(phis, phids))
         bound = bounds[0] if bounds else None
-        if scalar:
-            ((phi, phid),) = pairs
-
-            def channel(x, squares):
-                e0 = x[a0] - x[b0]
-                e1 = x[a1] - x[b1]
-                s = e1 + lam * e0
-                nu = -x[b2] + lam * e1
-                r = 0.0 if bound is None else 0.0 + squares[bound]
-                return e0, s, phi(x) * nu + 0.5 * phid(x) * s, r / scale * s / (s * s + eps_Y2)
-
-            return channel
+        phi, phid = pairs[0] if scalar else (None, None)   # scalar: exactly one pair
 
         def channel(x, squares):
             e0 = x[a0] - x[b0]
@@ -587,7 +583,8 @@ def _channel_signals(ys, yds, lambdas, phis, phids, bounds, scale, eps_Y2, scala
             s = e1 + lam * e0
             nu = -x[b2] + lam * e1
             r = 0.0 if bound is None else 0.0 + squares[bound]
-            return e0, s, tuple(phi(x) * nu + 0.5 * phid(x) * s for phi, phid in pairs), r / scale * s / (s * s + eps_Y2)
+            psi = phi(x) * nu + 0.5 * phid(x) * s if scalar else _psi_tuple(pairs, x, nu, s)
+            return e0, s, psi, r / scale * s / (s * s + eps_Y2)
 
         return channel
 
