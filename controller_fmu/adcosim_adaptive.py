@@ -35,10 +35,9 @@ class AdaptiveController(LawSlave):
                    "and dead-zone inputs (Li, Chen, Fu, Sun); adcosim")
     PARAMS = AdaptiveParams
     LAW = AdaptiveLaw
+    V_DEPENDENCIES = staticmethod(lambda i: INPUTS)
+    STATE_OUTPUTS = (("W_hat{i}", None, "adaptive weight W_hat{i} (state)"),)
+    REAL_PARAMETERS = _PARAMETERS
 
-    def __init__(self, **kwargs):
+    def __init__(self, **kwargs):   # a method of this script's own keeps its namespace alive: see LawSlave
         super().__init__(**kwargs)
-        self._register_arm_outputs(lambda i: INPUTS)
-        self.real_output("W_hat1", None, "adaptive weight W_hat1 (state)")
-        self.real_output("W_hat2", None, "adaptive weight W_hat2 (state)")
-        self._register_real_parameters(_PARAMETERS)

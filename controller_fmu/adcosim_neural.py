@@ -42,14 +42,13 @@ class NeuralController(LawSlave):
     PARAMS = NeuralParams
     LAW = NeuralLaw
 
+    V_DEPENDENCIES = staticmethod(_v_dependencies)
+    STATE_OUTPUTS = (("W_hat{i}", None, "norm of the output weights of the joint {i} network (state)"),
+                     ("psi_hat{i}", "N.m", "robust gain psi_hat{i} (state)"))
+    REAL_PARAMETERS = _PARAMETERS
+
     def __init__(self, **kwargs):
         super().__init__(**kwargs)
-        self._register_arm_outputs(_v_dependencies)
-        self.real_output("W_hat1", None, "norm of the output weights of the joint 1 network (state)")
-        self.real_output("W_hat2", None, "norm of the output weights of the joint 2 network (state)")
-        self.real_output("psi_hat1", "N.m", "robust gain psi_hat1 (state)")
-        self.real_output("psi_hat2", "N.m", "robust gain psi_hat2 (state)")
-        self._register_real_parameters(_PARAMETERS)
         d = NeuralParams()
         self.integer_parameter("n_hidden", d.n_hidden, "hidden nodes per joint network, 1..1000")
         for i in (1, 2):

@@ -14,9 +14,10 @@ class PDController(LawSlave):
     description = "PD baseline v = -Kp*e - Kd*de/dt (Li, Chen, Fu, Sun comparison); adcosim"
     PARAMS = PDParams
     LAW = PDLaw
+    V_DEPENDENCIES = staticmethod(state_error_dependencies)
+    SLIDING = False
+    REAL_PARAMETERS = (("Kp{i}", "N.m/rad", "proportional gain of joint {i}, >= 0"),
+                       ("Kd{i}", "N.m.s/rad", "derivative gain of joint {i}, >= 0"))
 
-    def __init__(self, **kwargs):
+    def __init__(self, **kwargs):   # a method of this script's own keeps its namespace alive: see LawSlave
         super().__init__(**kwargs)
-        self._register_arm_outputs(state_error_dependencies, sliding=False)
-        self._register_real_parameters((("Kp{i}", "N.m/rad", "proportional gain of joint {i}, >= 0"),
-                                        ("Kd{i}", "N.m.s/rad", "derivative gain of joint {i}, >= 0")))

@@ -1,8 +1,9 @@
 """The shell shared by the three controller slaves: a sampled-data law behind FMI.
 
 A controller slave sets :attr:`LawSlave.PARAMS` and :attr:`LawSlave.LAW` (a parameter
-dataclass and a :class:`fmu_src.controllers.SampledDataLaw`), registers its parameters under
-the dataclass field names and its outputs in the order of ``LAW.OUTPUTS``. The ten inputs of
+dataclass and a :class:`fmu_src.controllers.SampledDataLaw`) and declares its outputs and
+parameters as class constants (:attr:`LawSlave.STATE_OUTPUTS`, ...), which are registered here
+under the dataclass field names and in the order of ``LAW.OUTPUTS``. The ten inputs of
 :data:`fmu_src.controllers.INPUTS` are registered here, consecutively, so the law reads them
 as one slice of the value list.
 
@@ -61,15 +62,40 @@ def state_error_dependencies(i):
 
 
 class LawSlave(AdcosimSlave):
-    """A controller FMU around one sampled-data control law."""
+    """A controller FMU around one sampled-data control law.
+
+    A controller of the arm declares its variables as class constants and registers them here:
+    the arm outputs (``V_DEPENDENCIES``, ``SLIDING``), then its ``STATE_OUTPUTS`` and its
+    ``REAL_PARAMETERS`` (rows ``(name, unit, description)``, ``{i}`` one per joint).
+
+    A slave script's class still defines a method of its own (an ``__init__`` that only calls
+    this one will do): pythonfmu's runtime runs the script again at each instantiation and
+    releases its module namespace once too often, and the functions the script defines hold it
+    (a script without one crashes the host at its second instance).
+    """
 
     PARAMS = None
     LAW = None
+    V_DEPENDENCIES = None
+    """``i -> input names`` that ``v_i`` is fed through from (None: no arm outputs, as in the
+    shaped controllers, which register their own)."""
+    SLIDING = True
+    """Whether the arm outputs include the sliding variables ``s1 s2``."""
+    STATE_OUTPUTS = ()
+    """Rows ``(name, unit, description)`` of the outputs after the arm's (the law's states)."""
+    REAL_PARAMETERS = ()
+    """Rows ``(name, unit, description)`` of the Real parameters."""
 
     def __init__(self, **kwargs):
         super().__init__(**kwargs)
         self._x = self.block(self._register_inputs())
         self.law = None
+        if self.V_DEPENDENCIES is not None:
+            self._register_arm_outputs(self.V_DEPENDENCIES, self.SLIDING)
+            for pattern, unit, what in self.STATE_OUTPUTS:
+                for i in (1, 2) if "{i}" in pattern else (None,):
+                    self.real_output(pattern.format(i=i), unit, what.format(i=i))
+            self._register_real_parameters(self.REAL_PARAMETERS)
 
     def _register_inputs(self):
         """Register the law's inputs, consecutively; their names in order."""
