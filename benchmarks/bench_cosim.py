@@ -47,26 +47,19 @@ def main(argv=None) -> int:
     overrides = [f"simulation.stop={args.stop!r}", f"simulation.step={args.step!r}"]
     scenario = load_scenario(args.scenario, overrides, fmus=fmus)
 
-    cosim_times, mono_times = [], []
-    cosim = mono = None
-    for _ in range(args.repeat):
-        tic = time.perf_counter()
-        cosim = build_cosimulation(scenario).run()
-        cosim_times.append(time.perf_counter() - tic)
-        tic = time.perf_counter()
-        mono = run_monolithic(scenario)
-        mono_times.append(time.perf_counter() - tic)
+    (cosim_wall, cosim), (mono_wall, mono) = _alternate(
+        args.repeat, lambda: build_cosimulation(scenario).run(), lambda: run_monolithic(scenario))
     diff = max(cosim.max_abs_difference(mono).values())
     report = {
         "scenario": scenario.name,
         "stop_s": args.stop,
         "step_s": args.step,
-        "cosim_wall_s": min(cosim_times),
-        "monolithic_wall_s": min(mono_times),
-        "ratio": min(cosim_times) / min(mono_times),
+        "cosim_wall_s": cosim_wall,
+        "monolithic_wall_s": mono_wall,
+        "ratio": cosim_wall / mono_wall,
         "max_abs_difference": diff,
-        "targets": {"ratio<=1.5": min(cosim_times) / min(mono_times) <= 1.5,
-                    "cosim_wall<2s": min(cosim_times) < 2.0},
+        "targets": {"ratio<=1.5": cosim_wall / mono_wall <= 1.5,
+                    "cosim_wall<2s": cosim_wall < 2.0},
     }
     if args.libcosim:
         report["libcosim"] = _libcosim_side_by_side(fmus, overrides, args.repeat)
@@ -86,17 +79,23 @@ def _libcosim_side_by_side(fmus, overrides, repeat):
     from orchestration.hosts.libcosim import run_libcosim
 
     scenario = load_scenario("paper-deadzone-fmu", overrides + ["simulation.master=jacobi"], fmus=fmus)
-    ours, theirs = [], []
-    for _ in range(repeat):
-        tic = time.perf_counter()
-        mine = build_cosimulation(scenario).run()
-        ours.append(time.perf_counter() - tic)
-        tic = time.perf_counter()
-        other = run_libcosim(scenario)
-        theirs.append(time.perf_counter() - tic)
+    (ours, mine), (theirs, other) = _alternate(repeat, lambda: build_cosimulation(scenario).run(),
+                                               lambda: run_libcosim(scenario))
     diff = max(abs(other[n] - mine[n]).max() for n in ("plant.q1", "plant.q2"))  # both t_0 .. t_N
-    return {"adcosim_jacobi_wall_s": min(ours), "libcosim_wall_s": min(theirs),
-            "libcosim_over_adcosim": min(theirs) / min(ours), "max_abs_dq": float(diff)}
+    return {"adcosim_jacobi_wall_s": ours, "libcosim_wall_s": theirs,
+            "libcosim_over_adcosim": theirs / ours, "max_abs_dq": float(diff)}
+
+
+def _alternate(repeat, *runs):
+    """Call each of ``runs`` in turn, ``repeat`` times over: per run, (best wall time [s], its
+    last result)."""
+    best, last = [float("inf")] * len(runs), [None] * len(runs)
+    for _ in range(repeat):
+        for i, run in enumerate(runs):
+            tic = time.perf_counter()
+            last[i] = run()
+            best[i] = min(best[i], time.perf_counter() - tic)
+    return list(zip(best, last))
 
 
 if __name__ == "__main__":

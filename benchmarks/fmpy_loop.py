@@ -23,7 +23,8 @@ from fmpy.fmi2 import FMU2Slave
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
-from fmu_src.deadzone import DeadZoneChannel  # noqa: E402
+from fmu_src.deadzone import PAPER_CHANNELS  # noqa: E402
+from loop_grid import communication_points  # noqa: E402
 
 REF_OUT = ("yd1", "yd2", "yd1_dot", "yd2_dot", "yd1_ddot", "yd2_ddot")
 PLANT_OUT = ("q1", "q2", "qd1", "qd2")
@@ -53,12 +54,9 @@ def simulate(fmus, stop, step):
     ctrl_in = [cr[n] for n in PLANT_OUT + REF_OUT]
     ctrl_out = [cr[n] for n in CTRL_OUT]
     plant_in = [pr["u1"], pr["u2"]]
-    dz1 = DeadZoneChannel(-0.5, 0.5, 0.5, 1.5)
-    dz2 = DeadZoneChannel(-2.5, 2.0, 1.5, 2.5)
-    n = round(stop / step)
+    dz1, dz2 = PAPER_CHANNELS
     rows = []
-    for k in range(n + 1):
-        t = k * step
+    for t, last in communication_points(stop, step):
         yd = ref.getReal(ref_out)
         q = plant.getReal(plant_out)
         ctrl.setReal(ctrl_in, q + yd)
@@ -66,7 +64,7 @@ def simulate(fmus, stop, step):
         u = [dz1(out[0]), dz2(out[1])]
         plant.setReal(plant_in, u)
         rows.append([t, *q, yd[0], yd[1], *out, *u])
-        if k == n:
+        if last:
             break
         for fmu in (ref, ctrl, plant):
             fmu.doStep(currentCommunicationPoint=t, communicationStepSize=step)

@@ -20,9 +20,10 @@ from pathlib import Path
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
 from fmu_src.controllers import AdaptiveLaw, AdaptiveParams  # noqa: E402
-from fmu_src.deadzone import DeadZoneChannel  # noqa: E402
+from fmu_src.deadzone import PAPER_CHANNELS  # noqa: E402
 from fmu_src.plant import ManipulatorParams, ManipulatorPlant  # noqa: E402
 from fmu_src.reference import Reference  # noqa: E402
+from loop_grid import communication_points  # noqa: E402
 
 COLUMNS = ("time", "plant.q1", "plant.q2", "plant.qd1", "plant.qd2", "reference.yd1",
            "reference.yd2", "controller.v1", "controller.v2", "controller.e1", "controller.e2",
@@ -35,19 +36,16 @@ def simulate(stop, step):
     reference = Reference()
     law = AdaptiveLaw(AdaptiveParams())
     plant = ManipulatorPlant(ManipulatorParams())
-    dz1 = DeadZoneChannel(-0.5, 0.5, 0.5, 1.5)
-    dz2 = DeadZoneChannel(-2.5, 2.0, 1.5, 2.5)
-    n = round(stop / step)
+    dz1, dz2 = PAPER_CHANNELS
     rows = []
-    for k in range(n + 1):
-        t = k * step
+    for t, last in communication_points(stop, step):
         yd = reference.outputs(t)
         q = plant.outputs
         x = (*q, *yd)
         out = law.output(x)
         u = (dz1(out[0]), dz2(out[1]))
         rows.append((t, *q, yd[0], yd[1], *out, *u))
-        if k == n:
+        if last:
             break
         law.update(x, step)
         plant.do_step(step, u)
