@@ -14,7 +14,7 @@ advances the adaptive states by forward Euler with the inputs of ``t_k``.
 :class:`ShapedAdaptiveController` and :class:`ShapedPDController` are the general laws of
 :mod:`fmu_src.general` for a shape fixed by class constants (``M`` channels, order ``N``,
 regressor lengths from ``REGRESSOR``); a shaped FMU's slave script is a two-line subclass
-written by :mod:`orchestration.scenario.shapes`.
+written by :mod:`orchestration.build.shapes`.
 """
 
 from dataclasses import fields

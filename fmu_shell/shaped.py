@@ -1,6 +1,6 @@
 """Shaped slaves of the plant class and of the reference (MODEL.md §8): m, n as class constants.
 
-A shaped FMU's slave script (written by :mod:`orchestration.scenario.shapes`) subclasses
+A shaped FMU's slave script (written by :mod:`orchestration.build.shapes`) subclasses
 :class:`ShapedPlant` or :class:`ShapedReferenceSlave` and sets ``M`` and ``N``. The numerics
 are :class:`fmu_src.general_plant.GeneralPlant` and
 :class:`fmu_src.general_plant.ShapedReferenceParams`; these slaves register variables and

@@ -118,7 +118,7 @@ ELEMENT_MODELS = {m.element: m.identifier for m in MODELS if m.element is not No
 SHAPES = {"adaptive": ("AdaptiveController", "controller"), "pd": ("PDController", "controller"),
           "plant": ("DelayedPlant", "plant"), "reference": ("ShapedReference", "reference")}
 """Shape kind (``fmu = {shape = ...}``) -> (model identifier stem, family): a shaped FMU is
-``<stem>_m<M>_n<N>[_l...]``, not a catalog entry (``orchestration.scenario.shapes``)."""
+``<stem>_m<M>_n<N>[_l...]``, not a catalog entry (``orchestration.build.shapes``)."""
 
 _SHAPED = re.compile(r"^(" + "|".join(stem for stem, _ in SHAPES.values()) + r")_m(\d+)_n(\d+)(?:_l(\d+(?:x\d+)*))?$")
 

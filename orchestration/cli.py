@@ -21,9 +21,9 @@ from .build import BuildError, fmu_file
 from .errors import ScenarioError, SimulationError
 from .cosim.master import ALGORITHMS
 from .cosim.model_description import describe_fmu
-from .scenario.building import DEFAULT_FMU_DIR
+from .build.command import DEFAULT_FMU_DIR
 from .scenario.schema import simulation_overrides
-from .scenario.shapes import KINDS
+from .build.shapes import KINDS
 from .outputs import progress
 
 EXIT_OK, EXIT_FAILURE, EXIT_USAGE = 0, 1, 2
@@ -396,7 +396,7 @@ def cmd_tune(args) -> int:
 # -- subcommands: each a plain function of the parsed arguments, returning an exit code ----
 
 def cmd_build(args) -> int:
-    from .scenario.building import build
+    from .build.command import build
 
     kind = args.controller or ("plant" if args.plant else "reference" if args.reference else None)
     built = build(kind=kind, channels=args.channels, order=args.order, regressor=args.regressor,

@@ -34,7 +34,7 @@ CONFIGURATION_PATH = [
     "orchestration/hosts/monolithic.py", "orchestration/hosts/execution.py", "orchestration/cosim/elements.py",
     "orchestration/cosim/graph.py", "orchestration/errors.py", "orchestration/cosim/fmi.py",
     "orchestration/cosim/pythonfmu_runtime.py", "fmu_src/models.py", "fmu_src/grid.py",
-    "fmu_src/errors.py", "orchestration/scenario/shapes.py", "orchestration/scenario/ssd.py", "orchestration/scenario/ssp.py",
+    "fmu_src/errors.py", "orchestration/build/shapes.py", "orchestration/build/provide.py", "orchestration/scenario/ssd.py", "orchestration/scenario/ssp.py",
     "orchestration/reporting/plots.py", "orchestration/reporting/provenance.py",
 ]
 """The modules of the configuration path (TOML -> checked scenario -> FMUs)."""
@@ -231,7 +231,7 @@ def test_no_function_over_80_lines_anywhere_but_the_listed_ones():
 
 def test_no_function_over_80_lines_on_the_configuration_path():
     long = []
-    for rel in CONFIGURATION_PATH + ["orchestration/cli.py", "orchestration/build.py"]:
+    for rel in CONFIGURATION_PATH + ["orchestration/cli.py", "orchestration/build/__init__.py"]:
         tree = ast.parse((ROOT / rel).read_text(encoding="utf-8"))
         for node in ast.walk(tree):
             if isinstance(node, (ast.FunctionDef, ast.AsyncFunctionDef)):
@@ -452,5 +452,5 @@ def test_one_atomic_writer():
     replacing = sorted(p.relative_to(ROOT).as_posix() for p in _project_modules()
                        if "os.replace(" in p.read_text(encoding="utf-8")
                        or "mkstemp(" in p.read_text(encoding="utf-8"))
-    assert replacing == ["orchestration/build.py", "orchestration/outputs/results.py",
+    assert replacing == ["orchestration/build/__init__.py", "orchestration/outputs/results.py",
                          "orchestration/packaging/bundle.py"]

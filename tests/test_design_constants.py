@@ -254,7 +254,7 @@ def test_path_fmus_compare_and_swap_controllers(path_loop, fmu_dir, tmp_path):
 def test_a_swap_that_cannot_be_built_says_the_command_that_builds_it(path_loop, fmu_dir, tmp_path, monkeypatch):
     import shutil
 
-    from orchestration.build import BuildError
+    from orchestration.build import BuildError, provide
     from orchestration.errors import ScenarioError
     from orchestration.scenario import load
 
@@ -264,7 +264,7 @@ def test_a_swap_that_cannot_be_built_says_the_command_that_builds_it(path_loop, 
     def refuse(table, directory):
         raise BuildError(table["shape"], ["pythonfmu: no room left"])
 
-    monkeypatch.setattr(load, "resolve_shaped_fmu", refuse)
+    monkeypatch.setattr(provide, "resolve_shaped_fmu", refuse)
     with pytest.raises(ScenarioError) as info:
         load.load_scenario(tmp_path / "loop.toml", controller="pd", fmus=fmu_dir)
     assert info.value.key == "component[controller].fmu"
@@ -336,7 +336,7 @@ def test_tau_max_below_the_delay_on_the_grid_is_refused_at_load(fmu_dir):
 
 
 def test_a_regressor_may_use_a_design_constant():
-    from orchestration.scenario.shapes import ShapeError, ShapeSpec
+    from orchestration.build.shapes import ShapeError, ShapeSpec
 
     spec = ShapeSpec("adaptive", 2, 2, ("a + cos(y2)", "1; a*sin(y1)"), (("a", 2.0),)).validate()
     assert spec.model_identifier == "AdaptiveController_m2_n2_l1x2"

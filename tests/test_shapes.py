@@ -20,7 +20,7 @@ from fmu_src.general_plant import manipulator_as_general
 from fmu_src.plant import ManipulatorParams
 from orchestration.hosts.execution import run
 from orchestration.scenario.load import SCENARIO_DIR, load_scenario
-from orchestration.scenario.shapes import ShapeSpec, resolve_shaped_fmu, shaped_script
+from orchestration.build.shapes import ShapeSpec, resolve_shaped_fmu, shaped_script
 
 pytestmark = pytest.mark.fmu
 
@@ -232,7 +232,7 @@ def test_refused_lambda_logged(three_channel_controller):
 def test_generated_script_names_the_shape():
     text = shaped_script(ShapeSpec("pd", 4, 3))
     assert "class PDController_m4_n3(ShapedPDController):" in text and "M = 4" in text and "N = 3" in text
-    assert "def __init__" in text     # keeps the script namespace referenced (see orchestration.scenario.shapes)
+    assert "def __init__" in text     # keeps the script namespace referenced (see orchestration.build.shapes)
 
 
 # ---------------------------------------------------------------- the command line

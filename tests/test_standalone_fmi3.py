@@ -375,7 +375,7 @@ def test_omsimulator_loads_every_fmi3_build_and_writes_the_fmi2_rows(omsimulator
 def test_a_shaped_controller_in_fmi3_gives_its_fmi2_build_numbers(tmp_path):
     """``build --standalone --fmi 3 --controller adaptive --channels 1 --order 2``: the shaped
     FMU in FMI 3.0 gives the FMI 2.0 build's outputs bit for bit, also across a restored state."""
-    from orchestration.scenario.shapes import ShapeSpec, build_standalone_shaped
+    from orchestration.build.shapes import ShapeSpec, build_standalone_shaped
 
     try:
         compiler_for("linux64")

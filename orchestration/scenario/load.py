@@ -41,7 +41,7 @@ the core's ``validate`` through :func:`fmu_src.models.parameters_of` for ranges)
 loops) and :func:`_outputs`. The schema lives in :mod:`orchestration.scenario.schema`; this module
 re-exports its names. An SSP archive (``FILE.ssp``) is read into the same document by
 :func:`orchestration.scenario.ssd.read_ssp`; :func:`load_document` runs the steps on any document. A
-component's ``fmu = {shape = ...}`` table names a shaped FMU (:mod:`orchestration.scenario.shapes`).
+component's ``fmu = {shape = ...}`` table names a shaped FMU (:mod:`orchestration.build.shapes`).
 """
 
 from __future__ import annotations
@@ -66,14 +66,12 @@ from ..cosim.model_description import (
     CONNECTED_TYPES, RECORDED_TYPES, connectable_type,
     coerce_start_value, feedthrough_of, model_description, start_values, variables,
 )
-from ..build import BuildError, ensure_fmus
-from ..standalone.build import STANDALONE_MODELS, build_kind, resolve_standalone_variant
+from ..build.provide import BuildError, find_fmus, provide_fmu, provide_fmus
 from .assumptions import check_delay_rates
 from ..outputs.channels import find_channels
 from .wiring import LOG, expand_by_name, unconnected_inputs
-from .shapes import (
-    ShapeError, check_shaped_parameters, check_spec_parameters, resolve_shaped_fmu, resolve_standalone_shaped,
-    resolve_standalone_twin, shaped_string_names, spec_from_description,
+from ..build.shapes import (
+    ShapeError, check_shaped_parameters, check_spec_parameters, shaped_string_names, spec_from_description,
 )
 from .ssd import read_ssp
 from .schema import (
@@ -130,12 +128,6 @@ def scenario_path(name_or_path) -> Path:
         return path
     raise ScenarioError(text, "", "no such scenario file, and not a built-in scenario; "
                         f"built-in: {', '.join(list_scenarios())}")
-
-
-def find_fmus(directory=DEFAULT_FMU_DIR) -> dict[str, Path]:
-    """Model identifier -> path of every ``<identifier>.fmu`` in ``directory``."""
-    directory = Path(directory)
-    return {p.stem: p for p in sorted(directory.glob("*.fmu"))} if directory.is_dir() else {}
 
 
 # -- where a value came from -------------------------------------------------------------
@@ -258,10 +250,7 @@ def load_document(raw: dict, path: Path, overrides: Sequence[str] = (), controll
     the other parameters are those of :func:`load_scenario`. ``raw`` is modified in place.
     """
     ctx = _Context(str(path))
-    if fmus is None:  # as the CLI does: the FMUs in build/fmus, built there on first use
-        fmus = ensure_fmus(DEFAULT_FMU_DIR)
-    elif isinstance(fmus, (str, Path)):
-        fmus = find_fmus(fmus)
+    fmus = provide_fmus(fmus)  # None: as the CLI does, the FMUs in build/fmus, built there on first use
     _check_document(ctx, raw)
     swapped = _swap_controller(ctx, raw, controller) if controller is not None else None
     for text in overrides:
@@ -339,7 +328,7 @@ def controllers_for(name_or_path) -> tuple[str, ...]:
 
 
 def _shaped_controller_file(comp, where: Path):
-    """The :class:`~orchestration.scenario.shapes.ShapeSpec` of a component whose ``fmu`` is
+    """The :class:`~orchestration.build.shapes.ShapeSpec` of a component whose ``fmu`` is
     the path of a shaped controller FMU (read from its own description), else None."""
     fmu = comp.get("fmu") if isinstance(comp, dict) else None
     if not isinstance(fmu, str) or not fmu.endswith(".fmu"):
@@ -349,7 +338,7 @@ def _shaped_controller_file(comp, where: Path):
 
 
 def _spec_of_file(path: Path):
-    """The shape of the FMU at ``path`` (:func:`~orchestration.scenario.shapes.spec_from_description`),
+    """The shape of the FMU at ``path`` (:func:`~orchestration.build.shapes.spec_from_description`),
     None for another FMU or one that cannot be read (loading it says why)."""
     try:
         return spec_from_description(model_description(path)) if path.is_file() else None
@@ -510,7 +499,7 @@ def _component(ctx: _Context, key: str, comp, path: Path, fmus: Mapping[str, Pat
     if name in declared:
         raise ctx.error(f"{key}.name", f"component {name!r} is declared twice")
     key = f"component[{name}]"
-    if isinstance(comp["fmu"], dict):  # {shape = ...}: a shaped FMU (orchestration.scenario.shapes)
+    if isinstance(comp["fmu"], dict):  # {shape = ...}: a shaped FMU (orchestration.build.shapes)
         if isinstance(comp.get("parameters"), dict):  # --set plant.B1_1=2: the expression "2"
             comp["parameters"] = _numbers_as_text(comp["parameters"], shaped_string_names(comp["fmu"]))
         fmu, fmu_path = _shaped_fmu(ctx, key, comp["fmu"], comp.get("parameters", {}), fmus)
@@ -524,11 +513,8 @@ def _component(ctx: _Context, key: str, comp, path: Path, fmus: Mapping[str, Pat
         _check_ranges(ctx, f"{key}.parameters", identifier, {**start_values(md), **values})
     elif not isinstance(comp["fmu"], dict):  # a shaped FMU by path: checked as its inline table would be
         _check_shaped_file(ctx, f"{key}.parameters", md, values)
-    if getattr(fmus, "standalone", False) and fmu in STANDALONE_MODELS:  # the Strings compiled in
-        strings = {k: v for k, v in values.items() if isinstance(v, str)}
-        fmu_path = resolve_standalone_variant(fmu, strings, fmus.directory)
-    elif getattr(fmus, "standalone", False) and not isinstance(comp["fmu"], dict):
-        fmu_path = _standalone_twin(ctx, f"{key}.fmu", fmu_path, md, values, fmus.directory)
+    if not isinstance(comp["fmu"], dict):  # standalone: its build with the Strings compiled in
+        fmu_path = _running_fmu(ctx, f"{key}.fmu", fmu, fmu_path, md, values, fmus)
     meant = tuple(_text(ctx, f"{key}.unconnected[{j}]", text) for j, text in
                   enumerate(_array(ctx, f"{key}.unconnected", comp.get("unconnected", []),
                                    "input names or patterns ('*_del')"), start=1))
@@ -565,19 +551,15 @@ def _check_shaped_file(ctx: _Context, key: str, md, values: dict) -> None:
             raise ctx.error(f"{key}.{exc.name}", _range_problem(exc)) from None
 
 
-def _standalone_twin(ctx: _Context, key: str, fmu_path: Path, md, values: dict, directory) -> Path:
-    """``--standalone`` with an FMU given by path: a Python shaped FMU's standalone twin (built
-    once from the shape, constants and expressions its description records, with the
-    component's Strings compiled in); any other Python FMU runs as it is, said in one line."""
-    if build_kind(fmu_path) != "python":
-        return fmu_path  # standalone already, or another tool's FMU: it is what runs
-    spec = spec_from_description(md)
-    if spec is None:
-        LOG.warning("%s: [%s] %s is a Python FMU without a standalone build (not a shaped FMU adcosim built); "
-                    "--standalone runs it as it is", ctx.source, key, fmu_path)
-        return fmu_path
+def _running_fmu(ctx: _Context, key: str, fmu: str, fmu_path: Path, md, values: dict, fmus) -> Path:
+    """The FMU that runs a component named by identifier or path, from
+    :func:`orchestration.build.provide.provide_fmu`: ``fmu_path`` itself, or with a standalone
+    selection its build with the Strings compiled in (a catalog model's variant, a Python shaped
+    FMU's twin; any other Python FMU runs as it is, said in one line)."""
+    strings = {k: v for k, v in values.items() if isinstance(v, str)}
     try:
-        return resolve_standalone_twin(spec, {k: v for k, v in values.items() if isinstance(v, str)}, directory)
+        return provide_fmu(fmu, fmus, strings, fmu_path, md,
+                           warn=lambda text: LOG.warning("%s: [%s] %s", ctx.source, key, text))
     except ShapeError as exc:
         raise ctx.error(key, f"its standalone twin cannot be built: {exc}") from None
 
@@ -585,16 +567,12 @@ def _standalone_twin(ctx: _Context, key: str, fmu_path: Path, md, values: dict, 
 def _shaped_fmu(ctx: _Context, key: str, table: dict, params, fmus: Mapping[str, Path]) -> tuple[str, Path]:
     """``fmu = {shape = "adaptive", channels = 3, order = 2, ...}``: the shaped FMU, built
     once beside the other FMUs, its parameters checked as it will check them (see
-    :mod:`orchestration.scenario.shapes`)."""
-    directory = Path(next(iter(fmus.values()))).parent if fmus else DEFAULT_FMU_DIR
+    :mod:`orchestration.build.shapes`)."""
     try:
         if isinstance(params, dict):
             check_shaped_parameters(table, params)
-        if getattr(fmus, "standalone", False):
-            strings = {k: v for k, v in params.items() if isinstance(v, str)} if isinstance(params, dict) else {}
-            path = resolve_standalone_shaped(table, strings, directory)
-        else:
-            path = resolve_shaped_fmu(table, directory)
+        strings = {k: v for k, v in params.items() if isinstance(v, str)} if isinstance(params, dict) else {}
+        path = provide_fmu(table, fmus, strings)
     except ShapeError as exc:
         raise ctx.error(f"{key}.fmu.{exc.key}", str(exc).split(": ", 1)[-1]) from None
     except ParameterError as exc:

@@ -11,7 +11,7 @@ from typing import Sequence
 from fmu_src.errors import ParameterError
 from fmu_src.models import CATALOG
 
-from ..build import FINGERPRINT_FILE, FMU_OPTIONS, FMU_SCRIPTS, build_fmus, build_with_starts
+from . import DEFAULT_FMU_DIR, FINGERPRINT_FILE, FMU_OPTIONS, FMU_SCRIPTS, build_fmus, build_with_starts
 from ..errors import ScenarioError
 from ..outputs import folder
 from ..standalone.build import DEFAULT_OUT, STANDALONE_MODELS, build_standalone, build_standalone_fmus
@@ -22,9 +22,6 @@ from .shapes import (ShapeError, ShapeSpec, build_shaped_fmu, build_standalone_s
                      parse_assignments, typed_starts)
 
 __all__ = ["build", "DEFAULT_FMU_DIR", "DEFAULT_MODEL_DIR", "model_starts"]
-
-DEFAULT_FMU_DIR = "build/fmus"
-"""Where the Python FMUs are built by default (the commands' ``--fmus`` default too)."""
 
 DEFAULT_MODEL_DIR = "build/custom"
 """Where ``build --model`` writes by default (``build/custom-standalone`` with ``--standalone``):
@@ -169,7 +166,7 @@ def model_starts(identifier: str, pairs) -> dict:
 
 
 def shape_spec(kind, channels, order, regressor=(), parameters=(), sets=()) -> ShapeSpec:
-    """The :class:`~orchestration.scenario.shapes.ShapeSpec` of ``build`` with a shape:
+    """The :class:`~orchestration.build.shapes.ShapeSpec` of ``build`` with a shape:
     ``regressor``, the design constants of ``--parameter`` and the start values of ``--set``."""
     constants = []
     for name, text in parse_assignments(parameters, "--parameter"):

@@ -20,15 +20,18 @@ from pathlib import Path
 
 from fmu_src.models import MODELS
 
-from .errors import ScenarioError
-from .outputs import folder
-from .packaging.bundle import BUNDLE_SOURCE, LOADER_SOURCE, make_hermetic, python_for_hosts
-from .packaging.toolchain import TOOLCHAIN_SOURCE
+from ..errors import ScenarioError
+from ..outputs import folder
+from ..packaging.bundle import BUNDLE_SOURCE, LOADER_SOURCE, make_hermetic, python_for_hosts
+from ..packaging.toolchain import TOOLCHAIN_SOURCE
 
-__all__ = ["FMU_SCRIPTS", "FMU_OPTIONS", "BuildError", "build_fmu", "build_fmus", "build_script_fmu", "ensure_fmus",
+__all__ = ["DEFAULT_FMU_DIR", "FMU_SCRIPTS", "FMU_OPTIONS", "BuildError", "build_fmu", "build_fmus", "build_script_fmu", "ensure_fmus",
            "source_fingerprint", "build_with_starts"]
 
-_ROOT = Path(__file__).resolve().parent.parent
+_ROOT = Path(__file__).resolve().parent.parent.parent
+
+DEFAULT_FMU_DIR = "build/fmus"
+"""Where the Python FMUs are built by default (the commands' ``--fmus`` default too)."""
 
 FMU_SCRIPTS = {m.identifier: _ROOT / m.script for m in MODELS}
 """Model identifier -> slave script (from the catalog, :data:`fmu_src.models.MODELS`)."""
