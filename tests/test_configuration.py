@@ -257,6 +257,20 @@ def test_the_command_line_is_thin_and_progress_is_drawn_in_one_module():
     assert drawn == []
 
 
+def test_the_scenario_loader_asks_the_build_package_for_its_fmus_through_provide():
+    """scenario/load.py checks, the build package decides what to build: of the builds it
+    imports ``orchestration.build.provide`` (the FMUs, the error types) and the checks of a
+    shape, never a builder (``build_*``, ``ensure_*``, ``resolve_*``) nor ``orchestration.standalone``."""
+    builds = []
+    for _, node, imported in _import_nodes(ROOT / "orchestration" / "scenario" / "load.py"):
+        for base, names in imported:
+            builder = any(n.startswith(("build", "ensure", "resolve")) for n in names)
+            if base.startswith("orchestration.standalone") or base == "orchestration.build" or (
+                    base.startswith("orchestration.build.") and base != "orchestration.build.provide" and builder):
+                builds.append(f"{node.lineno}: {base} {names}")
+    assert builds == []
+
+
 def test_every_list_of_models_derives_from_the_catalog():
     identifiers = [m.identifier for m in MODELS]
     assert list(scenario.BUILTIN_FMUS) == identifiers
