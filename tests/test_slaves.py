@@ -5,9 +5,11 @@ through the methods the runtime calls: ``set_real``/``get_real``, ``do_step``, t
 functions, ``to_xml``.
 """
 
+import ast
 import json
 import math
 import xml.etree.ElementTree as ET
+from pathlib import Path
 
 import pytest
 from fmpy.validation import validate_fmu
@@ -370,3 +372,16 @@ def test_a_checked_group_is_checked_again_when_what_is_writable_changes():
     assert slave._get_real(scattered) == [slave._get_real(outputs)[3], slave._get_real(outputs)[0]]
     slave._set_real((inputs[2], inputs[0]), [0.7, 0.9])
     assert slave._store[inputs[0]] == 0.9 and slave._store[inputs[2]] == 0.7
+
+
+@pytest.mark.parametrize("model", sorted(CATALOG))
+def test_every_slave_class_defines_a_method_in_its_own_script(model):
+    """pythonfmu's runtime runs a slave script again at each instantiation and releases its
+    module namespace once too often; a function the script's class defines keeps it alive. A
+    class without one (all its variables declared as constants) crashed the host at its second
+    instance (fmu_shell.law.LawSlave)."""
+    script = Path(__file__).resolve().parent.parent / CATALOG[model].script
+    classes = [node for node in ast.parse(script.read_text(encoding="utf-8")).body
+               if isinstance(node, ast.ClassDef) and node.name == model]
+    assert len(classes) == 1
+    assert any(isinstance(node, ast.FunctionDef) for node in classes[0].body), script
