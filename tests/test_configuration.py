@@ -34,7 +34,7 @@ CONFIGURATION_PATH = [
     "orchestration/hosts/monolithic.py", "orchestration/hosts/execution.py", "orchestration/cosim/elements.py",
     "orchestration/cosim/graph.py", "orchestration/errors.py", "orchestration/cosim/fmi.py",
     "orchestration/cosim/pythonfmu_runtime.py", "fmu_src/models.py", "fmu_src/grid.py",
-    "fmu_src/errors.py", "orchestration/scenario/shapes.py", "orchestration/scenario/ssd.py", "orchestration/scenario/ssp.py",
+    "fmu_src/errors.py", "orchestration/build/shapes.py", "orchestration/build/provide.py", "orchestration/scenario/ssd.py", "orchestration/scenario/ssp.py",
     "orchestration/reporting/plots.py", "orchestration/reporting/provenance.py",
 ]
 """The modules of the configuration path (TOML -> checked scenario -> FMUs)."""
@@ -231,7 +231,7 @@ def test_no_function_over_80_lines_anywhere_but_the_listed_ones():
 
 def test_no_function_over_80_lines_on_the_configuration_path():
     long = []
-    for rel in CONFIGURATION_PATH + ["orchestration/cli.py", "orchestration/build.py"]:
+    for rel in CONFIGURATION_PATH + ["orchestration/cli.py", "orchestration/build/__init__.py"]:
         tree = ast.parse((ROOT / rel).read_text(encoding="utf-8"))
         for node in ast.walk(tree):
             if isinstance(node, (ast.FunctionDef, ast.AsyncFunctionDef)):
@@ -255,6 +255,20 @@ def test_the_command_line_is_thin_and_progress_is_drawn_in_one_module():
                             for a in node.args for c in ast.walk(a)):
                 drawn.append(f"{path.relative_to(ROOT)}:{node.lineno}")
     assert drawn == []
+
+
+def test_the_scenario_loader_asks_the_build_package_for_its_fmus_through_provide():
+    """scenario/load.py checks, the build package decides what to build: of the builds it
+    imports ``orchestration.build.provide`` (the FMUs, the error types) and the checks of a
+    shape, never a builder (``build_*``, ``ensure_*``, ``resolve_*``) nor ``orchestration.standalone``."""
+    builds = []
+    for _, node, imported in _import_nodes(ROOT / "orchestration" / "scenario" / "load.py"):
+        for base, names in imported:
+            builder = any(n.startswith(("build", "ensure", "resolve")) for n in names)
+            if base.startswith("orchestration.standalone") or base == "orchestration.build" or (
+                    base.startswith("orchestration.build.") and base != "orchestration.build.provide" and builder):
+                builds.append(f"{node.lineno}: {base} {names}")
+    assert builds == []
 
 
 def test_every_list_of_models_derives_from_the_catalog():
@@ -452,5 +466,5 @@ def test_one_atomic_writer():
     replacing = sorted(p.relative_to(ROOT).as_posix() for p in _project_modules()
                        if "os.replace(" in p.read_text(encoding="utf-8")
                        or "mkstemp(" in p.read_text(encoding="utf-8"))
-    assert replacing == ["orchestration/build.py", "orchestration/outputs/results.py",
+    assert replacing == ["orchestration/build/__init__.py", "orchestration/outputs/results.py",
                          "orchestration/packaging/bundle.py"]
