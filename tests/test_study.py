@@ -37,6 +37,7 @@ def test_warm_start_gives_the_fresh_result_bit_for_bit(built_fmus):
         loads = pool.loads
         warm = run_case(_spec(built_fmus, 1, ["plant.m2=3.4"]), pool)
         assert pool.loads == loads == 3  # reference, controller, plant: loaded once
+        assert pool.builds == 1  # the first case's co-simulation, restarted (its schedule kept)
         assert all(s.warm_starts == 1 for s in pool._slaves.values())
     assert other.status == warm.status == "ok"
     assert warm.result.names == fresh.names
@@ -44,11 +45,25 @@ def test_warm_start_gives_the_fresh_result_bit_for_bit(built_fmus):
     assert not np.array_equal(other.result.values, fresh.values)
 
 
+def test_a_case_of_another_loop_builds_its_own_cosimulation(built_fmus):
+    """Only the components' parameters may differ for a case to restart the last case's
+    co-simulation; another grid (or wiring) builds a new one on the same instances."""
+    fresh = cosimulate(load_scenario("paper", overrides=["simulation.stop=0.2"], fmus=built_fmus))
+    with SlavePool() as pool:
+        run_case(_spec(built_fmus, 0, []), pool)
+        shorter = run_case(CaseSpec(1, "adaptive", (), load_scenario(
+            "paper", overrides=["simulation.stop=0.2"], fmus=built_fmus), want_result=True), pool)
+        assert pool.builds == 2 and pool.loads == 3
+    assert np.array_equal(shorter.result.time, fresh.time)
+    assert np.array_equal(shorter.result.values, fresh.values)
+
+
 def test_failed_case_discards_its_instances_and_the_next_case_runs(built_fmus):
     with SlavePool() as pool:
         bad = run_case(_spec(built_fmus, 0, ["controller.lambda1=1e6"]), pool)
         good = run_case(_spec(built_fmus, 1, []), pool)
         assert pool.loads == 4  # the failed case's three instances, then a new controller
+        assert pool.builds == 2  # and a new co-simulation on them
     # an overflow is a divergence, worded as `adcosim run` words it (orchestration.studies.runner)
     assert bad.status == "diverged" and bad.reason.startswith("diverged at t = 0.004 s in controller (fmi2GetReal)")
     assert "OverflowError" in bad.reason and "; hint: " in bad.reason

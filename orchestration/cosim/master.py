@@ -332,7 +332,7 @@ class CoSimulation:
             raise ValueError(f"output_interval must be a whole number >= 1, got {output_interval!r}")
         self.output_interval = output_interval
         self.k = 0
-        self._initialized = False
+        self._initialized = self._built = False
         self._finished = False
         self._closed = False
         self._sink = None
@@ -374,7 +374,9 @@ class CoSimulation:
         for c in self.connections:
             for element in c.elements:
                 element.reset()
-        self._build()
+        if not self._built:  # built once: restart() keeps the schedule and the plan
+            self._build()
+            self._built = True
         try:
             for act in self._start_actions:
                 act(self.start)
@@ -784,6 +786,21 @@ class CoSimulation:
             self.terminated = None
             for key in ("terminated_by", "terminated_at"):
                 self.metadata.pop(key, None)
+
+    def restart(self) -> None:
+        """Make a finished (or failed) run ready to run again from ``start`` on the same slaves,
+        elements and schedule: a study's next case, whose slave parameters the caller has set.
+
+        The step counter, the recording, the frame and the metadata return to those of a new
+        object; the schedule, the frame's layout and the step runner's plan are kept (building
+        them costs more than a case's Python). :meth:`initialize` then initializes the slaves
+        again (a reusable slave resets its instance) and resets the elements.
+        """
+        self.set_position(0)  # also forgets an FMU's termination
+        self._initialized = self._closed = False
+        self._base = self._fill = self.rows_sent = 0
+        self.stop_flag[0] = False
+        self._frame[:] = 0.0
 
     # -- tear-down -----------------------------------------------------------------------
 

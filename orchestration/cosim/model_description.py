@@ -9,6 +9,7 @@ the one check of a start value against its declared FMI type (:func:`coerce_star
 
 from __future__ import annotations
 
+import os
 import zipfile
 from pathlib import Path
 from typing import Any
@@ -30,6 +31,7 @@ __all__ = [
     "core_parameters",
     "feedthrough_of",
     "model_description",
+    "resolved",
     "start_values",
     "variables",
 ]
@@ -66,7 +68,7 @@ def model_description(path) -> Any:
         The archive exceeds its size limits (:mod:`orchestration.cosim.archives`), checked
         before fmpy reads it.
     """
-    key = Path(path).resolve()
+    key = resolved(path)
     md = _cache.get(key)
     if md is None:
         if key.is_file():
@@ -74,6 +76,21 @@ def model_description(path) -> Any:
         md = read_model_description(str(key), validate=False)
         _cache[key] = md
     return md
+
+
+_resolved: dict[str, Path] = {}
+
+
+def resolved(path) -> Path:
+    """``Path(path).resolve()``, remembered for an absolute path: a study asks for the same few
+    FMUs thousands of times, and each resolution costs a system call per folder of the path."""
+    text = os.fspath(path)
+    if not os.path.isabs(text):
+        return Path(text).resolve()
+    key = _resolved.get(text)
+    if key is None:
+        key = _resolved[text] = Path(text).resolve()
+    return key
 
 
 def _check_size(path: Path) -> None:

@@ -8,7 +8,10 @@ Warm start: each worker process (or Dask worker thread) keeps a :class:`SlavePoo
 FMU instances, one per (instance name, ``.fmu`` file). The first case that needs an instance
 extracts, loads and instantiates it; every later case calls ``fmi2Reset`` on it
 (:meth:`orchestration.cosim.fmi.FmuSlave.reset`), sets that case's parameters and initializes it
-again: no extraction, no library load, no ``fmi2Instantiate`` per case. pythonfmu's
+again: no extraction, no library load, no ``fmi2Instantiate`` per case; and a case whose loop
+differs from the last one's only in the components' parameters restarts that case's
+co-simulation (:meth:`SlavePool.cosimulation`): its schedule and the step runner's plan are
+not built again. pythonfmu's
 ``fmi2Reset`` builds a new Python slave object, so a warm case starts from exactly the
 state of a fresh instance (same per-case results, bit for bit; ``tests/test_study.py``).
 The instance that failed a case is closed, not reused (all of them if the failure is
@@ -37,6 +40,7 @@ from . import signals
 from ..errors import DivergenceError, ElementError, ScenarioError, SimulationError
 from ..hosts.execution import build_cosimulation
 from ..cosim.fmi import FmuSlave
+from ..cosim.model_description import resolved
 from ..outputs.results import SimulationResult
 from .failures import describe_failure
 from .workers import client_for, default_workers, terminate, worker_pool
@@ -148,9 +152,11 @@ class SlavePool:
     def __init__(self):
         self._slaves: dict[tuple[str, Path], ReusableSlave] = {}
         self.loads = 0
+        self.builds = 0
+        self._last: tuple[tuple, Any] | None = None  # (structure, co-simulation) of the last case
 
     def __call__(self, path, name: str, parameters=None, *, logging_on: bool = True) -> ReusableSlave:
-        key = (name, Path(path).resolve())
+        key = (name, resolved(path))
         slave = self._slaves.get(key)
         if slave is None:
             slave = ReusableSlave(path, name, parameters, logging_on=logging_on)
@@ -160,8 +166,25 @@ class SlavePool:
             slave.set_parameters(parameters)
         return slave
 
+    def cosimulation(self, scenario: Scenario):
+        """The co-simulation of ``scenario`` on this pool's instances: the last case's, restarted
+        with ``scenario``'s parameters, when only the components' parameters differ (a Monte
+        Carlo sample, a sweep point, a tuning trial: the schedule and the step runner's plan are
+        kept), else a new one (:func:`~orchestration.hosts.execution.build_cosimulation`)."""
+        structure = _structure(scenario)
+        if self._last is not None and self._last[0] == structure:
+            cosim = self._last[1]
+            for c in scenario.components:
+                self(c.path, c.name, c.parameter_dict)
+            cosim.restart()
+            return cosim
+        cosim = build_cosimulation(scenario, slave_factory=self)
+        self._last, self.builds = (structure, cosim), self.builds + 1
+        return cosim
+
     def discard(self, slaves: Iterable[Any]) -> None:
         """Free these instances (after a failed case) so the next case loads them anew."""
+        self._last = None
         for slave in slaves:
             for key, held in list(self._slaves.items()):
                 if held is slave:
@@ -183,6 +206,13 @@ class SlavePool:
 
     def __exit__(self, *exc) -> None:
         self.close()
+
+
+def _structure(scenario: Scenario) -> tuple:
+    """What :func:`~orchestration.hosts.execution.build_cosimulation` builds from, but the
+    components' parameters: two scenarios equal in it co-simulate the same loop."""
+    return (scenario.simulation, scenario.connections, scenario.outputs,
+            scenario.run_metadata(scenario.simulation.master), tuple((c.name, c.path) for c in scenario.components))
 
 
 _local = threading.local()
@@ -315,7 +345,7 @@ def _run_case(spec: CaseSpec, pool: SlavePool | None = None) -> CaseOutcome:
         outcome.reason = spec.invalid or "invalid case"
         return outcome
     pool = local_pool() if pool is None else pool
-    cosim = build_cosimulation(spec.scenario, slave_factory=pool)
+    cosim = pool.cosimulation(spec.scenario)
     with _stop_on_signal(cosim.stop_flag):
         try:
             cosim.initialize()
