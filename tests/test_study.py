@@ -302,3 +302,47 @@ def test_a_worker_dies_on_sigterm_and_its_case_is_a_failed_row(tmp_path, fmu_dir
     assert proc.returncode == 0, stderr
     _, rows = read_runs(out / "runs.csv")
     assert len(rows) == 8 and any("worker error" in r["reason"] for r in rows if r["status"] == "failed")
+
+
+def _quick_case(spec):
+    """A case that takes 2 ms in a worker (for the chunking test: module level, so it pickles)."""
+    import os
+    import time
+
+    from orchestration.studies.parallel import CaseOutcome
+
+    time.sleep(0.002)
+    return CaseOutcome(spec.run, spec.controller, spec.params, "ok", timings={"total_s": 0.002},
+                       worker=str(os.getpid()))
+
+
+class _CountingPool:
+    """A real worker pool that counts the tasks it is given."""
+
+    def __init__(self, executor):
+        self.executor, self.sizes = executor, []
+
+    def submit(self, function, run, chunk):
+        self.sizes.append(len(chunk))
+        return self.executor.submit(function, run, chunk)
+
+
+def test_short_cases_go_to_the_workers_in_chunks_each_case_once():
+    """Cases of a few ms go in chunks of about CHUNK_S (a pool hands a worker its next task only
+    after the last result came back), one by one at first and smaller towards the end; every
+    case comes back once."""
+    from orchestration.studies.parallel import CHUNK_S, run_in_chunks
+    from orchestration.studies.workers import worker_pool
+
+    specs = [CaseSpec(k, "adaptive", (), None) for k in range(300)]
+    executor = worker_pool(2)
+    try:
+        pool = _CountingPool(executor)
+        outcomes = list(run_in_chunks(pool, _quick_case, specs, 2))
+    finally:
+        executor.shutdown(wait=True)
+    assert sorted(o.run for o in outcomes) == list(range(300))
+    assert len({o.worker for o in outcomes}) == 2
+    assert pool.sizes[:4] == [1, 1, 1, 1] and sum(pool.sizes) == 300
+    assert max(pool.sizes) == round(CHUNK_S / 0.002) and len(pool.sizes) < 40
+    assert pool.sizes[-1] == 1

@@ -19,7 +19,7 @@ from typing import Iterator, Sequence
 
 from ..errors import ScenarioError
 from ..outputs.results import TrackingAccumulator
-from .parallel import METRIC_NAMES, CaseOutcome, CaseSpec, SlavePool, _execute_dask, _result_or_failure, run_case
+from .parallel import METRIC_NAMES, CaseOutcome, CaseSpec, SlavePool, _execute_dask, run_case, run_in_chunks
 from .workers import terminate, worker_pool
 
 __all__ = ["CasePool", "run_case_as_run"]
@@ -81,14 +81,10 @@ class CasePool:
         yield from self._run_processes(specs)
 
     def _run_processes(self, specs: Sequence[CaseSpec]) -> Iterator[CaseOutcome]:
-        from concurrent.futures import as_completed
-
         if self._executor is None:
             self._executor = worker_pool(self.workers)
-        futures = {self._executor.submit(run_case_as_run, spec): spec for spec in specs}
         try:
-            for future in as_completed(futures):
-                yield _result_or_failure(future, futures[future])
+            yield from run_in_chunks(self._executor, run_case_as_run, specs, self.workers)
         except BaseException:  # an interrupt, or the consumer stopped early: the workers go now
             self._stop()
             raise

@@ -430,13 +430,9 @@ def execute(specs: Sequence[CaseSpec], *, workers: int | None = None, scheduler:
             for spec in specs:
                 yield run_case(spec, pool)
         return
-    from concurrent.futures import as_completed
-
     executor = worker_pool(workers)
     try:
-        futures = {executor.submit(run_case, spec): spec for spec in specs}
-        for future in as_completed(futures):
-            yield _result_or_failure(future, futures[future])
+        yield from run_in_chunks(executor, run_case, specs, workers)
     except BaseException:  # an interrupt (KeyboardInterrupt), or the consumer stopped early
         terminate(executor)
         raise
@@ -444,13 +440,80 @@ def execute(specs: Sequence[CaseSpec], *, workers: int | None = None, scheduler:
         executor.shutdown(wait=True, cancel_futures=True)
 
 
+CHUNK_S = 0.05
+"""About how long one task of a local pool runs [s]: the cases of a study go to the workers in
+chunks this long (measured on the cases done so far), so that a worker seldom waits for its
+next case (a pool hands a worker its next task only after the last one's result came back
+to this process) while an interrupt loses at most this much work per worker."""
+
+MAX_CHUNK = 32
+"""The most cases in one task of a local pool."""
+
+
+def _run_chunk(function, specs: Sequence[CaseSpec]) -> list[CaseOutcome]:
+    """``function(spec)`` for each of ``specs``, in a worker (one task of :func:`run_in_chunks`)."""
+    return [function(spec) for spec in specs]
+
+
+def run_in_chunks(executor, function, specs: Sequence[CaseSpec], workers: int) -> Iterator[CaseOutcome]:
+    """Run ``function(spec)`` for every spec on a local pool's workers; yield the outcomes as
+    their chunks finish.
+
+    The first cases go one by one; later chunks are sized to take about :data:`CHUNK_S` (from
+    the workers' times of the cases done), smaller towards the end so that the workers finish
+    together, with two chunks per worker in flight.
+    """
+    from concurrent.futures import FIRST_COMPLETED, BrokenExecutor, wait
+
+    flying: dict = {}
+    position, done, seconds = 0, 0, 0.0
+
+    def submit() -> list[CaseOutcome]:
+        """Top the chunks in flight up; the cases a broken pool no longer takes, as failed rows."""
+        nonlocal position
+        while position < len(specs) and len(flying) < 2 * workers:
+            left = len(specs) - position
+            size = 1 if not done else int(min(MAX_CHUNK, max(1.0, CHUNK_S * done / max(seconds, 1e-9)),
+                                              max(1, left // (2 * workers))))
+            chunk = specs[position:position + size]
+            try:
+                flying[executor.submit(_run_chunk, function, chunk)] = chunk
+            except BrokenExecutor as exc:  # a worker died (a crash in an FMU): the pool takes nothing more
+                lost, position = specs[position:], len(specs)
+                return [_worker_error(spec, exc) for spec in lost]
+            position += len(chunk)
+        return []
+
+    outcomes = submit()
+    while flying or outcomes:
+        finished = wait(flying, return_when=FIRST_COMPLETED)[0] if flying else ()
+        outcomes += [o for future in finished for o in _results_or_failures(future, flying.pop(future))]
+        done += len(outcomes)
+        seconds += sum(o.timings.get("total_s", 0.0) for o in outcomes)
+        outcomes += submit()  # before handing the outcomes on: the workers keep busy while they are recorded
+        yield from outcomes
+        outcomes = []
+
+
+def _results_or_failures(future, specs: Sequence[CaseSpec]) -> list[CaseOutcome]:
+    """The outcomes of a chunk's future; a lost worker (a crash in an FMU) makes its cases failed rows."""
+    try:
+        return future.result()
+    except Exception as exc:  # BrokenProcessPool, an unpicklable result
+        return [_worker_error(spec, exc) for spec in specs]
+
+
 def _result_or_failure(future, spec: CaseSpec) -> CaseOutcome:
     """The outcome of a future; a lost worker (a crash in an FMU) makes the case a failed row."""
     try:
         return future.result()
     except Exception as exc:  # BrokenProcessPool, a Dask worker lost, an unpicklable result
-        return CaseOutcome(spec.run, spec.controller, spec.params, "failed",
-                           reason=f"worker error: {type(exc).__name__}: {' '.join(str(exc).split())}")
+        return _worker_error(spec, exc)
+
+
+def _worker_error(spec: CaseSpec, exc: Exception) -> CaseOutcome:
+    return CaseOutcome(spec.run, spec.controller, spec.params, "failed",
+                       reason=f"worker error: {type(exc).__name__}: {' '.join(str(exc).split())}")
 
 
 def _execute_dask(specs: Sequence[CaseSpec], scheduler: str) -> Iterator[CaseOutcome]:
