@@ -211,8 +211,8 @@ class SlavePool:
 def _structure(scenario: Scenario) -> tuple:
     """What :func:`~orchestration.hosts.execution.build_cosimulation` builds from, but the
     components' parameters: two scenarios equal in it co-simulate the same loop."""
-    return (scenario.simulation, scenario.connections, scenario.outputs,
-            scenario.run_metadata(scenario.simulation.master), tuple((c.name, c.path) for c in scenario.components))
+    return (scenario.name, scenario.simulation, scenario.connections, scenario.outputs, scenario.channels,
+            tuple((c.name, c.path, c.model_identifier) for c in scenario.components))
 
 
 _local = threading.local()
