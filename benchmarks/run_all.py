@@ -302,6 +302,45 @@ class Suite:
                  f"--vary plant.m2=uniform(2.5,3.5) --stop {self.stop:g}` vs `python benchmarks/monolithic_c "
                  f"--stop {self.stop:g}", measured_pairs(study, limit, self.repeat), None, "s", "<= 1.5")
 
+    def case_overhead(self):
+        """A Monte Carlo case of ``paper`` (standalone FMUs) in a warm worker, as a study runs it
+        (:func:`orchestration.studies.parallel.run_case`: its parameters set, the last case's
+        co-simulation restarted, initialization, loop, metrics), against its master loop alone
+        (``CoSimulation.advance``) in the same runs: the issue's target is at most 1 ms above."""
+        from orchestration.cosim.master import CoSimulation
+        from orchestration.studies.parallel import CaseSpec, SlavePool, run_case
+
+        fmus = self.standalone_fmus()
+        specs = [CaseSpec(k, "adaptive", (), self.scenario(extra=(f"plant.m2={2.5 + k / 50!r}",), fmus=fmus))
+                 for k in range(50)]
+        advance, loops = CoSimulation.advance, []
+
+        def timed_advance(cosim, *args, **kwargs):
+            tic = time.perf_counter()
+            try:
+                return advance(cosim, *args, **kwargs)
+            finally:
+                loops.append(time.perf_counter() - tic)
+
+        cases = []
+        CoSimulation.advance = timed_advance
+        try:
+            with SlavePool() as pool:
+                run_case(specs[0], pool)  # the instances loaded, the co-simulation built
+                for _ in range(self.repeat):
+                    for spec in specs[1:]:
+                        tic = time.perf_counter()
+                        run_case(spec, pool)
+                        cases.append(time.perf_counter() - tic)
+        finally:
+            CoSimulation.advance = advance
+        loops = loops[1:]
+        case, loop = statistics.median(cases), statistics.median(loops)
+        self.row(f"a Monte Carlo case of `paper` at {self.stop:g} s in a warm worker, standalone: the whole case / "
+                 f"its master loop (the case {1e3 * (case - loop):.2f} ms above it)",
+                 "python benchmarks/run_all.py --only case_overhead", (case, loop, statistics.median(
+                     c / l for c, l in zip(cases, loops))), None, "s", "<= 1 ms above")
+
     def tune_lambda(self):
         """A 200-trial tuning of the paper's λ (``controller.lambda1``, ``lambda2``) on ``paper`` at
         10 s with the standalone FMUs, one worker (the reproducible trials), as a whole process:
@@ -349,7 +388,8 @@ class Suite:
 
     ALL = ("cosim_vs_monolithic", "whole_process", "master_vs_fmpy", "libcosim", "gauss_seidel_vs_jacobi",
            "fmi_call", "neural_vs_adaptive", "run_length", "step_size", "csv_writer", "memory", "standalone",
-           "native_elements", "montecarlo_standalone", "montecarlo_constant", "montecarlo_vs_c", "tune_lambda")
+           "native_elements", "montecarlo_standalone", "montecarlo_constant", "montecarlo_vs_c", "case_overhead",
+           "tune_lambda")
 
     def table(self):
         lines = ["| ratio | command | A | B | A / B | target |", "|---|---|---|---|---|---|"]
