@@ -796,11 +796,13 @@ class CoSimulation:
         them costs more than a case's Python). :meth:`initialize` then initializes the slaves
         again (a reusable slave resets its instance) and resets the elements.
         """
-        self.set_position(0)  # also forgets an FMU's termination
+        if self._initialized:
+            self.set_position(0)  # also forgets an FMU's termination
         self._initialized = self._closed = False
         self._base = self._fill = self.rows_sent = 0
         self.stop_flag[0] = False
-        self._frame[:] = 0.0
+        if self._built:
+            self._frame[:] = 0.0
 
     # -- tear-down -----------------------------------------------------------------------
 
