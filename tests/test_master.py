@@ -200,3 +200,23 @@ def test_streamed_rows_stop_before_the_first_non_finite_value_each_row_sent_once
     assert sent == [0.0, 0.1, 0.2, 0.30000000000000004]  # y = 1, 1e100, 1e200, 1e300; then inf
     assert info.value.time == 0.4 and info.value.variable == "g.y"
     assert sim.flush() == 0  # nothing left to send twice
+
+
+@pytest.mark.parametrize("algorithm", ["gauss-seidel", "jacobi"])
+def test_a_restarted_cosimulation_runs_as_a_new_one(algorithm):
+    """restart() after a run (a study's next case on the same slaves): the same rows as a new
+    object's, a delay element's history forgotten, the schedule kept (not built again)."""
+    def delayed():
+        return chain(algorithm=algorithm, elements=(make_element("delay", {"tau": 0.25, "max_delay": 0.3},
+                                                                 start=0.0, step=0.1),))
+
+    fresh = delayed().run()
+    sim = delayed()
+    first = sim.run()
+    schedule = sim.schedule
+    sim.restart()
+    again = sim.run()
+    assert sim.schedule is schedule
+    for result in (first, again):
+        np.testing.assert_array_equal(result.time, fresh.time)
+        np.testing.assert_array_equal(result.values, fresh.values)
