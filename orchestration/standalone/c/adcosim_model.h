@@ -110,7 +110,6 @@ int adc_fail(Instance *m, int status, const char *format, ...)
     __attribute__((format(printf, 3, 4)))
 #endif
     ;
-void adc_locate(Instance *m, double t, double *p, double *q, double *f);
 double adc_pymod(double a, double b);
 double adc_ulp(double x);
 
@@ -280,5 +279,34 @@ static inline int adc_values(void *c, char type, int set, const unsigned int vr[
         return adc_no_variables(m, vr, n, call);
     }
 }
+
+#if ADC_PLANT
+/* DelayHistory.locate, inline in model.c: a delayed state is read at every stage of every step
+   (called there, it cost a call and the copy of every component; only the ones used are read) */
+static inline void adc_locate(Instance *m, double t, double *p, double *q, double *f) {
+    /* DelayHistory.locate: the stored points around t and the fraction between them */
+    AdcPlant *a = &m->p;
+    double x = (t - a->t0) / a->h;
+    const double *pk, *qk;
+    long k;
+    int j;
+    if (x <= 0.0) {
+        for (j = 0; j < ADC_NSTATE; j++) p[j] = q[j] = a->initial[j];
+        *f = 0.0;
+        return;
+    }
+    if (!(x < (double)a->newest)) {  /* also NaN: the newest point */
+        const double *last = a->hist + (a->newest % a->size) * ADC_NSTATE;
+        for (j = 0; j < ADC_NSTATE; j++) p[j] = q[j] = last[j];
+        *f = 0.0;
+        return;
+    }
+    k = (long)x;
+    pk = a->hist + (k % a->size) * ADC_NSTATE;
+    qk = a->hist + ((k + 1) % a->size) * ADC_NSTATE;
+    for (j = 0; j < ADC_NSTATE; j++) { p[j] = pk[j]; q[j] = qk[j]; }
+    *f = x - (double)k;
+}
+#endif
 
 #endif

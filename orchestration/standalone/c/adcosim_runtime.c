@@ -58,31 +58,6 @@ double adc_ulp(double x) {  /* Python's math.ulp (CPython's algorithm) */
     return next - x;
 }
 
-void adc_locate(Instance *m, double t, double *p, double *q, double *f) {
-    /* DelayHistory.locate: the stored points around t and the fraction between them */
-    AdcPlant *a = &m->p;
-    double x = (t - a->t0) / a->h;
-    const double *pk, *qk;
-    long k;
-    int j;
-    if (x <= 0.0) {
-        for (j = 0; j < ADC_NSTATE; j++) p[j] = q[j] = a->initial[j];
-        *f = 0.0;
-        return;
-    }
-    if (!(x < (double)a->newest)) {  /* also NaN: the newest point */
-        const double *last = a->hist + (a->newest % a->size) * ADC_NSTATE;
-        for (j = 0; j < ADC_NSTATE; j++) p[j] = q[j] = last[j];
-        *f = 0.0;
-        return;
-    }
-    k = (long)x;
-    pk = a->hist + (k % a->size) * ADC_NSTATE;
-    qk = a->hist + ((k + 1) % a->size) * ADC_NSTATE;
-    for (j = 0; j < ADC_NSTATE; j++) { p[j] = pk[j]; q[j] = qk[j]; }
-    *f = x - (double)k;
-}
-
 static char *adc_strdup(const char *text) {
     size_t n = strlen(text) + 1;
     char *copy = malloc(n);
