@@ -95,6 +95,33 @@ def test_same_outputs_as_the_python_fmu_bit_for_bit_also_across_a_restored_state
         c.free()
 
 
+@pytest.mark.parametrize("name", ["AdaptiveController", "PDController", "Reference"])
+def test_a_step_after_new_inputs_does_not_take_the_libm_results_of_the_outputs_read_before(
+        built_fmus, standalone_fmus, name):
+    """The C step takes a libm result (the law's sin(q2)...) from the outputs computed at its
+    point only for the same arguments: with inputs set after the outputs were read (zeros of
+    the other sign among them) the step computes anew, as the Python FMU does."""
+    rng = random.Random(7)
+    py, c = _pair(built_fmus, standalone_fmus, name)
+    try:
+        for k in range(400):
+            read_at, stepped_with = ([rng.uniform(-3.0, 3.0) for _ in py.inputs] for _ in range(2))
+            if k % 50 == 1:  # the signed zeros of the values the outputs were read at
+                read_at, stepped_with = [0.0] * len(read_at), [-0.0] * len(read_at)
+            for f in (py, c):
+                if read_at:
+                    f.fmu.setReal([f.vr[n] for n in f.inputs], read_at)
+            assert c.read() == py.read()  # the outputs at the step's point, for read_at
+            for f in (py, c):
+                if stepped_with:
+                    f.fmu.setReal([f.vr[n] for n in f.inputs], stepped_with)  # not read: the step reads them
+                f.fmu.doStep(k * H, H)
+        assert c.read() == py.read()
+    finally:
+        py.free()
+        c.free()
+
+
 def test_the_transport_delay_built_with_its_expressions_gives_the_python_numbers(built_fmus, tmp_path):
     """The ``TransportDelay`` with ``tau_i`` and ``initial_i`` compiled in (the build with
     these Strings, as ``run --standalone`` makes for such a component): the Python FMU's

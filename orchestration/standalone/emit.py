@@ -49,11 +49,20 @@ def c_string(text):
 
 class Emitter:
     """C for the nodes of one tracer; ``resolve(node_id)`` may give a C expression for a node
-    that is not computed locally (an input, or a constant kept in the instance)."""
+    that is not computed locally (an input, or a constant kept in the instance).
 
-    def __init__(self, tracer, resolve):
+    ``kept`` (node id -> slot) are libm calls that both the outputs and the step of a kernel
+    evaluate (a law's ``sin(q2)``, once for its output and again for its adaptation): with
+    ``keep="put"`` each result is kept in ``m->memo[slot]`` with its arguments, with
+    ``keep="get"`` a result kept for the same arguments (bit for bit) is taken instead of
+    calling libm again, so the value is the one the call gives, whatever changed in between.
+    """
+
+    def __init__(self, tracer, resolve, kept=None, keep=None):
         self.tracer = tracer
         self.resolve = resolve
+        self.kept = kept or {}
+        self.keep = keep
 
     def operand(self, arg):
         if isinstance(arg, tuple):
@@ -95,6 +104,11 @@ class Emitter:
         if op == "in":
             raise AssertionError(f"input {args[0]!r} has no C expression")
         expr = _EXPRESSIONS.get(op, op + "({0})").format(*o)
+        slot = self.kept.get(nid) if self.keep else None
+        if slot is not None:
+            memo, key = f"&m->memo[{slot}]", ", ".join((o + ["0.0"])[:2])
+            expr = (f"adc_memo_put({memo}, {key}, {expr})" if self.keep == "put"
+                    else f"adc_memo_has({memo}, {key}) ? m->memo[{slot}].r : {expr}")
         return f"const {kind} v{nid} = {expr};"
 
     def value(self, value):

@@ -180,6 +180,10 @@ def select(condition, yes, no):
 
 _UNARY = ("sin", "cos", "tan", "atan", "tanh", "exp", "log", "sqrt", "fabs", "asin", "acos", "sinh", "cosh")
 
+LIBM_OPS = tuple(n for n in _UNARY if n not in ("sqrt", "fabs")) + ("pow", "atan2", "hypot")
+"""The traced operations that are calls of libm functions (not one instruction, as ``sqrt`` and
+``fabs`` are): what a step may take from the outputs computed at its point (:mod:`.emit`)."""
+
 
 class _TracedMath:
     """``math`` for traced code: the C library's functions on traced values, ``math`` otherwise."""

@@ -57,6 +57,14 @@ typedef struct {
     AdcLine line[ADC_NLINES];       /* adcosim_line.h: the one delay line of adcosim's C */
 } AdcDelay;
 
+/* a libm result of the outputs kept for the step at the same point (generated code: a law's
+   outputs and its adaptation often call the same function on the same values, e.g. sin(q2)),
+   keyed by its arguments bit for bit, so it is right whatever the host did in between */
+typedef struct {
+    double a, b, r;
+    int ok;
+} AdcMemo;
+
 typedef struct Instance {
     AdcLogger logger;
     void *log_env;
@@ -72,9 +80,29 @@ typedef struct Instance {
     double *built_r; int *built_iv; char **built_s;  /* the parameters of the last build */
     double c[ADC_NCONST];                  /* constants derived from the parameters */
     double st[ADC_NSTATE];                 /* the core state */
+    AdcMemo memo[ADC_NMEMO];               /* libm results of the outputs for the step (not state) */
     AdcPlant p;
     AdcDelay d;
 } Instance;
+
+/* the same double, bit for bit (0.0 is not -0.0; a NaN is never the same) */
+static inline int adc_same(double x, double y) {
+    return x == y && (x != 0.0 || signbit(x) == signbit(y));
+}
+
+/* r = f(a[, b]), kept in k for the step (generated outputs) */
+static inline double adc_memo_put(AdcMemo *k, double a, double b, double r) {
+    k->a = a;
+    k->b = b;
+    k->r = r;
+    k->ok = 1;
+    return r;
+}
+
+/* k holds f(a[, b]) (generated step) */
+static inline int adc_memo_has(const AdcMemo *k, double a, double b) {
+    return k->ok && adc_same(k->a, a) && adc_same(k->b, b);
+}
 
 /* ---- the model part (generated) ---- */
 typedef int (*AdcBuild)(Instance *m);
