@@ -248,9 +248,9 @@ def _format_list(text: str) -> list[str]:
 def _output_options(parser, sub) -> None:
     """``--version`` and, on the main parser and every subcommand, ``--quiet``, ``--verbose``,
     ``--fmu-log``; ``--format`` on the commands that draw."""
-    from .reporting.provenance import version_string
+    from .reporting.provenance import VersionAction
 
-    parser.add_argument("--version", action="version", version=version_string())
+    parser.add_argument("--version", action=VersionAction)
     for p, default in [(parser, None)] + [(p, argparse.SUPPRESS) for p in sub.choices.values()]:
         group = p.add_argument_group("output")
         loud = group.add_mutually_exclusive_group()

@@ -259,3 +259,15 @@ def test_messages_need_logging_on(built_fmus):
         quiet.fmu.exitInitializationMode()
     assert quiet.messages == []
     quiet.free()
+
+
+def test_start_values_are_a_new_dict_each_call(built_fmus):
+    """start_values reads a model description once; what a caller changes in the dict it got
+    (core_parameters puts the scenario's values in it) is not seen by the next caller."""
+    from orchestration.cosim.model_description import model_description, start_values
+
+    md = model_description(built_fmus["Manipulator"])
+    first = start_values(md)
+    assert first["m2"] == 3.0 and start_values(md) == first and start_values(md) is not first
+    first["m2"] = 99.0
+    assert start_values(md)["m2"] == 3.0

@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 
 from mock_slaves import adder, counter, integrator, passthrough
-from orchestration.cosim.elements import Gain, make_element
+from orchestration.cosim.elements import Gain, Saturation, make_element
 from orchestration.errors import AlgebraicLoopError, SimulationError
 from orchestration.cosim.master import Connection, CoSimulation, GaussSeidel, Jacobi, ReadOutputs, SetInputs
 
@@ -220,3 +220,30 @@ def test_a_restarted_cosimulation_runs_as_a_new_one(algorithm):
     for result in (first, again):
         np.testing.assert_array_equal(result.time, fresh.time)
         np.testing.assert_array_equal(result.values, fresh.values)
+
+
+def test_a_result_of_some_columns_and_the_first_non_finite_recorded_row():
+    """result(columns=...) holds the recorded columns it accepts, bit for bit those of the
+    whole result; first_nonfinite_row() finds the first row with a non-finite recorded value,
+    and a non-finite value the run does not record is none."""
+    from mock_slaves import MockSlave
+
+    sim = chain()
+    whole = sim.run()
+    part = sim.result(columns=lambda name: name == "sink.x")
+    assert part.names == ("sink.x",) and part.values.flags.c_contiguous
+    np.testing.assert_array_equal(part.time, whole.time)
+    np.testing.assert_array_equal(part["sink.x"], whole["sink.x"])
+    assert sim.first_nonfinite_row() is None
+
+    def growing(record=None):
+        grow = MockSlave("g", outputs=["y"], output=lambda x, u, t: {"y": x}, step=lambda x, u, t, h: x * 1e100, x0=1.0)
+        sim = CoSimulation([grow, passthrough()], [Connection("g.y", "mid.u", (Saturation(-1.0, 1.0),))], start=0.0, stop=1.0,
+                           step=0.1, record=record)
+        with sim:
+            sim.advance()
+            sim.finish()
+        return sim
+
+    assert growing().first_nonfinite_row() == 4  # y = 1, 1e100, 1e200, 1e300, inf
+    assert growing(record=["mid.y"]).first_nonfinite_row() is None  # y clipped: finite; the inf is not recorded

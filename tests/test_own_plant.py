@@ -203,3 +203,28 @@ def test_delay_bounds_take_round_off_and_rates_are_checked_on_the_grid(fmu_dir, 
             load_scenario("paper", ["plant.tau2_omega=1.6", f"plant.m2={m2}", "simulation.stop=5"], fmus=fmu_dir)
         assert info.value.key == "component[plant].parameters.tau2_b" and "dτ/dt = 0.8" in str(info.value)
     load_scenario("paper", ["plant.tau2_omega=1.1", "plant.m2=3.2", "simulation.stop=5"], fmus=fmu_dir)
+
+
+def test_a_case_is_checked_again_when_what_its_delays_depend_on_changes(fmu_dir, tmp_path, monkeypatch):
+    """A study's cases skip the delay check the base passed only while the delays' inputs are
+    the same: another m2 is not checked again, another τ2, τ̄ or τ expression is."""
+    from orchestration.scenario import assumptions
+    from orchestration.scenario.load import with_parameters
+
+    calls = []
+    class_delays = assumptions._class_delays
+    monkeypatch.setattr(assumptions, "_class_delays", lambda *a: calls.append(1) or class_delays(*a))
+    base = load_scenario("paper", ["simulation.stop=5", "plant.tau2_omega=1.1"], fmus=fmu_dir)
+    checked = len(calls)
+    for m2 in ("3.1", "3.3"):
+        assert with_parameters(base, [f"plant.m2={m2}"]) is not None
+    assert len(calls) == checked  # the same delays as the base's: not sampled again
+    for bad in (["plant.tau2_omega=1.6"], ["plant.m2=3.4", "plant.tau2_omega=1.6"], ["controller.tau_bar=0.1"]):
+        with pytest.raises(ScenarioError) as info:
+            with_parameters(base, bad)
+        assert "dτ/dt" in str(info.value), bad
+    path = write(tmp_path, "tau.toml", own_plant(1, 2))  # a shaped plant's τ expression, loaded (checked) anew
+    load_scenario(path, ["plant.tau1_max=0.85"], fmus=fmu_dir)
+    with pytest.raises(ScenarioError) as info:
+        load_scenario(path, ["plant.tau1=0.5 - 0.35*cos(2*t)", "plant.tau1_max=0.85"], fmus=fmu_dir)
+    assert "dτ/dt = 0.7" in str(info.value)

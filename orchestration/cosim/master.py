@@ -713,8 +713,11 @@ class CoSimulation:
         self._fill += 1
         self._finished = True
 
-    def result(self, rows: int | None = None, wall_time: float = 0.0) -> SimulationResult:
-        """The recorded columns in memory (``rows`` first rows, default all reached)."""
+    def result(self, rows: int | None = None, wall_time: float = 0.0,
+               columns: Callable[[str], bool] | None = None) -> SimulationResult:
+        """The recorded columns in memory (``rows`` first rows, default all reached); with
+        ``columns``, only the recorded names it accepts (a study's case: the ones its metrics
+        read, copied out of the buffer instead of all)."""
         if self._sink is not None and self._base:
             raise RuntimeError("result() of a streamed run: the rows went to the sink")
         rows = self._fill if rows is None else rows
@@ -722,16 +725,32 @@ class CoSimulation:
         if self._finished and rows and rows == self._fill:
             ks[rows - 1] = self.k
         time = self.start + ks * self.step
+        kept = range(len(self.record)) if columns is None else [j for j, n in enumerate(self.record) if columns(n)]
+        index = self._record_index if columns is None else self._record_index[kept]
         # np.take along the columns copies into C order at once (a[:, index] and a second copy
         # for C order took 3x as long: 4 of a Monte Carlo case's 12 ms of assembly)
-        values = np.take(self._data[:rows], self._record_index, axis=1)
-        strings = {self.record[j]: np.array([text(key) for key in values[:, j]], dtype=object)
-                   for j, text in self.string_columns.items()}
-        return SimulationResult(time, tuple(self.record), values,
+        values = np.take(self._data[:rows], index, axis=1)
+        at = {j: i for i, j in enumerate(kept)}
+        strings = {self.record[j]: np.array([text(key) for key in values[:, at[j]]], dtype=object)
+                   for j, text in self.string_columns.items() if j in at}
+        return SimulationResult(time, tuple(self.record[j] for j in kept), values,
                                 wall_time, dict(self.metadata), loop=self.loop, strings=strings)
 
-    def run(self, progress: Progress | None = None) -> SimulationResult:
-        """Initialize, simulate ``start .. stop``, terminate and close; return the result."""
+    def first_nonfinite_row(self, rows: int | None = None) -> int | None:
+        """The first of the ``rows`` rows in memory (default all) holding a recorded value that
+        is not finite, None if every one is (all the frame's columns are screened first: a
+        finite frame is the usual case, and one pass over it costs less than picking the
+        recorded columns out)."""
+        data = self._data[:self._fill if rows is None else rows]
+        if np.isfinite(data).all():
+            return None
+        finite = np.isfinite(data[:, self._record_index]).all(axis=1)
+        return None if finite.all() else int(np.argmin(finite))
+
+    def run(self, progress: Progress | None = None,
+            columns: Callable[[str], bool] | None = None) -> SimulationResult:
+        """Initialize, simulate ``start .. stop``, terminate and close; return the result (of
+        the recorded names ``columns`` accepts, default all: see :meth:`result`)."""
         tic = _time.perf_counter()
         try:
             self.initialize()
@@ -741,7 +760,7 @@ class CoSimulation:
         finally:
             self.close()
         wall = _time.perf_counter() - tic
-        return self.result(wall_time=wall)
+        return self.result(wall_time=wall, columns=columns)
 
     # -- state ---------------------------------------------------------------------------
 

@@ -133,8 +133,20 @@ def feedthrough_of(md) -> dict[str, tuple[str, ...]]:
     return result
 
 
+_starts: dict[int, tuple[Any, dict[str, Any]]] = {}
+
+
 def start_values(md) -> dict[str, Any]:
-    """Parameter name -> declared start value, converted to the Python type of its FMI type."""
+    """Parameter name -> declared start value, converted to the Python type of its FMI type
+    (a new dict each call; the values are read once per model description: a study asks for
+    them several times per case)."""
+    known = _starts.get(id(md))
+    if known is None or known[0] is not md:
+        known = _starts[id(md)] = (md, _read_start_values(md))  # md kept: its id is not reused
+    return dict(known[1])
+
+
+def _read_start_values(md) -> dict[str, Any]:
     values = {}
     for v in variables(md, "parameter").values():
         if v.start is None:

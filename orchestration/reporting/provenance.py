@@ -16,6 +16,7 @@ floats with :func:`repr` (which round-trips exactly), keys bare when they can be
 
 from __future__ import annotations
 
+import argparse
 import json
 import math
 import os
@@ -179,6 +180,19 @@ def version_string() -> str:
     v = versions()
     deps = ", ".join(f"{name} {v[name]}" for name in ("python", "fmpy", "pythonfmu", "numpy") if v.get(name))
     return f"adcosim {v['adcosim'] or 'unknown'} ({deps.replace('python', 'Python', 1)})"
+
+
+class VersionAction(argparse.Action):
+    """``--version``: prints :func:`version_string` and exits; the versions are looked up only
+    then (on every other start they would cost a scan of ``sys.path``)."""
+
+    def __init__(self, option_strings, dest=argparse.SUPPRESS, default=argparse.SUPPRESS,
+                 help="show adcosim's version and those of Python, fmpy, pythonfmu and numpy, and exit"):
+        super().__init__(option_strings, dest, nargs=0, default=default, help=help)
+
+    def __call__(self, parser, namespace, values, option_string=None):
+        print(version_string())
+        parser.exit()
 
 
 def fmu_fingerprints(scenario) -> dict[str, dict]:

@@ -147,6 +147,9 @@ def check_delay_rates(components: Sequence, connections: Sequence, start: float,
     """Raise ``error(key, problem)`` for the first delay of the class whose rate on the grid
     exceeds τ̄ of the loop's adaptive controller (or reaches 1 without one)."""
     grid = (float(start), float(step), int(n_steps))
+    inputs = _inputs_key(components, connections, grid)
+    if inputs is not None and inputs in _PASSED:
+        return
     _check_delay_bounds(components, grid, error)
     bound = _tau_bar(components)
     for key, text, (rate, time) in _class_delays(components, connections, grid):
@@ -156,6 +159,36 @@ def check_delay_rates(components: Sequence, connections: Sequence, start: float,
         if rate >= 1.0:
             raise error(key, f"{text!r} grows at dτ/dt = {rate:.6g} at t = {time:.6g} s on the run's grid: "
                         "the class needs dτ_k/dt ≤ τ̄ < 1")
+    if inputs is not None:
+        if len(_PASSED) >= 4096:
+            _PASSED.clear()
+        _PASSED.add(inputs)
+
+
+_PASSED: set = set()
+"""The inputs (:func:`_inputs_key`) of the loops whose check passed: a study's cases that vary
+other parameters than the delays' are checked once."""
+
+
+def _inputs_key(components: Sequence, connections: Sequence, grid: tuple):
+    """Everything the checks read, hashable; None where a value is not.
+
+    Per component its model identifier (what kind of delay it has) and the parameters a delay
+    can depend on: ``delay_source``, every ``tau…`` (the arm's ``tau{k}_a`` …, a shaped plant's
+    ``tau{k}`` expressions and bounds, the controller's ``tau_bar``) and the constants those
+    expressions name; the connections (their delay elements) and the grid as they are."""
+    parts = []
+    for c in components:
+        values = core_parameters(c)
+        names = {n for n in values if n.startswith("tau") or n == "delay_source"}
+        names |= {m for n in tuple(names) if isinstance(values[n], str) for m in _NAME.findall(values[n])}
+        parts.append((c.model_identifier, tuple(sorted((n, values[n]) for n in names if n in values))))
+    key = (grid, tuple(parts), tuple(connections))
+    try:
+        hash(key)
+    except TypeError:
+        return None
+    return key
 
 
 def _check_delay_bounds(components: Sequence, grid: tuple, error: Callable[[str, str], Exception]) -> None:

@@ -27,6 +27,7 @@ from __future__ import annotations
 
 import multiprocessing.util
 import os
+import re
 import threading
 import time
 from dataclasses import dataclass, field
@@ -286,6 +287,11 @@ def flat_metrics(result: SimulationResult) -> dict[str, float]:
     return flat
 
 
+_metric_input = re.compile(r"\.[ev][0-9]+$").search
+"""The recorded columns :func:`flat_metrics` reads (a controller's ``e{i}`` and ``v{i}``): all a
+case keeps of its run unless its result is wanted."""
+
+
 def _diverged_message(text: str) -> bool:
     text = text.lower()
     return "diverged" in text or "non-finite" in text or "not finite" in text
@@ -350,7 +356,7 @@ def _run_case(spec: CaseSpec, pool: SlavePool | None = None) -> CaseOutcome:
         try:
             cosim.initialize()
             setup = time.perf_counter()
-            result = cosim.run()
+            result = cosim.run(columns=None if spec.want_result else _metric_input)
             loop = time.perf_counter() - setup
         except (SimulationError, ElementError, ScenarioError, ArithmeticError, ValueError, KeyError,
                 TypeError, RuntimeError, OSError) as exc:
@@ -372,11 +378,10 @@ def _run_case(spec: CaseSpec, pool: SlavePool | None = None) -> CaseOutcome:
             return outcome
     outcome.metrics = flat_metrics(result)
     outcome.timings = {"setup_s": setup - tic, "loop_s": loop, "total_s": time.perf_counter() - tic}
-    values = result.values
-    if not np.all(np.isfinite(values)):
-        rows = np.nonzero(~np.all(np.isfinite(values), axis=1))[0]
+    bad = cosim.first_nonfinite_row()
+    if bad is not None:
         outcome.status = "diverged"
-        outcome.fail_time = float(result.time[rows[0]])
+        outcome.fail_time = float(result.time[bad])
         outcome.reason = "non-finite values recorded"
     else:
         worst, unit = max(((v, metric_units(spec.scenario.channels).get(k, "")) for k, v in outcome.metrics.items()
