@@ -191,6 +191,12 @@ LATE_IMPORTS = {
     "orchestration/cli.py": "each subcommand imports what it runs: 'adcosim --help' and "
                             "'--version' start without fmpy and matplotlib",
     "orchestration/studies/commands.py: orchestration.hosts.libcosim": "libcosimpy is an optional extra",
+    "fmu_shell/__init__.py": "the slave base resolves on first use: a command reading design constants "
+                             "(fmu_shell.design) loads no pythonfmu",
+    "orchestration/build/command.py: orchestration.standalone.fmi3": "FMI 3.0's XML writer (xml.etree) loads "
+                                                                     "for a build, not at every start",
+    "orchestration/standalone/build.py: orchestration.standalone.fmi3": "FMI 3.0's XML writer loads for an FMI 3.0 "
+                                                                        "build only",
     "orchestration/cosim/native_steps.py: orchestration.packaging.bundle": "the step runner is compiled by "
                                                                           "the packaging's compiler, once per "
                                                                           "source: off every run's start-up",

@@ -16,7 +16,6 @@ from ..errors import ScenarioError
 from ..outputs import folder
 from ..standalone.build import DEFAULT_OUT, STANDALONE_MODELS, build_standalone, build_standalone_fmus
 from ..standalone.generate import load_slave_class
-from ..standalone.fmi3 import parse_fmi_version
 from ..packaging.toolchain import parse_platforms
 from .shapes import (ShapeError, ShapeSpec, build_shaped_fmu, build_standalone_shaped, check_standalone_size,
                      parse_assignments, typed_starts)
@@ -75,6 +74,8 @@ def _target(standalone: bool, platform: str, fmi: str):
 
 def _fmi_version(fmi: str, standalone: bool) -> str:
     """``--fmi`` as "2.0" or "3.0"; FMI 3.0 only with ``--standalone``."""
+    from ..standalone.fmi3 import parse_fmi_version  # with its XML writer: not loaded by every command
+
     version = parse_fmi_version(fmi)
     if version != "2.0" and not standalone:
         raise ScenarioError("--fmi", fmi, "needs --standalone (the Python FMUs are FMI 2.0)")

@@ -19,7 +19,6 @@ import json
 import shutil
 import zipfile
 from pathlib import Path
-from xml.etree.ElementTree import SubElement, indent, tostring
 
 from fmu_src.models import CATALOG, MODELS
 
@@ -29,7 +28,6 @@ from ..outputs import folder
 from ..outputs.results import atomic_write, atomic_write_text
 from ..packaging.toolchain import (LIBRARY_SUFFIX, TOOLCHAIN_SOURCE, check_fmi_platforms, compile_shared_library,
                                    compiler_for)
-from .fmi3 import Fmi3Build
 from .generate import TraceError, generate_model, load_slave_class
 
 __all__ = ["STANDALONE_MODELS", "DEFAULT_OUT", "build_standalone", "build_standalone_fmus", "StandaloneError",
@@ -68,6 +66,8 @@ class StandaloneError(ScenarioError):
 
 
 def _model_description(slave, identifier, options, strings, sources, platforms):
+    from xml.etree.ElementTree import SubElement, indent  # a build's: not loaded by every command
+
     root = slave.to_xml(options)
     root.set("generationTool", "adcosim standalone C (generated from the Python model)")
     root.set("description", root.get("description", "") + "; standalone C build (no Python needed)")
@@ -214,6 +214,8 @@ def build_standalone(identifier, out_dir=DEFAULT_OUT, platforms=("linux64",), sl
 def _write_layer(tree, src, root, fmi3, platforms):
     """The C written once and the model description of the build's FMI version into the FMU's
     folder ``tree``; ``(translation units, binaries/ folder per platform, exported prefix)``."""
+    from xml.etree.ElementTree import tostring
+
     if fmi3 is not None:
         for file in CORE_SOURCES:
             shutil.copyfile(C_DIR / file, src / file)
@@ -253,6 +255,8 @@ def _fmi3_build(fmi_version, root, identifier):
     """The FMI 3.0 part of a build (:class:`orchestration.standalone.fmi3.Fmi3Build`), None for FMI 2.0."""
     if fmi_version == "2.0":
         return None
+    from .fmi3 import Fmi3Build  # its XML writer: loaded by a build, not by every command
+
     return Fmi3Build(fmi_version, root, identifier)
 
 

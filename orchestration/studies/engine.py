@@ -307,11 +307,13 @@ _STRUCTURAL = ("unknown", "type mismatch", "no connection", "expected ")
 """How the loader's messages about a key (not about a value's range) begin."""
 
 
-def check_study_keys(study: Study, fmus) -> None:
+def check_study_keys(study: Study, fmus, base: Scenario | None = None) -> None:
     """Refuse a study whose keys do not fit every controller it runs, before anything runs:
     the scenario loads with the fixed overrides and each controller, and with each
     controller's first case, whose refusal is about a key (an unknown instance or
     parameter, a type) rather than a value out of range (that case is then ``invalid``).
+    ``base``: the scenario loaded with the fixed overrides, which a controller's loads derive
+    from where they can (:func:`_derived`).
 
     Raises
     ------
@@ -322,16 +324,17 @@ def check_study_keys(study: Study, fmus) -> None:
     option = "--vary" if study.kind == "montecarlo" else "--set"
     for controller in controllers:
         with_controller = f" (with the {controller} controller)" if controller and len(controllers) > 1 else ""
+        own = _derives(base, controller)
         try:
-            load_scenario(study.scenario, overrides=list(study.fixed), controller=controller, fmus=fmus)
+            if not own:
+                load_scenario(study.scenario, overrides=list(study.fixed), controller=controller, fmus=fmus)
         except ScenarioError as exc:
             raise ScenarioError(exc.source, exc.key, exc.problem + with_controller) from None
         first = next((case for case in study.cases if case.controller == controller and case.params), None)
         if first is None:
             continue
         try:
-            load_scenario(study.scenario, overrides=list(study.fixed) + [f"{k}={v}" for k, v in first.params],
-                          controller=controller, fmus=fmus)
+            _derived(study, base if own else None, first, fmus)
         except ScenarioError as exc:
             if exc.problem.startswith(_STRUCTURAL):
                 raise ScenarioError(option, exc.key, exc.problem + with_controller) from None
@@ -479,16 +482,12 @@ def _case_specs(study: Study, pending, default_controller: str, fmus, *, want_re
     scenario with the fixed overrides) is derived from it
     (:func:`orchestration.scenario.load.with_parameters`: the file is not read again)."""
     if not study.strict:  # a strict study's every case is loaded below anyway
-        check_study_keys(study, fmus)
+        check_study_keys(study, fmus, base)
     specs = []
     for case in pending:
         controller = case.controller or default_controller
-        overrides = list(study.fixed) + [f"{k}={v}" for k, v in case.params]
         try:
-            own = base is not None and (case.controller is None or any(  # swapping to the same FMU keeps the file's
-                c.fmu == CONTROLLERS.get(case.controller) for c in base.components))
-            scenario = own and with_parameters(base, [f"{k}={v}" for k, v in case.params]) or \
-                load_scenario(study.scenario, overrides=overrides, controller=case.controller, fmus=fmus)
+            scenario = _derived(study, base if _derives(base, case.controller) else None, case, fmus)
             invalid = ""
         except ScenarioError as exc:
             if study.strict:
@@ -497,6 +496,21 @@ def _case_specs(study: Study, pending, default_controller: str, fmus, *, want_re
         specs.append(CaseSpec(case.run, controller, tuple(case.params), scenario, invalid,
                               want_result=want_result, diverge_above=diverge_above))
     return specs
+
+
+def _derives(base: Scenario | None, controller: str | None) -> bool:
+    """Whether a case with ``controller`` is ``base`` with other parameters: its controller is the
+    file's (swapping to the same FMU keeps the file's)."""
+    return base is not None and (controller is None or any(
+        c.fmu == CONTROLLERS.get(controller) for c in base.components))
+
+
+def _derived(study: Study, base: Scenario | None, case, fmus) -> Scenario:
+    """The scenario of ``case``: ``base`` with its parameters where that is all it changes
+    (:func:`orchestration.scenario.load.with_parameters`), else loaded from the file."""
+    params = [f"{k}={v}" for k, v in case.params]
+    return base is not None and with_parameters(base, params) or \
+        load_scenario(study.scenario, overrides=list(study.fixed) + params, controller=case.controller, fmus=fmus)
 
 
 def _write_inputs(out_dir: Path, definition: dict, base, command, resume: bool, header, done) -> list[Path]:
