@@ -11,7 +11,7 @@ import tomllib
 import pytest
 
 from orchestration.reporting import provenance
-from orchestration.build import FINGERPRINT_FILE
+from orchestration.build import FINGERPRINT_FILE, installed_version
 from orchestration.studies.commands import run_one
 
 
@@ -200,5 +200,5 @@ def test_versions_are_the_installed_distributions(tmp_path, monkeypatch):
     fake = tmp_path / "site"
     (fake / "Made_Up-2.5.1.dist-info").mkdir(parents=True)
     monkeypatch.syspath_prepend(str(fake))
-    assert provenance._dist_info_version("made-up") == "2.5.1"
-    assert provenance._dist_info_version("made") is None
+    assert installed_version("made-up") == "2.5.1"
+    assert installed_version("made") is None

@@ -26,7 +26,7 @@ from ..packaging.bundle import BUNDLE_SOURCE, LOADER_SOURCE, make_hermetic, pyth
 from ..packaging.toolchain import TOOLCHAIN_SOURCE
 
 __all__ = ["DEFAULT_FMU_DIR", "FMU_SCRIPTS", "FMU_OPTIONS", "BuildError", "build_fmu", "build_fmus", "build_script_fmu", "ensure_fmus",
-           "source_fingerprint", "build_with_starts"]
+           "source_fingerprint", "installed_version", "build_with_starts"]
 
 _ROOT = Path(__file__).resolve().parent.parent.parent
 
@@ -241,15 +241,37 @@ def source_fingerprint() -> str:
     import hashlib
     import json
 
-    import pythonfmu
-
-    digest = hashlib.sha256(f"pythonfmu {pythonfmu.__version__}\n".encode())
+    digest = hashlib.sha256(f"pythonfmu {installed_version('pythonfmu') or _imported_version('pythonfmu')}\n".encode())
     digest.update(json.dumps(python_for_hosts(), sort_keys=True).encode())
     files = (sorted(FMU_SCRIPTS.values()) + sorted(p for pkg in PROJECT_PACKAGES for p in pkg.glob("*.py"))
              + [Path(__file__).resolve(), BUNDLE_SOURCE, LOADER_SOURCE, TOOLCHAIN_SOURCE])
     for path in files:
         digest.update(path.name.encode() + b"\0" + path.read_bytes() + b"\0")
     return digest.hexdigest()
+
+
+def installed_version(name: str) -> str | None:
+    """The version in the name of ``name``'s ``<name>-<version>.dist-info`` folder on
+    ``sys.path`` (the installed layout, PEP 427), without importing :mod:`importlib.metadata`
+    and the email parser it brings (15 ms of every run's start), nor the package: the version
+    :func:`orchestration.reporting.provenance.versions` records and a build's fingerprint holds."""
+    prefix = name.replace("-", "_").lower() + "-"
+    for entry in sys.path:
+        try:
+            names = os.listdir(entry or ".")
+        except OSError:
+            continue
+        for folder in names:
+            if folder.endswith(".dist-info") and folder.lower().startswith(prefix):
+                return folder[len(prefix):-len(".dist-info")]
+    return None
+
+
+def _imported_version(name: str) -> str:
+    """``name.__version__`` (an unusual layout, without a dist-info folder: the package imported)."""
+    import importlib
+
+    return importlib.import_module(name).__version__
 
 
 def ensure_fmus(out_dir="build/fmus", build: bool = True, check=None) -> dict[str, Path]:

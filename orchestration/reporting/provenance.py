@@ -30,7 +30,7 @@ from typing import Any, Sequence
 
 from fmu_src.models import CATALOG
 
-from ..build import FINGERPRINT_FILE
+from ..build import FINGERPRINT_FILE, installed_version
 from ..cosim.extraction import fmu_digest, use_of
 from ..cosim.model_description import core_parameters
 from ..outputs.results import atomic_write_text, json_safe
@@ -144,27 +144,11 @@ def write_scenario(scenario, directory) -> Path:
 
 # -- versions, fingerprints ----------------------------------------------------------------
 
-def _dist_info_version(name: str) -> str | None:
-    """The version in the name of ``name``'s ``<name>-<version>.dist-info`` folder on
-    ``sys.path`` (the installed layout, PEP 427), without importing :mod:`importlib.metadata`
-    and the email parser it brings (15 ms of every run's start)."""
-    prefix = name.replace("-", "_").lower() + "-"
-    for entry in sys.path:
-        try:
-            names = os.listdir(entry or ".")
-        except OSError:
-            continue
-        for folder in names:
-            if folder.endswith(".dist-info") and folder.lower().startswith(prefix):
-                return folder[len(prefix):-len(".dist-info")]
-    return None
-
-
 def versions() -> dict[str, str | None]:
     """Versions of Python and of :data:`PACKAGES` (None when not installed)."""
     found: dict[str, str | None] = {"python": platform.python_version()}
     for name in PACKAGES:
-        found[name] = _dist_info_version(name)
+        found[name] = installed_version(name)
         if found[name] is None:
             from importlib import metadata  # an unusual layout (egg, zip): the full lookup
 

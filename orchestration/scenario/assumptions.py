@@ -43,7 +43,7 @@ def delay_rates(tau: Callable[[float], float], start: float, step: float, n_step
     """``(largest rate, time)`` of ``tau`` on the grid ``start + k·step``, k = 0..n_steps: the
     largest difference quotient and the start of the step where it occurs [s]."""
     grid = start + np.arange(n_steps + 1) * step
-    return _largest_rate(np.fromiter((tau(float(t)) for t in grid), float, len(grid)), grid, step)
+    return _largest_rate(np.fromiter(map(tau, grid.tolist()), float, len(grid)), grid, step)
 
 
 def _largest_rate(values: np.ndarray, grid: np.ndarray, step: float) -> tuple[float, float]:
