@@ -71,3 +71,32 @@ def test_local_workers_need_no_dask(monkeypatch):
     monkeypatch.setitem(sys.modules, "distributed", None)
     assert checked_workers(2) == 2
     assert checked_workers(None, tls={"ca-file": None, "cert": None, "key": None}) >= 1
+
+
+_CASE_ARRAYS = """
+import resource, sys
+import numpy as np
+from orchestration.studies.parallel import SlavePool
+if sys.argv[1] == "pool":
+    SlavePool()  # a process that runs cases
+buffer = np.ones((20001, 30))  # a 20 s case's recording buffer
+for _ in range(53):  # what a case allocates and frees: the columns its metrics read, the screen
+    if _ == 3:
+        before = resource.getrusage(resource.RUSAGE_SELF).ru_minflt
+    columns, screen = np.take(buffer, [10, 11, 12, 13], axis=1), np.isfinite(buffer)
+    del columns, screen
+print(resource.getrusage(resource.RUSAGE_SELF).ru_minflt - before)
+"""
+
+
+@pytest.mark.skipif(sys.platform != "linux", reason="the heap's thresholds are glibc's (mallopt)")
+def test_a_process_running_cases_keeps_the_memory_of_their_arrays():
+    """Per case a study's process allocates and frees about a megabyte of arrays; with its
+    SlavePool made, the pages stay in the heap instead of being faulted in again by every case."""
+    def faults(mode):
+        done = subprocess.run([sys.executable, "-c", _CASE_ARRAYS, mode], capture_output=True, text=True,
+                              cwd=ROOT, env={**os.environ, "PYTHONPATH": str(ROOT)})
+        assert done.returncode == 0, done.stderr
+        return int(done.stdout)
+
+    assert faults("pool") < 1000 < 5000 < faults("plain")  # about 150 against 13 000 for 50 cases

@@ -44,7 +44,7 @@ from ..cosim.fmi import FmuSlave
 from ..cosim.model_description import resolved
 from ..outputs.results import SimulationResult
 from .failures import describe_failure
-from .workers import client_for, default_workers, terminate, worker_pool
+from .workers import client_for, default_workers, keep_freed_memory, terminate, worker_pool
 from ..scenario.load import Scenario
 
 __all__ = ["CaseSpec", "CaseOutcome", "ReusableSlave", "SlavePool", "run_case", "execute", "STATUSES"]
@@ -151,6 +151,7 @@ class SlavePool:
     """
 
     def __init__(self):
+        keep_freed_memory()  # a process that runs cases reuses their arrays' memory
         self._slaves: dict[tuple[str, Path], ReusableSlave] = {}
         self.loads = 0
         self.builds = 0
