@@ -211,22 +211,26 @@ static inline unsigned int adc_access_mask(const Instance *m, char type, int set
 }
 
 /* the OR of the access bits of every vr[i] - offset if the values are given and each is a variable
- * of the type (writable: set), else 0; 1 << 9 for none (n == 0) */
+ * of the type (writable: set), else 0; 1 << 9 for none (n == 0). Every ADC_ACCESS entry is one
+ * bit (generate.py), so each vr[i]'s bit is in the mask exactly when the OR of them all is: the
+ * loop only checks the range and ORs (the hot loop of every get and set), one test after it */
 static inline unsigned int adc_vrs_access(const Instance *m, const unsigned int vr[], size_t n, const void *values,
                                           char type, int set, unsigned int offset) {
     const unsigned int mask = adc_access_mask(m, type, set), nvr = (unsigned int)ADC_NVR;
+    const unsigned short *access = ADC_ACCESS;
+    const unsigned int *p = vr, *end = vr + n;
     unsigned int seen = 1u << 9;
-    size_t i;
     if (n == 0) return seen;
     if (vr == NULL || values == NULL) return 0;
-    for (i = 0; i < n; i++) {
-        unsigned int v = vr[i] - offset, a;  /* vr[i] < offset wraps to above any ADC_NVR */
-        if (!(v < nvr && vr[i] >= offset)) return 0;
-        a = ADC_ACCESS[v];
-        if (!(a & mask)) return 0;
-        seen |= a;
-    }
-    return seen;
+#if defined(__GNUC__)
+    __asm__("" : "+r"(access));  /* the table's address in a register: GCC would remake it in the loop */
+#endif
+    do {
+        unsigned int v = *p - offset;  /* *p < offset wraps to above any ADC_NVR */
+        if (!(v < nvr && *p >= offset)) return 0;
+        seen |= access[v];
+    } while (++p != end);
+    return (seen & ~mask & 0x1ffu) ? 0 : seen;
 }
 
 static inline int adc_vrs_ok(const Instance *m, const unsigned int vr[], size_t n, const void *values, char type,
@@ -316,7 +320,7 @@ static inline void adc_locate(Instance *m, double t, double *p, double *q, doubl
     AdcPlant *a = &m->p;
     double x = (t - a->t0) / a->h;
     const double *pk, *qk;
-    long k;
+    long k, slot;
     int j;
     if (x <= 0.0) {
         for (j = 0; j < ADC_NSTATE; j++) p[j] = q[j] = a->initial[j];
@@ -330,8 +334,9 @@ static inline void adc_locate(Instance *m, double t, double *p, double *q, doubl
         return;
     }
     k = (long)x;
-    pk = a->hist + (k % a->size) * ADC_NSTATE;
-    qk = a->hist + ((k + 1) % a->size) * ADC_NSTATE;
+    slot = k % a->size;  /* k >= 0: the next point's slot without a second division */
+    pk = a->hist + slot * ADC_NSTATE;
+    qk = a->hist + (slot + 1 == a->size ? 0 : slot + 1) * ADC_NSTATE;
     for (j = 0; j < ADC_NSTATE; j++) { p[j] = pk[j]; q[j] = qk[j]; }
     *f = x - (double)k;
 }
