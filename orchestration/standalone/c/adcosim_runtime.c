@@ -12,6 +12,7 @@
  *
  * Every conversion of a double to an integer is preceded by a range check, so no argument,
  * input or restored state reaches undefined behaviour. */
+#include <float.h>
 #include <limits.h>
 #include <stdarg.h>
 #include <stdio.h>
@@ -271,17 +272,6 @@ static int adc_delay_step(Instance *m, double t, double h) {
 }
 #endif
 
-/* 1 if every r[vr[i]] is finite, in one pass of a load and an add per value, without a branch:
- * a NaN or an infinity makes the sum NaN or infinite, so a finite sum means every value is
- * finite (a sum that overflows from finite values gives 0 here: the caller then checks the
- * values one by one, to name the first bad one or find none) */
-static inline int adc_all_finite(const double *r, const int vr[], int n) {
-    double sum = 0.0;
-    int i;
-    for (i = 0; i < n; i++) sum += r[vr[i]];
-    return isfinite(sum);
-}
-
 int adc_refresh_outputs(Instance *m) {
     int status, vr, i;
     if (!m->initialized && (status = adc_ensure_built(m)) != ADC_OK) return status;
@@ -291,7 +281,10 @@ int adc_refresh_outputs(Instance *m) {
     status = ADC_OUTPUTS[m->variant](m, adc_time(m));
 #endif
     if (status != ADC_OK) return status;
-    if (!adc_all_finite(m->r, ADC_OUTPUT_VRS, ADC_NOUTPUTS))  /* a Real output is never non-finite with status OK */
+    /* a Real output is never non-finite with status OK: a NaN or an infinity makes the sum (the
+       config's, written out: a load and an add per output) non-finite, so a finite sum means
+       every output is finite (a sum that overflows from finite values: the loop finds none) */
+    if (!isfinite(ADC_OUTPUTS_SUM(m->r)))
         for (i = 0; i < ADC_NOUTPUTS; i++)
             if (!isfinite(m->r[vr = ADC_OUTPUT_VRS[i]]))
                 return adc_fail(m, ADC_ERROR, "t=%.17g: output '%s' = %.17g is not finite: the outputs are refused "
@@ -366,12 +359,16 @@ static int adc_step(Instance *m, double t, double step) {
             return adc_fail(m, ADC_ERROR, "communication step %.17g s after a step that ended off the internal grid "
                             "(h = %.17g s, fixed at the first step): a step that is not a multiple of h must be the "
                             "last one", step, a->h);
-        ratio = nearbyint(step / a->h);  /* Python's round: half to even */
-        if (!(ratio <= ADC_MAX_SUBSTEPS)) return adc_substeps(m, step, ratio);
-        n = (long)ratio;
-        if (!(n >= 1 && fabs((double)n * a->h - step) <= ADC_STEP_TOLERANCE * step)) {
-            n = (long)adc_pyfloordiv(step, a->h);
-            tail = step - (double)n * a->h;
+        if (step == a->h) {
+            n = 1;  /* what the rest gives for step / h == 1.0 exactly, without the libm call */
+        } else {
+            ratio = nearbyint(step / a->h);  /* Python's round: half to even */
+            if (!(ratio <= ADC_MAX_SUBSTEPS)) return adc_substeps(m, step, ratio);
+            n = (long)ratio;
+            if (!(n >= 1 && fabs((double)n * a->h - step) <= ADC_STEP_TOLERANCE * step)) {
+                n = (long)adc_pyfloordiv(step, a->h);
+                tail = step - (double)n * a->h;
+            }
         }
     }
     for (j = 0; j < ADC_NSTATE; j++) saved[j] = m->st[j];
@@ -383,8 +380,8 @@ static int adc_step(Instance *m, double t, double step) {
             return status;
         }
         if (a->hist != NULL && i < n) {
-            a->newest += 1;
-            for (j = 0; j < ADC_NSTATE; j++) a->hist[(a->newest % a->size) * ADC_NSTATE + j] = m->st[j];
+            double *slot = a->hist + (++a->newest % a->size) * ADC_NSTATE;
+            for (j = 0; j < ADC_NSTATE; j++) slot[j] = m->st[j];
         }
     }
     a->steps += (double)n;
@@ -614,12 +611,12 @@ int adc_scalars(Instance *m, size_t nvr, size_t nvalues, const char *call) {
 
 static int adc_check_step(Instance *m, double point, double step, double t) {
     int i, vr;
-    if (!(step > 0.0 && isfinite(step)))
+    if (!(step > 0.0 && step <= DBL_MAX))  /* isfinite(step), given step > 0 (and not NaN) */
         return adc_fail(m, ADC_ERROR, "communicationStepSize = %.17g is out of range: allowed > 0 and finite", step);
     if (point != t && !(fabs(point - t) <= 1e-9 * (fabs(t) > step ? fabs(t) : step)))  /* no libm fmax */
         return adc_fail(m, ADC_ERROR, "currentCommunicationPoint = %.17g s is not the instance's time %.17g s "
                         "(steps must follow each other)", point, t);
-    if (!((double)m->n < ADC_MAX_COUNT))
+    if (!(m->n < (long long)ADC_MAX_COUNT))  /* (double)m->n < 2^53: the same, without the conversion */
         return adc_fail(m, ADC_ERROR, "the instance has taken %.17g steps: no more can be counted", (double)m->n);
     if (m->screen) {  /* the inputs are screened as they are set (adc_set_real): only then checked here */
         for (i = 0; i < ADC_NINPUTS; i++)
