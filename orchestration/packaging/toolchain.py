@@ -86,7 +86,7 @@ EXPORTED = "fmi2"
 MINGW = "x86_64-w64-mingw32-gcc"
 """The win64 cross-compiler (Debian package ``gcc-mingw-w64-x86-64``)."""
 
-_ELF_FLAGS = ("-shared", "-fPIC", "-fvisibility=hidden", "-static-libgcc", "-Wl,--no-undefined", "-Wl,--as-needed")
+_ELF_FLAGS = ("-shared", "-fPIC", "-fvisibility=hidden", "-fno-plt", "-static-libgcc", "-Wl,--no-undefined", "-Wl,--as-needed")
 
 _PLATFORM_FLAGS = {
     "linux64": _ELF_FLAGS,
