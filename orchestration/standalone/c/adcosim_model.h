@@ -218,18 +218,19 @@ static inline unsigned int adc_vrs_access(const Instance *m, const unsigned int 
                                           char type, int set, unsigned int offset) {
     const unsigned int mask = adc_access_mask(m, type, set), nvr = (unsigned int)ADC_NVR;
     const unsigned short *access = ADC_ACCESS;
-    const unsigned int *p = vr, *end = vr + n;
+    const unsigned int *p = vr;
     unsigned int seen = 1u << 9;
     if (n == 0) return seen;
     if (vr == NULL || values == NULL) return 0;
 #if defined(__GNUC__)
     __asm__("" : "+r"(access));  /* the table's address in a register: GCC would remake it in the loop */
 #endif
-    do {
+    do {  /* n counted down (vr + n is not formed: a hostile n could overflow it) */
         unsigned int v = *p - offset;  /* *p < offset wraps to above any ADC_NVR */
         if (!(v < nvr && *p >= offset)) return 0;
         seen |= access[v];
-    } while (++p != end);
+        p++;
+    } while (--n != 0);
     return (seen & ~mask & 0x1ffu) ? 0 : seen;
 }
 
