@@ -14,6 +14,8 @@
 
 #include <math.h>
 #include <stddef.h>
+#include <stdint.h>
+#include <string.h>
 #include "adcosim_config.h"
 #include "adcosim_line.h"
 
@@ -85,9 +87,13 @@ typedef struct Instance {
     AdcDelay d;
 } Instance;
 
-/* the same double, bit for bit (0.0 is not -0.0; a NaN is never the same) */
+/* the same double, bit for bit (0.0 is not -0.0; a NaN is never the same): the bits compared as
+   one integer (x == y but for zeros' signs and NaNs), and x not a NaN */
 static inline int adc_same(double x, double y) {
-    return x == y && (x != 0.0 || signbit(x) == signbit(y));
+    unsigned long long a, b;
+    memcpy(&a, &x, sizeof a);
+    memcpy(&b, &y, sizeof b);
+    return a == b && x == x;
 }
 
 /* r = f(a[, b]), kept in k for the step (generated outputs) */
@@ -218,19 +224,20 @@ static inline unsigned int adc_vrs_access(const Instance *m, const unsigned int 
                                           char type, int set, unsigned int offset) {
     const unsigned int mask = adc_access_mask(m, type, set), nvr = (unsigned int)ADC_NVR;
     const unsigned short *access = ADC_ACCESS;
-    const unsigned int *p = vr;
+    const unsigned int *p = vr, *end;
     unsigned int seen = 1u << 9;
     if (n == 0) return seen;
     if (vr == NULL || values == NULL) return 0;
+    if (n > PTRDIFF_MAX / sizeof *vr) return 0;  /* no array has n (adc_refuse_vrs names the first bad one) */
+    end = vr + n;
 #if defined(__GNUC__)
     __asm__("" : "+r"(access));  /* the table's address in a register: GCC would remake it in the loop */
 #endif
-    do {  /* n counted down (vr + n is not formed: a hostile n could overflow it) */
+    do {
         unsigned int v = *p - offset;  /* *p < offset wraps to above any ADC_NVR */
         if (!(v < nvr && *p >= offset)) return 0;
         seen |= access[v];
-        p++;
-    } while (--n != 0);
+    } while (++p != end);
     return (seen & ~mask & 0x1ffu) ? 0 : seen;
 }
 
