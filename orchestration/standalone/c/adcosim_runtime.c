@@ -380,8 +380,8 @@ static int adc_step(Instance *m, double t, double step) {
             return status;
         }
         if (a->hist != NULL && i < n) {
-            double *slot = a->hist + (++a->newest % a->size) * ADC_NSTATE;
-            for (j = 0; j < ADC_NSTATE; j++) slot[j] = m->st[j];
+            a->newest += 1;  /* the state into its slot: a fixed-size copy the compiler inlines */
+            memcpy(a->hist + (a->newest % a->size) * ADC_NSTATE, m->st, sizeof m->st);
         }
     }
     a->steps += (double)n;
