@@ -226,9 +226,9 @@ static inline unsigned int adc_vrs_access(const Instance *m, const unsigned int 
     const unsigned short *access = ADC_ACCESS;
     const unsigned int *p = vr, *end;
     unsigned int seen = 1u << 9;
-    if (n == 0) return seen;
+    if (n - 1 >= PTRDIFF_MAX / sizeof *vr)  /* none; or more than any array has (refused, and */
+        return n == 0 ? seen : 0;           /* adc_refuse_vrs names the first bad one): one test */
     if (vr == NULL || values == NULL) return 0;
-    if (n > PTRDIFF_MAX / sizeof *vr) return 0;  /* no array has n (adc_refuse_vrs names the first bad one) */
     end = vr + n;
 #if defined(__GNUC__)
     __asm__("" : "+r"(access));  /* the table's address in a register: GCC would remake it in the loop */
