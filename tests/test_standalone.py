@@ -511,3 +511,29 @@ def test_a_non_finite_input_refuses_every_step_until_it_is_replaced_in_both_buil
         assert statuses == [2, 0, 2, 0, 2], (path, statuses)
         f.fmu.freeFMUstate(state)
         f.free()
+
+
+
+def test_one_bad_value_reference_among_good_ones_refuses_the_whole_call_in_both_builds(built_fmus,
+                                                                                       standalone_fmus):
+    """The C build checks a call's value references by the OR of their access bits (one test
+    after the loop): one reference not allowed anywhere in the array (an output, a parameter
+    after initialization, an unknown reference, a String read as Real) refuses the whole call
+    with one log line (pythonfmu adds its own), as in the Python build, and no value is set."""
+    for path, lines in ((built_fmus["DeadZone"], (1, 2)), (standalone_fmus["DeadZone"], (1,))):
+        f = Loaded(path, "mixed").initialize()
+        vr = f.vr
+        f.fmu.setReal([vr["v1"], vr["v2"]], [0.5, -0.5])
+        outputs = f.read()
+        for call, refs, values in [
+            (f.fmu.setReal, [vr["v1"], vr["u1"]], [5.0, 5.0]),                    # an output, last
+            (f.fmu.setReal, [vr["b1l"], vr["v1"], vr["v2"]], [0.1, 5.0, 5.0]),   # a parameter, first
+            (f.fmu.setReal, [vr["v1"], vr["v2"], 100000], [5.0, 5.0, 5.0]),      # an unknown reference
+            (f.fmu.getReal, [vr["u1"], vr["g1l"]], None),                          # a String as Real
+        ]:
+            count = len(f.messages)
+            with pytest.raises(FMICallException):
+                call(refs, values) if values is not None else call(refs)
+            assert len([m for s, m in f.messages[count:] if s >= 3]) in lines, (path, refs, f.messages[count:])
+        assert f.fmu.getReal([vr["v1"], vr["v2"]]) == [0.5, -0.5] and f.read() == outputs, path
+        f.free()
