@@ -215,3 +215,29 @@ def test_libfuzzer_finds_nothing_in_the_state_path(standalone_fmus, name, tmp_pa
     proc = subprocess.run([str(exe), "-runs=20000", "-seed=22", f"-max_len={2 * (corpus / 'real').stat().st_size}",
                            str(corpus)], capture_output=True, text=True, timeout=600, cwd=tmp_path)
     assert proc.returncode == 0, proc.stderr[-4000:]
+
+
+def test_the_memo_key_is_the_same_double_bit_for_bit(standalone_fmus, sanitizer_cc, tmp_path):
+    """``adc_same`` (the key of a libm result the step takes from the outputs) compares the bits
+    as one integer: 0.0 is not -0.0, a NaN is never the same (not even itself), every other
+    double only itself; checked on the header of a built FMU, with the sanitizers."""
+    src = _extract(standalone_fmus["AdaptiveController"], tmp_path)
+    test = tmp_path / "same.c"
+    test.write_text(textwrap.dedent("""\
+        #include <stdio.h>
+        #include "adcosim_model.h"
+        int main(void) {
+            const double v[] = {0.0, -0.0, 1.5, -1.5, 5e-324, -5e-324, HUGE_VAL, -HUGE_VAL, NAN, -NAN};
+            int i, j, bad = 0;
+            for (i = 0; i < 10; i++)
+                for (j = 0; j < 10; j++)
+                    if (adc_same(v[i], v[j]) != (i == j && i < 8)) { printf("%d %d\\n", i, j); bad = 1; }
+            return bad;
+        }
+        """))
+    exe = tmp_path / "same"
+    compiled = subprocess.run([sanitizer_cc, *STRICT, *SANITIZE, f"-I{src}", "-o", str(exe), str(test), "-lm"],
+                              capture_output=True, text=True)
+    assert compiled.returncode == 0, compiled.stderr[-3000:]
+    proc = subprocess.run([str(exe)], capture_output=True, text=True)
+    assert proc.returncode == 0, proc.stdout + proc.stderr
