@@ -34,7 +34,9 @@ The result links only the C library and libm
 (``-Wl,--no-undefined``: a missing symbol, e.g. a ``Py*`` one, fails the link) and exports only
 the ``fmi2*`` functions (a linker version script on Linux, ``dllexport`` of the FMI headers on
 Windows); :func:`compile_shared_library` checks both on the result before it moves it into
-place.
+place. The ELF builds (Linux) add ``-fno-plt``: libm is called through the GOT, without the PLT
+stub's extra jump at each of a step's ~30 libm calls (an ELF option, so not in
+:data:`IEEE_FLAGS`, which MinGW shares; it changes no value).
 """
 
 from __future__ import annotations
