@@ -34,7 +34,9 @@ The result links only the C library and libm
 (``-Wl,--no-undefined``: a missing symbol, e.g. a ``Py*`` one, fails the link) and exports only
 the ``fmi2*`` functions (a linker version script on Linux, ``dllexport`` of the FMI headers on
 Windows); :func:`compile_shared_library` checks both on the result before it moves it into
-place.
+place. The ELF builds (Linux) add ``-fno-plt``: libm is called through the GOT, without the PLT
+stub's extra jump at each of a step's ~30 libm calls (an ELF option, so not in
+:data:`IEEE_FLAGS`, which MinGW shares; it changes no value).
 """
 
 from __future__ import annotations
@@ -86,7 +88,7 @@ EXPORTED = "fmi2"
 MINGW = "x86_64-w64-mingw32-gcc"
 """The win64 cross-compiler (Debian package ``gcc-mingw-w64-x86-64``)."""
 
-_ELF_FLAGS = ("-shared", "-fPIC", "-fvisibility=hidden", "-static-libgcc", "-Wl,--no-undefined", "-Wl,--as-needed")
+_ELF_FLAGS = ("-shared", "-fPIC", "-fvisibility=hidden", "-fno-plt", "-static-libgcc", "-Wl,--no-undefined", "-Wl,--as-needed")
 
 _PLATFORM_FLAGS = {
     "linux64": _ELF_FLAGS,
