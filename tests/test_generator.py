@@ -11,8 +11,10 @@ an infinity, and the case is skipped: the core turns those into an error or a di
 import ctypes
 import math
 import random
+import re
 import struct
 import subprocess
+from pathlib import Path
 
 import pytest
 
@@ -57,6 +59,15 @@ def _c_function(index, expression):
     return "\n".join([f"int e{index}(const double *x, double *out) {{", *lines, "}"])
 
 
+def _same_function():
+    """adc_same as the standalone header defines it (what a call reusing an earlier one tests)."""
+    header = (Path(__file__).resolve().parent.parent / "orchestration" / "standalone" / "c" / "adcosim_model.h").read_text()
+    return re.search(r"static inline int adc_same\(.*?\n}\n", header, re.S).group(0)
+
+
+PRELUDE = ["#include <math.h>", "#include <string.h>", "enum { ADC_OK = 0 };", _same_function()]
+
+
 def _bits(value):
     return "nan" if value != value else struct.pack("<d", value)
 
@@ -83,7 +94,7 @@ def cases(tmp_path_factory):
                 except (ValueError, ZeroDivisionError, OverflowError):
                     continue  # a constant part that Python refuses (log(-1)): the core refuses it too
                 texts.append(compiled)
-    source = "\n".join(["#include <math.h>", "enum { ADC_OK = 0 };", *functions, ""])
+    source = "\n".join([*PRELUDE, *functions, ""])
     folder = tmp_path_factory.mktemp("expressions")
     (folder / "e.c").write_text(source)
     subprocess.run([*compiler, *IEEE_FLAGS, "-shared", "-fPIC", "-o", str(folder / "e.so"),
@@ -113,6 +124,31 @@ def test_random_expressions_and_their_derivatives_are_the_same_in_c(cases):
             assert _bits(out.value) == _bits(expected), (expression.text, x, out.value, expected)
             compared += 1
     assert compared > 10000
+
+
+def test_a_call_whose_arguments_are_an_earlier_calls_at_run_time_takes_its_result(tmp_path):
+    """Two calls of one libm function on the same expression of other inputs (a channel's
+    ``pow(c_rho1*|qd|², 2)`` and the next one's with ``c_rho2``): the second takes the first's
+    result when its arguments are the same bit for bit, else calls libm; bare inputs
+    (``sin(a)``, ``sin(c)``) are no such pair. Bit for bit the Python value either way."""
+    try:
+        compiler = compiler_for("linux64")
+    except ToolchainError as exc:
+        pytest.skip(f"needs a C compiler: {exc}")
+    text = "(a*(b + 1))**2 + 3*(c*(b + 1))**2 + sin(a) - sin(c) + cos(b*(a - 1)) * cos(b*(c - 1))"
+    with patched([expressions]):
+        function = _c_function(0, Expression(text, VARIABLES))
+    assert function.count("adc_same(") == 2 and "? v" in function  # the second pow and the second cos
+    assert not re.search(r"const double (v\d+) = [^;]*\b\1\b", function.split("{", 1)[1].replace("const double v", "\nconst double v"))
+    (tmp_path / "e.c").write_text("\n".join([*PRELUDE, function, ""]))
+    subprocess.run([*compiler, *IEEE_FLAGS, "-Wall", "-Werror", "-shared", "-fPIC", "-o", str(tmp_path / "e.so"),
+                    str(tmp_path / "e.c"), "-lm"], check=True)
+    e0 = ctypes.CDLL(str(tmp_path / "e.so")).e0
+    plain, values, out = Expression(text, VARIABLES), (ctypes.c_double * 3)(), ctypes.c_double()
+    for x in ([0.7, 1.3, 0.7], [0.7, 1.3, -0.7], [0.0, 2.0, -0.0], [1.5, -1.0, 2.5], [0.3, 0.1, 0.30000000000000004]):
+        values[:] = x
+        assert e0(values, ctypes.byref(out)) == 0
+        assert _bits(out.value) == _bits(plain.at(x)), x
 
 
 def test_a_value_the_c_cannot_keep_is_refused():

@@ -11,7 +11,7 @@ correctly), so the C sees the same doubles Python computed.
 
 import math
 
-from .trace import MARKER, Branch, Leaf
+from .trace import LIBM_OPS, MARKER, Branch, Leaf
 
 _INFIX = {"add": "+", "sub": "-", "mul": "*", "div": "/", "lt": "<", "le": "<=", "gt": ">", "ge": ">=",
           "eq": "==", "ne": "!="}
@@ -56,6 +56,11 @@ class Emitter:
     ``keep="put"`` each result is kept in ``m->memo[slot]`` with its arguments, with
     ``keep="get"`` a result kept for the same arguments (bit for bit) is taken instead of
     calling libm again, so the value is the one the call gives, whatever changed in between.
+
+    A libm call whose arguments are the same expressions as an earlier call's in its block but
+    for other inputs or constants (:meth:`twin`) takes that call's result when its arguments are
+    the same bit for bit at run time: the paper's law with ``c_rho1 == c_rho2`` computes its
+    bound once, as the monolithic C program does (one ``pow`` a step fewer).
     """
 
     def __init__(self, tracer, resolve, kept=None, keep=None):
@@ -63,6 +68,7 @@ class Emitter:
         self.resolve = resolve
         self.kept = kept or {}
         self.keep = keep
+        self.calls: dict[str, list[int]] = {}  # libm op -> the nodes calling it, as defined
 
     def operand(self, arg):
         if isinstance(arg, tuple):
@@ -89,6 +95,7 @@ class Emitter:
                 stack.extend((d, False) for d in deps if d not in scope)
                 continue
             scope.add(nid)
+            self._scope = scope
             lines.append(indent + self.statement(nid, op, args))
 
     def statement(self, nid, op, args):
@@ -109,7 +116,51 @@ class Emitter:
             memo, key = f"&m->memo[{slot}]", ", ".join((o + ["0.0"])[:2])
             expr = (f"adc_memo_put({memo}, {key}, {expr})" if self.keep == "put"
                     else f"adc_memo_has({memo}, {key}) ? m->memo[{slot}].r : {expr}")
+        elif op in LIBM_OPS:
+            twin = self.twin(nid, op, args)
+            if twin is not None:
+                same = " && ".join(f"adc_same({self.operand(a)}, {self.operand(b)})"
+                                   for a, b in zip(args, self.tracer.nodes[twin][1]) if a != b)
+                expr = f"{same} ? v{twin} : {expr}" if same else f"v{twin}"  # no other argument: the same call
+            if nid not in self.calls.setdefault(op, []):  # a node is defined again in each branch that needs it
+                self.calls[op].append(nid)
         return f"const {kind} v{nid} = {expr};"
+
+    def twin(self, nid, op, args):
+        """An earlier call of the same libm function, defined where ``nid`` is, whose arguments
+        are the same expressions of other inputs or constants: a channel's ``pow(c_rho1*|qd|², 2)``
+        and the next channel's ``pow(c_rho2*|qd|², 2)``. Equal at run time (equal design
+        constants, bit for bit), the second is the first's result instead of a second call; a
+        call of bare inputs (``sin(q1)``, ``sin(q2)``) has none."""
+        for other in reversed(self.calls.get(op, ())):
+            if other != nid and other in self._scope and self._alike(args, self.tracer.nodes[other][1], 3, top=True):
+                return other
+        return None
+
+    def _alike(self, args, others, depth, top=False):
+        """The same expressions but for leaves from outside the kernel (inputs, parameters,
+        constants of the build); at least one operand computed alike, not only such leaves."""
+        if len(args) != len(others):
+            return False
+        shared = False
+        for a, b in zip(args, others):
+            if isinstance(a, tuple) or isinstance(b, tuple):
+                if a != b:
+                    return False
+                continue
+            if a == b:
+                shared = shared or self.resolve(a) is None
+                continue
+            outside_a, outside_b = self.resolve(a) is not None, self.resolve(b) is not None
+            if outside_a and outside_b:
+                continue
+            if outside_a or outside_b or depth == 0:
+                return False
+            (op_a, args_a), (op_b, args_b) = self.tracer.nodes[a], self.tracer.nodes[b]
+            if op_a != op_b or op_a in ("locate", "lp", "lq", "lf") or not self._alike(args_a, args_b, depth - 1):
+                return False
+            shared = True
+        return shared or not top
 
     def value(self, value):
         if isinstance(value, float) and not hasattr(value, "id") or isinstance(value, int):
