@@ -446,7 +446,7 @@ class CoSimulation:
         self._steppers = [s.do_step for s in self.slaves]
         self._elements = [e for c in self.connections for e in c.elements]
         self._record_index = np.array([index[name] for name in self.record], dtype=np.intp)
-        self._allocate_rows(len(frame))
+        self._allocate_rows(len(self._record_index))  # a row holds the recorded columns only
         offsets = {(name, outs): offset for name, outs, offset in groups}
         program = [("read", self._by_name[op.instance], op.outputs, offsets[(op.instance, op.outputs)])
                    if isinstance(op, ReadOutputs) else writes.get(op.instance) for op in ops]
@@ -492,7 +492,8 @@ class CoSimulation:
             self.loop = f"Python body: {unavailable_reason()}"
             return None
         native = NativeSteps(lib, program, steppers, self._frame, self._data, start=self.start,
-                             step=self.step, every_row=self.output_interval, stop=self.stop_flag.value)
+                             step=self.step, every_row=self.output_interval, stop=self.stop_flag.value,
+                             record=self._record_index)
         self.loop = "C step runner" + (f"; elements called in Python: {', '.join(native.python_elements)}"
                                        if native.python_elements else "")
         return native
@@ -545,7 +546,7 @@ class CoSimulation:
         n = self._fill
         if self._sink is None or n == 0:
             return 0
-        values = self._data[:n][:, self._record_index]
+        values = self._data[:n].copy()  # the buffer is written again after this
         ks = self._row_k(np.arange(self._base, self._base + n))
         if self._finished:
             ks[-1] = self.k
@@ -595,10 +596,7 @@ class CoSimulation:
         k_end = n if k_end is None else min(int(k_end), n)
         start, h = self.start, self.step
         actions, steppers = self._actions, self._steppers
-        memmove = ctypes.memmove
-        row_bytes = self._frame.nbytes
-        row0 = self._data.ctypes.data
-        frame_address = self._frame.ctypes.data
+        take, frame, data, record = np.take, self._frame, self._data, self._record_index
         capacity = len(self._data)
         every_row = self.output_interval
         stop_flag = self.stop_flag
@@ -622,7 +620,7 @@ class CoSimulation:
                     if fill == capacity:
                         self._fill, fill = fill, 0
                         self.flush()
-                    memmove(row0 + fill * row_bytes, frame_address, row_bytes)  # row = frame
+                    take(frame, record, out=data[fill])  # row = the frame's recorded columns
                     fill += 1
                     self._fill = fill  # seen by an emergency stop while a doStep hangs
                     record_k += every_row
@@ -709,7 +707,7 @@ class CoSimulation:
             raise SimulationError("connection element", "__call__", t, str(exc)) from exc
         if self._fill == len(self._data):
             self.flush()
-        self._data[self._fill] = self._frame
+        self._data[self._fill] = self._frame[self._record_index]
         self._fill += 1
         self._finished = True
 
@@ -726,10 +724,9 @@ class CoSimulation:
             ks[rows - 1] = self.k
         time = self.start + ks * self.step
         kept = range(len(self.record)) if columns is None else [j for j, n in enumerate(self.record) if columns(n)]
-        index = self._record_index if columns is None else self._record_index[kept]
         # np.take along the columns copies into C order at once (a[:, index] and a second copy
-        # for C order took 3x as long: 4 of a Monte Carlo case's 12 ms of assembly)
-        values = np.take(self._data[:rows], index, axis=1)
+        # for C order took 3x as long)
+        values = self._data[:rows].copy() if columns is None else np.take(self._data[:rows], kept, axis=1)
         at = {j: i for i, j in enumerate(kept)}
         strings = {self.record[j]: np.array([text(key) for key in values[:, at[j]]], dtype=object)
                    for j, text in self.string_columns.items() if j in at}
@@ -738,14 +735,11 @@ class CoSimulation:
 
     def first_nonfinite_row(self, rows: int | None = None) -> int | None:
         """The first of the ``rows`` rows in memory (default all) holding a recorded value that
-        is not finite, None if every one is (all the frame's columns are screened first: a
-        finite frame is the usual case, and one pass over it costs less than picking the
-        recorded columns out)."""
+        is not finite, None if every one is (a finite buffer, the usual case, in one pass)."""
         data = self._data[:self._fill if rows is None else rows]
         if np.isfinite(data).all():
             return None
-        finite = np.isfinite(data[:, self._record_index]).all(axis=1)
-        return None if finite.all() else int(np.argmin(finite))
+        return int(np.argmin(np.isfinite(data).all(axis=1)))
 
     def run(self, progress: Progress | None = None,
             columns: Callable[[str], bool] | None = None) -> SimulationResult:

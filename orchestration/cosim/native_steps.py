@@ -131,7 +131,7 @@ class _Plan(Structure):
                 ("capacity", c_long), ("start", c_double), ("h", c_double), ("k", c_long),
                 ("k_end", c_long), ("fill", c_long), ("record_k", c_long), ("every_row", c_long),
                 ("report_every", c_long), ("next_report", c_long),
-                ("stop", c_void_p), ("flush", c_void_p), ("progress", c_void_p)]
+                ("stop", c_void_p), ("flush", c_void_p), ("progress", c_void_p), ("record", POINTER(c_long))]
 
 
 _library: ctypes.PyDLL | None = None
@@ -199,13 +199,16 @@ class NativeSteps:
         FMU), the GIL is released, as ctypes releases it for fmpy's calls: a C FMU's call that
         never returns then holds no lock the signal watchdog needs.
     frame, rows : numpy.ndarray
-        The master's frame and recording buffer (``float64``, C order).
+        The master's frame and recording buffer (``float64``, C order; a row holds the
+        recorded columns).
     start, step : float
         ``t_k = start + k * step`` [s].
     every_row : int
         Record every n-th point.
     stop : ctypes.c_int
         The stop flag (non-zero: stop at the next communication point).
+    record : sequence of int
+        The frame index of each recorded column (a row of ``rows``).
 
     Attributes
     ----------
@@ -214,7 +217,7 @@ class NativeSteps:
         empty when every element runs in C.
     """
 
-    def __init__(self, lib, program, steppers, frame, rows, *, start, step, every_row, stop):
+    def __init__(self, lib, program, steppers, frame, rows, *, start, step, every_row, stop, record):
         self._lib = lib
         keep = []  # every object the C side points to (by id(): its address in CPython) lives here
         ops = []
@@ -250,10 +253,12 @@ class NativeSteps:
         self._keep = keep
         self._frame, self._rows = frame, rows
         self.plan = _Plan(ops=self._ops, n_ops=len(ops), steppers=self._steppers, n_steppers=len(steppers),
-                          frame=frame.ctypes.data, width=frame.shape[0], rows=rows.ctypes.data,
+                          frame=frame.ctypes.data, width=rows.shape[1], rows=rows.ctypes.data,
                           capacity=rows.shape[0], start=start, h=step, every_row=every_row,
                           stop=ctypes.addressof(stop))
         self._stop = stop
+        self._record = (c_long * max(1, len(record)))(*map(int, record))
+        self.plan.record = self._record
 
     def _element(self, element, keep) -> _Element:
         """The C form of one element (its :meth:`native_form`), else a call of the object."""

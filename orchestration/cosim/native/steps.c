@@ -12,7 +12,8 @@
  *     COPY   frame[dst[i]] = frame[src[i]]             (connections without elements)
  *     CHAIN  frame[j] = e_m(t, ... e_1(t, frame[i]))   (a connection's elements)
  *     WRITE  fmi2SetReal(component, vrs, n, frame + offset)
- *   record the frame when k is a recorded point (calling flush() first if the buffer is full)
+ *   record the frame's recorded columns when k is a recorded point (calling flush() first if
+ *   the buffer is full)
  *   fmi2DoStep(component, t, h, fmi2True) for every FMU, in declaration order
  *   k += 1; progress(k) at the report points
  *
@@ -130,7 +131,7 @@ typedef struct {
     Stepper *steppers;
     long n_steppers;
     double *frame;
-    long width;            /* frame length */
+    long width;            /* recorded columns */
     double *rows;          /* recording buffer, capacity x width */
     long capacity;
     double start, h;
@@ -140,6 +141,7 @@ typedef struct {
     volatile int *stop;
     PyObject *flush;       /* flush(fill): empties the buffer (fill is then 0) */
     PyObject *progress;    /* progress(k) */
+    const long *record;    /* the frame index of each recorded column */
 } Plan;
 
 /* handler(t, status): 0 if it returned, -1 if it raised. */
@@ -256,7 +258,6 @@ static int run_op(Gil *g, const Op *op, double t, double *frame)
 static int steps(Gil *g, Plan *p)
 {
     double *frame = p->frame;
-    const size_t row_bytes = (size_t)p->width * sizeof(double);
     while (p->k < p->k_end) {
         if (*p->stop) return STOPPED;
         const double t = p->start + (double)p->k * p->h;
@@ -270,7 +271,8 @@ static int steps(Gil *g, Plan *p)
                 p->fill = 0;
                 if (failed) return FAILED;
             }
-            memcpy(p->rows + (size_t)p->fill * (size_t)p->width, frame, row_bytes);
+            double *row = p->rows + (size_t)p->fill * (size_t)p->width;
+            for (long i = 0; i < p->width; i++) row[i] = frame[p->record[i]];
             p->fill += 1;
             p->record_k += p->every_row;
         }
