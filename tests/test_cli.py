@@ -147,3 +147,33 @@ def test_full_paper_comparison_ranks_the_controllers_as_the_paper(tmp_path, fmu_
     assert pd_ > 0.5, e
     assert a < nn < pd_, e
     assert rms["direct adaptive (A)"] < rms["adaptive neural (C)"] < rms["PD (B)"], rms
+
+
+_LEAVING = """
+import atexit, sys, threading
+from pathlib import Path
+mark = Path(sys.argv[1])
+atexit.register(lambda: mark.write_text("ran"))  # as a pool or a temporary folder does
+if sys.argv[2] == "thread":  # a thread that exit waits for: the interpreter's own exit
+    threading.Thread(target=lambda: (__import__("time").sleep(0.3), mark.with_suffix(".thread").write_text("done"))).start()
+sys.argv = ["adcosim", *sys.argv[3:]]
+from orchestration.__main__ import main
+sys.exit(main())
+"""
+
+
+@pytest.mark.parametrize("thread", ["none", "thread"])
+def test_the_command_leaves_with_its_code_its_output_and_its_exit_handlers_done(tmp_path, thread):
+    """adcosim ends its process without the interpreter's teardown, but only once the atexit
+    handlers ran and stdout and stderr are flushed, with the command's exit code; with
+    another thread running it waits for it as any exit does."""
+    mark = tmp_path / "mark"
+    for args, code, stream in ((["--version"], 0, "stdout"), (["run", "no-such-scenario"], 2, "stderr")):
+        done = subprocess.run([sys.executable, "-c", _LEAVING, str(mark), thread, *args], capture_output=True,
+                              text=True)
+        assert done.returncode == code, done.stderr
+        assert ("adcosim" in done.stdout) if stream == "stdout" else ("no such scenario" in done.stderr)
+        assert mark.read_text() == "ran"
+        mark.unlink()
+        if thread == "thread":
+            assert mark.with_suffix(".thread").read_text() == "done"

@@ -346,3 +346,26 @@ def test_short_cases_go_to_the_workers_in_chunks_each_case_once():
     assert pool.sizes[:4] == [1, 1, 1, 1] and sum(pool.sizes) == 300
     assert max(pool.sizes) == round(CHUNK_S / 0.002) and len(pool.sizes) < 40
     assert pool.sizes[-1] == 1
+
+
+def test_the_summary_median_and_p95_are_numpys_bit_for_bit():
+    """summarize's median and 95th percentile without arrays are numpy.median's and
+    numpy.percentile(…, 95)'s numbers bit for bit: odd and even counts, ties, a few values,
+    spreads over many decades; and numpy's own where a value is not finite or is -0.0."""
+    import random
+    import struct
+
+    from orchestration.studies.engine import median_and_p95
+
+    rng = random.Random(27)
+    for _ in range(3000):
+        n = rng.choice([1, 2, 3, 4, 5, 20, 21, 39, 40, 400, rng.randint(1, 500)])
+        pick = rng.random()
+        values = ([rng.uniform(0, 1) for _ in range(n)] if pick < 0.4 else
+                  [rng.lognormvariate(0, 8) for _ in range(n)] if pick < 0.7 else
+                  [rng.choice([0.0, 1.0, 2.5, 1e-300, 7.0]) for _ in range(n)] if pick < 0.9 else
+                  [rng.choice([0.0, -0.0, 1.0, float("inf"), float("nan")]) for _ in range(n)])
+        with np.errstate(invalid="ignore"):
+            expected = (float(np.median(values)), float(np.percentile(values, 95)))
+            got = median_and_p95(values)
+        assert [struct.pack("<d", v) for v in got] == [struct.pack("<d", v) for v in expected], values

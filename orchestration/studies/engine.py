@@ -193,6 +193,23 @@ def read_runs(path) -> tuple[list[str], list[dict[str, str]]]:
     return header, rows
 
 
+def median_and_p95(values: Sequence[float]) -> tuple[float, float]:
+    """``(numpy.median(values), numpy.percentile(values, 95))``, the same numbers bit for bit
+    (numpy's linear interpolation between the order statistics), without the arrays: numpy's
+    pair imports ``numpy.ma`` (8 ms of a study's end) and sorts twice. Where a value is not
+    finite or is -0.0 (whose place among equal zeros is numpy's sort's), numpy's own."""
+    if not all(math.isfinite(v) and (v != 0.0 or math.copysign(1.0, v) > 0) for v in values):
+        return float(np.median(values)), float(np.percentile(values, 95))
+    a, n = sorted(values), len(values)
+    median = a[n // 2] if n % 2 else (a[n // 2 - 1] + a[n // 2]) / 2
+    at = (n - 1) * 0.95  # numpy's virtual index of the 95th percentile
+    if at >= n - 1:
+        return median, a[-1]
+    low = math.floor(at)
+    t, x, y = at - low, a[low], a[low + 1]
+    return median, (y - (y - x) * (1 - t)) if t >= 0.5 else (x + (y - x) * t)
+
+
 def summarize(rows: Sequence[dict[str, str]], controllers: Sequence[str], channels: Sequence) -> dict:
     """Per controller: cases, status counts, success rate, median and p95 of every metric.
 
@@ -208,11 +225,10 @@ def summarize(rows: Sequence[dict[str, str]], controllers: Sequence[str], channe
         ok = [r for r in mine if r["status"] == "ok"]
         metrics = {}
         for column in metric_columns(channels):
-            values = np.array([float(r[column]) for r in ok if r.get(column, "") != ""])
-            if values.size:
-                metrics[column] = {"median": float(np.median(values)),
-                                   "p95": float(np.percentile(values, 95)),
-                                   "min": float(values.min()), "max": float(values.max()),
+            values = [float(r[column]) for r in ok if r.get(column, "") != ""]
+            if values:
+                median, p95 = median_and_p95(values)
+                metrics[column] = {"median": median, "p95": p95, "min": min(values), "max": max(values),
                                    "unit": units[column]}
         summary[controller] = {
             "cases": len(mine),
