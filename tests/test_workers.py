@@ -74,9 +74,11 @@ def test_local_workers_need_no_dask(monkeypatch):
 
 
 _CASE_ARRAYS = """
-import resource, sys
+import ctypes, resource, sys
 import numpy as np
 from orchestration.studies.parallel import SlavePool
+libc = ctypes.CDLL(None)
+libc.mallopt(-1, 128 << 10), libc.mallopt(-3, 128 << 10)  # glibc's initial thresholds, whatever the imports freed
 if sys.argv[1] == "pool":
     SlavePool()  # a process that runs cases
 buffer = np.ones((20001, 30))  # a 20 s case's recording buffer
@@ -92,7 +94,8 @@ print(resource.getrusage(resource.RUSAGE_SELF).ru_minflt - before)
 @pytest.mark.skipif(sys.platform != "linux", reason="the heap's thresholds are glibc's (mallopt)")
 def test_a_process_running_cases_keeps_the_memory_of_their_arrays():
     """Per case a study's process allocates and frees about a megabyte of arrays; with its
-    SlavePool made, the pages stay in the heap instead of being faulted in again by every case."""
+    SlavePool made, the pages stay in the heap instead of being faulted in again by every case
+    (from glibc's initial thresholds: the ones it adapts to depend on what the start-up freed)."""
     def faults(mode):
         done = subprocess.run([sys.executable, "-c", _CASE_ARRAYS, mode], capture_output=True, text=True,
                               cwd=ROOT, env={**os.environ, "PYTHONPATH": str(ROOT)})
