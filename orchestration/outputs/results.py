@@ -14,6 +14,7 @@ import io
 import json
 import math
 import os
+import re
 import tempfile
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -115,6 +116,15 @@ def metrics_window(duration: float, last: float = 5.0) -> float:
     """The final window of the metrics [s]: ``min(last, duration / 2)``, so a short run is not
     judged by its start-up (a 4 s run: the last 2 s)."""
     return min(float(last), 0.5 * float(duration))
+
+
+def is_metric_input(name: str) -> bool:
+    """Whether :meth:`SimulationResult.metrics` (and ``controller_instance``) may read the column
+    ``name``: a controller's ``e{i}`` or ``v{i}`` (a study's case keeps only these of its run)."""
+    return _METRIC_INPUT.search(name) is not None
+
+
+_METRIC_INPUT = re.compile(r"\.[ev][0-9]+$")
 
 
 def tracking_metrics(time: np.ndarray, e: np.ndarray, v: np.ndarray,

@@ -95,10 +95,10 @@ class Emitter:
                 stack.extend((d, False) for d in deps if d not in scope)
                 continue
             scope.add(nid)
-            self._scope = scope
-            lines.append(indent + self.statement(nid, op, args))
+            lines.append(indent + self.statement(nid, op, args, scope))
 
-    def statement(self, nid, op, args):
+    def statement(self, nid, op, args, scope):
+        """The C defining ``nid``, in a block where the nodes ``scope`` are defined."""
         o = [self.operand(a) if not (op in ("lp", "lq") and i == 1) else None for i, a in enumerate(args)]
         if op == "locate":
             return (f"double v{nid}_p[ADC_NSTATE], v{nid}_q[ADC_NSTATE], v{nid}_f; "
@@ -117,7 +117,7 @@ class Emitter:
             expr = (f"adc_memo_put({memo}, {key}, {expr})" if self.keep == "put"
                     else f"adc_memo_has({memo}, {key}) ? m->memo[{slot}].r : {expr}")
         elif op in LIBM_OPS:
-            twin = self.twin(nid, op, args)
+            twin = self.twin(nid, op, args, scope)
             if twin is not None:
                 same = " && ".join(f"adc_same({self.operand(a)}, {self.operand(b)})"
                                    for a, b in zip(args, self.tracer.nodes[twin][1]) if a != b)
@@ -126,14 +126,14 @@ class Emitter:
                 self.calls[op].append(nid)
         return f"const {kind} v{nid} = {expr};"
 
-    def twin(self, nid, op, args):
+    def twin(self, nid, op, args, scope):
         """An earlier call of the same libm function, defined where ``nid`` is, whose arguments
         are the same expressions of other inputs or constants: a channel's ``pow(c_rho1*|qd|², 2)``
         and the next channel's ``pow(c_rho2*|qd|², 2)``. Equal at run time (equal design
         constants, bit for bit), the second is the first's result instead of a second call; a
         call of bare inputs (``sin(q1)``, ``sin(q2)``) has none."""
         for other in reversed(self.calls.get(op, ())):
-            if other != nid and other in self._scope and self._alike(args, self.tracer.nodes[other][1], 3, top=True):
+            if other != nid and other in scope and self._alike(args, self.tracer.nodes[other][1], 3, top=True):
                 return other
         return None
 

@@ -27,7 +27,6 @@ from __future__ import annotations
 
 import multiprocessing.util
 import os
-import re
 import threading
 import time
 from dataclasses import dataclass, field
@@ -42,7 +41,7 @@ from ..errors import DivergenceError, ElementError, ScenarioError, SimulationErr
 from ..hosts.execution import build_cosimulation
 from ..cosim.fmi import FmuSlave
 from ..cosim.model_description import resolved
-from ..outputs.results import SimulationResult
+from ..outputs.results import SimulationResult, is_metric_input
 from .failures import describe_failure
 from .workers import client_for, default_workers, keep_freed_memory, terminate, worker_pool
 from ..scenario.load import Scenario
@@ -288,11 +287,6 @@ def flat_metrics(result: SimulationResult) -> dict[str, float]:
     return flat
 
 
-_metric_input = re.compile(r"\.[ev][0-9]+$").search
-"""The recorded columns :func:`flat_metrics` reads (a controller's ``e{i}`` and ``v{i}``): all a
-case keeps of its run unless its result is wanted."""
-
-
 def _diverged_message(text: str) -> bool:
     text = text.lower()
     return "diverged" in text or "non-finite" in text or "not finite" in text
@@ -357,7 +351,7 @@ def _run_case(spec: CaseSpec, pool: SlavePool | None = None) -> CaseOutcome:
         try:
             cosim.initialize()
             setup = time.perf_counter()
-            result = cosim.run(columns=None if spec.want_result else _metric_input)
+            result = cosim.run(columns=None if spec.want_result else is_metric_input)
             loop = time.perf_counter() - setup
         except (SimulationError, ElementError, ScenarioError, ArithmeticError, ValueError, KeyError,
                 TypeError, RuntimeError, OSError) as exc:
